@@ -1,0 +1,4 @@
+# Benchmarks print figures; they are not tests and do not gate CI.
+find_package(CLI11 REQUIRED)
+add_executable(dem-bench dem_bench.cpp)
+target_link_libraries(dem-bench PRIVATE demcore CLI11::CLI11)

@@ -1,0 +1,121 @@
+// dem-bench: times the DEM core on a dense, stressed packing and prints one JSON line.
+//
+//   dem-bench --case dense-3r --elements 8000 --threads 2 --steps 1000
+//   dem-bench --packing ../shared/bench/clu24k.txt --threads 2 --steps 1000
+//
+// Generated cases are compacted by servo walls to ~100 kPa at low friction (as the reference packings
+// were), then timed with walls still, friction 30 deg, damping 0.2, E_c 600 MPa, alpha 0.1, rho 2650.
+#include <sys/resource.h>
+
+#include <CLI/CLI.hpp>
+#include <chrono>
+#include <cstdio>
+#include <iostream>
+#include <random>
+#include <string>
+
+#include "dem/packing_io.hpp"
+#include "dem/simulation.hpp"
+
+namespace {
+
+dem::Material bench_material(double friction_deg) {
+  dem::Material m;
+  m.contact_modulus = 600e6;
+  m.stiffness_ratio = 0.1;
+  m.friction_deg = friction_deg;
+  m.density = 2650.0;
+  m.local_damping = 0.2;
+  return m;
+}
+
+double peak_rss_mb() {
+  rusage ru{};
+  getrusage(RUSAGE_SELF, &ru);
+  return ru.ru_maxrss / 1024.0;  // Linux reports KiB
+}
+
+// Elements on a loose cubic lattice with random radii in [rmin, 2 rmin] and random orientations,
+// then compacted by six servo walls to `stress` [Pa] at 5 deg friction.
+void prepare_dense(dem::Simulation& sim, int n_spheres_per_element, int elements, double stress, unsigned seed) {
+  const double rmin = 0.01, rmax = 0.02;
+  const int tmpl = sim.add_template(dem::ElementTemplate::standard(n_spheres_per_element, 1.0));
+  const double reach = sim.element_template(tmpl).bounding_radius() * rmax;
+  const int side = static_cast<int>(std::ceil(std::cbrt(static_cast<double>(elements))));
+  const double spacing = 2.0 * reach * 1.02;
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> uni(0.0, 1.0);
+  int placed = 0;
+  for (int k = 0; k < side && placed < elements; ++k)
+    for (int j = 0; j < side && placed < elements; ++j)
+      for (int i = 0; i < side && placed < elements; ++i, ++placed) {
+        const dem::Vec3 x = spacing * dem::Vec3(i + 0.5, j + 0.5, k + 0.5);
+        const double u1 = uni(rng), u2 = uni(rng), u3 = uni(rng);
+        // Uniform random rotation (Shoemake).
+        const dem::Quat qr(std::sqrt(u1) * std::cos(2 * M_PI * u3), std::sqrt(1 - u1) * std::sin(2 * M_PI * u2),
+                           std::sqrt(1 - u1) * std::cos(2 * M_PI * u2), std::sqrt(u1) * std::sin(2 * M_PI * u3));
+        sim.add_element(tmpl, rmin + (rmax - rmin) * uni(rng), x, qr);
+      }
+  const double box = spacing * side;
+  sim.set_walls(dem::WallBox(dem::Vec3::Zero(), dem::Vec3::Constant(box)));
+  sim.set_time_step(sim.stable_time_step());
+  const double vmax = 0.02 * rmin / sim.time_step();
+  for (int a = 0; a < 3; ++a) sim.walls().set_stress(a, stress, vmax);
+  for (int block = 0; block < 400; ++block) {
+    sim.step(250);
+    bool ok = sim.coordination_number() > 4.0 && sim.unbalanced_force_ratio() < 0.05;
+    for (const dem::Wall& w : sim.walls().walls()) ok = ok && std::abs(w.stress - stress) < 0.05 * stress;
+    if (ok) break;
+  }
+  for (int a = 0; a < 3; ++a) sim.walls().set_fixed(a);
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"dem-bench: time the DEM core on a dense packing"};
+  std::string case_name = "dense-3r", packing;
+  int elements = 8000, threads = 2, steps = 1000, warmup = 200;
+  unsigned seed = 1;
+  app.add_option("--case", case_name, "dense-1r | dense-3r")->check(CLI::IsMember({"dense-1r", "dense-3r"}));
+  app.add_option("--elements", elements, "elements of a generated case")->check(CLI::Range(1, 10000000));
+  app.add_option("--threads", threads, "OpenMP threads")->check(CLI::Range(1, 1024));
+  app.add_option("--steps", steps, "timed steps")->check(CLI::Range(1, 100000000));
+  app.add_option("--warmup", warmup, "untimed steps before timing")->check(CLI::Range(0, 100000000));
+  app.add_option("--packing", packing, "packing file (x y z r clumpId), instead of a generated case")
+      ->check(CLI::ExistingFile);
+  app.add_option("--seed", seed, "seed of a generated case");
+  CLI11_PARSE(app, argc, argv);
+
+  const auto t_prep = std::chrono::steady_clock::now();
+  dem::Simulation sim(bench_material(packing.empty() ? 5.0 : 30.0));
+  sim.set_threads(threads);
+  std::string label = case_name;
+  if (packing.empty()) {
+    prepare_dense(sim, case_name == "dense-1r" ? 1 : 3, elements, 100e3, seed);
+    sim.set_friction_deg(30.0);
+  } else {
+    dem::add_packing(sim, dem::read_packing(packing));
+    label = packing.substr(packing.find_last_of('/') + 1);
+  }
+  sim.set_time_step(sim.stable_time_step());
+  const double prep_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_prep).count();
+
+  sim.step(warmup);
+  const int contacts_start = sim.sphere_contact_count();
+  const long builds0 = sim.neighbor_list().build_count();
+  const auto t0 = std::chrono::steady_clock::now();
+  sim.step(steps);
+  const double wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+
+  std::printf(
+      "{\"case\":\"%s\",\"elements\":%d,\"spheres\":%d,\"contacts\":%d,\"wall_contacts\":%d,\"threads\":%d,"
+      "\"steps\":%d,\"wall_s\":%.4f,\"sphere_steps_per_s\":%.4g,\"peak_rss_mb\":%.1f,\"dt\":%.4e,"
+      "\"pairs_listed\":%d,\"list_builds\":%ld,\"contacts_start\":%d,\"coordination\":%.3f,"
+      "\"mean_wall_stress_pa\":%.1f,\"porosity\":%.4f,\"prepare_s\":%.1f}\n",
+      label.c_str(), sim.element_count(), sim.sphere_count(), sim.sphere_contact_count(), sim.wall_contact_count(),
+      threads, steps, wall_s, static_cast<double>(sim.sphere_count()) * steps / wall_s, peak_rss_mb(),
+      sim.time_step(), sim.neighbor_list().pair_count(), sim.neighbor_list().build_count() - builds0,
+      contacts_start, sim.coordination_number(), sim.walls().mean_stress(), sim.porosity(), prep_s);
+  return 0;
+}

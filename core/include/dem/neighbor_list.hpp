@@ -1,0 +1,71 @@
+#pragma once
+// Verlet half list of sphere-sphere pairs built from a cell grid (O(N)), with a skin so that it is
+// rebuilt only when some sphere has moved more than skin/2 since the last build. Pairs of spheres of
+// the same element are never listed. The tangential history of each contact is carried over when the
+// list is rebuilt.
+//
+// Layout (CSR): the pairs of sphere i are p in [row_start[i], row_start[i+1]), with partner j > i in
+// ascending order; pair_i[p] = i. The transpose (pairs in which a sphere is j) is col_start/col_pair.
+// The build is deterministic: the same positions give the same list whatever the thread count.
+#include <cstdint>
+#include <vector>
+
+#include "dem/contact_law.hpp"
+#include "dem/vec.hpp"
+
+namespace dem {
+
+class NeighborList {
+ public:
+  /// skin [m]: extra distance beyond contact for listing a pair.
+  void set_skin(double skin) { skin_ = skin; }
+  double skin() const { return skin_; }
+
+  /// True if a sphere moved more than skin/2 since the last build, or the list was never built.
+  bool needs_rebuild(double max_displacement) const { return !built_ || 2.0 * max_displacement > skin_; }
+
+  /// Rebuild from sphere centres [m], radii [m] and owning element ids.
+  void build(const std::vector<Vec3>& pos, const std::vector<double>& radius, const std::vector<int>& element,
+             int threads);
+  /// Forget everything (history included), e.g. after spheres were added.
+  void clear();
+
+  int pair_count() const { return static_cast<int>(partner_.size()); }
+  long build_count() const { return builds_; }
+  const std::vector<int>& row_start() const { return row_start_; }
+  const std::vector<int>& partner() const { return partner_; }
+  const std::vector<int>& pair_i() const { return pair_i_; }
+  const std::vector<int>& col_start() const { return col_start_; }
+  const std::vector<int>& col_pair() const { return col_pair_; }
+  std::vector<ContactHistory>& history() { return history_; }
+  const std::vector<ContactHistory>& history() const { return history_; }
+  /// Sphere centres at the last build, for the displacement check.
+  const std::vector<Vec3>& reference_positions() const { return ref_pos_; }
+
+ private:
+  void bin_spheres(const std::vector<Vec3>& pos, double cell);
+  void carry_over_history(int n_spheres, int threads);
+  void build_transpose(int n_spheres);
+
+  double skin_ = 0.0;
+  bool built_ = false;
+  long builds_ = 0;
+
+  std::vector<int> row_start_, partner_, pair_i_, col_start_, col_pair_;
+  std::vector<ContactHistory> history_;
+  std::vector<Vec3> ref_pos_;
+
+  // Previous list, kept for the history carry-over.
+  std::vector<int> old_row_start_, old_partner_;
+  std::vector<ContactHistory> old_history_;
+
+  // Cell grid scratch, reused between builds.
+  Vec3 origin_ = Vec3::Zero();
+  double inv_cell_ = 1.0;
+  int dims_[3] = {1, 1, 1};
+  std::vector<int> cell_of_, cell_start_, cell_items_;
+  std::vector<std::vector<int>> thread_partner_;
+  std::vector<int> cursor_;  // fill positions for the counting sorts
+};
+
+}  // namespace dem

@@ -1,0 +1,175 @@
+#pragma once
+// The DEM system: rigid elements made of clumped spheres, the linear contact law, an optional box of
+// servo-controlled walls, and a leapfrog integrator. SI units throughout.
+//
+// State is kept as structure of arrays: one vector per element quantity (position, velocity,
+// orientation, angular momentum, ...) and one per sphere quantity (centre, velocity, radius, ...).
+// A step is: pair forces (parallel over listed pairs, each pair writes only its own slot), then one
+// pass over elements that sums its spheres' forces in a fixed order, integrates, and updates its
+// spheres. No atomics and no thread-local partial sums, so results are bit-identical for any number
+// of OpenMP threads (DESIGN.md 6).
+#include <memory>
+#include <optional>
+#include <vector>
+
+#include "dem/contact_law.hpp"
+#include "dem/element_template.hpp"
+#include "dem/material.hpp"
+#include "dem/neighbor_list.hpp"
+#include "dem/vec.hpp"
+#include "dem/walls.hpp"
+
+namespace dem {
+
+class Simulation {
+ public:
+  /// Throws std::invalid_argument if the material is invalid.
+  explicit Simulation(const Material& material);
+
+  // ---- building the system ----
+  /// Register a template; returns its id. The crossing check is the caller's (check_not_crossable),
+  /// since it depends on the sample's radius range.
+  int add_template(const ElementTemplate& tmpl);
+  const ElementTemplate& element_template(int id) const { return templates_[id]; }
+  int template_count() const { return static_cast<int>(templates_.size()); }
+
+  /// Add an element of template `tmpl`, radius R [m], centre of mass at `position` [m], orientation
+  /// body->world, velocity [m/s] and angular velocity [rad/s, world frame]. Returns its index.
+  int add_element(int tmpl, double radius, const Vec3& position, const Quat& orientation = Quat::Identity(),
+                  const Vec3& velocity = Vec3::Zero(), const Vec3& angular_velocity = Vec3::Zero());
+
+  /// Use a box of walls (none by default: an open space).
+  void set_walls(const WallBox& box);
+  bool has_walls() const { return walls_.has_value(); }
+  WallBox& walls() { return *walls_; }
+  const WallBox& walls() const { return *walls_; }
+
+  // ---- parameters ----
+  const Material& material() const { return material_; }
+  /// Change the friction angle [deg] (REFD lowers it step by step). Keeps contact history.
+  void set_friction_deg(double phi_mu_deg);
+  void set_local_damping(double lambda);
+  void set_gravity(const Vec3& g) { gravity_ = g; }
+  /// Time step [s]; set_time_step(stable_time_step()) is the usual choice.
+  void set_time_step(double dt);
+  double time_step() const { return dt_; }
+  /// Stiffness criterion: safety * min over elements of min(sqrt(m / k_t), sqrt(I_min / k_r)), with
+  /// k_t = N_s E_c R (every sphere of the element loaded by a contact of its own stiffness) and
+  /// k_r = E_c R (rho_max^2 + alpha (rho_max + R)^2) (normal forces at the sphere centres' lever
+  /// rho_max, tangential ones at the surface). The default safety leaves margin for ~6 contacts/sphere.
+  double stable_time_step(double safety = 0.3) const;
+  /// Verlet skin [m]; default 0.3 * smallest sphere radius at the first step.
+  void set_skin(double skin);
+  /// OpenMP threads used by this simulation (results do not depend on it).
+  void set_threads(int threads);
+  int threads() const { return threads_; }
+
+  // ---- running ----
+  void step(int n = 1);
+  double time() const { return time_; }
+  long step_count() const { return steps_; }
+
+  // ---- element state (index e) ----
+  int element_count() const { return static_cast<int>(position_.size()); }
+  int sphere_count() const { return static_cast<int>(sph_pos_.size()); }
+  const std::vector<Vec3>& positions() const { return position_; }
+  const std::vector<Vec3>& velocities() const { return velocity_; }
+  const std::vector<Vec3>& angular_velocities() const { return omega_; }
+  const std::vector<Quat>& orientations() const { return orientation_; }
+  const std::vector<Vec3>& forces() const { return force_; }    ///< undamped resultant at the last step [N]
+  const std::vector<Vec3>& torques() const { return torque_; }  ///< about the centre of mass [N m]
+  double element_radius(int e) const { return radius_[e]; }
+  double element_mass(int e) const { return mass_[e]; }
+  double element_volume(int e) const { return volume_[e]; }
+  int element_template_id(int e) const { return template_id_[e]; }
+  const Vec3& element_principal_inertia(int e) const { return inertia_[e]; }
+  /// Sphere range of element e: [sphere_begin(e), sphere_begin(e + 1)).
+  int sphere_begin(int e) const { return sph_begin_[e]; }
+
+  void set_velocity(int e, const Vec3& v);
+  void set_angular_velocity(int e, const Vec3& w);
+  /// A prescribed element keeps its velocity and angular velocity (forces do not change them).
+  void set_prescribed(int e, bool prescribed);
+  /// Change the radius R [m] of element e: sphere offsets, radii, mass and inertia scale with it.
+  void set_element_radius(int e, double radius);
+
+  // ---- sphere state (index s) ----
+  const std::vector<Vec3>& sphere_positions() const { return sph_pos_; }
+  const std::vector<double>& sphere_radii() const { return sph_radius_; }
+  const std::vector<int>& sphere_elements() const { return sph_elem_; }
+
+  // ---- observables ----
+  double kinetic_energy() const;              ///< translational + rotational [J]
+  Vec3 linear_momentum() const;               ///< [kg m/s]
+  Vec3 angular_momentum() const;              ///< about the origin [kg m^2/s]
+  int sphere_contact_count() const;           ///< overlapping sphere pairs of different elements
+  int wall_contact_count() const;             ///< sphere-wall contacts
+  /// Mean number of inter-element sphere contacts per element: 2 * contacts / elements.
+  double coordination_number() const;
+  double solid_volume() const;                ///< sum of the elements' union volumes [m^3]
+  /// 1 - solid volume / box volume; needs walls.
+  double porosity() const;
+  /// Mean |resultant force| over elements divided by the mean contact force magnitude over
+  /// sphere-sphere and sphere-wall contacts (0 when there are no contacts): near 0 means static.
+  double unbalanced_force_ratio() const;
+  /// Store the current orientations as the reference for rotation measurements.
+  void set_rotation_reference();
+  /// Angle [rad] of the net rotation of element e since the reference orientation.
+  double element_rotation(int e) const;
+  double mean_rotation() const;  ///< mean of element_rotation over elements [rad]
+
+  const NeighborList& neighbor_list() const { return nlist_; }
+  /// Pair forces of the listed pairs at the last step (slot p of the neighbor list).
+  const std::vector<PairForce>& pair_forces() const { return pair_force_; }
+
+ private:
+  void sync_spheres(int e);
+  void compute_pair_forces();
+  void integrate_elements();
+  void prepare_first_step();
+  void rotate_free(int e);
+  void update_rigid_body_derived(int e);
+
+  Material material_;
+  ContactParams params_;
+  std::vector<ElementTemplate> templates_;
+  std::optional<WallBox> walls_;
+  Vec3 gravity_ = Vec3::Zero();
+  double dt_ = 0.0;
+  double skin_ = -1.0;
+  int threads_ = 1;
+  double time_ = 0.0;
+  long steps_ = 0;
+  bool ready_ = false;
+  double max_disp_ = 0.0;    // largest sphere move since the last list build [m]
+  double max_growth_ = 0.0;  // largest sphere-surface growth since the last list build [m]
+
+  // Elements (structure of arrays).
+  std::vector<int> template_id_;
+  std::vector<double> radius_, mass_, inv_mass_, volume_;
+  std::vector<Vec3> inertia_, inv_inertia_;  // principal, body frame
+  std::vector<Vec3> position_, velocity_, omega_, ang_mom_, force_, torque_;
+  std::vector<Quat> orientation_, reference_orientation_;
+  std::vector<unsigned char> prescribed_;
+  std::vector<unsigned char> isotropic_;  // equal principal moments: free rotation is exact
+  std::vector<int> sph_begin_{0};
+
+  // Spheres (structure of arrays).
+  std::vector<int> sph_elem_;
+  std::vector<Vec3> sph_body_;  // offset from the element centre in the body frame [m]
+  std::vector<double> sph_radius_;
+  std::vector<Vec3> sph_pos_, sph_vel_, sph_omega_;
+
+  NeighborList nlist_;
+  std::vector<PairForce> pair_force_;
+
+  // Deterministic reductions: fixed-size chunks of elements, summed in chunk order.
+  struct WallPartial {
+    double force[6], stiffness[6];
+    int contacts[6];
+    double max_disp2;
+  };
+  std::vector<WallPartial> partial_;
+};
+
+}  // namespace dem

@@ -1,0 +1,173 @@
+#include "dem/neighbor_list.hpp"
+
+#include <omp.h>
+
+#include <algorithm>
+#include <cmath>
+
+namespace dem {
+
+void NeighborList::clear() {
+  built_ = false;
+  row_start_.clear();
+  partner_.clear();
+  pair_i_.clear();
+  col_start_.clear();
+  col_pair_.clear();
+  history_.clear();
+  old_row_start_.clear();
+  old_partner_.clear();
+  old_history_.clear();
+}
+
+void NeighborList::bin_spheres(const std::vector<Vec3>& pos, double cell) {
+  const int n = static_cast<int>(pos.size());
+  Vec3 lo = pos[0], hi = pos[0];
+  for (const Vec3& p : pos) {
+    lo = lo.cwiseMin(p);
+    hi = hi.cwiseMax(p);
+  }
+  // Bound the grid to O(N) cells even when spheres are spread far apart (a dilute gas).
+  const double max_cells = 8.0 * n + 27.0;
+  for (;;) {
+    double total = 1.0;
+    for (int a = 0; a < 3; ++a) total *= std::floor((hi[a] - lo[a]) / cell) + 1.0;
+    if (total <= max_cells) break;
+    cell *= 1.25;
+  }
+  origin_ = lo;
+  inv_cell_ = 1.0 / cell;
+  for (int a = 0; a < 3; ++a) dims_[a] = static_cast<int>(std::floor((hi[a] - lo[a]) * inv_cell_)) + 1;
+  const int ncell = dims_[0] * dims_[1] * dims_[2];
+
+  cell_of_.resize(n);
+  cell_start_.assign(ncell + 1, 0);
+  for (int i = 0; i < n; ++i) {
+    int c[3];
+    for (int a = 0; a < 3; ++a)
+      c[a] = std::min(dims_[a] - 1, static_cast<int>((pos[i][a] - origin_[a]) * inv_cell_));
+    cell_of_[i] = (c[2] * dims_[1] + c[1]) * dims_[0] + c[0];
+    ++cell_start_[cell_of_[i] + 1];
+  }
+  for (int c = 0; c < ncell; ++c) cell_start_[c + 1] += cell_start_[c];
+  cell_items_.resize(n);
+  cursor_.assign(cell_start_.begin(), cell_start_.end() - 1);
+  for (int i = 0; i < n; ++i) cell_items_[cursor_[cell_of_[i]]++] = i;  // ascending i within each cell
+}
+
+void NeighborList::build(const std::vector<Vec3>& pos, const std::vector<double>& radius,
+                         const std::vector<int>& element, int threads) {
+  const int n = static_cast<int>(pos.size());
+  // Keep the previous list for the history carry-over.
+  std::swap(old_row_start_, row_start_);
+  std::swap(old_partner_, partner_);
+  std::swap(old_history_, history_);
+  if (static_cast<int>(old_row_start_.size()) != n + 1) {
+    old_row_start_.clear();
+    old_partner_.clear();
+    old_history_.clear();
+  }
+
+  row_start_.assign(n + 1, 0);
+  if (n == 0) {
+    partner_.clear();
+    pair_i_.clear();
+    history_.clear();
+    col_start_.assign(1, 0);
+    col_pair_.clear();
+    ref_pos_.clear();
+    built_ = true;
+    ++builds_;
+    return;
+  }
+  const double rmax = *std::max_element(radius.begin(), radius.end());
+  bin_spheres(pos, 2.0 * rmax + skin_);
+
+  thread_partner_.resize(std::max(threads, 1));
+#pragma omp parallel num_threads(threads)
+  {
+    const int tid = omp_get_thread_num();
+    const int nth = omp_get_num_threads();
+    // Contiguous ranges of spheres per thread, concatenated in order: the list does not depend on nth.
+    const int begin = static_cast<int>(static_cast<long>(n) * tid / nth);
+    const int end = static_cast<int>(static_cast<long>(n) * (tid + 1) / nth);
+    std::vector<int>& out = thread_partner_[tid];
+    out.clear();
+    for (int i = begin; i < end; ++i) {
+      const std::size_t row_begin = out.size();
+      int c[3];
+      for (int a = 0; a < 3; ++a)
+        c[a] = std::min(dims_[a] - 1, static_cast<int>((pos[i][a] - origin_[a]) * inv_cell_));
+      for (int dz = -1; dz <= 1; ++dz) {
+        const int z = c[2] + dz;
+        if (z < 0 || z >= dims_[2]) continue;
+        for (int dy = -1; dy <= 1; ++dy) {
+          const int y = c[1] + dy;
+          if (y < 0 || y >= dims_[1]) continue;
+          for (int dx = -1; dx <= 1; ++dx) {
+            const int x = c[0] + dx;
+            if (x < 0 || x >= dims_[0]) continue;
+            const int cell = (z * dims_[1] + y) * dims_[0] + x;
+            for (int k = cell_start_[cell]; k < cell_start_[cell + 1]; ++k) {
+              const int j = cell_items_[k];
+              if (j <= i || element[j] == element[i]) continue;
+              const double reach = radius[i] + radius[j] + skin_;
+              if ((pos[j] - pos[i]).squaredNorm() < reach * reach) out.push_back(j);
+            }
+          }
+        }
+      }
+      std::sort(out.begin() + static_cast<long>(row_begin), out.end());
+      row_start_[i + 1] = static_cast<int>(out.size() - row_begin);
+    }
+  }
+  for (int i = 0; i < n; ++i) row_start_[i + 1] += row_start_[i];
+  const int npairs = row_start_[n];
+  partner_.resize(npairs);
+  pair_i_.resize(npairs);
+  history_.resize(npairs);
+#pragma omp parallel num_threads(threads)
+  {
+    const int tid = omp_get_thread_num();
+    const int nth = omp_get_num_threads();
+    const int begin = static_cast<int>(static_cast<long>(n) * tid / nth);
+    const int end = static_cast<int>(static_cast<long>(n) * (tid + 1) / nth);
+    std::copy(thread_partner_[tid].begin(), thread_partner_[tid].end(), partner_.begin() + row_start_[begin]);
+    for (int i = begin; i < end; ++i)
+      for (int p = row_start_[i]; p < row_start_[i + 1]; ++p) pair_i_[p] = i;
+  }
+  carry_over_history(n, threads);
+  build_transpose(n);
+  ref_pos_ = pos;
+  built_ = true;
+  ++builds_;
+}
+
+void NeighborList::carry_over_history(int n, int threads) {
+  const bool have_old = !old_row_start_.empty();
+#pragma omp parallel for schedule(static) num_threads(threads)
+  for (int i = 0; i < n; ++i) {
+    int q = have_old ? old_row_start_[i] : 0;
+    const int q_end = have_old ? old_row_start_[i + 1] : 0;
+    for (int p = row_start_[i]; p < row_start_[i + 1]; ++p) {
+      // Both rows are sorted by partner: one merge pass finds the surviving contacts.
+      while (q < q_end && old_partner_[q] < partner_[p]) ++q;
+      if (q < q_end && old_partner_[q] == partner_[p]) {
+        history_[p] = old_history_[q];
+      } else {
+        history_[p] = ContactHistory{};
+      }
+    }
+  }
+}
+
+void NeighborList::build_transpose(int n) {
+  col_start_.assign(n + 1, 0);
+  for (int j : partner_) ++col_start_[j + 1];
+  for (int s = 0; s < n; ++s) col_start_[s + 1] += col_start_[s];
+  col_pair_.resize(partner_.size());
+  cursor_.assign(col_start_.begin(), col_start_.end() - 1);
+  for (int p = 0; p < static_cast<int>(partner_.size()); ++p) col_pair_[cursor_[partner_[p]]++] = p;
+}
+
+}  // namespace dem

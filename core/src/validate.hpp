@@ -1,0 +1,29 @@
+#pragma once
+// Input checks that name the field, the value and the allowed range in the exception message.
+#include <cmath>
+#include <sstream>
+#include <stdexcept>
+#include <string>
+
+namespace dem::detail {
+
+inline std::string format_value(double v) {
+  std::ostringstream s;
+  s.precision(10);
+  s << v;
+  return s.str();
+}
+
+/// Throws std::invalid_argument("FIELD = VALUE: allowed RANGE") unless ok.
+inline void require(bool ok, const std::string& field, double value, const std::string& range) {
+  if (!ok) throw std::invalid_argument(field + " = " + format_value(value) + ": allowed " + range);
+}
+
+inline void require_positive(const std::string& field, double v) {
+  require(std::isfinite(v) && v > 0.0, field, v, "> 0 and finite");
+}
+inline void require_non_negative(const std::string& field, double v) {
+  require(std::isfinite(v) && v >= 0.0, field, v, ">= 0 and finite");
+}
+
+}  // namespace dem::detail

@@ -1,0 +1,15 @@
+include(GoogleTest)
+
+# One executable per area of the engine; every TEST becomes its own CTest case.
+function(dem_add_test name)
+  add_executable(${name} ${ARGN})
+  target_link_libraries(${name} PRIVATE demcore GTest::gtest GTest::gtest_main)
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+endfunction()
+
+dem_add_test(test_element_template test_element_template.cpp)
+dem_add_test(test_contact_law test_contact_law.cpp)
+dem_add_test(test_dynamics test_dynamics.cpp)
+dem_add_test(test_system test_system.cpp)
+dem_add_test(test_neighbor_list test_neighbor_list.cpp)
+dem_add_test(test_walls test_walls.cpp)
