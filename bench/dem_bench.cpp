@@ -56,6 +56,7 @@ void prepare_dense(dem::Simulation& sim, int n_spheres_per_element, int elements
                            std::sqrt(1 - u1) * std::cos(2 * M_PI * u2), std::sqrt(u1) * std::sin(2 * M_PI * u3));
         sim.add_element(tmpl, rmin + (rmax - rmin) * uni(rng), x, qr);
       }
+  sim.sort_elements_spatially();
   const double box = spacing * side;
   sim.set_walls(dem::WallBox(dem::Vec3::Zero(), dem::Vec3::Constant(box)));
   sim.set_time_step(sim.stable_time_step());
@@ -96,6 +97,7 @@ int main(int argc, char** argv) {
     sim.set_friction_deg(30.0);
   } else {
     dem::add_packing(sim, dem::read_packing(packing));
+    sim.sort_elements_spatially();
     label = packing.substr(packing.find_last_of('/') + 1);
   }
   sim.set_time_step(sim.stable_time_step());

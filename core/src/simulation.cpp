@@ -25,6 +25,37 @@ inline Vec3 local_damping(const Vec3& f, const Vec3& v, double lambda) {
               f[2] - lambda * std::abs(f[2]) * sign(v[2]));
 }
 
+// cos and sin; below 0.01 rad by Taylor series, exact to double precision there (next terms < 3e-21),
+// since quasi-static runs turn elements by ~1e-5 rad per step and libm's sincos is the costlier path.
+inline void cos_sin(double a, double& c, double& s) {
+  if (std::abs(a) < 1e-2) {
+    const double a2 = a * a;
+    c = 1.0 - 0.5 * a2 * (1.0 - a2 / 12.0 * (1.0 - a2 / 30.0));
+    s = a * (1.0 - a2 / 6.0 * (1.0 - a2 / 20.0 * (1.0 - a2 / 42.0)));
+  } else {
+    c = std::cos(a);
+    s = std::sin(a);
+  }
+}
+
+// Rotation by the angle |w| dt about w, as a unit quaternion.
+inline Quat rotation_quaternion(const Vec3& w, double dt) {
+  const double rate = w.norm();
+  if (rate == 0.0) return Quat::Identity();
+  double c, s;
+  cos_sin(0.5 * rate * dt, c, s);
+  const Vec3 v = (s / rate) * w;
+  return Quat(c, v[0], v[1], v[2]);
+}
+
+template <class T>
+void permute(std::vector<T>& v, const std::vector<int>& order) {
+  std::vector<T> out;
+  out.reserve(v.size());
+  for (int k : order) out.push_back(v[k]);
+  v.swap(out);
+}
+
 inline bool is_isotropic(const Vec3& inertia) {
   return inertia.maxCoeff() - inertia.minCoeff() <= 1e-9 * inertia.maxCoeff();
 }
@@ -55,6 +86,7 @@ int Simulation::add_element(int tmpl, double radius, const Vec3& position, const
   const int e = element_count();
   const ElementTemplate& t = templates_[tmpl];
   template_id_.push_back(tmpl);
+  element_id_.push_back(e);
   radius_.push_back(radius);
   mass_.push_back(0.0);
   inv_mass_.push_back(0.0);
@@ -111,6 +143,67 @@ void Simulation::update_rigid_body_derived(int e) {
   // Angular momentum from the angular velocity: L = R I R^T omega.
   const Mat3 rot = orientation_[e].toRotationMatrix();
   ang_mom_[e] = rot * inertia_[e].cwiseProduct(rot.transpose() * omega_[e]);
+}
+
+std::vector<int> Simulation::sort_elements_spatially() {
+  const int ne = element_count();
+  std::vector<int> order(ne);
+  for (int e = 0; e < ne; ++e) order[e] = e;
+  if (ne == 0) return order;
+  // Cells of about two element diameters, visited z-major then y then x, like the list's cell loops.
+  double reach = 0.0;
+  Vec3 lo = position_[0], hi = position_[0];
+  for (int e = 0; e < ne; ++e) {
+    reach = std::max(reach, radius_[e] * templates_[template_id_[e]].bounding_radius());
+    lo = lo.cwiseMin(position_[e]);
+    hi = hi.cwiseMax(position_[e]);
+  }
+  const double cell = std::max(4.0 * reach, 1e-300);
+  long dims[3];
+  for (int a = 0; a < 3; ++a) dims[a] = std::min<long>(static_cast<long>((hi[a] - lo[a]) / cell) + 1, 1L << 20);
+  std::vector<long> key(ne);
+  for (int e = 0; e < ne; ++e) {
+    long c[3];
+    for (int a = 0; a < 3; ++a) c[a] = std::min(dims[a] - 1, static_cast<long>((position_[e][a] - lo[a]) / cell));
+    key[e] = (c[2] * dims[1] + c[1]) * dims[0] + c[0];
+  }
+  std::stable_sort(order.begin(), order.end(), [&](int a, int b) { return key[a] < key[b]; });
+
+  for (auto* v : {&radius_, &mass_, &inv_mass_, &volume_}) permute(*v, order);
+  for (auto* v : {&inertia_, &inv_inertia_, &position_, &velocity_, &omega_, &ang_mom_, &force_, &torque_})
+    permute(*v, order);
+  for (auto* v : {&orientation_, &reference_orientation_}) permute(*v, order);
+  for (auto* v : {&isotropic_, &prescribed_}) permute(*v, order);
+  permute(template_id_, order);
+  permute(element_id_, order);
+
+  // Spheres follow their elements, in the new order.
+  std::vector<int> begin{0}, elem;
+  std::vector<Vec3> body, pos, vel, omega;
+  std::vector<double> radius;
+  for (int e = 0; e < ne; ++e) {
+    const int old = order[e];
+    for (int s = sph_begin_[old]; s < sph_begin_[old + 1]; ++s) {
+      elem.push_back(e);
+      body.push_back(sph_body_[s]);
+      radius.push_back(sph_radius_[s]);
+      pos.push_back(sph_pos_[s]);
+      vel.push_back(sph_vel_[s]);
+      omega.push_back(sph_omega_[s]);
+    }
+    begin.push_back(static_cast<int>(elem.size()));
+  }
+  sph_begin_.swap(begin);
+  sph_elem_.swap(elem);
+  sph_body_.swap(body);
+  sph_radius_.swap(radius);
+  sph_pos_.swap(pos);
+  sph_vel_.swap(vel);
+  sph_omega_.swap(omega);
+  nlist_.clear();
+  pair_force_.clear();
+  ready_ = false;
+  return order;
 }
 
 void Simulation::set_walls(const WallBox& box) { walls_ = box; }
@@ -175,10 +268,17 @@ double Simulation::stable_time_step(double safety) const {
 }
 
 void Simulation::sync_spheres(int e) {
-  const Mat3 rot = orientation_[e].toRotationMatrix();
   const Vec3& x = position_[e];
   const Vec3& v = velocity_[e];
   const Vec3& w = omega_[e];
+  const int s0 = sph_begin_[e];
+  if (sph_begin_[e + 1] - s0 == 1 && sph_body_[s0].squaredNorm() == 0.0) {  // a sphere: no lever arm
+    sph_pos_[s0] = x;
+    sph_vel_[s0] = v;
+    sph_omega_[s0] = w;
+    return;
+  }
+  const Mat3 rot = orientation_[e].toRotationMatrix();
   for (int s = sph_begin_[e]; s < sph_begin_[e + 1]; ++s) {
     const Vec3 arm = rot * sph_body_[s];
     sph_pos_[s] = x + arm;
@@ -204,6 +304,8 @@ void Simulation::step(int n) {
     if (nlist_.needs_rebuild(max_disp_ + max_growth_)) {
       nlist_.build(sph_pos_, sph_radius_, sph_elem_, threads_);
       pair_force_.resize(nlist_.pair_count());
+      row_force_.resize(sphere_count());
+      row_torque_.resize(sphere_count());
       max_growth_ = 0.0;
     }
     compute_pair_forces();
@@ -218,20 +320,34 @@ void Simulation::step(int n) {
 }
 
 void Simulation::compute_pair_forces() {
-  const int np = nlist_.pair_count();
-  const int* pi = nlist_.pair_i().data();
+  // Rows of the half list in parallel: sphere i's own share is summed here in registers, in list
+  // order; sphere j's share is left in the pair's slot for the element pass (transpose order).
+  const int ns = sphere_count();
+  const int* row = nlist_.row_start().data();
   const int* pj = nlist_.partner().data();
   ContactHistory* hist = nlist_.history().data();
-  PairForce* out = pair_force_.data();
+  PairReaction* out = pair_force_.data();
   const ContactParams params = params_;
   const double dt = dt_;
 #pragma omp parallel for schedule(static) num_threads(threads_)
-  for (int p = 0; p < np; ++p) {
-    const int i = pi[p], j = pj[p];
-    if (!sphere_sphere_force(params, dt, sph_pos_[i], sph_pos_[j], sph_radius_[i], sph_radius_[j], sph_vel_[i],
-                             sph_vel_[j], sph_omega_[i], sph_omega_[j], hist[p], out[p])) {
-      out[p] = PairForce{};
+  for (int i = 0; i < ns; ++i) {
+    Vec3 fi = Vec3::Zero(), ti = Vec3::Zero();
+    const Vec3 xi = sph_pos_[i], vi = sph_vel_[i], wi = sph_omega_[i];
+    const double ri = sph_radius_[i];
+    for (int p = row[i]; p < row[i + 1]; ++p) {
+      const int j = pj[p];
+      PairForce o;
+      if (sphere_sphere_force(params, dt, xi, sph_pos_[j], ri, sph_radius_[j], vi, sph_vel_[j], wi, sph_omega_[j],
+                              hist[p], o)) {
+        fi += o.force;
+        ti += o.torque_i;
+      }
+      out[p].force = o.force;
+      out[p].torque_j = o.torque_j;
+      out[p].normal_force = o.normal_force;
     }
+    row_force_[i] = fi;
+    row_torque_[i] = ti;
   }
 }
 
@@ -243,9 +359,7 @@ void Simulation::rotate_free(int e) {
   Quat& q = orientation_[e];
   const Vec3& inv_i = inv_inertia_[e];
   if (isotropic_[e]) {
-    const Vec3 w = inv_i[0] * ang_mom_[e];
-    const double angle = w.norm() * dt_;
-    if (angle > 0.0) q = Quat(Eigen::AngleAxisd(angle, w / w.norm())) * q;
+    q = rotation_quaternion(inv_i[0] * ang_mom_[e], dt_) * q;
     q.normalize();
     return;
   }
@@ -255,15 +369,18 @@ void Simulation::rotate_free(int e) {
   for (int m = 0; m < 5; ++m) {
     const int k = kAxis[m], a = (k + 1) % 3, b = (k + 2) % 3;
     const double phi = kFraction[m] * dt_ * lb[k] * inv_i[k];
-    const double c = std::cos(phi), s = std::sin(phi);
+    double c, s;
+    cos_sin(phi, c, s);
     // The body turns by +phi about its axis k, so body-frame components of L turn by -phi.
     const double la = c * lb[a] + s * lb[b];
     const double lbb = -s * lb[a] + c * lb[b];
     lb[a] = la;
     lb[b] = lbb;
+    double ch, sh;
+    cos_sin(0.5 * phi, ch, sh);
     Vec3 axis = Vec3::Zero();
-    axis[k] = std::sin(0.5 * phi);
-    q = q * Quat(std::cos(0.5 * phi), axis[0], axis[1], axis[2]);
+    axis[k] = sh;
+    q = q * Quat(ch, axis[0], axis[1], axis[2]);
   }
   q.normalize();
 }
@@ -272,10 +389,9 @@ void Simulation::integrate_elements() {
   const int ne = element_count();
   const int nchunks = (ne + kChunk - 1) / kChunk;
   partial_.resize(nchunks);
-  const int* row_start = nlist_.row_start().data();
   const int* col_start = nlist_.col_start().data();
   const int* col_pair = nlist_.col_pair().data();
-  const PairForce* pf = pair_force_.data();
+  const PairReaction* pf = pair_force_.data();
   const std::vector<Vec3>& ref = nlist_.reference_positions();
   const bool walls = walls_.has_value();
   double wlo[3] = {0, 0, 0}, whi[3] = {0, 0, 0};
@@ -296,39 +412,38 @@ void Simulation::integrate_elements() {
       // 1. Resultant force and torque about the centre of mass, summed in a fixed order.
       Vec3 f = mass_[e] * gravity_;
       Vec3 t = Vec3::Zero();
+      const Vec3 com = position_[e];
       for (int s = sph_begin_[e]; s < sph_begin_[e + 1]; ++s) {
-        Vec3 fs = Vec3::Zero(), ts = Vec3::Zero();
-        for (int p = row_start[s]; p < row_start[s + 1]; ++p) {
-          fs += pf[p].force;
-          ts += pf[p].torque_i;
-        }
+        Vec3 fs = row_force_[s], ts = row_torque_[s];
         for (int k = col_start[s]; k < col_start[s + 1]; ++k) {
-          const PairForce& q = pf[col_pair[k]];
+          const PairReaction& q = pf[col_pair[k]];
           fs -= q.force;
           ts += q.torque_j;
         }
         if (walls) {
           const Vec3& x = sph_pos_[s];
           const double r = sph_radius_[s];
+          Vec3 fw = Vec3::Zero();
           for (int a = 0; a < 3; ++a) {
             const double flo = sphere_wall_force(ec, r, x[a] - wlo[a]);
             const double fhi = sphere_wall_force(ec, r, whi[a] - x[a]);
             if (flo > 0.0) {
-              fs[a] += flo;
+              fw[a] += flo;
               wp.force[2 * a] += flo;
               wp.stiffness[2 * a] += wall_normal_stiffness(ec, r);
               ++wp.contacts[2 * a];
             }
             if (fhi > 0.0) {
-              fs[a] -= fhi;
+              fw[a] -= fhi;
               wp.force[2 * a + 1] += fhi;
               wp.stiffness[2 * a + 1] += wall_normal_stiffness(ec, r);
               ++wp.contacts[2 * a + 1];
             }
           }
+          fs += fw;  // frictionless: no moment about the sphere centre
         }
         f += fs;
-        t += ts + (sph_pos_[s] - position_[e]).cross(fs);
+        t += ts + (sph_pos_[s] - com).cross(fs);
       }
       force_[e] = f;
       torque_[e] = t;
@@ -343,10 +458,7 @@ void Simulation::integrate_elements() {
         omega_[e] = q * inv_inertia_[e].cwiseProduct(q.conjugate() * ang_mom_[e]);
       } else {
         position_[e] += dt * velocity_[e];
-        const double angle = omega_[e].norm() * dt;
-        if (angle > 0.0)
-          orientation_[e] = (Quat(Eigen::AngleAxisd(angle, omega_[e] / omega_[e].norm())) * orientation_[e])
-                                .normalized();
+        orientation_[e] = (rotation_quaternion(omega_[e], dt) * orientation_[e]).normalized();
         update_rigid_body_derived(e);
       }
 
@@ -403,7 +515,7 @@ Vec3 Simulation::angular_momentum() const {
 
 int Simulation::sphere_contact_count() const {
   int n = 0;
-  for (const PairForce& p : pair_force_) n += p.normal_force > 0.0 ? 1 : 0;
+  for (const PairReaction& p : pair_force_) n += p.normal_force > 0.0 ? 1 : 0;
   return n;
 }
 
@@ -433,7 +545,7 @@ double Simulation::unbalanced_force_ratio() const {
   if (element_count() == 0) return 0.0;
   double contact_sum = 0.0;
   long contacts = 0;
-  for (const PairForce& p : pair_force_)
+  for (const PairReaction& p : pair_force_)
     if (p.normal_force > 0.0) {
       contact_sum += p.force.norm();
       ++contacts;

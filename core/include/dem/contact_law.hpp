@@ -15,10 +15,9 @@ struct ContactParams {
   double friction = 0.0;         ///< tan(phi_mu) [-]
 };
 
-/// Tangential history of one sphere-sphere contact; zero normal means "not in contact last step".
+/// Tangential history of one sphere-sphere contact (zero when the spheres are apart).
 struct ContactHistory {
   Vec3 shear_force = Vec3::Zero();  ///< F_s acting on sphere i [N], in the contact plane
-  Vec3 normal = Vec3::Zero();       ///< unit normal from i to j at the previous step
 };
 
 /// What a sphere-sphere contact applies: force on i (-force on j) and torques about each centre.
@@ -27,6 +26,14 @@ struct PairForce {
   Vec3 torque_i = Vec3::Zero();  ///< on sphere i about its centre [N m]
   Vec3 torque_j = Vec3::Zero();  ///< on sphere j about its centre [N m]
   double normal_force = 0.0;     ///< F_n >= 0 [N]
+};
+
+/// What the element pass needs of a pair after the pair loop: the reaction on sphere j. Sphere i's
+/// share is summed in the pair loop itself, so only this is stored per listed pair.
+struct PairReaction {
+  Vec3 force = Vec3::Zero();     ///< on sphere i [N] (sphere j receives -force)
+  Vec3 torque_j = Vec3::Zero();  ///< on sphere j about its centre [N m]
+  double normal_force = 0.0;     ///< F_n >= 0 [N]; 0 when apart
 };
 
 /// Normal stiffness of a sphere-sphere contact: harmonic mean of k_n,i = E_c R_i (eq. 3).
@@ -40,7 +47,7 @@ inline double wall_normal_stiffness(double contact_modulus, double r) { return 0
 /// One sphere-sphere contact over one time step dt [s]. Positions [m], velocities [m/s], angular
 /// velocities [rad/s] of the two spheres at this step. Updates the history (reset when apart) and
 /// returns true with the forces when the spheres overlap.
-inline bool sphere_sphere_force(const ContactParams& p, double dt, const Vec3& xi, const Vec3& xj, double ri,
+__attribute__((always_inline)) inline bool sphere_sphere_force(const ContactParams& p, double dt, const Vec3& xi, const Vec3& xj, double ri,
                                 double rj, const Vec3& vi, const Vec3& vj, const Vec3& wi, const Vec3& wj,
                                 ContactHistory& h, PairForce& out) {
   const Vec3 d = xj - xi;
@@ -48,7 +55,6 @@ inline bool sphere_sphere_force(const ContactParams& p, double dt, const Vec3& x
   const double rsum = ri + rj;
   if (dist2 >= rsum * rsum) {
     h.shear_force.setZero();
-    h.normal.setZero();
     return false;
   }
   const double dist = std::sqrt(dist2);
@@ -65,18 +71,16 @@ inline bool sphere_sphere_force(const ContactParams& p, double dt, const Vec3& x
   const Vec3 vt = vrel - vrel.dot(n) * n;
 
   Vec3 fs = h.shear_force;
-  if (h.normal.squaredNorm() > 0.0) {
-    // Keep the stored force attached to the contact plane as it tilts and twists (objectivity),
-    // then restore its magnitude so a rigid rotation of the pair never changes |F_s|.
-    const double mag = fs.norm();
-    if (mag > 0.0) {
-      const Vec3 tilt = h.normal.cross(n);
-      const Vec3 twist = (0.5 * dt * (wi + wj).dot(n)) * n;
-      fs += (tilt + twist).cross(fs);
-      fs -= fs.dot(n) * n;
-      const double m2 = fs.norm();
-      if (m2 > 0.0) fs *= mag / m2;
-    }
+  const double mag2 = fs.squaredNorm();
+  if (mag2 > 0.0) {
+    // Keep the stored force attached to the contact plane (objectivity): turn it with the pair's mean
+    // spin about the normal (twist), bring it into the new plane (tilt: to first order, the rotation
+    // from the old normal to the new one), then restore its magnitude so that a rigid rotation of the
+    // pair never changes |F_s|.
+    fs += (0.5 * dt * (wi + wj).dot(n)) * n.cross(fs);
+    fs -= fs.dot(n) * n;
+    const double new2 = fs.squaredNorm();
+    if (new2 > 0.0) fs *= std::sqrt(mag2 / new2);
   }
   fs -= (p.stiffness_ratio * kn * dt) * vt;  // eq. 4: K_s = alpha K_n, opposes i's sliding
   const double cap = p.friction * fn;        // eq. 5
@@ -84,8 +88,8 @@ inline bool sphere_sphere_force(const ContactParams& p, double dt, const Vec3& x
   if (fs2 > cap * cap) fs *= cap / std::sqrt(fs2);
 
   h.shear_force = fs;
-  h.normal = n;
   out.force = fs - fn * n;
+  // The contact point is xi + ai n (the middle of the overlap): only F_s has a moment about a centre.
   const Vec3 nxfs = n.cross(fs);
   out.torque_i = ai * nxfs;
   out.torque_j = aj * nxfs;

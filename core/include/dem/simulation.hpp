@@ -38,6 +38,12 @@ class Simulation {
   int add_element(int tmpl, double radius, const Vec3& position, const Quat& orientation = Quat::Identity(),
                   const Vec3& velocity = Vec3::Zero(), const Vec3& angular_velocity = Vec3::Zero());
 
+  /// Reorder elements (and their spheres) along a cell grid so that neighbours are close in memory:
+  /// the pair and element loops then stay in cache. Returns order[new index] = old index. Contact
+  /// history is dropped, so call it before contacts form (after generating or loading a packing).
+  /// element_id(e) keeps the index an element had when it was added.
+  std::vector<int> sort_elements_spatially();
+
   /// Use a box of walls (none by default: an open space).
   void set_walls(const WallBox& box);
   bool has_walls() const { return walls_.has_value(); }
@@ -78,6 +84,7 @@ class Simulation {
   const std::vector<Quat>& orientations() const { return orientation_; }
   const std::vector<Vec3>& forces() const { return force_; }    ///< undamped resultant at the last step [N]
   const std::vector<Vec3>& torques() const { return torque_; }  ///< about the centre of mass [N m]
+  int element_id(int e) const { return element_id_[e]; }  ///< index at add_element time
   double element_radius(int e) const { return radius_[e]; }
   double element_mass(int e) const { return mass_[e]; }
   double element_volume(int e) const { return volume_[e]; }
@@ -119,8 +126,8 @@ class Simulation {
   double mean_rotation() const;  ///< mean of element_rotation over elements [rad]
 
   const NeighborList& neighbor_list() const { return nlist_; }
-  /// Pair forces of the listed pairs at the last step (slot p of the neighbor list).
-  const std::vector<PairForce>& pair_forces() const { return pair_force_; }
+  /// Force of each listed pair at the last step (slot p of the neighbor list; zero when apart).
+  const std::vector<PairReaction>& pair_forces() const { return pair_force_; }
 
  private:
   void sync_spheres(int e);
@@ -145,7 +152,7 @@ class Simulation {
   double max_growth_ = 0.0;  // largest sphere-surface growth since the last list build [m]
 
   // Elements (structure of arrays).
-  std::vector<int> template_id_;
+  std::vector<int> template_id_, element_id_;
   std::vector<double> radius_, mass_, inv_mass_, volume_;
   std::vector<Vec3> inertia_, inv_inertia_;  // principal, body frame
   std::vector<Vec3> position_, velocity_, omega_, ang_mom_, force_, torque_;
@@ -161,7 +168,8 @@ class Simulation {
   std::vector<Vec3> sph_pos_, sph_vel_, sph_omega_;
 
   NeighborList nlist_;
-  std::vector<PairForce> pair_force_;
+  std::vector<PairReaction> pair_force_;
+  std::vector<Vec3> row_force_, row_torque_;  // per sphere: its share of its own list row
 
   // Deterministic reductions: fixed-size chunks of elements, summed in chunk order.
   struct WallPartial {
