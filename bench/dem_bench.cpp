@@ -3,16 +3,20 @@
 //   dem-bench --case dense-3r --elements 8000 --threads 2 --steps 1000
 //   dem-bench --packing ../shared/bench/clu24k.txt --threads 2 --steps 1000
 //
+// wall_s is the median of --repeat timed blocks of --steps steps; phase_s splits one block's time.
+//
 // Generated cases are compacted by servo walls to ~100 kPa at low friction (as the reference packings
 // were), then timed with walls still, friction 30 deg, damping 0.2, E_c 600 MPa, alpha 0.1, rho 2650.
 #include <sys/resource.h>
 
 #include <CLI/CLI.hpp>
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <iostream>
 #include <random>
 #include <string>
+#include <vector>
 
 #include "dem/packing_io.hpp"
 #include "dem/simulation.hpp"
@@ -76,12 +80,14 @@ void prepare_dense(dem::Simulation& sim, int n_spheres_per_element, int elements
 int main(int argc, char** argv) {
   CLI::App app{"dem-bench: time the DEM core on a dense packing"};
   std::string case_name = "dense-3r", packing;
-  int elements = 8000, threads = 2, steps = 1000, warmup = 200;
+  int elements = 8000, threads = 2, steps = 1000, warmup = 200, repeat = 3;
   unsigned seed = 1;
   app.add_option("--case", case_name, "dense-1r | dense-3r")->check(CLI::IsMember({"dense-1r", "dense-3r"}));
   app.add_option("--elements", elements, "elements of a generated case")->check(CLI::Range(1, 10000000));
   app.add_option("--threads", threads, "OpenMP threads")->check(CLI::Range(1, 1024));
   app.add_option("--steps", steps, "timed steps")->check(CLI::Range(1, 100000000));
+  app.add_option("--repeat", repeat, "timed blocks of --steps; the median block is reported")
+      ->check(CLI::Range(1, 1000));
   app.add_option("--warmup", warmup, "untimed steps before timing")->check(CLI::Range(0, 100000000));
   app.add_option("--packing", packing, "packing file (x y z r clumpId), instead of a generated case")
       ->check(CLI::ExistingFile);
@@ -105,19 +111,32 @@ int main(int argc, char** argv) {
 
   sim.step(warmup);
   const int contacts_start = sim.sphere_contact_count();
-  const long builds0 = sim.neighbor_list().build_count();
-  const auto t0 = std::chrono::steady_clock::now();
-  sim.step(steps);
-  const double wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  const dem::PhaseTimes before = sim.phase_times();
+  const long builds0 = sim.neighbor_list().build_count();  // over all blocks
+  std::vector<double> block_s;
+  for (int r = 0; r < repeat; ++r) {
+    const auto t0 = std::chrono::steady_clock::now();
+    sim.step(steps);
+    block_s.push_back(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+  }
+  const dem::PhaseTimes& after = sim.phase_times();
+  std::vector<double> sorted = block_s;
+  std::sort(sorted.begin(), sorted.end());
+  const double wall_s = sorted[sorted.size() / 2];
+  const double phase_scale = 1.0 / repeat;  // phase times per block
 
   std::printf(
       "{\"case\":\"%s\",\"elements\":%d,\"spheres\":%d,\"contacts\":%d,\"wall_contacts\":%d,\"threads\":%d,"
       "\"steps\":%d,\"wall_s\":%.4f,\"sphere_steps_per_s\":%.4g,\"peak_rss_mb\":%.1f,\"dt\":%.4e,"
       "\"pairs_listed\":%d,\"list_builds\":%ld,\"contacts_start\":%d,\"coordination\":%.3f,"
-      "\"mean_wall_stress_pa\":%.1f,\"porosity\":%.4f,\"prepare_s\":%.1f}\n",
+      "\"mean_wall_stress_pa\":%.1f,\"porosity\":%.4f,\"prepare_s\":%.1f,"
+      "\"phase_s\":{\"neighbor_build\":%.4f,\"pair_forces\":%.4f,\"elements\":%.4f,\"walls\":%.4f}}\n",
       label.c_str(), sim.element_count(), sim.sphere_count(), sim.sphere_contact_count(), sim.wall_contact_count(),
       threads, steps, wall_s, static_cast<double>(sim.sphere_count()) * steps / wall_s, peak_rss_mb(),
       sim.time_step(), sim.neighbor_list().pair_count(), sim.neighbor_list().build_count() - builds0,
-      contacts_start, sim.coordination_number(), sim.walls().mean_stress(), sim.porosity(), prep_s);
+      contacts_start, sim.coordination_number(), sim.walls().mean_stress(), sim.porosity(), prep_s,
+      phase_scale * (after.neighbor_build - before.neighbor_build),
+      phase_scale * (after.pair_forces - before.pair_forces), phase_scale * (after.elements - before.elements),
+      phase_scale * (after.walls - before.walls));
   return 0;
 }

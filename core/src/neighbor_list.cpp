@@ -1,7 +1,5 @@
 #include "dem/neighbor_list.hpp"
 
-#include <omp.h>
-
 #include <algorithm>
 #include <cmath>
 
@@ -83,17 +81,16 @@ void NeighborList::build(const std::vector<Vec3>& pos, const std::vector<double>
   const double rmax = *std::max_element(radius.begin(), radius.end());
   bin_spheres(pos, 2.0 * rmax + skin_);
 
-  thread_partner_.resize(std::max(threads, 1));
-#pragma omp parallel num_threads(threads)
-  {
-    const int tid = omp_get_thread_num();
-    const int nth = omp_get_num_threads();
-    // Contiguous ranges of spheres per thread, concatenated in order: the list does not depend on nth.
-    const int begin = static_cast<int>(static_cast<long>(n) * tid / nth);
-    const int end = static_cast<int>(static_cast<long>(n) * (tid + 1) / nth);
-    std::vector<int>& out = thread_partner_[tid];
+  // Fixed blocks of consecutive spheres, each with its own buffer, concatenated in block order: the
+  // list depends neither on the number of threads nor on how the runtime hands out blocks.
+  const int nblocks = std::clamp(n / 512, 1, 256);
+  if (static_cast<int>(block_partner_.size()) < nblocks) block_partner_.resize(nblocks);
+  const auto block_begin = [n, nblocks](int b) { return static_cast<int>(static_cast<long>(n) * b / nblocks); };
+#pragma omp parallel for schedule(dynamic) num_threads(threads)
+  for (int b = 0; b < nblocks; ++b) {
+    std::vector<int>& out = block_partner_[b];
     out.clear();
-    for (int i = begin; i < end; ++i) {
+    for (int i = block_begin(b); i < block_begin(b + 1); ++i) {
       const std::size_t row_begin = out.size();
       int c[3];
       for (int a = 0; a < 3; ++a)
@@ -126,14 +123,10 @@ void NeighborList::build(const std::vector<Vec3>& pos, const std::vector<double>
   partner_.resize(npairs);
   pair_i_.resize(npairs);
   history_.resize(npairs);
-#pragma omp parallel num_threads(threads)
-  {
-    const int tid = omp_get_thread_num();
-    const int nth = omp_get_num_threads();
-    const int begin = static_cast<int>(static_cast<long>(n) * tid / nth);
-    const int end = static_cast<int>(static_cast<long>(n) * (tid + 1) / nth);
-    std::copy(thread_partner_[tid].begin(), thread_partner_[tid].end(), partner_.begin() + row_start_[begin]);
-    for (int i = begin; i < end; ++i)
+#pragma omp parallel for schedule(dynamic) num_threads(threads)
+  for (int b = 0; b < nblocks; ++b) {
+    std::copy(block_partner_[b].begin(), block_partner_[b].end(), partner_.begin() + row_start_[block_begin(b)]);
+    for (int i = block_begin(b); i < block_begin(b + 1); ++i)
       for (int p = row_start_[i]; p < row_start_[i + 1]; ++p) pair_i_[p] = i;
   }
   carry_over_history(n, threads);

@@ -3,6 +3,7 @@
 #include <omp.h>
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <limits>
 
@@ -88,6 +89,7 @@ int Simulation::add_element(int tmpl, double radius, const Vec3& position, const
   template_id_.push_back(tmpl);
   element_id_.push_back(e);
   radius_.push_back(radius);
+  growth_since_build_.push_back(0.0);
   mass_.push_back(0.0);
   inv_mass_.push_back(0.0);
   volume_.push_back(0.0);
@@ -133,8 +135,10 @@ void Simulation::set_element_radius(int e, double radius) {
     sph_body_[s] = radius * t.spheres()[k].offset;
     sph_radius_[s] = radius * t.spheres()[k].radius;
   }
-  // Growth eats into the Verlet skin like displacement does; so does moving sphere centres outward.
-  if (radius > old_radius) max_growth_ = std::max(max_growth_, (radius - old_radius) * t.bounding_radius());
+  // Growth eats into the Verlet skin like displacement does (surfaces and off-centre spheres move
+  // outward): add it up per element since the last list build.
+  growth_since_build_[e] += (radius - old_radius) * t.bounding_radius();
+  max_growth_ = std::max(max_growth_, growth_since_build_[e]);
   update_rigid_body_derived(e);
   sync_spheres(e);
 }
@@ -169,7 +173,7 @@ std::vector<int> Simulation::sort_elements_spatially() {
   }
   std::stable_sort(order.begin(), order.end(), [&](int a, int b) { return key[a] < key[b]; });
 
-  for (auto* v : {&radius_, &mass_, &inv_mass_, &volume_}) permute(*v, order);
+  for (auto* v : {&radius_, &growth_since_build_, &mass_, &inv_mass_, &volume_}) permute(*v, order);
   for (auto* v : {&inertia_, &inv_inertia_, &position_, &velocity_, &omega_, &ang_mom_, &force_, &torque_})
     permute(*v, order);
   for (auto* v : {&orientation_, &reference_orientation_}) permute(*v, order);
@@ -299,21 +303,35 @@ void Simulation::prepare_first_step() {
 }
 
 void Simulation::step(int n) {
+  using Clock = std::chrono::steady_clock;
+  const auto seconds = [](Clock::time_point a, Clock::time_point b) {
+    return std::chrono::duration<double>(b - a).count();
+  };
   if (!ready_) prepare_first_step();
   for (int k = 0; k < n; ++k) {
+    const auto t0 = Clock::now();
     if (nlist_.needs_rebuild(max_disp_ + max_growth_)) {
       nlist_.build(sph_pos_, sph_radius_, sph_elem_, threads_);
       pair_force_.resize(nlist_.pair_count());
       row_force_.resize(sphere_count());
       row_torque_.resize(sphere_count());
+      std::fill(growth_since_build_.begin(), growth_since_build_.end(), 0.0);
       max_growth_ = 0.0;
     }
+    const auto t1 = Clock::now();
     compute_pair_forces();
+    const auto t2 = Clock::now();
     integrate_elements();
+    const auto t3 = Clock::now();
     if (walls_) {
       walls_->update_stresses();
       walls_->advance(dt_);
     }
+    const auto t4 = Clock::now();
+    phase_times_.neighbor_build += seconds(t0, t1);
+    phase_times_.pair_forces += seconds(t1, t2);
+    phase_times_.elements += seconds(t2, t3);
+    phase_times_.walls += seconds(t3, t4);
     time_ += dt_;
     ++steps_;
   }

@@ -64,7 +64,7 @@ class NeighborList {
   double inv_cell_ = 1.0;
   int dims_[3] = {1, 1, 1};
   std::vector<int> cell_of_, cell_start_, cell_items_;
-  std::vector<std::vector<int>> thread_partner_;
+  std::vector<std::vector<int>> block_partner_;  // per block of spheres, reused between builds
   std::vector<int> cursor_;  // fill positions for the counting sorts
 };
 

@@ -21,6 +21,14 @@
 
 namespace dem {
 
+/// Wall-clock seconds spent in each phase of step(), accumulated since construction.
+struct PhaseTimes {
+  double neighbor_build = 0.0;  ///< cell binning, Verlet list, history carry-over
+  double pair_forces = 0.0;     ///< contact law over listed pairs
+  double elements = 0.0;        ///< force sums, walls, integration, sphere update
+  double walls = 0.0;           ///< servo and wall motion
+};
+
 class Simulation {
  public:
   /// Throws std::invalid_argument if the material is invalid.
@@ -126,6 +134,7 @@ class Simulation {
   double mean_rotation() const;  ///< mean of element_rotation over elements [rad]
 
   const NeighborList& neighbor_list() const { return nlist_; }
+  const PhaseTimes& phase_times() const { return phase_times_; }
   /// Force of each listed pair at the last step (slot p of the neighbor list; zero when apart).
   const std::vector<PairReaction>& pair_forces() const { return pair_force_; }
 
@@ -154,6 +163,7 @@ class Simulation {
   // Elements (structure of arrays).
   std::vector<int> template_id_, element_id_;
   std::vector<double> radius_, mass_, inv_mass_, volume_;
+  std::vector<double> growth_since_build_;  // reach added by radius changes since the list build [m]
   std::vector<Vec3> inertia_, inv_inertia_;  // principal, body frame
   std::vector<Vec3> position_, velocity_, omega_, ang_mom_, force_, torque_;
   std::vector<Quat> orientation_, reference_orientation_;
@@ -167,6 +177,7 @@ class Simulation {
   std::vector<double> sph_radius_;
   std::vector<Vec3> sph_pos_, sph_vel_, sph_omega_;
 
+  PhaseTimes phase_times_;
   NeighborList nlist_;
   std::vector<PairReaction> pair_force_;
   std::vector<Vec3> row_force_, row_torque_;  // per sphere: its share of its own list row
