@@ -82,6 +82,7 @@ int main(int argc, char** argv) {
   std::string case_name = "dense-3r", packing;
   int elements = 8000, threads = 2, steps = 1000, warmup = 200, repeat = 3;
   unsigned seed = 1;
+  double skin_factor = 0.3;
   app.add_option("--case", case_name, "dense-1r | dense-3r")->check(CLI::IsMember({"dense-1r", "dense-3r"}));
   app.add_option("--elements", elements, "elements of a generated case")->check(CLI::Range(1, 10000000));
   app.add_option("--threads", threads, "OpenMP threads")->check(CLI::Range(1, 1024));
@@ -92,6 +93,8 @@ int main(int argc, char** argv) {
   app.add_option("--packing", packing, "packing file (x y z r clumpId), instead of a generated case")
       ->check(CLI::ExistingFile);
   app.add_option("--seed", seed, "seed of a generated case");
+  app.add_option("--skin", skin_factor, "Verlet skin in units of the smallest sphere radius")
+      ->check(CLI::Range(1e-3, 10.0));
   CLI11_PARSE(app, argc, argv);
 
   const auto t_prep = std::chrono::steady_clock::now();
@@ -107,6 +110,7 @@ int main(int argc, char** argv) {
     label = packing.substr(packing.find_last_of('/') + 1);
   }
   sim.set_time_step(sim.stable_time_step());
+  sim.set_skin(skin_factor * *std::min_element(sim.sphere_radii().begin(), sim.sphere_radii().end()));
   const double prep_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_prep).count();
 
   sim.step(warmup);

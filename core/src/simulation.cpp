@@ -49,6 +49,10 @@ inline Quat rotation_quaternion(const Vec3& w, double dt) {
   return Quat(c, v[0], v[1], v[2]);
 }
 
+// Products of unit quaternions drift from unit length only by round-off: one Newton step of
+// 1/sqrt(|q|^2) about 1 brings them back without a sqrt or a division.
+inline void renormalize(Quat& q) { q.coeffs() *= 0.5 * (3.0 - q.squaredNorm()); }
+
 template <class T>
 void permute(std::vector<T>& v, const std::vector<int>& order) {
   std::vector<T> out;
@@ -378,7 +382,7 @@ void Simulation::rotate_free(int e) {
   const Vec3& inv_i = inv_inertia_[e];
   if (isotropic_[e]) {
     q = rotation_quaternion(inv_i[0] * ang_mom_[e], dt_) * q;
-    q.normalize();
+    renormalize(q);
     return;
   }
   Vec3 lb = q.conjugate() * ang_mom_[e];  // body frame
@@ -400,7 +404,7 @@ void Simulation::rotate_free(int e) {
     axis[k] = sh;
     q = q * Quat(ch, axis[0], axis[1], axis[2]);
   }
-  q.normalize();
+  renormalize(q);
 }
 
 void Simulation::integrate_elements() {
@@ -472,8 +476,12 @@ void Simulation::integrate_elements() {
         ang_mom_[e] += dt * local_damping(t, omega_[e], lambda);
         position_[e] += dt * velocity_[e];
         rotate_free(e);
-        const Quat& q = orientation_[e];
-        omega_[e] = q * inv_inertia_[e].cwiseProduct(q.conjugate() * ang_mom_[e]);
+        if (isotropic_[e]) {
+          omega_[e] = inv_inertia_[e][0] * ang_mom_[e];
+        } else {
+          const Mat3 rot = orientation_[e].toRotationMatrix();
+          omega_[e] = rot * inv_inertia_[e].cwiseProduct(rot.transpose() * ang_mom_[e]);
+        }
       } else {
         position_[e] += dt * velocity_[e];
         orientation_[e] = (rotation_quaternion(omega_[e], dt) * orientation_[e]).normalized();

@@ -58,7 +58,7 @@ __attribute__((always_inline)) inline bool sphere_sphere_force(const ContactPara
     return false;
   }
   const double dist = std::sqrt(dist2);
-  const Vec3 n = d / dist;
+  const Vec3 n = d * (1.0 / dist);
   const double overlap = rsum - dist;
   const double kn = pair_normal_stiffness(p.contact_modulus, ri, rj);
   const double fn = kn * overlap;  // eq. 3, compression only
