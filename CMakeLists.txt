@@ -11,8 +11,15 @@ set(CMAKE_CXX_EXTENSIONS OFF)
 set(CMAKE_CXX_FLAGS_RELEASE "-O3 -DNDEBUG")
 set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 
-# No -ffast-math: bit-identical results across thread counts rely on strict IEEE ordering.
-add_compile_options(-Wall -Wextra -Wpedantic)
+# No -ffast-math: bit-identical results across thread counts rely on strict IEEE ordering. Without
+# errno from sqrt the contact law's loop can run several pairs per instruction (omp simd).
+add_compile_options(-Wall -Wextra -Wpedantic -fno-math-errno)
+# Vector width of the build machine (AVX2/AVX-512 gathers for the pair loop). Turn off for binaries
+# that must run on older CPUs than the one that builds them (e.g. a container image).
+option(DEM_NATIVE "Optimise for the building machine's CPU (-march=native)" ON)
+if(DEM_NATIVE)
+  add_compile_options(-march=native)
+endif()
 
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(OpenMP REQUIRED)

@@ -17,7 +17,8 @@ namespace {
 // sums are the same whatever the number of threads.
 constexpr int kChunk = 64;
 
-inline double sign(double x) { return x > 0.0 ? 1.0 : (x < 0.0 ? -1.0 : 0.0); }
+// Branch-free sign (0 at 0): velocity signs are random in a packing, so branches would mispredict.
+inline double sign(double x) { return static_cast<double>((x > 0.0) - (x < 0.0)); }
 
 // Cundall local non-viscous damping: each component of the force is reduced by lambda |F_k| against
 // the direction of motion, so energy is dissipated in proportion to the force, not the velocity.
@@ -342,34 +343,70 @@ void Simulation::step(int n) {
 }
 
 void Simulation::compute_pair_forces() {
-  // Rows of the half list in parallel: sphere i's own share is summed here in registers, in list
-  // order; sphere j's share is left in the pair's slot for the element pass (transpose order).
+  // Blocks of consecutive rows of the half list, in parallel. Within a block the contact law runs
+  // over the flat range of pairs several at a time (omp simd: every pair is independent), writing
+  // sphere j's reaction to the pair's slot and sphere i's share to a block buffer, which is then
+  // summed row by row in list order. No result depends on the thread count or the vector width.
   const int ns = sphere_count();
   const int* row = nlist_.row_start().data();
+  const int* pi = nlist_.pair_i().data();
   const int* pj = nlist_.partner().data();
-  ContactHistory* hist = nlist_.history().data();
+  double* hist = nlist_.history().data()->shear_force.data();
   PairReaction* out = pair_force_.data();
-  const ContactParams params = params_;
+  const double* X = sph_pos_.data()->data();
+  const double* V = sph_vel_.data()->data();
+  const double* W = sph_omega_.data()->data();
+  const double* R = sph_radius_.data();
+  const double ec = params_.contact_modulus, alpha = params_.stiffness_ratio, mu = params_.friction;
   const double dt = dt_;
-#pragma omp parallel for schedule(static) num_threads(threads_)
-  for (int i = 0; i < ns; ++i) {
-    Vec3 fi = Vec3::Zero(), ti = Vec3::Zero();
-    const Vec3 xi = sph_pos_[i], vi = sph_vel_[i], wi = sph_omega_[i];
-    const double ri = sph_radius_[i];
-    for (int p = row[i]; p < row[i + 1]; ++p) {
-      const int j = pj[p];
-      PairForce o;
-      if (sphere_sphere_force(params, dt, xi, sph_pos_[j], ri, sph_radius_[j], vi, sph_vel_[j], wi, sph_omega_[j],
-                              hist[p], o)) {
-        fi += o.force;
-        ti += o.torque_i;
+  constexpr int kRowsPerBlock = 128;
+  const int nblocks = (ns + kRowsPerBlock - 1) / kRowsPerBlock;
+  if (static_cast<int>(block_buffer_.size()) < threads_) block_buffer_.resize(threads_);
+#pragma omp parallel num_threads(threads_)
+  {
+    std::vector<double>& buf = block_buffer_[omp_get_thread_num()];
+#pragma omp for schedule(static)
+    for (int b = 0; b < nblocks; ++b) {
+      const int i0 = b * kRowsPerBlock, i1 = std::min(ns, i0 + kRowsPerBlock);
+      const int p0 = row[i0], p1 = row[i1];
+      if (static_cast<int>(buf.size()) < 6 * (p1 - p0)) buf.resize(6 * (p1 - p0));
+      double* own = buf.data();
+#pragma omp simd
+      for (int p = p0; p < p1; ++p) {
+        const int i = pi[p], j = pj[p];
+        const KernelSphere a{X[3 * i], X[3 * i + 1], X[3 * i + 2], R[i],         V[3 * i],
+                             V[3 * i + 1], V[3 * i + 2], W[3 * i], W[3 * i + 1], W[3 * i + 2]};
+        const KernelSphere c{X[3 * j], X[3 * j + 1], X[3 * j + 2], R[j],         V[3 * j],
+                             V[3 * j + 1], V[3 * j + 2], W[3 * j], W[3 * j + 1], W[3 * j + 2]};
+        KernelOut o;
+        contact_kernel(ec, alpha, mu, dt, a, c, hist[3 * p], hist[3 * p + 1], hist[3 * p + 2], o);
+        PairReaction& r = out[p];
+        r.force[0] = o.fx;
+        r.force[1] = o.fy;
+        r.force[2] = o.fz;
+        r.torque_j[0] = o.tjx;
+        r.torque_j[1] = o.tjy;
+        r.torque_j[2] = o.tjz;
+        r.normal_force = o.fn;
+        double* mine = own + 6 * (p - p0);
+        mine[0] = o.fx;
+        mine[1] = o.fy;
+        mine[2] = o.fz;
+        mine[3] = o.tix;
+        mine[4] = o.tiy;
+        mine[5] = o.tiz;
       }
-      out[p].force = o.force;
-      out[p].torque_j = o.torque_j;
-      out[p].normal_force = o.normal_force;
+      for (int i = i0; i < i1; ++i) {
+        Vec3 f = Vec3::Zero(), t = Vec3::Zero();
+        for (int p = row[i]; p < row[i + 1]; ++p) {
+          const double* mine = own + 6 * (p - p0);
+          f += Vec3(mine[0], mine[1], mine[2]);
+          t += Vec3(mine[3], mine[4], mine[5]);
+        }
+        row_force_[i] = f;
+        row_torque_[i] = t;
+      }
     }
-    row_force_[i] = fi;
-    row_torque_[i] = ti;
   }
 }
 

@@ -44,57 +44,103 @@ inline double pair_normal_stiffness(double contact_modulus, double ri, double rj
 /// Normal stiffness of a sphere-wall contact, eq. 6: E_c R / 2.
 inline double wall_normal_stiffness(double contact_modulus, double r) { return 0.5 * contact_modulus * r; }
 
+/// The law on plain doubles, branch-free, so that the pair loop can run it on several pairs per
+/// instruction (omp simd) and sphere_sphere_force can wrap it for single pairs: one law, two callers.
+/// Inputs: centres x [m], radii r [m], velocities v [m/s] and angular velocities w [rad/s] of spheres
+/// i and j; h the tangential force on i [N] (updated, zeroed when apart). Outputs: force f on i [N],
+/// torques ti, tj about each centre [N m]. Returns F_n [N], 0 when the spheres do not overlap.
+struct KernelSphere {
+  double x, y, z, r, vx, vy, vz, wx, wy, wz;
+};
+struct KernelOut {
+  double fx, fy, fz, tix, tiy, tiz, tjx, tjy, tjz, fn;
+};
+__attribute__((always_inline)) inline void contact_kernel(double ec, double alpha, double mu, double dt,
+                                                          const KernelSphere& a, const KernelSphere& b, double& hx,
+                                                          double& hy, double& hz, KernelOut& o) {
+  const double dx = b.x - a.x, dy = b.y - a.y, dz = b.z - a.z;
+  const double dist2 = dx * dx + dy * dy + dz * dz;
+  const double rsum = a.r + b.r;
+  const bool touching = dist2 < rsum * rsum;
+  // Apart lanes compute on a harmless stand-in distance and are masked out at the end.
+  const double dist = std::sqrt(touching ? dist2 : rsum * rsum);
+  const double inv = 1.0 / dist;
+  const double nx = dx * inv, ny = dy * inv, nz = dz * inv;
+  const double overlap = rsum - dist;
+  const double kn = ec * a.r * b.r / rsum;  // eq. 3: harmonic mean of E_c R_i and E_c R_j
+  const double fn = kn * overlap;
+  // Lever arms from each centre to the contact point, the middle of the overlap.
+  const double ai = a.r - 0.5 * overlap, aj = b.r - 0.5 * overlap;
+  // Velocity of i relative to j at the contact point: v + w x (arm), arm = ai n for i, -aj n for j.
+  const double vrx = (a.vx + ai * (a.wy * nz - a.wz * ny)) - (b.vx - aj * (b.wy * nz - b.wz * ny));
+  const double vry = (a.vy + ai * (a.wz * nx - a.wx * nz)) - (b.vy - aj * (b.wz * nx - b.wx * nz));
+  const double vrz = (a.vz + ai * (a.wx * ny - a.wy * nx)) - (b.vz - aj * (b.wx * ny - b.wy * nx));
+  const double vn = vrx * nx + vry * ny + vrz * nz;
+  const double vtx = vrx - vn * nx, vty = vry - vn * ny, vtz = vrz - vn * nz;
+
+  // Keep the stored force attached to the contact plane (objectivity): turn it with the pair's mean
+  // spin about the normal (twist), bring it into the new plane (tilt: to first order, the rotation
+  // from the old normal to the new one), then restore its magnitude so that a rigid rotation of the
+  // pair never changes |F_s|.
+  double sx = hx, sy = hy, sz = hz;
+  const double mag2 = sx * sx + sy * sy + sz * sz;
+  const double twist = 0.5 * dt * ((a.wx + b.wx) * nx + (a.wy + b.wy) * ny + (a.wz + b.wz) * nz);
+  const double rx = sx + twist * (ny * sz - nz * sy);
+  const double ry = sy + twist * (nz * sx - nx * sz);
+  const double rz = sz + twist * (nx * sy - ny * sx);
+  const double rn = rx * nx + ry * ny + rz * nz;
+  sx = rx - rn * nx;
+  sy = ry - rn * ny;
+  sz = rz - rn * nz;
+  const double new2 = sx * sx + sy * sy + sz * sz;
+  const double keep = new2 > 0.0 ? std::sqrt(mag2 / (new2 > 0.0 ? new2 : 1.0)) : 1.0;
+  // eq. 4: increment K_s dd_s with K_s = alpha K_n, opposing i's sliding.
+  const double ks_dt = alpha * kn * dt;
+  sx = keep * sx - ks_dt * vtx;
+  sy = keep * sy - ks_dt * vty;
+  sz = keep * sz - ks_dt * vtz;
+  // eq. 5: Coulomb cap.
+  const double cap = mu * fn;
+  const double fs2 = sx * sx + sy * sy + sz * sz;
+  const double slide = fs2 > cap * cap ? cap / std::sqrt(fs2 > 0.0 ? fs2 : 1.0) : 1.0;
+  sx *= slide;
+  sy *= slide;
+  sz *= slide;
+
+  const double on = touching ? 1.0 : 0.0;
+  hx = on * sx;
+  hy = on * sy;
+  hz = on * sz;
+  o.fn = on * fn;
+  o.fx = hx - o.fn * nx;
+  o.fy = hy - o.fn * ny;
+  o.fz = hz - o.fn * nz;
+  // Only F_s has a moment about a centre: a n x F_s, with the contact point at a from the centre.
+  const double mx = ny * hz - nz * hy, my = nz * hx - nx * hz, mz = nx * hy - ny * hx;
+  o.tix = ai * mx;
+  o.tiy = ai * my;
+  o.tiz = ai * mz;
+  o.tjx = aj * mx;
+  o.tjy = aj * my;
+  o.tjz = aj * mz;
+}
+
 /// One sphere-sphere contact over one time step dt [s]. Positions [m], velocities [m/s], angular
 /// velocities [rad/s] of the two spheres at this step. Updates the history (reset when apart) and
 /// returns true with the forces when the spheres overlap.
-__attribute__((always_inline)) inline bool sphere_sphere_force(const ContactParams& p, double dt, const Vec3& xi, const Vec3& xj, double ri,
+inline bool sphere_sphere_force(const ContactParams& p, double dt, const Vec3& xi, const Vec3& xj, double ri,
                                 double rj, const Vec3& vi, const Vec3& vj, const Vec3& wi, const Vec3& wj,
                                 ContactHistory& h, PairForce& out) {
-  const Vec3 d = xj - xi;
-  const double dist2 = d.squaredNorm();
-  const double rsum = ri + rj;
-  if (dist2 >= rsum * rsum) {
-    h.shear_force.setZero();
-    return false;
-  }
-  const double dist = std::sqrt(dist2);
-  const Vec3 n = d * (1.0 / dist);
-  const double overlap = rsum - dist;
-  const double kn = pair_normal_stiffness(p.contact_modulus, ri, rj);
-  const double fn = kn * overlap;  // eq. 3, compression only
-
-  // Lever arms from each centre to the contact point, the middle of the overlap.
-  const double ai = ri - 0.5 * overlap;
-  const double aj = rj - 0.5 * overlap;
-  // Velocity of i relative to j at the contact point.
-  const Vec3 vrel = (vi + wi.cross(ai * n)) - (vj + wj.cross(-aj * n));
-  const Vec3 vt = vrel - vrel.dot(n) * n;
-
-  Vec3 fs = h.shear_force;
-  const double mag2 = fs.squaredNorm();
-  if (mag2 > 0.0) {
-    // Keep the stored force attached to the contact plane (objectivity): turn it with the pair's mean
-    // spin about the normal (twist), bring it into the new plane (tilt: to first order, the rotation
-    // from the old normal to the new one), then restore its magnitude so that a rigid rotation of the
-    // pair never changes |F_s|.
-    fs += (0.5 * dt * (wi + wj).dot(n)) * n.cross(fs);
-    fs -= fs.dot(n) * n;
-    const double new2 = fs.squaredNorm();
-    if (new2 > 0.0) fs *= std::sqrt(mag2 / new2);
-  }
-  fs -= (p.stiffness_ratio * kn * dt) * vt;  // eq. 4: K_s = alpha K_n, opposes i's sliding
-  const double cap = p.friction * fn;        // eq. 5
-  const double fs2 = fs.squaredNorm();
-  if (fs2 > cap * cap) fs *= cap / std::sqrt(fs2);
-
-  h.shear_force = fs;
-  out.force = fs - fn * n;
-  // The contact point is xi + ai n (the middle of the overlap): only F_s has a moment about a centre.
-  const Vec3 nxfs = n.cross(fs);
-  out.torque_i = ai * nxfs;
-  out.torque_j = aj * nxfs;
-  out.normal_force = fn;
-  return true;
+  const KernelSphere a{xi[0], xi[1], xi[2], ri, vi[0], vi[1], vi[2], wi[0], wi[1], wi[2]};
+  const KernelSphere b{xj[0], xj[1], xj[2], rj, vj[0], vj[1], vj[2], wj[0], wj[1], wj[2]};
+  KernelOut o;
+  contact_kernel(p.contact_modulus, p.stiffness_ratio, p.friction, dt, a, b, h.shear_force[0], h.shear_force[1],
+                 h.shear_force[2], o);
+  out.force = Vec3(o.fx, o.fy, o.fz);
+  out.torque_i = Vec3(o.tix, o.tiy, o.tiz);
+  out.torque_j = Vec3(o.tjx, o.tjy, o.tjz);
+  out.normal_force = o.fn;
+  return o.fn > 0.0;
 }
 
 /// Overlap-based frictionless wall force magnitude (eq. 6), >= 0, for a sphere of radius r [m] whose

@@ -181,6 +181,7 @@ class Simulation {
   NeighborList nlist_;
   std::vector<PairReaction> pair_force_;
   std::vector<Vec3> row_force_, row_torque_;  // per sphere: its share of its own list row
+  std::vector<std::vector<double>> block_buffer_;  // per thread: sphere i's share, one block of pairs
 
   // Deterministic reductions: fixed-size chunks of elements, summed in chunk order.
   struct WallPartial {
