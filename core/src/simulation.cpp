@@ -276,19 +276,31 @@ double Simulation::stable_time_step(double safety) const {
   return safety * dt;
 }
 
+bool Simulation::is_centred_sphere(int e) const {
+  const int s0 = sph_begin_[e];
+  return sph_begin_[e + 1] - s0 == 1 && sph_body_[s0].squaredNorm() == 0.0;
+}
+
 void Simulation::sync_spheres(int e) {
+  if (is_centred_sphere(e)) {
+    sync_spheres(e, Mat3::Identity());
+  } else {
+    sync_spheres(e, orientation_[e].toRotationMatrix());
+  }
+}
+
+void Simulation::sync_spheres(int e, const Mat3& rot) {
   const Vec3& x = position_[e];
   const Vec3& v = velocity_[e];
   const Vec3& w = omega_[e];
   const int s0 = sph_begin_[e];
-  if (sph_begin_[e + 1] - s0 == 1 && sph_body_[s0].squaredNorm() == 0.0) {  // a sphere: no lever arm
+  if (is_centred_sphere(e)) {  // no lever arm: the rotation does not matter
     sph_pos_[s0] = x;
     sph_vel_[s0] = v;
     sph_omega_[s0] = w;
     return;
   }
-  const Mat3 rot = orientation_[e].toRotationMatrix();
-  for (int s = sph_begin_[e]; s < sph_begin_[e + 1]; ++s) {
+  for (int s = s0; s < sph_begin_[e + 1]; ++s) {
     const Vec3 arm = rot * sph_body_[s];
     sph_pos_[s] = x + arm;
     sph_vel_[s] = v + w.cross(arm);
@@ -428,18 +440,21 @@ void Simulation::rotate_free(int e) {
   for (int m = 0; m < 5; ++m) {
     const int k = kAxis[m], a = (k + 1) % 3, b = (k + 2) % 3;
     const double phi = kFraction[m] * dt_ * lb[k] * inv_i[k];
-    double c, s;
-    cos_sin(phi, c, s);
+    double ch, sh;
+    cos_sin(0.5 * phi, ch, sh);
+    const double c = ch * ch - sh * sh, s = 2.0 * ch * sh;  // cos and sin of phi
     // The body turns by +phi about its axis k, so body-frame components of L turn by -phi.
     const double la = c * lb[a] + s * lb[b];
     const double lbb = -s * lb[a] + c * lb[b];
     lb[a] = la;
     lb[b] = lbb;
-    double ch, sh;
-    cos_sin(0.5 * phi, ch, sh);
-    Vec3 axis = Vec3::Zero();
-    axis[k] = sh;
-    q = q * Quat(ch, axis[0], axis[1], axis[2]);
+    // q <- q (ch, sh e_k): the product with a quaternion on one axis, written out.
+    Eigen::Vector4d& v = q.coeffs();  // (x, y, z, w)
+    const double w0 = v[3], ka = v[k], aa = v[a], bb = v[b];
+    v[3] = ch * w0 - sh * ka;
+    v[k] = ch * ka + sh * w0;
+    v[a] = ch * aa + sh * bb;
+    v[b] = ch * bb - sh * aa;
   }
   renormalize(q);
 }
@@ -513,20 +528,23 @@ void Simulation::integrate_elements() {
         ang_mom_[e] += dt * local_damping(t, omega_[e], lambda);
         position_[e] += dt * velocity_[e];
         rotate_free(e);
-        if (isotropic_[e]) {
-          omega_[e] = inv_inertia_[e][0] * ang_mom_[e];
-        } else {
-          const Mat3 rot = orientation_[e].toRotationMatrix();
-          omega_[e] = rot * inv_inertia_[e].cwiseProduct(rot.transpose() * ang_mom_[e]);
-        }
       } else {
         position_[e] += dt * velocity_[e];
         orientation_[e] = (rotation_quaternion(omega_[e], dt) * orientation_[e]).normalized();
-        update_rigid_body_derived(e);
+      }
+      // One rotation matrix serves the angular velocity and the spheres' positions.
+      const bool centred = is_centred_sphere(e);
+      const Mat3 rot = centred && isotropic_[e] ? Mat3::Identity() : orientation_[e].toRotationMatrix();
+      if (prescribed_[e]) {
+        ang_mom_[e] = rot * inertia_[e].cwiseProduct(rot.transpose() * omega_[e]);
+      } else if (isotropic_[e]) {
+        omega_[e] = inv_inertia_[e][0] * ang_mom_[e];
+      } else {
+        omega_[e] = rot * inv_inertia_[e].cwiseProduct(rot.transpose() * ang_mom_[e]);
       }
 
       // 3. Spheres follow their element; track the largest move since the last list build.
-      sync_spheres(e);
+      sync_spheres(e, rot);
       for (int s = sph_begin_[e]; s < sph_begin_[e + 1]; ++s)
         wp.max_disp2 = std::max(wp.max_disp2, (sph_pos_[s] - ref[s]).squaredNorm());
     }

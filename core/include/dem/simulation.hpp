@@ -140,6 +140,8 @@ class Simulation {
 
  private:
   void sync_spheres(int e);
+  void sync_spheres(int e, const Mat3& rot);  // rot: orientation of e as a matrix
+  bool is_centred_sphere(int e) const;       // one sphere at the centre of mass
   void compute_pair_forces();
   void integrate_elements();
   void prepare_first_step();
