@@ -13,7 +13,9 @@ set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 
 # No -ffast-math: bit-identical results across thread counts rely on strict IEEE ordering. Without
 # errno from sqrt the contact law's loop can run several pairs per instruction (omp simd).
-add_compile_options(-Wall -Wextra -Wpedantic -fno-math-errno)
+# No FMA contraction, so that builds with and without -march=native agree (seen on the reference
+# packings: equal contact counts and wall stresses after 300 steps).
+add_compile_options(-Wall -Wextra -Wpedantic -fno-math-errno -ffp-contract=off)
 # Vector width of the build machine (AVX2/AVX-512 gathers for the pair loop). Turn off for binaries
 # that must run on older CPUs than the one that builds them (e.g. a container image).
 option(DEM_NATIVE "Optimise for the building machine's CPU (-march=native)" ON)

@@ -3,7 +3,8 @@
 //   dem-bench --case dense-3r --elements 8000 --threads 2 --steps 1000
 //   dem-bench --packing ../shared/bench/clu24k.txt --threads 2 --steps 1000
 //
-// wall_s is the median of --repeat timed blocks of --steps steps; phase_s splits one block's time.
+// wall_s is the median of --repeat timed blocks of --steps steps; phase_s is the mean time per block
+// in each phase of a step (so it sums to about wall_s, not exactly).
 //
 // Generated cases are compacted by servo walls to ~100 kPa at low friction (as the reference packings
 // were), then timed with walls still, friction 30 deg, damping 0.2, E_c 600 MPa, alpha 0.1, rho 2650.

@@ -5,9 +5,9 @@ set -euo pipefail
 
 PACKAGES=(
   # toolchain
-  build-essential cmake ninja-build pkg-config git
-  # DEM core
-  libeigen3-dev libomp-dev
+  build-essential cmake pkg-config git
+  # DEM core (OpenMP comes with GCC)
+  libeigen3-dev
   # service (gRPC/Protobuf wire contract, SQLite queue)
   libgrpc++-dev libprotobuf-dev protobuf-compiler protobuf-compiler-grpc libsqlite3-dev sqlite3
   # tests and benchmarks

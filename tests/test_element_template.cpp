@@ -434,7 +434,7 @@ TEST(CrossingCheck, BoundsAreSharp) {
 }
 
 TEST(CrossingCheck, TetrahedronCavityIsNotAPassage) {
-  // 4R between the tetrahedron limit √(2/3)(1+1.005/k) = 1.2258 and the face limit 1.3012 (k = 2): the
+  // 4R between the tetrahedron limit √(2/3)(1+1.005/k) = 1.2268 and the face limit 1.3012 (k = 2): the
   // centre is an enclosed cavity, every face is closed, so nothing passes.
   EXPECT_NO_THROW(dem::check_not_crossable(ElementTemplate::standard(4, 1.26), 2.0));
 }

@@ -357,20 +357,7 @@ TEST(NeighborList, NoContactMissedInMovingGas) {
   Material m;
   m.local_damping = 0.0;
   Simulation sim(m);
-  const auto t = test::add_mixed_templates(sim);
-  const std::vector<int> mix(t.begin(), t.end());
-  test::PlacementOptions p;
-  p.count = 400;
-  const double side = std::cbrt(p.count * test::mean_element_volume(sim, mix, p.rmin, p.rmax) / 0.3);
-  p.hi = Vec3::Constant(side);
-  test::Rng rng(41);
-  test::place_random(sim, mix, p, rng);
-  for (int e = 0; e < sim.element_count(); ++e) {
-    sim.set_velocity(e, rng.in_cube(3.0));
-    sim.set_angular_velocity(e, rng.in_cube(3000.0));
-  }
-  sim.set_time_step(sim.stable_time_step());
-  sim.set_threads(2);
+  test::fill_moving_gas(sim, 400, 41);
   long checked = 0, mismatches = 0, contacts = 0;
   for (int s = 0; s < 3000; ++s) {
     const int expected = s % 10 == 0 ? brute_force_contacts(sim) : -1;

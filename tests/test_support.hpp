@@ -117,6 +117,27 @@ inline double mean_element_volume(const Simulation& sim, const std::vector<int>&
   return v / templates.size() * mean_r3;
 }
 
+/// A collision gas of `count` mixed 1R/2R/3R elements at solid fraction 0.3 in a cube centred on the
+/// origin, random velocities in [-3, 3] m/s and angular velocities in [-3000, 3000] rad/s, no walls,
+/// the stable time step and 2 threads.
+inline void fill_moving_gas(Simulation& sim, int count, std::uint64_t seed) {
+  const auto t = add_mixed_templates(sim);
+  const std::vector<int> mix(t.begin(), t.end());
+  PlacementOptions p;
+  p.count = count;
+  const double side = std::cbrt(p.count * mean_element_volume(sim, mix, p.rmin, p.rmax) / 0.3);
+  p.lo = Vec3::Constant(-0.5 * side);
+  p.hi = Vec3::Constant(0.5 * side);
+  Rng rng(seed);
+  place_random(sim, mix, p, rng);
+  for (int e = 0; e < sim.element_count(); ++e) {
+    sim.set_velocity(e, rng.in_cube(3.0));
+    sim.set_angular_velocity(e, rng.in_cube(3000.0));
+  }
+  sim.set_time_step(sim.stable_time_step());
+  sim.set_threads(2);
+}
+
 struct PackingOptions {
   int count = 600;
   std::uint64_t seed = 12345;

@@ -61,21 +61,7 @@ TEST(Conservation, MomentumInFrictionalCollisionGas) {
   m.local_damping = 0.0;
   m.friction_deg = 30.0;
   Simulation sim(m);
-  const auto t = test::add_mixed_templates(sim);
-  const std::vector<int> mix(t.begin(), t.end());
-  test::PlacementOptions p;
-  p.count = 1000;
-  const double side = std::cbrt(p.count * test::mean_element_volume(sim, mix, p.rmin, p.rmax) / 0.3);
-  p.lo = Vec3::Constant(-0.5 * side);
-  p.hi = Vec3::Constant(0.5 * side);
-  test::Rng rng(2024);
-  test::place_random(sim, mix, p, rng);
-  for (int e = 0; e < sim.element_count(); ++e) {
-    sim.set_velocity(e, rng.in_cube(3.0));
-    sim.set_angular_velocity(e, rng.in_cube(3000.0));
-  }
-  sim.set_time_step(sim.stable_time_step());
-  sim.set_threads(2);
+  test::fill_moving_gas(sim, 1000, 2024);
 
   const Vec3 p0 = sim.linear_momentum();
   const Vec3 l0 = sim.angular_momentum();

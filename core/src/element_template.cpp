@@ -607,7 +607,7 @@ struct Ball {
 // A passage counts as open only if the probe of radius R_min clears it by more than this fraction of
 // R_min. The paper's limit values are quoted to two digits: its 3R ang = 1.3 at R_max/R_min = 2 is 0.07%
 // over the exact hole limit 1.29904 and lets a probe through with 0.22% R_min to spare, and only for
-// elements within 0.44% of R_max meeting probes within 0.22% of R_min: a threading event of negligible
+// elements within 0.22% of R_max meeting probes within 0.22% of R_min: a threading event of negligible
 // likelihood in a packing whose radii are uniform in [R_min, R_max]. 0.5% accepts it and nothing wider.
 constexpr double kProbeClearance = 0.005;
 

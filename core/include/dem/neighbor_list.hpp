@@ -1,6 +1,6 @@
 #pragma once
 // Verlet half list of sphere-sphere pairs built from a cell grid (O(N)), with a skin so that it is
-// rebuilt only when some sphere has moved more than skin/2 since the last build. Pairs of spheres of
+// rebuilt only when some sphere has moved (or grown) by more than skin/2 since the last build. Pairs of spheres of
 // the same element are never listed. The tangential history of each contact is carried over when the
 // list is rebuilt.
 //
@@ -21,7 +21,8 @@ class NeighborList {
   void set_skin(double skin) { skin_ = skin; }
   double skin() const { return skin_; }
 
-  /// True if a sphere moved more than skin/2 since the last build, or the list was never built.
+  /// True if the largest reach change since the last build (displacement plus radius growth, [m])
+  /// exceeds skin/2, or the list was never built.
   bool needs_rebuild(double max_displacement) const { return !built_ || 2.0 * max_displacement > skin_; }
 
   /// Rebuild from sphere centres [m], radii [m] and owning element ids.

@@ -69,8 +69,9 @@ class Simulation {
   double time_step() const { return dt_; }
   /// Stiffness criterion: safety * min over elements of min(sqrt(m / k_t), sqrt(I_min / k_r)), with
   /// k_t = N_s E_c R (every sphere of the element loaded by a contact of its own stiffness) and
-  /// k_r = E_c R (rho_max^2 + alpha (rho_max + R)^2) (normal forces at the sphere centres' lever
-  /// rho_max, tangential ones at the surface). The default safety leaves margin for ~6 contacts/sphere.
+  /// k_r = E_c R (rho^2 + alpha l^2): normal forces act at most at the lever rho = max |offset| of a
+  /// sphere centre, tangential ones at l = max(|offset| + r) on the surface. R is the element radius.
+  /// The default safety leaves margin for ~6 contacts per sphere.
   double stable_time_step(double safety = 0.3) const;
   /// Verlet skin [m]; default 0.3 * smallest sphere radius at the first step.
   void set_skin(double skin);
