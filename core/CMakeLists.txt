@@ -5,6 +5,7 @@ add_library(demcore
   src/neighbor_list.cpp
   src/packing_io.cpp
   src/simulation.cpp
+  src/triaxial_analysis.cpp
   src/walls.cpp
 )
 target_include_directories(demcore PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
