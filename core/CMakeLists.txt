@@ -5,6 +5,7 @@ add_library(demcore
   src/neighbor_list.cpp
   src/packing_io.cpp
   src/simulation.cpp
+  src/triaxial_test.cpp
   src/triaxial_analysis.cpp
   src/walls.cpp
 )

@@ -37,16 +37,20 @@ void WallBox::set_velocity(int axis, double closing_speed) {
   }
 }
 
-void WallBox::set_stress(int axis, double stress, double max_speed, double gain) {
+void WallBox::set_stress(int axis, double stress, double max_speed, double gain, double integral_gain) {
   detail::require_non_negative("wall target stress [Pa]", stress);
   detail::require_positive("wall max_speed [m/s]", max_speed);
   detail::require(std::isfinite(gain) && gain > 0.0 && gain <= 1.0, "wall servo gain", gain, "(0, 1]");
+  detail::require(std::isfinite(integral_gain) && integral_gain >= 0.0 && integral_gain <= 0.1,
+                  "wall servo integral_gain", integral_gain, "[0, 0.1]");
   for (int s = 0; s < 2; ++s) {
     Wall& w = wall(axis, s);
     w.mode = WallMode::Stress;
     w.target_stress = stress;
     w.max_speed = max_speed;
     w.gain = gain;
+    w.integral_gain = integral_gain;
+    w.error_sum = 0.0;
   }
 }
 
@@ -68,10 +72,13 @@ void WallBox::advance(double dt) {
       // Stiffness-based servo: the outward displacement that would cancel the stress error if the
       // spheres stood still is error * area / stiffness; take a fraction `gain` of it this step.
       // With no contact yet, close in at the cap. The cap bounds the final velocity (YADE issue 217).
+      // The integral part sums the error only while the output is not at the cap (no wind-up).
       const double error = w.stress - w.target_stress;  // > 0: too much stress, move out
       double outward_speed;
       if (w.stiffness > 0.0) {
-        outward_speed = w.gain * error * face_area(w.axis) / (w.stiffness * dt);
+        const double to_speed = face_area(w.axis) / (w.stiffness * dt);
+        outward_speed = (w.gain * error + w.integral_gain * (w.error_sum + error)) * to_speed;
+        if (std::abs(outward_speed) < w.max_speed) w.error_sum += error;
       } else {
         outward_speed = error > 0.0 ? 0.0 : -w.max_speed;
       }

@@ -1,0 +1,68 @@
+#pragma once
+// Drained triaxial compression (paper 3.1, DESIGN.md 4): from an isotropically compressed sample in a
+// wall box, the two z walls close at a constant axial strain rate while the four lateral walls are
+// servo-controlled to hold sigma_3. Optional unload-reload cycles; stops at a final axial strain.
+//
+// Strains are fractions, measured on the wall box from the state at the start of the shear:
+// eps1 = 1 - Lz/Lz0 and eps3 = 1 - (Lx/Lx0 + Ly/Ly0)/2 (compression positive), eps_v = V/V0 - 1
+// (positive for DILATION, as in the paper's figures). Stresses in Pa, compression positive:
+// sigma1 = mean of the two z walls, sigma3 = mean of the four lateral walls, q = sigma1 - sigma3,
+// p = (sigma1 + 2 sigma3)/3.
+#include <functional>
+#include <vector>
+
+#include "dem/simulation.hpp"
+#include "dem/triaxial_analysis.hpp"
+
+namespace dem {
+
+/// An unload-reload cycle: at axial strain `at_strain`, unload (walls reversed at the same rate) until
+/// q falls to `unload_to_fraction` of its value there, then reload.
+struct LoadCycle {
+  double at_strain = 0.0;
+  double unload_to_fraction = 0.5;
+};
+
+struct TriaxialParams {
+  double sigma3 = 100e3;             ///< confining stress [Pa]
+  double strain_rate = 0.0;          ///< axial strain rate [1/s]; 0: from the inertial number
+  double inertial_number = 1.7e-4;   ///< I = eps1_rate d sqrt(rho / sigma3) (paper 5.2), d the mean element diameter
+  double final_strain = 0.20;        ///< stop at this eps1
+  double sample_interval = 1e-3;     ///< record every this much eps1 ...
+  double initial_sample_interval = 1e-4;  ///< ... and this much in the first 1% and during cycles
+  std::vector<LoadCycle> cycles;     ///< in increasing at_strain
+  double servo_gain = 0.3;           ///< lateral walls, see WallBox::set_stress
+  double servo_integral_gain = 0.01;
+  long max_steps = 2'000'000'000;    ///< give up (std::runtime_error) beyond this many steps
+  /// Throws std::invalid_argument naming the field, the value and the allowed range.
+  void validate() const;
+};
+
+struct TriaxialSample {
+  long step = 0;
+  double time = 0.0;       ///< [s] since the start of the shear
+  double eps1 = 0.0, eps3 = 0.0, eps_v = 0.0;
+  double sigma1 = 0.0, sigma3 = 0.0, q = 0.0, p = 0.0;  ///< [Pa]
+  double porosity = 0.0;
+  double coordination = 0.0;
+  double rotation = 0.0;    ///< mean absolute element rotation since the start of the shear [rad]
+  double unbalanced = 0.0;  ///< unbalanced-force ratio
+};
+
+struct TriaxialResult {
+  std::vector<TriaxialSample> samples;
+  double strain_rate = 0.0;       ///< used [1/s]
+  double inertial_number = 0.0;   ///< achieved I = strain_rate d sqrt(rho / sigma3)
+  double sigma3_max_deviation = 0.0;  ///< max over steps of |sigma3 - target| / target (mean lateral stress)
+  double mean_element_diameter = 0.0;  ///< d [m] used in I
+  long steps = 0;
+  MacroParameters macro;          ///< analyse_triaxial over the samples
+};
+
+using SampleFn = std::function<void(const TriaxialSample&)>;
+
+/// Runs the shear on `sim` (which must have walls, and should already be compressed to sigma3).
+/// `on_sample` (optional) receives every sample as it is recorded, for streaming.
+TriaxialResult run_triaxial(Simulation& sim, const TriaxialParams& params, const SampleFn& on_sample = {});
+
+}  // namespace dem
