@@ -27,7 +27,7 @@ void TriaxialParams::validate() const {
     detail::require(std::isfinite(cycles[k].at_strain) && cycles[k].at_strain > previous &&
                         cycles[k].at_strain < final_strain,
                     at + ".at_strain", cycles[k].at_strain,
-                    "(" + detail::format_value(previous) + ", final_strain), increasing");
+                    std::string("(").append(detail::format_value(previous)).append(", final_strain), increasing"));
     detail::require(std::isfinite(cycles[k].unload_to_fraction) && cycles[k].unload_to_fraction >= 0.0 &&
                         cycles[k].unload_to_fraction < 1.0,
                     at + ".unload_to_fraction", cycles[k].unload_to_fraction, "[0, 1)");
