@@ -27,6 +27,7 @@ find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(OpenMP REQUIRED)
 
 add_subdirectory(core)
+add_subdirectory(client)
 
 include(CTest)
 if(BUILD_TESTING)

@@ -14,6 +14,8 @@ PACKAGES=(
   libgtest-dev libgmock-dev libbenchmark-dev
   # command-line parsing (demctl, dem-bench)
   libcli11-dev
+  # JSON (demctl's result.json, and reading it back in test_demctl)
+  nlohmann-json3-dev
 )
 
 SUDO=""

@@ -13,5 +13,13 @@ dem_add_test(test_dynamics test_dynamics.cpp)
 dem_add_test(test_system test_system.cpp)
 dem_add_test(test_neighbor_list test_neighbor_list.cpp)
 dem_add_test(test_walls test_walls.cpp)
+dem_add_test(test_sample_preparation test_sample_preparation.cpp)
 dem_add_test(test_triaxial_analysis test_triaxial_analysis.cpp)
 dem_add_test(test_triaxial_test test_triaxial_test.cpp)
+
+# demctl, run as a subprocess (DEMCTL_PATH), plus the client library's in-process pieces.
+add_executable(test_demctl test_demctl.cpp)
+target_link_libraries(test_demctl PRIVATE demctl_client GTest::gtest GTest::gtest_main)
+target_compile_definitions(test_demctl PRIVATE DEMCTL_PATH="$<TARGET_FILE:demctl>")
+add_dependencies(test_demctl demctl)
+gtest_discover_tests(test_demctl DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)

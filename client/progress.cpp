@@ -1,0 +1,92 @@
+#include "progress.hpp"
+
+#include <unistd.h>
+
+#include <cmath>
+
+namespace demctl {
+
+namespace {
+constexpr std::chrono::milliseconds kTtyInterval{200};
+constexpr std::chrono::seconds kLogInterval{10};
+}  // namespace
+
+ProgressLine::ProgressLine(std::FILE* out, bool tty)
+    : out_(out), tty_(tty), ref_time_(Clock::now()), last_print_(Clock::now()) {}
+
+ProgressLine ProgressLine::for_stderr() { return ProgressLine(stderr, ::isatty(::fileno(stderr)) == 1); }
+
+void ProgressLine::begin_stage(const std::string& label) {
+  stage_ = label;
+  phase_.clear();
+  last_fraction_ = 0.0;
+  ref_time_ = Clock::now();
+  ref_fraction_ = 0.0;
+  printed_ = false;
+}
+
+std::string ProgressLine::format_duration(double seconds) {
+  if (!(seconds >= 0.0) || !std::isfinite(seconds)) return "?";
+  const long s = std::lround(seconds);
+  char buf[32];
+  if (s >= 3600) {
+    std::snprintf(buf, sizeof buf, "%ldh%02ldm", s / 3600, (s % 3600) / 60);
+  } else if (s >= 60) {
+    std::snprintf(buf, sizeof buf, "%ldm%02lds", s / 60, s % 60);
+  } else {
+    std::snprintf(buf, sizeof buf, "%lds", s);
+  }
+  return buf;
+}
+
+std::string ProgressLine::format(const std::string& stage, const dem::Progress& p, double eta_seconds) {
+  char buf[256];
+  std::snprintf(buf, sizeof buf, "[%s] %s: n = %.4f, mean stress = %.3g kPa, %3.0f%%, step %ld, ETA %s", stage.c_str(),
+                p.phase.c_str(), p.porosity, p.mean_stress / 1e3, 100.0 * p.fraction, p.step,
+                format_duration(eta_seconds).c_str());
+  return buf;
+}
+
+void ProgressLine::update(const dem::Progress& p) {
+  const Clock::time_point now = Clock::now();
+  // The ETA extrapolates the rate of the fraction done since the reference point: the start of the
+  // stage, or the last time the fraction went back (a protocol that restarts its count).
+  if (p.fraction < last_fraction_) {
+    ref_time_ = now;
+    ref_fraction_ = p.fraction;
+  }
+  phase_ = p.phase;
+  last_fraction_ = p.fraction;
+  const double elapsed = std::chrono::duration<double>(now - ref_time_).count();
+  const double gained = p.fraction - ref_fraction_;
+  const double eta = (gained > 1e-3 && elapsed > 0.5) ? elapsed * (1.0 - p.fraction) / gained : -1.0;
+
+  const auto interval = tty_ ? std::chrono::duration_cast<Clock::duration>(kTtyInterval)
+                             : std::chrono::duration_cast<Clock::duration>(kLogInterval);
+  if (printed_ && now - last_print_ < interval) return;
+  last_print_ = now;
+  printed_ = true;
+  const std::string line = format(stage_, p, eta);
+  if (tty_) {
+    std::fprintf(out_, "\r%s\033[K", line.c_str());
+    line_open_ = true;
+  } else {
+    std::fprintf(out_, "%s\n", line.c_str());
+  }
+  std::fflush(out_);
+}
+
+dem::ProgressFn ProgressLine::callback() {
+  return [this](const dem::Progress& p) { update(p); };
+}
+
+void ProgressLine::finish() {
+  if (line_open_) {
+    std::fputc('\n', out_);
+    std::fflush(out_);
+    line_open_ = false;
+  }
+  printed_ = false;
+}
+
+}  // namespace demctl

@@ -1,0 +1,114 @@
+#pragma once
+// Sample preparation protocols of the paper (sections 2.3, 2.4; DESIGN.md 4): random generation of
+// small elements in a box, REFD (radius expansion - friction decrease) to find the porosity bounds
+// n_max and n_min, a sample at a target relative density (eq. 8), and isotropic compression to sigma_3.
+// SI units throughout (stresses in Pa, angles in degrees where named _deg).
+#include <cstdint>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "dem/material.hpp"
+#include "dem/simulation.hpp"
+
+namespace dem {
+
+/// Relative density, eq. 8: RD = (n_max - n)(1 - n_min) / ((n_max - n_min)(1 - n)), as a fraction
+/// (0 at n_max, 1 at n_min). Throws std::invalid_argument unless 0 <= n_min < n_max < 1.
+double relative_density(double n, double n_min, double n_max);
+/// Eq. 8 solved for the porosity n that has relative density rd (a fraction in [0, 1]).
+double porosity_at_relative_density(double rd, double n_min, double n_max);
+
+/// What the sample is made of (the paper's element model and granulometry).
+struct SampleSpec {
+  int spheres_per_element = 3;   ///< 1..4 (1R..4R)
+  double angularity = 1.3;       ///< ang = d/(2R), eq. 7
+  int elements = 8000;           ///< number of elements (paper 3.1: 8,000)
+  double rmax_over_rmin = 2.0;   ///< R_max/R_min, radii uniform in [R_min, R_max]
+  double box_volume = 1.0;       ///< initial cube volume [m^3]
+  std::uint64_t seed = 1;        ///< same seed, same sample
+  int threads = 1;               ///< OpenMP threads (results do not depend on it)
+  /// Throws std::invalid_argument naming the field, the value and the allowed range.
+  void validate() const;
+};
+
+/// Numerical parameters of the REFD protocol.
+struct RefdParams {
+  double sigma0 = 1e3;              ///< sigma_0 [Pa], the small stress held on the walls (default 1 kPa)
+  double growth_rate = 2e-5;        ///< relative radius growth per step while below sigma_0 [-]
+  double unbalanced_max = 1e-2;     ///< a state is stable when the unbalanced-force ratio is below this
+  double stress_tolerance = 0.05;   ///< and the mean wall stress within this fraction of sigma_0
+  int friction_steps = 10;          ///< phi_mu is lowered to 0 in this many equal decrements
+  long max_steps = 20'000'000;      ///< give up (std::runtime_error) beyond this many time steps
+  void validate() const;
+};
+
+/// One stabilised state on the REFD path.
+struct RefdPoint {
+  double friction_deg = 0.0;  ///< phi_mu at this state
+  double porosity = 0.0;      ///< n
+  double coordination = 0.0;  ///< z
+  double mean_stress = 0.0;   ///< mean wall stress [Pa]
+  long step = 0;              ///< time steps since the start of the protocol
+};
+
+struct PorosityBounds {
+  double n_max = 0.0;
+  double n_min = 0.0;
+  std::vector<RefdPoint> path;  ///< from phi_mu (n_max) down to 0 (n_min)
+  long steps = 0;
+};
+
+/// Progress of a long protocol, for a terminal line or a stream: phase name, porosity, mean wall
+/// stress [Pa] and a fraction done in [0, 1] (for an ETA).
+struct Progress {
+  std::string phase;
+  double porosity = 0.0;
+  double mean_stress = 0.0;
+  double fraction = 0.0;
+  long step = 0;
+};
+using ProgressFn = std::function<void(const Progress&)>;
+
+/// A simulation holding a freshly generated sample: elements of `spec` at random positions and
+/// orientations without contact, small, in a cube of spec.box_volume, six fixed walls, time step set.
+Simulation generate_sample(const SampleSpec& spec, const Material& material);
+
+/// REFD from a fresh sample: n_max at the material's phi_mu, then n_min at phi_mu = 0.
+PorosityBounds find_porosity_bounds(const SampleSpec& spec, const Material& material, const RefdParams& refd,
+                                    const ProgressFn& progress = {});
+
+struct SampleResult {
+  double target_rd = 0.0;        ///< requested RD (fraction)
+  double target_porosity = 0.0;  ///< eq. 8 solved for n
+  double porosity = 0.0;         ///< reached after restoring phi_mu and stabilising
+  double rd = 0.0;               ///< eq. 8 at the reached porosity
+  double coordination = 0.0;     ///< z
+  double friction_at_stop_deg = 0.0;  ///< phi_mu on the REFD path where the target was passed
+  long steps = 0;
+};
+
+/// Reruns the REFD path of `spec` (deterministic, so the same path) up to the last state still looser
+/// than the porosity of `rd` (a fraction), lowers phi_mu across that bracket in finer decrements and
+/// stops at the first configuration at or beyond the target porosity (paper 2.4: "the closest
+/// geometric configuration beyond the porosity sought"), restores the material's phi_mu and
+/// stabilises. `sim` receives the sample. Stopping only at stable states would overshoot by tens of
+/// percent of RD between two friction decrements.
+SampleResult prepare_sample(const SampleSpec& spec, const Material& material, const RefdParams& refd,
+                            const PorosityBounds& bounds, double rd, Simulation* sim,
+                            const ProgressFn& progress = {});
+
+struct IsotropicResult {
+  double porosity = 0.0;
+  double coordination = 0.0;
+  double max_stress_error = 0.0;  ///< max over the six walls of |sigma - sigma_3| / sigma_3 at the end
+  long steps = 0;
+};
+
+/// All six walls servo-controlled to sigma3 [Pa] until every wall is within `tolerance` (fraction,
+/// default 1%) of it and the unbalanced-force ratio is below `unbalanced_max`.
+IsotropicResult compress_isotropically(Simulation& sim, double sigma3, double tolerance = 0.01,
+                                       double unbalanced_max = 1e-2, long max_steps = 20'000'000,
+                                       const ProgressFn& progress = {});
+
+}  // namespace dem

@@ -1,0 +1,468 @@
+// Sample preparation protocols (paper 2.3, 2.4; DESIGN.md 4): random generation, REFD porosity
+// bounds, a sample at a target relative density, isotropic compression.
+//
+// REFD control law (radius growth at fixed walls). Every step, before the force pass, all radii are
+// multiplied by exp(dlnR) with
+//     dlnR = clamp(beta * (sigma0 - sigma) / S, -g, +g),   beta = kGrowthGain = 0.1, g = growth_rate,
+// where sigma is the mean wall stress measured at the previous step and S = d sigma / d ln R is the
+// stiffness of the packing against a uniform radius growth, estimated from the current contacts:
+//     S = (1 / 3V) * sum over sphere-sphere contacts of K_n (n . l)^2,
+// with l the branch vector between the two element centres (a uniform growth about fixed centres
+// opens each overlap by n . l d ln R) and V the box volume. With no contact (S = 0) the radii grow at
+// the full rate g. So: full-speed growth in the gas, a proportional approach to sigma0 once the
+// packing carries load (the error of a static packing decays by (1 - beta) per step), and a gentle
+// shrink (never faster than g) after an overshoot. S is re-estimated every 10 steps, and every step
+// while the previous estimate is 0 and the walls carry stress. The time step is reset to
+// stable_time_step() every kCheckEvery = 50 steps (dt is proportional to R; between resets the radii
+// change by at most (1 + g)^50, at most 1.0025 for g <= 5e-5, well inside the safety factor 0.3).
+// A state is stable when |sigma - sigma0| <= stress_tolerance * sigma0, the coordination number is at
+// least 2 (a contact network carries the load) and the unbalanced-force ratio is below
+// unbalanced_max, checked every 50 steps.
+//
+// find_porosity_bounds: growth to the first stable state (n_max, at the material's phi_mu), then
+// phi_mu lowered in friction_steps equal decrements (the last one to exactly 0), a stable state after
+// each (one RefdPoint each); the last is n_min. A frictionless material gives a single state, so
+// n_max == n_min (eq. 8 is then undefined and relative_density rejects those bounds).
+//
+// prepare_sample: replays the same deterministic path up to the last recorded state still looser
+// than the target (the bracket), then lowers phi_mu across the bracket in kSubSteps = 8 finer
+// decrements. During the friction phase the porosity is watched every step, and the run stops the
+// moment it reaches the target porosity, stable or not (at fixed walls the porosity is a function of
+// the radii only, so this is exactly "the closest configuration beyond the porosity sought"). Then
+// phi_mu is restored and the sample stabilised under the same control law; the porosity moves only
+// by what the control needs to bring the stress back to sigma0 (measured: |RD - target| < 0.5%).
+//
+// compress_isotropically: all six walls servo-controlled (engine servo, gain 0.3) with the velocity
+// cap 2e-3 R_min / dt, checked every 100 steps.
+#include "dem/sample_preparation.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <numbers>
+#include <random>
+#include <sstream>
+#include <stdexcept>
+#include <utility>
+
+#include "validate.hpp"
+
+namespace dem {
+
+namespace {
+
+constexpr double kInitialSolidFraction = 0.07;  // of the generated cloud in the cube
+constexpr double kGrowthGain = 0.1;             // beta of the control law above
+constexpr int kCheckEvery = 50;                 // stability checks and time-step resets [steps]
+constexpr int kStiffnessEvery = 10;             // re-estimate S [steps]
+constexpr int kProgressEvery = 500;             // progress callback [steps]
+constexpr int kSubSteps = 8;                    // friction sub-decrements in prepare_sample's bracket
+constexpr double kMinCoordination = 2.0;        // a stable REFD state has a contact network (jammed: ~4)
+
+/// Uniform doubles from raw std::mt19937_64 bits: the same sequence on every platform.
+class PortableRng {
+ public:
+  explicit PortableRng(std::uint64_t seed) : g_(seed) {}
+  double uniform() { return static_cast<double>(g_() >> 11) * 0x1.0p-53; }
+  double uniform(double a, double b) { return a + (b - a) * uniform(); }
+  Quat rotation() {  // Shoemake (1992): uniform on SO(3)
+    const double u1 = uniform(), u2 = uniform(), u3 = uniform();
+    const double a = std::sqrt(1.0 - u1), b = std::sqrt(u1);
+    const double t2 = 2.0 * std::numbers::pi * u2, t3 = 2.0 * std::numbers::pi * u3;
+    return Quat(b * std::cos(t3), a * std::sin(t2), a * std::cos(t2), b * std::sin(t3)).normalized();
+  }
+
+ private:
+  std::mt19937_64 g_;
+};
+
+std::string fmt(double v) { return detail::format_value(v); }
+
+void require_fraction_open(const std::string& field, double v) {
+  detail::require(std::isfinite(v) && v > 0.0 && v < 1.0, field, v, "(0, 1)");
+}
+
+/// Drives one REFD run: radius growth at fixed walls under the control law in the file comment.
+class RefdRunner {
+ public:
+  RefdRunner(Simulation& sim, const RefdParams& p, const ProgressFn& progress, long step_offset = 0)
+      : sim_(sim), p_(p), progress_(progress), steps_(step_offset) {
+    base_.resize(sim.element_count());
+    for (int e = 0; e < sim.element_count(); ++e) base_[e] = sim.element_radius(e);
+  }
+
+  long steps() const { return steps_; }
+  void set_phase(std::string phase, double fraction) {
+    phase_ = std::move(phase);
+    fraction_ = fraction;
+  }
+
+  /// Step under radius control until a stable state (checked every kCheckEvery steps). With
+  /// stop_porosity > 0, stop early (returning true) as soon as the porosity is at or below it
+  /// (checked every step: at fixed walls the porosity only changes with the radii).
+  bool stabilise(double stop_porosity = 0.0) {
+    for (;;) {
+      for (int k = 0; k < kCheckEvery; ++k) {
+        one_step();
+        if (stop_porosity > 0.0 && sim_.porosity() <= stop_porosity) return true;
+      }
+      sim_.set_time_step(sim_.stable_time_step());
+      const double s = sim_.walls().mean_stress();
+      // A load-bearing network, not spheres pressed only against the walls: the unbalanced-force
+      // ratio alone would call a gas without inter-element contacts static.
+      if (std::abs(s - p_.sigma0) <= p_.stress_tolerance * p_.sigma0 &&
+          sim_.coordination_number() >= kMinCoordination && sim_.unbalanced_force_ratio() < p_.unbalanced_max)
+        return false;
+    }
+  }
+
+  RefdPoint point() const {
+    RefdPoint r;
+    r.friction_deg = sim_.material().friction_deg;
+    r.porosity = sim_.porosity();
+    r.coordination = sim_.coordination_number();
+    r.mean_stress = sim_.walls().mean_stress();
+    r.step = steps_;
+    return r;
+  }
+
+ private:
+  void one_step() {
+    const double sigma = sim_.walls().mean_stress();
+    if ((steps_ % kStiffnessEvery == 0) || (stiffness_ <= 0.0 && sigma > 0.0)) stiffness_ = growth_stiffness();
+    double dlnr = p_.growth_rate;
+    if (stiffness_ > 0.0)
+      dlnr = std::clamp(kGrowthGain * (p_.sigma0 - sigma) / stiffness_, -p_.growth_rate, p_.growth_rate);
+    if (dlnr != 0.0) {
+      log_scale_ += dlnr;
+      const double scale = std::exp(log_scale_);
+      for (int e = 0; e < sim_.element_count(); ++e) sim_.set_element_radius(e, base_[e] * scale);
+    }
+    sim_.step();
+    ++steps_;
+    if (steps_ > p_.max_steps)
+      throw std::runtime_error("REFD: no stable state within max_steps = " + std::to_string(p_.max_steps) +
+                               " time steps (phase " + phase_ + ", porosity " + fmt(sim_.porosity()) +
+                               ", mean wall stress " + fmt(sim_.walls().mean_stress()) + " Pa)");
+    if (progress_ && steps_ % kProgressEvery == 0) {
+      Progress pr;
+      pr.phase = phase_;
+      pr.porosity = sim_.porosity();
+      pr.mean_stress = sim_.walls().mean_stress();
+      pr.fraction = fraction_;
+      pr.step = steps_;
+      progress_(pr);
+    }
+  }
+
+  /// S = d sigma / d ln R = (1/3V) sum_contacts K_n (n . l)^2 (see the file comment).
+  double growth_stiffness() const {
+    const NeighborList& nl = sim_.neighbor_list();
+    const auto& pf = sim_.pair_forces();
+    const auto& pi = nl.pair_i();
+    const auto& pj = nl.partner();
+    if (pf.size() != pj.size() || pi.size() != pj.size()) return 0.0;
+    const auto& sp = sim_.sphere_positions();
+    const auto& sr = sim_.sphere_radii();
+    const auto& se = sim_.sphere_elements();
+    const auto& x = sim_.positions();
+    const double ec = sim_.material().contact_modulus;
+    double sum = 0.0;
+    for (std::size_t p = 0; p < pf.size(); ++p) {
+      if (pf[p].normal_force <= 0.0) continue;
+      const int i = pi[p], j = pj[p];
+      const Vec3 d = sp[j] - sp[i];
+      const double len = d.norm();
+      if (len <= 0.0) continue;
+      const double nl_ = (d / len).dot(x[se[j]] - x[se[i]]);
+      sum += pair_normal_stiffness(ec, sr[i], sr[j]) * nl_ * nl_;
+    }
+    return sum / (3.0 * sim_.walls().volume());
+  }
+
+  Simulation& sim_;
+  RefdParams p_;
+  const ProgressFn& progress_;
+  std::vector<double> base_;
+  double log_scale_ = 0.0;
+  double stiffness_ = 0.0;
+  long steps_ = 0;
+  std::string phase_ = "growth";
+  double fraction_ = 0.0;
+};
+
+}  // namespace
+
+// ---------------------------------------------------------------------------------------------
+// Eq. 8.
+
+namespace {
+void check_bounds(double n_min, double n_max) {
+  detail::require(std::isfinite(n_min) && n_min >= 0.0 && n_min < 1.0, "n_min", n_min, "[0, 1)");
+  detail::require(std::isfinite(n_max) && n_max > n_min && n_max < 1.0, "n_max", n_max,
+                  "(n_min = " + fmt(n_min) + ", 1)");
+}
+}  // namespace
+
+double relative_density(double n, double n_min, double n_max) {
+  check_bounds(n_min, n_max);
+  detail::require(std::isfinite(n) && n >= 0.0 && n < 1.0, "porosity n", n, "[0, 1)");
+  return (n_max - n) * (1.0 - n_min) / ((n_max - n_min) * (1.0 - n));
+}
+
+double porosity_at_relative_density(double rd, double n_min, double n_max) {
+  check_bounds(n_min, n_max);
+  detail::require(std::isfinite(rd) && rd >= 0.0 && rd <= 1.0, "relative density rd", rd, "[0, 1] (a fraction)");
+  // RD (1 - n) c' = n_max - n with c = RD (n_max - n_min) / (1 - n_min): c - c n = n_max - n.
+  const double c = rd * (n_max - n_min) / (1.0 - n_min);
+  return (n_max - c) / (1.0 - c);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Validation.
+
+void SampleSpec::validate() const {
+  detail::require(spheres_per_element >= 1 && spheres_per_element <= 4, "spheres_per_element",
+                  spheres_per_element, "1..4 (1R..4R)");
+  detail::require_non_negative("angularity (ang)", angularity);
+  detail::require(elements >= 1 && elements <= 10'000'000, "elements", elements, "1..10000000");
+  detail::require(std::isfinite(rmax_over_rmin) && rmax_over_rmin >= 1.0, "rmax_over_rmin", rmax_over_rmin,
+                  ">= 1 and finite");
+  detail::require_positive("box_volume [m^3]", box_volume);
+  detail::require(threads >= 1 && threads <= 1024, "threads", threads, "1..1024");
+}
+
+void RefdParams::validate() const {
+  detail::require_positive("sigma0 [Pa]", sigma0);
+  detail::require(std::isfinite(growth_rate) && growth_rate > 0.0 && growth_rate <= 0.01, "growth_rate",
+                  growth_rate, "(0, 0.01]");
+  require_fraction_open("unbalanced_max", unbalanced_max);
+  require_fraction_open("stress_tolerance", stress_tolerance);
+  detail::require(friction_steps >= 1, "friction_steps", friction_steps, ">= 1");
+  detail::require(max_steps >= 1, "max_steps", static_cast<double>(max_steps), ">= 1");
+}
+
+// ---------------------------------------------------------------------------------------------
+// Generation.
+
+Simulation generate_sample(const SampleSpec& spec, const Material& material) {
+  spec.validate();
+  const ElementTemplate tmpl = ElementTemplate::standard(spec.spheres_per_element, spec.angularity);
+  check_not_crossable(tmpl, spec.rmax_over_rmin);
+  Simulation sim(material);
+  const int tid = sim.add_template(tmpl);
+
+  // R_min such that the elements fill kInitialSolidFraction of the cube: E[R^3] for R uniform in
+  // [R_min, k R_min] is R_min^3 (k^4 - 1) / (4 (k - 1)) (R_min^3 when k = 1).
+  const double k = spec.rmax_over_rmin;
+  const double mean_r3 = k > 1.0 ? (std::pow(k, 4) - 1.0) / (4.0 * (k - 1.0)) : 1.0;
+  const double side = std::cbrt(spec.box_volume);
+  const double rmin = std::cbrt(kInitialSolidFraction * spec.box_volume / (spec.elements * tmpl.volume() * mean_r3));
+  const double rmax = k * rmin;
+  const double bmax = tmpl.bounding_radius() * rmax;
+  if (side <= 2.0 * bmax)
+    throw std::invalid_argument("elements = " + std::to_string(spec.elements) +
+                                ": too few for a cube of this size (an element is as large as the box)");
+
+  // Cell grid for the overlap check: cell >= 2 bmax, so overlapping bounding spheres are in
+  // neighbouring cells; at most ~8N cells. Each candidate is tested against the elements of its 27
+  // cells only, so the placement is O(N) at this low solid fraction.
+  const long max_dims = static_cast<long>(std::cbrt(8.0 * spec.elements)) + 1;  // at most ~8N cells
+  const long dims = std::max(1L, std::min(static_cast<long>(side / (2.0 * bmax)), max_dims));
+  const double cell = side / dims;
+  std::vector<int> head(static_cast<std::size_t>(dims * dims * dims), -1), next;
+  struct Placed {
+    Vec3 x;
+    double bound;
+    std::vector<Vec3> c;
+    std::vector<double> r;
+  };
+  std::vector<Placed> placed;
+  placed.reserve(spec.elements);
+  next.reserve(spec.elements);
+  const auto cell_of = [&](double v) { return std::clamp(static_cast<long>(v / cell), 0L, dims - 1); };
+
+  PortableRng rng(spec.seed);
+  const long max_attempts = 1000L * spec.elements + 1'000'000L;
+  long attempts = 0;
+  while (static_cast<int>(placed.size()) < spec.elements) {
+    if (++attempts > max_attempts)
+      throw std::runtime_error("generate_sample: could not place the elements without overlap");
+    const double R = rng.uniform(rmin, rmax);
+    const Quat q = rng.rotation();
+    const double bound = tmpl.bounding_radius() * R;
+    Vec3 x;
+    for (int a = 0; a < 3; ++a) x[a] = rng.uniform(bound, side - bound);
+    Placed p{x, bound, {}, {}};
+    for (const SphereSpec& s : tmpl.spheres()) {
+      p.c.push_back(x + q * (R * s.offset));
+      p.r.push_back(R * s.radius);
+    }
+    const long cx = cell_of(x[0]), cy = cell_of(x[1]), cz = cell_of(x[2]);
+    bool ok = true;
+    for (long iz = std::max(0L, cz - 1); ok && iz <= std::min(dims - 1, cz + 1); ++iz)
+      for (long iy = std::max(0L, cy - 1); ok && iy <= std::min(dims - 1, cy + 1); ++iy)
+        for (long ix = std::max(0L, cx - 1); ok && ix <= std::min(dims - 1, cx + 1); ++ix)
+          for (int o = head[(iz * dims + iy) * dims + ix]; ok && o >= 0; o = next[o]) {
+            const Placed& other = placed[o];
+            const double reach = bound + other.bound;
+            if ((other.x - x).squaredNorm() >= reach * reach) continue;
+            for (std::size_t i = 0; i < p.c.size() && ok; ++i)
+              for (std::size_t j = 0; j < other.c.size() && ok; ++j) {
+                const double rr = p.r[i] + other.r[j];
+                if ((p.c[i] - other.c[j]).squaredNorm() < rr * rr) ok = false;
+              }
+          }
+    if (!ok) continue;
+    sim.add_element(tid, R, x, q);
+    const long c = (cz * dims + cy) * dims + cx;
+    next.push_back(head[c]);
+    head[c] = static_cast<int>(placed.size());
+    placed.push_back(std::move(p));
+  }
+  sim.sort_elements_spatially();
+  sim.set_walls(WallBox(Vec3::Zero(), Vec3::Constant(side)));
+  sim.set_time_step(sim.stable_time_step());
+  sim.set_threads(spec.threads);
+  return sim;
+}
+
+// ---------------------------------------------------------------------------------------------
+// REFD.
+
+PorosityBounds find_porosity_bounds(const SampleSpec& spec, const Material& material, const RefdParams& refd,
+                                    const ProgressFn& progress) {
+  refd.validate();
+  Simulation sim = generate_sample(spec, material);
+  RefdRunner run(sim, refd, progress);
+  PorosityBounds b;
+  const double phi = material.friction_deg;
+  const double states = refd.friction_steps + 1.0;
+  run.set_phase("growth", 0.0);
+  run.stabilise();
+  b.path.push_back(run.point());
+  if (phi > 0.0) {
+    for (int i = 1; i <= refd.friction_steps; ++i) {
+      sim.set_friction_deg(i == refd.friction_steps ? 0.0 : phi * (1.0 - static_cast<double>(i) / refd.friction_steps));
+      run.set_phase("friction", i / states);
+      run.stabilise();
+      b.path.push_back(run.point());
+    }
+  }
+  b.n_max = b.path.front().porosity;
+  b.n_min = b.path.back().porosity;
+  b.steps = run.steps();
+  return b;
+}
+
+SampleResult prepare_sample(const SampleSpec& spec, const Material& material, const RefdParams& refd,
+                            const PorosityBounds& bounds, double rd, Simulation* out, const ProgressFn& progress) {
+  if (!out) throw std::invalid_argument("prepare_sample: sim is null: allowed a Simulation to receive the sample");
+  refd.validate();
+  SampleResult res;
+  res.target_rd = rd;
+  res.target_porosity = porosity_at_relative_density(rd, bounds.n_min, bounds.n_max);
+  const double target = res.target_porosity;
+  const double phi = material.friction_deg;
+
+  // The bracket on the recorded path: last state (index kb) still looser than the target.
+  int kb = -1;
+  for (int i = 0; i < static_cast<int>(bounds.path.size()); ++i)
+    if (bounds.path[i].porosity > target) kb = i;
+
+  Simulation sim = generate_sample(spec, material);
+  RefdRunner run(sim, refd, progress);
+  const double states = refd.friction_steps + 1.0;
+  run.set_phase("growth", 0.0);
+  run.stabilise();
+  const auto friction_at = [&](int i) {
+    return i >= refd.friction_steps ? 0.0 : phi * (1.0 - static_cast<double>(i) / refd.friction_steps);
+  };
+  bool done = sim.porosity() <= target || phi <= 0.0;
+  // Replay the path up to the bracket, then lower phi_mu in kSubSteps finer decrements across it,
+  // then (if the replay drifted) on along the regular decrements. In the friction phase the porosity
+  // is watched every step, and the run stops the moment it reaches the target, even in the middle
+  // of a collapse.
+  int i = 0;
+  while (!done && i < kb) {
+    ++i;
+    sim.set_friction_deg(friction_at(i));
+    run.set_phase("friction", i / states);
+    done = run.stabilise(target) || sim.porosity() <= target;
+  }
+  if (!done && i < refd.friction_steps) {
+    const double hi = friction_at(i), lo = friction_at(i + 1);
+    for (int j = 1; j <= kSubSteps && !done; ++j) {
+      sim.set_friction_deg(j == kSubSteps ? lo : hi - (hi - lo) * j / kSubSteps);
+      run.set_phase("friction", (i + static_cast<double>(j) / kSubSteps) / states);
+      done = run.stabilise(target) || sim.porosity() <= target;
+    }
+    ++i;
+  }
+  while (!done && i < refd.friction_steps) {
+    ++i;
+    sim.set_friction_deg(friction_at(i));
+    run.set_phase("friction", i / states);
+    done = run.stabilise(target) || sim.porosity() <= target;
+  }
+  res.friction_at_stop_deg = sim.material().friction_deg;
+  sim.set_friction_deg(phi);
+  run.set_phase("stabilise", 1.0);
+  run.stabilise();
+  res.porosity = sim.porosity();
+  res.rd = relative_density(res.porosity, bounds.n_min, bounds.n_max);
+  res.coordination = sim.coordination_number();
+  res.steps = run.steps();
+  *out = std::move(sim);
+  return res;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Isotropic compression.
+
+IsotropicResult compress_isotropically(Simulation& sim, double sigma3, double tolerance, double unbalanced_max,
+                                       long max_steps, const ProgressFn& progress) {
+  detail::require_positive("sigma3 [Pa]", sigma3);
+  require_fraction_open("tolerance", tolerance);
+  require_fraction_open("unbalanced_max", unbalanced_max);
+  detail::require(max_steps >= 1, "max_steps", static_cast<double>(max_steps), ">= 1");
+  if (!sim.has_walls()) throw std::invalid_argument("compress_isotropically: the simulation has no wall box");
+  if (sim.element_count() == 0) throw std::invalid_argument("compress_isotropically: the simulation has no element");
+  // Wall speed cap: 2e-3 R_min per time step (as the engine's tested six-wall servo packing): slow
+  // next to the contact overlap scale, fast enough to reach sigma3 in a few thousand steps.
+  sim.set_time_step(sim.stable_time_step());
+  double rmin = std::numeric_limits<double>::infinity();
+  for (int e = 0; e < sim.element_count(); ++e) rmin = std::min(rmin, sim.element_radius(e));
+  const double cap = 2e-3 * rmin / sim.time_step();
+  for (int a = 0; a < 3; ++a) sim.walls().set_stress(a, sigma3, cap);
+  IsotropicResult r;
+  const auto error = [&] {
+    double m = 0.0;
+    for (const Wall& w : sim.walls().walls()) m = std::max(m, std::abs(w.stress - sigma3) / sigma3);
+    return m;
+  };
+  for (;;) {
+    sim.step(100);
+    r.steps += 100;
+    r.max_stress_error = error();
+    if (r.max_stress_error <= tolerance && sim.unbalanced_force_ratio() < unbalanced_max) break;
+    if (progress && r.steps % kProgressEvery == 0) {
+      Progress pr;
+      pr.phase = "isotropic";
+      pr.porosity = sim.porosity();
+      pr.mean_stress = sim.walls().mean_stress();
+      pr.fraction = std::min(1.0, sim.walls().mean_stress() / sigma3);
+      pr.step = r.steps;
+      progress(pr);
+    }
+    if (r.steps >= max_steps)
+      throw std::runtime_error("compress_isotropically: walls not within tolerance = " + fmt(tolerance) +
+                               " of sigma3 within max_steps = " + std::to_string(max_steps) +
+                               " (max wall stress error " + fmt(r.max_stress_error) + ")");
+  }
+  r.porosity = sim.porosity();
+  r.coordination = sim.coordination_number();
+  return r;
+}
+
+}  // namespace dem

@@ -1,0 +1,360 @@
+// demctl as a user runs it: the real binary (DEMCTL_PATH, set by the build) as a subprocess with a time
+// limit, in a fresh temporary folder that is removed afterwards.
+//
+// Bad input: every rejected flag exits non-zero, prints exactly one line on stderr naming the flag, the
+// value and the allowed range, and writes nothing (neither --out nor anything in the working folder).
+#include <fcntl.h>
+#include <gtest/gtest.h>
+#include <poll.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "progress.hpp"
+#include "result_json.hpp"
+
+namespace fs = std::filesystem;
+
+namespace {
+
+struct RunResult {
+  int exit_code = -1;  // exit status, or -1 when killed / not exited
+  bool timed_out = false;
+  std::string out, err;
+};
+
+/// Runs demctl with `args` in folder `cwd`, killing it after `timeout_s` seconds.
+RunResult run_demctl(const std::vector<std::string>& args, const fs::path& cwd, double timeout_s = 60.0) {
+  int out_pipe[2], err_pipe[2];
+  if (::pipe(out_pipe) != 0 || ::pipe(err_pipe) != 0) throw std::runtime_error("pipe failed");
+  std::vector<std::string> argv_s = {DEMCTL_PATH};
+  argv_s.insert(argv_s.end(), args.begin(), args.end());
+  std::vector<char*> argv;
+  for (std::string& a : argv_s) argv.push_back(a.data());
+  argv.push_back(nullptr);
+
+  const pid_t pid = ::fork();
+  if (pid < 0) throw std::runtime_error("fork failed");
+  if (pid == 0) {
+    ::dup2(out_pipe[1], 1);
+    ::dup2(err_pipe[1], 2);
+    ::close(out_pipe[0]);
+    ::close(err_pipe[0]);
+    ::close(out_pipe[1]);
+    ::close(err_pipe[1]);
+    const int devnull = ::open("/dev/null", O_RDONLY);
+    if (devnull >= 0) ::dup2(devnull, 0);
+    if (::chdir(cwd.c_str()) != 0) ::_exit(127);
+    ::execv(argv[0], argv.data());
+    ::_exit(127);
+  }
+  ::close(out_pipe[1]);
+  ::close(err_pipe[1]);
+
+  RunResult r;
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::duration<double>(timeout_s);
+  pollfd fds[2] = {{out_pipe[0], POLLIN, 0}, {err_pipe[0], POLLIN, 0}};
+  std::string* sinks[2] = {&r.out, &r.err};
+  int open_fds = 2;
+  while (open_fds > 0) {
+    const auto left =
+        std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now());
+    if (left.count() <= 0) {
+      r.timed_out = true;
+      ::kill(pid, SIGKILL);
+      break;
+    }
+    if (::poll(fds, 2, static_cast<int>(left.count())) < 0) continue;
+    for (int i = 0; i < 2; ++i) {
+      if (fds[i].fd < 0 || (fds[i].revents & (POLLIN | POLLHUP | POLLERR)) == 0) continue;
+      char buf[4096];
+      const ssize_t n = ::read(fds[i].fd, buf, sizeof buf);
+      if (n > 0) {
+        sinks[i]->append(buf, static_cast<std::size_t>(n));
+      } else {
+        ::close(fds[i].fd);
+        fds[i].fd = -1;
+        --open_fds;
+      }
+    }
+  }
+  for (pollfd& f : fds) {
+    if (f.fd >= 0) ::close(f.fd);
+  }
+  int status = 0;
+  ::waitpid(pid, &status, 0);
+  if (WIFEXITED(status)) r.exit_code = WEXITSTATUS(status);
+  return r;
+}
+
+/// A fresh temporary folder, removed with everything in it.
+class DemctlTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    std::string tmpl = (fs::temp_directory_path() / "test_demctl.XXXXXX").string();
+    ASSERT_NE(::mkdtemp(tmpl.data()), nullptr);
+    root_ = tmpl;
+    work_ = root_ / "work";
+    fs::create_directory(work_);
+  }
+  void TearDown() override {
+    std::error_code ec;
+    fs::remove_all(root_, ec);
+  }
+  fs::path root_, work_;
+};
+
+bool empty_dir(const fs::path& p) {
+  return fs::is_directory(p) && fs::directory_iterator(p) == fs::directory_iterator();
+}
+
+int lines(const std::string& s) {
+  int n = 0;
+  for (char c : s) n += c == '\n';
+  return n;
+}
+
+struct BadCase {
+  const char* name;
+  std::vector<std::string> args;  // without --out
+  std::string flag;               // must appear in the message
+  std::string value;              // must appear in the message ("" when no value, e.g. a missing flag)
+  bool add_out = true;
+};
+
+// Readable case names in CTest and failure messages.
+void PrintTo(const BadCase& c, std::ostream* os) { *os << c.name; }
+
+class DemctlBadFlag : public DemctlTest, public ::testing::WithParamInterface<BadCase> {};
+
+const std::vector<std::string> PB = {"run", "porosity-bounds"};
+const std::vector<std::string> SA = {"run", "sample", "--rd", "50", "--sigma3", "100"};
+
+std::vector<std::string> cat(std::vector<std::string> a, const std::vector<std::string>& b) {
+  a.insert(a.end(), b.begin(), b.end());
+  return a;
+}
+
+}  // namespace
+
+TEST_P(DemctlBadFlag, ExitsNonZeroWithOneLineAndWritesNothing) {
+  const BadCase& c = GetParam();
+  const fs::path out = root_ / "out";
+  std::vector<std::string> args = c.args;
+  if (c.add_out) args = cat(args, {"--out", out.string()});
+  const RunResult r = run_demctl(args, work_);
+  ASSERT_FALSE(r.timed_out);
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_NE(r.exit_code, -1) << "killed by a signal";
+  EXPECT_EQ(lines(r.err), 1) << r.err;
+  EXPECT_EQ(r.err.back(), '\n') << r.err;
+  EXPECT_EQ(r.err.rfind("demctl: ", 0), 0u) << r.err;
+  EXPECT_NE(r.err.find(c.flag), std::string::npos) << "flag " << c.flag << " not named: " << r.err;
+  if (!c.value.empty()) {
+    EXPECT_NE(r.err.find(" = " + c.value), std::string::npos) << r.err;
+  }
+  EXPECT_NE(r.err.find("allowed"), std::string::npos) << "no allowed range: " << r.err;
+  EXPECT_TRUE(r.out.empty()) << r.out;
+  EXPECT_FALSE(fs::exists(out)) << "--out was created on bad input";
+  EXPECT_TRUE(empty_dir(work_)) << "something was written in the working folder";
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    Cases, DemctlBadFlag,
+    ::testing::Values(
+        BadCase{"ModelUnknown", cat(PB, {"--model", "5R"}), "--model", "5R"},
+        BadCase{"ModelText", cat(PB, {"--model", "sphere"}), "--model", "sphere"},
+        BadCase{"AngNegative", cat(PB, {"--ang", "-0.5"}), "--ang", "-0.5"},
+        BadCase{"AngNegativeEquals", cat(PB, {"--ang=-0.5"}), "--ang", "-0.5"},
+        BadCase{"AngNotANumber", cat(PB, {"--ang", "sharp"}), "--ang", "sharp"},
+        BadCase{"AngCrossable3R", cat(PB, {"--model", "3R", "--ang", "1.8"}), "--ang", "1.8"},
+        BadCase{"AngCrossable2R", cat(PB, {"--model", "2R", "--ang", "2.5"}), "--ang", "2.5"},
+        BadCase{"AngCrossable3RWideGrading", cat(PB, {"--ang", "1.3", "--rmax-rmin", "4"}), "--ang", "1.3"},
+        BadCase{"EcZero", cat(PB, {"--ec", "0"}), "--ec", "0"},
+        BadCase{"EcNotANumber", cat(PB, {"--ec", "abc"}), "--ec", "abc"},
+        BadCase{"EcInfinite", cat(PB, {"--ec", "inf"}), "--ec", "inf"},
+        BadCase{"AlphaNegative", cat(PB, {"--alpha=-0.1"}), "--alpha", "-0.1"},
+        BadCase{"Phi90", cat(PB, {"--phi", "90"}), "--phi", "90"},
+        BadCase{"PhiNegative", cat(PB, {"--phi", "-5"}), "--phi", "-5"},
+        BadCase{"DensityZero", cat(PB, {"--density", "0"}), "--density", "0"},
+        BadCase{"DampingOne", cat(PB, {"--damping", "1"}), "--damping", "1"},
+        BadCase{"ElementsZero", cat(PB, {"--elements", "0"}), "--elements", "0"},
+        BadCase{"ElementsFraction", cat(PB, {"--elements", "1.5"}), "--elements", "1.5"},
+        BadCase{"RmaxRminBelowOne", cat(PB, {"--rmax-rmin", "0.5"}), "--rmax-rmin", "0.5"},
+        BadCase{"Sigma0Negative", cat(PB, {"--sigma0", "-1"}), "--sigma0", "-1"},
+        BadCase{"GrowthRateZero", cat(PB, {"--growth-rate", "0"}), "--growth-rate", "0"},
+        BadCase{"GrowthRateTooFast", cat(PB, {"--growth-rate", "0.02"}), "--growth-rate", "0.02"},
+        BadCase{"RdTwice", {"run", "sample", "--rd", "50", "--rd", "60", "--sigma3", "100"}, "--rd", ""},
+        BadCase{"SeedNegative", cat(PB, {"--seed", "-3"}), "--seed", "-3"},
+        BadCase{"ThreadsZero", cat(PB, {"--threads", "0"}), "--threads", "0"},
+        BadCase{"UnknownFlag", cat(PB, {"--foo", "3"}), "--foo", ""},
+        BadCase{"SampleFlagOnBounds", cat(PB, {"--rd", "50"}), "--rd", ""},
+        BadCase{"StrayArgument", cat(PB, {"extra"}), "extra", ""}, BadCase{"MissingOut", PB, "--out", "", false},
+        BadCase{"MissingOutSample", SA, "--out", "", false},
+        BadCase{"OutWithoutValue", cat(PB, {"--out"}), "--out", "", false},
+        BadCase{"Rd120", {"run", "sample", "--rd", "120", "--sigma3", "100"}, "--rd", "120"},
+        BadCase{"RdNegative", {"run", "sample", "--rd", "-5", "--sigma3", "100"}, "--rd", "-5"},
+        BadCase{"RdMissing", {"run", "sample", "--sigma3", "100"}, "--rd", ""},
+        BadCase{"Sigma3Negative", {"run", "sample", "--rd", "50", "--sigma3", "-200"}, "--sigma3", "-200"},
+        BadCase{"Sigma3BelowSigma0", {"run", "sample", "--rd", "50", "--sigma3", "0.5"}, "--sigma3", "0.5"},
+        BadCase{"Sigma3Missing", {"run", "sample", "--rd", "50"}, "--sigma3", ""},
+        BadCase{"NMinWithoutNMax", cat(SA, {"--n-min", "0.4"}), "--n-min", "0.4"},
+        BadCase{"NMaxBelowNMin", cat(SA, {"--n-min", "0.5", "--n-max", "0.4"}), "--n-max", "0.4"},
+        BadCase{"NMaxOne", cat(SA, {"--n-min", "0.4", "--n-max", "1"}), "--n-max", "1"},
+        BadCase{"NoCommand", {}, "run", "", false}, BadCase{"RunWithoutJob", {"run"}, "porosity-bounds", "", false},
+        BadCase{"UnknownJob", {"run", "triaxial", "--out", "x"}, "triaxial", "", false}),
+    [](const ::testing::TestParamInfo<BadCase>& info) { return std::string(info.param.name); });
+
+TEST_F(DemctlTest, OutIsAFileIsRejectedAndLeftAlone) {
+  const fs::path file = root_ / "file";
+  std::ofstream(file) << "keep";
+  const RunResult r = run_demctl(cat(PB, {"--out", file.string()}), work_);
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_EQ(lines(r.err), 1) << r.err;
+  EXPECT_NE(r.err.find("--out = " + file.string()), std::string::npos) << r.err;
+  std::ifstream in(file);
+  std::string s;
+  in >> s;
+  EXPECT_EQ(s, "keep");
+}
+
+TEST_F(DemctlTest, ExistingOutFolderStaysEmptyOnBadInput) {
+  const fs::path out = root_ / "out";
+  fs::create_directory(out);
+  const RunResult r = run_demctl({"run", "sample", "--rd", "120", "--sigma3", "100", "--out", out.string()}, work_);
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_EQ(r.err, "demctl: --rd = 120: allowed 0..100 (%)\n");
+  EXPECT_TRUE(empty_dir(out));
+}
+
+TEST_F(DemctlTest, ExistingResultIsNotReplacedWithoutForce) {
+  const fs::path out = root_ / "out";
+  fs::create_directory(out);
+  std::ofstream(out / "result.json") << "{}";
+  const RunResult r = run_demctl(cat(PB, {"--out", out.string()}), work_);
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_EQ(lines(r.err), 1) << r.err;
+  EXPECT_NE(r.err.find("--force"), std::string::npos) << r.err;
+  EXPECT_EQ(std::distance(fs::directory_iterator(out), fs::directory_iterator()), 1);
+}
+
+TEST_F(DemctlTest, VersionPrintsTheProgramVersion) {
+  const RunResult r = run_demctl({"--version"}, work_);
+  EXPECT_EQ(r.exit_code, 0);
+  EXPECT_EQ(r.out, std::string("demctl ") + DEM_VERSION + "\n");
+  EXPECT_TRUE(r.err.empty()) << r.err;
+}
+
+TEST_F(DemctlTest, HelpListsCommandsAndFlags) {
+  const RunResult top = run_demctl({"--help"}, work_);
+  EXPECT_EQ(top.exit_code, 0);
+  EXPECT_NE(top.out.find("run"), std::string::npos) << top.out;
+  const RunResult run = run_demctl({"run", "--help"}, work_);
+  EXPECT_EQ(run.exit_code, 0);
+  EXPECT_NE(run.out.find("porosity-bounds"), std::string::npos) << run.out;
+  EXPECT_NE(run.out.find("sample"), std::string::npos) << run.out;
+  const RunResult sample = run_demctl({"run", "sample", "--help"}, work_);
+  EXPECT_EQ(sample.exit_code, 0);
+  for (const char* flag : {"--rd", "--sigma3", "--n-min", "--model", "--ang", "--ec", "--alpha", "--phi", "--density",
+                           "--elements", "--rmax-rmin", "--sigma0", "--seed", "--threads", "--growth-rate", "--out"}) {
+    EXPECT_NE(sample.out.find(flag), std::string::npos) << flag << " missing from run sample --help";
+  }
+  EXPECT_TRUE(empty_dir(work_));
+}
+
+// In-process pieces of the client.
+
+TEST(DemctlUnits, KeysCarryTheirUnits) {
+  EXPECT_EQ(demctl::unit_of_key("sigma0_kPa"), "kPa");
+  EXPECT_EQ(demctl::unit_of_key("contact_modulus_MPa"), "MPa");
+  EXPECT_EQ(demctl::unit_of_key("friction_deg"), "deg");
+  EXPECT_EQ(demctl::unit_of_key("rd_percent"), "%");
+  EXPECT_EQ(demctl::unit_of_key("density_kg_per_m3"), "kg/m^3");
+  EXPECT_EQ(demctl::unit_of_key("wall_time_s"), "s");
+  EXPECT_EQ(demctl::unit_of_key("steps"), "count");
+  EXPECT_EQ(demctl::unit_of_key("porosity"), "1");
+  nlohmann::json j = {{"n_min", 0.4}, {"path", {{{"mean_stress_kPa", 1.0}}}}, {"inputs", {{"seed", 1}}}};
+  demctl::add_units(j);
+  EXPECT_EQ(j["units"]["n_min"], "1");
+  EXPECT_EQ(j["units"]["path[].mean_stress_kPa"], "kPa");
+  EXPECT_EQ(j["units"]["inputs.seed"], "integer");
+}
+
+TEST_F(DemctlTest, AtomicWriteLeavesOnlyTheFinalFile) {
+  demctl::write_file_atomically(root_, "result.json", "{\"a\": 1}\n");
+  demctl::write_file_atomically(root_, "result.json", "{\"a\": 2}\n");  // replaces
+  std::ifstream in(root_ / "result.json");
+  EXPECT_EQ(nlohmann::json::parse(in)["a"], 2);
+  int files = 0;
+  for (const auto& e : fs::directory_iterator(root_)) files += e.is_regular_file();
+  EXPECT_EQ(files, 1) << "a temporary file was left behind";
+  EXPECT_THROW(demctl::write_file_atomically(root_ / "missing", "result.json", "{}"), std::runtime_error);
+}
+
+TEST(DemctlProgress, LineShowsPhasePorosityStressAndEta) {
+  dem::Progress p;
+  p.phase = "refd-nmax";
+  p.porosity = 0.51234;
+  p.mean_stress = 980.0;
+  p.fraction = 0.25;
+  p.step = 1200;
+  const std::string line = demctl::ProgressLine::format("1/3 porosity bounds", p, 125.0);
+  EXPECT_NE(line.find("refd-nmax"), std::string::npos) << line;
+  EXPECT_NE(line.find("n = 0.5123"), std::string::npos) << line;
+  EXPECT_NE(line.find("0.98 kPa"), std::string::npos) << line;
+  EXPECT_NE(line.find("25%"), std::string::npos) << line;
+  EXPECT_NE(line.find("ETA 2m05s"), std::string::npos) << line;
+  EXPECT_EQ(demctl::ProgressLine::format_duration(-1.0), "?");
+  EXPECT_EQ(demctl::ProgressLine::format_duration(3725.0), "1h02m");
+}
+
+// End to end, small: 150 frictional 1R elements with a fast radius growth (2e-4 per step; about 20 s
+// on one thread here). Checks the file demctl writes, not the physics (test_sample_preparation does).
+TEST_F(DemctlTest, PorosityBoundsEndToEndWritesResultJson) {
+  const fs::path out = root_ / "bounds";
+  const RunResult r = run_demctl({"run", "porosity-bounds", "--model", "1R", "--elements", "150", "--growth-rate",
+                                  "2e-4", "--threads", "1", "--seed", "1", "--out", out.string()},
+                                 work_, 300.0);
+  ASSERT_FALSE(r.timed_out) << "demctl ran over 300 s";
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  std::ifstream in(out / "result.json");
+  ASSERT_TRUE(in.good());
+  const nlohmann::json j = nlohmann::json::parse(in);  // throws (fails the test) unless valid JSON
+  const double n_min = j.at("n_min"), n_max = j.at("n_max");
+  EXPECT_GT(n_min, 0.0);
+  EXPECT_LT(n_min, n_max);
+  EXPECT_LT(n_max, 1.0);
+  EXPECT_EQ(j.at("version"), DEM_VERSION);
+  EXPECT_EQ(j.at("seed"), 1);
+  EXPECT_EQ(j.at("sign_convention"), demctl::kSignConvention);
+  const nlohmann::json& inputs = j.at("inputs");
+  EXPECT_EQ(inputs.at("model"), "1R");
+  EXPECT_EQ(inputs.at("elements"), 150);
+  EXPECT_DOUBLE_EQ(inputs.at("growth_rate_per_step").get<double>(), 2e-4);
+  EXPECT_EQ(inputs.at("threads"), 1);
+  EXPECT_DOUBLE_EQ(inputs.at("contact_modulus_MPa").get<double>(), 800.0);  // defaults echoed too
+  EXPECT_DOUBLE_EQ(inputs.at("friction_deg").get<double>(), 19.0);
+  EXPECT_DOUBLE_EQ(inputs.at("alpha").get<double>(), 0.1);
+  EXPECT_DOUBLE_EQ(inputs.at("sigma0_kPa").get<double>(), 1.0);
+  EXPECT_DOUBLE_EQ(inputs.at("rmax_over_rmin").get<double>(), 2.0);
+  EXPECT_DOUBLE_EQ(inputs.at("density_kg_per_m3").get<double>(), 2650.0);
+  const nlohmann::json& path = j.at("refd_path");
+  ASSERT_GE(path.size(), 2u);
+  EXPECT_DOUBLE_EQ(path.front().at("friction_deg").get<double>(), 19.0);
+  EXPECT_DOUBLE_EQ(path.back().at("friction_deg").get<double>(), 0.0);
+  EXPECT_DOUBLE_EQ(path.front().at("porosity").get<double>(), n_max);
+  EXPECT_DOUBLE_EQ(path.back().at("porosity").get<double>(), n_min);
+  for (const auto& p : path) EXPECT_TRUE(p.contains("coordination"));
+  EXPECT_EQ(j.at("units").at("inputs.sigma0_kPa"), "kPa");
+  // Only result.json: the temporary file was renamed.
+  EXPECT_EQ(std::distance(fs::directory_iterator(out), fs::directory_iterator()), 1);
+  EXPECT_TRUE(empty_dir(work_));
+}
