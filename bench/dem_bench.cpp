@@ -15,11 +15,11 @@
 #include <chrono>
 #include <cstdio>
 #include <iostream>
-#include <random>
 #include <string>
 #include <vector>
 
 #include "dem/packing_io.hpp"
+#include "dem/random.hpp"
 #include "dem/simulation.hpp"
 
 namespace {
@@ -48,18 +48,14 @@ void prepare_dense(dem::Simulation& sim, int n_spheres_per_element, int elements
   const double reach = sim.element_template(tmpl).bounding_radius() * rmax;
   const int side = static_cast<int>(std::ceil(std::cbrt(static_cast<double>(elements))));
   const double spacing = 2.0 * reach * 1.02;
-  std::mt19937_64 rng(seed);
-  std::uniform_real_distribution<double> uni(0.0, 1.0);
+  dem::PortableRng rng(seed);
   int placed = 0;
   for (int k = 0; k < side && placed < elements; ++k)
     for (int j = 0; j < side && placed < elements; ++j)
       for (int i = 0; i < side && placed < elements; ++i, ++placed) {
         const dem::Vec3 x = spacing * dem::Vec3(i + 0.5, j + 0.5, k + 0.5);
-        const double u1 = uni(rng), u2 = uni(rng), u3 = uni(rng);
-        // Uniform random rotation (Shoemake).
-        const dem::Quat qr(std::sqrt(u1) * std::cos(2 * M_PI * u3), std::sqrt(1 - u1) * std::sin(2 * M_PI * u2),
-                           std::sqrt(1 - u1) * std::cos(2 * M_PI * u2), std::sqrt(u1) * std::sin(2 * M_PI * u3));
-        sim.add_element(tmpl, rmin + (rmax - rmin) * uni(rng), x, qr);
+        const dem::Quat q = rng.rotation();
+        sim.add_element(tmpl, rng.uniform(rmin, rmax), x, q);
       }
   sim.sort_elements_spatially();
   const double box = spacing * side;

@@ -12,33 +12,20 @@
 #include <vector>
 
 #include "dem/element_template.hpp"
+#include "dem/random.hpp"
 #include "dem/simulation.hpp"
 #include "dem/walls.hpp"
 
 namespace dem::test {
 
-/// Uniform doubles from std::mt19937_64 bits (the std distributions are implementation-defined; this
-/// is the same sequence everywhere).
-class Rng {
+/// The engine's portable generator plus the placements the tests need.
+class Rng : public PortableRng {
  public:
-  explicit Rng(std::uint64_t seed) : g_(seed) {}
-  double uniform() { return static_cast<double>(g_() >> 11) * 0x1.0p-53; }
-  double uniform(double a, double b) { return a + (b - a) * uniform(); }
-  int index(int n) { return std::min(n - 1, static_cast<int>(uniform() * n)); }
+  using PortableRng::PortableRng;
   Vec3 in_box(const Vec3& lo, const Vec3& hi) {
     return Vec3(uniform(lo[0], hi[0]), uniform(lo[1], hi[1]), uniform(lo[2], hi[2]));
   }
   Vec3 in_cube(double half) { return in_box(Vec3::Constant(-half), Vec3::Constant(half)); }
-  /// Uniformly distributed rotation (Shoemake 1992).
-  Quat rotation() {
-    const double u1 = uniform(), u2 = uniform(), u3 = uniform();
-    const double a = std::sqrt(1.0 - u1), b = std::sqrt(u1);
-    const double t2 = 2.0 * std::numbers::pi * u2, t3 = 2.0 * std::numbers::pi * u3;
-    return Quat(b * std::cos(t3), a * std::sin(t2), a * std::cos(t2), b * std::sin(t3)).normalized();
-  }
-
- private:
-  std::mt19937_64 g_;
 };
 
 /// Registers the standard 1R, 2R and 3R templates (paper 2.2) and returns their ids.

@@ -45,6 +45,7 @@
 #include <stdexcept>
 #include <utility>
 
+#include "dem/random.hpp"
 #include "validate.hpp"
 
 namespace dem {
@@ -58,23 +59,6 @@ constexpr int kStiffnessEvery = 10;             // re-estimate S [steps]
 constexpr int kProgressEvery = 500;             // progress callback [steps]
 constexpr int kSubSteps = 8;                    // friction sub-decrements in prepare_sample's bracket
 constexpr double kMinCoordination = 2.0;        // a stable REFD state has a contact network (jammed: ~4)
-
-/// Uniform doubles from raw std::mt19937_64 bits: the same sequence on every platform.
-class PortableRng {
- public:
-  explicit PortableRng(std::uint64_t seed) : g_(seed) {}
-  double uniform() { return static_cast<double>(g_() >> 11) * 0x1.0p-53; }
-  double uniform(double a, double b) { return a + (b - a) * uniform(); }
-  Quat rotation() {  // Shoemake (1992): uniform on SO(3)
-    const double u1 = uniform(), u2 = uniform(), u3 = uniform();
-    const double a = std::sqrt(1.0 - u1), b = std::sqrt(u1);
-    const double t2 = 2.0 * std::numbers::pi * u2, t3 = 2.0 * std::numbers::pi * u3;
-    return Quat(b * std::cos(t3), a * std::sin(t2), a * std::cos(t2), b * std::sin(t3)).normalized();
-  }
-
- private:
-  std::mt19937_64 g_;
-};
 
 std::string fmt(double v) { return detail::format_value(v); }
 
