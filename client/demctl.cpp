@@ -78,7 +78,7 @@ int run(const demctl::RunOptions& o) {
       std::printf(
           "n_max = %.4f, n_min = %.4f; at sigma3 = %g kPa: n = %.4f, RD = %.1f %%, z = %.3f, "
           "max sigma3 deviation %.2f %% (%.1f s)\n",
-          b.n_max, b.n_min, o.sigma3_kpa, iso.porosity, result["rd_percent"].get<double>(), iso.coordination,
+          b.n_max, b.n_min, o.sigma3_kpa, iso.porosity, result["rd"].get<double>(), iso.coordination,
           100.0 * iso.max_stress_error, seconds());
     }
   } catch (...) {

@@ -80,6 +80,7 @@ std::string unit_of_key(const std::string& key) {
                                                "isotropic_max_steps"};
   if (counts.count(key) != 0) return "count";
   if (key == "seed") return "integer";
+  if (key == "rd") return "%";  // the key for the reached relative density
   return "1";
 }
 
@@ -150,7 +151,7 @@ json sample_json(const RunOptions& o, const dem::PorosityBounds& bounds, bool bo
   }
   // The sample as it stands after isotropic compression to sigma_3.
   j["porosity"] = iso.porosity;
-  j["rd_percent"] = 100.0 * dem::relative_density(iso.porosity, bounds.n_min, bounds.n_max);
+  j["rd"] = 100.0 * dem::relative_density(iso.porosity, bounds.n_min, bounds.n_max);  // [%], eq. 8
   j["coordination"] = iso.coordination;
   j["sigma3_kPa"] = o.sigma3_kpa;
   j["sigma3_max_deviation_percent"] = 100.0 * iso.max_stress_error;

@@ -277,6 +277,7 @@ TEST(DemctlUnits, KeysCarryTheirUnits) {
   EXPECT_EQ(demctl::unit_of_key("contact_modulus_MPa"), "MPa");
   EXPECT_EQ(demctl::unit_of_key("friction_deg"), "deg");
   EXPECT_EQ(demctl::unit_of_key("rd_percent"), "%");
+  EXPECT_EQ(demctl::unit_of_key("rd"), "%");
   EXPECT_EQ(demctl::unit_of_key("density_kg_per_m3"), "kg/m^3");
   EXPECT_EQ(demctl::unit_of_key("wall_time_s"), "s");
   EXPECT_EQ(demctl::unit_of_key("steps"), "count");
