@@ -4,6 +4,7 @@ add_library(demcore
   src/material.cpp
   src/neighbor_list.cpp
   src/packing_io.cpp
+  src/placement.cpp
   src/sample_preparation.cpp
   src/simulation.cpp
   src/triaxial_test.cpp

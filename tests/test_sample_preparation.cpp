@@ -11,6 +11,7 @@
 #include <random>
 #include <string>
 
+#include "dem/placement.hpp"
 #include "dem/sample_preparation.hpp"
 
 namespace dem {
@@ -406,3 +407,53 @@ TEST(IsotropicCompression, Validation) {
 
 }  // namespace
 }  // namespace dem
+
+// ----- random placement (dem/placement.hpp) -----------------------------------------------------
+
+TEST(Placement, MixedElementsWithoutOverlapInsideTheBoxAndErrorsNamed) {
+  dem::Simulation sim{dem::Material{}};
+  const std::vector<int> mix = {sim.add_template(dem::ElementTemplate::standard(1, 0.0)),
+                                sim.add_template(dem::ElementTemplate::standard(3, 0.8))};
+  dem::PlacementSpec spec;
+  spec.templates = mix;
+  spec.count = 600;
+  spec.rmin = 1e-3;
+  spec.rmax = 2e-3;
+  spec.lo = dem::Vec3(-0.02, 0.0, 0.01);
+  spec.hi = dem::Vec3(0.03, 0.05, 0.06);
+  spec.clearance = 1e-5;
+  dem::PortableRng rng(7);
+  dem::place_random_elements(sim, spec, rng);
+  ASSERT_EQ(sim.element_count(), 600);
+  // Brute force over all sphere pairs of different elements: every gap at least the clearance
+  // (exact comparison, as in the placement), every sphere inside the box.
+  const auto& x = sim.sphere_positions();
+  const auto& r = sim.sphere_radii();
+  const auto& el = sim.sphere_elements();
+  for (int i = 0; i < sim.sphere_count(); ++i) {
+    for (int a = 0; a < 3; ++a) {
+      EXPECT_GE(x[i][a] - r[i], spec.lo[a] - 1e-15);
+      EXPECT_LE(x[i][a] + r[i], spec.hi[a] + 1e-15);
+    }
+    for (int j = i + 1; j < sim.sphere_count(); ++j)
+      if (el[i] != el[j]) EXPECT_GE((x[i] - x[j]).norm(), r[i] + r[j] + spec.clearance - 1e-12) << i << " " << j;
+  }
+  // Too many elements for the box: a runtime_error saying so, not a hang.
+  dem::Simulation full{dem::Material{}};
+  const int t = full.add_template(dem::ElementTemplate::standard(1, 0.0));
+  dem::PlacementSpec crowded;
+  crowded.templates = {t};
+  crowded.count = 5000;
+  crowded.rmin = crowded.rmax = 1e-3;
+  crowded.hi = dem::Vec3::Constant(0.02);
+  crowded.max_attempts = 200000;
+  EXPECT_THROW(dem::place_random_elements(full, crowded, rng), std::runtime_error);
+  dem::PlacementSpec bad = crowded;
+  bad.templates = {5};
+  try {
+    dem::place_random_elements(full, bad, rng);
+    ADD_FAILURE() << "bad template id accepted";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("placement template id = 5"), std::string::npos) << e.what();
+  }
+}

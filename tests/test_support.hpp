@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "dem/element_template.hpp"
+#include "dem/placement.hpp"
 #include "dem/random.hpp"
 #include "dem/simulation.hpp"
 #include "dem/walls.hpp"
@@ -34,13 +35,6 @@ inline std::array<int, 3> add_mixed_templates(Simulation& sim, double ang2 = 0.7
           sim.add_template(ElementTemplate::standard(3, ang3))};
 }
 
-/// World positions of the spheres of a would-be element.
-inline std::vector<Vec3> sphere_centres(const ElementTemplate& t, double R, const Vec3& x, const Quat& q) {
-  std::vector<Vec3> c;
-  for (const SphereSpec& s : t.spheres()) c.push_back(x + q * (R * s.offset));
-  return c;
-}
-
 struct PlacementOptions {
   int count = 500;
   double rmin = 0.5e-3;   ///< element radius range [m], uniform
@@ -53,46 +47,18 @@ struct PlacementOptions {
 
 /// Adds `count` elements, template drawn uniformly from `templates`, at random positions and
 /// orientations such that no two spheres of different elements overlap and every sphere lies inside
-/// the box. Brute force against the placed elements, with a bounding-sphere prefilter.
+/// the box (the engine's placement).
 inline void place_random(Simulation& sim, const std::vector<int>& templates, const PlacementOptions& o, Rng& rng) {
-  struct Placed {
-    Vec3 x;
-    double bound;
-    std::vector<Vec3> c;
-    std::vector<double> r;
-  };
-  std::vector<Placed> placed;
-  placed.reserve(o.count);
-  int attempts = 0;
-  while (static_cast<int>(placed.size()) < o.count) {
-    if (++attempts > o.max_attempts) throw std::runtime_error("place_random: box too small for the elements");
-    const int tid = templates[rng.index(static_cast<int>(templates.size()))];
-    const ElementTemplate& t = sim.element_template(tid);
-    const double R = rng.uniform(o.rmin, o.rmax);
-    const Quat q = rng.rotation();
-    const double bound = t.bounding_radius() * R;
-    Vec3 x;
-    for (int a = 0; a < 3; ++a) {
-      if (o.hi[a] - o.lo[a] <= 2.0 * bound) throw std::runtime_error("place_random: box thinner than an element");
-      x[a] = rng.uniform(o.lo[a] + bound, o.hi[a] - bound);
-    }
-    Placed p{x, bound, sphere_centres(t, R, x, q), {}};
-    for (const SphereSpec& s : t.spheres()) p.r.push_back(R * s.radius);
-    bool ok = true;
-    for (const Placed& other : placed) {
-      const double reach = bound + other.bound + o.clearance;
-      if ((other.x - x).squaredNorm() >= reach * reach) continue;
-      for (std::size_t i = 0; i < p.c.size() && ok; ++i)
-        for (std::size_t j = 0; j < other.c.size() && ok; ++j) {
-          const double rr = p.r[i] + other.r[j] + o.clearance;
-          if ((p.c[i] - other.c[j]).squaredNorm() < rr * rr) ok = false;
-        }
-      if (!ok) break;
-    }
-    if (!ok) continue;
-    sim.add_element(tid, R, x, q);
-    placed.push_back(std::move(p));
-  }
+  PlacementSpec spec;
+  spec.templates = templates;
+  spec.count = o.count;
+  spec.rmin = o.rmin;
+  spec.rmax = o.rmax;
+  spec.lo = o.lo;
+  spec.hi = o.hi;
+  spec.clearance = o.clearance;
+  spec.max_attempts = o.max_attempts;
+  place_random_elements(sim, spec, rng);
 }
 
 /// Mean solid volume of an element of the mix (templates drawn uniformly, R uniform in [rmin, rmax]).

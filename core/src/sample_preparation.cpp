@@ -45,6 +45,7 @@
 #include <stdexcept>
 #include <utility>
 
+#include "dem/placement.hpp"
 #include "dem/random.hpp"
 #include "validate.hpp"
 
@@ -243,67 +244,18 @@ Simulation generate_sample(const SampleSpec& spec, const Material& material) {
   const double side = std::cbrt(spec.box_volume);
   const double rmin = std::cbrt(kInitialSolidFraction * spec.box_volume / (spec.elements * tmpl.volume() * mean_r3));
   const double rmax = k * rmin;
-  const double bmax = tmpl.bounding_radius() * rmax;
-  if (side <= 2.0 * bmax)
+  if (side <= 2.0 * tmpl.bounding_radius() * rmax)
     throw std::invalid_argument("elements = " + std::to_string(spec.elements) +
                                 ": too few for a cube of this size (an element is as large as the box)");
-
-  // Cell grid for the overlap check: cell >= 2 bmax, so overlapping bounding spheres are in
-  // neighbouring cells; at most ~8N cells. Each candidate is tested against the elements of its 27
-  // cells only, so the placement is O(N) at this low solid fraction.
-  const long max_dims = static_cast<long>(std::cbrt(8.0 * spec.elements)) + 1;  // at most ~8N cells
-  const long dims = std::max(1L, std::min(static_cast<long>(side / (2.0 * bmax)), max_dims));
-  const double cell = side / dims;
-  std::vector<int> head(static_cast<std::size_t>(dims * dims * dims), -1), next;
-  struct Placed {
-    Vec3 x;
-    double bound;
-    std::vector<Vec3> c;
-    std::vector<double> r;
-  };
-  std::vector<Placed> placed;
-  placed.reserve(spec.elements);
-  next.reserve(spec.elements);
-  const auto cell_of = [&](double v) { return std::clamp(static_cast<long>(v / cell), 0L, dims - 1); };
-
+  PlacementSpec place;
+  place.templates = {tid};
+  place.count = spec.elements;
+  place.rmin = rmin;
+  place.rmax = rmax;
+  place.lo = Vec3::Zero();
+  place.hi = Vec3::Constant(side);
   PortableRng rng(spec.seed);
-  const long max_attempts = 1000L * spec.elements + 1'000'000L;
-  long attempts = 0;
-  while (static_cast<int>(placed.size()) < spec.elements) {
-    if (++attempts > max_attempts)
-      throw std::runtime_error("generate_sample: could not place the elements without overlap");
-    const double R = rng.uniform(rmin, rmax);
-    const Quat q = rng.rotation();
-    const double bound = tmpl.bounding_radius() * R;
-    Vec3 x;
-    for (int a = 0; a < 3; ++a) x[a] = rng.uniform(bound, side - bound);
-    Placed p{x, bound, {}, {}};
-    for (const SphereSpec& s : tmpl.spheres()) {
-      p.c.push_back(x + q * (R * s.offset));
-      p.r.push_back(R * s.radius);
-    }
-    const long cx = cell_of(x[0]), cy = cell_of(x[1]), cz = cell_of(x[2]);
-    bool ok = true;
-    for (long iz = std::max(0L, cz - 1); ok && iz <= std::min(dims - 1, cz + 1); ++iz)
-      for (long iy = std::max(0L, cy - 1); ok && iy <= std::min(dims - 1, cy + 1); ++iy)
-        for (long ix = std::max(0L, cx - 1); ok && ix <= std::min(dims - 1, cx + 1); ++ix)
-          for (int o = head[(iz * dims + iy) * dims + ix]; ok && o >= 0; o = next[o]) {
-            const Placed& other = placed[o];
-            const double reach = bound + other.bound;
-            if ((other.x - x).squaredNorm() >= reach * reach) continue;
-            for (std::size_t i = 0; i < p.c.size() && ok; ++i)
-              for (std::size_t j = 0; j < other.c.size() && ok; ++j) {
-                const double rr = p.r[i] + other.r[j];
-                if ((p.c[i] - other.c[j]).squaredNorm() < rr * rr) ok = false;
-              }
-          }
-    if (!ok) continue;
-    sim.add_element(tid, R, x, q);
-    const long c = (cz * dims + cy) * dims + cx;
-    next.push_back(head[c]);
-    head[c] = static_cast<int>(placed.size());
-    placed.push_back(std::move(p));
-  }
+  place_random_elements(sim, place, rng);
   sim.sort_elements_spatially();
   sim.set_walls(WallBox(Vec3::Zero(), Vec3::Constant(side)));
   sim.set_time_step(sim.stable_time_step());
