@@ -1,18 +1,19 @@
 // demctl: the command-line client of the DEM service (DESIGN.md 1, 2).
 //
-// Implemented: `demctl run porosity-bounds` and `demctl run sample`, which run a job in this process
-// (no server) and write DIR/result.json (issue 3). Flags are in the paper's units; see `demctl run
-// sample --help`.
+// `demctl run porosity-bounds|sample|triaxial` runs a job in this process (no server), with the same
+// code a worker runs (dem::run_job), and writes DIR/result.json (and DIR/samples.csv for a triaxial
+// test). Flags are in the paper's units; see `demctl run triaxial --help`.
 #include <unistd.h>
 
-#include <chrono>
 #include <cstdio>
+#include <optional>
+#include <string>
 #include <exception>
 #include <filesystem>
 #include <system_error>
 
-#include "dem/sample_preparation.hpp"
-#include "dem/simulation.hpp"
+#include "dem/job.hpp"
+#include "dem/job_report.hpp"
 #include "progress.hpp"
 #include "result_json.hpp"
 #include "run_options.hpp"
@@ -29,63 +30,46 @@ void prepare_output_dir(const std::filesystem::path& dir) {
   }
 }
 
-int run(const demctl::RunOptions& o) {
-  using Clock = std::chrono::steady_clock;
-  const Clock::time_point t0 = Clock::now();
-  const dem::Material material = o.material();
-  const dem::SampleSpec spec = o.sample_spec();
-  const dem::RefdParams refd = o.refd_params();
-  demctl::ProgressLine progress = demctl::ProgressLine::for_stderr();
-  const auto seconds = [&] { return std::chrono::duration<double>(Clock::now() - t0).count(); };
+/// One line on stdout summarising the finished job.
+void print_summary(const demctl::RunOptions& o, const dem::JobOutcome& r) {
+  if (o.job.kind == dem::JobKind::PorosityBounds) {
+    std::printf("n_max = %.4f, n_min = %.4f (%zu REFD states, %ld steps, %.1f s)\n", r.bounds.n_max, r.bounds.n_min,
+                r.bounds.path.size(), r.bounds.steps, r.wall_time_s);
+    return;
+  }
+  const std::optional<double> rd = r.rd();
+  if (r.bounds_known) std::printf("n_max = %.4f, n_min = %.4f; ", r.bounds.n_max, r.bounds.n_min);
+  std::printf("at sigma3 = %g kPa: n = %.4f, RD = %s, z = %.3f, max sigma3 deviation %.2f %%", o.job.sigma3_kpa,
+              r.isotropic->porosity, rd ? (std::to_string(100.0 * *rd).substr(0, 5) + " %").c_str() : "unknown",
+              r.isotropic->coordination, 100.0 * r.isotropic->max_stress_error);
+  if (r.triaxial) {
+    const dem::TriaxialResult& t = *r.triaxial;
+    std::printf(
+        "\ntriaxial: %zu samples to eps1 = %.1f %%; E0 = %.4g MPa, nu0 = %.3f, phi_peak = %.2f deg, phi_c = %.2f "
+        "deg, psi = %.2f deg, I = %.3g, sigma3 max deviation %.2f %%",
+        t.samples.size(), 100.0 * t.samples.back().eps1, t.macro.E0 / 1e6, t.macro.nu0, t.macro.phi_peak_deg,
+        t.macro.phi_c_deg, t.macro.psi_deg, t.inertial_number, 100.0 * t.sigma3_max_deviation);
+  }
+  std::printf(" (%.1f s)\n", r.wall_time_s);
+}
 
-  nlohmann::json result;
+int run(const demctl::RunOptions& o) {
+  demctl::ProgressLine progress = demctl::ProgressLine::for_stderr();
+  dem::JobOutcome outcome;
   try {
-    if (o.command == demctl::Command::PorosityBounds) {
-      progress.begin_stage("1/1 porosity bounds");
-      const dem::PorosityBounds b = dem::find_porosity_bounds(spec, material, refd, progress.callback());
-      progress.finish();
-      result = demctl::porosity_bounds_json(o, b, seconds());
-      std::printf("n_max = %.4f, n_min = %.4f (%zu REFD states, %ld steps, %.1f s)\n", b.n_max, b.n_min, b.path.size(),
-                  b.steps, seconds());
-    } else {
-      const bool given = o.n_min.has_value();
-      const int stages = given ? 2 : 3;
-      int stage = 0;
-      const auto label = [&](const char* what) {
-        return std::to_string(++stage) + "/" + std::to_string(stages) + " " + what;
-      };
-      dem::PorosityBounds b;
-      if (given) {
-        b.n_min = *o.n_min;
-        b.n_max = *o.n_max;
-      } else {
-        progress.begin_stage(label("porosity bounds"));
-        b = dem::find_porosity_bounds(spec, material, refd, progress.callback());
-        progress.finish();
-      }
-      dem::Simulation sim(material);
-      progress.begin_stage(label("sample at RD"));
-      const dem::SampleResult prepared =
-          dem::prepare_sample(spec, material, refd, b, o.rd_percent / 100.0, &sim, progress.callback());
-      progress.finish();
-      progress.begin_stage(label("isotropic compression"));
-      const demctl::IsotropicSettings iso_settings;
-      const dem::IsotropicResult iso =
-          dem::compress_isotropically(sim, o.sigma3_pa(), iso_settings.tolerance, iso_settings.unbalanced_max,
-                                      iso_settings.max_steps, progress.callback());
-      progress.finish();
-      result = demctl::sample_json(o, b, given, prepared, iso, seconds());
-      std::printf(
-          "n_max = %.4f, n_min = %.4f; at sigma3 = %g kPa: n = %.4f, RD = %.1f %%, z = %.3f, "
-          "max sigma3 deviation %.2f %% (%.1f s)\n",
-          b.n_max, b.n_min, o.sigma3_kpa, iso.porosity, result["rd"].get<double>(), iso.coordination,
-          100.0 * iso.max_stress_error, seconds());
-    }
+    outcome = dem::run_job(o.job.spec, progress.job_events());
+    progress.finish();
   } catch (...) {
     progress.finish();  // end the terminal line before the error message
     throw;
   }
-  demctl::write_file_atomically(o.out, "result.json", result.dump(2) + "\n");
+  print_summary(o, outcome);
+  // samples.csv first: result.json names it, and its presence says the run is complete.
+  if (outcome.triaxial) {
+    demctl::write_file_atomically(o.out, "samples.csv", dem::samples_csv(outcome.triaxial->samples));
+    std::printf("wrote %s\n", (o.out / "samples.csv").c_str());
+  }
+  demctl::write_file_atomically(o.out, "result.json", demctl::run_result_json(o, outcome).dump(2) + "\n");
   std::printf("wrote %s\n", (o.out / "result.json").c_str());
   return 0;
 }

@@ -47,26 +47,51 @@ std::string ProgressLine::format(const std::string& stage, const dem::Progress& 
   return buf;
 }
 
-void ProgressLine::update(const dem::Progress& p) {
+std::string ProgressLine::format_shear(const std::string& stage, const dem::TriaxialSample& s, double fraction,
+                                       double eta_seconds) {
+  char buf[256];
+  std::snprintf(buf, sizeof buf, "[%s] eps1 = %.2f %%, q = %.4g kPa, eps_v = %+.3f %%, n = %.4f, %3.0f%%, ETA %s",
+                stage.c_str(), 100.0 * s.eps1, s.q / 1e3, 100.0 * s.eps_v, s.porosity, 100.0 * fraction,
+                format_duration(eta_seconds).c_str());
+  return buf;
+}
+
+double ProgressLine::advance(double fraction) {
   const Clock::time_point now = Clock::now();
   // The ETA extrapolates the rate of the fraction done since the reference point: the start of the
   // stage, or the last time the fraction went back (a protocol that restarts its count).
-  if (p.fraction < last_fraction_) {
+  if (fraction < last_fraction_) {
     ref_time_ = now;
-    ref_fraction_ = p.fraction;
+    ref_fraction_ = fraction;
   }
-  phase_ = p.phase;
-  last_fraction_ = p.fraction;
+  last_fraction_ = fraction;
   const double elapsed = std::chrono::duration<double>(now - ref_time_).count();
-  const double gained = p.fraction - ref_fraction_;
-  const double eta = (gained > 1e-3 && elapsed > 0.5) ? elapsed * (1.0 - p.fraction) / gained : -1.0;
+  const double gained = fraction - ref_fraction_;
+  return (gained > 1e-3 && elapsed > 0.5) ? elapsed * (1.0 - fraction) / gained : -1.0;
+}
 
+void ProgressLine::update(const dem::Progress& p) {
+  phase_ = p.phase;
+  const double eta = advance(p.fraction);
+  if (due()) show(format(stage_, p, eta));
+}
+
+void ProgressLine::update_shear(const dem::TriaxialSample& now, double fraction) {
+  const double eta = advance(fraction);
+  if (due()) show(format_shear(stage_, now, fraction, eta));
+}
+
+bool ProgressLine::due() {
+  const Clock::time_point now = Clock::now();
   const auto interval = tty_ ? std::chrono::duration_cast<Clock::duration>(kTtyInterval)
                              : std::chrono::duration_cast<Clock::duration>(kLogInterval);
-  if (printed_ && now - last_print_ < interval) return;
+  if (printed_ && now - last_print_ < interval) return false;
   last_print_ = now;
   printed_ = true;
-  const std::string line = format(stage_, p, eta);
+  return true;
+}
+
+void ProgressLine::show(const std::string& line) {
   if (tty_) {
     std::fprintf(out_, "\r%s\033[K", line.c_str());
     line_open_ = true;
@@ -78,6 +103,17 @@ void ProgressLine::update(const dem::Progress& p) {
 
 dem::ProgressFn ProgressLine::callback() {
   return [this](const dem::Progress& p) { update(p); };
+}
+
+dem::JobEvents ProgressLine::job_events() {
+  dem::JobEvents e;
+  e.on_stage = [this](const std::string& label) {
+    finish();
+    begin_stage(label);
+  };
+  e.on_progress = callback();
+  e.on_shear = [this](const dem::TriaxialSample& now, double fraction) { update_shear(now, fraction); };
+  return e;
 }
 
 void ProgressLine::finish() {

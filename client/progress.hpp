@@ -1,6 +1,6 @@
 #pragma once
-// The terminal progress line of `demctl run`: stage, protocol phase, porosity, mean wall stress [kPa],
-// fraction done and an ETA, from the protocols' dem::ProgressFn callbacks.
+// The terminal progress line of `demctl run`: stage, protocol phase, porosity, mean wall stress [kPa]
+// (or, in the shear, eps1, q and eps_v), fraction done and an ETA, from the protocols' dem::ProgressFn callbacks.
 //
 // On a terminal (stderr is a TTY) one line is rewritten in place (carriage return), at most ~5 times a
 // second; otherwise (a log file, a pipe) a plain line is printed at most every 10 s.
@@ -8,6 +8,7 @@
 #include <cstdio>
 #include <string>
 
+#include "dem/job.hpp"
 #include "dem/sample_preparation.hpp"
 
 namespace demctl {
@@ -27,15 +28,24 @@ class ProgressLine {
   void update(const dem::Progress& p);
   /// A callback suitable for the protocols (keeps a reference to this object).
   dem::ProgressFn callback();
+  /// The shear of a triaxial test: eps1, q, eps_v, fraction of the final strain.
+  void update_shear(const dem::TriaxialSample& now, double fraction);
+  /// Events of a whole job: each stage begins a new line.
+  dem::JobEvents job_events();
   /// Ends the line on a terminal (newline), so later output starts on a clean line.
   void finish();
 
   /// The text of one progress line (no carriage return), for tests and logs.
   static std::string format(const std::string& stage, const dem::Progress& p, double eta_seconds);
+  static std::string format_shear(const std::string& stage, const dem::TriaxialSample& now, double fraction,
+                                  double eta_seconds);
   /// "1h02m", "3m05s", "12s", or "?" when unknown (eta < 0).
   static std::string format_duration(double seconds);
 
  private:
+  double advance(double fraction);  // records the fraction, returns the ETA [s] (-1 unknown)
+  bool due();                       // time to print again?
+  void show(const std::string& line);
   std::FILE* out_;
   bool tty_;
   std::string stage_;

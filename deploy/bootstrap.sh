@@ -16,6 +16,8 @@ PACKAGES=(
   libcli11-dev
   # JSON (demctl's result.json, and reading it back in test_demctl)
   nlohmann-json3-dev
+  # plots of q-eps1 and eps_v-eps1 (deploy/quickstart.sh, bench/validation) and reading result.json
+  gnuplot-nox python3
 )
 
 SUDO=""

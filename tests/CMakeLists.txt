@@ -23,3 +23,7 @@ target_link_libraries(test_demctl PRIVATE demctl_client GTest::gtest GTest::gtes
 target_compile_definitions(test_demctl PRIVATE DEMCTL_PATH="$<TARGET_FILE:demctl>")
 add_dependencies(test_demctl demctl)
 gtest_discover_tests(test_demctl DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+
+# Whole jobs through dem::run_job and their record (result.json, samples.csv).
+dem_add_test(test_triaxial_job test_triaxial_job.cpp)
+target_link_libraries(test_triaxial_job PRIVATE demjob)

@@ -14,11 +14,14 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
+#include <sstream>
 #include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
 
 #include "progress.hpp"
+#include "dem/job_report.hpp"
 #include "result_json.hpp"
 
 namespace fs = std::filesystem;
@@ -137,6 +140,7 @@ class DemctlBadFlag : public DemctlTest, public ::testing::WithParamInterface<Ba
 
 const std::vector<std::string> PB = {"run", "porosity-bounds"};
 const std::vector<std::string> SA = {"run", "sample", "--rd", "50", "--sigma3", "100"};
+const std::vector<std::string> TX = {"run", "triaxial", "--rd", "50", "--sigma3", "100"};
 
 std::vector<std::string> cat(std::vector<std::string> a, const std::vector<std::string>& b) {
   a.insert(a.end(), b.begin(), b.end());
@@ -209,8 +213,24 @@ INSTANTIATE_TEST_SUITE_P(
         BadCase{"NMinWithoutNMax", cat(SA, {"--n-min", "0.4"}), "--n-min", "0.4"},
         BadCase{"NMaxBelowNMin", cat(SA, {"--n-min", "0.5", "--n-max", "0.4"}), "--n-max", "0.4"},
         BadCase{"NMaxOne", cat(SA, {"--n-min", "0.4", "--n-max", "1"}), "--n-max", "1"},
+        BadCase{"FinalStrainZero", cat(TX, {"--final-strain", "0"}), "--final-strain", "0"},
+        BadCase{"FinalStrainHuge", cat(TX, {"--final-strain", "95"}), "--final-strain", "95"},
+        BadCase{"InertialNumberTooLarge", cat(TX, {"--inertial-number", "0.5"}), "--inertial-number", "0.5"},
+        BadCase{"StrainRateAndInertialNumber", cat(TX, {"--strain-rate", "0.1", "--inertial-number", "1e-4"}),
+                "--strain-rate", "0.1"},
+        BadCase{"SampleIntervalAboveFinal", cat(TX, {"--final-strain", "5", "--sample-interval", "6"}),
+                "--sample-interval", "6"},
+        BadCase{"CyclesNotIncreasing", cat(TX, {"--cycles", "5,2"}), "--cycles", "5,2"},
+        BadCase{"CyclesBeyondFinal", cat(TX, {"--final-strain", "5", "--cycles", "7"}), "--cycles", "7"},
+        BadCase{"CyclesFractionOne", cat(TX, {"--cycles", "2:1"}), "--cycles", "2:1"},
+        BadCase{"CyclesText", cat(TX, {"--cycles", "soon"}), "--cycles", "soon"},
+        BadCase{"PackingMissing", {"run", "triaxial", "--sigma3", "100", "--packing", "/nonexistent/p.txt"},
+                "--packing", "/nonexistent/p.txt"},
+        BadCase{"PackingWithRd", {"run", "triaxial", "--rd", "50", "--sigma3", "100", "--packing", "/etc/hostname"},
+                "--rd", "50"},
+        BadCase{"TriaxialSigma3Missing", {"run", "triaxial", "--rd", "50"}, "--sigma3", ""},
         BadCase{"NoCommand", {}, "run", "", false}, BadCase{"RunWithoutJob", {"run"}, "porosity-bounds", "", false},
-        BadCase{"UnknownJob", {"run", "triaxial", "--out", "x"}, "triaxial", "", false}),
+        BadCase{"UnknownJob", {"run", "shear", "--out", "x"}, "shear", "", false}),
     [](const ::testing::TestParamInfo<BadCase>& info) { return std::string(info.param.name); });
 
 TEST_F(DemctlTest, OutIsAFileIsRejectedAndLeftAlone) {
@@ -273,17 +293,17 @@ TEST_F(DemctlTest, HelpListsCommandsAndFlags) {
 // In-process pieces of the client.
 
 TEST(DemctlUnits, KeysCarryTheirUnits) {
-  EXPECT_EQ(demctl::unit_of_key("sigma0_kPa"), "kPa");
-  EXPECT_EQ(demctl::unit_of_key("contact_modulus_MPa"), "MPa");
-  EXPECT_EQ(demctl::unit_of_key("friction_deg"), "deg");
-  EXPECT_EQ(demctl::unit_of_key("rd_percent"), "%");
-  EXPECT_EQ(demctl::unit_of_key("rd"), "%");
-  EXPECT_EQ(demctl::unit_of_key("density_kg_per_m3"), "kg/m^3");
-  EXPECT_EQ(demctl::unit_of_key("wall_time_s"), "s");
-  EXPECT_EQ(demctl::unit_of_key("steps"), "count");
-  EXPECT_EQ(demctl::unit_of_key("porosity"), "1");
+  EXPECT_EQ(dem::unit_of_key("sigma0_kPa"), "kPa");
+  EXPECT_EQ(dem::unit_of_key("contact_modulus_MPa"), "MPa");
+  EXPECT_EQ(dem::unit_of_key("friction_deg"), "deg");
+  EXPECT_EQ(dem::unit_of_key("rd_percent"), "%");
+  EXPECT_EQ(dem::unit_of_key("rd"), "%");
+  EXPECT_EQ(dem::unit_of_key("density_kg_per_m3"), "kg/m^3");
+  EXPECT_EQ(dem::unit_of_key("wall_time_s"), "s");
+  EXPECT_EQ(dem::unit_of_key("steps"), "count");
+  EXPECT_EQ(dem::unit_of_key("porosity"), "1");
   nlohmann::json j = {{"n_min", 0.4}, {"path", {{{"mean_stress_kPa", 1.0}}}}, {"inputs", {{"seed", 1}}}};
-  demctl::add_units(j);
+  dem::add_units(j);
   EXPECT_EQ(j["units"]["n_min"], "1");
   EXPECT_EQ(j["units"]["path[].mean_stress_kPa"], "kPa");
   EXPECT_EQ(j["units"]["inputs.seed"], "integer");
@@ -335,7 +355,7 @@ TEST_F(DemctlTest, PorosityBoundsEndToEndWritesResultJson) {
   EXPECT_LT(n_max, 1.0);
   EXPECT_EQ(j.at("version"), DEM_VERSION);
   EXPECT_EQ(j.at("seed"), 1);
-  EXPECT_EQ(j.at("sign_convention"), demctl::kSignConvention);
+  EXPECT_EQ(j.at("sign_convention"), dem::kSignConvention);
   const nlohmann::json& inputs = j.at("inputs");
   EXPECT_EQ(inputs.at("model"), "1R");
   EXPECT_EQ(inputs.at("elements"), 150);
@@ -357,5 +377,67 @@ TEST_F(DemctlTest, PorosityBoundsEndToEndWritesResultJson) {
   EXPECT_EQ(j.at("units").at("inputs.sigma0_kPa"), "kPa");
   // Only result.json: the temporary file was renamed.
   EXPECT_EQ(std::distance(fs::directory_iterator(out), fs::directory_iterator()), 1);
+  EXPECT_TRUE(empty_dir(work_));
+}
+
+// A small triaxial run with given bounds (no REFD bounds run): 100 1R elements, soft contacts, to
+// 0.5% axial strain. samples.csv has the header and a row per sample; result.json the macro
+// parameters; the same seed with 1 or 2 threads gives the same samples.csv, byte for byte.
+TEST_F(DemctlTest, TriaxialEndToEndWritesSamplesAndResultAndIsReproducible) {
+  const std::vector<std::string> job = {"run",       "triaxial", "--model",        "1R",   "--ang",          "0",
+                                        "--elements", "100",     "--ec",           "10",   "--phi",          "30",
+                                        "--growth-rate", "1e-3", "--rd",           "50",   "--sigma3",       "20",
+                                        "--n-min",   "0.42",     "--n-max",        "0.47", "--final-strain", "0.5",
+                                        "--inertial-number", "5e-3", "--sample-interval", "0.05", "--cycles", "0.3:0.5"};
+  const fs::path a = root_ / "a", b = root_ / "b";
+  const RunResult ra = run_demctl(cat(job, {"--threads", "1", "--out", a.string()}), work_, 300.0);
+  ASSERT_FALSE(ra.timed_out);
+  ASSERT_EQ(ra.exit_code, 0) << ra.err;
+  const RunResult rb = run_demctl(cat(job, {"--threads", "2", "--out", b.string()}), work_, 300.0);
+  ASSERT_EQ(rb.exit_code, 0) << rb.err;
+
+  const auto slurp = [](const fs::path& p) {
+    std::ifstream in(p);
+    return std::string(std::istreambuf_iterator<char>(in), {});
+  };
+  const std::string csv = slurp(a / "samples.csv");
+  EXPECT_EQ(csv, slurp(b / "samples.csv")) << "same seed, other thread count: samples.csv differs";
+  EXPECT_EQ(csv.substr(0, csv.find('\n')),
+            "step,time,eps1,eps3,epsv,sigma1,sigma3,q,p,porosity,z,rotation,unbalanced");
+  // Rows: eps1 non-decreasing except through the unload-reload cycle, and the last one at 0.5%.
+  std::istringstream rows(csv);
+  std::string row;
+  std::getline(rows, row);
+  std::vector<double> eps1;
+  while (std::getline(rows, row)) {
+    std::istringstream cells(row);
+    std::string cell;
+    std::vector<double> v;
+    while (std::getline(cells, cell, ',')) v.push_back(std::stod(cell));
+    ASSERT_EQ(v.size(), 13u) << row;
+    eps1.push_back(v[2]);
+  }
+  ASSERT_GE(eps1.size(), 10u);
+  EXPECT_EQ(eps1.front(), 0.0);
+  EXPECT_GE(eps1.back(), 0.005);
+  int reversals = 0;
+  for (std::size_t i = 2; i < eps1.size(); ++i)
+    reversals += (eps1[i] - eps1[i - 1]) * (eps1[i - 1] - eps1[i - 2]) < 0.0;
+  EXPECT_EQ(reversals, 2) << "one unload-reload cycle: down once, up again";
+
+  std::ifstream in(a / "result.json");
+  const nlohmann::json j = nlohmann::json::parse(in);
+  for (const char* key : {"E0", "nu0", "phi_peak_deg", "phi_c_deg", "psi_deg", "mean_rotation", "sigma3_max_dev",
+                          "inertial_number", "n_min", "n_max", "rd", "porosity", "coordination"})
+    EXPECT_TRUE(j.contains(key) && j.at(key).is_number()) << key;
+  EXPECT_GT(j.at("E0").get<double>(), 0.0);
+  EXPECT_EQ(j.at("n_min"), 0.42);
+  EXPECT_EQ(j.at("bounds_source"), "given n_min, n_max");
+  EXPECT_DOUBLE_EQ(j.at("inertial_number").get<double>(), 5e-3);
+  EXPECT_LE(j.at("sigma3_max_dev").get<double>(), 0.01);
+  EXPECT_EQ(j.at("units").at("E0"), "Pa");
+  EXPECT_EQ(j.at("inputs").at("cycles").size(), 1u);
+  EXPECT_DOUBLE_EQ(j.at("inputs").at("final_strain_percent").get<double>(), 0.5);
+  EXPECT_NE(ra.err.find("triaxial] eps1 = "), std::string::npos) << "no shear progress line: " << ra.err;
   EXPECT_TRUE(empty_dir(work_));
 }

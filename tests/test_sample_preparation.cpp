@@ -435,8 +435,11 @@ TEST(Placement, MixedElementsWithoutOverlapInsideTheBoxAndErrorsNamed) {
       EXPECT_GE(x[i][a] - r[i], spec.lo[a] - 1e-15);
       EXPECT_LE(x[i][a] + r[i], spec.hi[a] + 1e-15);
     }
-    for (int j = i + 1; j < sim.sphere_count(); ++j)
-      if (el[i] != el[j]) EXPECT_GE((x[i] - x[j]).norm(), r[i] + r[j] + spec.clearance - 1e-12) << i << " " << j;
+    for (int j = i + 1; j < sim.sphere_count(); ++j) {
+      if (el[i] != el[j]) {
+        EXPECT_GE((x[i] - x[j]).norm(), r[i] + r[j] + spec.clearance - 1e-12) << i << " " << j;
+      }
+    }
   }
   // Too many elements for the box: a runtime_error saying so, not a hang.
   dem::Simulation full{dem::Material{}};

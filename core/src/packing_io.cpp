@@ -11,6 +11,15 @@ namespace dem {
 Packing read_packing(const std::string& path) {
   std::ifstream in(path);
   if (!in) throw std::runtime_error("packing file " + path + ": cannot open");
+  return parse_packing(in, path);
+}
+
+Packing parse_packing_text(const std::string& text, const std::string& name) {
+  std::istringstream in(text);
+  return parse_packing(in, name);
+}
+
+Packing parse_packing(std::istream& in, const std::string& path) {
   Packing pk;
   std::string line;
   long lineno = 0;

@@ -74,9 +74,12 @@ TriaxialSample measure(const Simulation& sim, const double l0[3], double v0, lon
 
 enum class Phase { Loading, Unloading, Reloading };
 
+constexpr long kShearProgressEvery = 500;  // steps between progress callbacks
+
 }  // namespace
 
-TriaxialResult run_triaxial(Simulation& sim, const TriaxialParams& p, const SampleFn& on_sample) {
+TriaxialResult run_triaxial(Simulation& sim, const TriaxialParams& p, const SampleFn& on_sample,
+                            const ShearProgressFn& on_progress) {
   p.validate();
   if (!sim.has_walls()) throw std::invalid_argument("run_triaxial: the simulation has no wall box");
   if (sim.element_count() == 0) throw std::invalid_argument("run_triaxial: the simulation has no elements");
@@ -137,6 +140,10 @@ TriaxialResult run_triaxial(Simulation& sim, const TriaxialParams& p, const Samp
       last_eps = eps1;
     }
     if (done) break;
+    if (on_progress && k % kShearProgressEvery == 0) {
+      const TriaxialSample now = measure(sim, l0, v0, k, sim.time() - time0);
+      on_progress(now, std::clamp(now.eps1 / p.final_strain, 0.0, 1.0));
+    }
 
     const double q = box.axis_stress(2) - lateral_stress(box);
     if (phase == Phase::Loading && next_cycle < p.cycles.size() && eps1 >= p.cycles[next_cycle].at_strain) {

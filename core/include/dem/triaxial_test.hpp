@@ -60,9 +60,14 @@ struct TriaxialResult {
 };
 
 using SampleFn = std::function<void(const TriaxialSample&)>;
+/// Progress of the shear every few hundred steps: the current state (not a recorded sample) and the
+/// fraction of the final strain reached.
+using ShearProgressFn = std::function<void(const TriaxialSample& now, double fraction)>;
 
 /// Runs the shear on `sim` (which must have walls, and should already be compressed to sigma3).
-/// `on_sample` (optional) receives every sample as it is recorded, for streaming.
-TriaxialResult run_triaxial(Simulation& sim, const TriaxialParams& params, const SampleFn& on_sample = {});
+/// `on_sample` (optional) receives every sample as it is recorded, for streaming; `on_progress`
+/// (optional) the state every few hundred steps. Either may throw to stop the run.
+TriaxialResult run_triaxial(Simulation& sim, const TriaxialParams& params, const SampleFn& on_sample = {},
+                            const ShearProgressFn& on_progress = {});
 
 }  // namespace dem

@@ -1,0 +1,118 @@
+#!/usr/bin/env bash
+# Validation of the triaxial protocol against the paper (issue 4), with `demctl run`:
+#   fig7-9   2R ang 1.4, sigma3 150 kPa, E_c 600 MPa, alpha 1.0, phi_mu 30 deg at RD 0, 50, 100 %
+#            (do q, n and z converge at 20 % axial strain?)
+#   ang      2R, RD 50 %, sigma3 110 kPa, E_c 600 MPa, alpha 0.1, phi_mu 15 deg at ang 0 and 1.0
+#            (residual friction angles; paper about 20 and 28 deg)
+#   fig15    1R/2R/3R/4R at ang 1.0, same material (ordering of the deviator)
+# Each material's porosity bounds are found once (run porosity-bounds) and given to its triaxial
+# runs (--n-min --n-max). Curves go to OUT/<case>/samples.csv, a summary to OUT/summary.csv, plots
+# to OUT/*.png (gnuplot).
+#
+# Usage: bench/validation/validate_triaxial.sh [--elements N] [--threads T] [--cases fig7-9,ang,fig15]
+#        [--build DIR] [--out DIR] [--growth-rate G]
+set -euo pipefail
+here=$(cd "$(dirname "$0")" && pwd)
+root=$(cd "$here/../.." && pwd)
+elements=500 threads=1 cases=fig7-9,ang,fig15 build=$root/build out=$root/build/validation growth=5e-5
+while [[ $# -gt 0 ]]; do
+  case $1 in
+    --elements) elements=$2; shift 2 ;;
+    --threads) threads=$2; shift 2 ;;
+    --cases) cases=$2; shift 2 ;;
+    --build) build=$2; shift 2 ;;
+    --out) out=$2; shift 2 ;;
+    --growth-rate) growth=$2; shift 2 ;;
+    *) echo "unknown argument $1: allowed --elements --threads --cases --build --out --growth-rate" >&2; exit 2 ;;
+  esac
+done
+demctl=$build/client/demctl
+[[ -x $demctl ]] || { echo "no $demctl: build first (deploy/test.sh or cmake --build build)" >&2; exit 2; }
+command -v gnuplot >/dev/null || { echo "gnuplot missing: apt-get install gnuplot-nox (deploy/bootstrap.sh does)" >&2; exit 2; }
+mkdir -p "$out"
+summary=$out/summary.csv
+[[ -f $summary ]] || echo "case,model,ang,alpha,phi_mu_deg,ec_MPa,sigma3_kPa,rd_target_percent,n_min,n_max,rd_percent,porosity0,q_end_kPa,n_end,z_end,phi_peak_deg,phi_c_deg,psi_deg,E0_MPa,nu0,I,sigma3_max_dev,wall_s" > "$summary"
+
+json() { python3 -c "import json,sys; j=json.load(open(sys.argv[1])); print(j$2)" "$1"; }
+
+# bounds NAME MATERIAL_FLAGS... : finds (or reuses) the porosity bounds of a material.
+bounds() {
+  local name=$1; shift
+  local dir=$out/bounds-$name
+  if [[ ! -f $dir/result.json ]]; then
+    "$demctl" run porosity-bounds "$@" --elements "$elements" --threads "$threads" --growth-rate "$growth" \
+      --out "$dir" >&2
+  fi
+  echo "$(json "$dir/result.json" "['n_min']") $(json "$dir/result.json" "['n_max']")"
+}
+
+# triaxial CASE NAME RD SIGMA3 NMIN NMAX MATERIAL_FLAGS...
+triaxial() {
+  local case=$1 name=$2 rd=$3 sigma3=$4 nmin=$5 nmax=$6; shift 6
+  local dir=$out/$case/$name
+  if [[ ! -f $dir/result.json ]]; then
+    "$demctl" run triaxial "$@" --elements "$elements" --threads "$threads" --growth-rate "$growth" --rd "$rd" \
+      --sigma3 "$sigma3" --n-min "$nmin" --n-max "$nmax" --out "$dir" >&2
+  fi
+  python3 - "$dir/result.json" "$case" "$rd" "$sigma3" >> "$summary" <<'PY'
+import json, sys
+j = json.load(open(sys.argv[1])); i = j["inputs"]
+print(",".join(str(x) for x in [sys.argv[2], i["model"], i["ang"], i["alpha"], i["friction_deg"], i["contact_modulus_MPa"],
+      sys.argv[4], sys.argv[3], j["n_min"], j["n_max"], j["rd"], j["porosity"], j["final"]["q_kPa"], j["final"]["porosity"],
+      j["final"]["coordination"], j["phi_peak_deg"], j["phi_c_deg"], j["psi_deg"], j["E0"] / 1e6, j["nu0"],
+      j["inertial_number"], j["sigma3_max_dev"], j["wall_time_s"]]))
+PY
+}
+
+# plot CASE TITLE: q, eps_v, n and z against eps1 for every run of a case.
+plot() {
+  local case=$1 title=$2 dir=$out/$1
+  local runs=("$dir"/*/samples.csv)
+  local cols=("8:q [kPa]:/1e3" "5:eps_v [%] (dilation > 0):*100" "10:porosity n:*1" "11:coordination z:*1")
+  {
+    echo "set terminal pngcairo size 1400,1000 font ',10'; set output '$out/$case.png'"
+    echo "set datafile separator ','; set key autotitle columnhead; set multiplot layout 2,2 title '$title ($elements elements)'"
+    for c in "${cols[@]}"; do
+      IFS=: read -r col label scale <<< "$c"
+      echo "set xlabel 'eps1 [%]'; set ylabel '$label'; set grid"
+      local p="plot "
+      for f in "${runs[@]}"; do
+        p+="'$f' using (\$3*100):(\$$col$scale) with lines title '$(basename "$(dirname "$f")")', "
+      done
+      echo "${p%, }"
+    done
+    echo "unset multiplot"
+  } | gnuplot
+  echo "wrote $out/$case.png" >&2
+}
+
+IFS=, read -r -a wanted <<< "$cases"
+for c in "${wanted[@]}"; do
+  case $c in
+    fig7-9)
+      m=(--model 2R --ang 1.4 --ec 600 --alpha 1.0 --phi 30)
+      read -r nmin nmax <<< "$(bounds 2R-ang1.4-a1.0-phi30 "${m[@]}")"
+      for rd in 0 50 100; do triaxial fig7-9 "RD$rd" "$rd" 150 "$nmin" "$nmax" "${m[@]}"; done
+      plot fig7-9 "2R ang 1.4, sigma3 150 kPa, Ec 600 MPa, alpha 1.0, phi_mu 30 deg" ;;
+    ang)
+      # ang 0: two coincident spheres are one sphere (1R); as 2R each contact would count twice.
+      for model in 1R 2R; do
+        a=1.0; [[ $model == 1R ]] && a=0
+        m=(--model "$model" --ang "$a" --ec 600 --alpha 0.1 --phi 15)
+        read -r nmin nmax <<< "$(bounds "$model-ang$a-a0.1-phi15" "${m[@]}")"
+        triaxial ang "ang$a" 50 110 "$nmin" "$nmax" "${m[@]}"
+      done
+      plot ang "2R RD 50 %, sigma3 110 kPa, Ec 600 MPa, alpha 0.1, phi_mu 15 deg" ;;
+    fig15)
+      for model in 1R 2R 3R 4R; do
+        a=1.0; [[ $model == 1R ]] && a=0
+        m=(--model "$model" --ang "$a" --ec 600 --alpha 0.1 --phi 15)
+        read -r nmin nmax <<< "$(bounds "$model-ang$a-a0.1-phi15" "${m[@]}")"
+        triaxial fig15 "$model" 50 110 "$nmin" "$nmax" "${m[@]}"
+      done
+      plot fig15 "RD 50 %, sigma3 110 kPa, ang 1.0, Ec 600 MPa, alpha 0.1, phi_mu 15 deg" ;;
+    *) echo "unknown case $c: allowed fig7-9, ang, fig15" >&2; exit 2 ;;
+  esac
+done
+echo "summary: $summary" >&2
+column -s, -t < "$summary" >&2 || cat "$summary" >&2

@@ -1,0 +1,85 @@
+#pragma once
+// A job: one of the service's three protocols (porosity bounds, a sample at a target RD, a drained
+// triaxial test) with all its inputs, run start to end by run_job. `demctl run` and dem-worker both
+// call run_job, so a job gives the same results, bit for bit, in-process and through the service.
+// SI units throughout.
+#include <functional>
+#include <optional>
+#include <stdexcept>
+#include <string>
+
+#include "dem/material.hpp"
+#include "dem/sample_preparation.hpp"
+#include "dem/triaxial_test.hpp"
+
+namespace dem {
+
+enum class JobKind { PorosityBounds, Sample, Triaxial };
+/// "porosity-bounds" | "sample" | "triaxial"
+const char* job_kind_name(JobKind kind);
+
+/// Settings of compress_isotropically.
+struct IsotropicParams {
+  double tolerance = 0.01;       ///< every wall within this fraction of sigma_3
+  double unbalanced_max = 1e-2;  ///< and the packing stable
+  long max_steps = 20'000'000;
+  void validate() const;
+};
+
+struct JobSpec {
+  JobKind kind = JobKind::PorosityBounds;
+  Material material;
+  SampleSpec sample;   ///< sample.threads is how the job runs, not what it computes
+  RefdParams refd;
+  double rd = 0.0;      ///< target relative density, fraction 0..1 (sample, triaxial)
+  double sigma3 = 0.0;  ///< confining stress [Pa] (sample, triaxial); triaxial.sigma3 is set from it
+  /// Porosity bounds to use (sample, triaxial). Unset: run_job finds them first. When they come from
+  /// an earlier porosity-bounds job they carry its REFD path, and the sample is the same as if run_job
+  /// had found them itself.
+  std::optional<PorosityBounds> bounds;
+  bool bounds_given = false;  ///< the user gave n_min, n_max (no path)
+  IsotropicParams isotropic;
+  TriaxialParams triaxial;
+  /// Triaxial only: a packing (../shared/bench format, as text) to compress and shear instead of
+  /// preparing a sample; the RD is then known only when bounds are given.
+  std::string packing;
+  std::string packing_name;  ///< where the packing came from, for messages and the record
+
+  /// Throws std::invalid_argument naming the field, the value and the allowed range.
+  void validate() const;
+};
+
+/// Events of a running job, for a progress line or a stream. Any of them may throw to stop the job
+/// (e.g. JobCancelled); run_job lets the exception through.
+struct JobEvents {
+  std::function<void(const std::string& stage)> on_stage;  ///< "1/3 porosity bounds", ...
+  ProgressFn on_progress;
+  SampleFn on_sample;
+  ShearProgressFn on_shear;  ///< triaxial: the state every few hundred steps
+};
+
+/// Thrown by an event handler to stop a job on request.
+class JobCancelled : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+struct JobOutcome {
+  PorosityBounds bounds;          ///< found (porosity-bounds; others without given bounds) or used
+  bool bounds_found = false;      ///< this run found them
+  bool bounds_known = false;      ///< false only for a packing without bounds
+  std::optional<SampleResult> prepared;     ///< sample, triaxial (not from a packing)
+  std::optional<IsotropicResult> isotropic; ///< sample, triaxial
+  std::optional<TriaxialResult> triaxial;
+  int packing_elements = 0;       ///< elements read from the packing
+  double wall_time_s = 0.0;
+  /// After isotropic compression (sample, triaxial): porosity, and RD when the bounds are known.
+  double porosity() const { return isotropic ? isotropic->porosity : 0.0; }
+  std::optional<double> rd() const;
+};
+
+/// Runs the job. Throws std::invalid_argument for a bad spec (before any work), std::runtime_error
+/// when a protocol cannot finish, or whatever an event handler throws.
+JobOutcome run_job(const JobSpec& spec, const JobEvents& events = {});
+
+}  // namespace dem

@@ -1,0 +1,218 @@
+#include "convert.hpp"
+
+#include <stdexcept>
+#include <string>
+
+namespace dem::wire {
+
+v1::JobKind to_proto(JobKind kind) {
+  switch (kind) {
+    case JobKind::PorosityBounds: return v1::JOB_KIND_POROSITY_BOUNDS;
+    case JobKind::Sample: return v1::JOB_KIND_SAMPLE;
+    case JobKind::Triaxial: return v1::JOB_KIND_TRIAXIAL;
+  }
+  return v1::JOB_KIND_UNSPECIFIED;
+}
+
+JobKind from_proto(v1::JobKind kind) {
+  switch (kind) {
+    case v1::JOB_KIND_POROSITY_BOUNDS: return JobKind::PorosityBounds;
+    case v1::JOB_KIND_SAMPLE: return JobKind::Sample;
+    case v1::JOB_KIND_TRIAXIAL: return JobKind::Triaxial;
+    default: break;
+  }
+  throw std::invalid_argument("kind = " + std::to_string(static_cast<int>(kind)) +
+                              ": allowed POROSITY_BOUNDS (1), SAMPLE (2), TRIAXIAL (3)");
+}
+
+const char* state_name(v1::JobState state) {
+  switch (state) {
+    case v1::JOB_STATE_WAITING: return "waiting";
+    case v1::JOB_STATE_QUEUED: return "queued";
+    case v1::JOB_STATE_RUNNING: return "running";
+    case v1::JOB_STATE_SUCCEEDED: return "succeeded";
+    case v1::JOB_STATE_FAILED: return "failed";
+    case v1::JOB_STATE_CANCELLED: return "cancelled";
+    default: return "unspecified";
+  }
+}
+
+v1::PorosityBounds to_proto(const PorosityBounds& b) {
+  v1::PorosityBounds w;
+  w.set_n_min(b.n_min);
+  w.set_n_max(b.n_max);
+  w.set_steps(b.steps);
+  for (const RefdPoint& p : b.path) {
+    v1::RefdPoint* q = w.add_path();
+    q->set_friction_deg(p.friction_deg);
+    q->set_porosity(p.porosity);
+    q->set_coordination(p.coordination);
+    q->set_mean_stress_pa(p.mean_stress);
+    q->set_step(p.step);
+  }
+  return w;
+}
+
+PorosityBounds from_proto(const v1::PorosityBounds& w) {
+  PorosityBounds b;
+  b.n_min = w.n_min();
+  b.n_max = w.n_max();
+  b.steps = w.steps();
+  for (const v1::RefdPoint& q : w.path()) {
+    b.path.push_back({q.friction_deg(), q.porosity(), q.coordination(), q.mean_stress_pa(), static_cast<long>(q.step())});
+  }
+  return b;
+}
+
+v1::JobSpec to_proto(const JobSpec& s) {
+  v1::JobSpec w;
+  w.set_kind(to_proto(s.kind));
+  v1::Material* m = w.mutable_material();
+  m->set_contact_modulus_pa(s.material.contact_modulus);
+  m->set_stiffness_ratio(s.material.stiffness_ratio);
+  m->set_friction_deg(s.material.friction_deg);
+  m->set_density_kg_per_m3(s.material.density);
+  m->set_local_damping(s.material.local_damping);
+  v1::SampleSpec* a = w.mutable_sample();
+  a->set_spheres_per_element(s.sample.spheres_per_element);
+  a->set_angularity(s.sample.angularity);
+  a->set_elements(s.sample.elements);
+  a->set_rmax_over_rmin(s.sample.rmax_over_rmin);
+  a->set_box_volume_m3(s.sample.box_volume);
+  a->set_seed(s.sample.seed);
+  v1::RefdParams* r = w.mutable_refd();
+  r->set_sigma0_pa(s.refd.sigma0);
+  r->set_growth_rate(s.refd.growth_rate);
+  r->set_unbalanced_max(s.refd.unbalanced_max);
+  r->set_stress_tolerance(s.refd.stress_tolerance);
+  r->set_friction_steps(s.refd.friction_steps);
+  r->set_max_steps(s.refd.max_steps);
+  w.set_rd(s.rd);
+  w.set_sigma3_pa(s.sigma3);
+  if (s.bounds) *w.mutable_bounds() = to_proto(*s.bounds);
+  w.set_bounds_given(s.bounds_given);
+  v1::IsotropicParams* i = w.mutable_isotropic();
+  i->set_tolerance(s.isotropic.tolerance);
+  i->set_unbalanced_max(s.isotropic.unbalanced_max);
+  i->set_max_steps(s.isotropic.max_steps);
+  v1::TriaxialParams* t = w.mutable_triaxial();
+  t->set_strain_rate_per_s(s.triaxial.strain_rate);
+  t->set_inertial_number(s.triaxial.inertial_number);
+  t->set_final_strain(s.triaxial.final_strain);
+  t->set_sample_interval(s.triaxial.sample_interval);
+  t->set_initial_sample_interval(s.triaxial.initial_sample_interval);
+  for (const LoadCycle& c : s.triaxial.cycles) {
+    v1::LoadCycle* wc = t->add_cycles();
+    wc->set_at_strain(c.at_strain);
+    wc->set_unload_to_fraction(c.unload_to_fraction);
+  }
+  t->set_servo_gain(s.triaxial.servo_gain);
+  t->set_servo_integral_gain(s.triaxial.servo_integral_gain);
+  w.set_packing(s.packing);
+  w.set_packing_name(s.packing_name);
+  return w;
+}
+
+JobSpec from_proto(const v1::JobSpec& w, int threads) {
+  JobSpec s;
+  s.kind = from_proto(w.kind());
+  s.material.contact_modulus = w.material().contact_modulus_pa();
+  s.material.stiffness_ratio = w.material().stiffness_ratio();
+  s.material.friction_deg = w.material().friction_deg();
+  s.material.density = w.material().density_kg_per_m3();
+  s.material.local_damping = w.material().local_damping();
+  s.sample.spheres_per_element = w.sample().spheres_per_element();
+  s.sample.angularity = w.sample().angularity();
+  s.sample.elements = w.sample().elements();
+  s.sample.rmax_over_rmin = w.sample().rmax_over_rmin();
+  s.sample.box_volume = w.sample().box_volume_m3();
+  s.sample.seed = w.sample().seed();
+  s.sample.threads = threads;
+  s.refd.sigma0 = w.refd().sigma0_pa();
+  s.refd.growth_rate = w.refd().growth_rate();
+  s.refd.unbalanced_max = w.refd().unbalanced_max();
+  s.refd.stress_tolerance = w.refd().stress_tolerance();
+  s.refd.friction_steps = w.refd().friction_steps();
+  s.refd.max_steps = w.refd().max_steps();
+  s.rd = w.rd();
+  s.sigma3 = w.sigma3_pa();
+  if (w.has_bounds()) s.bounds = from_proto(w.bounds());
+  s.bounds_given = w.bounds_given();
+  s.isotropic.tolerance = w.isotropic().tolerance();
+  s.isotropic.unbalanced_max = w.isotropic().unbalanced_max();
+  s.isotropic.max_steps = w.isotropic().max_steps();
+  const v1::TriaxialParams& t = w.triaxial();
+  s.triaxial.strain_rate = t.strain_rate_per_s();
+  s.triaxial.inertial_number = t.inertial_number();
+  s.triaxial.final_strain = t.final_strain();
+  s.triaxial.sample_interval = t.sample_interval();
+  s.triaxial.initial_sample_interval = t.initial_sample_interval();
+  for (const v1::LoadCycle& c : t.cycles()) s.triaxial.cycles.push_back({c.at_strain(), c.unload_to_fraction()});
+  s.triaxial.servo_gain = t.servo_gain();
+  s.triaxial.servo_integral_gain = t.servo_integral_gain();
+  s.triaxial.sigma3 = s.sigma3;
+  s.packing = w.packing();
+  s.packing_name = w.packing_name();
+  return s;
+}
+
+v1::Sample to_proto(const TriaxialSample& s, long seq) {
+  v1::Sample w;
+  w.set_seq(seq);
+  w.set_step(s.step);
+  w.set_time_s(s.time);
+  w.set_eps1(s.eps1);
+  w.set_eps3(s.eps3);
+  w.set_eps_v(s.eps_v);
+  w.set_sigma1_pa(s.sigma1);
+  w.set_sigma3_pa(s.sigma3);
+  w.set_q_pa(s.q);
+  w.set_p_pa(s.p);
+  w.set_porosity(s.porosity);
+  w.set_coordination(s.coordination);
+  w.set_rotation_rad(s.rotation);
+  w.set_unbalanced(s.unbalanced);
+  return w;
+}
+
+TriaxialSample from_proto(const v1::Sample& w) {
+  TriaxialSample s;
+  s.step = static_cast<long>(w.step());
+  s.time = w.time_s();
+  s.eps1 = w.eps1();
+  s.eps3 = w.eps3();
+  s.eps_v = w.eps_v();
+  s.sigma1 = w.sigma1_pa();
+  s.sigma3 = w.sigma3_pa();
+  s.q = w.q_pa();
+  s.p = w.p_pa();
+  s.porosity = w.porosity();
+  s.coordination = w.coordination();
+  s.rotation = w.rotation_rad();
+  s.unbalanced = w.unbalanced();
+  return s;
+}
+
+v1::MacroParameters to_proto(const MacroParameters& m, double mean_rotation) {
+  v1::MacroParameters w;
+  w.set_e0_pa(m.E0);
+  w.set_nu0(m.nu0);
+  w.set_phi_peak_deg(m.phi_peak_deg);
+  w.set_phi_c_deg(m.phi_c_deg);
+  w.set_psi_deg(m.psi_deg);
+  w.set_mean_rotation_rad(mean_rotation);
+  return w;
+}
+
+v1::Progress to_proto(const Progress& p, const std::string& stage) {
+  v1::Progress w;
+  w.set_stage(stage);
+  w.set_phase(p.phase);
+  w.set_porosity(p.porosity);
+  w.set_mean_stress_pa(p.mean_stress);
+  w.set_fraction(p.fraction);
+  w.set_step(p.step);
+  return w;
+}
+
+}  // namespace dem::wire

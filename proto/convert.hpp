@@ -1,0 +1,32 @@
+#pragma once
+// Conversions between the wire contract (dem.v1, SI) and core/'s structs: the one place where a
+// field crosses the wire, used by demctl, the server and the worker. Lossless both ways (doubles are
+// carried as doubles), so a job run from the wire computes what the same job runs in-process.
+#include "dem/job.hpp"
+#include "dem/v1/dem.pb.h"
+
+namespace dem::wire {
+
+v1::JobSpec to_proto(const JobSpec& spec);
+/// Threads are not part of the wire spec (a worker's own setting): `threads` fills sample.threads.
+JobSpec from_proto(const v1::JobSpec& spec, int threads = 1);
+
+v1::PorosityBounds to_proto(const PorosityBounds& b);
+PorosityBounds from_proto(const v1::PorosityBounds& b);
+
+/// seq: the sample's per-job sequence number (from 1).
+v1::Sample to_proto(const TriaxialSample& s, long seq);
+TriaxialSample from_proto(const v1::Sample& s);
+
+v1::MacroParameters to_proto(const MacroParameters& m, double mean_rotation);
+
+v1::Progress to_proto(const Progress& p, const std::string& stage);
+
+v1::JobKind to_proto(JobKind kind);
+/// Throws std::invalid_argument for JOB_KIND_UNSPECIFIED or an unknown value.
+JobKind from_proto(v1::JobKind kind);
+
+/// "queued", "running", ... for listings.
+const char* state_name(v1::JobState state);
+
+}  // namespace dem::wire

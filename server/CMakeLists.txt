@@ -1,0 +1,1 @@
+# server/: dem-server (gRPC JobService + WorkerService over a durable SQLite queue).

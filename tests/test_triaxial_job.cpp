@@ -1,0 +1,193 @@
+// Whole triaxial jobs (dem::run_job, the code `demctl run` and the workers share) on samples prepared at
+// a relative density: a dense sample dilates, a loose one contracts; bounds handed over from an
+// earlier porosity-bounds job give the same sample as bounds found in the job; bad specs are named.
+#include <gtest/gtest.h>
+
+#include <chrono>
+#include <cstdio>
+#include <map>
+#include <stdexcept>
+
+#include "dem/job.hpp"
+#include "dem/job_report.hpp"
+
+namespace {
+
+using dem::JobKind;
+using dem::JobOutcome;
+using dem::JobSpec;
+
+double seconds_since(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+// 1R spheres, phi_mu 30 deg, a soft contact (E_c 100 MPa: sigma3/E_c = 2e-4 at 20 kPa, so few steps per
+// percent of strain) and a fast REFD: cheap enough for CI, frictional enough to dilate when dense.
+JobSpec small_triaxial(int elements, double rd) {
+  JobSpec s;
+  s.kind = JobKind::Triaxial;
+  s.material.contact_modulus = 100e6;
+  s.material.friction_deg = 30.0;
+  s.sample.spheres_per_element = 1;
+  s.sample.angularity = 0.0;
+  s.sample.elements = elements;
+  s.sample.seed = 3;
+  s.refd.growth_rate = 2e-4;
+  s.refd.friction_steps = 5;
+  s.rd = rd;
+  s.sigma3 = 20e3;
+  s.triaxial.inertial_number = 2e-3;
+  s.triaxial.final_strain = 0.06;
+  s.triaxial.sample_interval = 2e-3;
+  s.triaxial.initial_sample_interval = 5e-4;
+  return s;
+}
+
+const dem::PorosityBounds& bounds_300() {
+  static const dem::PorosityBounds b = [] {
+    const auto t0 = std::chrono::steady_clock::now();
+    JobSpec s = small_triaxial(300, 0.0);
+    s.kind = JobKind::PorosityBounds;
+    const JobOutcome o = dem::run_job(s);
+    std::printf("bounds: n_max %.4f n_min %.4f (%.1f s)\n", o.bounds.n_max, o.bounds.n_min, seconds_since(t0));
+    return o.bounds;
+  }();
+  return b;
+}
+
+JobOutcome shear(double rd) {
+  const auto t0 = std::chrono::steady_clock::now();
+  JobSpec s = small_triaxial(300, rd);
+  s.bounds = bounds_300();
+  const JobOutcome o = dem::run_job(s);
+  const dem::TriaxialResult& t = *o.triaxial;
+  double min_ev = 0.0;
+  for (const dem::TriaxialSample& x : t.samples) min_ev = std::min(min_ev, x.eps_v);
+  std::printf("RD %.0f%%: reached RD %.1f%%, n %.4f; eps_v min %.4f end %.4f, q_end %.0f Pa, phi_peak %.1f, psi %.1f "
+              "(%.1f s)\n",
+              100 * rd, 100 * *o.rd(), o.porosity(), min_ev, t.samples.back().eps_v, t.samples.back().q,
+              t.macro.phi_peak_deg, t.macro.psi_deg, seconds_since(t0));
+  return o;
+}
+
+/// Each RD sheared once per test binary.
+const JobOutcome& shear_at(double rd) {
+  static std::map<double, JobOutcome> done;
+  auto it = done.find(rd);
+  if (it == done.end()) it = done.emplace(rd, shear(rd)).first;
+  return it->second;
+}
+
+/// Prepared near the RD (at sigma_0): +-6% here, wider than the +-2% test_sample_preparation asks at
+/// RD 50 and 75, because near n_min the last friction decrements of a 300-element sample collapse by
+/// several % of RD at once (seen: RD 90 -> 84.6%). The compression to sigma_3 then densifies it a
+/// little (sigma3/E_c = 2e-4 here), which the reported RD shows.
+void check_rd(const JobOutcome& o, double rd) {
+  EXPECT_NEAR(o.prepared->rd, rd, 0.06);
+  EXPECT_GE(*o.rd(), o.prepared->rd - 1e-3);
+  EXPECT_LE(*o.rd(), o.prepared->rd + 0.15);
+}
+
+TEST(TriaxialJob, DenseSampleDilates) {
+  const JobOutcome& o = shear_at(0.9);
+  const dem::TriaxialResult& t = *o.triaxial;
+  check_rd(o, 0.9);
+  EXPECT_GE(t.samples.back().eps1, 0.06);
+  EXPECT_LE(t.sigma3_max_deviation, 0.01);
+  EXPECT_GT(t.samples.back().eps_v, 0.0) << "a dense sample ends dilated (eps_v > 0 is dilation)";
+  EXPECT_GT(t.macro.psi_deg, 0.0);
+}
+
+TEST(TriaxialJob, LooseSampleContractsFirst) {
+  const JobOutcome& o = shear_at(0.1);
+  const dem::TriaxialResult& t = *o.triaxial;
+  check_rd(o, 0.1);
+  EXPECT_LE(t.sigma3_max_deviation, 0.01);
+  // Contraction first: within the first 2% of axial strain eps_v goes negative.
+  double min_early = 0.0;
+  for (const dem::TriaxialSample& x : t.samples)
+    if (x.eps1 <= 0.02) min_early = std::min(min_early, x.eps_v);
+  EXPECT_LT(min_early, -1e-4) << "a loose sample contracts first";
+  // And less dilatant than the dense one at the same strain.
+  const JobOutcome& dense = shear_at(0.9);
+  EXPECT_LT(t.samples.back().eps_v, dense.triaxial->samples.back().eps_v);
+  EXPECT_LT(t.macro.phi_peak_deg, dense.triaxial->macro.phi_peak_deg);
+}
+
+// What the service relies on: a triaxial job given the bounds (with their REFD path) of an earlier
+// porosity-bounds job computes exactly what the same job computes when it finds the bounds itself.
+TEST(TriaxialJob, HandedOverBoundsGiveTheSameSamples) {
+  JobSpec s = small_triaxial(100, 0.5);
+  s.refd.growth_rate = 1e-3;
+  s.material.contact_modulus = 10e6;  // fewer steps: this test is about equality, not physics
+  s.triaxial.final_strain = 0.005;
+  const JobOutcome alone = dem::run_job(s);
+  ASSERT_TRUE(alone.bounds_found);
+  JobSpec bounds_job = s;
+  bounds_job.kind = JobKind::PorosityBounds;
+  JobSpec handed = s;
+  handed.bounds = dem::run_job(bounds_job).bounds;
+  handed.sample.threads = 2;  // and the thread count changes nothing
+  const JobOutcome with_bounds = dem::run_job(handed);
+  EXPECT_FALSE(with_bounds.bounds_found);
+  EXPECT_EQ(dem::samples_csv(alone.triaxial->samples), dem::samples_csv(with_bounds.triaxial->samples));
+  EXPECT_EQ(alone.isotropic->porosity, with_bounds.isotropic->porosity);
+}
+
+TEST(TriaxialJob, BadSpecsNameTheField) {
+  const auto message = [](auto change) {
+    JobSpec s = small_triaxial(100, 0.5);
+    change(s);
+    try {
+      dem::run_job(s);
+    } catch (const std::invalid_argument& e) {
+      return std::string(e.what());
+    }
+    return std::string("accepted");
+  };
+  EXPECT_NE(message([](JobSpec& s) { s.rd = 1.5; }).find("rd = 1.5: allowed [0, 1]"), std::string::npos);
+  EXPECT_NE(message([](JobSpec& s) { s.sigma3 = -1; }).find("sigma3 [Pa] = -1"), std::string::npos);
+  EXPECT_NE(message([](JobSpec& s) { s.triaxial.final_strain = 0; }).find("final_strain = 0"), std::string::npos);
+  EXPECT_NE(message([](JobSpec& s) { s.sample.elements = 0; }).find("elements = 0"), std::string::npos);
+  EXPECT_NE(message([](JobSpec& s) { s.isotropic.tolerance = 0; }).find("isotropic.tolerance = 0"),
+            std::string::npos);
+  EXPECT_NE(message([](JobSpec& s) {
+              s.kind = JobKind::Sample;
+              s.packing = "0 0 0 1 -1\n";
+            }).find("packing"),
+            std::string::npos);
+  EXPECT_NE(message([](JobSpec& s) {
+              dem::PorosityBounds b;
+              b.n_min = 0.5;
+              b.n_max = 0.4;
+              s.bounds = b;
+            }).find("bounds.n_max = 0.4"),
+            std::string::npos);
+}
+
+// A packing made elsewhere: compressed to sigma3, then sheared; the RD is unknown without bounds.
+TEST(TriaxialJob, FromAPackingText) {
+  std::string text = "# box 0 0 0 0.4 0.4 0.4\n";
+  char line[128];
+  for (int i = 0; i < 4; ++i)
+    for (int j = 0; j < 4; ++j)
+      for (int k = 0; k < 4; ++k) {
+        const double jitter = 1e-3 * ((i * 7 + j * 3 + k) % 5);
+        std::snprintf(line, sizeof line, "%.6f %.6f %.6f %.6f -1\n", 0.05 + 0.1 * i + jitter, 0.05 + 0.1 * j,
+                      0.05 + 0.1 * k, 0.045 + 0.001 * ((i + j + k) % 3));
+        text += line;
+      }
+  JobSpec s = small_triaxial(100, 0.0);
+  s.packing = text;
+  s.packing_name = "lattice";
+  s.triaxial.final_strain = 0.01;
+  const JobOutcome o = dem::run_job(s);
+  EXPECT_EQ(o.packing_elements, 64);
+  EXPECT_FALSE(o.rd().has_value());
+  EXPECT_FALSE(o.prepared.has_value());
+  EXPECT_LE(o.isotropic->max_stress_error, 0.01);
+  EXPECT_GE(o.triaxial->samples.back().eps1, 0.01);
+  EXPECT_GT(o.triaxial->samples.back().q, 0.0);
+}
+
+}  // namespace

@@ -1,0 +1,1 @@
+# worker/: dem-worker (leases jobs, runs core/, streams samples).
