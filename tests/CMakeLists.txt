@@ -24,6 +24,20 @@ target_compile_definitions(test_demctl PRIVATE DEMCTL_PATH="$<TARGET_FILE:demctl
 add_dependencies(test_demctl demctl)
 gtest_discover_tests(test_demctl DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
 
+# server/: the SQLite store and the services, in-process (temp files, no network).
+add_executable(test_server_store test_server_store.cpp)
+target_link_libraries(test_server_store PRIVATE demserver GTest::gtest GTest::gtest_main)
+gtest_discover_tests(test_server_store DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120)
+
+# dem-worker: flags, backoff, event conversion (no server); then the lease loop and job runner
+# against an in-process fake WorkerService (one small triaxial job: some 30 s on one thread).
+add_executable(test_worker_options test_worker_options.cpp)
+target_link_libraries(test_worker_options PRIVATE demworker GTest::gtest GTest::gtest_main)
+gtest_discover_tests(test_worker_options DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 60)
+add_executable(test_worker_service test_worker_service.cpp)
+target_link_libraries(test_worker_service PRIVATE demworker GTest::gtest GTest::gtest_main)
+gtest_discover_tests(test_worker_service DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+
 # Whole jobs through dem::run_job and their record (result.json, samples.csv).
 dem_add_test(test_triaxial_job test_triaxial_job.cpp)
 target_link_libraries(test_triaxial_job PRIVATE demjob)

@@ -1,0 +1,151 @@
+#include "job_service.hpp"
+
+#include <google/protobuf/util/message_differencer.h>
+
+#include <chrono>
+
+#include "status.hpp"
+
+namespace dem::server {
+namespace {
+
+constexpr int kSamplesPerRound = 500;
+constexpr std::chrono::milliseconds kWatchPoll{500};
+
+bool same(const google::protobuf::Message& a, const google::protobuf::Message& b) {
+  return google::protobuf::util::MessageDifferencer::Equals(a, b);
+}
+
+}  // namespace
+
+grpc::Status JobService::SubmitJob(grpc::ServerContext*, const v1::SubmitJobRequest* request,
+                                   v1::SubmitJobResponse* response) {
+  return guarded("SubmitJob", [&] {
+    *response->mutable_job() = store_.submit(request->spec(), request->sweep());
+    return grpc::Status::OK;
+  });
+}
+
+grpc::Status JobService::GetJob(grpc::ServerContext*, const v1::GetJobRequest* request, v1::Job* response) {
+  return guarded("GetJob", [&] {
+    *response = store_.get_job(request->id());
+    return grpc::Status::OK;
+  });
+}
+
+grpc::Status JobService::ListJobs(grpc::ServerContext*, const v1::ListJobsRequest* request,
+                                  v1::ListJobsResponse* response) {
+  return guarded("ListJobs", [&] {
+    JobFilter filter{request->state(), request->kind(), request->sweep()};
+    JobPage page = store_.list_jobs(filter, request->page_size(), request->page_token());
+    for (v1::Job& job : page.jobs) {
+      // A listing leaves out packings (up to 256 MiB each); GetJob has the whole spec.
+      job.mutable_spec()->clear_packing();
+      *response->add_jobs() = std::move(job);
+    }
+    response->set_next_page_token(page.next_page_token);
+    return grpc::Status::OK;
+  });
+}
+
+grpc::Status JobService::CancelJob(grpc::ServerContext*, const v1::CancelJobRequest* request, v1::Job* response) {
+  return guarded("CancelJob", [&] {
+    *response = store_.cancel(request->id());
+    return grpc::Status::OK;
+  });
+}
+
+grpc::Status JobService::WatchJob(grpc::ServerContext* context, const v1::WatchJobRequest* request,
+                                  grpc::ServerWriter<v1::WatchJobResponse>* writer) {
+  return watch(
+      *request, [&](const v1::WatchJobResponse& event) { return writer->Write(event); },
+      [&] { return context->IsCancelled(); });
+}
+
+grpc::Status JobService::watch(const v1::WatchJobRequest& request,
+                               const std::function<bool(const v1::WatchJobResponse&)>& write,
+                               const std::function<bool()>& cancelled) {
+  return guarded("WatchJob", [&]() -> grpc::Status {
+    const std::int64_t id = request.id();
+    const grpc::Status gone(grpc::StatusCode::CANCELLED, "the watcher went away");
+    std::uint64_t version = hub_.version(id);
+    v1::Job job = store_.get_job(id);
+    v1::WatchJobResponse event;
+    *event.mutable_job() = job;
+    if (!write(event)) return gone;
+    v1::JobState last_state = job.state();
+    v1::Progress last_progress = job.progress();
+    std::int64_t last_seq = request.after_seq();
+    for (;;) {
+      // Samples first, then the job: once the job reads as ended, one more pass sends any sample
+      // committed between the two reads (no sample is stored after the job ends).
+      bool more = false;
+      do {
+        const std::vector<v1::Sample> samples = store_.samples_after(id, last_seq, kSamplesPerRound);
+        for (const v1::Sample& s : samples) {
+          event.Clear();
+          *event.mutable_sample() = s;
+          if (!write(event)) return gone;
+          last_seq = s.seq();
+        }
+        more = static_cast<int>(samples.size()) == kSamplesPerRound;
+        if (more && cancelled()) return gone;
+      } while (more);
+      job = store_.get_job(id);
+      if (is_terminal(job.state())) {
+        for (;;) {
+          const std::vector<v1::Sample> samples = store_.samples_after(id, last_seq, kSamplesPerRound);
+          if (samples.empty()) break;
+          for (const v1::Sample& s : samples) {
+            event.Clear();
+            *event.mutable_sample() = s;
+            if (!write(event)) return gone;
+            last_seq = s.seq();
+          }
+        }
+        event.Clear();
+        *event.mutable_job() = job;
+        if (!write(event)) return gone;
+        return grpc::Status::OK;
+      }
+      if (!same(job.progress(), last_progress)) {
+        last_progress = job.progress();
+        event.Clear();
+        *event.mutable_progress() = last_progress;
+        if (!write(event)) return gone;
+      }
+      if (job.state() != last_state) {
+        last_state = job.state();
+        event.Clear();
+        *event.mutable_job() = job;
+        if (!write(event)) return gone;
+      }
+      if (cancelled()) return gone;
+      if (!hub_.wait(id, version, kWatchPoll)) {
+        return {grpc::StatusCode::UNAVAILABLE, "dem-server is shutting down"};
+      }
+      version = hub_.version(id);
+    }
+  });
+}
+
+grpc::Status JobService::GetResults(grpc::ServerContext*, const v1::GetResultsRequest* request,
+                                    v1::GetResultsResponse* response) {
+  return guarded("GetResults", [&] {
+    JobResults r = store_.results(request->id());
+    *response->mutable_job() = std::move(r.job);
+    response->set_result_json(std::move(r.result_json));
+    for (v1::Sample& s : r.samples) *response->add_samples() = std::move(s);
+    return grpc::Status::OK;
+  });
+}
+
+grpc::Status JobService::ListSweeps(grpc::ServerContext*, const v1::ListSweepsRequest*,
+                                    v1::ListSweepsResponse* response) {
+  return guarded("ListSweeps", [&] {
+    for (v1::Sweep& s : store_.list_sweeps()) *response->add_sweeps() = std::move(s);
+    return grpc::Status::OK;
+  });
+}
+
+}  // namespace dem::server

@@ -1,0 +1,38 @@
+#pragma once
+// dem.v1.JobService over the store (sync gRPC API).
+#include <functional>
+
+#include "dem/v1/dem.grpc.pb.h"
+#include "sample_hub.hpp"
+#include "store.hpp"
+
+namespace dem::server {
+
+class JobService final : public v1::JobService::Service {
+ public:
+  JobService(Store& store, SampleHub& hub) : store_(store), hub_(hub) {}
+
+  grpc::Status SubmitJob(grpc::ServerContext*, const v1::SubmitJobRequest* request,
+                         v1::SubmitJobResponse* response) override;
+  grpc::Status GetJob(grpc::ServerContext*, const v1::GetJobRequest* request, v1::Job* response) override;
+  grpc::Status ListJobs(grpc::ServerContext*, const v1::ListJobsRequest* request,
+                        v1::ListJobsResponse* response) override;
+  grpc::Status CancelJob(grpc::ServerContext*, const v1::CancelJobRequest* request, v1::Job* response) override;
+  grpc::Status WatchJob(grpc::ServerContext* context, const v1::WatchJobRequest* request,
+                        grpc::ServerWriter<v1::WatchJobResponse>* writer) override;
+  grpc::Status GetResults(grpc::ServerContext*, const v1::GetResultsRequest* request,
+                          v1::GetResultsResponse* response) override;
+  grpc::Status ListSweeps(grpc::ServerContext*, const v1::ListSweepsRequest* request,
+                          v1::ListSweepsResponse* response) override;
+
+  /// WatchJob without gRPC: `write` sends one event (false: the client is gone), `cancelled` says
+  /// whether the client gave up. Returns when the job has ended and everything was sent.
+  grpc::Status watch(const v1::WatchJobRequest& request, const std::function<bool(const v1::WatchJobResponse&)>& write,
+                     const std::function<bool()>& cancelled);
+
+ private:
+  Store& store_;
+  SampleHub& hub_;
+};
+
+}  // namespace dem::server

@@ -1,0 +1,874 @@
+#include "store.hpp"
+
+#include <sqlite3.h>
+
+#include <chrono>
+#include <cstdio>
+#include <iostream>
+#include <mutex>
+#include <random>
+#include <unordered_map>
+#include <utility>
+
+#include "bounds_key.hpp"
+#include "convert.hpp"
+
+namespace dem::server {
+
+std::int64_t unix_ms() {
+  using namespace std::chrono;
+  return duration_cast<milliseconds>(system_clock::now().time_since_epoch()).count();
+}
+
+bool is_terminal(v1::JobState state) {
+  return state == v1::JOB_STATE_SUCCEEDED || state == v1::JOB_STATE_FAILED || state == v1::JOB_STATE_CANCELLED;
+}
+
+namespace {
+
+using Code = RequestError::Code;
+
+// --- A thin, checked SQLite layer ------------------------------------------------------------------
+
+class Db {
+ public:
+  explicit Db(const std::string& path) {
+    const int rc = sqlite3_open_v2(path.c_str(), &db_, SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE | SQLITE_OPEN_FULLMUTEX,
+                                   nullptr);
+    if (rc != SQLITE_OK) {
+      const std::string msg = db_ ? sqlite3_errmsg(db_) : sqlite3_errstr(rc);
+      sqlite3_close(db_);
+      db_ = nullptr;
+      throw StoreError("cannot open database " + path + ": " + msg);
+    }
+    check(sqlite3_extended_result_codes(db_, 1), "sqlite3_extended_result_codes", nullptr);
+    check(sqlite3_busy_timeout(db_, 10000), "sqlite3_busy_timeout", nullptr);
+  }
+  ~Db() {
+    for (auto& [sql, stmt] : stmts_) sqlite3_finalize(stmt);  // returns the last step's error: already reported
+    const int rc = sqlite3_close(db_);
+    if (rc != SQLITE_OK) std::cerr << "dem-server: closing the database failed: " << sqlite3_errstr(rc) << std::endl;
+  }
+  Db(const Db&) = delete;
+  Db& operator=(const Db&) = delete;
+
+  sqlite3* get() const { return db_; }
+
+  [[noreturn]] void raise(int rc, const char* what, const char* sql) const {
+    std::string msg = std::string("SQLite ") + what + " failed (" + sqlite3_errstr(rc) + "): " + sqlite3_errmsg(db_);
+    if (sql) msg += " [SQL: " + std::string(sql) + "]";
+    throw StoreError(msg);
+  }
+  void check(int rc, const char* what, const char* sql) const {
+    if (rc != SQLITE_OK) raise(rc, what, sql);
+  }
+
+  /// Runs one or more statements without results.
+  void exec(const char* sql) {
+    char* err = nullptr;
+    const int rc = sqlite3_exec(db_, sql, nullptr, nullptr, &err);
+    if (rc != SQLITE_OK) {
+      std::string msg = std::string("SQLite exec failed (") + sqlite3_errstr(rc) + "): " + (err ? err : sqlite3_errmsg(db_)) +
+                        " [SQL: " + sql + "]";
+      sqlite3_free(err);
+      throw StoreError(msg);
+    }
+  }
+
+  sqlite3_stmt* prepared(const char* sql) {
+    auto it = stmts_.find(sql);
+    if (it != stmts_.end()) return it->second;
+    sqlite3_stmt* stmt = nullptr;
+    check(sqlite3_prepare_v3(db_, sql, -1, SQLITE_PREPARE_PERSISTENT, &stmt, nullptr), "prepare", sql);
+    stmts_.emplace(sql, stmt);
+    return stmt;
+  }
+
+ private:
+  sqlite3* db_ = nullptr;
+  std::unordered_map<std::string, sqlite3_stmt*> stmts_;
+};
+
+/// One use of a cached prepared statement; reset on destruction.
+class Query {
+ public:
+  Query(Db& db, const char* sql) : db_(db), sql_(sql), stmt_(db.prepared(sql)) {}
+  ~Query() {
+    sqlite3_reset(stmt_);
+    sqlite3_clear_bindings(stmt_);
+  }
+  Query(const Query&) = delete;
+  Query& operator=(const Query&) = delete;
+
+  Query& i64(int i, std::int64_t v) {
+    db_.check(sqlite3_bind_int64(stmt_, i, v), "bind", sql_);
+    return *this;
+  }
+  Query& text(int i, const std::string& v) {
+    db_.check(sqlite3_bind_text(stmt_, i, v.data(), static_cast<int>(v.size()), SQLITE_TRANSIENT), "bind", sql_);
+    return *this;
+  }
+  Query& text_or_null(int i, const std::string& v) { return v.empty() ? null(i) : text(i, v); }
+  Query& blob(int i, const std::string& v) {
+    db_.check(sqlite3_bind_blob(stmt_, i, v.data(), static_cast<int>(v.size()), SQLITE_TRANSIENT), "bind", sql_);
+    return *this;
+  }
+  Query& null(int i) {
+    db_.check(sqlite3_bind_null(stmt_, i), "bind", sql_);
+    return *this;
+  }
+
+  /// True when a row is ready, false when done.
+  bool step() {
+    const int rc = sqlite3_step(stmt_);
+    if (rc == SQLITE_ROW) return true;
+    if (rc == SQLITE_DONE) return false;
+    db_.raise(rc, "step", sql_);
+  }
+  /// A statement without a result row.
+  void run() {
+    if (step()) throw StoreError(std::string("unexpected result row [SQL: ") + sql_ + "]");
+  }
+  int changes() const { return sqlite3_changes(db_.get()); }
+
+  std::int64_t col_i64(int c) const { return sqlite3_column_int64(stmt_, c); }
+  bool col_null(int c) const { return sqlite3_column_type(stmt_, c) == SQLITE_NULL; }
+  std::string col_text(int c) const {
+    const unsigned char* p = sqlite3_column_text(stmt_, c);
+    const int n = sqlite3_column_bytes(stmt_, c);
+    return p ? std::string(reinterpret_cast<const char*>(p), static_cast<std::size_t>(n)) : std::string();
+  }
+  std::string col_blob(int c) const {
+    const void* p = sqlite3_column_blob(stmt_, c);
+    const int n = sqlite3_column_bytes(stmt_, c);
+    return p ? std::string(static_cast<const char*>(p), static_cast<std::size_t>(n)) : std::string();
+  }
+
+ private:
+  Db& db_;
+  const char* sql_;
+  sqlite3_stmt* stmt_;
+};
+
+/// BEGIN IMMEDIATE ... COMMIT; rolled back unless committed.
+class Transaction {
+ public:
+  explicit Transaction(Db& db) : db_(db) { db_.exec("BEGIN IMMEDIATE"); }
+  ~Transaction() {
+    if (!done_) sqlite3_exec(db_.get(), "ROLLBACK", nullptr, nullptr, nullptr);  // nothing to do on failure
+  }
+  Transaction(const Transaction&) = delete;
+  Transaction& operator=(const Transaction&) = delete;
+  void commit() {
+    db_.exec("COMMIT");
+    done_ = true;
+  }
+
+ private:
+  Db& db_;
+  bool done_ = false;
+};
+
+// --- Schema -----------------------------------------------------------------------------------------
+
+// Applied in order, each in one transaction with its user_version. Never edit a released entry;
+// append a new one.
+const char* const kMigrations[] = {
+    // 1: jobs, samples, cached porosity bounds, sweeps.
+    R"sql(
+CREATE TABLE sweeps (
+  name TEXT PRIMARY KEY,
+  create_time_ms INTEGER NOT NULL
+) WITHOUT ROWID;
+CREATE TABLE jobs (
+  id INTEGER PRIMARY KEY AUTOINCREMENT,
+  kind INTEGER NOT NULL,
+  state INTEGER NOT NULL,
+  spec BLOB NOT NULL,                      -- serialized dem.v1.JobSpec
+  sweep TEXT REFERENCES sweeps(name),
+  depends_on INTEGER REFERENCES jobs(id),
+  bounds_key TEXT,
+  attempt INTEGER NOT NULL DEFAULT 0,
+  lease_id TEXT,
+  worker TEXT NOT NULL DEFAULT '',
+  lease_deadline_ms INTEGER,
+  cancel_requested INTEGER NOT NULL DEFAULT 0,
+  create_time_ms INTEGER NOT NULL,
+  start_time_ms INTEGER NOT NULL DEFAULT 0,
+  end_time_ms INTEGER NOT NULL DEFAULT 0,
+  error TEXT NOT NULL DEFAULT '',
+  progress BLOB,                           -- serialized dem.v1.Progress, the last reported
+  result_json TEXT NOT NULL DEFAULT '',
+  result BLOB                              -- serialized dem.v1.CompleteRequest (bounds, macro, porosity, rd)
+);
+CREATE INDEX jobs_by_state ON jobs(state, id);
+CREATE INDEX jobs_by_sweep ON jobs(sweep, id);
+CREATE INDEX jobs_by_depends_on ON jobs(depends_on, state);
+CREATE INDEX jobs_by_bounds_key ON jobs(bounds_key, kind, state);
+CREATE INDEX jobs_by_lease_deadline ON jobs(state, lease_deadline_ms);
+CREATE TABLE samples (
+  job_id INTEGER NOT NULL REFERENCES jobs(id),
+  seq INTEGER NOT NULL,
+  data BLOB NOT NULL,                      -- serialized dem.v1.Sample
+  PRIMARY KEY (job_id, seq)
+) WITHOUT ROWID;
+CREATE TABLE bounds_cache (
+  key TEXT PRIMARY KEY,
+  job_id INTEGER NOT NULL REFERENCES jobs(id),
+  bounds BLOB NOT NULL,                    -- serialized dem.v1.PorosityBounds, with the REFD path
+  create_time_ms INTEGER NOT NULL
+) WITHOUT ROWID;
+)sql",
+};
+constexpr int kMigrationCount = static_cast<int>(sizeof kMigrations / sizeof kMigrations[0]);
+static_assert(kMigrationCount == Store::kSchemaVersion, "one migration per schema version");
+
+#define DEM_JOB_COLUMNS                                                                                        \
+  "id, kind, state, spec, sweep, depends_on, attempt, worker, create_time_ms, start_time_ms, end_time_ms, "  \
+  "error, progress, cancel_requested, result, "                                                              \
+  "(SELECT coalesce(max(seq), 0) FROM samples WHERE samples.job_id = jobs.id)"
+
+template <class Message>
+Message parse(const std::string& bytes, const char* what, std::int64_t id) {
+  Message m;
+  if (!m.ParseFromString(bytes)) throw StoreError(std::string("corrupt ") + what + " of job " + std::to_string(id));
+  return m;
+}
+
+std::string serialize(const google::protobuf::Message& m) {
+  std::string out;
+  if (!m.SerializeToString(&out)) throw StoreError(std::string("cannot serialize ") + m.GetTypeName());
+  return out;
+}
+
+v1::Job job_from_row(const Query& q) {
+  v1::Job job;
+  const std::int64_t id = q.col_i64(0);
+  job.set_id(id);
+  job.set_name("jobs/" + std::to_string(id));
+  *job.mutable_spec() = parse<v1::JobSpec>(q.col_blob(3), "spec", id);
+  job.set_state(static_cast<v1::JobState>(q.col_i64(2)));
+  job.set_sweep(q.col_text(4));
+  job.set_depends_on(q.col_i64(5));
+  job.set_attempt(static_cast<std::int32_t>(q.col_i64(6)));
+  job.set_worker(q.col_text(7));
+  job.set_create_time_ms(q.col_i64(8));
+  job.set_start_time_ms(q.col_i64(9));
+  job.set_end_time_ms(q.col_i64(10));
+  job.set_error(q.col_text(11));
+  if (!q.col_null(12)) *job.mutable_progress() = parse<v1::Progress>(q.col_blob(12), "progress", id);
+  job.set_cancel_requested(q.col_i64(13) != 0);
+  if (!q.col_null(14)) {
+    const auto r = parse<v1::CompleteRequest>(q.col_blob(14), "result", id);
+    if (r.has_macro()) *job.mutable_macro() = r.macro();
+    job.set_porosity(r.porosity());
+    job.set_rd_reached(r.rd_reached());
+    if (r.has_bounds()) *job.mutable_bounds() = r.bounds();
+  }
+  if (!job.has_bounds() && job.spec().has_bounds()) *job.mutable_bounds() = job.spec().bounds();
+  job.set_sample_count(q.col_i64(15));
+  return job;
+}
+
+std::string job_label(std::int64_t id, v1::JobKind kind) {
+  const char* k = "unknown";
+  switch (kind) {
+    case v1::JOB_KIND_POROSITY_BOUNDS: k = "porosity-bounds"; break;
+    case v1::JOB_KIND_SAMPLE: k = "sample"; break;
+    case v1::JOB_KIND_TRIAXIAL: k = "triaxial"; break;
+    default: break;
+  }
+  return "job " + std::to_string(id) + " (" + k + ")";
+}
+
+std::string new_lease_id() {
+  static std::mutex mu;
+  static std::random_device device;
+  std::lock_guard lock(mu);
+  std::string id;
+  char buf[9];
+  for (int i = 0; i < 4; ++i) {
+    std::snprintf(buf, sizeof buf, "%08x", static_cast<unsigned>(device()));
+    id += buf;
+  }
+  return id;
+}
+
+bool valid_sweep_name(const std::string& s) {
+  if (s.empty() || s.size() > 64) return false;
+  for (char c : s) {
+    const bool ok = (c >= 'A' && c <= 'Z') || (c >= 'a' && c <= 'z') || (c >= '0' && c <= '9') || c == '.' ||
+                    c == '_' || c == '-';
+    if (!ok) return false;
+  }
+  return true;
+}
+
+RequestError not_found(std::int64_t id) {
+  return RequestError(Code::NotFound, "job " + std::to_string(id) + " not found");
+}
+
+}  // namespace
+
+void validate_submission(const v1::JobSpec& spec, const std::string& sweep) {
+  if (!sweep.empty() && !valid_sweep_name(sweep))
+    throw RequestError(Code::InvalidArgument,
+                       "sweep = \"" + sweep + "\": allowed 1 to 64 characters of [A-Za-z0-9._-]");
+  try {
+    wire::from_proto(spec, 1).validate();
+  } catch (const std::invalid_argument& e) {
+    throw RequestError(Code::InvalidArgument, e.what());
+  }
+}
+
+// --- Store ------------------------------------------------------------------------------------------
+
+struct Store::Impl {
+  Impl(const std::string& path, StoreOptions opts) : options(std::move(opts)), db(path) {}
+
+  StoreOptions options;
+  std::mutex mu;
+  Db db;
+
+  /// What one operation did, delivered after commit and unlock.
+  struct Effects {
+    Change change;
+    std::vector<std::string> log;
+    void touched(std::int64_t id) { change.jobs.push_back(id); }
+  };
+
+  void deliver(const Effects& fx) const {
+    for (const std::string& line : fx.log) {
+      if (options.log) {
+        options.log(line);
+      } else {
+        std::cerr << "dem-server: " << line << std::endl;
+      }
+    }
+    if (options.on_change && (!fx.change.jobs.empty() || fx.change.queued)) options.on_change(fx.change);
+  }
+
+  int user_version() {
+    Query q(db, "PRAGMA user_version");
+    if (!q.step()) throw StoreError("PRAGMA user_version returned nothing");
+    return static_cast<int>(q.col_i64(0));
+  }
+
+  void configure() {
+    {
+      Query q(db, "PRAGMA journal_mode=WAL");
+      const std::string mode = q.step() ? q.col_text(0) : std::string();
+      if (mode != "wal") throw StoreError("cannot switch the database to WAL mode (journal_mode is \"" + mode + "\")");
+    }
+    db.exec("PRAGMA synchronous=FULL");
+    db.exec("PRAGMA foreign_keys=ON");
+    Query q(db, "PRAGMA foreign_keys");
+    if (!q.step() || q.col_i64(0) != 1) throw StoreError("cannot enable foreign keys");
+  }
+
+  void migrate(const std::string& path) {
+    for (;;) {
+      Transaction txn(db);
+      const int version = user_version();
+      if (version > Store::kSchemaVersion)
+        throw StoreError("database " + path + " has schema version " + std::to_string(version) +
+                         ", newer than this dem-server supports (" + std::to_string(Store::kSchemaVersion) +
+                         "): use a newer dem-server");
+      if (version == Store::kSchemaVersion) {
+        txn.commit();
+        return;
+      }
+      db.exec(kMigrations[version]);
+      db.exec(("PRAGMA user_version = " + std::to_string(version + 1)).c_str());
+      txn.commit();
+    }
+  }
+
+  std::optional<v1::Job> find(std::int64_t id) {
+    Query q(db, "SELECT " DEM_JOB_COLUMNS " FROM jobs WHERE id = ?1");
+    q.i64(1, id);
+    if (!q.step()) return std::nullopt;
+    return job_from_row(q);
+  }
+  v1::Job load(std::int64_t id) {
+    auto job = find(id);
+    if (!job) throw not_found(id);
+    return *std::move(job);
+  }
+
+  std::int64_t insert_job(const v1::JobSpec& spec, v1::JobState state, const std::string& sweep,
+                          std::int64_t depends_on, const std::string& key, std::int64_t now) {
+    Query q(db,
+            "INSERT INTO jobs (kind, state, spec, sweep, depends_on, bounds_key, create_time_ms) "
+            "VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7)");
+    q.i64(1, spec.kind()).i64(2, state).blob(3, serialize(spec)).text_or_null(4, sweep);
+    if (depends_on > 0) {
+      q.i64(5, depends_on);
+    } else {
+      q.null(5);
+    }
+    q.text_or_null(6, key).i64(7, now).run();
+    return sqlite3_last_insert_rowid(db.get());
+  }
+
+  std::optional<v1::PorosityBounds> cached_bounds(const std::string& key) {
+    Query q(db, "SELECT bounds, job_id FROM bounds_cache WHERE key = ?1");
+    q.text(1, key);
+    if (!q.step()) return std::nullopt;
+    return parse<v1::PorosityBounds>(q.col_blob(0), "cached bounds", q.col_i64(1));
+  }
+
+  /// A porosity-bounds job with this key that has not ended, or 0.
+  std::int64_t active_bounds_job(const std::string& key) {
+    Query q(db,
+            "SELECT id FROM jobs WHERE bounds_key = ?1 AND kind = ?2 AND state IN (?3, ?4, ?5) "
+            "ORDER BY id LIMIT 1");
+    q.text(1, key).i64(2, v1::JOB_KIND_POROSITY_BOUNDS);
+    q.i64(3, v1::JOB_STATE_WAITING).i64(4, v1::JOB_STATE_QUEUED).i64(5, v1::JOB_STATE_RUNNING);
+    return q.step() ? q.col_i64(0) : 0;
+  }
+
+  std::vector<std::int64_t> waiting_dependents(std::int64_t bounds_job) {
+    std::vector<std::int64_t> ids;
+    Query q(db, "SELECT id FROM jobs WHERE depends_on = ?1 AND state = ?2 ORDER BY id");
+    q.i64(1, bounds_job).i64(2, v1::JOB_STATE_WAITING);
+    while (q.step()) ids.push_back(q.col_i64(0));
+    return ids;
+  }
+
+  /// A porosity-bounds job succeeded: cache its bounds and queue every job waiting for them.
+  void resolve_dependents(std::int64_t bounds_job, const v1::PorosityBounds& bounds, std::int64_t now, Effects& fx) {
+    std::string key;
+    {
+      Query q(db, "SELECT bounds_key FROM jobs WHERE id = ?1");
+      q.i64(1, bounds_job);
+      if (q.step()) key = q.col_text(0);
+    }
+    const std::string blob = serialize(bounds);
+    if (!key.empty()) {
+      Query q(db,
+              "INSERT INTO bounds_cache (key, job_id, bounds, create_time_ms) VALUES (?1, ?2, ?3, ?4) "
+              "ON CONFLICT (key) DO NOTHING");
+      q.text(1, key).i64(2, bounds_job).blob(3, blob).i64(4, now).run();
+    }
+    for (std::int64_t id : waiting_dependents(bounds_job)) {
+      v1::JobSpec spec;
+      {
+        Query q(db, "SELECT spec FROM jobs WHERE id = ?1");
+        q.i64(1, id);
+        if (!q.step()) throw StoreError("job " + std::to_string(id) + " vanished");
+        spec = parse<v1::JobSpec>(q.col_blob(0), "spec", id);
+      }
+      *spec.mutable_bounds() = bounds;
+      spec.set_bounds_given(false);
+      Query u(db, "UPDATE jobs SET spec = ?2, state = ?3 WHERE id = ?1");
+      u.i64(1, id).blob(2, serialize(spec)).i64(3, v1::JOB_STATE_QUEUED).run();
+      fx.touched(id);
+      fx.change.queued = true;
+      fx.log.push_back(job_label(id, spec.kind()) + " queued: porosity bounds from job " + std::to_string(bounds_job));
+    }
+  }
+
+  /// A porosity-bounds job failed or was cancelled: every job waiting for it fails.
+  void fail_dependents(std::int64_t bounds_job, const std::string& error, std::int64_t now, Effects& fx) {
+    for (std::int64_t id : waiting_dependents(bounds_job)) {
+      Query u(db, "UPDATE jobs SET state = ?2, error = ?3, end_time_ms = ?4 WHERE id = ?1");
+      u.i64(1, id).i64(2, v1::JOB_STATE_FAILED).text(3, error).i64(4, now).run();
+      fx.touched(id);
+      fx.log.push_back("job " + std::to_string(id) + " failed: " + error);
+    }
+  }
+
+  /// A job ended without success: its own row, then its dependents.
+  void end_unsuccessfully(std::int64_t id, v1::JobKind kind, v1::JobState state, const std::string& error,
+                          std::int64_t now, Effects& fx) {
+    Query u(db,
+            "UPDATE jobs SET state = ?2, error = ?3, end_time_ms = ?4, lease_deadline_ms = NULL WHERE id = ?1");
+    u.i64(1, id).i64(2, state).text(3, error).i64(4, now).run();
+    fx.touched(id);
+    fx.log.push_back(job_label(id, kind) + (state == v1::JOB_STATE_CANCELLED ? " cancelled: " : " failed: ") + error);
+    if (kind == v1::JOB_KIND_POROSITY_BOUNDS) {
+      const std::string why = "porosity-bounds job " + std::to_string(id) +
+                              (state == v1::JOB_STATE_CANCELLED ? " was cancelled" : " failed: " + error);
+      fail_dependents(id, why, now, fx);
+    }
+  }
+
+  struct LeaseRow {
+    v1::JobState state;
+    v1::JobKind kind;
+    std::string lease_id;
+    bool cancel_requested;
+    std::int64_t max_seq;
+  };
+  LeaseRow lease_row(std::int64_t id) {
+    Query q(db,
+            "SELECT state, kind, coalesce(lease_id, ''), cancel_requested, "
+            "(SELECT coalesce(max(seq), 0) FROM samples WHERE samples.job_id = jobs.id) FROM jobs WHERE id = ?1");
+    q.i64(1, id);
+    if (!q.step()) throw not_found(id);
+    return {static_cast<v1::JobState>(q.col_i64(0)), static_cast<v1::JobKind>(q.col_i64(1)), q.col_text(2),
+            q.col_i64(3) != 0, q.col_i64(4)};
+  }
+  static void require_current(const LeaseRow& row, const std::string& lease_id, std::int64_t id) {
+    if (row.state != v1::JOB_STATE_RUNNING || row.lease_id.empty() || row.lease_id != lease_id)
+      throw RequestError(Code::FailedPrecondition,
+                         "lease " + lease_id + " is not current for job " + std::to_string(id));
+  }
+};
+
+Store::Store(const std::string& path, StoreOptions options) : impl_(std::make_unique<Impl>(path, std::move(options))) {
+  impl_->configure();
+  impl_->migrate(path);
+}
+
+Store::~Store() = default;
+
+int Store::schema_version() {
+  std::lock_guard lock(impl_->mu);
+  return impl_->user_version();
+}
+
+std::int64_t Store::lease_timeout_ms() const { return impl_->options.lease_timeout_ms; }
+
+v1::Job Store::submit(const v1::JobSpec& spec_in, const std::string& sweep, std::int64_t now) {
+  validate_submission(spec_in, sweep);
+  v1::JobSpec spec = spec_in;
+  Impl::Effects fx;
+  v1::Job job;
+  {
+    std::lock_guard lock(impl_->mu);
+    Transaction txn(impl_->db);
+    if (!sweep.empty()) {
+      Query q(impl_->db, "INSERT INTO sweeps (name, create_time_ms) VALUES (?1, ?2) ON CONFLICT (name) DO NOTHING");
+      q.text(1, sweep).i64(2, now).run();
+    }
+    v1::JobState state = v1::JOB_STATE_QUEUED;
+    std::int64_t depends_on = 0;
+    std::string key;
+    std::string note;
+    if (spec.kind() == v1::JOB_KIND_POROSITY_BOUNDS) {
+      key = bounds_key(spec);
+    } else if (needs_bounds(spec)) {
+      key = bounds_key(spec);
+      if (auto cached = impl_->cached_bounds(key)) {
+        *spec.mutable_bounds() = *std::move(cached);
+        spec.set_bounds_given(false);
+        note = " (cached porosity bounds)";
+      } else {
+        depends_on = impl_->active_bounds_job(key);
+        if (depends_on == 0) {
+          depends_on = impl_->insert_job(bounds_job_spec(spec), v1::JOB_STATE_QUEUED, {}, 0, key, now);
+          fx.touched(depends_on);
+          fx.change.queued = true;
+          fx.log.push_back(job_label(depends_on, v1::JOB_KIND_POROSITY_BOUNDS) + " submitted: queued");
+        }
+        state = v1::JOB_STATE_WAITING;
+        note = " for porosity-bounds job " + std::to_string(depends_on);
+      }
+    }
+    const std::int64_t id = impl_->insert_job(spec, state, sweep, depends_on, key, now);
+    job = impl_->load(id);
+    txn.commit();
+    fx.touched(id);
+    if (state == v1::JOB_STATE_QUEUED) fx.change.queued = true;
+    fx.log.push_back(job_label(id, spec.kind()) + " submitted: " + wire::state_name(state) + note);
+  }
+  impl_->deliver(fx);
+  return job;
+}
+
+v1::Job Store::get_job(std::int64_t id) {
+  std::lock_guard lock(impl_->mu);
+  return impl_->load(id);
+}
+
+std::int64_t Store::job_count() {
+  std::lock_guard lock(impl_->mu);
+  Query q(impl_->db, "SELECT count(*) FROM jobs");
+  return q.step() ? q.col_i64(0) : 0;
+}
+
+JobPage Store::list_jobs(const JobFilter& filter, int page_size, const std::string& page_token) {
+  if (page_size < 0 || page_size > kMaxPageSize)
+    throw RequestError(Code::InvalidArgument, "page_size = " + std::to_string(page_size) + ": allowed 0 (default " +
+                                                  std::to_string(kDefaultPageSize) + ") to " +
+                                                  std::to_string(kMaxPageSize));
+  if (page_size == 0) page_size = kDefaultPageSize;
+  std::int64_t after = 0;
+  if (!page_token.empty()) {
+    bool ok = page_token.size() <= 18;
+    for (char c : page_token) ok = ok && c >= '0' && c <= '9';
+    if (ok) after = std::stoll(page_token);
+    if (!ok || after <= 0)
+      throw RequestError(Code::InvalidArgument, "page_token = \"" + page_token + "\": not a token from ListJobs");
+  }
+  JobPage page;
+  std::lock_guard lock(impl_->mu);
+  Query q(impl_->db,
+          "SELECT " DEM_JOB_COLUMNS
+          " FROM jobs WHERE id > ?1 AND (?2 = 0 OR state = ?2) AND (?3 = 0 OR kind = ?3) "
+          "AND (?4 = '' OR sweep = ?4) ORDER BY id LIMIT ?5");
+  q.i64(1, after).i64(2, filter.state).i64(3, filter.kind).text(4, filter.sweep).i64(5, page_size + 1);
+  while (q.step()) {
+    if (static_cast<int>(page.jobs.size()) == page_size) {
+      page.next_page_token = std::to_string(page.jobs.back().id());
+      break;
+    }
+    page.jobs.push_back(job_from_row(q));
+  }
+  return page;
+}
+
+v1::Job Store::cancel(std::int64_t id, std::int64_t now) {
+  Impl::Effects fx;
+  v1::Job job;
+  {
+    std::lock_guard lock(impl_->mu);
+    Transaction txn(impl_->db);
+    const Impl::LeaseRow row = impl_->lease_row(id);
+    switch (row.state) {
+      case v1::JOB_STATE_WAITING:
+      case v1::JOB_STATE_QUEUED:
+        impl_->end_unsuccessfully(id, row.kind, v1::JOB_STATE_CANCELLED, "cancelled by user", now, fx);
+        break;
+      case v1::JOB_STATE_RUNNING:
+        if (!row.cancel_requested) {
+          Query u(impl_->db, "UPDATE jobs SET cancel_requested = 1 WHERE id = ?1");
+          u.i64(1, id).run();
+          fx.touched(id);
+          fx.log.push_back(job_label(id, row.kind) + ": cancel requested");
+        }
+        break;
+      case v1::JOB_STATE_SUCCEEDED:
+        throw RequestError(Code::FailedPrecondition, "job " + std::to_string(id) + " has already succeeded");
+      case v1::JOB_STATE_FAILED:
+        throw RequestError(Code::FailedPrecondition, "job " + std::to_string(id) + " has already failed");
+      case v1::JOB_STATE_CANCELLED:
+        throw RequestError(Code::FailedPrecondition, "job " + std::to_string(id) + " has already been cancelled");
+      default:
+        throw StoreError("job " + std::to_string(id) + " has an unknown state " + std::to_string(row.state));
+    }
+    job = impl_->load(id);
+    txn.commit();
+  }
+  impl_->deliver(fx);
+  return job;
+}
+
+std::vector<v1::Sample> Store::samples_after(std::int64_t id, std::int64_t after_seq, int limit) {
+  std::vector<v1::Sample> out;
+  std::lock_guard lock(impl_->mu);
+  Query q(impl_->db, "SELECT data FROM samples WHERE job_id = ?1 AND seq > ?2 ORDER BY seq LIMIT ?3");
+  q.i64(1, id).i64(2, after_seq).i64(3, limit > 0 ? limit : -1);
+  while (q.step()) out.push_back(parse<v1::Sample>(q.col_blob(0), "sample", id));
+  return out;
+}
+
+JobResults Store::results(std::int64_t id) {
+  JobResults r;
+  std::lock_guard lock(impl_->mu);  // the job and its samples agree: every write takes this lock too
+  r.job = impl_->load(id);
+  {
+    Query q(impl_->db, "SELECT result_json FROM jobs WHERE id = ?1");
+    q.i64(1, id);
+    if (q.step() && r.job.state() == v1::JOB_STATE_SUCCEEDED) r.result_json = q.col_text(0);
+  }
+  {
+    Query q(impl_->db, "SELECT data FROM samples WHERE job_id = ?1 ORDER BY seq");
+    q.i64(1, id);
+    while (q.step()) r.samples.push_back(parse<v1::Sample>(q.col_blob(0), "sample", id));
+  }
+  return r;
+}
+
+std::vector<v1::Sweep> Store::list_sweeps() {
+  std::vector<v1::Sweep> out;
+  std::lock_guard lock(impl_->mu);
+  Query q(impl_->db,
+          "SELECT name, create_time_ms, (SELECT count(*) FROM jobs WHERE jobs.sweep = sweeps.name) "
+          "FROM sweeps ORDER BY name");
+  while (q.step()) {
+    v1::Sweep& s = out.emplace_back();
+    s.set_name(q.col_text(0));
+    s.set_create_time_ms(q.col_i64(1));
+    s.set_jobs(static_cast<std::int32_t>(q.col_i64(2)));
+  }
+  return out;
+}
+
+std::optional<LeaseGrant> Store::lease(const std::string& worker, std::int64_t now) {
+  Impl::Effects fx;
+  LeaseGrant grant;
+  {
+    std::lock_guard lock(impl_->mu);
+    Transaction txn(impl_->db);
+    std::int64_t id = 0;
+    {
+      Query q(impl_->db, "SELECT id FROM jobs WHERE state = ?1 ORDER BY id LIMIT 1");
+      q.i64(1, v1::JOB_STATE_QUEUED);
+      if (q.step()) id = q.col_i64(0);
+    }
+    if (id == 0) {
+      txn.commit();
+      return std::nullopt;
+    }
+    grant.lease_id = new_lease_id();
+    grant.deadline_ms = now + impl_->options.lease_timeout_ms;
+    Query u(impl_->db,
+            "UPDATE jobs SET state = ?2, attempt = attempt + 1, lease_id = ?3, worker = ?4, lease_deadline_ms = ?5, "
+            "cancel_requested = 0, start_time_ms = CASE WHEN start_time_ms = 0 THEN ?6 ELSE start_time_ms END "
+            "WHERE id = ?1");
+    u.i64(1, id).i64(2, v1::JOB_STATE_RUNNING).text(3, grant.lease_id).text(4, worker);
+    u.i64(5, grant.deadline_ms).i64(6, now).run();
+    grant.job = impl_->load(id);
+    txn.commit();
+    fx.touched(id);
+    fx.log.push_back(job_label(id, grant.job.spec().kind()) + " running: attempt " +
+                     std::to_string(grant.job.attempt()) + " on " + worker);
+  }
+  impl_->deliver(fx);
+  return grant;
+}
+
+ReportReply Store::report(const v1::ReportRequest& request, std::int64_t now) {
+  const std::int64_t id = request.job_id();
+  Impl::Effects fx;
+  ReportReply reply;
+  {
+    std::lock_guard lock(impl_->mu);
+    Transaction txn(impl_->db);
+    const Impl::LeaseRow row = impl_->lease_row(id);
+    Impl::require_current(row, request.lease_id(), id);
+    std::int64_t max_seq = row.max_seq;
+    for (const v1::Sample& s : request.samples()) {
+      if (s.seq() < 1)
+        throw RequestError(Code::InvalidArgument,
+                           "samples.seq = " + std::to_string(s.seq()) + " for job " + std::to_string(id) + ": allowed >= 1");
+      if (s.seq() > max_seq + 1)
+        throw RequestError(Code::FailedPrecondition, "sample seq " + std::to_string(s.seq()) + " of job " +
+                                                         std::to_string(id) + " leaves a gap: expected at most " +
+                                                         std::to_string(max_seq + 1));
+      Query q(impl_->db, "INSERT OR IGNORE INTO samples (job_id, seq, data) VALUES (?1, ?2, ?3)");
+      q.i64(1, id).i64(2, s.seq()).blob(3, serialize(s)).run();
+      if (s.seq() > max_seq) max_seq = s.seq();
+    }
+    if (request.has_progress()) {
+      Query q(impl_->db, "UPDATE jobs SET progress = ?2 WHERE id = ?1");
+      q.i64(1, id).blob(2, serialize(request.progress())).run();
+    }
+    reply.deadline_ms = now + impl_->options.lease_timeout_ms;
+    reply.cancel = row.cancel_requested;
+    Query q(impl_->db, "UPDATE jobs SET lease_deadline_ms = ?2 WHERE id = ?1");
+    q.i64(1, id).i64(2, reply.deadline_ms).run();
+    txn.commit();
+    if (request.samples_size() > 0 || request.has_progress()) fx.touched(id);
+  }
+  impl_->deliver(fx);
+  return reply;
+}
+
+void Store::complete(const v1::CompleteRequest& request, std::int64_t now) {
+  const std::int64_t id = request.job_id();
+  Impl::Effects fx;
+  {
+    std::lock_guard lock(impl_->mu);
+    Transaction txn(impl_->db);
+    const Impl::LeaseRow row = impl_->lease_row(id);
+    if (row.state == v1::JOB_STATE_SUCCEEDED && !row.lease_id.empty() && row.lease_id == request.lease_id()) {
+      txn.commit();  // a repeated Complete (the reply was lost): nothing to do
+      return;
+    }
+    Impl::require_current(row, request.lease_id(), id);
+    if (row.kind == v1::JOB_KIND_POROSITY_BOUNDS && !request.has_bounds())
+      throw RequestError(Code::InvalidArgument,
+                         "bounds: unset in Complete of porosity-bounds job " + std::to_string(id));
+    v1::CompleteRequest result;
+    if (request.has_bounds()) *result.mutable_bounds() = request.bounds();
+    if (request.has_macro()) *result.mutable_macro() = request.macro();
+    result.set_porosity(request.porosity());
+    result.set_rd_reached(request.rd_reached());
+    {
+      Query u(impl_->db,
+              "UPDATE jobs SET state = ?2, end_time_ms = ?3, result_json = ?4, result = ?5, lease_deadline_ms = NULL, "
+              "error = '' WHERE id = ?1");
+      u.i64(1, id).i64(2, v1::JOB_STATE_SUCCEEDED).i64(3, now).text(4, request.result_json());
+      u.blob(5, serialize(result)).run();
+    }
+    fx.touched(id);
+    fx.log.push_back(job_label(id, row.kind) + " succeeded");
+    if (row.kind == v1::JOB_KIND_POROSITY_BOUNDS) impl_->resolve_dependents(id, request.bounds(), now, fx);
+    txn.commit();
+  }
+  impl_->deliver(fx);
+}
+
+void Store::fail(const v1::FailRequest& request, std::int64_t now) {
+  const std::int64_t id = request.job_id();
+  Impl::Effects fx;
+  {
+    std::lock_guard lock(impl_->mu);
+    Transaction txn(impl_->db);
+    const Impl::LeaseRow row = impl_->lease_row(id);
+    if ((row.state == v1::JOB_STATE_FAILED || row.state == v1::JOB_STATE_CANCELLED) && !row.lease_id.empty() &&
+        row.lease_id == request.lease_id()) {
+      txn.commit();  // a repeated Fail
+      return;
+    }
+    Impl::require_current(row, request.lease_id(), id);
+    if (request.cancelled()) {
+      // On request: the same message as a cancel before the start. Otherwise the worker's reason.
+      std::string why = row.cancel_requested ? "cancelled by user" : "cancelled by the worker";
+      if (!row.cancel_requested && !request.error().empty()) why += ": " + request.error();
+      impl_->end_unsuccessfully(id, row.kind, v1::JOB_STATE_CANCELLED, why, now, fx);
+    } else {
+      impl_->end_unsuccessfully(id, row.kind, v1::JOB_STATE_FAILED,
+                                request.error().empty() ? "failed without a message" : request.error(), now, fx);
+    }
+    txn.commit();
+  }
+  impl_->deliver(fx);
+}
+
+std::vector<std::int64_t> Store::expire_leases(std::int64_t now) {
+  Impl::Effects fx;
+  std::vector<std::int64_t> expired;
+  {
+    std::lock_guard lock(impl_->mu);
+    Transaction txn(impl_->db);
+    struct Row {
+      std::int64_t id;
+      v1::JobKind kind;
+      bool cancel;
+    };
+    std::vector<Row> rows;
+    {
+      Query q(impl_->db,
+              "SELECT id, kind, cancel_requested FROM jobs WHERE state = ?1 AND lease_deadline_ms < ?2 ORDER BY id");
+      q.i64(1, v1::JOB_STATE_RUNNING).i64(2, now);
+      while (q.step()) rows.push_back({q.col_i64(0), static_cast<v1::JobKind>(q.col_i64(1)), q.col_i64(2) != 0});
+    }
+    for (const Row& r : rows) {
+      expired.push_back(r.id);
+      fx.log.push_back("lease of job " + std::to_string(r.id) + " expired");
+      {
+        Query u(impl_->db, "UPDATE jobs SET lease_id = NULL, lease_deadline_ms = NULL WHERE id = ?1");
+        u.i64(1, r.id).run();
+      }
+      if (r.cancel) {
+        impl_->end_unsuccessfully(r.id, r.kind, v1::JOB_STATE_CANCELLED, "cancelled by user", now, fx);
+      } else {
+        Query u(impl_->db, "UPDATE jobs SET state = ?2 WHERE id = ?1");
+        u.i64(1, r.id).i64(2, v1::JOB_STATE_QUEUED).run();
+        fx.touched(r.id);
+        fx.change.queued = true;
+        fx.log.push_back(job_label(r.id, r.kind) + " queued again");
+      }
+    }
+    txn.commit();
+  }
+  impl_->deliver(fx);
+  return expired;
+}
+
+}  // namespace dem::server

@@ -1,0 +1,701 @@
+// The server's store and services, in-process: schema and migrations, submit validation, the
+// porosity-bounds dependency, leases, reports, cancel, expiry, paging, watching.
+#include <gtest/gtest.h>
+#include <sqlite3.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cstdlib>
+#include <filesystem>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "bounds_key.hpp"
+#include "convert.hpp"
+#include "job_service.hpp"
+#include "sample_hub.hpp"
+#include "store.hpp"
+#include "worker_service.hpp"
+
+namespace dem::server {
+namespace {
+
+namespace fs = std::filesystem;
+using Code = RequestError::Code;
+
+/// A fresh directory, removed with everything in it.
+class TempDir {
+ public:
+  TempDir() {
+    std::string tmpl = (fs::temp_directory_path() / "dem-server-test-XXXXXX").string();
+    if (!mkdtemp(tmpl.data())) throw std::runtime_error("mkdtemp failed");
+    path_ = tmpl;
+  }
+  ~TempDir() {
+    std::error_code ec;
+    fs::remove_all(path_, ec);
+  }
+  std::string file(const std::string& name) const { return (path_ / name).string(); }
+
+ private:
+  fs::path path_;
+};
+
+v1::JobSpec triaxial_spec(double rd = 0.5, double sigma3 = 100e3, std::uint64_t seed = 1) {
+  JobSpec s;
+  s.kind = JobKind::Triaxial;
+  s.rd = rd;
+  s.sigma3 = sigma3;
+  s.sample.seed = seed;
+  return wire::to_proto(s);
+}
+
+v1::JobSpec with_given_bounds(v1::JobSpec spec) {
+  spec.mutable_bounds()->set_n_min(0.40);
+  spec.mutable_bounds()->set_n_max(0.50);
+  spec.set_bounds_given(true);
+  return spec;
+}
+
+v1::JobSpec bounds_spec(std::uint64_t seed = 1) {
+  JobSpec s;
+  s.kind = JobKind::PorosityBounds;
+  s.sample.seed = seed;
+  return wire::to_proto(s);
+}
+
+v1::PorosityBounds found_bounds() {
+  v1::PorosityBounds b;
+  b.set_n_min(0.427);
+  b.set_n_max(0.504);
+  b.set_steps(12345);
+  for (int i = 0; i < 3; ++i) {
+    v1::RefdPoint* p = b.add_path();
+    p->set_friction_deg(19.0 - 9.5 * i);
+    p->set_porosity(0.504 - 0.03 * i);
+    p->set_step(1000 * (i + 1));
+  }
+  return b;
+}
+
+v1::Sample sample(std::int64_t seq) {
+  v1::Sample s;
+  s.set_seq(seq);
+  s.set_step(seq * 100);
+  s.set_eps1(0.001 * static_cast<double>(seq));
+  return s;
+}
+
+v1::ReportRequest report_of(const LeaseGrant& g, std::vector<std::int64_t> seqs) {
+  v1::ReportRequest r;
+  r.set_lease_id(g.lease_id);
+  r.set_job_id(g.job.id());
+  for (std::int64_t s : seqs) *r.add_samples() = sample(s);
+  return r;
+}
+
+v1::CompleteRequest complete_of(const LeaseGrant& g) {
+  v1::CompleteRequest c;
+  c.set_lease_id(g.lease_id);
+  c.set_job_id(g.job.id());
+  c.set_result_json("{\"ok\": true}");
+  if (g.job.spec().kind() == v1::JOB_KIND_POROSITY_BOUNDS) *c.mutable_bounds() = found_bounds();
+  return c;
+}
+
+v1::FailRequest fail_of(const LeaseGrant& g, const std::string& error, bool cancelled = false) {
+  v1::FailRequest f;
+  f.set_lease_id(g.lease_id);
+  f.set_job_id(g.job.id());
+  f.set_error(error);
+  f.set_cancelled(cancelled);
+  return f;
+}
+
+template <class F>
+Code request_error_code(F&& f) {
+  try {
+    f();
+  } catch (const RequestError& e) {
+    return e.code();
+  }
+  ADD_FAILURE() << "no RequestError thrown";
+  return Code::InvalidArgument;
+}
+
+template <class F>
+std::string request_error_message(F&& f) {
+  try {
+    f();
+  } catch (const RequestError& e) {
+    return e.what();
+  }
+  ADD_FAILURE() << "no RequestError thrown";
+  return {};
+}
+
+class StoreTest : public ::testing::Test {
+ protected:
+  StoreOptions options(std::int64_t lease_timeout_ms = 30000) {
+    StoreOptions o;
+    o.lease_timeout_ms = lease_timeout_ms;
+    o.log = [this](const std::string& line) { log.push_back(line); };
+    o.on_change = [this](const Change& c) {
+      hub.notify(c.jobs);
+      if (c.queued) hub.notify_queue();
+    };
+    return o;
+  }
+  Store& open(std::int64_t lease_timeout_ms = 30000) {
+    store.reset();
+    store = std::make_unique<Store>(dir.file("jobs.db"), options(lease_timeout_ms));
+    return *store;
+  }
+
+  TempDir dir;
+  SampleHub hub;
+  std::vector<std::string> log;
+  std::unique_ptr<Store> store;
+};
+
+// --- Schema --------------------------------------------------------------------------------------
+
+TEST_F(StoreTest, FreshDatabaseGetsLatestSchemaInWalMode) {
+  Store& s = open();
+  EXPECT_EQ(s.schema_version(), Store::kSchemaVersion);
+  EXPECT_EQ(s.job_count(), 0);
+  sqlite3* db = nullptr;
+  ASSERT_EQ(sqlite3_open(dir.file("jobs.db").c_str(), &db), SQLITE_OK);
+  sqlite3_stmt* st = nullptr;
+  ASSERT_EQ(sqlite3_prepare_v2(db, "PRAGMA journal_mode", -1, &st, nullptr), SQLITE_OK);
+  ASSERT_EQ(sqlite3_step(st), SQLITE_ROW);
+  EXPECT_STREQ(reinterpret_cast<const char*>(sqlite3_column_text(st, 0)), "wal");
+  sqlite3_finalize(st);
+  sqlite3_close(db);
+}
+
+TEST_F(StoreTest, ReopenKeepsJobsAndSamples) {
+  std::int64_t id = 0;
+  std::string lease_id;
+  {
+    Store& s = open();
+    id = s.submit(with_given_bounds(triaxial_spec()), "reopen").id();
+    auto g = s.lease("w1");
+    ASSERT_TRUE(g);
+    lease_id = g->lease_id;
+    s.report(report_of(*g, {1, 2, 3}));
+  }
+  store.reset();
+  Store& s = open();
+  EXPECT_EQ(s.schema_version(), Store::kSchemaVersion);
+  const v1::Job job = s.get_job(id);
+  EXPECT_EQ(job.state(), v1::JOB_STATE_RUNNING);  // keeps its lease until it expires
+  EXPECT_EQ(job.sample_count(), 3);
+  EXPECT_EQ(job.sweep(), "reopen");
+  EXPECT_EQ(job.worker(), "w1");
+  EXPECT_EQ(s.samples_after(id, 0).size(), 3u);
+  v1::ReportRequest r;
+  r.set_lease_id(lease_id);
+  r.set_job_id(id);
+  *r.add_samples() = sample(4);
+  EXPECT_NO_THROW(s.report(r));  // the worker reconnects with its lease
+  EXPECT_EQ(s.get_job(id).sample_count(), 4);
+}
+
+TEST_F(StoreTest, NewerSchemaIsRefused) {
+  open();
+  store.reset();
+  sqlite3* db = nullptr;
+  ASSERT_EQ(sqlite3_open(dir.file("jobs.db").c_str(), &db), SQLITE_OK);
+  ASSERT_EQ(sqlite3_exec(db, "PRAGMA user_version = 99", nullptr, nullptr, nullptr), SQLITE_OK);
+  sqlite3_close(db);
+  try {
+    open();
+    FAIL() << "a newer schema was accepted";
+  } catch (const StoreError& e) {
+    EXPECT_NE(std::string(e.what()).find("newer"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("99"), std::string::npos) << e.what();
+  }
+}
+
+// --- Submit ----------------------------------------------------------------------------------------
+
+TEST_F(StoreTest, BadSubmissionsChangeNothing) {
+  Store& s = open();
+  s.submit(with_given_bounds(triaxial_spec()));
+  ASSERT_EQ(s.job_count(), 1);
+
+  const std::string rd = request_error_message([&] { s.submit(triaxial_spec(1.5)); });
+  EXPECT_NE(rd.find("rd"), std::string::npos) << rd;
+  EXPECT_NE(rd.find("1.5"), std::string::npos) << rd;
+
+  v1::JobSpec unspecified = triaxial_spec();
+  unspecified.set_kind(v1::JOB_KIND_UNSPECIFIED);
+  EXPECT_EQ(request_error_code([&] { s.submit(unspecified); }), Code::InvalidArgument);
+
+  v1::JobSpec bad_material = triaxial_spec();
+  bad_material.mutable_material()->set_contact_modulus_pa(-1.0);
+  EXPECT_EQ(request_error_code([&] { s.submit(bad_material); }), Code::InvalidArgument);
+
+  EXPECT_EQ(request_error_code([&] { s.submit(triaxial_spec(), "bad name!"); }), Code::InvalidArgument);
+  EXPECT_EQ(request_error_code([&] { s.submit(triaxial_spec(), std::string(65, 'a')); }), Code::InvalidArgument);
+
+  EXPECT_EQ(s.job_count(), 1);
+  EXPECT_TRUE(s.list_sweeps().empty());
+
+  JobService service(s, hub);
+  v1::SubmitJobRequest req;
+  *req.mutable_spec() = triaxial_spec(-0.1);
+  v1::SubmitJobResponse resp;
+  grpc::ServerContext ctx;
+  const grpc::Status status = service.SubmitJob(&ctx, &req, &resp);
+  EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_NE(status.error_message().find("rd"), std::string::npos) << status.error_message();
+  EXPECT_EQ(s.job_count(), 1);
+}
+
+TEST(BoundsKey, CoversMaterialSampleRefdOnly) {
+  const std::string k = bounds_key(triaxial_spec(0.5, 100e3, 7));
+  EXPECT_EQ(k, bounds_key(triaxial_spec(0.9, 300e3, 7)));   // rd, sigma3 do not matter
+  EXPECT_EQ(k, bounds_key(bounds_spec(7)));                 // nor the kind
+  EXPECT_NE(k, bounds_key(triaxial_spec(0.5, 100e3, 8)));   // the seed does
+  v1::JobSpec f = triaxial_spec(0.5, 100e3, 7);
+  f.mutable_material()->set_friction_deg(f.material().friction_deg() + 1e-12);
+  EXPECT_NE(k, bounds_key(f));  // %.17g: every bit
+  v1::JobSpec r = triaxial_spec(0.5, 100e3, 7);
+  r.mutable_refd()->set_friction_steps(11);
+  EXPECT_NE(k, bounds_key(r));
+  v1::JobSpec t = triaxial_spec(0.5, 100e3, 7);
+  t.mutable_triaxial()->set_final_strain(0.1);
+  EXPECT_EQ(k, bounds_key(t));
+  EXPECT_TRUE(needs_bounds(triaxial_spec()));
+  EXPECT_FALSE(needs_bounds(with_given_bounds(triaxial_spec())));
+  EXPECT_FALSE(needs_bounds(bounds_spec()));
+}
+
+// --- The porosity-bounds dependency ----------------------------------------------------------------
+
+TEST_F(StoreTest, TwoTriaxialJobsShareOneBoundsJobThenTheCache) {
+  Store& s = open();
+  const v1::Job a = s.submit(triaxial_spec(0.3, 100e3), "grid");
+  const v1::Job b = s.submit(triaxial_spec(0.7, 200e3), "grid");
+  ASSERT_EQ(s.job_count(), 3);
+  EXPECT_EQ(a.state(), v1::JOB_STATE_WAITING);
+  EXPECT_EQ(b.state(), v1::JOB_STATE_WAITING);
+  ASSERT_GT(a.depends_on(), 0);
+  EXPECT_EQ(a.depends_on(), b.depends_on());
+  const v1::Job bounds_job = s.get_job(a.depends_on());
+  EXPECT_EQ(bounds_job.spec().kind(), v1::JOB_KIND_POROSITY_BOUNDS);
+  EXPECT_EQ(bounds_job.state(), v1::JOB_STATE_QUEUED);
+  EXPECT_EQ(bounds_job.sweep(), "");
+  EXPECT_EQ(bounds_key(bounds_job.spec()), bounds_key(a.spec()));
+
+  // Only the bounds job can be leased.
+  auto g = s.lease("w1");
+  ASSERT_TRUE(g);
+  EXPECT_EQ(g->job.id(), bounds_job.id());
+  EXPECT_FALSE(s.lease("w2"));
+  s.complete(complete_of(*g));
+
+  for (const v1::Job& j : {a, b}) {
+    const v1::Job now = s.get_job(j.id());
+    EXPECT_EQ(now.state(), v1::JOB_STATE_QUEUED);
+    ASSERT_TRUE(now.spec().has_bounds());
+    EXPECT_EQ(now.spec().bounds().n_min(), 0.427);
+    EXPECT_EQ(now.spec().bounds().n_max(), 0.504);
+    EXPECT_EQ(now.spec().bounds().path_size(), 3);
+    EXPECT_FALSE(now.spec().bounds_given());
+    EXPECT_EQ(now.spec().rd(), j.spec().rd());  // the rest of the spec as submitted
+  }
+  const v1::Job done = s.get_job(bounds_job.id());
+  EXPECT_EQ(done.state(), v1::JOB_STATE_SUCCEEDED);
+  EXPECT_EQ(done.bounds().path_size(), 3);
+
+  // The leased dependent carries the bounds.
+  auto ga = s.lease("w1");
+  ASSERT_TRUE(ga);
+  EXPECT_EQ(ga->job.id(), a.id());
+  EXPECT_EQ(ga->job.spec().bounds().path_size(), 3);
+
+  // The cache: queued at once, no new bounds job.
+  const v1::Job c = s.submit(triaxial_spec(0.5, 50e3));
+  EXPECT_EQ(c.state(), v1::JOB_STATE_QUEUED);
+  EXPECT_EQ(c.depends_on(), 0);
+  EXPECT_EQ(c.spec().bounds().path_size(), 3);
+  EXPECT_EQ(s.job_count(), 4);
+
+  // Another seed is another material sample: a new bounds job.
+  const v1::Job d = s.submit(triaxial_spec(0.5, 50e3, 2));
+  EXPECT_EQ(d.state(), v1::JOB_STATE_WAITING);
+  EXPECT_NE(d.depends_on(), bounds_job.id());
+  EXPECT_EQ(s.job_count(), 6);
+
+  const std::vector<v1::Sweep> sweeps = s.list_sweeps();
+  ASSERT_EQ(sweeps.size(), 1u);
+  EXPECT_EQ(sweeps[0].name(), "grid");
+  EXPECT_EQ(sweeps[0].jobs(), 2);
+}
+
+TEST_F(StoreTest, UserBoundsJobIsSharedAndFillsTheCache) {
+  Store& s = open();
+  const v1::Job pb = s.submit(bounds_spec());
+  const v1::Job t = s.submit(triaxial_spec());
+  EXPECT_EQ(t.state(), v1::JOB_STATE_WAITING);
+  EXPECT_EQ(t.depends_on(), pb.id());
+  EXPECT_EQ(s.job_count(), 2);
+  auto g = s.lease("w");
+  ASSERT_TRUE(g);
+  s.complete(complete_of(*g));
+  EXPECT_EQ(s.get_job(t.id()).state(), v1::JOB_STATE_QUEUED);
+  EXPECT_EQ(s.submit(triaxial_spec(0.9)).state(), v1::JOB_STATE_QUEUED);
+  // A sample job needs the same bounds; one from a packing needs none.
+  JobSpec sample_job;
+  sample_job.kind = JobKind::Sample;
+  sample_job.rd = 0.4;
+  sample_job.sigma3 = 100e3;
+  EXPECT_EQ(s.submit(wire::to_proto(sample_job)).state(), v1::JOB_STATE_QUEUED);
+  EXPECT_EQ(s.job_count(), 4);
+}
+
+TEST_F(StoreTest, FailedOrCancelledBoundsJobFailsItsDependents) {
+  Store& s = open();
+  const v1::Job a = s.submit(triaxial_spec(0.3));
+  const v1::Job b = s.submit(triaxial_spec(0.6));
+  auto g = s.lease("w");
+  ASSERT_TRUE(g);
+  s.fail(fail_of(*g, "REFD did not converge"));
+  EXPECT_EQ(s.get_job(g->job.id()).state(), v1::JOB_STATE_FAILED);
+  EXPECT_EQ(s.get_job(g->job.id()).error(), "REFD did not converge");
+  for (const v1::Job& j : {a, b}) {
+    const v1::Job now = s.get_job(j.id());
+    EXPECT_EQ(now.state(), v1::JOB_STATE_FAILED);
+    EXPECT_EQ(now.error(), "porosity-bounds job " + std::to_string(g->job.id()) + " failed: REFD did not converge");
+    EXPECT_GT(now.end_time_ms(), 0);
+  }
+  EXPECT_FALSE(s.lease("w"));
+
+  // A new submit after the failure starts a new bounds job (no cache from a failure).
+  const v1::Job c = s.submit(triaxial_spec(0.3));
+  EXPECT_EQ(c.state(), v1::JOB_STATE_WAITING);
+  EXPECT_NE(c.depends_on(), g->job.id());
+  s.cancel(c.depends_on());
+  const v1::Job cn = s.get_job(c.id());
+  EXPECT_EQ(cn.state(), v1::JOB_STATE_FAILED);
+  EXPECT_EQ(cn.error(), "porosity-bounds job " + std::to_string(c.depends_on()) + " was cancelled");
+}
+
+// --- Leases and reports ----------------------------------------------------------------------------
+
+TEST_F(StoreTest, LeasesLowestIdFirstAndCountsAttempts) {
+  Store& s = open(1000);
+  for (int i = 0; i < 3; ++i) s.submit(with_given_bounds(triaxial_spec(0.1 * (i + 1))));
+  const std::int64_t t0 = 1'000'000;
+  std::vector<LeaseGrant> grants;
+  for (int i = 0; i < 3; ++i) {
+    auto g = s.lease("w" + std::to_string(i), t0);
+    ASSERT_TRUE(g);
+    EXPECT_EQ(g->job.id(), i + 1);
+    EXPECT_EQ(g->job.attempt(), 1);
+    EXPECT_EQ(g->job.state(), v1::JOB_STATE_RUNNING);
+    EXPECT_EQ(g->job.start_time_ms(), t0);
+    EXPECT_EQ(g->deadline_ms, t0 + 1000);
+    EXPECT_EQ(g->lease_id.size(), 32u);
+    grants.push_back(*g);
+  }
+  EXPECT_NE(grants[0].lease_id, grants[1].lease_id);
+  EXPECT_FALSE(s.lease("w", t0));
+
+  // A heartbeat keeps job 2 alive; 1 and 3 expire.
+  EXPECT_EQ(s.report(report_of(grants[1], {}), t0 + 800).deadline_ms, t0 + 1800);
+  EXPECT_TRUE(s.expire_leases(t0 + 999).empty());
+  EXPECT_EQ(s.expire_leases(t0 + 1500), (std::vector<std::int64_t>{1, 3}));
+  EXPECT_EQ(s.get_job(1).state(), v1::JOB_STATE_QUEUED);
+  EXPECT_EQ(s.get_job(2).state(), v1::JOB_STATE_RUNNING);
+
+  auto again = s.lease("w9", t0 + 2000);
+  ASSERT_TRUE(again);
+  EXPECT_EQ(again->job.id(), 1);
+  EXPECT_EQ(again->job.attempt(), 2);
+  EXPECT_EQ(again->job.start_time_ms(), t0);  // the first start
+  EXPECT_EQ(again->job.worker(), "w9");
+  EXPECT_NE(again->lease_id, grants[0].lease_id);
+  // The old lease is dead.
+  EXPECT_EQ(request_error_code([&] { s.report(report_of(grants[0], {1})); }), Code::FailedPrecondition);
+  EXPECT_EQ(request_error_code([&] { s.complete(complete_of(grants[0])); }), Code::FailedPrecondition);
+  EXPECT_EQ(request_error_code([&] { s.report(report_of(grants[2], {})); }), Code::FailedPrecondition);
+  EXPECT_NE(request_error_message([&] { s.report(report_of(grants[0], {})); }).find("is not current for job 1"),
+            std::string::npos);
+  auto third = s.lease("w9", t0 + 2000);
+  ASSERT_TRUE(third);
+  EXPECT_EQ(third->job.id(), 3);
+  EXPECT_EQ(third->job.attempt(), 2);
+}
+
+TEST_F(StoreTest, DuplicateSamplesAreANoOpAndAGapIsRefused) {
+  Store& s = open();
+  s.submit(with_given_bounds(triaxial_spec()));
+  auto g = s.lease("w");
+  ASSERT_TRUE(g);
+  s.report(report_of(*g, {1, 2, 3}));
+  v1::ReportRequest dup = report_of(*g, {2, 3, 4});
+  dup.mutable_samples(0)->set_eps1(99.0);  // ignored: the stored sample stays
+  s.report(dup);
+  std::vector<v1::Sample> stored = s.samples_after(g->job.id(), 0);
+  ASSERT_EQ(stored.size(), 4u);
+  for (int i = 0; i < 4; ++i) EXPECT_EQ(stored[static_cast<std::size_t>(i)].seq(), i + 1);
+  EXPECT_EQ(stored[1].eps1(), sample(2).eps1());
+
+  // A gap: refused as a whole (5 is not stored either).
+  EXPECT_EQ(request_error_code([&] { s.report(report_of(*g, {5, 7})); }), Code::FailedPrecondition);
+  EXPECT_EQ(s.get_job(g->job.id()).sample_count(), 4);
+  EXPECT_EQ(request_error_code([&] { s.report(report_of(*g, {0})); }), Code::InvalidArgument);
+
+  // A re-run after expiry re-sends from 1: the duplicates are ignored, new ones appended.
+  s.expire_leases(unix_ms() + 60'000'000);
+  auto g2 = s.lease("w2");
+  ASSERT_TRUE(g2);
+  s.report(report_of(*g2, {1, 2}));
+  s.report(report_of(*g2, {3, 4, 5}));
+  EXPECT_EQ(s.get_job(g2->job.id()).sample_count(), 5);
+
+  v1::ReportRequest p = report_of(*g2, {});
+  p.mutable_progress()->set_stage("triaxial");
+  p.mutable_progress()->set_fraction(0.25);
+  s.report(p);
+  EXPECT_EQ(s.get_job(g2->job.id()).progress().fraction(), 0.25);
+
+  s.complete(complete_of(*g2));
+  s.complete(complete_of(*g2));  // repeated: a no-op
+  const JobResults r = s.results(g2->job.id());
+  EXPECT_EQ(r.job.state(), v1::JOB_STATE_SUCCEEDED);
+  EXPECT_EQ(r.result_json, "{\"ok\": true}");
+  ASSERT_EQ(r.samples.size(), 5u);
+  EXPECT_EQ(r.samples[4].seq(), 5);
+  EXPECT_EQ(request_error_code([&] { s.report(report_of(*g2, {6})); }), Code::FailedPrecondition);
+  EXPECT_EQ(request_error_code([&] { s.results(12345); }), Code::NotFound);
+}
+
+// --- Cancel ------------------------------------------------------------------------------------------
+
+TEST_F(StoreTest, CancelQueuedRunningAndFinishedJobs) {
+  Store& s = open();
+  const v1::Job q = s.submit(with_given_bounds(triaxial_spec()));
+  const v1::Job r = s.submit(with_given_bounds(triaxial_spec()));
+  const v1::Job f = s.submit(with_given_bounds(triaxial_spec()));
+
+  const v1::Job qc = s.cancel(q.id());
+  EXPECT_EQ(qc.state(), v1::JOB_STATE_CANCELLED);
+  EXPECT_EQ(qc.error(), "cancelled by user");
+
+  auto gr = s.lease("w");
+  ASSERT_TRUE(gr);
+  ASSERT_EQ(gr->job.id(), r.id());
+  EXPECT_FALSE(s.report(report_of(*gr, {1})).cancel);
+  const v1::Job rc = s.cancel(r.id());
+  EXPECT_EQ(rc.state(), v1::JOB_STATE_RUNNING);
+  EXPECT_TRUE(rc.cancel_requested());
+  EXPECT_TRUE(s.report(report_of(*gr, {2})).cancel);
+  s.fail(fail_of(*gr, "stopped on request", true));
+  const v1::Job rd = s.get_job(r.id());
+  EXPECT_EQ(rd.state(), v1::JOB_STATE_CANCELLED);
+  EXPECT_EQ(rd.error(), "cancelled by user");
+  EXPECT_EQ(rd.sample_count(), 2);
+  s.fail(fail_of(*gr, "stopped on request", true));  // repeated: a no-op
+
+  auto gf = s.lease("w");
+  ASSERT_TRUE(gf);
+  s.complete(complete_of(*gf));
+  EXPECT_EQ(request_error_message([&] { s.cancel(f.id()); }), "job 3 has already succeeded");
+  EXPECT_EQ(request_error_code([&] { s.cancel(q.id()); }), Code::FailedPrecondition);
+  EXPECT_EQ(request_error_code([&] { s.cancel(42); }), Code::NotFound);
+  EXPECT_EQ(request_error_message([&] { s.get_job(42); }), "job 42 not found");
+}
+
+TEST_F(StoreTest, ExpiredLeaseOfACancelledJobCancelsIt) {
+  Store& s = open(50);
+  s.submit(with_given_bounds(triaxial_spec()));
+  auto g = s.lease("w", 1000);
+  ASSERT_TRUE(g);
+  s.cancel(g->job.id());
+  EXPECT_EQ(s.expire_leases(2000), std::vector<std::int64_t>{g->job.id()});
+  EXPECT_EQ(s.get_job(g->job.id()).state(), v1::JOB_STATE_CANCELLED);
+  EXPECT_FALSE(s.lease("w"));
+}
+
+// --- Listing -----------------------------------------------------------------------------------------
+
+TEST_F(StoreTest, ListJobsPagesAndFilters) {
+  Store& s = open();
+  for (int i = 0; i < 5; ++i) s.submit(with_given_bounds(triaxial_spec()), i % 2 ? "odd" : "");
+  s.submit(bounds_spec());
+  s.cancel(2);
+
+  std::vector<std::int64_t> seen;
+  std::string token;
+  int pages = 0;
+  do {
+    JobPage p = s.list_jobs({}, 2, token);
+    EXPECT_LE(p.jobs.size(), 2u);
+    for (const v1::Job& j : p.jobs) seen.push_back(j.id());
+    token = p.next_page_token;
+    ++pages;
+  } while (!token.empty());
+  EXPECT_EQ(seen, (std::vector<std::int64_t>{1, 2, 3, 4, 5, 6}));
+  EXPECT_EQ(pages, 3);
+
+  EXPECT_EQ(s.list_jobs({}).jobs.size(), 6u);
+  EXPECT_EQ(s.list_jobs({v1::JOB_STATE_CANCELLED, v1::JOB_KIND_UNSPECIFIED, ""}).jobs.size(), 1u);
+  EXPECT_EQ(s.list_jobs({v1::JOB_STATE_UNSPECIFIED, v1::JOB_KIND_POROSITY_BOUNDS, ""}).jobs.size(), 1u);
+  const JobPage odd = s.list_jobs({v1::JOB_STATE_UNSPECIFIED, v1::JOB_KIND_UNSPECIFIED, "odd"});
+  ASSERT_EQ(odd.jobs.size(), 2u);
+  EXPECT_EQ(odd.jobs[0].id(), 2);
+  EXPECT_EQ(odd.jobs[0].name(), "jobs/2");
+  EXPECT_TRUE(odd.next_page_token.empty());
+
+  EXPECT_EQ(request_error_code([&] { s.list_jobs({}, 1001); }), Code::InvalidArgument);
+  EXPECT_EQ(request_error_code([&] { s.list_jobs({}, -1); }), Code::InvalidArgument);
+  EXPECT_EQ(request_error_code([&] { s.list_jobs({}, 10, "abc"); }), Code::InvalidArgument);
+  EXPECT_EQ(request_error_code([&] { s.list_jobs({}, 10, "-3"); }), Code::InvalidArgument);
+  EXPECT_EQ(s.list_jobs({}, 1000).jobs.size(), 6u);
+}
+
+// --- Services ----------------------------------------------------------------------------------------
+
+TEST_F(StoreTest, WatchSendsEverySampleOnceThenTheFinalJob) {
+  Store& s = open();
+  JobService jobs(s, hub);
+  WorkerService workers(s, hub);
+  const v1::Job job = s.submit(with_given_bounds(triaxial_spec()));
+  auto g = s.lease("w");
+  ASSERT_TRUE(g);
+  s.report(report_of(*g, {1, 2}));
+
+  std::vector<v1::WatchJobResponse> events;
+  std::atomic<int> samples_seen{0};
+  std::thread watcher([&] {
+    v1::WatchJobRequest req;
+    req.set_id(job.id());
+    const grpc::Status st = jobs.watch(
+        req,
+        [&](const v1::WatchJobResponse& e) {
+          events.push_back(e);
+          if (e.has_sample()) ++samples_seen;
+          return true;
+        },
+        [] { return false; });
+    EXPECT_TRUE(st.ok()) << st.error_message();
+  });
+  // The worker streams more, in several reports, then completes.
+  for (std::int64_t seq = 3; seq <= 40; seq += 2) {
+    v1::ReportResponse resp;
+    ASSERT_TRUE(workers.report(report_of(*g, {seq, seq + 1}), resp).ok());
+  }
+  v1::CompleteResponse cr;
+  grpc::ServerContext ctx;
+  const v1::CompleteRequest complete = complete_of(*g);
+  ASSERT_TRUE(workers.Complete(&ctx, &complete, &cr).ok());
+  watcher.join();
+
+  ASSERT_GE(events.size(), 2u);
+  ASSERT_TRUE(events.front().has_job());
+  ASSERT_TRUE(events.back().has_job());
+  EXPECT_EQ(events.back().job().state(), v1::JOB_STATE_SUCCEEDED);
+  std::vector<std::int64_t> seqs;
+  for (const auto& e : events)
+    if (e.has_sample()) seqs.push_back(e.sample().seq());
+  ASSERT_EQ(seqs.size(), 40u);
+  for (std::size_t i = 0; i < seqs.size(); ++i) EXPECT_EQ(seqs[i], static_cast<std::int64_t>(i + 1));
+
+  // Re-attaching after seq 35 replays 36..40 and the final job.
+  std::vector<v1::WatchJobResponse> again;
+  v1::WatchJobRequest req;
+  req.set_id(job.id());
+  req.set_after_seq(35);
+  ASSERT_TRUE(jobs.watch(req, [&](const v1::WatchJobResponse& e) { again.push_back(e); return true; },
+                         [] { return false; }).ok());
+  ASSERT_EQ(again.size(), 7u);
+  EXPECT_EQ(again[1].sample().seq(), 36);
+  EXPECT_EQ(again[5].sample().seq(), 40);
+
+  req.set_id(999);
+  EXPECT_EQ(jobs.watch(req, [](const v1::WatchJobResponse&) { return true; }, [] { return false; }).error_code(),
+            grpc::StatusCode::NOT_FOUND);
+}
+
+TEST_F(StoreTest, WatchEndsWhenTheClientGoesAway) {
+  Store& s = open();
+  JobService jobs(s, hub);
+  const v1::Job job = s.submit(with_given_bounds(triaxial_spec()));
+  v1::WatchJobRequest req;
+  req.set_id(job.id());
+  int writes = 0;
+  const grpc::Status st = jobs.watch(req, [&](const v1::WatchJobResponse&) { return ++writes < 2; },
+                                     [&] { return writes >= 1; });
+  EXPECT_EQ(st.error_code(), grpc::StatusCode::CANCELLED);
+}
+
+TEST_F(StoreTest, LeaseLongPollWakesOnSubmit) {
+  Store& s = open();
+  WorkerService workers(s, hub);
+  v1::LeaseRequest req;
+  req.set_worker("w");
+  req.set_wait_ms(0);
+  v1::LeaseResponse empty;
+  ASSERT_TRUE(workers.lease(req, empty, [] { return false; }).ok());
+  EXPECT_FALSE(empty.has_job());
+
+  req.set_wait_ms(30000);
+  v1::LeaseResponse resp;
+  std::thread submitter([&] { s.submit(with_given_bounds(triaxial_spec())); });
+  ASSERT_TRUE(workers.lease(req, resp, [] { return false; }).ok());
+  submitter.join();
+  ASSERT_TRUE(resp.has_job());
+  EXPECT_EQ(resp.job().state(), v1::JOB_STATE_RUNNING);
+  EXPECT_FALSE(resp.lease_id().empty());
+  EXPECT_GT(resp.deadline_ms(), 0);
+
+  req.set_worker("");
+  v1::LeaseResponse bad;
+  EXPECT_EQ(workers.lease(req, bad, [] { return false; }).error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+}
+
+TEST_F(StoreTest, ReaperRequeuesExpiredLeases) {
+  Store& s = open(1);  // 1 ms leases
+  s.submit(with_given_bounds(triaxial_spec()));
+  auto g = s.lease("w");
+  ASSERT_TRUE(g);
+  const std::uint64_t seen = hub.queue_version();
+  LeaseReaper reaper(s, std::chrono::milliseconds(5));
+  // The reaper's requeue wakes the queue; wait for it (the deadline only bounds a broken test).
+  const auto give_up = SampleHub::Clock::now() + std::chrono::seconds(60);
+  while (s.get_job(g->job.id()).state() != v1::JOB_STATE_QUEUED && SampleHub::Clock::now() < give_up)
+    hub.wait_queue(seen, give_up);
+  reaper.stop();
+  EXPECT_EQ(s.get_job(g->job.id()).state(), v1::JOB_STATE_QUEUED);
+  EXPECT_NE(std::find(log.begin(), log.end(), "lease of job 1 expired"), log.end());
+}
+
+TEST_F(StoreTest, ServiceStatusCodes) {
+  Store& s = open();
+  JobService jobs(s, hub);
+  grpc::ServerContext ctx;
+  v1::GetJobRequest get;
+  get.set_id(7);
+  v1::Job out;
+  const grpc::Status st = jobs.GetJob(&ctx, &get, &out);
+  EXPECT_EQ(st.error_code(), grpc::StatusCode::NOT_FOUND);
+  EXPECT_EQ(st.error_message(), "job 7 not found");
+  v1::ListJobsRequest list;
+  list.set_page_size(5000);
+  v1::ListJobsResponse lr;
+  EXPECT_EQ(jobs.ListJobs(&ctx, &list, &lr).error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  v1::CancelJobRequest cancel;
+  cancel.set_id(7);
+  EXPECT_EQ(jobs.CancelJob(&ctx, &cancel, &out).error_code(), grpc::StatusCode::NOT_FOUND);
+}
+
+}  // namespace
+}  // namespace dem::server

@@ -1,0 +1,212 @@
+#include "job_runner.hpp"
+
+#include <chrono>
+#include <cstdio>
+
+#include "backoff.hpp"
+#include "convert.hpp"
+#include "dem/job_report.hpp"
+#include "log.hpp"
+
+namespace dem::worker {
+
+WireEvents::WireEvents(std::function<void(v1::Sample)> on_sample, std::function<void(v1::Progress)> on_progress,
+                       std::function<void()> check)
+    : on_sample_(std::move(on_sample)), on_progress_(std::move(on_progress)), check_(std::move(check)) {}
+
+JobEvents WireEvents::events() {
+  JobEvents e;
+  e.on_stage = [this](const std::string& stage) {
+    check_();
+    stage_ = stage;
+    v1::Progress p;
+    p.set_stage(stage_);
+    on_progress_(std::move(p));
+  };
+  e.on_progress = [this](const Progress& p) {
+    check_();
+    on_progress_(wire::to_proto(p, stage_));
+  };
+  e.on_sample = [this](const TriaxialSample& s) {
+    check_();
+    on_sample_(wire::to_proto(s, ++seq_));
+  };
+  e.on_shear = [this](const TriaxialSample& now, double fraction) {
+    check_();
+    v1::Progress p;
+    p.set_stage(stage_);
+    p.set_phase("shear");
+    p.set_porosity(now.porosity);
+    p.set_mean_stress_pa(now.q);
+    p.set_fraction(fraction);
+    p.set_step(now.step);
+    on_progress_(std::move(p));
+  };
+  return e;
+}
+
+std::string worker_result_json(const JobSpec& spec, const JobOutcome& outcome, std::int64_t job_id) {
+  const RunRecord record{"dem-worker", "job " + std::to_string(job_id), {}};
+  return job_result_json(spec, outcome, record).dump(2) + "\n";
+}
+
+v1::CompleteRequest make_complete_request(const std::string& lease_id, std::int64_t job_id, const JobSpec& spec,
+                                          const JobOutcome& outcome) {
+  v1::CompleteRequest req;
+  req.set_lease_id(lease_id);
+  req.set_job_id(job_id);
+  req.set_result_json(worker_result_json(spec, outcome, job_id));
+  if (outcome.bounds_known) *req.mutable_bounds() = wire::to_proto(outcome.bounds);
+  if (outcome.triaxial) {
+    const auto& samples = outcome.triaxial->samples;
+    const double rotation = samples.empty() ? 0.0 : samples.back().rotation;
+    *req.mutable_macro() = wire::to_proto(outcome.triaxial->macro, rotation);
+  }
+  req.set_porosity(outcome.porosity());
+  if (const std::optional<double> rd = outcome.rd()) req.set_rd_reached(*rd);
+  return req;
+}
+
+const char* job_end_name(JobEnd end) {
+  switch (end) {
+    case JobEnd::Succeeded: return "succeeded";
+    case JobEnd::Failed: return "failed";
+    case JobEnd::Cancelled: return "cancelled";
+    case JobEnd::Dropped: return "dropped";
+  }
+  return "?";
+}
+
+JobRunner::JobRunner(v1::WorkerService::StubInterface& stub, int threads, StopSource& stop, RunnerSettings settings)
+    : stub_(stub), threads_(threads), stop_(stop), settings_(settings) {}
+
+namespace {
+
+bool retryable(grpc::StatusCode code) {
+  return code == grpc::StatusCode::UNAVAILABLE || code == grpc::StatusCode::DEADLINE_EXCEEDED;
+}
+
+}  // namespace
+
+grpc::Status JobRunner::call_with_retry(const std::string& what,
+                                        const std::function<grpc::Status(grpc::ClientContext&)>& call) {
+  Backoff backoff;
+  for (;;) {
+    grpc::ClientContext ctx;
+    ctx.set_deadline(std::chrono::system_clock::now() + settings_.rpc_timeout);
+    const grpc::Status status = call(ctx);
+    if (status.ok() || !retryable(status.error_code()) || stop_.stop_requested()) return status;
+    const auto delay = backoff.next();
+    log_line(what + ": " + status_text(status) + "; retrying in " + std::to_string(delay.count()) + " ms");
+    if (!stop_.sleep_for(delay)) return status;
+  }
+}
+
+JobReport JobRunner::fail(const std::string& lease_id, std::int64_t job_id, const std::string& error, bool cancelled,
+                          long samples) {
+  v1::FailRequest req;
+  req.set_lease_id(lease_id);
+  req.set_job_id(job_id);
+  req.set_error(error);
+  req.set_cancelled(cancelled);
+  const grpc::Status status = call_with_retry("job " + std::to_string(job_id) + ": Fail", [&](grpc::ClientContext& ctx) {
+    v1::FailResponse resp;
+    return stub_.Fail(&ctx, req, &resp);
+  });
+  JobReport r;
+  r.samples = samples;
+  if (status.ok()) {
+    r.end = cancelled ? JobEnd::Cancelled : JobEnd::Failed;
+    r.detail = error;
+  } else {
+    r.end = JobEnd::Dropped;
+    r.detail = std::string(cancelled ? "cancelled" : "failed (" + error + ")") + " but Fail was refused: " +
+               status_text(status);
+  }
+  return r;
+}
+
+JobReport JobRunner::run(const v1::LeaseResponse& lease) {
+  const auto t0 = std::chrono::steady_clock::now();
+  const v1::Job& job = lease.job();
+  const std::int64_t id = job.id();
+  const std::string& lease_id = lease.lease_id();
+  const std::string tag = "job " + std::to_string(id);
+  std::string kind = v1::JobKind_Name(job.spec().kind());
+  try {
+    kind = job_kind_name(wire::from_proto(job.spec().kind()));
+  } catch (const std::exception&) {
+    // an unknown kind: Fail below says so
+  }
+  log_line(tag + " start: " + kind + ", attempt " + std::to_string(job.attempt()) +
+           ", " + std::to_string(threads_) + " threads, lease " + lease_id);
+
+  const auto finish = [&](JobReport r) {
+    r.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    char secs[32];
+    std::snprintf(secs, sizeof secs, "%.1f", r.seconds);
+    std::string line = tag + " end: " + job_end_name(r.end) + " after " + secs + " s, " + std::to_string(r.samples) +
+                       " samples";
+    if (!r.detail.empty()) line += ": " + r.detail;
+    log_line(line);
+    return r;
+  };
+
+  JobSpec spec;
+  try {
+    spec = wire::from_proto(job.spec(), threads_);
+  } catch (const std::exception& e) {
+    return finish(fail(lease_id, id, e.what(), false, 0));
+  }
+
+  ReportStream stream(stub_, lease_id, id, settings_.report);
+  stream.start();
+  WireEvents wire_events([&stream](v1::Sample s) { stream.push_sample(std::move(s)); },
+                         [&stream](v1::Progress p) { stream.set_progress(std::move(p)); },
+                         [&] {
+                           if (stop_.stop_requested()) throw WorkerStopping();
+                           if (stream.lease_lost()) throw LeaseLost();
+                           if (stream.cancel_requested()) throw JobCancelled("cancelled");
+                         });
+
+  JobOutcome outcome;
+  try {
+    outcome = run_job(spec, wire_events.events());
+  } catch (const WorkerStopping&) {
+    stream.close(true);
+    return finish({JobEnd::Dropped, "worker stopping; the lease will expire and the job be re-queued",
+                   wire_events.samples(), 0.0});
+  } catch (const LeaseLost&) {
+    stream.close(true);
+    return finish({JobEnd::Dropped, "lease lost (report stream broken or ended)", wire_events.samples(), 0.0});
+  } catch (const JobCancelled& e) {
+    const bool by_server = stream.cancel_requested();
+    stream.close(false);
+    return finish(fail(lease_id, id, by_server ? "cancelled" : e.what(), by_server, wire_events.samples()));
+  } catch (const std::exception& e) {
+    stream.close(false);
+    return finish(fail(lease_id, id, e.what(), false, wire_events.samples()));
+  }
+
+  // Every sample stored before Complete.
+  if (!stream.flush_and_close()) {
+    return finish({JobEnd::Dropped, "lease lost while sending the last samples", wire_events.samples(), 0.0});
+  }
+  v1::CompleteRequest req;
+  try {
+    req = make_complete_request(lease_id, id, spec, outcome);
+  } catch (const std::exception& e) {
+    return finish(fail(lease_id, id, std::string("result: ") + e.what(), false, wire_events.samples()));
+  }
+  const grpc::Status status = call_with_retry(tag + ": Complete", [&](grpc::ClientContext& ctx) {
+    v1::CompleteResponse resp;
+    return stub_.Complete(&ctx, req, &resp);
+  });
+  if (!status.ok()) {
+    return finish({JobEnd::Dropped, "finished but Complete was refused: " + status_text(status), wire_events.samples(),
+                   0.0});
+  }
+  return finish({JobEnd::Succeeded, "", wire_events.samples(), 0.0});
+}
+
+}  // namespace dem::worker

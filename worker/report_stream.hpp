@@ -1,0 +1,106 @@
+#pragma once
+// The Report stream of one leased job (WorkerService.Report, bidi): a sender thread batches the
+// pending samples and the latest progress and sends them at least every `heartbeat` (an empty
+// request is the heartbeat), reads the one reply per request, and raises the cancel flag when a
+// reply says cancel. A failed write or read, the stream's end, or a reply overdue by more than
+// `reply_timeout` raises the lease-lost flag (the server re-queues the job when the lease expires).
+//
+// The job's thread feeds the Outbox (push_sample / set_progress) and checks the flags from its event
+// handlers; when the job is done it calls flush_and_close, which returns only when the server has
+// acknowledged every sample (so they are stored before Complete).
+#include <grpcpp/grpcpp.h>
+
+#include <atomic>
+#include <chrono>
+#include <condition_variable>
+#include <cstdint>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "dem/v1/dem.grpc.pb.h"
+
+namespace dem::worker {
+
+struct ReportSettings {
+  std::chrono::milliseconds heartbeat{1000};        ///< at most this long between requests
+  std::chrono::milliseconds min_interval{100};      ///< at least this long between requests (batching)
+  std::size_t max_batch = 500;                      ///< samples per request
+  std::chrono::milliseconds reply_timeout{30000};   ///< a reply (or a write) taking longer: lease lost
+  std::chrono::milliseconds close_timeout{5000};    ///< WritesDone + Finish taking longer: cancelled
+};
+
+class ReportStream {
+ public:
+  ReportStream(v1::WorkerService::StubInterface& stub, std::string lease_id, std::int64_t job_id,
+               ReportSettings settings = {});
+  ~ReportStream();  ///< closes hard if still open
+  ReportStream(const ReportStream&) = delete;
+  ReportStream& operator=(const ReportStream&) = delete;
+
+  /// Opens the stream and starts the sender (its first request, a heartbeat, goes at once).
+  void start();
+
+  // --- the job's side (any thread) ---
+  void push_sample(v1::Sample sample);
+  /// Replaces the progress to send with the next request.
+  void set_progress(v1::Progress progress);
+  /// A reply said cancel.
+  bool cancel_requested() const noexcept { return cancel_.load(std::memory_order_acquire); }
+  /// The stream broke or ended, or a reply was overdue.
+  bool lease_lost() const noexcept { return lost_.load(std::memory_order_acquire); }
+  /// Last lease deadline from the server [Unix ms] (0 before the first reply).
+  std::int64_t deadline_ms() const noexcept { return deadline_ms_.load(); }
+  /// Samples acknowledged by the server so far.
+  long samples_acked() const noexcept { return acked_.load(); }
+
+  /// Sends every pending sample (batches of max_batch), waits for every reply, then WritesDone and
+  /// Finish. True when the server acknowledged them all (the stream's final status does not matter then).
+  bool flush_and_close();
+  /// Stops after the exchange in flight; drops pending samples. hard: cancels the call at once
+  /// (lease lost, worker stopping); otherwise WritesDone + Finish (job failed or cancelled).
+  void close(bool hard);
+
+ private:
+  void sender_loop();
+  void watchdog_loop();
+  void arm(std::chrono::milliseconds timeout);  ///< the blocking call starting now must end within timeout
+  void disarm();
+  void mark_lost();
+  void join_threads();
+  void finish_stream(bool cancel);
+
+  v1::WorkerService::StubInterface& stub_;
+  const std::string lease_id_;
+  const std::int64_t job_id_;
+  const ReportSettings settings_;
+
+  grpc::ClientContext ctx_;
+  std::unique_ptr<grpc::ClientReaderWriterInterface<v1::ReportRequest, v1::ReportResponse>> stream_;
+
+  std::mutex mutex_;
+  std::condition_variable cv_;           // sender: work to do or closing
+  std::condition_variable watchdog_cv_;  // watchdog: closing
+  std::vector<v1::Sample> pending_;  // guarded by mutex_
+  std::optional<v1::Progress> progress_;
+  bool finishing_ = false;  // flush requested
+  bool stopping_ = false;   // close requested
+  bool flushed_ = false;    // every sample acknowledged after finishing_
+  bool threads_done_ = false;
+
+  std::atomic<bool> cancel_{false};
+  std::atomic<bool> lost_{false};
+  std::atomic<std::int64_t> deadline_ms_{0};
+  std::atomic<long> acked_{0};
+  std::atomic<std::int64_t> armed_until_ns_{0};  // steady clock; 0: nothing in flight
+
+  bool started_ = false;
+  bool closed_ = false;
+  std::thread sender_;
+  std::thread watchdog_;
+};
+
+}  // namespace dem::worker

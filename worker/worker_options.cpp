@@ -1,0 +1,201 @@
+#include "worker_options.hpp"
+
+#include <unistd.h>
+
+#include <CLI/CLI.hpp>
+#include <algorithm>
+#include <cctype>
+#include <charconv>
+#include <cstdio>
+#include <sstream>
+#include <thread>
+
+namespace dem::worker {
+
+namespace {
+
+struct UsageError {
+  std::string message;
+};
+
+std::string trim(std::string s) {
+  const auto not_space = [](unsigned char c) { return !std::isspace(c); };
+  s.erase(s.begin(), std::find_if(s.begin(), s.end(), not_space));
+  s.erase(std::find_if(s.rbegin(), s.rend(), not_space).base(), s.end());
+  return s;
+}
+
+std::string one_line(const std::string& s) {
+  std::string r;
+  for (char c : trim(s)) {
+    if (c == '\n') {
+      r += "; ";
+    } else if (c != '\r') {
+      r += c;
+    }
+  }
+  return r;
+}
+
+std::string quoted(const std::string& v) { return "'" + v + "'"; }
+
+[[noreturn]] void fail(const std::string& flag, const std::string& value, const std::string& allowed) {
+  throw UsageError{flag + " = " + quoted(value) + ": allowed " + allowed};
+}
+
+long long to_integer(const std::string& flag, const std::string& text, long long lo, long long hi) {
+  const std::string allowed = "an integer " + std::to_string(lo) + ".." + std::to_string(hi);
+  const std::string t = trim(text);
+  long long v = 0;
+  const auto [ptr, ec] = std::from_chars(t.data(), t.data() + t.size(), v);
+  if (t.empty() || ec != std::errc() || ptr != t.data() + t.size() || v < lo || v > hi) fail(flag, text, allowed);
+  return v;
+}
+
+}  // namespace
+
+std::string default_worker_name() {
+  char host[256] = {};
+  if (gethostname(host, sizeof host - 1) != 0 || host[0] == '\0') std::snprintf(host, sizeof host, "localhost");
+  return std::string(host) + ":" + std::to_string(static_cast<long>(getpid()));
+}
+
+int default_threads() {
+  const unsigned n = std::thread::hardware_concurrency();
+  return std::clamp(static_cast<int>(n == 0 ? 1 : n), 1, kMaxThreads);
+}
+
+std::string check_server_target(const std::string& target) {
+  if (target.empty()) return "empty";
+  for (unsigned char c : target) {
+    if (std::isspace(c) || !std::isprint(c)) return "contains a space or a control character";
+  }
+  // Targets with a scheme (unix:PATH, unix-abstract:NAME, dns:///HOST:PORT, ipv4:..., ...) go to
+  // gRPC's resolver as they are.
+  if (target.rfind("unix:", 0) == 0 || target.rfind("unix-abstract:", 0) == 0) {
+    return target.find(':') + 1 < target.size() ? "" : "no path after unix:";
+  }
+  if (target.find("://") != std::string::npos || target.rfind("ipv4:", 0) == 0 || target.rfind("ipv6:", 0) == 0) {
+    return "";
+  }
+  std::string host, port;
+  if (target[0] == '[') {  // [IPv6]:PORT
+    const std::size_t close = target.find(']');
+    if (close == std::string::npos || close + 1 >= target.size() || target[close + 1] != ':') return "no :PORT";
+    host = target.substr(1, close - 1);
+    port = target.substr(close + 2);
+  } else {
+    const std::size_t colon = target.rfind(':');
+    if (colon == std::string::npos) return "no :PORT";
+    host = target.substr(0, colon);
+    port = target.substr(colon + 1);
+    if (host.find(':') != std::string::npos) return "an IPv6 address needs brackets, [ADDR]:PORT";
+  }
+  if (host.empty()) return "no HOST";
+  long long p = 0;
+  const auto [ptr, ec] = std::from_chars(port.data(), port.data() + port.size(), p);
+  if (port.empty() || ec != std::errc() || ptr != port.data() + port.size() || p < 1 || p > 65535) {
+    return "PORT not in 1..65535";
+  }
+  return "";
+}
+
+OptionsResult parse_worker_options(int argc, const char* const* argv, const char* env_server) {
+  const std::string server_default = env_server != nullptr && *env_server != '\0' ? env_server : kDefaultServer;
+  const int threads_default = default_threads();
+
+  CLI::App app{"dem-worker: leases DEM jobs from a dem-server, runs them and streams their samples back",
+               "dem-worker"};
+  app.set_version_flag("--version", std::string("dem-worker ") + DEM_VERSION);
+  app.allow_extras();
+  app.footer(
+      "Stops on SIGTERM/SIGINT: a running job is dropped (its lease expires and the server re-queues "
+      "it); a second signal exits at once. Logs go to stderr.");
+
+  std::string server = server_default, threads = std::to_string(threads_default), name, wait = "10000", max_jobs = "0";
+  app.add_option("--server", server, "dem-server address HOST:PORT (default: $DEM_SERVER, else " +
+                                         std::string(kDefaultServer) + ")")
+      ->type_name("HOST:PORT")
+      ->default_str(server_default);
+  app.add_option("--threads", threads, "OpenMP threads per job, 1.." + std::to_string(kMaxThreads) +
+                                           " (default: the machine's hardware threads)")
+      ->type_name("INT")
+      ->default_str(std::to_string(threads_default));
+  app.add_option("--name", name, "worker name, unique per process (default: <hostname>:<pid>)")
+      ->type_name("NAME");
+  app.add_option("--lease-wait-ms", wait,
+                 "long poll of a Lease call [ms], 0.." + std::to_string(kMaxLeaseWaitMs))
+      ->type_name("INT")
+      ->default_str("10000");
+  app.add_option("--max-jobs", max_jobs,
+                 "exit (status 0) after this many jobs ended (succeeded, failed or cancelled; a dropped job does "
+                 "not count); 0: run until stopped")
+      ->type_name("INT")
+      ->default_str("0");
+
+  OptionsResult r;
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::CallForHelp& e) {
+    std::ostringstream out, err;
+    r.exit_code = app.exit(e, out, err);
+    r.out_text = out.str();
+    return r;
+  } catch (const CLI::CallForVersion& e) {
+    std::ostringstream out, err;
+    r.exit_code = app.exit(e, out, err);
+    r.out_text = out.str();
+    return r;
+  } catch (const CLI::ArgumentMismatch& e) {
+    const std::string what = one_line(e.what());
+    const std::string flag = what.substr(0, what.find(':'));
+    r.exit_code = 2;
+    r.err_text = what.find("missing") != std::string::npos
+                     ? "dem-worker: " + flag + " has no value: allowed " + flag + " VALUE (see dem-worker --help)\n"
+                     : "dem-worker: " + what + ": allowed " + flag + " once, with one value\n";
+    return r;
+  } catch (const CLI::ParseError& e) {
+    r.exit_code = 2;
+    r.err_text = "dem-worker: " + one_line(e.what()) + ": allowed usage as in dem-worker --help\n";
+    return r;
+  }
+
+  try {
+    const std::vector<std::string> extras = app.remaining();
+    if (!extras.empty()) {
+      const std::string& a = extras.front();
+      if (!a.empty() && a[0] == '-') {
+        throw UsageError{"unknown flag " + a +
+                         ": allowed --server, --threads, --name, --lease-wait-ms, --max-jobs (see dem-worker --help)"};
+      }
+      throw UsageError{"unexpected argument " + quoted(a) + ": allowed only flags (see dem-worker --help)"};
+    }
+    WorkerOptions o;
+    const std::string server_t = trim(server);
+    if (const std::string why = check_server_target(server_t); !why.empty()) {
+      const bool from_env = app.count("--server") == 0 && server == server_default && server_default != kDefaultServer;
+      fail(from_env ? "--server (from $DEM_SERVER)" : "--server", server,
+           "HOST:PORT with PORT 1..65535, or a gRPC target such as unix:PATH (" + why + ")");
+    }
+    o.server = server_t;
+    o.threads = static_cast<int>(to_integer("--threads", threads, 1, kMaxThreads));
+    if (app.count("--name") > 0) {
+      const std::string n = trim(name);
+      bool printable = !n.empty() && n.size() <= kMaxNameLength;
+      for (unsigned char c : n) printable = printable && std::isprint(c);
+      if (!printable) fail("--name", name, "1.." + std::to_string(kMaxNameLength) + " printable characters");
+      o.name = n;
+    } else {
+      o.name = default_worker_name();
+    }
+    o.lease_wait_ms = static_cast<int>(to_integer("--lease-wait-ms", wait, 0, kMaxLeaseWaitMs));
+    o.max_jobs = static_cast<long>(to_integer("--max-jobs", max_jobs, 0, kMaxJobs));
+    r.options = o;
+  } catch (const UsageError& e) {
+    r.exit_code = 2;
+    r.err_text = "dem-worker: " + one_line(e.message) + "\n";
+  }
+  return r;
+}
+
+}  // namespace dem::worker

@@ -1,0 +1,41 @@
+#pragma once
+// Command line of dem-worker. Parsing never throws for bad input: a usage error is one line naming
+// the flag, the value and the allowed range (exit status 2).
+#include <optional>
+#include <string>
+
+namespace dem::worker {
+
+inline constexpr const char* kDefaultServer = "127.0.0.1:50051";
+inline constexpr int kMaxThreads = 1024;
+inline constexpr int kMaxLeaseWaitMs = 30000;  // LeaseRequest.wait_ms: at most 30000
+inline constexpr long kMaxJobs = 1'000'000'000;
+inline constexpr std::size_t kMaxNameLength = 256;
+
+struct WorkerOptions {
+  std::string server = kDefaultServer;  ///< gRPC target HOST:PORT (or unix:PATH, dns:///HOST:PORT)
+  int threads = 1;                      ///< OpenMP threads per job
+  std::string name;                     ///< unique per process: "<hostname>:<pid>" by default
+  int lease_wait_ms = 10000;            ///< long poll of Lease
+  long max_jobs = 0;                    ///< exit after this many jobs; 0: run forever
+};
+
+struct OptionsResult {
+  std::optional<WorkerOptions> options;
+  int exit_code = 0;
+  std::string out_text;  ///< for stdout (--help, --version)
+  std::string err_text;  ///< for stderr: "dem-worker: ...\n" on a usage error
+};
+
+/// "<hostname>:<pid>".
+std::string default_worker_name();
+/// Threads of the machine (at least 1, at most kMaxThreads).
+int default_threads();
+
+/// Parses argv. `env_server` is $DEM_SERVER (nullptr or empty: unset), the default of --server.
+OptionsResult parse_worker_options(int argc, const char* const* argv, const char* env_server);
+
+/// Why `target` is not a usable --server value, or empty when it is.
+std::string check_server_target(const std::string& target);
+
+}  // namespace dem::worker
