@@ -3,6 +3,10 @@
 // `demctl run porosity-bounds|sample|triaxial` runs a job in this process (no server), with the same
 // code a worker runs (dem::run_job), and writes DIR/result.json (and DIR/samples.csv for a triaxial
 // test). Flags are in the paper's units; see `demctl run triaxial --help`.
+//
+// The service commands talk to dem-server (service_main.hpp): `submit`, `watch`, `jobs`, `show`,
+// `cancel`, `results`, `sweep`. Exit codes: 0 done, 1 job failed / cancelled / no results yet,
+// 2 bad input, 3 server unreachable, 4 no such job.
 #include <unistd.h>
 
 #include <cstdio>
@@ -17,6 +21,7 @@
 #include "progress.hpp"
 #include "result_json.hpp"
 #include "run_options.hpp"
+#include "service_main.hpp"
 
 namespace {
 
@@ -78,6 +83,7 @@ int run(const demctl::RunOptions& o) {
 
 int main(int argc, char** argv) {
   const demctl::ParseResult parsed = demctl::parse_command_line(argc, argv);
+  if (parsed.service) return demctl::run_service_command(*parsed.service);
   if (!parsed.run) {
     std::fputs(parsed.out_text.c_str(), stdout);
     std::fputs(parsed.err_text.c_str(), stderr);

@@ -159,7 +159,7 @@ void JobFlagSet::add(CLI::App* app, const std::string& name, const std::string& 
   if (!default_text.empty()) flag.opt->default_str(default_text);
 }
 
-JobFlagSet::JobFlagSet(CLI::App* app, dem::JobKind kind) : kind_(kind) {
+JobFlagSet::JobFlagSet(CLI::App* app, dem::JobKind kind, bool with_threads) : kind_(kind) {
   add(app, "--model", "3R", "element model: 1R | 2R | 3R | 4R (spheres per element)");
   add(app, "--ang", "1.3", "angularity ang = d/(2R) (eq. 7), >= 0; the template must not be crossable");
   add(app, "--ec", "800", "contact modulus E_c [MPa], > 0 (k_n = E_c R, eq. 1)");
@@ -173,10 +173,12 @@ JobFlagSet::JobFlagSet(CLI::App* app, dem::JobKind kind) : kind_(kind) {
   add(app, "--growth-rate", fmt(dem::RefdParams{}.growth_rate),
       "REFD relative radius growth per step, 0 < rate <= " + fmt(kMaxGrowthRate));
   add(app, "--seed", "1", "random seed (same seed, same sample), 0..2^64-1");
-  add(app, "--threads", "",
-      "OpenMP threads, 1.." + std::to_string(kMaxThreads) +
-          " (default: hardware concurrency; results do not depend on it)");
-  flags_["--threads"].opt->default_str(std::to_string(default_threads()));
+  if (with_threads) {
+    add(app, "--threads", "",
+        "OpenMP threads, 1.." + std::to_string(kMaxThreads) +
+            " (default: hardware concurrency; results do not depend on it)");
+    flags_["--threads"].opt->default_str(std::to_string(default_threads()));
+  }
   if (kind == dem::JobKind::PorosityBounds) return;
   add(app, "--rd", "", "target relative density RD [%] (eq. 8), 0..100 (required)");
   add(app, "--sigma3", "", "confining stress sigma_3 [kPa], >= sigma_0 (required)");

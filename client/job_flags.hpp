@@ -45,7 +45,8 @@ struct FlagTexts {
 /// The flags of a job of `kind` registered on a CLI11 command; values are read as text.
 class JobFlagSet {
  public:
-  JobFlagSet(CLI::App* app, dem::JobKind kind);
+  /// `with_threads`: register --threads (run); submitted jobs run with their worker's --threads.
+  JobFlagSet(CLI::App* app, dem::JobKind kind, bool with_threads = true);
   JobFlagSet(const JobFlagSet&) = delete;
   JobFlagSet& operator=(const JobFlagSet&) = delete;
   dem::JobKind kind() const { return kind_; }

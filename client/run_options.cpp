@@ -1,8 +1,11 @@
 #include "run_options.hpp"
 
 #include <CLI/CLI.hpp>
+#include <cstdlib>
 #include <memory>
 #include <sstream>
+
+#include "cli_support.hpp"
 
 namespace demctl {
 
@@ -29,20 +32,6 @@ void check_out(RunOptions& o, CLI::Option* out_opt, const std::string& out_text)
       throw UsageError(fail("--out", out_text, "a folder without result.json (or add --force to replace it)"));
     }
   }
-}
-
-/// The first argument a command did not recognise, if any.
-std::optional<std::string> first_extra(const CLI::App* app) {
-  const std::vector<std::string> extras = app->remaining();
-  if (extras.empty()) return std::nullopt;
-  return extras.front();
-}
-
-std::string unknown_message(const std::string& arg, const std::string& where) {
-  if (!arg.empty() && arg[0] == '-') {
-    return "unknown flag " + arg + " for '" + where + "': allowed flags are listed by '" + where + " --help'";
-  }
-  return "unexpected argument '" + arg + "' for '" + where + "': allowed only flags, see '" + where + " --help'";
 }
 
 /// One `run JOB` subcommand: its job flags and --out/--force.
@@ -88,6 +77,8 @@ ParseResult parse_command_line(int argc, const char* const* argv) {
     c.app->add_flag("--force", c.force, "replace an existing DIR/result.json");
   }
 
+  ServiceCommands service(app);
+
   ParseResult r;
   try {
     app.parse(argc, argv);
@@ -122,15 +113,20 @@ ParseResult parse_command_line(int argc, const char* const* argv) {
   }
 
   try {
-    if (!run->parsed()) {
+    if (!run->parsed() && !service.parsed()) {
       const auto extra = first_extra(&app);
       if (extra && !extra->empty() && (*extra)[0] != '-') {
-        throw UsageError("unknown command '" + *extra + "': allowed run (see demctl --help)");
+        throw UsageError("unknown command '" + *extra + "': allowed run, " + ServiceCommands::names() +
+                         " (see demctl --help)");
       }
-      throw UsageError(
-          "a command is required: allowed 'run porosity-bounds', 'run sample', 'run triaxial' (see demctl --help)");
+      throw UsageError("a command is required: allowed 'run porosity-bounds', 'run sample', 'run triaxial', " +
+                       std::string(ServiceCommands::names()) + " (see demctl --help)");
     }
     if (auto extra = first_extra(&app)) throw UsageError(unknown_message(*extra, "demctl"));
+    if (service.parsed()) {
+      r.service = service.command(std::getenv("DEMCTL_SERVER"));
+      return r;
+    }
     RunCommand* chosen = nullptr;
     for (RunCommand& c : commands)
       if (c.app->parsed()) chosen = &c;
@@ -151,6 +147,7 @@ ParseResult parse_command_line(int argc, const char* const* argv) {
     r.run = std::move(o);
   } catch (const UsageError& e) {
     r.run.reset();
+    r.service.reset();
     r.exit_code = 2;
     r.err_text = std::string("demctl: ") + one_line(e.what()) + "\n";
   }

@@ -215,4 +215,14 @@ v1::Progress to_proto(const Progress& p, const std::string& stage) {
   return w;
 }
 
+Progress from_proto(const v1::Progress& w) {
+  Progress p;
+  p.phase = w.phase();
+  p.porosity = w.porosity();
+  p.mean_stress = w.mean_stress_pa();
+  p.fraction = w.fraction();
+  p.step = static_cast<long>(w.step());
+  return p;
+}
+
 }  // namespace dem::wire

@@ -21,6 +21,8 @@ TriaxialSample from_proto(const v1::Sample& s);
 v1::MacroParameters to_proto(const MacroParameters& m, double mean_rotation);
 
 v1::Progress to_proto(const Progress& p, const std::string& stage);
+/// The protocol part of a Progress (stage and shear fields are the caller's).
+Progress from_proto(const v1::Progress& p);
 
 v1::JobKind to_proto(JobKind kind);
 /// Throws std::invalid_argument for JOB_KIND_UNSPECIFIED or an unknown value.

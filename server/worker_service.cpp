@@ -23,6 +23,10 @@ grpc::Status WorkerService::lease(const v1::LeaseRequest& request, v1::LeaseResp
     using Clock = SampleHub::Clock;
     const Clock::time_point deadline = Clock::now() + std::chrono::milliseconds(std::min(request.wait_ms(), kMaxWaitMs));
     for (;;) {
+      // A caller that gave up (a worker stopping) must not be handed a job it will never run: the
+      // job would sit RUNNING until its lease expires. (A cancel racing this check still costs only
+      // that wait: the lease expires and the job is queued again.)
+      if (cancelled()) return grpc::Status::OK;
       const std::uint64_t seen = hub_.queue_version();
       if (std::optional<LeaseGrant> grant = store_.lease(request.worker())) {
         *response.mutable_job() = std::move(grant->job);

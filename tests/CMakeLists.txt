@@ -41,3 +41,12 @@ gtest_discover_tests(test_worker_service DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT
 # Whole jobs through dem::run_job and their record (result.json, samples.csv).
 dem_add_test(test_triaxial_job test_triaxial_job.cpp)
 target_link_libraries(test_triaxial_job PRIVATE demjob)
+
+# The service end to end: dem-server, two dem-workers and demctl as real processes on loopback
+# (tests/process_support.hpp: every process killed and reaped, every wait bounded).
+add_executable(test_service test_service.cpp)
+target_link_libraries(test_service PRIVATE demctl_client GTest::gtest GTest::gtest_main)
+target_compile_definitions(test_service PRIVATE DEMCTL_PATH="$<TARGET_FILE:demctl>"
+  DEM_SERVER_PATH="$<TARGET_FILE:dem-server>" DEM_WORKER_PATH="$<TARGET_FILE:dem-worker>")
+add_dependencies(test_service demctl dem-server dem-worker)
+gtest_discover_tests(test_service DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900)

@@ -148,7 +148,9 @@ TEST(WireEvents, NumbersSamplesFromOneAndKeepsTheStage) {
   EXPECT_EQ(progress[1].porosity(), 0.41);
   EXPECT_EQ(progress[2].phase(), "shear");
   EXPECT_EQ(progress[2].fraction(), 0.25);
-  EXPECT_EQ(progress[2].mean_stress_pa(), 1.0 / 3.0);
+  EXPECT_EQ(progress[2].q_pa(), 1.0 / 3.0);
+  EXPECT_EQ(progress[2].eps1(), 1e-300);
+  EXPECT_EQ(progress[2].mean_stress_pa(), 0.0);  // p of the state (unset here)
   EXPECT_EQ(progress[2].porosity(), 0.4);
   EXPECT_EQ(progress[2].step(), 77);
 }

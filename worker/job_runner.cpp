@@ -37,7 +37,10 @@ JobEvents WireEvents::events() {
     p.set_stage(stage_);
     p.set_phase("shear");
     p.set_porosity(now.porosity);
-    p.set_mean_stress_pa(now.q);
+    p.set_mean_stress_pa(now.p);
+    p.set_eps1(now.eps1);
+    p.set_q_pa(now.q);
+    p.set_eps_v(now.eps_v);
     p.set_fraction(fraction);
     p.set_step(now.step);
     on_progress_(std::move(p));

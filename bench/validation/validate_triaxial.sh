@@ -86,6 +86,20 @@ plot() {
   echo "wrote $out/$case.png" >&2
 }
 
+# models CASE MODEL...: each model (ang 1.0; 1R at ang 0) at RD 50 %, sigma3 110 kPa, E_c 600 MPa,
+# alpha 0.1, phi_mu 15 deg. (ang 0 as 1R: two coincident spheres are one sphere; as 2R each contact
+# would count twice.)
+models() {
+  local case=$1; shift
+  for model in "$@"; do
+    local a=1.0
+    [[ $model == 1R ]] && a=0
+    local m=(--model "$model" --ang "$a" --ec 600 --alpha 0.1 --phi 15)
+    read -r nmin nmax <<< "$(bounds "$model-ang$a-a0.1-phi15" "${m[@]}")"
+    triaxial "$case" "$model-ang$a" 50 110 "$nmin" "$nmax" "${m[@]}"
+  done
+}
+
 IFS=, read -r -a wanted <<< "$cases"
 for c in "${wanted[@]}"; do
   case $c in
@@ -95,21 +109,10 @@ for c in "${wanted[@]}"; do
       for rd in 0 50 100; do triaxial fig7-9 "RD$rd" "$rd" 150 "$nmin" "$nmax" "${m[@]}"; done
       plot fig7-9 "2R ang 1.4, sigma3 150 kPa, Ec 600 MPa, alpha 1.0, phi_mu 30 deg" ;;
     ang)
-      # ang 0: two coincident spheres are one sphere (1R); as 2R each contact would count twice.
-      for model in 1R 2R; do
-        a=1.0; [[ $model == 1R ]] && a=0
-        m=(--model "$model" --ang "$a" --ec 600 --alpha 0.1 --phi 15)
-        read -r nmin nmax <<< "$(bounds "$model-ang$a-a0.1-phi15" "${m[@]}")"
-        triaxial ang "ang$a" 50 110 "$nmin" "$nmax" "${m[@]}"
-      done
+      models ang 1R 2R
       plot ang "2R RD 50 %, sigma3 110 kPa, Ec 600 MPa, alpha 0.1, phi_mu 15 deg" ;;
     fig15)
-      for model in 1R 2R 3R 4R; do
-        a=1.0; [[ $model == 1R ]] && a=0
-        m=(--model "$model" --ang "$a" --ec 600 --alpha 0.1 --phi 15)
-        read -r nmin nmax <<< "$(bounds "$model-ang$a-a0.1-phi15" "${m[@]}")"
-        triaxial fig15 "$model" 50 110 "$nmin" "$nmax" "${m[@]}"
-      done
+      models fig15 1R 2R 3R 4R
       plot fig15 "RD 50 %, sigma3 110 kPa, ang 1.0, Ec 600 MPa, alpha 0.1, phi_mu 15 deg" ;;
     *) echo "unknown case $c: allowed fig7-9, ang, fig15" >&2; exit 2 ;;
   esac

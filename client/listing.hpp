@@ -1,0 +1,36 @@
+#pragma once
+// `demctl jobs`, `demctl show ID`, `demctl sweep show NAME`: jobs as tables for people and as JSON
+// (--format json) for scripts. Inputs are shown in the paper's units (dem::job_inputs_json).
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "dem/v1/dem.pb.h"
+#include "service_client.hpp"
+#include "service_options.hpp"
+
+namespace demctl {
+
+/// A job for scripts: id, kind, state, sweep, depends_on, worker, times, error, sample_count, the
+/// inputs (paper units), and once known porosity, rd_reached_percent, bounds and macro parameters.
+nlohmann::json job_json(const dem::v1::Job& job);
+
+/// One row per job: ID KIND STATE SWEEP RD% SIGMA3 DEPENDS WORKER SAMPLES.
+std::string jobs_table(const std::vector<dem::v1::Job>& jobs);
+/// One job, "key: value" per line.
+std::string job_details(const dem::v1::Job& job);
+
+/// The rows of `sweep show`: id, the inputs that vary across `jobs`, state, phi_peak_deg, phi_c_deg,
+/// E0_MPa, nu0, psi_deg (null until the job has succeeded).
+nlohmann::json sweep_rows(const std::vector<dem::v1::Job>& jobs);
+/// The same as a table (E0 [MPa], angles [deg]).
+std::string sweep_table(const nlohmann::json& rows);
+
+/// Every job matching `request`, page by page (ListJobs).
+std::vector<dem::v1::Job> list_all_jobs(ServiceClient& client, dem::v1::ListJobsRequest request);
+
+int jobs_command(ServiceClient& client, const JobsOptions& o);
+int show_command(ServiceClient& client, const ShowOptions& o);
+int sweep_show_command(ServiceClient& client, const SweepShowOptions& o);
+
+}  // namespace demctl

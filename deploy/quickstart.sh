@@ -1,0 +1,62 @@
+#!/usr/bin/env bash
+# The main job end to end on one machine: installs what is missing, builds, starts a dem-server on the
+# embedded SQLite default (a database file in the work folder) and one dem-worker, submits
+#   demctl submit triaxial --rd 73 --sigma3 200 --watch
+# on a small sample (QUICKSTART_ELEMENTS elements, default 300: a few minutes on 2 cores; the paper's
+# 8,000 take hours), waits for the result, writes its samples.csv, result.json and a q-eps1 /
+# eps_v-eps1 plot, and stops the server and the worker.
+#
+# Usage: deploy/quickstart.sh [WORK_DIR]   (default build/quickstart)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+root=$(pwd)
+work=${1:-$root/build/quickstart}
+elements=${QUICKSTART_ELEMENTS:-300}
+
+deploy/bootstrap.sh
+cmake -S . -B build -DCMAKE_BUILD_TYPE=Release > /dev/null
+cmake --build build -j"$(nproc)" --target dem-server dem-worker demctl
+
+mkdir -p "$work"
+bin=$root/build
+pids=()
+cleanup() {
+  for p in "${pids[@]}"; do kill -TERM "$p" 2>/dev/null || true; done
+  for p in "${pids[@]}"; do wait "$p" 2>/dev/null || true; done
+}
+trap cleanup EXIT
+
+# The server on an ephemeral loopback port; its first stdout line names the port.
+"$bin/server/dem-server" --listen 127.0.0.1:0 --db "$work/demservice.db" > "$work/server.out" 2> "$work/server.log" &
+pids+=($!)
+for _ in $(seq 100); do
+  grep -q "listening on" "$work/server.out" 2>/dev/null && break
+  sleep 0.1
+done
+address=$(sed -n 's/^dem-server listening on //p' "$work/server.out" | head -1)
+[[ -n $address ]] || { echo "quickstart: the server did not start; see $work/server.log" >&2; exit 1; }
+export DEMCTL_SERVER=$address
+echo "quickstart: dem-server at $address (db $work/demservice.db)"
+
+"$bin/worker/dem-worker" --server "$address" --threads "$(nproc)" 2> "$work/worker.log" &
+pids+=($!)
+
+# Material flags: the paper's Ticino 3R defaults; a faster REFD growth for the small sample.
+"$bin/client/demctl" submit triaxial --rd 73 --sigma3 200 --elements "$elements" --growth-rate 2e-4 --watch \
+  | tee "$work/submit.out"
+id=$(tail -1 "$work/submit.out")
+"$bin/client/demctl" results "$id" --format csv --out "$work/samples.csv"
+"$bin/client/demctl" results "$id" --format json --out "$work/result.json"
+"$bin/client/demctl" show "$id"
+
+gnuplot <<GP
+set terminal pngcairo size 1200,500 font ',10'
+set output '$work/triaxial.png'
+set datafile separator ','
+set multiplot layout 1,2 title 'job $id: 3R Ticino model, RD 73 %, sigma3 200 kPa ($elements elements)'
+set grid; set xlabel 'eps1 [%]'
+set ylabel 'q [kPa]'; plot '$work/samples.csv' using (\$3*100):(\$8/1e3) every ::1 with lines notitle
+set ylabel 'eps_v [%] (dilation > 0)'; plot '$work/samples.csv' using (\$3*100):(\$5*100) every ::1 with lines notitle
+unset multiplot
+GP
+echo "quickstart: wrote $work/samples.csv, $work/result.json and $work/triaxial.png"

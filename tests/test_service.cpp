@@ -1,0 +1,462 @@
+// The service end to end with real processes: dem-server (127.0.0.1, port 0, a temporary database),
+// dem-worker processes (--threads 1) and the demctl binary, each a subprocess with a deadline, killed
+// and reaped by RAII guards (process_support.hpp) whatever happens; the temporary folder is removed.
+// No network beyond loopback; conditions are polled with deadlines, never slept for.
+#include <arpa/inet.h>
+#include <gtest/gtest.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cstdlib>
+#include <filesystem>
+#include <nlohmann/json.hpp>
+#include <set>
+#include <string>
+#include <vector>
+
+#include "process_support.hpp"
+#include "sweep_expand.hpp"
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+using test_support::poll_until;
+using test_support::Process;
+using test_support::read_text;
+using namespace std::chrono_literals;
+
+namespace {
+
+// About a second per job on one thread (the bounds are found by a porosity-bounds job).
+const std::vector<std::string> kSmall = {"--model", "1R", "--ang", "0", "--elements", "100", "--ec", "10", "--phi", "30",
+                                         "--growth-rate", "1e-3", "--final-strain", "0.5", "--inertial-number", "5e-3"};
+// Some 15 s of shear with ~140 samples, bounds given (queued at once): long enough to watch and cancel.
+const std::vector<std::string> kLong = {"--model", "1R", "--ang", "0", "--elements", "1000", "--ec", "10", "--phi",
+                                        "30", "--growth-rate", "1e-3", "--rd", "50", "--sigma3", "20", "--n-min", "0.42",
+                                        "--n-max", "0.47", "--final-strain", "5", "--inertial-number", "1e-4"};
+
+std::vector<std::string> cat(std::vector<std::string> a, const std::vector<std::string>& b) {
+  a.insert(a.end(), b.begin(), b.end());
+  return a;
+}
+
+std::vector<std::string> lines_of(const std::string& s) {
+  std::vector<std::string> out;
+  std::size_t start = 0;
+  for (std::size_t nl; (nl = s.find('\n', start)) != std::string::npos; start = nl + 1)
+    out.push_back(s.substr(start, nl - start));
+  return out;  // an unterminated last line (a process killed mid-write) is left out
+}
+
+/// The seq of every sample event in `watch --format json` output, in order.
+std::vector<long> sample_seqs(const std::string& out) {
+  std::vector<long> seqs;
+  for (const std::string& line : lines_of(out)) {
+    const json j = json::parse(line);
+    if (j.at("event") == "sample") seqs.push_back(j.at("seq").get<long>());
+  }
+  return seqs;
+}
+
+std::vector<long> one_to(long n) {
+  std::vector<long> v;
+  for (long i = 1; i <= n; ++i) v.push_back(i);
+  return v;
+}
+
+/// A loopback port nothing listens on (bound, then released).
+int closed_port() {
+  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in a{};
+  a.sin_family = AF_INET;
+  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  a.sin_port = 0;
+  socklen_t len = sizeof a;
+  if (fd < 0 || ::bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof a) != 0 ||
+      ::getsockname(fd, reinterpret_cast<sockaddr*>(&a), &len) != 0) {
+    throw std::runtime_error("cannot find a free port");
+  }
+  const int port = ntohs(a.sin_port);
+  ::close(fd);
+  return port;
+}
+
+struct Result {
+  int code = -1;  // -1: killed (deadline) or by a signal
+  std::string out, err;
+};
+
+class ServiceTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    std::string tmpl = (fs::temp_directory_path() / "test_service.XXXXXX").string();
+    ASSERT_NE(::mkdtemp(tmpl.data()), nullptr);
+    root_ = tmpl;
+    db_ = root_ / "dem.db";
+  }
+  void TearDown() override {
+    watchers_.clear();
+    workers_.clear();
+    server_ = Process();
+    std::error_code ec;
+    fs::remove_all(root_, ec);
+  }
+
+  fs::path file(const std::string& stem) { return root_ / (stem + "." + std::to_string(++files_)); }
+
+  /// Starts dem-server on the database; `port` 0: any free port. Waits for its "listening" line.
+  void start_server(int port = 0, const std::vector<std::string>& extra = {}) {
+    const fs::path out = file("server.out");
+    server_ = Process(cat({DEM_SERVER_PATH, "--listen", "127.0.0.1:" + std::to_string(port), "--db", db_.string()}, extra),
+                      out, file("server.err"));
+    const std::string prefix = "dem-server listening on ";
+    const bool up = poll_until(
+        [&] { return read_text(out).find('\n') != std::string::npos || server_.exited(); }, 30s);
+    const std::string line = read_text(out);
+    if (!up || line.rfind(prefix, 0) != 0) throw std::runtime_error("dem-server did not start: " + line + server_.err());
+    address_ = line.substr(prefix.size(), line.find('\n') - prefix.size());
+  }
+  /// SIGTERM; dem-server must exit 0 within the deadline.
+  void stop_server() {
+    server_.signal(SIGTERM);
+    ASSERT_EQ(server_.wait_or_kill(30s), 0) << server_.err();
+  }
+  void start_workers(int n) {
+    for (int i = 0; i < n; ++i) {
+      const std::string name = "w" + std::to_string(workers_.size() + 1);
+      workers_.emplace_back(std::vector<std::string>{DEM_WORKER_PATH, "--server", address_, "--threads", "1", "--name", name},
+                            file(name + ".out"), file(name + ".err"));
+    }
+  }
+  /// demctl with DEMCTL_SERVER set to the server, in the background.
+  Process start_demctl(const std::vector<std::string>& args) {
+    return Process(cat({DEMCTL_PATH}, args), file("demctl.out"), file("demctl.err"), {"DEMCTL_SERVER=" + address_});
+  }
+  /// demctl run to its end (killed after `timeout`).
+  Result demctl(const std::vector<std::string>& args, std::chrono::duration<double> timeout = 60s) {
+    Process p = start_demctl(args);
+    Result r;
+    r.code = p.wait_or_kill(timeout);
+    r.out = p.out();
+    r.err = p.err();
+    return r;
+  }
+  json show(long id) {
+    const Result r = demctl({"show", std::to_string(id), "--format", "json"});
+    if (r.code != 0) throw std::runtime_error("show failed: " + r.err);
+    return json::parse(r.out);
+  }
+  json jobs(const std::vector<std::string>& filter = {}) {
+    const Result r = demctl(cat({"jobs", "--format", "json"}, filter));
+    if (r.code != 0) throw std::runtime_error("jobs failed: " + r.err);
+    return json::parse(r.out);
+  }
+  long submit(const std::vector<std::string>& args) {
+    const Result r = demctl(cat({"submit"}, args));
+    if (r.code != 0) throw std::runtime_error("submit failed: " + r.err);
+    return std::stol(lines_of(r.out).back());
+  }
+  /// Polls `show ID` until `done(job)`; fails after the deadline.
+  json wait_job(long id, const std::function<bool(const json&)>& done, std::chrono::duration<double> timeout) {
+    json job;
+    const bool ok = poll_until(
+        [&] {
+          job = show(id);
+          return done(job);
+        },
+        timeout);
+    if (!ok) throw std::runtime_error("job " + std::to_string(id) + " did not get there in time: " + job.dump());
+    return job;
+  }
+
+  fs::path root_, db_;
+  std::string address_;
+  Process server_;
+  std::vector<Process> workers_, watchers_;
+  int files_ = 0;
+};
+
+}  // namespace
+
+TEST(SweepExpand, ProductOfListsLastFlagFastest) {
+  demctl::FlagTexts f;
+  f.text = {{"--rd", "40,60"}, {"--sigma3", "20,30,40"}, {"--phi", "30"}, {"--cycles", "1:0.5,2"}};
+  f.given = {"--rd", "--sigma3", "--phi", "--cycles"};
+  const std::vector<demctl::FlagTexts> jobs = demctl::expand_sweep(f);
+  ASSERT_EQ(jobs.size(), 6u);
+  EXPECT_EQ(jobs[0].text.at("--rd"), "40");
+  EXPECT_EQ(jobs[0].text.at("--sigma3"), "20");
+  EXPECT_EQ(jobs[1].text.at("--sigma3"), "30");
+  EXPECT_EQ(jobs[3].text.at("--rd"), "60");
+  for (const auto& j : jobs) EXPECT_EQ(j.text.at("--cycles"), "1:0.5,2");  // not a list: one job's cycles
+  EXPECT_EQ(demctl::swept_flags(f), (std::vector<std::string>{"--rd", "--sigma3"}));
+  f.text["--cycles"] = "1;2";
+  EXPECT_THROW(demctl::expand_sweep(f), std::runtime_error);
+}
+
+TEST_F(ServiceTest, SweepRunsOnBothWorkersAndGivesTheSamplesOfRun) {
+  start_server();
+  start_workers(2);
+  const Result sweep =
+      demctl(cat(cat({"sweep", "triaxial"}, kSmall), {"--rd", "40,60", "--sigma3", "20,30", "--name", "grid-1"}));
+  ASSERT_EQ(sweep.code, 0) << sweep.err;
+  const std::vector<std::string> out = lines_of(sweep.out);
+  ASSERT_EQ(out.size(), 5u) << sweep.out;
+  EXPECT_EQ(out.back(), "grid-1");
+  for (int i = 0; i < 4; ++i) {
+    const Result w = demctl({"watch", out[i]}, 300s);
+    EXPECT_EQ(w.code, 0) << "job " << out[i] << ": " << w.err;
+  }
+  const json listed = jobs({"--sweep", "grid-1"});
+  ASSERT_EQ(listed.size(), 4u);
+  std::set<std::string> workers;
+  long reference = 0;
+  for (const json& j : listed) {
+    EXPECT_EQ(j["state"], "succeeded");
+    workers.insert(j["worker"].get<std::string>());
+    if (j["inputs"]["rd_percent"] == 40.0 && j["inputs"]["sigma3_kPa"] == 20.0) reference = j["id"];
+  }
+  EXPECT_EQ(workers.size(), 2u) << listed.dump(2);
+  ASSERT_NE(reference, 0);
+
+  // The same job in-process, without bounds: the same samples, byte for byte.
+  const fs::path run_dir = root_ / "run";
+  const Result run = demctl(cat(cat({"run", "triaxial"}, kSmall),
+                                {"--rd", "40", "--sigma3", "20", "--threads", "1", "--out", run_dir.string()}),
+                            300s);
+  ASSERT_EQ(run.code, 0) << run.err;
+  const fs::path csv = root_ / "results.csv";
+  const Result results = demctl({"results", std::to_string(reference), "--format", "csv", "--out", csv.string()});
+  ASSERT_EQ(results.code, 0) << results.err;
+  const std::string expected = read_text(run_dir / "samples.csv");
+  EXPECT_GT(std::count(expected.begin(), expected.end(), '\n'), 10);
+  EXPECT_EQ(read_text(csv), expected);
+  const Result stdout_csv = demctl({"results", std::to_string(reference), "--format", "csv"});
+  EXPECT_EQ(stdout_csv.out, expected);
+
+  // result.json: the same keys as run's (but the command line, which a worker has not).
+  const Result rj = demctl({"results", std::to_string(reference), "--format", "json"});
+  ASSERT_EQ(rj.code, 0) << rj.err;
+  const json worker_json = json::parse(rj.out), run_json = json::parse(read_text(run_dir / "result.json"));
+  for (const auto& [key, value] : run_json.items()) {
+    if (key != "command_line") {
+      EXPECT_TRUE(worker_json.contains(key)) << key;
+    }
+  }
+  for (const auto& [key, value] : worker_json.items()) {
+    EXPECT_TRUE(run_json.contains(key)) << key;
+  }
+
+  // sweep show: one row per job, the varying inputs, the macro parameters.
+  const Result shown = demctl({"sweep", "show", "grid-1", "--format", "json"});
+  ASSERT_EQ(shown.code, 0) << shown.err;
+  const json rows = json::parse(shown.out);
+  ASSERT_EQ(rows.size(), 4u);
+  for (const json& row : rows) {
+    std::set<std::string> keys;
+    for (const auto& [k, v] : row["inputs"].items()) keys.insert(k);
+    EXPECT_EQ(keys, (std::set<std::string>{"rd_percent", "sigma3_kPa"})) << row.dump();
+    EXPECT_EQ(row["state"], "succeeded");
+    EXPECT_TRUE(row["phi_peak_deg"].is_number() && row["E0_MPa"].is_number() && row["nu0"].is_number() &&
+                row["phi_c_deg"].is_number() && row["psi_deg"].is_number())
+        << row.dump();
+  }
+  const Result table = demctl({"sweep", "show", "grid-1"});
+  EXPECT_EQ(table.code, 0) << table.err;
+  EXPECT_EQ(lines_of(table.out).size(), 5u) << table.out;
+  EXPECT_NE(table.out.find("rd_percent"), std::string::npos) << table.out;
+  EXPECT_NE(table.out.find("E0[MPa]"), std::string::npos) << table.out;
+}
+
+TEST_F(ServiceTest, TwoJobsOnANewMaterialShareOnePorosityBoundsJob) {
+  start_server();
+  // A new material (--phi 31; given twice --phi would be refused, so replace the 30 of kSmall).
+  std::vector<std::string> flags = kSmall;
+  *(std::find(flags.begin(), flags.end(), "--phi") + 1) = "31";
+  flags = cat(flags, {"--sigma3", "20"});
+  const long a = submit(cat(cat({"triaxial"}, flags), {"--rd", "40"}));
+  const long b = submit(cat(cat({"triaxial"}, flags), {"--rd", "60"}));
+  const json ja = show(a), jb = show(b);
+  EXPECT_EQ(ja["state"], "waiting");
+  EXPECT_NE(ja["depends_on"], 0);
+  EXPECT_EQ(ja["depends_on"], jb["depends_on"]);
+  start_workers(2);
+  EXPECT_EQ(demctl({"watch", std::to_string(a)}, 300s).code, 0);
+  EXPECT_EQ(demctl({"watch", std::to_string(b)}, 300s).code, 0);
+  const json bounds = jobs({"--kind", "porosity-bounds"});
+  ASSERT_EQ(bounds.size(), 1u) << bounds.dump(2);
+  EXPECT_EQ(bounds[0]["id"], ja["depends_on"]);
+  EXPECT_EQ(bounds[0]["state"], "succeeded");
+  EXPECT_EQ(bounds[0]["inputs"]["friction_deg"], 31.0);
+  EXPECT_EQ(jobs({"--kind", "triaxial", "--state", "succeeded"}).size(), 2u);
+}
+
+TEST_F(ServiceTest, WatchersGetEverySampleOnceInOrder) {
+  start_server();
+  start_workers(1);
+  const long id = submit(cat({"triaxial"}, kLong));
+  const std::string ids = std::to_string(id);
+  const json running = wait_job(
+      id, [](const json& j) { return j["sample_count"] >= 3 || j["state"] == "succeeded" || j["state"] == "failed"; },
+      240s);
+  ASSERT_EQ(running["state"], "running") << "the job ended before a watcher could start mid-job";
+
+  Process a = start_demctl({"watch", ids, "--format", "json"});  // mid-job: replays from seq 1
+  Process b = start_demctl({"watch", ids, "--format", "json"});
+  ASSERT_TRUE(poll_until([&] { return sample_seqs(b.out()).size() >= 5 || b.exited(); }, 120s));
+  b.kill_and_reap();  // a watcher that goes away mid-stream ...
+  const std::vector<long> first = sample_seqs(b.out());
+  ASSERT_FALSE(first.empty());
+  // ... and comes back after the last seq it saw.
+  Process c = start_demctl({"watch", ids, "--after-seq", std::to_string(first.back()), "--format", "json"});
+  ASSERT_EQ(a.wait_or_kill(300s), 0) << a.err();
+  ASSERT_EQ(c.wait_or_kill(300s), 0) << c.err();
+
+  const long n = show(id)["sample_count"];
+  EXPECT_GT(n, 20);
+  EXPECT_EQ(sample_seqs(a.out()), one_to(n));
+  std::vector<long> resumed = first;
+  for (long s : sample_seqs(c.out())) resumed.push_back(s);
+  EXPECT_EQ(resumed, one_to(n));
+  // The last event says how the job ended.
+  const json last = json::parse(lines_of(a.out()).back());
+  EXPECT_EQ(last["event"], "job");
+  EXPECT_EQ(last["state"], "succeeded");
+}
+
+TEST_F(ServiceTest, WatchReconnectsAcrossAServerRestartWithoutLosingASample) {
+  // A short lease timeout: the worker loses its lease when the server goes, and the job is leased
+  // again (attempt 2) soon after the restart.
+  const std::vector<std::string> lease = {"--lease-timeout-ms", "5000"};
+  start_server(0, lease);
+  const int port = std::stoi(address_.substr(address_.rfind(':') + 1));
+  start_workers(1);
+  const long id = submit(cat({"triaxial"}, kLong));
+  Process watcher = start_demctl({"watch", std::to_string(id), "--format", "json"});
+  ASSERT_TRUE(poll_until([&] { return sample_seqs(watcher.out()).size() >= 5 || watcher.exited(); }, 240s));
+  ASSERT_FALSE(watcher.exited()) << watcher.err();
+  stop_server();
+  start_server(port, lease);
+  ASSERT_EQ(watcher.wait_or_kill(300s), 0) << watcher.err();
+  const json job = show(id);
+  EXPECT_EQ(job["state"], "succeeded");
+  EXPECT_EQ(sample_seqs(watcher.out()), one_to(job["sample_count"].get<long>()));
+}
+
+TEST_F(ServiceTest, CancelAQueuedAndARunningJob) {
+  start_server();
+  const long queued = submit(cat({"triaxial"}, kLong));
+  EXPECT_EQ(show(queued)["state"], "queued");
+  const Result c1 = demctl({"cancel", std::to_string(queued)});
+  EXPECT_EQ(c1.code, 0) << c1.err;
+  EXPECT_EQ(show(queued)["state"], "cancelled");
+  const Result w1 = demctl({"watch", std::to_string(queued)});
+  EXPECT_EQ(w1.code, 1);
+  EXPECT_NE(w1.err.find("cancelled"), std::string::npos) << w1.err;
+  const Result again = demctl({"cancel", std::to_string(queued)});
+  EXPECT_EQ(again.code, 1);
+  EXPECT_NE(again.err.find("cancelled"), std::string::npos) << again.err;
+  const Result no_results = demctl({"results", std::to_string(queued), "--format", "csv"});
+  EXPECT_EQ(no_results.code, 1);
+  EXPECT_NE(no_results.err.find("is cancelled"), std::string::npos) << no_results.err;
+
+  const long run = submit(cat({"triaxial"}, cat(kLong, {"--seed", "2"})));
+  start_workers(1);
+  wait_job(run, [](const json& j) { return j["state"] != "queued"; }, 120s);
+  Process watcher = start_demctl({"watch", std::to_string(run)});
+  const Result c2 = demctl({"cancel", std::to_string(run)});
+  EXPECT_EQ(c2.code, 0) << c2.err;
+  EXPECT_EQ(watcher.wait_or_kill(120s), 1) << watcher.err();
+  EXPECT_NE(watcher.err().find("was cancelled"), std::string::npos) << watcher.err();
+  const json job = show(run);
+  EXPECT_EQ(job["state"], "cancelled") << job.dump();
+}
+
+TEST_F(ServiceTest, ServerRestartKeepsQueuedAndFinishedJobsAndSamples) {
+  start_server();
+  start_workers(1);
+  const std::vector<std::string> flags = cat(kSmall, {"--rd", "50", "--sigma3", "20", "--n-min", "0.42", "--n-max", "0.47"});
+  const long done = submit(cat({"triaxial"}, flags));
+  ASSERT_EQ(demctl({"watch", std::to_string(done)}, 300s).code, 0);
+  workers_.back().signal(SIGTERM);
+  ASSERT_TRUE(workers_.back().wait_for(60s).has_value());
+  // Restarted once before the queued job exists: a long poll of the stopped worker could still be
+  // pending on the server and take it (see the report: Lease checks for a gone caller only after a
+  // failed attempt).
+  stop_server();
+  start_server();
+  const long queued = submit(cat({"triaxial"}, cat(flags, {"--seed", "2"})));
+  const json before = jobs();
+  const Result csv_before = demctl({"results", std::to_string(done), "--format", "csv"});
+  ASSERT_EQ(csv_before.code, 0);
+  ASSERT_GT(csv_before.out.size(), 100u);
+
+  stop_server();
+  start_server();
+  EXPECT_EQ(jobs(), before);
+  EXPECT_EQ(demctl({"results", std::to_string(done), "--format", "csv"}).out, csv_before.out);
+  EXPECT_EQ(show(queued)["state"], "queued");
+  start_workers(1);
+  const Result watched = demctl({"watch", std::to_string(queued)}, 300s);
+  EXPECT_EQ(watched.code, 0) << watched.err;
+  EXPECT_EQ(watched.out, "job " + std::to_string(queued) + " succeeded (" +
+                             std::to_string(show(queued)["sample_count"].get<long>()) + " samples)\n");
+}
+
+TEST_F(ServiceTest, ClosedPortExits3AndUnknownJobExits4) {
+  address_ = "127.0.0.1:" + std::to_string(closed_port());
+  const auto t0 = test_support::Clock::now();
+  const Result down = demctl({"jobs"}, 30s);
+  EXPECT_EQ(down.code, 3) << down.err;
+  EXPECT_LT(test_support::Clock::now() - t0, 20s);
+  EXPECT_EQ(down.err.rfind("demctl: cannot reach the server at " + address_ + " (", 0), 0u) << down.err;
+  EXPECT_EQ(std::count(down.err.begin(), down.err.end(), '\n'), 1) << down.err;
+  EXPECT_EQ(demctl({"submit", "triaxial", "--rd", "50", "--sigma3", "100"}, 30s).code, 3);
+
+  start_server();
+  // --server wins over $DEMCTL_SERVER; a bad address is a usage error.
+  const std::string good = address_;
+  address_ = "127.0.0.1:" + std::to_string(closed_port());
+  EXPECT_EQ(demctl({"jobs", "--server", good}).code, 0);
+  const Result bad_address = demctl({"jobs", "--server", "localhost"});
+  EXPECT_EQ(bad_address.code, 2);
+  EXPECT_NE(bad_address.err.find("--server = localhost: allowed HOST:PORT"), std::string::npos) << bad_address.err;
+  address_ = good;
+  for (const std::vector<std::string>& args : std::vector<std::vector<std::string>>{
+           {"show", "42"}, {"watch", "42"}, {"cancel", "42"}, {"results", "42", "--format", "json"}}) {
+    const Result r = demctl(args);
+    EXPECT_EQ(r.code, 4) << args[0] << ": " << r.err;
+    EXPECT_EQ(r.err, "demctl: job 42 not found\n") << args[0];
+  }
+  const Result sweep404 = demctl({"sweep", "show", "nothing-here"});
+  EXPECT_EQ(sweep404.code, 4) << sweep404.err;
+}
+
+TEST_F(ServiceTest, BadInputIsRefusedBeforeAnythingIsSent) {
+  start_server();
+  // As `run` validates: one line naming the flag and value, exit 2.
+  const Result bad = demctl({"submit", "triaxial", "--rd", "120", "--sigma3", "100"});
+  EXPECT_EQ(bad.code, 2);
+  EXPECT_EQ(bad.err, "demctl: --rd = 120: allowed 0..100 (%)\n");
+  EXPECT_TRUE(bad.out.empty()) << bad.out;
+  const Result threads = demctl({"submit", "triaxial", "--rd", "50", "--sigma3", "100", "--threads", "2"});
+  EXPECT_EQ(threads.code, 2);
+  EXPECT_NE(threads.err.find("--threads"), std::string::npos) << threads.err;
+  // A sweep checks every combination first.
+  const Result sweep = demctl({"sweep", "triaxial", "--rd", "40,120", "--sigma3", "20,30"});
+  EXPECT_EQ(sweep.code, 2);
+  EXPECT_EQ(sweep.err, "demctl: --rd = 120: allowed 0..100 (%)\n");
+  const Result cycles = demctl({"sweep", "triaxial", "--rd", "40", "--sigma3", "20", "--cycles", "1;2"});
+  EXPECT_EQ(cycles.code, 2);
+  EXPECT_NE(cycles.err.find("cannot be swept"), std::string::npos) << cycles.err;
+  EXPECT_TRUE(jobs().empty());
+  // The server's INVALID_ARGUMENT: its message, exit 2.
+  const Result name = demctl({"submit", "triaxial", "--rd", "50", "--sigma3", "100", "--sweep", "no spaces"});
+  EXPECT_EQ(name.code, 2);
+  EXPECT_NE(name.err.find("sweep = \"no spaces\""), std::string::npos) << name.err;
+  EXPECT_TRUE(jobs().empty());
+  const Result format = demctl({"jobs", "--format", "yaml"});
+  EXPECT_EQ(format.code, 2);
+  EXPECT_EQ(format.err, "demctl: --format = yaml: allowed table, json\n");
+}
