@@ -116,6 +116,20 @@ const JobLeaf& chosen_job(const std::vector<JobLeaf>& leaves, const CLI::App* pa
 
 }  // namespace
 
+/// One subcommand per job kind under `parent` ("submit", "sweep"), each with the job flags (without
+/// --threads: a worker's setting).
+template <class Help>
+void add_job_leaves(CLI::App* parent, std::vector<JobLeaf>& leaves, const std::string& verb, Help help) {
+  leaves.resize(3);
+  for (int k = 0; k < 3; ++k) {
+    JobLeaf& l = leaves[k];
+    l.kind = kKinds[k];
+    const std::string name = dem::job_kind_name(l.kind);
+    l.init(parent->add_subcommand(name, help(k)), verb + " " + name);
+    l.flags = std::make_unique<JobFlagSet>(l.app, l.kind, false);
+  }
+}
+
 std::string default_sweep_name() {
   const std::time_t now = std::time(nullptr);
   std::tm utc{};
@@ -170,13 +184,9 @@ ServiceCommands::ServiceCommands(CLI::App& app) : impl_(std::make_unique<Impl>()
 
   m.submit = app.add_subcommand("submit", "submit a job to dem-server; prints the job id as the last line");
   m.submit->allow_extras();
-  m.submit_jobs.resize(3);
+  add_job_leaves(m.submit, m.submit_jobs, "submit", [&](int k) { return std::string(kind_help[k]); });
   for (int k = 0; k < 3; ++k) {
     JobLeaf& l = m.submit_jobs[k];
-    l.kind = kKinds[k];
-    const std::string name = dem::job_kind_name(l.kind);
-    l.init(m.submit->add_subcommand(name, kind_help[k]), "submit " + name);
-    l.flags = std::make_unique<JobFlagSet>(l.app, l.kind, false);
     l.app->add_flag("--watch", m.submit_watch[k], "then follow the job as `demctl watch` does (and exit like it)");
     l.app->add_option("--sweep", m.submit_sweep[k], "add the job to this sweep (created on first use)")
         ->type_name("NAME");
@@ -219,14 +229,10 @@ ServiceCommands::ServiceCommands(CLI::App& app) : impl_(std::make_unique<Impl>()
 
   m.sweep = app.add_subcommand("sweep", "submit a grid of jobs as one named sweep, or show one (sweep show NAME)");
   m.sweep->allow_extras();
-  m.sweep_jobs.resize(3);
+  add_job_leaves(m.sweep, m.sweep_jobs, "sweep",
+                 [&](int k) { return std::string(kind_help[k]) + ", over the product of the flags' lists"; });
   for (int k = 0; k < 3; ++k) {
     JobLeaf& l = m.sweep_jobs[k];
-    l.kind = kKinds[k];
-    const std::string name = dem::job_kind_name(l.kind);
-    l.init(m.sweep->add_subcommand(name, std::string(kind_help[k]) + ", over the product of the flags' lists"),
-           "sweep " + name);
-    l.flags = std::make_unique<JobFlagSet>(l.app, l.kind, false);
     m.sweep_name_opt[k] = l.app->add_option("--name", m.sweep_name[k], "sweep name (default sweep-<UTC time>)");
     m.sweep_name_opt[k]->type_name("NAME");
     l.app->footer(

@@ -66,12 +66,7 @@ class LiveLine {
     // Without a phase: only the start of a stage.
     if (p.phase().empty()) return;
     if (p.phase() == "shear") {
-      dem::TriaxialSample now;
-      now.eps1 = p.eps1();
-      now.q = p.q_pa();
-      now.eps_v = p.eps_v();
-      now.porosity = p.porosity();
-      line_.update_shear(now, p.fraction());
+      line_.update_shear(dem::wire::shear_state(p), p.fraction());
       return;
     }
     line_.update(dem::wire::from_proto(p));

@@ -225,4 +225,29 @@ Progress from_proto(const v1::Progress& w) {
   return p;
 }
 
+v1::Progress shear_progress(const TriaxialSample& now, double fraction, const std::string& stage) {
+  v1::Progress w;
+  w.set_stage(stage);
+  w.set_phase("shear");
+  w.set_porosity(now.porosity);
+  w.set_mean_stress_pa(now.p);
+  w.set_eps1(now.eps1);
+  w.set_q_pa(now.q);
+  w.set_eps_v(now.eps_v);
+  w.set_fraction(fraction);
+  w.set_step(now.step);
+  return w;
+}
+
+TriaxialSample shear_state(const v1::Progress& w) {
+  TriaxialSample s;
+  s.eps1 = w.eps1();
+  s.q = w.q_pa();
+  s.p = w.mean_stress_pa();
+  s.eps_v = w.eps_v();
+  s.porosity = w.porosity();
+  s.step = static_cast<long>(w.step());
+  return s;
+}
+
 }  // namespace dem::wire

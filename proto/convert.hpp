@@ -23,6 +23,10 @@ v1::MacroParameters to_proto(const MacroParameters& m, double mean_rotation);
 v1::Progress to_proto(const Progress& p, const std::string& stage);
 /// The protocol part of a Progress (stage and shear fields are the caller's).
 Progress from_proto(const v1::Progress& p);
+/// The shear's progress (phase "shear"): the current state `now` and the fraction of the final strain.
+v1::Progress shear_progress(const TriaxialSample& now, double fraction, const std::string& stage);
+/// The state carried by a shear progress: eps1, q, eps_v, porosity, step (the rest zero).
+TriaxialSample shear_state(const v1::Progress& p);
 
 v1::JobKind to_proto(JobKind kind);
 /// Throws std::invalid_argument for JOB_KIND_UNSPECIFIED or an unknown value.

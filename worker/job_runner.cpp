@@ -33,17 +33,7 @@ JobEvents WireEvents::events() {
   };
   e.on_shear = [this](const TriaxialSample& now, double fraction) {
     check_();
-    v1::Progress p;
-    p.set_stage(stage_);
-    p.set_phase("shear");
-    p.set_porosity(now.porosity);
-    p.set_mean_stress_pa(now.p);
-    p.set_eps1(now.eps1);
-    p.set_q_pa(now.q);
-    p.set_eps_v(now.eps_v);
-    p.set_fraction(fraction);
-    p.set_step(now.step);
-    on_progress_(std::move(p));
+    on_progress_(wire::shear_progress(now, fraction, stage_));
   };
   return e;
 }
