@@ -177,7 +177,8 @@ FanoutFigures bench_fanout(const std::string& address, int watchers, int samples
 
   std::mutex mu;
   std::vector<double> latencies;
-  std::atomic<int> complete{0}, attached{0};
+  std::atomic<int> complete{0}, attached{0}, refused{0};
+  std::string refusal;  // the first watcher error, under mu
   std::vector<std::thread> threads;
   std::vector<grpc::ClientContext> contexts(watchers);
   // Whatever happens below, the watchers end (their streams cancelled) before the threads are joined.
@@ -213,13 +214,27 @@ FanoutFigures bench_fanout(const std::string& address, int watchers, int samples
           ++expect;
         }
       }
-      reader->Finish();
+      const grpc::Status st = reader->Finish();
+      if (!counted) {
+        ++refused;
+        std::lock_guard<std::mutex> lock(mu);
+        if (refusal.empty()) refusal = st.error_message();
+      }
       if (in_order && expect == samples + 1) ++complete;
       std::lock_guard<std::mutex> lock(mu);
       latencies.insert(latencies.end(), mine.begin(), mine.end());
     });
   }
-  while (attached < watchers) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  const Clock::time_point attach_deadline = Clock::now() + std::chrono::seconds(60);
+  while (attached + refused < watchers) {
+    if (Clock::now() > attach_deadline) throw std::runtime_error("watchers did not attach within 60 s");
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  if (refused > 0) {
+    std::lock_guard<std::mutex> lock(mu);
+    throw std::runtime_error(std::to_string(refused.load()) + " of " + std::to_string(watchers) +
+                             " watchers were refused: " + refusal);
+  }
 
   // Lease the job (the oldest queued is a submit-bench job unless this runs on a fresh server: take
   // jobs until ours comes up; the others are simply left running until their leases expire).
