@@ -87,8 +87,8 @@ plot() {
 }
 
 # models CASE MODEL...: each model (ang 1.0; 1R at ang 0) at RD 50 %, sigma3 110 kPa, E_c 600 MPa,
-# alpha 0.1, phi_mu 15 deg. (ang 0 as 1R: two coincident spheres are one sphere; as 2R each contact
-# would count twice.)
+# alpha 0.1, phi_mu 15 deg. (ang 0 as 1R: a 2R template at ang 0 is one sphere anyway, since
+# templates keep only distinct spheres; 1R names it plainly and shares the bounds run.)
 models() {
   local case=$1; shift
   for model in "$@"; do
