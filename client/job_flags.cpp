@@ -21,10 +21,6 @@ constexpr int kMaxThreads = 1024;
 constexpr double kMaxGrowthRate = 0.01;  // as dem::RefdParams::validate
 constexpr int kMaxCycles = 100;
 
-std::string fail(const std::string& flag, const std::string& value, const std::string& allowed) {
-  return flag + " = " + value + ": allowed " + allowed;
-}
-
 std::string trim(std::string s) {
   const auto not_space = [](unsigned char c) { return !std::isspace(c); };
   s.erase(s.begin(), std::find_if(s.begin(), s.end(), not_space));
@@ -34,12 +30,12 @@ std::string trim(std::string s) {
 
 double to_double(const std::string& flag, const std::string& text, const std::string& allowed) {
   const std::string t = trim(text);
-  if (t.empty()) throw UsageError(fail(flag, "''", allowed));
+  if (t.empty()) throw UsageError(bad_flag(flag, "''", allowed));
   errno = 0;
   char* end = nullptr;
   const double v = std::strtod(t.c_str(), &end);
   if (end == t.c_str() || *end != '\0' || !std::isfinite(v) || errno == ERANGE) {
-    throw UsageError(fail(flag, text, allowed));
+    throw UsageError(bad_flag(flag, text, allowed));
   }
   return v;
 }
@@ -50,7 +46,7 @@ long long to_integer(const std::string& flag, const std::string& text, long long
   long long v = 0;
   const auto [ptr, ec] = std::from_chars(t.data(), t.data() + t.size(), v);
   if (t.empty() || ec != std::errc() || ptr != t.data() + t.size() || v < lo || v > hi) {
-    throw UsageError(fail(flag, text, allowed));
+    throw UsageError(bad_flag(flag, text, allowed));
   }
   return v;
 }
@@ -60,7 +56,7 @@ std::uint64_t to_seed(const std::string& flag, const std::string& text) {
   std::uint64_t v = 0;
   const auto [ptr, ec] = std::from_chars(t.data(), t.data() + t.size(), v);
   if (t.empty() || ec != std::errc() || ptr != t.data() + t.size()) {
-    throw UsageError(fail(flag, text, "an integer 0..18446744073709551615"));
+    throw UsageError(bad_flag(flag, text, "an integer 0..18446744073709551615"));
   }
   return v;
 }
@@ -87,7 +83,7 @@ class Reader {
   template <class Ok>
   double real(const std::string& name, const std::string& allowed, Ok ok) const {
     const double v = to_double(name, text(name), allowed);
-    if (!ok(v)) throw UsageError(fail(name, text(name), allowed));
+    if (!ok(v)) throw UsageError(bad_flag(name, text(name), allowed));
     return v;
   }
 
@@ -113,11 +109,11 @@ std::vector<dem::LoadCycle> parse_cycles(const std::string& text, double final_s
       at = to_double("--cycles", at_text, allowed);
       frac = to_double("--cycles", frac_text, allowed);
     } catch (const UsageError&) {
-      throw UsageError(fail("--cycles", text, allowed));
+      throw UsageError(bad_flag("--cycles", text, allowed));
     }
     if (!(at > previous && at < final_strain_percent && frac >= 0.0 && frac < 1.0) ||
         cycles.size() >= static_cast<std::size_t>(kMaxCycles)) {
-      throw UsageError(fail("--cycles", text, allowed + ", at most " + std::to_string(kMaxCycles)));
+      throw UsageError(bad_flag("--cycles", text, allowed + ", at most " + std::to_string(kMaxCycles)));
     }
     cycles.push_back({at / 100.0, frac});
     previous = at;
@@ -127,13 +123,17 @@ std::vector<dem::LoadCycle> parse_cycles(const std::string& text, double final_s
 
 std::string read_file(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
-  if (!in) throw UsageError(fail("--packing", path, "a readable packing file (x y z r clumpId per line)"));
+  if (!in) throw UsageError(bad_flag("--packing", path, "a readable packing file (x y z r clumpId per line)"));
   std::ostringstream s;
   s << in.rdbuf();
   return s.str();
 }
 
 }  // namespace
+
+std::string bad_flag(const std::string& flag, const std::string& value, const std::string& allowed) {
+  return flag + " = " + value + ": allowed " + allowed;
+}
 
 std::string one_line(std::string s) {
   s = trim(std::move(s));
@@ -223,7 +223,7 @@ JobOptions validate_job_flags(dem::JobKind kind, const FlagTexts& flags, const s
 
   const std::string model = upper(trim(fl.text("--model")));
   if (model != "1R" && model != "2R" && model != "3R" && model != "4R") {
-    throw UsageError(fail("--model", fl.text("--model"), "1R, 2R, 3R, 4R"));
+    throw UsageError(bad_flag("--model", fl.text("--model"), "1R, 2R, 3R, 4R"));
   }
   o.model = model;
   s.sample.spheres_per_element = model[0] - '0';
@@ -252,7 +252,7 @@ JobOptions validate_job_flags(dem::JobKind kind, const FlagTexts& flags, const s
   if (kind != dem::JobKind::PorosityBounds) {
     if (with_packing) {
       if (fl.given("--rd"))
-        throw UsageError(fail("--rd", fl.text("--rd"), "no --rd with --packing (the packing is sheared as it is)"));
+        throw UsageError(bad_flag("--rd", fl.text("--rd"), "no --rd with --packing (the packing is sheared as it is)"));
     } else {
       if (!fl.given("--rd")) throw UsageError("--rd is missing: allowed 0..100 (%), required by " + where);
       o.rd_percent = fl.real("--rd", "0..100 (%)", [](double v) { return v >= 0.0 && v <= 100.0; });
@@ -268,12 +268,12 @@ JobOptions validate_job_flags(dem::JobKind kind, const FlagTexts& flags, const s
     if (has_min != has_max) {
       const std::string given = has_min ? "--n-min" : "--n-max";
       const std::string other = has_min ? "--n-max" : "--n-min";
-      throw UsageError(fail(given, fl.text(given), "only together with " + other + " (both or neither)"));
+      throw UsageError(bad_flag(given, fl.text(given), "only together with " + other + " (both or neither)"));
     }
     if (has_min) {
       const double lo = fl.real("--n-min", "0 <= n_min < 1", [](double v) { return v >= 0.0 && v < 1.0; });
       const double hi = fl.real("--n-max", "0 < n_max < 1", [](double v) { return v > 0.0 && v < 1.0; });
-      if (!(lo < hi)) throw UsageError(fail("--n-max", fl.text("--n-max"), "> --n-min = " + fl.text("--n-min")));
+      if (!(lo < hi)) throw UsageError(bad_flag("--n-max", fl.text("--n-max"), "> --n-min = " + fl.text("--n-min")));
       o.n_min = lo;
       o.n_max = hi;
       dem::PorosityBounds b;
@@ -291,7 +291,7 @@ JobOptions validate_job_flags(dem::JobKind kind, const FlagTexts& flags, const s
     t.inertial_number = fl.real("--inertial-number", "0 < I <= 0.1", [](double v) { return v > 0.0 && v <= 0.1; });
     if (fl.given("--strain-rate")) {
       if (fl.given("--inertial-number"))
-        throw UsageError(fail("--strain-rate", fl.text("--strain-rate"), "either --strain-rate or --inertial-number"));
+        throw UsageError(bad_flag("--strain-rate", fl.text("--strain-rate"), "either --strain-rate or --inertial-number"));
       t.strain_rate = fl.real("--strain-rate", "> 0 (1/s)", [](double v) { return v > 0.0; });
     }
     const double interval = fl.real("--sample-interval", "0 < interval <= --final-strain = " + fmt(final_percent) + " (%)",
@@ -301,13 +301,12 @@ JobOptions validate_job_flags(dem::JobKind kind, const FlagTexts& flags, const s
         fl.real("--initial-sample-interval", "0 < interval <= --sample-interval = " + fmt(interval) + " (%)",
                 [&](double v) { return v > 0.0 && v <= interval; }) /
         100.0;
-    if (t.initial_sample_interval > t.sample_interval) t.initial_sample_interval = t.sample_interval;
     t.cycles = parse_cycles(fl.text("--cycles"), final_percent);
     if (with_packing) {
       o.packing_path = fl.text("--packing");
       s.packing = read_file(o.packing_path);
       s.packing_name = o.packing_path;
-      if (s.packing.empty()) throw UsageError(fail("--packing", o.packing_path, "a packing file with spheres (it is empty)"));
+      if (s.packing.empty()) throw UsageError(bad_flag("--packing", o.packing_path, "a packing file with spheres (it is empty)"));
     }
   }
 

@@ -73,6 +73,9 @@ JobOptions validate_job_flags(dem::JobKind kind, const FlagTexts& flags, const s
 /// Number of OpenMP threads used when --threads is not given (hardware concurrency, at least 1).
 int default_threads();
 
+/// The one-line message of a rejected flag: "FLAG = VALUE: allowed RANGE".
+std::string bad_flag(const std::string& flag, const std::string& value, const std::string& allowed);
+
 /// One line: surrounding space trimmed, newlines of a library message become "; ".
 std::string one_line(std::string s);
 

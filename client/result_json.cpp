@@ -16,7 +16,6 @@ nlohmann::json run_result_json(const RunOptions& o, const dem::JobOutcome& outco
   const dem::RunRecord record{"demctl", std::string("run ") + dem::job_kind_name(o.job.kind), o.argv};
   nlohmann::json j = dem::job_result_json(o.job.spec, outcome, record);
   j["inputs"]["out"] = o.out.string();
-  if (!o.job.packing_path.empty()) j["inputs"]["packing"] = o.job.packing_path;
   return j;
 }
 

@@ -11,10 +11,6 @@ namespace demctl {
 
 namespace {
 
-std::string fail(const std::string& flag, const std::string& value, const std::string& allowed) {
-  return flag + " = " + value + ": allowed " + allowed;
-}
-
 /// --out: a folder (created later, only once every flag was accepted) without a result.json unless
 /// --force.
 void check_out(RunOptions& o, CLI::Option* out_opt, const std::string& out_text) {
@@ -26,10 +22,10 @@ void check_out(RunOptions& o, CLI::Option* out_opt, const std::string& out_text)
   const auto st = std::filesystem::status(o.out, ec);
   if (std::filesystem::exists(st)) {
     if (!std::filesystem::is_directory(st)) {
-      throw UsageError(fail("--out", out_text, "a folder (this is not one)"));
+      throw UsageError(bad_flag("--out", out_text, "a folder (this is not one)"));
     }
     if (!o.force && std::filesystem::exists(o.out / "result.json", ec)) {
-      throw UsageError(fail("--out", out_text, "a folder without result.json (or add --force to replace it)"));
+      throw UsageError(bad_flag("--out", out_text, "a folder without result.json (or add --force to replace it)"));
     }
   }
 }
@@ -82,17 +78,7 @@ ParseResult parse_command_line(int argc, const char* const* argv) {
   ParseResult r;
   try {
     app.parse(argc, argv);
-  } catch (const CLI::CallForHelp& e) {
-    std::ostringstream out, err;
-    r.exit_code = app.exit(e, out, err);
-    r.out_text = out.str();
-    return r;
-  } catch (const CLI::CallForAllHelp& e) {
-    std::ostringstream out, err;
-    r.exit_code = app.exit(e, out, err);
-    r.out_text = out.str();
-    return r;
-  } catch (const CLI::CallForVersion& e) {
+  } catch (const CLI::Success& e) {  // --help, --help-all, --version
     std::ostringstream out, err;
     r.exit_code = app.exit(e, out, err);
     r.out_text = out.str();

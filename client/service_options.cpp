@@ -16,10 +16,6 @@ namespace {
 
 const dem::JobKind kKinds[] = {dem::JobKind::PorosityBounds, dem::JobKind::Sample, dem::JobKind::Triaxial};
 
-std::string fail(const std::string& flag, const std::string& value, const std::string& allowed) {
-  return flag + " = " + value + ": allowed " + allowed;
-}
-
 /// One leaf command (e.g. `demctl watch`): its app, and --server.
 struct Leaf {
   CLI::App* app = nullptr;
@@ -59,7 +55,7 @@ std::int64_t parse_integer(const std::string& name, const std::string& text, std
   std::int64_t v = 0;
   const auto [ptr, ec] = std::from_chars(text.data(), text.data() + text.size(), v);
   if (text.empty() || ec != std::errc() || ptr != text.data() + text.size() || v < lo) {
-    throw UsageError(fail(name, text, allowed));
+    throw UsageError(bad_flag(name, text, allowed));
   }
   return v;
 }
@@ -79,7 +75,7 @@ std::string parse_format(CLI::Option* opt, const std::string& text, const std::v
     if (text == a) return a;
   std::string list;
   for (const std::string& a : allowed) list += (list.empty() ? "" : ", ") + a;
-  throw UsageError(fail("--format", text, list));
+  throw UsageError(bad_flag("--format", text, list));
 }
 
 CLI::Option* add_format(CLI::App* app, std::string& text, const std::string& choices) {
@@ -93,13 +89,13 @@ dem::v1::JobState parse_state(const std::string& text) {
     const auto state = static_cast<dem::v1::JobState>(s);
     if (text == dem::wire::state_name(state)) return state;
   }
-  throw UsageError(fail("--state", text, "waiting, queued, running, succeeded, failed, cancelled"));
+  throw UsageError(bad_flag("--state", text, "waiting, queued, running, succeeded, failed, cancelled"));
 }
 
 dem::v1::JobKind parse_kind(const std::string& text) {
   for (dem::JobKind k : kKinds)
     if (text == dem::job_kind_name(k)) return dem::wire::to_proto(k);
-  throw UsageError(fail("--kind", text, "porosity-bounds, sample, triaxial"));
+  throw UsageError(bad_flag("--kind", text, "porosity-bounds, sample, triaxial"));
 }
 
 /// The parsed job leaf of `parent` (submit or sweep) or a usage error naming what is allowed.
@@ -337,10 +333,10 @@ ServiceCommand ServiceCommands::Impl::build(const char* env) const {
       std::error_code ec;
       const std::filesystem::path dir = out.has_parent_path() ? out.parent_path() : std::filesystem::path(".");
       if (results_out.empty() || !out.has_filename() || std::filesystem::is_directory(out, ec)) {
-        throw UsageError(fail("--out", results_out, "a file path (this is a folder)"));
+        throw UsageError(bad_flag("--out", results_out, "a file path (this is a folder)"));
       }
       if (!std::filesystem::is_directory(dir, ec) || ::access(dir.c_str(), W_OK | X_OK) != 0) {
-        throw UsageError(fail("--out", results_out, "a file in an existing writable folder"));
+        throw UsageError(bad_flag("--out", results_out, "a file in an existing writable folder"));
       }
       o.out = out;
     }

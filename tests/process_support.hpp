@@ -44,10 +44,10 @@ inline bool poll_until(const std::function<bool()>& done, std::chrono::duration<
 class Process {
  public:
   Process() = default;
-  /// Starts argv[0] with `argv`, stdout/stderr appended to the two files, stdin from /dev/null, and
-  /// `env` (NAME=VALUE) added to the environment.
+  /// Starts argv[0] with `argv`, stdout/stderr appended to the two files, stdin from /dev/null,
+  /// `env` (NAME=VALUE) added to the environment, in folder `cwd` (empty: this process's).
   Process(const std::vector<std::string>& argv, const std::filesystem::path& out, const std::filesystem::path& err,
-          const std::vector<std::string>& env = {})
+          const std::vector<std::string>& env = {}, const std::filesystem::path& cwd = {})
       : out_(out), err_(err) {
     std::vector<std::string> args = argv;
     std::vector<char*> cargv;
@@ -64,6 +64,7 @@ class Process {
       ::dup2(o, 1);
       ::dup2(e, 2);
       for (const std::string& kv : env) ::putenv(const_cast<char*>(kv.c_str()));
+      if (!cwd.empty() && ::chdir(cwd.c_str()) != 0) ::_exit(126);
       ::execv(cargv[0], cargv.data());
       ::_exit(127);
     }

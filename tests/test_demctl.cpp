@@ -3,11 +3,7 @@
 //
 // Bad input: every rejected flag exits non-zero, prints exactly one line on stderr naming the flag, the
 // value and the allowed range, and writes nothing (neither --out nor anything in the working folder).
-#include <fcntl.h>
 #include <gtest/gtest.h>
-#include <poll.h>
-#include <signal.h>
-#include <sys/wait.h>
 #include <unistd.h>
 
 #include <chrono>
@@ -15,11 +11,13 @@
 #include <filesystem>
 #include <fstream>
 #include <iterator>
+#include <optional>
 #include <sstream>
 #include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
 
+#include "process_support.hpp"
 #include "progress.hpp"
 #include "dem/job_report.hpp"
 #include "result_json.hpp"
@@ -34,67 +32,22 @@ struct RunResult {
   std::string out, err;
 };
 
-/// Runs demctl with `args` in folder `cwd`, killing it after `timeout_s` seconds.
+/// Runs demctl with `args` in folder `cwd`, killing it after `timeout_s` seconds. Its output goes to
+/// files beside `cwd` (not in it: the tests check that `cwd` stays empty).
 RunResult run_demctl(const std::vector<std::string>& args, const fs::path& cwd, double timeout_s = 60.0) {
-  int out_pipe[2], err_pipe[2];
-  if (::pipe(out_pipe) != 0 || ::pipe(err_pipe) != 0) throw std::runtime_error("pipe failed");
-  std::vector<std::string> argv_s = {DEMCTL_PATH};
-  argv_s.insert(argv_s.end(), args.begin(), args.end());
-  std::vector<char*> argv;
-  for (std::string& a : argv_s) argv.push_back(a.data());
-  argv.push_back(nullptr);
-
-  const pid_t pid = ::fork();
-  if (pid < 0) throw std::runtime_error("fork failed");
-  if (pid == 0) {
-    ::dup2(out_pipe[1], 1);
-    ::dup2(err_pipe[1], 2);
-    ::close(out_pipe[0]);
-    ::close(err_pipe[0]);
-    ::close(out_pipe[1]);
-    ::close(err_pipe[1]);
-    const int devnull = ::open("/dev/null", O_RDONLY);
-    if (devnull >= 0) ::dup2(devnull, 0);
-    if (::chdir(cwd.c_str()) != 0) ::_exit(127);
-    ::execv(argv[0], argv.data());
-    ::_exit(127);
-  }
-  ::close(out_pipe[1]);
-  ::close(err_pipe[1]);
-
+  const fs::path out = cwd.parent_path() / ".demctl.out", err = cwd.parent_path() / ".demctl.err";
+  fs::remove(out);
+  fs::remove(err);
+  std::vector<std::string> argv = {DEMCTL_PATH};
+  argv.insert(argv.end(), args.begin(), args.end());
+  test_support::Process p(argv, out, err, {}, cwd);
   RunResult r;
-  const auto deadline = std::chrono::steady_clock::now() + std::chrono::duration<double>(timeout_s);
-  pollfd fds[2] = {{out_pipe[0], POLLIN, 0}, {err_pipe[0], POLLIN, 0}};
-  std::string* sinks[2] = {&r.out, &r.err};
-  int open_fds = 2;
-  while (open_fds > 0) {
-    const auto left =
-        std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now());
-    if (left.count() <= 0) {
-      r.timed_out = true;
-      ::kill(pid, SIGKILL);
-      break;
-    }
-    if (::poll(fds, 2, static_cast<int>(left.count())) < 0) continue;
-    for (int i = 0; i < 2; ++i) {
-      if (fds[i].fd < 0 || (fds[i].revents & (POLLIN | POLLHUP | POLLERR)) == 0) continue;
-      char buf[4096];
-      const ssize_t n = ::read(fds[i].fd, buf, sizeof buf);
-      if (n > 0) {
-        sinks[i]->append(buf, static_cast<std::size_t>(n));
-      } else {
-        ::close(fds[i].fd);
-        fds[i].fd = -1;
-        --open_fds;
-      }
-    }
-  }
-  for (pollfd& f : fds) {
-    if (f.fd >= 0) ::close(f.fd);
-  }
-  int status = 0;
-  ::waitpid(pid, &status, 0);
-  if (WIFEXITED(status)) r.exit_code = WEXITSTATUS(status);
+  const std::optional<int> code = p.wait_for(std::chrono::duration<double>(timeout_s));
+  r.timed_out = !code.has_value();
+  if (code) r.exit_code = *code;
+  p.kill_and_reap();
+  r.out = p.out();
+  r.err = p.err();
   return r;
 }
 

@@ -13,6 +13,7 @@
 
 #include "dem/placement.hpp"
 #include "dem/sample_preparation.hpp"
+#include "test_support.hpp"
 
 namespace dem {
 namespace {
@@ -170,9 +171,7 @@ TEST(GenerateSample, RejectsCrossableTemplate) {
 
 // ---- REFD ----
 
-double seconds_since(std::chrono::steady_clock::time_point t0) {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-}
+using test::seconds_since;
 
 // Test settings, stated once: E_c = 10 MPa instead of the default 800 MPa, so that sigma0 / E_c = 1e-4
 // stays small (overlaps ~1e-4 R: the paper's Table 1 has E_c without influence on the porosity

@@ -3,6 +3,7 @@
 // placement of mixed 1R/2R/3R elements, and a dense packing compressed by six servo walls.
 #include <algorithm>
 #include <array>
+#include <chrono>
 #include <cmath>
 #include <cstdint>
 #include <functional>
@@ -18,6 +19,11 @@
 #include "dem/walls.hpp"
 
 namespace dem::test {
+
+/// Wall-clock seconds since t0, for the timings the tests print.
+inline double seconds_since(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
 
 /// The engine's portable generator plus the placements the tests need.
 class Rng : public PortableRng {

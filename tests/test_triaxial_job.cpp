@@ -10,6 +10,7 @@
 
 #include "dem/job.hpp"
 #include "dem/job_report.hpp"
+#include "test_support.hpp"
 
 namespace {
 
@@ -17,9 +18,7 @@ using dem::JobKind;
 using dem::JobOutcome;
 using dem::JobSpec;
 
-double seconds_since(std::chrono::steady_clock::time_point t0) {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-}
+using dem::test::seconds_since;
 
 // 1R spheres, phi_mu 30 deg, a soft contact (E_c 100 MPa: sigma3/E_c = 2e-4 at 20 kPa, so few steps per
 // percent of strain) and a fast REFD: cheap enough for CI, frictional enough to dilate when dense.

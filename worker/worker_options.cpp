@@ -136,12 +136,7 @@ OptionsResult parse_worker_options(int argc, const char* const* argv, const char
   OptionsResult r;
   try {
     app.parse(argc, argv);
-  } catch (const CLI::CallForHelp& e) {
-    std::ostringstream out, err;
-    r.exit_code = app.exit(e, out, err);
-    r.out_text = out.str();
-    return r;
-  } catch (const CLI::CallForVersion& e) {
+  } catch (const CLI::Success& e) {  // --help, --version
     std::ostringstream out, err;
     r.exit_code = app.exit(e, out, err);
     r.out_text = out.str();
