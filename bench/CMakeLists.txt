@@ -6,3 +6,9 @@ target_link_libraries(dem-bench PRIVATE demcore CLI11::CLI11)
 # Submit throughput and watch fan-out latency of dem-server on loopback (starts its own server).
 add_executable(dem-service-bench service_bench.cpp)
 target_link_libraries(dem-service-bench PRIVATE demproto CLI11::CLI11)
+
+# Load and faults on loopback (issue 6): 2 dem-workers, SIGKILL of a worker and of the server during
+# 2,000 submits; jobs accepted / finished, samples lost (must be 0), submit latency. Needs the
+# dem-server and dem-worker binaries (by default from this build tree).
+add_executable(dem-fault-load-bench fault_load_bench.cpp)
+target_link_libraries(dem-fault-load-bench PRIVATE demproto CLI11::CLI11)

@@ -11,78 +11,26 @@
 //    in time_s; every watcher records receive - send -> p50/p99/max fan-out latency, and checks that
 //    it got every sample exactly once, in order.
 // Prints one JSON line. The server is stopped (SIGTERM) and the database removed at the end.
-#include <signal.h>
-#include <sys/wait.h>
-#include <unistd.h>
-
 #include <CLI/CLI.hpp>
 #include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <cstdio>
-#include <filesystem>
-#include <fstream>
 #include <grpcpp/grpcpp.h>
 #include <mutex>
 #include <string>
 #include <thread>
 #include <vector>
 
+#include "bench_support.hpp"
 #include "dem/v1/dem.grpc.pb.h"
 
 namespace {
 
-namespace fs = std::filesystem;
-using Clock = std::chrono::steady_clock;
-
-double now_s() { return std::chrono::duration<double>(Clock::now().time_since_epoch()).count(); }
-
-double percentile(std::vector<double> v, double p) {
-  if (v.empty()) return 0.0;
-  std::sort(v.begin(), v.end());
-  const std::size_t k = std::min(v.size() - 1, static_cast<std::size_t>(p * (v.size() - 1) + 0.5));
-  return v[k];
-}
-
-/// The server as a child process; stopped with SIGTERM on destruction.
-class ServerProcess {
- public:
-  ServerProcess(const std::string& bin, const fs::path& db, const fs::path& out) {
-    pid_ = ::fork();
-    if (pid_ < 0) throw std::runtime_error("fork failed");
-    if (pid_ == 0) {
-      std::FILE* o = std::freopen(out.c_str(), "w", stdout);
-      std::FILE* e = std::freopen((out.string() + ".log").c_str(), "w", stderr);
-      (void)o;
-      (void)e;
-      ::execl(bin.c_str(), bin.c_str(), "--listen", "127.0.0.1:0", "--db", db.c_str(), static_cast<char*>(nullptr));
-      ::_exit(127);
-    }
-    const auto deadline = Clock::now() + std::chrono::seconds(30);
-    while (Clock::now() < deadline) {
-      std::ifstream in(out);
-      std::string line;
-      if (std::getline(in, line) && line.rfind("dem-server listening on ", 0) == 0) {
-        address_ = line.substr(std::string("dem-server listening on ").size());
-        return;
-      }
-      std::this_thread::sleep_for(std::chrono::milliseconds(20));
-    }
-    throw std::runtime_error("dem-server did not print its address within 30 s (see " + out.string() + ".log)");
-  }
-  ~ServerProcess() {
-    if (pid_ > 0) {
-      ::kill(pid_, SIGTERM);
-      int status = 0;
-      ::waitpid(pid_, &status, 0);
-    }
-  }
-  const std::string& address() const { return address_; }
-
- private:
-  pid_t pid_ = -1;
-  std::string address_;
-};
+using dem::bench::channel;
+using dem::bench::Clock;
+using dem::bench::now_s;
+using dem::bench::percentile;
 
 /// A small, valid porosity-bounds spec (the server validates it; nobody runs it here).
 dem::v1::JobSpec small_spec(std::uint64_t seed) {
@@ -109,12 +57,6 @@ dem::v1::JobSpec small_spec(std::uint64_t seed) {
   r->set_friction_steps(10);
   r->set_max_steps(20'000'000);
   return s;
-}
-
-std::shared_ptr<grpc::Channel> channel(const std::string& address) {
-  grpc::ChannelArguments args;
-  args.SetInt("grpc.use_local_subchannel_pool", 1);  // one connection per client, as separate programs
-  return grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(), args);
 }
 
 struct SubmitFigures {
@@ -308,19 +250,16 @@ int main(int argc, char** argv) {
   CLI11_PARSE(app, argc, argv);
 
   try {
-    std::string tmpl = (fs::temp_directory_path() / "dem-service-bench.XXXXXX").string();
-    if (::mkdtemp(tmpl.data()) == nullptr) throw std::runtime_error("mkdtemp failed");
-    const fs::path dir = tmpl;
     FanoutFigures fan;
     SubmitFigures sub;
     {
-      ServerProcess server(server_bin, dir / "bench.db", dir / "server.out");
+      const dem::bench::TempDir tmp("dem-service-bench");  // removed after the server has stopped
+      const std::filesystem::path& dir = tmp.path();
+      dem::bench::ServerProcess server(server_bin, "127.0.0.1:0", dir / "bench.db", dir / "server.out");
       // Fan-out first, on an empty queue, so the lease finds the watched job at once.
       fan = bench_fanout(server.address(), watchers, samples, batch);
       sub = bench_submits(server.address(), submits, clients);
     }
-    std::error_code ec;
-    fs::remove_all(dir, ec);
     std::printf(
         "{\"submits\": %d, \"clients\": %d, \"accepted\": %d, \"rejected\": %d, \"submit_jobs_per_s\": %.1f, "
         "\"submit_p50_ms\": %.2f, \"submit_p99_ms\": %.2f, \"watchers\": %d, \"samples\": %ld, \"batch\": %d, "

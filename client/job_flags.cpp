@@ -227,18 +227,22 @@ JobOptions validate_job_flags(dem::JobKind kind, const FlagTexts& flags, const s
   }
   o.model = model;
   s.sample.spheres_per_element = model[0] - '0';
-  s.sample.angularity = fl.real("--ang", ">= 0 (upper bound: the template must not be crossable)",
-                                [](double v) { return v >= 0.0; });
-  s.material.contact_modulus = 1e6 * fl.real("--ec", "> 0 (MPa)", [](double v) { return v > 0.0; });
-  s.material.stiffness_ratio = fl.real("--alpha", "> 0", [](double v) { return v > 0.0; });
+  s.sample.angularity = fl.real("--ang", "0 <= ang <= 10 (and the template must not be crossable)",
+                                [](double v) { return v >= 0.0 && v <= 10.0; });
+  // Upper bounds as dem::Material::validate (and finite once scaled to SI: --ec 1e308 would be inf Pa).
+  s.material.contact_modulus =
+      1e6 * fl.real("--ec", "0 < E_c <= 1e7 (MPa)", [](double v) { return v > 0.0 && v <= 1e7; });
+  s.material.stiffness_ratio = fl.real("--alpha", "0 < alpha <= 10", [](double v) { return v > 0.0 && v <= 10.0; });
   s.material.friction_deg = fl.real("--phi", "0 <= phi < 90 (deg)", [](double v) { return v >= 0.0 && v < 90.0; });
-  s.material.density = fl.real("--density", "> 0 (kg/m^3)", [](double v) { return v > 0.0; });
+  s.material.density =
+      fl.real("--density", "0 < rho <= 1e6 (kg/m^3)", [](double v) { return v > 0.0 && v <= 1e6; });
   s.material.local_damping =
       fl.real("--damping", "0 <= damping < 1", [](double v) { return v >= 0.0 && v < 1.0; });
   s.sample.elements = static_cast<int>(to_integer("--elements", fl.text("--elements"), 1, kMaxElements,
                                                   "an integer 1.." + std::to_string(kMaxElements)));
-  s.sample.rmax_over_rmin = fl.real("--rmax-rmin", ">= 1", [](double v) { return v >= 1.0; });
-  const double sigma0_kpa = fl.real("--sigma0", "> 0 (kPa)", [](double v) { return v > 0.0; });
+  s.sample.rmax_over_rmin = fl.real("--rmax-rmin", "1 <= ratio <= 100", [](double v) { return v >= 1.0 && v <= 100.0; });
+  const double sigma0_kpa =
+      fl.real("--sigma0", "0 < sigma_0 <= E_c (kPa)", [&s](double v) { return v > 0.0 && 1e3 * v <= s.material.contact_modulus; });
   s.refd.sigma0 = 1e3 * sigma0_kpa;
   s.refd.growth_rate = fl.real("--growth-rate", "0 < rate <= " + fmt(kMaxGrowthRate) + " (per step)",
                                [](double v) { return v > 0.0 && v <= kMaxGrowthRate; });
@@ -261,8 +265,8 @@ JobOptions validate_job_flags(dem::JobKind kind, const FlagTexts& flags, const s
     if (!fl.given("--sigma3")) {
       throw UsageError("--sigma3 is missing: allowed >= --sigma0 (kPa), required by " + where);
     }
-    o.sigma3_kpa = fl.real("--sigma3", "> 0 and >= --sigma0 = " + fmt(sigma0_kpa) + " (kPa)",
-                           [sigma0_kpa](double v) { return v > 0.0 && v >= sigma0_kpa; });
+    o.sigma3_kpa = fl.real("--sigma3", "> 0 and >= --sigma0 = " + fmt(sigma0_kpa) + " (kPa), <= E_c",
+                           [&](double v) { return v > 0.0 && v >= sigma0_kpa && 1e3 * v <= s.material.contact_modulus; });
     s.sigma3 = 1e3 * o.sigma3_kpa;
     const bool has_min = fl.given("--n-min"), has_max = fl.given("--n-max");
     if (has_min != has_max) {
@@ -292,7 +296,7 @@ JobOptions validate_job_flags(dem::JobKind kind, const FlagTexts& flags, const s
     if (fl.given("--strain-rate")) {
       if (fl.given("--inertial-number"))
         throw UsageError(bad_flag("--strain-rate", fl.text("--strain-rate"), "either --strain-rate or --inertial-number"));
-      t.strain_rate = fl.real("--strain-rate", "> 0 (1/s)", [](double v) { return v > 0.0; });
+      t.strain_rate = fl.real("--strain-rate", "0 < rate <= 1000 (1/s)", [](double v) { return v > 0.0 && v <= 1000.0; });
     }
     const double interval = fl.real("--sample-interval", "0 < interval <= --final-strain = " + fmt(final_percent) + " (%)",
                                     [&](double v) { return v > 0.0 && v <= final_percent; });

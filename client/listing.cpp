@@ -94,6 +94,12 @@ json job_json(const dem::v1::Job& job) {
                      {"porosity", p.porosity()}, {"mean_stress_kPa", p.mean_stress_pa() / 1e3},
                      {"fraction", p.fraction()}, {"step", p.step()}};
   }
+  if (!job.owner().empty()) j["owner"] = job.owner();
+  if (job.has_checkpoint()) {
+    const dem::v1::Checkpoint& c = job.checkpoint();
+    j["checkpoint"] = {{"stage", c.stage()},           {"step", c.step()},       {"samples", c.samples()},
+                       {"size_bytes", c.size_bytes()}, {"time_ms", c.time_ms()}, {"attempt", c.attempt()}};
+  }
   j["inputs"] = inputs_json(job.spec());
   if (job.has_bounds()) j["bounds"] = {{"n_min", job.bounds().n_min()}, {"n_max", job.bounds().n_max()}};
   if (job.state() == dem::v1::JOB_STATE_SUCCEEDED && is_triaxial_or_sample(job)) {
@@ -131,6 +137,13 @@ std::string job_details(const dem::v1::Job& job) {
     rows.push_back({std::string(key) + ":", text_of(v)});
   }
   if (job.cancel_requested() && job.state() == dem::v1::JOB_STATE_RUNNING) rows.push_back({"cancel:", "requested"});
+  if (!job.owner().empty()) rows.push_back({"owner:", job.owner()});
+  if (job.has_checkpoint()) {
+    const dem::v1::Checkpoint& c = job.checkpoint();
+    rows.push_back({"checkpoint:", c.stage() + ", step " + std::to_string(c.step()) + ", " +
+                                       std::to_string(c.samples()) + " samples, " +
+                                       num(c.size_bytes() / 1048576.0, "%.1f") + " MiB"});
+  }
   if (j.contains("progress")) {
     const json& p = j["progress"];
     rows.push_back({"progress:", text_of(p["stage"]) + ", " + text_of(p["phase"]) + ", " +

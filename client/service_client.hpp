@@ -13,6 +13,7 @@
 #include <string>
 
 #include "dem/v1/dem.grpc.pb.h"
+#include "server_address.hpp"
 
 namespace demctl {
 
@@ -38,9 +39,10 @@ class ServiceClient {
   /// Deadline of a unary call.
   static constexpr std::chrono::seconds kCallTimeout{60};
 
-  /// Connects to `address` (HOST:PORT); throws ServiceError(3) when no connection is made within
-  /// kConnectTimeout (or as soon as the connection attempt fails).
-  explicit ServiceClient(std::string address);
+  /// Connects to `address` (HOST:PORT) with `security` (TLS, and the token on every call); throws
+  /// ServiceError(3) when no connection is made within kConnectTimeout (or as soon as the connection
+  /// attempt fails, e.g. a TLS handshake).
+  explicit ServiceClient(std::string address, const ChannelSecurity& security = {});
 
   const std::string& address() const { return address_; }
   dem::v1::JobService::Stub& stub() { return *stub_; }
@@ -52,7 +54,8 @@ class ServiceClient {
 
   /// OK: returns. Otherwise throws ServiceError with the status as demctl reports it: UNAVAILABLE /
   /// DEADLINE_EXCEEDED "cannot reach the server at ADDRESS (...)" (3), NOT_FOUND the server's message
-  /// "job 42 not found" (4), INVALID_ARGUMENT its message (2), anything else its message (1).
+  /// "job 42 not found" (4), INVALID_ARGUMENT its message (2), UNAUTHENTICATED / PERMISSION_DENIED
+  /// "not allowed: ..." (1), anything else its message (1).
   void check(const grpc::Status& status) const;
 
   /// "cannot reach the server at ADDRESS (why)".
@@ -60,6 +63,7 @@ class ServiceClient {
 
  private:
   std::string address_;
+  bool tls_ = false;
   std::shared_ptr<grpc::Channel> channel_;
   std::unique_ptr<dem::v1::JobService::Stub> stub_;
 };

@@ -22,7 +22,7 @@ struct Overloaded : F... {
 
 int run_service_command(const ServiceCommand& command) {
   try {
-    ServiceClient client(command.server);
+    ServiceClient client(command.server, command.security);
     return std::visit(Overloaded{
                           [&](const SubmitOptions& o) { return submit_command(client, o); },
                           [&](const WatchOptions& o) { return watch_command(client, o); },

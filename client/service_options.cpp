@@ -3,6 +3,7 @@
 #include <unistd.h>
 
 #include <charconv>
+#include <cstdlib>
 #include <ctime>
 
 #include "cli_support.hpp"
@@ -16,12 +17,14 @@ namespace {
 
 const dem::JobKind kKinds[] = {dem::JobKind::PorosityBounds, dem::JobKind::Sample, dem::JobKind::Triaxial};
 
-/// One leaf command (e.g. `demctl watch`): its app, and --server.
+/// One leaf command (e.g. `demctl watch`): its app, --server and the connection's credentials.
 struct Leaf {
   CLI::App* app = nullptr;
   std::string where;  ///< "watch", "submit triaxial", ...
   std::string server_text;
   CLI::Option* server = nullptr;
+  std::string token_file_text, tls_ca_text, tls_cert_text, tls_key_text;
+  CLI::Option *token_file = nullptr, *tls_ca = nullptr, *tls_cert = nullptr, *tls_key = nullptr;
 
   void init(CLI::App* a, std::string w) {
     app = a;
@@ -31,8 +34,26 @@ struct Leaf {
                              std::string("dem-server address HOST:PORT (default: $DEMCTL_SERVER, else ") +
                                  kDefaultServer + ")");
     server->type_name("HOST:PORT");
+    token_file = app->add_option("--token-file", token_file_text,
+                                 "file holding the bearer token (default: $DEMCTL_TOKEN; no flag takes the token "
+                                 "itself, a command line is visible in ps)");
+    token_file->type_name("FILE");
+    tls_ca = app->add_option("--tls-ca", tls_ca_text, "connect with TLS, verifying the server against these PEM CAs");
+    tls_ca->type_name("FILE");
+    tls_cert = app->add_option("--tls-cert", tls_cert_text, "TLS client certificate (PEM) for mutual TLS");
+    tls_cert->type_name("FILE");
+    tls_key = app->add_option("--tls-key", tls_key_text, "private key (PEM) of --tls-cert");
+    tls_key->type_name("FILE");
   }
   std::string address(const char* env) const { return server_address(server->count() ? &server_text : nullptr, env); }
+  /// Sets the command's server address and credentials from this leaf's flags and the environment.
+  void connect(ServiceCommand& c, const char* env) const {
+    c.server = address(env);
+    const auto given = [](const CLI::Option* o, const std::string& t) { return o->count() ? &t : nullptr; };
+    c.security = channel_security(given(token_file, token_file_text), std::getenv("DEMCTL_TOKEN"),
+                                  given(tls_ca, tls_ca_text), given(tls_cert, tls_cert_text),
+                                  given(tls_key, tls_key_text));
+  }
 };
 
 /// A leaf with a positional argument (ID or NAME).
@@ -272,7 +293,7 @@ ServiceCommand ServiceCommands::Impl::build(const char* env) const {
     o.job = validate_job_flags(l.kind, l.flags->texts(), l.where);
     o.watch = submit_watch[k];
     o.sweep = submit_sweep[k];
-    c.server = l.address(env);
+    l.connect(c, env);
     c.action = std::move(o);
     return c;
   }
@@ -285,7 +306,7 @@ ServiceCommand ServiceCommands::Impl::build(const char* env) const {
       SweepShowOptions o;
       o.name = sweep_show.arg_text;
       o.json = parse_format(sweep_show_format_opt, sweep_show_format, {"table", "json"}) == "json";
-      c.server = sweep_show.address(env);
+      sweep_show.connect(c, env);
       c.action = std::move(o);
       return c;
     }
@@ -293,7 +314,7 @@ ServiceCommand ServiceCommands::Impl::build(const char* env) const {
     reject_extras(sweep, "demctl sweep");
     reject_extras(l.app, "demctl " + l.where);
     c.action = build_sweep(l, static_cast<std::size_t>(&l - sweep_jobs.data()));
-    c.server = l.address(env);
+    l.connect(c, env);
     return c;
   }
   const Leaf* leaf = nullptr;
@@ -342,7 +363,7 @@ ServiceCommand ServiceCommands::Impl::build(const char* env) const {
     }
     c.action = o;
   }
-  c.server = leaf->address(env);
+  leaf->connect(c, env);
   return c;
 }
 

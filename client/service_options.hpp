@@ -13,6 +13,7 @@
 
 #include "dem/v1/dem.pb.h"
 #include "job_flags.hpp"
+#include "server_address.hpp"
 
 namespace demctl {
 
@@ -59,6 +60,7 @@ using ServiceAction = std::variant<SubmitOptions, WatchOptions, JobsOptions, Sho
 
 struct ServiceCommand {
   std::string server;  ///< HOST:PORT
+  ChannelSecurity security;  ///< token and TLS (--token-file / $DEMCTL_TOKEN, --tls-ca, --tls-cert, --tls-key)
   ServiceAction action;
 };
 

@@ -1,5 +1,6 @@
 # core/: the DEM engine and its protocols as a plain library (no service dependencies).
 add_library(demcore
+  src/checkpoint.cpp
   src/element_template.cpp
   src/job.cpp
   src/material.cpp

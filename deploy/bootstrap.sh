@@ -10,12 +10,15 @@ PACKAGES=(
   libeigen3-dev
   # service (gRPC/Protobuf wire contract, SQLite queue)
   libgrpc++-dev libprotobuf-dev protobuf-compiler protobuf-compiler-grpc libsqlite3-dev sqlite3
-  # tests and benchmarks
-  libgtest-dev libgmock-dev libbenchmark-dev
+  # tests and benchmarks (openssl: the CLI makes the certificates of the TLS tests)
+  libgtest-dev libgmock-dev libbenchmark-dev openssl
   # command-line parsing (demctl, dem-bench)
   libcli11-dev
   # JSON (demctl's result.json, and reading it back in test_demctl)
   nlohmann-json3-dev
+  # fuzzing (tests/fuzz, deploy/test.sh): clang 14, its libFuzzer/ASan/UBSan runtimes
+  # (libclang_rt.fuzzer-x86_64.a is in libclang-rt-14-dev) and its OpenMP runtime
+  clang libclang-rt-14-dev libomp-14-dev
   # plots of q-eps1 and eps_v-eps1 (deploy/quickstart.sh, bench/validation) and reading result.json
   gnuplot-nox python3
 )

@@ -5,7 +5,9 @@ find_package(Threads REQUIRED)
 
 # Everything but main(): a library so tests can drive the store and the services in-process.
 add_library(demserver STATIC
+  auth.cpp
   bounds_key.cpp
+  submission.cpp
   sample_hub.cpp
   store.cpp
   job_service.cpp

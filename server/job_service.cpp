@@ -18,23 +18,27 @@ bool same(const google::protobuf::Message& a, const google::protobuf::Message& b
 
 }  // namespace
 
-grpc::Status JobService::SubmitJob(grpc::ServerContext*, const v1::SubmitJobRequest* request,
+grpc::Status JobService::SubmitJob(grpc::ServerContext* context, const v1::SubmitJobRequest* request,
                                    v1::SubmitJobResponse* response) {
+  std::string caller;
+  if (grpc::Status denied = authorize(auth_, context, "/dem.v1.JobService/SubmitJob", &caller); !denied.ok()) return denied;
   return guarded("SubmitJob", [&] {
-    *response->mutable_job() = store_.submit(request->spec(), request->sweep());
+    *response->mutable_job() = store_.submit(request->spec(), request->sweep(), caller);
     return grpc::Status::OK;
   });
 }
 
-grpc::Status JobService::GetJob(grpc::ServerContext*, const v1::GetJobRequest* request, v1::Job* response) {
+grpc::Status JobService::GetJob(grpc::ServerContext* context, const v1::GetJobRequest* request, v1::Job* response) {
+  if (grpc::Status denied = authorize(auth_, context, "/dem.v1.JobService/GetJob"); !denied.ok()) return denied;
   return guarded("GetJob", [&] {
     *response = store_.get_job(request->id());
     return grpc::Status::OK;
   });
 }
 
-grpc::Status JobService::ListJobs(grpc::ServerContext*, const v1::ListJobsRequest* request,
+grpc::Status JobService::ListJobs(grpc::ServerContext* context, const v1::ListJobsRequest* request,
                                   v1::ListJobsResponse* response) {
+  if (grpc::Status denied = authorize(auth_, context, "/dem.v1.JobService/ListJobs"); !denied.ok()) return denied;
   return guarded("ListJobs", [&] {
     JobFilter filter{request->state(), request->kind(), request->sweep()};
     JobPage page = store_.list_jobs(filter, request->page_size(), request->page_token());
@@ -48,7 +52,8 @@ grpc::Status JobService::ListJobs(grpc::ServerContext*, const v1::ListJobsReques
   });
 }
 
-grpc::Status JobService::CancelJob(grpc::ServerContext*, const v1::CancelJobRequest* request, v1::Job* response) {
+grpc::Status JobService::CancelJob(grpc::ServerContext* context, const v1::CancelJobRequest* request, v1::Job* response) {
+  if (grpc::Status denied = authorize(auth_, context, "/dem.v1.JobService/CancelJob"); !denied.ok()) return denied;
   return guarded("CancelJob", [&] {
     *response = store_.cancel(request->id());
     return grpc::Status::OK;
@@ -57,6 +62,7 @@ grpc::Status JobService::CancelJob(grpc::ServerContext*, const v1::CancelJobRequ
 
 grpc::Status JobService::WatchJob(grpc::ServerContext* context, const v1::WatchJobRequest* request,
                                   grpc::ServerWriter<v1::WatchJobResponse>* writer) {
+  if (grpc::Status denied = authorize(auth_, context, "/dem.v1.JobService/WatchJob"); !denied.ok()) return denied;
   return watch(
       *request, [&](const v1::WatchJobResponse& event) { return writer->Write(event); },
       [&] { return context->IsCancelled(); });
@@ -129,8 +135,9 @@ grpc::Status JobService::watch(const v1::WatchJobRequest& request,
   });
 }
 
-grpc::Status JobService::GetResults(grpc::ServerContext*, const v1::GetResultsRequest* request,
+grpc::Status JobService::GetResults(grpc::ServerContext* context, const v1::GetResultsRequest* request,
                                     v1::GetResultsResponse* response) {
+  if (grpc::Status denied = authorize(auth_, context, "/dem.v1.JobService/GetResults"); !denied.ok()) return denied;
   return guarded("GetResults", [&] {
     JobResults r = store_.results(request->id());
     *response->mutable_job() = std::move(r.job);
@@ -140,8 +147,9 @@ grpc::Status JobService::GetResults(grpc::ServerContext*, const v1::GetResultsRe
   });
 }
 
-grpc::Status JobService::ListSweeps(grpc::ServerContext*, const v1::ListSweepsRequest*,
+grpc::Status JobService::ListSweeps(grpc::ServerContext* context, const v1::ListSweepsRequest*,
                                     v1::ListSweepsResponse* response) {
+  if (grpc::Status denied = authorize(auth_, context, "/dem.v1.JobService/ListSweeps"); !denied.ok()) return denied;
   return guarded("ListSweeps", [&] {
     for (v1::Sweep& s : store_.list_sweeps()) *response->add_sweeps() = std::move(s);
     return grpc::Status::OK;

@@ -2,6 +2,7 @@
 // dem.v1.JobService over the store (sync gRPC API).
 #include <functional>
 
+#include "auth.hpp"
 #include "dem/v1/dem.grpc.pb.h"
 #include "sample_hub.hpp"
 #include "store.hpp"
@@ -10,7 +11,8 @@ namespace dem::server {
 
 class JobService final : public v1::JobService::Service {
  public:
-  JobService(Store& store, SampleHub& hub) : store_(store), hub_(hub) {}
+  /// `auth`: who may call what (nullptr: open); it must outlive the service.
+  JobService(Store& store, SampleHub& hub, const Authorizer* auth = nullptr) : store_(store), hub_(hub), auth_(auth) {}
 
   grpc::Status SubmitJob(grpc::ServerContext*, const v1::SubmitJobRequest* request,
                          v1::SubmitJobResponse* response) override;
@@ -33,6 +35,7 @@ class JobService final : public v1::JobService::Service {
  private:
   Store& store_;
   SampleHub& hub_;
+  const Authorizer* auth_ = nullptr;
 };
 
 }  // namespace dem::server

@@ -1,7 +1,12 @@
 // dem-server: the JobService and WorkerService over a durable SQLite queue.
 //   dem-server --listen 127.0.0.1:50051 --db ./demservice.db [--lease-timeout-ms 30000]
+//              [--tokens FILE] [--tls-cert FILE --tls-key FILE [--tls-client-ca FILE]]
+//              [--max-message-bytes N] [--allow-unauthenticated]
+//              [--max-elements N] [--max-sweep-jobs N] [--max-unfinished-per-token N]
 // Port 0 picks a free port; the line "dem-server listening on HOST:PORT" on stdout says which.
+// Without --tokens every call is allowed, so a non-loopback --listen then needs --allow-unauthenticated.
 // SIGTERM / SIGINT: open streams are ended, the database is closed, exit status 0.
+#include <arpa/inet.h>
 #include <grpcpp/grpcpp.h>
 #include <pthread.h>
 
@@ -11,10 +16,13 @@
 #include <csignal>
 #include <cstdio>
 #include <exception>
+#include <fstream>
 #include <iostream>
 #include <memory>
+#include <sstream>
 #include <string>
 
+#include "auth.hpp"
 #include "job_service.hpp"
 #include "sample_hub.hpp"
 #include "store.hpp"
@@ -22,8 +30,96 @@
 
 namespace {
 
-int serve(const std::string& listen, const std::string& db_path, std::int64_t lease_timeout_ms) {
+struct ServerConfig {
+  std::string listen = "127.0.0.1:50051";
+  std::string db = "./demservice.db";
+  std::int64_t lease_timeout_ms = 30000;
+  std::string tokens;                   ///< token file; empty: open
+  std::string tls_cert, tls_key;        ///< PEM files; empty: plaintext
+  std::string tls_client_ca;            ///< PEM file; set: clients must present a certificate it signed
+  std::int64_t max_message_bytes = 16ll << 20;
+  bool allow_unauthenticated = false;
+  dem::server::SubmissionLimits limits;
+};
+
+/// A refusal at start-up that is the operator's to fix (exit status 2).
+struct ConfigError : std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
+
+std::string read_file(const std::string& path, const std::string& flag) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw ConfigError(flag + " = " + path + ": cannot be read");
+  std::ostringstream s;
+  s << in.rdbuf();
+  if (s.str().empty()) throw ConfigError(flag + " = " + path + ": empty");
+  return s.str();
+}
+
+/// True when `listen` (HOST:PORT, [V6]:PORT or unix:PATH) is reachable from this machine only.
+bool loopback_only(const std::string& listen) {
+  if (listen.rfind("unix:", 0) == 0 || listen.rfind("unix-abstract:", 0) == 0) return true;
+  std::string host;
+  if (!listen.empty() && listen[0] == '[') {
+    host = listen.substr(1, listen.find(']') == std::string::npos ? std::string::npos : listen.find(']') - 1);
+  } else {
+    host = listen.substr(0, listen.rfind(':'));
+  }
+  if (host == "localhost") return true;
+  in_addr v4{};
+  if (::inet_pton(AF_INET, host.c_str(), &v4) == 1) return (ntohl(v4.s_addr) >> 24) == 127;
+  in6_addr v6{};
+  if (::inet_pton(AF_INET6, host.c_str(), &v6) == 1) return IN6_IS_ADDR_LOOPBACK(&v6);
+  return false;  // 0.0.0.0, [::], a host name, an outside address
+}
+
+int serve(const ServerConfig& config) {
   using namespace dem::server;
+  const std::string& listen = config.listen;
+  const std::string& db_path = config.db;
+  const std::int64_t lease_timeout_ms = config.lease_timeout_ms;
+
+  // Refusals first, before the database is touched.
+  const bool local = loopback_only(listen);
+  if (config.tokens.empty() && !local && !config.allow_unauthenticated) {
+    throw ConfigError("refusing to listen on " + listen +
+                      " without --tokens: anyone who reaches it could submit, cancel and lease jobs. Give --tokens "
+                      "FILE, listen on 127.0.0.1, or pass --allow-unauthenticated to run open anyway");
+  }
+  if (config.tls_cert.empty() != config.tls_key.empty())
+    throw ConfigError("--tls-cert and --tls-key go together: allowed both or neither");
+  if (!config.tls_client_ca.empty() && config.tls_cert.empty())
+    throw ConfigError("--tls-client-ca needs --tls-cert and --tls-key (mutual TLS is TLS)");
+  std::shared_ptr<grpc::ServerCredentials> credentials = grpc::InsecureServerCredentials();
+  const bool tls = !config.tls_cert.empty();
+  if (tls) {
+    grpc::SslServerCredentialsOptions ssl(config.tls_client_ca.empty()
+                                              ? GRPC_SSL_DONT_REQUEST_CLIENT_CERTIFICATE
+                                              : GRPC_SSL_REQUEST_AND_REQUIRE_CLIENT_CERTIFICATE_AND_VERIFY);
+    if (!config.tls_client_ca.empty()) ssl.pem_root_certs = read_file(config.tls_client_ca, "--tls-client-ca");
+    ssl.pem_key_cert_pairs.push_back(
+        {read_file(config.tls_key, "--tls-key"), read_file(config.tls_cert, "--tls-cert")});
+    credentials = grpc::SslServerCredentials(ssl);
+  }
+  std::unique_ptr<Authorizer> auth;
+  if (!config.tokens.empty()) {
+    std::vector<TokenEntry> tokens;
+    try {
+      tokens = load_token_file(config.tokens, [](const std::string& w) { std::cerr << "dem-server: warning: " << w << std::endl; });
+    } catch (const TokenFileError& e) {
+      throw ConfigError(std::string("--tokens: ") + e.what());
+    }
+    std::string names;
+    for (const TokenEntry& t : tokens) names += (names.empty() ? "" : ", ") + t.name + " (" + role_names(t.roles) + ")";
+    std::cerr << "dem-server: " << tokens.size() << " tokens from " << config.tokens << ": " << names << std::endl;
+    if (!tls && !local)
+      std::cerr << "dem-server: warning: tokens without TLS on " << listen
+                << ": they cross the network in clear text (give --tls-cert and --tls-key)" << std::endl;
+    auth = std::make_unique<Authorizer>(std::move(tokens),
+                                        [](const std::string& line) { std::cerr << "dem-server: " << line << std::endl; });
+  } else {
+    std::cerr << "dem-server: no --tokens: every call is allowed" << std::endl;
+  }
 
   // Signals are taken by sigwait() below; every thread started from here inherits the mask.
   sigset_t signals;
@@ -35,6 +131,7 @@ int serve(const std::string& listen, const std::string& db_path, std::int64_t le
   SampleHub hub;
   StoreOptions options;
   options.lease_timeout_ms = lease_timeout_ms;
+  options.limits = config.limits;
   options.on_change = [&hub](const Change& change) {
     hub.notify(change.jobs);
     if (change.queued) hub.notify_queue();
@@ -43,23 +140,28 @@ int serve(const std::string& listen, const std::string& db_path, std::int64_t le
   std::cerr << "dem-server: database " << db_path << " (schema version " << store.schema_version() << ", "
             << store.job_count() << " jobs)" << std::endl;
 
-  JobService job_service(store, hub);
-  WorkerService worker_service(store, hub);
+  JobService job_service(store, hub, auth.get());
+  WorkerService worker_service(store, hub, auth.get());
   grpc::ServerBuilder builder;
   int port = 0;
   // gRPC sets SO_REUSEPORT by default: two servers would then share a port (and split the calls).
   builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
-  builder.AddListeningPort(listen, grpc::InsecureServerCredentials(), &port);
+  builder.AddListeningPort(listen, credentials, &port);
   builder.RegisterService(&job_service);
   builder.RegisterService(&worker_service);
-  // Specs may carry a packing (up to 256 MiB, see JobSpec::validate).
-  builder.SetMaxReceiveMessageSize(320 << 20);
+  // Every message a client sends (a spec with its packing, a checkpoint chunk, ...) is at most this
+  // big; replies are not limited (a GetJob carries the whole spec).
+  builder.SetMaxReceiveMessageSize(static_cast<int>(config.max_message_bytes));
   std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
-  if (!server || port == 0) throw std::runtime_error("cannot listen on " + listen);
+  if (!server || port == 0)
+    throw std::runtime_error("cannot listen on " + listen +
+                             (tls ? " (with TLS: are --tls-cert and --tls-key a matching PEM certificate and key?)" : ""));
   // Expire leases a few times per timeout, at most once a second.
   LeaseReaper reaper(store, std::chrono::milliseconds(std::clamp<std::int64_t>(lease_timeout_ms / 4, 10, 1000)));
 
   const std::string host = listen.substr(0, listen.rfind(':'));
+  std::cerr << "dem-server: " << (tls ? (config.tls_client_ca.empty() ? "TLS" : "mutual TLS") : "plaintext")
+            << ", messages up to " << config.max_message_bytes << " bytes" << std::endl;
   std::printf("dem-server listening on %s:%d\n", host.c_str(), port);
   std::fflush(stdout);
 
@@ -79,17 +181,42 @@ int serve(const std::string& listen, const std::string& db_path, std::int64_t le
 
 int main(int argc, char** argv) {
   CLI::App app{"dem-server: DEM triaxial simulation service (JobService, WorkerService, SQLite queue)"};
-  std::string listen = "127.0.0.1:50051";
-  std::string db = "./demservice.db";
-  std::int64_t lease_timeout_ms = 30000;
-  app.add_option("--listen", listen, "HOST:PORT to listen on (port 0: any free port)")->capture_default_str();
-  app.add_option("--db", db, "SQLite database file (created if missing)")->capture_default_str();
-  app.add_option("--lease-timeout-ms", lease_timeout_ms, "a worker that does not report for this long loses its job")
+  ServerConfig c;
+  app.add_option("--listen", c.listen, "HOST:PORT to listen on (port 0: any free port)")->capture_default_str();
+  app.add_option("--db", c.db, "SQLite database file (created if missing)")->capture_default_str();
+  app.add_option("--lease-timeout-ms", c.lease_timeout_ms, "a worker that does not report for this long loses its job")
       ->capture_default_str()
       ->check(CLI::Range(static_cast<std::int64_t>(1), static_cast<std::int64_t>(24LL * 3600 * 1000)));
+  app.add_option("--tokens", c.tokens,
+                 "token file, one 'NAME ROLE[,ROLE...] TOKEN' per line (roles submit, read, worker, admin); "
+                 "without it every call is allowed")
+      ->type_name("FILE");
+  app.add_option("--tls-cert", c.tls_cert, "PEM certificate (chain) of the server: serve TLS")->type_name("FILE");
+  app.add_option("--tls-key", c.tls_key, "PEM private key of --tls-cert")->type_name("FILE");
+  app.add_option("--tls-client-ca", c.tls_client_ca,
+                 "PEM CA certificates: mutual TLS, every client must present a certificate signed by one")
+      ->type_name("FILE");
+  app.add_option("--max-message-bytes", c.max_message_bytes, "largest message a client may send [bytes]")
+      ->capture_default_str()
+      ->check(CLI::Range(static_cast<std::int64_t>(2) << 20, static_cast<std::int64_t>(0x7fffffff)));
+  app.add_flag("--allow-unauthenticated", c.allow_unauthenticated,
+               "listen on a non-loopback address without --tokens (anyone reaching it may do anything)");
+  app.add_option("--max-elements", c.limits.max_elements, "elements per job at most")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 100'000'000));
+  app.add_option("--max-sweep-jobs", c.limits.max_sweep_jobs, "jobs in one sweep at most")
+      ->capture_default_str()
+      ->check(CLI::Range(static_cast<std::int64_t>(1), static_cast<std::int64_t>(100'000'000)));
+  app.add_option("--max-unfinished-per-token", c.limits.max_unfinished_per_owner,
+                 "waiting + queued + running jobs one token (owner) may have at most")
+      ->capture_default_str()
+      ->check(CLI::Range(static_cast<std::int64_t>(1), static_cast<std::int64_t>(100'000'000)));
   CLI11_PARSE(app, argc, argv);
   try {
-    return serve(listen, db, lease_timeout_ms);
+    return serve(c);
+  } catch (const ConfigError& e) {
+    std::cerr << "dem-server: " << e.what() << std::endl;
+    return 2;
   } catch (const std::exception& e) {
     std::cerr << "dem-server: " << e.what() << std::endl;
     return 1;

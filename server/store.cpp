@@ -219,6 +219,17 @@ CREATE TABLE bounds_cache (
   create_time_ms INTEGER NOT NULL
 ) WITHOUT ROWID;
 )sql",
+    // 2: owners (per-token quotas), lease expiries (attempt limit), checkpoints (resume).
+    R"sql(
+ALTER TABLE jobs ADD COLUMN owner TEXT NOT NULL DEFAULT '';
+ALTER TABLE jobs ADD COLUMN lease_expiries INTEGER NOT NULL DEFAULT 0;
+CREATE INDEX jobs_by_owner ON jobs(owner, state);
+CREATE TABLE checkpoints (
+  job_id INTEGER PRIMARY KEY REFERENCES jobs(id),
+  meta BLOB NOT NULL,                      -- serialized dem.v1.Checkpoint
+  data BLOB NOT NULL                       -- the core's checkpoint (dem/checkpoint.hpp)
+);
+)sql",
 };
 constexpr int kMigrationCount = static_cast<int>(sizeof kMigrations / sizeof kMigrations[0]);
 static_assert(kMigrationCount == Store::kSchemaVersion, "one migration per schema version");
@@ -226,7 +237,8 @@ static_assert(kMigrationCount == Store::kSchemaVersion, "one migration per schem
 #define DEM_JOB_COLUMNS                                                                                        \
   "id, kind, state, spec, sweep, depends_on, attempt, worker, create_time_ms, start_time_ms, end_time_ms, "  \
   "error, progress, cancel_requested, result, "                                                              \
-  "(SELECT coalesce(max(seq), 0) FROM samples WHERE samples.job_id = jobs.id)"
+  "(SELECT coalesce(max(seq), 0) FROM samples WHERE samples.job_id = jobs.id), owner, "                      \
+  "(SELECT meta FROM checkpoints WHERE checkpoints.job_id = jobs.id)"
 
 template <class Message>
 Message parse(const std::string& bytes, const char* what, std::int64_t id) {
@@ -267,6 +279,8 @@ v1::Job job_from_row(const Query& q) {
   }
   if (!job.has_bounds() && job.spec().has_bounds()) *job.mutable_bounds() = job.spec().bounds();
   job.set_sample_count(q.col_i64(15));
+  job.set_owner(q.col_text(16));
+  if (!q.col_null(17)) *job.mutable_checkpoint() = parse<v1::Checkpoint>(q.col_blob(17), "checkpoint", id);
   return job;
 }
 
@@ -294,32 +308,11 @@ std::string new_lease_id() {
   return id;
 }
 
-bool valid_sweep_name(const std::string& s) {
-  if (s.empty() || s.size() > 64) return false;
-  for (char c : s) {
-    const bool ok = (c >= 'A' && c <= 'Z') || (c >= 'a' && c <= 'z') || (c >= '0' && c <= '9') || c == '.' ||
-                    c == '_' || c == '-';
-    if (!ok) return false;
-  }
-  return true;
-}
-
 RequestError not_found(std::int64_t id) {
   return RequestError(Code::NotFound, "job " + std::to_string(id) + " not found");
 }
 
 }  // namespace
-
-void validate_submission(const v1::JobSpec& spec, const std::string& sweep) {
-  if (!sweep.empty() && !valid_sweep_name(sweep))
-    throw RequestError(Code::InvalidArgument,
-                       "sweep = \"" + sweep + "\": allowed 1 to 64 characters of [A-Za-z0-9._-]");
-  try {
-    wire::from_proto(spec, 1).validate();
-  } catch (const std::invalid_argument& e) {
-    throw RequestError(Code::InvalidArgument, e.what());
-  }
-}
 
 // --- Store ------------------------------------------------------------------------------------------
 
@@ -397,10 +390,12 @@ struct Store::Impl {
   }
 
   std::int64_t insert_job(const v1::JobSpec& spec, v1::JobState state, const std::string& sweep,
-                          std::int64_t depends_on, const std::string& key, std::int64_t now) {
+                          std::int64_t depends_on, const std::string& key, const std::string& owner,
+                          std::int64_t now) {
     Query q(db,
-            "INSERT INTO jobs (kind, state, spec, sweep, depends_on, bounds_key, create_time_ms) "
-            "VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7)");
+            "INSERT INTO jobs (kind, state, spec, sweep, depends_on, bounds_key, create_time_ms, owner) "
+            "VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8)");
+    q.text(8, owner);
     q.i64(1, spec.kind()).i64(2, state).blob(3, serialize(spec)).text_or_null(4, sweep);
     if (depends_on > 0) {
       q.i64(5, depends_on);
@@ -479,12 +474,19 @@ struct Store::Impl {
     }
   }
 
+  /// A finished job needs its checkpoint no more (they are the largest rows).
+  void drop_checkpoint(std::int64_t id) {
+    Query d(db, "DELETE FROM checkpoints WHERE job_id = ?1");
+    d.i64(1, id).run();
+  }
+
   /// A job ended without success: its own row, then its dependents.
   void end_unsuccessfully(std::int64_t id, v1::JobKind kind, v1::JobState state, const std::string& error,
                           std::int64_t now, Effects& fx) {
     Query u(db,
             "UPDATE jobs SET state = ?2, error = ?3, end_time_ms = ?4, lease_deadline_ms = NULL WHERE id = ?1");
     u.i64(1, id).i64(2, state).text(3, error).i64(4, now).run();
+    drop_checkpoint(id);
     fx.touched(id);
     fx.log.push_back(job_label(id, kind) + (state == v1::JOB_STATE_CANCELLED ? " cancelled: " : " failed: ") + error);
     if (kind == v1::JOB_KIND_POROSITY_BOUNDS) {
@@ -492,6 +494,15 @@ struct Store::Impl {
                               (state == v1::JOB_STATE_CANCELLED ? " was cancelled" : " failed: " + error);
       fail_dependents(id, why, now, fx);
     }
+  }
+
+  /// QUEUED again (after a lease expiry or a hand-back); its checkpoint stays for the next lease.
+  void requeue(std::int64_t id, v1::JobKind kind, const std::string& why, Effects& fx) {
+    Query u(db, "UPDATE jobs SET state = ?2 WHERE id = ?1");
+    u.i64(1, id).i64(2, v1::JOB_STATE_QUEUED).run();
+    fx.touched(id);
+    fx.change.queued = true;
+    fx.log.push_back(job_label(id, kind) + " " + why);
   }
 
   struct LeaseRow {
@@ -530,15 +541,39 @@ int Store::schema_version() {
 }
 
 std::int64_t Store::lease_timeout_ms() const { return impl_->options.lease_timeout_ms; }
+std::int64_t Store::max_checkpoint_bytes() const { return impl_->options.max_checkpoint_bytes; }
 
-v1::Job Store::submit(const v1::JobSpec& spec_in, const std::string& sweep, std::int64_t now) {
-  validate_submission(spec_in, sweep);
+v1::Job Store::submit(const v1::JobSpec& spec_in, const std::string& sweep, const std::string& owner,
+                      std::int64_t now) {
+  const SubmissionLimits& limits = impl_->options.limits;
+  validate_submission(spec_in, sweep, limits);
   v1::JobSpec spec = spec_in;
   Impl::Effects fx;
   v1::Job job;
   {
     std::lock_guard lock(impl_->mu);
     Transaction txn(impl_->db);
+    // Quotas inside the transaction, so that concurrent submissions cannot both pass the count.
+    {
+      Query q(impl_->db, "SELECT count(*) FROM jobs WHERE owner = ?1 AND state IN (?2, ?3, ?4)");
+      q.text(1, owner).i64(2, v1::JOB_STATE_WAITING).i64(3, v1::JOB_STATE_QUEUED).i64(4, v1::JOB_STATE_RUNNING);
+      const std::int64_t n = q.step() ? q.col_i64(0) : 0;
+      if (n >= limits.max_unfinished_per_owner)
+        throw RequestError(Code::ResourceExhausted,
+                           "unfinished jobs of " + (owner.empty() ? std::string("this server") : "token " + owner) +
+                               " = " + std::to_string(n) + ": allowed at most " +
+                               std::to_string(limits.max_unfinished_per_owner) +
+                               " waiting, queued or running (--max-unfinished-per-token)");
+    }
+    if (!sweep.empty()) {
+      Query q(impl_->db, "SELECT count(*) FROM jobs WHERE sweep = ?1");
+      q.text(1, sweep);
+      const std::int64_t n = q.step() ? q.col_i64(0) : 0;
+      if (n >= limits.max_sweep_jobs)
+        throw RequestError(Code::ResourceExhausted, "sweep \"" + sweep + "\" has " + std::to_string(n) +
+                                                        " jobs: allowed at most " +
+                                                        std::to_string(limits.max_sweep_jobs) + " (--max-sweep-jobs)");
+    }
     if (!sweep.empty()) {
       Query q(impl_->db, "INSERT INTO sweeps (name, create_time_ms) VALUES (?1, ?2) ON CONFLICT (name) DO NOTHING");
       q.text(1, sweep).i64(2, now).run();
@@ -558,7 +593,7 @@ v1::Job Store::submit(const v1::JobSpec& spec_in, const std::string& sweep, std:
       } else {
         depends_on = impl_->active_bounds_job(key);
         if (depends_on == 0) {
-          depends_on = impl_->insert_job(bounds_job_spec(spec), v1::JOB_STATE_QUEUED, {}, 0, key, now);
+          depends_on = impl_->insert_job(bounds_job_spec(spec), v1::JOB_STATE_QUEUED, {}, 0, key, owner, now);
           fx.touched(depends_on);
           fx.change.queued = true;
           fx.log.push_back(job_label(depends_on, v1::JOB_KIND_POROSITY_BOUNDS) + " submitted: queued");
@@ -567,7 +602,7 @@ v1::Job Store::submit(const v1::JobSpec& spec_in, const std::string& sweep, std:
         note = " for porosity-bounds job " + std::to_string(depends_on);
       }
     }
-    const std::int64_t id = impl_->insert_job(spec, state, sweep, depends_on, key, now);
+    const std::int64_t id = impl_->insert_job(spec, state, sweep, depends_on, key, owner, now);
     job = impl_->load(id);
     txn.commit();
     fx.touched(id);
@@ -795,6 +830,7 @@ void Store::complete(const v1::CompleteRequest& request, std::int64_t now) {
       u.i64(1, id).i64(2, v1::JOB_STATE_SUCCEEDED).i64(3, now).text(4, request.result_json());
       u.blob(5, serialize(result)).run();
     }
+    impl_->drop_checkpoint(id);
     fx.touched(id);
     fx.log.push_back(job_label(id, row.kind) + " succeeded");
     if (row.kind == v1::JOB_KIND_POROSITY_BOUNDS) impl_->resolve_dependents(id, request.bounds(), now, fx);
@@ -840,35 +876,132 @@ std::vector<std::int64_t> Store::expire_leases(std::int64_t now) {
       std::int64_t id;
       v1::JobKind kind;
       bool cancel;
+      std::int64_t expiries;  // including this one
+      std::string worker;
     };
     std::vector<Row> rows;
     {
       Query q(impl_->db,
-              "SELECT id, kind, cancel_requested FROM jobs WHERE state = ?1 AND lease_deadline_ms < ?2 ORDER BY id");
+              "SELECT id, kind, cancel_requested, lease_expiries + 1, worker FROM jobs "
+              "WHERE state = ?1 AND lease_deadline_ms < ?2 ORDER BY id");
       q.i64(1, v1::JOB_STATE_RUNNING).i64(2, now);
-      while (q.step()) rows.push_back({q.col_i64(0), static_cast<v1::JobKind>(q.col_i64(1)), q.col_i64(2) != 0});
+      while (q.step())
+        rows.push_back({q.col_i64(0), static_cast<v1::JobKind>(q.col_i64(1)), q.col_i64(2) != 0, q.col_i64(3),
+                        q.col_text(4)});
     }
     for (const Row& r : rows) {
       expired.push_back(r.id);
-      fx.log.push_back("lease of job " + std::to_string(r.id) + " expired");
+      fx.log.push_back("lease of job " + std::to_string(r.id) + " expired (" + std::to_string(r.expiries) +
+                       (r.expiries == 1 ? " time)" : " times)"));
       {
-        Query u(impl_->db, "UPDATE jobs SET lease_id = NULL, lease_deadline_ms = NULL WHERE id = ?1");
-        u.i64(1, r.id).run();
+        Query u(impl_->db,
+                "UPDATE jobs SET lease_id = NULL, lease_deadline_ms = NULL, lease_expiries = ?2 WHERE id = ?1");
+        u.i64(1, r.id).i64(2, r.expiries).run();
       }
       if (r.cancel) {
         impl_->end_unsuccessfully(r.id, r.kind, v1::JOB_STATE_CANCELLED, "cancelled by user", now, fx);
+      } else if (r.expiries >= impl_->options.max_lease_expiries) {
+        impl_->end_unsuccessfully(r.id, r.kind, v1::JOB_STATE_FAILED,
+                                  "its lease expired " + std::to_string(r.expiries) +
+                                      " times (workers died or lost the server; last on " + r.worker + ")",
+                                  now, fx);
       } else {
-        Query u(impl_->db, "UPDATE jobs SET state = ?2 WHERE id = ?1");
-        u.i64(1, r.id).i64(2, v1::JOB_STATE_QUEUED).run();
-        fx.touched(r.id);
-        fx.change.queued = true;
-        fx.log.push_back(job_label(r.id, r.kind) + " queued again");
+        impl_->requeue(r.id, r.kind, "queued again", fx);
       }
     }
     txn.commit();
   }
   impl_->deliver(fx);
   return expired;
+}
+
+std::int64_t Store::put_checkpoint(std::int64_t id, const std::string& lease_id, const v1::Checkpoint& meta_in,
+                                   const std::string& data, std::int64_t now) {
+  if (meta_in.samples() < 0 || meta_in.step() < 0)
+    throw RequestError(Code::InvalidArgument, "checkpoint.samples = " + std::to_string(meta_in.samples()) +
+                                                  ", checkpoint.step = " + std::to_string(meta_in.step()) +
+                                                  ": allowed >= 0");
+  if (data.empty() || static_cast<std::int64_t>(data.size()) > impl_->options.max_checkpoint_bytes)
+    throw RequestError(Code::InvalidArgument, "checkpoint size = " + std::to_string(data.size()) +
+                                                  " bytes: allowed 1.." +
+                                                  std::to_string(impl_->options.max_checkpoint_bytes));
+  std::int64_t deadline = 0;
+  Impl::Effects fx;
+  {
+    std::lock_guard lock(impl_->mu);
+    Transaction txn(impl_->db);
+    const Impl::LeaseRow row = impl_->lease_row(id);
+    Impl::require_current(row, lease_id, id);
+    // A checkpoint counting samples the server has not stored would make a resumed job skip them.
+    if (meta_in.samples() > row.max_seq)
+      throw RequestError(Code::FailedPrecondition, "checkpoint of job " + std::to_string(id) + " counts " +
+                                                       std::to_string(meta_in.samples()) + " samples but " +
+                                                       std::to_string(row.max_seq) +
+                                                       " are stored: report the samples first");
+    v1::Checkpoint meta = meta_in;
+    meta.set_size_bytes(static_cast<std::int64_t>(data.size()));
+    meta.set_time_ms(now);
+    {
+      Query q(impl_->db, "SELECT attempt FROM jobs WHERE id = ?1");
+      q.i64(1, id);
+      if (q.step()) meta.set_attempt(static_cast<std::int32_t>(q.col_i64(0)));
+    }
+    {
+      Query q(impl_->db, "INSERT OR REPLACE INTO checkpoints (job_id, meta, data) VALUES (?1, ?2, ?3)");
+      q.i64(1, id).blob(2, serialize(meta)).blob(3, data).run();
+    }
+    deadline = now + impl_->options.lease_timeout_ms;
+    Query u(impl_->db, "UPDATE jobs SET lease_deadline_ms = ?2 WHERE id = ?1");
+    u.i64(1, id).i64(2, deadline).run();
+    txn.commit();
+    fx.touched(id);
+  }
+  impl_->deliver(fx);
+  return deadline;
+}
+
+std::optional<StoredCheckpoint> Store::checkpoint(std::int64_t id, const std::string& lease_id) {
+  std::lock_guard lock(impl_->mu);
+  const Impl::LeaseRow row = impl_->lease_row(id);
+  Impl::require_current(row, lease_id, id);
+  Query q(impl_->db, "SELECT meta, data FROM checkpoints WHERE job_id = ?1");
+  q.i64(1, id);
+  if (!q.step()) return std::nullopt;
+  StoredCheckpoint c;
+  c.meta = parse<v1::Checkpoint>(q.col_blob(0), "checkpoint", id);
+  c.data = q.col_blob(1);
+  if (static_cast<std::int64_t>(c.data.size()) != c.meta.size_bytes())
+    throw StoreError("checkpoint of job " + std::to_string(id) + " has " + std::to_string(c.data.size()) +
+                     " bytes, its record says " + std::to_string(c.meta.size_bytes()));
+  return c;
+}
+
+void Store::release(const v1::ReleaseJobRequest& request, std::int64_t now) {
+  const std::int64_t id = request.job_id();
+  Impl::Effects fx;
+  {
+    std::lock_guard lock(impl_->mu);
+    Transaction txn(impl_->db);
+    const Impl::LeaseRow row = impl_->lease_row(id);
+    if (row.state != v1::JOB_STATE_RUNNING && row.lease_id.empty()) {
+      txn.commit();  // a repeated release (the reply was lost), or the lease expired meanwhile
+      return;
+    }
+    Impl::require_current(row, request.lease_id(), id);
+    {
+      Query u(impl_->db, "UPDATE jobs SET lease_id = NULL, lease_deadline_ms = NULL WHERE id = ?1");
+      u.i64(1, id).run();
+    }
+    const std::string why = request.reason().empty() ? "handed back by its worker"
+                                                     : "handed back by its worker: " + request.reason().substr(0, 200);
+    if (row.cancel_requested) {
+      impl_->end_unsuccessfully(id, row.kind, v1::JOB_STATE_CANCELLED, "cancelled by user", now, fx);
+    } else {
+      impl_->requeue(id, row.kind, why, fx);
+    }
+    txn.commit();
+  }
+  impl_->deliver(fx);
 }
 
 }  // namespace dem::server

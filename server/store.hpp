@@ -12,6 +12,8 @@
 #include <vector>
 
 #include "dem/v1/dem.pb.h"
+#include "request_error.hpp"
+#include "submission.hpp"
 
 namespace dem::server {
 
@@ -24,17 +26,6 @@ class StoreError : public std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
-/// A request the store refuses; `code` says which gRPC status it means.
-class RequestError : public std::runtime_error {
- public:
-  enum class Code { InvalidArgument, NotFound, FailedPrecondition };
-  RequestError(Code code, const std::string& what) : std::runtime_error(what), code_(code) {}
-  Code code() const { return code_; }
-
- private:
-  Code code_;
-};
-
 /// What a committed change touched: jobs whose watchers should look again; whether a job became QUEUED.
 struct Change {
   std::vector<std::int64_t> jobs;
@@ -43,8 +34,11 @@ struct Change {
 
 struct StoreOptions {
   std::int64_t lease_timeout_ms = 30000;
+  int max_lease_expiries = 5;  ///< a job whose lease expired this often fails (a job that kills its workers)
+  std::int64_t max_checkpoint_bytes = 1ll << 30;  ///< one checkpoint [bytes]
   std::function<void(const Change&)> on_change;   ///< after each commit, outside the store lock
   std::function<void(const std::string&)> log;    ///< one line per state change; unset: stderr
+  SubmissionLimits limits;                         ///< what one submission may ask for
 };
 
 struct JobFilter {
@@ -64,6 +58,12 @@ struct LeaseGrant {
   std::int64_t deadline_ms = 0;
 };
 
+/// A stored checkpoint: metadata (dem.v1.Checkpoint) and the blob.
+struct StoredCheckpoint {
+  v1::Checkpoint meta;
+  std::string data;
+};
+
 struct ReportReply {
   std::int64_t deadline_ms = 0;
   bool cancel = false;
@@ -77,12 +77,10 @@ struct JobResults {
 
 bool is_terminal(v1::JobState state);
 
-/// Throws RequestError(InvalidArgument) naming the field, value and allowed range.
-void validate_submission(const v1::JobSpec& spec, const std::string& sweep);
 
 class Store {
  public:
-  static constexpr int kSchemaVersion = 1;
+  static constexpr int kSchemaVersion = 2;
   static constexpr int kMaxPageSize = 1000;
   static constexpr int kDefaultPageSize = 100;
 
@@ -95,10 +93,14 @@ class Store {
 
   int schema_version();
   std::int64_t lease_timeout_ms() const;
+  std::int64_t max_checkpoint_bytes() const;
 
   // --- JobService -------------------------------------------------------------------------------
-  /// Validates, resolves porosity bounds (cache, a running bounds job, or a new one) and stores.
-  v1::Job submit(const v1::JobSpec& spec, const std::string& sweep = {}, std::int64_t now_ms = unix_ms());
+  /// Validates, checks the limits (sweep size, unfinished jobs of `owner`: ResourceExhausted),
+  /// resolves porosity bounds (cache, a running bounds job, or a new one) and stores. `owner` is the
+  /// submitting token's name (empty without authentication).
+  v1::Job submit(const v1::JobSpec& spec, const std::string& sweep = {}, const std::string& owner = {},
+                 std::int64_t now_ms = unix_ms());
   v1::Job get_job(std::int64_t id);  ///< NotFound
   JobPage list_jobs(const JobFilter& filter, int page_size = 0, const std::string& page_token = {});
   /// WAITING/QUEUED: cancelled now; RUNNING: cancel_requested; terminal: FailedPrecondition.
@@ -116,8 +118,16 @@ class Store {
   ReportReply report(const v1::ReportRequest& request, std::int64_t now_ms = unix_ms());
   void complete(const v1::CompleteRequest& request, std::int64_t now_ms = unix_ms());
   void fail(const v1::FailRequest& request, std::int64_t now_ms = unix_ms());
-  /// RUNNING jobs whose deadline is before now_ms: QUEUED again (CANCELLED if cancel was requested).
-  /// Returns their ids.
+  /// Replaces the job's checkpoint (current lease only; FailedPrecondition while fewer samples than
+  /// meta.samples are stored). Extends the lease; returns the new deadline.
+  std::int64_t put_checkpoint(std::int64_t job_id, const std::string& lease_id, const v1::Checkpoint& meta,
+                              const std::string& data, std::int64_t now_ms = unix_ms());
+  /// The job's checkpoint for its current lease holder; nullopt when it has none.
+  std::optional<StoredCheckpoint> checkpoint(std::int64_t job_id, const std::string& lease_id);
+  /// A stopping worker hands the job back: QUEUED again at once (CANCELLED if cancel was requested).
+  void release(const v1::ReleaseJobRequest& request, std::int64_t now_ms = unix_ms());
+  /// RUNNING jobs whose deadline is before now_ms: QUEUED again (CANCELLED if cancel was requested,
+  /// FAILED after max_lease_expiries expiries). Returns their ids.
   std::vector<std::int64_t> expire_leases(std::int64_t now_ms = unix_ms());
 
  private:

@@ -9,6 +9,7 @@ namespace dem::server {
 
 grpc::Status WorkerService::Lease(grpc::ServerContext* context, const v1::LeaseRequest* request,
                                   v1::LeaseResponse* response) {
+  if (grpc::Status denied = authorize(auth_, context, "/dem.v1.WorkerService/Lease"); !denied.ok()) return denied;
   return lease(*request, *response, [&] { return context->IsCancelled(); });
 }
 
@@ -51,8 +52,9 @@ grpc::Status WorkerService::report(const v1::ReportRequest& request, v1::ReportR
   });
 }
 
-grpc::Status WorkerService::Report(grpc::ServerContext*,
+grpc::Status WorkerService::Report(grpc::ServerContext* context,
                                    grpc::ServerReaderWriter<v1::ReportResponse, v1::ReportRequest>* stream) {
+  if (grpc::Status denied = authorize(auth_, context, "/dem.v1.WorkerService/Report"); !denied.ok()) return denied;
   v1::ReportRequest request;
   while (stream->Read(&request)) {
     v1::ReportResponse response;
@@ -63,17 +65,88 @@ grpc::Status WorkerService::Report(grpc::ServerContext*,
   return grpc::Status::OK;
 }
 
-grpc::Status WorkerService::Complete(grpc::ServerContext*, const v1::CompleteRequest* request,
+grpc::Status WorkerService::Complete(grpc::ServerContext* context, const v1::CompleteRequest* request,
                                      v1::CompleteResponse*) {
+  if (grpc::Status denied = authorize(auth_, context, "/dem.v1.WorkerService/Complete"); !denied.ok()) return denied;
   return guarded("Complete", [&] {
     store_.complete(*request);
     return grpc::Status::OK;
   });
 }
 
-grpc::Status WorkerService::Fail(grpc::ServerContext*, const v1::FailRequest* request, v1::FailResponse*) {
+grpc::Status WorkerService::Fail(grpc::ServerContext* context, const v1::FailRequest* request, v1::FailResponse*) {
+  if (grpc::Status denied = authorize(auth_, context, "/dem.v1.WorkerService/Fail"); !denied.ok()) return denied;
   return guarded("Fail", [&] {
     store_.fail(*request);
+    return grpc::Status::OK;
+  });
+}
+
+grpc::Status WorkerService::PutCheckpoint(grpc::ServerContext* context, grpc::ServerReader<v1::CheckpointChunk>* reader,
+                                          v1::PutCheckpointResponse* response) {
+  if (grpc::Status denied = authorize(auth_, context, "/dem.v1.WorkerService/PutCheckpoint"); !denied.ok())
+    return denied;
+  return guarded("PutCheckpoint", [&]() -> grpc::Status {
+    v1::CheckpointChunk first, chunk;
+    if (!reader->Read(&first)) return {grpc::StatusCode::INVALID_ARGUMENT, "PutCheckpoint: no chunk"};
+    const std::int64_t size = first.checkpoint().size_bytes();
+    if (size <= 0 || size > store_.max_checkpoint_bytes())
+      return {grpc::StatusCode::INVALID_ARGUMENT, "checkpoint.size_bytes = " + std::to_string(size) +
+                                                      ": allowed 1.." + std::to_string(store_.max_checkpoint_bytes())};
+    // An unknown job is refused before taking in megabytes.
+    store_.get_job(first.job_id());
+    std::string data;
+    data.reserve(static_cast<std::size_t>(size));
+    bool last = false;
+    for (const v1::CheckpointChunk* c = &first;; c = &chunk) {
+      if (c->offset() != static_cast<std::int64_t>(data.size()) || c->data().size() > kCheckpointChunkBytes ||
+          static_cast<std::int64_t>(data.size() + c->data().size()) > size)
+        return {grpc::StatusCode::INVALID_ARGUMENT,
+                "checkpoint chunk at offset " + std::to_string(c->offset()) + " with " +
+                    std::to_string(c->data().size()) + " bytes: expected offset " + std::to_string(data.size()) +
+                    ", at most " + std::to_string(kCheckpointChunkBytes) + " bytes, " + std::to_string(size) +
+                    " bytes in all"};
+      data += c->data();
+      last = c->last();
+      if (last || !reader->Read(&chunk)) break;
+    }
+    if (!last || static_cast<std::int64_t>(data.size()) != size)
+      return {grpc::StatusCode::INVALID_ARGUMENT, "checkpoint incomplete: " + std::to_string(data.size()) + " of " +
+                                                      std::to_string(size) + " bytes, nothing stored"};
+    response->set_deadline_ms(store_.put_checkpoint(first.job_id(), first.lease_id(), first.checkpoint(), data));
+    return grpc::Status::OK;
+  });
+}
+
+grpc::Status WorkerService::GetCheckpoint(grpc::ServerContext* context, const v1::GetCheckpointRequest* request,
+                                          grpc::ServerWriter<v1::CheckpointChunk>* writer) {
+  if (grpc::Status denied = authorize(auth_, context, "/dem.v1.WorkerService/GetCheckpoint"); !denied.ok())
+    return denied;
+  return guarded("GetCheckpoint", [&]() -> grpc::Status {
+    std::optional<StoredCheckpoint> c = store_.checkpoint(request->job_id(), request->lease_id());
+    if (!c) return {grpc::StatusCode::NOT_FOUND, "job " + std::to_string(request->job_id()) + " has no checkpoint"};
+    std::size_t offset = 0;
+    do {
+      v1::CheckpointChunk chunk;
+      chunk.set_job_id(request->job_id());
+      if (offset == 0) *chunk.mutable_checkpoint() = c->meta;
+      chunk.set_offset(static_cast<std::int64_t>(offset));
+      const std::size_t n = std::min(kCheckpointChunkBytes, c->data.size() - offset);
+      chunk.set_data(c->data.substr(offset, n));
+      offset += n;
+      chunk.set_last(offset == c->data.size());
+      if (!writer->Write(chunk)) return {grpc::StatusCode::CANCELLED, "the worker went away"};
+    } while (offset < c->data.size());
+    return grpc::Status::OK;
+  });
+}
+
+grpc::Status WorkerService::ReleaseJob(grpc::ServerContext* context, const v1::ReleaseJobRequest* request,
+                                       v1::ReleaseJobResponse*) {
+  if (grpc::Status denied = authorize(auth_, context, "/dem.v1.WorkerService/ReleaseJob"); !denied.ok())
+    return denied;
+  return guarded("ReleaseJob", [&] {
+    store_.release(*request);
     return grpc::Status::OK;
   });
 }

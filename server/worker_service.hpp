@@ -6,6 +6,7 @@
 #include <mutex>
 #include <thread>
 
+#include "auth.hpp"
 #include "dem/v1/dem.grpc.pb.h"
 #include "sample_hub.hpp"
 #include "store.hpp"
@@ -16,7 +17,9 @@ class WorkerService final : public v1::WorkerService::Service {
  public:
   static constexpr int kMaxWaitMs = 30000;
 
-  WorkerService(Store& store, SampleHub& hub) : store_(store), hub_(hub) {}
+  /// `auth`: who may call what (nullptr: open); it must outlive the service.
+  WorkerService(Store& store, SampleHub& hub, const Authorizer* auth = nullptr)
+      : store_(store), hub_(hub), auth_(auth) {}
 
   grpc::Status Lease(grpc::ServerContext* context, const v1::LeaseRequest* request,
                      v1::LeaseResponse* response) override;
@@ -25,6 +28,15 @@ class WorkerService final : public v1::WorkerService::Service {
   grpc::Status Complete(grpc::ServerContext*, const v1::CompleteRequest* request,
                         v1::CompleteResponse* response) override;
   grpc::Status Fail(grpc::ServerContext*, const v1::FailRequest* request, v1::FailResponse* response) override;
+  grpc::Status PutCheckpoint(grpc::ServerContext* context, grpc::ServerReader<v1::CheckpointChunk>* reader,
+                             v1::PutCheckpointResponse* response) override;
+  grpc::Status GetCheckpoint(grpc::ServerContext* context, const v1::GetCheckpointRequest* request,
+                             grpc::ServerWriter<v1::CheckpointChunk>* writer) override;
+  grpc::Status ReleaseJob(grpc::ServerContext* context, const v1::ReleaseJobRequest* request,
+                          v1::ReleaseJobResponse* response) override;
+
+  /// Checkpoints travel in chunks of at most this many bytes.
+  static constexpr std::size_t kCheckpointChunkBytes = 1u << 20;
 
   /// Lease without gRPC; `cancelled` says whether the caller gave up waiting.
   grpc::Status lease(const v1::LeaseRequest& request, v1::LeaseResponse& response,
@@ -35,6 +47,7 @@ class WorkerService final : public v1::WorkerService::Service {
  private:
   Store& store_;
   SampleHub& hub_;
+  const Authorizer* auth_ = nullptr;
 };
 
 /// Background thread: every `period`, RUNNING jobs past their deadline are re-queued.

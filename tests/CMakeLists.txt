@@ -50,3 +50,41 @@ target_compile_definitions(test_service PRIVATE DEMCTL_PATH="$<TARGET_FILE:demct
   DEM_SERVER_PATH="$<TARGET_FILE:dem-server>" DEM_WORKER_PATH="$<TARGET_FILE:dem-worker>")
 add_dependencies(test_service demctl dem-server dem-worker)
 gtest_discover_tests(test_service DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900)
+
+# Hostile inputs (issue 6): a table of bad job specs through validate_submission, demctl's flag
+# validation, and a real dem-server that must answer INVALID_ARGUMENT and store nothing.
+add_executable(test_hostile_inputs test_hostile_inputs.cpp)
+target_link_libraries(test_hostile_inputs PRIVATE demserver demctl_client GTest::gtest GTest::gtest_main)
+target_compile_definitions(test_hostile_inputs PRIVATE DEM_SERVER_PATH="$<TARGET_FILE:dem-server>")
+add_dependencies(test_hostile_inputs dem-server)
+gtest_discover_tests(test_hostile_inputs TEST_PREFIX "hostile." DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
+
+# libFuzzer targets (tests/fuzz, clang only): -DDEM_FUZZ=ON -DCMAKE_CXX_COMPILER=clang++.
+option(DEM_FUZZ "Build the libFuzzer targets in tests/fuzz (clang, ASan, UBSan)" OFF)
+if(DEM_FUZZ)
+  add_subdirectory(fuzz)
+endif()
+
+# Faults with real processes: SIGKILL of a worker and of the server, SIGTERM hand-back, random kills
+# under load with PRAGMA integrity_check after each (the fixture is tests/service_fixture.hpp).
+find_package(SQLite3 REQUIRED)
+add_executable(test_faults test_faults.cpp)
+target_link_libraries(test_faults PRIVATE demctl_client GTest::gtest GTest::gtest_main SQLite::SQLite3)
+target_compile_definitions(test_faults PRIVATE DEMCTL_PATH="$<TARGET_FILE:demctl>"
+  DEM_SERVER_PATH="$<TARGET_FILE:dem-server>" DEM_WORKER_PATH="$<TARGET_FILE:dem-worker>")
+add_dependencies(test_faults demctl dem-server dem-worker)
+gtest_discover_tests(test_faults DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900)
+
+# Security (issue 6): the token file and role table in-process, then dem-server, dem-worker and
+# demctl as real processes on loopback: every RPC x every kind of caller, TLS and mutual TLS
+# (certificates made with the openssl CLI), the non-loopback rule, no token in any log.
+add_executable(test_auth test_auth.cpp)
+target_link_libraries(test_auth PRIVATE demserver GTest::gtest GTest::gtest_main)
+target_compile_definitions(test_auth PRIVATE DEMCTL_PATH="$<TARGET_FILE:demctl>"
+  DEM_SERVER_PATH="$<TARGET_FILE:dem-server>" DEM_WORKER_PATH="$<TARGET_FILE:dem-worker>"
+  DEM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+add_dependencies(test_auth demctl dem-server dem-worker)
+gtest_discover_tests(test_auth DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+
+# Checkpoints of jobs and simulations, resumed bit-identically (issue 6).
+dem_add_test(test_checkpoint test_checkpoint.cpp)

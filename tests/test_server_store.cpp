@@ -675,7 +675,7 @@ TEST_F(StoreTest, ReaperRequeuesExpiredLeases) {
     hub.wait_queue(seen, give_up);
   reaper.stop();
   EXPECT_EQ(s.get_job(g->job.id()).state(), v1::JOB_STATE_QUEUED);
-  EXPECT_NE(std::find(log.begin(), log.end(), "lease of job 1 expired"), log.end());
+  EXPECT_NE(std::find(log.begin(), log.end(), "lease of job 1 expired (1 time)"), log.end());
 }
 
 TEST_F(StoreTest, ServiceStatusCodes) {
@@ -695,6 +695,150 @@ TEST_F(StoreTest, ServiceStatusCodes) {
   v1::CancelJobRequest cancel;
   cancel.set_id(7);
   EXPECT_EQ(jobs.CancelJob(&ctx, &cancel, &out).error_code(), grpc::StatusCode::NOT_FOUND);
+}
+
+// --- Checkpoints, hand-back, expiry limit, quotas (issue 6) -------------------------------------
+
+v1::Checkpoint checkpoint_meta(std::int64_t samples, std::int64_t step = 1000) {
+  v1::Checkpoint c;
+  c.set_stage("4/4 triaxial");
+  c.set_step(step);
+  c.set_samples(samples);
+  return c;
+}
+
+TEST_F(StoreTest, CheckpointsAreStoredForTheCurrentLeaseOnlyAfterTheirSamples) {
+  Store& s = open();
+  s.submit(with_given_bounds(triaxial_spec()));
+  auto g = s.lease("w", 1000);
+  ASSERT_TRUE(g);
+  const std::int64_t id = g->job.id();
+  EXPECT_FALSE(s.checkpoint(id, g->lease_id));
+  // Counting samples the server does not hold: refused, nothing stored.
+  EXPECT_NE(request_error_message([&] { s.put_checkpoint(id, g->lease_id, checkpoint_meta(2), "blob", 1100); })
+                .find("report the samples first"),
+            std::string::npos);
+  EXPECT_FALSE(s.checkpoint(id, g->lease_id));
+  s.report(report_of(*g, {1, 2}), 1200);
+  EXPECT_EQ(s.put_checkpoint(id, g->lease_id, checkpoint_meta(2), "first", 1300), 1300 + 30000);  // extends the lease
+  EXPECT_EQ(s.put_checkpoint(id, g->lease_id, checkpoint_meta(2, 2000), "second", 1400), 1400 + 30000);
+  auto c = s.checkpoint(id, g->lease_id);
+  ASSERT_TRUE(c);
+  EXPECT_EQ(c->data, "second");
+  EXPECT_EQ(c->meta.step(), 2000);
+  EXPECT_EQ(c->meta.samples(), 2);
+  EXPECT_EQ(c->meta.size_bytes(), 6);
+  EXPECT_EQ(c->meta.attempt(), 1);
+  EXPECT_EQ(s.get_job(id).checkpoint().step(), 2000);  // listed with the job, without the data
+  EXPECT_EQ(request_error_code([&] { s.put_checkpoint(id, g->lease_id, checkpoint_meta(2), "", 1500); }),
+            Code::InvalidArgument);
+  EXPECT_EQ(request_error_code([&] { s.put_checkpoint(id, "stale", checkpoint_meta(2), "x", 1500); }),
+            Code::FailedPrecondition);
+
+  // The next lease (after an expiry) gets it; the old lease may neither read nor write it.
+  EXPECT_EQ(s.expire_leases(1400 + 30001), (std::vector<std::int64_t>{id}));
+  auto again = s.lease("w2", 40000);
+  ASSERT_TRUE(again);
+  ASSERT_TRUE(again->job.has_checkpoint());
+  EXPECT_EQ(again->job.checkpoint().samples(), 2);
+  EXPECT_EQ(request_error_code([&] { s.checkpoint(id, g->lease_id); }), Code::FailedPrecondition);
+  EXPECT_EQ(s.checkpoint(id, again->lease_id)->data, "second");
+  // A finished job keeps no checkpoint.
+  s.complete(complete_of(*again), 41000);
+  EXPECT_FALSE(s.get_job(id).has_checkpoint());
+
+  // It survives a reopen (a server restart) while the job runs.
+  s.submit(with_given_bounds(triaxial_spec()));
+  auto h = s.lease("w", 50000);
+  ASSERT_TRUE(h);
+  s.report(report_of(*h, {1}), 50001);
+  s.put_checkpoint(h->job.id(), h->lease_id, checkpoint_meta(1), std::string(3 << 20, 'c'), 50002);
+  Store& reopened = open();
+  auto kept = reopened.checkpoint(h->job.id(), h->lease_id);
+  ASSERT_TRUE(kept);
+  EXPECT_EQ(kept->data.size(), 3u << 20);
+}
+
+TEST_F(StoreTest, ReleaseQueuesTheJobAgainAtOnceWithItsCheckpoint) {
+  Store& s = open();
+  s.submit(with_given_bounds(triaxial_spec()));
+  auto g = s.lease("w", 1000);
+  ASSERT_TRUE(g);
+  s.report(report_of(*g, {1}), 1001);
+  s.put_checkpoint(g->job.id(), g->lease_id, checkpoint_meta(1), "blob", 1002);
+  v1::ReleaseJobRequest r;
+  r.set_lease_id(g->lease_id);
+  r.set_job_id(g->job.id());
+  r.set_reason("worker stopped");
+  s.release(r, 1003);
+  const v1::Job j = s.get_job(g->job.id());
+  EXPECT_EQ(j.state(), v1::JOB_STATE_QUEUED);
+  EXPECT_TRUE(j.has_checkpoint());
+  s.release(r, 1004);  // repeated: a no-op
+  EXPECT_EQ(request_error_code([&] { s.report(report_of(*g, {})); }), Code::FailedPrecondition);
+  auto again = s.lease("w2", 1005);
+  ASSERT_TRUE(again);
+  EXPECT_EQ(again->job.attempt(), 2);
+  // Releasing a job whose cancel was requested cancels it.
+  s.cancel(again->job.id(), 1006);
+  r.set_lease_id(again->lease_id);
+  s.release(r, 1007);
+  EXPECT_EQ(s.get_job(again->job.id()).state(), v1::JOB_STATE_CANCELLED);
+}
+
+TEST_F(StoreTest, AJobWhoseLeaseExpiresTooOftenFails) {
+  StoreOptions o = options(1000);
+  o.max_lease_expiries = 3;
+  store = std::make_unique<Store>(dir.file("jobs.db"), o);
+  Store& s = *store;
+  s.submit(with_given_bounds(triaxial_spec()));
+  std::int64_t t = 1'000'000;
+  for (int i = 1; i <= 3; ++i) {
+    auto g = s.lease("w" + std::to_string(i), t);
+    ASSERT_TRUE(g) << i;
+    t += 2000;
+    EXPECT_EQ(s.expire_leases(t).size(), 1u);
+  }
+  const v1::Job j = s.get_job(1);
+  EXPECT_EQ(j.state(), v1::JOB_STATE_FAILED);
+  EXPECT_NE(j.error().find("lease expired 3 times"), std::string::npos) << j.error();
+  EXPECT_FALSE(s.lease("w", t));
+}
+
+TEST_F(StoreTest, QuotasPerOwnerAndPerSweepRefuseWithoutWriting) {
+  StoreOptions o = options();
+  o.limits.max_unfinished_per_owner = 2;
+  o.limits.max_sweep_jobs = 3;
+  o.limits.max_elements = 9000;
+  store = std::make_unique<Store>(dir.file("jobs.db"), o);
+  Store& s = *store;
+  s.submit(with_given_bounds(triaxial_spec()), "", "alice");
+  s.submit(with_given_bounds(triaxial_spec()), "", "alice");
+  const std::string why = request_error_message([&] { s.submit(with_given_bounds(triaxial_spec()), "", "alice"); });
+  EXPECT_NE(why.find("token alice"), std::string::npos) << why;
+  EXPECT_NE(why.find("allowed at most 2"), std::string::npos) << why;
+  EXPECT_EQ(request_error_code([&] { s.submit(with_given_bounds(triaxial_spec()), "", "alice"); }),
+            Code::ResourceExhausted);
+  EXPECT_EQ(s.job_count(), 2);
+  s.submit(with_given_bounds(triaxial_spec()), "", "bob");  // another token's quota
+  EXPECT_EQ(s.get_job(3).owner(), "bob");
+  // A finished job no longer counts.
+  auto g = s.lease("w", 1000);
+  ASSERT_TRUE(g);
+  s.complete(complete_of(*g), 1001);
+  s.submit(with_given_bounds(triaxial_spec()), "", "alice");
+  EXPECT_EQ(s.job_count(), 4);
+
+  for (int i = 0; i < 3; ++i) s.submit(with_given_bounds(triaxial_spec()), "grid", "carol" + std::to_string(i));
+  EXPECT_EQ(request_error_code([&] { s.submit(with_given_bounds(triaxial_spec()), "grid", "dave"); }),
+            Code::ResourceExhausted);
+  EXPECT_EQ(s.job_count(), 7);
+
+  v1::JobSpec big = with_given_bounds(triaxial_spec());
+  big.mutable_sample()->set_elements(9001);
+  const std::string too_big = request_error_message([&] { s.submit(big, "", "erin"); });
+  EXPECT_NE(too_big.find("sample.elements = 9001"), std::string::npos) << too_big;
+  EXPECT_EQ(s.job_count(), 7);
 }
 
 }  // namespace

@@ -7,6 +7,7 @@ find_package(Threads REQUIRED)
 
 add_library(demworker STATIC
   backoff.cpp
+  checkpoint_uploader.cpp
   job_runner.cpp
   lease_loop.cpp
   log.cpp

@@ -4,6 +4,7 @@
 #include <cstdio>
 
 #include "backoff.hpp"
+#include "checkpoint_uploader.hpp"
 #include "convert.hpp"
 #include "dem/job_report.hpp"
 #include "log.hpp"
@@ -11,8 +12,11 @@
 namespace dem::worker {
 
 WireEvents::WireEvents(std::function<void(v1::Sample)> on_sample, std::function<void(v1::Progress)> on_progress,
-                       std::function<void()> check)
-    : on_sample_(std::move(on_sample)), on_progress_(std::move(on_progress)), check_(std::move(check)) {}
+                       std::function<void()> check, long first_seq)
+    : on_sample_(std::move(on_sample)),
+      on_progress_(std::move(on_progress)),
+      check_(std::move(check)),
+      seq_(first_seq) {}
 
 JobEvents WireEvents::events() {
   JobEvents e;
@@ -119,6 +123,48 @@ JobReport JobRunner::fail(const std::string& lease_id, std::int64_t job_id, cons
   return r;
 }
 
+std::string JobRunner::fetch_checkpoint(const v1::LeaseResponse& lease) {
+  const v1::Job& job = lease.job();
+  if (!job.has_checkpoint()) return {};
+  const std::string tag = "job " + std::to_string(job.id());
+  std::string blob;
+  const grpc::Status status = call_with_retry(tag + ": GetCheckpoint", [&](grpc::ClientContext& ctx) {
+    blob.clear();
+    v1::GetCheckpointRequest req;
+    req.set_lease_id(lease.lease_id());
+    req.set_job_id(job.id());
+    auto reader = stub_.GetCheckpoint(&ctx, req);
+    v1::CheckpointChunk chunk;
+    while (reader->Read(&chunk)) {
+      if (chunk.offset() != static_cast<std::int64_t>(blob.size()))
+        return grpc::Status(grpc::StatusCode::DATA_LOSS, "checkpoint chunk out of order");
+      blob += chunk.data();
+    }
+    return reader->Finish();
+  });
+  if (!status.ok()) {
+    log_line(tag + ": checkpoint not fetched (" + status_text(status) + "): starting over");
+    return {};
+  }
+  if (static_cast<std::int64_t>(blob.size()) != job.checkpoint().size_bytes()) {
+    log_line(tag + ": checkpoint has " + std::to_string(blob.size()) + " bytes, expected " +
+             std::to_string(job.checkpoint().size_bytes()) + ": starting over");
+    return {};
+  }
+  return blob;
+}
+
+grpc::Status JobRunner::release(const std::string& lease_id, std::int64_t job_id, const std::string& reason) {
+  v1::ReleaseJobRequest req;
+  req.set_lease_id(lease_id);
+  req.set_job_id(job_id);
+  req.set_reason(reason);
+  grpc::ClientContext ctx;
+  ctx.set_deadline(std::chrono::system_clock::now() + settings_.rpc_timeout);
+  v1::ReleaseJobResponse resp;
+  return stub_.ReleaseJob(&ctx, req, &resp);
+}
+
 JobReport JobRunner::run(const v1::LeaseResponse& lease) {
   const auto t0 = std::chrono::steady_clock::now();
   const v1::Job& job = lease.job();
@@ -152,23 +198,78 @@ JobReport JobRunner::run(const v1::LeaseResponse& lease) {
     return finish(fail(lease_id, id, e.what(), false, 0));
   }
 
-  ReportStream stream(stub_, lease_id, id, settings_.report);
+  // Resume from the lease's checkpoint when it is one of this job and this format.
+  std::string resume = fetch_checkpoint(lease);
+  long first_seq = 0;
+  if (!resume.empty()) {
+    try {
+      const CheckpointInfo info = read_checkpoint_info(resume);
+      if (info.samples_emitted != job.checkpoint().samples())
+        throw CheckpointError("it counts " + std::to_string(info.samples_emitted) + " samples, the server " +
+                              std::to_string(job.checkpoint().samples()));
+      first_seq = info.samples_emitted;
+      log_line(tag + " resumes from its checkpoint: " + info.stage + ", step " + std::to_string(info.step) + ", " +
+               std::to_string(first_seq) + " samples");
+    } catch (const CheckpointError& e) {
+      log_line(tag + ": checkpoint unusable (" + e.what() + "): starting over");
+      resume.clear();
+    }
+  }
+
+  const bool checkpoints = settings_.checkpoint_interval.count() > 0;
+  ReportStream stream(stub_, lease_id, id, settings_.report, first_seq);
   stream.start();
+  CheckpointUploader uploader(stub_, lease_id, id, [&stream] { return stream.acked_seq(); }, settings_.rpc_timeout);
   WireEvents wire_events([&stream](v1::Sample s) { stream.push_sample(std::move(s)); },
                          [&stream](v1::Progress p) { stream.set_progress(std::move(p)); },
                          [&] {
-                           if (stop_.stop_requested()) throw WorkerStopping();
+                           // With checkpoints a stop is taken at the next safe point (checkpoint_due).
+                           if (!checkpoints && stop_.stop_requested()) throw WorkerStopping();
                            if (stream.lease_lost()) throw LeaseLost();
                            if (stream.cancel_requested()) throw JobCancelled("cancelled");
-                         });
+                         },
+                         first_seq);
+  JobEvents events = wire_events.events();
+  using Clock = std::chrono::steady_clock;
+  Clock::time_point next_checkpoint = Clock::now() + settings_.checkpoint_interval;
+  bool final_checkpoint = false;
+  if (checkpoints) {
+    events.checkpoint_due = [&] { return stop_.stop_requested() || Clock::now() >= next_checkpoint; };
+    events.on_checkpoint = [&](const CheckpointInfo& info, std::string blob) {
+      uploader.offer(info, std::move(blob));
+      next_checkpoint = Clock::now() + settings_.checkpoint_interval;
+      if (stop_.stop_requested()) {
+        final_checkpoint = true;
+        throw WorkerStopping();
+      }
+    };
+  }
 
   JobOutcome outcome;
   try {
-    outcome = run_job(spec, wire_events.events());
+    try {
+      outcome = run_job(spec, events, resume);
+    } catch (const CheckpointError& e) {
+      if (resume.empty()) throw;
+      // It passed read_checkpoint_info but not the full check (e.g. of another spec): the same
+      // samples come from a run from the start.
+      log_line(tag + ": checkpoint refused (" + e.what() + "): starting over");
+      resume.clear();
+      wire_events.restart_at(0);
+      outcome = run_job(spec, events, resume);
+    }
   } catch (const WorkerStopping&) {
-    stream.close(true);
-    return finish({JobEnd::Dropped, "worker stopping; the lease will expire and the job be re-queued",
-                   wire_events.samples(), 0.0});
+    // Hand the job back: the final checkpoint stored (after the samples it counts), then released.
+    std::string detail = "worker stopping";
+    if (final_checkpoint) {
+      const bool stored = uploader.wait_stored(settings_.handback_timeout);
+      detail += stored ? "; final checkpoint stored" : "; the final checkpoint was not stored";
+    }
+    if (!stream.flush_and_close()) stream.close(true);
+    const grpc::Status released = release(lease_id, id, "worker " + std::string(final_checkpoint ? "stopped" : "stopping"));
+    detail += released.ok() ? "; handed back to the server" : "; ReleaseJob failed (" + status_text(released) +
+                                                                  "): the lease will expire and the job be re-queued";
+    return finish({JobEnd::Dropped, detail, wire_events.samples(), 0.0});
   } catch (const LeaseLost&) {
     stream.close(true);
     return finish({JobEnd::Dropped, "lease lost (report stream broken or ended)", wire_events.samples(), 0.0});

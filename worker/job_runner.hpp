@@ -1,13 +1,18 @@
 #pragma once
 // Runs one leased job: dem::run_job on the calling thread, its events into the Report stream
-// (samples numbered 1, 2, 3, ... in order; the latest progress), then Complete or Fail.
+// (samples numbered 1, 2, 3, ... in order; the latest progress), checkpoints to the server every
+// checkpoint_interval (CheckpointUploader), then Complete or Fail. A lease that comes with a
+// checkpoint resumes from it (samples go on from its count); an unusable one (another format
+// version, corrupt) is logged and the job starts over, which gives the same samples.
 //
 //   finished            -> every sample acknowledged on the stream, then Complete (retried while the
 //                          server is unavailable: it is idempotent)
 //   a reply said cancel -> Fail(cancelled = true, "cancelled")
 //   bad spec, protocol error (std::invalid_argument, std::runtime_error, ...) -> Fail(what())
-//   lease lost (stream broken or ended, reply overdue) or worker stopping -> dropped: no call, the
-//                          lease expires and the server re-queues the job
+//   worker stopping     -> a final checkpoint at the next safe point (when checkpoints are on),
+//                          every sample acknowledged, then ReleaseJob: queued again at once
+//   lease lost (the server refused the lease, or no reply within the timeout) -> dropped: no call,
+//                          the lease expires and the server re-queues the job
 #include <chrono>
 #include <cstdint>
 #include <functional>
@@ -39,11 +44,14 @@ class WorkerStopping : public std::runtime_error {
 /// dem.v1.Progress. `check` runs first in every handler and throws to stop the job.
 class WireEvents {
  public:
+  /// `first_seq`: samples already emitted (a job resumed from a checkpoint); the next is first_seq + 1.
   WireEvents(std::function<void(v1::Sample)> on_sample, std::function<void(v1::Progress)> on_progress,
-             std::function<void()> check);
+             std::function<void()> check, long first_seq = 0);
   /// Handlers referring to this object (which must outlive the job).
   JobEvents events();
   long samples() const { return seq_; }
+  /// The next sample is seq + 1 (a job started over after an unusable checkpoint).
+  void restart_at(long seq) { seq_ = seq; }
   const std::string& stage() const { return stage_; }
 
  private:
@@ -73,7 +81,9 @@ struct JobReport {
 
 struct RunnerSettings {
   ReportSettings report;
-  std::chrono::milliseconds rpc_timeout{30000};  ///< per Complete / Fail attempt
+  std::chrono::milliseconds rpc_timeout{30000};  ///< per Complete / Fail / checkpoint attempt
+  std::chrono::milliseconds checkpoint_interval{60000};  ///< between checkpoints; 0: none
+  std::chrono::milliseconds handback_timeout{60000};     ///< stopping: the final checkpoint stored within this
 };
 
 class JobRunner {
@@ -90,6 +100,10 @@ class JobRunner {
                                const std::function<grpc::Status(grpc::ClientContext&)>& call);
   JobReport fail(const std::string& lease_id, std::int64_t job_id, const std::string& error, bool cancelled,
                  long samples);
+  /// The lease's checkpoint, or empty when it has none or it cannot be fetched.
+  std::string fetch_checkpoint(const v1::LeaseResponse& lease);
+  /// ReleaseJob: the job queued again at once (one bounded attempt: the worker is stopping).
+  grpc::Status release(const std::string& lease_id, std::int64_t job_id, const std::string& reason);
 
   v1::WorkerService::StubInterface& stub_;
   int threads_;

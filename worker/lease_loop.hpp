@@ -14,8 +14,9 @@
 namespace dem::worker {
 
 /// A channel to `target` that reconnects quickly (backoff 100 ms .. 5 s) and carries messages of any
-/// size (a job may carry a packing, a result its REFD path).
-std::shared_ptr<grpc::Channel> make_channel(const std::string& target);
+/// size (a job may carry a packing, a result its REFD path). With `security`: TLS, and the bearer
+/// token added to every call made on the channel (whichever ClientContext it uses).
+std::shared_ptr<grpc::Channel> make_channel(const std::string& target, const ChannelSecurity& security = {});
 
 class LeaseLoop {
  public:

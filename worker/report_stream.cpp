@@ -2,6 +2,9 @@
 
 #include <algorithm>
 
+#include "backoff.hpp"
+#include "log.hpp"
+
 namespace dem::worker {
 
 namespace {
@@ -12,8 +15,13 @@ std::int64_t steady_ns() {
 }  // namespace
 
 ReportStream::ReportStream(v1::WorkerService::StubInterface& stub, std::string lease_id, std::int64_t job_id,
-                           ReportSettings settings)
-    : stub_(stub), lease_id_(std::move(lease_id)), job_id_(job_id), settings_(settings) {}
+                           ReportSettings settings, long acked_seq)
+    : stub_(stub),
+      lease_id_(std::move(lease_id)),
+      job_id_(job_id),
+      settings_(settings),
+      ctx_(std::make_unique<grpc::ClientContext>()),
+      acked_seq_(acked_seq) {}
 
 ReportStream::~ReportStream() {
   if (started_ && !closed_) close(true);
@@ -32,7 +40,7 @@ void ReportStream::start() {
   started_ = true;
   watchdog_ = std::thread([this] { watchdog_loop(); });
   arm(settings_.reply_timeout);
-  stream_ = stub_.Report(&ctx_);
+  stream_ = stub_.Report(ctx_.get());
   disarm();
   sender_ = std::thread([this] { sender_loop(); });
 }
@@ -80,18 +88,61 @@ void ReportStream::sender_loop() {
     }
     arm(settings_.reply_timeout);
     v1::ReportResponse resp;
-    const bool ok = stream_->Write(req) && stream_->Read(&resp);
+    bool ok = stream_->Write(req) && stream_->Read(&resp);
     disarm();
+    if (!ok) ok = resend_on_new_stream(req, resp);
     if (!ok) {
       mark_lost();
       break;
     }
     acked_.fetch_add(req.samples_size());
+    if (req.samples_size() > 0)
+      acked_seq_.store(std::max<long>(acked_seq_.load(), static_cast<long>(req.samples().rbegin()->seq())));
     deadline_ms_.store(resp.deadline_ms());
     if (resp.cancel()) cancel_.store(true, std::memory_order_release);
     const auto now = std::chrono::steady_clock::now();
     earliest = now + settings_.min_interval;
     next = now + settings_.heartbeat;
+  }
+}
+
+bool ReportStream::resend_on_new_stream(const v1::ReportRequest& req, v1::ReportResponse& resp) {
+  const auto give_up = std::chrono::steady_clock::now() + settings_.reply_timeout;
+  Backoff backoff;
+  for (;;) {
+    if (lease_lost()) return false;  // the watchdog gave up on a hanging call
+    // Why the old stream ended: a refusal of the lease is final, anything else (the server gone,
+    // a restart, a broken connection) is worth another stream. The failed Write/Read means the
+    // call is over, so Finish returns the server's status (not cancelled first: that would hide
+    // it); the watchdog cancels a Finish that hangs.
+    arm(settings_.close_timeout);
+    const grpc::Status status = stream_->Finish();
+    stream_finished_ = true;
+    disarm();
+    const grpc::StatusCode code = status.error_code();
+    if (code == grpc::StatusCode::FAILED_PRECONDITION || code == grpc::StatusCode::NOT_FOUND ||
+        code == grpc::StatusCode::INVALID_ARGUMENT || code == grpc::StatusCode::PERMISSION_DENIED ||
+        code == grpc::StatusCode::UNAUTHENTICATED) {
+      log_line("job " + std::to_string(job_id_) + ": report refused: " + status.error_message());
+      return false;
+    }
+    {
+      std::unique_lock<std::mutex> lock(mutex_);
+      const auto wake = std::min(give_up, std::chrono::steady_clock::now() + backoff.next());
+      cv_.wait_until(lock, wake, [this] { return stopping_; });
+      if (stopping_ || std::chrono::steady_clock::now() >= give_up) return false;
+      ctx_ = std::make_unique<grpc::ClientContext>();
+    }
+    reconnects_.fetch_add(1);
+    arm(settings_.reply_timeout);
+    stream_ = stub_.Report(ctx_.get());
+    stream_finished_ = false;
+    const bool ok = stream_->Write(req) && stream_->Read(&resp);
+    disarm();
+    if (ok) {
+      log_line("job " + std::to_string(job_id_) + ": report stream open again");
+      return true;
+    }
   }
 }
 
@@ -105,7 +156,7 @@ void ReportStream::watchdog_loop() {
       // thinks, this lease cannot be relied on any more.
       mark_lost();
       armed_until_ns_.store(0);
-      ctx_.TryCancel();
+      ctx_->TryCancel();
     }
   }
 }
@@ -115,21 +166,24 @@ void ReportStream::join_threads() {
 }
 
 void ReportStream::finish_stream(bool cancel) {
-  if (cancel || lease_lost()) {
-    ctx_.TryCancel();
-  } else {
-    // Half-close, then read to the end (the server sends nothing more) before Finish.
-    arm(settings_.close_timeout);
-    if (stream_->WritesDone()) {
-      v1::ReportResponse extra;
-      while (stream_->Read(&extra)) {
+  if (!stream_finished_) {  // a reconnect that gave up has finished it already
+    if (cancel || lease_lost()) {
+      ctx_->TryCancel();
+    } else {
+      // Half-close, then read to the end (the server sends nothing more) before Finish.
+      arm(settings_.close_timeout);
+      if (stream_->WritesDone()) {
+        v1::ReportResponse extra;
+        while (stream_->Read(&extra)) {
+        }
       }
     }
+    arm(settings_.close_timeout);
+    const grpc::Status status = stream_->Finish();
+    stream_finished_ = true;
+    disarm();
+    (void)status;  // what counts is which requests were acknowledged
   }
-  arm(settings_.close_timeout);
-  const grpc::Status status = stream_->Finish();
-  disarm();
-  (void)status;  // what counts is which requests were acknowledged
   {
     std::lock_guard<std::mutex> lock(mutex_);
     threads_done_ = true;
@@ -165,7 +219,10 @@ void ReportStream::close(bool hard) {
     pending_.clear();
   }
   cv_.notify_all();
-  if (hard) ctx_.TryCancel();
+  if (hard) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    ctx_->TryCancel();
+  }
   join_threads();
   finish_stream(hard);
 }

@@ -35,8 +35,9 @@ struct ReportSettings {
 
 class ReportStream {
  public:
+  /// `acked_seq`: the samples the server already holds (a job resumed from a checkpoint).
   ReportStream(v1::WorkerService::StubInterface& stub, std::string lease_id, std::int64_t job_id,
-               ReportSettings settings = {});
+               ReportSettings settings = {}, long acked_seq = 0);
   ~ReportStream();  ///< closes hard if still open
   ReportStream(const ReportStream&) = delete;
   ReportStream& operator=(const ReportStream&) = delete;
@@ -56,6 +57,10 @@ class ReportStream {
   std::int64_t deadline_ms() const noexcept { return deadline_ms_.load(); }
   /// Samples acknowledged by the server so far.
   long samples_acked() const noexcept { return acked_.load(); }
+  /// The highest sample seq the server has acknowledged (or held from the start).
+  long acked_seq() const noexcept { return acked_seq_.load(); }
+  /// Times the stream was opened again after breaking.
+  long reconnects() const noexcept { return reconnects_.load(); }
 
   /// Sends every pending sample (batches of max_batch), waits for every reply, then WritesDone and
   /// Finish. True when the server acknowledged them all (the stream's final status does not matter then).
@@ -72,14 +77,19 @@ class ReportStream {
   void mark_lost();
   void join_threads();
   void finish_stream(bool cancel);
+  /// After a failed exchange: a new stream with the same lease and `req` sent again, until it is
+  /// answered (true), the server refuses the lease, the reply timeout passes or close is requested.
+  bool resend_on_new_stream(const v1::ReportRequest& req, v1::ReportResponse& resp);
 
   v1::WorkerService::StubInterface& stub_;
   const std::string lease_id_;
   const std::int64_t job_id_;
   const ReportSettings settings_;
 
-  grpc::ClientContext ctx_;
+  // Replaced on a reconnect (under mutex_, since the watchdog and close() cancel it).
+  std::unique_ptr<grpc::ClientContext> ctx_;
   std::unique_ptr<grpc::ClientReaderWriterInterface<v1::ReportRequest, v1::ReportResponse>> stream_;
+  bool stream_finished_ = false;  // Finish() was called on stream_ (it may be called once)
 
   std::mutex mutex_;
   std::condition_variable cv_;           // sender: work to do or closing
@@ -95,6 +105,8 @@ class ReportStream {
   std::atomic<bool> lost_{false};
   std::atomic<std::int64_t> deadline_ms_{0};
   std::atomic<long> acked_{0};
+  std::atomic<long> acked_seq_{0};
+  std::atomic<long> reconnects_{0};
   std::atomic<std::int64_t> armed_until_ns_{0};  // steady clock; 0: nothing in flight
 
   bool started_ = false;

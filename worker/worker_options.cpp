@@ -7,6 +7,7 @@
 #include <cctype>
 #include <charconv>
 #include <cstdio>
+#include <fstream>
 #include <sstream>
 #include <thread>
 
@@ -50,6 +51,26 @@ long long to_integer(const std::string& flag, const std::string& text, long long
   const auto [ptr, ec] = std::from_chars(t.data(), t.data() + t.size(), v);
   if (t.empty() || ec != std::errc() || ptr != t.data() + t.size() || v < lo || v > hi) fail(flag, text, allowed);
   return v;
+}
+
+std::string read_all(const std::string& flag, const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw UsageError{flag + " = " + quoted(path) + ": cannot be read: allowed a readable file"};
+  std::ostringstream s;
+  s << in.rdbuf();
+  if (s.str().empty()) throw UsageError{flag + " = " + quoted(path) + ": empty: allowed a non-empty file"};
+  return s.str();
+}
+
+/// The token without surrounding blanks; `where` names its source in errors (the token never).
+std::string clean_token(const std::string& where, const std::string& text) {
+  const std::string t = trim(text);
+  if (t.empty()) throw UsageError{where + ": no token: allowed one token (printable, no blanks)"};
+  for (unsigned char c : t) {
+    if (c < 0x21 || c > 0x7e)
+      throw UsageError{where + ": the token has blanks or control characters inside: allowed one token"};
+  }
+  return t;
 }
 
 }  // namespace
@@ -100,7 +121,8 @@ std::string check_server_target(const std::string& target) {
   return "";
 }
 
-OptionsResult parse_worker_options(int argc, const char* const* argv, const char* env_server) {
+OptionsResult parse_worker_options(int argc, const char* const* argv, const char* env_server,
+                                   const char* env_token) {
   const std::string server_default = env_server != nullptr && *env_server != '\0' ? env_server : kDefaultServer;
   const int threads_default = default_threads();
 
@@ -109,10 +131,12 @@ OptionsResult parse_worker_options(int argc, const char* const* argv, const char
   app.set_version_flag("--version", std::string("dem-worker ") + DEM_VERSION);
   app.allow_extras();
   app.footer(
-      "Stops on SIGTERM/SIGINT: a running job is dropped (its lease expires and the server re-queues "
-      "it); a second signal exits at once. Logs go to stderr.");
+      "Stops on SIGTERM/SIGINT: a running job is checkpointed and handed back to the server, which "
+      "queues it again at once (without checkpoints it is dropped and re-queued when its lease expires); "
+      "a second signal exits at once. Logs go to stderr.");
 
-  std::string server = server_default, threads = std::to_string(threads_default), name, wait = "10000", max_jobs = "0";
+  std::string server = server_default, threads = std::to_string(threads_default), name, wait = "10000", max_jobs = "0",
+              checkpoint_interval = "60";
   app.add_option("--server", server, "dem-server address HOST:PORT (default: $DEM_SERVER, else " +
                                          std::string(kDefaultServer) + ")")
       ->type_name("HOST:PORT")
@@ -132,6 +156,20 @@ OptionsResult parse_worker_options(int argc, const char* const* argv, const char
                  "not count); 0: run until stopped")
       ->type_name("INT")
       ->default_str("0");
+  app.add_option("--checkpoint-interval", checkpoint_interval,
+                 "seconds between checkpoints of a running job sent to the server (a job re-leased after a crash "
+                 "resumes from the last one), 0.." + std::to_string(kMaxCheckpointIntervalS) + "; 0: none")
+      ->type_name("SECONDS")
+      ->default_str("60");
+  std::string token_file, tls_ca, tls_cert, tls_key;
+  app.add_option("--token-file", token_file,
+                 "file holding the bearer token, a token with the worker role (default: $DEM_WORKER_TOKEN; no "
+                 "flag takes the token itself, a command line is visible in ps)")
+      ->type_name("FILE");
+  app.add_option("--tls-ca", tls_ca, "connect with TLS, verifying the server against these PEM CAs")
+      ->type_name("FILE");
+  app.add_option("--tls-cert", tls_cert, "TLS client certificate (PEM) for mutual TLS")->type_name("FILE");
+  app.add_option("--tls-key", tls_key, "private key (PEM) of --tls-cert")->type_name("FILE");
 
   OptionsResult r;
   try {
@@ -161,7 +199,8 @@ OptionsResult parse_worker_options(int argc, const char* const* argv, const char
       const std::string& a = extras.front();
       if (!a.empty() && a[0] == '-') {
         throw UsageError{"unknown flag " + a +
-                         ": allowed --server, --threads, --name, --lease-wait-ms, --max-jobs (see dem-worker --help)"};
+                         ": allowed --server, --threads, --name, --lease-wait-ms, --max-jobs, --checkpoint-interval, "
+                         "--token-file, --tls-ca, --tls-cert, --tls-key (see dem-worker --help)"};
       }
       throw UsageError{"unexpected argument " + quoted(a) + ": allowed only flags (see dem-worker --help)"};
     }
@@ -185,6 +224,24 @@ OptionsResult parse_worker_options(int argc, const char* const* argv, const char
     }
     o.lease_wait_ms = static_cast<int>(to_integer("--lease-wait-ms", wait, 0, kMaxLeaseWaitMs));
     o.max_jobs = static_cast<long>(to_integer("--max-jobs", max_jobs, 0, kMaxJobs));
+    o.checkpoint_interval_s =
+        static_cast<long>(to_integer("--checkpoint-interval", checkpoint_interval, 0, kMaxCheckpointIntervalS));
+    if (app.count("--token-file") > 0) {
+      o.security.token = clean_token("--token-file = " + dem::worker::quoted(token_file), read_all("--token-file", token_file));
+    } else if (env_token != nullptr && *env_token != '\0') {
+      o.security.token = clean_token("DEM_WORKER_TOKEN", env_token);
+    }
+    const bool cert = app.count("--tls-cert") > 0, key = app.count("--tls-key") > 0;
+    if (cert != key) {
+      throw UsageError{std::string(cert ? "--tls-cert" : "--tls-key") +
+                       " alone: allowed --tls-cert FILE and --tls-key FILE together (a client certificate and its key)"};
+    }
+    o.security.tls = cert || app.count("--tls-ca") > 0;
+    if (app.count("--tls-ca") > 0) o.security.ca_pem = read_all("--tls-ca", tls_ca);
+    if (cert) {
+      o.security.cert_pem = read_all("--tls-cert", tls_cert);
+      o.security.key_pem = read_all("--tls-key", tls_key);
+    }
     r.options = o;
   } catch (const UsageError& e) {
     r.exit_code = 2;

@@ -11,6 +11,16 @@ inline constexpr int kMaxThreads = 1024;
 inline constexpr int kMaxLeaseWaitMs = 30000;  // LeaseRequest.wait_ms: at most 30000
 inline constexpr long kMaxJobs = 1'000'000'000;
 inline constexpr std::size_t kMaxNameLength = 256;
+inline constexpr long kMaxCheckpointIntervalS = 86400;
+
+/// The credentials of the channel to dem-server (see README, Security).
+struct ChannelSecurity {
+  std::string token;     ///< sent as "authorization: Bearer TOKEN" on every call; empty: none
+  bool tls = false;      ///< TLS when any of --tls-ca, --tls-cert, --tls-key is given
+  std::string ca_pem;    ///< roots that must have signed the server's certificate; empty: the system's
+  std::string cert_pem;  ///< client certificate (mutual TLS); empty: none
+  std::string key_pem;   ///< its private key
+};
 
 struct WorkerOptions {
   std::string server = kDefaultServer;  ///< gRPC target HOST:PORT (or unix:PATH, dns:///HOST:PORT)
@@ -18,6 +28,8 @@ struct WorkerOptions {
   std::string name;                     ///< unique per process: "<hostname>:<pid>" by default
   int lease_wait_ms = 10000;            ///< long poll of Lease
   long max_jobs = 0;                    ///< exit after this many jobs; 0: run forever
+  ChannelSecurity security;             ///< --token-file (else $DEM_WORKER_TOKEN), --tls-ca, --tls-cert, --tls-key
+  long checkpoint_interval_s = 60;      ///< seconds between checkpoints of a running job; 0: none
 };
 
 struct OptionsResult {
@@ -32,8 +44,12 @@ std::string default_worker_name();
 /// Threads of the machine (at least 1, at most kMaxThreads).
 int default_threads();
 
-/// Parses argv. `env_server` is $DEM_SERVER (nullptr or empty: unset), the default of --server.
-OptionsResult parse_worker_options(int argc, const char* const* argv, const char* env_server);
+/// Parses argv. `env_server` is $DEM_SERVER (nullptr or empty: unset), the default of --server;
+/// `env_token` is $DEM_WORKER_TOKEN, the token when --token-file is not given. The token is taken
+/// from a file or the environment only: a command line is visible to every user in ps. Files named
+/// by --token-file, --tls-* are read here (a missing one is a usage error); no message shows a token.
+OptionsResult parse_worker_options(int argc, const char* const* argv, const char* env_server,
+                                   const char* env_token = nullptr);
 
 /// Why `target` is not a usable --server value, or empty when it is.
 std::string check_server_target(const std::string& target);

@@ -2,6 +2,9 @@
 
 #include <chrono>
 #include <cmath>
+#include <cstdio>
+#include <optional>
+#include <vector>
 
 #include "dem/element_template.hpp"
 #include "dem/packing_io.hpp"
@@ -12,20 +15,6 @@ namespace dem {
 namespace {
 
 constexpr std::size_t kMaxPackingBytes = 256u << 20;  // a packing of ~5 million spheres
-
-/// Stage labels "k/n what" for the event stream.
-class Stages {
- public:
-  Stages(const JobEvents& events, int count) : events_(events), count_(count) {}
-  void begin(const char* what) {
-    if (events_.on_stage) events_.on_stage(std::to_string(++index_) + "/" + std::to_string(count_) + " " + what);
-  }
-
- private:
-  const JobEvents& events_;
-  int count_;
-  int index_ = 0;
-};
 
 }  // namespace
 
@@ -84,51 +73,266 @@ std::optional<double> JobOutcome::rd() const {
   return relative_density(isotropic->porosity, bounds.n_min, bounds.n_max);
 }
 
-JobOutcome run_job(const JobSpec& spec, const JobEvents& events) {
+namespace {
+
+// ---------------------------------------------------------------- checkpoints
+
+constexpr std::uint32_t kJobTag = 0x4a4f4253;  // "JOBS": the job-level state
+
+/// The protocols a job runs, in order.
+enum class JobStage : std::uint32_t { Bounds = 0, Sample = 1, Isotropic = 2, Triaxial = 3 };
+
+const char* stage_name(JobStage s) {
+  switch (s) {
+    case JobStage::Bounds: return "porosity bounds";
+    case JobStage::Sample: return "sample at RD";
+    case JobStage::Isotropic: return "isotropic compression";
+    case JobStage::Triaxial: return "triaxial";
+  }
+  return "?";
+}
+
+std::vector<JobStage> job_plan(const JobSpec& spec) {
+  const bool from_packing = !spec.packing.empty();
+  const bool need_bounds = !spec.bounds && !from_packing;
+  std::vector<JobStage> plan;
+  if (need_bounds) plan.push_back(JobStage::Bounds);
+  if (spec.kind == JobKind::PorosityBounds) return plan;
+  if (!from_packing) plan.push_back(JobStage::Sample);
+  plan.push_back(JobStage::Isotropic);
+  if (spec.kind == JobKind::Triaxial) plan.push_back(JobStage::Triaxial);
+  return plan;
+}
+
+void write_bounds(BinaryWriter& w, const PorosityBounds& b) {
+  w.f64(b.n_max);
+  w.f64(b.n_min);
+  w.i64(b.steps);
+  w.u64(b.path.size());
+  for (const RefdPoint& p : b.path) {
+    w.f64(p.friction_deg);
+    w.f64(p.porosity);
+    w.f64(p.coordination);
+    w.f64(p.mean_stress);
+    w.i64(p.step);
+  }
+}
+
+PorosityBounds read_bounds(BinaryReader& r) {
+  PorosityBounds b;
+  b.n_max = r.f64("bounds");
+  b.n_min = r.f64("bounds");
+  b.steps = r.i64("bounds");
+  const std::size_t n = r.count(5 * sizeof(double), "bounds path");
+  for (std::size_t k = 0; k < n; ++k) {
+    RefdPoint p;
+    p.friction_deg = r.f64("bounds path");
+    p.porosity = r.f64("bounds path");
+    p.coordination = r.f64("bounds path");
+    p.mean_stress = r.f64("bounds path");
+    p.step = r.i64("bounds path");
+    b.path.push_back(p);
+  }
+  return b;
+}
+
+/// The outcome so far (everything but the triaxial result, which run_triaxial keeps).
+void write_outcome(BinaryWriter& w, const JobOutcome& o) {
+  write_bounds(w, o.bounds);
+  w.boolean(o.bounds_found);
+  w.boolean(o.bounds_known);
+  w.boolean(o.prepared.has_value());
+  if (o.prepared) {
+    const SampleResult& s = *o.prepared;
+    for (double v : {s.target_rd, s.target_porosity, s.porosity, s.rd, s.coordination, s.friction_at_stop_deg})
+      w.f64(v);
+    w.i64(s.steps);
+  }
+  w.boolean(o.isotropic.has_value());
+  if (o.isotropic) {
+    const IsotropicResult& s = *o.isotropic;
+    for (double v : {s.porosity, s.coordination, s.max_stress_error}) w.f64(v);
+    w.i64(s.steps);
+  }
+  w.i32(o.packing_elements);
+}
+
+void read_outcome(BinaryReader& r, JobOutcome& o) {
+  o.bounds = read_bounds(r);
+  o.bounds_found = r.boolean("outcome");
+  o.bounds_known = r.boolean("outcome");
+  if (r.boolean("outcome: prepared")) {
+    SampleResult s;
+    for (double* v : {&s.target_rd, &s.target_porosity, &s.porosity, &s.rd, &s.coordination, &s.friction_at_stop_deg})
+      *v = r.f64("outcome: prepared");
+    s.steps = r.i64("outcome: prepared");
+    o.prepared = s;
+  }
+  if (r.boolean("outcome: isotropic")) {
+    IsotropicResult s;
+    for (double* v : {&s.porosity, &s.coordination, &s.max_stress_error}) *v = r.f64("outcome: isotropic");
+    s.steps = r.i64("outcome: isotropic");
+    o.isotropic = s;
+  }
+  o.packing_elements = r.i32("outcome: packing elements");
+}
+
+CheckpointInfo read_info(BinaryReader& r) {
+  CheckpointInfo info;
+  info.stage = r.str("info: stage");
+  info.step = r.i64("info: step");
+  info.samples_emitted = r.i64("info: samples emitted");
+  BinaryReader::check(info.step >= 0 && info.samples_emitted >= 0, "info: negative step or sample count");
+  return info;
+}
+
+std::string hex64(std::uint64_t v) {
+  char buf[17];
+  std::snprintf(buf, sizeof buf, "%016llx", static_cast<unsigned long long>(v));
+  return buf;
+}
+
+}  // namespace
+
+std::uint64_t job_spec_fingerprint(const JobSpec& spec) {
+  // Canonical: fixed order, fixed widths, doubles by bit pattern. Extend only at the end (and bump
+  // kCheckpointFormatVersion) so that fingerprints stay comparable.
+  BinaryWriter w;
+  w.str("dem::JobSpec/1");
+  w.u32(static_cast<std::uint32_t>(spec.kind));
+  const Material& m = spec.material;
+  for (double v : {m.contact_modulus, m.stiffness_ratio, m.friction_deg, m.density, m.local_damping}) w.f64(v);
+  const SampleSpec& s = spec.sample;  // not s.threads: results do not depend on it
+  w.i32(s.spheres_per_element);
+  w.f64(s.angularity);
+  w.i32(s.elements);
+  w.f64(s.rmax_over_rmin);
+  w.f64(s.box_volume);
+  w.u64(s.seed);
+  const RefdParams& f = spec.refd;
+  for (double v : {f.sigma0, f.growth_rate, f.unbalanced_max, f.stress_tolerance}) w.f64(v);
+  w.i32(f.friction_steps);
+  w.i64(f.max_steps);
+  w.f64(spec.rd);
+  w.f64(spec.sigma3);
+  w.boolean(spec.bounds.has_value());
+  if (spec.bounds) write_bounds(w, *spec.bounds);
+  w.boolean(spec.bounds_given);
+  w.f64(spec.isotropic.tolerance);
+  w.f64(spec.isotropic.unbalanced_max);
+  w.i64(spec.isotropic.max_steps);
+  const TriaxialParams& t = spec.triaxial;  // not t.sigma3: run_job sets it from spec.sigma3
+  for (double v : {t.strain_rate, t.inertial_number, t.final_strain, t.sample_interval, t.initial_sample_interval})
+    w.f64(v);
+  w.u64(t.cycles.size());
+  for (const LoadCycle& c : t.cycles) {
+    w.f64(c.at_strain);
+    w.f64(c.unload_to_fraction);
+  }
+  w.f64(t.servo_gain);
+  w.f64(t.servo_integral_gain);
+  w.i64(t.max_steps);
+  w.str(spec.packing);
+  return fnv1a64(w.bytes().data(), w.size());
+}
+
+CheckpointInfo read_checkpoint_info(const std::string& blob) {
+  BinaryReader r(open_checkpoint(blob));
+  r.u64("spec fingerprint");
+  return read_info(r);
+}
+
+JobOutcome run_job(const JobSpec& spec, const JobEvents& events, const std::string& resume_from) {
   spec.validate();
   using Clock = std::chrono::steady_clock;
   const Clock::time_point t0 = Clock::now();
   JobOutcome out;
   const bool from_packing = !spec.packing.empty();
-  const bool need_bounds = !spec.bounds && !from_packing;
-  const int stages = spec.kind == JobKind::PorosityBounds
-                         ? 1
-                         : (need_bounds ? 1 : 0) + (from_packing ? 0 : 1) + 1 + (spec.kind == JobKind::Triaxial);
-  Stages stage(events, stages);
+  const std::vector<JobStage> plan = job_plan(spec);
+  const int stage_count = static_cast<int>(plan.size());
+  const std::uint64_t fingerprint = job_spec_fingerprint(spec);
 
-  if (spec.bounds) {
+  // Job-level state: the stage running, the steps of the stages done, the outcome so far.
+  std::size_t start = 0;
+  long steps_before = 0;
+  std::optional<BinaryReader> reader;
+  if (!resume_from.empty()) {
+    reader.emplace(open_checkpoint(resume_from));
+    BinaryReader& r = *reader;
+    const std::uint64_t fp = r.u64("spec fingerprint");
+    if (fp != fingerprint)
+      throw CheckpointError("checkpoint of another job spec (spec fingerprint " + hex64(fp) + ", this job's " +
+                            hex64(fingerprint) + ")");
+    read_info(r);
+    BinaryReader::check(r.u32("job tag") == kJobTag, "job section missing");
+    start = r.u32("job stage");
+    steps_before = r.i64("job steps");
+    read_outcome(r, out);
+    BinaryReader::check(start < plan.size() && steps_before >= 0, "job stage " + std::to_string(start));
+  } else if (spec.bounds) {
     out.bounds = *spec.bounds;
     out.bounds_known = true;
-  } else if (need_bounds) {
-    stage.begin("porosity bounds");
-    out.bounds = find_porosity_bounds(spec.sample, spec.material, spec.refd, events.on_progress);
-    out.bounds_found = true;
-    out.bounds_known = true;
-  }
-  if (spec.kind == JobKind::PorosityBounds) {
-    out.wall_time_s = std::chrono::duration<double>(Clock::now() - t0).count();
-    return out;
   }
 
   Simulation sim(spec.material);
-  if (from_packing) {
+  sim.set_threads(spec.sample.threads);
+  if (from_packing) {  // also when resuming: the packing's templates, then the saved state over it
     out.packing_elements = add_packing(sim, parse_packing_text(spec.packing, spec.packing_name));
     sim.sort_elements_spatially();
     sim.set_time_step(sim.stable_time_step());
-    sim.set_threads(spec.sample.threads);
-  } else {
-    stage.begin("sample at RD");
-    out.prepared =
-        prepare_sample(spec.sample, spec.material, spec.refd, out.bounds, spec.rd, &sim, events.on_progress);
   }
-  stage.begin("isotropic compression");
-  out.isotropic = compress_isotropically(sim, spec.sigma3, spec.isotropic.tolerance, spec.isotropic.unbalanced_max,
-                                         spec.isotropic.max_steps, events.on_progress);
-  if (spec.kind == JobKind::Triaxial) {
-    stage.begin("triaxial");
-    TriaxialParams t = spec.triaxial;
-    t.sigma3 = spec.sigma3;
-    out.triaxial = run_triaxial(sim, t, events.on_sample, events.on_shear);
+
+  const bool checkpoints = events.checkpoint_due && events.on_checkpoint;
+  for (std::size_t k = start; k < plan.size(); ++k) {
+    const std::string label = std::to_string(k + 1) + "/" + std::to_string(stage_count) + " " + stage_name(plan[k]);
+    if (events.on_stage) events.on_stage(label);
+    Resumable hook;
+    if (k == start && reader) hook.resume = &*reader;
+    if (checkpoints)
+      hook.safe_point = [&, k](long steps, long samples, const std::function<void(BinaryWriter&)>& write_state) {
+        if (!events.checkpoint_due()) return;
+        CheckpointInfo info;
+        info.stage = label;
+        info.step = steps_before + steps;
+        info.samples_emitted = samples;
+        BinaryWriter w;
+        w.u64(fingerprint);
+        w.str(info.stage);
+        w.i64(info.step);
+        w.i64(info.samples_emitted);
+        w.u32(kJobTag);
+        w.u32(static_cast<std::uint32_t>(k));
+        w.i64(steps_before);
+        write_outcome(w, out);
+        write_state(w);
+        events.on_checkpoint(info, seal_checkpoint(w.bytes()));
+      };
+    switch (plan[k]) {
+      case JobStage::Bounds:
+        out.bounds = find_porosity_bounds(spec.sample, spec.material, spec.refd, events.on_progress, hook);
+        out.bounds_found = true;
+        out.bounds_known = true;
+        steps_before += out.bounds.steps;
+        break;
+      case JobStage::Sample:
+        out.prepared = prepare_sample(spec.sample, spec.material, spec.refd, out.bounds, spec.rd, &sim,
+                                      events.on_progress, hook);
+        steps_before += out.prepared->steps;
+        break;
+      case JobStage::Isotropic:
+        out.isotropic = compress_isotropically(sim, spec.sigma3, spec.isotropic.tolerance,
+                                               spec.isotropic.unbalanced_max, spec.isotropic.max_steps,
+                                               events.on_progress, hook);
+        steps_before += out.isotropic->steps;
+        break;
+      case JobStage::Triaxial: {
+        TriaxialParams t = spec.triaxial;
+        t.sigma3 = spec.sigma3;
+        out.triaxial = run_triaxial(sim, t, events.on_sample, events.on_shear, hook);
+        steps_before += out.triaxial->steps;
+        break;
+      }
+    }
   }
   out.wall_time_s = std::chrono::duration<double>(Clock::now() - t0).count();
   return out;

@@ -1,5 +1,7 @@
 #include "dem/neighbor_list.hpp"
 
+#include "dem/checkpoint.hpp"
+
 #include <algorithm>
 #include <cmath>
 
@@ -161,6 +163,71 @@ void NeighborList::build_transpose(int n) {
   col_pair_.resize(partner_.size());
   cursor_.assign(col_start_.begin(), col_start_.end() - 1);
   for (int p = 0; p < static_cast<int>(partner_.size()); ++p) col_pair_[cursor_[partner_[p]]++] = p;
+}
+
+}  // namespace dem
+
+// ---------------------------------------------------------------- checkpoints
+
+namespace dem {
+
+namespace {
+constexpr std::uint32_t kListTag = 0x4c495354;  // "LIST"
+}
+
+void NeighborList::save_state(BinaryWriter& w) const {
+  static_assert(sizeof(ContactHistory) == 3 * sizeof(double) && sizeof(Vec3) == 3 * sizeof(double));
+  w.u32(kListTag);
+  w.f64(skin_);
+  w.boolean(built_);
+  w.i64(builds_);
+  w.i32_vector(row_start_);
+  w.i32_vector(partner_);
+  w.i32_vector(pair_i_);
+  w.i32_vector(col_start_);
+  w.i32_vector(col_pair_);
+  w.f64_records(history_);
+  w.f64_records(ref_pos_);
+}
+
+void NeighborList::load_state(BinaryReader& r, int n) {
+  BinaryReader::check(r.u32("neighbor list tag") == kListTag, "neighbor list section missing");
+  const double skin = r.f64("list skin");
+  const bool built = r.boolean("list built");
+  const long builds = r.i64("list builds");
+  std::vector<int> row = r.i32_vector("list row_start"), partner = r.i32_vector("list partner"),
+                   pair_i = r.i32_vector("list pair_i"), col = r.i32_vector("list col_start"),
+                   col_pair = r.i32_vector("list col_pair");
+  std::vector<ContactHistory> history;
+  std::vector<Vec3> ref;
+  r.f64_records(history, "list history");
+  r.f64_records(ref, "list reference positions");
+  BinaryReader::check(std::isfinite(skin) && skin >= 0.0 && builds >= 0, "neighbor list skin or build count");
+  if (built) {
+    const std::size_t np = partner.size();
+    bool ok = static_cast<int>(row.size()) == n + 1 && static_cast<int>(col.size()) == n + 1 && pair_i.size() == np &&
+              col_pair.size() == np && history.size() == np && static_cast<int>(ref.size()) == n && row[0] == 0 &&
+              col[0] == 0 && static_cast<std::size_t>(row[n]) == np && static_cast<std::size_t>(col[n]) == np;
+    for (int i = 0; ok && i < n; ++i) {
+      ok = row[i] <= row[i + 1] && col[i] <= col[i + 1];
+      for (int p = row[i]; ok && p < row[i + 1]; ++p) ok = pair_i[p] == i && partner[p] > i && partner[p] < n;
+    }
+    for (std::size_t p = 0; ok && p < np; ++p) ok = col_pair[p] >= 0 && static_cast<std::size_t>(col_pair[p]) < np;
+    BinaryReader::check(ok, "neighbor list arrays inconsistent with " + std::to_string(n) + " spheres");
+  }
+  skin_ = skin;
+  built_ = built;
+  builds_ = builds;
+  row_start_.swap(row);
+  partner_.swap(partner);
+  pair_i_.swap(pair_i);
+  col_start_.swap(col);
+  col_pair_.swap(col_pair);
+  history_.swap(history);
+  ref_pos_.swap(ref);
+  old_row_start_.clear();
+  old_partner_.clear();
+  old_history_.clear();
 }
 
 }  // namespace dem

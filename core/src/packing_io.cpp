@@ -1,6 +1,7 @@
 #include "dem/packing_io.hpp"
 
 #include <Eigen/SVD>
+#include <cmath>
 #include <fstream>
 #include <map>
 #include <sstream>
@@ -35,6 +36,10 @@ Packing parse_packing(std::istream& in, const std::string& path) {
         Vec3 lo, hi;
         if (!(s >> lo[0] >> lo[1] >> lo[2] >> hi[0] >> hi[1] >> hi[2]) || !(hi.array() > lo.array()).all())
           throw std::runtime_error(where() + "expected '# box x0 y0 z0 x1 y1 z1' with x1 > x0, ...");
+        // Finite corners can still span an infinite box (-1e308 .. 1e308): its volume is then inf.
+        if (!lo.allFinite() || !hi.allFinite() || !(hi - lo).allFinite() ||
+            !std::isfinite((hi - lo).prod()))
+          throw std::runtime_error(where() + "box: allowed finite corners with a finite volume");
         pk.box_lo = lo;
         pk.box_hi = hi;
       }
@@ -45,7 +50,9 @@ Packing parse_packing(std::istream& in, const std::string& path) {
     if (!(s >> sp.center[0] >> sp.center[1] >> sp.center[2] >> sp.radius >> sp.clump))
       throw std::runtime_error(where() + "expected 'x y z r clumpId'");
     std::string extra;
-    if (s >> extra) throw std::runtime_error(where() + "unexpected extra field '" + extra + "'");
+    if (s >> extra)  // at most 40 characters of it: the line may be megabytes long
+      throw std::runtime_error(where() + "unexpected extra field '" + extra.substr(0, 40) +
+                               (extra.size() > 40 ? "...'" : "'"));
     if (!sp.center.allFinite()) throw std::runtime_error(where() + "sphere centre not finite");
     if (!(sp.radius > 0.0) || !std::isfinite(sp.radius))
       throw std::runtime_error(where() + "radius = " + std::to_string(sp.radius) + ": allowed > 0 and finite");

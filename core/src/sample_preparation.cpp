@@ -34,6 +34,14 @@
 //
 // compress_isotropically: all six walls servo-controlled (engine servo, gain 0.3) with the velocity
 // cap 2e-3 R_min / dt, checked every 100 steps.
+//
+// Checkpoints (dem/checkpoint.hpp): each protocol keeps its loop variables in an explicit state
+// (RefdState, the stage index of find_porosity_bounds / prepare_sample, IsotropicResult) that its
+// safe point writes together with the Simulation, and from which the loop restarts when resumed.
+// REFD's safe point is the stability check every kCheckEvery steps when the state is not yet stable;
+// a resumed stage skips its entry actions (friction, phase), which the saved state already holds.
+// prepare_sample's friction sequence is computed up front (prepare_plan): the same values, in the
+// same order, as the nested loops it replaces.
 #include "dem/sample_preparation.hpp"
 
 #include <algorithm>
@@ -67,19 +75,84 @@ void require_fraction_open(const std::string& field, double v) {
   detail::require(std::isfinite(v) && v > 0.0 && v < 1.0, field, v, "(0, 1)");
 }
 
+constexpr std::uint32_t kRefdTag = 0x52454644;         // "REFD": the runner's state
+constexpr std::uint32_t kBoundsTag = 0x424f554e;       // "BOUN": find_porosity_bounds
+constexpr std::uint32_t kPrepareTag = 0x50524550;      // "PREP": prepare_sample
+constexpr std::uint32_t kIsotropicTag = 0x49534f54;    // "ISOT": compress_isotropically
+
+/// The state a RefdRunner carries from one step to the next (besides the Simulation).
+struct RefdState {
+  std::vector<double> base;  // radii at the start, scaled by exp(log_scale)
+  double log_scale = 0.0;
+  double stiffness = 0.0;    // S, the last estimate
+  long steps = 0;
+  std::string phase = "growth";
+  double fraction = 0.0;
+
+  void save(BinaryWriter& w) const {
+    w.u32(kRefdTag);
+    w.f64_vector(base);
+    w.f64(log_scale);
+    w.f64(stiffness);
+    w.i64(steps);
+    w.str(phase);
+    w.f64(fraction);
+  }
+  void load(BinaryReader& r) {
+    BinaryReader::check(r.u32("REFD tag") == kRefdTag, "REFD runner section missing");
+    base = r.f64_vector("REFD base radii");
+    log_scale = r.f64("REFD log scale");
+    stiffness = r.f64("REFD stiffness");
+    steps = r.i64("REFD steps");
+    phase = r.str("REFD phase");
+    fraction = r.f64("REFD fraction");
+  }
+};
+
+void write_point(BinaryWriter& w, const RefdPoint& p) {
+  w.f64(p.friction_deg);
+  w.f64(p.porosity);
+  w.f64(p.coordination);
+  w.f64(p.mean_stress);
+  w.i64(p.step);
+}
+
+RefdPoint read_point(BinaryReader& r) {
+  RefdPoint p;
+  p.friction_deg = r.f64("REFD point");
+  p.porosity = r.f64("REFD point");
+  p.coordination = r.f64("REFD point");
+  p.mean_stress = r.f64("REFD point");
+  p.step = r.i64("REFD point");
+  return p;
+}
+
 /// Drives one REFD run: radius growth at fixed walls under the control law in the file comment.
+/// Its safe point (checkpoints) is the stability check every kCheckEvery steps when the state is not
+/// yet stable: a resumed runner then re-enters stabilise() at the start of its loop.
 class RefdRunner {
  public:
-  RefdRunner(Simulation& sim, const RefdParams& p, const ProgressFn& progress, long step_offset = 0)
-      : sim_(sim), p_(p), progress_(progress), steps_(step_offset) {
-    base_.resize(sim.element_count());
-    for (int e = 0; e < sim.element_count(); ++e) base_[e] = sim.element_radius(e);
+  RefdRunner(Simulation& sim, const RefdParams& p, const ProgressFn& progress)
+      : sim_(sim), p_(p), progress_(progress) {
+    st_.base.resize(sim.element_count());
+    for (int e = 0; e < sim.element_count(); ++e) st_.base[e] = sim.element_radius(e);
   }
 
-  long steps() const { return steps_; }
+  long steps() const { return st_.steps; }
   void set_phase(std::string phase, double fraction) {
-    phase_ = std::move(phase);
-    fraction_ = fraction;
+    st_.phase = std::move(phase);
+    st_.fraction = fraction;
+  }
+  /// Continue from a saved state (of a runner on this simulation).
+  void set_state(RefdState st) {
+    BinaryReader::check(static_cast<int>(st.base.size()) == sim_.element_count(), "REFD base radii count");
+    st_ = std::move(st);
+  }
+  /// Safe points: `hook.safe_point` receives a writer of driver_state (the caller's loop state), then
+  /// the runner's state, then the simulation.
+  void set_hook(const Resumable* hook, std::function<void(BinaryWriter&)> driver_state) {
+    hook_ = hook;
+    driver_state_ = std::move(driver_state);
   }
 
   /// Step under radius control until a stable state (checked every kCheckEvery steps). With
@@ -98,6 +171,12 @@ class RefdRunner {
       if (std::abs(s - p_.sigma0) <= p_.stress_tolerance * p_.sigma0 &&
           sim_.coordination_number() >= kMinCoordination && sim_.unbalanced_force_ratio() < p_.unbalanced_max)
         return false;
+      if (hook_ && hook_->safe_point)
+        hook_->safe_point(st_.steps, 0, [this](BinaryWriter& w) {
+          if (driver_state_) driver_state_(w);
+          st_.save(w);
+          sim_.save_state(w);
+        });
     }
   }
 
@@ -107,35 +186,35 @@ class RefdRunner {
     r.porosity = sim_.porosity();
     r.coordination = sim_.coordination_number();
     r.mean_stress = sim_.walls().mean_stress();
-    r.step = steps_;
+    r.step = st_.steps;
     return r;
   }
 
  private:
   void one_step() {
     const double sigma = sim_.walls().mean_stress();
-    if ((steps_ % kStiffnessEvery == 0) || (stiffness_ <= 0.0 && sigma > 0.0)) stiffness_ = growth_stiffness();
+    if ((st_.steps % kStiffnessEvery == 0) || (st_.stiffness <= 0.0 && sigma > 0.0)) st_.stiffness = growth_stiffness();
     double dlnr = p_.growth_rate;
-    if (stiffness_ > 0.0)
-      dlnr = std::clamp(kGrowthGain * (p_.sigma0 - sigma) / stiffness_, -p_.growth_rate, p_.growth_rate);
+    if (st_.stiffness > 0.0)
+      dlnr = std::clamp(kGrowthGain * (p_.sigma0 - sigma) / st_.stiffness, -p_.growth_rate, p_.growth_rate);
     if (dlnr != 0.0) {
-      log_scale_ += dlnr;
-      const double scale = std::exp(log_scale_);
-      for (int e = 0; e < sim_.element_count(); ++e) sim_.set_element_radius(e, base_[e] * scale);
+      st_.log_scale += dlnr;
+      const double scale = std::exp(st_.log_scale);
+      for (int e = 0; e < sim_.element_count(); ++e) sim_.set_element_radius(e, st_.base[e] * scale);
     }
     sim_.step();
-    ++steps_;
-    if (steps_ > p_.max_steps)
+    ++st_.steps;
+    if (st_.steps > p_.max_steps)
       throw std::runtime_error("REFD: no stable state within max_steps = " + std::to_string(p_.max_steps) +
-                               " time steps (phase " + phase_ + ", porosity " + fmt(sim_.porosity()) +
+                               " time steps (phase " + st_.phase + ", porosity " + fmt(sim_.porosity()) +
                                ", mean wall stress " + fmt(sim_.walls().mean_stress()) + " Pa)");
-    if (progress_ && steps_ % kProgressEvery == 0) {
+    if (progress_ && st_.steps % kProgressEvery == 0) {
       Progress pr;
-      pr.phase = phase_;
+      pr.phase = st_.phase;
       pr.porosity = sim_.porosity();
       pr.mean_stress = sim_.walls().mean_stress();
-      pr.fraction = fraction_;
-      pr.step = steps_;
+      pr.fraction = st_.fraction;
+      pr.step = st_.steps;
       progress_(pr);
     }
   }
@@ -168,13 +247,51 @@ class RefdRunner {
   Simulation& sim_;
   RefdParams p_;
   const ProgressFn& progress_;
-  std::vector<double> base_;
-  double log_scale_ = 0.0;
-  double stiffness_ = 0.0;
-  long steps_ = 0;
-  std::string phase_ = "growth";
-  double fraction_ = 0.0;
+  RefdState st_;
+  const Resumable* hook_ = nullptr;
+  std::function<void(BinaryWriter&)> driver_state_;
 };
+
+/// prepare_sample's friction sequence after the growth stage: the recorded path up to the bracket
+/// (last state kb still looser than the target), kSubSteps finer decrements across the bracket, then
+/// the regular decrements on to 0 (in case the replay drifted). Each: phi_mu and progress fraction.
+struct FrictionItem {
+  double friction;
+  double fraction;
+};
+
+std::vector<FrictionItem> prepare_plan(int friction_steps, double phi, int kb) {
+  const int n = friction_steps;
+  const double states = n + 1.0;
+  const auto friction_at = [&](int i) { return i >= n ? 0.0 : phi * (1.0 - static_cast<double>(i) / n); };
+  std::vector<FrictionItem> items;
+  int i = 0;
+  while (i < kb) {
+    ++i;
+    items.push_back({friction_at(i), i / states});
+  }
+  if (i < n) {
+    const double hi = friction_at(i), lo = friction_at(i + 1);
+    for (int j = 1; j <= kSubSteps; ++j)
+      items.push_back({j == kSubSteps ? lo : hi - (hi - lo) * j / kSubSteps, (i + static_cast<double>(j) / kSubSteps) / states});
+    ++i;
+  }
+  while (i < n) {
+    ++i;
+    items.push_back({friction_at(i), i / states});
+  }
+  return items;
+}
+
+/// The simulation of a REFD protocol resumed from a checkpoint: a fresh one (templates rebuilt) with
+/// the saved state and the spec's thread count.
+Simulation resumed_sample(const SampleSpec& spec, const Material& material, BinaryReader& r) {
+  Simulation sim(material);
+  sim.load_state(r);
+  sim.set_threads(spec.threads);
+  BinaryReader::check(sim.has_walls(), "REFD simulation without walls");
+  return sim;
+}
 
 }  // namespace
 
@@ -268,22 +385,56 @@ Simulation generate_sample(const SampleSpec& spec, const Material& material) {
 
 PorosityBounds find_porosity_bounds(const SampleSpec& spec, const Material& material, const RefdParams& refd,
                                     const ProgressFn& progress) {
+  return find_porosity_bounds(spec, material, refd, progress, Resumable{});
+}
+
+PorosityBounds find_porosity_bounds(const SampleSpec& spec, const Material& material, const RefdParams& refd,
+                                    const ProgressFn& progress, const Resumable& hook) {
   refd.validate();
-  Simulation sim = generate_sample(spec, material);
-  RefdRunner run(sim, refd, progress);
-  PorosityBounds b;
   const double phi = material.friction_deg;
   const double states = refd.friction_steps + 1.0;
-  run.set_phase("growth", 0.0);
-  run.stabilise();
-  b.path.push_back(run.point());
-  if (phi > 0.0) {
-    for (int i = 1; i <= refd.friction_steps; ++i) {
-      sim.set_friction_deg(i == refd.friction_steps ? 0.0 : phi * (1.0 - static_cast<double>(i) / refd.friction_steps));
-      run.set_phase("friction", i / states);
-      run.stabilise();
-      b.path.push_back(run.point());
+  // Stage 0: growth to n_max; stage i = 1..friction_steps: phi_mu lowered to its i-th value.
+  const int stages = phi > 0.0 ? refd.friction_steps + 1 : 1;
+  PorosityBounds b;
+  int stage = 0;
+  RefdState saved;
+  bool resumed = hook.resume != nullptr;
+  Simulation sim(material);
+  if (resumed) {
+    spec.validate();
+    BinaryReader& r = *hook.resume;
+    BinaryReader::check(r.u32("porosity bounds tag") == kBoundsTag, "porosity bounds section missing");
+    stage = r.i32("porosity bounds stage");
+    const std::size_t n = r.count(5 * sizeof(double), "REFD path");
+    for (std::size_t k = 0; k < n; ++k) b.path.push_back(read_point(r));
+    BinaryReader::check(stage >= 0 && stage < stages && b.path.size() == static_cast<std::size_t>(stage),
+                        "porosity bounds stage " + std::to_string(stage));
+    saved.load(r);
+    sim = resumed_sample(spec, material, r);
+  } else {
+    sim = generate_sample(spec, material);
+  }
+  RefdRunner run(sim, refd, progress);
+  if (resumed) run.set_state(std::move(saved));
+  run.set_hook(&hook, [&](BinaryWriter& w) {
+    w.u32(kBoundsTag);
+    w.i32(stage);
+    w.u64(b.path.size());
+    for (const RefdPoint& p : b.path) write_point(w, p);
+  });
+  for (; stage < stages; ++stage) {
+    if (!resumed) {  // a resumed stage has its friction and phase already
+      if (stage == 0) {
+        run.set_phase("growth", 0.0);
+      } else {
+        const int i = stage;
+        sim.set_friction_deg(i == refd.friction_steps ? 0.0 : phi * (1.0 - static_cast<double>(i) / refd.friction_steps));
+        run.set_phase("friction", i / states);
+      }
     }
+    resumed = false;
+    run.stabilise();
+    b.path.push_back(run.point());
   }
   b.n_max = b.path.front().porosity;
   b.n_min = b.path.back().porosity;
@@ -293,6 +444,12 @@ PorosityBounds find_porosity_bounds(const SampleSpec& spec, const Material& mate
 
 SampleResult prepare_sample(const SampleSpec& spec, const Material& material, const RefdParams& refd,
                             const PorosityBounds& bounds, double rd, Simulation* out, const ProgressFn& progress) {
+  return prepare_sample(spec, material, refd, bounds, rd, out, progress, Resumable{});
+}
+
+SampleResult prepare_sample(const SampleSpec& spec, const Material& material, const RefdParams& refd,
+                            const PorosityBounds& bounds, double rd, Simulation* out, const ProgressFn& progress,
+                            const Resumable& hook) {
   if (!out) throw std::invalid_argument("prepare_sample: sim is null: allowed a Simulation to receive the sample");
   refd.validate();
   SampleResult res;
@@ -306,45 +463,62 @@ SampleResult prepare_sample(const SampleSpec& spec, const Material& material, co
   for (int i = 0; i < static_cast<int>(bounds.path.size()); ++i)
     if (bounds.path[i].porosity > target) kb = i;
 
-  Simulation sim = generate_sample(spec, material);
-  RefdRunner run(sim, refd, progress);
-  const double states = refd.friction_steps + 1.0;
-  run.set_phase("growth", 0.0);
-  run.stabilise();
-  const auto friction_at = [&](int i) {
-    return i >= refd.friction_steps ? 0.0 : phi * (1.0 - static_cast<double>(i) / refd.friction_steps);
-  };
-  bool done = sim.porosity() <= target || phi <= 0.0;
   // Replay the path up to the bracket, then lower phi_mu in kSubSteps finer decrements across it,
   // then (if the replay drifted) on along the regular decrements. In the friction phase the porosity
   // is watched every step, and the run stops the moment it reaches the target, even in the middle
-  // of a collapse.
-  int i = 0;
-  while (!done && i < kb) {
-    ++i;
-    sim.set_friction_deg(friction_at(i));
-    run.set_phase("friction", i / states);
-    done = run.stabilise(target) || sim.porosity() <= target;
+  // of a collapse. Stage 0: growth; 1..items: the friction sequence; items + 1: phi_mu restored and
+  // stabilised.
+  const std::vector<FrictionItem> items = prepare_plan(refd.friction_steps, phi, kb);
+  const int final_stage = static_cast<int>(items.size()) + 1;
+  int stage = 0;
+  RefdState saved;
+  bool resumed = hook.resume != nullptr;
+  Simulation sim(material);
+  if (resumed) {
+    spec.validate();
+    BinaryReader& r = *hook.resume;
+    BinaryReader::check(r.u32("sample tag") == kPrepareTag, "sample preparation section missing");
+    stage = r.i32("sample stage");
+    res.friction_at_stop_deg = r.f64("sample friction at stop");
+    BinaryReader::check(stage >= 0 && stage <= final_stage, "sample stage " + std::to_string(stage));
+    saved.load(r);
+    sim = resumed_sample(spec, material, r);
+  } else {
+    sim = generate_sample(spec, material);
   }
-  if (!done && i < refd.friction_steps) {
-    const double hi = friction_at(i), lo = friction_at(i + 1);
-    for (int j = 1; j <= kSubSteps && !done; ++j) {
-      sim.set_friction_deg(j == kSubSteps ? lo : hi - (hi - lo) * j / kSubSteps);
-      run.set_phase("friction", (i + static_cast<double>(j) / kSubSteps) / states);
-      done = run.stabilise(target) || sim.porosity() <= target;
+  RefdRunner run(sim, refd, progress);
+  if (resumed) run.set_state(std::move(saved));
+  run.set_hook(&hook, [&](BinaryWriter& w) {
+    w.u32(kPrepareTag);
+    w.i32(stage);
+    w.f64(res.friction_at_stop_deg);
+  });
+  for (;;) {
+    const bool enter = !resumed;  // a resumed stage has its friction and phase already
+    resumed = false;
+    if (stage == 0) {
+      if (enter) run.set_phase("growth", 0.0);
+      run.stabilise();
+      const bool done = sim.porosity() <= target || phi <= 0.0;
+      stage = done ? final_stage : 1;
+    } else if (stage < final_stage) {
+      const FrictionItem& it = items[stage - 1];
+      if (enter) {
+        sim.set_friction_deg(it.friction);
+        run.set_phase("friction", it.fraction);
+      }
+      const bool done = run.stabilise(target) || sim.porosity() <= target;
+      stage = done ? final_stage : stage + 1;
+    } else {
+      if (enter) {
+        res.friction_at_stop_deg = sim.material().friction_deg;
+        sim.set_friction_deg(phi);
+        run.set_phase("stabilise", 1.0);
+      }
+      run.stabilise();
+      break;
     }
-    ++i;
   }
-  while (!done && i < refd.friction_steps) {
-    ++i;
-    sim.set_friction_deg(friction_at(i));
-    run.set_phase("friction", i / states);
-    done = run.stabilise(target) || sim.porosity() <= target;
-  }
-  res.friction_at_stop_deg = sim.material().friction_deg;
-  sim.set_friction_deg(phi);
-  run.set_phase("stabilise", 1.0);
-  run.stabilise();
   res.porosity = sim.porosity();
   res.rd = relative_density(res.porosity, bounds.n_min, bounds.n_max);
   res.coordination = sim.coordination_number();
@@ -358,20 +532,34 @@ SampleResult prepare_sample(const SampleSpec& spec, const Material& material, co
 
 IsotropicResult compress_isotropically(Simulation& sim, double sigma3, double tolerance, double unbalanced_max,
                                        long max_steps, const ProgressFn& progress) {
+  return compress_isotropically(sim, sigma3, tolerance, unbalanced_max, max_steps, progress, Resumable{});
+}
+
+IsotropicResult compress_isotropically(Simulation& sim, double sigma3, double tolerance, double unbalanced_max,
+                                       long max_steps, const ProgressFn& progress, const Resumable& hook) {
   detail::require_positive("sigma3 [Pa]", sigma3);
   require_fraction_open("tolerance", tolerance);
   require_fraction_open("unbalanced_max", unbalanced_max);
   detail::require(max_steps >= 1, "max_steps", static_cast<double>(max_steps), ">= 1");
+  IsotropicResult r;
+  if (hook.resume) {
+    BinaryReader& in = *hook.resume;
+    BinaryReader::check(in.u32("isotropic tag") == kIsotropicTag, "isotropic compression section missing");
+    r.steps = in.i64("isotropic steps");
+    r.max_stress_error = in.f64("isotropic stress error");
+    sim.load_state(in);
+  }
   if (!sim.has_walls()) throw std::invalid_argument("compress_isotropically: the simulation has no wall box");
   if (sim.element_count() == 0) throw std::invalid_argument("compress_isotropically: the simulation has no element");
-  // Wall speed cap: 2e-3 R_min per time step (as the engine's tested six-wall servo packing): slow
-  // next to the contact overlap scale, fast enough to reach sigma3 in a few thousand steps.
-  sim.set_time_step(sim.stable_time_step());
-  double rmin = std::numeric_limits<double>::infinity();
-  for (int e = 0; e < sim.element_count(); ++e) rmin = std::min(rmin, sim.element_radius(e));
-  const double cap = 2e-3 * rmin / sim.time_step();
-  for (int a = 0; a < 3; ++a) sim.walls().set_stress(a, sigma3, cap);
-  IsotropicResult r;
+  if (!hook.resume) {
+    // Wall speed cap: 2e-3 R_min per time step (as the engine's tested six-wall servo packing): slow
+    // next to the contact overlap scale, fast enough to reach sigma3 in a few thousand steps.
+    sim.set_time_step(sim.stable_time_step());
+    double rmin = std::numeric_limits<double>::infinity();
+    for (int e = 0; e < sim.element_count(); ++e) rmin = std::min(rmin, sim.element_radius(e));
+    const double cap = 2e-3 * rmin / sim.time_step();
+    for (int a = 0; a < 3; ++a) sim.walls().set_stress(a, sigma3, cap);
+  }
   const auto error = [&] {
     double m = 0.0;
     for (const Wall& w : sim.walls().walls()) m = std::max(m, std::abs(w.stress - sigma3) / sigma3);
@@ -395,6 +583,14 @@ IsotropicResult compress_isotropically(Simulation& sim, double sigma3, double to
       throw std::runtime_error("compress_isotropically: walls not within tolerance = " + fmt(tolerance) +
                                " of sigma3 within max_steps = " + std::to_string(max_steps) +
                                " (max wall stress error " + fmt(r.max_stress_error) + ")");
+    // Safe point: the end of an iteration, the whole state in r and sim.
+    if (hook.safe_point)
+      hook.safe_point(r.steps, 0, [&](BinaryWriter& w) {
+        w.u32(kIsotropicTag);
+        w.i64(r.steps);
+        w.f64(r.max_stress_error);
+        sim.save_state(w);
+      });
   }
   r.porosity = sim.porosity();
   r.coordination = sim.coordination_number();

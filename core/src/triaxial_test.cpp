@@ -3,7 +3,9 @@
 #include <algorithm>
 #include <cmath>
 #include <stdexcept>
+#include <utility>
 
+#include "dem/checkpoint.hpp"
 #include "validate.hpp"
 
 namespace dem {
@@ -75,55 +77,147 @@ TriaxialSample measure(const Simulation& sim, const double l0[3], double v0, lon
 enum class Phase { Loading, Unloading, Reloading };
 
 constexpr long kShearProgressEvery = 500;  // steps between progress callbacks
+constexpr long kSafePointEvery = 100;      // steps between safe points (checkpoints)
+constexpr std::uint32_t kTriaxialTag = 0x54524958;  // "TRIX"
+
+void write_sample(BinaryWriter& w, const TriaxialSample& s) {
+  w.i64(s.step);
+  for (double v : {s.time, s.eps1, s.eps3, s.eps_v, s.sigma1, s.sigma3, s.q, s.p, s.porosity, s.coordination,
+                   s.rotation, s.unbalanced})
+    w.f64(v);
+}
+
+TriaxialSample read_sample(BinaryReader& r) {
+  TriaxialSample s;
+  s.step = r.i64("triaxial sample");
+  for (double* v : {&s.time, &s.eps1, &s.eps3, &s.eps_v, &s.sigma1, &s.sigma3, &s.q, &s.p, &s.porosity,
+                    &s.coordination, &s.rotation, &s.unbalanced})
+    *v = r.f64("triaxial sample");
+  return s;
+}
+
+/// Everything the shear loop carries from one iteration to the next (besides the Simulation).
+struct ShearState {
+  double l0[3] = {0, 0, 0};
+  double v0 = 0.0;
+  long step0 = 0;
+  double time0 = 0.0;
+  double axial_speed = 0.0, axial_target = 0.0, axial_now = 0.0;
+  Phase phase = Phase::Loading;
+  std::uint64_t next_cycle = 0;
+  double cycle_q = 0.0, cycle_eps = 0.0, last_eps = 0.0;
+  long k = 0;  // the last step done
+  TriaxialResult r;  // samples so far, strain rate, deviation
+
+  void save(BinaryWriter& w) const {
+    w.u32(kTriaxialTag);
+    for (double v : l0) w.f64(v);
+    w.f64(v0);
+    w.i64(step0);
+    w.f64(time0);
+    w.f64(axial_speed);
+    w.f64(axial_target);
+    w.f64(axial_now);
+    w.u8(static_cast<std::uint8_t>(phase));
+    w.u64(next_cycle);
+    w.f64(cycle_q);
+    w.f64(cycle_eps);
+    w.f64(last_eps);
+    w.i64(k);
+    w.f64(r.strain_rate);
+    w.f64(r.inertial_number);
+    w.f64(r.sigma3_max_deviation);
+    w.f64(r.mean_element_diameter);
+    w.u64(r.samples.size());
+    for (const TriaxialSample& x : r.samples) write_sample(w, x);
+  }
+  void load(BinaryReader& in, std::size_t cycles) {
+    BinaryReader::check(in.u32("triaxial tag") == kTriaxialTag, "triaxial section missing");
+    for (double& v : l0) v = in.f64("triaxial l0");
+    v0 = in.f64("triaxial v0");
+    step0 = in.i64("triaxial step0");
+    time0 = in.f64("triaxial time0");
+    axial_speed = in.f64("triaxial axial speed");
+    axial_target = in.f64("triaxial axial target");
+    axial_now = in.f64("triaxial axial now");
+    const std::uint8_t ph = in.u8("triaxial phase");
+    BinaryReader::check(ph <= static_cast<std::uint8_t>(Phase::Reloading), "triaxial phase");
+    phase = static_cast<Phase>(ph);
+    next_cycle = in.u64("triaxial next cycle");
+    BinaryReader::check(next_cycle <= cycles, "triaxial cycle index");
+    cycle_q = in.f64("triaxial cycle q");
+    cycle_eps = in.f64("triaxial cycle eps");
+    last_eps = in.f64("triaxial last eps");
+    k = in.i64("triaxial step");
+    r.strain_rate = in.f64("triaxial strain rate");
+    r.inertial_number = in.f64("triaxial inertial number");
+    r.sigma3_max_deviation = in.f64("triaxial deviation");
+    r.mean_element_diameter = in.f64("triaxial diameter");
+    const std::size_t n = in.count(13 * sizeof(double), "triaxial samples");
+    r.samples.clear();
+    for (std::size_t j = 0; j < n; ++j) r.samples.push_back(read_sample(in));
+    BinaryReader::check(!r.samples.empty() && k >= 0, "triaxial state");
+  }
+};
 
 }  // namespace
 
 TriaxialResult run_triaxial(Simulation& sim, const TriaxialParams& p, const SampleFn& on_sample,
                             const ShearProgressFn& on_progress) {
+  return run_triaxial(sim, p, on_sample, on_progress, Resumable{});
+}
+
+TriaxialResult run_triaxial(Simulation& sim, const TriaxialParams& p, const SampleFn& on_sample,
+                            const ShearProgressFn& on_progress, const Resumable& hook) {
   p.validate();
+  ShearState st;
+  if (hook.resume) {
+    st.load(*hook.resume, p.cycles.size());
+    sim.load_state(*hook.resume);
+  }
   if (!sim.has_walls()) throw std::invalid_argument("run_triaxial: the simulation has no wall box");
   if (sim.element_count() == 0) throw std::invalid_argument("run_triaxial: the simulation has no elements");
-  if (sim.time_step() <= 0.0) sim.set_time_step(sim.stable_time_step());
   WallBox& box = sim.walls();
-  const double l0[3] = {box.length(0), box.length(1), box.length(2)};
-  const double v0 = box.volume();
-
-  TriaxialResult r;
-  r.mean_element_diameter = mean_element_diameter(sim);
-  const double inertia_scale = r.mean_element_diameter * std::sqrt(sim.material().density / p.sigma3);
-  r.strain_rate = p.strain_rate > 0.0 ? p.strain_rate : p.inertial_number / inertia_scale;
-  r.inertial_number = r.strain_rate * inertia_scale;
-
-  // Each z wall moves at half the axial length rate; the lateral walls may follow a dilation up to
-  // ten times the axial rate before their cap binds.
-  const double axial_speed = 0.5 * r.strain_rate * l0[2];
-  const double lateral_cap = 10.0 * r.strain_rate * std::max(l0[0], l0[1]);
-  for (int a = 0; a < 2; ++a) box.set_stress(a, p.sigma3, lateral_cap, p.servo_gain, p.servo_integral_gain);
+  TriaxialResult& r = st.r;
+  const double* l0 = st.l0;
   // The axial walls change speed gradually (over kRampSteps steps), at the start and at each
   // reversal: a sudden reversal is a shock that the lateral servo sees as a stress jump.
   constexpr double kRampSteps = 400.0;
-  double axial_target = axial_speed, axial_now = 0.0;
   const auto drive_axial = [&] {
-    const double change = axial_speed / kRampSteps;
-    axial_now += std::clamp(axial_target - axial_now, -change, change);
-    box.set_velocity(2, axial_now);
+    const double change = st.axial_speed / kRampSteps;
+    st.axial_now += std::clamp(st.axial_target - st.axial_now, -change, change);
+    box.set_velocity(2, st.axial_now);
   };
-  drive_axial();
-  sim.set_rotation_reference();
-
-  const long step0 = sim.step_count();
-  const double time0 = sim.time();
   const auto record = [&](long step) {
-    r.samples.push_back(measure(sim, l0, v0, step, sim.time() - time0));
+    r.samples.push_back(measure(sim, l0, st.v0, step, sim.time() - st.time0));
     if (on_sample) on_sample(r.samples.back());
   };
-  record(0);
+  if (!hook.resume) {
+    if (sim.time_step() <= 0.0) sim.set_time_step(sim.stable_time_step());
+    for (int a = 0; a < 3; ++a) st.l0[a] = box.length(a);
+    st.v0 = box.volume();
+    r.mean_element_diameter = mean_element_diameter(sim);
+    const double inertia_scale = r.mean_element_diameter * std::sqrt(sim.material().density / p.sigma3);
+    r.strain_rate = p.strain_rate > 0.0 ? p.strain_rate : p.inertial_number / inertia_scale;
+    r.inertial_number = r.strain_rate * inertia_scale;
 
-  Phase phase = Phase::Loading;
-  std::size_t next_cycle = 0;
-  double cycle_q = 0.0, cycle_eps = 0.0;
-  double last_eps = 0.0;
-  for (long k = 1;; ++k) {
+    // Each z wall moves at half the axial length rate; the lateral walls may follow a dilation up to
+    // ten times the axial rate before their cap binds.
+    st.axial_speed = 0.5 * r.strain_rate * l0[2];
+    const double lateral_cap = 10.0 * r.strain_rate * std::max(l0[0], l0[1]);
+    for (int a = 0; a < 2; ++a) box.set_stress(a, p.sigma3, lateral_cap, p.servo_gain, p.servo_integral_gain);
+    st.axial_target = st.axial_speed;
+    st.axial_now = 0.0;
+    drive_axial();
+    sim.set_rotation_reference();
+
+    st.step0 = sim.step_count();
+    st.time0 = sim.time();
+    record(0);
+  }
+  const double axial_speed = st.axial_speed;
+
+  for (long k = st.k + 1;; ++k) {
     if (k > p.max_steps)
       throw std::runtime_error("run_triaxial: max_steps = " + std::to_string(p.max_steps) +
                                " reached at eps1 = " + detail::format_value(r.samples.back().eps1));
@@ -133,36 +227,46 @@ TriaxialResult run_triaxial(Simulation& sim, const TriaxialParams& p, const Samp
     r.sigma3_max_deviation = std::max(r.sigma3_max_deviation, std::abs(lateral_stress(box) / p.sigma3 - 1.0));
 
     // Fine sampling in the first 1% and through the cycles (their strains are small).
-    const double interval = eps1 < 0.01 || phase != Phase::Loading ? p.initial_sample_interval : p.sample_interval;
-    const bool done = phase == Phase::Loading && eps1 >= p.final_strain;
-    if (std::abs(eps1 - last_eps) >= interval - 1e-12 * interval || done) {
+    const double interval =
+        eps1 < 0.01 || st.phase != Phase::Loading ? p.initial_sample_interval : p.sample_interval;
+    const bool done = st.phase == Phase::Loading && eps1 >= p.final_strain;
+    if (std::abs(eps1 - st.last_eps) >= interval - 1e-12 * interval || done) {
       record(k);
-      last_eps = eps1;
+      st.last_eps = eps1;
     }
     if (done) break;
     if (on_progress && k % kShearProgressEvery == 0) {
-      const TriaxialSample now = measure(sim, l0, v0, k, sim.time() - time0);
+      const TriaxialSample now = measure(sim, l0, st.v0, k, sim.time() - st.time0);
       on_progress(now, std::clamp(now.eps1 / p.final_strain, 0.0, 1.0));
     }
 
     const double q = box.axis_stress(2) - lateral_stress(box);
-    if (phase == Phase::Loading && next_cycle < p.cycles.size() && eps1 >= p.cycles[next_cycle].at_strain) {
-      phase = Phase::Unloading;
-      cycle_q = q;
-      cycle_eps = eps1;
-      axial_target = -axial_speed;
+    if (st.phase == Phase::Loading && st.next_cycle < p.cycles.size() && eps1 >= p.cycles[st.next_cycle].at_strain) {
+      st.phase = Phase::Unloading;
+      st.cycle_q = q;
+      st.cycle_eps = eps1;
+      st.axial_target = -axial_speed;
       if (r.samples.back().step != k) record(k);  // the turning point
-      last_eps = eps1;
-    } else if (phase == Phase::Unloading && q <= p.cycles[next_cycle].unload_to_fraction * cycle_q) {
-      phase = Phase::Reloading;
-      axial_target = axial_speed;
+      st.last_eps = eps1;
+    } else if (st.phase == Phase::Unloading && q <= p.cycles[st.next_cycle].unload_to_fraction * st.cycle_q) {
+      st.phase = Phase::Reloading;
+      st.axial_target = axial_speed;
       if (r.samples.back().step != k) record(k);
-      last_eps = eps1;
-    } else if (phase == Phase::Reloading && eps1 >= cycle_eps) {
-      phase = Phase::Loading;
-      ++next_cycle;
+      st.last_eps = eps1;
+    } else if (st.phase == Phase::Reloading && eps1 >= st.cycle_eps) {
+      st.phase = Phase::Loading;
+      ++st.next_cycle;
+    }
+    // Safe point: the end of an iteration, every state of the loop in st and sim.
+    if (hook.safe_point && k % kSafePointEvery == 0) {
+      st.k = k;
+      hook.safe_point(k, static_cast<long>(r.samples.size()), [&](BinaryWriter& w) {
+        st.save(w);
+        sim.save_state(w);
+      });
     }
   }
+  const long step0 = st.step0;
   r.steps = sim.step_count() - step0;
   for (int a = 0; a < 3; ++a) box.set_fixed(a);
 
@@ -174,7 +278,7 @@ TriaxialResult run_triaxial(Simulation& sim, const TriaxialParams& p, const Samp
     curve.sigma3.push_back(s.sigma3);
   }
   if (curve.eps1.size() >= 5) r.macro = analyse_triaxial(curve);
-  return r;
+  return std::move(st.r);
 }
 
 }  // namespace dem

@@ -3,11 +3,13 @@
 // triaxial test) with all its inputs, run start to end by run_job. `demctl run` and dem-worker both
 // call run_job, so a job gives the same results, bit for bit, in-process and through the service.
 // SI units throughout.
+#include <cstdint>
 #include <functional>
 #include <optional>
 #include <stdexcept>
 #include <string>
 
+#include "dem/checkpoint.hpp"
 #include "dem/material.hpp"
 #include "dem/sample_preparation.hpp"
 #include "dem/triaxial_test.hpp"
@@ -49,6 +51,13 @@ struct JobSpec {
   void validate() const;
 };
 
+/// Where a checkpoint was taken.
+struct CheckpointInfo {
+  std::string stage;          ///< stage label as passed to on_stage, e.g. "3/4 isotropic compression"
+  long step = 0;              ///< time steps of the job so far, all stages together
+  long samples_emitted = 0;   ///< on_sample calls before this checkpoint: the next sample is number samples_emitted + 1
+};
+
 /// Events of a running job, for a progress line or a stream. Any of them may throw to stop the job
 /// (e.g. JobCancelled); run_job lets the exception through.
 struct JobEvents {
@@ -56,6 +65,10 @@ struct JobEvents {
   ProgressFn on_progress;
   SampleFn on_sample;
   ShearProgressFn on_shear;  ///< triaxial: the state every few hundred steps
+  /// Polled at safe points (every few tens to hundred steps, in every stage); true: take a checkpoint now.
+  std::function<bool()> checkpoint_due;
+  /// Receives the checkpoint blob (self-contained). May throw (e.g. JobCancelled) to stop the job right after it.
+  std::function<void(const CheckpointInfo&, std::string blob)> on_checkpoint;
 };
 
 /// Thrown by an event handler to stop a job on request.
@@ -80,6 +93,25 @@ struct JobOutcome {
 
 /// Runs the job. Throws std::invalid_argument for a bad spec (before any work), std::runtime_error
 /// when a protocol cannot finish, or whatever an event handler throws.
-JobOutcome run_job(const JobSpec& spec, const JobEvents& events = {});
+///
+/// Checkpoints (dem/checkpoint.hpp has the format): when both events.checkpoint_due and
+/// events.on_checkpoint are set, checkpoint_due is polled at every safe point (REFD stages: every 50
+/// steps while not yet stable; isotropic compression and triaxial shear: every 100 steps), and when
+/// it returns true the blob goes to on_checkpoint.
+///
+/// resume_from empty: a fresh run. Otherwise the blob of a checkpoint of THIS spec (sample.threads
+/// may differ): the run continues from it; on_stage is called again with the label of the stage it
+/// resumes in (then with the later ones); on_sample then receives only the samples after
+/// info.samples_emitted; the returned outcome equals the uninterrupted run's (triaxial.samples
+/// complete from the first sample, bounds, prepared, isotropic, macro), except wall_time_s.
+/// Throws CheckpointError (message says why) for a corrupt/truncated blob, another format version,
+/// or a blob of another spec.
+JobOutcome run_job(const JobSpec& spec, const JobEvents& events = {}, const std::string& resume_from = {});
+/// The header of a checkpoint without resuming it. Throws CheckpointError.
+CheckpointInfo read_checkpoint_info(const std::string& blob);
+/// The fingerprint of a spec stored in its checkpoints: FNV-1a 64 of a canonical encoding of every
+/// field that affects results (not sample.threads, packing_name, nor triaxial.sigma3, which run_job
+/// sets from sigma3).
+std::uint64_t job_spec_fingerprint(const JobSpec& spec);
 
 }  // namespace dem

@@ -15,6 +15,9 @@
 
 namespace dem {
 
+class BinaryWriter;
+class BinaryReader;
+
 class NeighborList {
  public:
   /// skin [m]: extra distance beyond contact for listing a pair.
@@ -42,6 +45,14 @@ class NeighborList {
   const std::vector<ContactHistory>& history() const { return history_; }
   /// Sphere centres at the last build, for the displacement check.
   const std::vector<Vec3>& reference_positions() const { return ref_pos_; }
+
+  /// Checkpoints: the skin, the build state and count, the CSR arrays, the contact history and the
+  /// reference positions. The previous list (kept during a build only for the carry-over) and the
+  /// cell scratch are rebuilt at every build, so they are not part of the state.
+  void save_state(BinaryWriter& w) const;
+  /// Reads what save_state wrote for a system of n_spheres spheres; throws CheckpointError if the
+  /// arrays are inconsistent (sizes, indices out of range).
+  void load_state(BinaryReader& r, int n_spheres);
 
  private:
   void bin_spheres(const std::vector<Vec3>& pos, double cell);

@@ -8,6 +8,7 @@
 #include <string>
 #include <vector>
 
+#include "dem/checkpoint.hpp"
 #include "dem/material.hpp"
 #include "dem/simulation.hpp"
 
@@ -77,6 +78,10 @@ Simulation generate_sample(const SampleSpec& spec, const Material& material);
 /// REFD from a fresh sample: n_max at the material's phi_mu, then n_min at phi_mu = 0.
 PorosityBounds find_porosity_bounds(const SampleSpec& spec, const Material& material, const RefdParams& refd,
                                     const ProgressFn& progress = {});
+/// The same, resumable (dem/checkpoint.hpp): a safe point at every stability check that finds the
+/// state not yet stable (every 50 steps); with hook.resume, continues from a state written there.
+PorosityBounds find_porosity_bounds(const SampleSpec& spec, const Material& material, const RefdParams& refd,
+                                    const ProgressFn& progress, const Resumable& hook);
 
 struct SampleResult {
   double target_rd = 0.0;        ///< requested RD (fraction)
@@ -97,6 +102,11 @@ struct SampleResult {
 SampleResult prepare_sample(const SampleSpec& spec, const Material& material, const RefdParams& refd,
                             const PorosityBounds& bounds, double rd, Simulation* sim,
                             const ProgressFn& progress = {});
+/// The same, resumable: safe points as in find_porosity_bounds. Resuming needs the same spec,
+/// material, refd, bounds and rd as the run that wrote the state.
+SampleResult prepare_sample(const SampleSpec& spec, const Material& material, const RefdParams& refd,
+                            const PorosityBounds& bounds, double rd, Simulation* sim, const ProgressFn& progress,
+                            const Resumable& hook);
 
 struct IsotropicResult {
   double porosity = 0.0;
@@ -110,5 +120,9 @@ struct IsotropicResult {
 IsotropicResult compress_isotropically(Simulation& sim, double sigma3, double tolerance = 0.01,
                                        double unbalanced_max = 1e-2, long max_steps = 20'000'000,
                                        const ProgressFn& progress = {});
+/// The same, resumable: a safe point every 100 steps (end of a loop iteration); with hook.resume,
+/// `sim` (empty, or holding the same templates) receives the saved simulation and the loop goes on.
+IsotropicResult compress_isotropically(Simulation& sim, double sigma3, double tolerance, double unbalanced_max,
+                                       long max_steps, const ProgressFn& progress, const Resumable& hook);
 
 }  // namespace dem

@@ -21,6 +21,9 @@
 
 namespace dem {
 
+class BinaryWriter;
+class BinaryReader;
+
 /// Wall-clock seconds spent in each phase of step(), accumulated since construction.
 struct PhaseTimes {
   double neighbor_build = 0.0;  ///< cell binning, Verlet list, history carry-over
@@ -138,6 +141,19 @@ class Simulation {
   const PhaseTimes& phase_times() const { return phase_times_; }
   /// Force of each listed pair at the last step (slot p of the neighbor list; zero when apart).
   const std::vector<PairReaction>& pair_forces() const { return pair_force_; }
+
+  // ---- checkpoints (dem/checkpoint.hpp) ----
+  /// Writes everything that influences future steps: material and contact parameters, templates,
+  /// walls (servo state included), gravity, dt, skin, time, steps, element and sphere arrays, the
+  /// neighbor list with its contact history, the last pair forces. Not the thread count (results do
+  /// not depend on it) nor the phase times.
+  void save_state(BinaryWriter& w) const;
+  /// Replaces the whole state by one written by save_state; the next steps are then bit-identical to
+  /// those of the saved simulation. Templates: a Simulation without any rebuilds them from their
+  /// definition (standard nR, or custom from their spheres); one that has templates keeps them; both
+  /// ways they must equal the stored ones bit for bit. Keeps this simulation's thread count. Throws
+  /// CheckpointError for truncated or inconsistent data (and then leaves this simulation unchanged).
+  void load_state(BinaryReader& r);
 
  private:
   void sync_spheres(int e);

@@ -11,6 +11,7 @@
 #include <functional>
 #include <vector>
 
+#include "dem/checkpoint.hpp"
 #include "dem/simulation.hpp"
 #include "dem/triaxial_analysis.hpp"
 
@@ -69,5 +70,12 @@ using ShearProgressFn = std::function<void(const TriaxialSample& now, double fra
 /// (optional) the state every few hundred steps. Either may throw to stop the run.
 TriaxialResult run_triaxial(Simulation& sim, const TriaxialParams& params, const SampleFn& on_sample = {},
                             const ShearProgressFn& on_progress = {});
+/// The same, resumable (dem/checkpoint.hpp): a safe point every 100 steps at the end of a loop
+/// iteration (hook.safe_point receives the steps of the shear and the samples recorded so far). With
+/// hook.resume, `sim` (empty, or holding the same templates) receives the saved simulation, the loop
+/// goes on, on_sample receives only the samples after the checkpoint, and the result holds all of
+/// them from the first.
+TriaxialResult run_triaxial(Simulation& sim, const TriaxialParams& params, const SampleFn& on_sample,
+                            const ShearProgressFn& on_progress, const Resumable& hook);
 
 }  // namespace dem

@@ -1,0 +1,99 @@
+#pragma once
+// Bearer tokens with roles for dem-server (dem-server --tokens FILE).
+//
+// Token file: one token per line, `NAME ROLES TOKEN`, fields separated by spaces or tabs:
+//   NAME   1..64 characters of [A-Za-z0-9._-], unique; the caller's identity in logs and the owner of
+//          the jobs it submits (per-owner quotas). The token itself is never logged, only NAME.
+//   ROLES  a comma list (no spaces) of submit, read, worker, admin.
+//   TOKEN  32..1024 printable ASCII characters without spaces, unique (e.g. `openssl rand -hex 32`).
+// Blank lines and lines starting with # (after optional blanks) are ignored. Any other line is an
+// error naming FILE:LINE (and never the token). A file writable by group or others is refused; one
+// readable by them is accepted with a warning (chmod 600 it).
+//
+// Roles: submit (SubmitJob, CancelJob; implies read, a submitter follows its jobs), read (GetJob,
+// ListJobs, WatchJob, GetResults, ListSweeps), worker (every WorkerService method), admin (every
+// method, also any method not in the table). A method missing from the table needs admin, so a new
+// RPC is never open by accident.
+//
+// Clients send `authorization: Bearer TOKEN` metadata on every call. Without a token file the
+// Authorizer is open: every call is allowed and the caller is "".
+#include <grpcpp/grpcpp.h>
+
+#include <cstdint>
+#include <functional>
+#include <map>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+namespace dem::server {
+
+enum Role : std::uint8_t { kRoleSubmit = 1, kRoleRead = 2, kRoleWorker = 4, kRoleAdmin = 8 };
+using RoleSet = std::uint8_t;
+
+/// "submit,read" (in the order submit, read, worker, admin).
+std::string role_names(RoleSet roles);
+
+struct TokenEntry {
+  std::string name;
+  RoleSet roles = 0;
+  std::string token;
+};
+
+/// A bad token file; what() is "FILE:LINE: why" (never the token).
+class TokenFileError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+/// Parses the text of a token file; `source` names it in errors. Throws TokenFileError.
+std::vector<TokenEntry> parse_tokens(const std::string& text, const std::string& source);
+
+/// Reads and parses FILE, checking its permissions; `warn` gets warnings (group/other readable).
+/// Throws TokenFileError.
+std::vector<TokenEntry> load_token_file(const std::string& path, const std::function<void(const std::string&)>& warn);
+
+/// The role each method needs, keyed by the full method name ("/dem.v1.JobService/SubmitJob").
+const std::map<std::string, Role>& method_roles();
+
+/// True when `a` equals `b`; its time depends on a's length only (no exit on the first mismatching
+/// byte or on a length mismatch).
+bool constant_time_equal(const std::string& a, const std::string& b);
+
+class Authorizer {
+ public:
+  /// Open: no tokens, every call allowed.
+  Authorizer() = default;
+  /// `log` (optional) gets one line per refused call: the method, why, the token's name (never the
+  /// token) and the peer.
+  explicit Authorizer(std::vector<TokenEntry> tokens, std::function<void(const std::string&)> log = {});
+
+  bool open() const { return tokens_.empty(); }
+
+  /// OK when the call carries a known token whose roles allow `method` (a full method name);
+  /// UNAUTHENTICATED without a token or with an unknown one, PERMISSION_DENIED for a wrong role.
+  /// `caller` (if given) gets the token's name ("" when open or refused).
+  grpc::Status check(const grpc::ServerContext& context, const char* method, std::string* caller = nullptr) const;
+  /// The same on a raw metadata value (the `authorization` header, nullptr when absent).
+  grpc::Status check_header(const std::string* authorization, const char* method, std::string* caller = nullptr,
+                            const std::string& peer = {}) const;
+
+  /// The name of the call's token ("" when open or the token is unknown).
+  std::string caller(const grpc::ServerContext& context) const;
+
+ private:
+  /// The entry whose token matches (compared against every token), or nullptr.
+  const TokenEntry* find(const std::string* authorization) const;
+  std::vector<TokenEntry> tokens_;
+  std::function<void(const std::string&)> log_;
+};
+
+/// Runs the check of `auth` (nullptr: open) for the handler of `method`.
+inline grpc::Status authorize(const Authorizer* auth, const grpc::ServerContext* context, const char* method,
+                              std::string* caller = nullptr) {
+  if (auth == nullptr || auth->open()) return grpc::Status::OK;
+  if (context == nullptr) return {grpc::StatusCode::UNAUTHENTICATED, "no call context"};
+  return auth->check(*context, method, caller);
+}
+
+}  // namespace dem::server

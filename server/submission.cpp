@@ -1,0 +1,180 @@
+#include "submission.hpp"
+
+#include <cmath>
+#include <cstdio>
+#include <set>
+#include <stdexcept>
+
+#include "convert.hpp"
+#include "dem/packing_io.hpp"
+
+namespace dem::server {
+
+namespace {
+
+using Code = RequestError::Code;
+
+RequestError invalid(const std::string& what) { return RequestError(Code::InvalidArgument, what); }
+
+std::string fmt(double v) {
+  char buf[40];
+  std::snprintf(buf, sizeof buf, "%.10g", v);
+  return buf;
+}
+
+/// Runs a core check and prefixes its message with the wire message it belongs to ("material.").
+template <class F>
+void in_section(const char* prefix, F&& check) {
+  try {
+    check();
+  } catch (const std::invalid_argument& e) {
+    throw invalid(prefix + std::string(e.what()));
+  }
+}
+
+bool printable(const std::string& s) {
+  for (unsigned char c : s)
+    if (c < 0x20 || c == 0x7f) return false;
+  return true;
+}
+
+void require_path_value(bool ok, std::size_t k, const char* field, double v, const char* range) {
+  if (!ok) throw invalid("bounds.path[" + std::to_string(k) + "]." + field + " = " + fmt(v) + ": allowed " + range);
+}
+
+void require_at_most(const char* field, double v, double max, const std::string& range) {
+  if (!(v <= max)) throw invalid(std::string(field) + " = " + fmt(v) + ": allowed " + range);
+}
+
+}  // namespace
+
+bool valid_sweep_name(const std::string& s) {
+  if (s.empty() || s.size() > 64) return false;
+  for (char c : s) {
+    const bool ok = (c >= 'A' && c <= 'Z') || (c >= 'a' && c <= 'z') || (c >= '0' && c <= '9') || c == '.' ||
+                    c == '_' || c == '-';
+    if (!ok) return false;
+  }
+  return true;
+}
+
+void validate_submission(const v1::JobSpec& spec, const std::string& sweep, const SubmissionLimits& limits) {
+  if (!sweep.empty() && !valid_sweep_name(sweep)) {
+    std::string shown;  // at most 80 characters, control characters escaped
+    for (unsigned char c : sweep.substr(0, 80)) shown += (c < 0x20 || c == 0x7f) ? '?' : static_cast<char>(c);
+    throw invalid("sweep = \"" + shown + "\"" + (sweep.size() > 80 ? "... (" + std::to_string(sweep.size()) + " bytes)" : "") +
+                  ": allowed 1 to 64 characters of [A-Za-z0-9._-]");
+  }
+  // The operator's limits and the sizes first: they are cheaper than decoding and bound what it costs.
+  if (spec.packing().empty() && spec.sample().elements() > limits.max_elements)
+    throw invalid("sample.elements = " + std::to_string(spec.sample().elements()) + ": allowed 1.." +
+                  std::to_string(limits.max_elements) + " on this server (--max-elements)");
+  if (static_cast<std::int64_t>(spec.packing().size()) > limits.max_packing_bytes)
+    throw invalid("packing = " + std::to_string(spec.packing().size()) + " bytes: allowed at most " +
+                  std::to_string(limits.max_packing_bytes) + " on this server");
+  if (spec.packing_name().size() > kMaxPackingNameBytes || !printable(spec.packing_name()))
+    throw invalid("packing_name = " + std::to_string(spec.packing_name().size()) + " bytes: allowed at most " +
+                  std::to_string(kMaxPackingNameBytes) + " bytes without control characters");
+  if (spec.triaxial().cycles_size() > kMaxLoadCycles)
+    throw invalid("triaxial.cycles = " + std::to_string(spec.triaxial().cycles_size()) + " cycles: allowed at most " +
+                  std::to_string(kMaxLoadCycles));
+  if (spec.refd().friction_steps() > kMaxFrictionSteps)
+    throw invalid("refd.friction_steps = " + std::to_string(spec.refd().friction_steps()) + ": allowed 1.." +
+                  std::to_string(kMaxFrictionSteps));
+  if (spec.has_bounds()) {
+    // A porosity-bounds job given bounds would "find" them without running REFD (run_job returns the
+    // bounds it was given), and its result would be cached for every job of the same material.
+    if (spec.kind() == v1::JOB_KIND_POROSITY_BOUNDS)
+      throw invalid("bounds: given for a porosity-bounds job: allowed only for sample and triaxial jobs");
+    const v1::PorosityBounds& b = spec.bounds();
+    if (b.path_size() > kMaxBoundsPath)
+      throw invalid("bounds.path = " + std::to_string(b.path_size()) + " points: allowed at most " +
+                    std::to_string(kMaxBoundsPath));
+    for (int i = 0; i < b.path_size(); ++i) {
+      const v1::RefdPoint& p = b.path(i);
+      const auto k = static_cast<std::size_t>(i);
+      require_path_value(std::isfinite(p.friction_deg()) && p.friction_deg() >= 0.0 && p.friction_deg() < 90.0, k,
+                         "friction_deg", p.friction_deg(), "[0, 90)");
+      require_path_value(std::isfinite(p.porosity()) && p.porosity() >= 0.0 && p.porosity() < 1.0, k, "porosity",
+                         p.porosity(), "[0, 1)");
+      require_path_value(std::isfinite(p.coordination()) && p.coordination() >= 0.0, k, "coordination",
+                         p.coordination(), ">= 0 and finite");
+      require_path_value(std::isfinite(p.mean_stress_pa()) && p.mean_stress_pa() >= 0.0, k, "mean_stress_pa",
+                         p.mean_stress_pa(), ">= 0 and finite");
+      require_path_value(p.step() >= 0, k, "step", static_cast<double>(p.step()), ">= 0");
+    }
+    if (b.steps() < 0) throw invalid("bounds.steps = " + std::to_string(b.steps()) + ": allowed >= 0");
+  }
+
+  JobSpec s;
+  try {
+    s = wire::from_proto(spec, 1);
+  } catch (const std::invalid_argument& e) {
+    throw invalid(e.what());  // kind
+  }
+  // Section by section in JobSpec::validate's own order, so that a message names its wire message;
+  // then the whole spec (the cross-field checks: rd, sigma3, bounds, isotropic, triaxial). The upper
+  // bounds below are those core/ leaves open, where a huge finite value would overflow a simulation
+  // (kMax* in submission.hpp).
+  in_section("material.", [&] { s.material.validate(); });
+  in_section("refd.", [&] { s.refd.validate(); });
+  const double ec = s.material.contact_modulus;
+  require_at_most("refd.sigma0_pa", s.refd.sigma0, ec, "(0, material.contact_modulus_pa = " + fmt(ec) + "]");
+  require_at_most("refd.max_steps", static_cast<double>(s.refd.max_steps), kMaxSteps, "1..1e10");
+  if (s.packing.empty()) {
+    in_section("sample.", [&] { s.sample.validate(); });
+    // Above 1 + 1.005 every 2R..4R template is crossable (README, "Crossing check"); 1e308 would
+    // overflow the sphere offsets before the crossing check could say so.
+    require_at_most("sample.angularity", s.sample.angularity, kMaxAngularity, "[0, 10] (crossable above 2.005)");
+    require_at_most("sample.rmax_over_rmin", s.sample.rmax_over_rmin, kMaxRadiusRatio, "[1, 100]");
+    require_at_most("sample.box_volume_m3", s.sample.box_volume, kMaxBoxVolume, "(0, 1e6]");
+  }
+  try {
+    s.validate();
+  } catch (const std::invalid_argument& e) {
+    // TriaxialParams names its fields without the message (final_strain, cycles[0].at_strain): when it
+    // is the triaxial section that failed (its own check gives the same message), say "triaxial.".
+    std::string msg = e.what();
+    if (msg.rfind("template ", 0) == 0) {  // check_not_crossable (JobSpec::validate builds the template once)
+      msg = "sample.angularity, sample.rmax_over_rmin: " + msg;
+    } else if (s.kind == JobKind::Triaxial && msg.rfind("sigma3", 0) != 0) {
+      TriaxialParams t = s.triaxial;
+      t.sigma3 = s.sigma3;
+      try {
+        t.validate();
+      } catch (const std::invalid_argument& te) {
+        if (msg == te.what()) msg = "triaxial." + msg;
+      }
+    }
+    throw invalid(msg);
+  }
+  if (s.kind != JobKind::PorosityBounds) {
+    require_at_most("sigma3_pa", s.sigma3, ec, "[refd.sigma0_pa, material.contact_modulus_pa = " + fmt(ec) + "]");
+    require_at_most("isotropic.max_steps", static_cast<double>(s.isotropic.max_steps), kMaxSteps, "1..1e10");
+  }
+  if (s.kind == JobKind::Triaxial)
+    require_at_most("triaxial.strain_rate_per_s", s.triaxial.strain_rate, kMaxStrainRate, "[0, 1000]");
+
+  if (!s.packing.empty()) {
+    // The worker parses it; a bad packing is the submitter's error, found now rather than there.
+    Packing pk;
+    try {
+      pk = parse_packing_text(s.packing, "packing");
+    } catch (const std::exception& e) {
+      throw invalid(std::string(e.what()) +
+                    "; allowed: lines 'x y z r clumpId' (r > 0, clumpId >= -1), '#' comments and an optional "
+                    "'# box x0 y0 z0 x1 y1 z1'");
+    }
+    std::set<long> clumps;
+    long elements = 0;
+    for (const PackingSphere& sp : pk.spheres) {
+      if (sp.clump < 0 || clumps.insert(sp.clump).second) ++elements;
+      if (elements > limits.max_elements) break;
+    }
+    if (elements > limits.max_elements)
+      throw invalid("packing elements = more than " + std::to_string(limits.max_elements) + ": allowed 1.." +
+                    std::to_string(limits.max_elements) + " on this server (--max-elements)");
+  }
+}
+
+}  // namespace dem::server

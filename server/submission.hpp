@@ -1,0 +1,39 @@
+#pragma once
+// What a submission may ask for: the job spec's own ranges (core validation) plus the operator's
+// limits for this server. Checked before anything is written.
+#include <cstddef>
+#include <cstdint>
+#include <string>
+
+#include "dem/v1/dem.pb.h"
+#include "request_error.hpp"
+
+namespace dem::server {
+
+struct SubmissionLimits {
+  std::int32_t max_elements = 200'000;          ///< elements per job (paper: 8,000), also of a given packing
+  std::int64_t max_packing_bytes = 64ll << 20;  ///< a given packing's text [bytes]
+  std::int64_t max_sweep_jobs = 10'000;         ///< jobs in one sweep (checked by the store)
+  std::int64_t max_unfinished_per_owner = 10'000;  ///< waiting + queued + running jobs of one token (store)
+};
+
+/// Fixed bounds of the wire spec that core/ does not check itself (not operator settings).
+inline constexpr int kMaxLoadCycles = 100;              ///< triaxial.cycles (as demctl --cycles)
+inline constexpr int kMaxFrictionSteps = 1000;          ///< refd.friction_steps (paper: 10)
+inline constexpr int kMaxBoundsPath = 10'000;           ///< bounds.path entries (REFD: friction_steps + 1)
+inline constexpr std::size_t kMaxPackingNameBytes = 4096;  ///< packing_name (a file path)
+inline constexpr double kMaxSteps = 1e10;               ///< refd.max_steps, isotropic.max_steps
+inline constexpr double kMaxAngularity = 10.0;          ///< sample.angularity
+inline constexpr double kMaxRadiusRatio = 100.0;        ///< sample.rmax_over_rmin
+inline constexpr double kMaxBoxVolume = 1e6;            ///< sample.box_volume_m3 [m^3]
+inline constexpr double kMaxStrainRate = 1e3;           ///< triaxial.strain_rate_per_s [1/s]
+
+/// True for a sweep name of 1 to 64 characters of [A-Za-z0-9._-].
+bool valid_sweep_name(const std::string& name);
+
+/// Throws RequestError(InvalidArgument) naming the field, the value and the allowed range. Also parses
+/// a given packing (its text must be a valid packing of at most limits.max_elements elements). Has no
+/// side effects.
+void validate_submission(const v1::JobSpec& spec, const std::string& sweep, const SubmissionLimits& limits);
+
+}  // namespace dem::server
