@@ -19,8 +19,10 @@
 // 5. Once every job is terminal (bounded): ListJobs and GetResults of every job -> one JSON line:
 //    accepted, stored, finished, samples expected / stored / lost, duplicated or gapped seqs,
 //    samples that differ from the reference, watchers complete, submit latency, down time, wall time.
-// Exit 0 only if nothing was lost, duplicated, gapped or different and every job succeeded; 1 if a
-// check failed; 2 on bad flags; 3 on a timeout or signal (children killed, temp folder removed).
+// Exit 0 only if nothing was lost, duplicated, gapped or different, every job succeeded and every
+// watcher is complete; 1 if a check failed (also when --timeout passed: "timed_out": true); 2 on bad
+// flags; 3 on an error, a signal, or a run overrunning --timeout by 60 s (the watchdog SIGKILLs and
+// reaps every child and removes the temp folder).
 #include <signal.h>
 
 #include <CLI/CLI.hpp>

@@ -5,6 +5,8 @@
 // and TLS (--tls-ca, --tls-cert, --tls-key).
 #include <string>
 
+#include "channel.hpp"
+
 namespace demctl {
 
 inline constexpr const char* kDefaultServer = "127.0.0.1:50051";
@@ -15,13 +17,7 @@ inline constexpr const char* kDefaultServer = "127.0.0.1:50051";
 std::string server_address(const std::string* flag, const char* env);
 
 /// The credentials of the channel to dem-server.
-struct ChannelSecurity {
-  std::string token;     ///< sent as "authorization: Bearer TOKEN" on every call; empty: none
-  bool tls = false;      ///< TLS when any of --tls-ca, --tls-cert, --tls-key is given
-  std::string ca_pem;    ///< roots that must have signed the server's certificate; empty: the system's
-  std::string cert_pem;  ///< client certificate (mutual TLS); empty: none
-  std::string key_pem;   ///< its private key
-};
+using ChannelSecurity = dem::wire::ChannelSecurity;
 
 /// Reads the token and PEM files; a nullptr flag was not given. `env_token` is $DEMCTL_TOKEN (used
 /// without --token-file). Throws UsageError naming the flag (never the token) for an unreadable or

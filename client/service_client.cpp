@@ -1,48 +1,10 @@
 #include "service_client.hpp"
 
-#include <grpcpp/support/client_interceptor.h>
-
 #include "job_flags.hpp"
 
 namespace demctl {
 
 namespace {
-
-/// Adds "authorization: Bearer TOKEN" to every call of the channel, whichever ClientContext it
-/// uses (works on plaintext channels too, where gRPC's call credentials are not sent).
-class BearerInterceptor : public grpc::experimental::Interceptor {
- public:
-  explicit BearerInterceptor(std::shared_ptr<const std::string> value) : value_(std::move(value)) {}
-  void Intercept(grpc::experimental::InterceptorBatchMethods* methods) override {
-    if (methods->QueryInterceptionHookPoint(grpc::experimental::InterceptionHookPoints::PRE_SEND_INITIAL_METADATA))
-      methods->GetSendInitialMetadata()->emplace("authorization", *value_);
-    methods->Proceed();
-  }
-
- private:
-  std::shared_ptr<const std::string> value_;
-};
-
-class BearerInterceptorFactory : public grpc::experimental::ClientInterceptorFactoryInterface {
- public:
-  explicit BearerInterceptorFactory(const std::string& token)
-      : value_(std::make_shared<const std::string>("Bearer " + token)) {}
-  grpc::experimental::Interceptor* CreateClientInterceptor(grpc::experimental::ClientRpcInfo*) override {
-    return new BearerInterceptor(value_);
-  }
-
- private:
-  std::shared_ptr<const std::string> value_;
-};
-
-std::shared_ptr<grpc::ChannelCredentials> channel_credentials(const ChannelSecurity& security) {
-  if (!security.tls) return grpc::InsecureChannelCredentials();
-  grpc::SslCredentialsOptions ssl;
-  ssl.pem_root_certs = security.ca_pem;
-  ssl.pem_cert_chain = security.cert_pem;
-  ssl.pem_private_key = security.key_pem;
-  return grpc::SslCredentials(ssl);
-}
 
 /// Waits for the channel to be READY until `deadline`; false when it is not, or when a connection
 /// attempt has failed (TRANSIENT_FAILURE) and `fail_fast`.
@@ -61,20 +23,8 @@ bool wait_ready(grpc::Channel& channel, std::chrono::system_clock::time_point de
 
 ServiceClient::ServiceClient(std::string address, const ChannelSecurity& security)
     : address_(std::move(address)), tls_(security.tls) {
-  grpc::ChannelArguments args;
-  args.SetMaxReceiveMessageSize(-1);  // a job's spec may carry a packing
-  args.SetMaxSendMessageSize(-1);
-  // gRPC's own reconnect backoff grows up to 120 s; a watcher waits for a restarted server far less.
-  args.SetInt(GRPC_ARG_INITIAL_RECONNECT_BACKOFF_MS, 100);
-  // gRPC takes this as the time one connection attempt may take (TCP, TLS handshake, HTTP/2
-  // SETTINGS), not as a wait between attempts (that is the initial backoff): 100 ms made TLS
-  // handshakes on a busy machine fail as "connection failed".
-  args.SetInt(GRPC_ARG_MIN_RECONNECT_BACKOFF_MS, 5000);
-  args.SetInt(GRPC_ARG_MAX_RECONNECT_BACKOFF_MS, 2000);
-  std::vector<std::unique_ptr<grpc::experimental::ClientInterceptorFactoryInterface>> interceptors;
-  if (!security.token.empty()) interceptors.push_back(std::make_unique<BearerInterceptorFactory>(security.token));
-  channel_ = grpc::experimental::CreateCustomChannelWithInterceptors(address_, channel_credentials(security), args,
-                                                                     std::move(interceptors));
+  // A watcher waits for a restarted server at most 1 s between attempts.
+  channel_ = dem::wire::make_service_channel(address_, security, 1000);
   stub_ = dem::v1::JobService::NewStub(channel_);
   if (!wait_ready(*channel_, std::chrono::system_clock::now() + kConnectTimeout, true)) {
     const bool failed = channel_->GetState(false) == GRPC_CHANNEL_TRANSIENT_FAILURE;

@@ -20,7 +20,7 @@ add_custom_command(
   DEPENDS ${DEM_PROTO}
   COMMENT "protoc dem/v1/dem.proto")
 
-add_library(demproto ${DEM_PROTO_SRCS} convert.cpp)
+add_library(demproto ${DEM_PROTO_SRCS} convert.cpp channel.cpp)
 # Generated code is not ours to warn about.
 set_source_files_properties(${DEM_PROTO_SRCS} PROPERTIES COMPILE_OPTIONS "-w")
 target_include_directories(demproto PUBLIC ${DEM_PROTO_OUT} ${CMAKE_CURRENT_SOURCE_DIR})

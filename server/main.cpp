@@ -40,6 +40,8 @@ struct ServerConfig {
   std::int64_t max_message_bytes = 16ll << 20;
   bool allow_unauthenticated = false;
   dem::server::SubmissionLimits limits;
+  int max_lease_expiries = 5;
+  std::int64_t max_checkpoint_bytes = 1ll << 30;
 };
 
 /// A refusal at start-up that is the operator's to fix (exit status 2).
@@ -132,6 +134,8 @@ int serve(const ServerConfig& config) {
   StoreOptions options;
   options.lease_timeout_ms = lease_timeout_ms;
   options.limits = config.limits;
+  options.max_lease_expiries = config.max_lease_expiries;
+  options.max_checkpoint_bytes = config.max_checkpoint_bytes;
   options.on_change = [&hub](const Change& change) {
     hub.notify(change.jobs);
     if (change.queued) hub.notify_queue();
@@ -211,6 +215,13 @@ int main(int argc, char** argv) {
                  "waiting + queued + running jobs one token (owner) may have at most")
       ->capture_default_str()
       ->check(CLI::Range(static_cast<std::int64_t>(1), static_cast<std::int64_t>(100'000'000)));
+  app.add_option("--max-lease-expiries", c.max_lease_expiries,
+                 "a job whose lease expired this often (its workers died or lost the server) fails")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 1000));
+  app.add_option("--max-checkpoint-bytes", c.max_checkpoint_bytes, "largest checkpoint a worker may store [bytes]")
+      ->capture_default_str()
+      ->check(CLI::Range(static_cast<std::int64_t>(1) << 20, static_cast<std::int64_t>(1) << 40));
   CLI11_PARSE(app, argc, argv);
   try {
     return serve(c);

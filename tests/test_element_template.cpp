@@ -187,6 +187,27 @@ TEST(UnionMassProperties, TwoSpheresMatchLensFormula) {
   std::printf("[2R] worst relative error vs closed form (volume, I_xx, I_yy): %.2e\n", worst);
 }
 
+// Arrangements the fuzzer found (tests/fuzz/known): the adaptive quadrature bisected for minutes
+// where the integrand jumps densely; the interval budget keeps them to about a second. Their volume
+// is still the lens formula's within 1e-9 (the budget costs ~1e-10).
+TEST(UnionMassProperties, FuzzerFoundSlowCasesStayExact) {
+  // Unequal spheres R = 0.1, r = 0.08, centres 0.05 apart: V = V_R + V_r - lens, lens =
+  // π (R + r - d)² (d² + 2dr - 3r² + 2dR + 6rR - 3R²) / (12 d).
+  const double R = 0.1, r = 0.08, d = 0.05;
+  const UnionMassProperties mp =
+      dem::union_mass_properties({{Vector3d(0.6, 0.5, 0.5), R}, {Vector3d(0.65, 0.5, 0.5), r}});
+  const double lens = kPi * std::pow(R + r - d, 2) * (d * d + 2 * d * r - 3 * r * r + 2 * d * R + 6 * r * R - 3 * R * R) /
+                      (12.0 * d);
+  const double exact = 4.0 / 3.0 * kPi * (R * R * R + r * r * r) - lens;
+  EXPECT_LT(rel_err(mp.volume, exact), 1e-9);
+  // The standard 2R template at ang 0.137: two unit spheres, the same closed form as above.
+  const ElementTemplate t = ElementTemplate::standard(2, 0.137);
+  ASSERT_EQ(t.sphere_count(), 2);
+  const double a = 0.5 * (t.spheres()[0].offset - t.spheres()[1].offset).norm() / t.spheres()[0].radius;
+  const double unit = std::pow(t.spheres()[0].radius, 3);
+  EXPECT_LT(rel_err(t.volume() / unit, two_sphere_exact(a).volume), 1e-9) << "a = " << a;
+}
+
 TEST(UnionMassProperties, GridReferenceAgreesWithClosedForm) {
   // Calibrates the reference used below: on 2R it must be well inside 0.1% (tolerance 2e-4 relative).
   for (double a : {0.3, 0.8}) {

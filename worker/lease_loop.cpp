@@ -1,7 +1,5 @@
 #include "lease_loop.hpp"
 
-#include <grpcpp/support/client_interceptor.h>
-
 #include <chrono>
 #include <limits>
 
@@ -10,59 +8,8 @@
 
 namespace dem::worker {
 
-namespace {
-
-/// Adds "authorization: Bearer TOKEN" to every call of the channel (plaintext channels too, where
-/// gRPC's call credentials are not sent).
-class BearerInterceptor : public grpc::experimental::Interceptor {
- public:
-  explicit BearerInterceptor(std::shared_ptr<const std::string> value) : value_(std::move(value)) {}
-  void Intercept(grpc::experimental::InterceptorBatchMethods* methods) override {
-    if (methods->QueryInterceptionHookPoint(grpc::experimental::InterceptionHookPoints::PRE_SEND_INITIAL_METADATA))
-      methods->GetSendInitialMetadata()->emplace("authorization", *value_);
-    methods->Proceed();
-  }
-
- private:
-  std::shared_ptr<const std::string> value_;
-};
-
-class BearerInterceptorFactory : public grpc::experimental::ClientInterceptorFactoryInterface {
- public:
-  explicit BearerInterceptorFactory(const std::string& token)
-      : value_(std::make_shared<const std::string>("Bearer " + token)) {}
-  grpc::experimental::Interceptor* CreateClientInterceptor(grpc::experimental::ClientRpcInfo*) override {
-    return new BearerInterceptor(value_);
-  }
-
- private:
-  std::shared_ptr<const std::string> value_;
-};
-
-}  // namespace
-
 std::shared_ptr<grpc::Channel> make_channel(const std::string& target, const ChannelSecurity& security) {
-  grpc::ChannelArguments args;
-  args.SetMaxReceiveMessageSize(-1);
-  args.SetMaxSendMessageSize(-1);
-  // gRPC's own reconnect backoff defaults to up to 120 s: a restarted server would wait that long.
-  args.SetInt(GRPC_ARG_INITIAL_RECONNECT_BACKOFF_MS, 100);
-  // gRPC takes this as the time one connection attempt may take (TCP, TLS handshake, HTTP/2
-  // SETTINGS), not as a wait between attempts (that is the initial backoff): 100 ms made TLS
-  // handshakes on a busy machine fail as "connection failed".
-  args.SetInt(GRPC_ARG_MIN_RECONNECT_BACKOFF_MS, 5000);
-  args.SetInt(GRPC_ARG_MAX_RECONNECT_BACKOFF_MS, 5000);
-  std::shared_ptr<grpc::ChannelCredentials> credentials = grpc::InsecureChannelCredentials();
-  if (security.tls) {
-    grpc::SslCredentialsOptions ssl;
-    ssl.pem_root_certs = security.ca_pem;
-    ssl.pem_cert_chain = security.cert_pem;
-    ssl.pem_private_key = security.key_pem;
-    credentials = grpc::SslCredentials(ssl);
-  }
-  std::vector<std::unique_ptr<grpc::experimental::ClientInterceptorFactoryInterface>> interceptors;
-  if (!security.token.empty()) interceptors.push_back(std::make_unique<BearerInterceptorFactory>(security.token));
-  return grpc::experimental::CreateCustomChannelWithInterceptors(target, credentials, args, std::move(interceptors));
+  return wire::make_service_channel(target, security, 1000);
 }
 
 LeaseLoop::LeaseLoop(std::shared_ptr<v1::WorkerService::StubInterface> stub, WorkerOptions options, StopSource& stop,

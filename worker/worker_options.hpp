@@ -4,6 +4,8 @@
 #include <optional>
 #include <string>
 
+#include "channel.hpp"
+
 namespace dem::worker {
 
 inline constexpr const char* kDefaultServer = "127.0.0.1:50051";
@@ -14,13 +16,7 @@ inline constexpr std::size_t kMaxNameLength = 256;
 inline constexpr long kMaxCheckpointIntervalS = 86400;
 
 /// The credentials of the channel to dem-server (see README, Security).
-struct ChannelSecurity {
-  std::string token;     ///< sent as "authorization: Bearer TOKEN" on every call; empty: none
-  bool tls = false;      ///< TLS when any of --tls-ca, --tls-cert, --tls-key is given
-  std::string ca_pem;    ///< roots that must have signed the server's certificate; empty: the system's
-  std::string cert_pem;  ///< client certificate (mutual TLS); empty: none
-  std::string key_pem;   ///< its private key
-};
+using ChannelSecurity = dem::wire::ChannelSecurity;
 
 struct WorkerOptions {
   std::string server = kDefaultServer;  ///< gRPC target HOST:PORT (or unix:PATH, dns:///HOST:PORT)

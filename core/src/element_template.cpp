@@ -273,6 +273,11 @@ constexpr std::array<double, 4> kGaussW = {0.129484966168869693270611432679082, 
 // magnitude, so the result is good to ~1e-15.
 constexpr double kQuadTol = 1e-13;
 constexpr int kMaxDepth = 50;
+// Intervals one integral may split into. Where the integrand jumps densely (rounding near a
+// tangency), no interval meets kQuadTol and the bisection would run for minutes (the fuzzer found a
+// 2R template at ang 0.137 taking 86 s); past this budget the remaining intervals take their
+// Kronrod estimate, which costs ~1e-10 relative in the volume and bounds the time to about a second.
+constexpr int kMaxIntervals = 20000;
 
 void axpy(double a, const Moments& x, Moments& y) {
   for (int i = 0; i < kMonomials; ++i) y[i] += a * x[i];
@@ -287,6 +292,7 @@ Moments integrate_adaptive(const F& f) {
   };
   Moments total{};
   std::vector<Task> todo{{0.0, 1.0, 0}};
+  int intervals = 1;
   while (!todo.empty()) {
     const Task t = todo.back();
     todo.pop_back();
@@ -303,9 +309,10 @@ Moments integrate_adaptive(const F& f) {
     }
     double err = 0.0;
     for (int i = 0; i < kMonomials; ++i) err = std::max(err, std::abs(kronrod[i] - gauss[i]));
-    if (err <= kQuadTol * (t.b - t.a) || t.depth >= kMaxDepth) {
+    if (err <= kQuadTol * (t.b - t.a) || t.depth >= kMaxDepth || intervals >= kMaxIntervals) {
       axpy(1.0, kronrod, total);
     } else {
+      ++intervals;
       todo.push_back({t.a, mid, t.depth + 1});
       todo.push_back({mid, t.b, t.depth + 1});
     }
