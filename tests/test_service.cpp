@@ -16,13 +16,7 @@
 #include "service_fixture.hpp"
 #include "sweep_expand.hpp"
 
-namespace fs = std::filesystem;
-using nlohmann::json;
-using test_support::poll_until;
-using test_support::Process;
-using test_support::read_text;
-using namespace std::chrono_literals;
-using namespace service_test;
+using namespace service_test;  // fs, json, Process, poll_until, read_text, the chrono literals
 
 TEST(SweepExpand, ProductOfListsLastFlagFastest) {
   demctl::FlagTexts f;
