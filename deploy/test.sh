@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The project's one test command (README and .ci/run both call it): install dependencies,
-# configure a Release build in build/, build everything, run the whole CTest suite.
+# configure a Release build in build/, build everything, run the whole CTest suite, then a short
+# fuzz run (below).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 deploy/bootstrap.sh

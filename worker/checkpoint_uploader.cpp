@@ -105,10 +105,10 @@ void CheckpointUploader::loop() {
         stored = true;
         break;
       }
+      // Only the network is worth another try: the samples it counts are acknowledged, so stored,
+      // and any refusal (a lease no longer current, a size over the limit) is final.
       const grpc::StatusCode code = status.error_code();
-      const bool transient = code == grpc::StatusCode::UNAVAILABLE || code == grpc::StatusCode::DEADLINE_EXCEEDED ||
-                             code == grpc::StatusCode::FAILED_PRECONDITION;  // samples not stored yet
-      if (!transient || status.error_message().find("is not current") != std::string::npos) break;
+      if (code != grpc::StatusCode::UNAVAILABLE && code != grpc::StatusCode::DEADLINE_EXCEEDED) break;
       std::unique_lock<std::mutex> wait(mutex_);
       cv_.wait_for(wait, backoff.next(), [this] { return stop_ || pending_.has_value(); });
       if (stop_ || pending_.has_value()) {

@@ -109,13 +109,7 @@ void write_bounds(BinaryWriter& w, const PorosityBounds& b) {
   w.f64(b.n_min);
   w.i64(b.steps);
   w.u64(b.path.size());
-  for (const RefdPoint& p : b.path) {
-    w.f64(p.friction_deg);
-    w.f64(p.porosity);
-    w.f64(p.coordination);
-    w.f64(p.mean_stress);
-    w.i64(p.step);
-  }
+  for (const RefdPoint& p : b.path) write_refd_point(w, p);
 }
 
 PorosityBounds read_bounds(BinaryReader& r) {
@@ -124,15 +118,7 @@ PorosityBounds read_bounds(BinaryReader& r) {
   b.n_min = r.f64("bounds");
   b.steps = r.i64("bounds");
   const std::size_t n = r.count(5 * sizeof(double), "bounds path");
-  for (std::size_t k = 0; k < n; ++k) {
-    RefdPoint p;
-    p.friction_deg = r.f64("bounds path");
-    p.porosity = r.f64("bounds path");
-    p.coordination = r.f64("bounds path");
-    p.mean_stress = r.f64("bounds path");
-    p.step = r.i64("bounds path");
-    b.path.push_back(p);
-  }
+  for (std::size_t k = 0; k < n; ++k) b.path.push_back(read_refd_point(r));
   return b;
 }
 

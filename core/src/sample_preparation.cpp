@@ -109,24 +109,6 @@ struct RefdState {
   }
 };
 
-void write_point(BinaryWriter& w, const RefdPoint& p) {
-  w.f64(p.friction_deg);
-  w.f64(p.porosity);
-  w.f64(p.coordination);
-  w.f64(p.mean_stress);
-  w.i64(p.step);
-}
-
-RefdPoint read_point(BinaryReader& r) {
-  RefdPoint p;
-  p.friction_deg = r.f64("REFD point");
-  p.porosity = r.f64("REFD point");
-  p.coordination = r.f64("REFD point");
-  p.mean_stress = r.f64("REFD point");
-  p.step = r.i64("REFD point");
-  return p;
-}
-
 /// Drives one REFD run: radius growth at fixed walls under the control law in the file comment.
 /// Its safe point (checkpoints) is the stability check every kCheckEvery steps when the state is not
 /// yet stable: a resumed runner then re-enters stabilise() at the start of its loop.
@@ -295,6 +277,24 @@ Simulation resumed_sample(const SampleSpec& spec, const Material& material, Bina
 
 }  // namespace
 
+void write_refd_point(BinaryWriter& w, const RefdPoint& p) {
+  w.f64(p.friction_deg);
+  w.f64(p.porosity);
+  w.f64(p.coordination);
+  w.f64(p.mean_stress);
+  w.i64(p.step);
+}
+
+RefdPoint read_refd_point(BinaryReader& r) {
+  RefdPoint p;
+  p.friction_deg = r.f64("REFD point");
+  p.porosity = r.f64("REFD point");
+  p.coordination = r.f64("REFD point");
+  p.mean_stress = r.f64("REFD point");
+  p.step = r.i64("REFD point");
+  return p;
+}
+
 // ---------------------------------------------------------------------------------------------
 // Eq. 8.
 
@@ -406,7 +406,7 @@ PorosityBounds find_porosity_bounds(const SampleSpec& spec, const Material& mate
     BinaryReader::check(r.u32("porosity bounds tag") == kBoundsTag, "porosity bounds section missing");
     stage = r.i32("porosity bounds stage");
     const std::size_t n = r.count(5 * sizeof(double), "REFD path");
-    for (std::size_t k = 0; k < n; ++k) b.path.push_back(read_point(r));
+    for (std::size_t k = 0; k < n; ++k) b.path.push_back(read_refd_point(r));
     BinaryReader::check(stage >= 0 && stage < stages && b.path.size() == static_cast<std::size_t>(stage),
                         "porosity bounds stage " + std::to_string(stage));
     saved.load(r);
@@ -420,7 +420,7 @@ PorosityBounds find_porosity_bounds(const SampleSpec& spec, const Material& mate
     w.u32(kBoundsTag);
     w.i32(stage);
     w.u64(b.path.size());
-    for (const RefdPoint& p : b.path) write_point(w, p);
+    for (const RefdPoint& p : b.path) write_refd_point(w, p);
   });
   for (; stage < stages; ++stage) {
     if (!resumed) {  // a resumed stage has its friction and phase already

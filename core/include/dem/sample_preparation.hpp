@@ -52,6 +52,9 @@ struct RefdPoint {
   double mean_stress = 0.0;   ///< mean wall stress [Pa]
   long step = 0;              ///< time steps since the start of the protocol
 };
+/// A RefdPoint in a checkpoint (dem/checkpoint.hpp): four doubles and the step.
+void write_refd_point(BinaryWriter& w, const RefdPoint& p);
+RefdPoint read_refd_point(BinaryReader& r);
 
 struct PorosityBounds {
   double n_max = 0.0;
