@@ -1,7 +1,9 @@
 # core/: the DEM engine and its protocols as a plain library (no service dependencies).
 add_library(demcore
+  src/calibration.cpp
   src/checkpoint.cpp
   src/element_template.cpp
+  src/experiment_csv.cpp
   src/job.cpp
   src/material.cpp
   src/neighbor_list.cpp

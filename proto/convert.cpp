@@ -204,6 +204,89 @@ v1::MacroParameters to_proto(const MacroParameters& m, double mean_rotation) {
   return w;
 }
 
+MacroParameters from_proto(const v1::MacroParameters& w) {
+  MacroParameters m;
+  m.E0 = w.e0_pa();
+  m.nu0 = w.nu0();
+  m.phi_peak_deg = w.phi_peak_deg();
+  m.phi_c_deg = w.phi_c_deg();
+  m.psi_deg = w.psi_deg();
+  return m;
+}
+
+v1::ModelParameters to_proto(const calibration::Parameters& p) {
+  v1::ModelParameters w;
+  w.set_spheres_per_element(p.spheres_per_element);
+  w.set_angularity(p.angularity);
+  w.set_stiffness_ratio(p.stiffness_ratio);
+  w.set_contact_modulus_pa(p.contact_modulus);
+  w.set_friction_deg(p.friction_deg);
+  return w;
+}
+
+calibration::Parameters from_proto(const v1::ModelParameters& w) {
+  calibration::Parameters p;
+  p.spheres_per_element = w.spheres_per_element();
+  p.angularity = w.angularity();
+  p.stiffness_ratio = w.stiffness_ratio();
+  p.contact_modulus = w.contact_modulus_pa();
+  p.friction_deg = w.friction_deg();
+  return p;
+}
+
+v1::CalibrationStep to_proto(calibration::Step step) {
+  return static_cast<v1::CalibrationStep>(static_cast<int>(step) + 1);
+}
+
+calibration::Step from_proto(v1::CalibrationStep step) {
+  const int v = static_cast<int>(step);
+  if (v < 1 || v > calibration::kStepCount)
+    throw std::invalid_argument("calibration step = " + std::to_string(v) + ": allowed 1..4");
+  return static_cast<calibration::Step>(v - 1);
+}
+
+namespace {
+void range_from(const v1::SearchRange& w, calibration::Range& r) {
+  if (w.min() != 0.0 || w.max() != 0.0) r = {w.min(), w.max()};
+}
+void range_to(const calibration::Range& r, v1::SearchRange* w) {
+  w->set_min(r.min);
+  w->set_max(r.max);
+}
+}  // namespace
+
+calibration::Settings from_proto(const v1::CalibrationSettings& w) {
+  calibration::Settings s;
+  if (w.candidates_per_round() != 0) s.candidates_per_round = w.candidates_per_round();
+  if (w.budget() != 0) s.budget = w.budget();
+  if (w.tolerance_phi_c_deg() != 0.0) s.tolerance_phi_c_deg = w.tolerance_phi_c_deg();
+  if (w.tolerance_nu0() != 0.0) s.tolerance_nu0 = w.tolerance_nu0();
+  if (w.tolerance_e0() != 0.0) s.tolerance_E0 = w.tolerance_e0();
+  if (w.tolerance_phi_peak_deg() != 0.0) s.tolerance_phi_peak_deg = w.tolerance_phi_peak_deg();
+  range_from(w.angularity(), s.angularity);
+  range_from(w.stiffness_ratio(), s.stiffness_ratio);
+  range_from(w.contact_modulus_pa(), s.contact_modulus);
+  range_from(w.friction_deg(), s.friction_deg);
+  s.switch_to_3r = !w.no_model_switch();
+  return s;
+}
+
+v1::CalibrationSettings to_proto(const calibration::Settings& s) {
+  v1::CalibrationSettings w;
+  w.set_candidates_per_round(s.candidates_per_round);
+  w.set_budget(s.budget);
+  w.set_tolerance_phi_c_deg(s.tolerance_phi_c_deg);
+  w.set_tolerance_nu0(s.tolerance_nu0);
+  w.set_tolerance_e0(s.tolerance_E0);
+  w.set_tolerance_phi_peak_deg(s.tolerance_phi_peak_deg);
+  range_to(s.angularity, w.mutable_angularity());
+  range_to(s.stiffness_ratio, w.mutable_stiffness_ratio());
+  range_to(s.contact_modulus, w.mutable_contact_modulus_pa());
+  range_to(s.friction_deg, w.mutable_friction_deg());
+  w.set_no_model_switch(!s.switch_to_3r);
+  return w;
+}
+
 v1::Progress to_proto(const Progress& p, const std::string& stage) {
   v1::Progress w;
   w.set_stage(stage);

@@ -2,6 +2,7 @@
 // Conversions between the wire contract (dem.v1, SI) and core/'s structs: the one place where a
 // field crosses the wire, used by demctl, the server and the worker. Lossless both ways (doubles are
 // carried as doubles), so a job run from the wire computes what the same job runs in-process.
+#include "dem/calibration.hpp"
 #include "dem/job.hpp"
 #include "dem/v1/dem.pb.h"
 
@@ -19,6 +20,18 @@ v1::Sample to_proto(const TriaxialSample& s, long seq);
 TriaxialSample from_proto(const v1::Sample& s);
 
 v1::MacroParameters to_proto(const MacroParameters& m, double mean_rotation);
+MacroParameters from_proto(const v1::MacroParameters& m);
+
+// Calibration campaigns (dem/calibration.hpp).
+v1::ModelParameters to_proto(const calibration::Parameters& p);
+calibration::Parameters from_proto(const v1::ModelParameters& p);
+v1::CalibrationStep to_proto(calibration::Step step);
+/// Throws std::invalid_argument for UNSPECIFIED or an unknown value.
+calibration::Step from_proto(v1::CalibrationStep step);
+/// Zero fields take the planner's defaults (calibration::Settings{}).
+calibration::Settings from_proto(const v1::CalibrationSettings& s);
+/// Every field filled (the defaults made explicit), for the record.
+v1::CalibrationSettings to_proto(const calibration::Settings& s);
 
 v1::Progress to_proto(const Progress& p, const std::string& stage);
 /// The protocol part of a Progress (stage and shear fields are the caller's).

@@ -7,6 +7,7 @@ find_package(Threads REQUIRED)
 add_library(demserver STATIC
   auth.cpp
   bounds_key.cpp
+  campaign.cpp
   submission.cpp
   sample_hub.cpp
   store.cpp

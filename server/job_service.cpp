@@ -156,4 +156,83 @@ grpc::Status JobService::ListSweeps(grpc::ServerContext* context, const v1::List
   });
 }
 
+grpc::Status JobService::ImportExperiment(grpc::ServerContext* context, const v1::ImportExperimentRequest* request,
+                                          v1::Experiment* response) {
+  std::string caller;
+  if (grpc::Status denied = authorize(auth_, context, "/dem.v1.JobService/ImportExperiment", &caller); !denied.ok())
+    return denied;
+  return guarded("ImportExperiment", [&] {
+    *response = store_.import_experiment(prepare_experiment(request->experiment()), caller);
+    return grpc::Status::OK;
+  });
+}
+
+grpc::Status JobService::GetExperiment(grpc::ServerContext* context, const v1::GetExperimentRequest* request,
+                                       v1::Experiment* response) {
+  if (grpc::Status denied = authorize(auth_, context, "/dem.v1.JobService/GetExperiment"); !denied.ok()) return denied;
+  return guarded("GetExperiment", [&] {
+    *response = store_.experiment(request->name());
+    return grpc::Status::OK;
+  });
+}
+
+grpc::Status JobService::ListExperiments(grpc::ServerContext* context, const v1::ListExperimentsRequest*,
+                                         v1::ListExperimentsResponse* response) {
+  if (grpc::Status denied = authorize(auth_, context, "/dem.v1.JobService/ListExperiments"); !denied.ok()) return denied;
+  return guarded("ListExperiments", [&] {
+    for (v1::Experiment& e : store_.list_experiments()) *response->add_experiments() = std::move(e);
+    return grpc::Status::OK;
+  });
+}
+
+grpc::Status JobService::StartCampaign(grpc::ServerContext* context, const v1::StartCampaignRequest* request,
+                                       v1::Campaign* response) {
+  std::string caller;
+  if (grpc::Status denied = authorize(auth_, context, "/dem.v1.JobService/StartCampaign", &caller); !denied.ok())
+    return denied;
+  return guarded("StartCampaign", [&] {
+    const v1::Experiment experiment = store_.experiment(request->spec().experiment());
+    const v1::CampaignSpec spec = complete_campaign_spec(request->spec(), experiment, store_.limits());
+    const CampaignRecord record = store_.create_campaign(spec, caller);
+    *response = campaign_state(record, experiment).view;
+    if (campaigns_) campaigns_->wake();
+    return grpc::Status::OK;
+  });
+}
+
+grpc::Status JobService::GetCampaign(grpc::ServerContext* context, const v1::GetCampaignRequest* request,
+                                     v1::Campaign* response) {
+  if (grpc::Status denied = authorize(auth_, context, "/dem.v1.JobService/GetCampaign"); !denied.ok()) return denied;
+  return guarded("GetCampaign", [&] {
+    const CampaignRecord record = store_.campaign(request->id());
+    *response = campaign_state(record, store_.experiment(record.spec.experiment())).view;
+    return grpc::Status::OK;
+  });
+}
+
+grpc::Status JobService::ListCampaigns(grpc::ServerContext* context, const v1::ListCampaignsRequest*,
+                                       v1::ListCampaignsResponse* response) {
+  if (grpc::Status denied = authorize(auth_, context, "/dem.v1.JobService/ListCampaigns"); !denied.ok()) return denied;
+  return guarded("ListCampaigns", [&] {
+    for (const CampaignRecord& listed : store_.list_campaigns()) {
+      // The view needs the candidates (the planner replays them); the listing then drops them.
+      const CampaignRecord record = store_.campaign(listed.id);
+      v1::Campaign c = campaign_state(record, store_.experiment(record.spec.experiment())).view;
+      c.clear_candidates();
+      *response->add_campaigns() = std::move(c);
+    }
+    return grpc::Status::OK;
+  });
+}
+
+grpc::Status JobService::CancelCampaign(grpc::ServerContext* context, const v1::CancelCampaignRequest* request,
+                                        v1::Campaign* response) {
+  if (grpc::Status denied = authorize(auth_, context, "/dem.v1.JobService/CancelCampaign"); !denied.ok()) return denied;
+  return guarded("CancelCampaign", [&] {
+    const CampaignRecord record = store_.cancel_campaign(request->id());
+    *response = campaign_state(record, store_.experiment(record.spec.experiment())).view;
+    return grpc::Status::OK;
+  });
+}
+
 }  // namespace dem::server

@@ -3,6 +3,7 @@
 #include <functional>
 
 #include "auth.hpp"
+#include "campaign.hpp"
 #include "dem/v1/dem.grpc.pb.h"
 #include "sample_hub.hpp"
 #include "store.hpp"
@@ -12,7 +13,9 @@ namespace dem::server {
 class JobService final : public v1::JobService::Service {
  public:
   /// `auth`: who may call what (nullptr: open); it must outlive the service.
-  JobService(Store& store, SampleHub& hub, const Authorizer* auth = nullptr) : store_(store), hub_(hub), auth_(auth) {}
+  /// `campaigns`: woken when a campaign starts (nullptr: none, e.g. in tests of the job calls).
+  JobService(Store& store, SampleHub& hub, const Authorizer* auth = nullptr, CampaignDriver* campaigns = nullptr)
+      : store_(store), hub_(hub), auth_(auth), campaigns_(campaigns) {}
 
   grpc::Status SubmitJob(grpc::ServerContext*, const v1::SubmitJobRequest* request,
                          v1::SubmitJobResponse* response) override;
@@ -26,6 +29,19 @@ class JobService final : public v1::JobService::Service {
                           v1::GetResultsResponse* response) override;
   grpc::Status ListSweeps(grpc::ServerContext*, const v1::ListSweepsRequest* request,
                           v1::ListSweepsResponse* response) override;
+  grpc::Status ImportExperiment(grpc::ServerContext*, const v1::ImportExperimentRequest* request,
+                                v1::Experiment* response) override;
+  grpc::Status GetExperiment(grpc::ServerContext*, const v1::GetExperimentRequest* request,
+                             v1::Experiment* response) override;
+  grpc::Status ListExperiments(grpc::ServerContext*, const v1::ListExperimentsRequest* request,
+                               v1::ListExperimentsResponse* response) override;
+  grpc::Status StartCampaign(grpc::ServerContext*, const v1::StartCampaignRequest* request,
+                             v1::Campaign* response) override;
+  grpc::Status GetCampaign(grpc::ServerContext*, const v1::GetCampaignRequest* request, v1::Campaign* response) override;
+  grpc::Status ListCampaigns(grpc::ServerContext*, const v1::ListCampaignsRequest* request,
+                             v1::ListCampaignsResponse* response) override;
+  grpc::Status CancelCampaign(grpc::ServerContext*, const v1::CancelCampaignRequest* request,
+                              v1::Campaign* response) override;
 
   /// WatchJob without gRPC: `write` sends one event (false: the client is gone), `cancelled` says
   /// whether the client gave up. Returns when the job has ended and everything was sent.
@@ -36,6 +52,7 @@ class JobService final : public v1::JobService::Service {
   Store& store_;
   SampleHub& hub_;
   const Authorizer* auth_ = nullptr;
+  CampaignDriver* campaigns_ = nullptr;
 };
 
 }  // namespace dem::server

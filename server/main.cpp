@@ -12,6 +12,7 @@
 
 #include <CLI/CLI.hpp>
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <csignal>
 #include <cstdio>
@@ -23,6 +24,7 @@
 #include <string>
 
 #include "auth.hpp"
+#include "campaign.hpp"
 #include "job_service.hpp"
 #include "sample_hub.hpp"
 #include "store.hpp"
@@ -136,15 +138,20 @@ int serve(const ServerConfig& config) {
   options.limits = config.limits;
   options.max_lease_expiries = config.max_lease_expiries;
   options.max_checkpoint_bytes = config.max_checkpoint_bytes;
-  options.on_change = [&hub](const Change& change) {
+  // Set once the driver exists (it needs the store); a job's change may end a campaign's round.
+  std::atomic<CampaignDriver*> campaigns{nullptr};
+  options.on_change = [&hub, &campaigns](const Change& change) {
     hub.notify(change.jobs);
     if (change.queued) hub.notify_queue();
+    if (CampaignDriver* d = campaigns.load(); d && !change.jobs.empty()) d->wake();
   };
   Store store(db_path, options);
+  CampaignDriver driver(store, [](const std::string& line) { std::cerr << "dem-server: " << line << std::endl; });
+  campaigns.store(&driver);
   std::cerr << "dem-server: database " << db_path << " (schema version " << store.schema_version() << ", "
             << store.job_count() << " jobs)" << std::endl;
 
-  JobService job_service(store, hub, auth.get());
+  JobService job_service(store, hub, auth.get(), &driver);
   WorkerService worker_service(store, hub, auth.get());
   grpc::ServerBuilder builder;
   int port = 0;
@@ -177,6 +184,7 @@ int serve(const ServerConfig& config) {
   server->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(2));
   server->Wait();
   reaper.stop();
+  campaigns.store(nullptr);
   std::cerr << "dem-server: stopped" << std::endl;
   return 0;
 }

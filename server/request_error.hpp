@@ -8,7 +8,7 @@ namespace dem::server {
 /// A request the server refuses; `code` says which gRPC status it means.
 class RequestError : public std::runtime_error {
  public:
-  enum class Code { InvalidArgument, NotFound, FailedPrecondition, ResourceExhausted };
+  enum class Code { InvalidArgument, NotFound, FailedPrecondition, ResourceExhausted, AlreadyExists };
   RequestError(Code code, const std::string& what) : std::runtime_error(what), code_(code) {}
   Code code() const { return code_; }
 

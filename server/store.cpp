@@ -230,6 +230,36 @@ CREATE TABLE checkpoints (
   data BLOB NOT NULL                       -- the core's checkpoint (dem/checkpoint.hpp)
 );
 )sql",
+    // 3: experiments and calibration campaigns (a campaign's rounds are jobs of its sweep).
+    R"sql(
+CREATE TABLE experiments (
+  name TEXT PRIMARY KEY,
+  data BLOB NOT NULL,                      -- serialized dem.v1.Experiment (points and macro)
+  owner TEXT NOT NULL DEFAULT '',
+  create_time_ms INTEGER NOT NULL
+) WITHOUT ROWID;
+CREATE TABLE campaigns (
+  id INTEGER PRIMARY KEY AUTOINCREMENT,
+  experiment TEXT NOT NULL REFERENCES experiments(name),
+  spec BLOB NOT NULL,                      -- serialized dem.v1.CampaignSpec
+  state INTEGER NOT NULL,
+  message TEXT NOT NULL DEFAULT '',
+  owner TEXT NOT NULL DEFAULT '',
+  rounds INTEGER NOT NULL DEFAULT 0,
+  create_time_ms INTEGER NOT NULL,
+  end_time_ms INTEGER NOT NULL DEFAULT 0
+);
+CREATE INDEX campaigns_by_state ON campaigns(state, id);
+CREATE TABLE campaign_candidates (
+  campaign_id INTEGER NOT NULL REFERENCES campaigns(id),
+  idx INTEGER NOT NULL,                    -- proposal order, from 0
+  round INTEGER NOT NULL,
+  step INTEGER NOT NULL,                   -- dem.v1.CalibrationStep
+  params BLOB NOT NULL,                    -- serialized dem.v1.ModelParameters
+  job_id INTEGER NOT NULL REFERENCES jobs(id),
+  PRIMARY KEY (campaign_id, idx)
+) WITHOUT ROWID;
+)sql",
 };
 constexpr int kMigrationCount = static_cast<int>(sizeof kMigrations / sizeof kMigrations[0]);
 static_assert(kMigrationCount == Store::kSchemaVersion, "one migration per schema version");
@@ -406,6 +436,68 @@ struct Store::Impl {
     return sqlite3_last_insert_rowid(db.get());
   }
 
+  /// Submit's work inside the caller's lock and transaction (Store::submit, campaign rounds): the
+  /// quotas, the sweep, porosity bounds (cached, running or a new job) and the job row.
+  std::int64_t submit_in(const v1::JobSpec& spec_in, const std::string& sweep, const std::string& owner,
+                         std::int64_t now, Effects& fx) {
+    const SubmissionLimits& limits = options.limits;
+    v1::JobSpec spec = spec_in;
+    // Quotas inside the transaction, so that concurrent submissions cannot both pass the count.
+    {
+      Query q(db, "SELECT count(*) FROM jobs WHERE owner = ?1 AND state IN (?2, ?3, ?4)");
+      q.text(1, owner).i64(2, v1::JOB_STATE_WAITING).i64(3, v1::JOB_STATE_QUEUED).i64(4, v1::JOB_STATE_RUNNING);
+      const std::int64_t n = q.step() ? q.col_i64(0) : 0;
+      if (n >= limits.max_unfinished_per_owner)
+        throw RequestError(Code::ResourceExhausted,
+                           "unfinished jobs of " + (owner.empty() ? std::string("this server") : "token " + owner) +
+                               " = " + std::to_string(n) + ": allowed at most " +
+                               std::to_string(limits.max_unfinished_per_owner) +
+                               " waiting, queued or running (--max-unfinished-per-token)");
+    }
+    if (!sweep.empty()) {
+      Query q(db, "SELECT count(*) FROM jobs WHERE sweep = ?1");
+      q.text(1, sweep);
+      const std::int64_t n = q.step() ? q.col_i64(0) : 0;
+      if (n >= limits.max_sweep_jobs)
+        throw RequestError(Code::ResourceExhausted, "sweep \"" + sweep + "\" has " + std::to_string(n) +
+                                                        " jobs: allowed at most " +
+                                                        std::to_string(limits.max_sweep_jobs) + " (--max-sweep-jobs)");
+    }
+    if (!sweep.empty()) {
+      Query q(db, "INSERT INTO sweeps (name, create_time_ms) VALUES (?1, ?2) ON CONFLICT (name) DO NOTHING");
+      q.text(1, sweep).i64(2, now).run();
+    }
+    v1::JobState state = v1::JOB_STATE_QUEUED;
+    std::int64_t depends_on = 0;
+    std::string key;
+    std::string note;
+    if (spec.kind() == v1::JOB_KIND_POROSITY_BOUNDS) {
+      key = bounds_key(spec);
+    } else if (needs_bounds(spec)) {
+      key = bounds_key(spec);
+      if (auto cached = cached_bounds(key)) {
+        *spec.mutable_bounds() = *std::move(cached);
+        spec.set_bounds_given(false);
+        note = " (cached porosity bounds)";
+      } else {
+        depends_on = active_bounds_job(key);
+        if (depends_on == 0) {
+          depends_on = insert_job(bounds_job_spec(spec), v1::JOB_STATE_QUEUED, {}, 0, key, owner, now);
+          fx.touched(depends_on);
+          fx.change.queued = true;
+          fx.log.push_back(job_label(depends_on, v1::JOB_KIND_POROSITY_BOUNDS) + " submitted: queued");
+        }
+        state = v1::JOB_STATE_WAITING;
+        note = " for porosity-bounds job " + std::to_string(depends_on);
+      }
+    }
+    const std::int64_t id = insert_job(spec, state, sweep, depends_on, key, owner, now);
+    fx.touched(id);
+    if (state == v1::JOB_STATE_QUEUED) fx.change.queued = true;
+    fx.log.push_back(job_label(id, spec.kind()) + " submitted: " + wire::state_name(state) + note);
+    return id;
+  }
+
   std::optional<v1::PorosityBounds> cached_bounds(const std::string& key) {
     Query q(db, "SELECT bounds, job_id FROM bounds_cache WHERE key = ?1");
     q.text(1, key);
@@ -512,6 +604,19 @@ struct Store::Impl {
     bool cancel_requested;
     std::int64_t max_seq;
   };
+  /// A WAITING or QUEUED job ends CANCELLED now; a RUNNING one gets cancel_requested (its worker stops it).
+  void cancel_unfinished(std::int64_t id, const LeaseRow& row, const std::string& why, std::int64_t now, Effects& fx) {
+    if (row.state == v1::JOB_STATE_RUNNING) {
+      if (row.cancel_requested) return;
+      Query u(db, "UPDATE jobs SET cancel_requested = 1 WHERE id = ?1");
+      u.i64(1, id).run();
+      fx.touched(id);
+      fx.log.push_back(job_label(id, row.kind) + ": cancel requested");
+    } else {
+      end_unsuccessfully(id, row.kind, v1::JOB_STATE_CANCELLED, why, now, fx);
+    }
+  }
+
   LeaseRow lease_row(std::int64_t id) {
     Query q(db,
             "SELECT state, kind, coalesce(lease_id, ''), cancel_requested, "
@@ -542,72 +647,18 @@ int Store::schema_version() {
 
 std::int64_t Store::lease_timeout_ms() const { return impl_->options.lease_timeout_ms; }
 std::int64_t Store::max_checkpoint_bytes() const { return impl_->options.max_checkpoint_bytes; }
+const SubmissionLimits& Store::limits() const { return impl_->options.limits; }
 
-v1::Job Store::submit(const v1::JobSpec& spec_in, const std::string& sweep, const std::string& owner,
+v1::Job Store::submit(const v1::JobSpec& spec, const std::string& sweep, const std::string& owner,
                       std::int64_t now) {
-  const SubmissionLimits& limits = impl_->options.limits;
-  validate_submission(spec_in, sweep, limits);
-  v1::JobSpec spec = spec_in;
+  validate_submission(spec, sweep, impl_->options.limits);
   Impl::Effects fx;
   v1::Job job;
   {
     std::lock_guard lock(impl_->mu);
     Transaction txn(impl_->db);
-    // Quotas inside the transaction, so that concurrent submissions cannot both pass the count.
-    {
-      Query q(impl_->db, "SELECT count(*) FROM jobs WHERE owner = ?1 AND state IN (?2, ?3, ?4)");
-      q.text(1, owner).i64(2, v1::JOB_STATE_WAITING).i64(3, v1::JOB_STATE_QUEUED).i64(4, v1::JOB_STATE_RUNNING);
-      const std::int64_t n = q.step() ? q.col_i64(0) : 0;
-      if (n >= limits.max_unfinished_per_owner)
-        throw RequestError(Code::ResourceExhausted,
-                           "unfinished jobs of " + (owner.empty() ? std::string("this server") : "token " + owner) +
-                               " = " + std::to_string(n) + ": allowed at most " +
-                               std::to_string(limits.max_unfinished_per_owner) +
-                               " waiting, queued or running (--max-unfinished-per-token)");
-    }
-    if (!sweep.empty()) {
-      Query q(impl_->db, "SELECT count(*) FROM jobs WHERE sweep = ?1");
-      q.text(1, sweep);
-      const std::int64_t n = q.step() ? q.col_i64(0) : 0;
-      if (n >= limits.max_sweep_jobs)
-        throw RequestError(Code::ResourceExhausted, "sweep \"" + sweep + "\" has " + std::to_string(n) +
-                                                        " jobs: allowed at most " +
-                                                        std::to_string(limits.max_sweep_jobs) + " (--max-sweep-jobs)");
-    }
-    if (!sweep.empty()) {
-      Query q(impl_->db, "INSERT INTO sweeps (name, create_time_ms) VALUES (?1, ?2) ON CONFLICT (name) DO NOTHING");
-      q.text(1, sweep).i64(2, now).run();
-    }
-    v1::JobState state = v1::JOB_STATE_QUEUED;
-    std::int64_t depends_on = 0;
-    std::string key;
-    std::string note;
-    if (spec.kind() == v1::JOB_KIND_POROSITY_BOUNDS) {
-      key = bounds_key(spec);
-    } else if (needs_bounds(spec)) {
-      key = bounds_key(spec);
-      if (auto cached = impl_->cached_bounds(key)) {
-        *spec.mutable_bounds() = *std::move(cached);
-        spec.set_bounds_given(false);
-        note = " (cached porosity bounds)";
-      } else {
-        depends_on = impl_->active_bounds_job(key);
-        if (depends_on == 0) {
-          depends_on = impl_->insert_job(bounds_job_spec(spec), v1::JOB_STATE_QUEUED, {}, 0, key, owner, now);
-          fx.touched(depends_on);
-          fx.change.queued = true;
-          fx.log.push_back(job_label(depends_on, v1::JOB_KIND_POROSITY_BOUNDS) + " submitted: queued");
-        }
-        state = v1::JOB_STATE_WAITING;
-        note = " for porosity-bounds job " + std::to_string(depends_on);
-      }
-    }
-    const std::int64_t id = impl_->insert_job(spec, state, sweep, depends_on, key, owner, now);
-    job = impl_->load(id);
+    job = impl_->load(impl_->submit_in(spec, sweep, owner, now, fx));
     txn.commit();
-    fx.touched(id);
-    if (state == v1::JOB_STATE_QUEUED) fx.change.queued = true;
-    fx.log.push_back(job_label(id, spec.kind()) + " submitted: " + wire::state_name(state) + note);
   }
   impl_->deliver(fx);
   return job;
@@ -665,15 +716,8 @@ v1::Job Store::cancel(std::int64_t id, std::int64_t now) {
     switch (row.state) {
       case v1::JOB_STATE_WAITING:
       case v1::JOB_STATE_QUEUED:
-        impl_->end_unsuccessfully(id, row.kind, v1::JOB_STATE_CANCELLED, "cancelled by user", now, fx);
-        break;
       case v1::JOB_STATE_RUNNING:
-        if (!row.cancel_requested) {
-          Query u(impl_->db, "UPDATE jobs SET cancel_requested = 1 WHERE id = ?1");
-          u.i64(1, id).run();
-          fx.touched(id);
-          fx.log.push_back(job_label(id, row.kind) + ": cancel requested");
-        }
+        impl_->cancel_unfinished(id, row, "cancelled by user", now, fx);
         break;
       case v1::JOB_STATE_SUCCEEDED:
         throw RequestError(Code::FailedPrecondition, "job " + std::to_string(id) + " has already succeeded");
@@ -1002,6 +1046,230 @@ void Store::release(const v1::ReleaseJobRequest& request, std::int64_t now) {
     txn.commit();
   }
   impl_->deliver(fx);
+}
+
+// --- Experiments and campaigns ----------------------------------------------------------------------
+
+v1::Experiment Store::import_experiment(const v1::Experiment& in, const std::string& owner, std::int64_t now) {
+  v1::Experiment e = in;
+  e.set_owner(owner);
+  e.set_create_time_ms(now);
+  Impl::Effects fx;
+  {
+    std::lock_guard lock(impl_->mu);
+    Transaction txn(impl_->db);
+    {
+      Query q(impl_->db, "SELECT 1 FROM experiments WHERE name = ?1");
+      q.text(1, e.name());
+      if (q.step())
+        throw RequestError(Code::AlreadyExists, "experiment \"" + e.name() + "\" exists already: choose another --name");
+    }
+    Query q(impl_->db, "INSERT INTO experiments (name, data, owner, create_time_ms) VALUES (?1, ?2, ?3, ?4)");
+    q.text(1, e.name()).blob(2, serialize(e)).text(3, owner).i64(4, now).run();
+    txn.commit();
+    fx.log.push_back("experiment \"" + e.name() + "\" imported (" + std::to_string(e.points_size()) + " points)");
+  }
+  impl_->deliver(fx);
+  return e;
+}
+
+v1::Experiment Store::experiment(const std::string& name) {
+  std::lock_guard lock(impl_->mu);
+  Query q(impl_->db, "SELECT data FROM experiments WHERE name = ?1");
+  q.text(1, name);
+  if (!q.step()) throw RequestError(Code::NotFound, "experiment \"" + name + "\" not found");
+  return parse<v1::Experiment>(q.col_blob(0), "experiment", 0);
+}
+
+std::vector<v1::Experiment> Store::list_experiments() {
+  std::vector<v1::Experiment> out;
+  std::lock_guard lock(impl_->mu);
+  Query q(impl_->db, "SELECT data FROM experiments ORDER BY name");
+  while (q.step()) {
+    out.push_back(parse<v1::Experiment>(q.col_blob(0), "experiment", 0));
+    out.back().clear_points();
+  }
+  return out;
+}
+
+namespace {
+
+std::string campaign_sweep(std::int64_t id) { return "campaign-" + std::to_string(id); }
+
+}  // namespace
+
+struct Store::CampaignRows {
+  /// The campaign row (no candidates), or nullopt.
+  static std::optional<CampaignRecord> find(Impl& impl, std::int64_t id) {
+    Query q(impl.db,
+            "SELECT id, spec, state, message, owner, create_time_ms, end_time_ms, rounds FROM campaigns WHERE id = ?1");
+    q.i64(1, id);
+    if (!q.step()) return std::nullopt;
+    return row(q);
+  }
+  static CampaignRecord row(const Query& q) {
+    CampaignRecord r;
+    r.id = q.col_i64(0);
+    r.spec = parse<v1::CampaignSpec>(q.col_blob(1), "campaign spec", r.id);
+    r.state = static_cast<v1::CampaignState>(q.col_i64(2));
+    r.message = q.col_text(3);
+    r.owner = q.col_text(4);
+    r.create_time_ms = q.col_i64(5);
+    r.end_time_ms = q.col_i64(6);
+    r.rounds = static_cast<int>(q.col_i64(7));
+    return r;
+  }
+  static void load_candidates(Impl& impl, CampaignRecord& r) {
+    r.candidates.clear();
+    Query q(impl.db, "SELECT idx, round, step, params, job_id FROM campaign_candidates WHERE campaign_id = ?1 ORDER BY idx");
+    q.i64(1, r.id);
+    while (q.step()) {
+      v1::CampaignCandidate& c = r.candidates.emplace_back();
+      c.set_index(static_cast<std::int32_t>(q.col_i64(0)));
+      c.set_round(static_cast<std::int32_t>(q.col_i64(1)));
+      c.set_step(static_cast<v1::CalibrationStep>(q.col_i64(2)));
+      *c.mutable_params() = parse<v1::ModelParameters>(q.col_blob(3), "campaign candidate", r.id);
+      c.set_job_id(q.col_i64(4));
+    }
+    for (v1::CampaignCandidate& c : r.candidates) {
+      const v1::Job job = impl.load(c.job_id());
+      c.set_job_state(job.state());
+      if (job.state() == v1::JOB_STATE_SUCCEEDED) *c.mutable_macro() = job.macro();
+      c.set_error(job.error());
+    }
+  }
+};
+
+CampaignRecord Store::create_campaign(const v1::CampaignSpec& spec, const std::string& owner, std::int64_t now) {
+  Impl::Effects fx;
+  CampaignRecord r;
+  {
+    std::lock_guard lock(impl_->mu);
+    Transaction txn(impl_->db);
+    {
+      Query q(impl_->db, "SELECT 1 FROM experiments WHERE name = ?1");
+      q.text(1, spec.experiment());
+      if (!q.step()) throw RequestError(Code::NotFound, "experiment \"" + spec.experiment() + "\" not found");
+    }
+    Query q(impl_->db,
+            "INSERT INTO campaigns (experiment, spec, state, owner, create_time_ms) VALUES (?1, ?2, ?3, ?4, ?5)");
+    q.text(1, spec.experiment()).blob(2, serialize(spec)).i64(3, v1::CAMPAIGN_STATE_RUNNING).text(4, owner).i64(5, now);
+    q.run();
+    const std::int64_t id = sqlite3_last_insert_rowid(impl_->db.get());
+    r = *CampaignRows::find(*impl_, id);
+    txn.commit();
+    fx.log.push_back("campaign " + std::to_string(id) + " started on experiment \"" + spec.experiment() + "\"");
+  }
+  impl_->deliver(fx);
+  return r;
+}
+
+CampaignRecord Store::campaign(std::int64_t id) {
+  std::lock_guard lock(impl_->mu);
+  auto r = CampaignRows::find(*impl_, id);
+  if (!r) throw RequestError(Code::NotFound, "campaign " + std::to_string(id) + " not found");
+  CampaignRows::load_candidates(*impl_, *r);
+  return *std::move(r);
+}
+
+std::vector<CampaignRecord> Store::list_campaigns() {
+  std::vector<CampaignRecord> out;
+  std::lock_guard lock(impl_->mu);
+  Query q(impl_->db,
+          "SELECT id, spec, state, message, owner, create_time_ms, end_time_ms, rounds FROM campaigns ORDER BY id");
+  while (q.step()) out.push_back(CampaignRows::row(q));
+  return out;
+}
+
+std::vector<std::int64_t> Store::running_campaigns() {
+  std::vector<std::int64_t> out;
+  std::lock_guard lock(impl_->mu);
+  Query q(impl_->db, "SELECT id FROM campaigns WHERE state = ?1 ORDER BY id");
+  q.i64(1, v1::CAMPAIGN_STATE_RUNNING);
+  while (q.step()) out.push_back(q.col_i64(0));
+  return out;
+}
+
+bool Store::add_campaign_round(std::int64_t id, int known_candidates, const std::vector<CampaignRoundEntry>& round,
+                               std::int64_t now) {
+  for (const CampaignRoundEntry& e : round) validate_submission(e.spec, campaign_sweep(id), impl_->options.limits);
+  Impl::Effects fx;
+  {
+    std::lock_guard lock(impl_->mu);
+    Transaction txn(impl_->db);
+    const auto r = CampaignRows::find(*impl_, id);
+    if (!r) throw RequestError(Code::NotFound, "campaign " + std::to_string(id) + " not found");
+    std::int64_t have = 0;
+    {
+      Query q(impl_->db, "SELECT count(*) FROM campaign_candidates WHERE campaign_id = ?1");
+      q.i64(1, id);
+      have = q.step() ? q.col_i64(0) : 0;
+    }
+    if (r->state != v1::CAMPAIGN_STATE_RUNNING || have != known_candidates) return false;
+    const int number = r->rounds + 1;
+    int idx = known_candidates;
+    for (const CampaignRoundEntry& e : round) {
+      const std::int64_t job = impl_->submit_in(e.spec, campaign_sweep(id), r->owner, now, fx);
+      Query q(impl_->db,
+              "INSERT INTO campaign_candidates (campaign_id, idx, round, step, params, job_id) "
+              "VALUES (?1, ?2, ?3, ?4, ?5, ?6)");
+      q.i64(1, id).i64(2, idx++).i64(3, number).i64(4, e.step).blob(5, serialize(e.params)).i64(6, job).run();
+    }
+    Query u(impl_->db, "UPDATE campaigns SET rounds = ?2 WHERE id = ?1");
+    u.i64(1, id).i64(2, number).run();
+    txn.commit();
+    fx.log.push_back("campaign " + std::to_string(id) + ": round " + std::to_string(number) + " submitted (" +
+                     std::to_string(round.size()) + " candidates)");
+  }
+  impl_->deliver(fx);
+  return true;
+}
+
+bool Store::finish_campaign(std::int64_t id, v1::CampaignState state, const std::string& message, std::int64_t now) {
+  Impl::Effects fx;
+  {
+    std::lock_guard lock(impl_->mu);
+    Transaction txn(impl_->db);
+    Query u(impl_->db, "UPDATE campaigns SET state = ?2, message = ?3, end_time_ms = ?4 WHERE id = ?1 AND state = ?5");
+    u.i64(1, id).i64(2, state).text(3, message).i64(4, now).i64(5, v1::CAMPAIGN_STATE_RUNNING).run();
+    if (u.changes() == 0) return false;
+    txn.commit();
+    fx.log.push_back("campaign " + std::to_string(id) + " " + (state == v1::CAMPAIGN_STATE_SUCCEEDED ? "succeeded" : "failed") +
+                     ": " + message);
+  }
+  impl_->deliver(fx);
+  return true;
+}
+
+CampaignRecord Store::cancel_campaign(std::int64_t id, std::int64_t now) {
+  Impl::Effects fx;
+  CampaignRecord r;
+  {
+    std::lock_guard lock(impl_->mu);
+    Transaction txn(impl_->db);
+    auto found = CampaignRows::find(*impl_, id);
+    if (!found) throw RequestError(Code::NotFound, "campaign " + std::to_string(id) + " not found");
+    if (found->state != v1::CAMPAIGN_STATE_RUNNING)
+      throw RequestError(Code::FailedPrecondition, "campaign " + std::to_string(id) + " has already ended");
+    Query u(impl_->db, "UPDATE campaigns SET state = ?2, message = ?3, end_time_ms = ?4 WHERE id = ?1");
+    u.i64(1, id).i64(2, v1::CAMPAIGN_STATE_CANCELLED).text(3, "cancelled by user").i64(4, now).run();
+    std::vector<std::int64_t> jobs;
+    {
+      Query q(impl_->db, "SELECT job_id FROM campaign_candidates WHERE campaign_id = ?1");
+      q.i64(1, id);
+      while (q.step()) jobs.push_back(q.col_i64(0));
+    }
+    for (std::int64_t job : jobs) {
+      const Impl::LeaseRow row = impl_->lease_row(job);
+      if (!is_terminal(row.state)) impl_->cancel_unfinished(job, row, "campaign cancelled", now, fx);
+    }
+    r = *CampaignRows::find(*impl_, id);
+    CampaignRows::load_candidates(*impl_, r);
+    txn.commit();
+    fx.log.push_back("campaign " + std::to_string(id) + " cancelled");
+  }
+  impl_->deliver(fx);
+  return r;
 }
 
 }  // namespace dem::server

@@ -77,10 +77,31 @@ struct JobResults {
 
 bool is_terminal(v1::JobState state);
 
+/// A campaign as stored: its spec, state and candidates (each with its job's state, macro and
+/// error). The planner's view (step, best, outcomes) is computed from it (campaign.hpp).
+struct CampaignRecord {
+  std::int64_t id = 0;
+  v1::CampaignSpec spec;
+  v1::CampaignState state = v1::CAMPAIGN_STATE_UNSPECIFIED;
+  std::string message;
+  std::string owner;
+  std::int64_t create_time_ms = 0;
+  std::int64_t end_time_ms = 0;
+  int rounds = 0;
+  std::vector<v1::CampaignCandidate> candidates;  ///< in proposal order
+};
+
+/// One candidate of a new campaign round: what it tries and the job that evaluates it.
+struct CampaignRoundEntry {
+  v1::CalibrationStep step = v1::CALIBRATION_STEP_UNSPECIFIED;
+  v1::ModelParameters params;
+  v1::JobSpec spec;
+};
+
 
 class Store {
  public:
-  static constexpr int kSchemaVersion = 2;
+  static constexpr int kSchemaVersion = 3;
   static constexpr int kMaxPageSize = 1000;
   static constexpr int kDefaultPageSize = 100;
 
@@ -94,6 +115,7 @@ class Store {
   int schema_version();
   std::int64_t lease_timeout_ms() const;
   std::int64_t max_checkpoint_bytes() const;
+  const SubmissionLimits& limits() const;
 
   // --- JobService -------------------------------------------------------------------------------
   /// Validates, checks the limits (sweep size, unfinished jobs of `owner`: ResourceExhausted),
@@ -110,6 +132,31 @@ class Store {
   JobResults results(std::int64_t id);  ///< NotFound
   std::vector<v1::Sweep> list_sweeps();
   std::int64_t job_count();
+
+  // --- Experiments and campaigns ---------------------------------------------------------------
+  /// Stores an experiment (already validated, macro computed). AlreadyExists for a taken name.
+  v1::Experiment import_experiment(const v1::Experiment& experiment, const std::string& owner,
+                                   std::int64_t now_ms = unix_ms());
+  v1::Experiment experiment(const std::string& name);  ///< NotFound
+  std::vector<v1::Experiment> list_experiments();     ///< without points, by name
+  /// A new RUNNING campaign without candidates (spec complete and validated); its sweep is
+  /// "campaign-<id>". NotFound when the experiment does not exist.
+  CampaignRecord create_campaign(const v1::CampaignSpec& spec, const std::string& owner,
+                                 std::int64_t now_ms = unix_ms());
+  CampaignRecord campaign(std::int64_t id);            ///< NotFound
+  std::vector<CampaignRecord> list_campaigns();        ///< without candidates, by id
+  std::vector<std::int64_t> running_campaigns();
+  /// Submits one round (each spec a job in the campaign's sweep, as owner) and records its
+  /// candidates, in one transaction. False (nothing done) unless the campaign is RUNNING with exactly
+  /// `known_candidates` candidates: someone else advanced it. Throws like submit (limits, bad spec).
+  bool add_campaign_round(std::int64_t id, int known_candidates, const std::vector<CampaignRoundEntry>& round,
+                          std::int64_t now_ms = unix_ms());
+  /// RUNNING -> state (SUCCEEDED, FAILED): false when it was not RUNNING.
+  bool finish_campaign(std::int64_t id, v1::CampaignState state, const std::string& message,
+                       std::int64_t now_ms = unix_ms());
+  /// RUNNING -> CANCELLED, its unfinished jobs cancelled (running ones: cancel requested).
+  /// FailedPrecondition once ended.
+  CampaignRecord cancel_campaign(std::int64_t id, std::int64_t now_ms = unix_ms());
 
   // --- WorkerService ----------------------------------------------------------------------------
   /// The oldest QUEUED job, now RUNNING under a fresh lease; nullopt when none is queued.
@@ -132,6 +179,7 @@ class Store {
 
  private:
   struct Impl;
+  struct CampaignRows;
   std::unique_ptr<Impl> impl_;
 };
 

@@ -88,3 +88,27 @@ gtest_discover_tests(test_auth DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
 
 # Checkpoints of jobs and simulations, resumed bit-identically (issue 6).
 dem_add_test(test_checkpoint test_checkpoint.cpp)
+
+# Issue 7: experimental curves (CSV import, units, signs, macro parameters) and the calibration
+# planner (the paper's four-step search, against analytic models and, small, against the DEM itself).
+dem_add_test(test_experiment_csv test_experiment_csv.cpp)
+dem_add_test(test_calibration test_calibration.cpp)
+
+# demctl's calibration pieces in-process (issue 7): the SVG plot writer, the campaign report files,
+# calibrate's flags and predict's jobs (no server).
+add_executable(test_campaign_report test_campaign_report.cpp)
+target_link_libraries(test_campaign_report PRIVATE demctl_client GTest::gtest GTest::gtest_main)
+gtest_discover_tests(test_campaign_report DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120)
+
+# Experiments and campaigns through the service (issue 7): dem-server and dem-workers as real
+# processes, real gRPC; the campaign checked against the same campaign run in-process.
+find_package(nlohmann_json 3.2 REQUIRED)
+add_executable(test_campaign_service test_campaign_service.cpp)
+target_link_libraries(test_campaign_service PRIVATE demproto nlohmann_json::nlohmann_json GTest::gtest GTest::gtest_main)
+target_compile_definitions(test_campaign_service PRIVATE DEMCTL_PATH="$<TARGET_FILE:demctl>"
+  DEM_SERVER_PATH="$<TARGET_FILE:dem-server>" DEM_WORKER_PATH="$<TARGET_FILE:dem-worker>")
+add_dependencies(test_campaign_service demctl dem-server dem-worker)
+gtest_discover_tests(test_campaign_service DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900)
+add_executable(test_campaign_store test_campaign_store.cpp)
+target_link_libraries(test_campaign_store PRIVATE demserver GTest::gtest GTest::gtest_main)
+gtest_discover_tests(test_campaign_store DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)

@@ -1,0 +1,485 @@
+// The calibration planner (dem/calibration.hpp has the method). plan() is a replay: it walks the
+// steps from the start, proposes each round as it would have then, checks that the history holds
+// exactly those candidates, and stops at the first round the history does not cover yet.
+#include "dem/calibration.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+#include <utility>
+
+#include "validate.hpp"
+
+namespace dem::calibration {
+
+namespace {
+
+constexpr double kFirstStepFraction = 0.15;  // h: first-round spacing and blind walk, of the range in u
+constexpr double kInteriorMargin = 0.05;     // the secant root is kept this far (of the bracket) inside
+
+/// One step's parameter, its search coordinate u, its macro measure and how they relate.
+struct StepModel {
+  Step step;
+  double resolution;   // in u: narrower brackets end the step
+  int direction;       // sign of d measure / d u (Table 1 trends)
+  double prior_slope;  // d measure / d u expected before two points are known; 0: none
+
+  double get(const Parameters& p) const {
+    switch (step) {
+      case Step::Angularity: return p.angularity;
+      case Step::StiffnessRatio: return p.stiffness_ratio;
+      case Step::ContactModulus: return std::log(p.contact_modulus);
+      case Step::Friction: return p.friction_deg;
+    }
+    return 0.0;
+  }
+  void set(Parameters& p, double u) const {
+    switch (step) {
+      case Step::Angularity: p.angularity = u; break;
+      case Step::StiffnessRatio: p.stiffness_ratio = u; break;
+      case Step::ContactModulus: p.contact_modulus = std::exp(u); break;
+      case Step::Friction: p.friction_deg = u; break;
+    }
+  }
+  Range range(const Settings& s) const {
+    switch (step) {
+      case Step::Angularity: return s.angularity;
+      case Step::StiffnessRatio: return s.stiffness_ratio;
+      case Step::ContactModulus: return {std::log(s.contact_modulus.min), std::log(s.contact_modulus.max)};
+      case Step::Friction: return s.friction_deg;
+    }
+    return {};
+  }
+  /// The macro value the step matches: ln E0 for E_c (E0 ~ E_c for a linear contact law, slope 1).
+  double measure(const MacroParameters& m) const {
+    switch (step) {
+      case Step::Angularity: return m.phi_c_deg;
+      case Step::StiffnessRatio: return m.nu0;
+      case Step::ContactModulus: return std::log(std::max(m.E0, 1e-300));
+      case Step::Friction: return m.phi_peak_deg;
+    }
+    return 0.0;
+  }
+  double target(const Targets& t) const {
+    switch (step) {
+      case Step::Angularity: return t.phi_c_deg;
+      case Step::StiffnessRatio: return t.nu0;
+      case Step::ContactModulus: return std::log(t.E0);
+      case Step::Friction: return t.phi_peak_deg;
+    }
+    return 0.0;
+  }
+  /// The tolerance in measure units.
+  double tolerance(const Settings& s) const {
+    switch (step) {
+      case Step::Angularity: return s.tolerance_phi_c_deg;
+      case Step::StiffnessRatio: return s.tolerance_nu0;
+      case Step::ContactModulus: return std::log1p(s.tolerance_E0);
+      case Step::Friction: return s.tolerance_phi_peak_deg;
+    }
+    return 0.0;
+  }
+  /// What the user reads: E0 in Pa, not ln E0.
+  double reported(double measure_value) const {
+    return step == Step::ContactModulus ? std::exp(measure_value) : measure_value;
+  }
+};
+
+StepModel model_of(Step step) {
+  switch (step) {
+    case Step::Angularity: return {step, 0.01, +1, 0.0};
+    case Step::StiffnessRatio: return {step, 0.005, -1, 0.0};
+    case Step::ContactModulus: return {step, 0.01, +1, 1.0};
+    case Step::Friction: return {step, 0.1, +1, 0.0};
+  }
+  return {step, 0.01, +1, 0.0};
+}
+
+struct Point {
+  double u = 0.0;
+  double e = 0.0;  // direction * (measure - target): increasing in u when the trend holds
+  double measure = 0.0;
+  bool ok = false;
+  int index = -1;  // in the history
+};
+
+/// Where a step stands given its points: finished (with an outcome), or the next round in u.
+struct Decision {
+  bool finished = false;
+  StepStatus status = StepStatus::Running;
+  bool switch_model = false;
+  std::vector<double> next_u;
+  std::string note;
+};
+
+class StepSearch {
+ public:
+  StepSearch(const Settings& s, const Targets& t, const StepModel& m)
+      : m_(m), range_(m.range(s)), target_(m.target(t)), tol_(m.tolerance(s)), k_(s.candidates_per_round),
+        h_(kFirstStepFraction * (range_.max - range_.min)) {}
+
+  void add(double u, bool ok, const MacroParameters& macro, int index) {
+    Point p;
+    p.u = u;
+    p.ok = ok;
+    p.index = index;
+    if (ok) {
+      p.measure = m_.measure(macro);
+      p.e = m_.direction * (p.measure - target_);
+    }
+    points_.push_back(p);
+  }
+  void clear() { points_.clear(); }
+
+  /// The ok point nearest the target, or nullptr.
+  const Point* best() const {
+    const Point* b = nullptr;
+    for (const Point& p : points_)
+      if (p.ok && (!b || std::abs(p.e) < std::abs(b->e))) b = &p;
+    return b;
+  }
+
+  Decision decide(double u0, bool can_switch) const {
+    Decision d;
+    const Point* b = best();
+    if (b && std::abs(b->e) <= tol_) return finish(StepStatus::Converged);
+    std::vector<Point> ok;
+    for (const Point& p : points_)
+      if (p.ok) ok.push_back(p);
+    std::sort(ok.begin(), ok.end(), [](const Point& a, const Point& c) { return a.u < c.u; });
+
+    std::vector<double> want;
+    if (ok.empty()) {
+      want = first_round(clamp(u0));
+    } else if (const auto br = bracket(ok)) {
+      const Point& lo = ok[*br];
+      const Point& hi = ok[*br + 1];
+      const double w = hi.u - lo.u;
+      if (w <= m_.resolution) return finish(StepStatus::Resolution);
+      double root = lo.u - lo.e * (hi.u - lo.u) / (hi.e - lo.e);
+      root = std::clamp(root, lo.u + kInteriorMargin * w, hi.u - kInteriorMargin * w);
+      want.push_back(root);
+      for (int j = 1; j < k_; ++j) want.push_back(lo.u + w * j / k_);
+    } else {
+      // Every point on one side of the target: walk toward it.
+      const bool up = ok.front().e < 0.0;  // measure too low (in the trend's sense): larger u
+      const Point& edge = up ? ok.back() : ok.front();
+      const double end = up ? range_.max : range_.min;
+      if (std::abs(edge.u - end) <= 1e-12 * std::max(1.0, std::abs(end))) {
+        Decision out = finish(StepStatus::OutOfRange);
+        out.switch_model = can_switch;
+        return out;
+      }
+      want.push_back(walk(ok, edge, up, end));
+      if (k_ >= 2) want.push_back(end);
+      for (int j = 1; j + 1 < k_; ++j) want.push_back(edge.u + (end - edge.u) * j / (k_ - 1));
+    }
+    d.next_u = fresh(want);
+    if (d.next_u.empty()) return finish(b ? StepStatus::Exhausted : StepStatus::Exhausted);
+    return d;
+  }
+
+  double target() const { return target_; }
+
+ private:
+  Decision finish(StepStatus status) const {
+    Decision d;
+    d.finished = true;
+    d.status = status;
+    return d;
+  }
+  double clamp(double u) const { return std::clamp(u, range_.min, range_.max); }
+
+  /// u0, then u0 + h, u0 - h, u0 + 2h, ... clipped into the range.
+  std::vector<double> first_round(double u0) const {
+    std::vector<double> u{u0};
+    for (int j = 1; static_cast<int>(u.size()) < k_ && j < 4 * k_; ++j) {
+      const double off = h_ * ((j + 1) / 2) * (j % 2 == 1 ? 1.0 : -1.0);
+      u.push_back(clamp(u0 + off));
+    }
+    return u;
+  }
+
+  /// The sign change nearest the target: index i of the pair (ok[i], ok[i+1]).
+  static std::optional<std::size_t> bracket(const std::vector<Point>& ok) {
+    std::optional<std::size_t> best;
+    double best_e = 0.0;
+    for (std::size_t i = 0; i + 1 < ok.size(); ++i) {
+      if ((ok[i].e < 0.0) == (ok[i + 1].e < 0.0)) continue;
+      const double e = std::min(std::abs(ok[i].e), std::abs(ok[i + 1].e));
+      if (!best || e < best_e) {
+        best = i;
+        best_e = e;
+      }
+    }
+    return best;
+  }
+
+  /// Next u beyond `edge` toward `end`: the secant through the two outermost points when it has the
+  /// trend's sign, else the prior slope, else a blind step h; never past the end.
+  double walk(const std::vector<Point>& ok, const Point& edge, bool up, double end) const {
+    double slope = 0.0;
+    if (ok.size() >= 2) {
+      const Point& inner = up ? ok[ok.size() - 2] : ok[1];
+      if (edge.u != inner.u) slope = (edge.e - inner.e) / (edge.u - inner.u);
+    }
+    if (!(slope > 0.0) && m_.prior_slope > 0.0) slope = m_.prior_slope;
+    double next = slope > 0.0 ? edge.u - edge.e / slope : edge.u + (up ? h_ : -h_);
+    // At least one resolution beyond the edge, so that a flat secant still moves.
+    if (up) {
+      next = std::min(std::max(next, edge.u + m_.resolution), end);
+    } else {
+      next = std::max(std::min(next, edge.u - m_.resolution), end);
+    }
+    return next;
+  }
+
+  /// Drops candidates within half a resolution of a tried point or of each other.
+  std::vector<double> fresh(const std::vector<double>& want) const {
+    std::vector<double> out;
+    const double gap = 0.5 * m_.resolution;
+    for (double u : want) {
+      u = clamp(u);
+      bool near = false;
+      for (const Point& p : points_) near = near || std::abs(p.u - u) < gap;
+      for (double v : out) near = near || std::abs(v - u) < gap;
+      if (!near) out.push_back(u);
+    }
+    return out;
+  }
+
+  StepModel m_;
+  Range range_;
+  double target_;
+  double tol_;
+  int k_;
+  double h_;
+  std::vector<Point> points_;
+};
+
+void require_range(const std::string& field, const Range& r, double lo, double hi) {
+  detail::require(std::isfinite(r.min) && r.min >= lo && r.min < hi, field + ".min", r.min,
+                  "[" + detail::format_value(lo) + ", " + detail::format_value(hi) + ")");
+  detail::require(std::isfinite(r.max) && r.max > r.min && r.max <= hi, field + ".max", r.max,
+                  "(" + field + ".min = " + detail::format_value(r.min) + ", " + detail::format_value(hi) + "]");
+}
+
+std::string fmt(double v) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.4g", v);
+  return buf;
+}
+
+/// The note of a finished step, for the user.
+std::string step_note(const StepModel& m, StepStatus status, const Parameters& at, double target) {
+  const std::string what = step_label(m.step);
+  switch (status) {
+    case StepStatus::OutOfRange:
+      return std::string(what) + ": the target " + fmt(m.reported(target)) + " lies beyond the search range (best at " +
+             fmt(m.step == Step::ContactModulus ? std::exp(m.get(at)) : m.get(at)) + ")";
+    case StepStatus::Resolution: return what + ": bracket narrower than the resolution, tolerance not met";
+    case StepStatus::Exhausted: return what + ": no new candidate left to try, tolerance not met";
+    default: return {};
+  }
+}
+
+}  // namespace
+
+const char* step_label(Step step) {
+  switch (step) {
+    case Step::Angularity: return "ang -> phi_c";
+    case Step::StiffnessRatio: return "alpha -> nu0";
+    case Step::ContactModulus: return "E_c -> E0";
+    case Step::Friction: return "phi_mu -> phi_peak";
+  }
+  return "?";
+}
+
+const char* step_status_name(StepStatus status) {
+  switch (status) {
+    case StepStatus::Running: return "running";
+    case StepStatus::Converged: return "converged";
+    case StepStatus::Resolution: return "resolution";
+    case StepStatus::OutOfRange: return "out of range";
+    case StepStatus::Exhausted: return "no new candidate";
+    case StepStatus::Budget: return "budget spent";
+  }
+  return "?";
+}
+
+void Settings::validate() const {
+  detail::require(candidates_per_round >= 1 && candidates_per_round <= 16, "candidates_per_round",
+                  candidates_per_round, "1..16");
+  detail::require(budget >= 1 && budget <= 1000, "budget", budget, "1..1000");
+  detail::require(std::isfinite(tolerance_phi_c_deg) && tolerance_phi_c_deg > 0 && tolerance_phi_c_deg <= 10,
+                  "tolerance_phi_c_deg", tolerance_phi_c_deg, "(0, 10]");
+  detail::require(std::isfinite(tolerance_nu0) && tolerance_nu0 > 0 && tolerance_nu0 <= 0.5, "tolerance_nu0",
+                  tolerance_nu0, "(0, 0.5]");
+  detail::require(std::isfinite(tolerance_E0) && tolerance_E0 > 0 && tolerance_E0 <= 1, "tolerance_E0",
+                  tolerance_E0, "(0, 1]");
+  detail::require(std::isfinite(tolerance_phi_peak_deg) && tolerance_phi_peak_deg > 0 && tolerance_phi_peak_deg <= 10,
+                  "tolerance_phi_peak_deg", tolerance_phi_peak_deg, "(0, 10]");
+  require_range("angularity", angularity, 0.0, 10.0);
+  require_range("stiffness_ratio", stiffness_ratio, 1e-6, 10.0);
+  require_range("contact_modulus", contact_modulus, 1e3, 1e13);
+  require_range("friction_deg", friction_deg, 0.0, 89.0);
+}
+
+Targets targets_from(const MacroParameters& m) {
+  Targets t;
+  t.phi_c_deg = m.phi_c_deg;
+  t.nu0 = m.nu0;
+  t.E0 = m.E0;
+  t.phi_peak_deg = m.phi_peak_deg;
+  return t;
+}
+
+JobSpec candidate_spec(const JobSpec& base, const Parameters& p) {
+  JobSpec s = base;
+  s.kind = JobKind::Triaxial;
+  s.sample.spheres_per_element = p.spheres_per_element;
+  s.sample.angularity = p.angularity;
+  s.material.stiffness_ratio = p.stiffness_ratio;
+  s.material.contact_modulus = p.contact_modulus;
+  s.material.friction_deg = p.friction_deg;
+  s.bounds.reset();
+  s.bounds_given = false;
+  return s;
+}
+
+Parameters parameters_of(const JobSpec& s) {
+  Parameters p;
+  p.spheres_per_element = s.sample.spheres_per_element;
+  p.angularity = s.sample.angularity;
+  p.stiffness_ratio = s.material.stiffness_ratio;
+  p.contact_modulus = s.material.contact_modulus;
+  p.friction_deg = s.material.friction_deg;
+  return p;
+}
+
+Plan plan(const Settings& settings, const Targets& targets, const Parameters& start,
+          const std::vector<Evaluation>& history) {
+  settings.validate();
+  detail::require(std::isfinite(targets.phi_c_deg) && targets.phi_c_deg > 0 && targets.phi_c_deg < 90,
+                  "target phi_c_deg", targets.phi_c_deg, "(0, 90)");
+  detail::require(std::isfinite(targets.nu0) && targets.nu0 > -1 && targets.nu0 < 0.5, "target nu0", targets.nu0,
+                  "(-1, 0.5)");
+  detail::require(std::isfinite(targets.E0) && targets.E0 > 0, "target E0", targets.E0, "> 0 and finite");
+  detail::require(std::isfinite(targets.phi_peak_deg) && targets.phi_peak_deg > 0 && targets.phi_peak_deg < 90,
+                  "target phi_peak_deg", targets.phi_peak_deg, "(0, 90)");
+  detail::require(start.spheres_per_element == 2 || start.spheres_per_element == 3, "model (spheres per element)",
+                  start.spheres_per_element, "2 (2R) or 3 (3R)");
+
+  Plan out;
+  out.evaluated = static_cast<int>(history.size());
+  Parameters cur = start;
+  int best_index = -1;  // history entry holding `cur`, once one does
+  std::size_t pos = 0;
+
+  for (int si = 0; si < kStepCount; ++si) {
+    const Step step = static_cast<Step>(si);
+    const StepModel m = model_of(step);
+    StepSearch search(settings, targets, m);
+    StepOutcome outcome;
+    outcome.step = step;
+    outcome.target = m.reported(search.target());
+    // The previous step's best candidate is this step's first point: same parameters, no new job.
+    if (best_index >= 0) search.add(m.get(cur), true, history[best_index].macro, best_index);
+    out.step = step;
+    out.bounds_from = step == Step::ContactModulus ? best_index : -1;
+    for (;;) {
+      const bool can_switch =
+          step == Step::Angularity && settings.switch_to_3r && cur.spheres_per_element == 2;
+      const Decision d = search.decide(m.get(cur), can_switch);
+      if (d.finished && d.switch_model) {
+        outcome.note = "2R cannot reach phi_c = " + fmt(search.target()) + " deg in ang [" +
+                       fmt(settings.angularity.min) + ", " + fmt(settings.angularity.max) + "]: switched to 3R";
+        if (const Point* b = search.best()) m.set(cur, b->u);
+        cur.spheres_per_element = 3;
+        search.clear();
+        continue;
+      }
+      const Point* b = search.best();
+      if (b) {
+        Parameters p = cur;
+        m.set(p, b->u);
+        if (b->index >= 0) p = history[b->index].params;
+        outcome.best = p;
+        outcome.best_index = b->index;
+        outcome.reached = m.reported(b->measure);
+      } else {
+        outcome.best = cur;
+      }
+      if (d.finished) {
+        outcome.status = d.status;
+        if (!b) {
+          outcome.note = std::string(step_label(step)) + ": every candidate failed";
+          out.steps.push_back(outcome);
+          out.done = true;
+          out.failed = true;
+          out.best = cur;
+          out.best_index = best_index;
+          out.message = outcome.note;
+          return out;
+        }
+        const std::string n = step_note(m, d.status, outcome.best, search.target());
+        if (!n.empty()) outcome.note = outcome.note.empty() ? n : outcome.note + "; " + n;
+        cur = outcome.best;
+        best_index = outcome.best_index;
+        out.steps.push_back(outcome);
+        break;
+      }
+      // The next round, within the budget.
+      std::vector<Parameters> round;
+      for (double u : d.next_u) {
+        Parameters p = cur;
+        m.set(p, u);
+        round.push_back(p);
+      }
+      const std::size_t left = static_cast<std::size_t>(settings.budget) - std::min<std::size_t>(pos, settings.budget);
+      if (round.size() > left) round.resize(left);
+      if (round.empty()) {
+        outcome.status = StepStatus::Budget;
+        if (b) {
+          cur = outcome.best;
+          best_index = outcome.best_index;
+        }
+        out.steps.push_back(outcome);
+        out.done = true;
+        out.best = cur;
+        out.best_index = best_index;
+        out.message = "budget of " + std::to_string(settings.budget) + " jobs spent in step " + step_label(step);
+        return out;
+      }
+      // Replay: the history must hold this round, in this order.
+      std::size_t taken = 0;
+      for (; taken < round.size() && pos < history.size(); ++taken, ++pos) {
+        const Evaluation& ev = history[pos];
+        if (ev.step != step || !(ev.params == round[taken]))
+          throw std::invalid_argument("calibration history entry " + std::to_string(pos) + " (" +
+                                      step_label(ev.step) + ") is not the candidate this planner proposes there (" +
+                                      step_label(step) + ")");
+        search.add(m.get(ev.params), ev.ok, ev.macro, static_cast<int>(pos));
+      }
+      if (taken < round.size()) {
+        out.candidates.assign(round.begin() + static_cast<long>(taken), round.end());
+        outcome.status = StepStatus::Running;
+        out.steps.push_back(outcome);
+        out.best = b ? outcome.best : cur;
+        out.best_index = b ? outcome.best_index : best_index;
+        return out;
+      }
+    }
+  }
+  if (pos != history.size())
+    throw std::invalid_argument("calibration history has " + std::to_string(history.size() - pos) +
+                                " entries after the last step");
+  out.done = true;
+  out.best = cur;
+  out.best_index = best_index;
+  out.bounds_from = -1;
+  out.message = "calibrated in " + std::to_string(history.size()) + " jobs";
+  return out;
+}
+
+}  // namespace dem::calibration

@@ -1,0 +1,285 @@
+#include "campaign.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+
+#include "convert.hpp"
+#include "dem/experiment_csv.hpp"
+#include "dem/triaxial_analysis.hpp"
+#include "submission.hpp"
+
+namespace dem::server {
+namespace {
+
+using Code = RequestError::Code;
+
+RequestError invalid(const std::string& what) { return RequestError(Code::InvalidArgument, what); }
+
+std::string num(double v) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.10g", v);
+  return buf;
+}
+
+bool valid_experiment_name(const std::string& s) {
+  if (s.empty() || s.size() > 100) return false;
+  return std::all_of(s.begin(), s.end(), [](unsigned char c) {
+    return std::isalnum(c) || c == '.' || c == '_' || c == '-';
+  });
+}
+
+constexpr int kMinPoints = 5;
+constexpr int kMaxPoints = 100000;
+
+/// The history the planner has seen: every candidate of the rounds that have ended (only the last
+/// round can be unfinished: the next one is submitted once it has ended).
+std::vector<calibration::Evaluation> history_of(const CampaignRecord& r) {
+  int open_round = 0;
+  for (const v1::CampaignCandidate& c : r.candidates)
+    if (!is_terminal(c.job_state())) open_round = std::max(open_round, c.round());
+  std::vector<calibration::Evaluation> h;
+  for (const v1::CampaignCandidate& c : r.candidates) {
+    if (open_round > 0 && c.round() >= open_round) break;
+    calibration::Evaluation e;
+    e.step = wire::from_proto(c.step());
+    e.params = wire::from_proto(c.params());
+    e.ok = c.job_state() == v1::JOB_STATE_SUCCEEDED;
+    if (e.ok) e.macro = wire::from_proto(c.macro());
+    h.push_back(e);
+  }
+  return h;
+}
+
+calibration::Targets targets_of(const v1::Experiment& e) {
+  return calibration::targets_from(wire::from_proto(e.macro()));
+}
+
+calibration::Parameters start_of(const v1::CampaignSpec& spec) {
+  return calibration::parameters_of(wire::from_proto(spec.base()));
+}
+
+v1::JobSpec candidate_job(const v1::JobSpec& base, const calibration::Parameters& p) {
+  return wire::to_proto(calibration::candidate_spec(wire::from_proto(base), p));
+}
+
+}  // namespace
+
+v1::Experiment prepare_experiment(const v1::Experiment& in) {
+  if (!valid_experiment_name(in.name()))
+    throw invalid("experiment.name = \"" + in.name().substr(0, 100) +
+                  "\": allowed 1..100 characters of letters, digits, '.', '_', '-'");
+  if (!(std::isfinite(in.sigma3_pa()) && in.sigma3_pa() > 0.0 && in.sigma3_pa() <= 1e9))
+    throw invalid("experiment.sigma3_pa = " + num(in.sigma3_pa()) + ": allowed (0, 1e9] Pa");
+  if (!(std::isfinite(in.rd()) && in.rd() >= 0.0 && in.rd() <= 1.0))
+    throw invalid("experiment.rd = " + num(in.rd()) + ": allowed 0..1 (a fraction)");
+  if (in.points_size() < kMinPoints || in.points_size() > kMaxPoints)
+    throw invalid("experiment.points: " + std::to_string(in.points_size()) + " points: allowed " +
+                  std::to_string(kMinPoints) + ".." + std::to_string(kMaxPoints));
+  ExperimentCurve curve;
+  for (int i = 0; i < in.points_size(); ++i) {
+    const v1::ExperimentPoint& p = in.points(i);
+    const auto strain_ok = [](double v) { return std::isfinite(v) && v > -1.0 && v < 1.0; };
+    if (!strain_ok(p.eps1()) || !strain_ok(p.eps_v()))
+      throw invalid("experiment.points[" + std::to_string(i) + "]: eps1 = " + num(p.eps1()) + ", eps_v = " +
+                    num(p.eps_v()) + ": allowed -1 < strain < 1 (fractions)");
+    if (!(std::isfinite(p.q_pa()) && std::abs(p.q_pa()) <= 1e10))
+      throw invalid("experiment.points[" + std::to_string(i) + "].q_pa = " + num(p.q_pa()) + ": allowed |q| <= 1e10 Pa");
+    curve.eps1.push_back(p.eps1());
+    curve.q.push_back(p.q_pa());
+    curve.eps_v.push_back(p.eps_v());
+  }
+  v1::Experiment out = in;
+  try {
+    const MacroParameters m = analyse_triaxial(curve.to_triaxial(in.sigma3_pa()));
+    *out.mutable_macro() = wire::to_proto(m, 0.0);
+  } catch (const std::invalid_argument& e) {
+    throw invalid(std::string("experiment.points: ") + e.what());
+  }
+  return out;
+}
+
+v1::CampaignSpec complete_campaign_spec(const v1::CampaignSpec& in, const v1::Experiment& experiment,
+                                        const SubmissionLimits& limits) {
+  v1::CampaignSpec out = in;
+  v1::JobSpec& b = *out.mutable_base();
+  if (b.kind() != v1::JOB_KIND_UNSPECIFIED && b.kind() != v1::JOB_KIND_TRIAXIAL)
+    throw invalid("campaign.base.kind = " + std::to_string(b.kind()) + ": allowed triaxial (3) or unset");
+  b.set_kind(v1::JOB_KIND_TRIAXIAL);
+  if (!b.packing().empty())
+    throw invalid("campaign.base.packing: not allowed, a campaign prepares its samples at the experiment's RD");
+  if (b.has_bounds() || b.bounds_given())
+    throw invalid("campaign.base.bounds: not allowed, a campaign finds porosity bounds for each model");
+  b.set_rd(experiment.rd());
+  b.set_sigma3_pa(experiment.sigma3_pa());
+  if (b.triaxial().final_strain() == 0.0) {
+    double last = 0.0;
+    for (const v1::ExperimentPoint& p : experiment.points()) last = std::max(last, p.eps1());
+    b.mutable_triaxial()->set_final_strain(last);
+  }
+  calibration::Settings settings = wire::from_proto(in.settings());
+  const calibration::Parameters start = start_of(out);
+  try {
+    calibration::plan(settings, targets_of(experiment), start, {});  // settings, targets and start
+  } catch (const std::invalid_argument& e) {
+    throw invalid(std::string("campaign: ") + e.what());
+  }
+  *out.mutable_settings() = wire::to_proto(settings);
+  // Every job the campaign may submit is valid: the start and each parameter at its range ends.
+  std::vector<calibration::Parameters> corners{start};
+  const auto vary = [&](auto set) {
+    for (int end = 0; end < 2; ++end) {
+      calibration::Parameters p = start;
+      set(p, end == 1);
+      corners.push_back(p);
+    }
+  };
+  vary([&](calibration::Parameters& p, bool hi) { p.angularity = hi ? settings.angularity.max : settings.angularity.min; });
+  vary([&](calibration::Parameters& p, bool hi) {
+    p.stiffness_ratio = hi ? settings.stiffness_ratio.max : settings.stiffness_ratio.min;
+  });
+  vary([&](calibration::Parameters& p, bool hi) {
+    p.contact_modulus = hi ? settings.contact_modulus.max : settings.contact_modulus.min;
+  });
+  vary([&](calibration::Parameters& p, bool hi) { p.friction_deg = hi ? settings.friction_deg.max : settings.friction_deg.min; });
+  if (settings.switch_to_3r && start.spheres_per_element == 2) {
+    calibration::Parameters p = start;
+    p.spheres_per_element = 3;
+    corners.push_back(p);
+  }
+  for (const calibration::Parameters& p : corners) {
+    try {
+      validate_submission(candidate_job(out.base(), p), {}, limits);
+    } catch (const RequestError& e) {
+      throw invalid(std::string("campaign candidate (model ") + std::to_string(p.spheres_per_element) + "R, ang " +
+                    num(p.angularity) + ", alpha " + num(p.stiffness_ratio) + ", E_c " + num(p.contact_modulus) +
+                    " Pa, phi_mu " + num(p.friction_deg) + " deg): " + e.what());
+    }
+  }
+  return out;
+}
+
+CampaignState campaign_state(const CampaignRecord& r, const v1::Experiment& experiment) {
+  CampaignState st;
+  st.plan = calibration::plan(wire::from_proto(r.spec.settings()), targets_of(experiment), start_of(r.spec),
+                              history_of(r));
+  const calibration::Plan& p = st.plan;
+  v1::Campaign& v = st.view;
+  v.set_id(r.id);
+  v.set_name("campaigns/" + std::to_string(r.id));
+  *v.mutable_spec() = r.spec;
+  v.set_state(r.state);
+  v.set_step(wire::to_proto(p.step));
+  for (const v1::CampaignCandidate& c : r.candidates) *v.add_candidates() = c;
+  const auto job_of = [&](int index) -> std::int64_t {
+    return index >= 0 && index < static_cast<int>(r.candidates.size()) ? r.candidates[index].job_id() : 0;
+  };
+  *v.mutable_best() = wire::to_proto(p.best);
+  v.set_best_job_id(job_of(p.best_index));
+  for (const calibration::StepOutcome& o : p.steps) {
+    v1::CampaignStepOutcome& w = *v.add_steps();
+    w.set_step(wire::to_proto(o.step));
+    w.set_status(calibration::step_status_name(o.status));
+    *w.mutable_best() = wire::to_proto(o.best);
+    w.set_best_job_id(job_of(o.best_index));
+    w.set_target(o.target);
+    w.set_reached(o.reached);
+    w.set_note(o.note);
+  }
+  if (!r.message.empty()) {
+    v.set_message(r.message);
+  } else if (r.state == v1::CAMPAIGN_STATE_RUNNING) {
+    v.set_message(std::string("step ") + calibration::step_label(p.step) + ", round " + std::to_string(r.rounds) +
+                  ": " + std::to_string(p.candidates.size()) + " candidates running");
+  }
+  v.set_create_time_ms(r.create_time_ms);
+  v.set_end_time_ms(r.end_time_ms);
+  v.set_owner(r.owner);
+  v.set_sweep("campaign-" + std::to_string(r.id));
+  v.set_rounds(r.rounds);
+  *v.mutable_target() = experiment.macro();
+  return st;
+}
+
+// --- CampaignDriver ---------------------------------------------------------------------------------
+
+CampaignDriver::CampaignDriver(Store& store, Log log, std::chrono::milliseconds poll)
+    : store_(store), log_(std::move(log)), poll_(poll), thread_([this] { run(); }) {}
+
+CampaignDriver::~CampaignDriver() {
+  {
+    std::lock_guard lock(mu_);
+    stop_ = true;
+  }
+  cv_.notify_all();
+  thread_.join();
+}
+
+void CampaignDriver::wake() {
+  {
+    std::lock_guard lock(mu_);
+    woken_ = true;
+  }
+  cv_.notify_all();
+}
+
+void CampaignDriver::run() {
+  std::unique_lock lock(mu_);
+  while (!stop_) {
+    woken_ = false;
+    lock.unlock();
+    advance_all();
+    lock.lock();
+    cv_.wait_for(lock, poll_, [this] { return woken_ || stop_; });
+  }
+}
+
+void CampaignDriver::advance_all() {
+  try {
+    for (std::int64_t id : store_.running_campaigns()) advance(id);
+  } catch (const std::exception& e) {
+    // The database failed: say so and try again on the next pass.
+    if (log_) log_(std::string("campaigns: ") + e.what());
+  }
+}
+
+void CampaignDriver::advance(std::int64_t id) {
+  const CampaignRecord r = store_.campaign(id);
+  if (r.state != v1::CAMPAIGN_STATE_RUNNING) return;
+  for (const v1::CampaignCandidate& c : r.candidates)
+    if (!is_terminal(c.job_state())) return;  // the round is still running
+  const v1::Experiment experiment = store_.experiment(r.spec.experiment());
+  CampaignState st;
+  try {
+    st = campaign_state(r, experiment);
+  } catch (const std::invalid_argument& e) {
+    store_.finish_campaign(id, v1::CAMPAIGN_STATE_FAILED, std::string("cannot plan: ") + e.what());
+    return;
+  }
+  const calibration::Plan& p = st.plan;
+  if (p.done) {
+    store_.finish_campaign(id, p.failed ? v1::CAMPAIGN_STATE_FAILED : v1::CAMPAIGN_STATE_SUCCEEDED, p.message);
+    return;
+  }
+  std::vector<CampaignRoundEntry> round;
+  for (const calibration::Parameters& c : p.candidates) {
+    CampaignRoundEntry e;
+    e.step = wire::to_proto(p.step);
+    e.params = wire::to_proto(c);
+    e.spec = candidate_job(r.spec.base(), c);
+    if (p.bounds_from >= 0) {
+      // Step (c): E_c does not change the porosity bounds (Table 1): reuse those of step (b)'s best.
+      *e.spec.mutable_bounds() = store_.get_job(r.candidates.at(p.bounds_from).job_id()).bounds();
+      e.spec.set_bounds_given(false);
+    }
+    round.push_back(std::move(e));
+  }
+  try {
+    store_.add_campaign_round(id, static_cast<int>(r.candidates.size()), round);
+  } catch (const RequestError& e) {
+    store_.finish_campaign(id, v1::CAMPAIGN_STATE_FAILED,
+                           "round " + std::to_string(r.rounds + 1) + " could not be submitted: " + e.what());
+  }
+}
+
+}  // namespace dem::server

@@ -1,0 +1,52 @@
+#pragma once
+// A calibration campaign run in-process, the way the server's CampaignDriver runs it: plan, run each
+// candidate's triaxial job (run_job), record, plan again; step (c) reuses the porosity bounds of the
+// planner's bounds_from candidate. Tests use it as the reference a service campaign must reproduce.
+#include <cstdio>
+#include <exception>
+#include <vector>
+
+#include "dem/calibration.hpp"
+#include "dem/job.hpp"
+
+namespace dem::test {
+
+struct InProcessCampaign {
+  calibration::Plan plan;
+  std::vector<calibration::Evaluation> history;
+  std::vector<JobOutcome> outcomes;  ///< one per history entry (empty for a failed job)
+};
+
+inline InProcessCampaign run_campaign_in_process(const calibration::Settings& settings,
+                                                 const calibration::Targets& targets, const JobSpec& base,
+                                                 bool print = true) {
+  InProcessCampaign c;
+  const calibration::Parameters start = calibration::parameters_of(base);
+  for (;;) {
+    c.plan = calibration::plan(settings, targets, start, c.history);
+    if (c.plan.done) return c;
+    for (const calibration::Parameters& p : c.plan.candidates) {
+      JobSpec spec = calibration::candidate_spec(base, p);
+      if (c.plan.bounds_from >= 0) spec.bounds = c.outcomes.at(c.plan.bounds_from).bounds;
+      calibration::Evaluation e;
+      e.step = c.plan.step;
+      e.params = p;
+      try {
+        c.outcomes.push_back(run_job(spec));
+        e.ok = true;
+        e.macro = c.outcomes.back().triaxial->macro;
+      } catch (const std::exception& ex) {
+        c.outcomes.emplace_back();
+        if (print) std::printf("candidate failed: %s\n", ex.what());
+      }
+      if (print)
+        std::printf("%-18s %dR ang %.3f alpha %.3f E_c %.4g phi_mu %.2f -> phi_c %.2f nu0 %.3f E0 %.4g phi_peak %.2f\n",
+                    calibration::step_label(e.step), p.spheres_per_element, p.angularity, p.stiffness_ratio,
+                    p.contact_modulus, p.friction_deg, e.macro.phi_c_deg, e.macro.nu0, e.macro.E0,
+                    e.macro.phi_peak_deg);
+      c.history.push_back(e);
+    }
+  }
+}
+
+}  // namespace dem::test

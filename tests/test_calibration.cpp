@@ -1,0 +1,338 @@
+// The calibration planner (dem/calibration.hpp): the paper's four steps against analytic models whose
+// answer is known, the 2R -> 3R switch, ranges, budget, failures, the replay contract, and a small
+// self-consistency campaign on the DEM itself.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "dem/calibration.hpp"
+#include "calibration_support.hpp"
+#include "dem/job.hpp"
+
+namespace {
+
+using dem::MacroParameters;
+using dem::calibration::Evaluation;
+using dem::calibration::Parameters;
+using dem::calibration::Plan;
+using dem::calibration::Settings;
+using dem::calibration::Step;
+using dem::calibration::StepStatus;
+using dem::calibration::Targets;
+
+using Model = std::function<std::optional<MacroParameters>(const Parameters&)>;
+
+/// A driver like the server's: evaluate each proposed round, append, plan again.
+Plan drive(const Settings& s, const Targets& t, const Parameters& start, const Model& model,
+           std::vector<Evaluation>* history_out = nullptr, int* rounds = nullptr) {
+  std::vector<Evaluation> history;
+  int r = 0;
+  for (;;) {
+    const Plan p = dem::calibration::plan(s, t, start, history);
+    if (p.done) {
+      if (history_out) *history_out = history;
+      if (rounds) *rounds = r;
+      return p;
+    }
+    EXPECT_FALSE(p.candidates.empty());
+    EXPECT_LE(static_cast<int>(p.candidates.size()), s.candidates_per_round);
+    ++r;
+    for (const Parameters& c : p.candidates) {
+      Evaluation e;
+      e.step = p.step;
+      e.params = c;
+      const auto m = model(c);
+      e.ok = m.has_value();
+      if (m) e.macro = *m;
+      history.push_back(e);
+    }
+    if (r > 400) {
+      ADD_FAILURE() << "no end after 400 rounds";
+      return p;
+    }
+  }
+}
+
+// Analytic trends with the signs of the paper's Table 1: phi_c rises with ang (more with 3R), nu0
+// falls with alpha, E0 proportional to E_c, phi_peak rises with phi_mu; weak cross-dependences so
+// that the sequential steps matter.
+MacroParameters analytic(const Parameters& p) {
+  MacroParameters m;
+  const double model = p.spheres_per_element == 3 ? 4.0 : 0.0;
+  m.phi_c_deg = 22.0 + model + 7.0 * p.angularity + 0.02 * (p.friction_deg - 25.0);
+  m.nu0 = 0.32 - 0.25 * p.stiffness_ratio + 0.01 * p.angularity;
+  m.E0 = 0.02 * p.contact_modulus * (1.0 + 0.5 * p.stiffness_ratio);
+  m.phi_peak_deg = m.phi_c_deg + 0.35 * (p.friction_deg - 15.0) + 0.5 * p.angularity;
+  return m;
+}
+
+Targets targets_of(const MacroParameters& m) { return dem::calibration::targets_from(m); }
+
+Parameters params(int model, double ang, double alpha, double ec, double phi) {
+  Parameters p;
+  p.spheres_per_element = model;
+  p.angularity = ang;
+  p.stiffness_ratio = alpha;
+  p.contact_modulus = ec;
+  p.friction_deg = phi;
+  return p;
+}
+
+TEST(CalibrationPlanner, RecoversKnownParametersOfAnAnalyticModel) {
+  const Parameters truth = params(2, 0.9, 0.3, 400e6, 28.0);
+  const Targets t = targets_of(analytic(truth));
+  Settings s;
+  s.budget = 60;
+  s.candidates_per_round = 3;
+  int rounds = 0;
+  std::vector<Evaluation> h;
+  const Plan p = drive(s, t, params(2, 0.4, 0.1, 800e6, 20.0), analytic, &h, &rounds);
+  ASSERT_TRUE(p.done);
+  EXPECT_FALSE(p.failed);
+  ASSERT_EQ(p.steps.size(), 4u);
+  for (const auto& o : p.steps) EXPECT_EQ(o.status, StepStatus::Converged) << step_label(o.step);
+  const MacroParameters got = analytic(p.best);
+  // Each target within its tolerance (the later steps do not undo the earlier ones much: small
+  // cross-dependences in this model).
+  EXPECT_NEAR(got.nu0, t.nu0, s.tolerance_nu0);
+  EXPECT_NEAR(got.E0 / t.E0, 1.0, s.tolerance_E0);
+  EXPECT_NEAR(got.phi_peak_deg, t.phi_peak_deg, s.tolerance_phi_peak_deg);
+  EXPECT_NEAR(got.phi_c_deg, t.phi_c_deg, s.tolerance_phi_c_deg + 0.02 * 10);  // phi_mu moved phi_c
+  // The parameters, within what the tolerances allow: dphi_c/dang = 7 -> 0.5/7 = 0.07, and so on.
+  EXPECT_EQ(p.best.spheres_per_element, 2);
+  EXPECT_NEAR(p.best.angularity, truth.angularity, 0.1);
+  EXPECT_NEAR(p.best.stiffness_ratio, truth.stiffness_ratio, 0.02 / 0.25 + 0.01);
+  EXPECT_NEAR(p.best.contact_modulus / truth.contact_modulus, 1.0, 0.08);
+  EXPECT_NEAR(p.best.friction_deg, truth.friction_deg, 0.5 / 0.35 + 0.5);
+  EXPECT_LE(p.evaluated, s.budget);
+  std::printf("analytic campaign: %d jobs in %d rounds; ang %.3f alpha %.3f E_c %.4g phi_mu %.2f\n", p.evaluated,
+              rounds, p.best.angularity, p.best.stiffness_ratio, p.best.contact_modulus, p.best.friction_deg);
+}
+
+TEST(CalibrationPlanner, ContactModulusStepUsesTheLinearTrendAndReusesBounds) {
+  const Parameters truth = params(2, 0.5, 0.1, 3e9, 25.0);
+  const Targets t = targets_of(analytic(truth));
+  Settings s;
+  s.candidates_per_round = 1;
+  s.budget = 100;
+  std::vector<Evaluation> h;
+  const Plan p = drive(s, t, params(2, 0.5, 0.1, 50e6, 25.0), analytic, &h);
+  ASSERT_TRUE(p.done);
+  int ec_jobs = 0;
+  for (const auto& e : h) ec_jobs += e.step == Step::ContactModulus;
+  // E0 is proportional to E_c here: the prior slope d lnE0 / d lnE_c = 1 lands in one job.
+  EXPECT_EQ(ec_jobs, 1);
+  EXPECT_NEAR(p.best.contact_modulus / truth.contact_modulus, 1.0, 1e-9);
+  // While step (c) runs, its candidates must take the porosity bounds of step (b)'s best job.
+  std::vector<Evaluation> prefix;
+  for (const auto& e : h) {
+    if (e.step == Step::ContactModulus) break;
+    prefix.push_back(e);
+  }
+  const Plan mid = dem::calibration::plan(s, t, params(2, 0.5, 0.1, 50e6, 25.0), prefix);
+  ASSERT_FALSE(mid.done);
+  EXPECT_EQ(mid.step, Step::ContactModulus);
+  ASSERT_GE(mid.bounds_from, 0);
+  EXPECT_EQ(h[mid.bounds_from].params.stiffness_ratio, mid.candidates.at(0).stiffness_ratio);
+  EXPECT_EQ(h[mid.bounds_from].params.angularity, mid.candidates.at(0).angularity);
+  EXPECT_EQ(h[mid.bounds_from].params.friction_deg, mid.candidates.at(0).friction_deg);
+  const Plan first = dem::calibration::plan(s, t, params(2, 0.5, 0.1, 50e6, 25.0), {});
+  EXPECT_EQ(first.bounds_from, -1);
+}
+
+TEST(CalibrationPlanner, SwitchesFrom2RTo3RWhenPhiCIsOutOfReach) {
+  // 2R reaches at most 22 + 7 * 1.4 = 31.8 deg; the target needs 3R.
+  const Parameters truth = params(3, 1.2, 0.2, 500e6, 25.0);
+  const Targets t = targets_of(analytic(truth));
+  ASSERT_GT(t.phi_c_deg, 31.8 + 1.0);
+  Settings s;
+  s.budget = 80;
+  const Plan p = drive(s, t, params(2, 0.6, 0.2, 500e6, 25.0), analytic);
+  ASSERT_TRUE(p.done);
+  EXPECT_EQ(p.best.spheres_per_element, 3);
+  EXPECT_NE(p.steps.at(0).note.find("switched to 3R"), std::string::npos) << p.steps.at(0).note;
+  EXPECT_EQ(p.steps.at(0).status, StepStatus::Converged);
+  EXPECT_NEAR(p.best.angularity, truth.angularity, 0.1);
+
+  // Without the switch, step (a) ends out of range at the top of the range and the campaign goes on.
+  s.switch_to_3r = false;
+  const Plan q = drive(s, t, params(2, 0.6, 0.2, 500e6, 25.0), analytic);
+  ASSERT_TRUE(q.done);
+  EXPECT_EQ(q.best.spheres_per_element, 2);
+  EXPECT_EQ(q.steps.at(0).status, StepStatus::OutOfRange);
+  EXPECT_DOUBLE_EQ(q.best.angularity, s.angularity.max);
+  EXPECT_EQ(q.steps.size(), 4u);
+}
+
+TEST(CalibrationPlanner, BudgetEndsTheCampaignWithTheBestSoFar) {
+  const Targets t = targets_of(analytic(params(2, 0.9, 0.3, 400e6, 28.0)));
+  Settings s;
+  s.budget = 5;
+  s.candidates_per_round = 2;
+  std::vector<Evaluation> h;
+  const Plan p = drive(s, t, params(2, 0.2, 0.1, 800e6, 20.0), analytic, &h);
+  ASSERT_TRUE(p.done);
+  EXPECT_EQ(static_cast<int>(h.size()), 5);
+  EXPECT_EQ(p.steps.back().status, StepStatus::Budget);
+  EXPECT_NE(p.message.find("budget of 5 jobs"), std::string::npos) << p.message;
+  // The best so far is the evaluated candidate nearest the running step's target.
+  ASSERT_GE(p.best_index, 0);
+  EXPECT_EQ(p.best, h[p.best_index].params);
+}
+
+TEST(CalibrationPlanner, FailedCandidatesAreNotProposedAgain) {
+  const Parameters truth = params(2, 0.9, 0.3, 400e6, 28.0);
+  const Targets t = targets_of(analytic(truth));
+  Settings s;
+  s.budget = 80;
+  s.candidates_per_round = 2;
+  // Every candidate with alpha above 0.5 "fails" (its job fails).
+  const Model flaky = [](const Parameters& p) -> std::optional<MacroParameters> {
+    if (p.stiffness_ratio > 0.5) return std::nullopt;
+    return analytic(p);
+  };
+  std::vector<Evaluation> h;
+  const Plan p = drive(s, t, params(2, 0.4, 0.1, 800e6, 20.0), flaky, &h);
+  ASSERT_TRUE(p.done);
+  EXPECT_FALSE(p.failed);
+  for (std::size_t i = 0; i < h.size(); ++i)
+    for (std::size_t j = 0; j < i; ++j) EXPECT_FALSE(h[i].params == h[j].params) << i << " repeats " << j;
+  EXPECT_NEAR(analytic(p.best).nu0, t.nu0, s.tolerance_nu0);
+
+  // A step whose every candidate fails ends the campaign as failed, saying which step.
+  const Model broken = [](const Parameters&) -> std::optional<MacroParameters> { return std::nullopt; };
+  const Plan f = drive(s, t, params(2, 0.4, 0.1, 800e6, 20.0), broken);
+  EXPECT_TRUE(f.done);
+  EXPECT_TRUE(f.failed);
+  EXPECT_NE(f.message.find("ang -> phi_c"), std::string::npos) << f.message;
+}
+
+TEST(CalibrationPlanner, NoisyModelStillLandsWithinToleranceOfTheTargets) {
+  // Deterministic pseudo-noise of DEM size (+-0.3 deg on angles, +-0.01 on nu0, 3% on E0).
+  const auto noisy = [](const Parameters& p) -> std::optional<MacroParameters> {
+    MacroParameters m = analytic(p);
+    const double r = std::sin(1e3 * p.angularity + 37 * p.stiffness_ratio + 1e-7 * p.contact_modulus + p.friction_deg);
+    m.phi_c_deg += 0.3 * r;
+    m.nu0 += 0.01 * r;
+    m.E0 *= 1.0 + 0.03 * r;
+    m.phi_peak_deg += 0.3 * r;
+    return m;
+  };
+  const Targets t = targets_of(analytic(params(2, 0.7, 0.25, 600e6, 30.0)));
+  Settings s;
+  s.budget = 60;
+  const Plan p = drive(s, t, params(2, 0.3, 0.1, 800e6, 20.0), noisy);
+  ASSERT_TRUE(p.done);
+  for (const auto& o : p.steps) EXPECT_EQ(o.status, StepStatus::Converged) << step_label(o.step) << ": " << o.note;
+  const MacroParameters got = *noisy(p.best);
+  EXPECT_NEAR(got.phi_peak_deg, t.phi_peak_deg, s.tolerance_phi_peak_deg);
+  EXPECT_NEAR(got.E0 / t.E0, 1.0, s.tolerance_E0);
+}
+
+TEST(CalibrationPlanner, ReplayIsDeterministicAndRefusesAForeignHistory) {
+  const Targets t = targets_of(analytic(params(2, 0.9, 0.3, 400e6, 28.0)));
+  Settings s;
+  s.candidates_per_round = 3;
+  const Parameters start = params(2, 0.4, 0.1, 800e6, 20.0);
+  std::vector<Evaluation> h;
+  const Plan full = drive(s, t, start, analytic, &h);
+  // Any prefix of whole rounds replays to the same next round as the first time.
+  for (std::size_t n = 0; n <= h.size(); ++n) {
+    const std::vector<Evaluation> prefix(h.begin(), h.begin() + static_cast<long>(n));
+    const Plan p = dem::calibration::plan(s, t, start, prefix);
+    if (n == h.size()) {
+      EXPECT_TRUE(p.done);
+      EXPECT_EQ(p.best, full.best);
+    } else {
+      ASSERT_FALSE(p.done) << n;
+      EXPECT_EQ(p.candidates.front(), h[n].params) << n;
+    }
+  }
+  // A history the planner did not propose is refused (e.g. the wrong start or an edited entry).
+  std::vector<Evaluation> edited = h;
+  edited.at(1).params.angularity += 0.05;
+  EXPECT_THROW(dem::calibration::plan(s, t, start, edited), std::invalid_argument);
+  std::vector<Evaluation> longer = h;
+  longer.push_back(h.back());
+  EXPECT_THROW(dem::calibration::plan(s, t, start, longer), std::invalid_argument);
+}
+
+TEST(CalibrationPlanner, BadSettingsNameTheField) {
+  const Targets t = targets_of(analytic(params(2, 0.9, 0.3, 400e6, 28.0)));
+  const auto message = [&](const std::function<void(Settings&)>& change) {
+    Settings s;
+    change(s);
+    try {
+      dem::calibration::plan(s, t, params(2, 0.4, 0.1, 800e6, 20.0), {});
+    } catch (const std::invalid_argument& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  EXPECT_NE(message([](Settings& s) { s.budget = 0; }).find("budget = 0"), std::string::npos);
+  EXPECT_NE(message([](Settings& s) { s.candidates_per_round = 40; }).find("candidates_per_round = 40"),
+            std::string::npos);
+  EXPECT_NE(message([](Settings& s) { s.angularity = {1.0, 0.5}; }).find("angularity.max = 0.5"), std::string::npos);
+  EXPECT_NE(message([](Settings& s) { s.tolerance_E0 = -1; }).find("tolerance_E0 = -1"), std::string::npos);
+  Targets bad = t;
+  bad.E0 = 0;
+  EXPECT_THROW(dem::calibration::plan(Settings{}, bad, params(2, 0.4, 0.1, 800e6, 20.0), {}), std::invalid_argument);
+  EXPECT_THROW(dem::calibration::plan(Settings{}, t, params(4, 0.4, 0.1, 800e6, 20.0), {}), std::invalid_argument);
+}
+
+// Self-consistency on the DEM itself: a synthetic "experiment" is the model's own triaxial test at
+// known parameters (2R, 150 elements, E_c 10 MPa at sigma3 20 kPa, 6% axial strain: small and soft so
+// that one job takes seconds); a campaign started elsewhere must come back to those parameters.
+// Each candidate is a real run_job, with the same seed as the experiment (common random numbers),
+// and step (c) reuses step (b)'s porosity bounds as the server does.
+TEST(CalibrationDem, SyntheticExperimentIsCalibratedBackToItsParameters) {
+  dem::JobSpec base;
+  base.kind = dem::JobKind::Triaxial;
+  base.sample.elements = 150;
+  base.sample.seed = 5;
+  base.sample.threads = 2;
+  base.material.friction_deg = 25.0;
+  base.refd.growth_rate = 1e-3;
+  base.refd.friction_steps = 5;
+  base.rd = 0.5;
+  base.sigma3 = 20e3;
+  base.triaxial.inertial_number = 2e-3;
+  base.triaxial.final_strain = 0.06;
+  base.triaxial.sample_interval = 2e-3;
+  base.triaxial.initial_sample_interval = 5e-4;
+  const Parameters truth = params(2, 0.8, 0.3, 10e6, 25.0);
+  const dem::JobOutcome experiment = dem::run_job(dem::calibration::candidate_spec(base, truth));
+  ASSERT_TRUE(experiment.triaxial.has_value());
+  const MacroParameters target = experiment.triaxial->macro;
+  std::printf("experiment: E0 %.4g nu0 %.3f phi_peak %.2f phi_c %.2f psi %.2f\n", target.E0, target.nu0,
+              target.phi_peak_deg, target.phi_c_deg, target.psi_deg);
+
+  Settings s;
+  s.candidates_per_round = 2;
+  s.budget = 24;
+  s.tolerance_phi_c_deg = 0.5;
+  s.tolerance_nu0 = 0.02;
+  s.tolerance_E0 = 0.05;
+  s.tolerance_phi_peak_deg = 0.5;
+  s.angularity = {0.2, 1.4};
+  s.switch_to_3r = false;
+  dem::JobSpec start = dem::calibration::candidate_spec(base, params(2, 0.5, 0.45, 15e6, 30.0));
+  const dem::test::InProcessCampaign c = dem::test::run_campaign_in_process(s, targets_of(target), start);
+  const Plan& p = c.plan;
+  ASSERT_TRUE(p.done);
+  ASSERT_FALSE(p.failed) << p.message;
+  for (const auto& o : p.steps)
+    std::printf("step %-18s %-16s reached %.4g (target %.4g) %s\n", dem::calibration::step_label(o.step),
+                dem::calibration::step_status_name(o.status), o.reached, o.target, o.note.c_str());
+  std::printf("calibrated in %d jobs: ang %.3f alpha %.3f E_c %.4g phi_mu %.2f (truth 0.8 0.3 1e7 25)\n",
+              p.evaluated, p.best.angularity, p.best.stiffness_ratio, p.best.contact_modulus, p.best.friction_deg);
+  EXPECT_NEAR(p.best.angularity, truth.angularity, 0.3);
+  EXPECT_NEAR(p.best.stiffness_ratio, truth.stiffness_ratio, 0.15);
+  EXPECT_NEAR(p.best.contact_modulus / truth.contact_modulus, 1.0, 0.15);
+  EXPECT_NEAR(p.best.friction_deg, truth.friction_deg, 3.0);
+}
+
+}  // namespace

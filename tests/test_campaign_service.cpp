@@ -1,0 +1,198 @@
+// Experiments and calibration campaigns through the service (issue 7): dem-server and dem-workers as
+// real processes on loopback, called over real gRPC. The campaign is checked against the same
+// campaign run in-process (tests/calibration_support.hpp): jobs are bit-identical in both, so the
+// service must propose the same candidates and reach the same result, also across a server SIGKILL.
+#include <grpcpp/grpcpp.h>
+
+#include <cmath>
+
+#include "calibration_support.hpp"
+#include "convert.hpp"
+#include "dem/triaxial_analysis.hpp"
+#include "dem/v1/dem.grpc.pb.h"
+#include "service_fixture.hpp"
+
+namespace {
+
+using namespace service_test;
+namespace v1 = dem::v1;
+
+/// A drained test: a hyperbolic q(eps1) with a peak and softening to a plateau, contraction then
+/// dilation (eps_v dilation positive), sigma3 20 kPa, 4% axial strain.
+v1::Experiment analytic_experiment(const std::string& name, int points = 201) {
+  v1::Experiment e;
+  e.set_name(name);
+  e.set_sigma3_pa(20e3);
+  e.set_rd(0.5);
+  e.set_source("analytic");
+  for (int i = 0; i < points; ++i) {
+    const double eps = 0.04 * i / (points - 1);
+    const double q_peak = 22e3 * eps / (0.004 + eps);
+    const double q = q_peak * (1.0 - 0.15 * eps / 0.04);
+    v1::ExperimentPoint* p = e.add_points();
+    p->set_eps1(eps);
+    p->set_q_pa(q);
+    p->set_eps_v(-0.4 * eps + 12.0 * eps * eps);
+  }
+  return e;
+}
+
+/// The candidates' base: soft, small and short, so that one job takes a few seconds.
+dem::JobSpec campaign_base() {
+  dem::JobSpec b;
+  b.kind = dem::JobKind::Triaxial;
+  b.sample.spheres_per_element = 2;
+  b.sample.angularity = 0.6;
+  b.sample.elements = 150;
+  b.sample.seed = 5;
+  b.material.contact_modulus = 10e6;
+  b.material.stiffness_ratio = 0.3;
+  b.material.friction_deg = 25.0;
+  b.refd.growth_rate = 1e-3;
+  b.refd.friction_steps = 5;
+  b.triaxial.inertial_number = 2e-3;
+  b.triaxial.sample_interval = 2e-3;
+  b.triaxial.initial_sample_interval = 5e-4;
+  return b;
+}
+
+class CampaignServiceTest : public ServiceTest {
+ protected:
+  std::unique_ptr<v1::JobService::Stub> stub() {
+    return v1::JobService::NewStub(grpc::CreateChannel(address_, grpc::InsecureChannelCredentials()));
+  }
+  static std::unique_ptr<grpc::ClientContext> context(std::chrono::seconds timeout = 30s) {
+    auto c = std::make_unique<grpc::ClientContext>();
+    c->set_deadline(std::chrono::system_clock::now() + timeout);
+    return c;
+  }
+  v1::Campaign get_campaign(std::int64_t id) {
+    v1::GetCampaignRequest req;
+    req.set_id(id);
+    v1::Campaign c;
+    const grpc::Status s = stub()->GetCampaign(context().get(), req, &c);
+    if (!s.ok()) throw std::runtime_error("GetCampaign: " + s.error_message());
+    return c;
+  }
+};
+
+TEST_F(CampaignServiceTest, ImportsAnExperimentWithItsMacroParametersAndRefusesBadOnes) {
+  start_server();
+  const v1::Experiment e = analytic_experiment("ticino-like.rd50");
+  v1::ImportExperimentRequest req;
+  *req.mutable_experiment() = e;
+  v1::Experiment stored;
+  ASSERT_TRUE(stub()->ImportExperiment(context().get(), req, &stored).ok());
+  // The same definitions as for simulations: analyse_triaxial on sigma1 = q + sigma3.
+  dem::TriaxialCurve curve;
+  for (const auto& p : e.points()) {
+    curve.eps1.push_back(p.eps1());
+    curve.eps_v.push_back(p.eps_v());
+    curve.sigma1.push_back(p.q_pa() + e.sigma3_pa());
+    curve.sigma3.push_back(e.sigma3_pa());
+  }
+  const dem::MacroParameters m = dem::analyse_triaxial(curve);
+  EXPECT_DOUBLE_EQ(stored.macro().e0_pa(), m.E0);
+  EXPECT_DOUBLE_EQ(stored.macro().nu0(), m.nu0);
+  EXPECT_DOUBLE_EQ(stored.macro().phi_peak_deg(), m.phi_peak_deg);
+  EXPECT_DOUBLE_EQ(stored.macro().phi_c_deg(), m.phi_c_deg);
+  EXPECT_DOUBLE_EQ(stored.macro().psi_deg(), m.psi_deg);
+  // Hand check of E0: q ~ 22e3 eps / 0.004 at the start -> 5.5 MPa (the fit's curvature: within 5%).
+  EXPECT_NEAR(stored.macro().e0_pa(), 22e3 / 0.004, 0.05 * 22e3 / 0.004);
+
+  v1::Experiment again;
+  grpc::Status s = stub()->ImportExperiment(context().get(), req, &again);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::ALREADY_EXISTS) << s.error_message();
+
+  v1::ImportExperimentRequest bad;
+  *bad.mutable_experiment() = analytic_experiment("too-short", 4);
+  s = stub()->ImportExperiment(context().get(), bad, &again);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_NE(s.error_message().find("experiment.points"), std::string::npos) << s.error_message();
+  *bad.mutable_experiment() = analytic_experiment("bad/name");
+  s = stub()->ImportExperiment(context().get(), bad, &again);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_NE(s.error_message().find("experiment.name"), std::string::npos) << s.error_message();
+
+  v1::ListExperimentsResponse list;
+  ASSERT_TRUE(stub()->ListExperiments(context().get(), {}, &list).ok());
+  ASSERT_EQ(list.experiments_size(), 1);
+  EXPECT_EQ(list.experiments(0).name(), "ticino-like.rd50");
+  EXPECT_EQ(list.experiments(0).points_size(), 0) << "listings leave the points out";
+
+  // A campaign on an unknown experiment, or with bad settings, is refused and nothing is stored.
+  v1::StartCampaignRequest start;
+  start.mutable_spec()->set_experiment("nope");
+  *start.mutable_spec()->mutable_base() = dem::wire::to_proto(campaign_base());
+  v1::Campaign c;
+  s = stub()->StartCampaign(context().get(), start, &c);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::NOT_FOUND) << s.error_message();
+  start.mutable_spec()->set_experiment("ticino-like.rd50");
+  start.mutable_spec()->mutable_settings()->set_budget(5000);
+  s = stub()->StartCampaign(context().get(), start, &c);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_NE(s.error_message().find("budget = 5000"), std::string::npos) << s.error_message();
+  v1::ListCampaignsResponse campaigns;
+  ASSERT_TRUE(stub()->ListCampaigns(context().get(), {}, &campaigns).ok());
+  EXPECT_EQ(campaigns.campaigns_size(), 0);
+}
+
+TEST_F(CampaignServiceTest, ACampaignInterruptedByAServerRestartFinishesWithTheSameResult) {
+  const int port = closed_port();
+  start_server(port);
+  v1::ImportExperimentRequest req;
+  *req.mutable_experiment() = analytic_experiment("restart");
+  v1::Experiment experiment;
+  ASSERT_TRUE(stub()->ImportExperiment(context().get(), req, &experiment).ok());
+
+  v1::StartCampaignRequest start;
+  start.mutable_spec()->set_experiment("restart");
+  *start.mutable_spec()->mutable_base() = dem::wire::to_proto(campaign_base());
+  start.mutable_spec()->mutable_settings()->set_budget(6);
+  start.mutable_spec()->mutable_settings()->set_candidates_per_round(2);
+  v1::Campaign c;
+  const grpc::Status s = stub()->StartCampaign(context().get(), start, &c);
+  ASSERT_TRUE(s.ok()) << s.error_message();
+  ASSERT_EQ(c.state(), v1::CAMPAIGN_STATE_RUNNING);
+  EXPECT_EQ(c.spec().base().rd(), 0.5);
+  EXPECT_EQ(c.spec().base().sigma3_pa(), 20e3);
+  EXPECT_DOUBLE_EQ(c.spec().base().triaxial().final_strain(), 0.04) << "from the experiment's last point";
+  EXPECT_EQ(c.spec().settings().tolerance_nu0(), 0.02) << "defaults made explicit";
+  start_workers(2);
+
+  // Kill the server once the second round is in, mid-round.
+  ASSERT_TRUE(poll_until([&] { return get_campaign(c.id()).rounds() >= 2; }, 300s)) << "no second round";
+  server_.kill_and_reap();
+  start_server(port);
+  v1::Campaign done;
+  ASSERT_TRUE(poll_until(
+      [&] {
+        done = get_campaign(c.id());
+        return done.state() != v1::CAMPAIGN_STATE_RUNNING;
+      },
+      600s))
+      << done.DebugString();
+  ASSERT_EQ(done.state(), v1::CAMPAIGN_STATE_SUCCEEDED) << done.message();
+  EXPECT_NE(done.message().find("budget of 6 jobs"), std::string::npos) << done.message();
+  EXPECT_EQ(done.candidates_size(), 6);
+
+  // The same campaign in-process (the worker's jobs run on 1 thread, these on 2: same numbers).
+  dem::JobSpec base = dem::wire::from_proto(done.spec().base(), 2);
+  const dem::test::InProcessCampaign ref = dem::test::run_campaign_in_process(
+      dem::wire::from_proto(done.spec().settings()),
+      dem::calibration::targets_from(dem::wire::from_proto(experiment.macro())), base);
+  ASSERT_EQ(static_cast<int>(ref.history.size()), done.candidates_size());
+  for (int i = 0; i < done.candidates_size(); ++i) {
+    const v1::CampaignCandidate& got = done.candidates(i);
+    const dem::calibration::Evaluation& want = ref.history[i];
+    EXPECT_EQ(dem::wire::from_proto(got.params()), want.params) << "candidate " << i;
+    EXPECT_EQ(got.job_state(), v1::JOB_STATE_SUCCEEDED) << got.error();
+    EXPECT_EQ(got.macro().e0_pa(), want.macro.E0) << "candidate " << i;
+    EXPECT_EQ(got.macro().phi_c_deg(), want.macro.phi_c_deg) << "candidate " << i;
+    EXPECT_EQ(got.macro().nu0(), want.macro.nu0) << "candidate " << i;
+  }
+  EXPECT_EQ(dem::wire::from_proto(done.best()), ref.plan.best);
+  EXPECT_EQ(done.steps_size(), static_cast<int>(ref.plan.steps.size()));
+}
+
+}  // namespace

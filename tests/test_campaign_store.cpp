@@ -1,0 +1,283 @@
+// Experiments and campaigns in the store and the campaign driver, in-process (no DEM: a fake worker
+// completes each candidate job with macro parameters from an analytic model): rounds are atomic
+// and durable, a stale round is refused, cancel reaches the jobs, and the driver run to the end
+// gives the planner's own result, also when the store is closed and reopened mid-campaign.
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <filesystem>
+#include <memory>
+#include <string>
+#include <thread>
+
+#include "campaign.hpp"
+#include "convert.hpp"
+#include "store.hpp"
+
+namespace dem::server {
+namespace {
+
+namespace fs = std::filesystem;
+using namespace std::chrono_literals;
+
+class TempDir {
+ public:
+  TempDir() {
+    std::string tmpl = (fs::temp_directory_path() / "dem-campaign-test-XXXXXX").string();
+    if (!mkdtemp(tmpl.data())) throw std::runtime_error("mkdtemp failed");
+    path_ = tmpl;
+  }
+  ~TempDir() {
+    std::error_code ec;
+    fs::remove_all(path_, ec);
+  }
+  std::string file(const std::string& name) const { return (path_ / name).string(); }
+
+ private:
+  fs::path path_;
+};
+
+/// phi_c rises with ang, nu0 falls with alpha, E0 ~ E_c, phi_peak rises with phi_mu (Table 1 signs).
+MacroParameters analytic(const calibration::Parameters& p) {
+  MacroParameters m;
+  m.phi_c_deg = 22.0 + (p.spheres_per_element == 3 ? 4.0 : 0.0) + 7.0 * p.angularity;
+  m.nu0 = 0.32 - 0.25 * p.stiffness_ratio;
+  m.E0 = 0.02 * p.contact_modulus;
+  m.phi_peak_deg = m.phi_c_deg + 0.35 * (p.friction_deg - 15.0);
+  return m;
+}
+
+calibration::Parameters truth() {
+  calibration::Parameters p;
+  p.spheres_per_element = 2;
+  p.angularity = 0.9;
+  p.stiffness_ratio = 0.3;
+  p.contact_modulus = 400e6;
+  p.friction_deg = 28.0;
+  return p;
+}
+
+/// An imported experiment whose macro parameters are the analytic model's at truth().
+v1::Experiment experiment() {
+  v1::Experiment e;
+  e.set_name("analytic");
+  e.set_sigma3_pa(100e3);
+  e.set_rd(0.7);
+  for (int i = 0; i < 50; ++i) {
+    v1::ExperimentPoint* p = e.add_points();
+    p->set_eps1(0.2 * i / 49);
+    p->set_q_pa(1e5 * std::min(1.0, p->eps1() * 50));
+    p->set_eps_v(0.0);
+  }
+  *e.mutable_macro() = wire::to_proto(analytic(truth()), 0.0);
+  return e;
+}
+
+v1::CampaignSpec campaign_spec(int budget = 60, int per_round = 3) {
+  JobSpec base;
+  base.kind = JobKind::Triaxial;
+  base.sample.spheres_per_element = 2;
+  base.sample.angularity = 0.4;
+  base.material.stiffness_ratio = 0.1;
+  base.material.contact_modulus = 800e6;
+  base.material.friction_deg = 20.0;
+  base.rd = 0.7;
+  base.sigma3 = 100e3;
+  base.triaxial.final_strain = 0.2;
+  v1::CampaignSpec s;
+  s.set_experiment("analytic");
+  *s.mutable_base() = wire::to_proto(base);
+  s.mutable_settings()->set_budget(budget);
+  s.mutable_settings()->set_candidates_per_round(per_round);
+  return s;
+}
+
+class CampaignStoreTest : public ::testing::Test {
+ protected:
+  Store& open() {
+    driver.reset();
+    store.reset();
+    StoreOptions o;
+    o.log = [](const std::string&) {};
+    store = std::make_unique<Store>(dir.file("jobs.db"), o);
+    return *store;
+  }
+  /// A fake worker: leases every queued job and completes it (bounds jobs with bounds, triaxial
+  /// jobs with the analytic macro parameters of their spec). Returns how many it ran.
+  int run_queued_jobs() {
+    int n = 0;
+    while (auto g = store->lease("fake")) {
+      v1::CompleteRequest c;
+      c.set_lease_id(g->lease_id);
+      c.set_job_id(g->job.id());
+      c.set_result_json("{}");
+      v1::PorosityBounds b;
+      b.set_n_min(0.40);
+      b.set_n_max(0.50);
+      *c.mutable_bounds() = b;
+      if (g->job.spec().kind() == v1::JOB_KIND_TRIAXIAL)
+        *c.mutable_macro() = wire::to_proto(analytic(calibration::parameters_of(wire::from_proto(g->job.spec()))), 0.0);
+      store->complete(c);
+      ++n;
+    }
+    return n;
+  }
+
+  TempDir dir;
+  std::unique_ptr<Store> store;
+  std::unique_ptr<CampaignDriver> driver;
+};
+
+TEST_F(CampaignStoreTest, RoundsAreAtomicAStaleRoundIsRefusedAndEverythingSurvivesAReopen) {
+  Store& s = open();
+  s.import_experiment(experiment(), "alice");
+  EXPECT_EQ(s.experiment("analytic").owner(), "alice");
+  const v1::CampaignSpec spec = complete_campaign_spec(campaign_spec(), s.experiment("analytic"), s.limits());
+  const CampaignRecord r = s.create_campaign(spec, "alice");
+  EXPECT_EQ(r.state, v1::CAMPAIGN_STATE_RUNNING);
+  std::vector<CampaignRoundEntry> round(2);
+  for (int i = 0; i < 2; ++i) {
+    round[i].step = v1::CALIBRATION_STEP_ANGULARITY;
+    calibration::Parameters p = truth();
+    p.angularity = 0.3 + 0.2 * i;
+    round[i].params = wire::to_proto(p);
+    round[i].spec = wire::to_proto(calibration::candidate_spec(wire::from_proto(spec.base()), p));
+  }
+  ASSERT_TRUE(s.add_campaign_round(r.id, 0, round));
+  EXPECT_FALSE(s.add_campaign_round(r.id, 0, round)) << "a second driver with the same view does nothing";
+  CampaignRecord now = s.campaign(r.id);
+  ASSERT_EQ(now.candidates.size(), 2u);
+  EXPECT_EQ(now.rounds, 1);
+  for (const auto& c : now.candidates) {
+    EXPECT_EQ(s.get_job(c.job_id()).sweep(), "campaign-" + std::to_string(r.id));
+    EXPECT_EQ(s.get_job(c.job_id()).owner(), "alice");
+    EXPECT_EQ(c.job_state(), v1::JOB_STATE_WAITING) << "waits for its porosity bounds";
+  }
+  // A round with one bad spec stores nothing of it.
+  std::vector<CampaignRoundEntry> bad = round;
+  bad[1].spec.mutable_sample()->set_elements(-1);
+  EXPECT_THROW(s.add_campaign_round(r.id, 2, bad), RequestError);
+  EXPECT_EQ(s.campaign(r.id).candidates.size(), 2u);
+  const std::int64_t jobs_before = s.job_count();
+
+  open();  // reopen: the same campaign, candidates, jobs
+  now = store->campaign(r.id);
+  EXPECT_EQ(now.candidates.size(), 2u);
+  EXPECT_EQ(store->job_count(), jobs_before);
+  EXPECT_EQ(wire::from_proto(now.candidates[1].params()).angularity, 0.5);
+  EXPECT_EQ(store->running_campaigns(), std::vector<std::int64_t>{r.id});
+
+  // Cancel: the campaign ends and its unfinished jobs are cancelled; a second cancel is refused.
+  const CampaignRecord cancelled = store->cancel_campaign(r.id);
+  EXPECT_EQ(cancelled.state, v1::CAMPAIGN_STATE_CANCELLED);
+  for (const auto& c : cancelled.candidates) EXPECT_EQ(c.job_state(), v1::JOB_STATE_CANCELLED);
+  EXPECT_THROW(store->cancel_campaign(r.id), RequestError);
+  EXPECT_FALSE(store->finish_campaign(r.id, v1::CAMPAIGN_STATE_SUCCEEDED, "late"));
+  EXPECT_TRUE(store->running_campaigns().empty());
+  EXPECT_THROW(store->import_experiment(experiment(), "bob"), RequestError) << "name taken";
+}
+
+TEST_F(CampaignStoreTest, TheDriverRunsTheCampaignToThePlannersResultAcrossAReopen) {
+  Store& s = open();
+  s.import_experiment(experiment(), "");
+  const v1::Experiment e = s.experiment("analytic");
+  const v1::CampaignSpec spec = complete_campaign_spec(campaign_spec(), e, s.limits());
+  const std::int64_t id = s.create_campaign(spec, "").id;
+
+  // The planner alone, on the analytic model: the reference.
+  std::vector<calibration::Evaluation> h;
+  calibration::Plan ref;
+  for (;;) {
+    ref = calibration::plan(wire::from_proto(spec.settings()), calibration::targets_from(wire::from_proto(e.macro())),
+                            calibration::parameters_of(wire::from_proto(spec.base())), h);
+    if (ref.done) break;
+    for (const auto& c : ref.candidates) h.push_back({ref.step, c, true, analytic(c)});
+  }
+
+  // The driver, by hand-cranked passes; the store reopened (a server restart) halfway.
+  driver = std::make_unique<CampaignDriver>(*store, nullptr, 1h);  // no background passes
+  const auto crank = [&](int passes) {
+    for (int i = 0; i < passes && store->campaign(id).state == v1::CAMPAIGN_STATE_RUNNING; ++i) {
+      driver->advance_all();
+      run_queued_jobs();
+    }
+  };
+  crank(3);
+  ASSERT_EQ(store->campaign(id).state, v1::CAMPAIGN_STATE_RUNNING);
+  open();
+  driver = std::make_unique<CampaignDriver>(*store, nullptr, 1h);
+  crank(200);
+  const CampaignRecord r = store->campaign(id);
+  ASSERT_EQ(r.state, v1::CAMPAIGN_STATE_SUCCEEDED) << r.message;
+  EXPECT_EQ(r.message, ref.message);
+  ASSERT_EQ(r.candidates.size(), h.size());
+  for (std::size_t i = 0; i < h.size(); ++i) EXPECT_EQ(wire::from_proto(r.candidates[i].params()), h[i].params) << i;
+  const v1::Campaign view = campaign_state(r, e).view;
+  EXPECT_EQ(wire::from_proto(view.best()), ref.best);
+  ASSERT_EQ(view.steps_size(), 4);
+  for (const auto& o : view.steps()) EXPECT_EQ(o.status(), "converged") << o.note();
+  // Step (c) candidates reused step (b)'s porosity bounds: they were queued without a bounds job.
+  for (const auto& c : r.candidates) {
+    if (c.step() != v1::CALIBRATION_STEP_CONTACT_MODULUS) continue;
+    const v1::Job job = store->get_job(c.job_id());
+    EXPECT_EQ(job.depends_on(), 0);
+    EXPECT_TRUE(job.spec().has_bounds());
+  }
+}
+
+TEST_F(CampaignStoreTest, TheDriverThreadWakesOnJobChanges) {
+  Store& s = open();
+  s.import_experiment(experiment(), "");
+  const v1::CampaignSpec spec = complete_campaign_spec(campaign_spec(4, 2), s.experiment("analytic"), s.limits());
+  const std::int64_t id = s.create_campaign(spec, "").id;
+  driver = std::make_unique<CampaignDriver>(*store, nullptr, 50ms);
+  const auto deadline = std::chrono::steady_clock::now() + 30s;
+  while (store->campaign(id).state == v1::CAMPAIGN_STATE_RUNNING && std::chrono::steady_clock::now() < deadline) {
+    run_queued_jobs();
+    std::this_thread::sleep_for(10ms);
+  }
+  const CampaignRecord r = store->campaign(id);
+  EXPECT_EQ(r.state, v1::CAMPAIGN_STATE_SUCCEEDED) << r.message;
+  EXPECT_EQ(r.candidates.size(), 4u);
+  EXPECT_NE(r.message.find("budget of 4 jobs"), std::string::npos) << r.message;
+}
+
+TEST(CampaignSpecCheck, BadExperimentsAndCampaignsNameTheField) {
+  const auto message = [](const auto& f) {
+    try {
+      f();
+    } catch (const RequestError& e) {
+      EXPECT_EQ(e.code(), RequestError::Code::InvalidArgument);
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  v1::Experiment e = experiment();
+  e.set_sigma3_pa(-5);
+  EXPECT_NE(message([&] { prepare_experiment(e); }).find("experiment.sigma3_pa = -5"), std::string::npos);
+  e = experiment();
+  e.set_rd(1.5);
+  EXPECT_NE(message([&] { prepare_experiment(e); }).find("experiment.rd = 1.5"), std::string::npos);
+  e = experiment();
+  e.mutable_points(3)->set_eps1(std::nan(""));
+  EXPECT_NE(message([&] { prepare_experiment(e); }).find("experiment.points[3]"), std::string::npos);
+  const v1::Experiment ok = experiment();
+  EXPECT_NO_THROW(prepare_experiment(ok));
+  v1::CampaignSpec c = campaign_spec();
+  c.mutable_settings()->set_candidates_per_round(99);
+  EXPECT_NE(message([&] { complete_campaign_spec(c, ok, {}); }).find("candidates_per_round = 99"), std::string::npos);
+  c = campaign_spec();
+  c.mutable_base()->mutable_sample()->set_spheres_per_element(4);
+  EXPECT_NE(message([&] { complete_campaign_spec(c, ok, {}); }).find("2 (2R) or 3 (3R)"), std::string::npos);
+  c = campaign_spec();
+  c.mutable_base()->set_packing("0 0 0 1 0\n");
+  EXPECT_NE(message([&] { complete_campaign_spec(c, ok, {}); }).find("campaign.base.packing"), std::string::npos);
+  c = campaign_spec();
+  c.mutable_settings()->mutable_contact_modulus_pa()->set_min(1e6);
+  c.mutable_settings()->mutable_contact_modulus_pa()->set_max(1e20);
+  EXPECT_NE(message([&] { complete_campaign_spec(c, ok, {}); }).find("contact_modulus.max"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace dem::server
