@@ -20,6 +20,10 @@ add_library(demctl_client STATIC
   submit_command.cpp
   results_command.cpp
   cancel_command.cpp
+  svg_plot.cpp
+  experiment_command.cpp
+  campaign_command.cpp
+  campaign_report.cpp
   service_main.cpp)
 target_include_directories(demctl_client PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(demctl_client PUBLIC demjob demproto CLI11::CLI11 gRPC::grpc++)

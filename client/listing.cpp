@@ -72,6 +72,8 @@ void print(const std::string& text) {
 
 }  // namespace
 
+std::string text_table(const std::vector<std::vector<std::string>>& rows) { return table(rows); }
+
 json job_json(const dem::v1::Job& job) {
   json j;
   j["id"] = job.id();

@@ -15,6 +15,9 @@ namespace demctl {
 /// inputs (paper units), and once known porosity, rd_reached_percent, bounds and macro parameters.
 nlohmann::json job_json(const dem::v1::Job& job);
 
+/// Rows as a text table: columns padded to their widest cell, two spaces apart.
+std::string text_table(const std::vector<std::vector<std::string>>& rows);
+
 /// One row per job: ID KIND STATE SWEEP RD% SIGMA3 DEPENDS WORKER SAMPLES.
 std::string jobs_table(const std::vector<dem::v1::Job>& jobs);
 /// One job, "key: value" per line.

@@ -3,7 +3,10 @@
 #include <cstdio>
 #include <exception>
 
+#include "campaign_command.hpp"
+#include "campaign_report.hpp"
 #include "cancel_command.hpp"
+#include "experiment_command.hpp"
 #include "listing.hpp"
 #include "results_command.hpp"
 #include "submit_command.hpp"
@@ -32,12 +35,25 @@ int run_service_command(const ServiceCommand& command) {
                           [&](const ResultsOptions& o) { return results_command(client, o); },
                           [&](const SweepOptions& o) { return sweep_command(client, o); },
                           [&](const SweepShowOptions& o) { return sweep_show_command(client, o); },
+                          [&](const ExperimentImportOptions& o) { return experiment_import_command(client, o); },
+                          [&](const ExperimentListOptions& o) { return experiment_list_command(client, o); },
+                          [&](const ExperimentShowOptions& o) { return experiment_show_command(client, o); },
+                          [&](const CalibrateOptions& o) { return calibrate_command(client, o); },
+                          [&](const CampaignListOptions& o) { return campaign_list_command(client, o); },
+                          [&](const CampaignShowOptions& o) { return campaign_show_command(client, o); },
+                          [&](const CampaignCancelOptions& o) { return campaign_cancel_command(client, o); },
+                          [&](const CampaignReportOptions& o) { return campaign_report_command(client, o); },
+                          [&](const PredictOptions& o) { return predict_command(client, o); },
                       },
                       command.action);
   } catch (const ServiceError& e) {
     std::fflush(stdout);
     std::fprintf(stderr, "demctl: %s\n", e.what());
     return e.exit_code();
+  } catch (const UsageError& e) {  // e.g. the report folder changed after the flags were checked
+    std::fflush(stdout);
+    std::fprintf(stderr, "demctl: %s\n", e.what());
+    return kExitUsage;
   } catch (const std::exception& e) {
     std::fflush(stdout);
     std::fprintf(stderr, "demctl: %s\n", e.what());

@@ -2,12 +2,23 @@
 
 #include <unistd.h>
 
+#include <algorithm>
+#include <cctype>
+#include <cerrno>
 #include <charconv>
+#include <cmath>
 #include <cstdlib>
 #include <ctime>
 
+#include <fstream>
+#include <sstream>
+#include <system_error>
+
+#include "campaign_command.hpp"
+#include "campaign_report.hpp"
 #include "cli_support.hpp"
 #include "convert.hpp"
+#include "experiment_command.hpp"
 #include "server_address.hpp"
 #include "sweep_expand.hpp"
 
@@ -147,16 +158,68 @@ void add_job_leaves(CLI::App* parent, std::vector<JobLeaf>& leaves, const std::s
   }
 }
 
-std::string default_sweep_name() {
+std::string utc_stamp_name(const std::string& prefix) {
   const std::time_t now = std::time(nullptr);
   std::tm utc{};
   gmtime_r(&now, &utc);
   char buf[64];
-  std::strftime(buf, sizeof buf, "sweep-%Y%m%d-%H%M%S", &utc);
-  return buf;
+  std::strftime(buf, sizeof buf, "%Y%m%d-%H%M%S", &utc);
+  return prefix + buf;
 }
 
-const char* ServiceCommands::names() { return "submit, watch, jobs, show, cancel, results, sweep"; }
+std::string default_sweep_name() { return utc_stamp_name("sweep-"); }
+
+const char* ServiceCommands::names() {
+  return "submit, watch, jobs, show, cancel, results, sweep, experiment, calibrate, campaign, predict";
+}
+
+namespace {
+
+constexpr std::uintmax_t kMaxExperimentFileBytes = 64u << 20;
+
+/// The text of an experiment file, or a UsageError "FILE: cannot read ...".
+std::string read_experiment_file(const std::string& file) {
+  std::error_code ec;
+  if (std::filesystem::is_directory(file, ec)) throw UsageError(file + ": cannot read: a folder, allowed a CSV file");
+  const std::uintmax_t size = std::filesystem::file_size(file, ec);
+  if (!ec && size > kMaxExperimentFileBytes)
+    throw UsageError(file + ": " + std::to_string(size) + " bytes: allowed a CSV file of at most 64 MiB");
+  std::ifstream in(file, std::ios::binary);
+  if (!in) throw UsageError(file + ": cannot read: " + std::generic_category().message(errno));
+  std::ostringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+double parse_real(const std::string& flag, const std::string& text, const std::string& allowed, bool (*ok)(double)) {
+  errno = 0;
+  char* end = nullptr;
+  const double v = std::strtod(text.c_str(), &end);
+  if (text.empty() || end == text.c_str() || *end != '\0' || !std::isfinite(v) || errno == ERANGE || !ok(v))
+    throw UsageError(bad_flag(flag, text.empty() ? "''" : text, allowed));
+  return v;
+}
+
+/// The parsed leaf among `leaves`, or a usage error for `parent` naming what is allowed.
+template <class L>
+const L* chosen_leaf(std::initializer_list<const L*> leaves, const CLI::App* parent, const std::string& name,
+                     const std::string& allowed) {
+  for (const L* l : leaves)
+    if (l->app->parsed()) return l;
+  const auto extra = first_extra(parent);
+  const std::string what = extra && !extra->empty() && (*extra)[0] != '-' ? "unknown command '" + name + " " + *extra + "'"
+                                                                          : name + " needs a command";
+  throw UsageError(what + ": allowed " + allowed + " (see demctl " + name + " --help)");
+}
+
+std::int64_t parse_campaign_id(const PositionalLeaf& leaf) {
+  if (leaf.arg->count() == 0)
+    throw UsageError(leaf.where + " needs a campaign ID: allowed 'demctl " + leaf.where + " ID' (see demctl " +
+                     leaf.where + " --help)");
+  return parse_integer("ID", leaf.arg_text, 1, "a campaign id, an integer >= 1");
+}
+
+}  // namespace
 
 struct ServiceCommands::Impl {
   CLI::App* submit = nullptr;
@@ -189,6 +252,45 @@ struct ServiceCommands::Impl {
   PositionalLeaf sweep_show;
   std::string sweep_show_format;
   CLI::Option* sweep_show_format_opt = nullptr;
+
+  // Experiments and campaigns (issue 7).
+  CLI::App* experiment = nullptr;
+  PositionalLeaf exp_import;
+  std::string imp_sigma3, imp_rd, imp_name, imp_strain, imp_stress, imp_sign;
+  CLI::Option *imp_sigma3_opt = nullptr, *imp_rd_opt = nullptr, *imp_name_opt = nullptr, *imp_strain_opt = nullptr,
+              *imp_stress_opt = nullptr, *imp_sign_opt = nullptr;
+  Leaf exp_list;
+  std::string exp_list_format;
+  CLI::Option* exp_list_format_opt = nullptr;
+  PositionalLeaf exp_show;
+  std::string exp_show_format;
+  CLI::Option* exp_show_format_opt = nullptr;
+
+  Leaf calibrate;
+  std::unique_ptr<CalibrateFlags> calibrate_flags;
+
+  CLI::App* campaign = nullptr;
+  Leaf camp_list;
+  std::string camp_list_format;
+  CLI::Option* camp_list_format_opt = nullptr;
+  PositionalLeaf camp_show;
+  std::string camp_show_format;
+  CLI::Option* camp_show_format_opt = nullptr;
+  PositionalLeaf camp_cancel;
+  PositionalLeaf camp_report;
+  std::string camp_report_out;
+  bool camp_report_force = false;
+  CLI::Option* camp_report_out_opt = nullptr;
+
+  Leaf predict;
+  std::string pred_campaign, pred_rd, pred_sigma3, pred_final, pred_name;
+  bool pred_watch = false;
+  CLI::Option *pred_campaign_opt = nullptr, *pred_rd_opt = nullptr, *pred_sigma3_opt = nullptr,
+              *pred_final_opt = nullptr, *pred_name_opt = nullptr;
+
+  void add_issue7(CLI::App& app);
+  bool parsed_issue7() const;
+  bool build_issue7(ServiceCommand& c, const char* env) const;
 
   ServiceCommand build(const char* env) const;
   SweepOptions build_sweep(const JobLeaf& leaf, std::size_t index) const;
@@ -261,6 +363,209 @@ ServiceCommands::ServiceCommands(CLI::App& app) : impl_(std::make_unique<Impl>()
   m.sweep_show.init(m.sweep->add_subcommand("show", "summarise a sweep: one row per job"), "sweep show");
   m.sweep_show.add_arg("NAME", "sweep name");
   m.sweep_show_format_opt = add_format(m.sweep_show.app, m.sweep_show_format, "table|json");
+  m.add_issue7(app);
+}
+
+void ServiceCommands::Impl::add_issue7(CLI::App& app) {
+  experiment = app.add_subcommand("experiment", "laboratory triaxial tests on the server: import FILE.csv, list, show NAME");
+  experiment->allow_extras();
+  exp_import.init(experiment->add_subcommand("import", "import a drained triaxial test from CSV; prints its macro "
+                                                       "parameters, its name as the last line"),
+                  "experiment import");
+  exp_import.add_arg("FILE", "CSV file: columns eps1, q, eps_v (dem/experiment_csv.hpp; README)");
+  imp_sigma3_opt = exp_import.app->add_option("--sigma3", imp_sigma3, "confining stress of the test [kPa], 0 < sigma3 <= 1e6 (required)");
+  imp_sigma3_opt->type_name("KPA");
+  imp_rd_opt = exp_import.app->add_option("--rd", imp_rd, "relative density of the sample [%], 0..100 (required)");
+  imp_rd_opt->type_name("PERCENT");
+  imp_name_opt = exp_import.app->add_option("--name", imp_name, "experiment name, 1..100 of A-Za-z0-9._- (default: the file stem)");
+  imp_name_opt->type_name("NAME");
+  imp_strain_opt = exp_import.app->add_option("--strain-units", imp_strain, "unit of eps1 and eps_v (default: the header's, else percent)");
+  imp_strain_opt->type_name("percent|fraction");
+  imp_stress_opt = exp_import.app->add_option("--stress-units", imp_stress, "unit of q (default: the header's, else kPa)");
+  imp_stress_opt->type_name("Pa|kPa|MPa");
+  imp_sign_opt = exp_import.app->add_option("--epsv-positive,--volumetric-sign", imp_sign,
+                                             "the sign of eps_v in the file: positive for dilation or for contraction "
+                                             "(default: the file's '# eps_v positive:' line, else dilation)");
+  imp_sign_opt->type_name("dilation|contraction");
+  exp_import.app->footer("The file is read and checked before anything is sent; a bad file exits 2 with 'FILE: line N, "
+                         "column ...'. The server computes the macro parameters (E0, nu0, phi_peak, phi_c, psi) "
+                         "with the same definitions as for jobs.");
+  exp_list.init(experiment->add_subcommand("list", "list the imported experiments"), "experiment list");
+  exp_list_format_opt = add_format(exp_list.app, exp_list_format, "table|json");
+  exp_show.init(experiment->add_subcommand("show", "show one experiment (json: with its points)"), "experiment show");
+  exp_show.add_arg("NAME", "experiment name");
+  exp_show_format_opt = add_format(exp_show.app, exp_show_format, "table|json");
+
+  calibrate.init(app.add_subcommand("calibrate", "start a calibration campaign against an imported experiment "
+                                                 "(paper 4.4, Fig. 18); prints the campaign id as the last line"),
+                 "calibrate");
+  calibrate_flags = std::make_unique<CalibrateFlags>(calibrate.app);
+
+  campaign = app.add_subcommand("campaign", "calibration campaigns: list, show ID, cancel ID, report ID --out DIR");
+  campaign->allow_extras();
+  camp_list.init(campaign->add_subcommand("list", "list the campaigns"), "campaign list");
+  camp_list_format_opt = add_format(camp_list.app, camp_list_format, "table|json");
+  camp_show.init(campaign->add_subcommand("show", "a campaign: state, targets, steps, candidates, best"), "campaign show");
+  camp_show.add_arg("ID", "campaign id");
+  camp_show_format_opt = add_format(camp_show.app, camp_show_format, "table|json");
+  camp_cancel.init(campaign->add_subcommand("cancel", "cancel a campaign (and its unfinished jobs)"), "campaign cancel");
+  camp_cancel.add_arg("ID", "campaign id");
+  camp_report.init(campaign->add_subcommand("report", "write calibrated.json, history.csv, curves.csv, curves.svg into DIR"),
+                   "campaign report");
+  camp_report.add_arg("ID", "campaign id");
+  camp_report_out_opt = camp_report.app->add_option("--out", camp_report_out, "report folder (required; created if missing)");
+  camp_report_out_opt->type_name("DIR");
+  camp_report.app->add_flag("--force", camp_report_force, "replace the report files already in DIR");
+  camp_report.app->footer(
+      "calibrated.json: the calibrated parameters (SI and paper units), state, experiment, targets, steps, best job "
+      "and its macro parameters. history.csv: one row per candidate. curves.csv: both curves in one file, columns "
+      "source,eps1,q_kPa,eps_v (source experiment | model = the best job; strains as fractions, eps_v dilation "
+      "positive). curves.svg: q-eps1 and eps_v-eps1 (in %), experiment vs model. Every file is written to a "
+      "temporary file first and renamed once all are written.");
+
+  predict.init(app.add_subcommand("predict", "triaxial jobs with a campaign's calibrated parameters, as one sweep; "
+                                             "prints each job id, then the sweep name as the last line"),
+               "predict");
+  pred_campaign_opt = predict.app->add_option("--campaign", pred_campaign, "a succeeded campaign (required)");
+  pred_campaign_opt->type_name("ID");
+  pred_rd_opt = predict.app->add_option("--rd", pred_rd, "target relative density RD [%], 0..100 (required)");
+  pred_rd_opt->type_name("PERCENT");
+  pred_sigma3_opt = predict.app->add_option("--sigma3", pred_sigma3,
+                                             "confining stress(es) sigma_3 [kPa], a comma list, each 0 < sigma3 <= 1e6 (required)");
+  pred_sigma3_opt->type_name("KPA[,KPA...]");
+  pred_final_opt = predict.app->add_option("--final-strain", pred_final, "stop at this axial strain eps1 [%], 0 < eps1 <= 90");
+  pred_final_opt->type_name("PCT")->default_str("20");
+  pred_name_opt = predict.app->add_option("--name", pred_name, "sweep name (default predict-<ID>-<UTC yyyymmdd-hhmmss>)");
+  pred_name_opt->type_name("SWEEP");
+  predict.app->add_flag("--watch", pred_watch,
+                        "then follow the jobs one after the other as `demctl watch` does (summaries on stderr; exit "
+                        "0 only when every job succeeded)");
+  predict.app->footer("Each job is the campaign's triaxial job (sample, REFD and shear settings) with its calibrated "
+                      "model, ang, alpha, E_c and phi_mu, at --rd and one --sigma3.");
+}
+
+bool ServiceCommands::Impl::parsed_issue7() const {
+  return experiment->parsed() || calibrate.app->parsed() || campaign->parsed() || predict.app->parsed();
+}
+
+bool ServiceCommands::Impl::build_issue7(ServiceCommand& c, const char* env) const {
+  if (experiment->parsed()) {
+    const Leaf* leaf = chosen_leaf<Leaf>({&exp_import, &exp_list, &exp_show}, experiment, "experiment", "import FILE, list, show NAME");
+    reject_extras(experiment, "demctl experiment");
+    reject_extras(leaf->app, "demctl " + leaf->where);
+    if (leaf == &exp_import) {
+      if (exp_import.arg->count() == 0)
+        throw UsageError("experiment import needs a FILE: allowed 'demctl experiment import FILE.csv --sigma3 KPA --rd PERCENT'");
+      if (imp_sigma3_opt->count() == 0)
+        throw UsageError("--sigma3 is missing: allowed 0 < sigma3 <= 1e6 (kPa), required by experiment import");
+      if (imp_rd_opt->count() == 0) throw UsageError("--rd is missing: allowed 0..100 (%), required by experiment import");
+      const double sigma3 = parse_real("--sigma3", imp_sigma3, "0 < sigma3 <= 1e6 (kPa)", [](double v) { return v > 0 && v <= 1e6; });
+      const double rd = parse_real("--rd", imp_rd, "0..100 (%)", [](double v) { return v >= 0 && v <= 100; });
+      if (imp_name_opt->count()) check_experiment_name("--name", imp_name);
+      dem::ExperimentCsvOptions csv;
+      if (imp_strain_opt->count()) {
+        csv.strain_unit = dem::strain_unit_from_name(imp_strain);
+        if (!csv.strain_unit) throw UsageError(bad_flag("--strain-units", imp_strain, "percent, fraction"));
+      }
+      if (imp_stress_opt->count()) {
+        csv.stress_unit = dem::stress_unit_from_name(imp_stress);
+        if (!csv.stress_unit) throw UsageError(bad_flag("--stress-units", imp_stress, "Pa, kPa, MPa"));
+      }
+      if (imp_sign_opt->count()) {
+        csv.volumetric_sign = dem::volumetric_sign_from_name(imp_sign);
+        if (!csv.volumetric_sign) throw UsageError(bad_flag("--epsv-positive", imp_sign, "dilation, contraction"));
+      }
+      ExperimentImportOptions o;
+      o.file = exp_import.arg_text;
+      o.experiment = experiment_from_csv(o.file, read_experiment_file(o.file), imp_name_opt->count() ? imp_name : "",
+                                         sigma3, rd, csv);
+      c.action = std::move(o);
+    } else if (leaf == &exp_list) {
+      c.action = ExperimentListOptions{parse_format(exp_list_format_opt, exp_list_format, {"table", "json"}) == "json"};
+    } else {
+      if (exp_show.arg->count() == 0) throw UsageError("experiment show needs a NAME: allowed 'demctl experiment show NAME'");
+      check_experiment_name("NAME", exp_show.arg_text);
+      c.action = ExperimentShowOptions{exp_show.arg_text,
+                                       parse_format(exp_show_format_opt, exp_show_format, {"table", "json"}) == "json"};
+    }
+    leaf->connect(c, env);
+    return true;
+  }
+  if (calibrate.app->parsed()) {
+    reject_extras(calibrate.app, "demctl calibrate");
+    c.action = calibrate_flags->options("calibrate");
+    calibrate.connect(c, env);
+    return true;
+  }
+  if (campaign->parsed()) {
+    const Leaf* leaf = chosen_leaf<Leaf>({&camp_list, &camp_show, &camp_cancel, &camp_report}, campaign, "campaign",
+                                         "list, show ID, cancel ID, report ID --out DIR");
+    reject_extras(campaign, "demctl campaign");
+    reject_extras(leaf->app, "demctl " + leaf->where);
+    if (leaf == &camp_list) {
+      c.action = CampaignListOptions{parse_format(camp_list_format_opt, camp_list_format, {"table", "json"}) == "json"};
+    } else if (leaf == &camp_show) {
+      c.action = CampaignShowOptions{parse_campaign_id(camp_show),
+                                     parse_format(camp_show_format_opt, camp_show_format, {"table", "json"}) == "json"};
+    } else if (leaf == &camp_cancel) {
+      c.action = CampaignCancelOptions{parse_campaign_id(camp_cancel)};
+    } else {
+      CampaignReportOptions o;
+      o.id = parse_campaign_id(camp_report);
+      if (camp_report_out_opt->count() == 0 || camp_report_out.find_first_not_of(" \t") == std::string::npos)
+        throw UsageError("--out is missing: allowed a folder path (required; created if missing)");
+      o.out = camp_report_out;
+      o.force = camp_report_force;
+      check_report_dir(o.out, o.force);
+      c.action = std::move(o);
+    }
+    leaf->connect(c, env);
+    return true;
+  }
+  if (predict.app->parsed()) {
+    reject_extras(predict.app, "demctl predict");
+    PredictOptions o;
+    if (pred_campaign_opt->count() == 0) throw UsageError("--campaign is missing: allowed a campaign id, required by predict");
+    o.campaign = parse_integer("--campaign", pred_campaign, 1, "a campaign id, an integer >= 1");
+    if (pred_rd_opt->count() == 0) throw UsageError("--rd is missing: allowed 0..100 (%), required by predict");
+    o.rd_percent = parse_real("--rd", pred_rd, "0..100 (%)", [](double v) { return v >= 0 && v <= 100; });
+    if (pred_sigma3_opt->count() == 0)
+      throw UsageError("--sigma3 is missing: allowed KPA[,KPA...], each 0 < sigma3 <= 1e6 (kPa), required by predict");
+    {
+      std::string item;
+      std::stringstream in(pred_sigma3);
+      const std::string allowed = "a list KPA[,KPA...], each 0 < sigma3 <= 1e6 (kPa)";
+      while (std::getline(in, item, ',')) {
+        try {
+          o.sigma3_kpa.push_back(parse_real("--sigma3", item, allowed, [](double v) { return v > 0 && v <= 1e6; }));
+        } catch (const UsageError&) {
+          throw UsageError(bad_flag("--sigma3", pred_sigma3, allowed + " ('" + item + "' is not)"));
+        }
+      }
+      if (pred_sigma3.empty() || pred_sigma3.back() == ',' || o.sigma3_kpa.size() > kMaxSweepJobs)
+        throw UsageError(bad_flag("--sigma3", pred_sigma3.empty() ? "''" : pred_sigma3,
+                                  "a list KPA[,KPA...] of at most " + std::to_string(kMaxSweepJobs) +
+                                      ", each 0 < sigma3 <= 1e6 (kPa)"));
+    }
+    if (pred_final_opt->count())
+      o.final_strain_percent =
+          parse_real("--final-strain", pred_final, "0 < eps1 <= 90 (%)", [](double v) { return v > 0 && v <= 90; });
+    if (pred_name_opt->count()) {
+      const bool ok = !pred_name.empty() && pred_name.size() <= 100 &&
+                      std::all_of(pred_name.begin(), pred_name.end(), [](char ch) {
+                        return std::isalnum(static_cast<unsigned char>(ch)) || ch == '.' || ch == '_' || ch == '-';
+                      });
+      if (!ok) throw UsageError(bad_flag("--name", "'" + pred_name + "'", "1..100 characters of A-Z a-z 0-9 . _ -"));
+      o.name = pred_name;
+    } else {
+      o.name = utc_stamp_name("predict-" + std::to_string(o.campaign) + "-");
+    }
+    o.watch = pred_watch;
+    c.action = std::move(o);
+    predict.connect(c, env);
+    return true;
+  }
+  return false;
 }
 
 ServiceCommands::~ServiceCommands() = default;
@@ -268,7 +573,7 @@ ServiceCommands::~ServiceCommands() = default;
 bool ServiceCommands::parsed() const {
   const Impl& m = *impl_;
   return m.submit->parsed() || m.watch.app->parsed() || m.jobs.app->parsed() || m.show.app->parsed() ||
-         m.cancel.app->parsed() || m.results.app->parsed() || m.sweep->parsed();
+         m.cancel.app->parsed() || m.results.app->parsed() || m.sweep->parsed() || m.parsed_issue7();
 }
 
 ServiceCommand ServiceCommands::command(const char* env_server) const { return impl_->build(env_server); }
@@ -284,6 +589,7 @@ SweepOptions ServiceCommands::Impl::build_sweep(const JobLeaf& leaf, std::size_t
 
 ServiceCommand ServiceCommands::Impl::build(const char* env) const {
   ServiceCommand c;
+  if (build_issue7(c, env)) return c;
   if (submit->parsed()) {
     const JobLeaf& l = chosen_job(submit_jobs, submit, "submit", "");
     reject_extras(submit, "demctl submit");

@@ -55,8 +55,50 @@ struct SweepShowOptions {
   bool json = false;
 };
 
+// Experiments and calibration campaigns (issue 7; experiment_command.hpp, campaign_command.hpp).
+struct ExperimentImportOptions {
+  std::string file;                 ///< the CSV file, for messages
+  dem::v1::Experiment experiment;   ///< name, sigma3, rd, points, source: parsed and validated
+};
+struct ExperimentListOptions {
+  bool json = false;
+};
+struct ExperimentShowOptions {
+  std::string name;
+  bool json = false;
+};
+struct CalibrateOptions {
+  dem::v1::CampaignSpec spec;  ///< experiment, base (rd, sigma3 0: the server's), settings (all filled)
+};
+struct CampaignListOptions {
+  bool json = false;
+};
+struct CampaignShowOptions {
+  std::int64_t id = 0;
+  bool json = false;
+};
+struct CampaignCancelOptions {
+  std::int64_t id = 0;
+};
+struct CampaignReportOptions {
+  std::int64_t id = 0;
+  std::filesystem::path out;
+  bool force = false;
+};
+struct PredictOptions {
+  std::int64_t campaign = 0;
+  double rd_percent = 0.0;
+  std::vector<double> sigma3_kpa;     ///< one job each, in the order given
+  double final_strain_percent = 20.0;
+  std::string name;                   ///< sweep name, default predict-<id>-<UTC yyyymmdd-hhmmss>
+  bool watch = false;                 ///< then follow each job in turn (summaries on stderr)
+};
+
 using ServiceAction = std::variant<SubmitOptions, WatchOptions, JobsOptions, ShowOptions, CancelOptions,
-                                   ResultsOptions, SweepOptions, SweepShowOptions>;
+                                   ResultsOptions, SweepOptions, SweepShowOptions, ExperimentImportOptions,
+                                   ExperimentListOptions, ExperimentShowOptions, CalibrateOptions,
+                                   CampaignListOptions, CampaignShowOptions, CampaignCancelOptions,
+                                   CampaignReportOptions, PredictOptions>;
 
 struct ServiceCommand {
   std::string server;  ///< HOST:PORT
@@ -77,7 +119,7 @@ class ServiceCommands {
   /// After parsing: the validated command. `env_server` is $DEMCTL_SERVER. Throws UsageError.
   ServiceCommand command(const char* env_server) const;
 
-  /// "submit, watch, jobs, show, cancel, results, sweep"
+  /// "submit, watch, jobs, show, cancel, results, sweep, experiment, calibrate, campaign, predict"
   static const char* names();
 
  private:
@@ -87,5 +129,7 @@ class ServiceCommands {
 
 /// sweep-<UTC yyyymmdd-hhmmss> of now.
 std::string default_sweep_name();
+/// <prefix><UTC yyyymmdd-hhmmss> of now.
+std::string utc_stamp_name(const std::string& prefix);
 
 }  // namespace demctl

@@ -170,9 +170,10 @@ class StepSearch {
         out.switch_model = can_switch;
         return out;
       }
-      want.push_back(walk(ok, edge, up, end));
-      if (k_ >= 2) want.push_back(end);
-      for (int j = 1; j + 1 < k_; ++j) want.push_back(edge.u + (end - edge.u) * j / (k_ - 1));
+      // The estimate, then as many again beyond it (so that a round likely brackets the target),
+      // clipped at the range end (reached: the next round knows whether the target is reachable).
+      const double next = walk(ok, edge, up, end);
+      for (int j = 0; j < k_; ++j) want.push_back(up ? std::min(end, next + j * (next - edge.u)) : std::max(end, next + j * (next - edge.u)));
     }
     d.next_u = fresh(want);
     if (d.next_u.empty()) return finish(b ? StepStatus::Exhausted : StepStatus::Exhausted);
@@ -258,10 +259,10 @@ class StepSearch {
 };
 
 void require_range(const std::string& field, const Range& r, double lo, double hi) {
-  detail::require(std::isfinite(r.min) && r.min >= lo && r.min < hi, field + ".min", r.min,
-                  "[" + detail::format_value(lo) + ", " + detail::format_value(hi) + ")");
-  detail::require(std::isfinite(r.max) && r.max > r.min && r.max <= hi, field + ".max", r.max,
-                  "(" + field + ".min = " + detail::format_value(r.min) + ", " + detail::format_value(hi) + "]");
+  detail::require(std::isfinite(r.min) && r.min >= lo && r.min <= hi, field + ".min", r.min,
+                  "[" + detail::format_value(lo) + ", " + detail::format_value(hi) + "]");
+  detail::require(std::isfinite(r.max) && r.max >= r.min && r.max <= hi, field + ".max", r.max,
+                  "[" + field + ".min = " + detail::format_value(r.min) + ", " + detail::format_value(hi) + "]");
 }
 
 std::string fmt(double v) {
@@ -303,6 +304,7 @@ const char* step_status_name(StepStatus status) {
     case StepStatus::OutOfRange: return "out of range";
     case StepStatus::Exhausted: return "no new candidate";
     case StepStatus::Budget: return "budget spent";
+    case StepStatus::Fixed: return "fixed";
   }
   return "?";
 }
@@ -383,6 +385,20 @@ Plan plan(const Settings& settings, const Targets& targets, const Parameters& st
     StepOutcome outcome;
     outcome.step = step;
     outcome.target = m.reported(search.target());
+    if (const Range r = m.range(settings); r.max == r.min) {
+      // A fixed parameter: set, no search. The previous best was evaluated with another value.
+      if (m.get(cur) != r.min) {
+        m.set(cur, r.min);
+        best_index = -1;
+      }
+      outcome.status = StepStatus::Fixed;
+      outcome.best = cur;
+      outcome.best_index = best_index;
+      if (best_index >= 0) outcome.reached = m.reported(m.measure(history[best_index].macro));
+      outcome.note = std::string(step_label(step)) + ": fixed by its range";
+      out.steps.push_back(outcome);
+      continue;
+    }
     // The previous step's best candidate is this step's first point: same parameters, no new job.
     if (best_index >= 0) search.add(m.get(cur), true, history[best_index].macro, best_index);
     out.step = step;

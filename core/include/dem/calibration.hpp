@@ -20,8 +20,10 @@
 //    with h = 15% of the range (clipped into it);
 //  - then, if two neighbouring points (sorted by u) bracket the target (e changes sign), the next
 //    round is the secant root between them plus evenly spaced points inside the bracket; otherwise
-//    the round walks toward the target: the secant extrapolation and points up to the range end
-//    (the end itself included, so that an unreachable target is known after one round);
+//    the round walks toward the target: the secant extrapolation (or, before two points, the prior
+//    slope: d ln E0 / d ln E_c = 1; else a step h) and, for more candidates, 2x, 3x as far, clipped
+//    at the range end (an end evaluated and still short of the target: out of range);
+//  - steps (b)-(d) start from the previous step's best candidate (already evaluated: no new job);
 //  - the step ends when a point is within the tolerance (converged), the bracket is narrower than the
 //    resolution (resolution: the best point), the target lies beyond a range end that was evaluated
 //    (out of range; for step (a) on 2R: switch to 3R and search again), or no new point can be
@@ -61,6 +63,8 @@ struct Targets {
   double phi_peak_deg = 0.0;
 };
 
+/// A search range; min == max fixes the parameter at that value and skips its step (status "fixed"),
+/// e.g. an angularity known from grain-shape measurements.
 struct Range {
   double min = 0.0;
   double max = 0.0;
@@ -90,8 +94,8 @@ struct Evaluation {
   MacroParameters macro;
 };
 
-enum class StepStatus { Running, Converged, Resolution, OutOfRange, Exhausted, Budget };
-/// "running", "converged", "resolution", "out of range", "no new candidate", "budget spent"
+enum class StepStatus { Running, Converged, Resolution, OutOfRange, Exhausted, Budget, Fixed };
+/// "running", "converged", "resolution", "out of range", "no new candidate", "budget spent", "fixed"
 const char* step_status_name(StepStatus status);
 
 struct StepOutcome {

@@ -1,0 +1,328 @@
+#include "campaign_report.hpp"
+
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <charconv>
+#include <cmath>
+#include <cstdio>
+#include <numbers>
+#include <stdexcept>
+#include <system_error>
+
+#include "campaign_command.hpp"
+#include "convert.hpp"
+#include "job_flags.hpp"
+#include "svg_plot.hpp"
+
+namespace demctl {
+
+namespace {
+
+using nlohmann::json;
+namespace fs = std::filesystem;
+
+std::string num(double v, const char* format = "%.10g") {
+  char buf[64];
+  std::snprintf(buf, sizeof buf, format, v);
+  return buf;
+}
+
+/// The shortest text that reads back as the same double.
+std::string exact(double v) {
+  char buf[64];
+  const auto r = std::to_chars(buf, buf + sizeof buf, v);
+  return std::string(buf, r.ptr);
+}
+
+/// A CSV field: quoted when it holds a comma, a quote or a newline.
+std::string csv_field(const std::string& s) {
+  if (s.find_first_of(",\"\n\r") == std::string::npos) return s;
+  std::string out = "\"";
+  for (char c : s) {
+    if (c == '"') out += '"';
+    out += (c == '\n' || c == '\r') ? ' ' : c;
+  }
+  return out + "\"";
+}
+
+/// One line for a '#' comment.
+std::string comment_text(std::string s) {
+  for (char& c : s)
+    if (c == '\n' || c == '\r') c = ' ';
+  return s;
+}
+
+const dem::v1::CampaignCandidate* best_candidate(const dem::v1::Campaign& c) {
+  if (c.best_job_id() == 0) return nullptr;
+  for (const dem::v1::CampaignCandidate& k : c.candidates())
+    if (k.job_id() == c.best_job_id()) return &k;
+  return nullptr;
+}
+
+json macro_full(const dem::v1::MacroParameters& m) {
+  return {{"E0_Pa", m.e0_pa()},   {"E0_MPa", m.e0_pa() / 1e6}, {"nu0", m.nu0()},
+          {"phi_peak_deg", m.phi_peak_deg()}, {"phi_c_deg", m.phi_c_deg()}, {"psi_deg", m.psi_deg()}};
+}
+
+json params_full(const dem::v1::ModelParameters& p) {
+  return {{"si",
+           {{"spheres_per_element", p.spheres_per_element()},
+            {"angularity", p.angularity()},
+            {"stiffness_ratio", p.stiffness_ratio()},
+            {"contact_modulus_Pa", p.contact_modulus_pa()},
+            {"friction_rad", p.friction_deg() * std::numbers::pi / 180.0}}},
+          {"paper", parameters_json(p)}};
+}
+
+void write_all(int fd, const std::string& text, const fs::path& path) {
+  std::size_t done = 0;
+  while (done < text.size()) {
+    const ssize_t n = ::write(fd, text.data() + done, text.size() - done);
+    if (n < 0) {
+      if (errno == EINTR) continue;
+      throw std::runtime_error("cannot write " + path.string() + ": " + std::generic_category().message(errno));
+    }
+    done += static_cast<std::size_t>(n);
+  }
+}
+
+}  // namespace
+
+const std::vector<std::string>& report_file_names() {
+  static const std::vector<std::string> names = {"calibrated.json", "history.csv", "curves.csv", "curves.svg"};
+  return names;
+}
+
+void check_report_dir(const fs::path& dir, bool force) {
+  std::error_code ec;
+  if (dir.empty()) throw UsageError("--out is missing: allowed a folder path (required; created if missing)");
+  const auto st = fs::status(dir, ec);
+  if (!fs::exists(st)) return;
+  if (!fs::is_directory(st)) throw UsageError(bad_flag("--out", dir.string(), "a folder (this is not one)"));
+  if (force) return;
+  for (const std::string& name : report_file_names()) {
+    if (fs::exists(fs::symlink_status(dir / name, ec))) {
+      throw UsageError(bad_flag("--out", dir.string(),
+                                "a folder without calibrated.json, history.csv, curves.csv, curves.svg (it has " +
+                                    name + "; add --force to replace them)"));
+    }
+  }
+}
+
+json calibrated_json(const dem::v1::Campaign& c, const dem::v1::Experiment& e, const dem::v1::MacroParameters* best_macro) {
+  json j;
+  j["campaign"] = {{"id", c.id()},
+                   {"name", c.name()},
+                   {"state", campaign_state_name(c.state())},
+                   {"message", c.message()},
+                   {"sweep", c.sweep()},
+                   {"rounds", c.rounds()},
+                   {"jobs", c.candidates_size()},
+                   {"create_time_ms", c.create_time_ms()},
+                   {"end_time_ms", c.end_time_ms()}};
+  j["experiment"] = {{"name", e.name()},
+                     {"source", e.source()},
+                     {"sigma3_Pa", e.sigma3_pa()},
+                     {"sigma3_kPa", e.sigma3_pa() / 1e3},
+                     {"rd", e.rd()},
+                     {"rd_percent", 100.0 * e.rd()},
+                     {"points", e.points_size()}};
+  const dem::v1::MacroParameters& target = c.has_target() ? c.target() : e.macro();
+  j["targets"] = macro_full(target);
+  j["calibrated"] = c.has_best() ? params_full(c.best()) : json(nullptr);
+  json steps = json::array();
+  for (const dem::v1::CampaignStepOutcome& s : c.steps()) {
+    steps.push_back({{"step", step_name(s.step())},
+                     {"status", s.status()},
+                     {"target", step_display_value(s.step(), s.target())},
+                     {"reached", step_display_value(s.step(), s.reached())},
+                     {"unit", step_display_unit(s.step())},
+                     {"best", parameters_json(s.best())},
+                     {"best_job_id", s.best_job_id()},
+                     {"note", s.note()}});
+  }
+  j["steps"] = steps;
+  const dem::v1::CampaignCandidate* k = best_candidate(c);
+  const dem::v1::MacroParameters* m = best_macro ? best_macro : (k && k->has_macro() ? &k->macro() : nullptr);
+  j["best_job"] = c.best_job_id() ? json{{"id", c.best_job_id()}, {"macro", m ? macro_full(*m) : json(nullptr)}}
+                                  : json(nullptr);
+  j["units"] = {{"E0_Pa", "Pa"},
+                {"E0_MPa", "MPa"},
+                {"contact_modulus_Pa", "Pa"},
+                {"E_c_MPa", "MPa"},
+                {"friction_rad", "rad"},
+                {"angles", "deg (*_deg, phi_mu_deg)"},
+                {"sigma3_kPa", "kPa"},
+                {"rd", "fraction"},
+                {"rd_percent", "%"},
+                {"steps.target/reached", "steps.unit: deg (phi_c, phi_peak), MPa (E0), - (nu0)"}};
+  return j;
+}
+
+std::string history_csv(const dem::v1::Campaign& c) {
+  std::string s =
+      "index,round,step,model,ang,alpha,E_c_MPa,phi_mu_deg,job_id,job_state,phi_c_deg,nu0,E0_MPa,phi_peak_deg,"
+      "psi_deg,error\n";
+  for (const dem::v1::CampaignCandidate& k : c.candidates()) {
+    const dem::v1::ModelParameters& p = k.params();
+    const bool m = k.has_macro() && k.job_state() == dem::v1::JOB_STATE_SUCCEEDED;
+    const dem::v1::MacroParameters& mm = k.macro();
+    s += std::to_string(k.index()) + "," + std::to_string(k.round()) + "," + csv_field(step_name(k.step())) + "," +
+         model_name(p.spheres_per_element()) + "," + num(p.angularity()) + "," + num(p.stiffness_ratio()) + "," +
+         num(p.contact_modulus_pa() / 1e6) + "," + num(p.friction_deg()) + "," + std::to_string(k.job_id()) + "," +
+         dem::wire::state_name(k.job_state()) + "," + (m ? num(mm.phi_c_deg()) : "") + "," +
+         (m ? num(mm.nu0()) : "") + "," + (m ? num(mm.e0_pa() / 1e6) : "") + "," +
+         (m ? num(mm.phi_peak_deg()) : "") + "," + (m ? num(mm.psi_deg()) : "") + "," + csv_field(k.error()) + "\n";
+  }
+  return s;
+}
+
+std::string curves_csv(const dem::v1::Campaign& c, const dem::v1::Experiment& e, const std::vector<dem::v1::Sample>& model) {
+  std::string s;
+  s += "# curves of campaign " + std::to_string(c.id()) + ": source experiment = " + comment_text(e.name()) +
+       " (sigma3 = " + num(e.sigma3_pa() / 1e3, "%.6g") + " kPa, RD = " + num(100.0 * e.rd(), "%.4g") +
+       " %), source model = " +
+       (c.best_job_id() ? "job " + std::to_string(c.best_job_id()) + " (the best candidate; " +
+                              std::to_string(model.size()) + " samples)"
+                        : std::string("none yet (no best job)")) +
+       "\n";
+  s += "# eps1: axial strain, fraction, compression positive; q_kPa: deviator sigma1 - sigma3 in kPa; eps_v: "
+       "volumetric strain, fraction, DILATION positive\n";
+  s += "source,eps1,q_kPa,eps_v\n";
+  for (const dem::v1::ExperimentPoint& p : e.points())
+    s += "experiment," + exact(p.eps1()) + "," + exact(p.q_pa() / 1e3) + "," + exact(p.eps_v()) + "\n";
+  for (const dem::v1::Sample& p : model)
+    s += "model," + exact(p.eps1()) + "," + exact(p.q_pa() / 1e3) + "," + exact(p.eps_v()) + "\n";
+  return s;
+}
+
+std::string curves_svg(const dem::v1::Experiment& e, const std::vector<dem::v1::Sample>& model,
+                       const std::string& model_label) {
+  svg::Series eq{"experiment " + e.name(), {}, {}, {"#000000", 1.5, false, true}};
+  svg::Series ev = eq;
+  svg::Series mq{model_label, {}, {}, {"#d62728", 2.0, false, false}};
+  svg::Series mv = mq;
+  for (const dem::v1::ExperimentPoint& p : e.points()) {
+    eq.x.push_back(100.0 * p.eps1());
+    eq.y.push_back(p.q_pa() / 1e3);
+    ev.x.push_back(100.0 * p.eps1());
+    ev.y.push_back(100.0 * p.eps_v());
+  }
+  for (const dem::v1::Sample& p : model) {
+    mq.x.push_back(100.0 * p.eps1());
+    mq.y.push_back(p.q_pa() / 1e3);
+    mv.x.push_back(100.0 * p.eps1());
+    mv.y.push_back(100.0 * p.eps_v());
+  }
+  const std::string conditions =
+      " (sigma3 = " + num(e.sigma3_pa() / 1e3, "%.4g") + " kPa, RD = " + num(100.0 * e.rd(), "%.3g") + " %)";
+  std::vector<svg::Series> qs = {eq}, vs = {ev};
+  if (!model.empty()) {
+    qs.push_back(mq);
+    vs.push_back(mv);
+  }
+  std::vector<svg::Panel> panels = {
+      {"deviator q" + conditions, "axial strain \u03b5\u2081 [%]", "q [kPa]", qs, svg::Corner::BottomRight},
+      {"volumetric strain" + conditions, "axial strain \u03b5\u2081 [%]", "\u03b5v [%] (dilation positive)", vs,
+       svg::Corner::TopLeft}};
+  return svg::render_svg(panels, 1100, 450);
+}
+
+std::vector<fs::path> write_campaign_report(const fs::path& dir, const dem::v1::Campaign& c, const dem::v1::Experiment& e,
+                                            const std::vector<dem::v1::Sample>& model,
+                                            const dem::v1::MacroParameters* best_macro, bool force) {
+  check_report_dir(dir, force);
+  const std::string model_label = "model (job " + std::to_string(c.best_job_id()) + ", " +
+                                  (c.has_best() ? model_name(c.best().spheres_per_element()) : std::string("-")) + ")";
+  const std::vector<std::string> texts = {calibrated_json(c, e, best_macro).dump(2) + "\n", history_csv(c),
+                                          curves_csv(c, e, model), curves_svg(e, model, model_label)};
+  std::error_code ec;
+  fs::create_directories(dir, ec);
+  if (ec) throw UsageError("--out = " + dir.string() + ": cannot create the folder: " + ec.message());
+  const std::vector<std::string>& names = report_file_names();
+  std::vector<fs::path> temps;
+  const auto remove_temps = [&] {
+    for (const fs::path& t : temps) {
+      std::error_code ignored;
+      fs::remove(t, ignored);
+    }
+  };
+  try {
+    for (std::size_t i = 0; i < names.size(); ++i) {
+      std::string tmpl = (dir / ("." + names[i] + ".XXXXXX")).string();
+      const int fd = ::mkstemp(tmpl.data());
+      if (fd < 0)
+        throw std::runtime_error("cannot create a file in " + dir.string() + ": " + std::generic_category().message(errno));
+      temps.push_back(tmpl);
+      try {
+        write_all(fd, texts[i], tmpl);
+        if (::fchmod(fd, 0644) != 0 || ::fsync(fd) != 0)
+          throw std::runtime_error("cannot write " + tmpl + ": " + std::generic_category().message(errno));
+      } catch (...) {
+        ::close(fd);
+        throw;
+      }
+      if (::close(fd) != 0) throw std::runtime_error("cannot write " + tmpl + ": " + std::generic_category().message(errno));
+    }
+    // Checked again right before the renames (the folder may have changed since the flags were read).
+    check_report_dir(dir, force);
+  } catch (...) {
+    remove_temps();
+    throw;
+  }
+  std::vector<fs::path> written;
+  for (std::size_t i = 0; i < names.size(); ++i) {
+    const fs::path target = dir / names[i];
+    fs::rename(temps[i], target, ec);
+    if (ec) {
+      for (std::size_t k = i; k < temps.size(); ++k) {
+        std::error_code ignored;
+        fs::remove(temps[k], ignored);
+      }
+      throw std::runtime_error("cannot rename " + temps[i].string() + " to " + target.string() + ": " + ec.message());
+    }
+    written.push_back(target);
+  }
+  const int dfd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY);
+  if (dfd >= 0) {
+    ::fsync(dfd);
+    ::close(dfd);
+  }
+  return written;
+}
+
+int campaign_report_command(ServiceClient& client, const CampaignReportOptions& o) {
+  const dem::v1::Campaign c = get_campaign(client, o.id);
+  dem::v1::Experiment e;
+  {
+    dem::v1::GetExperimentRequest request;
+    request.set_name(c.spec().experiment());
+    auto context = ServiceClient::call_context();
+    client.check(client.stub().GetExperiment(context.get(), request, &e));
+  }
+  std::vector<dem::v1::Sample> samples;
+  dem::v1::MacroParameters macro;
+  bool have_macro = false;
+  if (c.best_job_id() != 0) {
+    dem::v1::GetResultsRequest request;
+    request.set_id(c.best_job_id());
+    dem::v1::GetResultsResponse response;
+    auto context = ServiceClient::call_context();
+    client.check(client.stub().GetResults(context.get(), request, &response));
+    samples.assign(response.samples().begin(), response.samples().end());
+    if (response.job().has_macro()) {
+      macro = response.job().macro();
+      have_macro = true;
+    }
+  }
+  const auto written = write_campaign_report(o.out, c, e, samples, have_macro ? &macro : nullptr, o.force);
+  for (const fs::path& p : written) std::printf("wrote %s\n", p.c_str());
+  std::printf("campaign %lld: %s%s\n", static_cast<long long>(c.id()), campaign_state_name(c.state()).c_str(),
+              c.best_job_id() ? "" : " (no best job yet: curves.csv and curves.svg hold the experiment only)");
+  std::fflush(stdout);
+  return 0;
+}
+
+}  // namespace demctl

@@ -1,0 +1,514 @@
+// demctl's campaign pieces in-process (issue 7): the SVG plot writer, the campaign report files,
+// calibrate's flag validation and predict's job specs. No server.
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "campaign_command.hpp"
+#include "campaign_report.hpp"
+#include "convert.hpp"
+#include "svg_plot.hpp"
+
+namespace {
+
+namespace fs = std::filesystem;
+using namespace demctl;
+
+std::size_t count(const std::string& text, const std::string& what) {
+  std::size_t n = 0;
+  for (std::size_t pos = text.find(what); pos != std::string::npos; pos = text.find(what, pos + what.size())) ++n;
+  return n;
+}
+
+/// Every tag closed in order (<a ...>...</a>, <b/>), declarations skipped; "" or the first problem.
+std::string tag_problem(const std::string& xml) {
+  std::vector<std::string> stack;
+  std::size_t pos = 0;
+  while ((pos = xml.find('<', pos)) != std::string::npos) {
+    const std::size_t end = xml.find('>', pos);
+    if (end == std::string::npos) return "unterminated tag at " + std::to_string(pos);
+    const std::string tag = xml.substr(pos + 1, end - pos - 1);
+    pos = end + 1;
+    if (tag.empty()) return "empty tag";
+    if (tag[0] == '?' || tag[0] == '!') continue;
+    if (tag.find('<') != std::string::npos) return "'<' inside a tag: " + tag;
+    if (tag[0] == '/') {
+      const std::string name = tag.substr(1);
+      if (stack.empty() || stack.back() != name) return "unexpected </" + name + ">";
+      stack.pop_back();
+      continue;
+    }
+    if (tag.back() == '/') continue;
+    stack.push_back(tag.substr(0, tag.find_first_of(" \t\n")));
+  }
+  if (!stack.empty()) return "unclosed <" + stack.back() + ">";
+  // Text between tags must not hold a bare '&' that is not an entity.
+  for (std::size_t a = xml.find('&'); a != std::string::npos; a = xml.find('&', a + 1)) {
+    const std::size_t semi = xml.find(';', a);
+    if (semi == std::string::npos || semi - a > 6) return "bare & at " + std::to_string(a);
+  }
+  return "";
+}
+
+/// The number of x,y pairs in each polyline's points attribute.
+std::vector<std::size_t> polyline_sizes(const std::string& svg) {
+  std::vector<std::size_t> sizes;
+  for (std::size_t pos = svg.find("<polyline"); pos != std::string::npos; pos = svg.find("<polyline", pos + 1)) {
+    const std::size_t a = svg.find("points=\"", pos) + 8;
+    const std::size_t b = svg.find('"', a);
+    std::istringstream in(svg.substr(a, b - a));
+    std::string pair;
+    std::size_t n = 0;
+    while (in >> pair) {
+      EXPECT_NE(pair.find(','), std::string::npos) << pair;
+      ++n;
+    }
+    sizes.push_back(n);
+  }
+  return sizes;
+}
+
+bool is_nice(double step) {
+  const double mag = std::pow(10.0, std::floor(std::log10(step) + 1e-12));
+  const double f = step / mag;
+  return std::abs(f - 1) < 1e-9 || std::abs(f - 2) < 1e-9 || std::abs(f - 5) < 1e-9;
+}
+
+TEST(SvgPlot, WellFormedWithPolylinesLabelsAndEscapedText) {
+  svg::Panel a{"q & <eps1>", "axial strain [%]", "q [kPa]", {}, svg::Corner::BottomRight};
+  a.series.push_back({"experiment \"A\" <1>", {0, 1, 2, 3}, {0, 10, 15, 17}, {}});
+  // A NaN breaks the line: two polylines of 2 points each.
+  a.series.push_back({"model & co", {0, 1, NAN, 3, 4}, {0, 9, 1, 16, 18}, {"#ff0000", 2.0, true, false}});
+  svg::Panel b{"volumetric", "axial strain [%]", "eps_v [%]", {}};
+  b.series.push_back({"only", {0, 5, 10}, {-0.5, 0.2, 3.0}, {"", 1.0, false, true}});
+  const std::string s = svg::render_svg({a, b}, 900, 400);
+
+  EXPECT_EQ(tag_problem(s), "") << s;
+  EXPECT_EQ(s.rfind("</svg>\n"), s.size() - 7);
+  EXPECT_EQ(count(s, "<polyline"), 4u);
+  EXPECT_EQ(polyline_sizes(s), (std::vector<std::size_t>{4, 2, 2, 3}));
+  EXPECT_EQ(count(s, "<circle"), 3u);  // markers on `only`
+  EXPECT_NE(s.find("q &amp; &lt;eps1&gt;"), std::string::npos);
+  EXPECT_NE(s.find("experiment &quot;A&quot; &lt;1&gt;"), std::string::npos);
+  EXPECT_NE(s.find("model &amp; co"), std::string::npos);
+  EXPECT_EQ(s.find("<eps1>"), std::string::npos);
+  for (const char* label : {"axial strain [%]", "q [kPa]", "eps_v [%]", "volumetric", "only"})
+    EXPECT_NE(s.find(label), std::string::npos) << label;
+  EXPECT_EQ(count(s, "class=\"legend\""), 3u);
+  EXPECT_NE(s.find("stroke-dasharray"), std::string::npos);
+  EXPECT_EQ(svg::xml_escape("a<b>&'\"\x01"), "a&lt;b&gt;&amp;&apos;&quot;");
+}
+
+TEST(SvgPlot, NiceTicks) {
+  EXPECT_DOUBLE_EQ(svg::nice_step(10, 5), 2.0);
+  EXPECT_DOUBLE_EQ(svg::nice_step(1000, 5), 200.0);
+  EXPECT_DOUBLE_EQ(svg::nice_step(0.07, 5), 0.01);
+  EXPECT_DOUBLE_EQ(svg::nice_step(0.09, 5), 0.02);
+  EXPECT_DOUBLE_EQ(svg::nice_step(268, 5), 50.0);
+  EXPECT_DOUBLE_EQ(svg::nice_step(23, 5), 5.0);
+  struct Case {
+    double lo, hi;
+  };
+  for (const Case c : {Case{0, 9.7}, Case{0.013, 0.087}, Case{-3, 250}, Case{-1.2, 0.8}, Case{5, 5}, Case{1e5, 3.4e6},
+                       Case{0, 20}}) {
+    const svg::Axis ax = svg::nice_axis(c.lo, c.hi);
+    EXPECT_TRUE(is_nice(ax.step)) << c.lo << ".." << c.hi << ": step " << ax.step;
+    EXPECT_LE(ax.lo, c.lo);
+    EXPECT_GE(ax.hi, c.hi);
+    EXPECT_LT(ax.lo, ax.hi);
+    ASSERT_GE(ax.ticks.size(), 3u);
+    EXPECT_LE(ax.ticks.size(), 12u);
+    for (double t : ax.ticks) EXPECT_NEAR(t / ax.step, std::round(t / ax.step), 1e-6) << t;
+  }
+  const svg::Axis q = svg::nice_axis(0, 9.7);
+  EXPECT_EQ(q.ticks, (std::vector<double>{0, 2, 4, 6, 8, 10}));
+  const svg::Axis neg = svg::nice_axis(-3, 250);
+  EXPECT_DOUBLE_EQ(neg.step, 50.0);
+  EXPECT_DOUBLE_EQ(neg.lo, -50.0);
+  EXPECT_DOUBLE_EQ(neg.hi, 250.0);
+  EXPECT_EQ(svg::nice_axis(0, 20).ticks, (std::vector<double>{0, 5, 10, 15, 20}));
+  EXPECT_EQ(svg::tick_label(0.25, 0.05), "0.25");
+  EXPECT_EQ(svg::tick_label(200, 50), "200");
+  EXPECT_EQ(svg::tick_label(-0.4, 0.2), "-0.4");
+  EXPECT_EQ(svg::tick_label(1e-17, 0.2), "0.0");
+}
+
+// ---- the report -----------------------------------------------------------------------------------
+
+dem::v1::ModelParameters params(int spheres, double ang, double alpha, double ec_mpa, double phi) {
+  dem::v1::ModelParameters p;
+  p.set_spheres_per_element(spheres);
+  p.set_angularity(ang);
+  p.set_stiffness_ratio(alpha);
+  p.set_contact_modulus_pa(ec_mpa * 1e6);
+  p.set_friction_deg(phi);
+  return p;
+}
+
+dem::v1::MacroParameters macro(double e0_mpa, double nu0, double peak, double crit, double psi) {
+  dem::v1::MacroParameters m;
+  m.set_e0_pa(e0_mpa * 1e6);
+  m.set_nu0(nu0);
+  m.set_phi_peak_deg(peak);
+  m.set_phi_c_deg(crit);
+  m.set_psi_deg(psi);
+  return m;
+}
+
+dem::v1::Campaign campaign() {
+  dem::v1::Campaign c;
+  c.set_id(7);
+  c.set_name("campaigns/7");
+  c.set_state(dem::v1::CAMPAIGN_STATE_SUCCEEDED);
+  c.set_step(dem::v1::CALIBRATION_STEP_FRICTION);
+  c.set_message("calibrated in 3 jobs");
+  c.set_sweep("campaign-7");
+  c.set_rounds(2);
+  c.mutable_spec()->set_experiment("ticino-73-200");
+  *c.mutable_target() = macro(120, 0.25, 41, 33, 12);
+  *c.mutable_best() = params(3, 1.3, 0.1, 800, 19);
+  c.set_best_job_id(12);
+  const int rounds[] = {1, 1, 2};
+  const dem::v1::JobState states[] = {dem::v1::JOB_STATE_SUCCEEDED, dem::v1::JOB_STATE_FAILED,
+                                      dem::v1::JOB_STATE_SUCCEEDED};
+  for (int i = 0; i < 3; ++i) {
+    dem::v1::CampaignCandidate* k = c.add_candidates();
+    k->set_index(i);
+    k->set_round(rounds[i]);
+    k->set_step(dem::v1::CALIBRATION_STEP_ANGULARITY);
+    *k->mutable_params() = params(i == 2 ? 3 : 2, 1.0 + 0.1 * i, 0.1, 800, 25);
+    k->set_job_id(10 + i);
+    k->set_job_state(states[i]);
+    if (states[i] == dem::v1::JOB_STATE_SUCCEEDED) *k->mutable_macro() = macro(100 + i, 0.2, 40 + i, 30 + i, 10);
+    if (i == 1) k->set_error("worker lost, twice");
+  }
+  dem::v1::CampaignStepOutcome* s = c.add_steps();
+  s->set_step(dem::v1::CALIBRATION_STEP_ANGULARITY);
+  s->set_status("converged");
+  *s->mutable_best() = params(3, 1.2, 0.1, 800, 25);
+  s->set_best_job_id(12);
+  s->set_target(33);
+  s->set_reached(32.8);
+  s->set_note("2R cannot reach phi_c = 33 deg at ang = 1.4: switched to 3R");
+  dem::v1::CampaignStepOutcome* e0 = c.add_steps();
+  e0->set_step(dem::v1::CALIBRATION_STEP_CONTACT_MODULUS);
+  e0->set_status("resolution");
+  e0->set_target(120e6);
+  e0->set_reached(118e6);
+  return c;
+}
+
+dem::v1::Experiment experiment() {
+  dem::v1::Experiment e;
+  e.set_name("ticino-73-200");
+  e.set_sigma3_pa(200e3);
+  e.set_rd(0.73);
+  e.set_source("ticino.csv");
+  for (int i = 0; i < 6; ++i) {
+    dem::v1::ExperimentPoint* p = e.add_points();
+    p->set_eps1(0.01 * i);
+    p->set_q_pa(1e5 * i);
+    p->set_eps_v(-0.001 + 0.002 * i);
+  }
+  *e.mutable_macro() = macro(120, 0.25, 41, 33, 12);
+  return e;
+}
+
+std::vector<dem::v1::Sample> samples() {
+  std::vector<dem::v1::Sample> s(4);
+  for (int i = 0; i < 4; ++i) {
+    s[i].set_seq(i + 1);
+    s[i].set_eps1(0.02 * i);
+    s[i].set_q_pa(2.5e5 * i);
+    s[i].set_eps_v(0.003 * i);
+  }
+  return s;
+}
+
+std::string slurp(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  std::ostringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+std::vector<std::vector<std::string>> read_csv(const fs::path& p, std::vector<std::string>* comments = nullptr) {
+  std::vector<std::vector<std::string>> rows;
+  std::istringstream in(slurp(p));
+  std::string line;
+  while (std::getline(in, line)) {
+    if (!line.empty() && line[0] == '#') {
+      if (comments) comments->push_back(line);
+      continue;
+    }
+    std::vector<std::string> row;
+    std::string field;
+    bool quoted = false;
+    for (char ch : line) {
+      if (ch == '"') {
+        quoted = !quoted;
+      } else if (ch == ',' && !quoted) {
+        row.push_back(field);
+        field.clear();
+      } else {
+        field += ch;
+      }
+    }
+    row.push_back(field);
+    rows.push_back(row);
+  }
+  return rows;
+}
+
+struct TempDir {
+  fs::path path;
+  TempDir() {
+    std::string t = (fs::temp_directory_path() / "demctl-report-XXXXXX").string();
+    path = ::mkdtemp(t.data());
+  }
+  ~TempDir() {
+    std::error_code ec;
+    fs::remove_all(path, ec);
+  }
+};
+
+std::vector<std::string> listing(const fs::path& dir) {
+  std::vector<std::string> names;
+  for (const auto& e : fs::directory_iterator(dir)) names.push_back(e.path().filename().string());
+  std::sort(names.begin(), names.end());
+  return names;
+}
+
+TEST(CampaignReport, WritesTheFourFiles) {
+  TempDir tmp;
+  const fs::path dir = tmp.path / "report";  // created by the writer
+  const auto written = write_campaign_report(dir, campaign(), experiment(), samples(), nullptr, false);
+  ASSERT_EQ(written.size(), 4u);
+  EXPECT_EQ(listing(dir), (std::vector<std::string>{"calibrated.json", "curves.csv", "curves.svg", "history.csv"}));
+
+  const nlohmann::json j = nlohmann::json::parse(slurp(dir / "calibrated.json"));
+  EXPECT_EQ(j["campaign"]["id"], 7);
+  EXPECT_EQ(j["campaign"]["state"], "succeeded");
+  EXPECT_EQ(j["campaign"]["message"], "calibrated in 3 jobs");
+  EXPECT_EQ(j["experiment"]["name"], "ticino-73-200");
+  EXPECT_DOUBLE_EQ(j["experiment"]["sigma3_kPa"].get<double>(), 200.0);
+  EXPECT_DOUBLE_EQ(j["experiment"]["rd_percent"].get<double>(), 73.0);
+  EXPECT_DOUBLE_EQ(j["targets"]["phi_c_deg"].get<double>(), 33.0);
+  EXPECT_DOUBLE_EQ(j["targets"]["E0_MPa"].get<double>(), 120.0);
+  EXPECT_EQ(j["calibrated"]["paper"]["model"], "3R");
+  EXPECT_DOUBLE_EQ(j["calibrated"]["paper"]["ang"].get<double>(), 1.3);
+  EXPECT_DOUBLE_EQ(j["calibrated"]["paper"]["E_c_MPa"].get<double>(), 800.0);
+  EXPECT_DOUBLE_EQ(j["calibrated"]["paper"]["phi_mu_deg"].get<double>(), 19.0);
+  EXPECT_DOUBLE_EQ(j["calibrated"]["si"]["contact_modulus_Pa"].get<double>(), 800e6);
+  EXPECT_NEAR(j["calibrated"]["si"]["friction_rad"].get<double>(), 19.0 * M_PI / 180.0, 1e-15);
+  ASSERT_EQ(j["steps"].size(), 2u);
+  EXPECT_EQ(j["steps"][0]["status"], "converged");
+  EXPECT_EQ(j["steps"][0]["step"], "ang -> phi_c");
+  EXPECT_DOUBLE_EQ(j["steps"][0]["reached"].get<double>(), 32.8);
+  EXPECT_EQ(j["steps"][0]["note"], "2R cannot reach phi_c = 33 deg at ang = 1.4: switched to 3R");
+  EXPECT_DOUBLE_EQ(j["steps"][1]["target"].get<double>(), 120.0);  // E0 in MPa
+  EXPECT_EQ(j["steps"][1]["unit"], "MPa");
+  EXPECT_EQ(j["best_job"]["id"], 12);
+  EXPECT_DOUBLE_EQ(j["best_job"]["macro"]["phi_c_deg"].get<double>(), 32.0);  // candidate 2's
+
+  const auto history = read_csv(dir / "history.csv");
+  ASSERT_EQ(history.size(), 4u);
+  EXPECT_EQ(history[0][0], "index");
+  EXPECT_EQ(history[0][6], "E_c_MPa");
+  for (const auto& row : history) EXPECT_EQ(row.size(), 16u);
+  EXPECT_EQ(history[1][3], "2R");
+  EXPECT_EQ(history[3][3], "3R");
+  EXPECT_EQ(history[3][8], "12");
+  EXPECT_EQ(history[3][9], "succeeded");
+  EXPECT_DOUBLE_EQ(std::stod(history[3][12]), 102.0);
+  EXPECT_EQ(history[2][9], "failed");
+  EXPECT_EQ(history[2][10], "");  // no macro for a failed job
+  EXPECT_EQ(history[2][15], "worker lost, twice");
+
+  std::vector<std::string> comments;
+  const auto curves = read_csv(dir / "curves.csv", &comments);
+  EXPECT_FALSE(comments.empty());
+  ASSERT_EQ(curves.size(), 1u + 6u + 4u);
+  EXPECT_EQ(curves[0], (std::vector<std::string>{"source", "eps1", "q_kPa", "eps_v"}));
+  int experiment_rows = 0, model_rows = 0;
+  for (std::size_t i = 1; i < curves.size(); ++i) {
+    ASSERT_EQ(curves[i].size(), 4u);
+    (curves[i][0] == "experiment" ? experiment_rows : model_rows)++;
+  }
+  EXPECT_EQ(experiment_rows, 6);
+  EXPECT_EQ(model_rows, 4);
+  EXPECT_DOUBLE_EQ(std::stod(curves[6][2]), 500.0);   // 5e5 Pa
+  EXPECT_DOUBLE_EQ(std::stod(curves[10][1]), 0.06);   // last model sample
+  EXPECT_DOUBLE_EQ(std::stod(curves[10][2]), 750.0);
+
+  const std::string svg = slurp(dir / "curves.svg");
+  EXPECT_EQ(tag_problem(svg), "");
+  EXPECT_EQ(count(svg, "<polyline"), 4u);  // 2 panels x (experiment, model)
+  EXPECT_EQ(polyline_sizes(svg), (std::vector<std::size_t>{6, 4, 6, 4}));
+  EXPECT_NE(svg.find("q [kPa]"), std::string::npos);
+  EXPECT_NE(svg.find("dilation positive"), std::string::npos);
+  EXPECT_NE(svg.find("model (job 12, 3R)"), std::string::npos);
+}
+
+TEST(CampaignReport, RefusesToOverwriteWithoutForce) {
+  TempDir tmp;
+  write_campaign_report(tmp.path, campaign(), experiment(), samples(), nullptr, false);
+  const std::string before = slurp(tmp.path / "history.csv");
+  dem::v1::Campaign changed = campaign();
+  changed.mutable_candidates()->RemoveLast();
+  EXPECT_THROW(write_campaign_report(tmp.path, changed, experiment(), samples(), nullptr, false), UsageError);
+  EXPECT_THROW(check_report_dir(tmp.path, false), UsageError);
+  EXPECT_EQ(slurp(tmp.path / "history.csv"), before);
+  EXPECT_EQ(listing(tmp.path).size(), 4u);  // no temporary file left behind
+  write_campaign_report(tmp.path, changed, experiment(), samples(), nullptr, true);
+  EXPECT_NE(slurp(tmp.path / "history.csv"), before);
+  EXPECT_EQ(listing(tmp.path).size(), 4u);
+
+  // One existing file is enough to refuse, and then nothing is written.
+  TempDir other;
+  { std::ofstream(other.path / "curves.svg") << "mine"; }
+  try {
+    write_campaign_report(other.path, campaign(), experiment(), samples(), nullptr, false);
+    ADD_FAILURE() << "no error";
+  } catch (const UsageError& e) {
+    EXPECT_NE(std::string(e.what()).find("curves.svg"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("--force"), std::string::npos) << e.what();
+  }
+  EXPECT_EQ(listing(other.path), (std::vector<std::string>{"curves.svg"}));
+  EXPECT_EQ(slurp(other.path / "curves.svg"), "mine");
+  // A file where the folder should be.
+  EXPECT_THROW(check_report_dir(other.path / "curves.svg", true), UsageError);
+}
+
+TEST(CampaignReport, WithoutBestJobTheCurvesHoldTheExperimentOnly) {
+  TempDir tmp;
+  dem::v1::Campaign c = campaign();
+  c.set_state(dem::v1::CAMPAIGN_STATE_RUNNING);
+  c.set_best_job_id(0);
+  write_campaign_report(tmp.path, c, experiment(), {}, nullptr, false);
+  const auto curves = read_csv(tmp.path / "curves.csv");
+  EXPECT_EQ(curves.size(), 7u);
+  EXPECT_EQ(count(slurp(tmp.path / "curves.svg"), "<polyline"), 2u);
+  EXPECT_TRUE(nlohmann::json::parse(slurp(tmp.path / "calibrated.json"))["best_job"].is_null());
+}
+
+// ---- calibrate and predict ------------------------------------------------------------------------
+
+/// Parses `demctl calibrate ARGS` with CalibrateFlags and validates.
+CalibrateOptions calibrate(std::vector<std::string> args) {
+  CLI::App app{"t", "demctl"};
+  CLI::App* sub = app.add_subcommand("calibrate");
+  CalibrateFlags flags(sub);
+  args.insert(args.begin(), "calibrate");
+  std::vector<const char*> argv = {"demctl"};
+  for (const std::string& a : args) argv.push_back(a.c_str());
+  app.parse(static_cast<int>(argv.size()), argv.data());
+  return flags.options("calibrate");
+}
+
+std::string calibrate_error(std::vector<std::string> args) {
+  try {
+    calibrate(std::move(args));
+  } catch (const UsageError& e) {
+    return e.what();
+  }
+  return "";
+}
+
+TEST(Calibrate, DefaultsAndSpec) {
+  const CalibrateOptions o = calibrate({"--experiment", "ticino", "--elements", "500", "--seed", "3"});
+  EXPECT_EQ(o.spec.experiment(), "ticino");
+  const dem::v1::JobSpec& b = o.spec.base();
+  EXPECT_EQ(b.kind(), dem::v1::JOB_KIND_TRIAXIAL);
+  EXPECT_EQ(b.sample().spheres_per_element(), 2);
+  EXPECT_DOUBLE_EQ(b.sample().angularity(), 1.0);
+  EXPECT_DOUBLE_EQ(b.material().stiffness_ratio(), 0.1);
+  EXPECT_DOUBLE_EQ(b.material().contact_modulus_pa(), 800e6);
+  EXPECT_DOUBLE_EQ(b.material().friction_deg(), 25.0);
+  EXPECT_EQ(b.sample().elements(), 500);
+  EXPECT_EQ(b.sample().seed(), 3u);
+  EXPECT_EQ(b.rd(), 0.0);
+  EXPECT_EQ(b.sigma3_pa(), 0.0);
+  EXPECT_EQ(b.triaxial().final_strain(), 0.0);
+  EXPECT_EQ(o.spec.settings().budget(), 24);
+  EXPECT_EQ(o.spec.settings().candidates_per_round(), 2);
+  EXPECT_FALSE(o.spec.settings().no_model_switch());
+
+  const CalibrateOptions p = calibrate({"--experiment", "t", "--model", "3R", "--ang", "0.5", "--budget", "40",
+                                        "--candidates", "4", "--tol-e0", "2", "--ec-range", "10:5000",
+                                        "--final-strain", "15", "--no-model-switch"});
+  EXPECT_EQ(p.spec.base().sample().spheres_per_element(), 3);
+  EXPECT_DOUBLE_EQ(p.spec.base().triaxial().final_strain(), 0.15);
+  EXPECT_EQ(p.spec.settings().budget(), 40);
+  EXPECT_EQ(p.spec.settings().candidates_per_round(), 4);
+  EXPECT_DOUBLE_EQ(p.spec.settings().tolerance_e0(), 0.02);
+  EXPECT_DOUBLE_EQ(p.spec.settings().contact_modulus_pa().min(), 10e6);
+  EXPECT_DOUBLE_EQ(p.spec.settings().contact_modulus_pa().max(), 5000e6);
+  EXPECT_TRUE(p.spec.settings().no_model_switch());
+}
+
+TEST(Calibrate, BadFlagsNameFlagValueAndRange) {
+  EXPECT_NE(calibrate_error({}).find("--experiment is missing"), std::string::npos);
+  EXPECT_EQ(calibrate_error({"--experiment", "t", "--budget", "0"}), "--budget = 0: allowed an integer 1..1000");
+  EXPECT_EQ(calibrate_error({"--experiment", "t", "--candidates", "17"}), "--candidates = 17: allowed an integer 1..16");
+  EXPECT_EQ(calibrate_error({"--experiment", "t", "--model", "4R"}), "--model = 4R: allowed 2R, 3R");
+  EXPECT_NE(calibrate_error({"--experiment", "t", "--rd", "50"}).find("--rd = 50: allowed not a flag of calibrate"),
+            std::string::npos);
+  EXPECT_NE(calibrate_error({"--experiment", "t", "--sigma3", "100"}).find("--sigma3 = 100"), std::string::npos);
+  EXPECT_NE(calibrate_error({"--experiment", "t", "--ang-range", "1:0.5"}).find("--ang-range = 1:0.5: allowed MIN:MAX"),
+            std::string::npos);
+  EXPECT_NE(calibrate_error({"--experiment", "t", "--phi", "50"}).find("--phi = 50: allowed inside --phi-range = 15:45"),
+            std::string::npos);
+  EXPECT_NE(calibrate_error({"--experiment", "t", "--tol-nu0", "0"}).find("--tol-nu0 = 0"), std::string::npos);
+  EXPECT_NE(calibrate_error({"--experiment", "bad name"}).find("--experiment = 'bad name'"), std::string::npos);
+  EXPECT_NE(calibrate_error({"--experiment", "t", "--elements", "0"}).find("--elements = 0"), std::string::npos);
+}
+
+TEST(Predict, JobsFromTheCalibratedParameters) {
+  dem::v1::Campaign c = campaign();
+  dem::JobSpec base;
+  base.kind = dem::JobKind::Triaxial;
+  base.sample.elements = 300;
+  base.sample.seed = 9;
+  base.rd = 0.73;
+  base.sigma3 = 200e3;
+  base.triaxial.final_strain = 0.1;
+  *c.mutable_spec()->mutable_base() = dem::wire::to_proto(base);
+  PredictOptions o;
+  o.campaign = 7;
+  o.rd_percent = 47;
+  o.sigma3_kpa = {100, 300};
+  o.final_strain_percent = 20;
+  const std::vector<JobOptions> jobs = predict_jobs(c, o);
+  ASSERT_EQ(jobs.size(), 2u);
+  for (std::size_t i = 0; i < 2; ++i) {
+    const dem::JobSpec& s = jobs[i].spec;
+    EXPECT_EQ(s.sample.spheres_per_element, 3);
+    EXPECT_DOUBLE_EQ(s.sample.angularity, 1.3);
+    EXPECT_DOUBLE_EQ(s.material.friction_deg, 19.0);
+    EXPECT_DOUBLE_EQ(s.material.contact_modulus, 800e6);
+    EXPECT_EQ(s.sample.elements, 300);
+    EXPECT_EQ(s.sample.seed, 9u);
+    EXPECT_DOUBLE_EQ(s.rd, 0.47);
+    EXPECT_DOUBLE_EQ(s.triaxial.final_strain, 0.2);
+  }
+  EXPECT_DOUBLE_EQ(jobs[0].spec.sigma3, 100e3);
+  EXPECT_DOUBLE_EQ(jobs[1].spec.sigma3, 300e3);
+
+  c.set_state(dem::v1::CAMPAIGN_STATE_RUNNING);
+  try {
+    predict_jobs(c, o);
+    ADD_FAILURE() << "no error";
+  } catch (const ServiceError& e) {
+    EXPECT_NE(std::string(e.what()).find("is running"), std::string::npos) << e.what();
+  }
+}
+
+}  // namespace
