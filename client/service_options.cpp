@@ -383,7 +383,7 @@ void ServiceCommands::Impl::add_issue7(CLI::App& app) {
   imp_strain_opt->type_name("percent|fraction");
   imp_stress_opt = exp_import.app->add_option("--stress-units", imp_stress, "unit of q (default: the header's, else kPa)");
   imp_stress_opt->type_name("Pa|kPa|MPa");
-  imp_sign_opt = exp_import.app->add_option("--epsv-positive,--volumetric-sign", imp_sign,
+  imp_sign_opt = exp_import.app->add_option("--epsv-positive", imp_sign,
                                              "the sign of eps_v in the file: positive for dilation or for contraction "
                                              "(default: the file's '# eps_v positive:' line, else dilation)");
   imp_sign_opt->type_name("dilation|contraction");

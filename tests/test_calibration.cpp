@@ -228,8 +228,10 @@ TEST(CalibrationPlanner, NoisyModelStillLandsWithinToleranceOfTheTargets) {
   ASSERT_TRUE(p.done);
   for (const auto& o : p.steps) EXPECT_EQ(o.status, StepStatus::Converged) << step_label(o.step) << ": " << o.note;
   const MacroParameters got = *noisy(p.best);
+  // phi_peak is the last step's own evaluation: within its tolerance. E0 converged in step (c), then
+  // step (d) moved phi_mu, which redraws E0's noise: within the tolerance plus twice the noise (3%).
   EXPECT_NEAR(got.phi_peak_deg, t.phi_peak_deg, s.tolerance_phi_peak_deg);
-  EXPECT_NEAR(got.E0 / t.E0, 1.0, s.tolerance_E0);
+  EXPECT_NEAR(got.E0 / t.E0, 1.0, s.tolerance_E0 + 2 * 0.03);
 }
 
 TEST(CalibrationPlanner, ReplayIsDeterministicAndRefusesAForeignHistory) {
@@ -309,7 +311,8 @@ TEST(CalibrationPlanner, BadSettingsNameTheField) {
 
 // Self-consistency on the DEM itself: a synthetic "experiment" is the model's own triaxial test at
 // known parameters (2R, 150 elements, E_c 10 MPa at sigma3 20 kPa, 10% axial strain: small and soft
-// so that one job takes seconds); a campaign started from other values must come back to them.
+// so that one job takes seconds); a campaign started from other values must come back to them
+// (measured: E_c 10.7 MPa, phi_mu 23.0 deg in 8 jobs, both steps converged).
 // Each candidate is a real run_job with the experiment's seed (common random numbers), step (c)
 // reusing step (b)'s porosity bounds as the server does (tests/calibration_support.hpp).
 // ang and alpha are fixed at the truth (one-value ranges): at 150 elements their signals are within

@@ -51,6 +51,7 @@ dem::JobSpec campaign_base() {
   b.refd.growth_rate = 1e-3;
   b.refd.friction_steps = 5;
   b.triaxial.inertial_number = 2e-3;
+  b.triaxial.final_strain = 0.0;  // the campaign takes the experiment's last eps1
   b.triaxial.sample_interval = 2e-3;
   b.triaxial.initial_sample_interval = 5e-4;
   return b;

@@ -14,7 +14,6 @@ namespace dem::calibration {
 
 namespace {
 
-constexpr double kFirstStepFraction = 0.15;  // h: first-round spacing and blind walk, of the range in u
 constexpr double kInteriorMargin = 0.05;     // the secant root is kept this far (of the bracket) inside
 
 /// One step's parameter, its search coordinate u, its macro measure and how they relate.
@@ -23,6 +22,7 @@ struct StepModel {
   double resolution;   // in u: narrower brackets end the step
   int direction;       // sign of d measure / d u (Table 1 trends)
   double prior_slope;  // d measure / d u expected before two points are known; 0: none
+  double spacing;      // h in u: first-round spacing and blind walk step
 
   double get(const Parameters& p) const {
     switch (step) {
@@ -87,12 +87,12 @@ struct StepModel {
 
 StepModel model_of(Step step) {
   switch (step) {
-    case Step::Angularity: return {step, 0.01, +1, 0.0};
-    case Step::StiffnessRatio: return {step, 0.005, -1, 0.0};
-    case Step::ContactModulus: return {step, 0.01, +1, 1.0};
-    case Step::Friction: return {step, 0.1, +1, 0.0};
+    case Step::Angularity: return {step, 0.01, +1, 0.0, 0.2};
+    case Step::StiffnessRatio: return {step, 0.005, -1, 0.0, 0.1};
+    case Step::ContactModulus: return {step, 0.01, +1, 1.0, std::log(1.5)};
+    case Step::Friction: return {step, 0.1, +1, 0.0, 4.0};
   }
-  return {step, 0.01, +1, 0.0};
+  return {step, 0.01, +1, 0.0, 0.1};
 }
 
 struct Point {
@@ -116,7 +116,7 @@ class StepSearch {
  public:
   StepSearch(const Settings& s, const Targets& t, const StepModel& m)
       : m_(m), range_(m.range(s)), target_(m.target(t)), tol_(m.tolerance(s)), k_(s.candidates_per_round),
-        h_(kFirstStepFraction * (range_.max - range_.min)) {}
+        h_(m.spacing) {}
 
   void add(double u, bool ok, const MacroParameters& macro, int index) {
     Point p;

@@ -17,7 +17,7 @@
 // with each macro assumed monotone in its parameter (phi_c, E0, phi_peak rise with ang, E_c, phi_mu;
 // nu0 falls with alpha) and e(u) = direction * (macro - target):
 //  - first round: the starting value u0 and, for more parallel candidates, u0 + h, u0 - h, u0 + 2h, ...
-//    with h = 15% of the range (clipped into it);
+//    (clipped into the range) with h = 0.2 in ang, 0.1 in alpha, ln 1.5 in ln E_c, 4 deg in phi_mu;
 //  - then, if two neighbouring points (sorted by u) bracket the target (e changes sign), the next
 //    round is the secant root between them plus evenly spaced points inside the bracket; otherwise
 //    the round walks toward the target: the secant extrapolation (or, before two points, the prior
