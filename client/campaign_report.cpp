@@ -14,6 +14,7 @@
 #include "campaign_command.hpp"
 #include "convert.hpp"
 #include "job_flags.hpp"
+#include "listing.hpp"
 #include "svg_plot.hpp"
 
 namespace demctl {
@@ -23,11 +24,8 @@ namespace {
 using nlohmann::json;
 namespace fs = std::filesystem;
 
-std::string num(double v, const char* format = "%.10g") {
-  char buf[64];
-  std::snprintf(buf, sizeof buf, format, v);
-  return buf;
-}
+/// Numbers in the files: 10 significant digits.
+std::string full(double v) { return num(v, "%.10g"); }
 
 /// The shortest text that reads back as the same double.
 std::string exact(double v) {
@@ -170,11 +168,11 @@ std::string history_csv(const dem::v1::Campaign& c) {
     const bool m = k.has_macro() && k.job_state() == dem::v1::JOB_STATE_SUCCEEDED;
     const dem::v1::MacroParameters& mm = k.macro();
     s += std::to_string(k.index()) + "," + std::to_string(k.round()) + "," + csv_field(step_name(k.step())) + "," +
-         model_name(p.spheres_per_element()) + "," + num(p.angularity()) + "," + num(p.stiffness_ratio()) + "," +
-         num(p.contact_modulus_pa() / 1e6) + "," + num(p.friction_deg()) + "," + std::to_string(k.job_id()) + "," +
-         dem::wire::state_name(k.job_state()) + "," + (m ? num(mm.phi_c_deg()) : "") + "," +
-         (m ? num(mm.nu0()) : "") + "," + (m ? num(mm.e0_pa() / 1e6) : "") + "," +
-         (m ? num(mm.phi_peak_deg()) : "") + "," + (m ? num(mm.psi_deg()) : "") + "," + csv_field(k.error()) + "\n";
+         model_name(p.spheres_per_element()) + "," + full(p.angularity()) + "," + full(p.stiffness_ratio()) + "," +
+         full(p.contact_modulus_pa() / 1e6) + "," + full(p.friction_deg()) + "," + std::to_string(k.job_id()) + "," +
+         dem::wire::state_name(k.job_state()) + "," + (m ? full(mm.phi_c_deg()) : "") + "," +
+         (m ? full(mm.nu0()) : "") + "," + (m ? full(mm.e0_pa() / 1e6) : "") + "," +
+         (m ? full(mm.phi_peak_deg()) : "") + "," + (m ? full(mm.psi_deg()) : "") + "," + csv_field(k.error()) + "\n";
   }
   return s;
 }

@@ -15,17 +15,6 @@ namespace {
 
 using nlohmann::json;
 
-std::string num(double v, const char* format = "%.6g") {
-  char buf[64];
-  std::snprintf(buf, sizeof buf, format, v);
-  return buf;
-}
-
-void print(const std::string& text) {
-  std::fwrite(text.data(), 1, text.size(), stdout);
-  std::fflush(stdout);
-}
-
 std::pair<double, double> eps1_range(const dem::v1::Experiment& e) {
   if (e.points_size() == 0) return {0.0, 0.0};
   double lo = e.points(0).eps1(), hi = lo;

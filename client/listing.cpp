@@ -12,12 +12,6 @@ namespace {
 
 using nlohmann::json;
 
-std::string num(double v, const char* format = "%.6g") {
-  char buf[64];
-  std::snprintf(buf, sizeof buf, format, v);
-  return buf;
-}
-
 std::string text_of(const json& v) {
   if (v.is_null()) return "-";
   if (v.is_string()) return v.get<std::string>();
@@ -65,12 +59,18 @@ const char* kind_name(dem::v1::JobKind kind) {
 
 bool is_triaxial_or_sample(const dem::v1::Job& job) { return job.spec().kind() != dem::v1::JOB_KIND_POROSITY_BOUNDS; }
 
+}  // namespace
+
+std::string num(double v, const char* format) {
+  char buf[64];
+  std::snprintf(buf, sizeof buf, format, v);
+  return buf;
+}
+
 void print(const std::string& text) {
   std::fwrite(text.data(), 1, text.size(), stdout);
   std::fflush(stdout);
 }
-
-}  // namespace
 
 std::string text_table(const std::vector<std::vector<std::string>>& rows) { return table(rows); }
 

@@ -15,6 +15,11 @@ namespace demctl {
 /// inputs (paper units), and once known porosity, rd_reached_percent, bounds and macro parameters.
 nlohmann::json job_json(const dem::v1::Job& job);
 
+/// A number with printf `format` (listings, summaries, file rows).
+std::string num(double v, const char* format = "%.6g");
+/// Writes `text` to stdout and flushes (a listing appears whole before any later error).
+void print(const std::string& text);
+
 /// Rows as a text table: columns padded to their widest cell, two spaces apart.
 std::string text_table(const std::vector<std::vector<std::string>>& rows);
 

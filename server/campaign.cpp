@@ -12,22 +12,8 @@
 namespace dem::server {
 namespace {
 
-using Code = RequestError::Code;
-
-RequestError invalid(const std::string& what) { return RequestError(Code::InvalidArgument, what); }
-
-std::string num(double v) {
-  char buf[32];
-  std::snprintf(buf, sizeof buf, "%.10g", v);
-  return buf;
-}
-
-bool valid_experiment_name(const std::string& s) {
-  if (s.empty() || s.size() > 100) return false;
-  return std::all_of(s.begin(), s.end(), [](unsigned char c) {
-    return std::isalnum(c) || c == '.' || c == '_' || c == '-';
-  });
-}
+RequestError invalid(const std::string& what) { return invalid_argument(what); }
+std::string num(double v) { return shown_number(v); }
 
 constexpr int kMinPoints = 5;
 constexpr int kMaxPoints = 100000;
@@ -66,7 +52,7 @@ v1::JobSpec candidate_job(const v1::JobSpec& base, const calibration::Parameters
 }  // namespace
 
 v1::Experiment prepare_experiment(const v1::Experiment& in) {
-  if (!valid_experiment_name(in.name()))
+  if (!valid_resource_name(in.name(), 100))
     throw invalid("experiment.name = \"" + in.name().substr(0, 100) +
                   "\": allowed 1..100 characters of letters, digits, '.', '_', '-'");
   if (!(std::isfinite(in.sigma3_pa()) && in.sigma3_pa() > 0.0 && in.sigma3_pa() <= 1e9))

@@ -1,5 +1,6 @@
 #pragma once
 // A request the server refuses, with the gRPC status it maps to (status.hpp).
+#include <cstdio>
 #include <stdexcept>
 #include <string>
 
@@ -15,5 +16,17 @@ class RequestError : public std::runtime_error {
  private:
   Code code_;
 };
+
+/// INVALID_ARGUMENT; `what` names the field, the value and the allowed range.
+inline RequestError invalid_argument(const std::string& what) {
+  return RequestError(RequestError::Code::InvalidArgument, what);
+}
+
+/// A number as the server's messages show it (10 significant digits).
+inline std::string shown_number(double v) {
+  char buf[40];
+  std::snprintf(buf, sizeof buf, "%.10g", v);
+  return buf;
+}
 
 }  // namespace dem::server

@@ -14,13 +14,8 @@ namespace {
 
 using Code = RequestError::Code;
 
-RequestError invalid(const std::string& what) { return RequestError(Code::InvalidArgument, what); }
-
-std::string fmt(double v) {
-  char buf[40];
-  std::snprintf(buf, sizeof buf, "%.10g", v);
-  return buf;
-}
+RequestError invalid(const std::string& what) { return invalid_argument(what); }
+std::string fmt(double v) { return shown_number(v); }
 
 /// Runs a core check and prefixes its message with the wire message it belongs to ("material.").
 template <class F>
@@ -48,8 +43,10 @@ void require_at_most(const char* field, double v, double max, const std::string&
 
 }  // namespace
 
-bool valid_sweep_name(const std::string& s) {
-  if (s.empty() || s.size() > 64) return false;
+bool valid_sweep_name(const std::string& s) { return valid_resource_name(s, 64); }
+
+bool valid_resource_name(const std::string& s, std::size_t max_length) {
+  if (s.empty() || s.size() > max_length) return false;
   for (char c : s) {
     const bool ok = (c >= 'A' && c <= 'Z') || (c >= 'a' && c <= 'z') || (c >= '0' && c <= '9') || c == '.' ||
                     c == '_' || c == '-';

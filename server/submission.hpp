@@ -28,7 +28,9 @@ inline constexpr double kMaxRadiusRatio = 100.0;        ///< sample.rmax_over_rm
 inline constexpr double kMaxBoxVolume = 1e6;            ///< sample.box_volume_m3 [m^3]
 inline constexpr double kMaxStrainRate = 1e3;           ///< triaxial.strain_rate_per_s [1/s]
 
-/// True for a sweep name of 1 to 64 characters of [A-Za-z0-9._-].
+/// True for a name of 1 to max_length characters of [A-Za-z0-9._-] (sweeps, experiments).
+bool valid_resource_name(const std::string& name, std::size_t max_length);
+/// valid_resource_name(name, 64).
 bool valid_sweep_name(const std::string& name);
 
 /// Throws RequestError(InvalidArgument) naming the field, the value and the allowed range. Also parses

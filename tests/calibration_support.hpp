@@ -17,6 +17,27 @@ struct InProcessCampaign {
   std::vector<JobOutcome> outcomes;  ///< one per history entry (empty for a failed job)
 };
 
+/// The candidates' base of the DEM campaign tests: 2R, 150 elements, seed 5, E_c 10 MPa, alpha 0.3,
+/// phi_mu 25 deg, a fast REFD (growth 1e-3, 5 friction steps), a fast shear (I = 2e-3) sampled every
+/// 0.2% (0.05% in the first 1%): soft, small and short, so that one job takes seconds.
+inline JobSpec small_campaign_base() {
+  JobSpec b;
+  b.kind = JobKind::Triaxial;
+  b.sample.spheres_per_element = 2;
+  b.sample.angularity = 0.8;
+  b.sample.elements = 150;
+  b.sample.seed = 5;
+  b.material.contact_modulus = 10e6;
+  b.material.stiffness_ratio = 0.3;
+  b.material.friction_deg = 25.0;
+  b.refd.growth_rate = 1e-3;
+  b.refd.friction_steps = 5;
+  b.triaxial.inertial_number = 2e-3;
+  b.triaxial.sample_interval = 2e-3;
+  b.triaxial.initial_sample_interval = 5e-4;
+  return b;
+}
+
 inline InProcessCampaign run_campaign_in_process(const calibration::Settings& settings,
                                                  const calibration::Targets& targets, const JobSpec& base,
                                                  bool print = true) {

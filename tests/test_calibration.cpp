@@ -319,20 +319,11 @@ TEST(CalibrationPlanner, BadSettingsNameTheField) {
 // the sample noise (measured: phi_c 27.2 and 31.4 deg at ang 0.437 and 0.443; nu0 +-0.02), so a
 // search on them calibrates noise. E_c -> E0 and phi_mu -> phi_peak are searched.
 TEST(CalibrationDem, SyntheticExperimentIsCalibratedBackToItsParameters) {
-  dem::JobSpec base;
-  base.kind = dem::JobKind::Triaxial;
-  base.sample.elements = 150;
-  base.sample.seed = 5;
+  dem::JobSpec base = dem::test::small_campaign_base();
   base.sample.threads = 2;
-  base.material.friction_deg = 25.0;
-  base.refd.growth_rate = 1e-3;
-  base.refd.friction_steps = 5;
   base.rd = 0.5;
   base.sigma3 = 20e3;
-  base.triaxial.inertial_number = 2e-3;
   base.triaxial.final_strain = 0.10;
-  base.triaxial.sample_interval = 2e-3;
-  base.triaxial.initial_sample_interval = 5e-4;
   const Parameters truth = params(2, 0.8, 0.3, 10e6, 25.0);
   const dem::JobOutcome experiment = dem::run_job(dem::calibration::candidate_spec(base, truth));
   ASSERT_TRUE(experiment.triaxial.has_value());

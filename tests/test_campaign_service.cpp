@@ -37,23 +37,12 @@ v1::Experiment analytic_experiment(const std::string& name, int points = 201) {
   return e;
 }
 
-/// The candidates' base: soft, small and short, so that one job takes a few seconds.
+/// The candidates' base (the campaign takes RD, sigma3 and, with final_strain 0, the final strain from
+/// the experiment); starting at ang 0.6.
 dem::JobSpec campaign_base() {
-  dem::JobSpec b;
-  b.kind = dem::JobKind::Triaxial;
-  b.sample.spheres_per_element = 2;
+  dem::JobSpec b = dem::test::small_campaign_base();
   b.sample.angularity = 0.6;
-  b.sample.elements = 150;
-  b.sample.seed = 5;
-  b.material.contact_modulus = 10e6;
-  b.material.stiffness_ratio = 0.3;
-  b.material.friction_deg = 25.0;
-  b.refd.growth_rate = 1e-3;
-  b.refd.friction_steps = 5;
-  b.triaxial.inertial_number = 2e-3;
-  b.triaxial.final_strain = 0.0;  // the campaign takes the experiment's last eps1
-  b.triaxial.sample_interval = 2e-3;
-  b.triaxial.initial_sample_interval = 5e-4;
+  b.triaxial.final_strain = 0.0;
   return b;
 }
 

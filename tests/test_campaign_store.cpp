@@ -14,6 +14,7 @@
 #include "campaign.hpp"
 #include "convert.hpp"
 #include "store.hpp"
+#include "temp_dir.hpp"
 
 namespace dem::server {
 namespace {
@@ -21,22 +22,7 @@ namespace {
 namespace fs = std::filesystem;
 using namespace std::chrono_literals;
 
-class TempDir {
- public:
-  TempDir() {
-    std::string tmpl = (fs::temp_directory_path() / "dem-campaign-test-XXXXXX").string();
-    if (!mkdtemp(tmpl.data())) throw std::runtime_error("mkdtemp failed");
-    path_ = tmpl;
-  }
-  ~TempDir() {
-    std::error_code ec;
-    fs::remove_all(path_, ec);
-  }
-  std::string file(const std::string& name) const { return (path_ / name).string(); }
-
- private:
-  fs::path path_;
-};
+using test_support::TempDir;
 
 /// phi_c rises with ang, nu0 falls with alpha, E0 ~ E_c, phi_peak rises with phi_mu (Table 1 signs).
 MacroParameters analytic(const calibration::Parameters& p) {

@@ -18,6 +18,7 @@
 #include "job_service.hpp"
 #include "sample_hub.hpp"
 #include "store.hpp"
+#include "temp_dir.hpp"
 #include "worker_service.hpp"
 
 namespace dem::server {
@@ -27,22 +28,7 @@ namespace fs = std::filesystem;
 using Code = RequestError::Code;
 
 /// A fresh directory, removed with everything in it.
-class TempDir {
- public:
-  TempDir() {
-    std::string tmpl = (fs::temp_directory_path() / "dem-server-test-XXXXXX").string();
-    if (!mkdtemp(tmpl.data())) throw std::runtime_error("mkdtemp failed");
-    path_ = tmpl;
-  }
-  ~TempDir() {
-    std::error_code ec;
-    fs::remove_all(path_, ec);
-  }
-  std::string file(const std::string& name) const { return (path_ / name).string(); }
-
- private:
-  fs::path path_;
-};
+using test_support::TempDir;
 
 v1::JobSpec triaxial_spec(double rd = 0.5, double sigma3 = 100e3, std::uint64_t seed = 1) {
   JobSpec s;

@@ -258,11 +258,18 @@ class StepSearch {
   std::vector<Point> points_;
 };
 
+/// "[A, B]". Built by appends: "[" + std::string trips a false -Wrestrict in GCC 12.
+std::string closed_interval(const std::string& a, const std::string& b) {
+  std::string s(1, '[');
+  s.append(a).append(", ").append(b).push_back(']');
+  return s;
+}
+
 void require_range(const std::string& field, const Range& r, double lo, double hi) {
   detail::require(std::isfinite(r.min) && r.min >= lo && r.min <= hi, field + ".min", r.min,
-                  "[" + detail::format_value(lo) + ", " + detail::format_value(hi) + "]");
+                  closed_interval(detail::format_value(lo), detail::format_value(hi)));
   detail::require(std::isfinite(r.max) && r.max >= r.min && r.max <= hi, field + ".max", r.max,
-                  "[" + field + ".min = " + detail::format_value(r.min) + ", " + detail::format_value(hi) + "]");
+                  closed_interval(field + ".min = " + detail::format_value(r.min), detail::format_value(hi)));
 }
 
 std::string fmt(double v) {
