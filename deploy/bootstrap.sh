@@ -21,6 +21,8 @@ PACKAGES=(
   clang libclang-rt-14-dev libomp-14-dev
   # plots of q-eps1 and eps_v-eps1 (deploy/quickstart.sh, bench/validation) and reading result.json
   gnuplot-nox python3
+  # deploy/check.sh: shell scripts, systemd units, Kubernetes manifests (Debian's python3 + yaml)
+  shellcheck systemd python3-yaml
 )
 
 SUDO=""

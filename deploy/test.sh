@@ -1,13 +1,16 @@
 #!/usr/bin/env bash
 # The project's one test command (README and .ci/run both call it): install dependencies,
-# configure a Release build in build/, build everything, run the whole CTest suite, then a short
-# fuzz run (below).
+# configure a Release build in build/, build everything, run the whole CTest suite, check the
+# deployment files, then a short fuzz run (below).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 deploy/bootstrap.sh
 cmake -S . -B build -DCMAKE_BUILD_TYPE=Release
 cmake --build build -j"$(nproc)"
 ctest --test-dir build --output-on-failure -j"$(nproc)" --timeout 900 "$@"
+
+# The deployment files (systemd, Kubernetes, Slurm, Dockerfile): lint, parse, flags (deploy/check.sh).
+deploy/check.sh build
 
 # Fuzzing (tests/fuzz, issue 6): the libFuzzer targets over request validation and packing parsing,
 # built with clang, ASan and UBSan in build-fuzz/ (only those targets), then a short run of a fixed
