@@ -29,7 +29,7 @@ if [[ -n "$out" ]]; then echo "$out"; fail=1; else say "systemd-analyze verify: 
 
 # 3. Manifests and flags (Debian's python3 with python3-yaml).
 /usr/bin/python3 - "$build" <<'EOF' || fail=1
-import re, subprocess, sys, yaml
+import glob, re, subprocess, sys, yaml
 build = sys.argv[1]
 errors = []
 binaries = {"dem-server": f"{build}/server/dem-server", "dem-worker": f"{build}/worker/dem-worker",
@@ -88,9 +88,13 @@ docker = open("deploy/Dockerfile").read()
 for m in re.finditer(r'CMD \[(.*)\]', docker):
     check_command("deploy/Dockerfile CMD", [w.strip(' "') for w in m.group(1).split(",")])
 pkgs = re.search(r"apt-get install -y --no-install-recommends ([^\\&]+)", docker).group(1).split()
-for p in pkgs:
-    if subprocess.run(["apt-cache", "show", p], capture_output=True).returncode != 0:
-        errors.append(f"deploy/Dockerfile: no Debian package {p}")
+if glob.glob("/var/lib/apt/lists/*Packages*"):
+    for p in pkgs:
+        if subprocess.run(["apt-cache", "show", p], capture_output=True).returncode != 0:
+            errors.append(f"deploy/Dockerfile: no Debian package {p}")
+else:
+    print("deploy/check: no apt package lists (apt-get update never ran): the Dockerfile's packages not checked")
+    pkgs = []
 for e in errors:
     print("deploy/check:", e)
 if errors:
