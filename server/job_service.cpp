@@ -214,9 +214,8 @@ grpc::Status JobService::ListCampaigns(grpc::ServerContext* context, const v1::L
                                        v1::ListCampaignsResponse* response) {
   if (grpc::Status denied = authorize(auth_, context, "/dem.v1.JobService/ListCampaigns"); !denied.ok()) return denied;
   return guarded("ListCampaigns", [&] {
-    for (const CampaignRecord& listed : store_.list_campaigns()) {
+    for (const CampaignRecord& record : store_.list_campaigns()) {
       // The view needs the candidates (the planner replays them); the listing then drops them.
-      const CampaignRecord record = store_.campaign(listed.id);
       v1::Campaign c = campaign_state(record, store_.experiment(record.spec.experiment())).view;
       c.clear_candidates();
       *response->add_campaigns() = std::move(c);

@@ -1178,6 +1178,7 @@ std::vector<CampaignRecord> Store::list_campaigns() {
   Query q(impl_->db,
           "SELECT id, spec, state, message, owner, create_time_ms, end_time_ms, rounds FROM campaigns ORDER BY id");
   while (q.step()) out.push_back(CampaignRows::row(q));
+  for (CampaignRecord& r : out) CampaignRows::load_candidates(*impl_, r);
   return out;
 }
 

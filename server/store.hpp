@@ -144,7 +144,7 @@ class Store {
   CampaignRecord create_campaign(const v1::CampaignSpec& spec, const std::string& owner,
                                  std::int64_t now_ms = unix_ms());
   CampaignRecord campaign(std::int64_t id);            ///< NotFound
-  std::vector<CampaignRecord> list_campaigns();        ///< without candidates, by id
+  std::vector<CampaignRecord> list_campaigns();        ///< with their candidates, by id
   std::vector<std::int64_t> running_campaigns();
   /// Submits one round (each spec a job in the campaign's sweep, as owner) and records its
   /// candidates, in one transaction. False (nothing done) unless the campaign is RUNNING with exactly

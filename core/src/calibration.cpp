@@ -176,7 +176,7 @@ class StepSearch {
       for (int j = 0; j < k_; ++j) want.push_back(up ? std::min(end, next + j * (next - edge.u)) : std::max(end, next + j * (next - edge.u)));
     }
     d.next_u = fresh(want);
-    if (d.next_u.empty()) return finish(b ? StepStatus::Exhausted : StepStatus::Exhausted);
+    if (d.next_u.empty()) return finish(StepStatus::Exhausted);
     return d;
   }
 
@@ -424,10 +424,8 @@ Plan plan(const Settings& settings, const Targets& targets, const Parameters& st
       }
       const Point* b = search.best();
       if (b) {
-        Parameters p = cur;
-        m.set(p, b->u);
-        if (b->index >= 0) p = history[b->index].params;
-        outcome.best = p;
+        // Every point is a history entry (the seeded one too): its parameters exactly.
+        outcome.best = history[b->index].params;
         outcome.best_index = b->index;
         outcome.reached = m.reported(b->measure);
       } else {
