@@ -23,6 +23,11 @@ PACKAGES=(
   gnuplot-nox python3
   # deploy/check.sh: shell scripts, systemd units, Kubernetes manifests (Debian's python3 + yaml)
   shellcheck systemd python3-yaml
+  # dem-server --http: the dashboard and /metrics (cpp-httplib)
+  libcpp-httplib-dev
+  # the dashboard's browser test (headless Chromium driven over the DevTools protocol) and
+  # demctl plot --out FIG.png (rsvg-convert), with a font for their text
+  chromium python3-websocket librsvg2-bin fonts-dejavu-core
 )
 
 SUDO=""
