@@ -13,6 +13,7 @@ add_library(demcore
   src/simulation.cpp
   src/triaxial_test.cpp
   src/triaxial_analysis.cpp
+  src/vtk_snapshot.cpp
   src/walls.cpp
 )
 target_include_directories(demcore PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)

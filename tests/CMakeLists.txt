@@ -16,6 +16,8 @@ dem_add_test(test_walls test_walls.cpp)
 dem_add_test(test_sample_preparation test_sample_preparation.cpp)
 dem_add_test(test_triaxial_analysis test_triaxial_analysis.cpp)
 dem_add_test(test_triaxial_test test_triaxial_test.cpp)
+# VTK snapshots; the last test runs VTK's reader (Debian's python3-vtk9, deploy/bootstrap.sh).
+dem_add_test(test_vtk_snapshot test_vtk_snapshot.cpp)
 
 # demctl, run as a subprocess (DEMCTL_PATH), plus the client library's in-process pieces.
 add_executable(test_demctl test_demctl.cpp)

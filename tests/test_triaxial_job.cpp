@@ -7,6 +7,8 @@
 #include <cstdio>
 #include <map>
 #include <stdexcept>
+#include <string>
+#include <vector>
 
 #include "dem/job.hpp"
 #include "dem/job_report.hpp"
@@ -187,6 +189,103 @@ TEST(TriaxialJob, FromAPackingText) {
   EXPECT_LE(o.isotropic->max_stress_error, 0.01);
   EXPECT_GE(o.triaxial->samples.back().eps1, 0.01);
   EXPECT_GT(o.triaxial->samples.back().q, 0.0);
+}
+
+}  // namespace
+
+namespace {
+
+// VTK snapshots (dem/vtk_snapshot.hpp) at eps1 = 0, 0.2% and 0.4%: one frame each, taken at the first
+// step with eps1 >= target, so within one step's strain of it (checked against the sample interval,
+// which is many steps); the samples are bit-identical to the run without snapshots, and so is the
+// checkpoint fingerprint. A run resumed from a checkpoint taken after snapshot 1 emits only
+// snapshot 2, byte-identical to the uninterrupted run's.
+JobSpec snapshot_spec() {
+  JobSpec s = small_triaxial(100, 0.5);
+  s.refd.growth_rate = 1e-3;
+  s.material.contact_modulus = 10e6;  // few steps: this test is about equality, not physics
+  s.triaxial.final_strain = 0.005;
+  return s;
+}
+
+TEST(TriaxialJob, SnapshotsDoNotChangeTheRun) {
+  const auto t0 = std::chrono::steady_clock::now();
+  JobSpec plain = snapshot_spec();
+  JobSpec snap = plain;
+  snap.triaxial.snapshot_strains = {0.0, 0.002, 0.004};
+  EXPECT_EQ(dem::job_spec_fingerprint(plain), dem::job_spec_fingerprint(snap));
+  const JobOutcome without = dem::run_job(plain);
+  std::vector<dem::TriaxialSnapshot> got;
+  dem::JobEvents events;
+  events.on_snapshot = [&](const dem::TriaxialSnapshot& s) { got.push_back(s); };
+  const auto t1 = std::chrono::steady_clock::now();
+  const JobOutcome with = dem::run_job(snap, events);
+  std::printf("runs %.1f s + %.1f s\n", seconds_since(t0) - seconds_since(t1), seconds_since(t1));
+  EXPECT_EQ(dem::samples_csv(without.triaxial->samples), dem::samples_csv(with.triaxial->samples));
+  ASSERT_EQ(got.size(), 3u);
+  const double interval = snap.triaxial.initial_sample_interval;  // eps1 < 1%: the fine interval
+  for (int k = 0; k < 3; ++k) {
+    const dem::TriaxialSnapshot& s = got[k];
+    EXPECT_EQ(s.index, k);
+    EXPECT_EQ(s.eps1_target, snap.triaxial.snapshot_strains[k]);
+    EXPECT_GE(s.eps1, s.eps1_target);
+    EXPECT_LE(s.eps1 - s.eps1_target, interval) << "snapshot " << k;
+    if (k > 0) {
+      EXPECT_GT(s.step, got[k - 1].step);
+    }
+    EXPECT_NE(s.particles_vtp.find("NumberOfPoints=\"100\""), std::string::npos) << "one point per sphere (1R)";
+    EXPECT_NE(s.walls_vtp.find("NumberOfPolys=\"6\""), std::string::npos);
+  }
+  EXPECT_EQ(got[0].step, 0);
+  EXPECT_EQ(got[0].eps1, 0.0);
+
+  // Resume after snapshot 1: only snapshot 2 comes again, the same bytes.
+  std::string blob;
+  bool want = false;
+  dem::JobEvents first;
+  first.on_snapshot = [&](const dem::TriaxialSnapshot& s) {
+    if (s.index == 1) want = true;
+  };
+  first.checkpoint_due = [&] { return want && blob.empty(); };
+  first.on_checkpoint = [&](const dem::CheckpointInfo&, std::string b) {
+    blob = std::move(b);
+    throw dem::JobCancelled("stop after the checkpoint");
+  };
+  EXPECT_THROW(dem::run_job(snap, first), dem::JobCancelled);
+  ASSERT_FALSE(blob.empty());
+  std::vector<dem::TriaxialSnapshot> resumed;
+  dem::JobEvents again;
+  again.on_snapshot = [&](const dem::TriaxialSnapshot& s) { resumed.push_back(s); };
+  const JobOutcome after = dem::run_job(snap, again, blob);
+  EXPECT_EQ(dem::samples_csv(after.triaxial->samples), dem::samples_csv(with.triaxial->samples));
+  ASSERT_EQ(resumed.size(), 1u);
+  EXPECT_EQ(resumed[0].index, 2);
+  EXPECT_EQ(resumed[0].step, got[2].step);
+  EXPECT_EQ(resumed[0].particles_vtp, got[2].particles_vtp);
+  EXPECT_EQ(resumed[0].walls_vtp, got[2].walls_vtp);
+}
+
+TEST(TriaxialJob, BadSnapshotStrainsNameTheField) {
+  const auto message = [](std::vector<double> strains, JobKind kind = JobKind::Triaxial) {
+    JobSpec s = snapshot_spec();
+    s.kind = kind;
+    s.triaxial.snapshot_strains = std::move(strains);
+    try {
+      s.validate();
+    } catch (const std::invalid_argument& e) {
+      return std::string(e.what());
+    }
+    return std::string("accepted");
+  };
+  EXPECT_EQ(message({0.0, 0.001, 0.005}), "accepted");
+  EXPECT_NE(message({-0.001}).find("snapshot_strains[0] = -0.001: allowed [0, final_strain = 0.005]"),
+            std::string::npos);
+  EXPECT_NE(message({0.0, 0.006}).find("snapshot_strains[1] = 0.006"), std::string::npos);
+  EXPECT_NE(message({0.002, 0.001}).find("snapshot_strains[1] = 0.001: allowed > snapshot_strains[0] = 0.002"),
+            std::string::npos);
+  EXPECT_NE(message({0.001, 0.001}).find("snapshot_strains[1] = 0.001"), std::string::npos);
+  EXPECT_NE(message({0.0}, JobKind::Sample).find("snapshot_strains: given for a sample job"), std::string::npos);
+  EXPECT_NE(message(std::vector<double>(1001, 0.0)).find("snapshot_strains (count) = 1001"), std::string::npos);
 }
 
 }  // namespace

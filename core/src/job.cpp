@@ -50,6 +50,9 @@ void JobSpec::validate() const {
     check_not_crossable(ElementTemplate::standard(sample.spheres_per_element, sample.angularity),
                         sample.rmax_over_rmin);
   }
+  if (kind != JobKind::Triaxial && !triaxial.snapshot_strains.empty())
+    throw std::invalid_argument("snapshot_strains: given for a " + std::string(job_kind_name(kind)) +
+                                " job: allowed only for a triaxial job");
   if (kind == JobKind::PorosityBounds) return;
   detail::require(std::isfinite(rd) && rd >= 0.0 && rd <= 1.0, "rd", rd, "[0, 1] (fraction)");
   detail::require(std::isfinite(sigma3) && sigma3 > 0.0 && sigma3 >= refd.sigma0, "sigma3 [Pa]", sigma3,
@@ -207,7 +210,9 @@ std::uint64_t job_spec_fingerprint(const JobSpec& spec) {
   w.f64(spec.isotropic.tolerance);
   w.f64(spec.isotropic.unbalanced_max);
   w.i64(spec.isotropic.max_steps);
-  const TriaxialParams& t = spec.triaxial;  // not t.sigma3: run_job sets it from spec.sigma3
+  // Not t.sigma3: run_job sets it from spec.sigma3. Not t.snapshot_strains: snapshots only read the
+  // state, so a checkpoint resumes the same run whichever snapshots the job asks for.
+  const TriaxialParams& t = spec.triaxial;
   for (double v : {t.strain_rate, t.inertial_number, t.final_strain, t.sample_interval, t.initial_sample_interval})
     w.f64(v);
   w.u64(t.cycles.size());
@@ -314,7 +319,7 @@ JobOutcome run_job(const JobSpec& spec, const JobEvents& events, const std::stri
       case JobStage::Triaxial: {
         TriaxialParams t = spec.triaxial;
         t.sigma3 = spec.sigma3;
-        out.triaxial = run_triaxial(sim, t, events.on_sample, events.on_shear, hook);
+        out.triaxial = run_triaxial(sim, t, events.on_sample, events.on_shear, hook, events.on_snapshot);
         steps_before += out.triaxial->steps;
         break;
       }

@@ -147,6 +147,11 @@ json job_inputs_json(const JobSpec& spec) {
     for (const LoadCycle& c : t.cycles)
       cycles.push_back({{"at_strain_percent", 100.0 * c.at_strain}, {"unload_to_fraction", c.unload_to_fraction}});
     in["cycles"] = cycles;
+    if (!t.snapshot_strains.empty()) {  // only then: result.json of jobs without snapshots unchanged
+      json strains = json::array();
+      for (double e : t.snapshot_strains) strains.push_back(100.0 * e);
+      in["snapshot_strains_percent"] = strains;
+    }
     in["servo_gain"] = t.servo_gain;
     in["servo_integral_gain"] = t.servo_integral_gain;
   }

@@ -6,6 +6,7 @@
 #include <utility>
 
 #include "dem/checkpoint.hpp"
+#include "dem/vtk_snapshot.hpp"
 #include "validate.hpp"
 
 namespace dem {
@@ -40,6 +41,18 @@ void TriaxialParams::validate() const {
   detail::require(std::isfinite(servo_integral_gain) && servo_integral_gain >= 0.0 && servo_integral_gain <= 0.1,
                   "servo_integral_gain", servo_integral_gain, "[0, 0.1]");
   detail::require(max_steps >= 1, "max_steps", static_cast<double>(max_steps), ">= 1");
+  detail::require(snapshot_strains.size() <= kMaxSnapshots, "snapshot_strains (count)",
+                  static_cast<double>(snapshot_strains.size()), "at most " + std::to_string(kMaxSnapshots));
+  for (std::size_t k = 0; k < snapshot_strains.size(); ++k) {
+    const double e = snapshot_strains[k];
+    const std::string at = "snapshot_strains[" + std::to_string(k) + "]";
+    detail::require(std::isfinite(e) && e >= 0.0 && e <= final_strain, at, e,
+                    "[0, final_strain = " + detail::format_value(final_strain) + "]");
+    if (k > 0)
+      detail::require(e > snapshot_strains[k - 1], at, e,
+                      "> snapshot_strains[" + std::to_string(k - 1) + "] = " +
+                          detail::format_value(snapshot_strains[k - 1]) + " (ascending, no repeats)");
+  }
 }
 
 namespace {
@@ -168,7 +181,8 @@ TriaxialResult run_triaxial(Simulation& sim, const TriaxialParams& p, const Samp
 }
 
 TriaxialResult run_triaxial(Simulation& sim, const TriaxialParams& p, const SampleFn& on_sample,
-                            const ShearProgressFn& on_progress, const Resumable& hook) {
+                            const ShearProgressFn& on_progress, const Resumable& hook,
+                            const SnapshotFn& on_snapshot) {
   p.validate();
   ShearState st;
   if (hook.resume) {
@@ -217,6 +231,32 @@ TriaxialResult run_triaxial(Simulation& sim, const TriaxialParams& p, const Samp
   }
   const double axial_speed = st.axial_speed;
 
+  // Snapshots read the state only (no step, no force pass), so the run is the same without them.
+  const std::vector<double>& snap = p.snapshot_strains;
+  std::size_t next_snap = 0;
+  const auto take_snapshots = [&](double eps1, long step) {
+    for (; next_snap < snap.size() && eps1 >= snap[next_snap]; ++next_snap) {
+      if (!on_snapshot) continue;
+      TriaxialSnapshot s;
+      s.index = static_cast<int>(next_snap);
+      s.eps1_target = snap[next_snap];
+      s.eps1 = eps1;
+      s.step = step;
+      s.time = sim.time() - st.time0;
+      s.particles_vtp = particles_vtp(sim, SnapshotStamp{eps1, step, s.time});
+      s.walls_vtp = walls_vtp(box);
+      on_snapshot(s);
+    }
+  };
+  if (hook.resume) {
+    // Taken before the checkpoint: every strain up to the largest eps1 the checkpoint knows of.
+    double reached = 1.0 - box.length(2) / l0[2];
+    for (const TriaxialSample& x : r.samples) reached = std::max(reached, x.eps1);
+    while (next_snap < snap.size() && snap[next_snap] <= reached) ++next_snap;
+  } else {
+    take_snapshots(0.0, 0);
+  }
+
   for (long k = st.k + 1;; ++k) {
     if (k > p.max_steps)
       throw std::runtime_error("run_triaxial: max_steps = " + std::to_string(p.max_steps) +
@@ -234,6 +274,7 @@ TriaxialResult run_triaxial(Simulation& sim, const TriaxialParams& p, const Samp
       record(k);
       st.last_eps = eps1;
     }
+    take_snapshots(eps1, k);
     if (done) break;
     if (on_progress && k % kShearProgressEvery == 0) {
       const TriaxialSample now = measure(sim, l0, st.v0, k, sim.time() - st.time0);

@@ -69,6 +69,8 @@ struct JobEvents {
   std::function<bool()> checkpoint_due;
   /// Receives the checkpoint blob (self-contained). May throw (e.g. JobCancelled) to stop the job right after it.
   std::function<void(const CheckpointInfo&, std::string blob)> on_checkpoint;
+  /// Triaxial: each snapshot of spec.triaxial.snapshot_strains as it is taken (run_triaxial).
+  SnapshotFn on_snapshot;
 };
 
 /// Thrown by an event handler to stop a job on request.
@@ -110,8 +112,8 @@ JobOutcome run_job(const JobSpec& spec, const JobEvents& events = {}, const std:
 /// The header of a checkpoint without resuming it. Throws CheckpointError.
 CheckpointInfo read_checkpoint_info(const std::string& blob);
 /// The fingerprint of a spec stored in its checkpoints: FNV-1a 64 of a canonical encoding of every
-/// field that affects results (not sample.threads, packing_name, nor triaxial.sigma3, which run_job
-/// sets from sigma3).
+/// field that affects results (not sample.threads, packing_name, triaxial.snapshot_strains, nor
+/// triaxial.sigma3, which run_job sets from sigma3).
 std::uint64_t job_spec_fingerprint(const JobSpec& spec);
 
 }  // namespace dem

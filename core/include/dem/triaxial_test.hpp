@@ -8,7 +8,9 @@
 // (positive for DILATION, as in the paper's figures). Stresses in Pa, compression positive:
 // sigma1 = mean of the two z walls, sigma3 = mean of the four lateral walls, q = sigma1 - sigma3,
 // p = (sigma1 + 2 sigma3)/3.
+#include <cstddef>
 #include <functional>
+#include <string>
 #include <vector>
 
 #include "dem/checkpoint.hpp"
@@ -35,6 +37,11 @@ struct TriaxialParams {
   double servo_gain = 0.3;           ///< lateral walls, see WallBox::set_stress
   double servo_integral_gain = 0.01;
   long max_steps = 2'000'000'000;    ///< give up (std::runtime_error) beyond this many steps
+  /// Axial strains [-] at which to take a VTK snapshot (dem/vtk_snapshot.hpp), ascending, unique,
+  /// each in [0, final_strain], at most kMaxSnapshots. 0 is the start of the shear. They do not
+  /// change the results (nor job_spec_fingerprint).
+  std::vector<double> snapshot_strains;
+  static constexpr std::size_t kMaxSnapshots = 1000;
   /// Throws std::invalid_argument naming the field, the value and the allowed range.
   void validate() const;
 };
@@ -60,7 +67,21 @@ struct TriaxialResult {
   MacroParameters macro;          ///< analyse_triaxial over the samples
 };
 
+/// A snapshot taken when eps1 first reached snapshot_strains[index]: the two .vtp texts of
+/// dem/vtk_snapshot.hpp at that step.
+struct TriaxialSnapshot {
+  int index = 0;             ///< into TriaxialParams::snapshot_strains
+  double eps1_target = 0.0;  ///< snapshot_strains[index] [-]
+  double eps1 = 0.0;         ///< reached [-], >= eps1_target (by at most one step's strain)
+  long step = 0;             ///< time steps since the start of the shear
+  double time = 0.0;         ///< [s] since the start of the shear
+  std::string particles_vtp;
+  std::string walls_vtp;
+};
+
 using SampleFn = std::function<void(const TriaxialSample&)>;
+/// Receives each snapshot as it is taken; may throw to stop the run.
+using SnapshotFn = std::function<void(const TriaxialSnapshot&)>;
 /// Progress of the shear every few hundred steps: the current state (not a recorded sample) and the
 /// fraction of the final strain reached.
 using ShearProgressFn = std::function<void(const TriaxialSample& now, double fraction)>;
@@ -75,7 +96,15 @@ TriaxialResult run_triaxial(Simulation& sim, const TriaxialParams& params, const
 /// hook.resume, `sim` (empty, or holding the same templates) receives the saved simulation, the loop
 /// goes on, on_sample receives only the samples after the checkpoint, and the result holds all of
 /// them from the first.
+///
+/// `on_snapshot` (optional) receives a snapshot the first time eps1 reaches each of
+/// params.snapshot_strains (checked after every step; strain 0 right after the first sample), read
+/// from the state without changing it: the samples are bit-identical with and without snapshots.
+/// On resume, the strains not above the largest eps1 known at the checkpoint (its current eps1
+/// and its samples) count as taken; one reached only between samples just before an unload may
+/// then be taken again on reloading (a consumer keyed on the index keeps the first).
 TriaxialResult run_triaxial(Simulation& sim, const TriaxialParams& params, const SampleFn& on_sample,
-                            const ShearProgressFn& on_progress, const Resumable& hook);
+                            const ShearProgressFn& on_progress, const Resumable& hook,
+                            const SnapshotFn& on_snapshot = {});
 
 }  // namespace dem
