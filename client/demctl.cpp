@@ -22,6 +22,8 @@
 #include "result_json.hpp"
 #include "run_options.hpp"
 #include "service_main.hpp"
+#include "snapshot_files.hpp"
+#include "dem/vtk_snapshot.hpp"
 
 namespace {
 
@@ -60,9 +62,18 @@ void print_summary(const demctl::RunOptions& o, const dem::JobOutcome& r) {
 
 int run(const demctl::RunOptions& o) {
   demctl::ProgressLine progress = demctl::ProgressLine::for_stderr();
+  dem::JobEvents events = progress.job_events();
+  // Snapshots go to DIR/snapshots as they are taken (a large sample's files are megabytes each).
+  std::optional<demctl::SnapshotFolder> snapshots;
+  if (!o.job.spec.triaxial.snapshot_strains.empty()) {
+    snapshots.emplace(o.out / "snapshots");
+    events.on_snapshot = [&](const dem::TriaxialSnapshot& s) {
+      snapshots->add({s.index, s.eps1_target, s.eps1, s.step, s.time, {}, {}}, s.particles_vtp, s.walls_vtp);
+    };
+  }
   dem::JobOutcome outcome;
   try {
-    outcome = dem::run_job(o.job.spec, progress.job_events());
+    outcome = dem::run_job(o.job.spec, events);
     progress.finish();
   } catch (...) {
     progress.finish();  // end the terminal line before the error message
@@ -74,7 +85,15 @@ int run(const demctl::RunOptions& o) {
     demctl::write_file_atomically(o.out, "samples.csv", dem::samples_csv(outcome.triaxial->samples));
     std::printf("wrote %s\n", (o.out / "samples.csv").c_str());
   }
-  demctl::write_file_atomically(o.out, "result.json", demctl::run_result_json(o, outcome).dump(2) + "\n");
+  nlohmann::json snapshot_list;
+  std::string pvd;
+  if (snapshots) {
+    snapshots->write_pvd();
+    pvd = (std::filesystem::path("snapshots") / dem::kSnapshotsPvdName).string();
+    snapshot_list = snapshots->json(o.out);
+    std::printf("wrote %zu snapshots and %s\n", snapshots->files().size(), (o.out / pvd).c_str());
+  }
+  demctl::write_file_atomically(o.out, "result.json", demctl::run_result_json(o, outcome, snapshot_list, pvd).dump(2) + "\n");
   std::printf("wrote %s\n", (o.out / "result.json").c_str());
   return 0;
 }

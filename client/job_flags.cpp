@@ -121,6 +121,36 @@ std::vector<dem::LoadCycle> parse_cycles(const std::string& text, double final_s
   return cycles;
 }
 
+/// --snapshots "0,1,5,10,20": axial strains [%] at which to write a VTK snapshot, ascending.
+std::vector<double> parse_snapshots(const std::string& text, double final_strain_percent) {
+  const std::size_t max_count = dem::TriaxialParams::kMaxSnapshots;
+  const std::string allowed = "a list of ascending axial strains 0 <= eps1 <= --final-strain = " +
+                              fmt(final_strain_percent) + " (%), at most " + std::to_string(max_count);
+  std::vector<double> strains;
+  if (trim(text).empty()) return strains;
+  std::stringstream items(text);
+  std::string item;
+  double previous = -1.0;
+  while (std::getline(items, item, ',')) {
+    double v = 0.0;
+    try {
+      v = to_double("--snapshots", item, allowed);
+    } catch (const UsageError&) {
+      throw UsageError(bad_flag("--snapshots", text, allowed + " (\"" + trim(item) + "\" is not a number)"));
+    }
+    if (!(v >= 0.0 && v <= final_strain_percent))
+      throw UsageError(bad_flag("--snapshots", text, allowed + " (" + fmt(v) + " is out of range)"));
+    if (!(v > previous))
+      throw UsageError(bad_flag("--snapshots", text, allowed + " (" + fmt(v) + " does not follow " + fmt(previous) + ")"));
+    if (strains.size() >= max_count) throw UsageError(bad_flag("--snapshots", text, allowed));
+    strains.push_back(v / 100.0);
+    previous = v;
+  }
+  if (!text.empty() && text.back() == ',')
+    throw UsageError(bad_flag("--snapshots", text, allowed + " (an empty item at the end)"));
+  return strains;
+}
+
 std::string read_file(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
   if (!in) throw UsageError(bad_flag("--packing", path, "a readable packing file (x y z r clumpId per line)"));
@@ -194,6 +224,9 @@ JobFlagSet::JobFlagSet(CLI::App* app, dem::JobKind kind, bool with_threads) : ki
   add(app, "--initial-sample-interval", fmt(100.0 * t.initial_sample_interval),
       "... and this much in the first 1% and through cycles [%]");
   add(app, "--cycles", "", "unload-reload cycles AT[:FRACTION],...: at eps1 = AT [%] unload to FRACTION of q");
+  add(app, "--snapshots", "",
+      "VTK snapshots for ParaView at these axial strains [%], e.g. 0,1,5,10,20 (ascending, 0..--final-strain): "
+      "run: --out DIR/snapshots; submit: fetched by `demctl results ID --snapshots DIR`");
   add(app, "--packing", "",
       "start from this packing (x y z r clumpId, ../shared/bench format) instead of preparing one; "
       "the RD is known only with --n-min --n-max");
@@ -306,6 +339,7 @@ JobOptions validate_job_flags(dem::JobKind kind, const FlagTexts& flags, const s
                 [&](double v) { return v > 0.0 && v <= interval; }) /
         100.0;
     t.cycles = parse_cycles(fl.text("--cycles"), final_percent);
+    t.snapshot_strains = parse_snapshots(fl.text("--snapshots"), final_percent);
     if (with_packing) {
       o.packing_path = fl.text("--packing");
       s.packing = read_file(o.packing_path);

@@ -11,8 +11,10 @@
 
 namespace demctl {
 
-/// result.json of a `run` command: the job's record plus the command line and --out.
-nlohmann::json run_result_json(const RunOptions& o, const dem::JobOutcome& outcome);
+/// result.json of a `run` command: the job's record plus the command line and --out, and, when the
+/// job took snapshots, "snapshots" (SnapshotFolder::json) and "snapshots_pvd" (relative to --out).
+nlohmann::json run_result_json(const RunOptions& o, const dem::JobOutcome& outcome,
+                               const nlohmann::json& snapshots = nullptr, const std::string& snapshots_pvd = {});
 
 /// Writes `text` to dir/name atomically: a temporary file in `dir`, flushed to disk, then renamed over
 /// dir/name, so a crash leaves either no file or the whole file. Throws std::runtime_error.

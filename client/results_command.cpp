@@ -5,9 +5,39 @@
 
 #include "convert.hpp"
 #include "dem/job_report.hpp"
+#include "dem/vtk_snapshot.hpp"
 #include "result_json.hpp"
+#include "snapshot_files.hpp"
 
 namespace demctl {
+
+namespace {
+
+// The same files as `demctl run --out` writes in snapshots/, from the service's copies of the
+// worker's texts (byte for byte). A job still running has the snapshots taken so far.
+void write_snapshots(ServiceClient& client, const ResultsOptions& o, const dem::v1::Job& job) {
+  const std::string id = "job " + std::to_string(o.id);
+  const int wanted = job.spec().triaxial().snapshot_strains_size();
+  if (wanted == 0)
+    throw ServiceError(kExitUsage, "--snapshots = " + o.snapshots->string() + ": " + id +
+                                       " was submitted without --snapshots (it has none)");
+  SnapshotFolder folder(*o.snapshots);
+  dem::v1::GetSnapshotsRequest request;
+  request.set_id(o.id);
+  grpc::ClientContext context;  // no deadline: a large sample's snapshots are megabytes each
+  std::unique_ptr<grpc::ClientReaderInterface<dem::v1::Snapshot>> reader = client.stub().GetSnapshots(&context, request);
+  dem::v1::Snapshot s;
+  while (reader->Read(&s))
+    folder.add({s.index(), s.eps1_target(), s.eps1(), static_cast<long>(s.step()), s.time_s(), {}, {}},
+               s.particles_vtp(), s.walls_vtp());
+  client.check(reader->Finish());
+  folder.write_pvd();
+  std::fprintf(stderr, "%s: wrote %zu of %d snapshots and %s%s\n", id.c_str(), folder.files().size(), wanted,
+               (folder.dir() / dem::kSnapshotsPvdName).c_str(),
+               job.state() == dem::v1::JOB_STATE_SUCCEEDED ? "" : (std::string(" (the job is ") + dem::wire::state_name(job.state()) + ")").c_str());
+}
+
+}  // namespace
 
 int results_command(ServiceClient& client, const ResultsOptions& o) {
   dem::v1::GetResultsRequest request;
@@ -17,6 +47,8 @@ int results_command(ServiceClient& client, const ResultsOptions& o) {
   client.check(client.stub().GetResults(context.get(), request, &response));
   const dem::v1::Job& job = response.job();
   const std::string id = "job " + std::to_string(o.id);
+  if (o.snapshots) write_snapshots(client, o, job);
+  if (!o.format) return 0;
   if (job.state() != dem::v1::JOB_STATE_SUCCEEDED) {
     std::string why = id + " is " + dem::wire::state_name(job.state());
     if (!job.error().empty()) why += " (" + job.error() + ")";

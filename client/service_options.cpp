@@ -242,8 +242,8 @@ struct ServiceCommands::Impl {
   PositionalLeaf cancel;
 
   PositionalLeaf results;
-  std::string results_format, results_out;
-  CLI::Option *results_format_opt = nullptr, *results_out_opt = nullptr;
+  std::string results_format, results_out, results_snapshots;
+  CLI::Option *results_format_opt = nullptr, *results_out_opt = nullptr, *results_snapshots_opt = nullptr;
 
   CLI::App* sweep = nullptr;
   std::vector<JobLeaf> sweep_jobs;
@@ -343,8 +343,14 @@ ServiceCommands::ServiceCommands(CLI::App& app) : impl_(std::make_unique<Impl>()
   m.results_out_opt =
       m.results.app->add_option("--out", m.results_out, "write to FILE (atomically) instead of stdout");
   m.results_out_opt->type_name("FILE");
+  m.results_snapshots_opt = m.results.app->add_option(
+      "--snapshots", m.results_snapshots,
+      "write the job's VTK snapshots (submitted with --snapshots) to DIR (created if missing): "
+      "particles_NNNN.vtp, walls_NNNN.vtp, snapshots.pvd, as `demctl run --out` writes in snapshots/");
+  m.results_snapshots_opt->type_name("DIR");
   m.results.app->footer("csv: the samples, as `demctl run triaxial` writes samples.csv; json: the job's "
-                        "result.json (the same keys as `demctl run` writes).");
+                        "result.json (the same keys as `demctl run` writes). --format may be left out with "
+                        "--snapshots.");
 
   m.sweep = app.add_subcommand("sweep", "submit a grid of jobs as one named sweep, or show one (sweep show NAME)");
   m.sweep->allow_extras();
@@ -357,7 +363,7 @@ ServiceCommands::ServiceCommands(CLI::App& app) : impl_(std::make_unique<Impl>()
     l.app->footer(
         "Every job flag may be a comma list (--rd 47,73 --sigma3 100,200,300): the sweep is every "
         "combination, each validated before anything is sent. Not lists: --cycles (its commas separate the "
-        "cycles of one job; used by every job, cycles cannot be swept) and --packing. Prints each job id, "
+        "cycles of one job; used by every job, cycles cannot be swept), --snapshots (likewise) and --packing. Prints each job id, "
         "then the sweep name as the last line.");
   }
   m.sweep_show.init(m.sweep->add_subcommand("show", "summarise a sweep: one row per job"), "sweep show");
@@ -653,8 +659,17 @@ ServiceCommand ServiceCommands::Impl::build(const char* env) const {
   } else {
     ResultsOptions o;
     o.id = parse_id(results);
-    if (results_format_opt->count() == 0) throw UsageError("--format is missing: allowed csv, json (required by results)");
-    o.csv = parse_format(results_format_opt, results_format, {"csv", "json"}) == "csv";
+    if (results_snapshots_opt->count()) {
+      const std::filesystem::path dir = results_snapshots;
+      std::error_code ec;
+      if (results_snapshots.empty() || (std::filesystem::exists(dir, ec) && !std::filesystem::is_directory(dir, ec)))
+        throw UsageError(bad_flag("--snapshots", results_snapshots, "a folder path (created if missing; this is not a folder)"));
+      o.snapshots = dir;
+    }
+    o.format = results_format_opt->count() != 0;
+    if (!o.format && !o.snapshots)
+      throw UsageError("--format is missing: allowed csv, json (required by results unless --snapshots DIR is given)");
+    if (o.format) o.csv = parse_format(results_format_opt, results_format, {"csv", "json"}) == "csv";
     if (results_out_opt->count()) {
       const std::filesystem::path out = results_out;
       std::error_code ec;

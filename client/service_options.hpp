@@ -42,8 +42,10 @@ struct CancelOptions {
 };
 struct ResultsOptions {
   std::int64_t id = 0;
+  bool format = true;  ///< --format given: print or write the samples/result.json
   bool csv = false;  ///< else json
   std::optional<std::filesystem::path> out;
+  std::optional<std::filesystem::path> snapshots;  ///< --snapshots DIR: the job's VTK snapshots there
 };
 struct SweepOptions {
   dem::JobKind kind = dem::JobKind::Triaxial;

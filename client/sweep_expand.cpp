@@ -6,7 +6,10 @@ namespace demctl {
 
 namespace {
 
-bool is_list_flag(const std::string& name) { return name != "--cycles" && name != "--packing"; }
+// --cycles and --snapshots: their commas separate the items of one job's list, used by every job.
+bool is_list_flag(const std::string& name) {
+  return name != "--cycles" && name != "--snapshots" && name != "--packing";
+}
 
 std::vector<std::string> split(const std::string& text) {
   std::vector<std::string> items;
@@ -23,6 +26,10 @@ std::vector<std::pair<std::string, std::vector<std::string>>> lists(const FlagTe
   for (const std::string& name : flags.given) {
     const std::string& text = flags.text.at(name);
     if (!is_list_flag(name)) {
+      if (name == "--snapshots" && text.find(';') != std::string::npos) {
+        throw UsageError("--snapshots = " + text +
+                         ": allowed one strain list used by every job of the sweep (snapshots cannot be swept)");
+      }
       if (name == "--cycles" && text.find(';') != std::string::npos) {
         throw UsageError("--cycles = " + text +
                          ": allowed one cycle list AT[:FRACTION],... used by every job of the sweep (cycles "

@@ -108,6 +108,7 @@ v1::JobSpec to_proto(const JobSpec& s) {
   }
   t->set_servo_gain(s.triaxial.servo_gain);
   t->set_servo_integral_gain(s.triaxial.servo_integral_gain);
+  for (double e : s.triaxial.snapshot_strains) t->add_snapshot_strains(e);
   w.set_packing(s.packing);
   w.set_packing_name(s.packing_name);
   return w;
@@ -150,10 +151,24 @@ JobSpec from_proto(const v1::JobSpec& w, int threads) {
   for (const v1::LoadCycle& c : t.cycles()) s.triaxial.cycles.push_back({c.at_strain(), c.unload_to_fraction()});
   s.triaxial.servo_gain = t.servo_gain();
   s.triaxial.servo_integral_gain = t.servo_integral_gain();
+  s.triaxial.snapshot_strains.assign(t.snapshot_strains().begin(), t.snapshot_strains().end());
   s.triaxial.sigma3 = s.sigma3;
   s.packing = w.packing();
   s.packing_name = w.packing_name();
   return s;
+}
+
+v1::Snapshot to_proto(const TriaxialSnapshot& s, std::int64_t job_id) {
+  v1::Snapshot w;
+  w.set_job_id(job_id);
+  w.set_index(s.index);
+  w.set_eps1_target(s.eps1_target);
+  w.set_eps1(s.eps1);
+  w.set_step(s.step);
+  w.set_time_s(s.time);
+  w.set_particles_vtp(s.particles_vtp);
+  w.set_walls_vtp(s.walls_vtp);
+  return w;
 }
 
 v1::Sample to_proto(const TriaxialSample& s, long seq) {

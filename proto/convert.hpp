@@ -2,6 +2,8 @@
 // Conversions between the wire contract (dem.v1, SI) and core/'s structs: the one place where a
 // field crosses the wire, used by demctl, the server and the worker. Lossless both ways (doubles are
 // carried as doubles), so a job run from the wire computes what the same job runs in-process.
+#include <cstdint>
+
 #include "dem/calibration.hpp"
 #include "dem/job.hpp"
 #include "dem/v1/dem.pb.h"
@@ -14,6 +16,9 @@ JobSpec from_proto(const v1::JobSpec& spec, int threads = 1);
 
 v1::PorosityBounds to_proto(const PorosityBounds& b);
 PorosityBounds from_proto(const v1::PorosityBounds& b);
+
+/// A triaxial job's snapshot (the two .vtp texts as bytes).
+v1::Snapshot to_proto(const TriaxialSnapshot& s, std::int64_t job_id);
 
 /// seq: the sample's per-job sequence number (from 1).
 v1::Sample to_proto(const TriaxialSample& s, long seq);

@@ -150,6 +150,7 @@ const std::map<std::string, Role>& method_roles() {
       {"/dem.v1.JobService/GetCampaign", kRoleRead},
       {"/dem.v1.JobService/ListCampaigns", kRoleRead},
       {"/dem.v1.JobService/CancelCampaign", kRoleSubmit},
+      {"/dem.v1.JobService/GetSnapshots", kRoleRead},
       {"/dem.v1.WorkerService/Lease", kRoleWorker},
       {"/dem.v1.WorkerService/Report", kRoleWorker},
       {"/dem.v1.WorkerService/Complete", kRoleWorker},
@@ -157,6 +158,7 @@ const std::map<std::string, Role>& method_roles() {
       {"/dem.v1.WorkerService/PutCheckpoint", kRoleWorker},
       {"/dem.v1.WorkerService/GetCheckpoint", kRoleWorker},
       {"/dem.v1.WorkerService/ReleaseJob", kRoleWorker},
+      {"/dem.v1.WorkerService/PutSnapshot", kRoleWorker},
   };
   return table;
 }

@@ -11,7 +11,7 @@
 // readable by them is accepted with a warning (chmod 600 it).
 //
 // Roles: submit (SubmitJob, CancelJob; implies read, a submitter follows its jobs), read (GetJob,
-// ListJobs, WatchJob, GetResults, ListSweeps), worker (every WorkerService method), admin (every
+// ListJobs, WatchJob, GetResults, ListSweeps, GetSnapshots, ...), worker (every WorkerService method), admin (every
 // method, also any method not in the table). A method missing from the table needs admin, so a new
 // RPC is never open by accident.
 //

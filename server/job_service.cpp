@@ -147,6 +147,19 @@ grpc::Status JobService::GetResults(grpc::ServerContext* context, const v1::GetR
   });
 }
 
+grpc::Status JobService::GetSnapshots(grpc::ServerContext* context, const v1::GetSnapshotsRequest* request,
+                                      grpc::ServerWriter<v1::Snapshot>* writer) {
+  if (grpc::Status denied = authorize(auth_, context, "/dem.v1.JobService/GetSnapshots"); !denied.ok()) return denied;
+  return guarded("GetSnapshots", [&] {
+    for (int index : store_.snapshot_indexes(request->id())) {
+      if (context->IsCancelled()) return grpc::Status(grpc::StatusCode::CANCELLED, "GetSnapshots: cancelled");
+      std::optional<v1::Snapshot> s = store_.snapshot(request->id(), index);
+      if (s && !writer->Write(*s)) return grpc::Status(grpc::StatusCode::CANCELLED, "GetSnapshots: client gone");
+    }
+    return grpc::Status::OK;
+  });
+}
+
 grpc::Status JobService::ListSweeps(grpc::ServerContext* context, const v1::ListSweepsRequest*,
                                     v1::ListSweepsResponse* response) {
   if (grpc::Status denied = authorize(auth_, context, "/dem.v1.JobService/ListSweeps"); !denied.ok()) return denied;

@@ -42,6 +42,9 @@ class JobService final : public v1::JobService::Service {
                              v1::ListCampaignsResponse* response) override;
   grpc::Status CancelCampaign(grpc::ServerContext*, const v1::CancelCampaignRequest* request,
                               v1::Campaign* response) override;
+  /// One message per stored snapshot, in index order, read one at a time from the store.
+  grpc::Status GetSnapshots(grpc::ServerContext* context, const v1::GetSnapshotsRequest* request,
+                            grpc::ServerWriter<v1::Snapshot>* writer) override;
 
   /// WatchJob without gRPC: `write` sends one event (false: the client is gone), `cancelled` says
   /// whether the client gave up. Returns when the job has ended and everything was sent.

@@ -3,6 +3,7 @@
 #include <sqlite3.h>
 
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <iostream>
 #include <mutex>
@@ -117,6 +118,10 @@ class Query {
     db_.check(sqlite3_bind_null(stmt_, i), "bind", sql_);
     return *this;
   }
+  Query& f64(int i, double v) {
+    db_.check(sqlite3_bind_double(stmt_, i, v), "bind", sql_);
+    return *this;
+  }
 
   /// True when a row is ready, false when done.
   bool step() {
@@ -132,6 +137,7 @@ class Query {
   int changes() const { return sqlite3_changes(db_.get()); }
 
   std::int64_t col_i64(int c) const { return sqlite3_column_int64(stmt_, c); }
+  double col_f64(int c) const { return sqlite3_column_double(stmt_, c); }
   bool col_null(int c) const { return sqlite3_column_type(stmt_, c) == SQLITE_NULL; }
   std::string col_text(int c) const {
     const unsigned char* p = sqlite3_column_text(stmt_, c);
@@ -259,6 +265,20 @@ CREATE TABLE campaign_candidates (
   job_id INTEGER NOT NULL REFERENCES jobs(id),
   PRIMARY KEY (campaign_id, idx)
 ) WITHOUT ROWID;
+)sql",
+    // 4: VTK snapshots of triaxial jobs (dem/vtk_snapshot.hpp), kept like samples.
+    R"sql(
+CREATE TABLE snapshots (
+  job_id INTEGER NOT NULL REFERENCES jobs(id),
+  idx INTEGER NOT NULL,                    -- into spec.triaxial.snapshot_strains
+  eps1_target REAL NOT NULL,
+  eps1 REAL NOT NULL,
+  step INTEGER NOT NULL,
+  time_s REAL NOT NULL,
+  particles BLOB NOT NULL,                 -- .vtp text
+  walls BLOB NOT NULL,                     -- .vtp text
+  PRIMARY KEY (job_id, idx)
+);
 )sql",
 };
 constexpr int kMigrationCount = static_cast<int>(sizeof kMigrations / sizeof kMigrations[0]);
@@ -1002,6 +1022,88 @@ std::int64_t Store::put_checkpoint(std::int64_t id, const std::string& lease_id,
   }
   impl_->deliver(fx);
   return deadline;
+}
+
+bool Store::put_snapshot(const std::string& lease_id, const v1::Snapshot& s, std::int64_t now) {
+  const std::int64_t id = s.job_id();
+  if (!std::isfinite(s.eps1()) || !std::isfinite(s.time_s()) || s.step() < 0)
+    throw RequestError(Code::InvalidArgument, "snapshot.eps1 = " + std::to_string(s.eps1()) + ", snapshot.time_s = " +
+                                                  std::to_string(s.time_s()) + ", snapshot.step = " +
+                                                  std::to_string(s.step()) + ": allowed finite, step >= 0");
+  if (s.particles_vtp().empty() || s.walls_vtp().empty())
+    throw RequestError(Code::InvalidArgument, "snapshot.particles_vtp and snapshot.walls_vtp: allowed non-empty");
+  bool stored = false;
+  Impl::Effects fx;
+  {
+    std::lock_guard lock(impl_->mu);
+    Transaction txn(impl_->db);
+    const Impl::LeaseRow row = impl_->lease_row(id);
+    Impl::require_current(row, lease_id, id);
+    v1::JobSpec spec;
+    {
+      Query q(impl_->db, "SELECT spec FROM jobs WHERE id = ?1");
+      q.i64(1, id);
+      if (!q.step()) throw not_found(id);
+      spec = parse<v1::JobSpec>(q.col_blob(0), "spec", id);
+    }
+    // The index and strain must be the spec's: GetSnapshots and the .pvd rely on it.
+    const auto& strains = spec.triaxial().snapshot_strains();
+    if (strains.empty())
+      throw RequestError(Code::InvalidArgument, "snapshot.index = " + std::to_string(s.index()) + ": job " +
+                                                    std::to_string(id) + " asks for no snapshots");
+    if (s.index() < 0 || s.index() >= strains.size())
+      throw RequestError(Code::InvalidArgument, "snapshot.index = " + std::to_string(s.index()) + ": allowed 0.." +
+                                                    std::to_string(strains.size() - 1) + " (job " +
+                                                    std::to_string(id) + " asks for " +
+                                                    std::to_string(strains.size()) + " snapshots)");
+    if (s.eps1_target() != strains[s.index()])
+      throw RequestError(Code::InvalidArgument, "snapshot.eps1_target = " + shown_number(s.eps1_target()) +
+                                                    ": job " + std::to_string(id) + " asks for " +
+                                                    shown_number(strains[s.index()]) + " at index " +
+                                                    std::to_string(s.index()));
+    {
+      Query q(impl_->db,
+              "INSERT INTO snapshots (job_id, idx, eps1_target, eps1, step, time_s, particles, walls) "
+              "VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8) ON CONFLICT (job_id, idx) DO NOTHING");
+      q.i64(1, id).i64(2, s.index()).f64(3, s.eps1_target()).f64(4, s.eps1()).i64(5, s.step()).f64(6, s.time_s());
+      q.blob(7, s.particles_vtp()).blob(8, s.walls_vtp()).run();
+      stored = q.changes() > 0;
+    }
+    Query u(impl_->db, "UPDATE jobs SET lease_deadline_ms = ?2 WHERE id = ?1");
+    u.i64(1, id).i64(2, now + impl_->options.lease_timeout_ms).run();
+    txn.commit();
+    if (stored) fx.log.push_back(job_label(id, row.kind) + ": snapshot " + std::to_string(s.index()) + " stored");
+  }
+  impl_->deliver(fx);
+  return stored;
+}
+
+std::vector<int> Store::snapshot_indexes(std::int64_t id) {
+  std::lock_guard lock(impl_->mu);
+  if (!impl_->find(id)) throw not_found(id);
+  Query q(impl_->db, "SELECT idx FROM snapshots WHERE job_id = ?1 ORDER BY idx");
+  q.i64(1, id);
+  std::vector<int> out;
+  while (q.step()) out.push_back(static_cast<int>(q.col_i64(0)));
+  return out;
+}
+
+std::optional<v1::Snapshot> Store::snapshot(std::int64_t id, int index) {
+  std::lock_guard lock(impl_->mu);
+  Query q(impl_->db,
+          "SELECT eps1_target, eps1, step, time_s, particles, walls FROM snapshots WHERE job_id = ?1 AND idx = ?2");
+  q.i64(1, id).i64(2, index);
+  if (!q.step()) return std::nullopt;
+  v1::Snapshot s;
+  s.set_job_id(id);
+  s.set_index(index);
+  s.set_eps1_target(q.col_f64(0));
+  s.set_eps1(q.col_f64(1));
+  s.set_step(q.col_i64(2));
+  s.set_time_s(q.col_f64(3));
+  s.set_particles_vtp(q.col_blob(4));
+  s.set_walls_vtp(q.col_blob(5));
+  return s;
 }
 
 std::optional<StoredCheckpoint> Store::checkpoint(std::int64_t id, const std::string& lease_id) {

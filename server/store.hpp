@@ -101,7 +101,7 @@ struct CampaignRoundEntry {
 
 class Store {
  public:
-  static constexpr int kSchemaVersion = 3;
+  static constexpr int kSchemaVersion = 4;
   static constexpr int kMaxPageSize = 1000;
   static constexpr int kDefaultPageSize = 100;
 
@@ -171,6 +171,15 @@ class Store {
                               const std::string& data, std::int64_t now_ms = unix_ms());
   /// The job's checkpoint for its current lease holder; nullopt when it has none.
   std::optional<StoredCheckpoint> checkpoint(std::int64_t job_id, const std::string& lease_id);
+  /// Stores a snapshot of a triaxial job (current lease only: FailedPrecondition; index and
+  /// eps1_target must be the spec's: InvalidArgument). Idempotent per (job, index): false when that
+  /// index was stored before (the first one is kept). Extends the lease. Snapshots stay with the
+  /// job whatever its end, like samples.
+  bool put_snapshot(const std::string& lease_id, const v1::Snapshot& snapshot, std::int64_t now_ms = unix_ms());
+  /// Indexes of the job's stored snapshots, ascending (NotFound for an unknown job); each one is
+  /// then read on its own (snapshot), so that a stream never holds them all in memory.
+  std::vector<int> snapshot_indexes(std::int64_t job_id);
+  std::optional<v1::Snapshot> snapshot(std::int64_t job_id, int index);
   /// A stopping worker hands the job back: QUEUED again at once (CANCELLED if cancel was requested).
   void release(const v1::ReleaseJobRequest& request, std::int64_t now_ms = unix_ms());
   /// RUNNING jobs whose deadline is before now_ms: QUEUED again (CANCELLED if cancel was requested,

@@ -75,6 +75,10 @@ void validate_submission(const v1::JobSpec& spec, const std::string& sweep, cons
   if (spec.triaxial().cycles_size() > kMaxLoadCycles)
     throw invalid("triaxial.cycles = " + std::to_string(spec.triaxial().cycles_size()) + " cycles: allowed at most " +
                   std::to_string(kMaxLoadCycles));
+  // Cheap before the conversion copies them (TriaxialParams::validate checks each value).
+  if (spec.triaxial().snapshot_strains_size() > static_cast<int>(TriaxialParams::kMaxSnapshots))
+    throw invalid("triaxial.snapshot_strains = " + std::to_string(spec.triaxial().snapshot_strains_size()) +
+                  " strains: allowed at most " + std::to_string(TriaxialParams::kMaxSnapshots));
   if (spec.refd().friction_steps() > kMaxFrictionSteps)
     throw invalid("refd.friction_steps = " + std::to_string(spec.refd().friction_steps()) + ": allowed 1.." +
                   std::to_string(kMaxFrictionSteps));

@@ -151,6 +151,16 @@ grpc::Status WorkerService::ReleaseJob(grpc::ServerContext* context, const v1::R
   });
 }
 
+grpc::Status WorkerService::PutSnapshot(grpc::ServerContext* context, const v1::PutSnapshotRequest* request,
+                                        v1::PutSnapshotResponse* response) {
+  if (grpc::Status denied = authorize(auth_, context, "/dem.v1.WorkerService/PutSnapshot"); !denied.ok())
+    return denied;
+  return guarded("PutSnapshot", [&] {
+    response->set_stored(store_.put_snapshot(request->lease_id(), request->snapshot()));
+    return grpc::Status::OK;
+  });
+}
+
 LeaseReaper::LeaseReaper(Store& store, std::chrono::milliseconds period)
     : store_(store), period_(period), thread_([this] { run(); }) {}
 

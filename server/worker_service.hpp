@@ -34,6 +34,8 @@ class WorkerService final : public v1::WorkerService::Service {
                              grpc::ServerWriter<v1::CheckpointChunk>* writer) override;
   grpc::Status ReleaseJob(grpc::ServerContext* context, const v1::ReleaseJobRequest* request,
                           v1::ReleaseJobResponse* response) override;
+  grpc::Status PutSnapshot(grpc::ServerContext* context, const v1::PutSnapshotRequest* request,
+                           v1::PutSnapshotResponse* response) override;
 
   /// Checkpoints travel in chunks of at most this many bytes.
   static constexpr std::size_t kCheckpointChunkBytes = 1u << 20;

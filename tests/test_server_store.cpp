@@ -829,3 +829,95 @@ TEST_F(StoreTest, QuotasPerOwnerAndPerSweepRefuseWithoutWriting) {
 
 }  // namespace
 }  // namespace dem::server
+
+namespace dem::server {
+namespace {
+
+// --- Snapshots (schema 4) ------------------------------------------------------------------------
+
+v1::Snapshot snapshot_of(std::int64_t id, int index, double target, const std::string& text = "<VTKFile/>") {
+  v1::Snapshot s;
+  s.set_job_id(id);
+  s.set_index(index);
+  s.set_eps1_target(target);
+  s.set_eps1(target + 1e-5);
+  s.set_step(100 * index);
+  s.set_time_s(0.5 * index);
+  s.set_particles_vtp(text);
+  s.set_walls_vtp("<walls/>");
+  return s;
+}
+
+TEST_F(StoreTest, SnapshotsAreStoredOncePerIndexForTheCurrentLease) {
+  Store& s = open();
+  v1::JobSpec spec = with_given_bounds(triaxial_spec());
+  spec.mutable_triaxial()->add_snapshot_strains(0.0);
+  spec.mutable_triaxial()->add_snapshot_strains(0.01);
+  const std::int64_t id = s.submit(spec).id();
+  auto g = s.lease("w", 1000);
+  ASSERT_TRUE(g);
+  EXPECT_TRUE(s.snapshot_indexes(id).empty());
+  EXPECT_TRUE(s.put_snapshot(g->lease_id, snapshot_of(id, 1, 0.01, "first"), 1100));
+  EXPECT_FALSE(s.put_snapshot(g->lease_id, snapshot_of(id, 1, 0.01, "again"), 1200)) << "idempotent";
+  EXPECT_TRUE(s.put_snapshot(g->lease_id, snapshot_of(id, 0, 0.0), 1300));
+  EXPECT_EQ(s.get_job(id).state(), v1::JOB_STATE_RUNNING);
+  EXPECT_EQ(s.snapshot_indexes(id), (std::vector<int>{0, 1}));
+  const auto one = s.snapshot(id, 1);
+  ASSERT_TRUE(one);
+  EXPECT_EQ(one->particles_vtp(), "first");  // the first one is kept
+  EXPECT_EQ(one->walls_vtp(), "<walls/>");
+  EXPECT_EQ(one->eps1(), 0.01 + 1e-5);
+  EXPECT_EQ(one->step(), 100);
+  EXPECT_EQ(one->time_s(), 0.5);
+  EXPECT_FALSE(s.snapshot(id, 7));
+  // Not the spec's index or strain, empty texts, a stale lease: refused, nothing stored.
+  EXPECT_NE(request_error_message([&] { s.put_snapshot(g->lease_id, snapshot_of(id, 2, 0.02), 1400); })
+                .find("snapshot.index = 2: allowed 0..1"),
+            std::string::npos);
+  EXPECT_NE(request_error_message([&] { s.put_snapshot(g->lease_id, snapshot_of(id, 1, 0.02), 1400); })
+                .find("snapshot.eps1_target = 0.02"),
+            std::string::npos);
+  EXPECT_EQ(request_error_code([&] { s.put_snapshot(g->lease_id, snapshot_of(id, 0, 0.0, ""), 1400); }),
+            Code::InvalidArgument);
+  EXPECT_EQ(request_error_code([&] { s.put_snapshot("stale", snapshot_of(id, 0, 0.0), 1400); }),
+            Code::FailedPrecondition);
+  // After an expiry the old lease is stale; the new one may store (and repeats are acknowledged).
+  EXPECT_EQ(s.expire_leases(1300 + 30001), (std::vector<std::int64_t>{id}));
+  EXPECT_EQ(request_error_code([&] { s.put_snapshot(g->lease_id, snapshot_of(id, 0, 0.0), 40000); }),
+            Code::FailedPrecondition);
+  auto again = s.lease("w2", 40000);
+  ASSERT_TRUE(again);
+  EXPECT_FALSE(s.put_snapshot(again->lease_id, snapshot_of(id, 0, 0.0), 40001));
+  // Kept after the job ends, like its samples; an unknown job is NotFound.
+  s.complete(complete_of(*again), 41000);
+  EXPECT_EQ(s.snapshot_indexes(id), (std::vector<int>{0, 1}));
+  EXPECT_EQ(request_error_code([&] { s.put_snapshot(again->lease_id, snapshot_of(id, 0, 0.0), 42000); }),
+            Code::FailedPrecondition);
+  EXPECT_EQ(request_error_code([&] { s.snapshot_indexes(id + 100); }), Code::NotFound);
+}
+
+// Migration 3 -> 4: a version-3 file (the snapshots table removed, user_version 3) gets the table.
+TEST_F(StoreTest, SchemaThreeMigratesToFourWithSnapshots) {
+  std::int64_t id = 0;
+  {
+    Store& s = open();
+    v1::JobSpec spec = with_given_bounds(triaxial_spec());
+    spec.mutable_triaxial()->add_snapshot_strains(0.0);
+    id = s.submit(spec).id();
+  }
+  store.reset();
+  sqlite3* db = nullptr;
+  ASSERT_EQ(sqlite3_open(dir.file("jobs.db").c_str(), &db), SQLITE_OK);
+  ASSERT_EQ(sqlite3_exec(db, "DROP TABLE snapshots; PRAGMA user_version = 3", nullptr, nullptr, nullptr), SQLITE_OK);
+  sqlite3_close(db);
+  Store& s = open();
+  EXPECT_EQ(s.schema_version(), 4);
+  EXPECT_EQ(s.get_job(id).state(), v1::JOB_STATE_QUEUED);
+  auto g = s.lease("w", 1000);
+  ASSERT_TRUE(g);
+  EXPECT_TRUE(s.put_snapshot(g->lease_id, snapshot_of(id, 0, 0.0), 1100));
+  EXPECT_EQ(s.snapshot_indexes(id), (std::vector<int>{0}));
+}
+
+}  // namespace
+}  // namespace dem::server

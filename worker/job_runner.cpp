@@ -245,6 +245,30 @@ JobReport JobRunner::run(const v1::LeaseResponse& lease) {
     };
   }
 
+  // Snapshots go up as they are taken, on the job's thread: they are rare (at most a few per
+  // percent of strain) and each is one message. The network is retried like the other calls; a
+  // refusal (a lease no longer current, a snapshot over the server's message size) is logged and
+  // the job goes on: the report stream notices a lost lease.
+  events.on_snapshot = [&](const TriaxialSnapshot& snap) {
+    v1::PutSnapshotRequest req;
+    req.set_lease_id(lease_id);
+    *req.mutable_snapshot() = wire::to_proto(snap, id);
+    const std::string what = tag + ": snapshot " + std::to_string(snap.index);
+    const grpc::Status status = call_with_retry(what, [&](grpc::ClientContext& ctx) {
+      v1::PutSnapshotResponse resp;
+      return stub_.PutSnapshot(&ctx, req, &resp);
+    });
+    const std::size_t bytes = snap.particles_vtp.size() + snap.walls_vtp.size();
+    if (status.ok()) {
+      log_line(what + " at eps1 = " + std::to_string(snap.eps1) + " stored (" + std::to_string(bytes) + " bytes)");
+    } else {
+      log_line(what + " (" + std::to_string(bytes) + " bytes) not stored: " + status_text(status) +
+               (status.error_code() == grpc::StatusCode::RESOURCE_EXHAUSTED
+                    ? " (larger than the server's --max-message-bytes: raise it)"
+                    : ""));
+    }
+  };
+
   JobOutcome outcome;
   try {
     try {
