@@ -53,6 +53,14 @@ target_compile_definitions(test_service PRIVATE DEMCTL_PATH="$<TARGET_FILE:demct
 add_dependencies(test_service demctl dem-server dem-worker)
 gtest_discover_tests(test_service DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900)
 
+# VTK snapshots through dem-server, a dem-worker and demctl as real processes (service_fixture.hpp).
+add_executable(test_snapshot_service test_snapshot_service.cpp)
+target_link_libraries(test_snapshot_service PRIVATE demctl_client GTest::gtest GTest::gtest_main)
+target_compile_definitions(test_snapshot_service PRIVATE DEMCTL_PATH="$<TARGET_FILE:demctl>"
+  DEM_SERVER_PATH="$<TARGET_FILE:dem-server>" DEM_WORKER_PATH="$<TARGET_FILE:dem-worker>")
+add_dependencies(test_snapshot_service demctl dem-server dem-worker)
+gtest_discover_tests(test_snapshot_service DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+
 # Hostile inputs (issue 6): a table of bad job specs through validate_submission, demctl's flag
 # validation, and a real dem-server that must answer INVALID_ARGUMENT and store nothing.
 add_executable(test_hostile_inputs test_hostile_inputs.cpp)
