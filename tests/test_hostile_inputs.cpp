@@ -183,6 +183,12 @@ std::vector<Case> hostile_cases() {
   add_doubles(c, "CycleUnload", "triaxial.cycles[0].unload_to_fraction",
               [](S& s, double v) { s.mutable_triaxial()->mutable_cycles(0)->set_unload_to_fraction(v); },
               {-1.0, 1.0, kHuge});
+  add_doubles(c, "SnapshotStrain", "triaxial.snapshot_strains[1]",
+              [](S& s, double v) {
+                s.mutable_triaxial()->add_snapshot_strains(0.0);
+                s.mutable_triaxial()->add_snapshot_strains(v);
+              },
+              {-1.0, 0.0, 0.5, kHuge});  // negative, a repeat, above final_strain (0.2)
   add_doubles(c, "ServoGain", "triaxial.servo_gain", [](S& s, double v) { s.mutable_triaxial()->set_servo_gain(v); },
               {-1.0, 0.0, kHuge});
   add_doubles(c, "ServoIntegralGain", "triaxial.servo_integral_gain",
@@ -211,6 +217,17 @@ std::vector<Case> hostile_cases() {
                  }
                },
                "triaxial.cycles"});
+  c.push_back({"TooManySnapshots",
+               [](S& s, std::string&) {
+                 for (int i = 0; i < 1001; ++i) s.mutable_triaxial()->add_snapshot_strains(1e-4 * i);
+               },
+               "triaxial.snapshot_strains"});
+  c.push_back({"SnapshotsOnASampleJob",
+               [](S& s, std::string&) {
+                 s.set_kind(dem::v1::JOB_KIND_SAMPLE);
+                 s.mutable_triaxial()->add_snapshot_strains(0.0);
+               },
+               "snapshot_strains"});
   c.push_back({"TooLongPath",
                [](S& s, std::string&) {
                  for (int i = 0; i < 10'001; ++i) *s.mutable_bounds()->add_path() = s.bounds().path(0);
