@@ -1,5 +1,5 @@
 # client/: demctl, the command-line client (CLI11). `demctl run ...` runs jobs in-process on core/;
-# the service commands (submit, watch, jobs, show, cancel, results, sweep) talk to dem-server (gRPC).
+# the service commands (submit, watch, jobs, show, cancel, results, sweep, plot, ...) talk to dem-server (gRPC).
 find_package(CLI11 REQUIRED)
 find_package(gRPC CONFIG REQUIRED)
 
@@ -21,6 +21,7 @@ add_library(demctl_client STATIC
   results_command.cpp
   cancel_command.cpp
   svg_plot.cpp
+  plot_command.cpp
   experiment_command.cpp
   campaign_command.cpp
   campaign_report.cpp

@@ -5,7 +5,8 @@
 // test). Flags are in the paper's units; see `demctl run triaxial --help`.
 //
 // The service commands talk to dem-server (service_main.hpp): `submit`, `watch`, `jobs`, `show`,
-// `cancel`, `results`, `sweep`. Exit codes: 0 done, 1 job failed / cancelled / no results yet,
+// `cancel`, `results`, `sweep`, `plot` (which needs the server only for job ids; run folders are read
+// locally), `experiment`, `calibrate`, `campaign`, `predict`. Exit codes: 0 done, 1 job failed / cancelled / no results yet,
 // 2 bad input, 3 server unreachable, 4 no such job.
 #include <unistd.h>
 

@@ -1,6 +1,7 @@
 #include "listing.hpp"
 
 #include <cstdio>
+#include <ctime>
 #include <set>
 
 #include "convert.hpp"
@@ -274,6 +275,43 @@ int sweep_show_command(ServiceClient& client, const SweepShowOptions& o) {
   if (jobs.empty()) throw ServiceError(kExitNotFound, "sweep " + o.name + " not found");
   const json rows = sweep_rows(jobs);
   print(o.json ? rows.dump(2) + "\n" : sweep_table(rows));
+  return 0;
+}
+
+json sweep_json(const dem::v1::Sweep& sweep) {
+  return {{"name", sweep.name()}, {"jobs", sweep.jobs()}, {"create_time_ms", sweep.create_time_ms()}};
+}
+
+std::string sweeps_table(const std::vector<dem::v1::Sweep>& sweeps) {
+  std::vector<std::vector<std::string>> rows = {{"NAME", "JOBS", "CREATED (UTC)"}};
+  for (const dem::v1::Sweep& s : sweeps) {
+    std::string created = "-";
+    if (s.create_time_ms() > 0) {
+      const std::time_t t = static_cast<std::time_t>(s.create_time_ms() / 1000);
+      std::tm utc{};
+      gmtime_r(&t, &utc);
+      char buf[32];
+      std::strftime(buf, sizeof buf, "%Y-%m-%d %H:%M:%S", &utc);
+      created = buf;
+    }
+    rows.push_back({s.name(), std::to_string(s.jobs()), created});
+  }
+  return table(rows);
+}
+
+int sweep_list_command(ServiceClient& client, const SweepListOptions& o) {
+  dem::v1::ListSweepsRequest request;
+  dem::v1::ListSweepsResponse response;
+  auto context = ServiceClient::call_context();
+  client.check(client.stub().ListSweeps(context.get(), request, &response));
+  const std::vector<dem::v1::Sweep> sweeps(response.sweeps().begin(), response.sweeps().end());
+  if (o.json) {
+    json all = json::array();
+    for (const dem::v1::Sweep& s : sweeps) all.push_back(sweep_json(s));
+    print(all.dump(2) + "\n");
+  } else {
+    print(sweeps_table(sweeps));
+  }
   return 0;
 }
 

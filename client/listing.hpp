@@ -1,5 +1,5 @@
 #pragma once
-// `demctl jobs`, `demctl show ID`, `demctl sweep show NAME`: jobs as tables for people and as JSON
+// `demctl jobs`, `demctl show ID`, `demctl sweep show NAME`, `demctl sweep list`: jobs and sweeps as tables for people and as JSON
 // (--format json) for scripts. Inputs are shown in the paper's units (dem::job_inputs_json).
 #include <nlohmann/json.hpp>
 #include <string>
@@ -40,5 +40,11 @@ std::vector<dem::v1::Job> list_all_jobs(ServiceClient& client, dem::v1::ListJobs
 int jobs_command(ServiceClient& client, const JobsOptions& o);
 int show_command(ServiceClient& client, const ShowOptions& o);
 int sweep_show_command(ServiceClient& client, const SweepShowOptions& o);
+
+/// A sweep for scripts: name, jobs, create_time_ms (the keys of the other listings).
+nlohmann::json sweep_json(const dem::v1::Sweep& sweep);
+/// One row per sweep: NAME JOBS CREATED (UTC, yyyy-mm-dd hh:mm:ss).
+std::string sweeps_table(const std::vector<dem::v1::Sweep>& sweeps);
+int sweep_list_command(ServiceClient& client, const SweepListOptions& o);
 
 }  // namespace demctl

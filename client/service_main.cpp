@@ -2,12 +2,14 @@
 
 #include <cstdio>
 #include <exception>
+#include <optional>
 
 #include "campaign_command.hpp"
 #include "campaign_report.hpp"
 #include "cancel_command.hpp"
 #include "experiment_command.hpp"
 #include "listing.hpp"
+#include "plot_command.hpp"
 #include "results_command.hpp"
 #include "submit_command.hpp"
 #include "watch_command.hpp"
@@ -25,6 +27,16 @@ struct Overloaded : F... {
 
 int run_service_command(const ServiceCommand& command) {
   try {
+    if (const PlotOptions* plot = std::get_if<PlotOptions>(&command.action)) {
+      // Run folders need no server: connect on the first job id only.
+      std::optional<ServiceClient> lazy;
+      return plot_command(
+          [&]() -> ServiceClient& {
+            if (!lazy) lazy.emplace(command.server, command.security);
+            return *lazy;
+          },
+          *plot);
+    }
     ServiceClient client(command.server, command.security);
     return std::visit(Overloaded{
                           [&](const SubmitOptions& o) { return submit_command(client, o); },
@@ -35,6 +47,8 @@ int run_service_command(const ServiceCommand& command) {
                           [&](const ResultsOptions& o) { return results_command(client, o); },
                           [&](const SweepOptions& o) { return sweep_command(client, o); },
                           [&](const SweepShowOptions& o) { return sweep_show_command(client, o); },
+                          [&](const SweepListOptions& o) { return sweep_list_command(client, o); },
+                          [&](const PlotOptions&) { return kExitUsage; },  // handled above
                           [&](const ExperimentImportOptions& o) { return experiment_import_command(client, o); },
                           [&](const ExperimentListOptions& o) { return experiment_list_command(client, o); },
                           [&](const ExperimentShowOptions& o) { return experiment_show_command(client, o); },

@@ -19,7 +19,9 @@
 #include "cli_support.hpp"
 #include "convert.hpp"
 #include "experiment_command.hpp"
+#include "plot_command.hpp"
 #include "server_address.hpp"
+#include "svg_plot.hpp"
 #include "sweep_expand.hpp"
 
 namespace demctl {
@@ -170,7 +172,7 @@ std::string utc_stamp_name(const std::string& prefix) {
 std::string default_sweep_name() { return utc_stamp_name("sweep-"); }
 
 const char* ServiceCommands::names() {
-  return "submit, watch, jobs, show, cancel, results, sweep, experiment, calibrate, campaign, predict";
+  return "submit, watch, jobs, show, cancel, results, sweep, plot, experiment, calibrate, campaign, predict";
 }
 
 namespace {
@@ -252,6 +254,17 @@ struct ServiceCommands::Impl {
   PositionalLeaf sweep_show;
   std::string sweep_show_format;
   CLI::Option* sweep_show_format_opt = nullptr;
+  Leaf sweep_list;
+  std::string sweep_list_format;
+  CLI::Option* sweep_list_format_opt = nullptr;
+
+  Leaf plot;
+  std::vector<std::string> plot_args;
+  CLI::Option* plot_args_opt = nullptr;
+  std::string plot_out, plot_size;
+  bool plot_force = false;
+  CLI::Option *plot_out_opt = nullptr, *plot_size_opt = nullptr;
+  PlotOptions build_plot() const;
 
   // Experiments and campaigns (issue 7).
   CLI::App* experiment = nullptr;
@@ -346,7 +359,8 @@ ServiceCommands::ServiceCommands(CLI::App& app) : impl_(std::make_unique<Impl>()
   m.results.app->footer("csv: the samples, as `demctl run triaxial` writes samples.csv; json: the job's "
                         "result.json (the same keys as `demctl run` writes).");
 
-  m.sweep = app.add_subcommand("sweep", "submit a grid of jobs as one named sweep, or show one (sweep show NAME)");
+  m.sweep = app.add_subcommand("sweep", "submit a grid of jobs as one named sweep, list the sweeps (sweep list) or "
+                                        "show one (sweep show NAME)");
   m.sweep->allow_extras();
   add_job_leaves(m.sweep, m.sweep_jobs, "sweep",
                  [&](int k) { return std::string(kind_help[k]) + ", over the product of the flags' lists"; });
@@ -363,6 +377,27 @@ ServiceCommands::ServiceCommands(CLI::App& app) : impl_(std::make_unique<Impl>()
   m.sweep_show.init(m.sweep->add_subcommand("show", "summarise a sweep: one row per job"), "sweep show");
   m.sweep_show.add_arg("NAME", "sweep name");
   m.sweep_show_format_opt = add_format(m.sweep_show.app, m.sweep_show_format, "table|json");
+  m.sweep_list.init(m.sweep->add_subcommand("list", "list the sweeps: name, jobs, creation time (UTC)"), "sweep list");
+  m.sweep_list_format_opt = add_format(m.sweep_list.app, m.sweep_list_format, "table|json");
+
+  m.plot.init(app.add_subcommand("plot", "q-eps1 and eps_v-eps1 of triaxial jobs (ids on the server or `demctl run "
+                                         "triaxial` folders), overlaid, as SVG or PNG"),
+              "plot");
+  m.plot_args_opt = m.plot.app->add_option("sources", m.plot_args,
+                                           "a job id (succeeded, or running: its samples so far) or the --out folder "
+                                           "of `demctl run triaxial` (samples.csv, result.json); one or more");
+  m.plot_args_opt->type_name("ID|DIR");
+  m.plot_out_opt = m.plot.app->add_option("--out", m.plot_out, "the figure (required): .svg, or .png (rsvg-convert)");
+  m.plot_out_opt->type_name("FIG.svg|FIG.png");
+  m.plot.app->add_flag("--force", m.plot_force, "replace --out if it exists");
+  m.plot_size_opt = m.plot.app->add_option("--size", m.plot_size, "figure size in pixels, each 200..10000");
+  m.plot_size_opt->type_name("WIDTHxHEIGHT")->default_str("1100x450");
+  m.plot.app->footer(
+      "Two panels: q [kPa] and eps_v [%] (dilation positive) against eps1 [%], one curve per argument; the legend "
+      "names each job and only the inputs that differ between them (sigma3, RD, model, ang, alpha, E_c, phi_mu, "
+      "elements, seed, I, ...). An argument of digits only is a job id (write ./12 for a folder named 12); the server "
+      "is contacted only for job ids. The extension of --out decides the format; PNG needs rsvg-convert (Debian "
+      "package librsvg2-bin). The figure is written to a temporary file and renamed into place.");
   m.add_issue7(app);
 }
 
@@ -573,10 +608,49 @@ ServiceCommands::~ServiceCommands() = default;
 bool ServiceCommands::parsed() const {
   const Impl& m = *impl_;
   return m.submit->parsed() || m.watch.app->parsed() || m.jobs.app->parsed() || m.show.app->parsed() ||
-         m.cancel.app->parsed() || m.results.app->parsed() || m.sweep->parsed() || m.parsed_issue7();
+         m.cancel.app->parsed() || m.results.app->parsed() || m.sweep->parsed() || m.plot.app->parsed() ||
+         m.parsed_issue7();
 }
 
 ServiceCommand ServiceCommands::command(const char* env_server) const { return impl_->build(env_server); }
+
+PlotOptions ServiceCommands::Impl::build_plot() const {
+  PlotOptions o;
+  if (plot_args.empty())
+    throw UsageError("plot needs a job ID or a run folder: allowed 'demctl plot ID|DIR [ID|DIR ...] --out FIG.svg|FIG.png'");
+  constexpr std::size_t kMaxCurves = 50;
+  if (plot_args.size() > kMaxCurves)
+    throw UsageError("plot: " + std::to_string(plot_args.size()) + " curves: allowed at most " +
+                     std::to_string(kMaxCurves));
+  if (plot_out_opt->count() == 0 || plot_out.find_first_not_of(" \t") == std::string::npos)
+    throw UsageError("--out is missing: allowed a file name ending in .svg or .png (required by plot)");
+  o.out = plot_out;
+  o.png = plot_out_is_png(o.out);
+  o.force = plot_force;
+  if (plot_size_opt->count()) {
+    const std::string allowed = "WIDTHxHEIGHT in pixels, each an integer 200..10000 (e.g. 1100x450)";
+    const std::size_t x = plot_size.find('x');
+    if (x == std::string::npos) throw UsageError(bad_flag("--size", plot_size.empty() ? "''" : plot_size, allowed));
+    try {
+      o.width = static_cast<int>(parse_integer("--size", plot_size.substr(0, x), 200, allowed));
+      o.height = static_cast<int>(parse_integer("--size", plot_size.substr(x + 1), 200, allowed));
+    } catch (const UsageError&) {
+      throw UsageError(bad_flag("--size", plot_size, allowed));
+    }
+    if (o.width > 10000 || o.height > 10000) throw UsageError(bad_flag("--size", plot_size, allowed));
+  }
+  check_plot_out(o.out, o.force);
+  if (o.png) {
+    const auto rsvg = svg::find_program("rsvg-convert");
+    if (!rsvg)
+      throw UsageError("--out = " + plot_out +
+                       ": a .png needs rsvg-convert, which is not in $PATH (Debian: apt-get install librsvg2-bin); "
+                       ".svg works without it");
+    o.rsvg = *rsvg;
+  }
+  for (const std::string& a : plot_args) o.sources.push_back(parse_plot_source(a));
+  return o;
+}
 
 SweepOptions ServiceCommands::Impl::build_sweep(const JobLeaf& leaf, std::size_t index) const {
   SweepOptions o;
@@ -603,7 +677,20 @@ ServiceCommand ServiceCommands::Impl::build(const char* env) const {
     c.action = std::move(o);
     return c;
   }
+  if (plot.app->parsed()) {
+    reject_extras(plot.app, "demctl plot");
+    c.action = build_plot();
+    plot.connect(c, env);
+    return c;
+  }
   if (sweep->parsed()) {
+    if (sweep_list.app->parsed()) {
+      reject_extras(sweep, "demctl sweep");
+      reject_extras(sweep_list.app, "demctl sweep list");
+      c.action = SweepListOptions{parse_format(sweep_list_format_opt, sweep_list_format, {"table", "json"}) == "json"};
+      sweep_list.connect(c, env);
+      return c;
+    }
     if (sweep_show.app->parsed()) {
       reject_extras(sweep, "demctl sweep");
       reject_extras(sweep_show.app, "demctl sweep show");
@@ -616,7 +703,7 @@ ServiceCommand ServiceCommands::Impl::build(const char* env) const {
       c.action = std::move(o);
       return c;
     }
-    const JobLeaf& l = chosen_job(sweep_jobs, sweep, "sweep", ", or show NAME");
+    const JobLeaf& l = chosen_job(sweep_jobs, sweep, "sweep", ", or list, show NAME");
     reject_extras(sweep, "demctl sweep");
     reject_extras(l.app, "demctl " + l.where);
     c.action = build_sweep(l, static_cast<std::size_t>(&l - sweep_jobs.data()));

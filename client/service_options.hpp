@@ -54,6 +54,24 @@ struct SweepShowOptions {
   std::string name;
   bool json = false;
 };
+struct SweepListOptions {
+  bool json = false;
+};
+
+// `demctl plot` (plot_command.hpp).
+struct PlotSource {
+  std::int64_t job_id = 0;    ///< a job on the server, or 0 ...
+  std::filesystem::path dir;  ///< ... a `demctl run triaxial --out` folder
+  std::string text;           ///< the argument as given
+};
+struct PlotOptions {
+  std::vector<PlotSource> sources;
+  std::filesystem::path out;
+  bool png = false;  ///< else svg (from the extension of --out)
+  bool force = false;
+  int width = 1100, height = 450;  ///< --size [px]
+  std::filesystem::path rsvg;      ///< rsvg-convert (png only)
+};
 
 // Experiments and calibration campaigns (issue 7; experiment_command.hpp, campaign_command.hpp).
 struct ExperimentImportOptions {
@@ -98,7 +116,7 @@ using ServiceAction = std::variant<SubmitOptions, WatchOptions, JobsOptions, Sho
                                    ResultsOptions, SweepOptions, SweepShowOptions, ExperimentImportOptions,
                                    ExperimentListOptions, ExperimentShowOptions, CalibrateOptions,
                                    CampaignListOptions, CampaignShowOptions, CampaignCancelOptions,
-                                   CampaignReportOptions, PredictOptions>;
+                                   CampaignReportOptions, PredictOptions, SweepListOptions, PlotOptions>;
 
 struct ServiceCommand {
   std::string server;  ///< HOST:PORT
@@ -119,7 +137,7 @@ class ServiceCommands {
   /// After parsing: the validated command. `env_server` is $DEMCTL_SERVER. Throws UsageError.
   ServiceCommand command(const char* env_server) const;
 
-  /// "submit, watch, jobs, show, cancel, results, sweep, experiment, calibrate, campaign, predict"
+  /// "submit, watch, jobs, show, cancel, results, sweep, plot, experiment, calibrate, campaign, predict"
   static const char* names();
 
  private:

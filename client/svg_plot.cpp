@@ -1,9 +1,21 @@
 #include "svg_plot.hpp"
 
+#include <fcntl.h>
+#include <poll.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
 #include <algorithm>
+#include <cerrno>
+#include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
+#include <cstring>
 #include <limits>
+#include <stdexcept>
+#include <system_error>
 
 namespace demctl::svg {
 
@@ -44,10 +56,12 @@ Axis nice_axis(double min, double max, int target, double margin) {
     span = max - min;
   }
   // The step suits the span with its margins; the ends are the multiples of it at or beyond the data
-  // (so data from 0 to 20 gets the axis 0..20, not -5..25).
+  // (so data from 0 to 20 gets the axis 0..20, not -5..25), or within 2 % of a step inside it (so a
+  // q of -0.009 kPa at eps1 = 0 on a 1 kPa step does not add a whole step below 0).
   a.step = nice_step(span * (1.0 + 2.0 * margin), target);
-  a.lo = std::floor(min / a.step) * a.step;
-  a.hi = std::ceil(max / a.step) * a.step;
+  a.lo = std::floor(min / a.step + 0.02) * a.step;
+  a.hi = std::ceil(max / a.step - 0.02) * a.step;
+  if (!(a.hi > a.lo)) a.hi = a.lo + a.step;
   const long n = std::lround((a.hi - a.lo) / a.step);
   for (long i = 0; i <= n && i <= 1000; ++i) {
     double v = a.lo + static_cast<double>(i) * a.step;
@@ -154,12 +168,14 @@ std::string render_svg(const std::vector<Panel>& panels, int width, int height) 
     for (const Series& se : panel.series)
       if (!se.label.empty()) {
         ++legend_rows;
-        legend_w = std::max(legend_w, 50.0 + 7.0 * static_cast<double>(se.label.size()));
+        legend_w = std::max(legend_w, 50.0 + 7.0 * static_cast<double>(text_length(se.label)));
       }
     const bool at_right = panel.legend == Corner::TopRight || panel.legend == Corner::BottomRight;
     const bool at_bottom = panel.legend == Corner::BottomLeft || panel.legend == Corner::BottomRight;
     const double lx = at_right ? std::max(left, right - legend_w) : left;
     const double ly0 = at_bottom ? bottom - 16.0 * static_cast<double>(legend_rows) - 4 : top;
+    // The legend's box is drawn last (over the curves): its entries are collected meanwhile.
+    std::string legend;
     for (std::size_t k = 0; k < panel.series.size(); ++k) {
       const Series& se = panel.series[k];
       const std::string color =
@@ -170,7 +186,9 @@ std::string render_svg(const std::vector<Panel>& panels, int width, int height) 
       const std::size_t m = std::min(se.x.size(), se.y.size());
       std::string points;
       const auto flush = [&] {
-        if (!points.empty()) s += "<polyline " + stroke + " points=\"" + points + "\"/>\n";
+        if (!points.empty())
+          s += "<polyline class=\"series\" data-series=\"" + std::to_string(k) + "\" " + stroke + " points=\"" +
+               points + "\"/>\n";
         points.clear();
       };
       for (std::size_t i = 0; i < m; ++i) {
@@ -191,15 +209,148 @@ std::string render_svg(const std::vector<Panel>& panels, int width, int height) 
       }
       if (!se.label.empty()) {
         const double ly = ly0 + 14 + 16.0 * static_cast<double>(legend_row++);
-        s += "<g class=\"legend\"><line x1=\"" + num(lx + 10) + "\" y1=\"" + num(ly - 4) + "\" x2=\"" +
+        legend += "<g class=\"legend\"><line x1=\"" + num(lx + 10) + "\" y1=\"" + num(ly - 4) + "\" x2=\"" +
              num(lx + 34) + "\" y2=\"" + num(ly - 4) + "\" " + stroke + "/><text x=\"" + num(lx + 40) +
              "\" y=\"" + num(ly) + "\">" + xml_escape(se.label) + "</text></g>\n";
       }
+    }
+    if (legend_rows > 0) {
+      s += "<rect class=\"legend-box\" x=\"" + num(lx + 4) + "\" y=\"" + num(ly0 + 2) + "\" width=\"" +
+           num(std::min(legend_w, right - lx) - 8) + "\" height=\"" + num(16.0 * static_cast<double>(legend_rows) + 4) +
+           "\" fill=\"#ffffff\" fill-opacity=\"0.85\" stroke=\"#c0c0c0\"/>\n" + legend;
     }
     s += "</g>\n";
   }
   s += "</svg>\n";
   return s;
+}
+
+std::size_t text_length(const std::string& utf8) {
+  std::size_t n = 0;
+  for (char c : utf8) n += (static_cast<unsigned char>(c) & 0xC0) != 0x80;
+  return n;
+}
+
+std::optional<std::filesystem::path> find_program(const std::string& name) {
+  if (name.empty()) return std::nullopt;
+  if (name.find('/') != std::string::npos) {
+    if (::access(name.c_str(), X_OK) == 0) return std::filesystem::path(name);
+    return std::nullopt;
+  }
+  const char* env = std::getenv("PATH");
+  const std::string path = env ? env : "/usr/local/bin:/usr/bin:/bin";
+  std::size_t start = 0;
+  for (;;) {
+    const std::size_t colon = path.find(':', start);
+    std::string dir = path.substr(start, colon == std::string::npos ? std::string::npos : colon - start);
+    if (dir.empty()) dir = ".";
+    const std::filesystem::path candidate = std::filesystem::path(dir) / name;
+    std::error_code ec;
+    if (std::filesystem::is_regular_file(candidate, ec) && ::access(candidate.c_str(), X_OK) == 0) return candidate;
+    if (colon == std::string::npos) return std::nullopt;
+    start = colon + 1;
+  }
+}
+
+namespace {
+
+/// A temporary file removed by the destructor.
+struct TempFile {
+  std::string path;
+  ~TempFile() {
+    if (!path.empty()) ::unlink(path.c_str());
+  }
+};
+
+}  // namespace
+
+void svg_to_png(const std::string& svg, const std::filesystem::path& png, int width, int height,
+                const std::filesystem::path& rsvg, double timeout_s) {
+  const auto sys = [](const std::string& what) {
+    return std::runtime_error(what + ": " + std::generic_category().message(errno));
+  };
+  const std::filesystem::path dir = png.has_parent_path() ? png.parent_path() : std::filesystem::path(".");
+  TempFile in;
+  {
+    std::string tmpl = (dir / ".demctl-plot.XXXXXX.svg").string();
+    const int fd = ::mkstemps(tmpl.data(), 4);
+    if (fd < 0) throw sys("cannot create a temporary file in " + dir.string());
+    in.path = tmpl;
+    std::size_t done = 0;
+    while (done < svg.size()) {
+      const ssize_t n = ::write(fd, svg.data() + done, svg.size() - done);
+      if (n < 0 && errno == EINTR) continue;
+      if (n < 0) {
+        const std::runtime_error e = sys("cannot write " + tmpl);
+        ::close(fd);
+        throw e;
+      }
+      done += static_cast<std::size_t>(n);
+    }
+    if (::close(fd) != 0) throw sys("cannot write " + tmpl);
+  }
+  std::vector<std::string> args = {rsvg.string(), "--width", std::to_string(width), "--height",
+                                   std::to_string(height), "--format", "png", "--output", png.string(), in.path};
+  std::vector<char*> argv;
+  for (std::string& a : args) argv.push_back(a.data());
+  argv.push_back(nullptr);
+  int pipefd[2];
+  if (::pipe2(pipefd, O_CLOEXEC) != 0) throw sys("cannot create a pipe");
+  const pid_t pid = ::fork();
+  if (pid < 0) {
+    const std::runtime_error e = sys("cannot start " + rsvg.string());
+    ::close(pipefd[0]);
+    ::close(pipefd[1]);
+    throw e;
+  }
+  if (pid == 0) {
+    const int devnull = ::open("/dev/null", O_RDWR);
+    if (devnull >= 0) {
+      ::dup2(devnull, 0);
+      ::dup2(devnull, 1);
+    }
+    ::dup2(pipefd[1], 2);
+    ::execv(argv[0], argv.data());
+    const char msg[] = "cannot execute the program\n";
+    [[maybe_unused]] const ssize_t w = ::write(2, msg, sizeof msg - 1);
+    ::_exit(127);
+  }
+  ::close(pipefd[1]);
+  // Its stderr until it closes it (it exits), within the time limit.
+  std::string err;
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::duration<double>(timeout_s);
+  bool timed_out = false;
+  for (;;) {
+    const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now());
+    if (left.count() <= 0) {
+      timed_out = true;
+      break;
+    }
+    pollfd p{pipefd[0], POLLIN, 0};
+    const int r = ::poll(&p, 1, static_cast<int>(std::min<long long>(left.count(), 1000)));
+    if (r < 0 && errno == EINTR) continue;
+    if (r <= 0) continue;
+    char buf[4096];
+    const ssize_t n = ::read(pipefd[0], buf, sizeof buf);
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) break;
+    if (err.size() < 4096) err.append(buf, static_cast<std::size_t>(n));
+  }
+  ::close(pipefd[0]);
+  if (timed_out) ::kill(pid, SIGKILL);
+  int status = 0;
+  while (::waitpid(pid, &status, 0) < 0 && errno == EINTR) {
+  }
+  if (timed_out) throw std::runtime_error(rsvg.string() + " took longer than " + std::to_string(static_cast<int>(timeout_s)) + " s");
+  while (!err.empty() && (err.back() == '\n' || err.back() == '\r')) err.pop_back();
+  for (char& c : err)
+    if (c == '\n' || c == '\r') c = ' ';
+  if (!WIFEXITED(status) || WEXITSTATUS(status) != 0) {
+    throw std::runtime_error(rsvg.string() + " failed (" +
+                             (WIFEXITED(status) ? "exit " + std::to_string(WEXITSTATUS(status))
+                                                : "signal " + std::to_string(WTERMSIG(status))) +
+                             ")" + (err.empty() ? "" : ": " + err));
+  }
 }
 
 }  // namespace demctl::svg

@@ -112,3 +112,14 @@ gtest_discover_tests(test_campaign_service DISCOVERY_TIMEOUT 60 PROPERTIES TIMEO
 add_executable(test_campaign_store test_campaign_store.cpp)
 target_link_libraries(test_campaign_store PRIVATE demserver GTest::gtest GTest::gtest_main)
 gtest_discover_tests(test_campaign_store DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
+
+# `demctl plot` and `demctl sweep list` (issue: plots): the legend of what differs, the figure (SVG on
+# client/svg_plot, PNG with rsvg-convert) in-process; then dem-server, a dem-worker and demctl as real
+# processes: two small triaxial jobs plotted as SVG and PNG, a running job, run folders without a
+# server, the errors' exit codes, and --format json of every listing command.
+add_executable(test_plot test_plot.cpp)
+target_link_libraries(test_plot PRIVATE demctl_client GTest::gtest GTest::gtest_main)
+target_compile_definitions(test_plot PRIVATE DEMCTL_PATH="$<TARGET_FILE:demctl>"
+  DEM_SERVER_PATH="$<TARGET_FILE:dem-server>" DEM_WORKER_PATH="$<TARGET_FILE:dem-worker>")
+add_dependencies(test_plot demctl dem-server dem-worker)
+gtest_discover_tests(test_plot DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
