@@ -412,7 +412,7 @@ TEST_F(PlotServiceTest, RunFoldersNeedNoServer) {
 TEST_F(PlotServiceTest, SweepListAndEveryListingCommandAsJson) {
   start_server();
   // Nothing yet: empty arrays.
-  for (const std::vector<std::string> cmd : {std::vector<std::string>{"sweep", "list"}, {"jobs"}, {"experiment", "list"},
+  for (const std::vector<std::string>& cmd : {std::vector<std::string>{"sweep", "list"}, {"jobs"}, {"experiment", "list"},
                                              {"campaign", "list"}}) {
     const json j = json_of(cat(cmd, {"--format", "json"}));
     EXPECT_TRUE(j.is_array() && j.empty()) << cmd.front() << ": " << j.dump();
@@ -420,7 +420,7 @@ TEST_F(PlotServiceTest, SweepListAndEveryListingCommandAsJson) {
   EXPECT_EQ(demctl({"sweep", "list"}).out, "NAME  JOBS  CREATED (UTC)\n");
   // A sweep (jobs queued, no worker: nothing runs), an experiment, a campaign.
   ASSERT_EQ(demctl(cat(cat({"sweep", "triaxial"}, kSmall), {"--rd", "50", "--sigma3", "20,30,40", "--name", "s-1"})).code, 0);
-  ASSERT_EQ(demctl(cat(cat({"sweep", "triaxial"}, kSmall), {"--rd", "60", "--name", "s-2"})).code, 0);
+  ASSERT_EQ(demctl(cat(cat({"sweep", "triaxial"}, kSmall), {"--rd", "60", "--sigma3", "20", "--name", "s-2"})).code, 0);
   const json sweeps = json_of({"sweep", "list", "--format", "json"});
   ASSERT_EQ(sweeps.size(), 2u) << sweeps.dump();
   EXPECT_EQ(sweeps[0].at("name"), "s-1");
