@@ -238,6 +238,16 @@ TEST(PlotSvg, PngHasTheSignatureAndTheRequestedSize) {
   fs::remove_all(dir);
 }
 
+TEST(PlotSvg, ATinyOvershootAddsNoAxisStep) {
+  // q = -8.9 Pa at eps1 = 0 (a servo's first sample) on a 0..4 kPa curve: the axis still starts at 0.
+  const demctl::svg::Axis q = demctl::svg::nice_axis(-0.0089, 4.02);
+  EXPECT_DOUBLE_EQ(q.lo, 0.0);
+  EXPECT_DOUBLE_EQ(q.hi, 4.0);  // the same at the top
+  // A real overshoot (5 % of a step) still does.
+  EXPECT_DOUBLE_EQ(demctl::svg::nice_axis(-0.05, 4.02).lo, -1.0);
+  EXPECT_DOUBLE_EQ(demctl::svg::nice_axis(0, 4.05).hi, 5.0);
+}
+
 TEST(PlotSvg, OutExtensionDecidesTheFormat) {
   EXPECT_FALSE(demctl::plot_out_is_png("a/b.svg"));
   EXPECT_TRUE(demctl::plot_out_is_png("b.PNG"));
