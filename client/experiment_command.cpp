@@ -144,6 +144,10 @@ int experiment_import_command(ServiceClient& client, const ExperimentImportOptio
   auto context = ServiceClient::call_context();
   client.check(client.stub().ImportExperiment(context.get(), request, &e));
   if (e.points_size() == 0) *e.mutable_points() = o.experiment.points();  // for the eps1 range
+  if (o.json) {
+    print(experiment_json(e, false).dump(2) + "\n");
+    return 0;
+  }
   std::string text = "imported " + o.file + "\n" + experiment_details(e);
   print(text + e.name() + "\n");
   return 0;

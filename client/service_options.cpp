@@ -269,7 +269,8 @@ struct ServiceCommands::Impl {
   // Experiments and campaigns (issue 7).
   CLI::App* experiment = nullptr;
   PositionalLeaf exp_import;
-  std::string imp_sigma3, imp_rd, imp_name, imp_strain, imp_stress, imp_sign;
+  std::string imp_sigma3, imp_rd, imp_name, imp_strain, imp_stress, imp_sign, imp_format;
+  CLI::Option* imp_format_opt = nullptr;
   CLI::Option *imp_sigma3_opt = nullptr, *imp_rd_opt = nullptr, *imp_name_opt = nullptr, *imp_strain_opt = nullptr,
               *imp_stress_opt = nullptr, *imp_sign_opt = nullptr;
   Leaf exp_list;
@@ -422,9 +423,11 @@ void ServiceCommands::Impl::add_issue7(CLI::App& app) {
                                              "the sign of eps_v in the file: positive for dilation or for contraction "
                                              "(default: the file's '# eps_v positive:' line, else dilation)");
   imp_sign_opt->type_name("dilation|contraction");
+  imp_format_opt = add_format(exp_import.app, imp_format, "text|json");
   exp_import.app->footer("The file is read and checked before anything is sent; a bad file exits 2 with 'FILE: line N, "
                          "column ...'. The server computes the macro parameters (E0, nu0, phi_peak, phi_c, psi) "
-                         "with the same definitions as for jobs.");
+                         "with the same definitions as for jobs. --format json: the stored experiment (without its "
+                         "points) as one JSON object, the keys of `experiment show --format json`.");
   exp_list.init(experiment->add_subcommand("list", "list the imported experiments"), "experiment list");
   exp_list_format_opt = add_format(exp_list.app, exp_list_format, "table|json");
   exp_show.init(experiment->add_subcommand("show", "show one experiment (json: with its points)"), "experiment show");
@@ -511,6 +514,7 @@ bool ServiceCommands::Impl::build_issue7(ServiceCommand& c, const char* env) con
         if (!csv.volumetric_sign) throw UsageError(bad_flag("--epsv-positive", imp_sign, "dilation, contraction"));
       }
       ExperimentImportOptions o;
+      o.json = parse_format(imp_format_opt, imp_format, {"text", "json"}) == "json";
       o.file = exp_import.arg_text;
       o.experiment = experiment_from_csv(o.file, read_experiment_file(o.file), imp_name_opt->count() ? imp_name : "",
                                          sigma3, rd, csv);

@@ -77,6 +77,7 @@ struct PlotOptions {
 struct ExperimentImportOptions {
   std::string file;                 ///< the CSV file, for messages
   dem::v1::Experiment experiment;   ///< name, sigma3, rd, points, source: parsed and validated
+  bool json = false;                ///< --format json: the stored experiment as `experiment show` (without points)
 };
 struct ExperimentListOptions {
   bool json = false;

@@ -452,9 +452,14 @@ TEST_F(PlotServiceTest, SweepListAndEveryListingCommandAsJson) {
       csv << e << "," << 60.0 * e / (0.4 + e) << "," << -0.3 * e + 0.1 * e * e << "\n";
     }
   }
-  const Result imported = demctl({"experiment", "import", (root_ / "exp.csv").string(), "--sigma3", "20", "--rd", "50",
-                                  "--name", "exp-1"});
-  ASSERT_EQ(imported.code, 0) << imported.err;
+  const json imported = json_of({"experiment", "import", (root_ / "exp.csv").string(), "--sigma3", "20", "--rd", "50",
+                                  "--name", "exp-1", "--format", "json"});
+  EXPECT_EQ(imported.at("name"), "exp-1");
+  EXPECT_TRUE(imported.contains("macro")) << imported.dump();
+  EXPECT_EQ(demctl({"experiment", "import", (root_ / "exp.csv").string(), "--sigma3", "20", "--rd", "50", "--name",
+                    "exp-2", "--format", "table"})
+                .code,
+            2);
   const Result started = demctl(cat({"calibrate", "--experiment", "exp-1", "--budget", "2", "--candidates", "1"},
                                     {"--elements", "100", "--growth-rate", "1e-3"}));
   ASSERT_EQ(started.code, 0) << started.err;
