@@ -19,7 +19,9 @@
 #include "cli_support.hpp"
 #include "convert.hpp"
 #include "experiment_command.hpp"
+#include "plot_command.hpp"
 #include "server_address.hpp"
+#include "svg_plot.hpp"
 #include "sweep_expand.hpp"
 
 namespace demctl {
@@ -170,7 +172,7 @@ std::string utc_stamp_name(const std::string& prefix) {
 std::string default_sweep_name() { return utc_stamp_name("sweep-"); }
 
 const char* ServiceCommands::names() {
-  return "submit, watch, jobs, show, cancel, results, sweep, experiment, calibrate, campaign, predict";
+  return "submit, watch, jobs, show, cancel, results, sweep, plot, experiment, calibrate, campaign, predict";
 }
 
 namespace {
@@ -252,11 +254,23 @@ struct ServiceCommands::Impl {
   PositionalLeaf sweep_show;
   std::string sweep_show_format;
   CLI::Option* sweep_show_format_opt = nullptr;
+  Leaf sweep_list;
+  std::string sweep_list_format;
+  CLI::Option* sweep_list_format_opt = nullptr;
+
+  Leaf plot;
+  std::vector<std::string> plot_args;
+  CLI::Option* plot_args_opt = nullptr;
+  std::string plot_out, plot_size;
+  bool plot_force = false;
+  CLI::Option *plot_out_opt = nullptr, *plot_size_opt = nullptr;
+  PlotOptions build_plot() const;
 
   // Experiments and campaigns (issue 7).
   CLI::App* experiment = nullptr;
   PositionalLeaf exp_import;
-  std::string imp_sigma3, imp_rd, imp_name, imp_strain, imp_stress, imp_sign;
+  std::string imp_sigma3, imp_rd, imp_name, imp_strain, imp_stress, imp_sign, imp_format;
+  CLI::Option* imp_format_opt = nullptr;
   CLI::Option *imp_sigma3_opt = nullptr, *imp_rd_opt = nullptr, *imp_name_opt = nullptr, *imp_strain_opt = nullptr,
               *imp_stress_opt = nullptr, *imp_sign_opt = nullptr;
   Leaf exp_list;
@@ -352,7 +366,8 @@ ServiceCommands::ServiceCommands(CLI::App& app) : impl_(std::make_unique<Impl>()
                         "result.json (the same keys as `demctl run` writes). --format may be left out with "
                         "--snapshots.");
 
-  m.sweep = app.add_subcommand("sweep", "submit a grid of jobs as one named sweep, or show one (sweep show NAME)");
+  m.sweep = app.add_subcommand("sweep", "submit a grid of jobs as one named sweep, list the sweeps (sweep list) or "
+                                        "show one (sweep show NAME)");
   m.sweep->allow_extras();
   add_job_leaves(m.sweep, m.sweep_jobs, "sweep",
                  [&](int k) { return std::string(kind_help[k]) + ", over the product of the flags' lists"; });
@@ -369,6 +384,27 @@ ServiceCommands::ServiceCommands(CLI::App& app) : impl_(std::make_unique<Impl>()
   m.sweep_show.init(m.sweep->add_subcommand("show", "summarise a sweep: one row per job"), "sweep show");
   m.sweep_show.add_arg("NAME", "sweep name");
   m.sweep_show_format_opt = add_format(m.sweep_show.app, m.sweep_show_format, "table|json");
+  m.sweep_list.init(m.sweep->add_subcommand("list", "list the sweeps: name, jobs, creation time (UTC)"), "sweep list");
+  m.sweep_list_format_opt = add_format(m.sweep_list.app, m.sweep_list_format, "table|json");
+
+  m.plot.init(app.add_subcommand("plot", "q-eps1 and eps_v-eps1 of triaxial jobs (ids on the server or `demctl run "
+                                         "triaxial` folders), overlaid, as SVG or PNG"),
+              "plot");
+  m.plot_args_opt = m.plot.app->add_option("sources", m.plot_args,
+                                           "a job id (succeeded, or running: its samples so far) or the --out folder "
+                                           "of `demctl run triaxial` (samples.csv, result.json); one or more");
+  m.plot_args_opt->type_name("ID|DIR");
+  m.plot_out_opt = m.plot.app->add_option("--out", m.plot_out, "the figure (required): .svg, or .png (rsvg-convert)");
+  m.plot_out_opt->type_name("FIG.svg|FIG.png");
+  m.plot.app->add_flag("--force", m.plot_force, "replace --out if it exists");
+  m.plot_size_opt = m.plot.app->add_option("--size", m.plot_size, "figure size in pixels, each 200..10000");
+  m.plot_size_opt->type_name("WIDTHxHEIGHT")->default_str("1100x450");
+  m.plot.app->footer(
+      "Two panels: q [kPa] and eps_v [%] (dilation positive) against eps1 [%], one curve per argument; the legend "
+      "names each job and only the inputs that differ between them (sigma3, RD, model, ang, alpha, E_c, phi_mu, "
+      "elements, seed, I, ...). An argument of digits only is a job id (write ./12 for a folder named 12); the server "
+      "is contacted only for job ids. The extension of --out decides the format; PNG needs rsvg-convert (Debian "
+      "package librsvg2-bin). The figure is written to a temporary file and renamed into place.");
   m.add_issue7(app);
 }
 
@@ -393,9 +429,11 @@ void ServiceCommands::Impl::add_issue7(CLI::App& app) {
                                              "the sign of eps_v in the file: positive for dilation or for contraction "
                                              "(default: the file's '# eps_v positive:' line, else dilation)");
   imp_sign_opt->type_name("dilation|contraction");
+  imp_format_opt = add_format(exp_import.app, imp_format, "text|json");
   exp_import.app->footer("The file is read and checked before anything is sent; a bad file exits 2 with 'FILE: line N, "
                          "column ...'. The server computes the macro parameters (E0, nu0, phi_peak, phi_c, psi) "
-                         "with the same definitions as for jobs.");
+                         "with the same definitions as for jobs. --format json: the stored experiment (without its "
+                         "points) as one JSON object, the keys of `experiment show --format json`.");
   exp_list.init(experiment->add_subcommand("list", "list the imported experiments"), "experiment list");
   exp_list_format_opt = add_format(exp_list.app, exp_list_format, "table|json");
   exp_show.init(experiment->add_subcommand("show", "show one experiment (json: with its points)"), "experiment show");
@@ -482,6 +520,7 @@ bool ServiceCommands::Impl::build_issue7(ServiceCommand& c, const char* env) con
         if (!csv.volumetric_sign) throw UsageError(bad_flag("--epsv-positive", imp_sign, "dilation, contraction"));
       }
       ExperimentImportOptions o;
+      o.json = parse_format(imp_format_opt, imp_format, {"text", "json"}) == "json";
       o.file = exp_import.arg_text;
       o.experiment = experiment_from_csv(o.file, read_experiment_file(o.file), imp_name_opt->count() ? imp_name : "",
                                          sigma3, rd, csv);
@@ -579,10 +618,49 @@ ServiceCommands::~ServiceCommands() = default;
 bool ServiceCommands::parsed() const {
   const Impl& m = *impl_;
   return m.submit->parsed() || m.watch.app->parsed() || m.jobs.app->parsed() || m.show.app->parsed() ||
-         m.cancel.app->parsed() || m.results.app->parsed() || m.sweep->parsed() || m.parsed_issue7();
+         m.cancel.app->parsed() || m.results.app->parsed() || m.sweep->parsed() || m.plot.app->parsed() ||
+         m.parsed_issue7();
 }
 
 ServiceCommand ServiceCommands::command(const char* env_server) const { return impl_->build(env_server); }
+
+PlotOptions ServiceCommands::Impl::build_plot() const {
+  PlotOptions o;
+  if (plot_args.empty())
+    throw UsageError("plot needs a job ID or a run folder: allowed 'demctl plot ID|DIR [ID|DIR ...] --out FIG.svg|FIG.png'");
+  constexpr std::size_t kMaxCurves = 50;
+  if (plot_args.size() > kMaxCurves)
+    throw UsageError("plot: " + std::to_string(plot_args.size()) + " curves: allowed at most " +
+                     std::to_string(kMaxCurves));
+  if (plot_out_opt->count() == 0 || plot_out.find_first_not_of(" \t") == std::string::npos)
+    throw UsageError("--out is missing: allowed a file name ending in .svg or .png (required by plot)");
+  o.out = plot_out;
+  o.png = plot_out_is_png(o.out);
+  o.force = plot_force;
+  if (plot_size_opt->count()) {
+    const std::string allowed = "WIDTHxHEIGHT in pixels, each an integer 200..10000 (e.g. 1100x450)";
+    const std::size_t x = plot_size.find('x');
+    if (x == std::string::npos) throw UsageError(bad_flag("--size", plot_size.empty() ? "''" : plot_size, allowed));
+    try {
+      o.width = static_cast<int>(parse_integer("--size", plot_size.substr(0, x), 200, allowed));
+      o.height = static_cast<int>(parse_integer("--size", plot_size.substr(x + 1), 200, allowed));
+    } catch (const UsageError&) {
+      throw UsageError(bad_flag("--size", plot_size, allowed));
+    }
+    if (o.width > 10000 || o.height > 10000) throw UsageError(bad_flag("--size", plot_size, allowed));
+  }
+  check_plot_out(o.out, o.force);
+  if (o.png) {
+    const auto rsvg = svg::find_program("rsvg-convert");
+    if (!rsvg)
+      throw UsageError("--out = " + plot_out +
+                       ": a .png needs rsvg-convert, which is not in $PATH (Debian: apt-get install librsvg2-bin); "
+                       ".svg works without it");
+    o.rsvg = *rsvg;
+  }
+  for (const std::string& a : plot_args) o.sources.push_back(parse_plot_source(a));
+  return o;
+}
 
 SweepOptions ServiceCommands::Impl::build_sweep(const JobLeaf& leaf, std::size_t index) const {
   SweepOptions o;
@@ -609,7 +687,20 @@ ServiceCommand ServiceCommands::Impl::build(const char* env) const {
     c.action = std::move(o);
     return c;
   }
+  if (plot.app->parsed()) {
+    reject_extras(plot.app, "demctl plot");
+    c.action = build_plot();
+    plot.connect(c, env);
+    return c;
+  }
   if (sweep->parsed()) {
+    if (sweep_list.app->parsed()) {
+      reject_extras(sweep, "demctl sweep");
+      reject_extras(sweep_list.app, "demctl sweep list");
+      c.action = SweepListOptions{parse_format(sweep_list_format_opt, sweep_list_format, {"table", "json"}) == "json"};
+      sweep_list.connect(c, env);
+      return c;
+    }
     if (sweep_show.app->parsed()) {
       reject_extras(sweep, "demctl sweep");
       reject_extras(sweep_show.app, "demctl sweep show");
@@ -622,7 +713,7 @@ ServiceCommand ServiceCommands::Impl::build(const char* env) const {
       c.action = std::move(o);
       return c;
     }
-    const JobLeaf& l = chosen_job(sweep_jobs, sweep, "sweep", ", or show NAME");
+    const JobLeaf& l = chosen_job(sweep_jobs, sweep, "sweep", ", or list, show NAME");
     reject_extras(sweep, "demctl sweep");
     reject_extras(l.app, "demctl " + l.where);
     c.action = build_sweep(l, static_cast<std::size_t>(&l - sweep_jobs.data()));
