@@ -4,6 +4,7 @@
 
 #include <chrono>
 
+#include "job_views.hpp"
 #include "status.hpp"
 
 namespace dem::server {
@@ -40,14 +41,7 @@ grpc::Status JobService::ListJobs(grpc::ServerContext* context, const v1::ListJo
                                   v1::ListJobsResponse* response) {
   if (grpc::Status denied = authorize(auth_, context, "/dem.v1.JobService/ListJobs"); !denied.ok()) return denied;
   return guarded("ListJobs", [&] {
-    JobFilter filter{request->state(), request->kind(), request->sweep()};
-    JobPage page = store_.list_jobs(filter, request->page_size(), request->page_token());
-    for (v1::Job& job : page.jobs) {
-      // A listing leaves out packings (up to 256 MiB each); GetJob has the whole spec.
-      job.mutable_spec()->clear_packing();
-      *response->add_jobs() = std::move(job);
-    }
-    response->set_next_page_token(page.next_page_token);
+    *response = list_jobs_view(store_, *request);
     return grpc::Status::OK;
   });
 }
@@ -204,8 +198,7 @@ grpc::Status JobService::GetCampaign(grpc::ServerContext* context, const v1::Get
                                      v1::Campaign* response) {
   if (grpc::Status denied = authorize(auth_, context, "/dem.v1.JobService/GetCampaign"); !denied.ok()) return denied;
   return guarded("GetCampaign", [&] {
-    const CampaignRecord record = store_.campaign(request->id());
-    *response = campaign_state(record, store_.experiment(record.spec.experiment())).view;
+    *response = campaign_view(store_, request->id());
     return grpc::Status::OK;
   });
 }
@@ -214,12 +207,7 @@ grpc::Status JobService::ListCampaigns(grpc::ServerContext* context, const v1::L
                                        v1::ListCampaignsResponse* response) {
   if (grpc::Status denied = authorize(auth_, context, "/dem.v1.JobService/ListCampaigns"); !denied.ok()) return denied;
   return guarded("ListCampaigns", [&] {
-    for (const CampaignRecord& record : store_.list_campaigns()) {
-      // The view needs the candidates (the planner replays them); the listing then drops them.
-      v1::Campaign c = campaign_state(record, store_.experiment(record.spec.experiment())).view;
-      c.clear_candidates();
-      *response->add_campaigns() = std::move(c);
-    }
+    *response = campaigns_view(store_);
     return grpc::Status::OK;
   });
 }

@@ -3,10 +3,12 @@
 //              [--tokens FILE] [--tls-cert FILE --tls-key FILE [--tls-client-ca FILE]]
 //              [--max-message-bytes N] [--allow-unauthenticated]
 //              [--max-elements N] [--max-sweep-jobs N] [--max-unfinished-per-token N]
+//              [--http HOST:PORT]
 // Port 0 picks a free port; the line "dem-server listening on HOST:PORT" on stdout says which.
+// --http serves the dashboard, its JSON API and /metrics (http_dashboard.hpp) with the same tokens
+// and TLS files; "dem-server dashboard on http://HOST:PORT/" on stdout says where.
 // Without --tokens every call is allowed, so a non-loopback --listen then needs --allow-unauthenticated.
 // SIGTERM / SIGINT: open streams are ended, the database is closed, exit status 0.
-#include <arpa/inet.h>
 #include <grpcpp/grpcpp.h>
 #include <pthread.h>
 
@@ -20,14 +22,19 @@
 #include <fstream>
 #include <iostream>
 #include <memory>
+#include <optional>
 #include <sstream>
 #include <string>
 
 #include "auth.hpp"
 #include "campaign.hpp"
+#include "http_dashboard.hpp"
 #include "job_service.hpp"
+#include "listen_address.hpp"
+#include "metrics.hpp"
 #include "sample_hub.hpp"
 #include "store.hpp"
+#include "worker_rates.hpp"
 #include "worker_service.hpp"
 
 namespace {
@@ -44,6 +51,7 @@ struct ServerConfig {
   dem::server::SubmissionLimits limits;
   int max_lease_expiries = 5;
   std::int64_t max_checkpoint_bytes = 1ll << 30;
+  std::string http;  ///< dashboard HOST:PORT; empty: none
 };
 
 /// A refusal at start-up that is the operator's to fix (exit status 2).
@@ -60,23 +68,6 @@ std::string read_file(const std::string& path, const std::string& flag) {
   return s.str();
 }
 
-/// True when `listen` (HOST:PORT, [V6]:PORT or unix:PATH) is reachable from this machine only.
-bool loopback_only(const std::string& listen) {
-  if (listen.rfind("unix:", 0) == 0 || listen.rfind("unix-abstract:", 0) == 0) return true;
-  std::string host;
-  if (!listen.empty() && listen[0] == '[') {
-    host = listen.substr(1, listen.find(']') == std::string::npos ? std::string::npos : listen.find(']') - 1);
-  } else {
-    host = listen.substr(0, listen.rfind(':'));
-  }
-  if (host == "localhost") return true;
-  in_addr v4{};
-  if (::inet_pton(AF_INET, host.c_str(), &v4) == 1) return (ntohl(v4.s_addr) >> 24) == 127;
-  in6_addr v6{};
-  if (::inet_pton(AF_INET6, host.c_str(), &v6) == 1) return IN6_IS_ADDR_LOOPBACK(&v6);
-  return false;  // 0.0.0.0, [::], a host name, an outside address
-}
-
 int serve(const ServerConfig& config) {
   using namespace dem::server;
   const std::string& listen = config.listen;
@@ -85,10 +76,19 @@ int serve(const ServerConfig& config) {
 
   // Refusals first, before the database is touched.
   const bool local = loopback_only(listen);
-  if (config.tokens.empty() && !local && !config.allow_unauthenticated) {
-    throw ConfigError("refusing to listen on " + listen +
-                      " without --tokens: anyone who reaches it could submit, cancel and lease jobs. Give --tokens "
-                      "FILE, listen on 127.0.0.1, or pass --allow-unauthenticated to run open anyway");
+  if (auto refusal = open_listener_refusal("--listen", listen, !config.tokens.empty(), config.allow_unauthenticated))
+    throw ConfigError(*refusal);
+  std::optional<HttpAddress> http;
+  if (!config.http.empty()) {
+    try {
+      http = parse_http_address(config.http);
+    } catch (const std::invalid_argument& e) {
+      throw ConfigError(e.what());
+    }
+    // The dashboard shows every job and campaign: the same rule as for the gRPC port.
+    if (auto refusal =
+            open_listener_refusal("--http", http->text(), !config.tokens.empty(), config.allow_unauthenticated))
+      throw ConfigError(*refusal);
   }
   if (config.tls_cert.empty() != config.tls_key.empty())
     throw ConfigError("--tls-cert and --tls-key go together: allowed both or neither");
@@ -152,7 +152,8 @@ int serve(const ServerConfig& config) {
             << store.job_count() << " jobs)" << std::endl;
 
   JobService job_service(store, hub, auth.get(), &driver);
-  WorkerService worker_service(store, hub, auth.get());
+  WorkerRates rates;
+  WorkerService worker_service(store, hub, auth.get(), &rates);
   grpc::ServerBuilder builder;
   int port = 0;
   // gRPC sets SO_REUSEPORT by default: two servers would then share a port (and split the calls).
@@ -170,17 +171,49 @@ int serve(const ServerConfig& config) {
   // Expire leases a few times per timeout, at most once a second.
   LeaseReaper reaper(store, std::chrono::milliseconds(std::clamp<std::int64_t>(lease_timeout_ms / 4, 10, 1000)));
 
+  std::unique_ptr<Dashboard> dashboard;
+  if (http) {
+    const double start_s = static_cast<double>(unix_ms()) / 1000.0;
+    const auto metrics = [&store, &rates, &reaper, &worker_service, start_s] {
+      MetricsSnapshot m;
+      m.jobs = store.job_counts_by_state();
+      m.campaigns = store.campaign_counts_by_state();
+      m.worker_sphere_steps_per_second = rates.rates();
+      m.leases_expired_total = reaper.expired_total();
+      m.samples_received_total = worker_service.samples_received();
+      m.start_time_seconds = start_s;
+      return m;
+    };
+    dashboard = std::make_unique<Dashboard>(store, hub, auth.get(), metrics,
+                                            [](const std::string& line) { std::cerr << "dem-server: " << line << std::endl; });
+    if (tls && !config.tls_client_ca.empty())
+      std::cerr << "dem-server: warning: --tls-client-ca applies to the gRPC port only: the dashboard serves HTTPS "
+                   "without client certificates (its API still needs the tokens)"
+                << std::endl;
+    try {
+      http->port = dashboard->start(*http, config.tls_cert, config.tls_key);
+    } catch (const std::runtime_error& e) {
+      server->Shutdown();
+      throw ConfigError(e.what());
+    }
+    if (!config.tokens.empty() && !tls && !loopback_only(http->text()))
+      std::cerr << "dem-server: warning: tokens without TLS on the dashboard " << http->text()
+                << ": browsers send them in clear text (give --tls-cert and --tls-key)" << std::endl;
+  }
+
   const std::string host = listen.substr(0, listen.rfind(':'));
   std::cerr << "dem-server: " << (tls ? (config.tls_client_ca.empty() ? "TLS" : "mutual TLS") : "plaintext")
             << ", messages up to " << config.max_message_bytes << " bytes" << std::endl;
   std::printf("dem-server listening on %s:%d\n", host.c_str(), port);
+  if (http) std::printf("dem-server dashboard on %s://%s/\n", tls ? "https" : "http", http->text().c_str());
   std::fflush(stdout);
 
   int sig = 0;
   while (sigwait(&signals, &sig) != 0) {
   }
   std::cerr << "dem-server: " << (sig == SIGTERM ? "SIGTERM" : "SIGINT") << ", shutting down" << std::endl;
-  hub.shutdown();  // watchers and long polls return now
+  hub.shutdown();  // watchers and long polls (gRPC and HTTP) return now
+  if (dashboard) dashboard->stop();
   server->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(2));
   server->Wait();
   reaper.stop();
@@ -230,6 +263,10 @@ int main(int argc, char** argv) {
   app.add_option("--max-checkpoint-bytes", c.max_checkpoint_bytes, "largest checkpoint a worker may store [bytes]")
       ->capture_default_str()
       ->check(CLI::Range(static_cast<std::int64_t>(1) << 20, static_cast<std::int64_t>(1) << 40));
+  app.add_option("--http", c.http,
+                 "serve the web dashboard, its JSON API and /metrics on HOST:PORT (PORT or :PORT: 127.0.0.1; "
+                 "port 0: any free port), with the same --tokens and --tls-cert/--tls-key")
+      ->type_name("HOST:PORT");
   CLI11_PARSE(app, argc, argv);
   try {
     return serve(c);

@@ -675,6 +675,37 @@ std::int64_t Store::job_count() {
   return q.step() ? q.col_i64(0) : 0;
 }
 
+namespace {
+
+/// Fills every named value of a proto enum but 0 (UNSPECIFIED) with the counts of `sql`
+/// (SELECT state, count(*) ... GROUP BY state), 0 for states without rows.
+template <class State, class IsValid>
+std::map<State, std::int64_t> counts_by_state(Db& db, const char* sql, int max_state, IsValid is_valid) {
+  std::map<State, std::int64_t> counts;
+  for (int s = 1; s <= max_state; ++s)
+    if (is_valid(s)) counts[static_cast<State>(s)] = 0;
+  Query q(db, sql);
+  while (q.step()) {
+    const auto state = q.col_i64(0);
+    if (is_valid(static_cast<int>(state)) && state != 0) counts[static_cast<State>(state)] = q.col_i64(1);
+  }
+  return counts;
+}
+
+}  // namespace
+
+std::map<v1::JobState, std::int64_t> Store::job_counts_by_state() {
+  std::lock_guard lock(impl_->mu);
+  return counts_by_state<v1::JobState>(impl_->db, "SELECT state, count(*) FROM jobs GROUP BY state",
+                                       v1::JobState_MAX, v1::JobState_IsValid);
+}
+
+std::map<v1::CampaignState, std::int64_t> Store::campaign_counts_by_state() {
+  std::lock_guard lock(impl_->mu);
+  return counts_by_state<v1::CampaignState>(impl_->db, "SELECT state, count(*) FROM campaigns GROUP BY state",
+                                            v1::CampaignState_MAX, v1::CampaignState_IsValid);
+}
+
 JobPage Store::list_jobs(const JobFilter& filter, int page_size, const std::string& page_token) {
   if (page_size < 0 || page_size > kMaxPageSize)
     throw RequestError(Code::InvalidArgument, "page_size = " + std::to_string(page_size) + ": allowed 0 (default " +

@@ -5,6 +5,7 @@
 // notification (Change) is delivered after the commit, outside the lock.
 #include <cstdint>
 #include <functional>
+#include <map>
 #include <memory>
 #include <optional>
 #include <stdexcept>
@@ -132,6 +133,10 @@ class Store {
   JobResults results(std::int64_t id);  ///< NotFound
   std::vector<v1::Sweep> list_sweeps();
   std::int64_t job_count();
+  /// Jobs in each state, every state of JobState but UNSPECIFIED (0 included): one GROUP BY query.
+  std::map<v1::JobState, std::int64_t> job_counts_by_state();
+  /// Campaigns in each state, every state but UNSPECIFIED (0 included): one GROUP BY query.
+  std::map<v1::CampaignState, std::int64_t> campaign_counts_by_state();
 
   // --- Experiments and campaigns ---------------------------------------------------------------
   /// Stores an experiment (already validated, macro computed). AlreadyExists for a taken name.

@@ -46,10 +46,30 @@ grpc::Status WorkerService::lease(const v1::LeaseRequest& request, v1::LeaseResp
 grpc::Status WorkerService::report(const v1::ReportRequest& request, v1::ReportResponse& response) {
   return guarded("Report", [&] {
     const ReportReply reply = store_.report(request);
+    samples_received_ += request.samples_size();
+    note_rate(request);
     response.set_deadline_ms(reply.deadline_ms);
     response.set_cancel(reply.cancel);
     return grpc::Status::OK;
   });
+}
+
+void WorkerService::note_rate(const v1::ReportRequest& request) {
+  if (!rates_) return;
+  // The job's own step count; the last sample's when a report carries samples but no progress.
+  std::int64_t step = request.has_progress() ? request.progress().step() : 0;
+  if (request.samples_size() > 0) step = std::max(step, request.samples(request.samples_size() - 1).step());
+  if (step <= 0) return;
+  try {
+    if (!rates_->knows(request.lease_id())) {
+      // Once per lease: the report was accepted, so the job's worker is this lease's holder.
+      const v1::Job job = store_.get_job(request.job_id());
+      rates_->begin(request.lease_id(), job.worker(), sphere_count(job.spec()));
+    }
+    rates_->observe(request.lease_id(), step);
+  } catch (const std::exception& e) {
+    std::cerr << "dem-server: worker rate of job " << request.job_id() << ": " << e.what() << std::endl;
+  }
 }
 
 grpc::Status WorkerService::Report(grpc::ServerContext* context,
@@ -70,6 +90,7 @@ grpc::Status WorkerService::Complete(grpc::ServerContext* context, const v1::Com
   if (grpc::Status denied = authorize(auth_, context, "/dem.v1.WorkerService/Complete"); !denied.ok()) return denied;
   return guarded("Complete", [&] {
     store_.complete(*request);
+    end_rate(request->lease_id());
     return grpc::Status::OK;
   });
 }
@@ -78,6 +99,7 @@ grpc::Status WorkerService::Fail(grpc::ServerContext* context, const v1::FailReq
   if (grpc::Status denied = authorize(auth_, context, "/dem.v1.WorkerService/Fail"); !denied.ok()) return denied;
   return guarded("Fail", [&] {
     store_.fail(*request);
+    end_rate(request->lease_id());
     return grpc::Status::OK;
   });
 }
@@ -147,6 +169,7 @@ grpc::Status WorkerService::ReleaseJob(grpc::ServerContext* context, const v1::R
     return denied;
   return guarded("ReleaseJob", [&] {
     store_.release(*request);
+    end_rate(request->lease_id());
     return grpc::Status::OK;
   });
 }
@@ -170,7 +193,7 @@ void LeaseReaper::run() {
   while (!stop_) {
     lock.unlock();
     try {
-      store_.expire_leases();
+      expired_total_ += static_cast<std::int64_t>(store_.expire_leases().size());
     } catch (const std::exception& e) {
       std::cerr << "dem-server: lease expiry: " << e.what() << std::endl;
     }

@@ -1,6 +1,7 @@
 #pragma once
 // dem.v1.WorkerService over the store (sync gRPC API): leases with long polls, the report stream,
 // completion and failure. Lease expiry runs in LeaseReaper.
+#include <atomic>
 #include <condition_variable>
 #include <functional>
 #include <mutex>
@@ -10,6 +11,7 @@
 #include "dem/v1/dem.grpc.pb.h"
 #include "sample_hub.hpp"
 #include "store.hpp"
+#include "worker_rates.hpp"
 
 namespace dem::server {
 
@@ -17,9 +19,10 @@ class WorkerService final : public v1::WorkerService::Service {
  public:
   static constexpr int kMaxWaitMs = 30000;
 
-  /// `auth`: who may call what (nullptr: open); it must outlive the service.
-  WorkerService(Store& store, SampleHub& hub, const Authorizer* auth = nullptr)
-      : store_(store), hub_(hub), auth_(auth) {}
+  /// `auth`: who may call what (nullptr: open); `rates` (nullptr: none) learns each worker's speed
+  /// from its reports. Both must outlive the service.
+  WorkerService(Store& store, SampleHub& hub, const Authorizer* auth = nullptr, WorkerRates* rates = nullptr)
+      : store_(store), hub_(hub), auth_(auth), rates_(rates) {}
 
   grpc::Status Lease(grpc::ServerContext* context, const v1::LeaseRequest* request,
                      v1::LeaseResponse* response) override;
@@ -44,10 +47,21 @@ class WorkerService final : public v1::WorkerService::Service {
   /// One report request of the stream.
   grpc::Status report(const v1::ReportRequest& request, v1::ReportResponse& response);
 
+  /// Samples in accepted reports since start (a resent duplicate counts again).
+  std::int64_t samples_received() const { return samples_received_.load(); }
+
  private:
+  /// Feeds rates_ with an accepted report; never fails the report.
+  void note_rate(const v1::ReportRequest& request);
+  void end_rate(const std::string& lease_id) {
+    if (rates_) rates_->end(lease_id);
+  }
+
   Store& store_;
   SampleHub& hub_;
   const Authorizer* auth_ = nullptr;
+  WorkerRates* rates_ = nullptr;
+  std::atomic<std::int64_t> samples_received_{0};
 };
 
 /// Background thread: every `period`, RUNNING jobs past their deadline are re-queued.
@@ -56,6 +70,8 @@ class LeaseReaper {
   LeaseReaper(Store& store, std::chrono::milliseconds period = std::chrono::milliseconds(1000));
   ~LeaseReaper();  ///< stops and joins
   void stop();
+  /// Leases expired by this reaper since it started (the server's start: /metrics resets on restart).
+  std::int64_t expired_total() const { return expired_total_.load(); }
 
  private:
   void run();
@@ -64,7 +80,8 @@ class LeaseReaper {
   std::mutex mu_;
   std::condition_variable cv_;
   bool stop_ = false;
-  std::thread thread_;
+  std::atomic<std::int64_t> expired_total_{0};
+  std::thread thread_;  // last: it starts in the constructor and uses the members above
 };
 
 }  // namespace dem::server

@@ -112,3 +112,16 @@ gtest_discover_tests(test_campaign_service DISCOVERY_TIMEOUT 60 PROPERTIES TIMEO
 add_executable(test_campaign_store test_campaign_store.cpp)
 target_link_libraries(test_campaign_store PRIVATE demserver GTest::gtest GTest::gtest_main)
 gtest_discover_tests(test_campaign_store DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
+
+# The dashboard and /metrics (server/http_dashboard.hpp): worker rates, the metrics text and --http
+# in-process; then dem-server and dem-worker as real processes read over HTTP (httplib::Client) and
+# compared with gRPC; the page driven in headless Chromium by tests/dashboard_browser.py (fails,
+# never skips, without chromium and python3-websocket: deploy/bootstrap.sh installs them).
+add_executable(test_dashboard test_dashboard.cpp)
+target_link_libraries(test_dashboard PRIVATE demserver PkgConfig::HTTPLIB nlohmann_json::nlohmann_json GTest::gtest
+  GTest::gtest_main)
+target_compile_definitions(test_dashboard PRIVATE DEMCTL_PATH="$<TARGET_FILE:demctl>"
+  DEM_SERVER_PATH="$<TARGET_FILE:dem-server>" DEM_WORKER_PATH="$<TARGET_FILE:dem-worker>"
+  DASHBOARD_BROWSER_SCRIPT="${CMAKE_CURRENT_SOURCE_DIR}/dashboard_browser.py")
+add_dependencies(test_dashboard demctl dem-server dem-worker)
+gtest_discover_tests(test_dashboard DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)

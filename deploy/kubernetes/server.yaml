@@ -1,6 +1,7 @@
 # dem-server: one replica (the SQLite file has one writer), its database on a persistent volume that
 # follows the pod, tokens from the demservice-tokens Secret. The Service gives workers and demctl a
-# stable address: demservice-server:50051 inside the cluster.
+# stable address: demservice-server:50051 inside the cluster; the dashboard and /metrics (same
+# tokens) are on demservice-server:8080 (port-forward it, or put an Ingress with TLS in front).
 # Image: deploy/Dockerfile, pushed as demservice:latest (change the image below to your registry's).
 apiVersion: v1
 kind: Service
@@ -16,6 +17,9 @@ spec:
     - name: grpc
       port: 50051
       targetPort: grpc
+    - name: http
+      port: 8080
+      targetPort: http
 ---
 apiVersion: apps/v1
 kind: StatefulSet
@@ -45,11 +49,13 @@ spec:
         - name: dem-server
           image: demservice:latest
           command: ["dem-server"]
-          args: ["--listen", "0.0.0.0:50051", "--db", "/var/lib/demservice/demservice.db",
+          args: ["--listen", "0.0.0.0:50051", "--http", "0.0.0.0:8080", "--db", "/var/lib/demservice/demservice.db",
                  "--tokens", "/etc/demservice/tokens"]
           ports:
             - name: grpc
               containerPort: 50051
+            - name: http
+              containerPort: 8080
           volumeMounts:
             - name: data
               mountPath: /var/lib/demservice

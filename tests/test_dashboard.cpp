@@ -1,0 +1,628 @@
+// The web dashboard and /metrics (server/http_dashboard.hpp): in-process pieces (worker rates, the
+// metrics text, --http parsing and refusal), then dem-server and dem-worker as real processes on
+// loopback, read over HTTP with httplib::Client and compared with the gRPC view; last the page in
+// headless Chromium (tests/dashboard_browser.py). Every process is killed and reaped by its guard,
+// every wait has a deadline.
+#include <gtest/gtest.h>
+#include <httplib.h>
+#include <sys/stat.h>
+
+#include <chrono>
+#include <map>
+#include <regex>
+#include <set>
+
+#include "dem/v1/dem.grpc.pb.h"
+#include "listen_address.hpp"
+#include "metrics.hpp"
+#include "service_fixture.hpp"
+#include "worker_rates.hpp"
+
+using namespace service_test;
+namespace v1 = dem::v1;
+using dem::server::WorkerRates;
+
+namespace {
+
+// ---------------------------------------------------------------------------------------------
+// In-process
+
+TEST(WorkerRates, SphereStepsPerSecondFromConsecutiveReports) {
+  WorkerRates rates(std::chrono::seconds(60));
+  const auto t0 = WorkerRates::Clock::now();
+  rates.begin("lease-a", "w1", 1000);
+  rates.observe("lease-a", 100, t0);                               // the baseline
+  EXPECT_TRUE(rates.rates(t0).empty());                            // one report says nothing of speed
+  rates.observe("lease-a", 600, t0 + std::chrono::seconds(2));     // 500 steps x 1000 spheres / 2 s
+  auto r = rates.rates(t0 + std::chrono::seconds(2));
+  ASSERT_EQ(r.size(), 1u);
+  EXPECT_DOUBLE_EQ(r.at("w1"), 250000.0);
+  // A burst closer than kMinInterval is folded into the next report.
+  rates.observe("lease-a", 610, t0 + std::chrono::milliseconds(2050));
+  EXPECT_DOUBLE_EQ(rates.rates(t0 + std::chrono::seconds(3)).at("w1"), 250000.0);
+  rates.observe("lease-a", 1600, t0 + std::chrono::seconds(4));    // 1000 steps in 2 s
+  EXPECT_DOUBLE_EQ(rates.rates(t0 + std::chrono::seconds(4)).at("w1"), 500000.0);
+  // A step count that goes back (a new stage counting anew) starts over without a rate of its own.
+  rates.observe("lease-a", 10, t0 + std::chrono::seconds(5));
+  EXPECT_DOUBLE_EQ(rates.rates(t0 + std::chrono::seconds(5)).at("w1"), 500000.0);
+  // Step 0 (a stage's first report) and unknown leases are ignored.
+  rates.observe("lease-a", 0, t0 + std::chrono::seconds(6));
+  rates.observe("nobody", 5000, t0 + std::chrono::seconds(6));
+  EXPECT_EQ(rates.rates(t0 + std::chrono::seconds(6)).size(), 1u);
+}
+
+TEST(WorkerRates, LatestLeasePerWorkerAndForgetting) {
+  WorkerRates rates(std::chrono::seconds(10));
+  const auto t0 = WorkerRates::Clock::now();
+  rates.begin("a", "w1", 10);
+  rates.begin("b", "w1", 20);
+  rates.begin("c", "w2", 1);
+  rates.observe("a", 1, t0);
+  rates.observe("a", 11, t0 + std::chrono::seconds(1));  // 100/s
+  rates.observe("b", 1, t0);
+  rates.observe("b", 2, t0 + std::chrono::seconds(2));   // 10/s, later: w1's current rate
+  rates.observe("c", 1, t0);
+  rates.observe("c", 5, t0 + std::chrono::seconds(1));   // 4/s
+  auto r = rates.rates(t0 + std::chrono::seconds(2));
+  EXPECT_DOUBLE_EQ(r.at("w1"), 10.0);
+  EXPECT_DOUBLE_EQ(r.at("w2"), 4.0);
+  rates.end("b");
+  EXPECT_DOUBLE_EQ(rates.rates(t0 + std::chrono::seconds(2)).at("w1"), 100.0);
+  // Not heard of within forget_after: not shown, and dropped at the next report.
+  EXPECT_TRUE(rates.rates(t0 + std::chrono::seconds(30)).empty());
+  rates.observe("c", 9, t0 + std::chrono::seconds(30));
+  EXPECT_FALSE(rates.knows("a"));
+  EXPECT_FALSE(rates.knows("c"));
+}
+
+TEST(WorkerRates, SphereCountOfASpecAndOfAPacking) {
+  v1::JobSpec spec;
+  spec.mutable_sample()->set_elements(300);
+  spec.mutable_sample()->set_spheres_per_element(3);
+  EXPECT_EQ(dem::server::sphere_count(spec), 900);
+  spec.set_packing("# box 0 0 0 1 1 1\n0.1 0.1 0.1 0.05 -1\n\n  # comment\n0.2 0.2 0.2 0.05 4\n0.3 0.2 0.2 0.05 4");
+  EXPECT_EQ(dem::server::sphere_count(spec), 3);
+}
+
+/// One parsed sample line of the text format.
+struct MetricLine {
+  std::string name, labels;
+  double value;
+};
+
+/// Parses the Prometheus text format strictly enough to catch malformed output: every sample's metric
+/// has # HELP and # TYPE before it, names and label sets are well formed, values are numbers.
+std::vector<MetricLine> parse_prometheus(const std::string& text, std::map<std::string, std::string>* types = nullptr) {
+  static const std::regex help(R"(# HELP ([a-zA-Z_:][a-zA-Z0-9_:]*) .+)");
+  static const std::regex type(R"(# TYPE ([a-zA-Z_:][a-zA-Z0-9_:]*) (gauge|counter|histogram|summary|untyped))");
+  static const std::regex sample(
+      R"(([a-zA-Z_:][a-zA-Z0-9_:]*)(\{((?:[a-zA-Z_][a-zA-Z0-9_]*="(?:[^"\\]|\\.)*",?)*)\})? (\S+))");
+  std::set<std::string> helped;
+  std::map<std::string, std::string> typed;
+  std::vector<MetricLine> out;
+  for (const std::string& line : lines_of(text)) {
+    std::smatch m;
+    if (std::regex_match(line, m, help)) {
+      helped.insert(m[1]);
+    } else if (std::regex_match(line, m, type)) {
+      EXPECT_TRUE(helped.count(m[1])) << "TYPE before HELP: " << line;
+      typed[m[1]] = m[2];
+    } else if (std::regex_match(line, m, sample)) {
+      EXPECT_TRUE(typed.count(m[1])) << "sample without # TYPE: " << line;
+      std::size_t used = 0;
+      const double v = std::stod(m[4].str(), &used);
+      EXPECT_EQ(used, m[4].str().size()) << line;
+      out.push_back({m[1], m[3], v});
+    } else {
+      ADD_FAILURE() << "not a line of the text format: '" << line << "'";
+    }
+  }
+  EXPECT_TRUE(!text.empty() && text.back() == '\n');
+  if (types) *types = typed;
+  return out;
+}
+
+double metric(const std::vector<MetricLine>& lines, const std::string& name, const std::string& labels = "") {
+  for (const MetricLine& l : lines)
+    if (l.name == name && l.labels == labels) return l.value;
+  throw std::runtime_error("no metric " + name + "{" + labels + "}");
+}
+
+TEST(Metrics, TextFormatParsesBackWithEveryStateAndEscapedLabels) {
+  dem::server::MetricsSnapshot m;
+  m.jobs = {{v1::JOB_STATE_WAITING, 1}, {v1::JOB_STATE_QUEUED, 4}, {v1::JOB_STATE_RUNNING, 2},
+            {v1::JOB_STATE_SUCCEEDED, 10}, {v1::JOB_STATE_FAILED, 0}, {v1::JOB_STATE_CANCELLED, 0}};
+  m.campaigns = {{v1::CAMPAIGN_STATE_RUNNING, 1}, {v1::CAMPAIGN_STATE_SUCCEEDED, 0}};
+  m.worker_sphere_steps_per_second = {{"host:1", 1.5e6}, {"we\"ird\\name\n", 2}};
+  m.leases_expired_total = 3;
+  m.samples_received_total = 1234;
+  m.start_time_seconds = 1765000000.25;
+  std::map<std::string, std::string> types;
+  const auto lines = parse_prometheus(dem::server::prometheus_text(m), &types);
+  EXPECT_EQ(metric(lines, "dem_jobs", "state=\"queued\""), 4);
+  EXPECT_EQ(metric(lines, "dem_jobs", "state=\"failed\""), 0);
+  EXPECT_EQ(metric(lines, "dem_queue_depth"), 4);
+  EXPECT_EQ(metric(lines, "dem_queue_waiting"), 1);
+  EXPECT_EQ(metric(lines, "dem_campaigns", "state=\"running\""), 1);
+  EXPECT_EQ(metric(lines, "dem_worker_sphere_steps_per_second", "worker=\"host:1\""), 1.5e6);
+  EXPECT_EQ(metric(lines, "dem_worker_sphere_steps_per_second", "worker=\"we\\\"ird\\\\name\\n\""), 2);
+  EXPECT_EQ(metric(lines, "dem_leases_expired_total"), 3);
+  EXPECT_EQ(metric(lines, "dem_samples_received_total"), 1234);
+  EXPECT_EQ(metric(lines, "dem_server_start_time_seconds"), 1765000000.25);
+  EXPECT_EQ(types.at("dem_jobs"), "gauge");
+  EXPECT_EQ(types.at("dem_leases_expired_total"), "counter");
+  EXPECT_EQ(types.at("dem_samples_received_total"), "counter");
+}
+
+TEST(HttpAddress, ParsesHostPortAndBarePorts) {
+  using dem::server::parse_http_address;
+  EXPECT_EQ(parse_http_address("8080").host, "127.0.0.1");
+  EXPECT_EQ(parse_http_address("8080").port, 8080);
+  EXPECT_EQ(parse_http_address(":0").host, "127.0.0.1");
+  EXPECT_EQ(parse_http_address(":0").port, 0);
+  EXPECT_EQ(parse_http_address("0.0.0.0:9000").host, "0.0.0.0");
+  EXPECT_EQ(parse_http_address("[::1]:81").host, "::1");
+  EXPECT_EQ(parse_http_address("[::1]:81").text(), "[::1]:81");
+  EXPECT_EQ(parse_http_address("localhost:5").text(), "localhost:5");
+  for (const std::string bad : {"", "host:", "65536", "12ab", "-1", "::1:80", "[::1:80", "1.2.3.4:123456"}) {
+    try {
+      parse_http_address(bad);
+      ADD_FAILURE() << "accepted --http " << bad;
+    } catch (const std::invalid_argument& e) {
+      const std::string what = e.what();
+      EXPECT_NE(what.find("--http = \"" + bad + "\""), std::string::npos) << what;
+      EXPECT_NE(what.find("PORT 0..65535"), std::string::npos) << what;
+    }
+  }
+}
+
+TEST(HttpAddress, OpenServersStayOnLoopback) {
+  using dem::server::open_listener_refusal;
+  EXPECT_FALSE(open_listener_refusal("--http", "127.0.0.1:0", false, false));
+  EXPECT_FALSE(open_listener_refusal("--http", "[::1]:0", false, false));
+  EXPECT_FALSE(open_listener_refusal("--http", "0.0.0.0:0", true, false));  // tokens
+  EXPECT_FALSE(open_listener_refusal("--http", "0.0.0.0:0", false, true));  // --allow-unauthenticated
+  const auto refusal = open_listener_refusal("--http", "0.0.0.0:8080", false, false);
+  ASSERT_TRUE(refusal);
+  EXPECT_NE(refusal->find("0.0.0.0:8080 without --tokens (--http)"), std::string::npos) << *refusal;
+  EXPECT_NE(refusal->find("--allow-unauthenticated"), std::string::npos) << *refusal;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Real processes
+
+const std::string kReadToken = "read-0123456789abcdef0123456789abcdef01";
+const std::string kWorkerToken = "worker-0123456789abcdef0123456789abcdef";
+const std::string kSubmitToken = "submit-0123456789abcdef0123456789abcdef";
+
+bool is_ended(const std::string& state) { return state == "succeeded" || state == "failed" || state == "cancelled"; }
+
+class DashboardTest : public ServiceTest {
+ protected:
+  /// dem-server with --http 127.0.0.1:0 (and `extra`); waits for both lines on stdout.
+  void start_dashboard_server(const std::vector<std::string>& extra = {}) {
+    const fs::path out = file("server.out");
+    server_ = Process(cat({DEM_SERVER_PATH, "--listen", "127.0.0.1:0", "--db", db_.string(), "--http", "127.0.0.1:0"},
+                          extra),
+                      out, file("server.err"));
+    const std::string dash = "dem-server dashboard on http://";
+    const bool up = poll_until(
+        [&] { return read_text(out).find(dash) != std::string::npos || server_.exited(); }, 30s);
+    const std::string text = read_text(out);
+    if (!up || text.find(dash) == std::string::npos)
+      throw std::runtime_error("dem-server did not start: " + text + server_.err());
+    const std::string listening = "dem-server listening on ";
+    address_ = text.substr(listening.size(), text.find('\n') - listening.size());
+    const std::size_t at = text.find(dash) + dash.size();
+    const std::string hostport = text.substr(at, text.find('/', at) - at);
+    http_port_ = std::stoi(hostport.substr(hostport.rfind(':') + 1));
+  }
+  std::unique_ptr<httplib::Client> client(std::chrono::seconds timeout = 40s) {
+    auto c = std::make_unique<httplib::Client>("127.0.0.1", http_port_);
+    c->set_read_timeout(timeout.count(), 0);
+    c->set_connection_timeout(5, 0);
+    return c;
+  }
+  /// GET `path` (with a bearer token when given): status and body; throws when no answer came.
+  std::pair<int, std::string> get(const std::string& path, const std::string& token = {}) {
+    httplib::Headers headers;
+    if (!token.empty()) headers.emplace("Authorization", "Bearer " + token);
+    auto res = client()->Get(path.c_str(), headers);
+    if (!res) throw std::runtime_error("GET " + path + ": " + httplib::to_string(res.error()));
+    return {res->status, res->body};
+  }
+  /// GET that must answer 200 with JSON.
+  json get_json(const std::string& path, const std::string& token = {}) {
+    const auto [status, body] = get(path, token);
+    if (status != 200) throw std::runtime_error("GET " + path + ": HTTP " + std::to_string(status) + " " + body);
+    return json::parse(body);
+  }
+  std::unique_ptr<v1::JobService::Stub> stub() {
+    return v1::JobService::NewStub(grpc::CreateChannel(address_, grpc::InsecureChannelCredentials()));
+  }
+  static std::unique_ptr<grpc::ClientContext> context() {
+    auto c = std::make_unique<grpc::ClientContext>();
+    c->set_deadline(std::chrono::system_clock::now() + 30s);
+    return c;
+  }
+  v1::ListJobsResponse grpc_jobs() {
+    v1::ListJobsRequest req;
+    req.set_page_size(1000);
+    v1::ListJobsResponse resp;
+    const grpc::Status s = stub()->ListJobs(context().get(), req, &resp);
+    if (!s.ok()) throw std::runtime_error("ListJobs: " + s.error_message());
+    return resp;
+  }
+  std::vector<MetricLine> metrics(const std::string& token = {}) {
+    const auto [status, body] = get("/metrics", token);
+    if (status != 200) throw std::runtime_error("/metrics: HTTP " + std::to_string(status) + " " + body);
+    return parse_prometheus(body);
+  }
+  /// Polls /api/jobs/ID until its state (lower case) satisfies `done`.
+  json wait_http_job(long id, const std::function<bool(const std::string&)>& done, std::chrono::seconds timeout) {
+    json j;
+    const bool ok = poll_until(
+        [&] {
+          j = get_json("/api/jobs/" + std::to_string(id));
+          return done(state_of(j));
+        },
+        timeout);
+    if (!ok) throw std::runtime_error("job " + std::to_string(id) + " not there in time: " + j.dump());
+    return j;
+  }
+  static std::string state_of(const json& job) {
+    std::string s = job.at("state").get<std::string>().substr(std::string("JOB_STATE_").size());
+    for (char& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+    return s;
+  }
+  fs::path write_tokens() {
+    const fs::path p = root_ / "tokens";
+    std::ofstream(p) << "viewer read " << kReadToken << "\nw1 worker " << kWorkerToken << "\nalice submit "
+                     << kSubmitToken << "\n";
+    ::chmod(p.c_str(), 0600);
+    return p;
+  }
+  int http_port_ = 0;
+};
+
+TEST_F(DashboardTest, RefusesAnOpenNonLoopbackDashboardAndABadAddress) {
+  const auto run = [&](const std::vector<std::string>& http) {
+    Process p(cat({DEM_SERVER_PATH, "--listen", "127.0.0.1:0", "--db", db_.string()}, http), file("out"), file("err"));
+    Result r;
+    r.code = p.wait_or_kill(30s);
+    r.err = p.err();
+    return r;
+  };
+  Result r = run({"--http", "0.0.0.0:0"});
+  EXPECT_EQ(r.code, 2) << r.err;
+  EXPECT_NE(r.err.find("refusing to listen on 0.0.0.0:0 without --tokens (--http)"), std::string::npos) << r.err;
+  r = run({"--http", "localhost:99999"});
+  EXPECT_EQ(r.code, 2) << r.err;
+  EXPECT_NE(r.err.find("--http = \"localhost:99999\""), std::string::npos) << r.err;
+  EXPECT_FALSE(fs::exists(db_)) << "refused before the database was touched";
+}
+
+TEST_F(DashboardTest, TokensAndRolesOfTheApiTheStaticPageIsOpen) {
+  start_dashboard_server({"--tokens", write_tokens().string()});
+  // The page and its scripts: no token (they hold no data).
+  for (const char* path : {"/", "/index.html", "/app.js", "/style.css"}) {
+    const auto [status, body] = get(path);
+    EXPECT_EQ(status, 200) << path;
+    EXPECT_FALSE(body.empty()) << path;
+  }
+  EXPECT_NE(get("/").second.find("<script src=\"/app.js\">"), std::string::npos);
+  for (const char* path : {"/api/jobs", "/api/jobs/1", "/api/jobs/1/samples", "/api/sweeps", "/api/sweeps/x",
+                           "/api/campaigns", "/api/campaigns/1", "/api/experiments", "/api/experiments/x", "/metrics"}) {
+    auto [status, body] = get(path);
+    EXPECT_EQ(status, 401) << path << " " << body;
+    EXPECT_NE(json::parse(body).at("error").get<std::string>().find("Authorization: Bearer"), std::string::npos);
+    std::tie(status, body) = get(path, "not-a-token-0123456789abcdef0123456789");
+    EXPECT_EQ(status, 401) << path;
+    EXPECT_EQ(json::parse(body).at("error"), "invalid token");
+    std::tie(status, body) = get(path, kWorkerToken);  // a worker token has no read role
+    EXPECT_EQ(status, 403) << path << " " << body;
+    EXPECT_NE(json::parse(body).at("error").get<std::string>().find("needs role read"), std::string::npos) << body;
+    std::tie(status, body) = get(path, kReadToken);
+    // Authorized: 200, or 404 for the ids and names that do not exist.
+    EXPECT_TRUE(status == 200 || status == 404) << path << " " << status << " " << body;
+    if (status == 404) EXPECT_TRUE(json::parse(body).contains("error")) << body;
+    std::tie(status, body) = get(path, kSubmitToken);  // submit implies read
+    EXPECT_TRUE(status == 200 || status == 404) << path << " " << status;
+  }
+  // No token in any log.
+  server_.signal(SIGTERM);
+  ASSERT_EQ(server_.wait_or_kill(30s), 0) << server_.err();
+  const std::string err = server_.err();
+  for (const std::string& t : {kReadToken, kWorkerToken, kSubmitToken}) EXPECT_EQ(err.find(t), std::string::npos);
+  EXPECT_NE(err.find("ListJobs refused"), std::string::npos) << err;
+}
+
+TEST_F(DashboardTest, EveryEndpointReturnsJsonMatchingTheGrpcView) {
+  start_dashboard_server();
+  start_workers(1);
+  const long a = submit(cat(cat({"triaxial"}, kSmall), {"--sweep", "dash-sweep"}));
+  const long b = submit(cat(cat({"triaxial"}, kSmall), {"--sweep", "dash-sweep", "--phi", "25"}));
+  wait_job(b, [](const json& j) { return is_ended(j["state"]); }, 300s);
+  wait_job(a, [](const json& j) { return is_ended(j["state"]); }, 300s);
+
+  // Jobs: the same ids and states as ListJobs.
+  const v1::ListJobsResponse grpc = grpc_jobs();
+  const json jobs = get_json("/api/jobs?page_size=1000");
+  ASSERT_EQ(jobs.at("jobs").size(), static_cast<std::size_t>(grpc.jobs_size()));
+  for (int i = 0; i < grpc.jobs_size(); ++i) {
+    EXPECT_EQ(jobs["jobs"][i].at("id"), std::to_string(grpc.jobs(i).id()));  // int64: a string in the JSON mapping
+    EXPECT_EQ(jobs["jobs"][i].at("state"), v1::JobState_Name(grpc.jobs(i).state()));
+    EXPECT_EQ(jobs["jobs"][i].at("sweep"), grpc.jobs(i).sweep());
+  }
+  EXPECT_EQ(get_json("/api/jobs?state=succeeded&kind=triaxial").at("jobs").size(), 2u);
+  EXPECT_EQ(get_json("/api/jobs?sweep=dash-sweep").at("jobs").size(), 2u);
+  // Paged like ListJobs.
+  const json page = get_json("/api/jobs?page_size=1");
+  ASSERT_EQ(page.at("jobs").size(), 1u);
+  const json next = get_json("/api/jobs?page_size=1&page_token=" + page.at("nextPageToken").get<std::string>());
+  EXPECT_EQ(next.at("jobs")[0].at("id"), std::to_string(grpc.jobs(1).id()));
+
+  const json job = get_json("/api/jobs/" + std::to_string(a));
+  EXPECT_EQ(job.at("state"), "JOB_STATE_SUCCEEDED");
+  EXPECT_GT(job.at("macro").at("e0Pa").get<double>(), 0);
+  const json samples = get_json("/api/jobs/" + std::to_string(a) + "/samples?after=0");
+  const long count = std::stol(job.at("sampleCount").get<std::string>());
+  ASSERT_EQ(samples.at("samples").size(), static_cast<std::size_t>(count));
+  EXPECT_EQ(samples.at("lastSeq"), count);
+  EXPECT_EQ(samples.at("more"), false);
+  EXPECT_EQ(samples.at("samples")[0].at("seq"), "1");
+  const json tail = get_json("/api/jobs/" + std::to_string(a) + "/samples?after=" + std::to_string(count - 2) + "&limit=1");
+  EXPECT_EQ(tail.at("samples").size(), 1u);
+  EXPECT_EQ(tail.at("more"), true);
+
+  const json sweeps = get_json("/api/sweeps");
+  ASSERT_EQ(sweeps.at("sweeps").size(), 1u);
+  EXPECT_EQ(sweeps["sweeps"][0].at("name"), "dash-sweep");
+  EXPECT_EQ(sweeps["sweeps"][0].at("jobs"), 2);
+  const json sweep = get_json("/api/sweeps/dash-sweep");
+  ASSERT_EQ(sweep.at("jobs").size(), 2u);
+  EXPECT_EQ(sweep["jobs"][0].at("id"), std::to_string(a));
+
+  // An experiment and a campaign (cancelled at once: its view is what matters here).
+  v1::ImportExperimentRequest imp;
+  v1::Experiment* e = imp.mutable_experiment();
+  e->set_name("dash-exp");
+  e->set_sigma3_pa(20e3);
+  e->set_rd(0.5);
+  for (int i = 0; i <= 100; ++i) {
+    const double eps = 0.04 * i / 100;
+    v1::ExperimentPoint* p = e->add_points();
+    p->set_eps1(eps);
+    p->set_q_pa(22e3 * eps / (0.004 + eps));
+    p->set_eps_v(-0.4 * eps + 12.0 * eps * eps);
+  }
+  v1::Experiment stored;
+  ASSERT_TRUE(stub()->ImportExperiment(context().get(), imp, &stored).ok());
+  v1::GetJobRequest gj;
+  gj.set_id(a);
+  v1::Job base;
+  ASSERT_TRUE(stub()->GetJob(context().get(), gj, &base).ok());
+  v1::StartCampaignRequest sc;
+  sc.mutable_spec()->set_experiment("dash-exp");
+  *sc.mutable_spec()->mutable_base() = base.spec();
+  sc.mutable_spec()->mutable_base()->clear_bounds();
+  sc.mutable_spec()->mutable_settings()->set_budget(2);
+  v1::Campaign campaign;
+  const grpc::Status started = stub()->StartCampaign(context().get(), sc, &campaign);
+  ASSERT_TRUE(started.ok()) << started.error_message();
+  v1::CancelCampaignRequest cc;
+  cc.set_id(campaign.id());
+  v1::Campaign cancelled;
+  ASSERT_TRUE(stub()->CancelCampaign(context().get(), cc, &cancelled).ok());
+  const json campaigns = get_json("/api/campaigns");
+  ASSERT_EQ(campaigns.at("campaigns").size(), 1u);
+  EXPECT_EQ(campaigns["campaigns"][0].at("id"), std::to_string(campaign.id()));
+  EXPECT_EQ(campaigns["campaigns"][0].at("state"), "CAMPAIGN_STATE_CANCELLED");
+  v1::GetCampaignRequest gc;
+  gc.set_id(campaign.id());
+  v1::Campaign view;
+  ASSERT_TRUE(stub()->GetCampaign(context().get(), gc, &view).ok());
+  const json c = get_json("/api/campaigns/" + std::to_string(campaign.id()));
+  EXPECT_EQ(c.at("candidates").size(), static_cast<std::size_t>(view.candidates_size()));
+  EXPECT_EQ(c.at("spec").at("experiment"), "dash-exp");
+  const json exp = get_json("/api/experiments/dash-exp");
+  EXPECT_EQ(exp.at("points").size(), 101u);
+  EXPECT_EQ(get_json("/api/experiments").at("experiments").size(), 1u);
+
+  // Bad parameters: 400 naming the parameter, the value and the range; unknown: 404.
+  const auto expect_error = [&](const std::string& path, int status, const std::string& part) {
+    const auto [code, body] = get(path);
+    EXPECT_EQ(code, status) << path << " " << body;
+    const json j = json::parse(body);
+    EXPECT_NE(j.at("error").get<std::string>().find(part), std::string::npos) << path << ": " << body;
+  };
+  expect_error("/api/jobs/abc", 400, "job id = \"abc\": allowed an integer 1 to 9223372036854775807");
+  expect_error("/api/jobs/0", 400, "job id = \"0\"");
+  expect_error("/api/jobs/99999", 404, "99999");
+  expect_error("/api/jobs/99999/samples", 404, "99999");
+  expect_error("/api/jobs/1/samples?wait_ms=30001", 400, "wait_ms = \"30001\": allowed an integer 0 to 30000");
+  expect_error("/api/jobs/1/samples?after=-1", 400, "after = \"-1\"");
+  expect_error("/api/jobs?state=bogus", 400, "state = \"bogus\": allowed waiting, queued");
+  expect_error("/api/jobs?kind=x", 400, "kind = \"x\": allowed porosity-bounds");
+  expect_error("/api/jobs?page_size=5000", 400, "page_size = \"5000\": allowed an integer 0 to 1000");
+  expect_error("/api/jobs?page_token=zz", 400, "page_token");
+  expect_error("/api/sweeps/no-such", 404, "no-such");
+  expect_error("/api/sweeps/bad%20name", 400, "sweep = \"bad name\"");
+  expect_error("/api/campaigns/x", 400, "campaign id");
+  expect_error("/api/campaigns/77", 404, "77");
+  expect_error("/api/experiments/nope", 404, "nope");
+  expect_error("/api/nothing", 404, "no such path");
+}
+
+TEST_F(DashboardTest, LongPollReturnsNewSamplesAsTheyStreamAndWaitsNoLongerThanAsked) {
+  start_dashboard_server({"--lease-timeout-ms", "2000"});
+  const long id = submit(cat({"triaxial"}, kLong));
+  // Queued, no worker: nothing new, so the poll returns empty after about wait_ms.
+  auto t0 = Clock::now();
+  json r = get_json("/api/jobs/" + std::to_string(id) + "/samples?after=0&wait_ms=700");
+  double waited = std::chrono::duration<double>(Clock::now() - t0).count();
+  EXPECT_TRUE(r.at("samples").empty());
+  EXPECT_EQ(r.at("job").at("state"), "JOB_STATE_QUEUED");
+  EXPECT_GE(waited, 0.65);
+  EXPECT_LT(waited, 3.0);
+  std::cerr << "empty long poll (wait_ms 700) returned after " << waited << " s" << std::endl;
+
+  start_workers(1);
+  // Samples stream: each poll with after = the last seq seen returns new ones (or the job's end).
+  long last = 0, polls_with_samples = 0;
+  double slowest = 0;
+  const auto deadline = Clock::now() + 300s;
+  bool running_rate_seen = false;
+  while (Clock::now() < deadline) {
+    t0 = Clock::now();
+    r = get_json("/api/jobs/" + std::to_string(id) + "/samples?after=" + std::to_string(last) + "&wait_ms=20000");
+    const double took = std::chrono::duration<double>(Clock::now() - t0).count();
+    for (const json& s : r.at("samples")) {
+      EXPECT_EQ(std::stol(s.at("seq").get<std::string>()), last + 1);
+      last = std::stol(s.at("seq").get<std::string>());
+    }
+    if (!r.at("samples").empty()) {
+      ++polls_with_samples;
+      slowest = std::max(slowest, took);
+      // While it runs: /metrics shows its worker's rate.
+      if (!running_rate_seen && polls_with_samples >= 2) {
+        const auto m = metrics();
+        running_rate_seen = metric(m, "dem_worker_sphere_steps_per_second", "worker=\"w1\"") > 0;
+        EXPECT_EQ(metric(m, "dem_jobs", "state=\"running\""), 1);
+        EXPECT_GE(metric(m, "dem_samples_received_total"), static_cast<double>(last));
+      }
+    }
+    EXPECT_LT(took, 21.0);
+    if (is_ended(state_of(r.at("job"))) && !r.at("more").get<bool>()) break;
+  }
+  EXPECT_EQ(state_of(r.at("job")), "succeeded") << r.at("job").dump();
+  EXPECT_EQ(last, std::stol(r.at("job").at("sampleCount").get<std::string>()));
+  EXPECT_GE(polls_with_samples, 5) << "samples came in a few big batches only";
+  EXPECT_TRUE(running_rate_seen);
+  std::cerr << polls_with_samples << " polls brought " << last << " samples; slowest " << slowest << " s" << std::endl;
+  // An ended job's poll returns at once.
+  t0 = Clock::now();
+  r = get_json("/api/jobs/" + std::to_string(id) + "/samples?after=" + std::to_string(last) + "&wait_ms=20000");
+  EXPECT_LT(std::chrono::duration<double>(Clock::now() - t0).count(), 2.0);
+  EXPECT_TRUE(r.at("samples").empty());
+}
+
+TEST_F(DashboardTest, MetricsCountJobsByStateAndExpiredLeases) {
+  start_dashboard_server({"--lease-timeout-ms", "2000"});
+  auto m = metrics();
+  for (const char* s : {"waiting", "queued", "running", "succeeded", "failed", "cancelled"})
+    EXPECT_EQ(metric(m, "dem_jobs", std::string("state=\"") + s + "\""), 0) << s;
+  EXPECT_EQ(metric(m, "dem_leases_expired_total"), 0);
+  EXPECT_EQ(metric(m, "dem_queue_depth"), 0);
+  const long running = submit(cat({"triaxial"}, kLong));
+  const long queued = submit(cat({"triaxial"}, kLong));
+  const long cancelled = submit(cat({"triaxial"}, kLong));
+  ASSERT_EQ(demctl({"cancel", std::to_string(cancelled)}).code, 0);
+  m = metrics();
+  EXPECT_EQ(metric(m, "dem_queue_depth"), 2);
+  EXPECT_EQ(metric(m, "dem_jobs", "state=\"cancelled\""), 1);
+  start_workers(1);
+  wait_http_job(running, [](const std::string& s) { return s == "running"; }, 60s);
+  // The counts match the jobs by state, one scrape against one listing.
+  std::map<std::string, int> by_state;
+  for (const json& j : get_json("/api/jobs").at("jobs")) ++by_state[state_of(j)];
+  m = metrics();
+  for (const char* s : {"waiting", "queued", "running", "succeeded", "failed", "cancelled"})
+    EXPECT_EQ(metric(m, "dem_jobs", std::string("state=\"") + s + "\""), by_state[s]) << s;
+  EXPECT_EQ(metric(m, "dem_queue_depth"), 1);
+  // A worker SIGKILLed mid-job: its lease expires (2 s) and the counter says so.
+  ASSERT_TRUE(poll_until([&] { return std::stol(get_json("/api/jobs/" + std::to_string(running)).at("sampleCount").get<std::string>()) > 0; }, 120s));
+  workers_[0].kill_and_reap();
+  ASSERT_TRUE(poll_until([&] { return metric(metrics(), "dem_leases_expired_total") >= 1; }, 30s));
+  m = metrics();
+  EXPECT_EQ(metric(m, "dem_leases_expired_total"), 1);
+  EXPECT_EQ(metric(m, "dem_queue_depth"), 2);  // queued again
+  // Scrape time, for the record.
+  const auto t0 = Clock::now();
+  for (int i = 0; i < 20; ++i) metrics();
+  std::cerr << "/metrics scrape: " << std::chrono::duration<double, std::milli>(Clock::now() - t0).count() / 20
+            << " ms each" << std::endl;
+  (void)queued;
+}
+
+TEST_F(DashboardTest, SigtermEndsOpenLongPollsAndExitsCleanly) {
+  start_dashboard_server();
+  const long id = submit(cat({"triaxial"}, kLong));  // queued: its poll waits
+  std::atomic<int> answered{0};
+  std::vector<std::thread> polls;
+  for (int i = 0; i < 3; ++i) {
+    polls.emplace_back([&, port = http_port_] {
+      httplib::Client c("127.0.0.1", port);
+      c.set_read_timeout(40, 0);
+      auto res = c.Get(("/api/jobs/" + std::to_string(id) + "/samples?after=0&wait_ms=30000").c_str());
+      if (res) ++answered;
+    });
+  }
+  std::this_thread::sleep_for(500ms);  // the polls are in (a bound, not a condition: they answer either way)
+  const auto t0 = Clock::now();
+  server_.signal(SIGTERM);
+  const int code = server_.wait_or_kill(20s);
+  const double took = std::chrono::duration<double>(Clock::now() - t0).count();
+  for (std::thread& t : polls) t.join();
+  EXPECT_EQ(code, 0) << server_.err();
+  EXPECT_LT(took, 10.0);
+  std::cerr << "SIGTERM with 3 open long polls: exit after " << took << " s, " << answered << " answered" << std::endl;
+}
+
+// ---------------------------------------------------------------------------------------------
+// The page in headless Chromium
+
+bool is_png_of_size(const fs::path& p, unsigned* w, unsigned* h) {
+  const std::string data = read_text(p);
+  const std::string signature = "\x89PNG\r\n\x1a\n";
+  if (data.size() < 33 || data.compare(0, 8, signature) != 0 || data.compare(12, 4, "IHDR") != 0) return false;
+  const auto be32 = [&](std::size_t at) {
+    return (static_cast<unsigned>(static_cast<unsigned char>(data[at])) << 24) |
+           (static_cast<unsigned>(static_cast<unsigned char>(data[at + 1])) << 16) |
+           (static_cast<unsigned>(static_cast<unsigned char>(data[at + 2])) << 8) |
+           static_cast<unsigned>(static_cast<unsigned char>(data[at + 3]));
+  };
+  *w = be32(16);
+  *h = be32(20);
+  return *w > 0 && *h > 0;
+}
+
+TEST_F(DashboardTest, BrowserWatchesARunningJobsPlotGrow) {
+  // Never skipped: a machine without the browser is not set up (deploy/bootstrap.sh installs it).
+  const bool chromium = std::system("command -v chromium > /dev/null 2>&1") == 0;
+  const bool websocket = std::system("python3 -c 'import websocket' > /dev/null 2>&1") == 0;
+  ASSERT_TRUE(chromium && websocket) << "the browser test needs chromium and python3-websocket: run deploy/bootstrap.sh"
+                                     << (chromium ? "" : " (chromium missing)")
+                                     << (websocket ? "" : " (python3-websocket missing)");
+  start_dashboard_server({"--tokens", write_tokens().string()});
+  // The worker needs its token; the job is long enough to be watched (kLong: ~15 s of shear).
+  workers_.emplace_back(cat({DEM_WORKER_PATH, "--server", address_, "--threads", "1", "--name", "w1"}, {}),
+                        file("w1.out"), file("w1.err"), std::vector<std::string>{"DEM_WORKER_TOKEN=" + kWorkerToken});
+  Process sub(cat(cat({DEMCTL_PATH, "submit", "triaxial"}, kLong), {"--sweep", "browser-sweep"}), file("submit.out"),
+              file("submit.err"), {"DEMCTL_SERVER=" + address_, "DEMCTL_TOKEN=" + kSubmitToken});
+  ASSERT_EQ(sub.wait_or_kill(60s), 0) << sub.err();
+  const long id = std::stol(lines_of(sub.out()).back());
+
+  const char* keep = std::getenv("DEM_DASHBOARD_SHOTS");  // a folder to keep the screenshots in
+  const fs::path shots = keep ? fs::path(keep) : root_;
+  fs::create_directories(shots);
+  const fs::path job_png = shots / "dashboard-job.png";
+  const fs::path sweep_png = shots / "dashboard-sweep.png";
+  Process browser({"/usr/bin/python3", DASHBOARD_BROWSER_SCRIPT, "--url",
+                   "http://127.0.0.1:" + std::to_string(http_port_) + "/", "--token", kReadToken, "--job",
+                   std::to_string(id), "--sweep", "browser-sweep", "--screenshot", job_png.string(),
+                   "--sweep-screenshot", sweep_png.string(), "--timeout", "240"},
+                  file("browser.out"), file("browser.err"));
+  const int code = browser.wait_or_kill(300s);
+  EXPECT_EQ(code, 0) << browser.out() << browser.err();
+  std::cerr << browser.out();
+  unsigned w = 0, h = 0;
+  ASSERT_TRUE(is_png_of_size(job_png, &w, &h)) << job_png;
+  EXPECT_GE(w, 800u);
+  EXPECT_GE(h, 600u);
+  ASSERT_TRUE(is_png_of_size(sweep_png, &w, &h)) << sweep_png;
+  // The token stays out of the server's log (the page sent it on every call).
+  EXPECT_EQ(server_.err().find(kReadToken), std::string::npos);
+}
+
+}  // namespace
