@@ -25,9 +25,11 @@ bool loopback_only(const std::string& listen) {
 std::optional<std::string> open_listener_refusal(const std::string& flag, const std::string& address, bool has_tokens,
                                                  bool allow_unauthenticated) {
   if (has_tokens || allow_unauthenticated || loopback_only(address)) return std::nullopt;
-  return "refusing to listen on " + address + " without --tokens (" + flag +
-         "): anyone who reaches it could submit, cancel and lease jobs. Give --tokens "
-         "FILE, listen on 127.0.0.1, or pass --allow-unauthenticated to run open anyway";
+  // The dashboard only reads; the gRPC port also writes.
+  const std::string exposed =
+      flag == "--http" ? "read every job, campaign and experiment" : "submit, cancel and lease jobs";
+  return "refusing to listen on " + address + " without --tokens (" + flag + "): anyone who reaches it could " +
+         exposed + ". Give --tokens FILE, listen on 127.0.0.1, or pass --allow-unauthenticated to run open anyway";
 }
 
 HttpAddress parse_http_address(const std::string& text) {

@@ -1,4 +1,4 @@
-#!/usr/bin/env python3
+#!/usr/bin/python3
 """Drives dem-server's dashboard in headless Chromium over the DevTools protocol (python3-websocket).
 
   dashboard_browser.py --url http://127.0.0.1:PORT/ --token T --job ID --screenshot job.png

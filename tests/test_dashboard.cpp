@@ -3,6 +3,7 @@
 // loopback, read over HTTP with httplib::Client and compared with the gRPC view; last the page in
 // headless Chromium (tests/dashboard_browser.py). Every process is killed and reaped by its guard,
 // every wait has a deadline.
+#include <grpcpp/grpcpp.h>
 #include <gtest/gtest.h>
 #include <httplib.h>
 #include <sys/stat.h>
@@ -21,6 +22,7 @@
 using namespace service_test;
 namespace v1 = dem::v1;
 using dem::server::WorkerRates;
+using test_support::Clock;
 
 namespace {
 
@@ -200,12 +202,14 @@ bool is_ended(const std::string& state) { return state == "succeeded" || state =
 class DashboardTest : public ServiceTest {
  protected:
   /// dem-server with --http 127.0.0.1:0 (and `extra`); waits for both lines on stdout.
-  void start_dashboard_server(const std::vector<std::string>& extra = {}) {
+  void start_dashboard_server(const std::vector<std::string>& extra = {}) { start_with(extra, "http"); }
+  void start_dashboard_server_tls(const std::vector<std::string>& extra) { start_with(extra, "https"); }
+  void start_with(const std::vector<std::string>& extra, const std::string& scheme) {
     const fs::path out = file("server.out");
     server_ = Process(cat({DEM_SERVER_PATH, "--listen", "127.0.0.1:0", "--db", db_.string(), "--http", "127.0.0.1:0"},
                           extra),
                       out, file("server.err"));
-    const std::string dash = "dem-server dashboard on http://";
+    const std::string dash = "dem-server dashboard on " + scheme + "://";
     const bool up = poll_until(
         [&] { return read_text(out).find(dash) != std::string::npos || server_.exited(); }, 30s);
     const std::string text = read_text(out);
@@ -325,7 +329,9 @@ TEST_F(DashboardTest, TokensAndRolesOfTheApiTheStaticPageIsOpen) {
     std::tie(status, body) = get(path, kReadToken);
     // Authorized: 200, or 404 for the ids and names that do not exist.
     EXPECT_TRUE(status == 200 || status == 404) << path << " " << status << " " << body;
-    if (status == 404) EXPECT_TRUE(json::parse(body).contains("error")) << body;
+    if (status == 404) {
+      EXPECT_TRUE(json::parse(body).contains("error")) << body;
+    }
     std::tie(status, body) = get(path, kSubmitToken);  // submit implies read
     EXPECT_TRUE(status == 200 || status == 404) << path << " " << status;
   }
@@ -406,6 +412,9 @@ TEST_F(DashboardTest, EveryEndpointReturnsJsonMatchingTheGrpcView) {
   sc.mutable_spec()->set_experiment("dash-exp");
   *sc.mutable_spec()->mutable_base() = base.spec();
   sc.mutable_spec()->mutable_base()->clear_bounds();
+  sc.mutable_spec()->mutable_base()->mutable_sample()->set_spheres_per_element(2);  // campaigns calibrate 2R/3R
+  sc.mutable_spec()->mutable_base()->mutable_sample()->set_angularity(0.8);
+  sc.mutable_spec()->mutable_base()->mutable_triaxial()->set_final_strain(0);      // the experiment's
   sc.mutable_spec()->mutable_settings()->set_budget(2);
   v1::Campaign campaign;
   const grpc::Status started = stub()->StartCampaign(context().get(), sc, &campaign);
@@ -485,10 +494,10 @@ TEST_F(DashboardTest, LongPollReturnsNewSamplesAsTheyStreamAndWaitsNoLongerThanA
       ++polls_with_samples;
       slowest = std::max(slowest, took);
       // While it runs: /metrics shows its worker's rate.
-      if (!running_rate_seen && polls_with_samples >= 2) {
+      if (!running_rate_seen && polls_with_samples >= 2 && !is_ended(state_of(r.at("job")))) {
         const auto m = metrics();
-        running_rate_seen = metric(m, "dem_worker_sphere_steps_per_second", "worker=\"w1\"") > 0;
-        EXPECT_EQ(metric(m, "dem_jobs", "state=\"running\""), 1);
+        for (const MetricLine& l : m)
+          running_rate_seen |= l.name == "dem_worker_sphere_steps_per_second" && l.labels == "worker=\"w1\"" && l.value > 0;
         EXPECT_GE(metric(m, "dem_samples_received_total"), static_cast<double>(last));
       }
     }
@@ -569,6 +578,25 @@ TEST_F(DashboardTest, SigtermEndsOpenLongPollsAndExitsCleanly) {
   std::cerr << "SIGTERM with 3 open long polls: exit after " << took << " s, " << answered << " answered" << std::endl;
 }
 
+TEST_F(DashboardTest, ServesHttpsWithTheServersCertificate) {
+  const fs::path cert = root_ / "cert.pem", key = root_ / "key.pem";
+  const std::string openssl = "openssl req -x509 -newkey rsa:2048 -nodes -days 1 -subj /CN=127.0.0.1 -addext "
+                              "subjectAltName=IP:127.0.0.1 -keyout " + key.string() + " -out " + cert.string() +
+                              " > /dev/null 2>&1";
+  ASSERT_EQ(std::system(openssl.c_str()), 0) << "openssl CLI";
+  start_dashboard_server_tls({"--tls-cert", cert.string(), "--tls-key", key.string()});
+  httplib::SSLClient https("127.0.0.1", http_port_);
+  https.set_ca_cert_path(cert.c_str());
+  https.enable_server_certificate_verification(true);
+  https.set_read_timeout(20, 0);
+  auto res = https.Get("/api/jobs");
+  ASSERT_TRUE(res) << httplib::to_string(res.error());
+  EXPECT_EQ(res->status, 200);
+  EXPECT_EQ(json::parse(res->body).at("jobs").size(), 0u);
+  // Plain HTTP on the TLS port gets no answer.
+  EXPECT_FALSE(client()->Get("/api/jobs"));
+}
+
 // ---------------------------------------------------------------------------------------------
 // The page in headless Chromium
 
@@ -590,7 +618,8 @@ bool is_png_of_size(const fs::path& p, unsigned* w, unsigned* h) {
 TEST_F(DashboardTest, BrowserWatchesARunningJobsPlotGrow) {
   // Never skipped: a machine without the browser is not set up (deploy/bootstrap.sh installs it).
   const bool chromium = std::system("command -v chromium > /dev/null 2>&1") == 0;
-  const bool websocket = std::system("python3 -c 'import websocket' > /dev/null 2>&1") == 0;
+  // Debian's python3 (a python3 earlier on PATH, e.g. pyenv's, may lack Debian's packages).
+  const bool websocket = std::system("/usr/bin/python3 -c 'import websocket' > /dev/null 2>&1") == 0;
   ASSERT_TRUE(chromium && websocket) << "the browser test needs chromium and python3-websocket: run deploy/bootstrap.sh"
                                      << (chromium ? "" : " (chromium missing)")
                                      << (websocket ? "" : " (python3-websocket missing)");

@@ -249,13 +249,26 @@ function homeView(view, alive) {
   view.append(el("h2", { text: "Jobs" }), jobsBox, el("h2", { text: "Sweeps" }), sweepsBox,
               el("h2", { text: "Campaigns" }), campaignsBox);
   return every(LIST_REFRESH_MS, alive, async () => {
-    const [jobs, sweeps, campaigns] = await Promise.all([api("/api/jobs?page_size=1000"), api("/api/sweeps"),
-                                                         api("/api/campaigns")]);
+    const [jobs, sweeps, campaigns] = await Promise.all([newestJobs(), api("/api/sweeps"), api("/api/campaigns")]);
     if (!alive()) return;
-    jobsBox.replaceChildren(jobsTable(jobs.jobs || []));
+    jobsBox.replaceChildren(jobsTable(jobs));
     sweepsBox.replaceChildren(sweepsTable(sweeps.sweeps || []));
     campaignsBox.replaceChildren(campaignsTable(campaigns.campaigns || []));
   });
+}
+
+/// The newest SHOWN_JOBS jobs. ListJobs pages by ascending id, so the listing is followed to its
+/// end (MAX_PAGES pages of 1000 at most: beyond that the page shows the newest of those).
+const SHOWN_JOBS = 500, MAX_PAGES = 20;
+async function newestJobs() {
+  let jobs = [], next = "";
+  for (let i = 0; i < MAX_PAGES; ++i) {
+    const r = await api("/api/jobs?page_size=1000" + (next ? "&page_token=" + encodeURIComponent(next) : ""));
+    jobs = jobs.concat(r.jobs || []).slice(-SHOWN_JOBS);
+    next = r.nextPageToken;
+    if (!next) break;
+  }
+  return jobs;
 }
 
 function jobsTable(jobs) {
@@ -267,7 +280,7 @@ function jobsTable(jobs) {
     const sweep = j.sweep ? el("a", { href: "#sweep/" + encodeURIComponent(j.sweep), text: j.sweep }) : "";
     t.append(el("tr", { "data-job-id": j.id, "data-state": state },
       el("td", {}, el("a", { href: "#job/" + j.id, text: j.id })),
-      el("td", { text: kindName(j.kind) }),
+      el("td", { text: kindName((j.spec || {}).kind) }),
       el("td", { class: "state-" + state, text: state + (j.cancelRequested && !ended(j.state) ? " (cancelling)" : "") }),
       el("td", {}, sweep),
       el("td", { text: ended(j.state) ? (j.error || "") : progressText(j) }),
@@ -335,7 +348,7 @@ function jobView(view, id, alive) {
       if (!alive()) return;
       const job = r.job;
       const state = stateName(job.state);
-      title.textContent = "Job " + job.id + " — " + kindName(job.kind) + ", " + state;
+      title.textContent = "Job " + job.id + " — " + kindName((job.spec || {}).kind) + ", " + state;
       title.dataset.state = state;
       meta.textContent = jobLabel(job) + (job.sweep ? ", sweep " + job.sweep : "") +
         (job.worker ? ", worker " + job.worker : "") + ", " + num(job.sampleCount) + " samples" +
@@ -417,7 +430,7 @@ function sweepView(view, name, alive) {
       tokenParam = "&page_token=" + encodeURIComponent(r.nextPageToken);
     }
     table.replaceChildren(el("h2", { text: "Jobs" }), jobsTable(jobs));
-    return jobs.filter((j) => kindName(j.kind) === "triaxial").map((j) => ({ id: j.id, label: jobLabel(j) }));
+    return jobs.filter((j) => kindName((j.spec || {}).kind) === "triaxial").map((j) => ({ id: j.id, label: jobLabel(j) }));
   });
 }
 
