@@ -346,8 +346,11 @@ TEST_F(DashboardTest, TokensAndRolesOfTheApiTheStaticPageIsOpen) {
 TEST_F(DashboardTest, EveryEndpointReturnsJsonMatchingTheGrpcView) {
   start_dashboard_server();
   start_workers(1);
-  const long a = submit(cat(cat({"triaxial"}, kSmall), {"--sweep", "dash-sweep"}));
-  const long b = submit(cat(cat({"triaxial"}, kSmall), {"--sweep", "dash-sweep", "--phi", "25"}));
+  std::vector<std::string> other = kSmall;  // another material: --phi 25 instead of kSmall's 30
+  *(std::find(other.begin(), other.end(), "--phi") + 1) = "25";
+  const std::vector<std::string> where = {"--rd", "50", "--sigma3", "20", "--sweep", "dash-sweep"};
+  const long a = submit(cat(cat({"triaxial"}, kSmall), where));
+  const long b = submit(cat(cat({"triaxial"}, other), where));
   wait_job(b, [](const json& j) { return is_ended(j["state"]); }, 300s);
   wait_job(a, [](const json& j) { return is_ended(j["state"]); }, 300s);
 
@@ -534,7 +537,8 @@ TEST_F(DashboardTest, MetricsCountJobsByStateAndExpiredLeases) {
   wait_http_job(running, [](const std::string& s) { return s == "running"; }, 60s);
   // The counts match the jobs by state, one scrape against one listing.
   std::map<std::string, int> by_state;
-  for (const json& j : get_json("/api/jobs").at("jobs")) ++by_state[state_of(j)];
+  const json listing = get_json("/api/jobs");
+  for (const json& j : listing.at("jobs")) ++by_state[state_of(j)];
   m = metrics();
   for (const char* s : {"waiting", "queued", "running", "succeeded", "failed", "cancelled"})
     EXPECT_EQ(metric(m, "dem_jobs", std::string("state=\"") + s + "\""), by_state[s]) << s;
