@@ -2,11 +2,12 @@
 """Drives dem-server's dashboard in headless Chromium over the DevTools protocol (python3-websocket).
 
   dashboard_browser.py --url http://127.0.0.1:PORT/ --token T --job ID --screenshot job.png
-                       [--sweep NAME --sweep-screenshot sweep.png] [--timeout S]
+                       [--sweep NAME --sweep-screenshot sweep.png --sweep-curves N] [--timeout S]
 
 Opens URL#token=T, checks the job list shows job ID in the state the API reports, opens the job's
 view, waits until its q-eps1 plot shows points and until their number grows (samples streaming in
-through the long poll), takes a screenshot; then the same for the sweep view when asked. Exit 0 when
+through the long poll), takes a screenshot; then the sweep view when asked: its plots overlay at
+least N curves, with a legend, and a screenshot. Exit 0 when
 all held, 1 with a message on stderr otherwise. Chromium and all its children are killed on every
 path (it runs in a process group of its own), and its profile folder is removed.
 """
@@ -173,7 +174,7 @@ def run(opts):
         print(f"q-eps1 plot grew to {grown} points")
         # A few more, so the picture shows a curve (or the job's end).
         wait_for("more points or the job's end",
-                 lambda: page.eval(points) >= grown + 10 or state_name(api_job(base, opts.token, opts.job)["state"])
+                 lambda: page.eval(points) >= grown + 40 or state_name(api_job(base, opts.token, opts.job)["state"])
                  in ("succeeded", "failed", "cancelled"), deadline)
         for name in ("epsv", "porosity", "z"):
             n = page.eval(f"Number(document.querySelector('[data-plot=\"{name}\"]').dataset.points)")
@@ -187,11 +188,16 @@ def run(opts):
 
         if opts.sweep:
             page.eval(f"location.hash = '#sweep/{opts.sweep}'")
-            wait_for("the sweep's q-eps1 plot to show a curve",
-                     lambda: page.eval("Number((document.querySelector('[data-plot=\"q\"]') || {dataset: {}})"
-                                       ".dataset.series || 0)") >= 1 and page.eval(points) > 0, deadline)
-            wait_for("the sweep legend", lambda: page.eval("document.querySelectorAll('.legend span').length") >= 1,
+            series = "Number((document.querySelector('[data-plot=\"q\"]') || {dataset: {}}).dataset.series || 0)"
+            wait_for(f"the sweep's q-eps1 plot to overlay {opts.sweep_curves} curves",
+                     lambda: page.eval(series) >= opts.sweep_curves, deadline)
+            wait_for("the sweep legend",
+                     lambda: page.eval("document.querySelectorAll('.legend span').length") >= opts.sweep_curves,
                      deadline)
+            # Let the curves grow a little (the view refreshes every few seconds).
+            n = page.eval(points)
+            wait_for("the sweep's curves to grow", lambda: page.eval(points) > n, deadline, period=0.5)
+            print(f"sweep view: {page.eval(series)} curves, {page.eval(points)} points")
             err = page_error(page)
             if err:
                 raise Failure(f"the sweep view shows an error: {err}")
@@ -224,6 +230,7 @@ def main():
     p.add_argument("--screenshot", required=True)
     p.add_argument("--sweep", default="")
     p.add_argument("--sweep-screenshot", default="")
+    p.add_argument("--sweep-curves", type=int, default=1, help="curves the sweep view must overlay")
     p.add_argument("--timeout", type=float, default=240, help="for everything, in seconds")
     opts = p.parse_args()
     try:

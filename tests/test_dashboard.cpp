@@ -628,13 +628,22 @@ TEST_F(DashboardTest, BrowserWatchesARunningJobsPlotGrow) {
                                      << (chromium ? "" : " (chromium missing)")
                                      << (websocket ? "" : " (python3-websocket missing)");
   start_dashboard_server({"--tokens", write_tokens().string()});
-  // The worker needs its token; the job is long enough to be watched (kLong: ~15 s of shear).
+  // Workers need their token; the jobs are long enough to be watched (kLong: ~15 s of shear).
   workers_.emplace_back(cat({DEM_WORKER_PATH, "--server", address_, "--threads", "1", "--name", "w1"}, {}),
                         file("w1.out"), file("w1.err"), std::vector<std::string>{"DEM_WORKER_TOKEN=" + kWorkerToken});
-  Process sub(cat(cat({DEMCTL_PATH, "submit", "triaxial"}, kLong), {"--sweep", "browser-sweep"}), file("submit.out"),
-              file("submit.err"), {"DEMCTL_SERVER=" + address_, "DEMCTL_TOKEN=" + kSubmitToken});
-  ASSERT_EQ(sub.wait_or_kill(60s), 0) << sub.err();
-  const long id = std::stol(lines_of(sub.out()).back());
+  // Two workers and two jobs of one sweep (sigma3 20 and 30 kPa): the sweep view overlays both.
+  workers_.emplace_back(cat({DEM_WORKER_PATH, "--server", address_, "--threads", "1", "--name", "w2"}, {}),
+                        file("w2.out"), file("w2.err"), std::vector<std::string>{"DEM_WORKER_TOKEN=" + kWorkerToken});
+  const auto submit_with_token = [&](const std::vector<std::string>& args) {
+    Process sub(cat({DEMCTL_PATH, "submit", "triaxial"}, args), file("submit.out"), file("submit.err"),
+                {"DEMCTL_SERVER=" + address_, "DEMCTL_TOKEN=" + kSubmitToken});
+    if (sub.wait_or_kill(60s) != 0) throw std::runtime_error("submit failed: " + sub.err());
+    return std::stol(lines_of(sub.out()).back());
+  };
+  std::vector<std::string> at30 = kLong;
+  *(std::find(at30.begin(), at30.end(), "--sigma3") + 1) = "30";
+  const long id = submit_with_token(cat(kLong, {"--sweep", "browser-sweep"}));
+  submit_with_token(cat(at30, {"--sweep", "browser-sweep"}));
 
   const char* keep = std::getenv("DEM_DASHBOARD_SHOTS");  // a folder to keep the screenshots in
   const fs::path shots = keep ? fs::path(keep) : root_;
@@ -644,7 +653,7 @@ TEST_F(DashboardTest, BrowserWatchesARunningJobsPlotGrow) {
   Process browser({"/usr/bin/python3", DASHBOARD_BROWSER_SCRIPT, "--url",
                    "http://127.0.0.1:" + std::to_string(http_port_) + "/", "--token", kReadToken, "--job",
                    std::to_string(id), "--sweep", "browser-sweep", "--screenshot", job_png.string(),
-                   "--sweep-screenshot", sweep_png.string(), "--timeout", "240"},
+                   "--sweep-screenshot", sweep_png.string(), "--sweep-curves", "2", "--timeout", "240"},
                   file("browser.out"), file("browser.err"));
   const int code = browser.wait_or_kill(300s);
   EXPECT_EQ(code, 0) << browser.out() << browser.err();
