@@ -3,7 +3,7 @@
 // time, dashboard/), a read-only JSON API under /api/ and /metrics, on cpp-httplib.
 //
 // JSON: the proto messages in protobuf's JSON mapping (the wire contract's: lowerCamelCase names,
-// enums by name, int64 as strings), every field present. Errors: {"error": "..."} with 400 (a bad
+// enums by name, int64 as strings), every scalar field present (unset messages left out). Errors: {"error": "..."} with 400 (a bad
 // parameter, named with its value and allowed range), 401 (no or unknown token), 403 (a token
 // without the role), 404 (unknown), 409 (not possible in the current state), 503 (shutting down).
 //

@@ -445,9 +445,12 @@ function campaignView(view, id, alive) {
     const state = stateName(c.state);
     title.textContent = "Campaign " + c.id + " — " + state + " (experiment " + experiment + ")";
     title.dataset.state = state;
-    meta.textContent = "best job " + (num(c.bestJobId) || "–") + "; target " + macroText(c.target) +
-      (c.message ? " — " + c.message : "");
-    const best = num(c.bestJobId);
+    // The campaign's best; before one exists (or when the budget ran out first), the best so far
+    // of the latest step that has one.
+    const stepBests = (c.steps || []).map((s) => num(s.bestJobId)).filter((id) => id > 0);
+    const best = num(c.bestJobId) || stepBests[stepBests.length - 1] || 0;
+    meta.textContent = "best job " + (best || "–") + (num(c.bestJobId) ? "" : best ? " (best so far of its step)" : "") +
+      "; target " + macroText(c.target) + (c.message ? " — " + c.message : "");
     const t = el("table", { class: "candidates" });
     t.append(el("tr", {}, ...["#", "round", "step", "model", "ang", "α", "Ec [MPa]", "φμ [°]", "job", "state", "macro"]
       .map((h) => el("th", { text: h }))));
