@@ -15,6 +15,7 @@
 #include "convert.hpp"
 #include "job_flags.hpp"
 #include "listing.hpp"
+#include "result_json.hpp"
 #include "svg_plot.hpp"
 
 namespace demctl {
@@ -72,18 +73,6 @@ json params_full(const dem::v1::ModelParameters& p) {
             {"contact_modulus_Pa", p.contact_modulus_pa()},
             {"friction_rad", p.friction_deg() * std::numbers::pi / 180.0}}},
           {"paper", parameters_json(p)}};
-}
-
-void write_all(int fd, const std::string& text, const fs::path& path) {
-  std::size_t done = 0;
-  while (done < text.size()) {
-    const ssize_t n = ::write(fd, text.data() + done, text.size() - done);
-    if (n < 0) {
-      if (errno == EINTR) continue;
-      throw std::runtime_error("cannot write " + path.string() + ": " + std::generic_category().message(errno));
-    }
-    done += static_cast<std::size_t>(n);
-  }
 }
 
 }  // namespace

@@ -21,6 +21,7 @@
 #include "campaign_command.hpp"
 #include "convert.hpp"
 #include "listing.hpp"
+#include "result_json.hpp"
 #include "svg_plot.hpp"
 
 namespace demctl {
@@ -142,18 +143,6 @@ bool parse_double(const std::string& text, double& v) {
 std::string folder_error(const std::string& name, const std::string& why) {
   return name + ": " + why + " (allowed: a job id, or a `demctl run triaxial --out DIR` folder with samples.csv and "
                              "result.json)";
-}
-
-void write_all(int fd, const std::string& text, const std::string& path) {
-  std::size_t done = 0;
-  while (done < text.size()) {
-    const ssize_t n = ::write(fd, text.data() + done, text.size() - done);
-    if (n < 0) {
-      if (errno == EINTR) continue;
-      throw std::runtime_error("cannot write " + path + ": " + std::generic_category().message(errno));
-    }
-    done += static_cast<std::size_t>(n);
-  }
 }
 
 std::string exists_message(const fs::path& out) {

@@ -25,6 +25,18 @@ nlohmann::json run_result_json(const RunOptions& o, const dem::JobOutcome& outco
   return j;
 }
 
+void write_all(int fd, const std::string& text, const std::string& path) {
+  std::size_t done = 0;
+  while (done < text.size()) {
+    const ssize_t n = ::write(fd, text.data() + done, text.size() - done);
+    if (n < 0) {
+      if (errno == EINTR) continue;
+      throw std::runtime_error("cannot write " + path + ": " + std::strerror(errno));
+    }
+    done += static_cast<std::size_t>(n);
+  }
+}
+
 void write_file_atomically(const std::filesystem::path& dir, const std::string& name, const std::string& text) {
   const auto sys_error = [](const std::string& what, const std::string& path) {
     return std::runtime_error(what + " " + path + ": " + std::strerror(errno));
@@ -39,16 +51,12 @@ void write_file_atomically(const std::filesystem::path& dir, const std::string& 
     return e;
   };
   ::fchmod(fd, 0644);  // mkstemp makes it 0600; results are for everyone who may read DIR
-  const char* p = text.data();
-  std::size_t left = text.size();
-  while (left > 0) {
-    const ssize_t n = ::write(fd, p, left);
-    if (n < 0) {
-      if (errno == EINTR) continue;
-      throw fail("cannot write");
-    }
-    p += n;
-    left -= static_cast<std::size_t>(n);
+  try {
+    write_all(fd, text, tmp);
+  } catch (...) {
+    ::close(fd);
+    ::unlink(tmp.c_str());
+    throw;
   }
   if (::fsync(fd) != 0) throw fail("cannot flush");
   if (::close(fd) != 0) {

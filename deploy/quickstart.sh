@@ -3,8 +3,9 @@
 # embedded SQLite default (a database file in the work folder) and one dem-worker, submits
 #   demctl submit triaxial --rd 73 --sigma3 200 --watch
 # on a small sample (QUICKSTART_ELEMENTS elements, default 300: a few minutes on 2 cores; the paper's
-# 8,000 take hours), waits for the result, writes its samples.csv, result.json and a q-eps1 /
-# eps_v-eps1 plot, and stops the server and the worker.
+# 8,000 take hours), waits for the result, writes its samples.csv, result.json, a q-eps1 / eps_v-eps1
+# plot (demctl plot) and VTK snapshots at eps1 = 0, 5, 10, 20 % for ParaView, and stops the server and
+# the worker. While it runs, the dashboard URL it prints shows the job live in a browser.
 #
 # Usage: deploy/quickstart.sh [WORK_DIR]   (default build/quickstart)
 set -euo pipefail
@@ -27,36 +28,29 @@ cleanup() {
 trap cleanup EXIT
 
 # The server on an ephemeral loopback port; its first stdout line names the port.
-"$bin/server/dem-server" --listen 127.0.0.1:0 --db "$work/demservice.db" > "$work/server.out" 2> "$work/server.log" &
+"$bin/server/dem-server" --listen 127.0.0.1:0 --http 127.0.0.1:0 --db "$work/demservice.db" > "$work/server.out" \
+  2> "$work/server.log" &
 pids+=($!)
 for _ in $(seq 100); do
-  grep -q "listening on" "$work/server.out" 2>/dev/null && break
+  grep -q "dashboard on" "$work/server.out" 2>/dev/null && break
   sleep 0.1
 done
 address=$(sed -n 's/^dem-server listening on //p' "$work/server.out" | head -1)
 [[ -n $address ]] || { echo "quickstart: the server did not start; see $work/server.log" >&2; exit 1; }
 export DEMCTL_SERVER=$address
-echo "quickstart: dem-server at $address (db $work/demservice.db)"
+dashboard=$(sed -n 's/^dem-server dashboard on //p' "$work/server.out" | head -1)
+echo "quickstart: dem-server at $address (db $work/demservice.db); dashboard: $dashboard"
 
 "$bin/worker/dem-worker" --server "$address" --threads "$(nproc)" 2> "$work/worker.log" &
 pids+=($!)
 
 # Material flags: the paper's Ticino 3R defaults; a faster REFD growth for the small sample.
-"$bin/client/demctl" submit triaxial --rd 73 --sigma3 200 --elements "$elements" --growth-rate 2e-4 --watch \
-  | tee "$work/submit.out"
+"$bin/client/demctl" submit triaxial --rd 73 --sigma3 200 --elements "$elements" --growth-rate 2e-4 \
+  --snapshots 0,5,10,20 --watch | tee "$work/submit.out"
 id=$(tail -1 "$work/submit.out")
 "$bin/client/demctl" results "$id" --format csv --out "$work/samples.csv"
 "$bin/client/demctl" results "$id" --format json --out "$work/result.json"
+"$bin/client/demctl" results "$id" --snapshots "$work/snapshots"
 "$bin/client/demctl" show "$id"
-
-gnuplot <<GP
-set terminal pngcairo size 1200,500 font ',10'
-set output '$work/triaxial.png'
-set datafile separator ','
-set multiplot layout 1,2 title 'job $id: 3R Ticino model, RD 73 %, sigma3 200 kPa ($elements elements)'
-set grid; set xlabel 'eps1 [%]'
-set ylabel 'q [kPa]'; plot '$work/samples.csv' using (\$3*100):(\$8/1e3) every ::1 with lines notitle
-set ylabel 'eps_v [%] (dilation > 0)'; plot '$work/samples.csv' using (\$3*100):(\$5*100) every ::1 with lines notitle
-unset multiplot
-GP
-echo "quickstart: wrote $work/samples.csv, $work/result.json and $work/triaxial.png"
+"$bin/client/demctl" plot "$id" --out "$work/triaxial.png" --force
+echo "quickstart: wrote $work/samples.csv, $work/result.json, $work/triaxial.png and $work/snapshots/snapshots.pvd"

@@ -103,6 +103,19 @@ std::string xml_escape(const std::string& s) {
   return out;
 }
 
+/// The end of a Piece: its Points and one cell block (`cells`: "Verts" or "Polys").
+void points_and_cells(std::string& out, const RawArray& points, const char* cells, const RawArray& connectivity,
+                      const RawArray& offsets) {
+  out += "      <Points>\n";
+  data_array(out, "        ", "Float64", "Points", "NumberOfComponents=\"3\"", points);
+  out += "      </Points>\n";
+  out += std::string("      <") + cells + ">\n";
+  data_array(out, "        ", "Int32", "connectivity", "", connectivity);
+  data_array(out, "        ", "Int32", "offsets", "", offsets);
+  out += std::string("      </") + cells + ">\n";
+  out += "    </Piece>\n";
+}
+
 }  // namespace
 
 std::string base64_encode(std::string_view bytes) {
@@ -205,14 +218,7 @@ std::string particles_vtp(const Simulation& sim, const SnapshotStamp& stamp) {
   data_array(out, "        ", "Float64", "velocity", "NumberOfComponents=\"3\"", vel);
   data_array(out, "        ", "Float64", "contact_force", "", contact);
   out += "      </PointData>\n";
-  out += "      <Points>\n";
-  data_array(out, "        ", "Float64", "Points", "NumberOfComponents=\"3\"", points);
-  out += "      </Points>\n";
-  out += "      <Verts>\n";
-  data_array(out, "        ", "Int32", "connectivity", "", connectivity);
-  data_array(out, "        ", "Int32", "offsets", "", offsets);
-  out += "      </Verts>\n";
-  out += "    </Piece>\n";
+  points_and_cells(out, points, "Verts", connectivity, offsets);
   out += kFooter;
   return out;
 }
@@ -239,14 +245,7 @@ std::string walls_vtp(const WallBox& box) {
   data_array(out, "        ", "Int32", "wall", "", wall);
   data_array(out, "        ", "Float64", "stress", "", stress);
   out += "      </CellData>\n";
-  out += "      <Points>\n";
-  data_array(out, "        ", "Float64", "Points", "NumberOfComponents=\"3\"", points);
-  out += "      </Points>\n";
-  out += "      <Polys>\n";
-  data_array(out, "        ", "Int32", "connectivity", "", connectivity);
-  data_array(out, "        ", "Int32", "offsets", "", offsets);
-  out += "      </Polys>\n";
-  out += "    </Piece>\n";
+  points_and_cells(out, points, "Polys", connectivity, offsets);
   out += kFooter;
   return out;
 }
