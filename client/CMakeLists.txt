@@ -10,6 +10,7 @@ add_library(demctl_client STATIC
   cli_support.cpp
   run_options.cpp
   result_json.cpp
+  file_write.cpp
   snapshot_files.cpp
   progress.cpp
   server_address.cpp

@@ -224,16 +224,6 @@ std::string step_name(dem::v1::CalibrationStep step) {
   }
 }
 
-std::string campaign_state_name(dem::v1::CampaignState state) {
-  switch (state) {
-    case dem::v1::CAMPAIGN_STATE_RUNNING: return "running";
-    case dem::v1::CAMPAIGN_STATE_SUCCEEDED: return "succeeded";
-    case dem::v1::CAMPAIGN_STATE_FAILED: return "failed";
-    case dem::v1::CAMPAIGN_STATE_CANCELLED: return "cancelled";
-    default: return "unspecified";
-  }
-}
-
 json parameters_json(const dem::v1::ModelParameters& p) {
   return {{"model", model_name(p.spheres_per_element())},
           {"ang", p.angularity()},
@@ -264,7 +254,7 @@ json campaign_json(const dem::v1::Campaign& c) {
   json j;
   j["id"] = c.id();
   j["name"] = c.name();
-  j["state"] = campaign_state_name(c.state());
+  j["state"] = dem::wire::state_name(c.state());
   j["experiment"] = c.spec().experiment();
   j["step"] = step_name(c.step());
   j["rounds"] = c.rounds();
@@ -358,7 +348,7 @@ std::string step_value(dem::v1::CalibrationStep step, double v) {
 std::string campaign_details(const dem::v1::Campaign& c) {
   std::vector<std::vector<std::string>> rows;
   rows.push_back({"id:", std::to_string(c.id())});
-  rows.push_back({"state:", campaign_state_name(c.state())});
+  rows.push_back({"state:", dem::wire::state_name(c.state())});
   rows.push_back({"experiment:", c.spec().experiment()});
   rows.push_back({c.state() == dem::v1::CAMPAIGN_STATE_RUNNING ? "step:" : "last step:", step_name(c.step())});
   rows.push_back({"rounds:", std::to_string(c.rounds()) + ", " + std::to_string(c.candidates_size()) + " of " +
@@ -404,7 +394,7 @@ int calibrate_command(ServiceClient& client, const CalibrateOptions& o) {
   client.check(client.stub().StartCampaign(context.get(), request, &c));
   const dem::v1::CampaignSpec& spec = c.has_spec() ? c.spec() : o.spec;
   const dem::v1::JobSpec& b = spec.base();
-  std::string text = "campaign " + std::to_string(c.id()) + " (" + campaign_state_name(c.state()) +
+  std::string text = "campaign " + std::to_string(c.id()) + " (" + dem::wire::state_name(c.state()) +
                      ") calibrating against experiment " + spec.experiment() + "\n";
   text += "start: " + model_name(b.sample().spheres_per_element()) + ", ang = " + num(b.sample().angularity()) +
           ", alpha = " + num(b.material().stiffness_ratio()) + ", E_c = " +
@@ -437,7 +427,7 @@ int campaign_list_command(ServiceClient& client, const CampaignListOptions& o) {
   }
   std::vector<std::vector<std::string>> rows = {{"ID", "STATE", "EXPERIMENT", "STEP", "ROUNDS", "BEST", "MESSAGE"}};
   for (const dem::v1::Campaign& c : response.campaigns()) {
-    rows.push_back({std::to_string(c.id()), campaign_state_name(c.state()), c.spec().experiment(), step_name(c.step()),
+    rows.push_back({std::to_string(c.id()), dem::wire::state_name(c.state()), c.spec().experiment(), step_name(c.step()),
                     std::to_string(c.rounds()), c.has_best() ? params_text(c.best()) : "-",
                     c.message().empty() ? "-" : c.message()});
   }
@@ -457,14 +447,14 @@ int campaign_cancel_command(ServiceClient& client, const CampaignCancelOptions& 
   dem::v1::Campaign c;
   auto context = ServiceClient::call_context();
   client.check(client.stub().CancelCampaign(context.get(), request, &c));
-  print("campaign " + std::to_string(c.id()) + ": " + campaign_state_name(c.state()) +
+  print("campaign " + std::to_string(c.id()) + ": " + dem::wire::state_name(c.state()) +
         (c.message().empty() ? "" : " (" + c.message() + ")") + "\n");
   return 0;
 }
 
 std::vector<JobOptions> predict_jobs(const dem::v1::Campaign& c, const PredictOptions& o) {
   if (c.state() != dem::v1::CAMPAIGN_STATE_SUCCEEDED) {
-    throw ServiceError(kExitFailed, "campaign " + std::to_string(c.id()) + " is " + campaign_state_name(c.state()) +
+    throw ServiceError(kExitFailed, "campaign " + std::to_string(c.id()) + " is " + dem::wire::state_name(c.state()) +
                                         ": predict needs a succeeded campaign (its calibrated parameters)");
   }
   if (!c.has_best()) throw ServiceError(kExitFailed, "campaign " + std::to_string(c.id()) + " has no calibrated parameters");

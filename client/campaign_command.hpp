@@ -53,8 +53,6 @@ CalibrateOptions validate_calibrate_flags(const FlagTexts& job, const FlagTexts&
 std::string model_name(int spheres_per_element);
 /// "ang -> phi_c", ... ("unspecified" for an unknown step).
 std::string step_name(dem::v1::CalibrationStep step);
-/// "running", "succeeded", "failed", "cancelled", "unspecified".
-std::string campaign_state_name(dem::v1::CampaignState state);
 /// Parameters in the paper's units: model, ang, alpha, E_c_MPa, phi_mu_deg.
 nlohmann::json parameters_json(const dem::v1::ModelParameters& p);
 /// A macro record: E0_MPa, nu0, phi_peak_deg, phi_c_deg, psi_deg.

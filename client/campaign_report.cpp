@@ -15,7 +15,7 @@
 #include "convert.hpp"
 #include "job_flags.hpp"
 #include "listing.hpp"
-#include "result_json.hpp"
+#include "file_write.hpp"
 #include "svg_plot.hpp"
 
 namespace demctl {
@@ -102,7 +102,7 @@ json calibrated_json(const dem::v1::Campaign& c, const dem::v1::Experiment& e, c
   json j;
   j["campaign"] = {{"id", c.id()},
                    {"name", c.name()},
-                   {"state", campaign_state_name(c.state())},
+                   {"state", dem::wire::state_name(c.state())},
                    {"message", c.message()},
                    {"sweep", c.sweep()},
                    {"rounds", c.rounds()},
@@ -306,7 +306,7 @@ int campaign_report_command(ServiceClient& client, const CampaignReportOptions& 
   }
   const auto written = write_campaign_report(o.out, c, e, samples, have_macro ? &macro : nullptr, o.force);
   for (const fs::path& p : written) std::printf("wrote %s\n", p.c_str());
-  std::printf("campaign %lld: %s%s\n", static_cast<long long>(c.id()), campaign_state_name(c.state()).c_str(),
+  std::printf("campaign %lld: %s%s\n", static_cast<long long>(c.id()), dem::wire::state_name(c.state()),
               c.best_job_id() ? "" : " (no best job yet: curves.csv and curves.svg hold the experiment only)");
   std::fflush(stdout);
   return 0;

@@ -21,7 +21,7 @@
 #include "campaign_command.hpp"
 #include "convert.hpp"
 #include "listing.hpp"
-#include "result_json.hpp"
+#include "file_write.hpp"
 #include "svg_plot.hpp"
 
 namespace demctl {
@@ -387,12 +387,7 @@ void write_plot(const fs::path& out, const std::string& svg, bool png, int width
   const int fd = ::mkstemp(tmp.data());
   if (fd < 0)
     throw std::runtime_error("cannot create a file in " + dir.string() + ": " + std::generic_category().message(errno));
-  struct Remove {
-    std::string path;
-    ~Remove() {
-      if (!path.empty()) ::unlink(path.c_str());
-    }
-  } remove{tmp};
+  RemoveOnExit remove{tmp};
   try {
     if (!png) write_all(fd, svg, tmp);
     if (::fchmod(fd, 0644) != 0) throw std::runtime_error("cannot write " + tmp + ": " + std::generic_category().message(errno));

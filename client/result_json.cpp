@@ -9,6 +9,7 @@
 #include <stdexcept>
 
 #include "dem/job_report.hpp"
+#include "file_write.hpp"
 
 namespace demctl {
 
@@ -23,18 +24,6 @@ nlohmann::json run_result_json(const RunOptions& o, const dem::JobOutcome& outco
     dem::add_units(j);  // the units of the snapshot fields too
   }
   return j;
-}
-
-void write_all(int fd, const std::string& text, const std::string& path) {
-  std::size_t done = 0;
-  while (done < text.size()) {
-    const ssize_t n = ::write(fd, text.data() + done, text.size() - done);
-    if (n < 0) {
-      if (errno == EINTR) continue;
-      throw std::runtime_error("cannot write " + path + ": " + std::strerror(errno));
-    }
-    done += static_cast<std::size_t>(n);
-  }
 }
 
 void write_file_atomically(const std::filesystem::path& dir, const std::string& name, const std::string& text) {

@@ -17,6 +17,8 @@
 #include <stdexcept>
 #include <system_error>
 
+#include "file_write.hpp"
+
 namespace demctl::svg {
 
 namespace {
@@ -83,23 +85,6 @@ std::string tick_label(double value, double step) {
   if (std::abs(value) < step * 1e-9) value = 0.0;
   std::snprintf(buf, sizeof buf, "%.*f", decimals, value);
   return buf;
-}
-
-std::string xml_escape(const std::string& text) {
-  std::string out;
-  for (char c : text) {
-    switch (c) {
-      case '&': out += "&amp;"; break;
-      case '<': out += "&lt;"; break;
-      case '>': out += "&gt;"; break;
-      case '"': out += "&quot;"; break;
-      case '\'': out += "&apos;"; break;
-      default:
-        if (static_cast<unsigned char>(c) < 0x20 && c != '\t' && c != '\n') break;
-        out += c;
-    }
-  }
-  return out;
 }
 
 std::string render_svg(const std::vector<Panel>& panels, int width, int height) {
@@ -252,40 +237,23 @@ std::optional<std::filesystem::path> find_program(const std::string& name) {
   }
 }
 
-namespace {
-
-/// A temporary file removed by the destructor.
-struct TempFile {
-  std::string path;
-  ~TempFile() {
-    if (!path.empty()) ::unlink(path.c_str());
-  }
-};
-
-}  // namespace
-
 void svg_to_png(const std::string& svg, const std::filesystem::path& png, int width, int height,
                 const std::filesystem::path& rsvg, double timeout_s) {
   const auto sys = [](const std::string& what) {
     return std::runtime_error(what + ": " + std::generic_category().message(errno));
   };
   const std::filesystem::path dir = png.has_parent_path() ? png.parent_path() : std::filesystem::path(".");
-  TempFile in;
+  RemoveOnExit in;
   {
     std::string tmpl = (dir / ".demctl-plot.XXXXXX.svg").string();
     const int fd = ::mkstemps(tmpl.data(), 4);
     if (fd < 0) throw sys("cannot create a temporary file in " + dir.string());
     in.path = tmpl;
-    std::size_t done = 0;
-    while (done < svg.size()) {
-      const ssize_t n = ::write(fd, svg.data() + done, svg.size() - done);
-      if (n < 0 && errno == EINTR) continue;
-      if (n < 0) {
-        const std::runtime_error e = sys("cannot write " + tmpl);
-        ::close(fd);
-        throw e;
-      }
-      done += static_cast<std::size_t>(n);
+    try {
+      write_all(fd, svg, tmpl);
+    } catch (...) {
+      ::close(fd);
+      throw;
     }
     if (::close(fd) != 0) throw sys("cannot write " + tmpl);
   }

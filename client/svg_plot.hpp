@@ -8,6 +8,8 @@
 #include <string>
 #include <vector>
 
+#include "dem/xml_text.hpp"
+
 namespace demctl::svg {
 
 struct Style {
@@ -49,8 +51,8 @@ Axis nice_axis(double min, double max, int target = 5, double margin = 0.03);
 /// A tick label: the value with as many decimals as `step` needs ("0.25", "-10", "1e+06").
 std::string tick_label(double value, double step);
 
-/// "&", "<", ">", '"', "'" escaped; other control characters dropped.
-std::string xml_escape(const std::string& text);
+/// "&", "<", ">", '"', "'" escaped; other control characters dropped (dem/xml_text.hpp).
+using dem::xml_escape;
 
 /// The whole SVG document (width x height px), the panels left to right. Each series' polylines
 /// carry class="series" and data-series="K" (K its index in the panel, from 0); the legend entries

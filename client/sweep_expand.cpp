@@ -6,10 +6,17 @@ namespace demctl {
 
 namespace {
 
-// --cycles and --snapshots: their commas separate the items of one job's list, used by every job.
-bool is_list_flag(const std::string& name) {
-  return name != "--cycles" && name != "--snapshots" && name != "--packing";
+/// For a flag whose commas separate the items of one job's list (used by every job of the sweep):
+/// what a sweep allows for it; nullptr for any other flag.
+const char* one_list_for_every_job(const std::string& name) {
+  if (name == "--cycles")
+    return "one cycle list AT[:FRACTION],... used by every job of the sweep (cycles cannot be swept; commas separate "
+           "the cycles of one job)";
+  if (name == "--snapshots") return "one strain list used by every job of the sweep (snapshots cannot be swept)";
+  return nullptr;
 }
+
+bool is_list_flag(const std::string& name) { return name != "--packing" && !one_list_for_every_job(name); }
 
 std::vector<std::string> split(const std::string& text) {
   std::vector<std::string> items;
@@ -26,15 +33,8 @@ std::vector<std::pair<std::string, std::vector<std::string>>> lists(const FlagTe
   for (const std::string& name : flags.given) {
     const std::string& text = flags.text.at(name);
     if (!is_list_flag(name)) {
-      if (name == "--snapshots" && text.find(';') != std::string::npos) {
-        throw UsageError("--snapshots = " + text +
-                         ": allowed one strain list used by every job of the sweep (snapshots cannot be swept)");
-      }
-      if (name == "--cycles" && text.find(';') != std::string::npos) {
-        throw UsageError("--cycles = " + text +
-                         ": allowed one cycle list AT[:FRACTION],... used by every job of the sweep (cycles "
-                         "cannot be swept; commas separate the cycles of one job)");
-      }
+      if (const char* allowed = one_list_for_every_job(name); allowed && text.find(';') != std::string::npos)
+        throw UsageError(name + " = " + text + ": allowed " + allowed);
       continue;
     }
     out.emplace_back(name, split(text));

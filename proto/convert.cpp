@@ -37,6 +37,16 @@ const char* state_name(v1::JobState state) {
   }
 }
 
+const char* state_name(v1::CampaignState state) {
+  switch (state) {
+    case v1::CAMPAIGN_STATE_RUNNING: return "running";
+    case v1::CAMPAIGN_STATE_SUCCEEDED: return "succeeded";
+    case v1::CAMPAIGN_STATE_FAILED: return "failed";
+    case v1::CAMPAIGN_STATE_CANCELLED: return "cancelled";
+    default: return "unspecified";
+  }
+}
+
 v1::PorosityBounds to_proto(const PorosityBounds& b) {
   v1::PorosityBounds w;
   w.set_n_min(b.n_min);

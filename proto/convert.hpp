@@ -50,7 +50,9 @@ v1::JobKind to_proto(JobKind kind);
 /// Throws std::invalid_argument for JOB_KIND_UNSPECIFIED or an unknown value.
 JobKind from_proto(v1::JobKind kind);
 
-/// "queued", "running", ... for listings.
+/// "queued", "running", ... for listings (and /metrics labels).
 const char* state_name(v1::JobState state);
+/// "running", "succeeded", "failed", "cancelled" for listings (and /metrics labels).
+const char* state_name(v1::CampaignState state);
 
 }  // namespace dem::wire

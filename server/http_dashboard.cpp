@@ -183,8 +183,10 @@ void Dashboard::routes() {
   // Every API route: the role of the RPC it stands for, then the handler's JSON; what the handler
   // throws becomes the status it means.
   const auto api = [this, &http](const std::string& pattern, const char* method,
-                                 std::function<std::string(const httplib::Request&)> handler) {
-    http.Get(pattern, [this, method, handler = std::move(handler)](const httplib::Request& req, httplib::Response& res) {
+                                 std::function<std::string(const httplib::Request&)> handler,
+                                 const char* content_type = "application/json") {
+    http.Get(pattern, [this, method, content_type, handler = std::move(handler)](const httplib::Request& req,
+                                                                                 httplib::Response& res) {
       if (auth_ != nullptr && !auth_->open()) {
         const bool has = req.has_header("Authorization");
         const std::string value = has ? req.get_header_value("Authorization") : std::string();
@@ -200,12 +202,7 @@ void Dashboard::routes() {
         }
       }
       try {
-        const std::string body = handler(req);
-        if (req.path == "/metrics") {
-          reply(res, 200, body, "text/plain; version=0.0.4; charset=utf-8");
-        } else {
-          reply(res, 200, body);
-        }
+        reply(res, 200, handler(req), content_type);
       } catch (const HttpError& e) {
         reply(res, e.status, error_json(e.message));
       } catch (const RequestError& e) {
@@ -256,7 +253,10 @@ void Dashboard::routes() {
   });
   // Metrics are read access: what ListJobs shows, counted (Prometheus sends the token with
   // `authorization: {credentials: ...}` in its scrape config).
-  api("/metrics", "/dem.v1.JobService/ListJobs", [this](const httplib::Request&) { return prometheus_text(metrics_()); });
+  api(
+      "/metrics", "/dem.v1.JobService/ListJobs",
+      [this](const httplib::Request&) { return prometheus_text(metrics_()); },
+      "text/plain; version=0.0.4; charset=utf-8");
 
   http.set_error_handler([](const httplib::Request& req, httplib::Response& res) {
     if (!res.body.empty()) return;  // a handler's own error

@@ -1,16 +1,11 @@
 #include "metrics.hpp"
 
-#include <cctype>
 #include <cstdio>
+
+#include "convert.hpp"
 
 namespace dem::server {
 namespace {
-
-std::string lower_without_prefix(const std::string& name, const std::string& prefix) {
-  std::string s = name.rfind(prefix, 0) == 0 ? name.substr(prefix.size()) : name;
-  for (char& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
-  return s;
-}
 
 /// A sample value: integers as integers, others with 15 significant digits.
 std::string value_text(double v) {
@@ -41,12 +36,6 @@ void line(std::string& out, const std::string& name, const std::string& labels, 
 
 }  // namespace
 
-std::string job_state_label(v1::JobState state) { return lower_without_prefix(v1::JobState_Name(state), "JOB_STATE_"); }
-
-std::string campaign_state_label(v1::CampaignState state) {
-  return lower_without_prefix(v1::CampaignState_Name(state), "CAMPAIGN_STATE_");
-}
-
 std::string prometheus_label_value(const std::string& value) {
   std::string out;
   for (char c : value) {
@@ -62,7 +51,7 @@ std::string prometheus_text(const MetricsSnapshot& m) {
   std::string out;
   header(out, "dem_jobs", "gauge", "Jobs in each state.");
   for (const auto& [state, n] : m.jobs)
-    line(out, "dem_jobs", "state=\"" + job_state_label(state) + "\"", static_cast<double>(n));
+    line(out, "dem_jobs", std::string("state=\"") + dem::wire::state_name(state) + "\"", static_cast<double>(n));
   const auto count = [&m](v1::JobState s) {
     const auto it = m.jobs.find(s);
     return it == m.jobs.end() ? 0.0 : static_cast<double>(it->second);
@@ -73,7 +62,7 @@ std::string prometheus_text(const MetricsSnapshot& m) {
   line(out, "dem_queue_waiting", "", count(v1::JOB_STATE_WAITING));
   header(out, "dem_campaigns", "gauge", "Calibration campaigns in each state.");
   for (const auto& [state, n] : m.campaigns)
-    line(out, "dem_campaigns", "state=\"" + campaign_state_label(state) + "\"", static_cast<double>(n));
+    line(out, "dem_campaigns", std::string("state=\"") + dem::wire::state_name(state) + "\"", static_cast<double>(n));
   header(out, "dem_worker_sphere_steps_per_second", "gauge",
          "Sphere-steps per second of each worker that reported in the last minute (steps between its reports x "
          "spheres of its job / time between).");

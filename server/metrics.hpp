@@ -20,10 +20,7 @@ struct MetricsSnapshot {
   double start_time_seconds = 0;  ///< Unix time the server started
 };
 
-/// "queued" for JOB_STATE_QUEUED: the enum name without its prefix, lower case.
-std::string job_state_label(v1::JobState state);
-std::string campaign_state_label(v1::CampaignState state);
-
+/// State labels are dem::wire::state_name's ("queued", "running", ...).
 /// The snapshot in the Prometheus text format, each metric with # HELP and # TYPE:
 ///   dem_jobs{state}                       gauge   jobs per state (every state, 0 included)
 ///   dem_queue_depth                       gauge   QUEUED jobs (waiting for a worker)

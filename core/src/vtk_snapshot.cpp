@@ -7,6 +7,8 @@
 #include <stdexcept>
 
 #include "dem/contact_law.hpp"
+#include "dem/xml_text.hpp"
+#include "validate.hpp"
 
 namespace dem {
 
@@ -71,36 +73,12 @@ const char* const kFooter =
     "  </PolyData>\n"
     "</VTKFile>\n";
 
-// Shortest text that reads back as the same double is not needed here: %.10g is exact for the
-// strains users type (in %, a few digits) and keeps the .pvd readable.
-std::string short_number(double v) {
-  char buf[32];
-  std::snprintf(buf, sizeof buf, "%.10g", v);
-  return buf;
-}
-
 std::string numbered(const char* stem, int index) {
   if (index < 0 || index > 9999)
     throw std::invalid_argument("snapshot index = " + std::to_string(index) + ": allowed [0, 9999]");
   char buf[40];
   std::snprintf(buf, sizeof buf, "%s_%04d.vtp", stem, index);
   return buf;
-}
-
-// XML attribute value: file names come from particles_file_name()/walls_file_name(), but a caller
-// may pass others.
-std::string xml_escape(const std::string& s) {
-  std::string out;
-  for (char c : s) {
-    switch (c) {
-      case '&': out += "&amp;"; break;
-      case '<': out += "&lt;"; break;
-      case '>': out += "&gt;"; break;
-      case '"': out += "&quot;"; break;
-      default: out += c;
-    }
-  }
-  return out;
 }
 
 /// The end of a Piece: its Points and one cell block (`cells`: "Verts" or "Polys").
@@ -256,7 +234,7 @@ std::string snapshots_pvd(const std::vector<PvdEntry>& entries) {
       "<VTKFile type=\"Collection\" version=\"0.1\" byte_order=\"LittleEndian\">\n"
       "  <Collection>\n";
   for (const PvdEntry& e : entries) {
-    const std::string t = short_number(e.strain_percent);
+    const std::string t = detail::format_value(e.strain_percent);  // %.10g: the strains users type
     out += "    <DataSet timestep=\"" + t + "\" group=\"\" part=\"0\" file=\"" + xml_escape(e.particles_file) +
            "\"/>\n";
     out += "    <DataSet timestep=\"" + t + "\" group=\"\" part=\"1\" file=\"" + xml_escape(e.walls_file) + "\"/>\n";
