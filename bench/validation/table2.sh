@@ -10,13 +10,16 @@
 # With several sizes (--elements 1000,2000,4000,8000) it also fits n = n_inf + c N^(-1/3) (a loose
 # layer along the walls whose volume share falls as the box side, ~N^(1/3), grows) and prints n_inf,
 # the porosity of a sample without walls.
+# sigma0 defaults to 100 kPa (demctl's own default is 1 kPa): the frictionless stage's stabilisation
+# takes more time steps the lower sigma0 (README section 6, "Table 2 porosity bounds"): 8,000 3R
+# elements at 100 kPa ~20 min on one thread, at 30 kPa ~45 min, at 10 kPa not yet stable after 90 min.
 #
 # Usage: bench/validation/table2.sh [--elements N[,N...]] [--threads T] [--sigma0 KPA] [--growth-rate G]
 #        [--seed S] [--cases 2r,3r] [--parallel] [--build DIR] [--out DIR]
 set -euo pipefail
 here=$(cd "$(dirname "$0")" && pwd)
 root=$(cd "$here/../.." && pwd)
-elements=8000 threads=1 sigma0=10 growth=2e-5 seed=1 cases=2r,3r parallel=0
+elements=8000 threads=1 sigma0=100 growth=2e-5 seed=1 cases=2r,3r parallel=0
 build=$root/build out=$root/build/table2
 while [[ $# -gt 0 ]]; do
   case $1 in
