@@ -1,10 +1,15 @@
 include(GoogleTest)
 
-# One executable per area of the engine; every TEST becomes its own CTest case.
+# One executable per area of the engine; every TEST becomes its own CTest case, bounded by TIMEOUT
+# seconds (default 600).
 function(dem_add_test name)
-  add_executable(${name} ${ARGN})
+  cmake_parse_arguments(ARG "" "TIMEOUT" "" ${ARGN})
+  if(NOT ARG_TIMEOUT)
+    set(ARG_TIMEOUT 600)
+  endif()
+  add_executable(${name} ${ARG_UNPARSED_ARGUMENTS})
   target_link_libraries(${name} PRIVATE demcore GTest::gtest GTest::gtest_main)
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT ${ARG_TIMEOUT})
 endfunction()
 
 dem_add_test(test_element_template test_element_template.cpp)
@@ -102,7 +107,9 @@ dem_add_test(test_checkpoint test_checkpoint.cpp)
 # Issue 7: experimental curves (CSV import, units, signs, macro parameters) and the calibration
 # planner (the paper's four-step search, against analytic models and, small, against the DEM itself).
 dem_add_test(test_experiment_csv test_experiment_csv.cpp)
-dem_add_test(test_calibration test_calibration.cpp)
+# CalibrationDem's synthetic calibration runs DEM triaxial tests: 335-452 s on the 2-core VM under
+# ctest -j2, and over 600 s when the machine is also busy; 1200 s bounds it with room for that.
+dem_add_test(test_calibration test_calibration.cpp TIMEOUT 1200)
 
 # demctl's calibration pieces in-process (issue 7): the SVG plot writer, the campaign report files,
 # calibrate's flags and predict's jobs (no server).
