@@ -16,9 +16,10 @@ set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 # No FMA contraction, so that builds with and without -march=native agree (seen on the reference
 # packings: equal contact counts and wall stresses after 300 steps).
 add_compile_options(-Wall -Wextra -Wpedantic -fno-math-errno -ffp-contract=off)
-# Vector width of the build machine (AVX2/AVX-512 gathers for the pair loop). Turn off for binaries
-# that must run on older CPUs than the one that builds them (e.g. a container image).
-option(DEM_NATIVE "Optimise for the building machine's CPU (-march=native)" ON)
+# The contact-law loop is built for every x86-64 level and picked at run time (core/CMakeLists.txt,
+# dem/simd_target.hpp), so the default build is one portable binary. DEM_NATIVE=ON also builds the
+# rest for the build machine's CPU: such binaries may die with SIGILL on an older CPU.
+option(DEM_NATIVE "Build everything but the dispatched loop for the building machine's CPU (-march=native)" OFF)
 if(DEM_NATIVE)
   add_compile_options(-march=native)
 endif()

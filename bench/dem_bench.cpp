@@ -4,7 +4,8 @@
 //   dem-bench --packing ../shared/bench/clu24k.txt --threads 2 --steps 1000
 //
 // wall_s is the median of --repeat timed blocks of --steps steps; phase_s is the mean time per block
-// in each phase of a step (so it sums to about wall_s, not exactly).
+// in each phase of a step (so it sums to about wall_s, not exactly); simd is the instruction set the
+// contact-law loop ran with (DEM_SIMD=NAME chooses it, dem/simd_target.hpp).
 //
 // Generated cases are compacted by servo walls to ~100 kPa at low friction (as the reference packings
 // were), then timed with walls still, friction 30 deg, damping 0.2, E_c 600 MPa, alpha 0.1, rho 2650.
@@ -20,6 +21,7 @@
 
 #include "dem/packing_io.hpp"
 #include "dem/random.hpp"
+#include "dem/simd_target.hpp"
 #include "dem/simulation.hpp"
 
 namespace {
@@ -127,12 +129,12 @@ int main(int argc, char** argv) {
   const double phase_scale = 1.0 / repeat;  // phase times per block
 
   std::printf(
-      "{\"case\":\"%s\",\"elements\":%d,\"spheres\":%d,\"contacts\":%d,\"wall_contacts\":%d,\"threads\":%d,"
+      "{\"case\":\"%s\",\"simd\":\"%s\",\"elements\":%d,\"spheres\":%d,\"contacts\":%d,\"wall_contacts\":%d,\"threads\":%d,"
       "\"steps\":%d,\"wall_s\":%.4f,\"sphere_steps_per_s\":%.4g,\"peak_rss_mb\":%.1f,\"dt\":%.4e,"
       "\"pairs_listed\":%d,\"list_builds\":%ld,\"contacts_start\":%d,\"coordination\":%.3f,"
       "\"mean_wall_stress_pa\":%.1f,\"porosity\":%.4f,\"prepare_s\":%.1f,"
       "\"phase_s\":{\"neighbor_build\":%.4f,\"pair_forces\":%.4f,\"elements\":%.4f,\"walls\":%.4f}}\n",
-      label.c_str(), sim.element_count(), sim.sphere_count(), sim.sphere_contact_count(), sim.wall_contact_count(),
+      label.c_str(), dem::simd::name(dem::simd::active()), sim.element_count(), sim.sphere_count(), sim.sphere_contact_count(), sim.wall_contact_count(),
       threads, steps, wall_s, static_cast<double>(sim.sphere_count()) * steps / wall_s, peak_rss_mb(),
       sim.time_step(), sim.neighbor_list().pair_count(), sim.neighbor_list().build_count() - builds0,
       contacts_start, sim.coordination_number(), sim.walls().mean_stress(), sim.porosity(), prep_s,

@@ -8,9 +8,9 @@
 #include <cstdlib>
 #include <fstream>
 #include <sstream>
-#include <thread>
 
 #include "dem/element_template.hpp"
+#include "dem/thread_team.hpp"
 
 namespace demctl {
 
@@ -178,7 +178,7 @@ std::string one_line(std::string s) {
   return r;
 }
 
-int default_threads() { return std::max(1u, std::min<unsigned>(std::thread::hardware_concurrency(), kMaxThreads)); }
+int default_threads() { return std::clamp(dem::available_cpus(), 1, static_cast<int>(kMaxThreads)); }
 
 void JobFlagSet::add(CLI::App* app, const std::string& name, const std::string& default_text, const std::string& help) {
   Flag& flag = flags_[name];

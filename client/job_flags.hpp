@@ -70,7 +70,7 @@ class JobFlagSet {
 /// ("run triaxial").
 JobOptions validate_job_flags(dem::JobKind kind, const FlagTexts& flags, const std::string& where);
 
-/// Number of OpenMP threads used when --threads is not given (hardware concurrency, at least 1).
+/// Threads used when --threads is not given: the CPUs this process may use (dem::available_cpus).
 int default_threads();
 
 /// The one-line message of a rejected flag: "FLAG = VALUE: allowed RANGE".

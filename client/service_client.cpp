@@ -6,12 +6,12 @@ namespace demctl {
 
 namespace {
 
-/// Waits for the channel to be READY until `deadline`; false when it is not, or when a connection
-/// attempt has failed (TRANSIENT_FAILURE) and `fail_fast`.
-bool wait_ready(grpc::Channel& channel, std::chrono::system_clock::time_point deadline, bool fail_fast) {
+/// Waits for the channel to be READY until `deadline`; false when it is not. A failed attempt
+/// (TRANSIENT_FAILURE) is retried by gRPC after its backoff (100 ms growing to 1 s), so one refused or
+/// slow handshake on a loaded machine does not end the command.
+bool wait_ready(grpc::Channel& channel, std::chrono::system_clock::time_point deadline) {
   grpc_connectivity_state state = channel.GetState(true);
   while (state != GRPC_CHANNEL_READY) {
-    if (fail_fast && state == GRPC_CHANNEL_TRANSIENT_FAILURE) return false;
     if (state == GRPC_CHANNEL_IDLE) channel.GetState(true);  // start (again) to connect
     if (!channel.WaitForStateChange(state, deadline)) return false;
     state = channel.GetState(true);
@@ -26,19 +26,29 @@ ServiceClient::ServiceClient(std::string address, const ChannelSecurity& securit
   // A watcher waits for a restarted server at most 1 s between attempts.
   channel_ = dem::wire::make_service_channel(address_, security, 1000);
   stub_ = dem::v1::JobService::NewStub(channel_);
-  if (!wait_ready(*channel_, std::chrono::system_clock::now() + kConnectTimeout, true)) {
-    const bool failed = channel_->GetState(false) == GRPC_CHANNEL_TRANSIENT_FAILURE;
-    throw ServiceError(kExitUnreachable,
-                       unreachable(failed ? std::string(tls_ ? "connection failed; TLS: does --tls-ca hold the CA of "
-                                                                "the server's certificate, does it need --tls-cert?"
-                                                              : "connection failed; if the server uses TLS: --tls-ca FILE")
-                                          : "no connection within " +
-                                                                      std::to_string(kConnectTimeout.count()) + " s"));
-  }
+  if (wait_ready(*channel_, std::chrono::system_clock::now() + kConnectTimeout)) return;
+  // gRPC keeps the reason of the last failed attempt for calls: a fail-fast call on the unconnected
+  // channel returns it ("Connection refused", "Handshake failed", ...). Should the channel connect
+  // meanwhile, the server answers this (unknown) job and the client goes on.
+  auto context = std::make_unique<grpc::ClientContext>();
+  context->set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(1));
+  dem::v1::GetJobRequest probe;
+  dem::v1::Job ignored;
+  const grpc::Status status = stub_->GetJob(context.get(), probe, &ignored);
+  if (status.error_code() != grpc::StatusCode::UNAVAILABLE &&
+      status.error_code() != grpc::StatusCode::DEADLINE_EXCEEDED)
+    return;
+  const bool failed = channel_->GetState(false) == GRPC_CHANNEL_TRANSIENT_FAILURE;
+  std::string why = failed ? "connection failed" : "no connection within " + std::to_string(kConnectTimeout.count()) + " s";
+  if (!status.error_message().empty() && status.error_code() == grpc::StatusCode::UNAVAILABLE)
+    why += ": " + one_line(status.error_message());
+  if (failed) why += tls_ ? "; TLS: does --tls-ca hold the CA of the server's certificate, does it need --tls-cert?"
+                          : "; if the server uses TLS: --tls-ca FILE";
+  throw ServiceError(kExitUnreachable, unreachable(why));
 }
 
 bool ServiceClient::reconnect(std::chrono::milliseconds timeout) {
-  return wait_ready(*channel_, std::chrono::system_clock::now() + timeout, false);
+  return wait_ready(*channel_, std::chrono::system_clock::now() + timeout);
 }
 
 std::unique_ptr<grpc::ClientContext> ServiceClient::call_context() {

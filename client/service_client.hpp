@@ -40,8 +40,8 @@ class ServiceClient {
   static constexpr std::chrono::seconds kCallTimeout{60};
 
   /// Connects to `address` (HOST:PORT) with `security` (TLS, and the token on every call); throws
-  /// ServiceError(3) when no connection is made within kConnectTimeout (or as soon as the connection
-  /// attempt fails, e.g. a TLS handshake).
+  /// ServiceError(3) when no connection is made within kConnectTimeout; failed attempts (refused, a
+  /// TLS handshake) are retried until then, and the error says why the last one failed.
   explicit ServiceClient(std::string address, const ChannelSecurity& security = {});
 
   const std::string& address() const { return address_; }

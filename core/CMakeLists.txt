@@ -10,13 +10,42 @@ add_library(demcore
   src/packing_io.cpp
   src/placement.cpp
   src/sample_preparation.cpp
+  src/simd_target.cpp
   src/simulation.cpp
+  src/thread_team.cpp
   src/triaxial_test.cpp
   src/triaxial_analysis.cpp
   src/vtk_snapshot.cpp
   src/walls.cpp
 )
 target_include_directories(demcore PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+
+# The contact-law loop once per instruction-set level (src/pair_kernel.hpp, dem/simd_target.hpp),
+# picked at run time: the rest is built for the baseline (or the build machine with DEM_NATIVE), this
+# loop for each x86-64 level, so one binary runs on every x86-64 CPU at its best vector width. The
+# target's -march comes after the directory's and wins. scalar: no vectorisation at all.
+set(DEM_KERNEL_TARGETS scalar)
+set(DEM_KERNEL_FLAGS_scalar -fno-tree-vectorize -Wno-unknown-pragmas)
+if(CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64")
+  list(APPEND DEM_KERNEL_TARGETS sse2 sse4 avx2 avx512)
+  # Exactly the features that simd_target.cpp checks on the CPU before it uses a target.
+  set(x86_sse4 -msse4.2 -mssse3 -mpopcnt)
+  set(x86_avx2 ${x86_sse4} -mavx2 -mfma -mbmi -mbmi2)
+  set(x86_avx512 ${x86_avx2} -mavx512f -mavx512bw -mavx512dq -mavx512vl -mavx512cd)
+  list(APPEND DEM_KERNEL_FLAGS_scalar -march=x86-64)
+  set(DEM_KERNEL_FLAGS_sse2 -march=x86-64 -fopenmp-simd)
+  set(DEM_KERNEL_FLAGS_sse4 -march=x86-64 ${x86_sse4} -fopenmp-simd)
+  set(DEM_KERNEL_FLAGS_avx2 -march=x86-64 ${x86_avx2} -fopenmp-simd)
+  set(DEM_KERNEL_FLAGS_avx512 -march=x86-64 ${x86_avx512} -fopenmp-simd)
+endif()
+foreach(target IN LISTS DEM_KERNEL_TARGETS)
+  add_library(demkernel_${target} OBJECT src/pair_kernel.cpp)
+  target_include_directories(demkernel_${target} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/include)
+  target_link_libraries(demkernel_${target} PRIVATE Eigen3::Eigen)
+  target_compile_definitions(demkernel_${target} PRIVATE DEM_KERNEL_TARGET=${target})
+  target_compile_options(demkernel_${target} PRIVATE ${DEM_KERNEL_FLAGS_${target}})
+  target_sources(demcore PRIVATE $<TARGET_OBJECTS:demkernel_${target}>)
+endforeach()
 target_link_libraries(demcore PUBLIC Eigen3::Eigen OpenMP::OpenMP_CXX)
 target_compile_definitions(demcore PUBLIC DEM_VERSION="${PROJECT_VERSION}")
 

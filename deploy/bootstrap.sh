@@ -28,8 +28,10 @@ PACKAGES=(
   # the dashboard's browser test (headless Chromium driven over the DevTools protocol) and
   # demctl plot --out FIG.png (rsvg-convert), with a font for their text
   chromium python3-websocket librsvg2-bin fonts-dejavu-core
-  # tests/test_vtk_snapshot: VTK's own XML reader checks the ParaView snapshot files (/usr/bin/python3)
-  python3-vtk9
+  # tests/test_vtk_snapshot: VTK's own XML reader checks the ParaView snapshot files (/usr/bin/python3);
+  # its arrays are read with vtkmodules.util.numpy_support, which needs numpy (python3-vtk9 only
+  # suggests it)
+  python3-vtk9 python3-numpy
 )
 
 SUDO=""

@@ -8,6 +8,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <filesystem>
 #include <fstream>
@@ -39,6 +40,27 @@ inline bool poll_until(const std::function<bool()>& done, std::chrono::duration<
     if (Clock::now() >= deadline) return false;
     std::this_thread::sleep_for(std::chrono::milliseconds(50));
   }
+}
+
+/// The stderr logs (every *.err file) of the processes a failed test started in `folder`, newest
+/// last, each cut to its last `max_bytes`: what the server and the workers said, printed with the
+/// failure so that a lost server or a worker's refusal can be read from the CI log.
+inline std::string logs_of(const std::filesystem::path& folder, std::size_t max_bytes = 6000) {
+  std::vector<std::filesystem::path> files;
+  std::error_code ec;
+  for (const auto& entry : std::filesystem::directory_iterator(folder, ec))
+    if (entry.path().filename().string().find(".err") != std::string::npos) files.push_back(entry.path());
+  std::sort(files.begin(), files.end(), [](const auto& a, const auto& b) {
+    std::error_code e;
+    return std::filesystem::last_write_time(a, e) < std::filesystem::last_write_time(b, e);
+  });
+  std::string out;
+  for (const auto& f : files) {
+    std::string text = read_text(f);
+    if (text.size() > max_bytes) text = "[...]" + text.substr(text.size() - max_bytes);
+    out += "---- " + f.filename().string() + " ----\n" + text + (text.empty() || text.back() == '\n' ? "" : "\n");
+  }
+  return out;
 }
 
 class Process {

@@ -14,6 +14,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <functional>
+#include <iostream>
 #include <nlohmann/json.hpp>
 #include <stdexcept>
 #include <string>
@@ -98,6 +99,7 @@ class ServiceTest : public ::testing::Test {
     db_ = root_ / "dem.db";
   }
   void TearDown() override {
+    if (HasFailure()) std::cerr << "logs of the test's processes:\n" << test_support::logs_of(root_);
     watchers_.clear();
     workers_.clear();
     server_ = Process();

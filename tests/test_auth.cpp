@@ -14,6 +14,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <iostream>
 #include <map>
 #include <set>
 #include <string>
@@ -230,6 +231,7 @@ class AuthProcessTest : public ::testing::Test {
     }
   }
   void TearDown() override {
+    if (HasFailure()) std::cerr << "logs of the test's processes:\n" << test_support::logs_of(root_);
     server_ = Process();
     std::error_code ec;
     fs::remove_all(root_, ec);

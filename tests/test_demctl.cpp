@@ -20,6 +20,7 @@
 #include "process_support.hpp"
 #include "progress.hpp"
 #include "dem/job_report.hpp"
+#include "dem/simd_target.hpp"
 #include "result_json.hpp"
 
 namespace fs = std::filesystem;
@@ -34,13 +35,14 @@ struct RunResult {
 
 /// Runs demctl with `args` in folder `cwd`, killing it after `timeout_s` seconds. Its output goes to
 /// files beside `cwd` (not in it: the tests check that `cwd` stays empty).
-RunResult run_demctl(const std::vector<std::string>& args, const fs::path& cwd, double timeout_s = 60.0) {
+RunResult run_demctl(const std::vector<std::string>& args, const fs::path& cwd, double timeout_s = 60.0,
+                     const std::vector<std::string>& env = {}) {
   const fs::path out = cwd.parent_path() / ".demctl.out", err = cwd.parent_path() / ".demctl.err";
   fs::remove(out);
   fs::remove(err);
   std::vector<std::string> argv = {DEMCTL_PATH};
   argv.insert(argv.end(), args.begin(), args.end());
-  test_support::Process p(argv, out, err, {}, cwd);
+  test_support::Process p(argv, out, err, env, cwd);
   RunResult r;
   const std::optional<int> code = p.wait_for(std::chrono::duration<double>(timeout_s));
   r.timed_out = !code.has_value();
@@ -341,6 +343,43 @@ TEST_F(DemctlTest, PorosityBoundsEndToEndWritesResultJson) {
 // A small triaxial run with given bounds (no REFD bounds run): 100 1R elements, soft contacts, to
 // 0.5% axial strain. samples.csv has the header and a row per sample; result.json the macro
 // parameters; the same seed with 1 or 2 threads gives the same samples.csv, byte for byte.
+// One binary, every instruction set this CPU has (DEM_SIMD restricts the process to one, down to
+// scalar): a whole job (preparation and shear of 2R elements, 2 threads) gives the same samples.csv
+// byte for byte, so a job resumed from a checkpoint on another CPU continues identically.
+TEST_F(DemctlTest, TriaxialSamplesAreBitIdenticalOnEverySimdTarget) {
+  const std::vector<std::string> job = {"run",        "triaxial", "--model",       "2R",   "--ang",          "0.5",
+                                        "--elements", "80",       "--ec",          "10",   "--phi",          "30",
+                                        "--growth-rate", "1e-3",  "--rd",          "50",   "--sigma3",       "20",
+                                        "--n-min",    "0.40",     "--n-max",       "0.50", "--final-strain", "0.3",
+                                        "--inertial-number", "5e-3", "--threads",  "2"};
+  const auto slurp = [](const fs::path& p) {
+    std::ifstream in(p);
+    return std::string(std::istreambuf_iterator<char>(in), {});
+  };
+  std::string reference;
+  for (dem::simd::Target t : dem::simd::supported()) {
+    const std::string name = dem::simd::name(t);
+    const fs::path out = root_ / name;
+    const RunResult r = run_demctl(cat(job, {"--out", out.string()}), work_, 300.0, {"DEM_SIMD=" + name});
+    ASSERT_FALSE(r.timed_out) << name;
+    ASSERT_EQ(r.exit_code, 0) << name << ": " << r.err;
+    EXPECT_EQ(r.err.find("DEM_SIMD"), std::string::npos) << name << " was not taken: " << r.err;
+    const std::string csv = slurp(out / "samples.csv");
+    ASSERT_GT(lines(csv), 3) << name;
+    if (reference.empty()) {
+      reference = csv;
+    } else {
+      EXPECT_EQ(csv, reference) << name << ": samples.csv differs from scalar's";
+    }
+  }
+  // A target this CPU cannot run, or an unknown name, is reported and the best one is used.
+  const fs::path other = root_ / "unknown";
+  const RunResult r = run_demctl(cat(job, {"--out", other.string()}), work_, 300.0, {"DEM_SIMD=neon"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.err.find("DEM_SIMD = neon: allowed scalar, sse2, sse4, avx2, avx512"), std::string::npos) << r.err;
+  EXPECT_EQ(slurp(other / "samples.csv"), reference);
+}
+
 TEST_F(DemctlTest, TriaxialEndToEndWritesSamplesAndResultAndIsReproducible) {
   const std::vector<std::string> job = {"run",       "triaxial", "--model",        "1R",   "--ang",          "0",
                                         "--elements", "100",     "--ec",           "10",   "--phi",          "30",

@@ -14,6 +14,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <functional>
+#include <iostream>
 #include <limits>
 #include <string>
 #include <vector>
@@ -440,6 +441,7 @@ class HostileServer : public ::testing::Test {
     stub_ = dem::v1::JobService::NewStub(grpc::CreateChannel(address_, grpc::InsecureChannelCredentials()));
   }
   void TearDown() override {
+    if (HasFailure()) std::cerr << "logs of the test's processes:\n" << test_support::logs_of(root_);
     stub_.reset();
     server_.signal(SIGTERM);
     server_.wait_or_kill(20s);

@@ -3,17 +3,21 @@
 // spring chain, and the observables (porosity, coordination, unbalanced force, rotation, energy).
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
 #include <cstring>
+#include <stdexcept>
+#include <string>
 #include <numbers>
 #include <unordered_set>
 #include <vector>
 
 #include "dem/contact_law.hpp"
 #include "dem/element_template.hpp"
+#include "dem/simd_target.hpp"
 #include "dem/simulation.hpp"
 #include "dem/walls.hpp"
 #include "test_support.hpp"
@@ -159,19 +163,29 @@ void expect_identical(const RunState& a, const RunState& b, const char* what) {
   EXPECT_EQ(a.builds, b.builds) << what;
 }
 
-TEST(Determinism, BitIdenticalAcrossThreadCountsAndRepeats) {
+/// The packing of the determinism runs (above), ready to shear: phi_mu 19 deg, a small skin, the
+/// axial walls moving. `rmin` receives the smallest element radius [m].
+Simulation determinism_packing(double& rmin) {
   test::PackingOptions o;
   o.friction_deg = 5.0;
   test::PackingResult pr;
   Simulation base = test::make_packing(o, &pr);
-  ASSERT_TRUE(pr.converged);
+  EXPECT_TRUE(pr.converged);
   const double z = base.coordination_number();
   std::printf("determinism: packing of %d elements in %d steps, z = %.3f, porosity %.4f\n", base.element_count(),
               pr.steps, z, base.porosity());
-  ASSERT_GT(z, 4.0);
+  EXPECT_GT(z, 4.0);
   base.set_friction_deg(19.0);
   base.set_skin(0.02 * o.rmin);
   base.walls().set_velocity(2, 1e-3 * o.rmin / base.time_step());
+  rmin = o.rmin;
+  return base;
+}
+
+TEST(Determinism, BitIdenticalAcrossThreadCountsAndRepeats) {
+  double rmin = 0.0;
+  const Simulation base = determinism_packing(rmin);
+  ASSERT_FALSE(::testing::Test::HasFailure());
 
   const RunState a = run_for(base, 1, 1000);
   const RunState b = run_for(base, 2, 1000);
@@ -182,10 +196,51 @@ TEST(Determinism, BitIdenticalAcrossThreadCountsAndRepeats) {
   // The run actually changed the state (not a trivially frozen system).
   double moved = 0.0;
   for (int e = 0; e < base.element_count(); ++e) moved = std::max(moved, (a.x[e] - base.positions()[e]).norm());
-  EXPECT_GT(moved, 0.01 * o.rmin);
+  EXPECT_GT(moved, 0.01 * rmin);
   expect_identical(a, b, "1 vs 2 threads");
   expect_identical(a, c, "1 thread, repeated");
   expect_identical(b, d, "2 threads, repeated");
+}
+
+// The same run on every instruction-set target this CPU has (dem/simd_target.hpp), from scalar to
+// the widest, at 2 and 3 threads (3 splits the blocks unevenly): bit for bit the same as scalar on one
+// thread, so a checkpoint taken on one CPU resumes identically on another. Tolerance: 0 (exact).
+TEST(Determinism, BitIdenticalAcrossSimdTargets) {
+  double rmin = 0.0;
+  const Simulation base = determinism_packing(rmin);
+  ASSERT_FALSE(::testing::Test::HasFailure());
+
+  const dem::simd::Target before = dem::simd::active();
+  const std::vector<dem::simd::Target> targets = dem::simd::supported();
+  ASSERT_EQ(targets.front(), dem::simd::Target::scalar);
+  dem::simd::set_active(dem::simd::Target::scalar);
+  const RunState reference = run_for(base, 1, 1000);
+  for (dem::simd::Target t : targets) {
+    dem::simd::set_active(t);
+    for (int threads : {2, 3}) {
+      const std::string what = std::string(dem::simd::name(t)) + " at " + std::to_string(threads) + " threads";
+      std::printf("determinism: %s\n", what.c_str());
+      expect_identical(reference, run_for(base, threads, 1000), what.c_str());
+    }
+  }
+  dem::simd::set_active(before);
+}
+
+TEST(Determinism, UnsupportedSimdTargetIsRefusedNamingTheSupportedOnes) {
+  const std::vector<dem::simd::Target> targets = dem::simd::supported();
+  for (dem::simd::Target t : {dem::simd::Target::sse2, dem::simd::Target::sse4, dem::simd::Target::avx2,
+                              dem::simd::Target::avx512}) {
+    if (std::find(targets.begin(), targets.end(), t) != targets.end()) continue;
+    try {
+      dem::simd::set_active(t);
+      ADD_FAILURE() << dem::simd::name(t) << " accepted although not supported";
+    } catch (const std::invalid_argument& e) {
+      EXPECT_NE(std::string(e.what()).find(dem::simd::name(t)), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find("scalar"), std::string::npos) << e.what();
+    }
+  }
+  EXPECT_EQ(dem::simd::parse("avx2"), dem::simd::Target::avx2);
+  EXPECT_FALSE(dem::simd::parse("neon").has_value());
 }
 
 // ------------------------------------------------------------------------------------------------

@@ -9,7 +9,8 @@
 #include <cstdio>
 #include <fstream>
 #include <sstream>
-#include <thread>
+
+#include "dem/thread_team.hpp"
 
 namespace dem::worker {
 
@@ -81,10 +82,7 @@ std::string default_worker_name() {
   return std::string(host) + ":" + std::to_string(static_cast<long>(getpid()));
 }
 
-int default_threads() {
-  const unsigned n = std::thread::hardware_concurrency();
-  return std::clamp(static_cast<int>(n == 0 ? 1 : n), 1, kMaxThreads);
-}
+int default_threads() { return std::clamp(dem::available_cpus(), 1, kMaxThreads); }
 
 std::string check_server_target(const std::string& target) {
   if (target.empty()) return "empty";
@@ -142,7 +140,7 @@ OptionsResult parse_worker_options(int argc, const char* const* argv, const char
       ->type_name("HOST:PORT")
       ->default_str(server_default);
   app.add_option("--threads", threads, "OpenMP threads per job, 1.." + std::to_string(kMaxThreads) +
-                                           " (default: the machine's hardware threads)")
+                                           " (default: the CPUs this process may use: affinity mask, cgroup CPU quota)")
       ->type_name("INT")
       ->default_str(std::to_string(threads_default));
   app.add_option("--name", name, "worker name, unique per process (default: <hostname>:<pid>)")

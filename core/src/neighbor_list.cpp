@@ -1,6 +1,7 @@
 #include "dem/neighbor_list.hpp"
 
 #include "dem/checkpoint.hpp"
+#include "dem/thread_team.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -57,6 +58,12 @@ void NeighborList::bin_spheres(const std::vector<Vec3>& pos, double cell) {
 
 void NeighborList::build(const std::vector<Vec3>& pos, const std::vector<double>& radius,
                          const std::vector<int>& element, int threads) {
+  ThreadTeam team(threads);
+  build(pos, radius, element, team);
+}
+
+void NeighborList::build(const std::vector<Vec3>& pos, const std::vector<double>& radius,
+                         const std::vector<int>& element, ThreadTeam& team) {
   const int n = static_cast<int>(pos.size());
   // Keep the previous list for the history carry-over.
   std::swap(old_row_start_, row_start_);
@@ -88,8 +95,8 @@ void NeighborList::build(const std::vector<Vec3>& pos, const std::vector<double>
   const int nblocks = std::clamp(n / 512, 1, 256);
   if (static_cast<int>(block_partner_.size()) < nblocks) block_partner_.resize(nblocks);
   const auto block_begin = [n, nblocks](int b) { return static_cast<int>(static_cast<long>(n) * b / nblocks); };
-#pragma omp parallel for schedule(dynamic) num_threads(threads)
-  for (int b = 0; b < nblocks; ++b) {
+  team.run(nblocks, [&](int b_begin, int b_end, int) {
+  for (int b = b_begin; b < b_end; ++b) {
     std::vector<int>& out = block_partner_[b];
     out.clear();
     for (int i = block_begin(b); i < block_begin(b + 1); ++i) {
@@ -120,28 +127,30 @@ void NeighborList::build(const std::vector<Vec3>& pos, const std::vector<double>
       row_start_[i + 1] = static_cast<int>(out.size() - row_begin);
     }
   }
+  });
   for (int i = 0; i < n; ++i) row_start_[i + 1] += row_start_[i];
   const int npairs = row_start_[n];
   partner_.resize(npairs);
   pair_i_.resize(npairs);
   history_.resize(npairs);
-#pragma omp parallel for schedule(dynamic) num_threads(threads)
-  for (int b = 0; b < nblocks; ++b) {
-    std::copy(block_partner_[b].begin(), block_partner_[b].end(), partner_.begin() + row_start_[block_begin(b)]);
-    for (int i = block_begin(b); i < block_begin(b + 1); ++i)
-      for (int p = row_start_[i]; p < row_start_[i + 1]; ++p) pair_i_[p] = i;
-  }
-  carry_over_history(n, threads);
+  team.run(nblocks, [&](int b_begin, int b_end, int) {
+    for (int b = b_begin; b < b_end; ++b) {
+      std::copy(block_partner_[b].begin(), block_partner_[b].end(), partner_.begin() + row_start_[block_begin(b)]);
+      for (int i = block_begin(b); i < block_begin(b + 1); ++i)
+        for (int p = row_start_[i]; p < row_start_[i + 1]; ++p) pair_i_[p] = i;
+    }
+  });
+  carry_over_history(n, team);
   build_transpose(n);
   ref_pos_ = pos;
   built_ = true;
   ++builds_;
 }
 
-void NeighborList::carry_over_history(int n, int threads) {
+void NeighborList::carry_over_history(int n, ThreadTeam& team) {
   const bool have_old = !old_row_start_.empty();
-#pragma omp parallel for schedule(static) num_threads(threads)
-  for (int i = 0; i < n; ++i) {
+  team.run(n, [&](int i_begin, int i_end, int) {
+  for (int i = i_begin; i < i_end; ++i) {
     int q = have_old ? old_row_start_[i] : 0;
     const int q_end = have_old ? old_row_start_[i + 1] : 0;
     for (int p = row_start_[i]; p < row_start_[i + 1]; ++p) {
@@ -154,6 +163,7 @@ void NeighborList::carry_over_history(int n, int threads) {
       }
     }
   }
+  });
 }
 
 void NeighborList::build_transpose(int n) {

@@ -2,14 +2,14 @@
 
 #include "dem/checkpoint.hpp"
 
-#include <omp.h>
-
 #include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstring>
 #include <limits>
 
+#include "dem/thread_team.hpp"
+#include "pair_kernel.hpp"
 #include "validate.hpp"
 
 namespace dem {
@@ -331,7 +331,7 @@ void Simulation::step(int n) {
   for (int k = 0; k < n; ++k) {
     const auto t0 = Clock::now();
     if (nlist_.needs_rebuild(max_disp_ + max_growth_)) {
-      nlist_.build(sph_pos_, sph_radius_, sph_elem_, threads_);
+      nlist_.build(sph_pos_, sph_radius_, sph_elem_, team_.get(threads_));
       pair_force_.resize(nlist_.pair_count());
       row_force_.resize(sphere_count());
       row_torque_.resize(sphere_count());
@@ -359,58 +359,35 @@ void Simulation::step(int n) {
 
 void Simulation::compute_pair_forces() {
   // Blocks of consecutive rows of the half list, in parallel. Within a block the contact law runs
-  // over the flat range of pairs several at a time (omp simd: every pair is independent), writing
-  // sphere j's reaction to the pair's slot and sphere i's share to a block buffer, which is then
-  // summed row by row in list order. No result depends on the thread count or the vector width.
+  // over the flat range of pairs several at a time (the active SIMD target's loop, pair_kernel.hpp),
+  // writing sphere j's reaction to the pair's slot and sphere i's share to a block buffer, which is
+  // then summed row by row in list order. No result depends on the thread count or the vector width.
   const int ns = sphere_count();
   const int* row = nlist_.row_start().data();
-  const int* pi = nlist_.pair_i().data();
-  const int* pj = nlist_.partner().data();
-  double* hist = nlist_.history().data()->shear_force.data();
-  PairReaction* out = pair_force_.data();
-  const double* X = sph_pos_.data()->data();
-  const double* V = sph_vel_.data()->data();
-  const double* W = sph_omega_.data()->data();
-  const double* R = sph_radius_.data();
-  const double ec = params_.contact_modulus, alpha = params_.stiffness_ratio, mu = params_.friction;
-  const double dt = dt_;
+  kernel::PairArgs args{nlist_.pair_i().data(),
+                        nlist_.partner().data(),
+                        nlist_.history().data()->shear_force.data(),
+                        pair_force_.data(),
+                        sph_pos_.data()->data(),
+                        sph_vel_.data()->data(),
+                        sph_omega_.data()->data(),
+                        sph_radius_.data(),
+                        params_.contact_modulus,
+                        params_.stiffness_ratio,
+                        params_.friction,
+                        dt_};
+  const kernel::PairRangeFn pair_range = kernel::active_pair_range();
   constexpr int kRowsPerBlock = 128;
   const int nblocks = (ns + kRowsPerBlock - 1) / kRowsPerBlock;
   if (static_cast<int>(block_buffer_.size()) < threads_) block_buffer_.resize(threads_);
-#pragma omp parallel num_threads(threads_)
-  {
-    std::vector<double>& buf = block_buffer_[omp_get_thread_num()];
-#pragma omp for schedule(static)
-    for (int b = 0; b < nblocks; ++b) {
+  team_.get(threads_).run(nblocks, [&](int b_begin, int b_end, int thread) {
+    std::vector<double>& buf = block_buffer_[thread];
+    for (int b = b_begin; b < b_end; ++b) {
       const int i0 = b * kRowsPerBlock, i1 = std::min(ns, i0 + kRowsPerBlock);
       const int p0 = row[i0], p1 = row[i1];
       if (static_cast<int>(buf.size()) < 6 * (p1 - p0)) buf.resize(6 * (p1 - p0));
       double* own = buf.data();
-#pragma omp simd
-      for (int p = p0; p < p1; ++p) {
-        const int i = pi[p], j = pj[p];
-        const KernelSphere a{X[3 * i], X[3 * i + 1], X[3 * i + 2], R[i],         V[3 * i],
-                             V[3 * i + 1], V[3 * i + 2], W[3 * i], W[3 * i + 1], W[3 * i + 2]};
-        const KernelSphere c{X[3 * j], X[3 * j + 1], X[3 * j + 2], R[j],         V[3 * j],
-                             V[3 * j + 1], V[3 * j + 2], W[3 * j], W[3 * j + 1], W[3 * j + 2]};
-        KernelOut o;
-        contact_kernel(ec, alpha, mu, dt, a, c, hist[3 * p], hist[3 * p + 1], hist[3 * p + 2], o);
-        PairReaction& r = out[p];
-        r.force[0] = o.fx;
-        r.force[1] = o.fy;
-        r.force[2] = o.fz;
-        r.torque_j[0] = o.tjx;
-        r.torque_j[1] = o.tjy;
-        r.torque_j[2] = o.tjz;
-        r.normal_force = o.fn;
-        double* mine = own + 6 * (p - p0);
-        mine[0] = o.fx;
-        mine[1] = o.fy;
-        mine[2] = o.fz;
-        mine[3] = o.tix;
-        mine[4] = o.tiy;
-        mine[5] = o.tiz;
-      }
+      pair_range(args, p0, p1, own);
       for (int i = i0; i < i1; ++i) {
         Vec3 f = Vec3::Zero(), t = Vec3::Zero();
         for (int p = row[i]; p < row[i + 1]; ++p) {
@@ -422,7 +399,7 @@ void Simulation::compute_pair_forces() {
         row_torque_[i] = t;
       }
     }
-  }
+  });
 }
 
 void Simulation::rotate_free(int e) {
@@ -481,8 +458,8 @@ void Simulation::integrate_elements() {
   const double lambda = material_.local_damping;
   const double dt = dt_;
 
-#pragma omp parallel for schedule(static) num_threads(threads_)
-  for (int c = 0; c < nchunks; ++c) {
+  team_.get(threads_).run(nchunks, [&](int c_begin, int c_end, int) {
+  for (int c = c_begin; c < c_end; ++c) {
     WallPartial wp{};
     const int e_end = std::min(ne, (c + 1) * kChunk);
     for (int e = c * kChunk; e < e_end; ++e) {
@@ -553,6 +530,7 @@ void Simulation::integrate_elements() {
     }
     partial_[c] = wp;
   }
+  });
 
   double max_disp2 = 0.0;
   double force[6] = {0, 0, 0, 0, 0, 0}, stiffness[6] = {0, 0, 0, 0, 0, 0};

@@ -17,6 +17,7 @@ namespace dem {
 
 class BinaryWriter;
 class BinaryReader;
+class ThreadTeam;
 
 class NeighborList {
  public:
@@ -28,7 +29,10 @@ class NeighborList {
   /// exceeds skin/2, or the list was never built.
   bool needs_rebuild(double max_displacement) const { return !built_ || 2.0 * max_displacement > skin_; }
 
-  /// Rebuild from sphere centres [m], radii [m] and owning element ids.
+  /// Rebuild from sphere centres [m], radii [m] and owning element ids, on `team`'s threads.
+  void build(const std::vector<Vec3>& pos, const std::vector<double>& radius, const std::vector<int>& element,
+             ThreadTeam& team);
+  /// The same on a team of `threads` threads made for this build.
   void build(const std::vector<Vec3>& pos, const std::vector<double>& radius, const std::vector<int>& element,
              int threads);
   /// Forget everything (history included), e.g. after spheres were added.
@@ -56,7 +60,7 @@ class NeighborList {
 
  private:
   void bin_spheres(const std::vector<Vec3>& pos, double cell);
-  void carry_over_history(int n_spheres, int threads);
+  void carry_over_history(int n_spheres, ThreadTeam& team);
   void build_transpose(int n_spheres);
 
   double skin_ = 0.0;

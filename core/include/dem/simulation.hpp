@@ -16,6 +16,7 @@
 #include "dem/element_template.hpp"
 #include "dem/material.hpp"
 #include "dem/neighbor_list.hpp"
+#include "dem/thread_team_slot.hpp"
 #include "dem/vec.hpp"
 #include "dem/walls.hpp"
 
@@ -78,7 +79,7 @@ class Simulation {
   double stable_time_step(double safety = 0.3) const;
   /// Verlet skin [m]; default 0.3 * smallest sphere radius at the first step.
   void set_skin(double skin);
-  /// OpenMP threads used by this simulation (results do not depend on it).
+  /// Threads used by this simulation (results do not depend on it); see dem/thread_team.hpp.
   void set_threads(int threads);
   int threads() const { return threads_; }
 
@@ -173,6 +174,7 @@ class Simulation {
   double dt_ = 0.0;
   double skin_ = -1.0;
   int threads_ = 1;
+  ThreadTeamSlot team_;  // threads_ threads, made at the first step that needs them
   double time_ = 0.0;
   long steps_ = 0;
   bool ready_ = false;

@@ -1,0 +1,81 @@
+#pragma once
+// A fixed team of threads for the simulation's parallel loops, with a static partition and waits that
+// give the CPU back.
+//
+// Why not OpenMP's parallel regions: a step has three or four of them, each ending in a barrier, and
+// libgomp's threads spin at a barrier for up to GOMP_SPINCOUNT (300,000 pause iterations by default,
+// milliseconds) before they sleep. A process cannot change that for itself: libgomp reads it from
+// the environment when it loads. And a barrier needs every thread: on a machine shared with another
+// busy process, one team-mate that is not scheduled stops the others. Seen: a 2-thread job beside
+// another ran 24x slower, not 2x.
+//
+// Here the tasks of a loop are claimed in small batches from a shared counter by whichever threads
+// are running, so a thread that is not scheduled delays nothing it has not claimed: the caller's
+// thread goes on with the rest, and run() returns as soon as every task is done. A waiting thread
+// spins for at most kSpin (tens of microseconds) and then sleeps on a futex (std::atomic::wait).
+//
+// Determinism: which thread runs a task never matters, because every task writes only its own
+// output slots (the callers' contract); the thread index passed to the body is for scratch buffers.
+#include <atomic>
+#include <chrono>
+#include <cstdint>
+#include <memory>
+#include <thread>
+#include <vector>
+
+namespace dem {
+
+class ThreadTeam {
+ public:
+  /// How long a waiting thread spins before it sleeps.
+  static constexpr std::chrono::microseconds kSpin{30};
+
+  /// `threads` >= 1 threads in all: the caller's and threads - 1 helpers, started here.
+  explicit ThreadTeam(int threads);
+  ~ThreadTeam();
+  ThreadTeam(const ThreadTeam&) = delete;
+  ThreadTeam& operator=(const ThreadTeam&) = delete;
+
+  int size() const { return size_; }
+
+  /// Runs body(begin, end, thread) over batches [begin, end) that together cover tasks [0, n) once
+  /// each, on the threads of the team (thread 0 is the caller's), and returns when all are done.
+  /// Not reentrant: the body must not call run().
+  template <class Body>
+  void run(int n, Body&& body) {
+    if (size_ == 1 || n <= 1) {
+      if (n > 0) body(0, n, 0);
+      return;
+    }
+    dispatch(n, &body, [](void* b, int begin, int end, int thread) { (*static_cast<Body*>(b))(begin, end, thread); });
+  }
+
+ private:
+  using Call = void (*)(void*, int, int, int);
+  void dispatch(int n, void* body, Call call);
+  void helper(int thread);
+  /// Claims and runs batches of generation `generation` until none is left.
+  void work(std::uint32_t generation, int thread);
+
+  int size_;
+  // The current loop. Written only while no batch of the previous one can be claimed (state_'s count
+  // is 0), read only after a successful claim.
+  int tasks_ = 0;
+  std::atomic<int> batch_{1};  // read before a claim, so atomic (a stale value only sizes a failing claim)
+  void* body_ = nullptr;
+  Call call_ = nullptr;
+  // generation << 32 | tasks not yet claimed. A claim is a compare-exchange that counts down, so a
+  // thread holding an old generation can never claim in a new loop.
+  alignas(64) std::atomic<std::uint64_t> state_{0};
+  alignas(64) std::atomic<int> done_{0};                 // tasks finished in the current loop
+  alignas(64) std::atomic<std::uint32_t> generation_{0};  // helpers wait for it to change
+  std::atomic<bool> stop_{false};
+  std::vector<std::thread> helpers_;
+};
+
+/// CPUs this process may run on: the affinity mask (taskset, Slurm cpusets), capped by a cgroup CPU
+/// quota (Kubernetes CPU limits, systemd CPUQuota: cgroup v2 cpu.max or v1 cfs_quota_us) rounded up;
+/// at least 1. The default thread count of dem-worker and demctl.
+int available_cpus();
+
+}  // namespace dem
