@@ -124,6 +124,19 @@ class WorkerServiceTest : public ::testing::Test {
     o.max_jobs = max_jobs;
     return o;
   }
+  /// Polls `done` (called under the fake's mutex) every 10 ms, for at most 120 s.
+  template <class Done>
+  void poll_fake(Done done) {
+    const auto until = std::chrono::steady_clock::now() + 120s;
+    while (std::chrono::steady_clock::now() < until) {
+      {
+        std::lock_guard<std::mutex> lock(fake_.mutex);
+        if (done()) return;
+      }
+      std::this_thread::sleep_for(10ms);
+    }
+    ADD_FAILURE() << "the worker did not get there within 120 s";
+  }
   int run_worker(long max_jobs) {
     auto stub = v1::WorkerService::NewStub(dem::worker::make_channel(options(max_jobs).server));
     dem::worker::LeaseLoop loop(std::move(stub), options(max_jobs), stop_);
@@ -206,13 +219,7 @@ TEST_F(WorkerServiceTest, BrokenReportStreamDropsTheJob) {
   fake_.jobs.push_back(job_of(8, small_bounds_spec()));
   // A dropped job does not count for --max-jobs: stop the worker once it leases again.
   std::thread stopper([this] {
-    for (;;) {
-      {
-        std::lock_guard<std::mutex> lock(fake_.mutex);
-        if (fake_.leases.size() >= 2) break;
-      }
-      std::this_thread::sleep_for(20ms);
-    }
+    poll_fake([this] { return fake_.leases.size() >= 2; });
     stop_.request_stop();
   });
   EXPECT_EQ(run_worker(1), 0);
@@ -227,7 +234,8 @@ TEST_F(WorkerServiceTest, StopDuringAJobDropsItWithoutFailOrComplete) {
   start_server();
   fake_.jobs.push_back(job_of(10, small_bounds_spec()));
   std::thread stopper([this] {
-    std::this_thread::sleep_for(1500ms);
+    // Stop once the job is running (its first heartbeat is in), whatever the machine's speed.
+    poll_fake([this] { return fake_.reports >= 1; });
     stop_.request_stop();
   });
   EXPECT_EQ(run_worker(0), 0);
@@ -246,7 +254,7 @@ TEST_F(WorkerServiceTest, StopDuringALongPollReturnsBeforeThePollEnds) {
   auto stub = v1::WorkerService::NewStub(dem::worker::make_channel(o.server));
   dem::worker::LeaseLoop loop(std::move(stub), o, stop_);
   std::thread stopper([this] {
-    std::this_thread::sleep_for(300ms);
+    poll_fake([this] { return !fake_.leases.empty(); });  // the long poll has begun
     stop_.request_stop();
   });
   const auto t0 = std::chrono::steady_clock::now();
