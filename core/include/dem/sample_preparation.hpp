@@ -28,7 +28,7 @@ struct SampleSpec {
   double rmax_over_rmin = 2.0;   ///< R_max/R_min, radii uniform in [R_min, R_max]
   double box_volume = 1.0;       ///< initial cube volume [m^3]
   std::uint64_t seed = 1;        ///< same seed, same sample
-  int threads = 1;               ///< OpenMP threads (results do not depend on it)
+  int threads = 1;               ///< threads (results do not depend on it)
   /// Throws std::invalid_argument naming the field, the value and the allowed range.
   void validate() const;
 };

@@ -7,7 +7,7 @@
 // A step is: pair forces (parallel over listed pairs, each pair writes only its own slot), then one
 // pass over elements that sums its spheres' forces in a fixed order, integrates, and updates its
 // spheres. No atomics and no thread-local partial sums, so results are bit-identical for any number
-// of OpenMP threads (DESIGN.md 6).
+// of threads (dem/thread_team.hpp; DESIGN.md 6).
 #include <memory>
 #include <optional>
 #include <vector>

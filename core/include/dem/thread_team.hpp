@@ -1,6 +1,6 @@
 #pragma once
-// A fixed team of threads for the simulation's parallel loops, with a static partition and waits that
-// give the CPU back.
+// A fixed team of threads for the simulation's parallel loops, whose tasks are claimed in batches
+// by whichever threads run, and whose waits give the CPU back.
 //
 // Why not OpenMP's parallel regions: a step has three or four of them, each ending in a barrier, and
 // libgomp's threads spin at a barrier for up to GOMP_SPINCOUNT (300,000 pause iterations by default,
@@ -19,7 +19,6 @@
 #include <atomic>
 #include <chrono>
 #include <cstdint>
-#include <memory>
 #include <thread>
 #include <vector>
 
