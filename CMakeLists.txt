@@ -13,16 +13,19 @@ set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 
 # No -ffast-math: bit-identical results across thread counts rely on strict IEEE ordering. Without
 # errno from sqrt the contact law's loop can run several pairs per instruction (omp simd).
-# No FMA contraction, so that builds with and without -march=native agree (seen on the reference
-# packings: equal contact counts and wall stresses after 300 steps).
+# No FMA contraction, so that the vector targets and builds with and without -march=native agree bit
+# for bit (with Eigen scalar, below: a 150-element triaxial's samples.csv identical in both builds).
 add_compile_options(-Wall -Wextra -Wpedantic -fno-math-errno -ffp-contract=off)
+# Eigen's own vector paths (quaternion products, 4-vector norms) sum in an order that depends on the
+# packet width and use fused multiply-adds where the target has them: scalar Eigen everywhere keeps
+# every build and every CPU on one rounding (the engine's wide loops are its own, dispatched below).
+add_compile_definitions(EIGEN_DONT_VECTORIZE)
 # The contact-law loop is built for every x86-64 level and picked at run time (core/CMakeLists.txt,
-# dem/simd_target.hpp). DEM_NATIVE=ON (still the default) builds the rest for the build machine's CPU:
-# such binaries may die with SIGILL on an older CPU; OFF gives one portable binary (the Docker image).
-# Not yet OFF by default: CalibrationDem.SyntheticExperimentIsCalibratedBackToItsParameters, whose
-# one-sample-per-candidate calibration is sensitive to the last bits of the trajectory, misses its
-# tolerance in an OFF build (the rest of the code rounds differently there, e.g. Eigen's vector paths).
-option(DEM_NATIVE "Build everything but the dispatched loop for the building machine's CPU (-march=native)" ON)
+# dem/simd_target.hpp); the rest is built for the x86-64 baseline, so the default build is one
+# portable binary whose results do not depend on the CPU. DEM_NATIVE=ON adds -march=native to the rest:
+# a binary that may die with SIGILL on an older CPU than the one that built it, with the same results
+# (with Eigen scalar and no contraction, -march changes no rounding).
+option(DEM_NATIVE "Build everything but the dispatched loop for the building machine's CPU (-march=native)" OFF)
 if(DEM_NATIVE)
   add_compile_options(-march=native)
 endif()

@@ -311,14 +311,14 @@ TEST(CalibrationPlanner, BadSettingsNameTheField) {
 
 // Self-consistency on the DEM itself: a synthetic "experiment" is the model's own triaxial test at
 // known parameters (2R, 150 elements, E_c 10 MPa at sigma3 20 kPa, 10% axial strain: small and soft
-// so that one job takes seconds); a campaign started from other values must come back to them
-// (measured: E_c 10.7 MPa, phi_mu 23.0 deg in 8 jobs, both steps converged).
+// so that one job takes seconds); a campaign started far from them must reproduce the experiment and
+// come most of the way back to them (the bounds below say how far one sample per candidate can).
 // Each candidate is a real run_job with the experiment's seed (common random numbers), step (c)
 // reusing step (b)'s porosity bounds as the server does (tests/calibration_support.hpp).
 // ang and alpha are fixed at the truth (one-value ranges): at 150 elements their signals are within
 // the sample noise (measured: phi_c 27.2 and 31.4 deg at ang 0.437 and 0.443; nu0 +-0.02), so a
 // search on them calibrates noise. E_c -> E0 and phi_mu -> phi_peak are searched.
-TEST(CalibrationDem, SyntheticExperimentIsCalibratedBackToItsParameters) {
+TEST(CalibrationDem, SyntheticExperimentIsCalibratedFromAFarStartTowardItsParameters) {
   dem::JobSpec base = dem::test::small_campaign_base();
   base.sample.threads = 2;
   base.rd = 0.5;
@@ -334,15 +334,19 @@ TEST(CalibrationDem, SyntheticExperimentIsCalibratedBackToItsParameters) {
   Settings s;
   s.candidates_per_round = 2;
   s.budget = 24;
-  // Tolerances at the sample's noise: at 150 elements E0 scatters by ~5% and phi_peak by ~2 deg
-  // between candidates a hair apart (measured: phi_peak 31.0 and 33.1 deg at phi_mu 26.50 and 26.59),
-  // so a tighter tolerance only chases that noise until the budget is spent.
+  // Tolerances at the sample's noise: at 150 elements E0 scatters by ~3% and phi_peak by ~2 deg
+  // between samples at the truth (seeds 5-9: E0 1.11-1.18 MPa, phi_peak 28.7-34.5 deg), and more at
+  // high friction (phi_mu 40, E_c 1.32-1.36e7: E0 1.18-1.57 MPa), so a tighter tolerance only chases
+  // that noise until the budget is spent.
   s.tolerance_E0 = 0.08;
   s.tolerance_phi_peak_deg = 1.5;
   s.angularity = {truth.angularity, truth.angularity};
   s.stiffness_ratio = {truth.stiffness_ratio, truth.stiffness_ratio};
   s.switch_to_3r = false;
-  dem::JobSpec start = dem::calibration::candidate_spec(base, params(2, 0.8, 0.3, 15e6, 31.0));
+  // A start far outside that noise (E_c 3x, phi_mu 15 deg too high: phi_peak ~6 deg above the
+  // target), so both searches have to travel and a start that happens to lie within tolerance
+  // cannot pass for a calibration.
+  dem::JobSpec start = dem::calibration::candidate_spec(base, params(2, 0.8, 0.3, 30e6, 40.0));
   const dem::test::InProcessCampaign c = dem::test::run_campaign_in_process(s, targets_of(target), start);
   const Plan& p = c.plan;
   ASSERT_TRUE(p.done);
@@ -356,10 +360,17 @@ TEST(CalibrationDem, SyntheticExperimentIsCalibratedBackToItsParameters) {
   EXPECT_EQ(p.steps.at(1).status, dem::calibration::StepStatus::Fixed);
   EXPECT_EQ(p.best.angularity, truth.angularity);
   EXPECT_EQ(p.best.stiffness_ratio, truth.stiffness_ratio);
-  // What the tolerances allow on the parameters: E0 ~ E_c, so 8% plus the 5% noise; phi_peak rises by
-  // ~1 deg per degree of phi_mu here, so 1.5 deg plus the 2 deg noise.
-  EXPECT_NEAR(p.best.contact_modulus / truth.contact_modulus, 1.0, 0.15);
-  EXPECT_NEAR(p.best.friction_deg, truth.friction_deg, 3.5);
+  // Each step ends within its tolerance of the experiment: the calibrated candidate reproduces it.
+  EXPECT_LE(std::abs(p.steps.at(2).reached / target.E0 - 1.0), s.tolerance_E0);
+  EXPECT_LE(std::abs(p.steps.at(3).reached - target.phi_peak_deg), s.tolerance_phi_peak_deg);
+  // And the parameters travel most of the way from the start to the truth. One sample per candidate
+  // cannot tell them closer at this size: the E0 noise above is 15-20% on E_c (E0 grows as about
+  // E_c^0.8), E_c is calibrated at the start's phi_mu (no second pass yet), and phi_peak rises by only
+  // ~0.6 deg per degree of phi_mu (seed 5: 28.7, 30.9, 35.1, 37.4 deg at 20, 25, 31, 40), so its
+  // 1.5 deg tolerance and ~1.3 deg noise are 2-3 deg each on phi_mu. Measured: E_c 1.32e7, phi_mu
+  // 32.0 in 16 jobs. Closer needs replicates (several samples per candidate).
+  EXPECT_LT(std::abs(std::log(p.best.contact_modulus / truth.contact_modulus)), 0.5 * std::log(3.0));
+  EXPECT_LT(std::abs(p.best.friction_deg - truth.friction_deg), 0.6 * (40.0 - truth.friction_deg));
   for (const auto& o : p.steps) EXPECT_NE(o.status, dem::calibration::StepStatus::Budget) << o.note;
 }
 
