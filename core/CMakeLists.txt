@@ -12,6 +12,7 @@ add_library(demcore
   src/sample_preparation.cpp
   src/simd_target.cpp
   src/simulation.cpp
+  src/simulation_state.cpp
   src/thread_team.cpp
   src/triaxial_test.cpp
   src/triaxial_analysis.cpp

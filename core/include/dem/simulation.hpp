@@ -165,6 +165,7 @@ class Simulation {
   void prepare_first_step();
   void rotate_free(int e);
   void update_rigid_body_derived(int e);
+  void size_scratch_buffers();  // the step's per-sphere, per-thread and per-chunk buffers
 
   Material material_;
   ContactParams params_;
