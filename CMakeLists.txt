@@ -13,18 +13,14 @@ set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 
 # No -ffast-math: bit-identical results across thread counts rely on strict IEEE ordering. Without
 # errno from sqrt the contact law's loop can run several pairs per instruction (omp simd).
-# No FMA contraction, so that the vector targets and builds with and without -march=native agree bit
-# for bit (with Eigen scalar, below: a 150-element triaxial's samples.csv identical in both builds).
+# No FMA contraction, so that the dispatched vector targets agree bit for bit.
 add_compile_options(-Wall -Wextra -Wpedantic -fno-math-errno -ffp-contract=off)
-# Eigen's own vector paths (quaternion products, 4-vector norms) sum in an order that depends on the
-# packet width and use fused multiply-adds where the target has them: scalar Eigen everywhere keeps
-# every build and every CPU on one rounding (the engine's wide loops are its own, dispatched below).
-add_compile_definitions(EIGEN_DONT_VECTORIZE)
 # The contact-law loop is built for every x86-64 level and picked at run time (core/CMakeLists.txt,
 # dem/simd_target.hpp); the rest is built for the x86-64 baseline, so the default build is one
-# portable binary whose results do not depend on the CPU. DEM_NATIVE=ON adds -march=native to the rest:
-# a binary that may die with SIGILL on an older CPU than the one that built it, with the same results
-# (with Eigen scalar and no contraction, -march changes no rounding).
+# portable binary whose results do not depend on the CPU (Eigen uses the baseline's SSE2 everywhere).
+# DEM_NATIVE=ON adds -march=native to the rest: a binary that may die with SIGILL on an older CPU than
+# the one that built it, and whose results differ in the last bits from the portable one (other Eigen
+# paths; Eigen scalar everywhere was tried and did not make them agree, README section 8).
 option(DEM_NATIVE "Build everything but the dispatched loop for the building machine's CPU (-march=native)" OFF)
 if(DEM_NATIVE)
   add_compile_options(-march=native)

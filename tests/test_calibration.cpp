@@ -367,8 +367,9 @@ TEST(CalibrationDem, SyntheticExperimentIsCalibratedFromAFarStartTowardItsParame
   // cannot tell them closer at this size: the E0 noise above is 15-20% on E_c (E0 grows as about
   // E_c^0.8), E_c is calibrated at the start's phi_mu (no second pass yet), and phi_peak rises by only
   // ~0.6 deg per degree of phi_mu (seed 5: 28.7, 30.9, 35.1, 37.4 deg at 20, 25, 31, 40), so its
-  // 1.5 deg tolerance and ~1.3 deg noise are 2-3 deg each on phi_mu. Measured: E_c 1.32e7, phi_mu
-  // 32.0 in 16 jobs. Closer needs replicates (several samples per candidate).
+  // 1.5 deg tolerance and ~1.3 deg noise are 2-3 deg each on phi_mu. Measured (portable build):
+  // E_c 1.30e7, phi_mu 23.5 in 11 jobs; with other last bits (Eigen scalar) 1.32e7, 32.0 in 16 jobs.
+  // Closer needs replicates (several samples per candidate).
   EXPECT_LT(std::abs(std::log(p.best.contact_modulus / truth.contact_modulus)), 0.5 * std::log(3.0));
   EXPECT_LT(std::abs(p.best.friction_deg - truth.friction_deg), 0.6 * (40.0 - truth.friction_deg));
   for (const auto& o : p.steps) EXPECT_NE(o.status, dem::calibration::StepStatus::Budget) << o.note;
