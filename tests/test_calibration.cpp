@@ -346,8 +346,9 @@ TEST(CalibrationDem, SyntheticExperimentIsCalibratedFromAFarStartTowardItsParame
   // A start far outside that noise (E_c 3x, phi_mu 15 deg too high: phi_peak ~6 deg above the
   // target), so both searches have to travel and a start that happens to lie within tolerance
   // cannot pass for a calibration.
-  dem::JobSpec start = dem::calibration::candidate_spec(base, params(2, 0.8, 0.3, 30e6, 40.0));
-  const dem::test::InProcessCampaign c = dem::test::run_campaign_in_process(s, targets_of(target), start);
+  const Parameters from = params(2, 0.8, 0.3, 30e6, 40.0);
+  const dem::test::InProcessCampaign c =
+      dem::test::run_campaign_in_process(s, targets_of(target), dem::calibration::candidate_spec(base, from));
   const Plan& p = c.plan;
   ASSERT_TRUE(p.done);
   ASSERT_FALSE(p.failed) << p.message;
@@ -370,8 +371,10 @@ TEST(CalibrationDem, SyntheticExperimentIsCalibratedFromAFarStartTowardItsParame
   // 1.5 deg tolerance and ~1.3 deg noise are 2-3 deg each on phi_mu. Measured (portable build):
   // E_c 1.30e7, phi_mu 23.5 in 11 jobs; with other last bits (Eigen scalar) 1.32e7, 32.0 in 16 jobs.
   // Closer needs replicates (several samples per candidate).
-  EXPECT_LT(std::abs(std::log(p.best.contact_modulus / truth.contact_modulus)), 0.5 * std::log(3.0));
-  EXPECT_LT(std::abs(p.best.friction_deg - truth.friction_deg), 0.6 * (40.0 - truth.friction_deg));
+  const auto ln_ec_error = [&](const Parameters& q) { return std::abs(std::log(q.contact_modulus / truth.contact_modulus)); };
+  const auto phi_error = [&](const Parameters& q) { return std::abs(q.friction_deg - truth.friction_deg); };
+  EXPECT_LT(ln_ec_error(p.best), 0.5 * ln_ec_error(from));
+  EXPECT_LT(phi_error(p.best), 0.6 * phi_error(from));
   for (const auto& o : p.steps) EXPECT_NE(o.status, dem::calibration::StepStatus::Budget) << o.note;
 }
 

@@ -333,8 +333,7 @@ void Simulation::step(int n) {
     if (nlist_.needs_rebuild(max_disp_ + max_growth_)) {
       nlist_.build(sph_pos_, sph_radius_, sph_elem_, team_.get(threads_));
       pair_force_.resize(nlist_.pair_count());
-      row_force_.resize(sphere_count());
-      row_torque_.resize(sphere_count());
+      size_scratch_buffers();
       std::fill(growth_since_build_.begin(), growth_since_build_.end(), 0.0);
       max_growth_ = 0.0;
     }
