@@ -204,6 +204,12 @@ JobFlagSet::JobFlagSet(CLI::App* app, dem::JobKind kind, bool with_threads) : ki
       "REFD relative radius growth per step, 0 < rate <= " + fmt(kMaxGrowthRate));
   add(app, "--growth-inertial-number", fmt(dem::RefdParams{}.growth_inertial_number),
       "REFD growth cap once the elements touch, as Roux's inertial number of the growth, 0 <= I <= 1 (0: none)");
+  add(app, "--preparation-damping", fmt(dem::RefdParams{}.damping),
+      "local damping during REFD and the sample at RD (--damping from the isotropic compression on), 0 <= damping < 1");
+  add(app, "--frictionless-damping", fmt(dem::RefdParams{}.frictionless_damping),
+      "local damping of the REFD stage at phi_mu = 0 (n_min), 0 <= damping < 1");
+  add(app, "--max-stiffness-ratio", fmt(dem::RefdParams{}.max_stiffness_ratio),
+      "largest E_c/sigma_0 during the preparation (a stiffer material is prepared softer, then restored), 0 (off) or 100..1e12");
   add(app, "--seed", "1", "random seed (same seed, same sample), 0..2^64-1");
   if (with_threads) {
     add(app, "--threads", "",
@@ -283,6 +289,12 @@ JobOptions validate_job_flags(dem::JobKind kind, const FlagTexts& flags, const s
                                [](double v) { return v > 0.0 && v <= kMaxGrowthRate; });
   s.refd.growth_inertial_number = fl.real("--growth-inertial-number", "0 <= I <= 1 (0: no cap)",
                                           [](double v) { return v >= 0.0 && v <= 1.0; });
+  s.refd.damping =
+      fl.real("--preparation-damping", "0 <= damping < 1", [](double v) { return v >= 0.0 && v < 1.0; });
+  s.refd.frictionless_damping =
+      fl.real("--frictionless-damping", "0 <= damping < 1", [](double v) { return v >= 0.0 && v < 1.0; });
+  s.refd.max_stiffness_ratio = fl.real("--max-stiffness-ratio", "0 (off) or 100 <= ratio <= 1e12",
+                                       [](double v) { return v == 0.0 || (v >= 100.0 && v <= 1e12); });
   s.sample.seed = to_seed("--seed", fl.text("--seed"));
   s.sample.threads = fl.given("--threads")
                          ? static_cast<int>(to_integer("--threads", fl.text("--threads"), 1, kMaxThreads,

@@ -76,6 +76,9 @@ const std::vector<LegendField>& legend_fields() {
       {"\u03c3\u2080 = ", " kPa", [](const S& s) { return O(s.refd.sigma0 / 1e3); }, {}},
       {"REFD growth = ", "", [](const S& s) { return O(s.refd.growth_rate); }, {}},
       {"REFD growth I = ", "", [](const S& s) { return O(s.refd.growth_inertial_number); }, {}},
+      {"REFD damping = ", "", [](const S& s) { return s.refd.damping != -1.0 ? O(s.refd.damping) : O(); }, {}},
+      {"REFD damping at φμ = 0: ", "", [](const S& s) { return s.refd.frictionless_damping != -1.0 ? O(s.refd.frictionless_damping) : O(); }, {}},
+      {"REFD E_c/σ₀ max = ", "", [](const S& s) { return s.refd.max_stiffness_ratio > 0 ? O(s.refd.max_stiffness_ratio) : O(); }, {}},
       {"box = ", " m\u00b3", [](const S& s) { return from_packing(s) ? O() : O(s.sample.box_volume); }, {}},
       {"servo gain = ", "", [](const S& s) { return O(s.triaxial.servo_gain); }, {}},
       {"", "", {}, cycles_text},
@@ -243,6 +246,10 @@ dem::JobSpec spec_from_inputs(const json& in) {
   s.refd.sigma0 = 1e3 * number_or(in, "sigma0_kPa", s.refd.sigma0 / 1e3);
   s.refd.growth_rate = number_or(in, "growth_rate_per_step", s.refd.growth_rate);
   s.refd.growth_inertial_number = number_or(in, "growth_inertial_number", s.refd.growth_inertial_number);
+  // Absent from a result.json written before the preparation had a material of its own: off.
+  s.refd.max_stiffness_ratio = number_or(in, "max_stiffness_ratio", 0.0);
+  s.refd.damping = number_or(in, "preparation_damping", -1.0);
+  s.refd.frictionless_damping = number_or(in, "frictionless_damping", -1.0);
   const auto n_min = in.find("n_min"), n_max = in.find("n_max");
   if (n_min != in.end() && n_max != in.end() && n_min->is_number() && n_max->is_number()) {
     s.bounds = dem::PorosityBounds{};

@@ -341,7 +341,7 @@ ServiceCommands::ServiceCommands(CLI::App& app) : impl_(std::make_unique<Impl>()
   m.jobs_state_opt = m.jobs.app->add_option("--state", m.jobs_state, "only jobs in this state");
   m.jobs_state_opt->type_name("waiting|queued|running|succeeded|failed|cancelled");
   m.jobs_kind_opt = m.jobs.app->add_option("--kind", m.jobs_kind, "only jobs of this kind");
-  m.jobs_kind_opt->type_name("porosity-bounds|sample|triaxial");
+  m.jobs_kind_opt->type_name("porosity-bounds|sample|triaxial|preparation");
   m.jobs.app->add_option("--sweep", m.jobs_sweep, "only the jobs of this sweep")->type_name("NAME");
   m.jobs_format_opt = add_format(m.jobs.app, m.jobs_format, "table|json");
 

@@ -27,18 +27,14 @@ cleanup() {
 }
 trap cleanup EXIT
 
-# The server on an ephemeral loopback port; its first stdout line names the port.
-"$bin/server/dem-server" --listen 127.0.0.1:0 --http 127.0.0.1:0 --db "$work/demservice.db" > "$work/server.out" \
-  2> "$work/server.log" &
-pids+=($!)
-for _ in $(seq 100); do
-  grep -q "dashboard on" "$work/server.out" 2>/dev/null && break
-  sleep 0.1
-done
-address=$(sed -n 's/^dem-server listening on //p' "$work/server.out" | head -1)
-[[ -n $address ]] || { echo "quickstart: the server did not start; see $work/server.log" >&2; exit 1; }
+# The server on ephemeral loopback ports.
+# shellcheck source=deploy/start_server.sh
+. "$root/deploy/start_server.sh"
+start_dem_server "$bin/server/dem-server" "$work" || { echo "quickstart: no server" >&2; exit 1; }
+pids+=("$dem_server_pid")
+address=$dem_server_address
 export DEMCTL_SERVER=$address
-dashboard=$(sed -n 's/^dem-server dashboard on //p' "$work/server.out" | head -1)
+dashboard=$dem_server_dashboard
 echo "quickstart: dem-server at $address (db $work/demservice.db); dashboard: $dashboard"
 
 "$bin/worker/dem-worker" --server "$address" --threads "$(nproc)" 2> "$work/worker.log" &

@@ -96,6 +96,9 @@ v1::JobSpec to_proto(const JobSpec& s) {
   r->set_sigma0_pa(s.refd.sigma0);
   r->set_growth_rate(s.refd.growth_rate);
   r->set_growth_inertial_number(s.refd.growth_inertial_number);
+  if (s.refd.damping != -1.0) r->set_damping(s.refd.damping);
+  r->set_max_stiffness_ratio(s.refd.max_stiffness_ratio);
+  if (s.refd.frictionless_damping != -1.0) r->set_frictionless_damping(s.refd.frictionless_damping);
   r->set_unbalanced_max(s.refd.unbalanced_max);
   r->set_stress_tolerance(s.refd.stress_tolerance);
   r->set_friction_steps(s.refd.friction_steps);
@@ -145,6 +148,9 @@ JobSpec from_proto(const v1::JobSpec& w, int threads) {
   s.refd.sigma0 = w.refd().sigma0_pa();
   s.refd.growth_rate = w.refd().growth_rate();
   s.refd.growth_inertial_number = w.refd().growth_inertial_number();
+  s.refd.damping = w.refd().has_damping() ? w.refd().damping() : -1.0;
+  s.refd.max_stiffness_ratio = w.refd().max_stiffness_ratio();
+  s.refd.frictionless_damping = w.refd().has_frictionless_damping() ? w.refd().frictionless_damping() : -1.0;
   s.refd.unbalanced_max = w.refd().unbalanced_max();
   s.refd.stress_tolerance = w.refd().stress_tolerance();
   s.refd.friction_steps = w.refd().friction_steps();

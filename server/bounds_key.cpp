@@ -51,6 +51,9 @@ std::string bounds_key(const v1::JobSpec& spec) {
   k.real("refd.growth_rate", r.growth_rate());
   // Only when set, so that the keys of jobs without it (every cache entry before it) stay as they were.
   if (r.growth_inertial_number() != 0.0) k.real("refd.growth_inertial_number", r.growth_inertial_number());
+  if (r.has_damping()) k.real("refd.damping", r.damping());
+  if (r.has_frictionless_damping()) k.real("refd.frictionless_damping", r.frictionless_damping());
+  if (r.max_stiffness_ratio() != 0.0) k.real("refd.max_stiffness_ratio", r.max_stiffness_ratio());
   k.real("refd.unbalanced_max", r.unbalanced_max());
   k.real("refd.stress_tolerance", r.stress_tolerance());
   k.integer("refd.friction_steps", r.friction_steps());

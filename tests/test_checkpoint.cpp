@@ -270,6 +270,37 @@ void expect_resumed_equal(const JobRun& first, const JobRun& resumed) {
   all.insert(all.end(), resumed.samples.begin(), resumed.samples.end());
   expect_same_samples(all, ref.samples);
   expect_same_outcome(resumed.outcome, ref.outcome);
+  // Stage times: the reference ran all four stages itself; the resumed run times the stage it
+  // resumed in from the checkpoint's step, and each later one whole, with the reference's steps.
+  const auto& rt = ref.outcome.stage_times;
+  ASSERT_EQ(rt.size(), 4u);
+  long total = 0;
+  for (const dem::StageTime& t : rt) {
+    EXPECT_FALSE(t.resumed);
+    EXPECT_EQ(t.steps_this_run, t.steps);
+    EXPECT_GE(t.seconds, 0.0);
+    total += t.steps;
+  }
+  EXPECT_EQ(total, ref.outcome.bounds.steps + ref.outcome.prepared->steps + ref.outcome.isotropic->steps +
+                       ref.outcome.triaxial->steps);
+  const auto& st = resumed.outcome.stage_times;
+  ASSERT_FALSE(st.empty());
+  ASSERT_LE(st.size(), rt.size());
+  const std::size_t k0 = rt.size() - st.size();
+  EXPECT_TRUE(st.front().resumed);
+  EXPECT_EQ(st.front().steps, rt[k0].steps);
+  EXPECT_GT(st.front().steps_this_run, 0);
+  EXPECT_LE(st.front().steps_this_run, st.front().steps);
+  EXPECT_EQ(st.front().steps_this_run, rt[k0].steps - (first.infos[0].step - [&] {
+              long before = 0;
+              for (std::size_t k = 0; k < k0; ++k) before += rt[k].steps;
+              return before;
+            }()));
+  for (std::size_t k = 1; k < st.size(); ++k) {
+    EXPECT_FALSE(st[k].resumed);
+    EXPECT_EQ(st[k].steps, rt[k0 + k].steps);
+    EXPECT_EQ(st[k].stage, rt[k0 + k].stage);
+  }
 }
 
 // 2. A checkpoint in each stage, resumed on another thread count. Two threads only where the run
@@ -454,6 +485,18 @@ TEST(Checkpoint, BadBlobsAreRefused) {
   more_threads.sample.threads = 2;
   EXPECT_EQ(dem::job_spec_fingerprint(more_threads), dem::job_spec_fingerprint(spec));
   EXPECT_NE(dem::job_spec_fingerprint(other), dem::job_spec_fingerprint(spec));
+  // The preparation's own material is part of it: a damping of its own, another stiffness cap, and
+  // the one value of each is not taken for the other.
+  JobSpec damped = spec, capped = spec, same_value = spec, frictionless = spec;
+  damped.refd.damping = 0.07;
+  capped.refd.max_stiffness_ratio = 2e4;
+  same_value.refd.growth_inertial_number = 0.07;
+  frictionless.refd.frictionless_damping = 0.07;
+  for (const JobSpec* s : {&damped, &capped, &same_value, &frictionless})
+    EXPECT_NE(dem::job_spec_fingerprint(*s), dem::job_spec_fingerprint(spec));
+  EXPECT_NE(dem::job_spec_fingerprint(damped), dem::job_spec_fingerprint(same_value));
+  EXPECT_NE(dem::job_spec_fingerprint(damped), dem::job_spec_fingerprint(frictionless));
+  EXPECT_NE(dem::prepared_sample_fingerprint(damped), dem::prepared_sample_fingerprint(spec));
 
   // A blob of this spec resumes (porosity bounds: the same as the uninterrupted run).
   const JobRun resumed = run(spec, blob);

@@ -133,6 +133,12 @@ std::vector<Case> hostile_cases() {
   add_doubles(c, "Sigma0", "refd.sigma0", [](S& s, double v) { s.mutable_refd()->set_sigma0_pa(v); }, {-1.0, 0.0, kHuge});
   add_doubles(c, "GrowthRate", "refd.growth_rate", [](S& s, double v) { s.mutable_refd()->set_growth_rate(v); },
               {-1.0, 0.0, 0.5, kHuge});
+  add_doubles(c, "RefdDamping", "refd.damping", [](S& s, double v) { s.mutable_refd()->set_damping(v); },
+              {-0.5, 1.0, kHuge});
+  add_doubles(c, "FrictionlessDamping", "refd.frictionless_damping",
+              [](S& s, double v) { s.mutable_refd()->set_frictionless_damping(v); }, {-0.5, 1.0, kHuge});
+  add_doubles(c, "MaxStiffnessRatio", "refd.max_stiffness_ratio",
+              [](S& s, double v) { s.mutable_refd()->set_max_stiffness_ratio(v); }, {-1.0, 50.0, kHuge});
   add_doubles(c, "RefdUnbalanced", "refd.unbalanced_max", [](S& s, double v) { s.mutable_refd()->set_unbalanced_max(v); },
               {-1.0, 0.0, 1.0, kHuge});
   add_doubles(c, "StressTolerance", "refd.stress_tolerance",

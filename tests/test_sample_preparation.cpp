@@ -105,6 +105,14 @@ TEST(SamplePreparationValidation, RefdParams) {
   EXPECT_NE(msg([](RefdParams& p) { p.stress_tolerance = 0; }).find("stress_tolerance"), std::string::npos);
   EXPECT_NE(msg([](RefdParams& p) { p.friction_steps = 0; }).find("friction_steps = 0"), std::string::npos);
   EXPECT_NE(msg([](RefdParams& p) { p.max_steps = 0; }).find("max_steps = 0"), std::string::npos);
+  EXPECT_NE(msg([](RefdParams& p) { p.damping = 1.0; }).find("damping = 1: allowed [0, 1), or -1 for the material's"),
+            std::string::npos);
+  EXPECT_NE(msg([](RefdParams& p) { p.damping = -0.5; }).find("damping = -0.5"), std::string::npos);
+  EXPECT_NE(msg([](RefdParams& p) { p.frictionless_damping = 1.5; }).find("frictionless_damping = 1.5: allowed [0, 1), or -1"),
+            std::string::npos);
+  EXPECT_NE(msg([](RefdParams& p) { p.max_stiffness_ratio = 50; }).find("max_stiffness_ratio = 50: allowed 0 (off) or [100, 1e12]"),
+            std::string::npos);
+  EXPECT_NE(msg([](RefdParams& p) { p.max_stiffness_ratio = -1; }).find("max_stiffness_ratio = -1"), std::string::npos);
 }
 
 // ---- generation ----
@@ -346,7 +354,10 @@ void check_prepared(const char* name, const PorosityBounds& b, int n_spheres, do
   EXPECT_NEAR(r.rd, relative_density(r.porosity, b.n_min, b.n_max), 1e-15);
   EXPECT_EQ(sim.element_count(), 300);
   EXPECT_EQ(sim.material().friction_deg, phi);  // restored
-  EXPECT_NEAR(sim.porosity(), r.porosity, 1e-15);
+  // r.porosity is the state eq. 8 was applied to; the sample handed on was stabilised once more
+  // with the material's own damping (RefdParams::damping 0.05 while preparing): measured 3e-6 apart.
+  EXPECT_NEAR(sim.porosity(), r.porosity, 1e-4);
+  EXPECT_EQ(sim.material().local_damping, test_material(phi).local_damping);
   EXPECT_LT(sim.unbalanced_force_ratio(), test_refd().unbalanced_max);
   EXPECT_NEAR(sim.walls().mean_stress(), test_refd().sigma0, 0.05 * test_refd().sigma0);
 }
@@ -370,6 +381,66 @@ TEST(PrepareSample, RelativeDensity50And75For2R) {
   Simulation sim(test_material(25.0));
   check_prepared("2R ang 1.4 phi 25", bounds_2r25(), 2, 1.4, 25.0, 0.5, sim);
   check_prepared("2R ang 1.4 phi 25", bounds_2r25(), 2, 1.4, 25.0, 0.75, sim);
+}
+
+TEST(Refd, PreparesWithItsOwnDampingAndStiffnessAndHandsOnTheMaterial) {
+  // In reduced units a preparation depends on E_c and sigma0 only through E_c / sigma0. So a material
+  // 100 times stiffer than test_material, prepared with max_stiffness_ratio = 1e4 (its E_c capped at
+  // 1e4 sigma0 = test_material's 10 MPa) and a preparation damping of 0.05, runs exactly the REFD of
+  // test_material with damping 0.05: the same bounds to the last bit, in the same steps.
+  const SampleSpec spec = small_spec(1, 0.0, 100, 5);
+  RefdParams plain = test_refd();
+  plain.friction_steps = 1;
+  plain.max_stiffness_ratio = 0.0;  // off: the material's own E_c
+  plain.damping = -1.0;             // and its damping
+  Material soft = test_material(20.0);
+  soft.local_damping = 0.05;
+  Material stiff = test_material(20.0);
+  stiff.contact_modulus = 100.0 * soft.contact_modulus;
+  RefdParams capped = plain;
+  capped.max_stiffness_ratio = 1e4;
+  capped.damping = 0.05;
+  const Material prep = preparation_material(stiff, capped);
+  EXPECT_EQ(prep.contact_modulus, soft.contact_modulus);
+  EXPECT_EQ(prep.local_damping, 0.05);
+  EXPECT_EQ(preparation_material(stiff, plain).contact_modulus, stiff.contact_modulus);  // both off
+  EXPECT_EQ(preparation_material(stiff, plain).local_damping, stiff.local_damping);
+  EXPECT_EQ(preparation_material(stiff, RefdParams{}).contact_modulus, 1e4 * RefdParams{}.sigma0);  // the defaults
+  EXPECT_EQ(preparation_material(stiff, RefdParams{}).local_damping, 0.05);
+
+  const PorosityBounds a = find_porosity_bounds(spec, soft, plain);
+  const PorosityBounds b = find_porosity_bounds(spec, stiff, capped);
+  print_bounds("1R phi 20, E_c 10 MPa, damping 0.05", a, 0.0);
+  print_bounds("1R phi 20, E_c 1 GPa prepared at 1e4 sigma0, damping 0.05", b, 0.0);
+  EXPECT_EQ(a.n_max, b.n_max);
+  EXPECT_EQ(a.n_min, b.n_min);
+  EXPECT_EQ(a.steps, b.steps);
+
+  // The sample at RD 50 %: the same path, then one more stage gives it the material's E_c (in a ramp)
+  // and damping back and stabilises it again. The 100 times stiffer contacts carry sigma0 with 1/100
+  // of the overlap, so the radius control shrinks the radii a little: slightly looser, stable, at sigma0.
+  Simulation sa(soft), sb(stiff);
+  const SampleResult ra = prepare_sample(spec, soft, plain, a, 0.5, &sa);
+  const SampleResult rb = prepare_sample(spec, stiff, capped, b, 0.5, &sb);
+  std::printf("RD 50%%: soft n %.6f in %ld steps; stiff n %.6f, restored %.6f, in %ld steps\n", ra.porosity,
+              ra.steps, rb.porosity, sb.porosity(), rb.steps);
+  EXPECT_EQ(sb.material().contact_modulus, stiff.contact_modulus);
+  EXPECT_EQ(sb.material().local_damping, stiff.local_damping);
+  EXPECT_EQ(sb.material().friction_deg, 20.0);
+  EXPECT_EQ(rb.friction_at_stop_deg, ra.friction_at_stop_deg);
+  EXPECT_GT(rb.steps, ra.steps);  // the restored stage
+  // Porosity and RD as eq. 8 sees them, at the preparation's stiffness like the bounds: the same path.
+  EXPECT_EQ(rb.porosity, ra.porosity);
+  EXPECT_EQ(rb.rd, ra.rd);
+  EXPECT_NEAR(rb.rd, 0.5, 0.02);
+  // The sample handed on is looser by the overlap the stiff contacts give back: ~20 / (E_c / sigma0)
+  // at the preparation's 1e4 (measured 0.0021 on this 100-element sample, 0.0017-0.0019 for 1,000 3R
+  // elements between E_c / sigma0 = 8,000 and 26,700).
+  EXPECT_GT(sb.porosity() - rb.porosity, 0.0);
+  EXPECT_LT(sb.porosity() - rb.porosity, 5e-3);
+  EXPECT_NEAR(sb.walls().mean_stress(), plain.sigma0, plain.stress_tolerance * plain.sigma0);
+  EXPECT_LT(sb.unbalanced_force_ratio(), plain.unbalanced_max);
+  EXPECT_LE(sb.time_step(), sb.stable_time_step() * (1.0 + 1e-12));  // dt of the stiff contacts
 }
 
 TEST(Refd, DeterministicAcrossThreads) {

@@ -254,6 +254,20 @@ TEST(BoundsKey, CoversMaterialSampleRefdOnly) {
   v1::JobSpec r = triaxial_spec(0.5, 100e3, 7);
   r.mutable_refd()->set_friction_steps(11);
   EXPECT_NE(k, bounds_key(r));
+  // The preparation material (set by default): each of its fields, and absent (the material's
+  // damping, damping's at phi_mu = 0, no cap) differs from any value.
+  const v1::JobSpec base = triaxial_spec(0.5, 100e3, 7);
+  v1::JobSpec off = base, d = base, d0 = base, fr = base, c = base;
+  off.mutable_refd()->clear_damping();
+  off.mutable_refd()->clear_frictionless_damping();
+  off.mutable_refd()->set_max_stiffness_ratio(0.0);
+  d.mutable_refd()->set_damping(0.07);
+  d0.mutable_refd()->set_damping(0.0);
+  fr.mutable_refd()->set_frictionless_damping(0.07);
+  c.mutable_refd()->set_max_stiffness_ratio(2e4);
+  for (const v1::JobSpec* x : {&off, &d, &d0, &fr, &c}) EXPECT_NE(k, bounds_key(*x));
+  EXPECT_NE(bounds_key(d), bounds_key(d0));
+  EXPECT_NE(bounds_key(d), bounds_key(fr));
   v1::JobSpec t = triaxial_spec(0.5, 100e3, 7);
   t.mutable_triaxial()->set_final_strain(0.1);
   EXPECT_EQ(k, bounds_key(t));

@@ -55,8 +55,17 @@ void ReportStream::push_sample(v1::Sample sample) {
 }
 
 void ReportStream::set_progress(v1::Progress progress) {
-  std::lock_guard<std::mutex> lock(mutex_);
-  progress_ = std::move(progress);
+  bool urgent = false;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (progress.stage() != last_stage_ || progress.phase() != last_phase_) {
+      last_stage_ = progress.stage();
+      last_phase_ = progress.phase();
+      progress_urgent_ = urgent = true;
+    }
+    progress_ = std::move(progress);
+  }
+  if (urgent) cv_.notify_all();
 }
 
 void ReportStream::sender_loop() {
@@ -69,7 +78,7 @@ void ReportStream::sender_loop() {
       // Samples arriving fast are batched: no two requests closer than min_interval (but a flush or
       // a close goes at once), and none further apart than the heartbeat.
       cv_.wait_until(lock, earliest, [this] { return stopping_ || finishing_; });
-      cv_.wait_until(lock, next, [this] { return stopping_ || finishing_ || !pending_.empty(); });
+      cv_.wait_until(lock, next, [this] { return stopping_ || finishing_ || !pending_.empty() || progress_urgent_; });
       if (stopping_) break;
       if (finishing_ && pending_.empty() && !progress_) {
         flushed_ = true;
@@ -85,6 +94,7 @@ void ReportStream::sender_loop() {
         *req.mutable_progress() = std::move(*progress_);
         progress_.reset();
       }
+      progress_urgent_ = false;
     }
     arm(settings_.reply_timeout);
     v1::ReportResponse resp;

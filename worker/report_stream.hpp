@@ -47,7 +47,9 @@ class ReportStream {
 
   // --- the job's side (any thread) ---
   void push_sample(v1::Sample sample);
-  /// Replaces the progress to send with the next request.
+  /// Replaces the progress to send with the next request. The first progress of a new stage or
+  /// phase goes at once (min_interval apart), not at the next heartbeat: a stage shorter than the
+  /// heartbeat would otherwise never be seen by the server, the dashboard or `demctl watch`.
   void set_progress(v1::Progress progress);
   /// A reply said cancel.
   bool cancel_requested() const noexcept { return cancel_.load(std::memory_order_acquire); }
@@ -96,6 +98,8 @@ class ReportStream {
   std::condition_variable watchdog_cv_;  // watchdog: closing
   std::vector<v1::Sample> pending_;  // guarded by mutex_
   std::optional<v1::Progress> progress_;
+  bool progress_urgent_ = false;      // progress_ opens a new stage or phase
+  std::string last_stage_, last_phase_;  // of the last progress set
   bool finishing_ = false;  // flush requested
   bool stopping_ = false;   // close requested
   bool flushed_ = false;    // every sample acknowledged after finishing_

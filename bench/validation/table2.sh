@@ -12,16 +12,22 @@
 # the porosity of a sample without walls.
 # sigma0 defaults to 100 kPa (demctl's own default is 1 kPa): the frictionless stage's stabilisation
 # takes more time steps the lower sigma0 (README section 6, "Table 2 porosity bounds"): 8,000 3R
-# elements at 100 kPa ~20 min on one thread, at 30 kPa ~45 min, at 10 kPa not yet stable after 90 min.
+# elements at 100 kPa ~20 min on one thread, at 30 kPa ~45 min, at 10 kPa not yet stable after 90 min
+# (all measured before the stiffness cap; with it, any sigma0 below E_c / 1e4 prepares in the steps
+# E_c / sigma0 = 1e4 takes, and --sigma0 1 runs as fast as 80-110 kPa did).
 #
 # Usage: bench/validation/table2.sh [--elements N[,N...]] [--threads T] [--sigma0 KPA] [--growth-rate G]
-#        [--damping D] [--seed S] [--cases 2r,3r] [--parallel] [--build DIR] [--out DIR]
-# --damping is the Cundall local damping of the whole run (demctl's --damping; default 0.2). Runs
-# with other settings belong in another --out (a case and size already there is not run again).
+#        [--damping D] [--preparation-damping D] [--max-stiffness-ratio K] [--seed S] [--cases 2r,3r]
+#        [--parallel] [--build DIR] [--out DIR]
+# --damping D runs the whole job at Cundall local damping D (demctl's --damping and
+# --preparation-damping; without it demctl's defaults: 0.05 while preparing); --preparation-damping
+# and --max-stiffness-ratio are demctl's (defaults 0.05 and 1e4). Runs with other settings belong in
+# another --out (a case and size already there is not run again).
 set -euo pipefail
 here=$(cd "$(dirname "$0")" && pwd)
 root=$(cd "$here/../.." && pwd)
-elements=8000 threads=1 sigma0=100 growth=2e-5 damping=0.2 seed=1 cases=2r,3r parallel=0
+elements=8000 threads=1 sigma0=100 growth=2e-5 seed=1 cases=2r,3r parallel=0
+prep=()
 build=$root/build out=$root/build/table2
 while [[ $# -gt 0 ]]; do
   case $1 in
@@ -29,13 +35,14 @@ while [[ $# -gt 0 ]]; do
     --threads) threads=$2; shift 2 ;;
     --sigma0) sigma0=$2; shift 2 ;;
     --growth-rate) growth=$2; shift 2 ;;
-    --damping) damping=$2; shift 2 ;;
+    --damping) prep+=(--damping "$2" --preparation-damping "$2"); shift 2 ;;
+    --preparation-damping|--max-stiffness-ratio) prep+=("$1" "$2"); shift 2 ;;
     --seed) seed=$2; shift 2 ;;
     --cases) cases=$2; shift 2 ;;
     --parallel) parallel=1; shift ;;
     --build) build=$2; shift 2 ;;
     --out) out=$2; shift 2 ;;
-    *) echo "unknown argument $1: allowed --elements --threads --sigma0 --growth-rate --damping --seed --cases --parallel --build --out" >&2
+    *) echo "unknown argument $1: allowed --elements --threads --sigma0 --growth-rate --damping --preparation-damping --max-stiffness-ratio --seed --cases --parallel --build --out" >&2
        exit 2 ;;
   esac
 done
@@ -63,7 +70,7 @@ run_case() {
     mkdir -p "$dir"
     # shellcheck disable=SC2086  # flags is a list of words
     "$demctl" run porosity-bounds $flags --elements "$n" --sigma0 "$sigma0" --growth-rate "$growth" \
-      --damping "$damping" --seed "$seed" --threads "$threads" --out "$dir" 2> "$dir/progress.log"
+      "${prep[@]}" --seed "$seed" --threads "$threads" --out "$dir" 2> "$dir/progress.log"
   done
 }
 
@@ -91,7 +98,7 @@ path, case, pmax, pmin, summary = sys.argv[1], sys.argv[2], float(sys.argv[3]), 
 j = json.load(open(path)); i = j["inputs"]
 print(f"== {case}: {i['model']} ang {i['ang']}, alpha {i['alpha']}, E_c {i['contact_modulus_MPa']:g} MPa, "
       f"phi_mu {i['friction_deg']:g} deg, {i['elements']} elements, sigma0 {i['sigma0_kPa']:g} kPa, "
-      f"growth rate {i['growth_rate_per_step']:g}/step, damping {i['local_damping']:g}, seed {i['seed']}, {i['threads']} thread(s)")
+      f"growth rate {i['growth_rate_per_step']:g}/step, damping {i.get('preparation_damping', i['local_damping']):g} while preparing, seed {i['seed']}, {i['threads']} thread(s)")
 print(f"   n_max {j['n_max']:.4f} (paper {pmax:.3f}, {j['n_max'] - pmax:+.4f})   "
       f"n_min {j['n_min']:.4f} (paper {pmin:.3f}, {j['n_min'] - pmin:+.4f})")
 print(f"   {j['steps']} time steps, wall time {j['wall_time_s']:.0f} s ({j['wall_time_s'] / 3600:.2f} h)")

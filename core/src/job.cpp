@@ -239,6 +239,19 @@ void write_preparation_inputs(BinaryWriter& w, const JobSpec& spec) {
   const RefdParams& f = spec.refd;
   for (double v : {f.sigma0, f.growth_rate, f.unbalanced_max, f.stress_tolerance}) w.f64(v);
   if (f.growth_inertial_number > 0.0) w.f64(f.growth_inertial_number);  // absent when 0: old fingerprints hold
+  // Absent when off (old fingerprints hold), named so that no two optional values can be mistaken.
+  if (f.damping != -1.0) {
+    w.str("refd.damping");
+    w.f64(f.damping);
+  }
+  if (f.frictionless_damping != -1.0) {
+    w.str("refd.frictionless_damping");
+    w.f64(f.frictionless_damping);
+  }
+  if (f.max_stiffness_ratio > 0.0) {
+    w.str("refd.max_stiffness_ratio");
+    w.f64(f.max_stiffness_ratio);
+  }
   w.i32(f.friction_steps);
   w.i64(f.max_steps);
 }
@@ -314,6 +327,7 @@ JobOutcome run_job(const JobSpec& spec, const JobEvents& events, const std::stri
   std::size_t start = 0;
   long steps_before = 0;
   std::optional<BinaryReader> reader;
+  long resumed_at_step = 0;  // the checkpoint's step count (all stages), when resuming
   if (!resume_from.empty()) {
     reader.emplace(open_checkpoint(resume_from));
     BinaryReader& r = *reader;
@@ -321,7 +335,7 @@ JobOutcome run_job(const JobSpec& spec, const JobEvents& events, const std::stri
     if (fp != fingerprint)
       throw CheckpointError("checkpoint of another job spec (spec fingerprint " + hex64(fp) + ", this job's " +
                             hex64(fingerprint) + ")");
-    read_info(r);
+    resumed_at_step = read_info(r).step;
     BinaryReader::check(r.u32("job tag") == kJobTag, "job section missing");
     start = r.u32("job stage");
     steps_before = r.i64("job steps");
@@ -368,6 +382,8 @@ JobOutcome run_job(const JobSpec& spec, const JobEvents& events, const std::stri
         write_state(w);
         events.on_checkpoint(info, seal_checkpoint(w.bytes()));
       };
+    const auto stage_start = Clock::now();
+    const long steps_at_start = steps_before;
     switch (plan[k]) {
       case JobStage::Bounds:
         out.bounds = find_porosity_bounds(spec.sample, spec.material, spec.refd, events.on_progress, hook);
@@ -394,6 +410,13 @@ JobOutcome run_job(const JobSpec& spec, const JobEvents& events, const std::stri
         break;
       }
     }
+    StageTime t;
+    t.stage = stage_name(plan[k]);
+    t.steps = steps_before - steps_at_start;
+    t.resumed = k == start && reader.has_value();
+    t.steps_this_run = t.resumed ? steps_before - resumed_at_step : t.steps;
+    t.seconds = std::chrono::duration<double>(Clock::now() - stage_start).count();
+    out.stage_times.push_back(t);
   }
   if (spec.kind == JobKind::Preparation) out.prepared_state = seal_prepared_sample(spec, *out.prepared, sim);
   out.wall_time_s = std::chrono::duration<double>(Clock::now() - t0).count();

@@ -5,6 +5,8 @@
 #include <map>
 #include <set>
 
+#include "dem/sample_preparation.hpp"
+
 namespace dem {
 
 using nlohmann::json;
@@ -83,12 +85,13 @@ std::string unit_of_key(const std::string& key) {
   static const std::set<std::string> counts = {
       "elements",      "steps",          "step",          "threads",           "spheres_per_element",
       "refd_steps",    "refd_max_steps", "refd_friction_steps", "isotropic_max_steps", "shear_steps",
-      "samples",       "packing_elements"};
+      "samples",       "packing_elements", "steps_this_run"};
   if (counts.count(key) != 0) return "count";
   if (key == "seed") return "integer";
   if (key == "rd") return "%";       // the key for the reached relative density
   if (key == "E0") return "Pa";      // the key for the initial modulus
   if (key == "mean_rotation") return "rad";
+  if (key == "seconds") return "s";
   return "1";
 }
 
@@ -121,6 +124,13 @@ json job_inputs_json(const JobSpec& spec) {
   in["sigma0_kPa"] = spec.refd.sigma0 / 1e3;
   in["growth_rate_per_step"] = spec.refd.growth_rate;
   in["growth_inertial_number"] = spec.refd.growth_inertial_number;
+  {  // what the preparation worked with (RefdParams damping and max_stiffness_ratio applied)
+    const Material prep = preparation_material(spec.material, spec.refd);
+    in["max_stiffness_ratio"] = spec.refd.max_stiffness_ratio;
+    in["preparation_damping"] = prep.local_damping;
+    in["frictionless_damping"] = preparation_damping(spec.material, spec.refd, 0.0);
+    in["preparation_contact_modulus_MPa"] = prep.contact_modulus / 1e6;
+  }
   in["refd_unbalanced_max"] = spec.refd.unbalanced_max;
   in["refd_stress_tolerance"] = spec.refd.stress_tolerance;
   in["refd_friction_steps"] = spec.refd.friction_steps;
@@ -169,6 +179,16 @@ json job_result_json(const JobSpec& spec, const JobOutcome& o, const RunRecord& 
   j["seed"] = spec.sample.seed;
   j["sign_convention"] = kSignConvention;
   j["wall_time_s"] = o.wall_time_s;
+  // Where this process spent its time; steps_per_s from the steps it ran itself.
+  json stages = json::array();
+  for (const StageTime& t : o.stage_times)
+    stages.push_back({{"stage", t.stage},
+                      {"steps", t.steps},
+                      {"steps_this_run", t.steps_this_run},
+                      {"seconds", t.seconds},
+                      {"steps_per_s", t.seconds > 0.0 ? json(t.steps_this_run / t.seconds) : json(nullptr)},
+                      {"resumed", t.resumed}});
+  j["stage_times"] = stages;
 
   if (o.bounds_known) {
     j["n_min"] = o.bounds.n_min;

@@ -35,6 +35,13 @@
 // phi_mu is restored and the sample stabilised under the same control law; the porosity moves only
 // by what the control needs to bring the stress back to sigma0 (measured: |RD - target| < 0.5%).
 //
+// The preparation material (preparation_material): RefdParams::damping replaces the material's local
+// damping while phi_mu > 0 and frictionless_damping at phi_mu = 0 (set at each stage's entry), and the
+// contact modulus is capped at max_stiffness_ratio * sigma0 (the same preparation in reduced units as
+// a softer material: lengths in R, forces in sigma0 R^2, times in sqrt(m / (sigma0 R)); the time step is
+// 0.3 / sqrt(E_c / sigma0) of that time). prepare_sample then gives the sample the material's E_c and
+// damping back in one more stage and stabilises it again before it is handed on.
+//
 // compress_isotropically: all six walls servo-controlled (engine servo, gain 0.3) with the velocity
 // cap 2e-3 R_min / dt, checked every 100 steps.
 //
@@ -72,6 +79,7 @@ constexpr int kProgressEvery = 500;             // progress callback [steps]
 constexpr int kSubSteps = 8;                    // friction sub-decrements in prepare_sample's bracket
 constexpr double kMinCoordination = 2.0;        // a stable REFD state has a contact network (jammed: ~4)
 constexpr double kNetworkCoordination = 1.0;    // from here the growth is capped by growth_inertial_number
+constexpr long kModulusRampSteps = 2000;        // prepare_sample: preparation E_c -> the material's [steps]
 
 std::string fmt(double v) { return detail::format_value(v); }
 
@@ -81,7 +89,8 @@ void require_fraction_open(const std::string& field, double v) {
 
 constexpr std::uint32_t kRefdTag = 0x52454644;         // "REFD": the runner's state
 constexpr std::uint32_t kBoundsTag = 0x424f554e;       // "BOUN": find_porosity_bounds
-constexpr std::uint32_t kPrepareTag = 0x50524550;      // "PREP": prepare_sample
+constexpr std::uint32_t kPrepareTag = 0x50524550;      // "PREP": prepare_sample before the restored stage
+constexpr std::uint32_t kPrepare2Tag = 0x50525032;     // "PRP2": the same and the porosity, z at its start
 constexpr std::uint32_t kIsotropicTag = 0x49534f54;    // "ISOT": compress_isotropically
 
 /// A progress report of a phase that waits for a stable state (unbalanced-force ratio under
@@ -140,6 +149,21 @@ class RefdRunner {
   }
 
   long steps() const { return st_.steps; }
+  /// Raise (or lower) the contact modulus geometrically to `to` over `steps` steps under the radius
+  /// control, the time step and S following it every step. Switched at once, a static packing's
+  /// contact forces all jump by the ratio, and the stored elastic energy released as the control
+  /// takes the overlap back is the ratio squared times that at sigma_0: enough to rearrange it
+  /// (seen: a 100-element sample 0.002 looser). No safe point inside: the ramp is short.
+  void ramp_contact_modulus(double to, long steps) {
+    const double from = sim_.material().contact_modulus;
+    for (long k = 1; k <= steps; ++k) {
+      const double e = k == steps ? to : from * std::pow(to / from, static_cast<double>(k) / steps);
+      st_.stiffness *= e / sim_.material().contact_modulus;  // S is linear in E_c
+      sim_.set_contact_modulus(e);
+      sim_.set_time_step(sim_.stable_time_step());
+      one_step();
+    }
+  }
   void set_phase(std::string phase, double fraction) {
     st_.phase = std::move(phase);
     st_.fraction = fraction;
@@ -363,10 +387,28 @@ void RefdParams::validate() const {
                   growth_rate, "(0, 0.01]");
   detail::require(std::isfinite(growth_inertial_number) && growth_inertial_number >= 0.0 && growth_inertial_number <= 1.0,
                   "growth_inertial_number", growth_inertial_number, "[0, 1] (0: no cap)");
+  detail::require(damping == -1.0 || (damping >= 0.0 && damping < 1.0), "damping", damping,
+                  "[0, 1), or -1 for the material's local damping");
+  detail::require(frictionless_damping == -1.0 || (frictionless_damping >= 0.0 && frictionless_damping < 1.0),
+                  "frictionless_damping", frictionless_damping, "[0, 1), or -1 for damping's");
+  detail::require(std::isfinite(max_stiffness_ratio) && (max_stiffness_ratio == 0.0 || (max_stiffness_ratio >= 100.0 && max_stiffness_ratio <= 1e12)),
+                  "max_stiffness_ratio", max_stiffness_ratio, "0 (off) or [100, 1e12]");
   require_fraction_open("unbalanced_max", unbalanced_max);
   require_fraction_open("stress_tolerance", stress_tolerance);
   detail::require(friction_steps >= 1, "friction_steps", friction_steps, ">= 1");
   detail::require(max_steps >= 1, "max_steps", static_cast<double>(max_steps), ">= 1");
+}
+
+Material preparation_material(const Material& material, const RefdParams& refd) {
+  Material m = material;
+  if (refd.damping != -1.0) m.local_damping = refd.damping;
+  if (refd.max_stiffness_ratio > 0.0) m.contact_modulus = std::min(m.contact_modulus, refd.max_stiffness_ratio * refd.sigma0);
+  return m;
+}
+
+double preparation_damping(const Material& material, const RefdParams& refd, double phi_mu_deg) {
+  if (phi_mu_deg == 0.0 && refd.frictionless_damping != -1.0) return refd.frictionless_damping;
+  return preparation_material(material, refd).local_damping;
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -416,6 +458,7 @@ PorosityBounds find_porosity_bounds(const SampleSpec& spec, const Material& mate
 PorosityBounds find_porosity_bounds(const SampleSpec& spec, const Material& material, const RefdParams& refd,
                                     const ProgressFn& progress, const Resumable& hook) {
   refd.validate();
+  const Material prep = preparation_material(material, refd);
   const double phi = material.friction_deg;
   const double states = refd.friction_steps + 1.0;
   // Stage 0: growth to n_max; stage i = 1..friction_steps: phi_mu lowered to its i-th value.
@@ -424,7 +467,7 @@ PorosityBounds find_porosity_bounds(const SampleSpec& spec, const Material& mate
   int stage = 0;
   RefdState saved;
   bool resumed = hook.resume != nullptr;
-  Simulation sim(material);
+  Simulation sim(prep);
   if (resumed) {
     spec.validate();
     BinaryReader& r = *hook.resume;
@@ -435,9 +478,9 @@ PorosityBounds find_porosity_bounds(const SampleSpec& spec, const Material& mate
     BinaryReader::check(stage >= 0 && stage < stages && b.path.size() == static_cast<std::size_t>(stage),
                         "porosity bounds stage " + std::to_string(stage));
     saved.load(r);
-    sim = resumed_sample(spec, material, r);
+    sim = resumed_sample(spec, prep, r);
   } else {
-    sim = generate_sample(spec, material);
+    sim = generate_sample(spec, prep);
   }
   RefdRunner run(sim, refd, progress);
   if (resumed) run.set_state(std::move(saved));
@@ -456,6 +499,7 @@ PorosityBounds find_porosity_bounds(const SampleSpec& spec, const Material& mate
         sim.set_friction_deg(i == refd.friction_steps ? 0.0 : phi * (1.0 - static_cast<double>(i) / refd.friction_steps));
         run.set_phase("friction", i / states);
       }
+      sim.set_local_damping(preparation_damping(material, refd, sim.material().friction_deg));
     }
     resumed = false;
     run.stabilise();
@@ -493,36 +537,54 @@ SampleResult prepare_sample(const SampleSpec& spec, const Material& material, co
   // is watched every step, and the run stops the moment it reaches the target, even in the middle
   // of a collapse. Stage 0: growth; 1..items: the friction sequence; items + 1: phi_mu restored and
   // stabilised.
+  // With a preparation material of its own (RefdParams damping, max_stiffness_ratio), one more
+  // stage, restored_stage, gives the sample the material's E_c and damping and stabilises it again:
+  // the radius control takes back the extra overlap of the softer contacts.
+  const Material prep = preparation_material(material, refd);
+  const bool own_material = prep.contact_modulus != material.contact_modulus ||
+                            preparation_damping(material, refd, phi) != material.local_damping;
   const std::vector<FrictionItem> items = prepare_plan(refd.friction_steps, phi, kb);
   const int final_stage = static_cast<int>(items.size()) + 1;
+  const int restored_stage = final_stage + 1;
+  const int last_stage = own_material ? restored_stage : final_stage;
   int stage = 0;
   RefdState saved;
   bool resumed = hook.resume != nullptr;
-  Simulation sim(material);
+  Simulation sim(prep);
   if (resumed) {
     spec.validate();
     BinaryReader& r = *hook.resume;
-    BinaryReader::check(r.u32("sample tag") == kPrepareTag, "sample preparation section missing");
+    const std::uint32_t tag = r.u32("sample tag");
+    BinaryReader::check(tag == kPrepareTag || tag == kPrepare2Tag, "sample preparation section missing");
     stage = r.i32("sample stage");
     res.friction_at_stop_deg = r.f64("sample friction at stop");
-    BinaryReader::check(stage >= 0 && stage <= final_stage, "sample stage " + std::to_string(stage));
+    if (tag == kPrepare2Tag) {
+      res.porosity = r.f64("sample porosity");
+      res.coordination = r.f64("sample coordination");
+    }
+    BinaryReader::check(stage >= 0 && stage <= last_stage, "sample stage " + std::to_string(stage));
     saved.load(r);
-    sim = resumed_sample(spec, material, r);
+    sim = resumed_sample(spec, prep, r);
   } else {
-    sim = generate_sample(spec, material);
+    sim = generate_sample(spec, prep);
   }
   RefdRunner run(sim, refd, progress);
   if (resumed) run.set_state(std::move(saved));
   run.set_hook(&hook, [&](BinaryWriter& w) {
-    w.u32(kPrepareTag);
+    w.u32(kPrepare2Tag);
     w.i32(stage);
     w.f64(res.friction_at_stop_deg);
+    w.f64(res.porosity);
+    w.f64(res.coordination);
   });
   for (;;) {
     const bool enter = !resumed;  // a resumed stage has its friction and phase already
     resumed = false;
     if (stage == 0) {
-      if (enter) run.set_phase("growth", 0.0);
+      if (enter) {
+        run.set_phase("growth", 0.0);
+        sim.set_local_damping(preparation_damping(material, refd, phi));
+      }
       run.stabilise();
       const bool done = sim.porosity() <= target || phi <= 0.0;
       stage = done ? final_stage : 1;
@@ -530,23 +592,38 @@ SampleResult prepare_sample(const SampleSpec& spec, const Material& material, co
       const FrictionItem& it = items[stage - 1];
       if (enter) {
         sim.set_friction_deg(it.friction);
+        sim.set_local_damping(preparation_damping(material, refd, it.friction));
         run.set_phase("friction", it.fraction);
       }
       const bool done = run.stabilise(target) || sim.porosity() <= target;
       stage = done ? final_stage : stage + 1;
-    } else {
+    } else if (stage == final_stage) {
       if (enter) {
         res.friction_at_stop_deg = sim.material().friction_deg;
         sim.set_friction_deg(phi);
+        sim.set_local_damping(preparation_damping(material, refd, phi));
         run.set_phase("stabilise", 1.0);
+      }
+      run.stabilise();
+      // The sample as eq. 8 sees it: at the preparation's stiffness, like the bounds it is compared
+      // with (with the material's E_c, the sample and both bounds would all be ~20 / (E_c / sigma0)
+      // looser: measured +0.002 at E_c / sigma0 = 1e4).
+      res.porosity = sim.porosity();
+      res.coordination = sim.coordination_number();
+      if (stage == last_stage) break;
+      stage = restored_stage;
+    } else {
+      if (enter) {
+        run.set_phase("stabilise", 1.0);
+        sim.set_local_damping(material.local_damping);
+        if (sim.material().contact_modulus != material.contact_modulus)
+          run.ramp_contact_modulus(material.contact_modulus, kModulusRampSteps);
       }
       run.stabilise();
       break;
     }
   }
-  res.porosity = sim.porosity();
   res.rd = relative_density(res.porosity, bounds.n_min, bounds.n_max);
-  res.coordination = sim.coordination_number();
   res.steps = run.steps();
   *out = std::move(sim);
   return res;

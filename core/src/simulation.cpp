@@ -236,6 +236,18 @@ void Simulation::set_local_damping(double lambda) {
   material_ = m;
 }
 
+void Simulation::set_contact_modulus(double contact_modulus) {
+  Material m = material_;
+  m.contact_modulus = contact_modulus;
+  m.validate();
+  // Without this the tangential forces would keep the old springs' values while the normal ones
+  // jump by the ratio: a packing held by friction would lose its balance and rearrange.
+  const double ratio = contact_modulus / material_.contact_modulus;
+  for (ContactHistory& h : nlist_.history()) h.shear_force *= ratio;
+  material_ = m;
+  params_.contact_modulus = material_.contact_modulus;
+}
+
 void Simulation::set_time_step(double dt) {
   detail::require_positive("time step [s]", dt);
   dt_ = dt;

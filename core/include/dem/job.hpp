@@ -8,6 +8,7 @@
 #include <optional>
 #include <stdexcept>
 #include <string>
+#include <vector>
 
 #include "dem/checkpoint.hpp"
 #include "dem/material.hpp"
@@ -87,6 +88,17 @@ class JobCancelled : public std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
+/// One stage of a run as timed by this process (not checkpointed: like wall_time_s, a resumed run
+/// counts only its own part, and the stage it resumed in has resumed = true and steps_this_run
+/// counted from the checkpoint's step).
+struct StageTime {
+  std::string stage;        ///< "porosity bounds", "sample at RD", "isotropic", "triaxial"
+  long steps = 0;           ///< the stage's time steps, from its start
+  long steps_this_run = 0;  ///< of them, in this process
+  double seconds = 0.0;     ///< wall time of this process in the stage [s]
+  bool resumed = false;
+};
+
 struct JobOutcome {
   PorosityBounds bounds;          ///< found (porosity-bounds; others without given bounds) or used
   bool bounds_found = false;      ///< this run found them
@@ -100,6 +112,7 @@ struct JobOutcome {
   /// tied to the preparation fields of the spec) for JobSpec::prepared_sample.
   std::string prepared_state;
   double wall_time_s = 0.0;
+  std::vector<StageTime> stage_times;  ///< the stages run by this process, in order
   /// After isotropic compression (sample, triaxial), or as prepared (preparation): porosity, and RD
   /// when the bounds are known.
   double porosity() const { return isotropic ? isotropic->porosity : prepared ? prepared->porosity : 0.0; }

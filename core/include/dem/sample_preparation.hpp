@@ -42,6 +42,22 @@ struct RefdParams {
   /// the paper's "sufficiently low speed at which the elements enlarge" in units that do not depend on
   /// E_c, sigma_0 or the time step. 0: no cap (only growth_rate).
   double growth_inertial_number = 0.0;
+  /// Local damping during the preparation (REFD and the sample at RD) [-], in [0, 1); -1: the
+  /// material's. The material's damping is restored with its phi_mu before the sample is handed on.
+  /// The default, 0.05, gives both of the paper's Table 2 cases within 0.01 at 8,000 elements (0.2
+  /// left n_max 0.02-0.03 too loose: README section 6).
+  double damping = 0.05;
+  /// Local damping while phi_mu = 0 (the n_min stage, and a frictionless material) [-], in [0, 1);
+  /// -1: `damping`'s. Without friction the damping is all that dissipates, and at 0.05 the last
+  /// stable state takes several times the steps it takes at 0.2, while n_min moves by ~0.003.
+  double frictionless_damping = 0.2;
+  /// Largest E_c / sigma_0 the preparation uses [-]: a stiffer material is prepared with the contact
+  /// modulus max_stiffness_ratio * sigma_0 and gets its own back at the end (prepare_sample). In
+  /// reduced units the preparation depends on E_c and sigma_0 only through their ratio, and the steps
+  /// it needs grow faster than its square root, while above ~1e4 the packing is in the rigid limit
+  /// (overlaps ~1e-4 of a radius). 0: always the material's E_c. The default, 1e4, prepares a sample
+  /// at sigma_0 = 1 kPa in the steps one at 100 kPa takes (README section 6).
+  double max_stiffness_ratio = 1e4;
   double unbalanced_max = 1e-2;     ///< a state is stable when the unbalanced-force ratio is below this
   double stress_tolerance = 0.05;   ///< and the mean wall stress within this fraction of sigma_0
   int friction_steps = 10;          ///< phi_mu is lowered to 0 in this many equal decrements
@@ -83,6 +99,13 @@ struct Progress {
 };
 using ProgressFn = std::function<void(const Progress&)>;
 
+/// The material a preparation under `refd` works with: `material` with RefdParams::damping and
+/// the contact modulus capped at max_stiffness_ratio * sigma0 (each only when set).
+Material preparation_material(const Material& material, const RefdParams& refd);
+/// The local damping of a preparation stage at friction angle phi_mu_deg: frictionless_damping at
+/// 0 (when set), else the preparation material's.
+double preparation_damping(const Material& material, const RefdParams& refd, double phi_mu_deg);
+
 /// A simulation holding a freshly generated sample: elements of `spec` at random positions and
 /// orientations without contact, small, in a cube of spec.box_volume, six fixed walls, time step set.
 Simulation generate_sample(const SampleSpec& spec, const Material& material);
@@ -98,8 +121,9 @@ PorosityBounds find_porosity_bounds(const SampleSpec& spec, const Material& mate
 struct SampleResult {
   double target_rd = 0.0;        ///< requested RD (fraction)
   double target_porosity = 0.0;  ///< eq. 8 solved for n
-  double porosity = 0.0;         ///< reached after restoring phi_mu and stabilising
-  double rd = 0.0;               ///< eq. 8 at the reached porosity
+  double porosity = 0.0;         ///< after restoring phi_mu and stabilising, at the preparation's E_c (as the bounds)
+  double rd = 0.0;               ///< eq. 8 at the reached porosity (the simulation handed on has the
+                                 ///< material's E_c and is ~20 / (E_c / sigma0) of the preparation looser)
   double coordination = 0.0;     ///< z
   double friction_at_stop_deg = 0.0;  ///< phi_mu on the REFD path where the target was passed
   long steps = 0;

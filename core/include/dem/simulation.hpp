@@ -67,6 +67,12 @@ class Simulation {
   /// Change the friction angle [deg] (REFD lowers it step by step). Keeps contact history.
   void set_friction_deg(double phi_mu_deg);
   void set_local_damping(double lambda);
+  /// Change the contact modulus E_c [Pa] (sample preparation works with a softer one). Normal forces
+  /// follow at the next step (they are linear in the overlap) and the tangential ones are scaled by
+  /// the same ratio now (the same elastic displacements on stiffer springs), so a static packing
+  /// stays static with every contact force multiplied by it. The stable time step changes with it:
+  /// call set_time_step(stable_time_step()) after.
+  void set_contact_modulus(double contact_modulus);
   void set_gravity(const Vec3& g) { gravity_ = g; }
   /// Time step [s]; set_time_step(stable_time_step()) is the usual choice.
   void set_time_step(double dt);
