@@ -64,14 +64,16 @@ std::string ProgressLine::format_shear(const std::string& stage, const dem::Tria
   return buf;
 }
 
-double ProgressLine::advance(double fraction) {
-  const Clock::time_point now = Clock::now();
+double ProgressLine::advance(double fraction, Clock::time_point now) {
   // The ETA extrapolates the rate of the fraction done since the reference point: the start of the
-  // stage, or the last time the fraction went back (a protocol that restarts its count).
-  if (fraction < last_fraction_) {
+  // stage, or the last time the fraction went back by more than kRestartDrop. Each reset used to
+  // follow any step back, and the samples of a batch arriving after the latest progress kept the
+  // shear's ETA at "?" in `demctl watch`.
+  if (fraction < last_fraction_ - kRestartDrop) {
     ref_time_ = now;
     ref_fraction_ = fraction;
   }
+  if (fraction < last_fraction_ && fraction >= last_fraction_ - kRestartDrop) fraction = last_fraction_;
   last_fraction_ = fraction;
   const double elapsed = std::chrono::duration<double>(now - ref_time_).count();
   const double gained = fraction - ref_fraction_;
@@ -80,12 +82,12 @@ double ProgressLine::advance(double fraction) {
 
 void ProgressLine::update(const dem::Progress& p) {
   phase_ = p.phase;
-  const double eta = advance(p.fraction);
+  const double eta = advance(p.fraction, Clock::now());
   if (due()) show(format(stage_, p, eta));
 }
 
 void ProgressLine::update_shear(const dem::TriaxialSample& now, double fraction) {
-  const double eta = advance(fraction);
+  const double eta = advance(fraction, Clock::now());
   if (due()) show(format_shear(stage_, now, fraction, eta));
 }
 

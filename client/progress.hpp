@@ -42,8 +42,14 @@ class ProgressLine {
   /// "1h02m", "3m05s", "12s", or "?" when unknown (eta < 0).
   static std::string format_duration(double seconds);
 
+  /// Records the fraction done at `now` and returns the ETA [s] (-1: unknown yet). A fraction below
+  /// the last by more than kRestartDrop restarts the reference (a protocol that restarts its count);
+  /// a smaller step back is a report out of order (`demctl watch` gets a batch's older samples after
+  /// the newest progress) and leaves the reference as it is.
+  double advance(double fraction, Clock::time_point now);
+  static constexpr double kRestartDrop = 0.05;
+
  private:
-  double advance(double fraction);  // records the fraction, returns the ETA [s] (-1 unknown)
   bool due();                       // time to print again?
   void show(const std::string& line);
   std::FILE* out_;

@@ -2,8 +2,8 @@
 # The main job end to end on one machine: installs what is missing, builds, starts a dem-server on the
 # embedded SQLite default (a database file in the work folder) and one dem-worker, submits
 #   demctl submit triaxial --rd 73 --sigma3 200 --watch
-# on a small sample (QUICKSTART_ELEMENTS elements, default 300: a few minutes on 2 cores; the paper's
-# 8,000 take hours), waits for the result, writes its samples.csv, result.json, a q-eps1 / eps_v-eps1
+# on a small sample (QUICKSTART_ELEMENTS elements, default 300: under 2 minutes on 2 cores once built;
+# bench/paper_scale.sh times the paper's 8,000), waits for the result, writes its samples.csv, result.json, a q-eps1 / eps_v-eps1
 # plot (demctl plot) and VTK snapshots at eps1 = 0, 5, 10, 20 % for ParaView, and stops the server and
 # the worker. While it runs, the dashboard URL it prints shows the job live in a browser.
 #

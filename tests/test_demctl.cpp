@@ -296,6 +296,17 @@ TEST(DemctlProgress, LineShowsPhasePorosityStressAndEtaButNoneWhileStabilising) 
   EXPECT_NE(waiting.find("step 1200, no ETA until stable"), std::string::npos) << waiting;
   EXPECT_EQ(waiting.find("2m05s"), std::string::npos) << "a stabilisation's length is not known: " << waiting;
   EXPECT_EQ(demctl::ProgressLine::format_duration(-1.0), "?");
+  // The ETA's rate, on a clock given by the test: 20 % in 10 s leaves 40 s; a report a little behind
+  // (a batch's older sample after the newest progress) keeps it; a large drop restarts it.
+  demctl::ProgressLine eta_line(stderr, false);
+  eta_line.begin_stage("2/2 triaxial");
+  const auto t0 = demctl::ProgressLine::Clock::now();
+  using std::chrono::seconds;
+  EXPECT_NEAR(eta_line.advance(0.2, t0 + seconds(10)), 40.0, 0.1);
+  EXPECT_NEAR(eta_line.advance(0.19, t0 + seconds(10)), 40.0, 0.1);  // out of order: the same rate
+  EXPECT_NEAR(eta_line.advance(0.5, t0 + seconds(25)), 25.0, 0.1);
+  EXPECT_EQ(eta_line.advance(0.1, t0 + seconds(26)), -1.0);  // restarted: no rate yet
+  EXPECT_NEAR(eta_line.advance(0.3, t0 + seconds(36)), 35.0, 1e-9);
   EXPECT_EQ(demctl::ProgressLine::format_duration(3725.0), "1h02m");
 }
 
