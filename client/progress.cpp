@@ -2,6 +2,7 @@
 
 #include <unistd.h>
 
+#include <algorithm>
 #include <cmath>
 
 namespace demctl {
@@ -72,8 +73,9 @@ double ProgressLine::advance(double fraction, Clock::time_point now) {
   if (fraction < last_fraction_ - kRestartDrop) {
     ref_time_ = now;
     ref_fraction_ = fraction;
+  } else {
+    fraction = std::max(fraction, last_fraction_);  // a report a little behind: keep the rate
   }
-  if (fraction < last_fraction_ && fraction >= last_fraction_ - kRestartDrop) fraction = last_fraction_;
   last_fraction_ = fraction;
   const double elapsed = std::chrono::duration<double>(now - ref_time_).count();
   const double gained = fraction - ref_fraction_;

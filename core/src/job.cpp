@@ -240,18 +240,13 @@ void write_preparation_inputs(BinaryWriter& w, const JobSpec& spec) {
   for (double v : {f.sigma0, f.growth_rate, f.unbalanced_max, f.stress_tolerance}) w.f64(v);
   if (f.growth_inertial_number > 0.0) w.f64(f.growth_inertial_number);  // absent when 0: old fingerprints hold
   // Absent when off (old fingerprints hold), named so that no two optional values can be mistaken.
-  if (f.damping != -1.0) {
-    w.str("refd.damping");
-    w.f64(f.damping);
-  }
-  if (f.frictionless_damping != -1.0) {
-    w.str("refd.frictionless_damping");
-    w.f64(f.frictionless_damping);
-  }
-  if (f.max_stiffness_ratio > 0.0) {
-    w.str("refd.max_stiffness_ratio");
-    w.f64(f.max_stiffness_ratio);
-  }
+  const auto named = [&w](const char* name, double v) {
+    w.str(name);
+    w.f64(v);
+  };
+  if (f.damping != -1.0) named("refd.damping", f.damping);
+  if (f.frictionless_damping != -1.0) named("refd.frictionless_damping", f.frictionless_damping);
+  if (f.max_stiffness_ratio > 0.0) named("refd.max_stiffness_ratio", f.max_stiffness_ratio);
   w.i32(f.friction_steps);
   w.i64(f.max_steps);
 }

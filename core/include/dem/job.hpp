@@ -92,7 +92,7 @@ class JobCancelled : public std::runtime_error {
 /// counts only its own part, and the stage it resumed in has resumed = true and steps_this_run
 /// counted from the checkpoint's step).
 struct StageTime {
-  std::string stage;        ///< "porosity bounds", "sample at RD", "isotropic", "triaxial"
+  std::string stage;        ///< "porosity bounds", "sample at RD", "isotropic compression", "triaxial"
   long steps = 0;           ///< the stage's time steps, from its start
   long steps_this_run = 0;  ///< of them, in this process
   double seconds = 0.0;     ///< wall time of this process in the stage [s]
