@@ -208,6 +208,8 @@ JobFlagSet::JobFlagSet(CLI::App* app, dem::JobKind kind, bool with_threads) : ki
       "local damping during REFD and the sample at RD (--damping from the isotropic compression on), 0 <= damping < 1");
   add(app, "--frictionless-damping", fmt(dem::RefdParams{}.frictionless_damping),
       "local damping of the REFD stage at phi_mu = 0 (n_min), 0 <= damping < 1");
+  add(app, "--fire-time-step", fmt(dem::RefdParams{}.fire_time_step_factor),
+      "REFD stage at phi_mu = 0: FIRE relaxation, its time step up to this multiple of the stable one, 0 (off) or 1..10");
   add(app, "--max-stiffness-ratio", fmt(dem::RefdParams{}.max_stiffness_ratio),
       "largest E_c/sigma_0 during the preparation (a stiffer material is prepared softer, then restored), 0 (off) or 100..1e12");
   add(app, "--seed", "1", "random seed (same seed, same sample), 0..2^64-1");
@@ -293,6 +295,8 @@ JobOptions validate_job_flags(dem::JobKind kind, const FlagTexts& flags, const s
       fl.real("--preparation-damping", "0 <= damping < 1", [](double v) { return v >= 0.0 && v < 1.0; });
   s.refd.frictionless_damping =
       fl.real("--frictionless-damping", "0 <= damping < 1", [](double v) { return v >= 0.0 && v < 1.0; });
+  s.refd.fire_time_step_factor = fl.real("--fire-time-step", "0 (FIRE off) or 1 <= factor <= 10",
+                                         [](double v) { return v == 0.0 || (v >= 1.0 && v <= 10.0); });
   s.refd.max_stiffness_ratio = fl.real("--max-stiffness-ratio", "0 (off) or 100 <= ratio <= 1e12",
                                        [](double v) { return v == 0.0 || (v >= 100.0 && v <= 1e12); });
   s.sample.seed = to_seed("--seed", fl.text("--seed"));

@@ -78,6 +78,7 @@ const std::vector<LegendField>& legend_fields() {
       {"REFD growth I = ", "", [](const S& s) { return O(s.refd.growth_inertial_number); }, {}},
       {"REFD damping = ", "", [](const S& s) { return s.refd.damping != -1.0 ? O(s.refd.damping) : O(); }, {}},
       {"REFD damping at φμ = 0: ", "", [](const S& s) { return s.refd.frictionless_damping != -1.0 ? O(s.refd.frictionless_damping) : O(); }, {}},
+      {"REFD FIRE dt factor = ", "", [](const S& s) { return s.refd.fire_time_step_factor > 0 ? O(s.refd.fire_time_step_factor) : O(); }, {}},
       {"REFD E_c/σ₀ max = ", "", [](const S& s) { return s.refd.max_stiffness_ratio > 0 ? O(s.refd.max_stiffness_ratio) : O(); }, {}},
       {"box = ", " m\u00b3", [](const S& s) { return from_packing(s) ? O() : O(s.sample.box_volume); }, {}},
       {"servo gain = ", "", [](const S& s) { return O(s.triaxial.servo_gain); }, {}},
@@ -250,6 +251,7 @@ dem::JobSpec spec_from_inputs(const json& in) {
   s.refd.max_stiffness_ratio = number_or(in, "max_stiffness_ratio", 0.0);
   s.refd.damping = number_or(in, "preparation_damping", -1.0);
   s.refd.frictionless_damping = number_or(in, "frictionless_damping", -1.0);
+  s.refd.fire_time_step_factor = number_or(in, "fire_time_step_factor", 0.0);  // absent: before FIRE
   const auto n_min = in.find("n_min"), n_max = in.find("n_max");
   if (n_min != in.end() && n_max != in.end() && n_min->is_number() && n_max->is_number()) {
     s.bounds = dem::PorosityBounds{};

@@ -4,6 +4,7 @@ add_library(demcore
   src/checkpoint.cpp
   src/element_template.cpp
   src/experiment_csv.cpp
+  src/fire_relaxation.cpp
   src/job.cpp
   src/material.cpp
   src/neighbor_list.cpp

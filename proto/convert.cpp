@@ -99,6 +99,7 @@ v1::JobSpec to_proto(const JobSpec& s) {
   if (s.refd.damping != -1.0) r->set_damping(s.refd.damping);
   r->set_max_stiffness_ratio(s.refd.max_stiffness_ratio);
   if (s.refd.frictionless_damping != -1.0) r->set_frictionless_damping(s.refd.frictionless_damping);
+  r->set_fire_time_step_factor(s.refd.fire_time_step_factor);
   r->set_unbalanced_max(s.refd.unbalanced_max);
   r->set_stress_tolerance(s.refd.stress_tolerance);
   r->set_friction_steps(s.refd.friction_steps);
@@ -151,6 +152,7 @@ JobSpec from_proto(const v1::JobSpec& w, int threads) {
   s.refd.damping = w.refd().has_damping() ? w.refd().damping() : -1.0;
   s.refd.max_stiffness_ratio = w.refd().max_stiffness_ratio();
   s.refd.frictionless_damping = w.refd().has_frictionless_damping() ? w.refd().frictionless_damping() : -1.0;
+  s.refd.fire_time_step_factor = w.refd().fire_time_step_factor();
   s.refd.unbalanced_max = w.refd().unbalanced_max();
   s.refd.stress_tolerance = w.refd().stress_tolerance();
   s.refd.friction_steps = w.refd().friction_steps();

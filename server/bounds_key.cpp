@@ -54,6 +54,7 @@ std::string bounds_key(const v1::JobSpec& spec) {
   if (r.has_damping()) k.real("refd.damping", r.damping());
   if (r.has_frictionless_damping()) k.real("refd.frictionless_damping", r.frictionless_damping());
   if (r.max_stiffness_ratio() != 0.0) k.real("refd.max_stiffness_ratio", r.max_stiffness_ratio());
+  if (r.fire_time_step_factor() != 0.0) k.real("refd.fire_time_step_factor", r.fire_time_step_factor());
   k.real("refd.unbalanced_max", r.unbalanced_max());
   k.real("refd.stress_tolerance", r.stress_tolerance());
   k.integer("refd.friction_steps", r.friction_steps());

@@ -492,7 +492,9 @@ TEST(Checkpoint, BadBlobsAreRefused) {
   capped.refd.max_stiffness_ratio = 2e4;
   same_value.refd.growth_inertial_number = 0.07;
   frictionless.refd.frictionless_damping = 0.07;
-  for (const JobSpec* s : {&damped, &capped, &same_value, &frictionless})
+  JobSpec fire_off = spec;
+  fire_off.refd.fire_time_step_factor = 0.0;
+  for (const JobSpec* s : {&damped, &capped, &same_value, &frictionless, &fire_off})
     EXPECT_NE(dem::job_spec_fingerprint(*s), dem::job_spec_fingerprint(spec));
   EXPECT_NE(dem::job_spec_fingerprint(damped), dem::job_spec_fingerprint(same_value));
   EXPECT_NE(dem::job_spec_fingerprint(damped), dem::job_spec_fingerprint(frictionless));

@@ -137,6 +137,8 @@ std::vector<Case> hostile_cases() {
               {-0.5, 1.0, kHuge});
   add_doubles(c, "FrictionlessDamping", "refd.frictionless_damping",
               [](S& s, double v) { s.mutable_refd()->set_frictionless_damping(v); }, {-0.5, 1.0, kHuge});
+  add_doubles(c, "FireTimeStepFactor", "refd.fire_time_step_factor",
+              [](S& s, double v) { s.mutable_refd()->set_fire_time_step_factor(v); }, {-1.0, 0.5, 11.0, kHuge});
   add_doubles(c, "MaxStiffnessRatio", "refd.max_stiffness_ratio",
               [](S& s, double v) { s.mutable_refd()->set_max_stiffness_ratio(v); }, {-1.0, 50.0, kHuge});
   add_doubles(c, "RefdUnbalanced", "refd.unbalanced_max", [](S& s, double v) { s.mutable_refd()->set_unbalanced_max(v); },

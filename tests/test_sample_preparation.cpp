@@ -113,6 +113,10 @@ TEST(SamplePreparationValidation, RefdParams) {
   EXPECT_NE(msg([](RefdParams& p) { p.max_stiffness_ratio = 50; }).find("max_stiffness_ratio = 50: allowed 0 (off) or [100, 1e12]"),
             std::string::npos);
   EXPECT_NE(msg([](RefdParams& p) { p.max_stiffness_ratio = -1; }).find("max_stiffness_ratio = -1"), std::string::npos);
+  EXPECT_NE(msg([](RefdParams& p) { p.fire_time_step_factor = 0.5; }).find("fire_time_step_factor = 0.5: allowed 0 (FIRE off) or [1, 10]"),
+            std::string::npos);
+  EXPECT_NE(msg([](RefdParams& p) { p.fire_time_step_factor = 11; }).find("fire_time_step_factor = 11"), std::string::npos);
+  EXPECT_NE(msg([](RefdParams& p) { p.fire_time_step_factor = std::nan(""); }).find("fire_time_step_factor"), std::string::npos);
 }
 
 // ---- generation ----
@@ -256,6 +260,29 @@ const PorosityBounds& bounds_2r25() {
     return r;
   }();
   return b;
+}
+
+// FIRE at phi_mu = 0 (the default) against local damping alone, from the same state at the last
+// frictional decrement (the path up to it does not use FIRE): n_min within 0.01 (the tolerance on
+// Table 2; two stable states of the same 300 elements differ by the seed-to-seed spread, ~0.005,
+// measured here 0.006, FIRE's the denser) in fewer steps. The gain is small on this sample (fast
+// growth, 300 elements: 24,800 against 25,700 steps); 2-6x at 1,000 elements (README section 6).
+TEST(Refd, FireReachesTheDampedFrictionlessStateInFewerSteps) {
+  const PorosityBounds& fire = bounds_2r25();
+  RefdParams off = test_refd();
+  off.fire_time_step_factor = 0.0;
+  const auto t0 = std::chrono::steady_clock::now();
+  const PorosityBounds damped = find_porosity_bounds(test_spec(2, 1.4, 3), test_material(25.0), off, print_progress);
+  print_bounds("2R ang 1.4 phi 25 seed 3, no FIRE", damped, seconds_since(t0));
+  ASSERT_EQ(fire.path.size(), damped.path.size());
+  const std::size_t last = fire.path.size() - 1;
+  for (std::size_t k = 0; k < last; ++k) EXPECT_EQ(fire.path[k].porosity, damped.path[k].porosity) << "state " << k;
+  const long fire_steps = fire.path[last].step - fire.path[last - 1].step;
+  const long damped_steps = damped.path[last].step - damped.path[last - 1].step;
+  std::printf("phi_mu = 0 stage: FIRE %ld steps, n_min %.4f; damping %.2f alone %ld steps, n_min %.4f\n", fire_steps,
+              fire.n_min, off.frictionless_damping, damped_steps, damped.n_min);
+  EXPECT_LT(fire_steps, damped_steps);
+  EXPECT_NEAR(fire.n_min, damped.n_min, 0.01);
 }
 
 TEST(Refd, Bounds2RFrictional) {

@@ -265,7 +265,12 @@ TEST(BoundsKey, CoversMaterialSampleRefdOnly) {
   d0.mutable_refd()->set_damping(0.0);
   fr.mutable_refd()->set_frictionless_damping(0.07);
   c.mutable_refd()->set_max_stiffness_ratio(2e4);
-  for (const v1::JobSpec* x : {&off, &d, &d0, &fr, &c}) EXPECT_NE(k, bounds_key(*x));
+  v1::JobSpec fire_off = base, fire3 = base;  // FIRE: off is the key before it; another factor differs
+  fire_off.mutable_refd()->set_fire_time_step_factor(0.0);
+  fire3.mutable_refd()->set_fire_time_step_factor(3.0);
+  for (const v1::JobSpec* x : {&off, &d, &d0, &fr, &c, &fire_off, &fire3}) EXPECT_NE(k, bounds_key(*x));
+  EXPECT_EQ(bounds_key(fire_off).find("fire"), std::string::npos);
+  EXPECT_NE(bounds_key(fire3), bounds_key(base));
   EXPECT_NE(bounds_key(d), bounds_key(d0));
   EXPECT_NE(bounds_key(d), bounds_key(fr));
   v1::JobSpec t = triaxial_spec(0.5, 100e3, 7);

@@ -17,11 +17,13 @@
 # E_c / sigma0 = 1e4 takes, and --sigma0 1 runs as fast as 80-110 kPa did).
 #
 # Usage: bench/validation/table2.sh [--elements N[,N...]] [--threads T] [--sigma0 KPA] [--growth-rate G]
-#        [--damping D] [--preparation-damping D] [--max-stiffness-ratio K] [--seed S] [--cases 2r,3r]
+#        [--damping D] [--preparation-damping D] [--frictionless-damping D] [--fire-time-step F]
+#        [--max-stiffness-ratio K] [--seed S] [--cases 2r,3r]
 #        [--parallel] [--build DIR] [--out DIR]
 # --damping D runs the whole job at Cundall local damping D (demctl's --damping and
-# --preparation-damping; without it demctl's defaults: 0.05 while preparing); --preparation-damping
-# and --max-stiffness-ratio are demctl's (defaults 0.05 and 1e4). Runs with other settings belong in
+# --preparation-damping; without it demctl's defaults: 0.05 while preparing); --preparation-damping,
+# --frictionless-damping, --fire-time-step and --max-stiffness-ratio are demctl's (defaults 0.05,
+# 0.05, 2 and 1e4). Runs with other settings belong in
 # another --out (a case and size already there is not run again).
 set -euo pipefail
 here=$(cd "$(dirname "$0")" && pwd)
@@ -36,13 +38,13 @@ while [[ $# -gt 0 ]]; do
     --sigma0) sigma0=$2; shift 2 ;;
     --growth-rate) growth=$2; shift 2 ;;
     --damping) prep+=(--damping "$2" --preparation-damping "$2"); shift 2 ;;
-    --preparation-damping|--max-stiffness-ratio) prep+=("$1" "$2"); shift 2 ;;
+    --preparation-damping|--frictionless-damping|--fire-time-step|--max-stiffness-ratio) prep+=("$1" "$2"); shift 2 ;;
     --seed) seed=$2; shift 2 ;;
     --cases) cases=$2; shift 2 ;;
     --parallel) parallel=1; shift ;;
     --build) build=$2; shift 2 ;;
     --out) out=$2; shift 2 ;;
-    *) echo "unknown argument $1: allowed --elements --threads --sigma0 --growth-rate --damping --preparation-damping --max-stiffness-ratio --seed --cases --parallel --build --out" >&2
+    *) echo "unknown argument $1: allowed --elements --threads --sigma0 --growth-rate --damping --preparation-damping --frictionless-damping --fire-time-step --max-stiffness-ratio --seed --cases --parallel --build --out" >&2
        exit 2 ;;
   esac
 done

@@ -247,6 +247,7 @@ void write_preparation_inputs(BinaryWriter& w, const JobSpec& spec) {
   if (f.damping != -1.0) named("refd.damping", f.damping);
   if (f.frictionless_damping != -1.0) named("refd.frictionless_damping", f.frictionless_damping);
   if (f.max_stiffness_ratio > 0.0) named("refd.max_stiffness_ratio", f.max_stiffness_ratio);
+  if (f.fire_time_step_factor > 0.0) named("refd.fire_time_step_factor", f.fire_time_step_factor);
   w.i32(f.friction_steps);
   w.i64(f.max_steps);
 }

@@ -129,6 +129,7 @@ json job_inputs_json(const JobSpec& spec) {
     in["max_stiffness_ratio"] = spec.refd.max_stiffness_ratio;
     in["preparation_damping"] = prep.local_damping;
     in["frictionless_damping"] = preparation_damping(spec.material, spec.refd, 0.0);
+    in["fire_time_step_factor"] = spec.refd.fire_time_step_factor;
     in["preparation_contact_modulus_MPa"] = prep.contact_modulus / 1e6;
   }
   in["refd_unbalanced_max"] = spec.refd.unbalanced_max;

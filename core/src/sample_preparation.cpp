@@ -35,6 +35,9 @@
 // phi_mu is restored and the sample stabilised under the same control law; the porosity moves only
 // by what the control needs to bring the stress back to sigma0 (measured: |RD - target| < 0.5%).
 //
+// At phi_mu = 0 with RefdParams::fire_time_step_factor > 0, every step is followed by a FIRE update
+// (dem/fire_relaxation.hpp), reset at the entry of each such stage; the stability test is unchanged.
+//
 // The preparation material (preparation_material): RefdParams::damping replaces the material's local
 // damping while phi_mu > 0 and frictionless_damping at phi_mu = 0 (set at each stage's entry), and the
 // contact modulus is capped at max_stiffness_ratio * sigma0 (the same preparation in reduced units as
@@ -63,6 +66,7 @@
 #include <stdexcept>
 #include <utility>
 
+#include "dem/fire_relaxation.hpp"
 #include "dem/placement.hpp"
 #include "dem/random.hpp"
 #include "validate.hpp"
@@ -88,6 +92,7 @@ void require_fraction_open(const std::string& field, double v) {
 }
 
 constexpr std::uint32_t kRefdTag = 0x52454644;         // "REFD": the runner's state
+constexpr std::uint32_t kRefd2Tag = 0x52454632;        // "REF2": the same and the FIRE state
 constexpr std::uint32_t kBoundsTag = 0x424f554e;       // "BOUN": find_porosity_bounds
 constexpr std::uint32_t kPrepareTag = 0x50524550;      // "PREP": prepare_sample before the restored stage
 constexpr std::uint32_t kPrepare2Tag = 0x50525032;     // "PRP2": the same and the porosity, z at its start
@@ -116,24 +121,36 @@ struct RefdState {
   long steps = 0;
   std::string phase = "growth";
   double fraction = 0.0;
+  bool fire_on = false;  // FIRE ran at the last step (a stage that turns it on resets it first)
+  FireRelaxation fire;
 
   void save(BinaryWriter& w) const {
-    w.u32(kRefdTag);
+    w.u32(kRefd2Tag);
     w.f64_vector(base);
     w.f64(log_scale);
     w.f64(stiffness);
     w.i64(steps);
     w.str(phase);
     w.f64(fraction);
+    w.boolean(fire_on);
+    fire.save(w);
   }
+  /// Reads REF2, and REFD (written before FIRE: then off).
   void load(BinaryReader& r) {
-    BinaryReader::check(r.u32("REFD tag") == kRefdTag, "REFD runner section missing");
+    const std::uint32_t tag = r.u32("REFD tag");
+    BinaryReader::check(tag == kRefdTag || tag == kRefd2Tag, "REFD runner section missing");
     base = r.f64_vector("REFD base radii");
     log_scale = r.f64("REFD log scale");
     stiffness = r.f64("REFD stiffness");
     steps = r.i64("REFD steps");
     phase = r.str("REFD phase");
     fraction = r.f64("REFD fraction");
+    fire_on = false;
+    fire = FireRelaxation();
+    if (tag == kRefd2Tag) {
+      fire_on = r.boolean("REFD FIRE on");
+      fire.load(r);
+    }
   }
 };
 
@@ -189,7 +206,7 @@ class RefdRunner {
         one_step();
         if (stop_porosity > 0.0 && sim_.porosity() <= stop_porosity) return true;
       }
-      sim_.set_time_step(sim_.stable_time_step());
+      sim_.set_time_step((st_.fire_on ? st_.fire.time_step_factor() : 1.0) * sim_.stable_time_step());
       const double s = sim_.walls().mean_stress();
       // A load-bearing network, not spheres pressed only against the walls: the unbalanced-force
       // ratio alone would call a gas without inter-element contacts static.
@@ -228,6 +245,10 @@ class RefdRunner {
       for (int e = 0; e < sim_.element_count(); ++e) sim_.set_element_radius(e, st_.base[e] * scale);
     }
     sim_.step();
+    const bool fire = p_.fire_time_step_factor > 0.0 && sim_.material().friction_deg == 0.0;
+    if (fire && !st_.fire_on) st_.fire = FireRelaxation(p_.fire_time_step_factor);
+    st_.fire_on = fire;
+    if (fire) st_.fire.after_step(sim_);
     ++st_.steps;
     if (st_.steps > p_.max_steps)
       throw std::runtime_error("REFD: no stable state within max_steps = " + std::to_string(p_.max_steps) +
@@ -393,6 +414,8 @@ void RefdParams::validate() const {
                   "frictionless_damping", frictionless_damping, "[0, 1), or -1 for damping's");
   detail::require(std::isfinite(max_stiffness_ratio) && (max_stiffness_ratio == 0.0 || (max_stiffness_ratio >= 100.0 && max_stiffness_ratio <= 1e12)),
                   "max_stiffness_ratio", max_stiffness_ratio, "0 (off) or [100, 1e12]");
+  detail::require(fire_time_step_factor == 0.0 || (fire_time_step_factor >= 1.0 && fire_time_step_factor <= 10.0),
+                  "fire_time_step_factor", fire_time_step_factor, "0 (FIRE off) or [1, 10]");
   require_fraction_open("unbalanced_max", unbalanced_max);
   require_fraction_open("stress_tolerance", stress_tolerance);
   detail::require(friction_steps >= 1, "friction_steps", friction_steps, ">= 1");
