@@ -209,7 +209,7 @@ JobFlagSet::JobFlagSet(CLI::App* app, dem::JobKind kind, bool with_threads) : ki
   add(app, "--frictionless-damping", fmt(dem::RefdParams{}.frictionless_damping),
       "local damping of the REFD stage at phi_mu = 0 (n_min), 0 <= damping < 1");
   add(app, "--fire-time-step", fmt(dem::RefdParams{}.fire_time_step_factor),
-      "REFD stage at phi_mu = 0: FIRE relaxation, its time step up to this multiple of the stable one, 0 (off) or 1..10");
+      "REFD stages that lower phi_mu: FIRE relaxation, its time step up to this multiple of the stable one, 0 (off) or 1..10");
   add(app, "--max-stiffness-ratio", fmt(dem::RefdParams{}.max_stiffness_ratio),
       "largest E_c/sigma_0 during the preparation (a stiffer material is prepared softer, then restored), 0 (off) or 100..1e12");
   add(app, "--seed", "1", "random seed (same seed, same sample), 0..2^64-1");

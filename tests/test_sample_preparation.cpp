@@ -262,12 +262,12 @@ const PorosityBounds& bounds_2r25() {
   return b;
 }
 
-// FIRE at phi_mu = 0 (the default) against local damping alone, from the same state at the last
-// frictional decrement (the path up to it does not use FIRE): n_min within 0.01 (the tolerance on
-// Table 2; two stable states of the same 300 elements differ by the seed-to-seed spread, ~0.005,
-// measured here 0.006, FIRE's the denser) in fewer steps. The gain is small on this sample (fast
-// growth, 300 elements: 24,800 against 25,700 steps); 2-6x at 1,000 elements (README section 6).
-TEST(Refd, FireReachesTheDampedFrictionlessStateInFewerSteps) {
+// FIRE in the stages that lower phi_mu (the default) against local damping alone. The growth to
+// n_max does not use it: the first state is the same to the bit. Then n_min within 0.01 (the
+// tolerance on Table 2; two stable states of the same 300 elements differ by about the seed-to-seed
+// spread, ~0.005) in fewer steps after n_max. Measured on this sample: printed (README section 6
+// has the 1,000- and 8,000-element figures).
+TEST(Refd, FireReachesTheDampedDenseStateInFewerSteps) {
   const PorosityBounds& fire = bounds_2r25();
   RefdParams off = test_refd();
   off.fire_time_step_factor = 0.0;
@@ -275,12 +275,12 @@ TEST(Refd, FireReachesTheDampedFrictionlessStateInFewerSteps) {
   const PorosityBounds damped = find_porosity_bounds(test_spec(2, 1.4, 3), test_material(25.0), off, print_progress);
   print_bounds("2R ang 1.4 phi 25 seed 3, no FIRE", damped, seconds_since(t0));
   ASSERT_EQ(fire.path.size(), damped.path.size());
-  const std::size_t last = fire.path.size() - 1;
-  for (std::size_t k = 0; k < last; ++k) EXPECT_EQ(fire.path[k].porosity, damped.path[k].porosity) << "state " << k;
-  const long fire_steps = fire.path[last].step - fire.path[last - 1].step;
-  const long damped_steps = damped.path[last].step - damped.path[last - 1].step;
-  std::printf("phi_mu = 0 stage: FIRE %ld steps, n_min %.4f; damping %.2f alone %ld steps, n_min %.4f\n", fire_steps,
-              fire.n_min, off.frictionless_damping, damped_steps, damped.n_min);
+  EXPECT_EQ(fire.n_max, damped.n_max);
+  EXPECT_EQ(fire.path.front().step, damped.path.front().step);
+  const long fire_steps = fire.steps - fire.path.front().step;
+  const long damped_steps = damped.steps - damped.path.front().step;
+  std::printf("after n_max: FIRE %ld steps, n_min %.4f; damping alone %ld steps, n_min %.4f\n", fire_steps, fire.n_min,
+              damped_steps, damped.n_min);
   EXPECT_LT(fire_steps, damped_steps);
   EXPECT_NEAR(fire.n_min, damped.n_min, 0.01);
 }

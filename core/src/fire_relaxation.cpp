@@ -61,15 +61,19 @@ void FireRelaxation::after_step(Simulation& sim) {
       factor_ = std::min(factor_ * kGrow, max_factor_);
     }
   } else {
-    for (int e = 0; e < ne; ++e) {
-      sim.set_velocity(e, Vec3::Zero());
-      sim.set_angular_velocity(e, Vec3::Zero());
-    }
+    stop(sim);
     positive_steps_ = 0;
     alpha_ = kAlphaStart;
     factor_ = std::max(kShrink * factor_, kMinFactor);
   }
   sim.set_time_step(factor_ * sim.stable_time_step());
+}
+
+void FireRelaxation::stop(Simulation& sim) {
+  for (int e = 0; e < sim.element_count(); ++e) {
+    sim.set_velocity(e, Vec3::Zero());
+    sim.set_angular_velocity(e, Vec3::Zero());
+  }
 }
 
 void FireRelaxation::save(BinaryWriter& w) const {

@@ -29,14 +29,17 @@
 //
 // prepare_sample: replays the same deterministic path up to the last recorded state still looser
 // than the target (the bracket), then lowers phi_mu across the bracket in kSubSteps = 8 finer
-// decrements. During the friction phase the porosity is watched every step, and the run stops the
+// decrements (with FIRE, if they end looser than the target, the bracket is run again from its start
+// in the bounds job's one decrement: see prepare_sample). During the friction phase the porosity is watched every step, and the run stops the
 // moment it reaches the target porosity, stable or not (at fixed walls the porosity is a function of
 // the radii only, so this is exactly "the closest configuration beyond the porosity sought"). Then
 // phi_mu is restored and the sample stabilised under the same control law; the porosity moves only
 // by what the control needs to bring the stress back to sigma0 (measured: |RD - target| < 0.5%).
 //
-// At phi_mu = 0 with RefdParams::fire_time_step_factor > 0, every step is followed by a FIRE update
-// (dem/fire_relaxation.hpp), reset at the entry of each such stage; the stability test is unchanged.
+// With RefdParams::fire_time_step_factor > 0, every step of the stages that lower phi_mu (and of any
+// stage at phi_mu = 0) is followed by a FIRE update (dem/fire_relaxation.hpp), reset at the entry of
+// each stage; the growth to n_max and the stabilisations after phi_mu is restored keep local damping
+// alone. The stability test is the same in every stage.
 //
 // The preparation material (preparation_material): RefdParams::damping replaces the material's local
 // damping while phi_mu > 0 and frictionless_damping at phi_mu = 0 (set at each stage's entry), and the
@@ -96,6 +99,7 @@ constexpr std::uint32_t kRefd2Tag = 0x52454632;        // "REF2": the same and t
 constexpr std::uint32_t kBoundsTag = 0x424f554e;       // "BOUN": find_porosity_bounds
 constexpr std::uint32_t kPrepareTag = 0x50524550;      // "PREP": prepare_sample before the restored stage
 constexpr std::uint32_t kPrepare2Tag = 0x50525032;     // "PRP2": the same and the porosity, z at its start
+constexpr std::uint32_t kPrepare3Tag = 0x50525033;     // "PRP3": the same and the bracket's replay state
 constexpr std::uint32_t kIsotropicTag = 0x49534f54;    // "ISOT": compress_isotropically
 
 /// A progress report of a phase that waits for a stable state (unbalanced-force ratio under
@@ -121,8 +125,7 @@ struct RefdState {
   long steps = 0;
   std::string phase = "growth";
   double fraction = 0.0;
-  bool fire_on = false;  // FIRE ran at the last step (a stage that turns it on resets it first)
-  FireRelaxation fire;
+  FireRelaxation fire;  // reset at each stage's entry (RefdRunner::set_phase)
 
   void save(BinaryWriter& w) const {
     w.u32(kRefd2Tag);
@@ -132,7 +135,6 @@ struct RefdState {
     w.i64(steps);
     w.str(phase);
     w.f64(fraction);
-    w.boolean(fire_on);
     fire.save(w);
   }
   /// Reads REF2, and REFD (written before FIRE: then off).
@@ -145,12 +147,8 @@ struct RefdState {
     steps = r.i64("REFD steps");
     phase = r.str("REFD phase");
     fraction = r.f64("REFD fraction");
-    fire_on = false;
     fire = FireRelaxation();
-    if (tag == kRefd2Tag) {
-      fire_on = r.boolean("REFD FIRE on");
-      fire.load(r);
-    }
+    if (tag == kRefd2Tag) fire.load(r);
   }
 };
 
@@ -166,6 +164,7 @@ class RefdRunner {
   }
 
   long steps() const { return st_.steps; }
+  const RefdState& state() const { return st_; }
   /// Raise (or lower) the contact modulus geometrically to `to` over `steps` steps under the radius
   /// control, the time step and S following it every step. Switched at once, a static packing's
   /// contact forces all jump by the ratio, and the stored elastic energy released as the control
@@ -181,9 +180,11 @@ class RefdRunner {
       one_step();
     }
   }
+  /// Enter a stage: its phase name and progress fraction; FIRE starts afresh.
   void set_phase(std::string phase, double fraction) {
     st_.phase = std::move(phase);
     st_.fraction = fraction;
+    st_.fire = fresh_fire();
   }
   /// Continue from a saved state (of a runner on this simulation).
   void set_state(RefdState st) {
@@ -204,9 +205,14 @@ class RefdRunner {
     for (;;) {
       for (int k = 0; k < kCheckEvery; ++k) {
         one_step();
-        if (stop_porosity > 0.0 && sim_.porosity() <= stop_porosity) return true;
+        if (stop_porosity > 0.0 && sim_.porosity() <= stop_porosity) {
+          // Steered velocities would carry the sample on past the target once phi_mu is restored
+          // (seen: RD +2 points on 100 elements); the damped path keeps its velocities, as before.
+          if (fire_active()) FireRelaxation::stop(sim_);
+          return true;
+        }
       }
-      sim_.set_time_step((st_.fire_on ? st_.fire.time_step_factor() : 1.0) * sim_.stable_time_step());
+      sim_.set_time_step((fire_active() ? st_.fire.time_step_factor() : 1.0) * sim_.stable_time_step());
       const double s = sim_.walls().mean_stress();
       // A load-bearing network, not spheres pressed only against the walls: the unbalanced-force
       // ratio alone would call a gas without inter-element contacts static.
@@ -245,10 +251,7 @@ class RefdRunner {
       for (int e = 0; e < sim_.element_count(); ++e) sim_.set_element_radius(e, st_.base[e] * scale);
     }
     sim_.step();
-    const bool fire = p_.fire_time_step_factor > 0.0 && sim_.material().friction_deg == 0.0;
-    if (fire && !st_.fire_on) st_.fire = FireRelaxation(p_.fire_time_step_factor);
-    st_.fire_on = fire;
-    if (fire) st_.fire.after_step(sim_);
+    if (fire_active()) st_.fire.after_step(sim_);
     ++st_.steps;
     if (st_.steps > p_.max_steps)
       throw std::runtime_error("REFD: no stable state within max_steps = " + std::to_string(p_.max_steps) +
@@ -257,6 +260,14 @@ class RefdRunner {
     if (progress_ && st_.steps % kProgressEvery == 0)
       progress_(stability_progress(sim_, st_.phase, st_.fraction, st_.steps, p_.unbalanced_max));
   }
+
+  /// FIRE relaxes the stages that lower phi_mu (phase "friction") and any stage at phi_mu = 0 (a
+  /// frictionless material), when RefdParams::fire_time_step_factor > 0. Not the growth to n_max
+  /// at the material's phi_mu, nor the stabilisations of prepare_sample after phi_mu is restored.
+  bool fire_active() const {
+    return p_.fire_time_step_factor > 0.0 && (st_.phase == "friction" || sim_.material().friction_deg == 0.0);
+  }
+  FireRelaxation fresh_fire() const { return FireRelaxation(std::max(1.0, p_.fire_time_step_factor)); }
 
   /// The largest |d ln R| of this step: growth_rate, and once the elements form a network
   /// (coordination >= kNetworkCoordination) at most growth_inertial_number in Roux's units: the
@@ -567,10 +578,20 @@ SampleResult prepare_sample(const SampleSpec& spec, const Material& material, co
   const bool own_material = prep.contact_modulus != material.contact_modulus ||
                             preparation_damping(material, refd, phi) != material.local_damping;
   const std::vector<FrictionItem> items = prepare_plan(refd.friction_steps, phi, kb);
-  const int final_stage = static_cast<int>(items.size()) + 1;
+  // With FIRE, the finer decrements can end looser than the bounds job's one decrement across the
+  // bracket (seen: 300 1R elements at phi_mu = 0, 0.006 looser, and RD 90 % came out at 80 %). Then
+  // the bracket is run again from its start (saved when the first sub-decrement begins) in the
+  // bounds job's decrement: the same trajectory bit for bit, so certain to cross the target. That is
+  // fallback_stage, after the items; the steps of the discarded attempt are counted in res.steps.
+  const bool has_bracket = kb >= 0 && kb < refd.friction_steps && phi > 0.0;
+  const int first_sub = kb + 1, last_sub = kb + kSubSteps;  // their stage numbers
+  const int fallback_stage = refd.fire_time_step_factor > 0.0 && has_bracket ? static_cast<int>(items.size()) + 1 : -1;
+  const int final_stage = static_cast<int>(items.size()) + 1 + (fallback_stage > 0 ? 1 : 0);
   const int restored_stage = final_stage + 1;
   const int last_stage = own_material ? restored_stage : final_stage;
   int stage = 0;
+  std::string bracket;     // runner and simulation state at the bracket's start (fallback_stage)
+  long discarded = 0;      // steps of a fine attempt that fallback_stage replaced
   RefdState saved;
   bool resumed = hook.resume != nullptr;
   Simulation sim(prep);
@@ -578,12 +599,17 @@ SampleResult prepare_sample(const SampleSpec& spec, const Material& material, co
     spec.validate();
     BinaryReader& r = *hook.resume;
     const std::uint32_t tag = r.u32("sample tag");
-    BinaryReader::check(tag == kPrepareTag || tag == kPrepare2Tag, "sample preparation section missing");
+    BinaryReader::check(tag == kPrepareTag || tag == kPrepare2Tag || tag == kPrepare3Tag,
+                        "sample preparation section missing");
     stage = r.i32("sample stage");
     res.friction_at_stop_deg = r.f64("sample friction at stop");
-    if (tag == kPrepare2Tag) {
+    if (tag != kPrepareTag) {
       res.porosity = r.f64("sample porosity");
       res.coordination = r.f64("sample coordination");
+    }
+    if (tag == kPrepare3Tag) {
+      discarded = r.i64("sample discarded steps");
+      bracket = r.str("sample bracket state");
     }
     BinaryReader::check(stage >= 0 && stage <= last_stage, "sample stage " + std::to_string(stage));
     saved.load(r);
@@ -594,11 +620,13 @@ SampleResult prepare_sample(const SampleSpec& spec, const Material& material, co
   RefdRunner run(sim, refd, progress);
   if (resumed) run.set_state(std::move(saved));
   run.set_hook(&hook, [&](BinaryWriter& w) {
-    w.u32(kPrepare2Tag);
+    w.u32(kPrepare3Tag);
     w.i32(stage);
     w.f64(res.friction_at_stop_deg);
     w.f64(res.porosity);
     w.f64(res.coordination);
+    w.i64(discarded);
+    w.str(bracket);
   });
   for (;;) {
     const bool enter = !resumed;  // a resumed stage has its friction and phase already
@@ -611,15 +639,45 @@ SampleResult prepare_sample(const SampleSpec& spec, const Material& material, co
       run.stabilise();
       const bool done = sim.porosity() <= target || phi <= 0.0;
       stage = done ? final_stage : 1;
+    } else if (stage == fallback_stage) {
+      const FrictionItem& lo = items[last_sub - 1];
+      if (enter) {
+        discarded += run.steps();
+        BinaryReader r(bracket);
+        RefdState st;
+        st.load(r);
+        sim.load_state(r);
+        discarded -= st.steps;
+        run.set_state(std::move(st));
+        bracket.clear();
+        sim.set_friction_deg(lo.friction);
+        sim.set_local_damping(preparation_damping(material, refd, lo.friction));
+        run.set_phase("friction", lo.fraction);
+      }
+      const bool done = run.stabilise(target) || sim.porosity() <= target;
+      // Not crossed (not expected: the bounds job's own trajectory): on along the regular decrements.
+      stage = done || last_sub + 1 >= fallback_stage ? final_stage : last_sub + 1;
     } else if (stage < final_stage) {
       const FrictionItem& it = items[stage - 1];
       if (enter) {
+        if (stage == first_sub && fallback_stage > 0) {
+          BinaryWriter w;
+          run.state().save(w);
+          sim.save_state(w);
+          bracket = w.take();
+        }
         sim.set_friction_deg(it.friction);
         sim.set_local_damping(preparation_damping(material, refd, it.friction));
         run.set_phase("friction", it.fraction);
       }
       const bool done = run.stabilise(target) || sim.porosity() <= target;
-      stage = done ? final_stage : stage + 1;
+      if (done) {
+        stage = final_stage;
+      } else if (stage == last_sub && fallback_stage > 0) {
+        stage = fallback_stage;
+      } else {
+        stage = stage + 1 == fallback_stage ? final_stage : stage + 1;
+      }
     } else if (stage == final_stage) {
       if (enter) {
         res.friction_at_stop_deg = sim.material().friction_deg;
@@ -647,7 +705,7 @@ SampleResult prepare_sample(const SampleSpec& spec, const Material& material, co
     }
   }
   res.rd = relative_density(res.porosity, bounds.n_min, bounds.n_max);
-  res.steps = run.steps();
+  res.steps = run.steps() + discarded;
   *out = std::move(sim);
   return res;
 }

@@ -32,6 +32,8 @@ class FireRelaxation {
   void reset();
   /// One FIRE update after sim.step(): steer or stop the velocities, then set the time step.
   void after_step(Simulation& sim);
+  /// Every element at rest (FIRE's stop, also used where a protocol ends a FIRE stage mid-motion).
+  static void stop(Simulation& sim);
   /// The current time step as a multiple of stable_time_step().
   double time_step_factor() const { return factor_; }
 

@@ -51,12 +51,12 @@ struct RefdParams {
   /// -1: `damping`'s. Without FIRE (fire_time_step_factor = 0) the damping is all that dissipates,
   /// and 0.2 then takes fewer steps than 0.05; with FIRE, 0.05 does (README section 6).
   double frictionless_damping = 0.05;
-  /// At phi_mu = 0, relax with FIRE (dem/fire_relaxation.hpp) beside the local damping, the time step
-  /// growing up to this multiple of the stable one [-]: 0 (off) or [1, 10]. The frictionless stage
-  /// is the one that creeps (soft collective modes, no friction to stop them); FIRE steers the
-  /// velocities along the forces and stops them when the power turns negative. Default 2: on 1,000
-  /// 3R elements 2-6x fewer steps than damping alone at 0.05 or 0.2, n_min within 0.001 of it; 3
-  /// left n_min up to 0.005 looser (README section 6).
+  /// In the stages that lower phi_mu (and any stage at phi_mu = 0), relax with FIRE
+  /// (dem/fire_relaxation.hpp) beside the local damping, the time step growing up to this multiple of
+  /// the stable one [-]: 0 (off) or [1, 10]. These stages creep towards the stability criterion (at
+  /// phi_mu = 0 nothing but the damping stops the soft collective modes); FIRE steers the velocities
+  /// along the forces and stops them when the power turns negative. Not used in the growth to n_max
+  /// nor once phi_mu is restored. Default 2; 3 left n_min up to 0.005 looser (README section 6).
   double fire_time_step_factor = 2.0;
   /// Largest E_c / sigma_0 the preparation uses [-]: a stiffer material is prepared with the contact
   /// modulus max_stiffness_ratio * sigma_0 and gets its own back at the end (prepare_sample). In
