@@ -404,6 +404,36 @@ TEST(PrepareSample, RelativeDensity50AndIsotropic1R) {
   EXPECT_LT(iso.porosity, n_prepared);  // compressed (mostly elastically, E_c being 10 MPa here)
 }
 
+// RD 90 % on the 1R sample: the bracket is the last decrement (phi_mu 6 -> 0), where with FIRE the
+// 8 finer decrements come to rest looser than the target, so the bracket is run again from its start
+// as the bounds job ran it (phase "friction, bracket again"), which is certain to cross the target.
+// Then within the brief's 2 points of RD (measured 90.13 %; the bounds of 300 1R elements are only
+// 0.030 apart, so 1 point of RD is 0.0003 of porosity).
+TEST(PrepareSample, AFineBracketThatEndsLooserIsRunAgainAsTheBoundsRanIt) {
+  const PorosityBounds& b = bounds_1r30();
+  std::vector<std::string> phases;
+  const auto record = [&phases](const Progress& p) {
+    if (phases.empty() || phases.back() != p.phase) phases.push_back(p.phase);
+  };
+  Simulation sim(test_material(30.0));
+  const SampleResult r = prepare_sample(test_spec(1, 0.0, 3), test_material(30.0), test_refd(), b, 0.9, &sim, record);
+  std::printf("1R phi 30 RD 90%%: target n %.5f, reached n %.5f, RD %.4f, stopped at phi %.3f, %ld steps\n",
+              r.target_porosity, r.porosity, r.rd, r.friction_at_stop_deg, r.steps);
+  EXPECT_NE(std::find(phases.begin(), phases.end(), "friction, bracket again"), phases.end());
+  EXPECT_EQ(r.friction_at_stop_deg, 0.0);
+  EXPECT_NEAR(r.rd, 0.9, 0.02);
+  EXPECT_EQ(sim.material().friction_deg, 30.0);
+  EXPECT_LT(sim.unbalanced_force_ratio(), test_refd().unbalanced_max);
+  // Without FIRE the finer decrements alone are used (the protocol before FIRE).
+  RefdParams off = test_refd();
+  off.fire_time_step_factor = 0.0;
+  const PorosityBounds b_off = find_porosity_bounds(test_spec(1, 0.0, 3), test_material(30.0), off);
+  std::vector<std::string>().swap(phases);
+  Simulation sim_off(test_material(30.0));
+  prepare_sample(test_spec(1, 0.0, 3), test_material(30.0), off, b_off, 0.9, &sim_off, record);
+  EXPECT_EQ(std::find(phases.begin(), phases.end(), "friction, bracket again"), phases.end());
+}
+
 TEST(PrepareSample, RelativeDensity50And75For2R) {
   Simulation sim(test_material(25.0));
   check_prepared("2R ang 1.4 phi 25", bounds_2r25(), 2, 1.4, 25.0, 0.5, sim);

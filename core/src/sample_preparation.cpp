@@ -261,11 +261,11 @@ class RefdRunner {
       progress_(stability_progress(sim_, st_.phase, st_.fraction, st_.steps, p_.unbalanced_max));
   }
 
-  /// FIRE relaxes the stages that lower phi_mu (phase "friction") and any stage at phi_mu = 0 (a
+  /// FIRE relaxes the stages that lower phi_mu (phases "friction...") and any stage at phi_mu = 0 (a
   /// frictionless material), when RefdParams::fire_time_step_factor > 0. Not the growth to n_max
   /// at the material's phi_mu, nor the stabilisations of prepare_sample after phi_mu is restored.
   bool fire_active() const {
-    return p_.fire_time_step_factor > 0.0 && (st_.phase == "friction" || sim_.material().friction_deg == 0.0);
+    return p_.fire_time_step_factor > 0.0 && (st_.phase.starts_with("friction") || sim_.material().friction_deg == 0.0);
   }
   FireRelaxation fresh_fire() const { return FireRelaxation(std::max(1.0, p_.fire_time_step_factor)); }
 
@@ -652,7 +652,7 @@ SampleResult prepare_sample(const SampleSpec& spec, const Material& material, co
         bracket.clear();
         sim.set_friction_deg(lo.friction);
         sim.set_local_damping(preparation_damping(material, refd, lo.friction));
-        run.set_phase("friction", lo.fraction);
+        run.set_phase("friction, bracket again", lo.fraction);
       }
       const bool done = run.stabilise(target) || sim.porosity() <= target;
       // Not crossed (not expected: the bounds job's own trajectory): on along the regular decrements.
