@@ -30,9 +30,10 @@
 // prepare_sample: replays the same deterministic path up to the last recorded state still looser
 // than the target (the bracket), then lowers phi_mu across the bracket in kSubSteps = 8 finer
 // decrements (with FIRE, if they end looser than the target, the bracket is run again from its start
-// in the bounds job's one decrement: see prepare_sample). During the friction phase the porosity is watched every step, and the run stops the
-// moment it reaches the target porosity, stable or not (at fixed walls the porosity is a function of
-// the radii only, so this is exactly "the closest configuration beyond the porosity sought"). Then
+// in the bounds job's one decrement: see prepare_sample). During the friction phase the porosity is
+// watched every step, and the run stops the moment it reaches the target porosity, stable or not
+// (at fixed walls the porosity is a function of the radii only, so this is exactly "the closest
+// configuration beyond the porosity sought"). Then
 // phi_mu is restored and the sample stabilised under the same control law; the porosity moves only
 // by what the control needs to bring the stress back to sigma0 (measured: |RD - target| < 0.5%).
 //
@@ -578,6 +579,7 @@ SampleResult prepare_sample(const SampleSpec& spec, const Material& material, co
   const bool own_material = prep.contact_modulus != material.contact_modulus ||
                             preparation_damping(material, refd, phi) != material.local_damping;
   const std::vector<FrictionItem> items = prepare_plan(refd.friction_steps, phi, kb);
+  const int item_count = static_cast<int>(items.size());  // items are stages 1..item_count
   // With FIRE, the finer decrements can end looser than the bounds job's one decrement across the
   // bracket (seen: 300 1R elements at phi_mu = 0, 0.006 looser, and RD 90 % came out at 80 %). Then
   // the bracket is run again from its start (saved when the first sub-decrement begins) in the
@@ -585,8 +587,8 @@ SampleResult prepare_sample(const SampleSpec& spec, const Material& material, co
   // fallback_stage, after the items; the steps of the discarded attempt are counted in res.steps.
   const bool has_bracket = kb >= 0 && kb < refd.friction_steps && phi > 0.0;
   const int first_sub = kb + 1, last_sub = kb + kSubSteps;  // their stage numbers
-  const int fallback_stage = refd.fire_time_step_factor > 0.0 && has_bracket ? static_cast<int>(items.size()) + 1 : -1;
-  const int final_stage = static_cast<int>(items.size()) + 1 + (fallback_stage > 0 ? 1 : 0);
+  const int fallback_stage = refd.fire_time_step_factor > 0.0 && has_bracket ? item_count + 1 : -1;
+  const int final_stage = item_count + 1 + (fallback_stage > 0 ? 1 : 0);
   const int restored_stage = final_stage + 1;
   const int last_stage = own_material ? restored_stage : final_stage;
   int stage = 0;
@@ -628,6 +630,14 @@ SampleResult prepare_sample(const SampleSpec& spec, const Material& material, co
     w.i64(discarded);
     w.str(bracket);
   });
+  // A stage's entry: phi_mu, the preparation damping that goes with it, the phase (FIRE reset).
+  const auto enter_stage = [&](double friction, std::string phase, double fraction) {
+    sim.set_friction_deg(friction);
+    sim.set_local_damping(preparation_damping(material, refd, friction));
+    run.set_phase(std::move(phase), fraction);
+  };
+  // The stage after friction item `s` (1-based), or the final one after the last item.
+  const auto after_item = [&](int s) { return s < item_count ? s + 1 : final_stage; };
   for (;;) {
     const bool enter = !resumed;  // a resumed stage has its friction and phase already
     resumed = false;
@@ -650,13 +660,11 @@ SampleResult prepare_sample(const SampleSpec& spec, const Material& material, co
         discarded -= st.steps;
         run.set_state(std::move(st));
         bracket.clear();
-        sim.set_friction_deg(lo.friction);
-        sim.set_local_damping(preparation_damping(material, refd, lo.friction));
-        run.set_phase("friction, bracket again", lo.fraction);
+        enter_stage(lo.friction, "friction, bracket again", lo.fraction);
       }
       const bool done = run.stabilise(target) || sim.porosity() <= target;
       // Not crossed (not expected: the bounds job's own trajectory): on along the regular decrements.
-      stage = done || last_sub + 1 >= fallback_stage ? final_stage : last_sub + 1;
+      stage = done ? final_stage : after_item(last_sub);
     } else if (stage < final_stage) {
       const FrictionItem& it = items[stage - 1];
       if (enter) {
@@ -666,24 +674,14 @@ SampleResult prepare_sample(const SampleSpec& spec, const Material& material, co
           sim.save_state(w);
           bracket = w.take();
         }
-        sim.set_friction_deg(it.friction);
-        sim.set_local_damping(preparation_damping(material, refd, it.friction));
-        run.set_phase("friction", it.fraction);
+        enter_stage(it.friction, "friction", it.fraction);
       }
       const bool done = run.stabilise(target) || sim.porosity() <= target;
-      if (done) {
-        stage = final_stage;
-      } else if (stage == last_sub && fallback_stage > 0) {
-        stage = fallback_stage;
-      } else {
-        stage = stage + 1 == fallback_stage ? final_stage : stage + 1;
-      }
+      stage = done ? final_stage : (stage == last_sub && fallback_stage > 0 ? fallback_stage : after_item(stage));
     } else if (stage == final_stage) {
       if (enter) {
         res.friction_at_stop_deg = sim.material().friction_deg;
-        sim.set_friction_deg(phi);
-        sim.set_local_damping(preparation_damping(material, refd, phi));
-        run.set_phase("stabilise", 1.0);
+        enter_stage(phi, "stabilise", 1.0);
       }
       run.stabilise();
       // The sample as eq. 8 sees it: at the preparation's stiffness, like the bounds it is compared
