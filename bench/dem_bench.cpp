@@ -17,6 +17,7 @@
 #include <cstdio>
 #include <iostream>
 #include <string>
+#include <cstdint>
 #include <vector>
 
 #include "dem/packing_io.hpp"
@@ -72,6 +73,23 @@ void prepare_dense(dem::Simulation& sim, int n_spheres_per_element, int elements
     if (ok) break;
   }
   for (int a = 0; a < 3; ++a) sim.walls().set_fixed(a);
+}
+
+// FNV-1a over the bytes of every element's position, velocity, orientation and angular velocity:
+// equal hashes from two builds (or thread counts, or SIMD targets) mean bit-identical trajectories.
+std::uint64_t state_hash(const dem::Simulation& sim) {
+  std::uint64_t h = 1469598103934665603ull;
+  const auto mix = [&h](const double* v, int n) {
+    const auto* b = reinterpret_cast<const unsigned char*>(v);
+    for (std::size_t k = 0; k < n * sizeof(double); ++k) h = (h ^ b[k]) * 1099511628211ull;
+  };
+  for (int e = 0; e < sim.element_count(); ++e) {
+    mix(sim.positions()[e].data(), 3);
+    mix(sim.velocities()[e].data(), 3);
+    mix(sim.orientations()[e].coeffs().data(), 4);
+    mix(sim.angular_velocities()[e].data(), 3);
+  }
+  return h;
 }
 
 }  // namespace
@@ -133,13 +151,14 @@ int main(int argc, char** argv) {
       "\"steps\":%d,\"wall_s\":%.4f,\"sphere_steps_per_s\":%.4g,\"peak_rss_mb\":%.1f,\"dt\":%.4e,"
       "\"pairs_listed\":%d,\"list_builds\":%ld,\"contacts_start\":%d,\"coordination\":%.3f,"
       "\"mean_wall_stress_pa\":%.1f,\"porosity\":%.4f,\"prepare_s\":%.1f,"
-      "\"phase_s\":{\"neighbor_build\":%.4f,\"pair_forces\":%.4f,\"elements\":%.4f,\"walls\":%.4f}}\n",
+      "\"phase_s\":{\"neighbor_build\":%.4f,\"pair_forces\":%.4f,\"elements\":%.4f,\"walls\":%.4f},"
+      "\"state_hash\":\"%016llx\"}\n",
       label.c_str(), dem::simd::name(dem::simd::active()), sim.element_count(), sim.sphere_count(), sim.sphere_contact_count(), sim.wall_contact_count(),
       threads, steps, wall_s, static_cast<double>(sim.sphere_count()) * steps / wall_s, peak_rss_mb(),
       sim.time_step(), sim.neighbor_list().pair_count(), sim.neighbor_list().build_count() - builds0,
       contacts_start, sim.coordination_number(), sim.walls().mean_stress(), sim.porosity(), prep_s,
       phase_scale * (after.neighbor_build - before.neighbor_build),
       phase_scale * (after.pair_forces - before.pair_forces), phase_scale * (after.elements - before.elements),
-      phase_scale * (after.walls - before.walls));
+      phase_scale * (after.walls - before.walls), static_cast<unsigned long long>(state_hash(sim)));
   return 0;
 }

@@ -33,11 +33,17 @@ inline Vec3 local_damping(const Vec3& f, const Vec3& v, double lambda) {
 
 // cos and sin; below 0.01 rad by Taylor series, exact to double precision there (next terms < 3e-21),
 // since quasi-static runs turn elements by ~1e-5 rad per step and libm's sincos is the costlier path.
+// The series' coefficients are multiplications by constant reciprocals: a division costs as much as
+// the rest of the series (the free rotation of a clump takes five of these per step).
+constexpr double kInv6 = 1.0 / 6.0, kInv12 = 1.0 / 12.0, kInv20 = 1.0 / 20.0, kInv30 = 1.0 / 30.0,
+                 kInv42 = 1.0 / 42.0;
+inline double cos_series(double a2) { return 1.0 - 0.5 * a2 * (1.0 - a2 * kInv12 * (1.0 - a2 * kInv30)); }
+inline double sin_over_angle_series(double a2) { return 1.0 - a2 * kInv6 * (1.0 - a2 * kInv20 * (1.0 - a2 * kInv42)); }
 inline void cos_sin(double a, double& c, double& s) {
   if (std::abs(a) < 1e-2) {
     const double a2 = a * a;
-    c = 1.0 - 0.5 * a2 * (1.0 - a2 / 12.0 * (1.0 - a2 / 30.0));
-    s = a * (1.0 - a2 / 6.0 * (1.0 - a2 / 20.0 * (1.0 - a2 / 42.0)));
+    c = cos_series(a2);
+    s = a * sin_over_angle_series(a2);
   } else {
     c = std::cos(a);
     s = std::sin(a);
@@ -347,13 +353,12 @@ void Simulation::step(int n) {
       nlist_.build(sph_pos_, sph_radius_, sph_elem_, team_.get(threads_));
       pair_force_.resize(nlist_.pair_count());
       size_scratch_buffers();
+      index_chunk_rows();
       std::fill(growth_since_build_.begin(), growth_since_build_.end(), 0.0);
       max_growth_ = 0.0;
     }
     const auto t1 = Clock::now();
-    compute_pair_forces();
-    const auto t2 = Clock::now();
-    integrate_elements();
+    forces_and_motion(phase_times_);
     const auto t3 = Clock::now();
     if (walls_) {
       walls_->update_stresses();
@@ -361,57 +366,188 @@ void Simulation::step(int n) {
     }
     const auto t4 = Clock::now();
     phase_times_.neighbor_build += seconds(t0, t1);
-    phase_times_.pair_forces += seconds(t1, t2);
-    phase_times_.elements += seconds(t2, t3);
     phase_times_.walls += seconds(t3, t4);
     time_ += dt_;
     ++steps_;
   }
 }
 
-void Simulation::compute_pair_forces() {
-  // Blocks of consecutive rows of the half list, in parallel. Within a block the contact law runs
-  // over the flat range of pairs several at a time (the active SIMD target's loop, pair_kernel.hpp),
-  // writing sphere j's reaction to the pair's slot and sphere i's share to a block buffer, which is
-  // then summed row by row in list order. No result depends on the thread count or the vector width.
-  const int ns = sphere_count();
-  const int* row = nlist_.row_start().data();
-  kernel::PairArgs args{nlist_.pair_i().data(),
-                        nlist_.partner().data(),
-                        nlist_.history().data()->shear_force.data(),
-                        pair_force_.data(),
-                        sph_pos_.data()->data(),
-                        sph_vel_.data()->data(),
-                        sph_omega_.data()->data(),
-                        sph_radius_.data(),
-                        params_.contact_modulus,
-                        params_.stiffness_ratio,
-                        params_.friction,
-                        dt_};
-  const kernel::PairRangeFn pair_range = kernel::active_pair_range();
-  constexpr int kRowsPerBlock = 128;
-  const int nblocks = (ns + kRowsPerBlock - 1) / kRowsPerBlock;
-  if (static_cast<int>(block_buffer_.size()) < threads_) block_buffer_.resize(threads_);
-  team_.get(threads_).run(nblocks, [&](int b_begin, int b_end, int thread) {
-    std::vector<double>& buf = block_buffer_[thread];
-    for (int b = b_begin; b < b_end; ++b) {
-      const int i0 = b * kRowsPerBlock, i1 = std::min(ns, i0 + kRowsPerBlock);
-      const int p0 = row[i0], p1 = row[i1];
-      if (static_cast<int>(buf.size()) < 6 * (p1 - p0)) buf.resize(6 * (p1 - p0));
-      double* own = buf.data();
-      pair_range(args, p0, p1, own);
-      for (int i = i0; i < i1; ++i) {
-        Vec3 f = Vec3::Zero(), t = Vec3::Zero();
-        for (int p = row[i]; p < row[i + 1]; ++p) {
-          const double* mine = own + 6 * (p - p0);
-          f += Vec3(mine[0], mine[1], mine[2]);
-          t += Vec3(mine[3], mine[4], mine[5]);
-        }
-        row_force_[i] = f;
-        row_torque_[i] = t;
-      }
+// Rows of the list per block of the contact law: the block's own-share buffer stays in L1.
+constexpr int kRowsPerBlock = 128;
+
+struct Simulation::ElementPass {
+  const int* col_start;
+  const int* col_pair;
+  const PairReaction* pf;
+  const Vec3* ref;
+  bool walls;
+  double wlo[3], whi[3];
+  double ec, lambda, dt;
+};
+
+void Simulation::forces_and_motion(PhaseTimes& times) {
+  // The contact law and the element pass, interleaved. An element can be integrated as soon as every
+  // pair that touches its spheres has been computed: its own rows, and the rows of lower spheres in
+  // which its spheres are partners (the half list has j > i). So the rows are walked in order, block
+  // by block, and each chunk of elements is integrated right after the block that completes it,
+  // while the reactions on its spheres (the column pairs, gathered from all over the pair array when
+  // the two passes were separate) are still in cache.
+  //
+  // In parallel, each segment of chunks is a task. A segment's pairs read the positions and
+  // velocities of partners in later segments, which must not move before the step's forces are all
+  // computed: a chunk that is a partner of an earlier segment's rows (chunk_first_row_ below its
+  // segment's first row) is left for a second pass after every segment is done. Every element is
+  // integrated from the same pair forces in the same order whichever pass and thread run it, and the
+  // wall partials are per chunk as before, so results do not depend on the thread count.
+  using Clock = std::chrono::steady_clock;
+  const auto seconds = [](Clock::time_point a, Clock::time_point b) {
+    return std::chrono::duration<double>(b - a).count();
+  };
+  const int ne = element_count();
+  const int nchunks = (ne + kChunk - 1) / kChunk;
+  partial_.resize(nchunks);
+  ElementPass pass{nlist_.col_start().data(),
+                   nlist_.col_pair().data(),
+                   pair_force_.data(),
+                   nlist_.reference_positions().data(),
+                   walls_.has_value(),
+                   {0, 0, 0},
+                   {0, 0, 0},
+                   material_.contact_modulus,
+                   material_.local_damping,
+                   dt_};
+  if (pass.walls)
+    for (int a = 0; a < 3; ++a) {
+      pass.wlo[a] = walls_->wall(a, 0).position;
+      pass.whi[a] = walls_->wall(a, 1).position;
     }
+  ThreadTeam& team = team_.get(threads_);
+  const int segments = std::max(1, std::min(threads_, nchunks));
+  plan_segments(segments);
+  if (static_cast<int>(block_buffer_.size()) < threads_) block_buffer_.resize(threads_);
+  thread_pair_s_.assign(threads_, 0.0);
+  thread_element_s_.assign(threads_, 0.0);
+
+  const auto t0 = Clock::now();
+  team.run(segments, [&](int g_begin, int g_end, int thread) {
+    std::vector<double>& buf = block_buffer_[thread];
+    if (static_cast<int>(buf.size()) < 6 * max_block_pairs_) buf.resize(6 * max_block_pairs_);
+    for (int g = g_begin; g < g_end; ++g)
+      step_segment(g, pass, buf.data(), thread_pair_s_[thread], thread_element_s_[thread]);
   });
+  const auto t1 = Clock::now();
+  const int nd = static_cast<int>(deferred_chunks_.size());
+  team.run(nd, [&](int k_begin, int k_end, int) {
+    for (int k = k_begin; k < k_end; ++k) integrate_chunk(deferred_chunks_[k], pass);
+  });
+  reduce_chunk_partials();
+  const auto t2 = Clock::now();
+
+  double pair_s = 0.0, element_s = 0.0;
+  for (int t = 0; t < threads_; ++t) {
+    pair_s += thread_pair_s_[t];
+    element_s += thread_element_s_[t];
+  }
+  const double first = seconds(t0, t1);
+  const double pair_share = pair_s + element_s > 0.0 ? pair_s / (pair_s + element_s) : 1.0;
+  times.pair_forces += pair_share * first;
+  times.elements += (1.0 - pair_share) * first + seconds(t1, t2);
+}
+
+void Simulation::index_chunk_rows() {
+  // The column pairs of sphere s are in ascending pair order, hence ascending row: the first is the
+  // lowest row that has s as a partner.
+  const int ne = element_count();
+  const int nchunks = (ne + kChunk - 1) / kChunk;
+  const std::vector<int>& col_start = nlist_.col_start();
+  const std::vector<int>& col_pair = nlist_.col_pair();
+  const std::vector<int>& pair_i = nlist_.pair_i();
+  const std::vector<int>& row = nlist_.row_start();
+  chunk_first_row_.assign(nchunks, 0);  // 0: every chunk waits for the second pass
+  max_block_pairs_ = 0;
+  if (col_start.size() != static_cast<std::size_t>(sphere_count()) + 1) return;  // no list yet
+  for (int c = 0; c < nchunks; ++c) {
+    const int s0 = sph_begin_[c * kChunk], s1 = sph_begin_[std::min(ne, (c + 1) * kChunk)];
+    int first = s0;
+    for (int s = s0; s < s1; ++s)
+      if (col_start[s] < col_start[s + 1]) first = std::min(first, pair_i[col_pair[col_start[s]]]);
+    chunk_first_row_[c] = first;
+  }
+  const int ns = sphere_count();
+  for (int i0 = 0; i0 < ns; i0 += kRowsPerBlock)
+    max_block_pairs_ = std::max(max_block_pairs_, row[std::min(ns, i0 + kRowsPerBlock)] - row[i0]);
+}
+
+void Simulation::plan_segments(int segments) {
+  // Segments of whole chunks; block boundaries inside a segment start at its first row, and a block
+  // never holds more pairs than the largest aligned block (max_block_pairs_) plus a partial one.
+  const int ne = element_count();
+  const int nchunks = (ne + kChunk - 1) / kChunk;
+  segment_start_.resize(segments + 1);
+  for (int g = 0; g <= segments; ++g) segment_start_[g] = static_cast<int>(static_cast<long>(nchunks) * g / segments);
+  deferred_chunks_.clear();
+  for (int g = 1; g < segments; ++g) {
+    const int first_row = sph_begin_[segment_start_[g] * kChunk];
+    for (int c = segment_start_[g]; c < segment_start_[g + 1]; ++c)
+      if (chunk_first_row_[c] < first_row) deferred_chunks_.push_back(c);
+  }
+}
+
+void Simulation::step_segment(int g, const ElementPass& pass, double* own, double& pair_s, double& element_s) {
+  using Clock = std::chrono::steady_clock;
+  const int ne = element_count();
+  const int c0 = segment_start_[g], c1 = segment_start_[g + 1];
+  const int first_row = sph_begin_[c0 * kChunk];
+  const int last_row = sph_begin_[std::min(ne, c1 * kChunk)];
+  int next = c0;  // the next chunk to integrate or leave for the second pass
+  auto t = Clock::now();
+  for (int i0 = first_row; i0 < last_row;) {
+    // Blocks aligned to kRowsPerBlock, so that none has more pairs than the buffer holds.
+    const int i1 = std::min(last_row, (i0 / kRowsPerBlock + 1) * kRowsPerBlock);
+    pair_block(i0, i1, own);
+    auto t_pairs = Clock::now();
+    pair_s += std::chrono::duration<double>(t_pairs - t).count();
+    bool integrated = false;
+    for (; next < c1 && sph_begin_[std::min(ne, (next + 1) * kChunk)] <= i1; ++next)
+      if (chunk_first_row_[next] >= first_row) {
+        integrate_chunk(next, pass);
+        integrated = true;
+      }
+    t = Clock::now();
+    if (integrated) element_s += std::chrono::duration<double>(t - t_pairs).count();
+    i0 = i1;
+  }
+}
+
+void Simulation::pair_block(int i0, int i1, double* own) {
+  // The contact law over the flat range of the rows' pairs, several at a time (the active SIMD
+  // target's loop, pair_kernel.hpp), writing sphere j's reaction to the pair's slot and sphere i's
+  // share to `own`, which is then summed row by row in list order.
+  const int* row = nlist_.row_start().data();
+  const int p0 = row[i0], p1 = row[i1];
+  const kernel::PairArgs args{nlist_.pair_i().data(),
+                              nlist_.partner().data(),
+                              nlist_.history().data()->shear_force.data(),
+                              pair_force_.data(),
+                              sph_pos_.data()->data(),
+                              sph_vel_.data()->data(),
+                              sph_omega_.data()->data(),
+                              sph_radius_.data(),
+                              params_.contact_modulus,
+                              params_.stiffness_ratio,
+                              params_.friction,
+                              dt_};
+  if (p1 > p0) kernel::active_pair_range()(args, p0, p1, own);
+  for (int i = i0; i < i1; ++i) {
+    Vec3 f = Vec3::Zero(), t = Vec3::Zero();
+    for (int p = row[i]; p < row[i + 1]; ++p) {
+      const double* mine = own + 6 * (p - p0);
+      f += Vec3(mine[0], mine[1], mine[2]);
+      t += Vec3(mine[3], mine[4], mine[5]);
+    }
+    row_force_[i] = f;
+    row_torque_[i] = t;
+  }
 }
 
 void Simulation::rotate_free(int e) {
@@ -451,99 +587,80 @@ void Simulation::rotate_free(int e) {
   renormalize(q);
 }
 
-void Simulation::integrate_elements() {
+void Simulation::integrate_chunk(int c, const ElementPass& pass) {
   const int ne = element_count();
-  const int nchunks = (ne + kChunk - 1) / kChunk;
-  partial_.resize(nchunks);
-  const int* col_start = nlist_.col_start().data();
-  const int* col_pair = nlist_.col_pair().data();
-  const PairReaction* pf = pair_force_.data();
-  const std::vector<Vec3>& ref = nlist_.reference_positions();
-  const bool walls = walls_.has_value();
-  double wlo[3] = {0, 0, 0}, whi[3] = {0, 0, 0};
-  if (walls)
-    for (int a = 0; a < 3; ++a) {
-      wlo[a] = walls_->wall(a, 0).position;
-      whi[a] = walls_->wall(a, 1).position;
-    }
-  const double ec = material_.contact_modulus;
-  const double lambda = material_.local_damping;
-  const double dt = dt_;
-
-  team_.get(threads_).run(nchunks, [&](int c_begin, int c_end, int) {
-  for (int c = c_begin; c < c_end; ++c) {
-    WallPartial wp{};
-    const int e_end = std::min(ne, (c + 1) * kChunk);
-    for (int e = c * kChunk; e < e_end; ++e) {
-      // 1. Resultant force and torque about the centre of mass, summed in a fixed order.
-      Vec3 f = mass_[e] * gravity_;
-      Vec3 t = Vec3::Zero();
-      const Vec3 com = position_[e];
-      for (int s = sph_begin_[e]; s < sph_begin_[e + 1]; ++s) {
-        Vec3 fs = row_force_[s], ts = row_torque_[s];
-        for (int k = col_start[s]; k < col_start[s + 1]; ++k) {
-          const PairReaction& q = pf[col_pair[k]];
-          fs -= q.force;
-          ts += q.torque_j;
-        }
-        if (walls) {
-          const Vec3& x = sph_pos_[s];
-          const double r = sph_radius_[s];
-          Vec3 fw = Vec3::Zero();
-          for (int a = 0; a < 3; ++a) {
-            const double flo = sphere_wall_force(ec, r, x[a] - wlo[a]);
-            const double fhi = sphere_wall_force(ec, r, whi[a] - x[a]);
-            if (flo > 0.0) {
-              fw[a] += flo;
-              wp.force[2 * a] += flo;
-              wp.stiffness[2 * a] += wall_normal_stiffness(ec, r);
-              ++wp.contacts[2 * a];
-            }
-            if (fhi > 0.0) {
-              fw[a] -= fhi;
-              wp.force[2 * a + 1] += fhi;
-              wp.stiffness[2 * a + 1] += wall_normal_stiffness(ec, r);
-              ++wp.contacts[2 * a + 1];
-            }
+  WallPartial wp{};
+  const int e_end = std::min(ne, (c + 1) * kChunk);
+  for (int e = c * kChunk; e < e_end; ++e) {
+    // 1. Resultant force and torque about the centre of mass, summed in a fixed order.
+    Vec3 f = mass_[e] * gravity_;
+    Vec3 t = Vec3::Zero();
+    const Vec3 com = position_[e];
+    for (int s = sph_begin_[e]; s < sph_begin_[e + 1]; ++s) {
+      Vec3 fs = row_force_[s], ts = row_torque_[s];
+      for (int k = pass.col_start[s]; k < pass.col_start[s + 1]; ++k) {
+        const PairReaction& q = pass.pf[pass.col_pair[k]];
+        fs -= q.force;
+        ts += q.torque_j;
+      }
+      if (pass.walls) {
+        const Vec3& x = sph_pos_[s];
+        const double r = sph_radius_[s];
+        Vec3 fw = Vec3::Zero();
+        for (int a = 0; a < 3; ++a) {
+          const double flo = sphere_wall_force(pass.ec, r, x[a] - pass.wlo[a]);
+          const double fhi = sphere_wall_force(pass.ec, r, pass.whi[a] - x[a]);
+          if (flo > 0.0) {
+            fw[a] += flo;
+            wp.force[2 * a] += flo;
+            wp.stiffness[2 * a] += wall_normal_stiffness(pass.ec, r);
+            ++wp.contacts[2 * a];
           }
-          fs += fw;  // frictionless: no moment about the sphere centre
+          if (fhi > 0.0) {
+            fw[a] -= fhi;
+            wp.force[2 * a + 1] += fhi;
+            wp.stiffness[2 * a + 1] += wall_normal_stiffness(pass.ec, r);
+            ++wp.contacts[2 * a + 1];
+          }
         }
-        f += fs;
-        t += ts + (sph_pos_[s] - com).cross(fs);
+        fs += fw;  // frictionless: no moment about the sphere centre
       }
-      force_[e] = f;
-      torque_[e] = t;
-
-      // 2. Leapfrog: velocities at half steps, positions and orientations at full steps.
-      if (!prescribed_[e]) {
-        velocity_[e] += (dt * inv_mass_[e]) * local_damping(f, velocity_[e], lambda);
-        ang_mom_[e] += dt * local_damping(t, omega_[e], lambda);
-        position_[e] += dt * velocity_[e];
-        rotate_free(e);
-      } else {
-        position_[e] += dt * velocity_[e];
-        orientation_[e] = (rotation_quaternion(omega_[e], dt) * orientation_[e]).normalized();
-      }
-      // One rotation matrix serves the angular velocity and the spheres' positions.
-      const bool centred = is_centred_sphere(e);
-      const Mat3 rot = centred && isotropic_[e] ? Mat3::Identity() : orientation_[e].toRotationMatrix();
-      if (prescribed_[e]) {
-        ang_mom_[e] = rot * inertia_[e].cwiseProduct(rot.transpose() * omega_[e]);
-      } else if (isotropic_[e]) {
-        omega_[e] = inv_inertia_[e][0] * ang_mom_[e];
-      } else {
-        omega_[e] = rot * inv_inertia_[e].cwiseProduct(rot.transpose() * ang_mom_[e]);
-      }
-
-      // 3. Spheres follow their element; track the largest move since the last list build.
-      sync_spheres(e, rot);
-      for (int s = sph_begin_[e]; s < sph_begin_[e + 1]; ++s)
-        wp.max_disp2 = std::max(wp.max_disp2, (sph_pos_[s] - ref[s]).squaredNorm());
+      f += fs;
+      t += ts + (sph_pos_[s] - com).cross(fs);
     }
-    partial_[c] = wp;
-  }
-  });
+    force_[e] = f;
+    torque_[e] = t;
 
+    // 2. Leapfrog: velocities at half steps, positions and orientations at full steps.
+    if (!prescribed_[e]) {
+      velocity_[e] += (pass.dt * inv_mass_[e]) * local_damping(f, velocity_[e], pass.lambda);
+      ang_mom_[e] += pass.dt * local_damping(t, omega_[e], pass.lambda);
+      position_[e] += pass.dt * velocity_[e];
+      rotate_free(e);
+    } else {
+      position_[e] += pass.dt * velocity_[e];
+      orientation_[e] = (rotation_quaternion(omega_[e], pass.dt) * orientation_[e]).normalized();
+    }
+    // One rotation matrix serves the angular velocity and the spheres' positions.
+    const bool centred = is_centred_sphere(e);
+    const Mat3 rot = centred && isotropic_[e] ? Mat3::Identity() : orientation_[e].toRotationMatrix();
+    if (prescribed_[e]) {
+      ang_mom_[e] = rot * inertia_[e].cwiseProduct(rot.transpose() * omega_[e]);
+    } else if (isotropic_[e]) {
+      omega_[e] = inv_inertia_[e][0] * ang_mom_[e];
+    } else {
+      omega_[e] = rot * inv_inertia_[e].cwiseProduct(rot.transpose() * ang_mom_[e]);
+    }
+
+    // 3. Spheres follow their element; track the largest move since the last list build.
+    sync_spheres(e, rot);
+    for (int s = sph_begin_[e]; s < sph_begin_[e + 1]; ++s)
+      wp.max_disp2 = std::max(wp.max_disp2, (sph_pos_[s] - pass.ref[s]).squaredNorm());
+  }
+  partial_[c] = wp;
+}
+
+void Simulation::reduce_chunk_partials() {
   double max_disp2 = 0.0;
   double force[6] = {0, 0, 0, 0, 0, 0}, stiffness[6] = {0, 0, 0, 0, 0, 0};
   int contacts[6] = {0, 0, 0, 0, 0, 0};
@@ -556,7 +673,7 @@ void Simulation::integrate_elements() {
     }
   }
   max_disp_ = std::sqrt(max_disp2);
-  if (walls) {
+  if (walls_) {
     for (int w = 0; w < 6; ++w) {
       Wall& wall = walls_->walls()[w];
       wall.force = force[w];

@@ -273,6 +273,7 @@ void Simulation::load_state(BinaryReader& r) {
   BinaryReader::check(r.u32("simulation end tag") == kSimEndTag, "simulation section end missing");
 
   s.size_scratch_buffers();  // so that the next step does not allocate
+  if (s.ready_) s.index_chunk_rows();
   s.phase_times_ = phase_times_;
   *this = std::move(s);
 }

@@ -4,10 +4,11 @@
 //
 // State is kept as structure of arrays: one vector per element quantity (position, velocity,
 // orientation, angular momentum, ...) and one per sphere quantity (centre, velocity, radius, ...).
-// A step is: pair forces (parallel over listed pairs, each pair writes only its own slot), then one
-// pass over elements that sums its spheres' forces in a fixed order, integrates, and updates its
-// spheres. No atomics and no thread-local partial sums, so results are bit-identical for any number
-// of threads (dem/thread_team.hpp; DESIGN.md 6).
+// A step is: pair forces (each pair writes only its own slot), and for each element, once every pair
+// that touches its spheres is done, a pass that sums those forces in a fixed order, integrates, and
+// updates its spheres. The two are interleaved chunk by chunk so that an element reads its pairs'
+// reactions while they are still in cache (see step_segment). No atomics and no thread-local partial
+// sums, so results are bit-identical for any number of threads (dem/thread_team.hpp; DESIGN.md 6).
 #include <memory>
 #include <optional>
 #include <vector>
@@ -26,6 +27,8 @@ class BinaryWriter;
 class BinaryReader;
 
 /// Wall-clock seconds spent in each phase of step(), accumulated since construction.
+/// The contact law and the element pass run interleaved, so their wall time is split between them in
+/// proportion to the time the threads spent in each.
 struct PhaseTimes {
   double neighbor_build = 0.0;  ///< cell binning, Verlet list, history carry-over
   double pair_forces = 0.0;     ///< contact law over listed pairs
@@ -169,8 +172,14 @@ class Simulation {
   void sync_spheres(int e);
   void sync_spheres(int e, const Mat3& rot);  // rot: orientation of e as a matrix
   bool is_centred_sphere(int e) const;       // one sphere at the centre of mass
-  void compute_pair_forces();
-  void integrate_elements();
+  struct ElementPass;  // the step's constants for integrate_chunk (simulation.cpp)
+  void forces_and_motion(PhaseTimes& times);
+  void plan_segments(int segments);
+  void step_segment(int g, const ElementPass& pass, double* own, double& pair_s, double& element_s);
+  void pair_block(int i0, int i1, double* own);  // the contact law over rows [i0, i1)
+  void integrate_chunk(int c, const ElementPass& pass);
+  void reduce_chunk_partials();
+  void index_chunk_rows();  // chunk_first_row_, after each list build or load
   void prepare_first_step();
   void rotate_free(int e);
   void update_rigid_body_derived(int e);
@@ -221,6 +230,14 @@ class Simulation {
     double max_disp2;
   };
   std::vector<WallPartial> partial_;
+
+  // Interleaving (step_segment): segments of whole chunks, each a task; a chunk some of whose pairs
+  // lie in an earlier segment's rows waits for the second pass (deferred_chunks_).
+  std::vector<int> chunk_first_row_;  // per chunk: the first list row with a pair on its spheres
+  std::vector<int> segment_start_;    // chunk ranges of the segments, segments + 1 entries
+  std::vector<int> deferred_chunks_;  // in ascending order
+  int max_block_pairs_ = 0;           // most pairs in one aligned block of rows
+  std::vector<double> thread_pair_s_, thread_element_s_;  // per thread, this step's busy time
 };
 
 }  // namespace dem
