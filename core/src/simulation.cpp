@@ -550,7 +550,7 @@ void Simulation::pair_block(int i0, int i1, double* own) {
   }
 }
 
-void Simulation::rotate_free(int e) {
+inline void Simulation::rotate_free(int e) {
   // Free rotation over dt with the angular momentum L held fixed in the world frame, by the symmetric
   // splitting of Dullweber, Leimkuhler & McLachlan (1997): exact rotations about the body axes
   // x(dt/2) y(dt/2) z(dt) y(dt/2) x(dt/2). Symplectic and time-reversible: |L| and L are conserved
@@ -636,11 +636,16 @@ void Simulation::integrate_chunk(int c, const ElementPass& pass) {
       velocity_[e] += (pass.dt * inv_mass_[e]) * local_damping(f, velocity_[e], pass.lambda);
       ang_mom_[e] += pass.dt * local_damping(t, omega_[e], pass.lambda);
       position_[e] += pass.dt * velocity_[e];
-      rotate_free(e);
     } else {
       position_[e] += pass.dt * velocity_[e];
       orientation_[e] = (rotation_quaternion(omega_[e], pass.dt) * orientation_[e]).normalized();
     }
+  }
+  // The free rotations in a loop of their own: each is a long chain of dependent operations, and
+  // the chains of neighbouring elements can then overlap in the processor.
+  for (int e = c * kChunk; e < e_end; ++e)
+    if (!prescribed_[e]) rotate_free(e);
+  for (int e = c * kChunk; e < e_end; ++e) {
     // One rotation matrix serves the angular velocity and the spheres' positions.
     const bool centred = is_centred_sphere(e);
     const Mat3 rot = centred && isotropic_[e] ? Mat3::Identity() : orientation_[e].toRotationMatrix();
