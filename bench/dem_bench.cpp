@@ -18,6 +18,7 @@
 #include <iostream>
 #include <string>
 #include <cstdint>
+#include <stdexcept>
 #include <vector>
 
 #include "dem/packing_io.hpp"
@@ -92,6 +93,25 @@ std::uint64_t state_hash(const dem::Simulation& sim) {
   return h;
 }
 
+// The prepared system as a packing file (x y z r clumpId, ../shared/bench/README.md), so that a
+// generated case can be timed again without generating it again (bench/figures.sh).
+void save_packing(const dem::Simulation& sim, const std::string& path) {
+  std::FILE* f = std::fopen(path.c_str(), "w");
+  if (!f) throw std::runtime_error("--save-packing: cannot write " + path);
+  std::fprintf(f, "# dem-bench prepared case: %d elements, %d spheres\n", sim.element_count(), sim.sphere_count());
+  const dem::WallBox& w = sim.walls();
+  std::fprintf(f, "# box %.17g %.17g %.17g %.17g %.17g %.17g\n", w.wall(0, 0).position, w.wall(1, 0).position,
+               w.wall(2, 0).position, w.wall(0, 1).position, w.wall(1, 1).position, w.wall(2, 1).position);
+  for (int e = 0; e < sim.element_count(); ++e) {
+    const int s0 = sim.sphere_begin(e), s1 = sim.sphere_begin(e + 1);
+    for (int s = s0; s < s1; ++s) {
+      const dem::Vec3& x = sim.sphere_positions()[s];
+      std::fprintf(f, "%.17g %.17g %.17g %.17g %d\n", x[0], x[1], x[2], sim.sphere_radii()[s], s1 - s0 > 1 ? e : -1);
+    }
+  }
+  if (std::fclose(f) != 0) throw std::runtime_error("--save-packing: cannot write " + path);
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -110,6 +130,8 @@ int main(int argc, char** argv) {
   app.add_option("--packing", packing, "packing file (x y z r clumpId), instead of a generated case")
       ->check(CLI::ExistingFile);
   app.add_option("--seed", seed, "seed of a generated case");
+  std::string save_path;
+  app.add_option("--save-packing", save_path, "write the prepared case as a packing file (then time it as usual)");
   app.add_option("--skin", skin_factor, "Verlet skin in units of the smallest sphere radius")
       ->check(CLI::Range(1e-3, 10.0));
   CLI11_PARSE(app, argc, argv);
@@ -126,6 +148,7 @@ int main(int argc, char** argv) {
     sim.sort_elements_spatially();
     label = packing.substr(packing.find_last_of('/') + 1);
   }
+  if (!save_path.empty()) save_packing(sim, save_path);
   sim.set_time_step(sim.stable_time_step());
   sim.set_skin(skin_factor * *std::min_element(sim.sphere_radii().begin(), sim.sphere_radii().end()));
   const double prep_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_prep).count();

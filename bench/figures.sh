@@ -4,7 +4,7 @@
 #      in turn RUNS times, with the median of the pair-by-pair ratios (the machine's speed drifts);
 #   2. each SIMD target this CPU has, on sph24k (DEM_SIMD=NAME);
 #   3. 1 -> 2 threads on both packings (median ratio of RUNS interleaved pairs);
-#   4. O(N): per-sphere-step time of dense-3r at 32,000 elements against 8,000;
+#   4. O(N): per-sphere-step time of dense-3r at 32,000 elements against 8,000 (each generated once);
 #   5. under load: two 2-thread runs at once on the same cores, each against its time alone.
 # Usage: bench/figures.sh [BUILD_DIR] [STEPS]     (default build/, 1000 steps)
 # RUNS (default 5) interleaved runs per ratio; PEERS=0 skips YADE and LIGGGHTS. Run it on a quiet machine.
@@ -66,10 +66,14 @@ for p in sph24k clu24k; do
 done
 
 echo "== 4. O(N): dense-3r at 2 threads, time per sphere-step at 32,000 elements / at 8,000"
+# Each size is generated once (minutes at 32,000) and saved; the runs time the saved packings.
+for n in 8000 32000; do
+  "$BENCH" --repeat 1 --case dense-3r --elements $n --threads 2 --steps 1 --save-packing "$tmp/dense3r-$n.txt" > /dev/null
+done
 : > "$tmp/ratio"
 for _ in $(seq "$RUNS"); do
-  small=$(rate --case dense-3r --elements 8000 --threads 2 --steps "$STEPS")
-  large=$(rate --case dense-3r --elements 32000 --threads 2 --steps "$STEPS")
+  small=$(rate --packing "$tmp/dense3r-8000.txt" --threads 2 --steps "$STEPS")
+  large=$(rate --packing "$tmp/dense3r-32000.txt" --threads 2 --steps "$STEPS")
   echo "$small $large" | awk '{print $1/$2}' >> "$tmp/ratio"
 done
 echo "-- 96,000 / 24,000 spheres: $(stats < "$tmp/ratio")"
