@@ -53,8 +53,7 @@ void FireRelaxation::after_step(Simulation& sim) {
     const double sv = f2 > 0.0 ? alpha_ * std::sqrt(v2 / f2) : 0.0;
     const double sw = t2 > 0.0 ? alpha_ * std::sqrt(w2 / t2) : 0.0;
     for (int e = 0; e < ne; ++e) {
-      sim.set_velocity(e, (1.0 - alpha_) * v[e] + sv * f[e]);
-      sim.set_angular_velocity(e, (1.0 - alpha_) * w[e] + sw * t[e]);
+      sim.set_motion(e, (1.0 - alpha_) * v[e] + sv * f[e], (1.0 - alpha_) * w[e] + sw * t[e]);
     }
     if (++positive_steps_ > kDelay) {
       alpha_ *= kAlphaShrink;
@@ -71,8 +70,7 @@ void FireRelaxation::after_step(Simulation& sim) {
 
 void FireRelaxation::stop(Simulation& sim) {
   for (int e = 0; e < sim.element_count(); ++e) {
-    sim.set_velocity(e, Vec3::Zero());
-    sim.set_angular_velocity(e, Vec3::Zero());
+    sim.set_motion(e, Vec3::Zero(), Vec3::Zero());
   }
 }
 

@@ -158,9 +158,10 @@ void Simulation::set_element_radius(int e, double radius) {
   sync_spheres(e);
 }
 
-void Simulation::update_rigid_body_derived(int e) {
+void Simulation::update_rigid_body_derived(int e) { update_rigid_body_derived(e, orientation_[e].toRotationMatrix()); }
+
+void Simulation::update_rigid_body_derived(int e, const Mat3& rot) {
   // Angular momentum from the angular velocity: L = R I R^T omega.
-  const Mat3 rot = orientation_[e].toRotationMatrix();
   ang_mom_[e] = rot * inertia_[e].cwiseProduct(rot.transpose() * omega_[e]);
 }
 
@@ -277,6 +278,14 @@ void Simulation::set_angular_velocity(int e, const Vec3& w) {
   omega_[e] = w;
   update_rigid_body_derived(e);
   sync_spheres(e);
+}
+
+void Simulation::set_motion(int e, const Vec3& v, const Vec3& w) {
+  velocity_[e] = v;
+  omega_[e] = w;
+  const Mat3 rot = orientation_[e].toRotationMatrix();
+  update_rigid_body_derived(e, rot);
+  sync_spheres(e, rot);
 }
 
 void Simulation::set_prescribed(int e, bool prescribed) { prescribed_[e] = prescribed ? 1 : 0; }
@@ -650,7 +659,7 @@ void Simulation::integrate_chunk(int c, const ElementPass& pass) {
     const bool centred = is_centred_sphere(e);
     const Mat3 rot = centred && isotropic_[e] ? Mat3::Identity() : orientation_[e].toRotationMatrix();
     if (prescribed_[e]) {
-      ang_mom_[e] = rot * inertia_[e].cwiseProduct(rot.transpose() * omega_[e]);
+      update_rigid_body_derived(e, rot);
     } else if (isotropic_[e]) {
       omega_[e] = inv_inertia_[e][0] * ang_mom_[e];
     } else {

@@ -117,6 +117,9 @@ class Simulation {
 
   void set_velocity(int e, const Vec3& v);
   void set_angular_velocity(int e, const Vec3& w);
+  /// Both at once [m/s, rad/s world frame]: the same as set_velocity then set_angular_velocity, with
+  /// one rotation matrix and one pass over the spheres instead of two (FIRE sets every element's).
+  void set_motion(int e, const Vec3& v, const Vec3& w);
   /// A prescribed element keeps its velocity and angular velocity (forces do not change them).
   void set_prescribed(int e, bool prescribed);
   /// Change the radius R [m] of element e: sphere offsets, radii, mass and inertia scale with it.
@@ -183,6 +186,7 @@ class Simulation {
   void prepare_first_step();
   void rotate_free(int e);
   void update_rigid_body_derived(int e);
+  void update_rigid_body_derived(int e, const Mat3& rot);  // rot: orientation of e as a matrix
   void size_scratch_buffers();  // the step's per-sphere, per-thread and per-chunk buffers
 
   Material material_;
