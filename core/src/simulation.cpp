@@ -474,7 +474,7 @@ void Simulation::index_chunk_rows() {
   const std::vector<int>& row = nlist_.row_start();
   chunk_first_row_.assign(nchunks, 0);  // 0: every chunk waits for the second pass
   max_block_pairs_ = 0;
-  if (col_start.size() != static_cast<std::size_t>(sphere_count()) + 1) return;  // no list yet
+  if (!nlist_.built()) return;  // no list yet (a loaded one is checked only when built): step() builds one first
   for (int c = 0; c < nchunks; ++c) {
     const int s0 = sph_begin_[c * kChunk], s1 = sph_begin_[std::min(ne, (c + 1) * kChunk)];
     int first = s0;

@@ -38,6 +38,8 @@ class NeighborList {
   /// Forget everything (history included), e.g. after spheres were added.
   void clear();
 
+  /// True once built (or loaded from a checkpoint of a built list): the CSR arrays are then consistent.
+  bool built() const { return built_; }
   int pair_count() const { return static_cast<int>(partner_.size()); }
   long build_count() const { return builds_; }
   const std::vector<int>& row_start() const { return row_start_; }
