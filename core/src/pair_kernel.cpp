@@ -10,8 +10,8 @@ namespace dem::kernel::DEM_KERNEL_TARGET {
 
 namespace {
 
-// Pairs per tile. The tile's inputs and outputs live in column arrays on the stack (23 + 16 columns
-// of kTile doubles: 20 kB, in L1), so that the law runs over contiguous lanes.
+// Pairs per tile. The tile's inputs and outputs live in column arrays on the stack (23 + 10 columns
+// of kTile doubles: 17 kB, in L1), so that the law runs over contiguous lanes.
 constexpr int kTile = 64;
 
 struct Tile {

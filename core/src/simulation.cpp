@@ -21,6 +21,12 @@ namespace {
 // sums are the same whatever the number of threads.
 constexpr int kChunk = 64;
 
+inline int chunk_count(int elements) { return (elements + kChunk - 1) / kChunk; }
+// The first sphere of chunk c's elements; for c = chunk_count, one past the last sphere.
+inline int chunk_first_sphere(const std::vector<int>& sph_begin, int c) {
+  return sph_begin[std::min(static_cast<int>(sph_begin.size()) - 1, c * kChunk)];
+}
+
 // Branch-free sign (0 at 0): velocity signs are random in a packing, so branches would mispredict.
 inline double sign(double x) { return static_cast<double>((x > 0.0) - (x < 0.0)); }
 
@@ -368,14 +374,14 @@ void Simulation::step(int n) {
     }
     const auto t1 = Clock::now();
     forces_and_motion(phase_times_);
-    const auto t3 = Clock::now();
+    const auto t2 = Clock::now();
     if (walls_) {
       walls_->update_stresses();
       walls_->advance(dt_);
     }
-    const auto t4 = Clock::now();
+    const auto t3 = Clock::now();
     phase_times_.neighbor_build += seconds(t0, t1);
-    phase_times_.walls += seconds(t3, t4);
+    phase_times_.walls += seconds(t2, t3);
     time_ += dt_;
     ++steps_;
   }
@@ -412,8 +418,7 @@ void Simulation::forces_and_motion(PhaseTimes& times) {
   const auto seconds = [](Clock::time_point a, Clock::time_point b) {
     return std::chrono::duration<double>(b - a).count();
   };
-  const int ne = element_count();
-  const int nchunks = (ne + kChunk - 1) / kChunk;
+  const int nchunks = chunk_count(element_count());
   partial_.resize(nchunks);
   ElementPass pass{nlist_.col_start().data(),
                    nlist_.col_pair().data(),
@@ -466,8 +471,7 @@ void Simulation::forces_and_motion(PhaseTimes& times) {
 void Simulation::index_chunk_rows() {
   // The column pairs of sphere s are in ascending pair order, hence ascending row: the first is the
   // lowest row that has s as a partner.
-  const int ne = element_count();
-  const int nchunks = (ne + kChunk - 1) / kChunk;
+  const int nchunks = chunk_count(element_count());
   const std::vector<int>& col_start = nlist_.col_start();
   const std::vector<int>& col_pair = nlist_.col_pair();
   const std::vector<int>& pair_i = nlist_.pair_i();
@@ -476,7 +480,7 @@ void Simulation::index_chunk_rows() {
   max_block_pairs_ = 0;
   if (!nlist_.built()) return;  // no list yet (a loaded one is checked only when built): step() builds one first
   for (int c = 0; c < nchunks; ++c) {
-    const int s0 = sph_begin_[c * kChunk], s1 = sph_begin_[std::min(ne, (c + 1) * kChunk)];
+    const int s0 = chunk_first_sphere(sph_begin_, c), s1 = chunk_first_sphere(sph_begin_, c + 1);
     int first = s0;
     for (int s = s0; s < s1; ++s)
       if (col_start[s] < col_start[s + 1]) first = std::min(first, pair_i[col_pair[col_start[s]]]);
@@ -488,15 +492,14 @@ void Simulation::index_chunk_rows() {
 }
 
 void Simulation::plan_segments(int segments) {
-  // Segments of whole chunks; block boundaries inside a segment start at its first row, and a block
-  // never holds more pairs than the largest aligned block (max_block_pairs_) plus a partial one.
-  const int ne = element_count();
-  const int nchunks = (ne + kChunk - 1) / kChunk;
+  // Segments of whole chunks, and the chunks of each (but the first) that are partners of rows
+  // before the segment's first row.
+  const int nchunks = chunk_count(element_count());
   segment_start_.resize(segments + 1);
   for (int g = 0; g <= segments; ++g) segment_start_[g] = static_cast<int>(static_cast<long>(nchunks) * g / segments);
   deferred_chunks_.clear();
   for (int g = 1; g < segments; ++g) {
-    const int first_row = sph_begin_[segment_start_[g] * kChunk];
+    const int first_row = chunk_first_sphere(sph_begin_, segment_start_[g]);
     for (int c = segment_start_[g]; c < segment_start_[g + 1]; ++c)
       if (chunk_first_row_[c] < first_row) deferred_chunks_.push_back(c);
   }
@@ -504,20 +507,20 @@ void Simulation::plan_segments(int segments) {
 
 void Simulation::step_segment(int g, const ElementPass& pass, double* own, double& pair_s, double& element_s) {
   using Clock = std::chrono::steady_clock;
-  const int ne = element_count();
   const int c0 = segment_start_[g], c1 = segment_start_[g + 1];
-  const int first_row = sph_begin_[c0 * kChunk];
-  const int last_row = sph_begin_[std::min(ne, c1 * kChunk)];
+  const int first_row = chunk_first_sphere(sph_begin_, c0);
+  const int last_row = chunk_first_sphere(sph_begin_, c1);
   int next = c0;  // the next chunk to integrate or leave for the second pass
   auto t = Clock::now();
   for (int i0 = first_row; i0 < last_row;) {
-    // Blocks aligned to kRowsPerBlock, so that none has more pairs than the buffer holds.
+    // Blocks aligned to kRowsPerBlock, so that none has more pairs than the buffer holds
+    // (max_block_pairs_, the most in one aligned block).
     const int i1 = std::min(last_row, (i0 / kRowsPerBlock + 1) * kRowsPerBlock);
     pair_block(i0, i1, own);
     auto t_pairs = Clock::now();
     pair_s += std::chrono::duration<double>(t_pairs - t).count();
     bool integrated = false;
-    for (; next < c1 && sph_begin_[std::min(ne, (next + 1) * kChunk)] <= i1; ++next)
+    for (; next < c1 && chunk_first_sphere(sph_begin_, next + 1) <= i1; ++next)
       if (chunk_first_row_[next] >= first_row) {
         integrate_chunk(next, pass);
         integrated = true;
@@ -794,7 +797,7 @@ void Simulation::size_scratch_buffers() {
   row_force_.resize(sphere_count());
   row_torque_.resize(sphere_count());
   block_buffer_.resize(threads_);
-  partial_.resize((element_count() + kChunk - 1) / kChunk);
+  partial_.resize(chunk_count(element_count()));
 }
 
 }  // namespace dem
