@@ -22,9 +22,10 @@ add_library(demcore
 )
 target_include_directories(demcore PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 
-# The contact-law loop once per instruction-set level (src/pair_kernel.hpp, dem/simd_target.hpp),
-# picked at run time: the rest is built for the baseline (or the build machine with DEM_NATIVE), this
-# loop for each x86-64 level, so one binary runs on every x86-64 CPU at its best vector width. The
+# The contact-law loop and the free rotations once per instruction-set level (src/pair_kernel.hpp,
+# src/rotation_kernel.hpp, dem/simd_target.hpp), picked at run time: the rest is built for the
+# baseline (or the build machine with DEM_NATIVE), these loops for each x86-64 level, so one binary
+# runs on every x86-64 CPU at its best vector width. The
 # target's -march comes after the directory's and wins. scalar: no vectorisation at all.
 set(DEM_KERNEL_TARGETS scalar)
 set(DEM_KERNEL_FLAGS_scalar -fno-tree-vectorize -Wno-unknown-pragmas)
@@ -41,7 +42,7 @@ if(CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64")
   set(DEM_KERNEL_FLAGS_avx512 -march=x86-64 ${x86_avx512} -fopenmp-simd)
 endif()
 foreach(target IN LISTS DEM_KERNEL_TARGETS)
-  add_library(demkernel_${target} OBJECT src/pair_kernel.cpp)
+  add_library(demkernel_${target} OBJECT src/pair_kernel.cpp src/rotation_kernel.cpp)
   target_include_directories(demkernel_${target} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/include)
   target_link_libraries(demkernel_${target} PRIVATE Eigen3::Eigen)
   target_compile_definitions(demkernel_${target} PRIVATE DEM_KERNEL_TARGET=${target})

@@ -17,6 +17,8 @@
 
 #include "dem/contact_law.hpp"
 #include "dem/element_template.hpp"
+#include "dem/random.hpp"
+#include "dem/sample_preparation.hpp"
 #include "dem/simd_target.hpp"
 #include "dem/simulation.hpp"
 #include "dem/walls.hpp"
@@ -221,6 +223,53 @@ TEST(Determinism, BitIdenticalAcrossSimdTargets) {
       const std::string what = std::string(dem::simd::name(t)) + " at " + std::to_string(threads) + " threads";
       std::printf("determinism: %s\n", what.c_str());
       expect_identical(reference, run_for(base, threads, 1000), what.c_str());
+    }
+  }
+  dem::simd::set_active(before);
+}
+
+// The same for clumps, whose free rotation (five dependent sub-rotations of an asymmetric top) runs
+// in its own dispatched kernel, tile by tile (src/rotation_kernel.hpp): a cloud of 3R elements thrown
+// together with random velocities and spins, some fast enough (|w| dt up to 0.05 rad) that the
+// kernel takes libm's cos and sin instead of the series. Tolerance: 0 (exact).
+TEST(Determinism, ClumpsBitIdenticalAcrossSimdTargetsAndThreads) {
+  SampleSpec spec;
+  spec.elements = 300;
+  spec.box_volume = 1e-6;
+  spec.seed = 7;
+  Simulation base = generate_sample(spec, Material{});
+  base.set_time_step(base.stable_time_step());
+  PortableRng rng(3);
+  const double speed = 0.2 * std::cbrt(spec.box_volume) / (300 * base.time_step());  // 20 % of the box
+  int fast = 0;
+  for (int e = 0; e < base.element_count(); ++e) {
+    const double spin = (e % 10 == 0 ? 0.1 : 1e-3) / base.time_step();  // |w| dt: 0.1 or 0.001 rad
+    fast += e % 10 == 0;
+    const Vec3 v(rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-1, 1));
+    const Vec3 w(rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-1, 1));
+    base.set_motion(e, speed * v, spin * w.normalized());
+  }
+  ASSERT_GT(fast, 0);
+
+  const dem::simd::Target before = dem::simd::active();
+  dem::simd::set_active(dem::simd::Target::scalar);
+  const RunState reference = run_for(base, 1, 300);
+  // The run turned the elements and brought them into contact (not a trivially frozen system).
+  double turned = 0.0;
+  for (int e = 0; e < base.element_count(); ++e)
+    turned = std::max(turned, reference.q[e].angularDistance(base.orientations()[e]));
+  EXPECT_GT(turned, 1.0);
+  Simulation probe = base;
+  probe.set_threads(1);
+  probe.step(300);
+  std::printf("determinism: clumps turned up to %.2f rad, %d sphere contacts at the end\n", turned,
+              probe.sphere_contact_count());
+  EXPECT_GT(probe.sphere_contact_count(), 10);
+  for (dem::simd::Target t : dem::simd::supported()) {
+    dem::simd::set_active(t);
+    for (int threads : {1, 2, 3}) {
+      const std::string what = std::string("clumps, ") + dem::simd::name(t) + " at " + std::to_string(threads) + " threads";
+      expect_identical(reference, run_for(base, threads, 300), what.c_str());
     }
   }
   dem::simd::set_active(before);

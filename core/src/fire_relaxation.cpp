@@ -1,5 +1,6 @@
-// FIRE relaxation (dem/fire_relaxation.hpp). The sums run over elements in index order, so the
-// update does not depend on the thread count.
+// FIRE relaxation (dem/fire_relaxation.hpp). The sums run over elements in index order, and each
+// element's new motion depends on its own state only, so the update does not depend on the thread
+// count.
 #include "dem/fire_relaxation.hpp"
 
 #include <algorithm>
@@ -52,9 +53,10 @@ void FireRelaxation::after_step(Simulation& sim) {
   if (power > 0.0) {
     const double sv = f2 > 0.0 ? alpha_ * std::sqrt(v2 / f2) : 0.0;
     const double sw = t2 > 0.0 ? alpha_ * std::sqrt(w2 / t2) : 0.0;
-    for (int e = 0; e < ne; ++e) {
-      sim.set_motion(e, (1.0 - alpha_) * v[e] + sv * f[e], (1.0 - alpha_) * w[e] + sw * t[e]);
-    }
+    const double keep = 1.0 - alpha_;
+    sim.for_element_ranges([&](int begin, int end) {
+      for (int e = begin; e < end; ++e) sim.set_motion(e, keep * v[e] + sv * f[e], keep * w[e] + sw * t[e]);
+    });
     if (++positive_steps_ > kDelay) {
       alpha_ *= kAlphaShrink;
       factor_ = std::min(factor_ * kGrow, max_factor_);
@@ -69,9 +71,9 @@ void FireRelaxation::after_step(Simulation& sim) {
 }
 
 void FireRelaxation::stop(Simulation& sim) {
-  for (int e = 0; e < sim.element_count(); ++e) {
-    sim.set_motion(e, Vec3::Zero(), Vec3::Zero());
-  }
+  sim.for_element_ranges([&](int begin, int end) {
+    for (int e = begin; e < end; ++e) sim.set_motion(e, Vec3::Zero(), Vec3::Zero());
+  });
 }
 
 void FireRelaxation::save(BinaryWriter& w) const {

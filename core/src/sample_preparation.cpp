@@ -248,8 +248,7 @@ class RefdRunner {
     if (st_.stiffness > 0.0) dlnr = std::clamp(kGrowthGain * (p_.sigma0 - sigma) / st_.stiffness, -cap, cap);
     if (dlnr != 0.0) {
       st_.log_scale += dlnr;
-      const double scale = std::exp(st_.log_scale);
-      for (int e = 0; e < sim_.element_count(); ++e) sim_.set_element_radius(e, st_.base[e] * scale);
+      sim_.scale_element_radii(st_.base, std::exp(st_.log_scale));
     }
     sim_.step();
     if (fire_active()) st_.fire.after_step(sim_);

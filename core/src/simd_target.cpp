@@ -6,6 +6,7 @@
 #include <stdexcept>
 
 #include "pair_kernel.hpp"
+#include "rotation_kernel.hpp"
 
 namespace dem::simd {
 
@@ -117,6 +118,18 @@ PairRangeFn active_pair_range() {
     case simd::Target::avx512: return avx512::pair_range;
 #endif
     default: return scalar::pair_range;
+  }
+}
+
+FreeRotationsFn active_free_rotations() {
+  switch (simd::active()) {
+#if defined(__x86_64__)
+    case simd::Target::sse2: return sse2::free_rotations;
+    case simd::Target::sse4: return sse4::free_rotations;
+    case simd::Target::avx2: return avx2::free_rotations;
+    case simd::Target::avx512: return avx512::free_rotations;
+#endif
+    default: return scalar::free_rotations;
   }
 }
 

@@ -11,6 +11,8 @@
 
 #include "dem/thread_team.hpp"
 #include "pair_kernel.hpp"
+#include "rotation_kernel.hpp"
+#include "small_angle.hpp"
 #include "validate.hpp"
 
 namespace dem {
@@ -22,6 +24,12 @@ namespace {
 constexpr int kChunk = 64;
 
 inline int chunk_count(int elements) { return (elements + kChunk - 1) / kChunk; }
+
+// The per-element loops outside the step (scale_element_radii, for_element_ranges) run on the team
+// only from this many elements: waking a sleeping team-mate costs tens of microseconds, and below
+// it the loop is shorter than that. Measured (AMD EPYC, 2 threads, 3R REFD bounds): 1.08x slower
+// on the team at 1,000 elements, 1.25x faster at 8,000.
+constexpr int kParallelLoopElements = 2048;
 // The first sphere of chunk c's elements; for c = chunk_count, one past the last sphere.
 inline int chunk_first_sphere(const std::vector<int>& sph_begin, int c) {
   return sph_begin[std::min(static_cast<int>(sph_begin.size()) - 1, c * kChunk)];
@@ -37,31 +45,12 @@ inline Vec3 local_damping(const Vec3& f, const Vec3& v, double lambda) {
               f[2] - lambda * std::abs(f[2]) * sign(v[2]));
 }
 
-// cos and sin; below 0.01 rad by Taylor series, exact to double precision there (next terms < 3e-21),
-// since quasi-static runs turn elements by ~1e-5 rad per step and libm's sincos is the costlier path.
-// The series' coefficients are multiplications by constant reciprocals: a division costs as much as
-// the rest of the series (the free rotation of a clump takes five of these per step).
-constexpr double kInv6 = 1.0 / 6.0, kInv12 = 1.0 / 12.0, kInv20 = 1.0 / 20.0, kInv30 = 1.0 / 30.0,
-                 kInv42 = 1.0 / 42.0;
-inline double cos_series(double a2) { return 1.0 - 0.5 * a2 * (1.0 - a2 * kInv12 * (1.0 - a2 * kInv30)); }
-inline double sin_over_angle_series(double a2) { return 1.0 - a2 * kInv6 * (1.0 - a2 * kInv20 * (1.0 - a2 * kInv42)); }
-inline void cos_sin(double a, double& c, double& s) {
-  if (std::abs(a) < 1e-2) {
-    const double a2 = a * a;
-    c = cos_series(a2);
-    s = a * sin_over_angle_series(a2);
-  } else {
-    c = std::cos(a);
-    s = std::sin(a);
-  }
-}
-
 // Rotation by the angle |w| dt about w, as a unit quaternion.
 inline Quat rotation_quaternion(const Vec3& w, double dt) {
   const double rate = w.norm();
   if (rate == 0.0) return Quat::Identity();
   double c, s;
-  cos_sin(0.5 * rate * dt, c, s);
+  small_angle::cos_sin(0.5 * rate * dt, c, s);
   const Vec3 v = (s / rate) * w;
   return Quat(c, v[0], v[1], v[2]);
 }
@@ -143,6 +132,45 @@ int Simulation::add_element(int tmpl, double radius, const Vec3& position, const
 
 void Simulation::set_element_radius(int e, double radius) {
   detail::require_positive("element radius [m]", radius);
+  max_growth_ = std::max(max_growth_, resize_element(e, radius));
+}
+
+void Simulation::scale_element_radii(const std::vector<double>& base, double scale) {
+  const int ne = element_count();
+  detail::require(base.size() == static_cast<std::size_t>(ne), "base radii count", base.size(),
+                  "the element count " + std::to_string(ne));
+  for (int e = 0; e < ne; ++e) detail::require_positive("element radius [m]", base[e] * scale);
+  const int nchunks = chunk_count(ne);
+  chunk_growth_.resize(nchunks);
+  const auto resize_chunks = [&](int c_begin, int c_end, int) {
+    for (int c = c_begin; c < c_end; ++c) {
+      double peak = 0.0;
+      const int e_end = std::min(ne, (c + 1) * kChunk);
+      for (int e = c * kChunk; e < e_end; ++e) peak = std::max(peak, resize_element(e, base[e] * scale));
+      chunk_growth_[c] = peak;
+    }
+  };
+  if (ne < kParallelLoopElements) {
+    resize_chunks(0, nchunks, 0);
+  } else {
+    team_.get(threads_).run(nchunks, [&](int c_begin, int c_end, int t) { resize_chunks(c_begin, c_end, t); });
+  }
+  // A maximum does not depend on the order it is taken in.
+  for (double g : chunk_growth_) max_growth_ = std::max(max_growth_, g);
+}
+
+void Simulation::for_element_ranges(const std::function<void(int begin, int end)>& body) {
+  const int ne = element_count();
+  if (ne < kParallelLoopElements) {
+    body(0, ne);
+    return;
+  }
+  team_.get(threads_).run(chunk_count(ne), [&](int c_begin, int c_end, int) {
+    body(c_begin * kChunk, std::min(ne, c_end * kChunk));
+  });
+}
+
+double Simulation::resize_element(int e, double radius) {
   const ElementTemplate& t = templates_[template_id_[e]];
   const double old_radius = radius_[e];
   radius_[e] = radius;
@@ -159,9 +187,10 @@ void Simulation::set_element_radius(int e, double radius) {
   // Growth eats into the Verlet skin like displacement does (surfaces and off-centre spheres move
   // outward): add it up per element since the last list build.
   growth_since_build_[e] += (radius - old_radius) * t.bounding_radius();
-  max_growth_ = std::max(max_growth_, growth_since_build_[e]);
-  update_rigid_body_derived(e);
-  sync_spheres(e);
+  const Mat3 rot = orientation_[e].toRotationMatrix();
+  update_rigid_body_derived(e, rot);
+  sync_spheres(e, rot);
+  return growth_since_build_[e];
 }
 
 void Simulation::update_rigid_body_derived(int e) { update_rigid_body_derived(e, orientation_[e].toRotationMatrix()); }
@@ -562,41 +591,44 @@ void Simulation::pair_block(int i0, int i1, double* own) {
   }
 }
 
-inline void Simulation::rotate_free(int e) {
-  // Free rotation over dt with the angular momentum L held fixed in the world frame, by the symmetric
+void Simulation::rotate_free(int c) {
+  // Free rotation over dt with the angular momentum L held fixed in the world frame. An element with
+  // equal principal moments turns about L at the rate |L| / I, exactly. The others by the symmetric
   // splitting of Dullweber, Leimkuhler & McLachlan (1997): exact rotations about the body axes
   // x(dt/2) y(dt/2) z(dt) y(dt/2) x(dt/2). Symplectic and time-reversible: |L| and L are conserved
-  // exactly and the energy error stays bounded, also for asymmetric tops.
-  Quat& q = orientation_[e];
-  const Vec3& inv_i = inv_inertia_[e];
-  if (isotropic_[e]) {
-    q = rotation_quaternion(inv_i[0] * ang_mom_[e], dt_) * q;
+  // exactly and the energy error stays bounded, also for asymmetric tops. Those five rotations are a
+  // long chain of dependent operations per element, so the chunk's asymmetric elements go through
+  // them side by side, one vector lane each (rotation_kernel.hpp).
+  const int e_end = std::min(element_count(), (c + 1) * kChunk);
+  kernel::RotationTile tile;
+  int lane_element[kernel::kRotationLanes];
+  static_assert(kernel::kRotationLanes == kChunk, "a tile holds one chunk");
+  int n = 0;
+  for (int e = c * kChunk; e < e_end; ++e) {
+    if (prescribed_[e]) continue;
+    Quat& q = orientation_[e];
+    const Vec3& inv_i = inv_inertia_[e];
+    if (isotropic_[e]) {
+      q = rotation_quaternion(inv_i[0] * ang_mom_[e], dt_) * q;
+      renormalize(q);
+      continue;
+    }
+    const Vec3 lb = q.conjugate() * ang_mom_[e];  // body frame
+    for (int d = 0; d < 3; ++d) {
+      tile.l[d][n] = lb[d];
+      tile.inv_i[d][n] = inv_i[d];
+    }
+    for (int d = 0; d < 4; ++d) tile.q[d][n] = q.coeffs()[d];
+    lane_element[n++] = e;
+  }
+  if (n == 0) return;
+  tile.n = n;
+  kernel::active_free_rotations()(tile, dt_);
+  for (int i = 0; i < n; ++i) {
+    Quat& q = orientation_[lane_element[i]];
+    for (int d = 0; d < 4; ++d) q.coeffs()[d] = tile.q[d][i];
     renormalize(q);
-    return;
   }
-  Vec3 lb = q.conjugate() * ang_mom_[e];  // body frame
-  static constexpr int kAxis[5] = {0, 1, 2, 1, 0};
-  static constexpr double kFraction[5] = {0.5, 0.5, 1.0, 0.5, 0.5};
-  for (int m = 0; m < 5; ++m) {
-    const int k = kAxis[m], a = (k + 1) % 3, b = (k + 2) % 3;
-    const double phi = kFraction[m] * dt_ * lb[k] * inv_i[k];
-    double ch, sh;
-    cos_sin(0.5 * phi, ch, sh);
-    const double c = ch * ch - sh * sh, s = 2.0 * ch * sh;  // cos and sin of phi
-    // The body turns by +phi about its axis k, so body-frame components of L turn by -phi.
-    const double la = c * lb[a] + s * lb[b];
-    const double lbb = -s * lb[a] + c * lb[b];
-    lb[a] = la;
-    lb[b] = lbb;
-    // q <- q (ch, sh e_k): the product with a quaternion on one axis, written out.
-    Eigen::Vector4d& v = q.coeffs();  // (x, y, z, w)
-    const double w0 = v[3], ka = v[k], aa = v[a], bb = v[b];
-    v[3] = ch * w0 - sh * ka;
-    v[k] = ch * ka + sh * w0;
-    v[a] = ch * aa + sh * bb;
-    v[b] = ch * bb - sh * aa;
-  }
-  renormalize(q);
 }
 
 void Simulation::integrate_chunk(int c, const ElementPass& pass) {
@@ -653,10 +685,7 @@ void Simulation::integrate_chunk(int c, const ElementPass& pass) {
       orientation_[e] = (rotation_quaternion(omega_[e], pass.dt) * orientation_[e]).normalized();
     }
   }
-  // The free rotations in a loop of their own: each is a long chain of dependent operations, and
-  // the chains of neighbouring elements can then overlap in the processor.
-  for (int e = c * kChunk; e < e_end; ++e)
-    if (!prescribed_[e]) rotate_free(e);
+  rotate_free(c);
   for (int e = c * kChunk; e < e_end; ++e) {
     // One rotation matrix serves the angular velocity and the spheres' positions.
     const bool centred = is_centred_sphere(e);

@@ -9,6 +9,7 @@
 // updates its spheres. The two are interleaved chunk by chunk so that an element reads its pairs'
 // reactions while they are still in cache (see step_segment). No atomics and no thread-local partial
 // sums, so results are bit-identical for any number of threads (dem/thread_team.hpp; DESIGN.md 6).
+#include <functional>
 #include <memory>
 #include <optional>
 #include <vector>
@@ -124,6 +125,14 @@ class Simulation {
   void set_prescribed(int e, bool prescribed);
   /// Change the radius R [m] of element e: sphere offsets, radii, mass and inertia scale with it.
   void set_element_radius(int e, double radius);
+  /// Every element's radius to base[e] * scale [m] (base: one radius per element, scale > 0): the
+  /// same as set_element_radius(e, base[e] * scale) for each e, on the simulation's threads. The
+  /// REFD radius control sets them all every step.
+  void scale_element_radii(const std::vector<double>& base, double scale);
+  /// Runs body(begin, end) over element ranges that together cover [0, element_count()) once each,
+  /// on the simulation's threads. The body must write only the state of the elements in its range
+  /// (set_motion(e, ...) for e in it), so that nothing depends on the thread count.
+  void for_element_ranges(const std::function<void(int begin, int end)>& body);
 
   // ---- sphere state (index s) ----
   const std::vector<Vec3>& sphere_positions() const { return sph_pos_; }
@@ -184,9 +193,12 @@ class Simulation {
   void reduce_chunk_partials();
   void index_chunk_rows();  // chunk_first_row_, after each list build or load
   void prepare_first_step();
-  void rotate_free(int e);
+  void rotate_free(int c);  // the free rotations of chunk c's elements
   void update_rigid_body_derived(int e);
   void update_rigid_body_derived(int e, const Mat3& rot);  // rot: orientation of e as a matrix
+  // set_element_radius without the check, returning e's growth since the list build [m]; the
+  // caller folds it into max_growth_.
+  double resize_element(int e, double radius);
   void size_scratch_buffers();  // the step's per-sphere, per-thread and per-chunk buffers
 
   Material material_;
@@ -197,7 +209,7 @@ class Simulation {
   double dt_ = 0.0;
   double skin_ = -1.0;
   int threads_ = 1;
-  ThreadTeamSlot team_;  // threads_ threads, made at the first step that needs them
+  ThreadTeamSlot team_;  // threads_ threads, made at the first loop that needs them
   double time_ = 0.0;
   long steps_ = 0;
   bool ready_ = false;
@@ -234,6 +246,7 @@ class Simulation {
     double max_disp2;
   };
   std::vector<WallPartial> partial_;
+  std::vector<double> chunk_growth_;  // scale_element_radii: per chunk, the largest growth [m]
 
   // Interleaving (step_segment): segments of whole chunks, each a task; a chunk some of whose pairs
   // lie in an earlier segment's rows waits for the second pass (deferred_chunks_).
