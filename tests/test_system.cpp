@@ -133,13 +133,14 @@ struct RunState {
   std::vector<double> walls;
   std::vector<ContactHistory> history;
   long builds = 0;
+  int contacts = 0;  // overlapping sphere pairs at the end
 };
 
 RunState run_for(Simulation sim, int threads, int steps) {
   const long b0 = sim.neighbor_list().build_count();
   sim.set_threads(threads);
   sim.step(steps);
-  RunState r{sim.positions(), sim.velocities(), sim.angular_velocities(), sim.forces(), sim.orientations(), {}, {}, 0};
+  RunState r{sim.positions(), sim.velocities(), sim.angular_velocities(), sim.forces(), sim.orientations(), {}, {}, 0, 0};
   for (const Wall& wall : sim.walls().walls()) {
     r.walls.push_back(wall.position);
     r.walls.push_back(wall.velocity);
@@ -147,6 +148,7 @@ RunState run_for(Simulation sim, int threads, int steps) {
   }
   r.history = sim.neighbor_list().history();
   r.builds = sim.neighbor_list().build_count() - b0;
+  r.contacts = sim.sphere_contact_count();
   return r;
 }
 
@@ -228,19 +230,26 @@ TEST(Determinism, BitIdenticalAcrossSimdTargets) {
   dem::simd::set_active(before);
 }
 
+/// A cloud of `elements` 3R elements in a 1 cm cube (generate_sample, seed `seed`), at its stable
+/// time step, ready to be set moving.
+Simulation clump_cloud(int elements, std::uint64_t seed) {
+  SampleSpec spec;
+  spec.elements = elements;
+  spec.box_volume = 1e-6;
+  spec.seed = seed;
+  Simulation sim = generate_sample(spec, Material{});
+  sim.set_time_step(sim.stable_time_step());
+  return sim;
+}
+
 // The same for clumps, whose free rotation (five dependent sub-rotations of an asymmetric top) runs
 // in its own dispatched kernel, tile by tile (src/rotation_kernel.hpp): a cloud of 3R elements thrown
-// together with random velocities and spins, some fast enough (|w| dt up to 0.05 rad) that the
+// together with random velocities and spins, a tenth fast enough (|w| dt = 0.1 rad) that the
 // kernel takes libm's cos and sin instead of the series. Tolerance: 0 (exact).
 TEST(Determinism, ClumpsBitIdenticalAcrossSimdTargetsAndThreads) {
-  SampleSpec spec;
-  spec.elements = 300;
-  spec.box_volume = 1e-6;
-  spec.seed = 7;
-  Simulation base = generate_sample(spec, Material{});
-  base.set_time_step(base.stable_time_step());
+  Simulation base = clump_cloud(300, 7);
   PortableRng rng(3);
-  const double speed = 0.2 * std::cbrt(spec.box_volume) / (300 * base.time_step());  // 20 % of the box
+  const double speed = 0.2 * 0.01 / (300 * base.time_step());  // 20 % of the 1 cm box in 300 steps
   int fast = 0;
   for (int e = 0; e < base.element_count(); ++e) {
     const double spin = (e % 10 == 0 ? 0.1 : 1e-3) / base.time_step();  // |w| dt: 0.1 or 0.001 rad
@@ -259,12 +268,9 @@ TEST(Determinism, ClumpsBitIdenticalAcrossSimdTargetsAndThreads) {
   for (int e = 0; e < base.element_count(); ++e)
     turned = std::max(turned, reference.q[e].angularDistance(base.orientations()[e]));
   EXPECT_GT(turned, 1.0);
-  Simulation probe = base;
-  probe.set_threads(1);
-  probe.step(300);
   std::printf("determinism: clumps turned up to %.2f rad, %d sphere contacts at the end\n", turned,
-              probe.sphere_contact_count());
-  EXPECT_GT(probe.sphere_contact_count(), 10);
+              reference.contacts);
+  EXPECT_GT(reference.contacts, 10);
   for (dem::simd::Target t : dem::simd::supported()) {
     dem::simd::set_active(t);
     for (int threads : {1, 2, 3}) {
@@ -273,6 +279,39 @@ TEST(Determinism, ClumpsBitIdenticalAcrossSimdTargetsAndThreads) {
     }
   }
   dem::simd::set_active(before);
+}
+
+// The whole-sample setters of the REFD radius control and FIRE run on the threads from 2,048
+// elements (scale_element_radii, for_element_ranges): on 3,000 3R elements at 2 threads they must
+// leave exactly the state the one-element setters leave, and the runs after must agree bit for bit.
+TEST(Determinism, WholeSampleSettersMatchTheOneElementOnesOnTheThreads) {
+  Simulation base = clump_cloud(3000, 5);
+  base.set_threads(2);
+  std::vector<double> radii(base.element_count());
+  for (int e = 0; e < base.element_count(); ++e) radii[e] = base.element_radius(e);
+  const double speed = 0.01 * 0.01 / base.time_step();  // 1 % of the 1 cm box per step
+  PortableRng rng(11);
+  std::vector<Vec3> v(base.element_count()), w(base.element_count());
+  for (int e = 0; e < base.element_count(); ++e) {
+    v[e] = speed * Vec3(rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-1, 1));
+    w[e] = (1e-3 / base.time_step()) * Vec3(rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-1, 1));
+  }
+
+  Simulation one = base, whole = base;
+  for (int e = 0; e < one.element_count(); ++e) {
+    one.set_element_radius(e, radii[e] * 1.5);
+    one.set_motion(e, v[e], w[e]);
+  }
+  whole.scale_element_radii(radii, 1.5);
+  whole.for_element_ranges([&](int begin, int end) {
+    for (int e = begin; e < end; ++e) whole.set_motion(e, v[e], w[e]);
+  });
+  EXPECT_TRUE(bit_identical(one.sphere_positions(), whole.sphere_positions()));
+  EXPECT_TRUE(bit_identical(one.sphere_radii(), whole.sphere_radii()));
+  const RunState a = run_for(one, 2, 200);
+  const RunState b = run_for(whole, 2, 200);
+  EXPECT_GT(a.contacts, 0);  // the grown elements touch
+  expect_identical(a, b, "whole-sample setters vs one-element setters");
 }
 
 TEST(Determinism, UnsupportedSimdTargetIsRefusedNamingTheSupportedOnes) {

@@ -24,16 +24,16 @@ namespace {
 constexpr int kChunk = 64;
 
 inline int chunk_count(int elements) { return (elements + kChunk - 1) / kChunk; }
-
-// The per-element loops outside the step (scale_element_radii, for_element_ranges) run on the team
-// only from this many elements: waking a sleeping team-mate costs tens of microseconds, and below
-// it the loop is shorter than that. Measured (AMD EPYC, 2 threads, 3R REFD bounds): 1.08x slower
-// on the team at 1,000 elements, 1.25x faster at 8,000.
-constexpr int kParallelLoopElements = 2048;
 // The first sphere of chunk c's elements; for c = chunk_count, one past the last sphere.
 inline int chunk_first_sphere(const std::vector<int>& sph_begin, int c) {
   return sph_begin[std::min(static_cast<int>(sph_begin.size()) - 1, c * kChunk)];
 }
+
+// The per-element loops outside the step (for_chunk_ranges) run on the team only from this many
+// elements: waking a sleeping team-mate costs tens of microseconds, and below it the loop is shorter
+// than that. Measured (AMD EPYC family 26 model 2, 2 threads, 3R REFD bounds): 1.08x slower on the
+// team at 1,000 elements, 1.25x faster at 8,000.
+constexpr int kParallelLoopElements = 2048;
 
 // Branch-free sign (0 at 0): velocity signs are random in a packing, so branches would mispredict.
 inline double sign(double x) { return static_cast<double>((x > 0.0) - (x < 0.0)); }
@@ -140,34 +140,32 @@ void Simulation::scale_element_radii(const std::vector<double>& base, double sca
   detail::require(base.size() == static_cast<std::size_t>(ne), "base radii count", base.size(),
                   "the element count " + std::to_string(ne));
   for (int e = 0; e < ne; ++e) detail::require_positive("element radius [m]", base[e] * scale);
-  const int nchunks = chunk_count(ne);
-  chunk_growth_.resize(nchunks);
-  const auto resize_chunks = [&](int c_begin, int c_end, int) {
+  chunk_growth_.resize(chunk_count(ne));
+  for_chunk_ranges([&](int c_begin, int c_end) {
     for (int c = c_begin; c < c_end; ++c) {
       double peak = 0.0;
       const int e_end = std::min(ne, (c + 1) * kChunk);
       for (int e = c * kChunk; e < e_end; ++e) peak = std::max(peak, resize_element(e, base[e] * scale));
       chunk_growth_[c] = peak;
     }
-  };
-  if (ne < kParallelLoopElements) {
-    resize_chunks(0, nchunks, 0);
-  } else {
-    team_.get(threads_).run(nchunks, [&](int c_begin, int c_end, int t) { resize_chunks(c_begin, c_end, t); });
-  }
+  });
   // A maximum does not depend on the order it is taken in.
   for (double g : chunk_growth_) max_growth_ = std::max(max_growth_, g);
 }
 
 void Simulation::for_element_ranges(const std::function<void(int begin, int end)>& body) {
   const int ne = element_count();
+  for_chunk_ranges([&](int c_begin, int c_end) { body(c_begin * kChunk, std::min(ne, c_end * kChunk)); });
+}
+
+void Simulation::for_chunk_ranges(const std::function<void(int c_begin, int c_end)>& body) {
+  const int ne = element_count();
+  const int nchunks = chunk_count(ne);
   if (ne < kParallelLoopElements) {
-    body(0, ne);
+    body(0, nchunks);
     return;
   }
-  team_.get(threads_).run(chunk_count(ne), [&](int c_begin, int c_end, int) {
-    body(c_begin * kChunk, std::min(ne, c_end * kChunk));
-  });
+  team_.get(threads_).run(nchunks, [&](int c_begin, int c_end, int) { body(c_begin, c_end); });
 }
 
 double Simulation::resize_element(int e, double radius) {

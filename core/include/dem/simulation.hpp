@@ -199,6 +199,9 @@ class Simulation {
   // set_element_radius without the check, returning e's growth since the list build [m]; the
   // caller folds it into max_growth_.
   double resize_element(int e, double radius);
+  // body(c_begin, c_end) over chunk ranges covering every chunk once: on the team from
+  // kParallelLoopElements elements, in one call below (simulation.cpp).
+  void for_chunk_ranges(const std::function<void(int c_begin, int c_end)>& body);
   void size_scratch_buffers();  // the step's per-sphere, per-thread and per-chunk buffers
 
   Material material_;
