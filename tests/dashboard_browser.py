@@ -20,6 +20,7 @@ import subprocess
 import sys
 import tempfile
 import time
+import urllib.parse
 import urllib.request
 
 try:
@@ -113,10 +114,21 @@ def page_target(port, deadline):
     return wait_for("a page target", find, deadline)
 
 
-def api_job(base, token, job):
-    req = urllib.request.Request(f"{base}api/jobs/{job}", headers={"Authorization": f"Bearer {token}"})
+def api_get(base, token, path):
+    req = urllib.request.Request(f"{base}{path}", headers={"Authorization": f"Bearer {token}"})
     with urllib.request.urlopen(req, timeout=10) as r:
         return json.load(r)
+
+
+def api_job(base, token, job):
+    return api_get(base, token, f"api/jobs/{job}")
+
+
+def sweep_complete(base, token, sweep, shown):
+    """Every job of the sweep has ended and the plot shows exactly the samples they recorded."""
+    jobs = api_get(base, token, f"api/sweeps/{urllib.parse.quote(sweep)}?page_size=1000").get("jobs", [])
+    ended = all(state_name(j["state"]) in ("succeeded", "failed", "cancelled") for j in jobs)
+    return bool(jobs) and ended and shown == sum(int(j.get("sampleCount", 0)) for j in jobs)
 
 
 def state_name(s):
@@ -194,9 +206,12 @@ def run(opts):
             wait_for("the sweep legend",
                      lambda: page.eval("document.querySelectorAll('.legend span').length") >= opts.sweep_curves,
                      deadline)
-            # Let the curves grow a little (the view refreshes every few seconds).
+            # Let the curves grow a little (the view refreshes every few seconds); jobs that have ended
+            # cannot grow, and then the overlay must hold every sample they recorded.
             n = page.eval(points)
-            wait_for("the sweep's curves to grow", lambda: page.eval(points) > n, deadline, period=0.5)
+            wait_for("the sweep's curves to grow, or to hold every sample of its ended jobs",
+                     lambda: page.eval(points) > n or sweep_complete(base, opts.token, opts.sweep, page.eval(points)),
+                     deadline, period=0.5)
             print(f"sweep view: {page.eval(series)} curves, {page.eval(points)} points")
             err = page_error(page)
             if err:

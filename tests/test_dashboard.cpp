@@ -628,7 +628,9 @@ TEST_F(DashboardTest, BrowserWatchesARunningJobsPlotGrow) {
                                      << (chromium ? "" : " (chromium missing)")
                                      << (websocket ? "" : " (python3-websocket missing)");
   start_dashboard_server({"--tokens", write_tokens().string()});
-  // Workers need their token; the jobs are long enough to be watched (kLong: ~15 s of shear).
+  // Workers need their token. The jobs shear to 50 % (kLong stops at 5 %): ten times the samples at the
+  // same rate, so they are still running when the browser looks, on a machine many times faster than
+  // today's (kLong's shear took ~5 s in 2026). The test ends with the browser; teardown stops the jobs.
   workers_.emplace_back(cat({DEM_WORKER_PATH, "--server", address_, "--threads", "1", "--name", "w1"}, {}),
                         file("w1.out"), file("w1.err"), std::vector<std::string>{"DEM_WORKER_TOKEN=" + kWorkerToken});
   // Two workers and two jobs of one sweep (sigma3 20 and 30 kPa): the sweep view overlays both.
@@ -640,9 +642,11 @@ TEST_F(DashboardTest, BrowserWatchesARunningJobsPlotGrow) {
     if (sub.wait_or_kill(60s) != 0) throw std::runtime_error("submit failed: " + sub.err());
     return std::stol(lines_of(sub.out()).back());
   };
-  std::vector<std::string> at30 = kLong;
+  std::vector<std::string> watched = kLong;
+  *(std::find(watched.begin(), watched.end(), "--final-strain") + 1) = "50";
+  std::vector<std::string> at30 = watched;
   *(std::find(at30.begin(), at30.end(), "--sigma3") + 1) = "30";
-  const long id = submit_with_token(cat(kLong, {"--sweep", "browser-sweep"}));
+  const long id = submit_with_token(cat(watched, {"--sweep", "browser-sweep"}));
   submit_with_token(cat(at30, {"--sweep", "browser-sweep"}));
 
   const char* keep = std::getenv("DEM_DASHBOARD_SHOTS");  // a folder to keep the screenshots in
