@@ -12,6 +12,7 @@
 #include "dem/element_template.hpp"
 #include "dem/fire_relaxation.hpp"
 #include "dem/material.hpp"
+#include "dem/sample_preparation.hpp"
 #include "dem/simulation.hpp"
 #include "dem/walls.hpp"
 
@@ -89,6 +90,54 @@ TEST(FireRelaxation, ResumesFromItsCheckpointBitForBit) {
   EXPECT_EQ(a.positions()[0][0], b.positions()[0][0]);
   EXPECT_EQ(a.velocities()[0][0], b.velocities()[0][0]);
   EXPECT_EQ(a.time_step(), b.time_step());
+}
+
+// REFD's FIRE stages defer each step's mix to the next step's radius update (one pass over the
+// elements, RefdRunner::one_step): that path must leave the state after_step leaves, bit for bit.
+// 400 3R elements of a generated cloud, thrown together, radii growing 0.1 % a step; tolerance 0.
+TEST(FireRelaxation, TheMixAppliedWithTheNextRadiiIsAfterStepBitForBit) {
+  dem::SampleSpec spec;
+  spec.elements = 400;
+  spec.box_volume = 1e-6;
+  spec.seed = 3;
+  dem::Simulation a = dem::generate_sample(spec, dem::Material{});
+  const double speed = 0.05 * 0.01 / (300 * a.time_step());
+  for (int e = 0; e < a.element_count(); ++e)
+    a.set_motion(e, speed * Vec3(std::sin(e), std::cos(3.0 * e), std::sin(7.0 * e)), Vec3::Zero());
+  std::vector<double> base(a.element_count());
+  for (int e = 0; e < a.element_count(); ++e) base[e] = a.element_radius(e);
+  dem::Simulation b = a;
+  dem::FireRelaxation fa(2.0), fb(2.0);
+  dem::FireRelaxation::Mix mix;
+  bool pending = false;
+  int stops = 0;
+  for (int k = 1; k <= 400; ++k) {
+    const double scale = std::pow(1.001, k);
+    a.scale_element_radii(base, scale);
+    a.step();
+    fa.after_step(a);
+    if (pending) {
+      b.scale_element_radii(base, scale, [&](int e, Vec3& v, Vec3& w) { mix(b, e, v, w); });
+    } else {
+      b.scale_element_radii(base, scale);
+    }
+    b.step();
+    mix = fb.next_mix(b);
+    pending = true;
+    stops += mix.stop;
+  }
+  dem::FireRelaxation::apply(b, mix);
+  EXPECT_GT(stops, 0);       // both branches of FIRE ran
+  EXPECT_LT(stops, 400);
+  EXPECT_GT(a.sphere_contact_count(), 0);
+  EXPECT_EQ(fa.time_step_factor(), fb.time_step_factor());
+  EXPECT_EQ(a.time_step(), b.time_step());
+  for (int e = 0; e < a.element_count(); ++e) {
+    ASSERT_EQ(a.positions()[e], b.positions()[e]) << "element " << e;
+    ASSERT_EQ(a.velocities()[e], b.velocities()[e]) << "element " << e;
+    ASSERT_EQ(a.angular_velocities()[e], b.angular_velocities()[e]) << "element " << e;
+  }
+  ASSERT_EQ(a.sphere_positions(), b.sphere_positions());
 }
 
 TEST(FireRelaxation, RefusesABadFactorAndABadState) {

@@ -306,12 +306,21 @@ TEST(Determinism, WholeSampleSettersMatchTheOneElementOnesOnTheThreads) {
   whole.for_element_ranges([&](int begin, int end) {
     for (int e = begin; e < end; ++e) whole.set_motion(e, v[e], w[e]);
   });
+  // The one pass of REFD's FIRE stages: the motion written inside scale_element_radii.
+  Simulation fused = base;
+  fused.scale_element_radii(radii, 1.5, [&](int e, Vec3& ve, Vec3& we) {
+    ve = v[e];
+    we = w[e];
+  });
   EXPECT_TRUE(bit_identical(one.sphere_positions(), whole.sphere_positions()));
   EXPECT_TRUE(bit_identical(one.sphere_radii(), whole.sphere_radii()));
+  EXPECT_TRUE(bit_identical(one.sphere_positions(), fused.sphere_positions()));
   const RunState a = run_for(one, 2, 200);
   const RunState b = run_for(whole, 2, 200);
+  const RunState c = run_for(fused, 2, 200);
   EXPECT_GT(a.contacts, 0);  // the grown elements touch
   expect_identical(a, b, "whole-sample setters vs one-element setters");
+  expect_identical(a, c, "radii and motion in one pass vs one-element setters");
 }
 
 TEST(Determinism, UnsupportedSimdTargetIsRefusedNamingTheSupportedOnes) {

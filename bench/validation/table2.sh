@@ -90,7 +90,7 @@ done
 for p in "${pids[@]}"; do wait "$p"; done
 
 summary=$out/summary.csv
-echo "case,elements,sigma0_kPa,growth_rate_per_step,seed,threads,n_max,n_min,paper_n_max,paper_n_min,steps,wall_time_s" > "$summary"
+echo "case,elements,sigma0_kPa,growth_rate_per_step,preparation_damping,seed,threads,n_max,n_min,paper_n_max,paper_n_min,steps,wall_time_s" > "$summary"
 for c in "${list[@]}"; do
   read -r pmax pmin <<< "$(paper "$c")"
   for n in "${sizes[@]}"; do
@@ -109,7 +109,8 @@ for p in j["refd_path"]:
     print(f"              {p['friction_deg']:6.2f}     {p['porosity']:.4f}  {p['coordination']:.2f}  {p['step']}")
 with open(summary, "a") as f:
     f.write(",".join(str(x) for x in [case, i["elements"], i["sigma0_kPa"], i["growth_rate_per_step"], i["seed"],
-                                      i["threads"], j["n_max"], j["n_min"], pmax, pmin, j["steps"],
+                                      i.get("preparation_damping", i["local_damping"]), i["threads"], j["n_max"],
+                                      j["n_min"], pmax, pmin, j["steps"],
                                       j["wall_time_s"]]) + "\n")
 PY
   done

@@ -36,7 +36,9 @@ void FireRelaxation::reset() {
   positive_steps_ = 0;
 }
 
-void FireRelaxation::after_step(Simulation& sim) {
+void FireRelaxation::after_step(Simulation& sim) { apply(sim, next_mix(sim)); }
+
+FireRelaxation::Mix FireRelaxation::next_mix(Simulation& sim) {
   const int ne = sim.element_count();
   const auto& f = sim.forces();
   const auto& t = sim.torques();
@@ -50,31 +52,46 @@ void FireRelaxation::after_step(Simulation& sim) {
     w2 += w[e].squaredNorm();
     t2 += t[e].squaredNorm();
   }
+  Mix mix;
   if (power > 0.0) {
-    const double sv = f2 > 0.0 ? alpha_ * std::sqrt(v2 / f2) : 0.0;
-    const double sw = t2 > 0.0 ? alpha_ * std::sqrt(w2 / t2) : 0.0;
-    const double keep = 1.0 - alpha_;
-    sim.for_element_ranges([&](int begin, int end) {
-      for (int e = begin; e < end; ++e) sim.set_motion(e, keep * v[e] + sv * f[e], keep * w[e] + sw * t[e]);
-    });
+    mix.force_gain = f2 > 0.0 ? alpha_ * std::sqrt(v2 / f2) : 0.0;
+    mix.torque_gain = t2 > 0.0 ? alpha_ * std::sqrt(w2 / t2) : 0.0;
+    mix.keep = 1.0 - alpha_;
     if (++positive_steps_ > kDelay) {
       alpha_ *= kAlphaShrink;
       factor_ = std::min(factor_ * kGrow, max_factor_);
     }
   } else {
-    stop(sim);
+    mix.stop = true;
     positive_steps_ = 0;
     alpha_ = kAlphaStart;
     factor_ = std::max(kShrink * factor_, kMinFactor);
   }
   sim.set_time_step(factor_ * sim.stable_time_step());
+  return mix;
 }
 
-void FireRelaxation::stop(Simulation& sim) {
+void FireRelaxation::Mix::operator()(const Simulation& sim, int e, Vec3& v, Vec3& w) const {
+  if (stop) {
+    v = Vec3::Zero();
+    w = Vec3::Zero();
+    return;
+  }
+  v = keep * v + force_gain * sim.forces()[e];
+  w = keep * w + torque_gain * sim.torques()[e];
+}
+
+void FireRelaxation::apply(Simulation& sim, const Mix& mix) {
   sim.for_element_ranges([&](int begin, int end) {
-    for (int e = begin; e < end; ++e) sim.set_motion(e, Vec3::Zero(), Vec3::Zero());
+    for (int e = begin; e < end; ++e) {
+      Vec3 v = sim.velocities()[e], w = sim.angular_velocities()[e];
+      mix(sim, e, v, w);
+      sim.set_motion(e, v, w);
+    }
   });
 }
+
+void FireRelaxation::stop(Simulation& sim) { apply(sim, Mix{.stop = true}); }
 
 void FireRelaxation::save(BinaryWriter& w) const {
   w.u32(kFireTag);

@@ -180,6 +180,7 @@ class RefdRunner {
       sim_.set_time_step(sim_.stable_time_step());
       one_step();
     }
+    apply_pending_motion();
   }
   /// Enter a stage: its phase name and progress fraction; FIRE starts afresh.
   void set_phase(std::string phase, double fraction) {
@@ -207,6 +208,7 @@ class RefdRunner {
       for (int k = 0; k < kCheckEvery; ++k) {
         one_step();
         if (stop_porosity > 0.0 && sim_.porosity() <= stop_porosity) {
+          apply_pending_motion();
           // Steered velocities would carry the sample on past the target once phi_mu is restored
           // (seen: RD +2 points on 100 elements); the damped path keeps its velocities, as before.
           if (fire_active()) FireRelaxation::stop(sim_);
@@ -218,8 +220,11 @@ class RefdRunner {
       // A load-bearing network, not spheres pressed only against the walls: the unbalanced-force
       // ratio alone would call a gas without inter-element contacts static.
       if (std::abs(s - p_.sigma0) <= p_.stress_tolerance * p_.sigma0 &&
-          sim_.coordination_number() >= kMinCoordination && sim_.unbalanced_force_ratio() < p_.unbalanced_max)
+          sim_.coordination_number() >= kMinCoordination && sim_.unbalanced_force_ratio() < p_.unbalanced_max) {
+        apply_pending_motion();
         return false;
+      }
+      apply_pending_motion();  // the safe point saves the motion
       if (hook_ && hook_->safe_point)
         hook_->safe_point(st_.steps, 0, [this](BinaryWriter& w) {
           if (driver_state_) driver_state_(w);
@@ -248,10 +253,22 @@ class RefdRunner {
     if (st_.stiffness > 0.0) dlnr = std::clamp(kGrowthGain * (p_.sigma0 - sigma) / st_.stiffness, -cap, cap);
     if (dlnr != 0.0) {
       st_.log_scale += dlnr;
-      sim_.scale_element_radii(st_.base, std::exp(st_.log_scale));
+      if (pending_) {
+        // FIRE's velocity update with the radii: one pass over the elements instead of two.
+        sim_.scale_element_radii(st_.base, std::exp(st_.log_scale), [this](int e, Vec3& v, Vec3& w) {
+          mix_(sim_, e, v, w);
+        });
+        pending_ = false;
+      } else {
+        sim_.scale_element_radii(st_.base, std::exp(st_.log_scale));
+      }
     }
+    apply_pending_motion();
     sim_.step();
-    if (fire_active()) st_.fire.after_step(sim_);
+    if (fire_active()) {
+      mix_ = st_.fire.next_mix(sim_);
+      pending_ = true;
+    }
     ++st_.steps;
     if (st_.steps > p_.max_steps)
       throw std::runtime_error("REFD: no stable state within max_steps = " + std::to_string(p_.max_steps) +
@@ -268,6 +285,13 @@ class RefdRunner {
     return p_.fire_time_step_factor > 0.0 && (st_.phase.starts_with("friction") || sim_.material().friction_deg == 0.0);
   }
   FireRelaxation fresh_fire() const { return FireRelaxation(std::max(1.0, p_.fire_time_step_factor)); }
+  /// FIRE's mix of the last step, if one_step left it for the next step's radius update; applied
+  /// before anything outside one_step sees the motion (checks, safe points, the caller).
+  void apply_pending_motion() {
+    if (!pending_) return;
+    FireRelaxation::apply(sim_, mix_);
+    pending_ = false;
+  }
 
   /// The largest |d ln R| of this step: growth_rate, and once the elements form a network
   /// (coordination >= kNetworkCoordination) at most growth_inertial_number in Roux's units: the
@@ -311,6 +335,8 @@ class RefdRunner {
   RefdState st_;
   const Resumable* hook_ = nullptr;
   std::function<void(BinaryWriter&)> driver_state_;
+  FireRelaxation::Mix mix_;
+  bool pending_ = false;  // mix_ not yet applied
 };
 
 /// prepare_sample's friction sequence after the growth stage: the recorded path up to the bracket

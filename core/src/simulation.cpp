@@ -136,6 +136,10 @@ void Simulation::set_element_radius(int e, double radius) {
 }
 
 void Simulation::scale_element_radii(const std::vector<double>& base, double scale) {
+  scale_element_radii(base, scale, nullptr);
+}
+
+void Simulation::scale_element_radii(const std::vector<double>& base, double scale, const MotionUpdate& motion) {
   const int ne = element_count();
   detail::require(base.size() == static_cast<std::size_t>(ne), "base radii count", base.size(),
                   "the element count " + std::to_string(ne));
@@ -145,7 +149,10 @@ void Simulation::scale_element_radii(const std::vector<double>& base, double sca
     for (int c = c_begin; c < c_end; ++c) {
       double peak = 0.0;
       const int e_end = std::min(ne, (c + 1) * kChunk);
-      for (int e = c * kChunk; e < e_end; ++e) peak = std::max(peak, resize_element(e, base[e] * scale));
+      for (int e = c * kChunk; e < e_end; ++e) {
+        if (motion) motion(e, velocity_[e], omega_[e]);  // resize_element derives from the new motion
+        peak = std::max(peak, resize_element(e, base[e] * scale));
+      }
       chunk_growth_[c] = peak;
     }
   });

@@ -17,6 +17,8 @@
 // none, the radius control of REFD keeps the packing rattling (unbalanced ratio ~1, measured).
 #include <cstdint>
 
+#include "dem/vec.hpp"
+
 namespace dem {
 
 class Simulation;
@@ -30,8 +32,22 @@ class FireRelaxation {
 
   /// Back to the start values (alpha, factor 1, no positive step): at the entry of a stage.
   void reset();
+  /// The velocity update of one FIRE step: v <- keep v + force_gain F and omega <- keep omega +
+  /// torque_gain T, or every element at rest (stop).
+  struct Mix {
+    bool stop = false;
+    double keep = 1.0, force_gain = 0.0, torque_gain = 0.0;
+    /// Element e's new motion, from its force and torque in `sim` (the last step's).
+    void operator()(const Simulation& sim, int e, Vec3& v, Vec3& w) const;
+  };
   /// One FIRE update after sim.step(): steer or stop the velocities, then set the time step.
   void after_step(Simulation& sim);
+  /// after_step without the velocities: alpha, the factor and the time step move on, and the
+  /// returned mix is for the caller to apply before the next step (apply(), or with the radii in
+  /// Simulation::scale_element_radii). Forces and velocities must not change in between.
+  Mix next_mix(Simulation& sim);
+  /// Every element's motion set by `mix`, on the simulation's threads.
+  static void apply(Simulation& sim, const Mix& mix);
   /// Every element at rest (FIRE's stop, also used where a protocol ends a FIRE stage mid-motion).
   static void stop(Simulation& sim);
   /// The current time step as a multiple of stable_time_step().

@@ -129,6 +129,11 @@ class Simulation {
   /// same as set_element_radius(e, base[e] * scale) for each e, on the simulation's threads. The
   /// REFD radius control sets them all every step.
   void scale_element_radii(const std::vector<double>& base, double scale);
+  /// A new velocity v [m/s] and angular velocity w [rad/s] of element e, written in place.
+  using MotionUpdate = std::function<void(int e, Vec3& v, Vec3& w)>;
+  /// The same, each element's motion first set by `motion` (as set_motion would): one pass over the
+  /// elements where the two calls made two (REFD's FIRE stages change both every step).
+  void scale_element_radii(const std::vector<double>& base, double scale, const MotionUpdate& motion);
   /// Runs body(begin, end) over element ranges that together cover [0, element_count()) once each,
   /// on the simulation's threads. The body must write only the state of the elements in its range
   /// (set_motion(e, ...) for e in it), so that nothing depends on the thread count.
