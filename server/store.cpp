@@ -13,6 +13,7 @@
 
 #include "bounds_key.hpp"
 #include "convert.hpp"
+#include "submission.hpp"
 
 namespace dem::server {
 
@@ -570,11 +571,27 @@ struct Store::Impl {
     r.note = std::string(" for ") + kind_text(kind) + " job " + std::to_string(r.depends_on);
   }
 
+  /// The cached bounds of `key`. An entry that fails today's checks (cached before the server
+  /// checked workers' results) is evicted, so that the bounds are found again.
   std::optional<v1::PorosityBounds> cached_bounds(const std::string& key) {
-    Query q(db, "SELECT bounds, job_id FROM bounds_cache WHERE key = ?1");
-    q.text(1, key);
-    if (!q.step()) return std::nullopt;
-    return parse<v1::PorosityBounds>(q.col_blob(0), "cached bounds", q.col_i64(1));
+    v1::PorosityBounds b;
+    std::int64_t job = 0;
+    {
+      Query q(db, "SELECT bounds, job_id FROM bounds_cache WHERE key = ?1");
+      q.text(1, key);
+      if (!q.step()) return std::nullopt;
+      job = q.col_i64(1);
+      b = parse<v1::PorosityBounds>(q.col_blob(0), "cached bounds", job);
+    }
+    try {
+      validate_bounds(b);
+    } catch (const RequestError& e) {
+      std::cerr << "dem-server: cached porosity bounds of job " << job << " evicted: " << e.what() << std::endl;
+      Query d(db, "DELETE FROM bounds_cache WHERE key = ?1");
+      d.text(1, key).run();
+      return std::nullopt;
+    }
+    return b;
   }
 
   /// The succeeded preparation job whose prepared sample has this key (the oldest), or 0.
@@ -1009,6 +1026,7 @@ ReportReply Store::report(const v1::ReportRequest& request, std::int64_t now) {
 void Store::complete(const v1::CompleteRequest& request, std::int64_t now) {
   const std::int64_t id = request.job_id();
   Impl::Effects fx;
+  std::string refused;  // why the worker's result was refused, if it was
   {
     std::lock_guard lock(impl_->mu);
     Transaction txn(impl_->db);
@@ -1018,31 +1036,44 @@ void Store::complete(const v1::CompleteRequest& request, std::int64_t now) {
       return;
     }
     Impl::require_current(row, request.lease_id(), id);
-    if (row.kind == v1::JOB_KIND_POROSITY_BOUNDS && !request.has_bounds())
-      throw RequestError(Code::InvalidArgument,
-                         "bounds: unset in Complete of porosity-bounds job " + std::to_string(id));
-    if (row.kind == v1::JOB_KIND_PREPARATION && !impl_->has_prepared_sample(id))
-      throw RequestError(Code::FailedPrecondition, "prepared sample: not stored for preparation job " +
-                                                       std::to_string(id) + ": send it (PutPreparedSample) before Complete");
-    v1::CompleteRequest result;
-    if (request.has_bounds()) *result.mutable_bounds() = request.bounds();
-    if (request.has_macro()) *result.mutable_macro() = request.macro();
-    result.set_porosity(request.porosity());
-    result.set_rd_reached(request.rd_reached());
-    {
-      Query u(impl_->db,
-              "UPDATE jobs SET state = ?2, end_time_ms = ?3, result_json = ?4, result = ?5, lease_deadline_ms = NULL, "
-              "error = '' WHERE id = ?1");
-      u.i64(1, id).i64(2, v1::JOB_STATE_SUCCEEDED).i64(3, now).text(4, request.result_json());
-      u.blob(5, serialize(result)).run();
+    try {
+      validate_upload(request, row.kind);
+    } catch (const RequestError& e) {
+      refused = e.what();
     }
-    impl_->drop_checkpoint(id);
-    fx.touched(id);
-    fx.log.push_back(job_label(id, row.kind) + " succeeded");
-    if (is_dependency_kind(row.kind)) impl_->resolve_dependents(id, row.kind, request.bounds(), now, fx);
-    txn.commit();
+    if (!refused.empty()) {
+      // Nothing of a refused result is stored or cached: the attempt fails with the reason, and so do
+      // the jobs waiting for it (a later job of the same material starts a new bounds job).
+      impl_->end_unsuccessfully(id, row.kind, v1::JOB_STATE_FAILED, "the worker's result was refused: " + refused,
+                                now, fx);
+      txn.commit();
+    } else {
+      if (row.kind == v1::JOB_KIND_PREPARATION && !impl_->has_prepared_sample(id))
+        throw RequestError(Code::FailedPrecondition, "prepared sample: not stored for preparation job " +
+                                                         std::to_string(id) +
+                                                         ": send it (PutPreparedSample) before Complete");
+      v1::CompleteRequest result;
+      if (request.has_bounds()) *result.mutable_bounds() = request.bounds();
+      if (request.has_macro()) *result.mutable_macro() = request.macro();
+      result.set_porosity(request.porosity());
+      result.set_rd_reached(request.rd_reached());
+      {
+        Query u(impl_->db,
+                "UPDATE jobs SET state = ?2, end_time_ms = ?3, result_json = ?4, result = ?5, lease_deadline_ms = "
+                "NULL, error = '' WHERE id = ?1");
+        u.i64(1, id).i64(2, v1::JOB_STATE_SUCCEEDED).i64(3, now).text(4, request.result_json());
+        u.blob(5, serialize(result)).run();
+      }
+      impl_->drop_checkpoint(id);
+      fx.touched(id);
+      fx.log.push_back(job_label(id, row.kind) + " succeeded");
+      if (is_dependency_kind(row.kind)) impl_->resolve_dependents(id, row.kind, request.bounds(), now, fx);
+      txn.commit();
+    }
   }
   impl_->deliver(fx);
+  if (!refused.empty())
+    throw RequestError(Code::InvalidArgument, "Complete of job " + std::to_string(id) + " refused: " + refused);
 }
 
 void Store::fail(const v1::FailRequest& request, std::int64_t now) {

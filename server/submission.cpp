@@ -5,6 +5,8 @@
 #include <set>
 #include <stdexcept>
 
+#include <nlohmann/json.hpp>
+
 #include "convert.hpp"
 #include "dem/packing_io.hpp"
 
@@ -41,7 +43,68 @@ void require_at_most(const char* field, double v, double max, const std::string&
   if (!(v <= max)) throw invalid(std::string(field) + " = " + fmt(v) + ": allowed " + range);
 }
 
+/// The path and step count of bounds (given with a spec or found by a worker); n_min and n_max are
+/// core's (PorosityBounds::validate).
+void validate_bounds_record(const v1::PorosityBounds& b) {
+  if (b.path_size() > kMaxBoundsPath)
+    throw invalid("bounds.path = " + std::to_string(b.path_size()) + " points: allowed at most " +
+                  std::to_string(kMaxBoundsPath));
+  for (int i = 0; i < b.path_size(); ++i) {
+    const v1::RefdPoint& p = b.path(i);
+    const auto k = static_cast<std::size_t>(i);
+    require_path_value(std::isfinite(p.friction_deg()) && p.friction_deg() >= 0.0 && p.friction_deg() < 90.0, k,
+                       "friction_deg", p.friction_deg(), "[0, 90)");
+    require_path_value(std::isfinite(p.porosity()) && p.porosity() >= 0.0 && p.porosity() < 1.0, k, "porosity",
+                       p.porosity(), "[0, 1)");
+    require_path_value(std::isfinite(p.coordination()) && p.coordination() >= 0.0, k, "coordination",
+                       p.coordination(), ">= 0 and finite");
+    require_path_value(std::isfinite(p.mean_stress_pa()) && p.mean_stress_pa() >= 0.0, k, "mean_stress_pa",
+                       p.mean_stress_pa(), ">= 0 and finite");
+    require_path_value(p.step() >= 0, k, "step", static_cast<double>(p.step()), ">= 0");
+  }
+  if (b.steps() < 0) throw invalid("bounds.steps = " + std::to_string(b.steps()) + ": allowed >= 0");
+}
+
+void require_finite(const std::string& field, double v) {
+  if (!std::isfinite(v)) throw invalid(field + " = " + fmt(v) + ": allowed a finite number");
+}
+
 }  // namespace
+
+void validate_bounds(const v1::PorosityBounds& bounds) {
+  in_section("bounds.", [&] { wire::from_proto(bounds).validate(); });
+  validate_bounds_record(bounds);
+}
+
+void validate_upload(const v1::CompleteRequest& request, v1::JobKind kind) {
+  if (kind == v1::JOB_KIND_POROSITY_BOUNDS && !request.has_bounds())
+    throw invalid("bounds: unset: allowed only set in the result of a porosity-bounds job");
+  if (request.has_bounds()) validate_bounds(request.bounds());
+  const double n = request.porosity();
+  if (!(std::isfinite(n) && n >= 0.0 && n < 1.0)) throw invalid("porosity = " + fmt(n) + ": allowed [0, 1) (0: none)");
+  require_finite("rd_reached", request.rd_reached());
+  if (request.has_macro()) {
+    const v1::MacroParameters& m = request.macro();
+    require_finite("macro.e0_pa", m.e0_pa());
+    require_finite("macro.nu0", m.nu0());
+    require_finite("macro.phi_peak_deg", m.phi_peak_deg());
+    require_finite("macro.phi_c_deg", m.phi_c_deg());
+    require_finite("macro.psi_deg", m.psi_deg());
+    require_finite("macro.mean_rotation_rad", m.mean_rotation_rad());
+  }
+  // JSON has no NaN or infinity, and the parser refuses a number beyond a double's range: a parsed
+  // result holds finite numbers only.
+  nlohmann::json j;
+  try {
+    j = nlohmann::json::parse(request.result_json());
+  } catch (const nlohmann::json::parse_error& e) {
+    throw invalid("result_json: not JSON (byte " + std::to_string(e.byte) + " of " +
+                  std::to_string(request.result_json().size()) + "): allowed one JSON object");
+  } catch (const nlohmann::json::out_of_range&) {
+    throw invalid("result_json: a number beyond the range of a double: allowed finite numbers only");
+  }
+  if (!j.is_object()) throw invalid(std::string("result_json: a JSON ") + j.type_name() + ": allowed one JSON object");
+}
 
 bool valid_sweep_name(const std::string& s) { return valid_resource_name(s, 64); }
 
@@ -95,24 +158,7 @@ void validate_submission(const v1::JobSpec& spec, const std::string& sweep, cons
     // bounds it was given), and its result would be cached for every job of the same material.
     if (spec.kind() == v1::JOB_KIND_POROSITY_BOUNDS)
       throw invalid("bounds: given for a porosity-bounds job: allowed only for sample and triaxial jobs");
-    const v1::PorosityBounds& b = spec.bounds();
-    if (b.path_size() > kMaxBoundsPath)
-      throw invalid("bounds.path = " + std::to_string(b.path_size()) + " points: allowed at most " +
-                    std::to_string(kMaxBoundsPath));
-    for (int i = 0; i < b.path_size(); ++i) {
-      const v1::RefdPoint& p = b.path(i);
-      const auto k = static_cast<std::size_t>(i);
-      require_path_value(std::isfinite(p.friction_deg()) && p.friction_deg() >= 0.0 && p.friction_deg() < 90.0, k,
-                         "friction_deg", p.friction_deg(), "[0, 90)");
-      require_path_value(std::isfinite(p.porosity()) && p.porosity() >= 0.0 && p.porosity() < 1.0, k, "porosity",
-                         p.porosity(), "[0, 1)");
-      require_path_value(std::isfinite(p.coordination()) && p.coordination() >= 0.0, k, "coordination",
-                         p.coordination(), ">= 0 and finite");
-      require_path_value(std::isfinite(p.mean_stress_pa()) && p.mean_stress_pa() >= 0.0, k, "mean_stress_pa",
-                         p.mean_stress_pa(), ">= 0 and finite");
-      require_path_value(p.step() >= 0, k, "step", static_cast<double>(p.step()), ">= 0");
-    }
-    if (b.steps() < 0) throw invalid("bounds.steps = " + std::to_string(b.steps()) + ": allowed >= 0");
+    validate_bounds(spec.bounds());
   }
 
   JobSpec s;

@@ -38,4 +38,15 @@ bool valid_sweep_name(const std::string& name);
 /// side effects.
 void validate_submission(const v1::JobSpec& spec, const std::string& sweep, const SubmissionLimits& limits);
 
+/// Porosity bounds (given with a spec, found by a worker, or cached): 0 <= n_min < n_max < 1 (core's
+/// rule), a path of valid points, steps >= 0. Throws RequestError(InvalidArgument) naming the field.
+void validate_bounds(const v1::PorosityBounds& bounds);
+
+/// A worker's result (Complete of a job of `kind`) is checked like user input, with the same
+/// messages: the bounds (a porosity-bounds job's result, the others' bounds used) 0 <= n_min < n_max
+/// < 1 with a valid path and steps >= 0, porosity in [0, 1) (0: none), rd_reached and the macro
+/// parameters finite, result_json one JSON object (JSON numbers are finite). Throws
+/// RequestError(InvalidArgument) naming the field, the value and the allowed range.
+void validate_upload(const v1::CompleteRequest& request, v1::JobKind kind);
+
 }  // namespace dem::server

@@ -509,4 +509,77 @@ TEST_F(HostileServer, RefusedSubmitJobStoresNothing) {
   EXPECT_EQ(job_count(), 1);
 }
 
+// A fake worker over real gRPC: a porosity-bounds result with n_min = NaN is refused naming the
+// field, the bounds job and the jobs waiting for it fail with the reason, and the next job of the
+// same material waits for a new bounds job instead of taking the refused result from the cache.
+TEST_F(HostileServer, AWorkersBadResultIsRefusedAndNotCached) {
+  dem::JobSpec t;
+  t.kind = dem::JobKind::Triaxial;
+  t.sample.elements = 500;
+  t.rd = 0.5;
+  t.sigma3 = 100e3;
+  dem::v1::SubmitJobRequest sub;
+  *sub.mutable_spec() = dem::wire::to_proto(t);
+  const auto submit = [&] {
+    grpc::ClientContext ctx;
+    deadline(ctx);
+    dem::v1::SubmitJobResponse resp;
+    const grpc::Status st = stub_->SubmitJob(&ctx, sub, &resp);
+    EXPECT_TRUE(st.ok()) << st.error_message();
+    return resp.job();
+  };
+  const auto get = [&](std::int64_t id) {
+    grpc::ClientContext ctx;
+    deadline(ctx);
+    dem::v1::GetJobRequest req;
+    req.set_id(id);
+    dem::v1::Job job;
+    EXPECT_TRUE(stub_->GetJob(&ctx, req, &job).ok());
+    return job;
+  };
+  const dem::v1::Job first = submit();  // waits for its sample, which waits for the bounds
+  const std::int64_t bounds_id = get(first.depends_on()).depends_on();
+  ASSERT_GT(bounds_id, 0);
+
+  auto worker = dem::v1::WorkerService::NewStub(grpc::CreateChannel(address_, grpc::InsecureChannelCredentials()));
+  dem::v1::LeaseResponse lease;
+  {
+    grpc::ClientContext ctx;
+    deadline(ctx);
+    dem::v1::LeaseRequest req;
+    req.set_worker("fake-worker");
+    req.set_threads(1);
+    req.set_wait_ms(5000);
+    const grpc::Status st = worker->Lease(&ctx, req, &lease);
+    ASSERT_TRUE(st.ok()) << st.error_message();
+    ASSERT_EQ(lease.job().id(), bounds_id);
+  }
+  {
+    grpc::ClientContext ctx;
+    deadline(ctx);
+    dem::v1::CompleteRequest req;
+    req.set_lease_id(lease.lease_id());
+    req.set_job_id(bounds_id);
+    req.set_result_json("{}");
+    req.mutable_bounds()->set_n_min(std::nan(""));
+    req.mutable_bounds()->set_n_max(-5.0);
+    dem::v1::CompleteResponse resp;
+    const grpc::Status st = worker->Complete(&ctx, req, &resp);
+    EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << st.error_message();
+    EXPECT_NE(st.error_message().find("bounds.n_min = nan"), std::string::npos) << st.error_message();
+  }
+  const dem::v1::Job refused = get(bounds_id);
+  EXPECT_EQ(refused.state(), dem::v1::JOB_STATE_FAILED);
+  EXPECT_NE(refused.error().find("the worker's result was refused: bounds.n_min = nan"), std::string::npos)
+      << refused.error();
+  EXPECT_EQ(get(first.id()).state(), dem::v1::JOB_STATE_FAILED);
+
+  const dem::v1::Job second = submit();
+  const dem::v1::Job sample = get(second.depends_on());
+  EXPECT_EQ(sample.state(), dem::v1::JOB_STATE_WAITING);  // for bounds: none cached
+  ASSERT_GT(sample.depends_on(), 0);
+  EXPECT_NE(sample.depends_on(), bounds_id);
+  EXPECT_EQ(get(sample.depends_on()).state(), dem::v1::JOB_STATE_QUEUED);
+}
+
 }  // namespace

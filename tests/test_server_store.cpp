@@ -7,8 +7,10 @@
 #include <algorithm>
 #include <atomic>
 #include <chrono>
+#include <cmath>
 #include <cstdlib>
 #include <filesystem>
+#include <functional>
 #include <string>
 #include <thread>
 #include <vector>
@@ -282,6 +284,82 @@ TEST(BoundsKey, CoversMaterialSampleRefdOnly) {
 }
 
 // --- The porosity-bounds dependency ----------------------------------------------------------------
+
+// A worker's result is checked like user input (issue 23): a refused Complete fails the attempt with
+// the reason, its waiting dependents with it, and nothing of it is stored or cached.
+TEST_F(StoreTest, AWorkersBadBoundsAreRefusedFailTheJobAndAreNotCached) {
+  Store& s = open();
+  const v1::Job a = s.submit(triaxial_spec(0.3, 100e3), "");
+  const v1::Job prep = s.get_job(a.depends_on());
+  const std::int64_t bounds_id = prep.depends_on();
+  auto g = s.lease("w1");
+  ASSERT_TRUE(g);
+  ASSERT_EQ(g->job.id(), bounds_id);
+  v1::CompleteRequest bad = complete_of(*g);
+  bad.mutable_bounds()->set_n_min(std::nan(""));
+  bad.mutable_bounds()->set_n_max(-5.0);
+  try {
+    s.complete(bad);
+    ADD_FAILURE() << "bounds n_min = NaN accepted";
+  } catch (const RequestError& e) {
+    EXPECT_EQ(e.code(), Code::InvalidArgument);
+    EXPECT_NE(std::string(e.what()).find("bounds.n_min = nan: allowed [0, 1)"), std::string::npos) << e.what();
+  }
+  const v1::Job failed = s.get_job(bounds_id);
+  EXPECT_EQ(failed.state(), v1::JOB_STATE_FAILED);
+  EXPECT_NE(failed.error().find("the worker's result was refused: bounds.n_min = nan"), std::string::npos)
+      << failed.error();
+  EXPECT_EQ(s.get_job(prep.id()).state(), v1::JOB_STATE_FAILED);
+  EXPECT_EQ(s.get_job(a.id()).state(), v1::JOB_STATE_FAILED);
+  // Not cached: the next job of the same material waits for a new bounds job, which can succeed.
+  const v1::Job b = s.submit(triaxial_spec(0.3, 200e3), "");
+  ASSERT_EQ(b.state(), v1::JOB_STATE_WAITING);
+  const std::int64_t again = s.get_job(b.depends_on()).depends_on();
+  EXPECT_NE(again, bounds_id);
+  auto g2 = s.lease("w1");
+  ASSERT_TRUE(g2);
+  EXPECT_EQ(g2->job.id(), again);
+  s.complete(complete_of(*g2));
+  EXPECT_EQ(s.get_job(again).state(), v1::JOB_STATE_SUCCEEDED);
+  EXPECT_EQ(s.get_job(b.depends_on()).state(), v1::JOB_STATE_QUEUED);
+}
+
+TEST_F(StoreTest, AWorkersResultThatIsNotJsonOrNotFiniteIsRefused) {
+  Store& s = open();
+  struct Case {
+    const char* what;
+    std::function<void(v1::CompleteRequest&)> spoil;
+    const char* message;
+  };
+  const std::vector<Case> cases = {
+      {"result_json", [](v1::CompleteRequest& c) { c.set_result_json("not json {"); }, "result_json: not JSON"},
+      {"a JSON array", [](v1::CompleteRequest& c) { c.set_result_json("[1, 2]"); }, "allowed one JSON object"},
+      {"an infinite number", [](v1::CompleteRequest& c) { c.set_result_json("{\"q\": {\"e0\": 1e999}}"); },
+       "result_json: a number beyond the range of a double"},
+      {"porosity", [](v1::CompleteRequest& c) { c.set_porosity(-3.0); }, "porosity = -3: allowed [0, 1)"},
+      {"rd_reached", [](v1::CompleteRequest& c) { c.set_rd_reached(std::nan("")); }, "rd_reached = nan"},
+      {"macro", [](v1::CompleteRequest& c) { c.mutable_macro()->set_e0_pa(std::nan("")); }, "macro.e0_pa = nan"},
+  };
+  std::uint64_t seed = 100;  // one bounds job each, none shared
+  for (const Case& c : cases) {
+    const v1::Job j = s.submit(bounds_spec(++seed), "");
+    auto g = s.lease("w1");
+    ASSERT_TRUE(g);
+    ASSERT_EQ(g->job.id(), j.id());
+    v1::CompleteRequest req = complete_of(*g);
+    c.spoil(req);
+    try {
+      s.complete(req);
+      ADD_FAILURE() << c.what << ": accepted";
+    } catch (const RequestError& e) {
+      EXPECT_EQ(e.code(), Code::InvalidArgument) << c.what;
+      EXPECT_NE(std::string(e.what()).find(c.message), std::string::npos) << c.what << ": " << e.what();
+    }
+    const v1::Job after = s.get_job(j.id());
+    EXPECT_EQ(after.state(), v1::JOB_STATE_FAILED) << c.what;
+    EXPECT_NE(after.error().find(c.message), std::string::npos) << c.what << ": " << after.error();
+  }
+}
 
 TEST_F(StoreTest, TwoTriaxialJobsShareOneBoundsJobThenTheCache) {
   // Two RDs: two preparation jobs (triaxial -> preparation -> porosity bounds), one bounds job.

@@ -108,9 +108,9 @@ print("   REFD path: phi_mu [deg]   n        z      step")
 for p in j["refd_path"]:
     print(f"              {p['friction_deg']:6.2f}     {p['porosity']:.4f}  {p['coordination']:.2f}  {p['step']}")
 with open(summary, "a") as f:
-    f.write(",".join(str(x) for x in [case, i["elements"], i["sigma0_kPa"], i["growth_rate_per_step"], i["seed"],
-                                      i.get("preparation_damping", i["local_damping"]), i["threads"], j["n_max"],
-                                      j["n_min"], pmax, pmin, j["steps"],
+    f.write(",".join(str(x) for x in [case, i["elements"], i["sigma0_kPa"], i["growth_rate_per_step"],
+                                      i.get("preparation_damping", i["local_damping"]), i["seed"], i["threads"],
+                                      j["n_max"], j["n_min"], pmax, pmin, j["steps"],
                                       j["wall_time_s"]]) + "\n")
 PY
   done

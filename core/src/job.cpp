@@ -65,10 +65,11 @@ void JobSpec::validate() const {
   if (kind == JobKind::PorosityBounds) return;
   detail::require(std::isfinite(rd) && rd >= 0.0 && rd <= 1.0, "rd", rd, "[0, 1] (fraction)");
   if (bounds) {
-    const double lo = bounds->n_min, hi = bounds->n_max;
-    detail::require(std::isfinite(lo) && lo >= 0.0 && lo < 1.0, "bounds.n_min", lo, "[0, 1)");
-    detail::require(std::isfinite(hi) && hi > lo && hi < 1.0, "bounds.n_max", hi,
-                    "(n_min = " + detail::format_value(lo) + ", 1)");
+    try {
+      bounds->validate();
+    } catch (const std::invalid_argument& e) {
+      throw std::invalid_argument(std::string("bounds.") + e.what());
+    }
   }
   if (kind == JobKind::Preparation) return;  // at sigma0: no sigma3, no compression, no shear
   detail::require(std::isfinite(sigma3) && sigma3 > 0.0 && sigma3 >= refd.sigma0, "sigma3 [Pa]", sigma3,

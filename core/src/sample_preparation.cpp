@@ -471,6 +471,12 @@ double preparation_damping(const Material& material, const RefdParams& refd, dou
   return preparation_material(material, refd).local_damping;
 }
 
+void PorosityBounds::validate() const {
+  detail::require(std::isfinite(n_min) && n_min >= 0.0 && n_min < 1.0, "n_min", n_min, "[0, 1)");
+  detail::require(std::isfinite(n_max) && n_max > n_min && n_max < 1.0, "n_max", n_max,
+                  "(n_min = " + detail::format_value(n_min) + ", 1)");
+}
+
 // ---------------------------------------------------------------------------------------------
 // Generation.
 

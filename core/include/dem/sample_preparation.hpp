@@ -89,6 +89,8 @@ struct PorosityBounds {
   double n_min = 0.0;
   std::vector<RefdPoint> path;  ///< from phi_mu (n_max) down to 0 (n_min)
   long steps = 0;
+  /// 0 <= n_min < n_max < 1, both finite; throws std::invalid_argument naming the field ("n_min = ...").
+  void validate() const;
 };
 
 /// Progress of a long protocol, for a terminal line or a stream: phase name, porosity, mean wall
