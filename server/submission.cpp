@@ -43,9 +43,10 @@ void require_at_most(const char* field, double v, double max, const std::string&
   if (!(v <= max)) throw invalid(std::string(field) + " = " + fmt(v) + ": allowed " + range);
 }
 
-/// The path and step count of bounds (given with a spec or found by a worker); n_min and n_max are
-/// core's (PorosityBounds::validate).
-void validate_bounds_record(const v1::PorosityBounds& b) {
+}  // namespace
+
+void validate_bounds(const v1::PorosityBounds& b) {
+  in_section("bounds.", [&] { wire::from_proto(b).validate(); });  // n_min, n_max: core's rule
   if (b.path_size() > kMaxBoundsPath)
     throw invalid("bounds.path = " + std::to_string(b.path_size()) + " points: allowed at most " +
                   std::to_string(kMaxBoundsPath));
@@ -65,16 +66,13 @@ void validate_bounds_record(const v1::PorosityBounds& b) {
   if (b.steps() < 0) throw invalid("bounds.steps = " + std::to_string(b.steps()) + ": allowed >= 0");
 }
 
+namespace {
+
 void require_finite(const std::string& field, double v) {
   if (!std::isfinite(v)) throw invalid(field + " = " + fmt(v) + ": allowed a finite number");
 }
 
 }  // namespace
-
-void validate_bounds(const v1::PorosityBounds& bounds) {
-  in_section("bounds.", [&] { wire::from_proto(bounds).validate(); });
-  validate_bounds_record(bounds);
-}
 
 void validate_upload(const v1::CompleteRequest& request, v1::JobKind kind) {
   if (kind == v1::JOB_KIND_POROSITY_BOUNDS && !request.has_bounds())

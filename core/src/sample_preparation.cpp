@@ -253,15 +253,11 @@ class RefdRunner {
     if (st_.stiffness > 0.0) dlnr = std::clamp(kGrowthGain * (p_.sigma0 - sigma) / st_.stiffness, -cap, cap);
     if (dlnr != 0.0) {
       st_.log_scale += dlnr;
-      if (pending_) {
-        // FIRE's velocity update with the radii: one pass over the elements instead of two.
-        sim_.scale_element_radii(st_.base, std::exp(st_.log_scale), [this](int e, Vec3& v, Vec3& w) {
-          mix_(sim_, e, v, w);
-        });
-        pending_ = false;
-      } else {
-        sim_.scale_element_radii(st_.base, std::exp(st_.log_scale));
-      }
+      // FIRE's pending velocity update with the radii: one pass over the elements instead of two.
+      Simulation::MotionUpdate motion;
+      if (pending_) motion = [this](int e, Vec3& v, Vec3& w) { mix_(sim_, e, v, w); };
+      sim_.scale_element_radii(st_.base, std::exp(st_.log_scale), motion);
+      pending_ = false;
     }
     apply_pending_motion();
     sim_.step();
