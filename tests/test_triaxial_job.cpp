@@ -39,10 +39,11 @@ JobSpec small_triaxial(int elements, double rd) {
   s.refd.friction_steps = 5;
   s.rd = rd;
   s.sigma3 = 20e3;
-  // Roux's I of the shear rate these tests were written for (2e-3 with the bounding diameter, which for
-  // a sphere is a: Roux's I is that times sqrt(pi/6)). 1.38 times faster, the dense sample's servo lets
-  // sigma3 stray by 1.09% (issue 20 is about holding it within 1% at any rate).
-  s.triaxial.inertial_number = 2e-3 * std::sqrt(std::numbers::pi / 6.0);
+  // The strain per step these tests were written for: Roux's I = 2e-3 sqrt(pi/6) at the time step
+  // safety 0.3, so 0.3 / 0.45 of it at the shear's. (1.38 times that, the dense sample's servo let
+  // sigma3 stray by 1.09 %; issue 20 is about holding it within 1 % at any rate.)
+  s.triaxial.inertial_number =
+      2e-3 * std::sqrt(std::numbers::pi / 6.0) * 0.3 / dem::TriaxialParams::kShearTimeStepSafety;
   s.triaxial.final_strain = 0.06;
   s.triaxial.sample_interval = 2e-3;
   s.triaxial.initial_sample_interval = 5e-4;

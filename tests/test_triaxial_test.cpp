@@ -36,11 +36,13 @@ Simulation compacted(double compaction_friction_deg) {
   return sim;
 }
 
-// Quasi-static enough for a small sample (Roux's I = 2e-3: a few thousand steps per 1% of axial strain).
+// Quasi-static enough for a small sample: Roux's I = 2e-3 at the time step safety 0.3 these tests
+// were written for, so the same strain per step at the shear's (about a thousand steps per 1 %).
+constexpr double kTestI = 2e-3 * 0.3 / TriaxialParams::kShearTimeStepSafety;
 TriaxialParams params(double final_strain) {
   TriaxialParams p;
   p.sigma3 = 100e3;
-  p.inertial_number = 2e-3;
+  p.inertial_number = kTestI;
   p.final_strain = final_strain;
   p.sample_interval = 1e-3;
   p.initial_sample_interval = 2e-4;
@@ -84,7 +86,7 @@ TEST(Triaxial, HoldsSigma3AndReachesTheFinalStrain) {
   // The bound: sigma3 held within 1% at every step of the shear.
   EXPECT_LE(r.sigma3_max_deviation, 0.01);
   // The achieved inertial number is the requested one (same definition, round-off).
-  EXPECT_NEAR(r.inertial_number, 2e-3, 1e-12);
+  EXPECT_NEAR(r.inertial_number, kTestI, 1e-12);
   EXPECT_GE(r.samples.back().eps1, 0.02);
   EXPECT_LT(r.samples.back().eps1, 0.02 + 1e-3);
   EXPECT_GT(r.samples.back().q, 0.0);
@@ -148,6 +150,75 @@ TEST(Triaxial, DenseSampleDilatesLooseSampleContracts) {
   EXPECT_LT(min_ev, 0.0);
 }
 
+// The shear sets its own time step, stable_time_step(time_step_safety) (default 0.45, 1.5 times the
+// preparation's 0.3); 0 keeps the one the simulation has.
+TEST(Triaxial, TheShearStepsAtItsOwnTimeStepSafetyOrKeepsTheSimulations) {
+  Simulation sim = compacted(19.0);
+  const double own = sim.stable_time_step(TriaxialParams::kShearTimeStepSafety);
+  EXPECT_DOUBLE_EQ(TriaxialParams{}.time_step_safety, 0.45);
+  sim.set_time_step(0.5 * own);
+  TriaxialParams p = params(2e-3);
+  EXPECT_EQ(dem::run_triaxial(sim, p).time_step, own);
+  EXPECT_EQ(sim.time_step(), own);
+  Simulation kept = compacted(19.0);
+  kept.set_time_step(0.5 * own);
+  p.time_step_safety = 0.0;
+  EXPECT_EQ(dem::run_triaxial(kept, p).time_step, 0.5 * own);
+}
+
+// The shear's larger time step (and its servo gains rescaled with it) must not change the curve beyond
+// what any small perturbation does. The dense sample sheared to 2 % (past its peak at ~1.4 %) at the
+// old settings (safety 0.3, servo gains 0.3 and 0.01) and at the defaults: up to the peak, q within
+// 1 % of the peak q sample by sample; after it, where a 200-element sample's q jumps by a few % with
+// any perturbation (the old settings with dt 1 % longer print how much), the mean q within 2 % of the
+// peak; eps_v within 1e-3 throughout.
+TEST(Triaxial, TheCurveDoesNotDependOnTheTimeStep) {
+  const auto shear = [](double safety_over_old) {
+    Simulation sim = compacted(0.0);
+    TriaxialParams p = params(0.02);
+    if (safety_over_old > 0.0) {
+      p.time_step_safety = 0.3 * safety_over_old;
+      p.servo_gain = 0.3 * safety_over_old;
+      p.servo_integral_gain = 0.01 * safety_over_old * safety_over_old;
+    }
+    return dem::run_triaxial(sim, p);
+  };
+  const TriaxialResult base = shear(1.0), near = shear(1.01), now = shear(0.0);
+  EXPECT_LT(now.steps, 0.7 * base.steps);  // 1 / 1.5, and the fixed 400-step ramp
+  std::size_t peak = 0;
+  for (std::size_t k = 0; k < base.samples.size(); ++k)
+    if (base.samples[k].q > base.samples[peak].q) peak = k;
+  const double q_peak = base.samples[peak].q;
+  ASSERT_LT(peak + 3, base.samples.size());  // the shear goes past the peak
+  struct Gap {
+    double before = 0.0, after = 0.0, eps_v = 0.0;
+  };
+  // Samples are taken at fixed eps1 (within one step's strain), so the k-th samples compare.
+  const auto gap = [&](const TriaxialResult& r) {
+    Gap g;
+    const std::size_t n = std::min(r.samples.size(), base.samples.size());
+    double mean_r = 0.0, mean_base = 0.0;
+    for (std::size_t k = 0; k < n; ++k) {
+      const double dq = std::abs(r.samples[k].q - base.samples[k].q) / q_peak;
+      if (k <= peak) g.before = std::max(g.before, dq);
+      if (k > peak) mean_r += r.samples[k].q, mean_base += base.samples[k].q;
+      g.eps_v = std::max(g.eps_v, std::abs(r.samples[k].eps_v - base.samples[k].eps_v));
+    }
+    g.after = std::abs(mean_r - mean_base) / ((n - peak - 1) * q_peak);
+    return g;
+  };
+  const Gap g_near = gap(near), g_now = gap(now);
+  std::printf("q_peak %.1f kPa at eps1 %.2f %%; dt 1 %% longer / the defaults: before the peak %.2f / %.2f %%, "
+              "after (means) %.2f / %.2f %%, eps_v %.2e / %.2e; sigma3 within %.2f / %.2f %%\n",
+              q_peak / 1e3, 100 * base.samples[peak].eps1, 100 * g_near.before, 100 * g_now.before,
+              100 * g_near.after, 100 * g_now.after, g_near.eps_v, g_now.eps_v, 100 * base.sigma3_max_deviation,
+              100 * now.sigma3_max_deviation);
+  EXPECT_LT(g_now.before, 0.01);
+  EXPECT_LT(g_now.after, 0.02);
+  EXPECT_LT(g_now.eps_v, 1e-3);
+  EXPECT_LE(now.sigma3_max_deviation, 0.01);
+}
+
 TEST(Triaxial, BadParametersAreRejectedWithTheFieldNamed) {
   Simulation sim = compacted(19.0);
   const auto message = [&](const TriaxialParams& p) {
@@ -170,6 +241,11 @@ TEST(Triaxial, BadParametersAreRejectedWithTheFieldNamed) {
   p = params(0.02);
   p.inertial_number = std::nan("");
   EXPECT_NE(message(p).find("inertial_number"), std::string::npos);
+  p = params(0.02);
+  p.time_step_safety = 1.5;
+  EXPECT_NE(message(p).find("time_step_safety = 1.5"), std::string::npos) << message(p);
+  p.time_step_safety = -0.1;
+  EXPECT_NE(message(p).find("time_step_safety = -0.1"), std::string::npos) << message(p);
   EXPECT_EQ(sim.walls().wall(2, 0).mode, dem::WallMode::Stress);  // nothing was changed by the rejects
 }
 

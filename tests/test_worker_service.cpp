@@ -287,7 +287,7 @@ TEST_F(WorkerServiceTest, TriaxialSamplesArriveInOrderBeforeCompleteAndBitIdenti
   spec.rd = 0.5;
   spec.sigma3 = 100e3;
   spec.triaxial.final_strain = 0.01;
-  spec.triaxial.inertial_number = 1e-2;
+  spec.triaxial.inertial_number = 5e-3;  // ~2,000 steps to 1 %: past kShearProgressEvery (500)
   spec.triaxial.sample_interval = 1e-3;
   spec.triaxial.initial_sample_interval = 2e-4;
   dem::JobSpec bounds_spec = small_bounds_spec();

@@ -297,6 +297,10 @@ std::uint64_t job_spec_fingerprint(const JobSpec& spec) {
   w.i64(t.max_steps);
   w.str(spec.packing);
   // Only when there is one, so that the fingerprints (and checkpoints) of other specs stay as they were.
+  if (t.time_step_safety != TriaxialParams::kShearTimeStepSafety) {  // only then: other fingerprints hold
+    w.str("triaxial.time_step_safety");
+    w.f64(t.time_step_safety);
+  }
   if (!spec.prepared_sample.empty()) {
     w.str("prepared_sample");
     w.u64(fnv1a64(spec.prepared_sample.data(), spec.prepared_sample.size()));

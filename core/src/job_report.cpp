@@ -61,6 +61,7 @@ json triaxial_json(const TriaxialResult& t) {
   j["strain_rate_per_s"] = t.strain_rate;
   j["grain_diameter_m"] = t.grain_diameter;  // a of I: the diameter of a sphere of the mean element mass
   j["shear_steps"] = t.steps;
+  j["time_step_s"] = t.time_step;
   j["samples"] = t.samples.size();
   if (!t.samples.empty()) {
     const TriaxialSample& s = t.samples.back();
@@ -153,6 +154,7 @@ json job_inputs_json(const JobSpec& spec) {
     in["final_strain_percent"] = 100.0 * t.final_strain;
     in["inertial_number"] = t.strain_rate > 0.0 ? json(nullptr) : json(t.inertial_number);
     in["strain_rate_per_s"] = t.strain_rate > 0.0 ? json(t.strain_rate) : json(nullptr);
+    in["time_step_safety"] = t.time_step_safety;
     in["sample_interval_percent"] = 100.0 * t.sample_interval;
     in["initial_sample_interval_percent"] = 100.0 * t.initial_sample_interval;
     json cycles = json::array();

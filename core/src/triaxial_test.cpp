@@ -42,6 +42,9 @@ void TriaxialParams::validate() const {
   detail::require(std::isfinite(servo_integral_gain) && servo_integral_gain >= 0.0 && servo_integral_gain <= 0.1,
                   "servo_integral_gain", servo_integral_gain, "[0, 0.1]");
   detail::require(max_steps >= 1, "max_steps", static_cast<double>(max_steps), ">= 1");
+  detail::require(time_step_safety == 0.0 || (std::isfinite(time_step_safety) && time_step_safety > 0.0 &&
+                                               time_step_safety <= 1.0),
+                  "time_step_safety", time_step_safety, "0 (keep the simulation's) or (0, 1]");
   detail::require(snapshot_strains.size() <= kMaxSnapshots, "snapshot_strains (count)",
                   static_cast<double>(snapshot_strains.size()), "at most " + std::to_string(kMaxSnapshots));
   for (std::size_t k = 0; k < snapshot_strains.size(); ++k) {
@@ -200,7 +203,10 @@ TriaxialResult run_triaxial(Simulation& sim, const TriaxialParams& p, const Samp
     if (on_sample) on_sample(r.samples.back());
   };
   if (!hook.resume) {
-    if (sim.time_step() <= 0.0) sim.set_time_step(sim.stable_time_step());
+    if (p.time_step_safety > 0.0)
+      sim.set_time_step(sim.stable_time_step(p.time_step_safety));
+    else if (sim.time_step() <= 0.0)
+      sim.set_time_step(sim.stable_time_step());
     for (int a = 0; a < 3; ++a) st.l0[a] = box.length(a);
     st.v0 = box.volume();
     r.grain_diameter = sim.grain_diameter();
@@ -306,6 +312,7 @@ TriaxialResult run_triaxial(Simulation& sim, const TriaxialParams& p, const Samp
   }
   const long step0 = st.step0;
   r.steps = sim.step_count() - step0;
+  r.time_step = sim.time_step();
   for (int a = 0; a < 3; ++a) box.set_fixed(a);
 
   TriaxialCurve curve;
