@@ -7,9 +7,11 @@
 #include <cstdio>
 #include <iostream>
 #include <mutex>
+#include <optional>
 #include <random>
 #include <unordered_map>
 #include <utility>
+#include <vector>
 
 #include "bounds_key.hpp"
 #include "convert.hpp"
@@ -749,6 +751,13 @@ struct Store::Impl {
     }
   }
 
+  /// The step of a stored sample (the one before the next a worker sends).
+  std::int64_t sample_step(std::int64_t id, std::int64_t seq) {
+    Query q(db, "SELECT data FROM samples WHERE job_id = ?1 AND seq = ?2");
+    q.i64(1, id).i64(2, seq);
+    if (!q.step()) throw StoreError("sample " + std::to_string(seq) + " of job " + std::to_string(id) + " missing");
+    return parse<v1::Sample>(q.col_blob(0), "sample", id).step();
+  }
   LeaseRow lease_row(std::int64_t id) {
     Query q(db,
             "SELECT state, kind, coalesce(lease_id, ''), cancel_requested, "
@@ -992,34 +1001,61 @@ ReportReply Store::report(const v1::ReportRequest& request, std::int64_t now) {
   const std::int64_t id = request.job_id();
   Impl::Effects fx;
   ReportReply reply;
+  std::string refused;  // why the worker's report was refused, if it was
   {
     std::lock_guard lock(impl_->mu);
     Transaction txn(impl_->db);
     const Impl::LeaseRow row = impl_->lease_row(id);
     Impl::require_current(row, request.lease_id(), id);
-    std::int64_t max_seq = row.max_seq;
-    for (const v1::Sample& s : request.samples()) {
-      if (s.seq() < 1)
-        throw RequestError(Code::InvalidArgument,
-                           "samples.seq = " + std::to_string(s.seq()) + " for job " + std::to_string(id) + ": allowed >= 1");
-      if (s.seq() > max_seq + 1)
-        throw RequestError(Code::FailedPrecondition, "sample seq " + std::to_string(s.seq()) + " of job " +
-                                                         std::to_string(id) + " leaves a gap: expected at most " +
-                                                         std::to_string(max_seq + 1));
-      Query q(impl_->db, "INSERT OR IGNORE INTO samples (job_id, seq, data) VALUES (?1, ?2, ?3)");
-      q.i64(1, id).i64(2, s.seq()).blob(3, serialize(s)).run();
-      if (s.seq() > max_seq) max_seq = s.seq();
+    // First every check, then the writes: a refused report leaves nothing of itself.
+    std::vector<const v1::Sample*> fresh;  // not stored yet (a resumed stream sends some again)
+    try {
+      std::int64_t max_seq = row.max_seq;
+      std::optional<std::int64_t> previous_step;  // of sample max_seq, read when a new sample needs it
+      for (int k = 0; k < request.samples_size(); ++k) {
+        const v1::Sample& s = request.samples(k);
+        if (s.seq() < 1)
+          throw RequestError(Code::InvalidArgument, "samples.seq = " + std::to_string(s.seq()) + " for job " +
+                                                        std::to_string(id) + ": allowed >= 1");
+        if (s.seq() > max_seq + 1)
+          throw RequestError(Code::FailedPrecondition, "sample seq " + std::to_string(s.seq()) + " of job " +
+                                                           std::to_string(id) + " leaves a gap: expected at most " +
+                                                           std::to_string(max_seq + 1));
+        if (s.seq() <= max_seq) continue;
+        if (!previous_step) previous_step = max_seq > 0 ? impl_->sample_step(id, max_seq) : -1;
+        validate_sample(s, k, *previous_step);
+        fresh.push_back(&s);
+        max_seq = s.seq();
+        previous_step = s.step();
+      }
+      if (request.has_progress()) validate_progress(request.progress());
+    } catch (const RequestError& e) {
+      if (e.code() != Code::InvalidArgument) throw;  // a gap: the stream's fault, the job goes on
+      refused = e.what();
     }
-    if (request.has_progress()) {
-      Query q(impl_->db, "UPDATE jobs SET progress = ?2 WHERE id = ?1");
-      q.i64(1, id).blob(2, serialize(request.progress())).run();
+    if (!refused.empty()) {
+      // As a refused Complete: the attempt fails with the reason, and its waiting dependents with it.
+      impl_->end_unsuccessfully(id, row.kind, v1::JOB_STATE_FAILED, "the worker's report was refused: " + refused, now,
+                                fx);
+      txn.commit();
+    } else {
+      for (const v1::Sample* s : fresh) {
+        Query q(impl_->db, "INSERT INTO samples (job_id, seq, data) VALUES (?1, ?2, ?3)");
+        q.i64(1, id).i64(2, s->seq()).blob(3, serialize(*s)).run();
+      }
+      if (request.has_progress()) {
+        Query q(impl_->db, "UPDATE jobs SET progress = ?2 WHERE id = ?1");
+        q.i64(1, id).blob(2, serialize(request.progress())).run();
+      }
+      reply.deadline_ms = impl_->renew_lease(id, now);
+      reply.cancel = row.cancel_requested;
+      txn.commit();
+      if (request.samples_size() > 0 || request.has_progress()) fx.touched(id);
     }
-    reply.deadline_ms = impl_->renew_lease(id, now);
-    reply.cancel = row.cancel_requested;
-    txn.commit();
-    if (request.samples_size() > 0 || request.has_progress()) fx.touched(id);
   }
   impl_->deliver(fx);
+  if (!refused.empty())
+    throw RequestError(Code::InvalidArgument, "Report of job " + std::to_string(id) + " refused: " + refused);
   return reply;
 }
 

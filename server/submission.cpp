@@ -72,6 +72,22 @@ void require_finite(const std::string& field, double v) {
   if (!std::isfinite(v)) throw invalid(field + " = " + fmt(v) + ": allowed a finite number");
 }
 
+void require_non_negative(const std::string& field, double v) {
+  if (!(std::isfinite(v) && v >= 0.0)) throw invalid(field + " = " + fmt(v) + ": allowed >= 0 and finite");
+}
+
+void require_porosity(const std::string& field, double v) {
+  if (!(std::isfinite(v) && v >= 0.0 && v < 1.0)) throw invalid(field + " = " + fmt(v) + ": allowed [0, 1)");
+}
+
+// Text a worker sends that listings, logs and terminals show: its size, never its bytes, in the message.
+void require_short_text(const char* field, const std::string& text) {
+  if (text.size() > kMaxProgressTextBytes || !printable(text))
+    throw invalid(std::string(field) + " = " + std::to_string(text.size()) + " bytes" +
+                  (printable(text) ? "" : " with control characters") + ": allowed at most " +
+                  std::to_string(kMaxProgressTextBytes) + " bytes without control characters");
+}
+
 }  // namespace
 
 void validate_upload(const v1::CompleteRequest& request, v1::JobKind kind) {
@@ -102,6 +118,37 @@ void validate_upload(const v1::CompleteRequest& request, v1::JobKind kind) {
     throw invalid("result_json: a number beyond the range of a double: allowed finite numbers only");
   }
   if (!j.is_object()) throw invalid(std::string("result_json: a JSON ") + j.type_name() + ": allowed one JSON object");
+}
+
+void validate_sample(const v1::Sample& w, int k, std::int64_t previous_step) {
+  const std::string at = "samples[" + std::to_string(k) + "].";
+  if (w.step() < 0 || w.step() <= previous_step)
+    throw invalid(at + "step = " + std::to_string(w.step()) + ": allowed >= 0 and after the sample before it (step " +
+                  std::to_string(previous_step) + ")");
+  require_non_negative(at + "time_s", w.time_s());
+  for (const auto& [field, v] : {std::pair{"eps1", w.eps1()}, {"eps3", w.eps3()}, {"eps_v", w.eps_v()},
+                                 {"sigma1_pa", w.sigma1_pa()}, {"sigma3_pa", w.sigma3_pa()}, {"q_pa", w.q_pa()},
+                                 {"p_pa", w.p_pa()}})
+    require_finite(at + field, v);
+  require_porosity(at + "porosity", w.porosity());
+  require_non_negative(at + "coordination", w.coordination());
+  require_non_negative(at + "rotation_rad", w.rotation_rad());
+  require_non_negative(at + "unbalanced", w.unbalanced());
+}
+
+void validate_progress(const v1::Progress& p) {
+  require_short_text("progress.stage", p.stage());
+  require_short_text("progress.phase", p.phase());
+  require_porosity("progress.porosity", p.porosity());
+  require_non_negative("progress.mean_stress_pa", p.mean_stress_pa());
+  if (!(std::isfinite(p.fraction()) && p.fraction() >= 0.0 && p.fraction() <= 1.0))
+    throw invalid("progress.fraction = " + fmt(p.fraction()) + ": allowed [0, 1]");
+  if (p.step() < 0) throw invalid("progress.step = " + std::to_string(p.step()) + ": allowed >= 0");
+  for (const auto& [field, v] : {std::pair{"progress.eps1", p.eps1()}, {"progress.q_pa", p.q_pa()},
+                                 {"progress.eps_v", p.eps_v()}})
+    require_finite(field, v);
+  require_non_negative("progress.unbalanced_ratio", p.unbalanced_ratio());
+  require_non_negative("progress.unbalanced_max", p.unbalanced_max());
 }
 
 bool valid_sweep_name(const std::string& s) { return valid_resource_name(s, 64); }

@@ -16,6 +16,7 @@
 #include <functional>
 #include <iostream>
 #include <limits>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -468,6 +469,29 @@ class HostileServer : public ::testing::Test {
     EXPECT_TRUE(st.ok()) << st.error_message();
     return resp.jobs_size();
   }
+  dem::v1::Job get_job(std::int64_t id) {
+    grpc::ClientContext ctx;
+    deadline(ctx);
+    dem::v1::GetJobRequest req;
+    req.set_id(id);
+    dem::v1::Job job;
+    const grpc::Status st = stub_->GetJob(&ctx, req, &job);
+    EXPECT_TRUE(st.ok()) << st.error_message();
+    return job;
+  }
+  /// A fake worker's stub and the job it leased (waits up to 5 s for one).
+  std::unique_ptr<dem::v1::WorkerService::Stub> fake_worker(dem::v1::LeaseResponse& lease) {
+    auto worker = dem::v1::WorkerService::NewStub(grpc::CreateChannel(address_, grpc::InsecureChannelCredentials()));
+    grpc::ClientContext ctx;
+    deadline(ctx);
+    dem::v1::LeaseRequest req;
+    req.set_worker("fake-worker");
+    req.set_threads(1);
+    req.set_wait_ms(5000);
+    const grpc::Status st = worker->Lease(&ctx, req, &lease);
+    EXPECT_TRUE(st.ok()) << st.error_message();
+    return worker;
+  }
 
   fs::path root_;
   std::string address_;
@@ -528,32 +552,13 @@ TEST_F(HostileServer, AWorkersBadResultIsRefusedAndNotCached) {
     EXPECT_TRUE(st.ok()) << st.error_message();
     return resp.job();
   };
-  const auto get = [&](std::int64_t id) {
-    grpc::ClientContext ctx;
-    deadline(ctx);
-    dem::v1::GetJobRequest req;
-    req.set_id(id);
-    dem::v1::Job job;
-    EXPECT_TRUE(stub_->GetJob(&ctx, req, &job).ok());
-    return job;
-  };
   const dem::v1::Job first = submit();  // waits for its sample, which waits for the bounds
-  const std::int64_t bounds_id = get(first.depends_on()).depends_on();
+  const std::int64_t bounds_id = get_job(first.depends_on()).depends_on();
   ASSERT_GT(bounds_id, 0);
 
-  auto worker = dem::v1::WorkerService::NewStub(grpc::CreateChannel(address_, grpc::InsecureChannelCredentials()));
   dem::v1::LeaseResponse lease;
-  {
-    grpc::ClientContext ctx;
-    deadline(ctx);
-    dem::v1::LeaseRequest req;
-    req.set_worker("fake-worker");
-    req.set_threads(1);
-    req.set_wait_ms(5000);
-    const grpc::Status st = worker->Lease(&ctx, req, &lease);
-    ASSERT_TRUE(st.ok()) << st.error_message();
-    ASSERT_EQ(lease.job().id(), bounds_id);
-  }
+  const auto worker = fake_worker(lease);
+  ASSERT_EQ(lease.job().id(), bounds_id);
   {
     grpc::ClientContext ctx;
     deadline(ctx);
@@ -568,18 +573,71 @@ TEST_F(HostileServer, AWorkersBadResultIsRefusedAndNotCached) {
     EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << st.error_message();
     EXPECT_NE(st.error_message().find("bounds.n_min = nan"), std::string::npos) << st.error_message();
   }
-  const dem::v1::Job refused = get(bounds_id);
+  const dem::v1::Job refused = get_job(bounds_id);
   EXPECT_EQ(refused.state(), dem::v1::JOB_STATE_FAILED);
   EXPECT_NE(refused.error().find("the worker's result was refused: bounds.n_min = nan"), std::string::npos)
       << refused.error();
-  EXPECT_EQ(get(first.id()).state(), dem::v1::JOB_STATE_FAILED);
+  EXPECT_EQ(get_job(first.id()).state(), dem::v1::JOB_STATE_FAILED);
 
   const dem::v1::Job second = submit();
-  const dem::v1::Job sample = get(second.depends_on());
+  const dem::v1::Job sample = get_job(second.depends_on());
   EXPECT_EQ(sample.state(), dem::v1::JOB_STATE_WAITING);  // for bounds: none cached
   ASSERT_GT(sample.depends_on(), 0);
   EXPECT_NE(sample.depends_on(), bounds_id);
-  EXPECT_EQ(get(sample.depends_on()).state(), dem::v1::JOB_STATE_QUEUED);
+  EXPECT_EQ(get_job(sample.depends_on()).state(), dem::v1::JOB_STATE_QUEUED);
+}
+
+// A worker's Report is checked like user input (issue 23): a progress stage with terminal escapes
+// (it would reach `demctl jobs`, the log and the dashboard) is refused over gRPC, the attempt and the
+// job waiting for it fail with the reason, and the refusal does not echo the text.
+TEST_F(HostileServer, AWorkersBadReportIsRefusedAndFailsTheJob) {
+  dem::JobSpec t;
+  t.kind = dem::JobKind::Triaxial;
+  t.sample.elements = 500;
+  t.rd = 0.5;
+  t.sigma3 = 100e3;
+  t.bounds = dem::PorosityBounds{};
+  t.bounds->n_min = 0.45;
+  t.bounds->n_max = 0.55;
+  t.bounds_given = true;
+  dem::v1::SubmitJobRequest sub;
+  *sub.mutable_spec() = dem::wire::to_proto(t);
+  dem::v1::SubmitJobResponse submitted;
+  {
+    grpc::ClientContext ctx;
+    deadline(ctx);
+    const grpc::Status st = stub_->SubmitJob(&ctx, sub, &submitted);
+    ASSERT_TRUE(st.ok()) << st.error_message();
+  }
+  dem::v1::LeaseResponse lease;
+  const auto worker = fake_worker(lease);
+  ASSERT_GT(lease.job().id(), 0);
+  const std::string escape = "sample\x1b]0;pwned\x07\nfake log line";
+  {
+    grpc::ClientContext ctx;
+    deadline(ctx);
+    auto stream = worker->Report(&ctx);
+    dem::v1::ReportRequest req;
+    req.set_lease_id(lease.lease_id());
+    req.set_job_id(lease.job().id());
+    req.mutable_progress()->set_stage(escape);
+    stream->Write(req);
+    stream->WritesDone();
+    dem::v1::ReportResponse resp;
+    while (stream->Read(&resp)) {
+    }
+    const grpc::Status st = stream->Finish();
+    EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << st.error_message();
+    EXPECT_NE(st.error_message().find("progress.stage = 30 bytes with control characters"), std::string::npos)
+        << st.error_message();
+    EXPECT_EQ(st.error_message().find("pwned"), std::string::npos) << "the text is not echoed";
+  }
+  const dem::v1::Job refused = get_job(lease.job().id());
+  EXPECT_EQ(refused.state(), dem::v1::JOB_STATE_FAILED);
+  EXPECT_NE(refused.error().find("the worker's report was refused: progress.stage"), std::string::npos)
+      << refused.error();
+  EXPECT_EQ(refused.progress().stage().find("pwned"), std::string::npos);
+  EXPECT_EQ(get_job(submitted.job().id()).state(), dem::v1::JOB_STATE_FAILED);
 }
 
 }  // namespace

@@ -361,6 +361,70 @@ TEST_F(StoreTest, AWorkersResultThatIsNotJsonOrNotFiniteIsRefused) {
   }
 }
 
+// A worker's samples and progress are checked like user input (issue 23): a refused report fails the
+// attempt with the reason, and nothing of it is stored (the two good samples before it stay).
+TEST_F(StoreTest, AWorkersBadSamplesOrProgressAreRefusedAndFailTheJob) {
+  Store& s = open();
+  struct Case {
+    const char* what;
+    std::function<void(v1::ReportRequest&)> spoil;  // of a report of samples 3 and 4
+    const char* message;
+  };
+  const std::string ten_kb(10'000, 'x');
+  const std::vector<Case> cases = {
+      {"seq 0", [](v1::ReportRequest& r) { r.mutable_samples(0)->set_seq(0); }, "samples.seq = 0"},
+      {"NaN eps1", [](v1::ReportRequest& r) { r.mutable_samples(0)->set_eps1(std::nan("")); },
+       "samples[0].eps1 = nan: allowed a finite number"},
+      {"infinite q", [](v1::ReportRequest& r) { r.mutable_samples(1)->set_q_pa(HUGE_VAL); }, "samples[1].q_pa = inf"},
+      {"negative step", [](v1::ReportRequest& r) { r.mutable_samples(0)->set_step(-5); },
+       "samples[0].step = -5: allowed >= 0 and after the sample before it (step 200)"},
+      {"step before the stored one", [](v1::ReportRequest& r) { r.mutable_samples(0)->set_step(150); },
+       "samples[0].step = 150: allowed >= 0 and after the sample before it (step 200)"},
+      {"step repeated", [](v1::ReportRequest& r) { r.mutable_samples(1)->set_step(300); },
+       "samples[1].step = 300: allowed >= 0 and after the sample before it (step 300)"},
+      {"porosity", [](v1::ReportRequest& r) { r.mutable_samples(0)->set_porosity(1.5); },
+       "samples[0].porosity = 1.5: allowed [0, 1)"},
+      {"negative coordination", [](v1::ReportRequest& r) { r.mutable_samples(0)->set_coordination(-1.0); },
+       "samples[0].coordination = -1"},
+      {"stage with ESC", [](v1::ReportRequest& r) { r.mutable_progress()->set_stage("a\x1b[2Jb"); },
+       "progress.stage = 6 bytes with control characters: allowed at most 200 bytes without control characters"},
+      {"phase with a newline", [](v1::ReportRequest& r) { r.mutable_progress()->set_phase("shear\nfake line"); },
+       "progress.phase = 15 bytes with control characters"},
+      {"10 kB stage", [&](v1::ReportRequest& r) { r.mutable_progress()->set_stage(ten_kb); },
+       "progress.stage = 10000 bytes: allowed at most 200 bytes"},
+      {"NaN fraction", [](v1::ReportRequest& r) { r.mutable_progress()->set_fraction(std::nan("")); },
+       "progress.fraction = nan: allowed [0, 1]"},
+      {"negative unbalanced", [](v1::ReportRequest& r) { r.mutable_progress()->set_unbalanced_ratio(-1.0); },
+       "progress.unbalanced_ratio = -1"},
+  };
+  double sigma3 = 100e3;  // one job each
+  for (const Case& c : cases) {
+    const v1::Job j = s.submit(with_given_bounds(triaxial_spec(0.5, sigma3 += 1e3)), "");
+    auto g = s.lease("w1");
+    ASSERT_TRUE(g);
+    ASSERT_EQ(g->job.id(), j.id());
+    s.report(report_of(*g, {1, 2}));
+    v1::ReportRequest r = report_of(*g, {3, 4});
+    r.mutable_progress()->set_stage("triaxial");
+    c.spoil(r);
+    try {
+      s.report(r);
+      ADD_FAILURE() << c.what << ": accepted";
+    } catch (const RequestError& e) {
+      EXPECT_EQ(e.code(), Code::InvalidArgument) << c.what;
+      EXPECT_NE(std::string(e.what()).find("Report of job " + std::to_string(j.id()) + " refused: "), std::string::npos)
+          << e.what();
+      EXPECT_NE(std::string(e.what()).find(c.message), std::string::npos) << c.what << ": " << e.what();
+      EXPECT_LT(std::string(e.what()).size(), 400u) << c.what << ": the input is not echoed";
+    }
+    const v1::Job after = s.get_job(j.id());
+    EXPECT_EQ(after.state(), v1::JOB_STATE_FAILED) << c.what;
+    EXPECT_NE(after.error().find(c.message), std::string::npos) << c.what << ": " << after.error();
+    EXPECT_EQ(after.sample_count(), 2) << c.what << ": nothing of the refused report is stored";
+    EXPECT_NE(after.progress().stage(), "triaxial") << c.what;
+  }
+}
+
 TEST_F(StoreTest, TwoTriaxialJobsShareOneBoundsJobThenTheCache) {
   // Two RDs: two preparation jobs (triaxial -> preparation -> porosity bounds), one bounds job.
   Store& s = open();
@@ -727,7 +791,6 @@ TEST_F(StoreTest, DuplicateSamplesAreANoOpAndAGapIsRefused) {
   // A gap: refused as a whole (5 is not stored either).
   EXPECT_EQ(request_error_code([&] { s.report(report_of(*g, {5, 7})); }), Code::FailedPrecondition);
   EXPECT_EQ(s.get_job(g->job.id()).sample_count(), 4);
-  EXPECT_EQ(request_error_code([&] { s.report(report_of(*g, {0})); }), Code::InvalidArgument);
 
   // A re-run after expiry re-sends from 1: the duplicates are ignored, new ones appended.
   s.expire_leases(unix_ms() + 60'000'000);
