@@ -12,3 +12,8 @@ target_link_libraries(dem-service-bench PRIVATE demproto CLI11::CLI11)
 # dem-server and dem-worker binaries (by default from this build tree).
 add_executable(dem-fault-load-bench fault_load_bench.cpp)
 target_link_libraries(dem-fault-load-bench PRIVATE demproto CLI11::CLI11)
+
+# The shear's curve against its time step (issue 18): one prepared sample sheared at several time
+# step safeties (README, "The shear's time step").
+add_executable(dem-shear-time-step shear_time_step.cpp)
+target_link_libraries(dem-shear-time-step PRIVATE demcore CLI11::CLI11)
