@@ -31,6 +31,7 @@
 #include "http_dashboard.hpp"
 #include "job_service.hpp"
 #include "listen_address.hpp"
+#include "log_limiter.hpp"
 #include "metrics.hpp"
 #include "sample_hub.hpp"
 #include "store.hpp"
@@ -119,8 +120,11 @@ int serve(const ServerConfig& config) {
     if (!tls && !local)
       std::cerr << "dem-server: warning: tokens without TLS on " << listen
                 << ": they cross the network in clear text (give --tls-cert and --tls-key)" << std::endl;
-    auth = std::make_unique<Authorizer>(std::move(tokens),
-                                        [](const std::string& line) { std::cerr << "dem-server: " << line << std::endl; });
+    // Refused calls are logged, at most 20 at once and then one a second, with a count of the rest:
+    // a flood of bad calls must not grow the log without bound.
+    auto refusals = std::make_shared<LogLimiter>(
+        [](const std::string& line) { std::cerr << "dem-server: " << line << std::endl; });
+    auth = std::make_unique<Authorizer>(std::move(tokens), [refusals](const std::string& line) { refusals->log(line); });
   } else {
     std::cerr << "dem-server: no --tokens: every call is allowed" << std::endl;
   }

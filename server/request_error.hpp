@@ -1,5 +1,6 @@
 #pragma once
 // A request the server refuses, with the gRPC status it maps to (status.hpp).
+#include <cstddef>
 #include <cstdio>
 #include <stdexcept>
 #include <string>
@@ -27,6 +28,17 @@ inline std::string shown_number(double v) {
   char buf[40];
   std::snprintf(buf, sizeof buf, "%.10g", v);
   return buf;
+}
+
+/// Text from a request as a refusal may echo it: in double quotes, at most max_bytes of it, control
+/// characters (and DEL) as '?', and its size when cut ("..." (7003 bytes)). Never the whole of a
+/// huge input, never a byte that a log line or a terminal would act on.
+inline std::string shown_text(const std::string& text, std::size_t max_bytes = 80) {
+  std::string shown = "\"";
+  for (unsigned char c : text.substr(0, max_bytes)) shown += (c < 0x20 || c == 0x7f) ? '?' : static_cast<char>(c);
+  shown += '"';
+  if (text.size() > max_bytes) shown += "... (" + std::to_string(text.size()) + " bytes)";
+  return shown;
 }
 
 }  // namespace dem::server

@@ -868,13 +868,20 @@ JobPage Store::list_jobs(const JobFilter& filter, int page_size, const std::stri
                                                   std::to_string(kDefaultPageSize) + ") to " +
                                                   std::to_string(kMaxPageSize));
   if (page_size == 0) page_size = kDefaultPageSize;
+  // An unknown enum value would match no job: say so instead of an empty page.
+  if (!v1::JobState_IsValid(filter.state))
+    throw RequestError(Code::InvalidArgument, "state = " + std::to_string(filter.state) +
+                                                  ": allowed 0 (every state) or a JobState");
+  if (!v1::JobKind_IsValid(filter.kind))
+    throw RequestError(Code::InvalidArgument, "kind = " + std::to_string(filter.kind) +
+                                                  ": allowed 0 (every kind) or a JobKind");
   std::int64_t after = 0;
   if (!page_token.empty()) {
     bool ok = page_token.size() <= 18;
     for (char c : page_token) ok = ok && c >= '0' && c <= '9';
     if (ok) after = std::stoll(page_token);
     if (!ok || after <= 0)
-      throw RequestError(Code::InvalidArgument, "page_token = \"" + page_token + "\": not a token from ListJobs");
+      throw RequestError(Code::InvalidArgument, "page_token = " + shown_text(page_token) + ": not a token from ListJobs");
   }
   JobPage page;
   std::lock_guard lock(impl_->mu);

@@ -82,10 +82,10 @@ void require_porosity(const std::string& field, double v) {
 
 // Text a worker sends that listings, logs and terminals show: its size, never its bytes, in the message.
 void require_short_text(const char* field, const std::string& text) {
-  if (text.size() > kMaxProgressTextBytes || !printable(text))
+  if (text.size() > kMaxWorkerTextBytes || !printable(text))
     throw invalid(std::string(field) + " = " + std::to_string(text.size()) + " bytes" +
                   (printable(text) ? "" : " with control characters") + ": allowed at most " +
-                  std::to_string(kMaxProgressTextBytes) + " bytes without control characters");
+                  std::to_string(kMaxWorkerTextBytes) + " bytes without control characters");
 }
 
 }  // namespace
@@ -136,6 +136,11 @@ void validate_sample(const v1::Sample& w, int k, std::int64_t previous_step) {
   require_non_negative(at + "unbalanced", w.unbalanced());
 }
 
+void validate_worker_name(const std::string& worker) {
+  if (worker.empty()) throw invalid("worker: empty: allowed a name unique per worker (host:pid)");
+  require_short_text("worker", worker);
+}
+
 void validate_progress(const v1::Progress& p) {
   require_short_text("progress.stage", p.stage());
   require_short_text("progress.phase", p.phase());
@@ -165,10 +170,7 @@ bool valid_resource_name(const std::string& s, std::size_t max_length) {
 
 void validate_submission(const v1::JobSpec& spec, const std::string& sweep, const SubmissionLimits& limits) {
   if (!sweep.empty() && !valid_sweep_name(sweep)) {
-    std::string shown;  // at most 80 characters, control characters escaped
-    for (unsigned char c : sweep.substr(0, 80)) shown += (c < 0x20 || c == 0x7f) ? '?' : static_cast<char>(c);
-    throw invalid("sweep = \"" + shown + "\"" + (sweep.size() > 80 ? "... (" + std::to_string(sweep.size()) + " bytes)" : "") +
-                  ": allowed 1 to 64 characters of [A-Za-z0-9._-]");
+    throw invalid("sweep = " + shown_text(sweep) + ": allowed 1 to 64 characters of [A-Za-z0-9._-]");
   }
   // The operator's limits and the sizes first: they are cheaper than decoding and bound what it costs.
   if (spec.packing().empty() && spec.sample().elements() > limits.max_elements)

@@ -27,7 +27,7 @@ inline constexpr double kMaxAngularity = 10.0;          ///< sample.angularity
 inline constexpr double kMaxRadiusRatio = 100.0;        ///< sample.rmax_over_rmin
 inline constexpr double kMaxBoxVolume = 1e6;            ///< sample.box_volume_m3 [m^3]
 inline constexpr double kMaxStrainRate = 1e3;           ///< triaxial.strain_rate_per_s [1/s]
-inline constexpr std::size_t kMaxProgressTextBytes = 200;  ///< a worker's progress.stage, progress.phase
+inline constexpr std::size_t kMaxWorkerTextBytes = 200;  ///< a worker's name, progress.stage, progress.phase
 
 /// True for a name of 1 to max_length characters of [A-Za-z0-9._-] (sweeps, experiments).
 bool valid_resource_name(const std::string& name, std::size_t max_length);
@@ -56,7 +56,11 @@ void validate_upload(const v1::CompleteRequest& request, v1::JobKind kind);
 /// (contiguous from 1). Throws RequestError(InvalidArgument) naming the field, the value and the range.
 void validate_sample(const v1::Sample& sample, int k, std::int64_t previous_step);
 
-/// A worker's progress: stage and phase at most kMaxProgressTextBytes without control characters
+/// A worker's name (Lease): 1 to kMaxWorkerTextBytes bytes without control characters (it reaches
+/// the log, `demctl jobs` and the dashboard). Throws RequestError(InvalidArgument) with its size.
+void validate_worker_name(const std::string& worker);
+
+/// A worker's progress: stage and phase at most kMaxWorkerTextBytes without control characters
 /// (they reach listings, logs and terminals), every number finite, fraction in [0, 1], step >= 0,
 /// porosity in [0, 1), mean_stress_pa, unbalanced_ratio and unbalanced_max >= 0. Throws
 /// RequestError(InvalidArgument) naming the field.

@@ -4,6 +4,7 @@
 #include <iostream>
 
 #include "status.hpp"
+#include "submission.hpp"
 
 namespace dem::server {
 
@@ -69,8 +70,7 @@ grpc::Status WorkerService::Lease(grpc::ServerContext* context, const v1::LeaseR
 grpc::Status WorkerService::lease(const v1::LeaseRequest& request, v1::LeaseResponse& response,
                                   const std::function<bool()>& cancelled) {
   return guarded("Lease", [&]() -> grpc::Status {
-    if (request.worker().empty())
-      return {grpc::StatusCode::INVALID_ARGUMENT, "worker: empty: allowed a name unique per worker (host:pid)"};
+    validate_worker_name(request.worker());
     if (request.wait_ms() < 0)
       return {grpc::StatusCode::INVALID_ARGUMENT,
               "wait_ms = " + std::to_string(request.wait_ms()) + ": allowed 0 to " + std::to_string(kMaxWaitMs)};

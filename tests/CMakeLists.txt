@@ -38,6 +38,10 @@ add_executable(test_server_store test_server_store.cpp)
 target_link_libraries(test_server_store PRIVATE demserver GTest::gtest GTest::gtest_main)
 gtest_discover_tests(test_server_store DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120)
 
+add_executable(test_log_limiter test_log_limiter.cpp)
+target_link_libraries(test_log_limiter PRIVATE demserver GTest::gtest GTest::gtest_main)
+gtest_discover_tests(test_log_limiter DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 60)
+
 # dem-worker: flags, backoff, event conversion (no server); then the lease loop and job runner
 # against an in-process fake WorkerService (one small triaxial job: some 30 s on one thread).
 add_executable(test_worker_options test_worker_options.cpp)

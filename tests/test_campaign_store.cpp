@@ -250,6 +250,23 @@ TEST(CampaignSpecCheck, BadExperimentsAndCampaignsNameTheField) {
   e = experiment();
   e.mutable_points(3)->set_eps1(std::nan(""));
   EXPECT_NE(message([&] { prepare_experiment(e); }).find("experiment.points[3]"), std::string::npos);
+  // Issue 23: strain running backwards, or no deviator at all, is no compression test to calibrate on.
+  e = experiment();
+  for (int i = 0; i < e.points_size(); ++i) e.mutable_points(i)->set_eps1(0.2 - 0.2 * i / 49);
+  EXPECT_NE(message([&] { prepare_experiment(e); })
+                .find("experiment.points: points[0].eps1 = 0.2, the first: allowed 0 <= eps1 < 0.01"),
+            std::string::npos)
+      << message([&] { prepare_experiment(e); });
+  e = experiment();
+  for (int i = 0; i < e.points_size(); ++i) e.mutable_points(i)->set_eps1(0.001 * (49 - i) / 49);
+  EXPECT_NE(message([&] { prepare_experiment(e); })
+                .find("experiment.points: points[49].eps1 = 0, the last: allowed > 0.001 of points[0]"),
+            std::string::npos)
+      << message([&] { prepare_experiment(e); });
+  e = experiment();
+  for (int i = 0; i < e.points_size(); ++i) e.mutable_points(i)->set_q_pa(0.0);
+  EXPECT_EQ(message([&] { prepare_experiment(e); }),
+            "experiment.points: q: <= 0 at every point: allowed a positive peak (a compression test)");
   const v1::Experiment ok = experiment();
   EXPECT_NO_THROW(prepare_experiment(ok));
   v1::CampaignSpec c = campaign_spec();

@@ -2,6 +2,8 @@
 // parameters of an imported curve against hand-computed values.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+
 #include <cmath>
 #include <cstdio>
 #include <numbers>
@@ -300,6 +302,39 @@ std::string lab_csv(bool with_directive) {
   for (int k = 0; k < 1000; ++k) add(k * 1e-5);
   for (int k = 100; k <= 2000; ++k) add(k * 1e-4);
   return text;
+}
+
+// What calibration can use (issue 23): a compression test from the origin, eps1 increasing overall
+// (an unload-reload cycle may go back between), a deviator that rises somewhere.
+TEST(ExperimentCurve, ACurveRunningBackwardsOrWithoutDeviatorIsRefused) {
+  dem::ExperimentCurve c;
+  for (int i = 0; i <= 10; ++i) {
+    c.eps1.push_back(0.01 * i);
+    c.q.push_back(1e5 * std::min(1.0, 20.0 * 0.01 * i));
+    c.eps_v.push_back(0.0);
+  }
+  EXPECT_NO_THROW(c.validate());
+  dem::ExperimentCurve cycle = c;  // back from 5 % to 3 %, then on
+  cycle.eps1[6] = 0.03;
+  EXPECT_NO_THROW(cycle.validate());
+  const auto message = [](const dem::ExperimentCurve& x) {
+    try {
+      x.to_triaxial(100e3);
+    } catch (const std::invalid_argument& e) {
+      return std::string(e.what());
+    }
+    return std::string("accepted");
+  };
+  dem::ExperimentCurve backwards = c;
+  std::reverse(backwards.eps1.begin(), backwards.eps1.end());
+  EXPECT_EQ(message(backwards), "points[0].eps1 = 0.1, the first: allowed 0 <= eps1 < 0.01 (the test starts at the origin)");
+  dem::ExperimentCurve shrinking = c;
+  for (std::size_t k = 0; k < shrinking.eps1.size(); ++k) shrinking.eps1[k] = 0.005 * static_cast<double>(10 - k) / 10.0;
+  EXPECT_EQ(message(shrinking),
+            "points[10].eps1 = 0, the last: allowed > 0.005 of points[0] (eps1 must increase overall, compression positive)");
+  dem::ExperimentCurve flat = c;
+  std::fill(flat.q.begin(), flat.q.end(), 0.0);
+  EXPECT_EQ(message(flat), "q: <= 0 at every point: allowed a positive peak (a compression test)");
 }
 
 TEST(ExperimentCsv, MacroParametersOfAnImportedCurveMatchHandComputedValues) {

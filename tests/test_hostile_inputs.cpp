@@ -97,9 +97,14 @@ void add_integers(std::vector<Case>& cases, const std::string& name, const std::
   }
 }
 
+// `spheres` free spheres of radius 0.01 on a lattice of spacing 0.05 in the unit box (no contact).
 std::string packing_lines(int spheres) {
   std::string p = "# box 0 0 0 1 1 1\n";
-  for (int i = 0; i < spheres; ++i) p += "0.5 0.5 0.5 0.01 -1\n";
+  char line[96];
+  for (int i = 0; i < spheres; ++i) {
+    std::snprintf(line, sizeof line, "%.2f %.2f 0.5 0.01 -1\n", 0.05 + 0.05 * (i % 18), 0.05 + 0.05 * (i / 18 % 18));
+    p += line;
+  }
   return p;
 }
 
@@ -278,6 +283,23 @@ std::vector<Case> hostile_cases() {
                "box"});
   c.push_back({"PackingClumpBelowMinusOne", [](S& s, std::string&) { s.set_packing("0.5 0.5 0.5 0.1 -2\n"); },
                "clumpId"});
+  // Physically placed (issue 23): 27 spheres at one centre ran 5 million steps; a sphere at 1e308
+  // failed on the worker; one of radius 3 in a unit box succeeded.
+  c.push_back({"PackingSpheresAtOneCentre",
+               [](S& s, std::string&) {
+                 std::string p;
+                 for (int i = 0; i < 27; ++i) p += "0.5 0.5 0.5 0.01 -1\n";
+                 s.set_packing(p);
+               },
+               "lines 1 and 2: spheres of two elements overlap by 0.02 m, 200 % of the smaller radius: allowed 10 %"});
+  c.push_back({"PackingSphereFarOutsideTheBox",
+               [](S& s, std::string&) { s.set_packing("0.5 0.5 0.5 0.01 -1\n1e308 0.5 0.5 0.01 -1\n"); },
+               "line 2: sphere at (1e+308, 0.5, 0.5) of radius 0.01 reaches 1e+308 m outside the box [0, 1] in x"});
+  c.push_back({"PackingSphereLargerThanTheBox", [](S& s, std::string&) { s.set_packing("0.5 0.5 0.5 3 -1\n"); },
+               "line 1: sphere at (0.5, 0.5, 0.5) of radius 3 reaches 2.5 m outside the box [0, 1] in x"});
+  c.push_back({"PackingClumpApart",
+               [](S& s, std::string&) { s.set_packing("# box 0 0 0 1 1 1\n0.2 0.5 0.5 0.05 7\n0.8 0.5 0.5 0.05 7\n"); },
+               "line 3: sphere of clump 7 is apart from the clump's sphere on line 2"});
   c.push_back({"PackingForSampleJob",
                [](S& s, std::string&) {
                  s.set_kind(dem::v1::JOB_KIND_SAMPLE);
@@ -638,6 +660,36 @@ TEST_F(HostileServer, AWorkersBadReportIsRefusedAndFailsTheJob) {
       << refused.error();
   EXPECT_EQ(refused.progress().stage().find("pwned"), std::string::npos);
   EXPECT_EQ(get_job(submitted.job().id()).state(), dem::v1::JOB_STATE_FAILED);
+}
+
+// ListJobs with an unknown state or kind is refused (it used to return no jobs), and a 10 kB page
+// token with an ESC comes back bounded and escaped: INVALID_ARGUMENT that fits the client's metadata
+// limit (it used to arrive as RESOURCE_EXHAUSTED), without the ESC.
+TEST_F(HostileServer, ListJobsRefusesUnknownEnumsAndBoundsItsEcho) {
+  const auto list = [&](const dem::v1::ListJobsRequest& req) {
+    grpc::ClientContext ctx;
+    deadline(ctx);
+    dem::v1::ListJobsResponse resp;
+    return stub_->ListJobs(&ctx, req, &resp);
+  };
+  dem::v1::ListJobsRequest req;
+  req.set_state(static_cast<dem::v1::JobState>(99));
+  grpc::Status st = list(req);
+  EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_EQ(st.error_message(), "state = 99: allowed 0 (every state) or a JobState");
+  req = {};
+  req.set_kind(static_cast<dem::v1::JobKind>(99));
+  st = list(req);
+  EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_EQ(st.error_message(), "kind = 99: allowed 0 (every kind) or a JobKind");
+  req = {};
+  req.set_page_token("\x1b]0;x\x07" + std::string(10'000, '7'));
+  st = list(req);
+  EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << st.error_message().size() << " bytes";
+  EXPECT_LT(st.error_message().size(), 160u);
+  EXPECT_NE(st.error_message().find("(10006 bytes): not a token from ListJobs"), std::string::npos)
+      << st.error_message();
+  EXPECT_EQ(st.error_message().find('\x1b'), std::string::npos);
 }
 
 }  // namespace

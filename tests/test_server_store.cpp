@@ -899,6 +899,19 @@ TEST_F(StoreTest, ListJobsPagesAndFilters) {
   EXPECT_EQ(request_error_code([&] { s.list_jobs({}, 10, "abc"); }), Code::InvalidArgument);
   EXPECT_EQ(request_error_code([&] { s.list_jobs({}, 10, "-3"); }), Code::InvalidArgument);
   EXPECT_EQ(s.list_jobs({}, 1000).jobs.size(), 6u);
+
+  // Issue 23: an unknown state or kind is refused (it would match nothing), and a huge or hostile
+  // page token is echoed bounded, without its control characters.
+  EXPECT_EQ(request_error_message([&] { s.list_jobs({static_cast<v1::JobState>(99), v1::JOB_KIND_UNSPECIFIED, ""}); }),
+            "state = 99: allowed 0 (every state) or a JobState");
+  EXPECT_EQ(request_error_message([&] { s.list_jobs({v1::JOB_STATE_UNSPECIFIED, static_cast<v1::JobKind>(99), ""}); }),
+            "kind = 99: allowed 0 (every kind) or a JobKind");
+  const std::string token_7k = "\x1b[31m" + std::string(7000, 'a');
+  const std::string refused = request_error_message([&] { s.list_jobs({}, 10, token_7k); });
+  EXPECT_LT(refused.size(), 160u) << refused;
+  EXPECT_NE(refused.find("page_token = \"?[31maaa"), std::string::npos) << refused;
+  EXPECT_NE(refused.find("\"... (7005 bytes): not a token from ListJobs"), std::string::npos) << refused;
+  EXPECT_EQ(refused.find('\x1b'), std::string::npos);
 }
 
 // --- Services ----------------------------------------------------------------------------------------
@@ -999,6 +1012,15 @@ TEST_F(StoreTest, LeaseLongPollWakesOnSubmit) {
   req.set_worker("");
   v1::LeaseResponse bad;
   EXPECT_EQ(workers.lease(req, bad, [] { return false; }).error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  // A worker's name reaches the log, `demctl jobs` and the dashboard (issue 23): 10 kB, an ESC or a
+  // newline is refused, naming its size only.
+  for (const std::string& name : {std::string(10'000, 'w'), std::string("w\x1b[2J"), std::string("w1\nforged")}) {
+    req.set_worker(name);
+    const grpc::Status st = workers.lease(req, bad, [] { return false; });
+    EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+    EXPECT_EQ(st.error_message().rfind("worker = " + std::to_string(name.size()) + " bytes", 0), 0u) << st.error_message();
+    EXPECT_LT(st.error_message().size(), 160u);
+  }
 }
 
 TEST_F(StoreTest, ReaperRequeuesExpiredLeases) {

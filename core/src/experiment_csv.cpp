@@ -1,5 +1,6 @@
 #include "dem/experiment_csv.hpp"
 
+#include <algorithm>
 #include <array>
 #include <charconv>
 #include <cmath>
@@ -432,8 +433,24 @@ ExperimentCurve parse_experiment_csv(std::string_view text, const ExperimentCsvO
   return curve;
 }
 
+void ExperimentCurve::validate() const {
+  if (eps1.empty()) throw std::invalid_argument("no points: allowed at least one");
+  const std::size_t last = eps1.size() - 1;
+  const auto at = [](std::size_t k) { return "points[" + std::to_string(k) + "]"; };
+  if (!(eps1.front() >= 0.0 && eps1.front() < 0.01))
+    throw std::invalid_argument(at(0) + ".eps1 = " + detail::format_value(eps1.front()) +
+                                ", the first: allowed 0 <= eps1 < 0.01 (the test starts at the origin)");
+  if (!(eps1[last] > eps1.front()))
+    throw std::invalid_argument(at(last) + ".eps1 = " + detail::format_value(eps1[last]) +
+                                ", the last: allowed > " + detail::format_value(eps1.front()) + " of " + at(0) +
+                                " (eps1 must increase overall, compression positive)");
+  if (std::none_of(q.begin(), q.end(), [](double v) { return v > 0.0; }))
+    throw std::invalid_argument("q: <= 0 at every point: allowed a positive peak (a compression test)");
+}
+
 TriaxialCurve ExperimentCurve::to_triaxial(double sigma3) const {
   detail::require_positive("sigma3 [Pa]", sigma3);
+  validate();
   TriaxialCurve c;
   c.eps1 = eps1;
   c.eps_v = eps_v;

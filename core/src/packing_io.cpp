@@ -1,13 +1,104 @@
 #include "dem/packing_io.hpp"
 
 #include <Eigen/SVD>
+#include <algorithm>
+#include <array>
 #include <cmath>
 #include <fstream>
 #include <map>
 #include <sstream>
 #include <stdexcept>
+#include <vector>
 
 namespace dem {
+
+namespace {
+
+std::string shown(double v) {
+  std::ostringstream s;
+  s.precision(6);
+  s << v;
+  return s.str();
+}
+
+/// Union-find over sphere indices (the clumps' connected parts).
+struct Parts {
+  std::vector<std::size_t> parent;
+  explicit Parts(std::size_t n) : parent(n) {
+    for (std::size_t i = 0; i < n; ++i) parent[i] = i;
+  }
+  std::size_t root(std::size_t i) {
+    while (parent[i] != i) i = parent[i] = parent[parent[i]];
+    return i;
+  }
+  void join(std::size_t a, std::size_t b) { parent[root(a)] = root(b); }
+};
+
+// The physical checks of read_packing's contract, on a grid of cells of the largest diameter (each
+// sphere meets only the 27 cells around its own): O(N) for any size the server accepts.
+void check_placement(const Packing& pk, const std::string& path) {
+  const auto at = [&](const PackingSphere& s) { return "packing file " + path + " line " + std::to_string(s.line) + ": "; };
+  double rmax = 0.0;
+  for (const PackingSphere& s : pk.spheres) {
+    for (int a = 0; a < 3; ++a) {
+      const double out = std::max(pk.box_lo[a] - (s.center[a] - s.radius), (s.center[a] + s.radius) - pk.box_hi[a]);
+      if (out > kMaxPackingOverlap * s.radius)
+        throw std::runtime_error(at(s) + "sphere at (" + shown(s.center[0]) + ", " + shown(s.center[1]) + ", " +
+                                 shown(s.center[2]) + ") of radius " + shown(s.radius) + " reaches " + shown(out) +
+                                 " m outside the box [" + shown(pk.box_lo[a]) + ", " + shown(pk.box_hi[a]) + "] in " +
+                                 "xyz"[a] + ": allowed " + shown(100 * kMaxPackingOverlap) + " % of its radius");
+    }
+    rmax = std::max(rmax, s.radius);
+  }
+  // Cell indices as doubles: inside the box they are finite, and however large (an absurd box over
+  // a tiny radius) converting them cannot overflow; beyond 2^53 neighbours may share a cell.
+  const double cell = 2.0 * rmax;
+  const auto key = [&](const Vec3& c, int a) { return std::floor((c[a] - pk.box_lo[a]) / cell); };
+  std::map<std::array<double, 3>, std::vector<std::size_t>> grid;
+  for (std::size_t i = 0; i < pk.spheres.size(); ++i) {
+    const Vec3& c = pk.spheres[i].center;
+    grid[{key(c, 0), key(c, 1), key(c, 2)}].push_back(i);
+  }
+  Parts parts(pk.spheres.size());
+  for (std::size_t i = 0; i < pk.spheres.size(); ++i) {
+    const PackingSphere& s = pk.spheres[i];
+    const std::array<double, 3> k{key(s.center, 0), key(s.center, 1), key(s.center, 2)};
+    for (double dx = -1; dx <= 1; ++dx)
+      for (double dy = -1; dy <= 1; ++dy)
+        for (double dz = -1; dz <= 1; ++dz) {
+          const auto it = grid.find({k[0] + dx, k[1] + dy, k[2] + dz});
+          if (it == grid.end()) continue;
+          for (std::size_t j : it->second) {
+            if (j <= i) continue;
+            const PackingSphere& t = pk.spheres[j];
+            const double gap = (s.center - t.center).norm() - s.radius - t.radius;
+            const bool same_clump = s.clump >= 0 && s.clump == t.clump;
+            if (same_clump) {
+              if (gap <= 1e-9 * (s.radius + t.radius)) parts.join(i, j);
+            } else if (-gap > kMaxPackingOverlap * std::min(s.radius, t.radius)) {
+              throw std::runtime_error("packing file " + path + " lines " + std::to_string(s.line) + " and " +
+                                       std::to_string(t.line) + ": spheres of two elements " +
+                                       "overlap by " + shown(-gap) + " m, " +
+                                       shown(100 * -gap / std::min(s.radius, t.radius)) +
+                                       " % of the smaller radius: allowed " + shown(100 * kMaxPackingOverlap) + " %");
+            }
+          }
+        }
+  }
+  // Each clump one body: every sphere in the part of the clump's first sphere.
+  std::map<long, std::size_t> first;
+  for (std::size_t i = 0; i < pk.spheres.size(); ++i) {
+    const PackingSphere& s = pk.spheres[i];
+    if (s.clump < 0) continue;
+    const auto [it, added] = first.emplace(s.clump, i);
+    if (!added && parts.root(i) != parts.root(it->second))
+      throw std::runtime_error(at(s) + "sphere of clump " + std::to_string(s.clump) + " is apart from the clump's " +
+                               "sphere on line " + std::to_string(pk.spheres[it->second].line) +
+                               ": allowed clumps whose spheres touch or overlap as one body");
+  }
+}
+
+}  // namespace
 
 Packing read_packing(const std::string& path) {
   std::ifstream in(path);
@@ -57,9 +148,11 @@ Packing parse_packing(std::istream& in, const std::string& path) {
     if (!(sp.radius > 0.0) || !std::isfinite(sp.radius))
       throw std::runtime_error(where() + "radius = " + std::to_string(sp.radius) + ": allowed > 0 and finite");
     if (sp.clump < -1) throw std::runtime_error(where() + "clumpId = " + std::to_string(sp.clump) + ": allowed >= -1");
+    sp.line = lineno;
     pk.spheres.push_back(sp);
   }
   if (pk.spheres.empty()) throw std::runtime_error("packing file " + path + ": no spheres");
+  check_placement(pk, path);
   return pk;
 }
 

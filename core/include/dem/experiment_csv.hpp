@@ -69,8 +69,14 @@ struct ExperimentCurve {
   StressUnit stress_unit = StressUnit::kPa;
   VolumetricSign volumetric_sign = VolumetricSign::DilationPositive;
 
+  /// A compression test, as calibration needs one: the first eps1 in [0, 0.01) (the test starts at
+  /// the origin), the last above the first (eps1 increases overall; cycles may go back between), and
+  /// q > 0 at some point (a deviator that never rises carries no E0, no phi). Throws
+  /// std::invalid_argument naming the point (points[k]) and the rule.
+  void validate() const;
   /// The curve for analyse_triaxial at constant confining stress sigma3 [Pa] (> 0 and finite):
-  /// sigma1 = q + sigma3. Throws std::invalid_argument for a bad sigma3 or an invalid curve.
+  /// sigma1 = q + sigma3. Throws std::invalid_argument for a bad sigma3 or an invalid curve
+  /// (validate() and TriaxialCurve::validate()).
   TriaxialCurve to_triaxial(double sigma3) const;
 };
 

@@ -16,6 +16,7 @@ struct PackingSphere {
   Vec3 center = Vec3::Zero();  ///< [m]
   double radius = 0.0;         ///< [m]
   long clump = -1;             ///< -1: a free sphere
+  long line = 0;               ///< in the file (1-based), for messages
 };
 
 struct Packing {
@@ -25,7 +26,16 @@ struct Packing {
   std::vector<std::string> comments;
 };
 
-/// Reads a packing file. Throws std::runtime_error naming the file and line of any malformed input.
+/// How far a packing's spheres may reach into each other (spheres of different elements) or into the
+/// walls, as a fraction of the smaller radius. A packing at 100 kPa overlaps by ~1 % (../shared/bench:
+/// 0.7 % spheres, 1.1 % clumps; walls 0.8 %, 1.5 %); 10 % would be a stress of the order of E_c / 10.
+inline constexpr double kMaxPackingOverlap = 0.10;
+
+/// Reads a packing file. Throws std::runtime_error naming the file and line of any malformed input,
+/// and of any sphere that is not physically placed: one reaching outside the box (or larger than
+/// it) by more than kMaxPackingOverlap of its radius, two spheres of different elements overlapping
+/// by more than kMaxPackingOverlap of the smaller radius, a clump whose spheres do not form one
+/// connected body (each touching or overlapping another of the clump).
 Packing read_packing(const std::string& path);
 /// Reads a packing from a stream; `name` stands for the file in messages.
 Packing parse_packing(std::istream& in, const std::string& name);
