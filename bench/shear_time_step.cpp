@@ -1,7 +1,7 @@
 // Does the shear's curve depend on its time step? (issue 18: the shear's time step.) Prepares one
 // sample (REFD bounds, sample at the RD, isotropic compression to sigma3), then shears a copy of it at
 // each time step safety given, with the lateral servo's gains rescaled to the same response in time
-// (proportional 0.3 s / 0.3, integral 0.01 (s / 0.3)^2, as TriaxialParams' defaults are at 0.45).
+// (TriaxialParams::set_time_step_safety, as the defaults are at 0.45).
 // Prints per safety: steps, seconds, sigma3 held, peak q, q and eps_v at a few strains; then each
 // safety against the first: the largest |dq| before 5 % and over the second half of the shear (1 %
 // moving average) over the peak q, the mean q over that half, and eps_v at the end. Give a safety 1 % off the first
@@ -81,9 +81,7 @@ int main(int argc, char** argv) {
     dem::TriaxialParams p;
     p.sigma3 = sigma3;
     p.final_strain = final_strain;
-    p.time_step_safety = s;
-    p.servo_gain = std::min(1.0, 0.3 * s / 0.3);
-    p.servo_integral_gain = std::min(0.1, 0.01 * (s / 0.3) * (s / 0.3));
+    p.set_time_step_safety(s);
     const auto t1 = Clock::now();
     const dem::TriaxialResult r = dem::run_triaxial(sim, p);
     double q_peak = 0.0;

@@ -35,8 +35,16 @@ bool printable(const std::string& s) {
   return true;
 }
 
-void require_path_value(bool ok, std::size_t k, const char* field, double v, const char* range) {
-  if (!ok) throw invalid("bounds.path[" + std::to_string(k) + "]." + field + " = " + fmt(v) + ": allowed " + range);
+void require_finite(const std::string& field, double v) {
+  if (!std::isfinite(v)) throw invalid(field + " = " + fmt(v) + ": allowed a finite number");
+}
+
+void require_non_negative(const std::string& field, double v) {
+  if (!(std::isfinite(v) && v >= 0.0)) throw invalid(field + " = " + fmt(v) + ": allowed >= 0 and finite");
+}
+
+void require_porosity(const std::string& field, double v) {
+  if (!(std::isfinite(v) && v >= 0.0 && v < 1.0)) throw invalid(field + " = " + fmt(v) + ": allowed [0, 1)");
 }
 
 void require_at_most(const char* field, double v, double max, const std::string& range) {
@@ -52,33 +60,18 @@ void validate_bounds(const v1::PorosityBounds& b) {
                   std::to_string(kMaxBoundsPath));
   for (int i = 0; i < b.path_size(); ++i) {
     const v1::RefdPoint& p = b.path(i);
-    const auto k = static_cast<std::size_t>(i);
-    require_path_value(std::isfinite(p.friction_deg()) && p.friction_deg() >= 0.0 && p.friction_deg() < 90.0, k,
-                       "friction_deg", p.friction_deg(), "[0, 90)");
-    require_path_value(std::isfinite(p.porosity()) && p.porosity() >= 0.0 && p.porosity() < 1.0, k, "porosity",
-                       p.porosity(), "[0, 1)");
-    require_path_value(std::isfinite(p.coordination()) && p.coordination() >= 0.0, k, "coordination",
-                       p.coordination(), ">= 0 and finite");
-    require_path_value(std::isfinite(p.mean_stress_pa()) && p.mean_stress_pa() >= 0.0, k, "mean_stress_pa",
-                       p.mean_stress_pa(), ">= 0 and finite");
-    require_path_value(p.step() >= 0, k, "step", static_cast<double>(p.step()), ">= 0");
+    const std::string at = "bounds.path[" + std::to_string(i) + "].";
+    if (!(std::isfinite(p.friction_deg()) && p.friction_deg() >= 0.0 && p.friction_deg() < 90.0))
+      throw invalid(at + "friction_deg = " + fmt(p.friction_deg()) + ": allowed [0, 90)");
+    require_porosity(at + "porosity", p.porosity());
+    require_non_negative(at + "coordination", p.coordination());
+    require_non_negative(at + "mean_stress_pa", p.mean_stress_pa());
+    if (p.step() < 0) throw invalid(at + "step = " + fmt(static_cast<double>(p.step())) + ": allowed >= 0");
   }
   if (b.steps() < 0) throw invalid("bounds.steps = " + std::to_string(b.steps()) + ": allowed >= 0");
 }
 
 namespace {
-
-void require_finite(const std::string& field, double v) {
-  if (!std::isfinite(v)) throw invalid(field + " = " + fmt(v) + ": allowed a finite number");
-}
-
-void require_non_negative(const std::string& field, double v) {
-  if (!(std::isfinite(v) && v >= 0.0)) throw invalid(field + " = " + fmt(v) + ": allowed >= 0 and finite");
-}
-
-void require_porosity(const std::string& field, double v) {
-  if (!(std::isfinite(v) && v >= 0.0 && v < 1.0)) throw invalid(field + " = " + fmt(v) + ": allowed [0, 1)");
-}
 
 // Text a worker sends that listings, logs and terminals show: its size, never its bytes, in the message.
 void require_short_text(const char* field, const std::string& text) {

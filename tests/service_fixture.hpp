@@ -35,9 +35,12 @@ using namespace std::chrono_literals;
 inline const std::vector<std::string> kSmall = {"--model", "1R", "--ang", "0", "--elements", "100", "--ec", "10", "--phi", "30",
                                          "--growth-rate", "1e-3", "--final-strain", "0.5", "--inertial-number", "5e-3"};
 // Some 15 s of shear with ~140 samples, bounds given (queued at once): long enough to watch and cancel.
+// I = 6.7e-5: the steps (and so the wall time) I = 1e-4 took at the shear's earlier time step (safety
+// 0.3; TriaxialParams::kShearTimeStepSafety is 0.45), so that the tests that act while it runs keep
+// their margin.
 inline const std::vector<std::string> kLong = {"--model", "1R", "--ang", "0", "--elements", "1000", "--ec", "10", "--phi",
                                         "30", "--growth-rate", "1e-3", "--rd", "50", "--sigma3", "20", "--n-min", "0.42",
-                                        "--n-max", "0.47", "--final-strain", "5", "--inertial-number", "1e-4"};
+                                        "--n-max", "0.47", "--final-strain", "5", "--inertial-number", "6.7e-5"};
 
 inline std::vector<std::string> cat(std::vector<std::string> a, const std::vector<std::string>& b) {
   a.insert(a.end(), b.begin(), b.end());

@@ -156,6 +156,11 @@ TEST(Triaxial, TheShearStepsAtItsOwnTimeStepSafetyOrKeepsTheSimulations) {
   Simulation sim = compacted(19.0);
   const double own = sim.stable_time_step(TriaxialParams::kShearTimeStepSafety);
   EXPECT_DOUBLE_EQ(TriaxialParams{}.time_step_safety, 0.45);
+  // The servo gains go with it: those tuned at 0.3, rescaled (bit for bit the 0.45 and 0.0225 of before).
+  EXPECT_EQ(TriaxialParams{}.servo_gain, 0.45);
+  EXPECT_EQ(TriaxialParams{}.servo_integral_gain, 0.0225);
+  EXPECT_EQ(TriaxialParams::servo_gain_at(0.3), 0.3);
+  EXPECT_EQ(TriaxialParams::servo_integral_gain_at(0.3), 0.01);
   sim.set_time_step(0.5 * own);
   TriaxialParams p = params(2e-3);
   EXPECT_EQ(dem::run_triaxial(sim, p).time_step, own);
@@ -176,11 +181,7 @@ TEST(Triaxial, TheCurveDoesNotDependOnTheTimeStep) {
   const auto shear = [](double safety_over_old) {
     Simulation sim = compacted(0.0);
     TriaxialParams p = params(0.02);
-    if (safety_over_old > 0.0) {
-      p.time_step_safety = 0.3 * safety_over_old;
-      p.servo_gain = 0.3 * safety_over_old;
-      p.servo_integral_gain = 0.01 * safety_over_old * safety_over_old;
-    }
+    if (safety_over_old > 0.0) p.set_time_step_safety(0.3 * safety_over_old);
     return dem::run_triaxial(sim, p);
   };
   const TriaxialResult base = shear(1.0), near = shear(1.01), now = shear(0.0);

@@ -10,16 +10,11 @@
 #include <stdexcept>
 #include <vector>
 
+#include "validate.hpp"
+
 namespace dem {
 
 namespace {
-
-std::string shown(double v) {
-  std::ostringstream s;
-  s.precision(6);
-  s << v;
-  return s.str();
-}
 
 /// Union-find over sphere indices (the clumps' connected parts).
 struct Parts {
@@ -37,16 +32,17 @@ struct Parts {
 // The physical checks of read_packing's contract, on a grid of cells of the largest diameter (each
 // sphere meets only the 27 cells around its own): O(N) for any size the server accepts.
 void check_placement(const Packing& pk, const std::string& path) {
+  const auto num = [](double v) { return detail::format_value(v); };
   const auto at = [&](const PackingSphere& s) { return "packing file " + path + " line " + std::to_string(s.line) + ": "; };
   double rmax = 0.0;
   for (const PackingSphere& s : pk.spheres) {
     for (int a = 0; a < 3; ++a) {
       const double out = std::max(pk.box_lo[a] - (s.center[a] - s.radius), (s.center[a] + s.radius) - pk.box_hi[a]);
       if (out > kMaxPackingOverlap * s.radius)
-        throw std::runtime_error(at(s) + "sphere at (" + shown(s.center[0]) + ", " + shown(s.center[1]) + ", " +
-                                 shown(s.center[2]) + ") of radius " + shown(s.radius) + " reaches " + shown(out) +
-                                 " m outside the box [" + shown(pk.box_lo[a]) + ", " + shown(pk.box_hi[a]) + "] in " +
-                                 "xyz"[a] + ": allowed " + shown(100 * kMaxPackingOverlap) + " % of its radius");
+        throw std::runtime_error(at(s) + "sphere at (" + num(s.center[0]) + ", " + num(s.center[1]) + ", " +
+                                 num(s.center[2]) + ") of radius " + num(s.radius) + " reaches " + num(out) +
+                                 " m outside the box [" + num(pk.box_lo[a]) + ", " + num(pk.box_hi[a]) + "] in " +
+                                 "xyz"[a] + ": allowed " + num(100 * kMaxPackingOverlap) + " % of its radius");
     }
     rmax = std::max(rmax, s.radius);
   }
@@ -78,9 +74,9 @@ void check_placement(const Packing& pk, const std::string& path) {
             } else if (-gap > kMaxPackingOverlap * std::min(s.radius, t.radius)) {
               throw std::runtime_error("packing file " + path + " lines " + std::to_string(s.line) + " and " +
                                        std::to_string(t.line) + ": spheres of two elements " +
-                                       "overlap by " + shown(-gap) + " m, " +
-                                       shown(100 * -gap / std::min(s.radius, t.radius)) +
-                                       " % of the smaller radius: allowed " + shown(100 * kMaxPackingOverlap) + " %");
+                                       "overlap by " + num(-gap) + " m, " +
+                                       num(100 * -gap / std::min(s.radius, t.radius)) +
+                                       " % of the smaller radius: allowed " + num(100 * kMaxPackingOverlap) + " %");
             }
           }
         }
