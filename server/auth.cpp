@@ -197,10 +197,13 @@ const TokenEntry* Authorizer::find(const std::string* authorization) const {
   return found;
 }
 
-grpc::Status Authorizer::check_header(const std::string* authorization, const char* method, std::string* caller,
+grpc::Status Authorizer::check_header(const std::string* authorization, const char* method, Caller* caller,
                                       const std::string& peer) const {
-  if (caller) caller->clear();
-  if (open()) return grpc::Status::OK;
+  if (open()) {
+    if (caller) *caller = Caller{};
+    return grpc::Status::OK;
+  }
+  if (caller) *caller = Caller::owner_only({});  // refused: owns nothing
   const auto refuse = [&](grpc::StatusCode code, const std::string& why) {
     if (log_) log_(std::string(method) + " refused: " + why + (peer.empty() ? "" : " (peer " + peer + ")"));
     return grpc::Status(code, why);
@@ -218,7 +221,7 @@ grpc::Status Authorizer::check_header(const std::string* authorization, const ch
                                                           " (or admin); token '" + e->name + "' has " +
                                                           role_names(e->roles));
   }
-  if (caller) *caller = e->name;
+  if (caller) *caller = Caller{e->name, (roles & kRoleAdmin) != 0};
   return grpc::Status::OK;
 }
 
@@ -235,22 +238,14 @@ bool authorization_of(const grpc::ServerContext& context, std::string& value) {
 
 }  // namespace
 
-grpc::Status Authorizer::check(const grpc::ServerContext& context, const char* method, std::string* caller) const {
+grpc::Status Authorizer::check(const grpc::ServerContext& context, const char* method, Caller* caller) const {
   if (open()) {
-    if (caller) caller->clear();
+    if (caller) *caller = Caller{};
     return grpc::Status::OK;
   }
   std::string value;
   const bool has = authorization_of(context, value);
   return check_header(has ? &value : nullptr, method, caller, log_ ? context.peer() : std::string());
-}
-
-std::string Authorizer::caller(const grpc::ServerContext& context) const {
-  if (open()) return {};
-  std::string value;
-  if (!authorization_of(context, value)) return {};
-  const TokenEntry* e = find(&value);
-  return e == nullptr ? std::string() : e->name;
 }
 
 }  // namespace dem::server

@@ -10,10 +10,12 @@
 // error naming FILE:LINE (and never the token). A file writable by group or others is refused; one
 // readable by them is accepted with a warning (chmod 600 it).
 //
-// Roles: submit (SubmitJob, CancelJob; implies read, a submitter follows its jobs), read (GetJob,
-// ListJobs, WatchJob, GetResults, ListSweeps, GetSnapshots, ...), worker (every WorkerService method), admin (every
-// method, also any method not in the table). A method missing from the table needs admin, so a new
-// RPC is never open by accident.
+// Roles (method_roles() is the one table; the README's is checked against it by test_auth): submit
+// (SubmitJob, CancelJob, ImportExperiment, StartCampaign, CancelCampaign; implies read, a submitter
+// follows its jobs), read (GetJob, ListJobs, WatchJob, GetResults, ...), worker (every WorkerService
+// method), admin (every method, also any method not in the table). A method missing from the table
+// needs admin, so a new RPC is never open by accident. Owners (caller.hpp): a submit token cancels
+// only its own jobs and campaigns and adds jobs only to its own sweeps; admin acts on everything.
 //
 // Clients send `authorization: Bearer TOKEN` metadata on every call. Without a token file the
 // Authorizer is open: every call is allowed and the caller is "".
@@ -25,6 +27,8 @@
 #include <stdexcept>
 #include <string>
 #include <vector>
+
+#include "caller.hpp"
 
 namespace dem::server {
 
@@ -72,14 +76,12 @@ class Authorizer {
 
   /// OK when the call carries a known token whose roles allow `method` (a full method name);
   /// UNAUTHENTICATED without a token or with an unknown one, PERMISSION_DENIED for a wrong role.
-  /// `caller` (if given) gets the token's name ("" when open or refused).
-  grpc::Status check(const grpc::ServerContext& context, const char* method, std::string* caller = nullptr) const;
+  /// `caller` (if given) gets who calls: the token's name, and whether it acts on everything (admin;
+  /// always when open). Refused: a caller that owns nothing.
+  grpc::Status check(const grpc::ServerContext& context, const char* method, Caller* caller = nullptr) const;
   /// The same on a raw metadata value (the `authorization` header, nullptr when absent).
-  grpc::Status check_header(const std::string* authorization, const char* method, std::string* caller = nullptr,
+  grpc::Status check_header(const std::string* authorization, const char* method, Caller* caller = nullptr,
                             const std::string& peer = {}) const;
-
-  /// The name of the call's token ("" when open or the token is unknown).
-  std::string caller(const grpc::ServerContext& context) const;
 
  private:
   /// The entry whose token matches (compared against every token), or nullptr.
@@ -90,8 +92,11 @@ class Authorizer {
 
 /// Runs the check of `auth` (nullptr: open) for the handler of `method`.
 inline grpc::Status authorize(const Authorizer* auth, const grpc::ServerContext* context, const char* method,
-                              std::string* caller = nullptr) {
-  if (auth == nullptr || auth->open()) return grpc::Status::OK;
+                              Caller* caller = nullptr) {
+  if (auth == nullptr || auth->open()) {
+    if (caller) *caller = Caller{};
+    return grpc::Status::OK;
+  }
   if (context == nullptr) return {grpc::StatusCode::UNAUTHENTICATED, "no call context"};
   return auth->check(*context, method, caller);
 }

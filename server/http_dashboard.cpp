@@ -55,6 +55,7 @@ int http_status(RequestError::Code code) {
     case RequestError::Code::FailedPrecondition: return 409;
     case RequestError::Code::ResourceExhausted: return 429;
     case RequestError::Code::AlreadyExists: return 409;
+    case RequestError::Code::PermissionDenied: return 403;
   }
   return 500;
 }
@@ -180,17 +181,17 @@ void Dashboard::routes() {
     if (std::string(a.path) == "/index.html") http.Get("/", serve);
   }
 
-  // Every API route: the role of the RPC it stands for, then the handler's JSON; what the handler
-  // throws becomes the status it means.
-  const auto api = [this, &http](const std::string& pattern, const char* method,
-                                 std::function<std::string(const httplib::Request&)> handler,
-                                 const char* content_type = "application/json") {
-    http.Get(pattern, [this, method, content_type, handler = std::move(handler)](const httplib::Request& req,
-                                                                                 httplib::Response& res) {
+  // Every API route: the role of the RPC it stands for, then the handler's JSON (given who calls, for
+  // the owner rule); what the handler throws becomes the status it means.
+  using Handler = std::function<std::string(const httplib::Request&, const Caller&)>;
+  const auto route = [this](const char* method, const char* content_type, Handler handler) {
+    return [this, method, content_type, handler = std::move(handler)](const httplib::Request& req,
+                                                                      httplib::Response& res) {
+      Caller caller;
       if (auth_ != nullptr && !auth_->open()) {
         const bool has = req.has_header("Authorization");
         const std::string value = has ? req.get_header_value("Authorization") : std::string();
-        const grpc::Status st = auth_->check_header(has ? &value : nullptr, method, nullptr,
+        const grpc::Status st = auth_->check_header(has ? &value : nullptr, method, &caller,
                                                     "http " + req.remote_addr + ":" + std::to_string(req.remote_port));
         if (!st.ok()) {
           const bool unauthenticated = st.error_code() == grpc::StatusCode::UNAUTHENTICATED;
@@ -202,7 +203,7 @@ void Dashboard::routes() {
         }
       }
       try {
-        reply(res, 200, handler(req), content_type);
+        reply(res, 200, handler(req, caller), content_type);
       } catch (const HttpError& e) {
         reply(res, e.status, error_json(e.message));
       } catch (const RequestError& e) {
@@ -211,9 +212,34 @@ void Dashboard::routes() {
         log_("HTTP " + req.path + ": internal error: " + e.what());
         reply(res, 500, error_json(std::string("internal error: ") + e.what()));
       }
-    });
+    };
+  };
+  // Reads (GET): not owned, the caller does not matter.
+  const auto api = [&route, &http](const std::string& pattern, const char* method,
+                                   std::function<std::string(const httplib::Request&)> handler,
+                                   const char* content_type = "application/json") {
+    http.Get(pattern, route(method, content_type, [handler = std::move(handler)](const httplib::Request& req,
+                                                                                   const Caller&) {
+               return handler(req);
+             }));
+  };
+  // Actions (POST, no body): the owner rule applies.
+  const auto action = [&route, &http](const std::string& pattern, const char* method, Handler handler) {
+    http.Post(pattern, route(method, "application/json", std::move(handler)));
   };
 
+  action(R"(/api/jobs/([^/]+)/cancel)", "/dem.v1.JobService/CancelJob",
+         [this](const httplib::Request& req, const Caller& by) {
+           v1::Job job = store_.cancel(path_id(req, "job id"), by);
+           job.mutable_spec()->clear_packing();
+           return to_json(job);
+         });
+  action(R"(/api/campaigns/([^/]+)/cancel)", "/dem.v1.JobService/CancelCampaign",
+         [this](const httplib::Request& req, const Caller& by) {
+           const std::int64_t id = path_id(req, "campaign id");
+           store_.cancel_campaign(id, by);
+           return to_json(campaign_view(store_, id));
+         });
   api("/api/jobs", "/dem.v1.JobService/ListJobs",
       [this](const httplib::Request& req) { return to_json(list_jobs_view(store_, list_request(req))); });
   api(R"(/api/jobs/([^/]+))", "/dem.v1.JobService/GetJob", [this](const httplib::Request& req) {

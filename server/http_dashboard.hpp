@@ -1,11 +1,12 @@
 #pragma once
 // The web dashboard of dem-server (dem-server --http HOST:PORT): a static page (embedded at build
-// time, dashboard/), a read-only JSON API under /api/ and /metrics, on cpp-httplib.
+// time, dashboard/), a JSON API under /api/ (GET reads; POST /api/jobs/ID/cancel and
+// /api/campaigns/ID/cancel, under the owner rule of caller.hpp) and /metrics, on cpp-httplib.
 //
 // JSON: the proto messages in protobuf's JSON mapping (the wire contract's: lowerCamelCase names,
 // enums by name, int64 as strings), every scalar field present (unset messages left out). Errors: {"error": "..."} with 400 (a bad
 // parameter, named with its value and allowed range), 401 (no or unknown token), 403 (a token
-// without the role), 404 (unknown), 409 (not possible in the current state), 503 (shutting down).
+// without the role, or acting on what another token owns), 404 (unknown), 409 (not possible in the current state), 503 (shutting down).
 //
 // Auth: `Authorization: Bearer TOKEN`, checked by the Authorizer against the role of the RPC each
 // endpoint stands for (http_dashboard.cpp's route table), so auth.cpp's table stays the one source.

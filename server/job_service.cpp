@@ -21,7 +21,7 @@ bool same(const google::protobuf::Message& a, const google::protobuf::Message& b
 
 grpc::Status JobService::SubmitJob(grpc::ServerContext* context, const v1::SubmitJobRequest* request,
                                    v1::SubmitJobResponse* response) {
-  std::string caller;
+  Caller caller;
   if (grpc::Status denied = authorize(auth_, context, "/dem.v1.JobService/SubmitJob", &caller); !denied.ok()) return denied;
   return guarded("SubmitJob", [&] {
     *response->mutable_job() = store_.submit(request->spec(), request->sweep(), caller);
@@ -47,9 +47,11 @@ grpc::Status JobService::ListJobs(grpc::ServerContext* context, const v1::ListJo
 }
 
 grpc::Status JobService::CancelJob(grpc::ServerContext* context, const v1::CancelJobRequest* request, v1::Job* response) {
-  if (grpc::Status denied = authorize(auth_, context, "/dem.v1.JobService/CancelJob"); !denied.ok()) return denied;
+  Caller caller;
+  if (grpc::Status denied = authorize(auth_, context, "/dem.v1.JobService/CancelJob", &caller); !denied.ok())
+    return denied;
   return guarded("CancelJob", [&] {
-    *response = store_.cancel(request->id());
+    *response = store_.cancel(request->id(), caller);
     return grpc::Status::OK;
   });
 }
@@ -165,11 +167,11 @@ grpc::Status JobService::ListSweeps(grpc::ServerContext* context, const v1::List
 
 grpc::Status JobService::ImportExperiment(grpc::ServerContext* context, const v1::ImportExperimentRequest* request,
                                           v1::Experiment* response) {
-  std::string caller;
+  Caller caller;
   if (grpc::Status denied = authorize(auth_, context, "/dem.v1.JobService/ImportExperiment", &caller); !denied.ok())
     return denied;
   return guarded("ImportExperiment", [&] {
-    *response = store_.import_experiment(prepare_experiment(request->experiment()), caller);
+    *response = store_.import_experiment(prepare_experiment(request->experiment()), caller.name);
     return grpc::Status::OK;
   });
 }
@@ -194,13 +196,13 @@ grpc::Status JobService::ListExperiments(grpc::ServerContext* context, const v1:
 
 grpc::Status JobService::StartCampaign(grpc::ServerContext* context, const v1::StartCampaignRequest* request,
                                        v1::Campaign* response) {
-  std::string caller;
+  Caller caller;
   if (grpc::Status denied = authorize(auth_, context, "/dem.v1.JobService/StartCampaign", &caller); !denied.ok())
     return denied;
   return guarded("StartCampaign", [&] {
     const v1::Experiment experiment = store_.experiment(request->spec().experiment());
     const v1::CampaignSpec spec = complete_campaign_spec(request->spec(), experiment, store_.limits());
-    const CampaignRecord record = store_.create_campaign(spec, caller);
+    const CampaignRecord record = store_.create_campaign(spec, caller.name);
     *response = campaign_state(record, experiment).view;
     if (campaigns_) campaigns_->wake();
     return grpc::Status::OK;
@@ -227,9 +229,11 @@ grpc::Status JobService::ListCampaigns(grpc::ServerContext* context, const v1::L
 
 grpc::Status JobService::CancelCampaign(grpc::ServerContext* context, const v1::CancelCampaignRequest* request,
                                         v1::Campaign* response) {
-  if (grpc::Status denied = authorize(auth_, context, "/dem.v1.JobService/CancelCampaign"); !denied.ok()) return denied;
+  Caller caller;
+  if (grpc::Status denied = authorize(auth_, context, "/dem.v1.JobService/CancelCampaign", &caller); !denied.ok())
+    return denied;
   return guarded("CancelCampaign", [&] {
-    const CampaignRecord record = store_.cancel_campaign(request->id());
+    const CampaignRecord record = store_.cancel_campaign(request->id(), caller);
     *response = campaign_state(record, store_.experiment(record.spec.experiment())).view;
     return grpc::Status::OK;
   });

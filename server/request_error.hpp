@@ -10,7 +10,7 @@ namespace dem::server {
 /// A request the server refuses; `code` says which gRPC status it means.
 class RequestError : public std::runtime_error {
  public:
-  enum class Code { InvalidArgument, NotFound, FailedPrecondition, ResourceExhausted, AlreadyExists };
+  enum class Code { InvalidArgument, NotFound, FailedPrecondition, ResourceExhausted, AlreadyExists, PermissionDenied };
   RequestError(Code code, const std::string& what) : std::runtime_error(what), code_(code) {}
   Code code() const { return code_; }
 

@@ -21,6 +21,7 @@ grpc::Status guarded(const char* method, Body&& body) {
       case RequestError::Code::FailedPrecondition: return {grpc::StatusCode::FAILED_PRECONDITION, e.what()};
       case RequestError::Code::ResourceExhausted: return {grpc::StatusCode::RESOURCE_EXHAUSTED, e.what()};
       case RequestError::Code::AlreadyExists: return {grpc::StatusCode::ALREADY_EXISTS, e.what()};
+      case RequestError::Code::PermissionDenied: return {grpc::StatusCode::PERMISSION_DENIED, e.what()};
     }
     return {grpc::StatusCode::UNKNOWN, e.what()};
   } catch (const std::exception& e) {

@@ -758,6 +758,39 @@ struct Store::Impl {
     if (!q.step()) throw StoreError("sample " + std::to_string(seq) + " of job " + std::to_string(id) + " missing");
     return parse<v1::Sample>(q.col_blob(0), "sample", id).step();
   }
+  /// The owner rule of Store::cancel: `by` owns the job, and (unless admin) no job of another owner
+  /// waits on it.
+  void require_job_owner(std::int64_t id, const Caller& by) {
+    if (by.acts_on_all) return;
+    const std::string job = "job " + std::to_string(id);
+    {
+      Query q(db, "SELECT owner FROM jobs WHERE id = ?1");
+      q.i64(1, id);
+      if (!q.step()) throw not_found(id);
+      require_owner(by, q.col_text(0), job);
+    }
+    Query q(db, "SELECT count(*) FROM jobs WHERE depends_on = ?1 AND owner != ?2 AND state = ?3");
+    q.i64(1, id).text(2, by.name).i64(3, v1::JOB_STATE_WAITING);
+    const std::int64_t others = q.step() ? q.col_i64(0) : 0;
+    if (others > 0)
+      throw RequestError(Code::PermissionDenied, job + " is shared: " + std::to_string(others) +
+                                                     " waiting job(s) of other tokens depend on it, so token '" +
+                                                     by.name + "' may not cancel it (an admin token may)");
+  }
+  /// The owner rule of Store::submit for a sweep: its first job's owner, or for the sweep of an existing
+  /// campaign ("campaign-ID") the campaign's owner.
+  void require_sweep_owner(const std::string& sweep, const Caller& by) {
+    if (by.acts_on_all) return;
+    const std::string what = "sweep \"" + sweep + "\"";
+    {
+      Query q(db, "SELECT owner FROM campaigns WHERE 'campaign-' || id = ?1");
+      q.text(1, sweep);
+      if (q.step()) return require_owner(by, q.col_text(0), what);
+    }
+    Query q(db, "SELECT owner FROM jobs WHERE sweep = ?1 ORDER BY id LIMIT 1");
+    q.text(1, sweep);
+    if (q.step()) require_owner(by, q.col_text(0), what);
+  }
   LeaseRow lease_row(std::int64_t id) {
     Query q(db,
             "SELECT state, kind, coalesce(lease_id, ''), cancel_requested, "
@@ -805,15 +838,15 @@ std::int64_t Store::lease_timeout_ms() const { return impl_->options.lease_timeo
 std::int64_t Store::max_checkpoint_bytes() const { return impl_->options.max_checkpoint_bytes; }
 const SubmissionLimits& Store::limits() const { return impl_->options.limits; }
 
-v1::Job Store::submit(const v1::JobSpec& spec, const std::string& sweep, const std::string& owner,
-                      std::int64_t now) {
+v1::Job Store::submit(const v1::JobSpec& spec, const std::string& sweep, const Caller& by, std::int64_t now) {
   validate_submission(spec, sweep, impl_->options.limits);
   Impl::Effects fx;
   v1::Job job;
   {
     std::lock_guard lock(impl_->mu);
     Transaction txn(impl_->db);
-    job = impl_->load(impl_->submit_in(spec, sweep, owner, now, fx));
+    if (!sweep.empty()) impl_->require_sweep_owner(sweep, by);
+    job = impl_->load(impl_->submit_in(spec, sweep, by.name, now, fx));
     txn.commit();
   }
   impl_->deliver(fx);
@@ -900,13 +933,14 @@ JobPage Store::list_jobs(const JobFilter& filter, int page_size, const std::stri
   return page;
 }
 
-v1::Job Store::cancel(std::int64_t id, std::int64_t now) {
+v1::Job Store::cancel(std::int64_t id, const Caller& by, std::int64_t now) {
   Impl::Effects fx;
   v1::Job job;
   {
     std::lock_guard lock(impl_->mu);
     Transaction txn(impl_->db);
     const Impl::LeaseRow row = impl_->lease_row(id);
+    impl_->require_job_owner(id, by);
     switch (row.state) {
       case v1::JOB_STATE_WAITING:
       case v1::JOB_STATE_QUEUED:
@@ -1594,7 +1628,7 @@ bool Store::finish_campaign(std::int64_t id, v1::CampaignState state, const std:
   return true;
 }
 
-CampaignRecord Store::cancel_campaign(std::int64_t id, std::int64_t now) {
+CampaignRecord Store::cancel_campaign(std::int64_t id, const Caller& by, std::int64_t now) {
   Impl::Effects fx;
   CampaignRecord r;
   {
@@ -1602,6 +1636,7 @@ CampaignRecord Store::cancel_campaign(std::int64_t id, std::int64_t now) {
     Transaction txn(impl_->db);
     auto found = CampaignRows::find(*impl_, id);
     if (!found) throw RequestError(Code::NotFound, "campaign " + std::to_string(id) + " not found");
+    require_owner(by, found->owner, "campaign " + std::to_string(id));
     if (found->state != v1::CAMPAIGN_STATE_RUNNING)
       throw RequestError(Code::FailedPrecondition, "campaign " + std::to_string(id) + " has already ended");
     Query u(impl_->db, "UPDATE campaigns SET state = ?2, message = ?3, end_time_ms = ?4 WHERE id = ?1");

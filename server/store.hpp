@@ -12,6 +12,7 @@
 #include <string>
 #include <vector>
 
+#include "caller.hpp"
 #include "dem/v1/dem.pb.h"
 #include "request_error.hpp"
 #include "submission.hpp"
@@ -120,14 +121,17 @@ class Store {
 
   // --- JobService -------------------------------------------------------------------------------
   /// Validates, checks the limits (sweep size, unfinished jobs of `owner`: ResourceExhausted),
-  /// resolves porosity bounds (cache, a running bounds job, or a new one) and stores. `owner` is the
-  /// submitting token's name (empty without authentication).
-  v1::Job submit(const v1::JobSpec& spec, const std::string& sweep = {}, const std::string& owner = {},
+  /// resolves porosity bounds (cache, a running bounds job, or a new one) and stores. The job's owner
+  /// is `by`'s name (empty without authentication); a sweep that has jobs belongs to the owner of its
+  /// first (a campaign's to the campaign's), and only it or an admin adds to it (PermissionDenied).
+  v1::Job submit(const v1::JobSpec& spec, const std::string& sweep = {}, const Caller& by = {},
                  std::int64_t now_ms = unix_ms());
   v1::Job get_job(std::int64_t id);  ///< NotFound
   JobPage list_jobs(const JobFilter& filter, int page_size = 0, const std::string& page_token = {});
   /// WAITING/QUEUED: cancelled now; RUNNING: cancel_requested; terminal: FailedPrecondition.
-  v1::Job cancel(std::int64_t id, std::int64_t now_ms = unix_ms());
+  /// PermissionDenied unless `by` may act on the job's owner, and, for a caller that is not admin,
+  /// when jobs of other owners wait on it (a shared porosity-bounds or sample job).
+  v1::Job cancel(std::int64_t id, const Caller& by = {}, std::int64_t now_ms = unix_ms());
   /// Samples with seq > after_seq in order, at most `limit` (<= 0: all). Does not check the job.
   std::vector<v1::Sample> samples_after(std::int64_t id, std::int64_t after_seq, int limit = 0);
   JobResults results(std::int64_t id);  ///< NotFound
@@ -160,8 +164,8 @@ class Store {
   bool finish_campaign(std::int64_t id, v1::CampaignState state, const std::string& message,
                        std::int64_t now_ms = unix_ms());
   /// RUNNING -> CANCELLED, its unfinished jobs cancelled (running ones: cancel requested).
-  /// FailedPrecondition once ended.
-  CampaignRecord cancel_campaign(std::int64_t id, std::int64_t now_ms = unix_ms());
+  /// FailedPrecondition once ended; PermissionDenied unless `by` may act on the campaign's owner.
+  CampaignRecord cancel_campaign(std::int64_t id, const Caller& by = {}, std::int64_t now_ms = unix_ms());
 
   // --- WorkerService ----------------------------------------------------------------------------
   /// The oldest QUEUED job, now RUNNING under a fresh lease; nullopt when none is queued.

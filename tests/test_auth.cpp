@@ -17,6 +17,7 @@
 #include <iostream>
 #include <map>
 #include <set>
+#include <sstream>
 #include <string>
 #include <thread>
 #include <vector>
@@ -41,6 +42,7 @@ const std::string kReadToken = "read-0123456789abcdef0123456789abcdef01";
 const std::string kWorkerToken = "worker-0123456789abcdef0123456789abcdef";
 const std::string kAdminToken = "admin-0123456789abcdef0123456789abcdef0";
 const std::string kInvalidToken = "nobody-0123456789abcdef0123456789abcdef";
+const std::string kOtherSubmitToken = "bob-0123456789abcdef0123456789abcdef0123";
 
 std::string token_file_text() {
   return "# test tokens\n"
@@ -49,7 +51,8 @@ std::string token_file_text() {
          "   # an indented comment\n"
          "viewer\tread\t" + kReadToken + "\n"
          "w1 worker " + kWorkerToken + "\n"
-         "root admin " + kAdminToken + "\n";
+         "root admin " + kAdminToken + "\n"
+         "bob submit " + kOtherSubmitToken + "\n";
 }
 
 /// The error of parsing `text`, or "" when it parses.
@@ -82,7 +85,7 @@ std::string path_of(const google::protobuf::MethodDescriptor* m) {
 
 TEST(TokenFile, GoodFileParses) {
   const auto tokens = parse_tokens(token_file_text(), "tokens.txt");
-  ASSERT_EQ(tokens.size(), 4u);
+  ASSERT_EQ(tokens.size(), 5u);
   EXPECT_EQ(tokens[0].name, "alice");
   EXPECT_EQ(tokens[0].roles, dem::server::kRoleSubmit);
   EXPECT_EQ(tokens[0].token, kSubmitToken);
@@ -90,6 +93,7 @@ TEST(TokenFile, GoodFileParses) {
   EXPECT_EQ(tokens[1].roles, dem::server::kRoleRead);
   EXPECT_EQ(tokens[2].roles, dem::server::kRoleWorker);
   EXPECT_EQ(tokens[3].roles, dem::server::kRoleAdmin);
+  EXPECT_EQ(tokens[4].name, "bob");
   const auto multi = parse_tokens("ci submit,read,worker " + kAdminToken + "\r\n", "t");
   ASSERT_EQ(multi.size(), 1u);
   EXPECT_EQ(multi[0].roles, dem::server::kRoleSubmit | dem::server::kRoleRead | dem::server::kRoleWorker);
@@ -144,11 +148,11 @@ TEST(TokenFile, PermissionsAreChecked) {
   const auto warn = [&](const std::string& w) { warnings.push_back(w); };
 
   ::chmod(file.c_str(), 0600);
-  EXPECT_EQ(dem::server::load_token_file(file, warn).size(), 4u);
+  EXPECT_EQ(dem::server::load_token_file(file, warn).size(), 5u);
   EXPECT_TRUE(warnings.empty());
 
   ::chmod(file.c_str(), 0644);
-  EXPECT_EQ(dem::server::load_token_file(file, warn).size(), 4u);
+  EXPECT_EQ(dem::server::load_token_file(file, warn).size(), 5u);
   ASSERT_EQ(warnings.size(), 1u);
   EXPECT_NE(warnings[0].find("readable by group or others"), std::string::npos) << warnings[0];
 
@@ -205,13 +209,50 @@ TEST(Authorization, HeaderChecksInProcess) {
   EXPECT_EQ(code(&admin, "/dem.v1.WorkerService/NewMethod"), grpc::StatusCode::OK);
   const std::string lower = "bearer " + kWorkerToken;
   EXPECT_EQ(code(&lower, "/dem.v1.WorkerService/Lease"), grpc::StatusCode::OK);
-  std::string caller;
+  // Who calls, for the owner rule: the token's name; only admin acts on what others own.
+  dem::server::Caller caller;
   EXPECT_TRUE(auth.check_header(&worker, "/dem.v1.WorkerService/Lease", &caller).ok());
-  EXPECT_EQ(caller, "w1");
-  // Open (no tokens): everything allowed, no caller.
+  EXPECT_EQ(caller.name, "w1");
+  EXPECT_FALSE(caller.acts_on_all);
+  EXPECT_TRUE(auth.check_header(&submit, "/dem.v1.JobService/CancelJob", &caller).ok());
+  EXPECT_EQ(caller.name, "alice");
+  EXPECT_TRUE(caller.may_act_on("alice"));
+  EXPECT_FALSE(caller.may_act_on("bob"));
+  EXPECT_FALSE(caller.may_act_on(""));
+  EXPECT_TRUE(auth.check_header(&admin, "/dem.v1.JobService/CancelJob", &caller).ok());
+  EXPECT_EQ(caller.name, "root");
+  EXPECT_TRUE(caller.may_act_on("alice"));
+  // Refused: a caller that owns nothing.
+  EXPECT_FALSE(auth.check_header(&worker, "/dem.v1.JobService/CancelJob", &caller).ok());
+  EXPECT_FALSE(caller.acts_on_all);
+  EXPECT_FALSE(caller.may_act_on("alice"));
+  // Open (no tokens): everything allowed, no name, acts on everything.
   const Authorizer open;
   EXPECT_TRUE(open.check_header(nullptr, "/dem.v1.JobService/SubmitJob", &caller).ok());
-  EXPECT_EQ(caller, "");
+  EXPECT_EQ(caller.name, "");
+  EXPECT_TRUE(caller.may_act_on("alice"));
+}
+
+// The README's role table (section "Tokens and roles") lists, for each role, exactly the methods
+// method_roles() gives it: the code's table is the one source, the README is checked against it.
+TEST(Authorization, TheReadmeRoleTableIsTheCodes) {
+  const std::string readme = read_text(fs::path(DEM_SOURCE_DIR) / "README.md");
+  std::map<std::string, std::set<std::string>> in_readme, in_code;
+  for (const auto& [method, role] : dem::server::method_roles())
+    in_code[dem::server::role_names(role)].insert(method.substr(method.rfind('/') + 1));
+  for (const std::string role : {"read", "submit", "worker"}) {
+    const std::string head = "| `" + role + "` | ";
+    const std::size_t at = readme.find(head);
+    ASSERT_NE(at, std::string::npos) << "README.md has no role table row for " << role;
+    const std::size_t end = readme.find(" |", at + head.size());
+    std::string cell = readme.substr(at + head.size(), end - at - head.size());
+    for (char& c : cell)
+      if (c == ',') c = ' ';
+    std::istringstream words(cell);
+    for (std::string w; words >> w;) in_readme[role].insert(w);
+    EXPECT_EQ(in_readme[role], in_code[role]) << "README.md's row for " << role << ": " << cell;
+  }
+  EXPECT_EQ(in_code.size(), 3u) << "a role the README's table does not have";
 }
 
 // --- real processes ------------------------------------------------------------------------------
@@ -489,6 +530,64 @@ TEST_F(AuthProcessTest, SubmissionLimitsCountPerTokenName) {
   r = submit(kAdminToken, "151");
   EXPECT_EQ(r.code, 2) << r.err;  // INVALID_ARGUMENT: over --max-elements
   EXPECT_NE(r.err.find("150"), std::string::npos) << r.err;
+}
+
+// Owners over gRPC (issue 23), through demctl as a user runs it: bob (submit) may neither cancel
+// alice's job nor add to her sweep; alice may; the admin token may do both; read sees everyone's jobs.
+TEST_F(AuthProcessTest, ASubmitTokenActsOnlyOnWhatItOwns) {
+  ASSERT_TRUE(start_server({"--tokens", tokens_.string()})) << server_.err();
+  const auto demctl = [&](const std::string& token, const std::vector<std::string>& args) {
+    std::vector<std::string> argv = {DEMCTL_PATH};
+    argv.insert(argv.end(), args.begin(), args.end());
+    argv.push_back("--server=" + address_);
+    return run(argv, {"DEMCTL_TOKEN=" + token});
+  };
+  const auto bounds = [](const std::string& elements, const std::string& sweep) {
+    std::vector<std::string> a = {"submit", "porosity-bounds", "--model", "1R", "--elements", elements};
+    if (!sweep.empty()) a.insert(a.end(), {"--sweep", sweep});
+    return a;
+  };
+  Result r = demctl(kSubmitToken, bounds("100", "alices"));  // job 1: alice's, in her sweep
+  ASSERT_EQ(r.code, 0) << r.err;
+  r = demctl(kOtherSubmitToken, bounds("101", ""));  // job 2: bob's
+  ASSERT_EQ(r.code, 0) << r.err;
+
+  r = demctl(kOtherSubmitToken, {"cancel", "1"});
+  EXPECT_EQ(r.code, 1) << r.err;
+  EXPECT_NE(r.err.find("job 1 belongs to token 'alice': token 'bob' may act only on what it owns"), std::string::npos)
+      << r.err;
+  r = demctl(kOtherSubmitToken, bounds("102", "alices"));
+  EXPECT_EQ(r.code, 1) << r.err;
+  EXPECT_NE(r.err.find("sweep \"alices\" belongs to token 'alice'"), std::string::npos) << r.err;
+
+  // Read sees both, and nothing the refusals touched changed.
+  auto stub = dem::v1::JobService::NewStub(grpc::CreateChannel(address_, grpc::InsecureChannelCredentials()));
+  const auto jobs = [&] {
+    grpc::ClientContext ctx;
+    ctx.set_deadline(std::chrono::system_clock::now() + 20s);
+    ctx.AddMetadata("authorization", "Bearer " + kReadToken);
+    dem::v1::ListJobsRequest req;
+    dem::v1::ListJobsResponse resp;
+    EXPECT_TRUE(stub->ListJobs(&ctx, req, &resp).ok());
+    std::map<std::string, std::string> out;  // "id" -> "owner state"
+    for (const auto& j : resp.jobs())
+      out[std::to_string(j.id())] = j.owner() + " " + dem::v1::JobState_Name(j.state());
+    return out;
+  };
+  EXPECT_EQ(jobs(), (std::map<std::string, std::string>{{"1", "alice JOB_STATE_QUEUED"}, {"2", "bob JOB_STATE_QUEUED"}}));
+
+  r = demctl(kSubmitToken, bounds("103", "alices"));  // job 3: her own sweep
+  EXPECT_EQ(r.code, 0) << r.err;
+  r = demctl(kAdminToken, bounds("104", "alices"));  // job 4: admin adds anywhere
+  EXPECT_EQ(r.code, 0) << r.err;
+  r = demctl(kAdminToken, {"cancel", "2"});  // and cancels anyone's
+  EXPECT_EQ(r.code, 0) << r.err;
+  r = demctl(kSubmitToken, {"cancel", "1"});
+  EXPECT_EQ(r.code, 0) << r.err;
+  EXPECT_EQ(jobs(), (std::map<std::string, std::string>{{"1", "alice JOB_STATE_CANCELLED"},
+                                                        {"2", "bob JOB_STATE_CANCELLED"},
+                                                        {"3", "alice JOB_STATE_QUEUED"},
+                                                        {"4", "root JOB_STATE_QUEUED"}}));
 }
 
 TEST_F(AuthProcessTest, MessagesOverMaxMessageBytesAreRefused) {

@@ -13,6 +13,7 @@
 
 #include "campaign.hpp"
 #include "convert.hpp"
+#include "request_error_support.hpp"
 #include "store.hpp"
 #include "temp_dir.hpp"
 
@@ -23,6 +24,8 @@ namespace fs = std::filesystem;
 using namespace std::chrono_literals;
 
 using test_support::TempDir;
+using test::request_error_code;
+using test::request_error_message;
 
 /// phi_c rises with ang, nu0 falls with alpha, E0 ~ E_c, phi_peak rises with phi_mu (Table 1 signs).
 MacroParameters analytic(const calibration::Parameters& p) {
@@ -156,8 +159,19 @@ TEST_F(CampaignStoreTest, RoundsAreAtomicAStaleRoundIsRefusedAndEverythingSurviv
   EXPECT_EQ(wire::from_proto(now.candidates[1].params()).angularity, 0.5);
   EXPECT_EQ(store->running_campaigns(), std::vector<std::int64_t>{r.id});
 
-  // Cancel: the campaign ends and its unfinished jobs are cancelled; a second cancel is refused.
-  const CampaignRecord cancelled = store->cancel_campaign(r.id);
+  // Owners: bob (submit) may neither cancel alice's campaign nor add jobs to its sweep; nothing changes.
+  const Caller bob = Caller::owner_only("bob");
+  EXPECT_EQ(request_error_message([&] { store->cancel_campaign(r.id, bob); }),
+            "campaign " + std::to_string(r.id) +
+                " belongs to token 'alice': token 'bob' may act only on what it owns (an admin token acts on everything)");
+  EXPECT_EQ(request_error_code([&] { store->submit(round[0].spec, "campaign-" + std::to_string(r.id), bob); }),
+            RequestError::Code::PermissionDenied);
+  EXPECT_EQ(store->job_count(), jobs_before);
+  EXPECT_EQ(store->campaign(r.id).state, v1::CAMPAIGN_STATE_RUNNING);
+
+  // Cancel (alice herself): the campaign ends and its unfinished jobs are cancelled; a second cancel
+  // is refused.
+  const CampaignRecord cancelled = store->cancel_campaign(r.id, Caller::owner_only("alice"));
   EXPECT_EQ(cancelled.state, v1::CAMPAIGN_STATE_CANCELLED);
   for (const auto& c : cancelled.candidates) EXPECT_EQ(c.job_state(), v1::JOB_STATE_CANCELLED);
   EXPECT_THROW(store->cancel_campaign(r.id), RequestError);

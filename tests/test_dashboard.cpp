@@ -196,6 +196,8 @@ TEST(HttpAddress, OpenServersStayOnLoopback) {
 const std::string kReadToken = "read-0123456789abcdef0123456789abcdef01";
 const std::string kWorkerToken = "worker-0123456789abcdef0123456789abcdef";
 const std::string kSubmitToken = "submit-0123456789abcdef0123456789abcdef";
+const std::string kOtherSubmitToken = "bob-0123456789abcdef0123456789abcdef0123";
+const std::string kAdminToken = "admin-0123456789abcdef0123456789abcdef0";
 
 bool is_ended(const std::string& state) { return state == "succeeded" || state == "failed" || state == "cancelled"; }
 
@@ -233,6 +235,14 @@ class DashboardTest : public ServiceTest {
     if (!token.empty()) headers.emplace("Authorization", "Bearer " + token);
     auto res = client()->Get(path.c_str(), headers);
     if (!res) throw std::runtime_error("GET " + path + ": " + httplib::to_string(res.error()));
+    return {res->status, res->body};
+  }
+  /// POST `path` without a body (the API's actions): status and body; throws when no answer came.
+  std::pair<int, std::string> post(const std::string& path, const std::string& token = {}) {
+    httplib::Headers headers;
+    if (!token.empty()) headers.emplace("Authorization", "Bearer " + token);
+    auto res = client()->Post(path.c_str(), headers, "", "application/json");
+    if (!res) throw std::runtime_error("POST " + path + ": " + httplib::to_string(res.error()));
     return {res->status, res->body};
   }
   /// GET that must answer 200 with JSON.
@@ -282,7 +292,7 @@ class DashboardTest : public ServiceTest {
   fs::path write_tokens() {
     const fs::path p = root_ / "tokens";
     std::ofstream(p) << "viewer read " << kReadToken << "\nw1 worker " << kWorkerToken << "\nalice submit "
-                     << kSubmitToken << "\n";
+                     << kSubmitToken << "\nbob submit " << kOtherSubmitToken << "\nroot admin " << kAdminToken << "\n";
     ::chmod(p.c_str(), 0600);
     return p;
   }
@@ -341,6 +351,50 @@ TEST_F(DashboardTest, TokensAndRolesOfTheApiTheStaticPageIsOpen) {
   const std::string err = server_.err();
   for (const std::string& t : {kReadToken, kWorkerToken, kSubmitToken}) EXPECT_EQ(err.find(t), std::string::npos);
   EXPECT_NE(err.find("ListJobs refused"), std::string::npos) << err;
+}
+
+// The API's cancel actions (issue 23): the role of CancelJob / CancelCampaign, then the owner rule:
+// alice cancels her job, bob (submit) may not, the admin token cancels anyone's; errors are JSON.
+TEST_F(DashboardTest, CancelThroughTheApiActsOnlyOnWhatTheTokenOwns) {
+  start_dashboard_server({"--tokens", write_tokens().string()});
+  const fs::path alice = root_ / "alice.token";
+  std::ofstream(alice) << kSubmitToken << "\n";
+  for (const char* elements : {"100", "101"}) {
+    const Result r = demctl({"submit", "porosity-bounds", "--model", "1R", "--elements", elements, "--token-file",
+                             alice.string()});
+    ASSERT_EQ(r.code, 0) << r.err;
+  }
+  const auto error_of = [](const std::string& body) { return json::parse(body).at("error").get<std::string>(); };
+  auto [status, body] = post("/api/jobs/1/cancel");
+  EXPECT_EQ(status, 401) << body;
+  std::tie(status, body) = post("/api/jobs/1/cancel", kReadToken);
+  EXPECT_EQ(status, 403) << body;
+  EXPECT_NE(error_of(body).find("needs role submit"), std::string::npos) << body;
+  std::tie(status, body) = post("/api/jobs/1/cancel", kOtherSubmitToken);
+  EXPECT_EQ(status, 403) << body;
+  EXPECT_NE(error_of(body).find("job 1 belongs to token 'alice': token 'bob' may act only on what it owns"),
+            std::string::npos)
+      << body;
+  EXPECT_EQ(state_of(get_json("/api/jobs/1", kReadToken)), "queued");
+  std::tie(status, body) = post("/api/jobs/1/cancel", kSubmitToken);
+  ASSERT_EQ(status, 200) << body;
+  EXPECT_EQ(state_of(json::parse(body)), "cancelled");
+  EXPECT_EQ(json::parse(body).at("spec").value("packing", ""), "");  // left out, as GET /api/jobs/{id} does
+  std::tie(status, body) = post("/api/jobs/1/cancel", kSubmitToken);
+  EXPECT_EQ(status, 409) << body;
+  EXPECT_NE(error_of(body).find("already been cancelled"), std::string::npos) << body;
+  std::tie(status, body) = post("/api/jobs/2/cancel", kAdminToken);
+  EXPECT_EQ(status, 200) << body;
+  EXPECT_EQ(state_of(get_json("/api/jobs/2", kReadToken)), "cancelled");
+  std::tie(status, body) = post("/api/jobs/99/cancel", kSubmitToken);
+  EXPECT_EQ(status, 404) << body;
+  std::tie(status, body) = post("/api/jobs/x/cancel", kSubmitToken);
+  EXPECT_EQ(status, 400) << body;
+  std::tie(status, body) = post("/api/campaigns/1/cancel", kSubmitToken);
+  EXPECT_EQ(status, 404) << body;
+  EXPECT_NE(error_of(body).find("campaign 1 not found"), std::string::npos) << body;
+  std::tie(status, body) = post("/api/campaigns/1/cancel", kReadToken);
+  EXPECT_EQ(status, 403) << body;
 }
 
 TEST_F(DashboardTest, EveryEndpointReturnsJsonMatchingTheGrpcView) {

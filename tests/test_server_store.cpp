@@ -19,6 +19,7 @@
 #include "convert.hpp"
 #include "job_service.hpp"
 #include "sample_hub.hpp"
+#include "request_error_support.hpp"
 #include "store.hpp"
 #include "temp_dir.hpp"
 #include "worker_service.hpp"
@@ -31,6 +32,8 @@ using Code = RequestError::Code;
 
 /// A fresh directory, removed with everything in it.
 using test_support::TempDir;
+using test::request_error_code;
+using test::request_error_message;
 
 v1::JobSpec triaxial_spec(double rd = 0.5, double sigma3 = 100e3, std::uint64_t seed = 1) {
   JobSpec s;
@@ -101,28 +104,6 @@ v1::FailRequest fail_of(const LeaseGrant& g, const std::string& error, bool canc
   f.set_error(error);
   f.set_cancelled(cancelled);
   return f;
-}
-
-template <class F>
-Code request_error_code(F&& f) {
-  try {
-    f();
-  } catch (const RequestError& e) {
-    return e.code();
-  }
-  ADD_FAILURE() << "no RequestError thrown";
-  return Code::InvalidArgument;
-}
-
-template <class F>
-std::string request_error_message(F&& f) {
-  try {
-    f();
-  } catch (const RequestError& e) {
-    return e.what();
-  }
-  ADD_FAILURE() << "no RequestError thrown";
-  return {};
 }
 
 class StoreTest : public ::testing::Test {
@@ -1141,7 +1122,7 @@ TEST_F(StoreTest, ReleaseQueuesTheJobAgainAtOnceWithItsCheckpoint) {
   ASSERT_TRUE(again);
   EXPECT_EQ(again->job.attempt(), 2);
   // Releasing a job whose cancel was requested cancels it.
-  s.cancel(again->job.id(), 1006);
+  s.cancel(again->job.id(), {}, 1006);
   r.set_lease_id(again->lease_id);
   s.release(r, 1007);
   EXPECT_EQ(s.get_job(again->job.id()).state(), v1::JOB_STATE_CANCELLED);
@@ -1166,6 +1147,46 @@ TEST_F(StoreTest, AJobWhoseLeaseExpiresTooOftenFails) {
   EXPECT_FALSE(s.lease("w", t));
 }
 
+// Owners (issue 23): a submit token cancels only its own jobs, adds only to its own sweeps, and may
+// not cancel a job that another token's jobs wait on; an admin (acts_on_all) may; a refusal writes
+// nothing.
+TEST_F(StoreTest, ASubmitTokenCancelsAndAddsToOnlyWhatItOwns) {
+  Store& s = open();
+  const Caller alice = Caller::owner_only("alice"), bob = Caller::owner_only("bob"), root{"root", true};
+  const v1::Job a = s.submit(with_given_bounds(triaxial_spec()), "alices", alice);
+  const v1::Job b = s.submit(with_given_bounds(triaxial_spec()), "", bob);
+  EXPECT_EQ(request_error_message([&] { s.cancel(a.id(), bob); }),
+            "job 1 belongs to token 'alice': token 'bob' may act only on what it owns (an admin token acts on "
+            "everything)");
+  EXPECT_EQ(request_error_message([&] { s.submit(with_given_bounds(triaxial_spec()), "alices", bob); }),
+            "sweep \"alices\" belongs to token 'alice': token 'bob' may act only on what it owns (an admin token "
+            "acts on everything)");
+  EXPECT_EQ(request_error_code([&] { s.cancel(a.id(), bob); }), Code::PermissionDenied);
+  EXPECT_EQ(s.job_count(), 2);
+  EXPECT_EQ(s.get_job(a.id()).state(), v1::JOB_STATE_QUEUED);
+  EXPECT_EQ(s.submit(with_given_bounds(triaxial_spec()), "alices", alice).sweep(), "alices");  // her own sweep
+  EXPECT_EQ(s.submit(with_given_bounds(triaxial_spec()), "alices", root).owner(), "root");     // admin: any sweep
+  EXPECT_EQ(s.cancel(b.id(), root).state(), v1::JOB_STATE_CANCELLED);
+  EXPECT_EQ(s.cancel(a.id(), alice).state(), v1::JOB_STATE_CANCELLED);
+
+  // A shared dependency: alice's job made the preparation job, bob's (same sample) waits on it too.
+  const v1::Job c = s.submit(triaxial_spec(0.5, 100e3), "", alice);
+  const v1::Job d = s.submit(triaxial_spec(0.5, 200e3), "", bob);
+  ASSERT_NE(c.depends_on(), 0);
+  ASSERT_EQ(d.depends_on(), c.depends_on());
+  const std::int64_t shared = c.depends_on();
+  EXPECT_EQ(s.get_job(shared).owner(), "alice");
+  const std::string why = request_error_message([&] { s.cancel(shared, alice); });
+  EXPECT_NE(why.find("job " + std::to_string(shared) + " is shared: 1 waiting job(s) of other tokens depend on it"),
+            std::string::npos)
+      << why;
+  EXPECT_EQ(s.get_job(d.id()).state(), v1::JOB_STATE_WAITING);
+  // Once bob's job no longer waits on it, it is alice's alone to cancel; her waiting job ends with it.
+  s.cancel(d.id(), bob);
+  EXPECT_NE(s.cancel(shared, alice).state(), v1::JOB_STATE_QUEUED);
+  EXPECT_TRUE(is_terminal(s.get_job(c.id()).state()));
+}
+
 TEST_F(StoreTest, QuotasPerOwnerAndPerSweepRefuseWithoutWriting) {
   StoreOptions o = options();
   o.limits.max_unfinished_per_owner = 2;
@@ -1173,31 +1194,32 @@ TEST_F(StoreTest, QuotasPerOwnerAndPerSweepRefuseWithoutWriting) {
   o.limits.max_elements = 9000;
   store = std::make_unique<Store>(dir.file("jobs.db"), o);
   Store& s = *store;
-  s.submit(with_given_bounds(triaxial_spec()), "", "alice");
-  s.submit(with_given_bounds(triaxial_spec()), "", "alice");
-  const std::string why = request_error_message([&] { s.submit(with_given_bounds(triaxial_spec()), "", "alice"); });
+  s.submit(with_given_bounds(triaxial_spec()), "", Caller::owner_only("alice"));
+  s.submit(with_given_bounds(triaxial_spec()), "", Caller::owner_only("alice"));
+  const std::string why = request_error_message([&] { s.submit(with_given_bounds(triaxial_spec()), "", Caller::owner_only("alice")); });
   EXPECT_NE(why.find("token alice"), std::string::npos) << why;
   EXPECT_NE(why.find("allowed at most 2"), std::string::npos) << why;
-  EXPECT_EQ(request_error_code([&] { s.submit(with_given_bounds(triaxial_spec()), "", "alice"); }),
+  EXPECT_EQ(request_error_code([&] { s.submit(with_given_bounds(triaxial_spec()), "", Caller::owner_only("alice")); }),
             Code::ResourceExhausted);
   EXPECT_EQ(s.job_count(), 2);
-  s.submit(with_given_bounds(triaxial_spec()), "", "bob");  // another token's quota
+  s.submit(with_given_bounds(triaxial_spec()), "", Caller::owner_only("bob"));  // another token's quota
   EXPECT_EQ(s.get_job(3).owner(), "bob");
   // A finished job no longer counts.
   auto g = s.lease("w", 1000);
   ASSERT_TRUE(g);
   s.complete(complete_of(*g), 1001);
-  s.submit(with_given_bounds(triaxial_spec()), "", "alice");
+  s.submit(with_given_bounds(triaxial_spec()), "", Caller::owner_only("alice"));
   EXPECT_EQ(s.job_count(), 4);
 
-  for (int i = 0; i < 3; ++i) s.submit(with_given_bounds(triaxial_spec()), "grid", "carol" + std::to_string(i));
-  EXPECT_EQ(request_error_code([&] { s.submit(with_given_bounds(triaxial_spec()), "grid", "dave"); }),
+  // Admins (one sweep, several owners): the sweep limit counts every owner's jobs.
+  for (int i = 0; i < 3; ++i) s.submit(with_given_bounds(triaxial_spec()), "grid", Caller{"carol" + std::to_string(i), true});
+  EXPECT_EQ(request_error_code([&] { s.submit(with_given_bounds(triaxial_spec()), "grid", (Caller{"dave", true})); }),
             Code::ResourceExhausted);
   EXPECT_EQ(s.job_count(), 7);
 
   v1::JobSpec big = with_given_bounds(triaxial_spec());
   big.mutable_sample()->set_elements(9001);
-  const std::string too_big = request_error_message([&] { s.submit(big, "", "erin"); });
+  const std::string too_big = request_error_message([&] { s.submit(big, "", Caller::owner_only("erin")); });
   EXPECT_NE(too_big.find("sample.elements = 9001"), std::string::npos) << too_big;
   EXPECT_EQ(s.job_count(), 7);
 }

@@ -14,6 +14,7 @@
 
 #include "dem/job.hpp"
 #include "dem/job_report.hpp"
+#include "dem/packing_io.hpp"
 #include "test_support.hpp"
 
 namespace {
@@ -270,6 +271,34 @@ TEST(TriaxialJob, FromAPackingText) {
   EXPECT_LE(o.isotropic->max_stress_error, 0.01);
   EXPECT_GE(o.triaxial->samples.back().eps1, 0.01);
   EXPECT_GT(o.triaxial->samples.back().q, 0.0);
+}
+
+
+// A clump of tangent spheres as YADE writes it (../shared/bench/clu24k.txt lines 97-99, 10 digits):
+// its spheres come back 6e-11 m (2.7e-9 of a radius) apart and are one body; moved 1 % of the radius
+// sum apart (ten times kClumpTouchTolerance), the same clump is refused naming its line.
+TEST(PackingFile, TangentClumpSpheresToTheFilesPrecisionAreOneBody) {
+  const std::string a = "9.202723138e-01 3.772453804e-01 7.566734949e-01 2.281700224e-02 133\n";
+  const std::string b = "9.475541602e-01 4.133029243e-01 7.505077220e-01 2.281700224e-02 133\n";
+  const std::string c = "9.321572763e-01 3.899140465e-01 7.144749767e-01 2.281700224e-02 133\n";
+  const dem::Packing pk = dem::parse_packing_text(a + b + c, "clu24k-excerpt");
+  ASSERT_EQ(pk.spheres.size(), 3u);
+  // b moved away from a along a->b by 1 % of 2 r: apart from a and from c.
+  const double ab[3] = {9.475541602e-01 - 9.202723138e-01, 4.133029243e-01 - 3.772453804e-01,
+                        7.505077220e-01 - 7.566734949e-01};
+  const double len = std::sqrt(ab[0] * ab[0] + ab[1] * ab[1] + ab[2] * ab[2]);
+  const double shift = 10 * dem::kClumpTouchTolerance * 2 * 2.281700224e-02 / len;
+  char moved[160];
+  std::snprintf(moved, sizeof moved, "%.9e %.9e %.9e 2.281700224e-02 133\n", 9.475541602e-01 + shift * ab[0],
+                4.133029243e-01 + shift * ab[1], 7.505077220e-01 + shift * ab[2]);
+  try {
+    dem::parse_packing_text(a + c + moved, "clu24k-excerpt");
+    ADD_FAILURE() << "a clump apart by 1 % of its spheres' size was read";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("line 3: sphere of clump 133 is apart from the clump's sphere on line 1"),
+              std::string::npos)
+        << e.what();
+  }
 }
 
 }  // namespace

@@ -70,7 +70,7 @@ void check_placement(const Packing& pk, const std::string& path) {
             const double gap = (s.center - t.center).norm() - s.radius - t.radius;
             const bool same_clump = s.clump >= 0 && s.clump == t.clump;
             if (same_clump) {
-              if (gap <= 1e-9 * (s.radius + t.radius)) parts.join(i, j);
+              if (gap <= kClumpTouchTolerance * (s.radius + t.radius)) parts.join(i, j);
             } else if (-gap > kMaxPackingOverlap * std::min(s.radius, t.radius)) {
               throw std::runtime_error("packing file " + path + " lines " + std::to_string(s.line) + " and " +
                                        std::to_string(t.line) + ": spheres of two elements " +

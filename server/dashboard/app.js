@@ -34,10 +34,10 @@ class ApiError extends Error {
   constructor(status, message) { super(message); this.status = status; }
 }
 
-async function api(path) {
+async function api(path, method = "GET") {
   const headers = {};
   if (token()) headers["Authorization"] = "Bearer " + token();
-  const res = await fetch(path, { headers, cache: "no-store" });
+  const res = await fetch(path, { method, headers, cache: "no-store" });
   let body = null;
   try { body = await res.json(); } catch (e) { body = null; }
   if (!res.ok) {
@@ -52,7 +52,7 @@ function showError(err) {
   if (!err) { box.hidden = true; box.textContent = ""; return; }
   let text = err.message || String(err);
   if (err.status === 401) text += " — give a token in the form above (or open the page with #token=...)";
-  if (err.status === 403) text += " — this token lacks the read role";
+  if (err.status === 403) text += " — this token lacks the role, or the job is another token's";
   box.textContent = text;
   box.hidden = false;
 }
@@ -323,11 +323,24 @@ function campaignsTable(campaigns) {
 }
 
 /// One job, live: the long poll appends samples to the four plots until the job has ended.
+/// A button that POSTs `path` (a cancel): needs the submit role, and the token must own the job or
+/// campaign (or be admin); the server's refusal is shown as any other error.
+function cancelButton(path, what) {
+  const b = el("button", { type: "button", class: "cancel", text: "Cancel " + what });
+  b.addEventListener("click", async () => {
+    if (!confirm("Cancel " + what + "?")) return;
+    b.disabled = true;
+    try { await api(path, "POST"); showError(null); } catch (e) { showError(e); b.disabled = false; }
+  });
+  return b;
+}
+
 function jobView(view, id, alive) {
   const title = el("h2", { text: "Job " + id });
   const meta = el("div", { class: "meta" });
   const progress = el("div", { class: "progress", id: "progress", text: "…" });
-  view.append(title, meta, progress);
+  const cancel = cancelButton(`/api/jobs/${encodeURIComponent(id)}/cancel`, "job " + id);
+  view.append(title, meta, progress, cancel);
   const plots = makePlots(view);
   const series = {};
   for (const [name, plot] of Object.entries(plots)) series[name] = plot.add("job " + id, COLORS[0]);
@@ -352,9 +365,11 @@ function jobView(view, id, alive) {
       title.textContent = "Job " + job.id + " — " + kindName((job.spec || {}).kind) + ", " + state;
       title.dataset.state = state;
       meta.textContent = jobLabel(job) + (job.sweep ? ", sweep " + job.sweep : "") +
+        (job.owner ? ", owner " + job.owner : "") +
         (job.worker ? ", worker " + job.worker : "") + ", " + num(job.sampleCount) + " samples" +
         (macroText(job.macro) ? " — " + macroText(job.macro) : "") + (job.error ? " — " + job.error : "");
       progress.textContent = ended(job.state) ? "ended: " + state : progressText(job) || state;
+      cancel.hidden = ended(job.state) || Boolean(job.cancelRequested);
       if (r.samples.length) {
         for (const s of r.samples) {
           for (const p of PLOTS) series[p.name].points.push([EPS1.of(s), p.y.of(s)]);
@@ -438,7 +453,8 @@ function sweepView(view, name, alive) {
 function campaignView(view, id, alive) {
   const title = el("h2", { text: "Campaign " + id });
   const meta = el("div", { class: "meta" });
-  view.append(title, meta);
+  const cancel = cancelButton(`/api/campaigns/${encodeURIComponent(id)}/cancel`, "campaign " + id);
+  view.append(title, meta, cancel);
   let experiment = "";
   return overlay(view, alive, ["q", "epsv"], async (table) => {
     const c = await api(`/api/campaigns/${encodeURIComponent(id)}`);
@@ -446,6 +462,7 @@ function campaignView(view, id, alive) {
     const state = stateName(c.state);
     title.textContent = "Campaign " + c.id + " — " + state + " (experiment " + experiment + ")";
     title.dataset.state = state;
+    cancel.hidden = state !== "running";
     // The campaign's best; before one exists (or when the budget ran out first), the best so far
     // of the latest step that has one.
     const stepBests = (c.steps || []).map((s) => num(s.bestJobId)).filter((id) => id > 0);

@@ -30,12 +30,16 @@ struct Packing {
 /// walls, as a fraction of the smaller radius. A packing at 100 kPa overlaps by ~1 % (../shared/bench:
 /// 0.7 % spheres, 1.1 % clumps; walls 0.8 %, 1.5 %); 10 % would be a stress of the order of E_c / 10.
 inline constexpr double kMaxPackingOverlap = 0.10;
+/// How far apart two spheres of one clump may be and still count as touching, as a fraction of their
+/// radius sum: tangent spheres written with 10 digits (YADE's clumps in ../shared/bench/clu24k.txt)
+/// come back up to ~3e-9 apart, and a clump apart by 0.1 % of its spheres' size is not one body.
+inline constexpr double kClumpTouchTolerance = 1e-3;
 
 /// Reads a packing file. Throws std::runtime_error naming the file and line of any malformed input,
 /// and of any sphere that is not physically placed: one reaching outside the box (or larger than
 /// it) by more than kMaxPackingOverlap of its radius, two spheres of different elements overlapping
 /// by more than kMaxPackingOverlap of the smaller radius, a clump whose spheres do not form one
-/// connected body (each touching or overlapping another of the clump).
+/// connected body (each touching, within kClumpTouchTolerance, or overlapping another of the clump).
 Packing read_packing(const std::string& path);
 /// Reads a packing from a stream; `name` stands for the file in messages.
 Packing parse_packing(std::istream& in, const std::string& name);
