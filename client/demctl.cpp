@@ -59,6 +59,7 @@ void print_summary(const demctl::RunOptions& o, const dem::JobOutcome& r) {
         t.macro.phi_c_deg, t.macro.psi_deg, t.inertial_number, 100.0 * t.sigma3_max_deviation);
   }
   std::printf(" (%.1f s)\n", r.wall_time_s);
+  for (const std::string& w : r.warnings()) std::fprintf(stderr, "demctl: warning: %s\n", w.c_str());
 }
 
 int run(const demctl::RunOptions& o) {

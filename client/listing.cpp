@@ -111,6 +111,7 @@ json job_json(const dem::v1::Job& job) {
     j["porosity"] = job.porosity();
     j["rd_reached_percent"] = 100.0 * job.rd_reached();
   }
+  if (job.warnings_size() > 0) j["warnings"] = std::vector<std::string>(job.warnings().begin(), job.warnings().end());
   if (job.has_macro()) {
     const dem::v1::MacroParameters& m = job.macro();
     j["macro"] = {{"E0_MPa", m.e0_pa() / 1e6},         {"nu0", m.nu0()},         {"phi_peak_deg", m.phi_peak_deg()},
@@ -172,6 +173,9 @@ std::string job_details(const dem::v1::Job& job) {
   if (j.contains("porosity")) {
     rows.push_back({"reached:", "n = " + num(j["porosity"], "%.4f") + ", RD = " +
                                     num(j["rd_reached_percent"], "%.2f") + " %"});
+  }
+  if (j.contains("warnings")) {
+    for (const json& w : j["warnings"]) rows.push_back({"warning:", text_of(w)});
   }
   if (j.contains("macro")) {
     const json& m = j["macro"];

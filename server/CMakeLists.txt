@@ -21,6 +21,7 @@ add_custom_command(OUTPUT ${dashboard_assets}
 # Everything but main(): a library so tests can drive the store and the services in-process.
 add_library(demserver STATIC
   auth.cpp
+  decode_error.cpp
   log_limiter.cpp
   bounds_key.cpp
   campaign.cpp

@@ -53,8 +53,9 @@ v1::JobSpec candidate_job(const v1::JobSpec& base, const calibration::Parameters
 
 v1::Experiment prepare_experiment(const v1::Experiment& in) {
   if (!valid_resource_name(in.name(), 100))
-    throw invalid("experiment.name = \"" + in.name().substr(0, 100) +
-                  "\": allowed 1..100 characters of letters, digits, '.', '_', '-'");
+    throw invalid("experiment.name = " + shown_text(in.name(), 100) +
+                  ": allowed 1..100 characters of letters, digits, '.', '_', '-'");
+  validate_outside_text("experiment.source", in.source(), kMaxSourceBytes);
   if (!(std::isfinite(in.sigma3_pa()) && in.sigma3_pa() > 0.0 && in.sigma3_pa() <= 1e9))
     throw invalid("experiment.sigma3_pa = " + num(in.sigma3_pa()) + ": allowed (0, 1e9] Pa");
   if (!(std::isfinite(in.rd()) && in.rd() >= 0.0 && in.rd() <= 1.0))

@@ -9,6 +9,8 @@
 // and TLS files; "dem-server dashboard on http://HOST:PORT/" on stdout says where.
 // Without --tokens every call is allowed, so a non-loopback --listen then needs --allow-unauthenticated.
 // SIGTERM / SIGINT: open streams are ended, the database is closed, exit status 0.
+//   dem-server backup --db DB --to FILE: an online copy of DB (SQLite's backup API, one commit's
+//   state, verified) into the new FILE, also while a dem-server runs on DB; exit 2 for a bad flag.
 #include <grpcpp/grpcpp.h>
 #include <pthread.h>
 
@@ -28,6 +30,7 @@
 
 #include "auth.hpp"
 #include "campaign.hpp"
+#include "decode_error.hpp"
 #include "http_dashboard.hpp"
 #include "job_service.hpp"
 #include "listen_address.hpp"
@@ -168,6 +171,7 @@ int serve(const ServerConfig& config) {
   // Every message a client sends (a spec with its packing, a checkpoint chunk, ...) is at most this
   // big; replies are not limited (a GetJob carries the whole spec).
   builder.SetMaxReceiveMessageSize(static_cast<int>(config.max_message_bytes));
+  builder.experimental().SetInterceptorCreators(server_interceptors());
   std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
   if (!server || port == 0)
     throw std::runtime_error("cannot listen on " + listen +
@@ -226,6 +230,26 @@ int serve(const ServerConfig& config) {
   return 0;
 }
 
+/// `dem-server backup`: one line of what the copy holds; exit 2 for a flag's wrong value, 1 when SQLite fails.
+int backup(const std::string& from, const std::string& to) {
+  const auto start = std::chrono::steady_clock::now();
+  try {
+    const dem::server::BackupSummary b = dem::server::backup_database(from, to);
+    const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    std::printf("dem-server backup: %s -> %s: schema %d, %lld jobs, %lld samples, %lld checkpoints, %lld bytes in %.2f s\n",
+                from.c_str(), to.c_str(), b.schema_version, static_cast<long long>(b.jobs),
+                static_cast<long long>(b.samples), static_cast<long long>(b.checkpoints),
+                static_cast<long long>(b.bytes), s);
+    return 0;
+  } catch (const dem::server::BackupError& e) {
+    std::cerr << "dem-server backup: " << e.what() << std::endl;
+    return 2;
+  } catch (const std::exception& e) {
+    std::cerr << "dem-server backup: " << e.what() << " (no backup written)" << std::endl;
+    return 1;
+  }
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -271,7 +295,20 @@ int main(int argc, char** argv) {
                  "serve the web dashboard, its JSON API and /metrics on HOST:PORT (PORT or :PORT: 127.0.0.1; "
                  "port 0: any free port), with the same --tokens and --tls-cert/--tls-key")
       ->type_name("HOST:PORT");
-  CLI11_PARSE(app, argc, argv);
+  std::string backup_from = c.db, backup_to;
+  CLI::App* backup_cmd = app.add_subcommand(
+      "backup", "copy the database to a new file, consistent as of one commit, also while a dem-server runs on it");
+  backup_cmd->add_option("--db", backup_from, "the database to copy")->capture_default_str();
+  backup_cmd->add_option("--to", backup_to, "the new file (must not exist; written complete or not at all)")
+      ->required()
+      ->type_name("FILE");
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    const int rc = app.exit(e);  // prints the help, or the flag's error
+    return rc == 0 ? 0 : 2;      // a bad flag exits 2, as every other refusal at start
+  }
+  if (*backup_cmd) return backup(backup_from, backup_to);
   try {
     return serve(c);
   } catch (const ConfigError& e) {

@@ -2,7 +2,13 @@
 
 #include <sqlite3.h>
 
+#include <fcntl.h>
+#include <unistd.h>
+
+#include <cerrno>
 #include <chrono>
+#include <cstring>
+#include <filesystem>
 #include <cmath>
 #include <cstdio>
 #include <iostream>
@@ -36,9 +42,10 @@ using Code = RequestError::Code;
 
 class Db {
  public:
-  explicit Db(const std::string& path) {
-    const int rc = sqlite3_open_v2(path.c_str(), &db_, SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE | SQLITE_OPEN_FULLMUTEX,
-                                   nullptr);
+  /// `create`: make the file when it is missing (a backup's source must exist).
+  explicit Db(const std::string& path, bool create = true) {
+    const int rc = sqlite3_open_v2(
+        path.c_str(), &db_, SQLITE_OPEN_READWRITE | (create ? SQLITE_OPEN_CREATE : 0) | SQLITE_OPEN_FULLMUTEX, nullptr);
     if (rc != SQLITE_OK) {
       const std::string msg = db_ ? sqlite3_errmsg(db_) : sqlite3_errstr(rc);
       sqlite3_close(db_);
@@ -340,6 +347,7 @@ v1::Job job_from_row(const Query& q) {
     job.set_porosity(r.porosity());
     job.set_rd_reached(r.rd_reached());
     if (r.has_bounds()) *job.mutable_bounds() = r.bounds();
+    *job.mutable_warnings() = r.warnings();
   }
   if (!job.has_bounds() && job.spec().has_bounds()) *job.mutable_bounds() = job.spec().bounds();
   job.set_sample_count(q.col_i64(15));
@@ -1134,6 +1142,7 @@ void Store::complete(const v1::CompleteRequest& request, std::int64_t now) {
       if (request.has_macro()) *result.mutable_macro() = request.macro();
       result.set_porosity(request.porosity());
       result.set_rd_reached(request.rd_reached());
+      *result.mutable_warnings() = request.warnings();
       {
         Query u(impl_->db,
                 "UPDATE jobs SET state = ?2, end_time_ms = ?3, result_json = ?4, result = ?5, lease_deadline_ms = "
@@ -1448,7 +1457,7 @@ v1::Experiment Store::import_experiment(const v1::Experiment& in, const std::str
       Query q(impl_->db, "SELECT 1 FROM experiments WHERE name = ?1");
       q.text(1, e.name());
       if (q.step())
-        throw RequestError(Code::AlreadyExists, "experiment \"" + e.name() + "\" exists already: choose another --name");
+        throw RequestError(Code::AlreadyExists, "experiment " + shown_text(e.name()) + " exists already: choose another --name");
     }
     Query q(impl_->db, "INSERT INTO experiments (name, data, owner, create_time_ms) VALUES (?1, ?2, ?3, ?4)");
     q.text(1, e.name()).blob(2, serialize(e)).text(3, owner).i64(4, now).run();
@@ -1463,7 +1472,7 @@ v1::Experiment Store::experiment(const std::string& name) {
   std::lock_guard lock(impl_->mu);
   Query q(impl_->db, "SELECT data FROM experiments WHERE name = ?1");
   q.text(1, name);
-  if (!q.step()) throw RequestError(Code::NotFound, "experiment \"" + name + "\" not found");
+  if (!q.step()) throw RequestError(Code::NotFound, "experiment " + shown_text(name) + " not found");
   return parse<v1::Experiment>(q.col_blob(0), "experiment", 0);
 }
 
@@ -1535,7 +1544,7 @@ CampaignRecord Store::create_campaign(const v1::CampaignSpec& spec, const std::s
     {
       Query q(impl_->db, "SELECT 1 FROM experiments WHERE name = ?1");
       q.text(1, spec.experiment());
-      if (!q.step()) throw RequestError(Code::NotFound, "experiment \"" + spec.experiment() + "\" not found");
+      if (!q.step()) throw RequestError(Code::NotFound, "experiment " + shown_text(spec.experiment()) + " not found");
     }
     Query q(impl_->db,
             "INSERT INTO campaigns (experiment, spec, state, owner, create_time_ms) VALUES (?1, ?2, ?3, ?4, ?5)");
@@ -1658,6 +1667,88 @@ CampaignRecord Store::cancel_campaign(std::int64_t id, const Caller& by, std::in
   }
   impl_->deliver(fx);
   return r;
+}
+
+// --- Backups ------------------------------------------------------------------------------------
+
+namespace {
+
+std::int64_t count_rows(Db& db, const char* sql) {
+  Query q(db, sql);
+  return q.step() ? q.col_i64(0) : 0;
+}
+
+/// fsync of a file or directory; StoreError naming it when it fails.
+void sync_path(const std::string& path, bool directory) {
+  const int fd = ::open(path.c_str(), directory ? O_RDONLY | O_DIRECTORY : O_RDONLY);
+  if (fd < 0) throw StoreError("backup: cannot open " + path + " to sync it: " + std::strerror(errno));
+  const int rc = ::fsync(fd);
+  const int saved = errno;
+  ::close(fd);
+  if (rc != 0) throw StoreError("backup: fsync of " + path + " failed: " + std::strerror(saved));
+}
+
+}  // namespace
+
+BackupSummary backup_database(const std::string& from, const std::string& to) {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  if (fs::exists(to, ec)) throw BackupError("--to " + to + ": exists already (a backup never overwrites a file)");
+  if (!fs::is_regular_file(from, ec)) throw BackupError("--db " + from + ": no such database file");
+  const fs::path target(to);
+  const fs::path dir = target.has_parent_path() ? target.parent_path() : fs::path(".");
+  if (!fs::is_directory(dir, ec)) throw BackupError("--to " + to + ": no directory " + dir.string());
+  // Written under another name and renamed when complete, verified and synced: a crash or a failure
+  // leaves no file at `to` that looks like a backup.
+  const std::string partial = to + ".partial";
+  fs::remove(partial, ec);
+  BackupSummary out;
+  try {
+    Db source(from, /*create=*/false);
+    Db copy(partial);
+    sqlite3_backup* b = sqlite3_backup_init(copy.get(), "main", source.get(), "main");
+    if (b == nullptr) copy.raise(sqlite3_errcode(copy.get()), "backup_init", nullptr);
+    // All pages in one step: one read transaction, so the copy is the database as of one commit. A
+    // WAL reader does not block the server's writers; the busy timeout covers a checkpoint or recovery.
+    int rc = SQLITE_OK;
+    for (int attempt = 0; attempt < 10; ++attempt) {
+      rc = sqlite3_backup_step(b, -1);
+      if (rc != SQLITE_BUSY && rc != SQLITE_LOCKED) break;
+      sqlite3_sleep(100);
+    }
+    const int finish = sqlite3_backup_finish(b);
+    if (rc != SQLITE_DONE) copy.raise(rc, "backup_step", nullptr);
+    copy.check(finish, "backup_finish", nullptr);
+    // One self-contained file (the copy's WAL folded in); dem-server switches it back to WAL on open.
+    {
+      Query q(copy, "PRAGMA journal_mode=DELETE");
+      const std::string mode = q.step() ? q.col_text(0) : std::string();
+      if (mode != "delete") throw StoreError("backup: cannot leave WAL mode on the copy (\"" + mode + "\")");
+    }
+    {
+      Query q(copy, "PRAGMA integrity_check");
+      const std::string verdict = q.step() ? q.col_text(0) : std::string("no answer");
+      if (verdict != "ok") throw StoreError("backup: the copy fails PRAGMA integrity_check: " + verdict);
+    }
+    out.schema_version = static_cast<int>(count_rows(copy, "PRAGMA user_version"));
+    if (out.schema_version >= 1) {
+      out.jobs = count_rows(copy, "SELECT count(*) FROM jobs");
+      out.samples = count_rows(copy, "SELECT count(*) FROM samples");
+    }
+    if (out.schema_version >= 2) out.checkpoints = count_rows(copy, "SELECT count(*) FROM checkpoints");
+  } catch (...) {
+    fs::remove(partial, ec);
+    throw;
+  }
+  sync_path(partial, false);
+  fs::rename(partial, to, ec);
+  if (ec) {
+    fs::remove(partial, ec);
+    throw StoreError("backup: cannot rename " + partial + " to " + to + ": " + ec.message());
+  }
+  sync_path(dir.string(), true);
+  out.bytes = static_cast<std::int64_t>(fs::file_size(to, ec));
+  return out;
 }
 
 }  // namespace dem::server

@@ -28,6 +28,25 @@ class StoreError : public std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
+/// A backup that cannot start (a flag's value is wrong): what() names the flag (exit 2).
+class BackupError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+/// What a backup holds.
+struct BackupSummary {
+  int schema_version = 0;
+  std::int64_t jobs = 0, samples = 0, checkpoints = 0, bytes = 0;
+};
+
+/// Copies the database at `from` (a dem-server may be running on it) to the new file `to` with
+/// SQLite's online backup API: the state as of one commit, checked (integrity_check), synced and
+/// renamed into place, so `to` is either a complete backup or absent. A dem-server started on `to`
+/// has every job, sample, checkpoint and campaign of that commit. Throws BackupError when `to`
+/// exists, `from` does not or `to`'s directory is missing; StoreError when SQLite fails.
+BackupSummary backup_database(const std::string& from, const std::string& to);
+
 /// What a committed change touched: jobs whose watchers should look again; whether a job became QUEUED.
 struct Change {
   std::vector<std::int64_t> jobs;

@@ -73,15 +73,18 @@ void validate_bounds(const v1::PorosityBounds& b) {
 
 namespace {
 
-// Text a worker sends that listings, logs and terminals show: its size, never its bytes, in the message.
-void require_short_text(const char* field, const std::string& text) {
-  if (text.size() > kMaxWorkerTextBytes || !printable(text))
-    throw invalid(std::string(field) + " = " + std::to_string(text.size()) + " bytes" +
-                  (printable(text) ? "" : " with control characters") + ": allowed at most " +
-                  std::to_string(kMaxWorkerTextBytes) + " bytes without control characters");
+void require_short_text(const std::string& field, const std::string& text) {
+  validate_outside_text(field, text, kMaxWorkerTextBytes);
 }
 
 }  // namespace
+
+void validate_outside_text(const std::string& field, const std::string& text, std::size_t max_bytes) {
+  if (text.size() > max_bytes || !printable(text))
+    throw invalid(field + " = " + std::to_string(text.size()) + " bytes" +
+                  (printable(text) ? "" : " with control characters") + ": allowed at most " +
+                  std::to_string(max_bytes) + " bytes without control characters");
+}
 
 void validate_upload(const v1::CompleteRequest& request, v1::JobKind kind) {
   if (kind == v1::JOB_KIND_POROSITY_BOUNDS && !request.has_bounds())
@@ -90,6 +93,11 @@ void validate_upload(const v1::CompleteRequest& request, v1::JobKind kind) {
   const double n = request.porosity();
   if (!(std::isfinite(n) && n >= 0.0 && n < 1.0)) throw invalid("porosity = " + fmt(n) + ": allowed [0, 1) (0: none)");
   require_finite("rd_reached", request.rd_reached());
+  if (request.warnings_size() > kMaxWarnings)
+    throw invalid("warnings: " + std::to_string(request.warnings_size()) + ": allowed at most " +
+                  std::to_string(kMaxWarnings));
+  for (int k = 0; k < request.warnings_size(); ++k)
+    validate_outside_text("warnings[" + std::to_string(k) + "]", request.warnings(k), kMaxWarningBytes);
   if (request.has_macro()) {
     const v1::MacroParameters& m = request.macro();
     require_finite("macro.e0_pa", m.e0_pa());

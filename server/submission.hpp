@@ -28,6 +28,9 @@ inline constexpr double kMaxRadiusRatio = 100.0;        ///< sample.rmax_over_rm
 inline constexpr double kMaxBoxVolume = 1e6;            ///< sample.box_volume_m3 [m^3]
 inline constexpr double kMaxStrainRate = 1e3;           ///< triaxial.strain_rate_per_s [1/s]
 inline constexpr std::size_t kMaxWorkerTextBytes = 200;  ///< a worker's name, progress.stage, progress.phase
+inline constexpr std::size_t kMaxWarningBytes = 1000;   ///< one of a result's warnings
+inline constexpr int kMaxWarnings = 20;                 ///< warnings of one result
+inline constexpr std::size_t kMaxSourceBytes = 1000;    ///< an experiment's source (a file name)
 
 /// True for a name of 1 to max_length characters of [A-Za-z0-9._-] (sweeps, experiments).
 bool valid_resource_name(const std::string& name, std::size_t max_length);
@@ -46,7 +49,8 @@ void validate_bounds(const v1::PorosityBounds& bounds);
 /// A worker's result (Complete of a job of `kind`) is checked like user input, with the same
 /// messages: the bounds (a porosity-bounds job's result, the others' bounds used) 0 <= n_min < n_max
 /// < 1 with a valid path and steps >= 0, porosity in [0, 1) (0: none), rd_reached and the macro
-/// parameters finite, result_json one JSON object (JSON numbers are finite). Throws
+/// parameters finite, result_json one JSON object (JSON numbers are finite), at most kMaxWarnings
+/// warnings of at most kMaxWarningBytes without control characters. Throws
 /// RequestError(InvalidArgument) naming the field, the value and the allowed range.
 void validate_upload(const v1::CompleteRequest& request, v1::JobKind kind);
 
@@ -55,6 +59,11 @@ void validate_upload(const v1::CompleteRequest& request, v1::JobKind kind);
 /// time_s, coordination, rotation_rad and unbalanced >= 0, porosity in [0, 1). seq is the store's
 /// (contiguous from 1). Throws RequestError(InvalidArgument) naming the field, the value and the range.
 void validate_sample(const v1::Sample& sample, int k, std::int64_t previous_step);
+
+/// Text from outside that listings, logs and terminals show (a worker's name, a stage, an
+/// experiment's source): at most max_bytes without control characters. The refusal gives its size,
+/// never its bytes. Throws RequestError(InvalidArgument) naming the field.
+void validate_outside_text(const std::string& field, const std::string& text, std::size_t max_bytes);
 
 /// A worker's name (Lease): 1 to kMaxWorkerTextBytes bytes without control characters (it reaches
 /// the log, `demctl jobs` and the dashboard). Throws RequestError(InvalidArgument) with its size.

@@ -434,6 +434,27 @@ TEST_F(AuthProcessTest, EveryMethodTimesEveryCaller) {
     EXPECT_EQ(log.find(t), std::string::npos) << "the server log shows a token:\n" << log;
 }
 
+// Request bytes that do not decode as the method's request type (issue 23: INTERNAL with an empty
+// message) get INVALID_ARGUMENT naming the method, for every method whose request is one message.
+// In a client stream (Report, PutCheckpoint, PutPreparedSample) gRPC's sync API reads an undecodable
+// message as the stream's end, so the handler answers as for an ended stream ("no chunk", or an
+// empty report): never INTERNAL.
+TEST_F(AuthProcessTest, UndecodableRequestBytesAreRefusedNamingTheMethod) {
+  ASSERT_TRUE(start_server({"--tokens", tokens_.string()})) << server_.err();
+  auto channel = grpc::CreateChannel(address_, grpc::InsecureChannelCredentials());
+  ASSERT_TRUE(channel->WaitForConnected(std::chrono::system_clock::now() + 10s));
+  const std::string garbage("\x0f\x01\x02", 3);  // field 1 with wire type 7: no such wire type
+  for (const auto* m : all_methods()) {
+    const std::string path = path_of(m);
+    const grpc::Status s = call_method(channel, path, kAdminToken, garbage);
+    EXPECT_NE(s.error_code(), grpc::StatusCode::INTERNAL) << path << ": " << s.error_message();
+    if (m->client_streaming()) continue;
+    EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << path << ": " << s.error_message();
+    EXPECT_EQ(s.error_message(), path + ": the request's bytes are not a message of its request type (protobuf "
+                                        "decoding failed): allowed a message serialized from proto/dem/v1/dem.proto");
+  }
+}
+
 TEST_F(AuthProcessTest, DemctlSendsItsTokenFromAFileOrTheEnvironment) {
   ASSERT_TRUE(start_server({"--tokens", tokens_.string()})) << server_.err();
   const std::string server = "--server=" + address_;

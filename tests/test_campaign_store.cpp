@@ -281,6 +281,24 @@ TEST(CampaignSpecCheck, BadExperimentsAndCampaignsNameTheField) {
   for (int i = 0; i < e.points_size(); ++i) e.mutable_points(i)->set_q_pa(0.0);
   EXPECT_EQ(message([&] { prepare_experiment(e); }),
             "experiment.points: q: <= 0 at every point: allowed a positive peak (a compression test)");
+  // Text from outside (issue 23, found by fuzz_experiment): a name is echoed escaped and bounded, a
+  // source with control characters or of 2 kB is refused with its size, never its bytes.
+  e = experiment();
+  e.set_name("tici\x1b]0;x\x07" + std::string(300, 'n'));
+  const std::string name_refusal = message([&] { prepare_experiment(e); });
+  EXPECT_EQ(name_refusal.find('\x1b'), std::string::npos) << name_refusal;
+  EXPECT_NE(name_refusal.find("experiment.name = \"tici?]0;x?nnn"), std::string::npos) << name_refusal;
+  EXPECT_NE(name_refusal.find("... (310 bytes): allowed 1..100 characters"), std::string::npos) << name_refusal;
+  e = experiment();
+  e.set_source("lab.csv\n\x1b[2J");
+  EXPECT_EQ(message([&] { prepare_experiment(e); }),
+            "experiment.source = 12 bytes with control characters: allowed at most 1000 bytes without control "
+            "characters");
+  e.set_source(std::string(2000, 's'));
+  EXPECT_NE(message([&] { prepare_experiment(e); }).find("experiment.source = 2000 bytes: allowed at most 1000"),
+            std::string::npos);
+  e.set_source("ticino-73-100.csv");
+  EXPECT_NO_THROW(prepare_experiment(e));
   const v1::Experiment ok = experiment();
   EXPECT_NO_THROW(prepare_experiment(ok));
   v1::CampaignSpec c = campaign_spec();

@@ -1,5 +1,6 @@
 // Faults with real processes (issue 6): a worker SIGKILLed mid-job, the server SIGKILLed and
-// restarted, a worker stopped with SIGTERM, the server killed at random points under load. Each
+// restarted, a worker stopped with SIGTERM, the server killed at random points under load, an
+// online backup taken while a job runs and a server started on it. Each
 // finished job's samples must equal those of an uninterrupted `demctl run`, byte for byte (the CSV
 // holds 17 significant digits, so equal text is equal doubles), with no seq missing or doubled, and
 // the SQLite file must pass PRAGMA integrity_check after every kill.
@@ -134,6 +135,80 @@ TEST_F(FaultTest, TheServerKilledAndRestartedLosesNothingAndTheWorkerCarriesOn) 
   EXPECT_EQ(results_csv(id), reference_samples());
   stop_server();
   EXPECT_EQ(integrity_check(db_), "ok");
+}
+
+// Backups (issue 23): `dem-server backup` while a job runs (writing samples every few steps and a
+// checkpoint every second) copies the database as of one commit, verified; refusals write nothing.
+// A server started on the copy has the job, its samples and its checkpoint up to that point, and a
+// worker there resumes it from the copied checkpoint to the samples of an uninterrupted run.
+TEST_F(FaultTest, AnOnlineBackupWhileAJobRunsRestoresItsSamplesAndCheckpoint) {
+  start_server(0, {"--lease-timeout-ms", "2000"});
+  start_workers(1, kCheckpointEverySecond);
+  const long id = submit(cat({"triaxial"}, kLong));
+  const json before = wait_checkpoint(id, 3);
+  ASSERT_EQ(before["state"], "running") << "the job ended before the backup";
+  const fs::path copy = root_ / "backup" / "copy.db";
+  fs::create_directories(copy.parent_path());
+  const auto backup = [&](const std::vector<std::string>& args) {
+    Process p(cat({DEM_SERVER_PATH, "backup"}, args), file("backup.out"), file("backup.err"));
+    Result r;
+    r.code = p.wait_or_kill(120s);
+    r.out = p.out();
+    r.err = p.err();
+    return r;
+  };
+  Result r = backup({"--db", db_.string(), "--to", copy.string()});
+  ASSERT_EQ(r.code, 0) << r.err;
+  const json after = show(id);
+  EXPECT_EQ(after["state"], "running") << "the backup did not stop the job";
+  // "...: schema 5, 1 jobs, N samples, 1 checkpoints, B bytes in T s"
+  long jobs = -1, samples = -1, checkpoints = -1;
+  const std::size_t at = r.out.find(": schema ");
+  ASSERT_NE(at, std::string::npos) << r.out;
+  ASSERT_EQ(std::sscanf(r.out.c_str() + at, ": schema %*d, %ld jobs, %ld samples, %ld checkpoints", &jobs, &samples,
+                        &checkpoints),
+            3)
+      << r.out;
+  EXPECT_EQ(jobs, 1);
+  EXPECT_EQ(checkpoints, 1);
+  EXPECT_GE(samples, before["sample_count"].get<long>());
+  EXPECT_LE(samples, after["sample_count"].get<long>());
+  EXPECT_FALSE(fs::exists(copy.string() + ".partial"));
+
+  // Refused before any copying: an existing --to (kept as it is), a missing --db, a missing directory.
+  const auto size = fs::file_size(copy);
+  r = backup({"--db", db_.string(), "--to", copy.string()});
+  EXPECT_EQ(r.code, 2) << r.err;
+  EXPECT_NE(r.err.find("--to " + copy.string() + ": exists already"), std::string::npos) << r.err;
+  EXPECT_EQ(fs::file_size(copy), size);
+  r = backup({"--db", (root_ / "none.db").string(), "--to", (root_ / "x.db").string()});
+  EXPECT_EQ(r.code, 2) << r.err;
+  EXPECT_NE(r.err.find("no such database file"), std::string::npos) << r.err;
+  EXPECT_FALSE(fs::exists(root_ / "x.db"));
+  r = backup({"--db", db_.string(), "--to", (root_ / "no" / "dir.db").string()});
+  EXPECT_EQ(r.code, 2) << r.err;
+  r = backup({"--db", db_.string()});
+  EXPECT_EQ(r.code, 2) << r.err;  // a required flag is missing
+  EXPECT_NE(r.err.find("--to"), std::string::npos) << r.err;
+
+  workers_[0].kill_and_reap();
+  stop_server();
+  EXPECT_EQ(integrity_check(copy), "ok");
+
+  // A server on the copy: the job as of the backup, then resumed from the copied checkpoint.
+  db_ = copy;
+  start_server(0, {"--lease-timeout-ms", "2000"});
+  const json restored = show(id);
+  EXPECT_EQ(restored["sample_count"].get<long>(), samples);
+  ASSERT_TRUE(restored.contains("checkpoint")) << restored.dump(2);
+  EXPECT_GE(restored["checkpoint"]["samples"].get<long>(), before["checkpoint"]["samples"].get<long>());
+  start_workers(1, kCheckpointEverySecond);
+  const json done = wait_job(id, ended, 600s);
+  ASSERT_EQ(done["state"], "succeeded") << done.dump(2);
+  EXPECT_NE(workers_[1].err().find("resumes from its checkpoint"), std::string::npos) << workers_[1].err();
+  EXPECT_EQ(results_csv(id), reference_samples());
+  stop_server();
+  EXPECT_EQ(integrity_check(copy), "ok");
 }
 
 TEST_F(FaultTest, SigtermHandsTheJobBackWithAFinalCheckpoint) {

@@ -320,6 +320,15 @@ TEST_F(StoreTest, AWorkersResultThatIsNotJsonOrNotFiniteIsRefused) {
       {"porosity", [](v1::CompleteRequest& c) { c.set_porosity(-3.0); }, "porosity = -3: allowed [0, 1)"},
       {"rd_reached", [](v1::CompleteRequest& c) { c.set_rd_reached(std::nan("")); }, "rd_reached = nan"},
       {"macro", [](v1::CompleteRequest& c) { c.mutable_macro()->set_e0_pa(std::nan("")); }, "macro.e0_pa = nan"},
+      {"a warning with ESC", [](v1::CompleteRequest& c) { c.add_warnings("ok\x1b[2J"); },
+       "warnings[0] = 6 bytes with control characters: allowed at most 1000 bytes without control characters"},
+      {"a warning of 2 kB", [](v1::CompleteRequest& c) { c.add_warnings("fine"), c.add_warnings(std::string(2000, 'w')); },
+       "warnings[1] = 2000 bytes: allowed at most 1000"},
+      {"21 warnings",
+       [](v1::CompleteRequest& c) {
+         for (int k = 0; k < 21; ++k) c.add_warnings("w");
+       },
+       "warnings: 21: allowed at most 20"},
   };
   std::uint64_t seed = 100;  // one bounds job each, none shared
   for (const Case& c : cases) {
@@ -340,6 +349,24 @@ TEST_F(StoreTest, AWorkersResultThatIsNotJsonOrNotFiniteIsRefused) {
     EXPECT_EQ(after.state(), v1::JOB_STATE_FAILED) << c.what;
     EXPECT_NE(after.error().find(c.message), std::string::npos) << c.what << ": " << after.error();
   }
+}
+
+// A result's warnings (core's JobOutcome::warnings: a sample far from its target RD) are kept on the
+// job: the job succeeded, and `demctl show` and the dashboard say what to read its results with.
+TEST_F(StoreTest, AResultsWarningsAreKeptOnTheSucceededJob) {
+  Store& s = open();
+  const v1::Job j = s.submit(with_given_bounds(triaxial_spec()), "");
+  auto g = s.lease("w1");
+  ASSERT_TRUE(g);
+  v1::CompleteRequest req = complete_of(*g);
+  req.add_warnings("the sample reached RD 63.0 % against the target 50.0 %");
+  s.complete(req);
+  const v1::Job done = s.get_job(j.id());
+  EXPECT_EQ(done.state(), v1::JOB_STATE_SUCCEEDED);
+  ASSERT_EQ(done.warnings_size(), 1);
+  EXPECT_EQ(done.warnings(0), "the sample reached RD 63.0 % against the target 50.0 %");
+  open();  // durable
+  EXPECT_EQ(store->get_job(j.id()).warnings_size(), 1);
 }
 
 // A worker's samples and progress are checked like user input (issue 23): a refused report fails the

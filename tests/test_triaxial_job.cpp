@@ -92,6 +92,7 @@ const JobOutcome& shear_at(double rd) {
 /// little (sigma3/E_c = 2e-4 here), which the reported RD shows.
 void check_rd(const JobOutcome& o, double rd) {
   EXPECT_NEAR(o.prepared->rd, rd, 0.06);
+  EXPECT_TRUE(o.warnings().empty()) << o.warnings().front();  // within dem::kMaxRdMiss
   EXPECT_GE(*o.rd(), o.prepared->rd - 1e-3);
   EXPECT_LE(*o.rd(), o.prepared->rd + 0.15);
 }
@@ -246,6 +247,34 @@ TEST(TriaxialJob, BadSpecsNameTheField) {
               s.bounds = b;
             }).find("bounds.n_max = 0.4"),
             std::string::npos);
+}
+
+// A target the bounds make unreachable (issue 23: given n_min = 0, an RD 50 % sample was prepared at
+// 0.55 % and the job succeeded without a word): the job still succeeds, with a warning naming the
+// RD reached, the target and the bounds, in the outcome and in result.json.
+TEST(TriaxialJob, ASampleFarFromItsTargetRdSucceedsWithAWarning) {
+  JobSpec s = small_triaxial(100, 0.5);
+  s.kind = JobKind::Sample;
+  dem::PorosityBounds b;
+  b.n_min = 0.0;  // no packing of these spheres is that dense: RD 50 % is n = 0.24 or so, beyond reach
+  b.n_max = 0.47;
+  s.bounds = b;
+  s.bounds_given = true;
+  const JobOutcome o = dem::run_job(s);
+  ASSERT_TRUE(o.prepared.has_value());
+  EXPECT_GT(std::abs(o.prepared->rd - 0.5), dem::kMaxRdMiss) << o.prepared->rd;
+  const std::vector<std::string> w = o.warnings();
+  ASSERT_EQ(w.size(), 1u);
+  std::printf("warning: %s\n", w[0].c_str());
+  char reached[64];
+  std::snprintf(reached, sizeof reached, "the sample reached RD %.1f %%", 100.0 * o.prepared->rd);
+  EXPECT_NE(w[0].find(reached), std::string::npos) << w[0];
+  EXPECT_NE(w[0].find("against the target 50.0 %"), std::string::npos) << w[0];
+  EXPECT_NE(w[0].find("n_min = 0.0000, n_max = 0.4700"), std::string::npos) << w[0];
+  const auto j = dem::job_result_json(s, o, dem::RunRecord{});
+  ASSERT_TRUE(j.at("warnings").is_array());
+  ASSERT_EQ(j["warnings"].size(), 1u);
+  EXPECT_EQ(j["warnings"][0], w[0]);
 }
 
 // A packing made elsewhere: compressed to sigma3, then sheared; the RD is unknown without bounds.

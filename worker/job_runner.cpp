@@ -61,6 +61,7 @@ v1::CompleteRequest make_complete_request(const std::string& lease_id, std::int6
   }
   req.set_porosity(outcome.porosity());
   if (const std::optional<double> rd = outcome.rd()) req.set_rd_reached(*rd);
+  for (const std::string& w : outcome.warnings()) req.add_warnings(w);
   return req;
 }
 

@@ -87,6 +87,21 @@ std::optional<double> JobOutcome::rd() const {
   return relative_density(porosity(), bounds.n_min, bounds.n_max);
 }
 
+std::vector<std::string> JobOutcome::warnings() const {
+  std::vector<std::string> out;
+  if (prepared && std::abs(prepared->rd - prepared->target_rd) > kMaxRdMiss) {
+    char text[400];
+    std::snprintf(text, sizeof text,
+                  "the sample reached RD %.1f %% (porosity %.4f) against the target %.1f %% (porosity %.4f), "
+                  "more than %.0f points off: the porosity bounds n_min = %.4f, n_max = %.4f do not fit this "
+                  "material and sample, whose REFD bounds they should be",
+                  100.0 * prepared->rd, prepared->porosity, 100.0 * prepared->target_rd, prepared->target_porosity,
+                  100.0 * kMaxRdMiss, bounds.n_min, bounds.n_max);
+    out.emplace_back(text);
+  }
+  return out;
+}
+
 namespace {
 
 // ---------------------------------------------------------------- checkpoints

@@ -255,6 +255,7 @@ json job_result_json(const JobSpec& spec, const JobOutcome& o, const RunRecord& 
     for (auto it = t.begin(); it != t.end(); ++it) j[it.key()] = it.value();
     j["samples_file"] = "samples.csv";
   }
+  j["warnings"] = o.warnings();  // the job succeeded, but these must be read with its results
   j["inputs"] = job_inputs_json(spec);
   add_units(j);
   return j;

@@ -367,7 +367,8 @@ function jobView(view, id, alive) {
       meta.textContent = jobLabel(job) + (job.sweep ? ", sweep " + job.sweep : "") +
         (job.owner ? ", owner " + job.owner : "") +
         (job.worker ? ", worker " + job.worker : "") + ", " + num(job.sampleCount) + " samples" +
-        (macroText(job.macro) ? " — " + macroText(job.macro) : "") + (job.error ? " — " + job.error : "");
+        (macroText(job.macro) ? " — " + macroText(job.macro) : "") + (job.error ? " — " + job.error : "") +
+        (job.warnings || []).map((w) => " — warning: " + w).join("");
       progress.textContent = ended(job.state) ? "ended: " + state : progressText(job) || state;
       cancel.hidden = ended(job.state) || Boolean(job.cancelRequested);
       if (r.samples.length) {

@@ -99,6 +99,16 @@ struct StageTime {
   bool resumed = false;
 };
 
+/// How far the RD a prepared sample reaches (at sigma0, eq. 8) may miss its target before the job
+/// warns [fraction: 0.10 = 10 points of RD]. The preparation stops at the first state at or beyond
+/// the target porosity and stabilises: at 8,000 elements it lands within 0.1 point of RD 73 %, at a
+/// few hundred within 2 points at RD 50 and 75 (test_sample_preparation) but up to 6 near n_min, where
+/// one friction decrement collapses a small sample by several points (test_triaxial_job). Bounds that
+/// do not fit the material (n_min, n_max given from elsewhere) land tens of points off; such a job
+/// still succeeds, with a warning (JobOutcome::warnings) in result.json and on the job, so that its
+/// curves are never taken for the RD asked for.
+inline constexpr double kMaxRdMiss = 0.10;
+
 struct JobOutcome {
   PorosityBounds bounds;          ///< found (porosity-bounds; others without given bounds) or used
   bool bounds_found = false;      ///< this run found them
@@ -117,6 +127,9 @@ struct JobOutcome {
   /// when the bounds are known.
   double porosity() const { return isotropic ? isotropic->porosity : prepared ? prepared->porosity : 0.0; }
   std::optional<double> rd() const;
+  /// What the user must know although the job succeeded, one sentence each: a prepared sample whose
+  /// RD misses its target by more than kMaxRdMiss. Empty when there is nothing to say.
+  std::vector<std::string> warnings() const;
 };
 
 /// Runs the job. Throws std::invalid_argument for a bad spec (before any work), std::runtime_error
