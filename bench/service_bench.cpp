@@ -202,6 +202,7 @@ FanoutFigures bench_fanout(const std::string& address, int watchers, int samples
       for (int b = 0; b < batch && seq <= samples; ++b, ++seq) {
         dem::v1::Sample* s = req.add_samples();
         s->set_seq(seq);
+        s->set_step(100 * seq);  // a sample's step follows the one before it (the server checks)
         s->set_eps1(1e-4 * seq);
         s->set_time_s(now_s());
       }
