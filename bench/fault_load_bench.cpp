@@ -516,6 +516,28 @@ int run(const Options& o) {
   bool worker_killed = false, server_killed = false;
   std::string restart_error;
   auto jobs_stub = [&]() { return v1::JobService::NewStub(dem::bench::channel(g_address)); };
+  // How long after the restarted server listens the workers report again: the running jobs' stored
+  // samples first grow (polled every 20 ms for at most 30 s; -1: not seen).
+  std::atomic<double> workers_back_ms{-1};
+  std::thread reporting_probe;
+  struct JoinProbe {  // also when the load throws: a joinable thread must not be destroyed
+    std::thread& t;
+    ~JoinProbe() {
+      if (t.joinable()) t.join();
+    }
+  } join_probe{reporting_probe};
+  const auto running_samples = [&](v1::JobService::Stub& stub) -> long {
+    v1::ListJobsRequest req;
+    req.set_state(v1::JOB_STATE_RUNNING);
+    req.set_page_size(1000);
+    v1::ListJobsResponse resp;
+    grpc::ClientContext ctx;
+    ctx.set_deadline(rpc_deadline(milliseconds(2000)));
+    if (!stub.ListJobs(&ctx, req, &resp).ok()) return -1;
+    long n = 0;
+    for (const v1::Job& j : resp.jobs()) n += j.sample_count();
+    return n;
+  };
   while (done < o.submits && !past_deadline()) {
     if (!worker_killed && done >= o.submits / 3) {
       worker_killed = true;
@@ -564,6 +586,19 @@ int run(const Options& o) {
       if (!server) throw std::runtime_error("the server could not be restarted: " + restart_error);
       down_ms = ms_since(t_kill);
       server_back_at_s = ms_since(t_load) / 1000;
+      reporting_probe = std::thread([&, t_back = Clock::now()] {
+        auto stub = jobs_stub();
+        long before = -1;
+        while (before < 0 && ms_since(t_back) < 30000) before = running_samples(*stub);
+        while (ms_since(t_back) < 30000) {
+          const long now = running_samples(*stub);
+          if (now > before) {
+            workers_back_ms = ms_since(t_back);
+            return;
+          }
+          std::this_thread::sleep_for(milliseconds(20));
+        }
+      });
       std::fprintf(stderr, "t=%.2f s: dem-server back on %s after %.0f ms\n", ms_since(t_load) / 1000,
                    server->address().c_str(), down_ms);
     }
@@ -576,6 +611,7 @@ int run(const Options& o) {
     std::this_thread::sleep_for(milliseconds(5));
   }
   for (std::thread& t : submitters) t.join();
+  if (reporting_probe.joinable()) reporting_probe.join();
   const double submit_wall_s = ms_since(t_load) / 1000;
   std::fprintf(stderr, "t=%.2f s: %d submits done, %d accepted\n", submit_wall_s, done.load(), acc.count);
   if (worker_killed && o.worker_restart_ms >= 0 && workers[0]->pid() < 0 &&
@@ -810,7 +846,7 @@ int run(const Options& o) {
       "\"watch_gaps\": %ld, \"watch_differing\": %ld, \"submit_p50_ms\": %.2f, \"submit_p99_ms\": %.2f, "
       "\"submit_max_ms\": %.2f, \"submit_with_retries_max_ms\": %.1f, \"submit_jobs_per_s\": %.1f, "
       "\"finished_jobs_per_s\": %.2f, \"worker_kill\": {\"at_s\": %.2f, \"after_submits\": %d, \"job\": \"%s\", "
-      "\"restarted_as\": \"%s\"}, \"server_kill\": {\"at_s\": %.2f, \"after_submits\": %d, \"down_ms\": %.0f, \"back_at_s\": %.2f}, "
+      "\"restarted_as\": \"%s\"}, \"server_kill\": {\"at_s\": %.2f, \"after_submits\": %d, \"down_ms\": %.0f, \"back_at_s\": %.2f, \"workers_reporting_after_ms\": %.0f}, "
       "\"lease_timeout_ms\": %ld, \"submit_wall_s\": %.2f, \"jobs_wall_s\": %.1f, \"wall_s\": %.1f, "
       "\"timed_out\": %s, \"exit_not_clean\": %d, \"problems\": [%s]}\n",
       ok ? "true" : "false", o.submits, o.rate, o.clients, o.watchers, o.workers, o.elements, o.variants, refs_json.c_str(), ref_wall_json.c_str(),
@@ -821,7 +857,8 @@ int run(const Options& o) {
       percentile(all.latency_ms, 0.50), percentile(all.latency_ms, 0.99), max_lat, max_retry,
       accepted / std::max(1e-9, submit_wall_s), succeeded / std::max(1e-9, jobs_wall_s), worker_kill_at_s,
       submits_at_worker_kill, json_escape(killed_worker_job).c_str(), o.worker_restart_ms >= 0 ? "w1r" : "",
-      server_kill_at_s, submits_at_server_kill, down_ms, server_back_at_s, o.lease_timeout_ms, submit_wall_s, jobs_wall_s,
+      server_kill_at_s, submits_at_server_kill, down_ms, server_back_at_s, workers_back_ms.load(), o.lease_timeout_ms,
+      submit_wall_s, jobs_wall_s,
       ms_since(t_start) / 1000, timed_out ? "true" : "false", worker_exit_not_clean + (server_clean ? 0 : 1),
       problems_json.c_str());
   std::fflush(stdout);

@@ -24,7 +24,7 @@ bool wait_ready(grpc::Channel& channel, std::chrono::system_clock::time_point de
 ServiceClient::ServiceClient(std::string address, const ChannelSecurity& security)
     : address_(std::move(address)), tls_(security.tls) {
   // A watcher waits for a restarted server at most 1 s between attempts.
-  channel_ = dem::wire::make_service_channel(address_, security, 1000);
+  channel_ = dem::wire::make_service_channel(address_, security, dem::wire::kMaxReconnectBackoffMs);
   stub_ = dem::v1::JobService::NewStub(channel_);
   if (wait_ready(*channel_, std::chrono::system_clock::now() + kConnectTimeout)) return;
   // gRPC keeps the reason of the last failed attempt for calls: a fail-fast call on the unconnected

@@ -6,6 +6,7 @@
 #include <string>
 #include <thread>
 
+#include "channel.hpp"
 #include "convert.hpp"
 #include "progress.hpp"
 
@@ -158,7 +159,7 @@ int watch_command(ServiceClient& client, const WatchOptions& o, std::FILE* summa
     }
     std::this_thread::sleep_for(backoff);
     client.reconnect(backoff);
-    backoff = std::min(backoff * 2, std::chrono::milliseconds(5000));
+    backoff = std::min(backoff * 2, std::chrono::milliseconds(dem::wire::kMaxReconnectBackoffMs));
   }
   live.finish();
   const dem::v1::Job& job = *last_job;

@@ -18,9 +18,15 @@ struct ChannelSecurity {
   std::string key_pem;   ///< its private key
 };
 
+/// The longest wait between two attempts to reach dem-server, of a channel (its reconnect backoff)
+/// and of dem-worker's and demctl's own retries [ms]: after a server restart they are talking again
+/// within about 1 s of it listening (issue 23; with 5 s the fault load bench saw workers come back
+/// 8-10 s after a restart, after their leases had expired). While the server is down that is 2-3
+/// connection attempts a second per client, which a server that comes back can take.
+inline constexpr int kMaxReconnectBackoffMs = 400;
+
 /// A channel to `target` (HOST:PORT or another gRPC target). `max_reconnect_backoff_ms` caps the
-/// wait between connection attempts: after a server restart the channel finds it again within it
-/// (the fault load bench saw workers come back 8-10 s after a restart with 5 s).
+/// wait between connection attempts: after a server restart the channel finds it again within it.
 std::shared_ptr<grpc::Channel> make_service_channel(const std::string& target, const ChannelSecurity& security,
                                                     int max_reconnect_backoff_ms);
 

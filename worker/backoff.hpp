@@ -5,12 +5,17 @@
 #include <cstdint>
 #include <random>
 
+#include "channel.hpp"
+
 namespace dem::worker {
 
 class Backoff {
  public:
   using ms = std::chrono::milliseconds;
-  explicit Backoff(ms initial = ms(100), ms max = ms(5000), std::uint64_t seed = std::random_device{}());
+  /// The default cap is the channel's (wire::kMaxReconnectBackoffMs): a restarted server is found again
+  /// within about 1 s of listening, before the leases of the jobs the workers hold run out.
+  explicit Backoff(ms initial = ms(100), ms max = ms(wire::kMaxReconnectBackoffMs),
+                   std::uint64_t seed = std::random_device{}());
 
   /// The next delay (and doubles the base for the one after, up to max).
   ms next();

@@ -9,7 +9,7 @@
 namespace dem::worker {
 
 std::shared_ptr<grpc::Channel> make_channel(const std::string& target, const ChannelSecurity& security) {
-  return wire::make_service_channel(target, security, 1000);
+  return wire::make_service_channel(target, security, wire::kMaxReconnectBackoffMs);
 }
 
 LeaseLoop::LeaseLoop(std::shared_ptr<v1::WorkerService::StubInterface> stub, WorkerOptions options, StopSource& stop,

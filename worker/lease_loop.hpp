@@ -1,7 +1,7 @@
 #pragma once
 // The worker's main loop: Lease (long poll) -> run the job -> Lease again, until stopped or
 // --max-jobs jobs are done. A server that is down or failing never ends it: every failed Lease is
-// retried after an exponential backoff of 100 ms .. 5 s with jitter.
+// retried after an exponential backoff of 100 ms .. wire::kMaxReconnectBackoffMs (0.4 s) with jitter.
 #include <grpcpp/grpcpp.h>
 
 #include <memory>
@@ -13,7 +13,7 @@
 
 namespace dem::worker {
 
-/// A channel to `target` that reconnects quickly (backoff 100 ms .. 5 s) and carries messages of any
+/// A channel to `target` that reconnects quickly (backoff 100 ms .. 0.4 s) and carries messages of any
 /// size (a job may carry a packing, a result its REFD path). With `security`: TLS, and the bearer
 /// token added to every call made on the channel (whichever ClientContext it uses).
 std::shared_ptr<grpc::Channel> make_channel(const std::string& target, const ChannelSecurity& security = {});
