@@ -47,13 +47,13 @@ inline double percentile(std::vector<double> v, double p) {
 
 /// One connection per channel (as separate client programs would have), reconnecting as demctl's and
 /// dem-worker's channels do (proto/channel.cpp: attempts 0.1 s to kMaxReconnectBackoffMs apart, each
-/// allowed 5 s to connect: a 0.1 s connect timeout failed handshakes on the busy machine with
+/// allowed 1 s to connect: a 0.1 s connect timeout failed handshakes on the busy machine with
 /// "tcp handshaker shutdown" for seconds after a restart).
 inline std::shared_ptr<grpc::Channel> channel(const std::string& address) {
   grpc::ChannelArguments args;
   args.SetInt("grpc.use_local_subchannel_pool", 1);
   args.SetInt(GRPC_ARG_INITIAL_RECONNECT_BACKOFF_MS, 100);
-  args.SetInt(GRPC_ARG_MIN_RECONNECT_BACKOFF_MS, 5000);
+  args.SetInt(GRPC_ARG_MIN_RECONNECT_BACKOFF_MS, 1000);
   args.SetInt(GRPC_ARG_MAX_RECONNECT_BACKOFF_MS, dem::wire::kMaxReconnectBackoffMs);
   return grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(), args);
 }

@@ -54,9 +54,10 @@ std::shared_ptr<grpc::Channel> make_service_channel(const std::string& target, c
   // gRPC's own reconnect backoff grows up to 120 s: a restarted server would be found that late.
   args.SetInt(GRPC_ARG_INITIAL_RECONNECT_BACKOFF_MS, 100);
   // gRPC takes this as the time one connection attempt may take (TCP, TLS handshake, HTTP/2
-  // SETTINGS), not as a wait between attempts (that is the initial backoff): 100 ms made TLS
-  // handshakes on a busy machine fail as "connection failed".
-  args.SetInt(GRPC_ARG_MIN_RECONNECT_BACKOFF_MS, 5000);
+  // SETTINGS), and (gRPC 1.51) also waits this long after a refused attempt: 100 ms made TLS
+  // handshakes on a busy machine fail as "connection failed"; 5 s kept a worker's report stream away
+  // from a restarted server for 7-9 s, past its 5 s lease (dem-fault-load-bench, 2026-12-23). 1 s.
+  args.SetInt(GRPC_ARG_MIN_RECONNECT_BACKOFF_MS, 1000);
   args.SetInt(GRPC_ARG_MAX_RECONNECT_BACKOFF_MS, max_reconnect_backoff_ms);
   std::vector<std::unique_ptr<grpc::experimental::ClientInterceptorFactoryInterface>> interceptors;
   if (!security.token.empty()) interceptors.push_back(std::make_unique<BearerInterceptorFactory>(security.token));
