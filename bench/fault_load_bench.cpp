@@ -526,16 +526,23 @@ int run(const Options& o) {
       if (t.joinable()) t.join();
     }
   } join_probe{reporting_probe};
-  const auto running_samples = [&](v1::JobService::Stub& stub) -> long {
+  // The running jobs (one page of up to 1,000), or nullopt when the call fails.
+  const auto running_jobs = [&](v1::JobService::Stub& stub,
+                                milliseconds timeout) -> std::optional<v1::ListJobsResponse> {
     v1::ListJobsRequest req;
     req.set_state(v1::JOB_STATE_RUNNING);
     req.set_page_size(1000);
     v1::ListJobsResponse resp;
     grpc::ClientContext ctx;
-    ctx.set_deadline(rpc_deadline(milliseconds(2000)));
-    if (!stub.ListJobs(&ctx, req, &resp).ok()) return -1;
+    ctx.set_deadline(rpc_deadline(timeout));
+    if (!stub.ListJobs(&ctx, req, &resp).ok()) return std::nullopt;
+    return resp;
+  };
+  const auto running_samples = [&](v1::JobService::Stub& stub) -> long {
+    const std::optional<v1::ListJobsResponse> running = running_jobs(stub, milliseconds(2000));
+    if (!running) return -1;
     long n = 0;
-    for (const v1::Job& j : resp.jobs()) n += j.sample_count();
+    for (const v1::Job& j : running->jobs()) n += j.sample_count();
     return n;
   };
   while (done < o.submits && !past_deadline()) {
@@ -545,14 +552,8 @@ int run(const Options& o) {
       // Which job w1 holds, for the record.
       try {
         auto stub = jobs_stub();
-        v1::ListJobsRequest req;
-        req.set_state(v1::JOB_STATE_RUNNING);
-        req.set_page_size(1000);
-        v1::ListJobsResponse resp;
-        grpc::ClientContext ctx;
-        ctx.set_deadline(rpc_deadline(milliseconds(5000)));
-        if (stub->ListJobs(&ctx, req, &resp).ok()) {
-          for (const v1::Job& j : resp.jobs())
+        if (const std::optional<v1::ListJobsResponse> running = running_jobs(*stub, milliseconds(5000))) {
+          for (const v1::Job& j : running->jobs())
             if (j.worker() == "w1")
               killed_worker_job = std::to_string(j.id()) + " (" + j.progress().stage() + ", " +
                                   std::to_string(j.sample_count()) + " samples)";

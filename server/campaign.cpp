@@ -182,7 +182,7 @@ CampaignState campaign_state(const CampaignRecord& r, const v1::Experiment& expe
   v.set_create_time_ms(r.create_time_ms);
   v.set_end_time_ms(r.end_time_ms);
   v.set_owner(r.owner);
-  v.set_sweep("campaign-" + std::to_string(r.id));
+  v.set_sweep(campaign_sweep(r.id));
   v.set_rounds(r.rounds);
   *v.mutable_target() = experiment.macro();
   return st;

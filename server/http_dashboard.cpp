@@ -33,6 +33,12 @@ std::string to_json(const google::protobuf::Message& message) {
   return out;
 }
 
+/// A job as the API shows it: without its packing (up to 256 MiB; `demctl show` has it).
+std::string job_json(v1::Job job) {
+  job.mutable_spec()->clear_packing();
+  return to_json(job);
+}
+
 template <class Messages>
 std::string json_array(const Messages& messages) {
   std::string out = "[";
@@ -230,9 +236,7 @@ void Dashboard::routes() {
 
   action(R"(/api/jobs/([^/]+)/cancel)", "/dem.v1.JobService/CancelJob",
          [this](const httplib::Request& req, const Caller& by) {
-           v1::Job job = store_.cancel(path_id(req, "job id"), by);
-           job.mutable_spec()->clear_packing();
-           return to_json(job);
+           return job_json(store_.cancel(path_id(req, "job id"), by));
          });
   action(R"(/api/campaigns/([^/]+)/cancel)", "/dem.v1.JobService/CancelCampaign",
          [this](const httplib::Request& req, const Caller& by) {
@@ -243,9 +247,7 @@ void Dashboard::routes() {
   api("/api/jobs", "/dem.v1.JobService/ListJobs",
       [this](const httplib::Request& req) { return to_json(list_jobs_view(store_, list_request(req))); });
   api(R"(/api/jobs/([^/]+))", "/dem.v1.JobService/GetJob", [this](const httplib::Request& req) {
-    v1::Job job = store_.get_job(path_id(req, "job id"));
-    job.mutable_spec()->clear_packing();  // up to 256 MiB; `demctl show` has it
-    return to_json(job);
+    return job_json(store_.get_job(path_id(req, "job id")));
   });
   api(R"(/api/jobs/([^/]+)/samples)", "/dem.v1.JobService/WatchJob", [this](const httplib::Request& req) {
     const std::int64_t id = path_id(req, "job id");
@@ -302,14 +304,13 @@ std::string Dashboard::samples_poll(std::int64_t id, std::int64_t after, std::ch
     // before its samples: once it reads as ended, every sample it will ever have is stored.
     const std::uint64_t version = hub_.version(id);
     v1::Job job = store_.get_job(id);
-    job.mutable_spec()->clear_packing();
     std::vector<v1::Sample> samples = store_.samples_after(id, after, limit + 1);
     const bool more = static_cast<int>(samples.size()) > limit;
     if (more) samples.resize(static_cast<std::size_t>(limit));
     const SampleHub::Clock::time_point now = SampleHub::Clock::now();
     if (!samples.empty() || changed || is_terminal(job.state()) || now >= deadline || hub_.is_shut_down()) {
       const std::int64_t last = samples.empty() ? after : samples.back().seq();
-      return "{\"job\":" + to_json(job) + ",\"samples\":" + json_array(samples) +
+      return "{\"job\":" + job_json(std::move(job)) + ",\"samples\":" + json_array(samples) +
              ",\"more\":" + (more ? "true" : "false") + ",\"lastSeq\":" + std::to_string(last) + "}";
     }
     hub_.wait(id, version, std::chrono::duration_cast<std::chrono::milliseconds>(deadline - now) +

@@ -30,6 +30,22 @@ std::int64_t unix_ms() {
   return duration_cast<milliseconds>(system_clock::now().time_since_epoch()).count();
 }
 
+std::string campaign_sweep(std::int64_t id) { return "campaign-" + std::to_string(id); }
+
+std::optional<std::int64_t> campaign_of_sweep(const std::string& sweep) {
+  const std::string prefix = "campaign-";
+  if (sweep.size() <= prefix.size() || sweep.size() > prefix.size() + 18 || sweep.rfind(prefix, 0) != 0)
+    return std::nullopt;
+  std::int64_t id = 0;
+  for (std::size_t i = prefix.size(); i < sweep.size(); ++i) {
+    if (sweep[i] < '0' || sweep[i] > '9') return std::nullopt;
+    id = id * 10 + (sweep[i] - '0');
+  }
+  // Only the name campaign_sweep gives (no leading zeros): one spelling per campaign.
+  if (campaign_sweep(id) != sweep) return std::nullopt;
+  return id;
+}
+
 bool is_terminal(v1::JobState state) {
   return state == v1::JOB_STATE_SUCCEEDED || state == v1::JOB_STATE_FAILED || state == v1::JOB_STATE_CANCELLED;
 }
@@ -790,9 +806,9 @@ struct Store::Impl {
   void require_sweep_owner(const std::string& sweep, const Caller& by) {
     if (by.acts_on_all) return;
     const std::string what = "sweep \"" + sweep + "\"";
-    {
-      Query q(db, "SELECT owner FROM campaigns WHERE 'campaign-' || id = ?1");
-      q.text(1, sweep);
+    if (const std::optional<std::int64_t> campaign = campaign_of_sweep(sweep)) {
+      Query q(db, "SELECT owner FROM campaigns WHERE id = ?1");
+      q.i64(1, *campaign);
       if (q.step()) return require_owner(by, q.col_text(0), what);
     }
     Query q(db, "SELECT owner FROM jobs WHERE sweep = ?1 ORDER BY id LIMIT 1");
@@ -1486,12 +1502,6 @@ std::vector<v1::Experiment> Store::list_experiments() {
   }
   return out;
 }
-
-namespace {
-
-std::string campaign_sweep(std::int64_t id) { return "campaign-" + std::to_string(id); }
-
-}  // namespace
 
 struct Store::CampaignRows {
   /// The campaign row (no candidates), or nullopt.

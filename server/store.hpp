@@ -98,6 +98,11 @@ struct JobResults {
 
 bool is_terminal(v1::JobState state);
 
+/// The sweep of campaign `id`'s jobs: "campaign-<id>".
+std::string campaign_sweep(std::int64_t id);
+/// The campaign whose sweep campaign_sweep names `sweep`, or nullopt for any other name.
+std::optional<std::int64_t> campaign_of_sweep(const std::string& sweep);
+
 /// A campaign as stored: its spec, state and candidates (each with its job's state, macro and
 /// error). The planner's view (step, best, outcomes) is computed from it (campaign.hpp).
 struct CampaignRecord {

@@ -168,6 +168,11 @@ TEST_F(CampaignStoreTest, RoundsAreAtomicAStaleRoundIsRefusedAndEverythingSurviv
             RequestError::Code::PermissionDenied);
   EXPECT_EQ(store->job_count(), jobs_before);
   EXPECT_EQ(store->campaign(r.id).state, v1::CAMPAIGN_STATE_RUNNING);
+  // The sweep name rule has one home: campaign_sweep and its inverse.
+  EXPECT_EQ(campaign_of_sweep(campaign_sweep(r.id)), std::optional<std::int64_t>(r.id));
+  for (const char* other : {"campaign-", "campaign-07", "campaign-7x", "campaigns-7", "x-campaign-7",
+                            "campaign-99999999999999999999"})
+    EXPECT_FALSE(campaign_of_sweep(other).has_value()) << other;
 
   // Cancel (alice herself): the campaign ends and its unfinished jobs are cancelled; a second cancel
   // is refused.

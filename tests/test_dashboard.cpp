@@ -231,18 +231,19 @@ class DashboardTest : public ServiceTest {
   }
   /// GET `path` (with a bearer token when given): status and body; throws when no answer came.
   std::pair<int, std::string> get(const std::string& path, const std::string& token = {}) {
-    httplib::Headers headers;
-    if (!token.empty()) headers.emplace("Authorization", "Bearer " + token);
-    auto res = client()->Get(path.c_str(), headers);
-    if (!res) throw std::runtime_error("GET " + path + ": " + httplib::to_string(res.error()));
-    return {res->status, res->body};
+    return answer("GET " + path, client()->Get(path.c_str(), bearer(token)));
   }
   /// POST `path` without a body (the API's actions): status and body; throws when no answer came.
   std::pair<int, std::string> post(const std::string& path, const std::string& token = {}) {
+    return answer("POST " + path, client()->Post(path.c_str(), bearer(token), "", "application/json"));
+  }
+  static httplib::Headers bearer(const std::string& token) {
     httplib::Headers headers;
     if (!token.empty()) headers.emplace("Authorization", "Bearer " + token);
-    auto res = client()->Post(path.c_str(), headers, "", "application/json");
-    if (!res) throw std::runtime_error("POST " + path + ": " + httplib::to_string(res.error()));
+    return headers;
+  }
+  static std::pair<int, std::string> answer(const std::string& request, const httplib::Result& res) {
+    if (!res) throw std::runtime_error(request + ": " + httplib::to_string(res.error()));
     return {res->status, res->body};
   }
   /// GET that must answer 200 with JSON.

@@ -6,35 +6,22 @@
 #include <algorithm>
 #include <cstddef>
 #include <cstdint>
-#include <cstdio>
-#include <cstdlib>
 #include <string>
 
 #include <google/protobuf/stubs/logging.h>
 
 #include "campaign.hpp"
 #include "dem/v1/dem.pb.h"
+#include "fuzz_support.hpp"
 #include "submission.hpp"
 
 namespace {
 
-[[noreturn]] void fail(const char* what, const std::string& detail = {}) {
-  std::fprintf(stderr, "fuzz_experiment: %s %s\n", what, detail.c_str());
-  std::abort();
-}
+constexpr const char* kTarget = "fuzz_experiment";
 
 template <class F>
-bool refused_well(F&& check) {
-  try {
-    check();
-    return false;
-  } catch (const dem::server::RequestError& e) {
-    if (e.code() != dem::server::RequestError::Code::InvalidArgument) fail("not InvalidArgument:", e.what());
-    const std::string msg = e.what();
-    if (msg.find("allowed") == std::string::npos) fail("no allowed range in:", msg);
-    if (msg.size() > 4096) fail("message too long:", msg.substr(0, 200));
-    return true;
-  }
+void refused_well(F&& check) {
+  dem::fuzz::refused_well(kTarget, check, /*printable=*/false);
 }
 
 /// A drained compression test the campaigns are completed against (the store tests' analytic one).

@@ -4,22 +4,18 @@
 // validate_submission may throw is RequestError(InvalidArgument) with a message.
 #include <cstddef>
 #include <cstdint>
-#include <cstdio>
-#include <cstdlib>
 #include <stdexcept>
 
 #include <google/protobuf/stubs/logging.h>
 
 #include "convert.hpp"
 #include "dem/v1/dem.pb.h"
+#include "fuzz_support.hpp"
 #include "submission.hpp"
 
 namespace {
 
-[[noreturn]] void fail(const char* what, const std::string& detail = {}) {
-  std::fprintf(stderr, "fuzz_submission: %s %s\n", what, detail.c_str());
-  std::abort();
-}
+[[noreturn]] void fail(const char* what, const std::string& detail = {}) { dem::fuzz::fail("fuzz_submission", what, detail); }
 
 }  // namespace
 

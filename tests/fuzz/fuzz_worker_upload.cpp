@@ -6,34 +6,22 @@
 // and without control characters (it reaches logs and the job's error).
 #include <cstddef>
 #include <cstdint>
-#include <cstdio>
-#include <cstdlib>
 #include <string>
 
 #include <google/protobuf/stubs/logging.h>
 
 #include "dem/v1/dem.pb.h"
+#include "fuzz_support.hpp"
 #include "submission.hpp"
 
 namespace {
 
-[[noreturn]] void fail(const char* what, const std::string& detail = {}) {
-  std::fprintf(stderr, "fuzz_worker_upload: %s %s\n", what, detail.c_str());
-  std::abort();
-}
+constexpr const char* kTarget = "fuzz_worker_upload";
 
+/// A worker's upload refused as the server must: named, bounded, printable (it reaches the log).
 template <class F>
 void refused_well(F&& check) {
-  try {
-    check();
-  } catch (const dem::server::RequestError& e) {
-    if (e.code() != dem::server::RequestError::Code::InvalidArgument) fail("not InvalidArgument:", e.what());
-    const std::string msg = e.what();
-    if (msg.find("allowed") == std::string::npos) fail("no allowed range in:", msg);
-    if (msg.size() > 4096) fail("message too long:", msg.substr(0, 200));
-    for (unsigned char c : msg)
-      if (c < 0x20 || c == 0x7f) fail("control character in:", msg.substr(0, 200));
-  }
+  dem::fuzz::refused_well(kTarget, check, /*printable=*/true);
 }
 
 }  // namespace
