@@ -15,7 +15,9 @@
 //    they reconnect with after_seq = the last seq seen) and check every sample exactly once, in order,
 //    equal to the reference, and the stream ending with the job's final state.
 // 4. Faults: at 1/3 of the submits worker w1 is SIGKILLed (and restarted 1 s later as w1r); at 2/3
-//    the server is SIGKILLed and restarted on the same port and database after --down-ms.
+//    the server is SIGKILLed and restarted on the same port and database after --down-ms;
+//    server_kill.workers_reporting_after_ms is the time from its listening until every job running
+//    then has heard from its worker (a report of samples or progress, or its completion).
 // 5. Once every job is terminal (bounded): ListJobs and GetResults of every job -> one JSON line:
 //    accepted, stored, finished, samples expected / stored / lost, duplicated or gapped seqs,
 //    samples that differ from the reference, watchers complete, submit latency, down time, wall time.
@@ -26,6 +28,8 @@
 #include <signal.h>
 
 #include <CLI/CLI.hpp>
+#include <algorithm>
+#include <array>
 #include <atomic>
 #include <chrono>
 #include <condition_variable>
@@ -66,8 +70,9 @@ struct Options {
   double final_strain = 0.3;  // [%]
   double rate = 0;            // submits per second in all; 0: as fast as the clients go
   // Porosity bounds given to every job: REFD of the default 40-element sample (demctl run
-  // porosity-bounds --model 1R --ang 0 --elements 40 --ec 10 --phi 30 --growth-rate 1e-3).
-  double n_min = 0.5152, n_max = 0.5170;
+  // porosity-bounds --model 1R --ang 0 --elements 40 --ec 10 --phi 30 --growth-rate 1e-3
+  // --preparation-damping 0.2).
+  double n_min = 0.5168, n_max = 0.5176;
   bool keep = false;
 };
 
@@ -94,6 +99,10 @@ dem::JobSpec make_spec(const Options& o, int variant) {
   s.sample.seed = o.seed;
   s.sample.threads = 1;
   s.refd.growth_rate = 1e-3;
+  // The default preparation damping, 0.05, leaves 40 elements of seeds 1 and 3 with an
+  // unbalanced-force ratio of 0.05-0.07 for ever (REFD's stall watch then fails them); 0.2 settles
+  // every seed tried (1-5) in about 10,000 steps.
+  s.refd.damping = 0.2;
   s.rd = 0.20 + 0.60 * variant / std::max(1, o.variants - 1);  // 20 % .. 80 %
   s.sigma3 = 20e3;
   dem::PorosityBounds b;
@@ -538,12 +547,18 @@ int run(const Options& o) {
     if (!stub.ListJobs(&ctx, req, &resp).ok()) return std::nullopt;
     return resp;
   };
-  const auto running_samples = [&](v1::JobService::Stub& stub) -> long {
+  // What the workers have told the server about the running jobs: each one's id, samples and progress
+  // step. It changes when a worker reports, completes or leases (a job in a preparation stage has no
+  // samples yet, only progress); empty when the server does not answer.
+  using Signature = std::vector<std::array<std::int64_t, 3>>;
+  const auto running_signature = [&](v1::JobService::Stub& stub) -> std::optional<Signature> {
     const std::optional<v1::ListJobsResponse> running = running_jobs(stub, milliseconds(2000));
-    if (!running) return -1;
-    long n = 0;
-    for (const v1::Job& j : running->jobs()) n += j.sample_count();
-    return n;
+    if (!running) return std::nullopt;
+    Signature sig;
+    for (const v1::Job& j : running->jobs())
+      if (!(worker_killed && j.worker() == "w1"))  // SIGKILLed: its job waits for its lease to expire
+        sig.push_back({j.id(), j.sample_count(), j.progress().step()});
+    return sig;
   };
   while (done < o.submits && !past_deadline()) {
     if (!worker_killed && done >= o.submits / 3) {
@@ -589,14 +604,32 @@ int run(const Options& o) {
       server_back_at_s = ms_since(t_load) / 1000;
       reporting_probe = std::thread([&, t_back = Clock::now()] {
         auto stub = jobs_stub();
-        long before = -1;
-        while (before < 0 && ms_since(t_back) < 30000) before = running_samples(*stub);
-        while (ms_since(t_back) < 30000) {
-          const long now = running_samples(*stub);
-          if (now > before) {
+        std::optional<Signature> before;
+        while (!before && ms_since(t_back) < 30000) before = running_signature(*stub);
+        if (!before) return;
+        // Every job running at the restart has heard from its worker: its entry changed or it ended.
+        std::set<std::int64_t> waiting;
+        for (const auto& e : *before) waiting.insert(e[0]);
+        // None running (the workers between jobs): the first lease is the first worker talking.
+        while (waiting.empty() && ms_since(t_back) < 30000) {
+          if (const std::optional<Signature> now = running_signature(*stub); now && !now->empty()) {
             workers_back_ms = ms_since(t_back);
             return;
           }
+          std::this_thread::sleep_for(milliseconds(20));
+        }
+        while (!waiting.empty() && ms_since(t_back) < 30000) {
+          if (const std::optional<Signature> now = running_signature(*stub)) {
+            std::set<std::int64_t> still;
+            for (const auto& e : *now)
+              if (waiting.count(e[0]) && std::find(before->begin(), before->end(), e) != before->end()) still.insert(e[0]);
+            for (const std::int64_t id : waiting)
+              if (!still.count(id))
+                std::fprintf(stderr, "t=%.2f s: job %lld heard from its worker %.0f ms after the restart\n",
+                             ms_since(t_load) / 1000, static_cast<long long>(id), ms_since(t_back));
+            waiting = std::move(still);
+          }
+          if (waiting.empty()) workers_back_ms = ms_since(t_back);
           std::this_thread::sleep_for(milliseconds(20));
         }
       });
@@ -701,9 +734,13 @@ int run(const Options& o) {
   long results_errors = 0;
   std::vector<std::string> problems;
   std::map<std::string, long> by_worker;
+  std::string leased_again;  // their ids, to compare with the job the SIGKILLed worker held
   for (const v1::Job& j : jobs) {
     by_worker[j.worker()]++;
-    if (j.attempt() > 1) ++attempts_over_1;
+    if (j.attempt() > 1) {
+      ++attempts_over_1;
+      leased_again += (leased_again.empty() ? "" : ", ") + std::to_string(j.id());
+    }
     switch (j.state()) {
       case v1::JOB_STATE_SUCCEEDED: ++succeeded; break;
       case v1::JOB_STATE_FAILED:
@@ -841,7 +878,7 @@ int run(const Options& o) {
       "\"variants\": %d, \"reference_samples\": [%s], \"reference_wall_s\": [%s], \"accepted\": %ld, \"submit_retries\": %ld, \"submit_retry_codes\": {%s}, \"submit_retries_from_s\": %.2f, \"submit_retries_to_s\": %.2f, \"submit_last_retry_error\": \"%s\", "
       "\"retried_submits\": %ld, \"rejected\": %ld, \"gave_up\": %ld, \"jobs_in_db\": %ld, "
       "\"stored_without_reply\": %ld, \"succeeded\": %ld, \"failed\": %ld, \"cancelled\": %ld, \"unfinished\": %ld, "
-      "\"jobs_leased_more_than_once\": %ld, \"jobs_by_worker\": {%s}, \"samples_expected\": %ld, "
+      "\"jobs_leased_more_than_once\": %ld, \"jobs_leased_more_than_once_ids\": [%s], \"jobs_by_worker\": {%s}, \"samples_expected\": %ld, "
       "\"samples_stored\": %ld, \"samples_lost\": %ld, \"seq_dup_or_gap\": %ld, \"samples_differing\": %ld, "
       "\"sample_count_wrong\": %ld, \"watchers_complete\": %d, \"watch_broken_streams\": %ld, \"watch_failed_calls\": %ld, \"watch_dup\": %ld, "
       "\"watch_gaps\": %ld, \"watch_differing\": %ld, \"submit_p50_ms\": %.2f, \"submit_p99_ms\": %.2f, "
@@ -853,7 +890,7 @@ int run(const Options& o) {
       ok ? "true" : "false", o.submits, o.rate, o.clients, o.watchers, o.workers, o.elements, o.variants, refs_json.c_str(), ref_wall_json.c_str(),
       accepted, all.retries, codes_json.c_str(), all.first_retry_s, all.last_retry_s,
       json_escape(all.last_retry_error).c_str(), all.retried_submits, all.rejected, all.gave_up, in_db, in_db - accepted, succeeded,
-      failed, cancelled, unfinished, attempts_over_1, workers_json.c_str(), expected, stored, lost, dup_or_gap,
+      failed, cancelled, unfinished, attempts_over_1, leased_again.c_str(), workers_json.c_str(), expected, stored, lost, dup_or_gap,
       mismatched, count_field_wrong, watchers_complete, watch_broken, watch_failed_calls, watch_dup, watch_gaps, watch_mismatch,
       percentile(all.latency_ms, 0.50), percentile(all.latency_ms, 0.99), max_lat, max_retry,
       accepted / std::max(1e-9, submit_wall_s), succeeded / std::max(1e-9, jobs_wall_s), worker_kill_at_s,

@@ -138,6 +138,9 @@ FanoutFigures bench_fanout(const std::string& address, int watchers, int samples
       auto stub = dem::v1::JobService::NewStub(channel(address));
       grpc::ClientContext& ctx = contexts[w];
       ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(300));
+      // 50 channels connecting at once: one attempt in a few hundred runs failed ("No such file or
+      // directory") and a fail-fast call failed with it. The server is up: wait for the channel.
+      dem::wire::wait_for_server(ctx);
       dem::v1::WatchJobRequest req;
       req.set_id(id);
       auto reader = stub->WatchJob(&ctx, req);

@@ -14,6 +14,7 @@ add_library(demcore
   src/simd_target.cpp
   src/simulation.cpp
   src/simulation_state.cpp
+  src/stall_watch.cpp
   src/thread_team.cpp
   src/triaxial_test.cpp
   src/triaxial_analysis.cpp

@@ -56,8 +56,9 @@ std::shared_ptr<grpc::Channel> make_service_channel(const std::string& target, c
   // gRPC takes this as the time one connection attempt may take (TCP, TLS handshake, HTTP/2
   // SETTINGS), and (gRPC 1.51) also waits this long after a refused attempt: 100 ms made TLS
   // handshakes on a busy machine fail as "connection failed"; 5 s kept a worker's report stream away
-  // from a restarted server for 7-9 s, past its 5 s lease (dem-fault-load-bench, 2026-12-23). 1 s.
-  args.SetInt(GRPC_ARG_MIN_RECONNECT_BACKOFF_MS, 1000);
+  // from a restarted server for 7-9 s, past its 5 s lease, and 1 s for up to 1.07 s after it listened
+  // (dem-fault-load-bench, 2026-12-23). kMinConnectAttemptMs.
+  args.SetInt(GRPC_ARG_MIN_RECONNECT_BACKOFF_MS, kMinConnectAttemptMs);
   args.SetInt(GRPC_ARG_MAX_RECONNECT_BACKOFF_MS, max_reconnect_backoff_ms);
   std::vector<std::unique_ptr<grpc::experimental::ClientInterceptorFactoryInterface>> interceptors;
   if (!security.token.empty()) interceptors.push_back(std::make_unique<BearerInterceptorFactory>(security.token));

@@ -662,6 +662,48 @@ TEST_F(HostileServer, AWorkersBadReportIsRefusedAndFailsTheJob) {
   EXPECT_EQ(get_job(submitted.job().id()).state(), dem::v1::JOB_STATE_FAILED);
 }
 
+// A worker name of 10 kB with an ESC and a newline (it used to reach the server log raw, splitting
+// the line, and `demctl jobs`): Lease refuses it naming the field and its size, without echoing it,
+// and nothing of it reaches the server's log; an empty name is refused too; the job stays queued.
+TEST_F(HostileServer, AWorkerNameWithControlCharactersIsRefusedAndNotLogged) {
+  dem::v1::SubmitJobRequest sub;
+  *sub.mutable_spec() = valid_spec();
+  {
+    grpc::ClientContext ctx;
+    deadline(ctx);
+    dem::v1::SubmitJobResponse resp;
+    ASSERT_TRUE(stub_->SubmitJob(&ctx, sub, &resp).ok());
+  }
+  auto worker = dem::v1::WorkerService::NewStub(grpc::CreateChannel(address_, grpc::InsecureChannelCredentials()));
+  const auto lease_as = [&](const std::string& name) {
+    grpc::ClientContext ctx;
+    deadline(ctx);
+    dem::v1::LeaseRequest req;
+    req.set_worker(name);
+    req.set_threads(1);
+    req.set_wait_ms(0);
+    dem::v1::LeaseResponse resp;
+    const grpc::Status st = worker->Lease(&ctx, req, &resp);
+    EXPECT_EQ(resp.job().id(), 0) << "leased to a refused name";
+    return st;
+  };
+  const std::string hostile = "w\x1b[31m\nFAKE LOG LINE " + std::string(10'000, 'n');
+  grpc::Status st = lease_as(hostile);
+  EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << st.error_message();
+  EXPECT_NE(st.error_message().find("worker = 10021 bytes with control characters: allowed at most 200 bytes"), std::string::npos) << st.error_message();
+  EXPECT_LT(st.error_message().size(), 200u);
+  EXPECT_EQ(st.error_message().find("FAKE"), std::string::npos) << "the name is not echoed";
+  st = lease_as("");
+  EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_NE(st.error_message().find("worker: empty"), std::string::npos) << st.error_message();
+  EXPECT_EQ(job_count(), 1);
+  server_.signal(SIGTERM);
+  server_.wait_or_kill(20s);
+  const std::string log = test_support::read_text(root_ / "server.err") + test_support::read_text(root_ / "server.out");
+  EXPECT_EQ(log.find("FAKE LOG LINE"), std::string::npos) << log;
+  EXPECT_EQ(log.find('\x1b'), std::string::npos);
+}
+
 // ListJobs with an unknown state or kind is refused (it used to return no jobs), and a 10 kB page
 // token with an ESC comes back bounded and escaped: INVALID_ARGUMENT that fits the client's metadata
 // limit (it used to arrive as RESOURCE_EXHAUSTED), without the ESC.

@@ -10,6 +10,7 @@
 #include <stdexcept>
 #include <random>
 #include <string>
+#include <utility>
 
 #include "dem/placement.hpp"
 #include "dem/sample_preparation.hpp"
@@ -20,12 +21,7 @@ namespace {
 
 template <class F>
 std::string error_of(F&& f) {
-  try {
-    f();
-  } catch (const std::invalid_argument& e) {
-    return e.what();
-  }
-  return "";
+  return test::message_of<std::invalid_argument>(std::forward<F>(f));
 }
 
 // ---- eq. 8 ----

@@ -10,6 +10,7 @@
 #include <numbers>
 #include <random>
 #include <stdexcept>
+#include <string>
 #include <vector>
 
 #include "dem/element_template.hpp"
@@ -19,6 +20,17 @@
 #include "dem/walls.hpp"
 
 namespace dem::test {
+
+/// The message of the E that f() throws; "" when it throws none.
+template <class E, class F>
+std::string message_of(F&& f) {
+  try {
+    f();
+  } catch (const E& e) {
+    return e.what();
+  }
+  return "";
+}
 
 /// Wall-clock seconds since t0, for the timings the tests print.
 inline double seconds_since(std::chrono::steady_clock::time_point t0) {

@@ -3,6 +3,7 @@
 #include <chrono>
 #include <cstdio>
 
+#include "channel.hpp"
 #include "backoff.hpp"
 #include "checkpoint_uploader.hpp"
 #include "convert.hpp"
@@ -89,9 +90,10 @@ bool retryable(grpc::StatusCode code) {
 grpc::Status JobRunner::call_with_retry(const std::string& what,
                                         const std::function<grpc::Status(grpc::ClientContext&)>& call) {
   Backoff backoff;
-  for (;;) {
+  for (bool retry = false;; retry = true) {
     grpc::ClientContext ctx;
     ctx.set_deadline(std::chrono::system_clock::now() + settings_.rpc_timeout);
+    if (retry) wire::wait_for_server(ctx);
     const grpc::Status status = call(ctx);
     if (status.ok() || !retryable(status.error_code()) || stop_.stop_requested()) return status;
     const auto delay = backoff.next();

@@ -3,6 +3,7 @@
 #include <chrono>
 #include <limits>
 
+#include "channel.hpp"
 #include "backoff.hpp"
 #include "log.hpp"
 
@@ -42,6 +43,7 @@ int LeaseLoop::run() {
     {
       grpc::ClientContext ctx;
       ctx.set_deadline(system_clock::now() + milliseconds(options_.lease_wait_ms) + kDeadlineSlack);
+      if (failures > 0) wire::wait_for_server(ctx);
       StopSource::CancelOnStop cancel_on_stop(stop_, &ctx);
       status = stub_->Lease(&ctx, req, &resp);
     }

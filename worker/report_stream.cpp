@@ -2,6 +2,7 @@
 
 #include <algorithm>
 
+#include "channel.hpp"
 #include "backoff.hpp"
 #include "log.hpp"
 
@@ -142,6 +143,7 @@ bool ReportStream::resend_on_new_stream(const v1::ReportRequest& req, v1::Report
       cv_.wait_until(lock, wake, [this] { return stopping_; });
       if (stopping_ || std::chrono::steady_clock::now() >= give_up) return false;
       ctx_ = std::make_unique<grpc::ClientContext>();
+      wire::wait_for_server(*ctx_);  // bounded by the watchdog (reply_timeout)
     }
     reconnects_.fetch_add(1);
     arm(settings_.reply_timeout);

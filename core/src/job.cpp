@@ -34,6 +34,7 @@ void IsotropicParams::validate() const {
   detail::require(std::isfinite(unbalanced_max) && unbalanced_max > 0.0 && unbalanced_max < 1.0,
                   "isotropic.unbalanced_max", unbalanced_max, "(0, 1)");
   detail::require(max_steps > 0, "isotropic.max_steps", static_cast<double>(max_steps), "> 0");
+  detail::require(stall_steps >= 1, "isotropic.stall_steps", static_cast<double>(stall_steps), ">= 1");
 }
 
 void JobSpec::validate() const {
@@ -415,7 +416,7 @@ JobOutcome run_job(const JobSpec& spec, const JobEvents& events, const std::stri
       case JobStage::Isotropic:
         out.isotropic = compress_isotropically(sim, spec.sigma3, spec.isotropic.tolerance,
                                                spec.isotropic.unbalanced_max, spec.isotropic.max_steps,
-                                               events.on_progress, hook);
+                                               events.on_progress, hook, spec.isotropic.stall_steps);
         steps_before += out.isotropic->steps;
         break;
       case JobStage::Triaxial: {

@@ -73,6 +73,7 @@
 #include "dem/fire_relaxation.hpp"
 #include "dem/placement.hpp"
 #include "dem/random.hpp"
+#include "dem/stall_watch.hpp"
 #include "validate.hpp"
 
 namespace dem {
@@ -187,11 +188,14 @@ class RefdRunner {
     st_.phase = std::move(phase);
     st_.fraction = fraction;
     st_.fire = fresh_fire();
+    watch_ = StallWatch(p_.stall_steps);
+    watch_.start(st_.steps);
   }
   /// Continue from a saved state (of a runner on this simulation).
   void set_state(RefdState st) {
     BinaryReader::check(static_cast<int>(st.base.size()) == sim_.element_count(), "REFD base radii count");
     st_ = std::move(st);
+    watch_ = StallWatch(p_.stall_steps);  // not checkpointed: a fresh window from here
   }
   /// Safe points: `hook.safe_point` receives a writer of driver_state (the caller's loop state), then
   /// the runner's state, then the simulation.
@@ -224,6 +228,7 @@ class RefdRunner {
         apply_pending_motion();
         return false;
       }
+      if (watch_.stalled(st_.steps, stability_distance(), sim_.porosity())) throw_stalled();
       apply_pending_motion();  // the safe point saves the motion
       if (hook_ && hook_->safe_point)
         hook_->safe_point(st_.steps, 0, [this](BinaryWriter& w) {
@@ -232,6 +237,24 @@ class RefdRunner {
           sim_.save_state(w);
         });
     }
+  }
+
+  /// How far the state is from stable: the largest of the three criteria's ratios (<= 1 each when met).
+  double stability_distance() const {
+    const double stress = std::abs(sim_.walls().mean_stress() - p_.sigma0) / (p_.stress_tolerance * p_.sigma0);
+    const double network = kMinCoordination / std::max(sim_.coordination_number(), 1e-3);
+    return std::max({stress, network, sim_.unbalanced_force_ratio() / p_.unbalanced_max});
+  }
+  [[noreturn]] void throw_stalled() const {
+    throw std::runtime_error(
+        "REFD: phase " + st_.phase + " at phi_mu = " + fmt(sim_.material().friction_deg) +
+        " deg made no progress towards a stable state in " + std::to_string(watch_.steps_since_progress(st_.steps)) +
+        " time steps (stall_steps = " + std::to_string(p_.stall_steps) + ", or half the phase's " +
+        std::to_string(watch_.steps_in_stage(st_.steps)) + " steps): mean wall stress " +
+        fmt(sim_.walls().mean_stress()) + " Pa (sigma0 " + fmt(p_.sigma0) + " Pa +- " + fmt(100.0 * p_.stress_tolerance) +
+        " %), coordination " + fmt(sim_.coordination_number()) + " (at least " + fmt(kMinCoordination) +
+        "), unbalanced-force ratio " + fmt(sim_.unbalanced_force_ratio()) + " (below " + fmt(p_.unbalanced_max) +
+        "), porosity " + fmt(sim_.porosity()));
   }
 
   RefdPoint point() const {
@@ -327,6 +350,7 @@ class RefdRunner {
 
   Simulation& sim_;
   RefdParams p_;
+  StallWatch watch_{p_.stall_steps};
   const ProgressFn& progress_;
   RefdState st_;
   const Resumable* hook_ = nullptr;
@@ -453,6 +477,7 @@ void RefdParams::validate() const {
   require_fraction_open("stress_tolerance", stress_tolerance);
   detail::require(friction_steps >= 1, "friction_steps", friction_steps, ">= 1");
   detail::require(max_steps >= 1, "max_steps", static_cast<double>(max_steps), ">= 1");
+  detail::require(stall_steps >= 1, "stall_steps", static_cast<double>(stall_steps), ">= 1");
 }
 
 Material preparation_material(const Material& material, const RefdParams& refd) {
@@ -744,8 +769,10 @@ IsotropicResult compress_isotropically(Simulation& sim, double sigma3, double to
 }
 
 IsotropicResult compress_isotropically(Simulation& sim, double sigma3, double tolerance, double unbalanced_max,
-                                       long max_steps, const ProgressFn& progress, const Resumable& hook) {
+                                       long max_steps, const ProgressFn& progress, const Resumable& hook,
+                                       long stall_steps) {
   detail::require_positive("sigma3 [Pa]", sigma3);
+  detail::require(stall_steps >= 1, "stall_steps", static_cast<double>(stall_steps), ">= 1");
   require_fraction_open("tolerance", tolerance);
   require_fraction_open("unbalanced_max", unbalanced_max);
   detail::require(max_steps >= 1, "max_steps", static_cast<double>(max_steps), ">= 1");
@@ -773,11 +800,21 @@ IsotropicResult compress_isotropically(Simulation& sim, double sigma3, double to
     for (const Wall& w : sim.walls().walls()) m = std::max(m, std::abs(w.stress - sigma3) / sigma3);
     return m;
   };
+  StallWatch watch(stall_steps);  // not checkpointed: a resumed run starts a fresh window
   for (;;) {
     sim.step(100);
     r.steps += 100;
     r.max_stress_error = error();
     if (r.max_stress_error <= tolerance && sim.unbalanced_force_ratio() < unbalanced_max) break;
+    if (watch.stalled(r.steps, std::max(r.max_stress_error / tolerance, sim.unbalanced_force_ratio() / unbalanced_max),
+                      sim.porosity()))
+      throw std::runtime_error("compress_isotropically: no progress towards sigma3 in " +
+                               std::to_string(watch.steps_since_progress(r.steps)) + " time steps (stall_steps = " +
+                               std::to_string(stall_steps) + ", or half the compression's " +
+                               std::to_string(r.steps) + " steps): max wall stress error " +
+                               fmt(r.max_stress_error) + " (within " + fmt(tolerance) +
+                               "), unbalanced-force ratio " + fmt(sim.unbalanced_force_ratio()) + " (below " +
+                               fmt(unbalanced_max) + "), porosity " + fmt(sim.porosity()));
     if (progress && r.steps % kProgressEvery == 0)
       progress(stability_progress(sim, "isotropic", std::min(1.0, sim.walls().mean_stress() / sigma3), r.steps,
                                   unbalanced_max));

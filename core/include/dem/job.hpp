@@ -29,6 +29,7 @@ struct IsotropicParams {
   double tolerance = 0.01;       ///< every wall within this fraction of sigma_3
   double unbalanced_max = 1e-2;  ///< and the packing stable
   long max_steps = 20'000'000;
+  long stall_steps = StallWatch::kDefaultMinWindow;  ///< as RefdParams::stall_steps (not an input of the result)
   void validate() const;
 };
 

@@ -11,6 +11,7 @@
 #include "dem/checkpoint.hpp"
 #include "dem/material.hpp"
 #include "dem/simulation.hpp"
+#include "dem/stall_watch.hpp"
 
 namespace dem {
 
@@ -69,6 +70,10 @@ struct RefdParams {
   double stress_tolerance = 0.05;   ///< and the mean wall stress within this fraction of sigma_0
   int friction_steps = 10;          ///< phi_mu is lowered to 0 in this many equal decrements
   long max_steps = 20'000'000;      ///< give up (std::runtime_error) beyond this many time steps
+  /// Give up (std::runtime_error) when a phase gets no nearer to a stable state in this many steps,
+  /// or half the phase's steps so far if more (dem/stall_watch.hpp). Reads the state only, so not
+  /// an input of the result (not in the fingerprint nor on the wire).
+  long stall_steps = StallWatch::kDefaultMinWindow;
   void validate() const;
 };
 
@@ -167,7 +172,10 @@ IsotropicResult compress_isotropically(Simulation& sim, double sigma3, double to
                                        const ProgressFn& progress = {});
 /// The same, resumable: a safe point every 100 steps (end of a loop iteration); with hook.resume,
 /// `sim` (empty, or holding the same templates) receives the saved simulation and the loop goes on.
+/// Fails (std::runtime_error) when the walls get no nearer to sigma3 in stall_steps steps (or half the
+/// steps so far, whichever is more: dem/stall_watch.hpp).
 IsotropicResult compress_isotropically(Simulation& sim, double sigma3, double tolerance, double unbalanced_max,
-                                       long max_steps, const ProgressFn& progress, const Resumable& hook);
+                                       long max_steps, const ProgressFn& progress, const Resumable& hook,
+                                       long stall_steps = StallWatch::kDefaultMinWindow);
 
 }  // namespace dem
