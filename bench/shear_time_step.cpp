@@ -20,7 +20,7 @@
 #include <vector>
 
 #include "dem/sample_preparation.hpp"
-#include "dem/triaxial_test.hpp"
+#include "dem/triaxial_shear.hpp"
 
 namespace {
 

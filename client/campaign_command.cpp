@@ -19,14 +19,9 @@ namespace {
 
 using nlohmann::json;
 
-std::string trim(const std::string& s) {
-  const auto b = s.find_first_not_of(" \t");
-  if (b == std::string::npos) return "";
-  return s.substr(b, s.find_last_not_of(" \t") - b + 1);
-}
 
 bool to_real(const std::string& text, double& v) {
-  const std::string t = trim(text);
+  const std::string t = dem::trimmed(text);
   if (t.empty()) return false;
   errno = 0;
   char* end = nullptr;
@@ -42,7 +37,7 @@ double real_flag(const FlagTexts& f, const std::string& name, const std::string&
 }
 
 int int_flag(const FlagTexts& f, const std::string& name, int lo, int hi) {
-  const std::string t = trim(f.text.at(name));
+  const std::string t = dem::trimmed(f.text.at(name));
   int v = 0;
   const auto [ptr, ec] = std::from_chars(t.data(), t.data() + t.size(), v);
   if (t.empty() || ec != std::errc() || ptr != t.data() + t.size() || v < lo || v > hi)
@@ -160,7 +155,7 @@ CalibrateOptions validate_calibrate_flags(const FlagTexts& job_in, const FlagTex
   FlagTexts job = job_in;
   for (const auto& h : kHiddenJobFlags)
     if (job.given.count(h[0])) throw UsageError(bad_flag(h[0], job.text.at(h[0]), h[1]));
-  std::string model = trim(job.text.at("--model"));
+  std::string model = dem::trimmed(job.text.at("--model"));
   for (char& ch : model) ch = static_cast<char>(std::toupper(static_cast<unsigned char>(ch)));
   if (model != "2R" && model != "3R") throw UsageError(bad_flag("--model", job.text.at("--model"), "2R, 3R"));
   // Stand-ins for what the server sets from the experiment, so the job flags validate as for submit.

@@ -21,15 +21,9 @@ constexpr int kMaxThreads = 1024;
 constexpr double kMaxGrowthRate = 0.01;  // as dem::RefdParams::validate
 constexpr int kMaxCycles = 100;
 
-std::string trim(std::string s) {
-  const auto not_space = [](unsigned char c) { return !std::isspace(c); };
-  s.erase(s.begin(), std::find_if(s.begin(), s.end(), not_space));
-  s.erase(std::find_if(s.rbegin(), s.rend(), not_space).base(), s.end());
-  return s;
-}
 
 double to_double(const std::string& flag, const std::string& text, const std::string& allowed) {
-  const std::string t = trim(text);
+  const std::string t = dem::trimmed(text);
   if (t.empty()) throw UsageError(bad_flag(flag, "''", allowed));
   errno = 0;
   char* end = nullptr;
@@ -42,7 +36,7 @@ double to_double(const std::string& flag, const std::string& text, const std::st
 
 long long to_integer(const std::string& flag, const std::string& text, long long lo, long long hi,
                      const std::string& allowed) {
-  const std::string t = trim(text);
+  const std::string t = dem::trimmed(text);
   long long v = 0;
   const auto [ptr, ec] = std::from_chars(t.data(), t.data() + t.size(), v);
   if (t.empty() || ec != std::errc() || ptr != t.data() + t.size() || v < lo || v > hi) {
@@ -52,7 +46,7 @@ long long to_integer(const std::string& flag, const std::string& text, long long
 }
 
 std::uint64_t to_seed(const std::string& flag, const std::string& text) {
-  const std::string t = trim(text);
+  const std::string t = dem::trimmed(text);
   std::uint64_t v = 0;
   const auto [ptr, ec] = std::from_chars(t.data(), t.data() + t.size(), v);
   if (t.empty() || ec != std::errc() || ptr != t.data() + t.size()) {
@@ -61,12 +55,6 @@ std::uint64_t to_seed(const std::string& flag, const std::string& text) {
   return v;
 }
 
-std::string fmt(double v) {
-  std::ostringstream s;
-  s.precision(10);
-  s << v;
-  return s.str();
-}
 
 std::string upper(std::string s) {
   for (char& c : s) c = static_cast<char>(std::toupper(static_cast<unsigned char>(c)));
@@ -95,8 +83,8 @@ class Reader {
 std::vector<dem::LoadCycle> parse_cycles(const std::string& text, double final_strain_percent) {
   std::vector<dem::LoadCycle> cycles;
   const std::string allowed = "a list AT[:FRACTION],... of increasing axial strains 0 < AT < --final-strain = " +
-                              fmt(final_strain_percent) + " (%), FRACTION of q in [0, 1) (default 0.5)";
-  if (trim(text).empty()) return cycles;
+                              dem::shown_number(final_strain_percent) + " (%), FRACTION of q in [0, 1) (default 0.5)";
+  if (dem::trimmed(text).empty()) return cycles;
   std::stringstream items(text);
   std::string item;
   double previous = 0.0;
@@ -125,9 +113,9 @@ std::vector<dem::LoadCycle> parse_cycles(const std::string& text, double final_s
 std::vector<double> parse_snapshots(const std::string& text, double final_strain_percent) {
   const std::size_t max_count = dem::TriaxialParams::kMaxSnapshots;
   const std::string allowed = "a list of ascending axial strains 0 <= eps1 <= --final-strain = " +
-                              fmt(final_strain_percent) + " (%), at most " + std::to_string(max_count);
+                              dem::shown_number(final_strain_percent) + " (%), at most " + std::to_string(max_count);
   std::vector<double> strains;
-  if (trim(text).empty()) return strains;
+  if (dem::trimmed(text).empty()) return strains;
   std::stringstream items(text);
   std::string item;
   double previous = -1.0;
@@ -136,12 +124,12 @@ std::vector<double> parse_snapshots(const std::string& text, double final_strain
     try {
       v = to_double("--snapshots", item, allowed);
     } catch (const UsageError&) {
-      throw UsageError(bad_flag("--snapshots", text, allowed + " (\"" + trim(item) + "\" is not a number)"));
+      throw UsageError(bad_flag("--snapshots", text, allowed + " (\"" + dem::trimmed(item) + "\" is not a number)"));
     }
     if (!(v >= 0.0 && v <= final_strain_percent))
-      throw UsageError(bad_flag("--snapshots", text, allowed + " (" + fmt(v) + " is out of range)"));
+      throw UsageError(bad_flag("--snapshots", text, allowed + " (" + dem::shown_number(v) + " is out of range)"));
     if (!(v > previous))
-      throw UsageError(bad_flag("--snapshots", text, allowed + " (" + fmt(v) + " does not follow " + fmt(previous) + ")"));
+      throw UsageError(bad_flag("--snapshots", text, allowed + " (" + dem::shown_number(v) + " does not follow " + dem::shown_number(previous) + ")"));
     if (strains.size() >= max_count) throw UsageError(bad_flag("--snapshots", text, allowed));
     strains.push_back(v / 100.0);
     previous = v;
@@ -165,18 +153,6 @@ std::string bad_flag(const std::string& flag, const std::string& value, const st
   return flag + " = " + value + ": allowed " + allowed;
 }
 
-std::string one_line(std::string s) {
-  s = trim(std::move(s));
-  std::string r;
-  for (char c : s) {
-    if (c == '\n') {
-      r += "; ";
-    } else if (c != '\r') {
-      r += c;
-    }
-  }
-  return r;
-}
 
 int default_threads() { return std::clamp(dem::available_cpus(), 1, static_cast<int>(kMaxThreads)); }
 
@@ -200,17 +176,17 @@ JobFlagSet::JobFlagSet(CLI::App* app, dem::JobKind kind, bool with_threads) : ki
   add(app, "--elements", "8000", "number of elements, 1.." + std::to_string(kMaxElements));
   add(app, "--rmax-rmin", "2", "R_max/R_min, >= 1 (radii uniform in [R_min, R_max])");
   add(app, "--sigma0", "1", "REFD wall stress sigma_0 [kPa], > 0");
-  add(app, "--growth-rate", fmt(dem::RefdParams{}.growth_rate),
-      "REFD relative radius growth per step, 0 < rate <= " + fmt(kMaxGrowthRate));
-  add(app, "--growth-inertial-number", fmt(dem::RefdParams{}.growth_inertial_number),
+  add(app, "--growth-rate", dem::shown_number(dem::RefdParams{}.growth_rate),
+      "REFD relative radius growth per step, 0 < rate <= " + dem::shown_number(kMaxGrowthRate));
+  add(app, "--growth-inertial-number", dem::shown_number(dem::RefdParams{}.growth_inertial_number),
       "REFD growth cap once the elements touch, as Roux's inertial number of the growth, 0 <= I <= 1 (0: none)");
-  add(app, "--preparation-damping", fmt(dem::RefdParams{}.damping),
+  add(app, "--preparation-damping", dem::shown_number(dem::RefdParams{}.damping),
       "local damping during REFD and the sample at RD (--damping from the isotropic compression on), 0 <= damping < 1");
-  add(app, "--frictionless-damping", fmt(dem::RefdParams{}.frictionless_damping),
+  add(app, "--frictionless-damping", dem::shown_number(dem::RefdParams{}.frictionless_damping),
       "local damping of the REFD stage at phi_mu = 0 (n_min), 0 <= damping < 1");
-  add(app, "--fire-time-step", fmt(dem::RefdParams{}.fire_time_step_factor),
+  add(app, "--fire-time-step", dem::shown_number(dem::RefdParams{}.fire_time_step_factor),
       "REFD stages that lower phi_mu: FIRE relaxation, its time step up to this multiple of the stable one, 0 (off) or 1..10");
-  add(app, "--max-stiffness-ratio", fmt(dem::RefdParams{}.max_stiffness_ratio),
+  add(app, "--max-stiffness-ratio", dem::shown_number(dem::RefdParams{}.max_stiffness_ratio),
       "largest E_c/sigma_0 during the preparation (a stiffer material is prepared softer, then restored), 0 (off) or 100..1e12");
   add(app, "--seed", "1", "random seed (same seed, same sample), 0..2^64-1");
   if (with_threads) {
@@ -226,12 +202,12 @@ JobFlagSet::JobFlagSet(CLI::App* app, dem::JobKind kind, bool with_threads) : ki
   add(app, "--n-max", "", "porosity bound n_max, given with --n-min");
   if (kind == dem::JobKind::Sample) return;
   const dem::TriaxialParams t;
-  add(app, "--final-strain", fmt(100.0 * t.final_strain), "stop at this axial strain eps1 [%], 0 < eps1 <= 90");
-  add(app, "--inertial-number", fmt(t.inertial_number),
+  add(app, "--final-strain", dem::shown_number(100.0 * t.final_strain), "stop at this axial strain eps1 [%], 0 < eps1 <= 90");
+  add(app, "--inertial-number", dem::shown_number(t.inertial_number),
       "Roux's reduced strain rate I = rate sqrt(m/(a sigma3)), m the mean element mass, a the diameter of a sphere of mass m (paper 5.2), 0 < I <= 0.1");
   add(app, "--strain-rate", "", "axial strain rate [1/s], > 0 (instead of --inertial-number)");
-  add(app, "--sample-interval", fmt(100.0 * t.sample_interval), "record a sample every this much eps1 [%]");
-  add(app, "--initial-sample-interval", fmt(100.0 * t.initial_sample_interval),
+  add(app, "--sample-interval", dem::shown_number(100.0 * t.sample_interval), "record a sample every this much eps1 [%]");
+  add(app, "--initial-sample-interval", dem::shown_number(100.0 * t.initial_sample_interval),
       "... and this much in the first 1% and through cycles [%]");
   add(app, "--cycles", "", "unload-reload cycles AT[:FRACTION],...: at eps1 = AT [%] unload to FRACTION of q");
   add(app, "--snapshots", "",
@@ -264,7 +240,7 @@ JobOptions validate_job_flags(dem::JobKind kind, const FlagTexts& flags, const s
   dem::JobSpec& s = o.spec;
   s.kind = kind;
 
-  const std::string model = upper(trim(fl.text("--model")));
+  const std::string model = upper(dem::trimmed(fl.text("--model")));
   if (model != "1R" && model != "2R" && model != "3R" && model != "4R") {
     throw UsageError(bad_flag("--model", fl.text("--model"), "1R, 2R, 3R, 4R"));
   }
@@ -287,7 +263,7 @@ JobOptions validate_job_flags(dem::JobKind kind, const FlagTexts& flags, const s
   const double sigma0_kpa =
       fl.real("--sigma0", "0 < sigma_0 <= E_c (kPa)", [&s](double v) { return v > 0.0 && 1e3 * v <= s.material.contact_modulus; });
   s.refd.sigma0 = 1e3 * sigma0_kpa;
-  s.refd.growth_rate = fl.real("--growth-rate", "0 < rate <= " + fmt(kMaxGrowthRate) + " (per step)",
+  s.refd.growth_rate = fl.real("--growth-rate", "0 < rate <= " + dem::shown_number(kMaxGrowthRate) + " (per step)",
                                [](double v) { return v > 0.0 && v <= kMaxGrowthRate; });
   s.refd.growth_inertial_number = fl.real("--growth-inertial-number", "0 <= I <= 1 (0: no cap)",
                                           [](double v) { return v >= 0.0 && v <= 1.0; });
@@ -318,7 +294,7 @@ JobOptions validate_job_flags(dem::JobKind kind, const FlagTexts& flags, const s
     if (!fl.given("--sigma3")) {
       throw UsageError("--sigma3 is missing: allowed >= --sigma0 (kPa), required by " + where);
     }
-    o.sigma3_kpa = fl.real("--sigma3", "> 0 and >= --sigma0 = " + fmt(sigma0_kpa) + " (kPa), <= E_c",
+    o.sigma3_kpa = fl.real("--sigma3", "> 0 and >= --sigma0 = " + dem::shown_number(sigma0_kpa) + " (kPa), <= E_c",
                            [&](double v) { return v > 0.0 && v >= sigma0_kpa && 1e3 * v <= s.material.contact_modulus; });
     s.sigma3 = 1e3 * o.sigma3_kpa;
     const bool has_min = fl.given("--n-min"), has_max = fl.given("--n-max");
@@ -351,11 +327,11 @@ JobOptions validate_job_flags(dem::JobKind kind, const FlagTexts& flags, const s
         throw UsageError(bad_flag("--strain-rate", fl.text("--strain-rate"), "either --strain-rate or --inertial-number"));
       t.strain_rate = fl.real("--strain-rate", "0 < rate <= 1000 (1/s)", [](double v) { return v > 0.0 && v <= 1000.0; });
     }
-    const double interval = fl.real("--sample-interval", "0 < interval <= --final-strain = " + fmt(final_percent) + " (%)",
+    const double interval = fl.real("--sample-interval", "0 < interval <= --final-strain = " + dem::shown_number(final_percent) + " (%)",
                                     [&](double v) { return v > 0.0 && v <= final_percent; });
     t.sample_interval = interval / 100.0;
     t.initial_sample_interval =
-        fl.real("--initial-sample-interval", "0 < interval <= --sample-interval = " + fmt(interval) + " (%)",
+        fl.real("--initial-sample-interval", "0 < interval <= --sample-interval = " + dem::shown_number(interval) + " (%)",
                 [&](double v) { return v > 0.0 && v <= interval; }) /
         100.0;
     t.cycles = parse_cycles(fl.text("--cycles"), final_percent);

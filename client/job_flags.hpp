@@ -17,6 +17,8 @@
 
 #include "dem/job.hpp"
 
+#include "dem/text.hpp"
+
 namespace demctl {
 
 /// A bad command line. what() is one line without the "demctl: " prefix.
@@ -76,7 +78,6 @@ int default_threads();
 /// The one-line message of a rejected flag: "FLAG = VALUE: allowed RANGE".
 std::string bad_flag(const std::string& flag, const std::string& value, const std::string& allowed);
 
-/// One line: surrounding space trimmed, newlines of a library message become "; ".
-std::string one_line(std::string s);
+using dem::one_line;  // dem/text.hpp
 
 }  // namespace demctl

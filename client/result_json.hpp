@@ -16,8 +16,4 @@ namespace demctl {
 nlohmann::json run_result_json(const RunOptions& o, const dem::JobOutcome& outcome,
                                const nlohmann::json& snapshots = nullptr, const std::string& snapshots_pvd = {});
 
-/// Writes `text` to dir/name atomically: a temporary file in `dir`, flushed to disk, then renamed over
-/// dir/name, so a crash leaves either no file or the whole file. Throws std::runtime_error.
-void write_file_atomically(const std::filesystem::path& dir, const std::string& name, const std::string& text);
-
 }  // namespace demctl

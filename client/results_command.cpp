@@ -6,7 +6,7 @@
 #include "convert.hpp"
 #include "dem/job_report.hpp"
 #include "dem/vtk_snapshot.hpp"
-#include "result_json.hpp"
+#include "file_write.hpp"
 #include "snapshot_files.hpp"
 
 namespace demctl {

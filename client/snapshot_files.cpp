@@ -4,7 +4,7 @@
 #include <system_error>
 
 #include "dem/vtk_snapshot.hpp"
-#include "result_json.hpp"
+#include "file_write.hpp"
 
 namespace demctl {
 

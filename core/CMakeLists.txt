@@ -15,8 +15,9 @@ add_library(demcore
   src/simulation.cpp
   src/simulation_state.cpp
   src/stall_watch.cpp
+  src/text.cpp
   src/thread_team.cpp
-  src/triaxial_test.cpp
+  src/triaxial_shear.cpp
   src/triaxial_analysis.cpp
   src/vtk_snapshot.cpp
   src/walls.cpp

@@ -13,7 +13,6 @@ namespace dem::server {
 namespace {
 
 RequestError invalid(const std::string& what) { return invalid_argument(what); }
-std::string num(double v) { return shown_number(v); }
 
 constexpr int kMinPoints = 5;
 constexpr int kMaxPoints = 100000;
@@ -57,9 +56,9 @@ v1::Experiment prepare_experiment(const v1::Experiment& in) {
                   ": allowed 1..100 characters of letters, digits, '.', '_', '-'");
   validate_outside_text("experiment.source", in.source(), kMaxSourceBytes);
   if (!(std::isfinite(in.sigma3_pa()) && in.sigma3_pa() > 0.0 && in.sigma3_pa() <= 1e9))
-    throw invalid("experiment.sigma3_pa = " + num(in.sigma3_pa()) + ": allowed (0, 1e9] Pa");
+    throw invalid("experiment.sigma3_pa = " + shown_number(in.sigma3_pa()) + ": allowed (0, 1e9] Pa");
   if (!(std::isfinite(in.rd()) && in.rd() >= 0.0 && in.rd() <= 1.0))
-    throw invalid("experiment.rd = " + num(in.rd()) + ": allowed 0..1 (a fraction)");
+    throw invalid("experiment.rd = " + shown_number(in.rd()) + ": allowed 0..1 (a fraction)");
   if (in.points_size() < kMinPoints || in.points_size() > kMaxPoints)
     throw invalid("experiment.points: " + std::to_string(in.points_size()) + " points: allowed " +
                   std::to_string(kMinPoints) + ".." + std::to_string(kMaxPoints));
@@ -68,10 +67,10 @@ v1::Experiment prepare_experiment(const v1::Experiment& in) {
     const v1::ExperimentPoint& p = in.points(i);
     const auto strain_ok = [](double v) { return std::isfinite(v) && v > -1.0 && v < 1.0; };
     if (!strain_ok(p.eps1()) || !strain_ok(p.eps_v()))
-      throw invalid("experiment.points[" + std::to_string(i) + "]: eps1 = " + num(p.eps1()) + ", eps_v = " +
-                    num(p.eps_v()) + ": allowed -1 < strain < 1 (fractions)");
+      throw invalid("experiment.points[" + std::to_string(i) + "]: eps1 = " + shown_number(p.eps1()) + ", eps_v = " +
+                    shown_number(p.eps_v()) + ": allowed -1 < strain < 1 (fractions)");
     if (!(std::isfinite(p.q_pa()) && std::abs(p.q_pa()) <= 1e10))
-      throw invalid("experiment.points[" + std::to_string(i) + "].q_pa = " + num(p.q_pa()) + ": allowed |q| <= 1e10 Pa");
+      throw invalid("experiment.points[" + std::to_string(i) + "].q_pa = " + shown_number(p.q_pa()) + ": allowed |q| <= 1e10 Pa");
     curve.eps1.push_back(p.eps1());
     curve.q.push_back(p.q_pa());
     curve.eps_v.push_back(p.eps_v());
@@ -139,8 +138,8 @@ v1::CampaignSpec complete_campaign_spec(const v1::CampaignSpec& in, const v1::Ex
       validate_submission(candidate_job(out.base(), p), {}, limits);
     } catch (const RequestError& e) {
       throw invalid(std::string("campaign candidate (model ") + std::to_string(p.spheres_per_element) + "R, ang " +
-                    num(p.angularity) + ", alpha " + num(p.stiffness_ratio) + ", E_c " + num(p.contact_modulus) +
-                    " Pa, phi_mu " + num(p.friction_deg) + " deg): " + e.what());
+                    shown_number(p.angularity) + ", alpha " + shown_number(p.stiffness_ratio) + ", E_c " + shown_number(p.contact_modulus) +
+                    " Pa, phi_mu " + shown_number(p.friction_deg) + " deg): " + e.what());
     }
   }
   return out;

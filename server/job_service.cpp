@@ -5,7 +5,7 @@
 #include <chrono>
 
 #include "job_views.hpp"
-#include "status.hpp"
+#include "grpc_status.hpp"
 
 namespace dem::server {
 namespace {

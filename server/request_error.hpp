@@ -5,6 +5,8 @@
 #include <stdexcept>
 #include <string>
 
+#include "dem/text.hpp"
+
 namespace dem::server {
 
 /// A request the server refuses; `code` says which gRPC status it means.
@@ -21,13 +23,6 @@ class RequestError : public std::runtime_error {
 /// INVALID_ARGUMENT; `what` names the field, the value and the allowed range.
 inline RequestError invalid_argument(const std::string& what) {
   return RequestError(RequestError::Code::InvalidArgument, what);
-}
-
-/// A number as the server's messages show it (10 significant digits).
-inline std::string shown_number(double v) {
-  char buf[40];
-  std::snprintf(buf, sizeof buf, "%.10g", v);
-  return buf;
 }
 
 /// Text from a request as a refusal may echo it: in double quotes, at most max_bytes of it, control

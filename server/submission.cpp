@@ -17,7 +17,6 @@ namespace {
 using Code = RequestError::Code;
 
 RequestError invalid(const std::string& what) { return invalid_argument(what); }
-std::string fmt(double v) { return shown_number(v); }
 
 /// Runs a core check and prefixes its message with the wire message it belongs to ("material.").
 template <class F>
@@ -36,19 +35,19 @@ bool printable(const std::string& s) {
 }
 
 void require_finite(const std::string& field, double v) {
-  if (!std::isfinite(v)) throw invalid(field + " = " + fmt(v) + ": allowed a finite number");
+  if (!std::isfinite(v)) throw invalid(field + " = " + shown_number(v) + ": allowed a finite number");
 }
 
 void require_non_negative(const std::string& field, double v) {
-  if (!(std::isfinite(v) && v >= 0.0)) throw invalid(field + " = " + fmt(v) + ": allowed >= 0 and finite");
+  if (!(std::isfinite(v) && v >= 0.0)) throw invalid(field + " = " + shown_number(v) + ": allowed >= 0 and finite");
 }
 
 void require_porosity(const std::string& field, double v) {
-  if (!(std::isfinite(v) && v >= 0.0 && v < 1.0)) throw invalid(field + " = " + fmt(v) + ": allowed [0, 1)");
+  if (!(std::isfinite(v) && v >= 0.0 && v < 1.0)) throw invalid(field + " = " + shown_number(v) + ": allowed [0, 1)");
 }
 
 void require_at_most(const char* field, double v, double max, const std::string& range) {
-  if (!(v <= max)) throw invalid(std::string(field) + " = " + fmt(v) + ": allowed " + range);
+  if (!(v <= max)) throw invalid(std::string(field) + " = " + shown_number(v) + ": allowed " + range);
 }
 
 }  // namespace
@@ -62,11 +61,11 @@ void validate_bounds(const v1::PorosityBounds& b) {
     const v1::RefdPoint& p = b.path(i);
     const std::string at = "bounds.path[" + std::to_string(i) + "].";
     if (!(std::isfinite(p.friction_deg()) && p.friction_deg() >= 0.0 && p.friction_deg() < 90.0))
-      throw invalid(at + "friction_deg = " + fmt(p.friction_deg()) + ": allowed [0, 90)");
+      throw invalid(at + "friction_deg = " + shown_number(p.friction_deg()) + ": allowed [0, 90)");
     require_porosity(at + "porosity", p.porosity());
     require_non_negative(at + "coordination", p.coordination());
     require_non_negative(at + "mean_stress_pa", p.mean_stress_pa());
-    if (p.step() < 0) throw invalid(at + "step = " + fmt(static_cast<double>(p.step())) + ": allowed >= 0");
+    if (p.step() < 0) throw invalid(at + "step = " + shown_number(static_cast<double>(p.step())) + ": allowed >= 0");
   }
   if (b.steps() < 0) throw invalid("bounds.steps = " + std::to_string(b.steps()) + ": allowed >= 0");
 }
@@ -91,7 +90,7 @@ void validate_upload(const v1::CompleteRequest& request, v1::JobKind kind) {
     throw invalid("bounds: unset: allowed only set in the result of a porosity-bounds job");
   if (request.has_bounds()) validate_bounds(request.bounds());
   const double n = request.porosity();
-  if (!(std::isfinite(n) && n >= 0.0 && n < 1.0)) throw invalid("porosity = " + fmt(n) + ": allowed [0, 1) (0: none)");
+  if (!(std::isfinite(n) && n >= 0.0 && n < 1.0)) throw invalid("porosity = " + shown_number(n) + ": allowed [0, 1) (0: none)");
   require_finite("rd_reached", request.rd_reached());
   if (request.warnings_size() > kMaxWarnings)
     throw invalid("warnings: " + std::to_string(request.warnings_size()) + ": allowed at most " +
@@ -148,7 +147,7 @@ void validate_progress(const v1::Progress& p) {
   require_porosity("progress.porosity", p.porosity());
   require_non_negative("progress.mean_stress_pa", p.mean_stress_pa());
   if (!(std::isfinite(p.fraction()) && p.fraction() >= 0.0 && p.fraction() <= 1.0))
-    throw invalid("progress.fraction = " + fmt(p.fraction()) + ": allowed [0, 1]");
+    throw invalid("progress.fraction = " + shown_number(p.fraction()) + ": allowed [0, 1]");
   if (p.step() < 0) throw invalid("progress.step = " + std::to_string(p.step()) + ": allowed >= 0");
   for (const auto& [field, v] : {std::pair{"progress.eps1", p.eps1()}, {"progress.q_pa", p.q_pa()},
                                  {"progress.eps_v", p.eps_v()}})
@@ -222,7 +221,7 @@ void validate_submission(const v1::JobSpec& spec, const std::string& sweep, cons
   in_section("material.", [&] { s.material.validate(); });
   in_section("refd.", [&] { s.refd.validate(); });
   const double ec = s.material.contact_modulus;
-  require_at_most("refd.sigma0_pa", s.refd.sigma0, ec, "(0, material.contact_modulus_pa = " + fmt(ec) + "]");
+  require_at_most("refd.sigma0_pa", s.refd.sigma0, ec, "(0, material.contact_modulus_pa = " + shown_number(ec) + "]");
   require_at_most("refd.max_steps", static_cast<double>(s.refd.max_steps), kMaxSteps, "1..1e10");
   if (s.packing.empty()) {
     in_section("sample.", [&] { s.sample.validate(); });
@@ -252,7 +251,7 @@ void validate_submission(const v1::JobSpec& spec, const std::string& sweep, cons
     throw invalid(msg);
   }
   if (s.kind != JobKind::PorosityBounds) {
-    require_at_most("sigma3_pa", s.sigma3, ec, "[refd.sigma0_pa, material.contact_modulus_pa = " + fmt(ec) + "]");
+    require_at_most("sigma3_pa", s.sigma3, ec, "[refd.sigma0_pa, material.contact_modulus_pa = " + shown_number(ec) + "]");
     require_at_most("isotropic.max_steps", static_cast<double>(s.isotropic.max_steps), kMaxSteps, "1..1e10");
   }
   if (s.kind == JobKind::Triaxial)

@@ -3,7 +3,7 @@
 #include <algorithm>
 #include <iostream>
 
-#include "status.hpp"
+#include "grpc_status.hpp"
 #include "submission.hpp"
 
 namespace dem::server {

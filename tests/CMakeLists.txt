@@ -23,7 +23,7 @@ dem_add_test(test_fire_relaxation test_fire_relaxation.cpp)
 dem_add_test(test_sample_preparation test_sample_preparation.cpp)
 dem_add_test(test_stall_watch test_stall_watch.cpp TIMEOUT 300)
 dem_add_test(test_triaxial_analysis test_triaxial_analysis.cpp)
-dem_add_test(test_triaxial_test test_triaxial_test.cpp)
+dem_add_test(test_triaxial_shear test_triaxial_shear.cpp)
 # VTK snapshots; the last test runs VTK's reader (Debian's python3-vtk9, deploy/bootstrap.sh).
 dem_add_test(test_vtk_snapshot test_vtk_snapshot.cpp)
 

@@ -15,6 +15,7 @@
 #include "campaign_report.hpp"
 #include "convert.hpp"
 #include "svg_plot.hpp"
+#include "temp_dir.hpp"
 
 namespace {
 
@@ -267,17 +268,7 @@ std::vector<std::vector<std::string>> read_csv(const fs::path& p, std::vector<st
   return rows;
 }
 
-struct TempDir {
-  fs::path path;
-  TempDir() {
-    std::string t = (fs::temp_directory_path() / "demctl-report-XXXXXX").string();
-    path = ::mkdtemp(t.data());
-  }
-  ~TempDir() {
-    std::error_code ec;
-    fs::remove_all(path, ec);
-  }
-};
+using TempDir = test_support::TempDir;
 
 std::vector<std::string> listing(const fs::path& dir) {
   std::vector<std::string> names;
@@ -288,7 +279,7 @@ std::vector<std::string> listing(const fs::path& dir) {
 
 TEST(CampaignReport, WritesTheFourFiles) {
   TempDir tmp;
-  const fs::path dir = tmp.path / "report";  // created by the writer
+  const fs::path dir = tmp.path() / "report";  // created by the writer
   const auto written = write_campaign_report(dir, campaign(), experiment(), samples(), nullptr, false);
   ASSERT_EQ(written.size(), 4u);
   EXPECT_EQ(listing(dir), (std::vector<std::string>{"calibrated.json", "curves.csv", "curves.svg", "history.csv"}));
@@ -359,32 +350,32 @@ TEST(CampaignReport, WritesTheFourFiles) {
 
 TEST(CampaignReport, RefusesToOverwriteWithoutForce) {
   TempDir tmp;
-  write_campaign_report(tmp.path, campaign(), experiment(), samples(), nullptr, false);
-  const std::string before = slurp(tmp.path / "history.csv");
+  write_campaign_report(tmp.path(), campaign(), experiment(), samples(), nullptr, false);
+  const std::string before = slurp(tmp.path() / "history.csv");
   dem::v1::Campaign changed = campaign();
   changed.mutable_candidates()->RemoveLast();
-  EXPECT_THROW(write_campaign_report(tmp.path, changed, experiment(), samples(), nullptr, false), UsageError);
-  EXPECT_THROW(check_report_dir(tmp.path, false), UsageError);
-  EXPECT_EQ(slurp(tmp.path / "history.csv"), before);
-  EXPECT_EQ(listing(tmp.path).size(), 4u);  // no temporary file left behind
-  write_campaign_report(tmp.path, changed, experiment(), samples(), nullptr, true);
-  EXPECT_NE(slurp(tmp.path / "history.csv"), before);
-  EXPECT_EQ(listing(tmp.path).size(), 4u);
+  EXPECT_THROW(write_campaign_report(tmp.path(), changed, experiment(), samples(), nullptr, false), UsageError);
+  EXPECT_THROW(check_report_dir(tmp.path(), false), UsageError);
+  EXPECT_EQ(slurp(tmp.path() / "history.csv"), before);
+  EXPECT_EQ(listing(tmp.path()).size(), 4u);  // no temporary file left behind
+  write_campaign_report(tmp.path(), changed, experiment(), samples(), nullptr, true);
+  EXPECT_NE(slurp(tmp.path() / "history.csv"), before);
+  EXPECT_EQ(listing(tmp.path()).size(), 4u);
 
   // One existing file is enough to refuse, and then nothing is written.
   TempDir other;
-  { std::ofstream(other.path / "curves.svg") << "mine"; }
+  { std::ofstream(other.path() / "curves.svg") << "mine"; }
   try {
-    write_campaign_report(other.path, campaign(), experiment(), samples(), nullptr, false);
+    write_campaign_report(other.path(), campaign(), experiment(), samples(), nullptr, false);
     ADD_FAILURE() << "no error";
   } catch (const UsageError& e) {
     EXPECT_NE(std::string(e.what()).find("curves.svg"), std::string::npos) << e.what();
     EXPECT_NE(std::string(e.what()).find("--force"), std::string::npos) << e.what();
   }
-  EXPECT_EQ(listing(other.path), (std::vector<std::string>{"curves.svg"}));
-  EXPECT_EQ(slurp(other.path / "curves.svg"), "mine");
+  EXPECT_EQ(listing(other.path()), (std::vector<std::string>{"curves.svg"}));
+  EXPECT_EQ(slurp(other.path() / "curves.svg"), "mine");
   // A file where the folder should be.
-  EXPECT_THROW(check_report_dir(other.path / "curves.svg", true), UsageError);
+  EXPECT_THROW(check_report_dir(other.path() / "curves.svg", true), UsageError);
 }
 
 TEST(CampaignReport, WithoutBestJobTheCurvesHoldTheExperimentOnly) {
@@ -392,11 +383,11 @@ TEST(CampaignReport, WithoutBestJobTheCurvesHoldTheExperimentOnly) {
   dem::v1::Campaign c = campaign();
   c.set_state(dem::v1::CAMPAIGN_STATE_RUNNING);
   c.set_best_job_id(0);
-  write_campaign_report(tmp.path, c, experiment(), {}, nullptr, false);
-  const auto curves = read_csv(tmp.path / "curves.csv");
+  write_campaign_report(tmp.path(), c, experiment(), {}, nullptr, false);
+  const auto curves = read_csv(tmp.path() / "curves.csv");
   EXPECT_EQ(curves.size(), 7u);
-  EXPECT_EQ(count(slurp(tmp.path / "curves.svg"), "<polyline"), 2u);
-  EXPECT_TRUE(nlohmann::json::parse(slurp(tmp.path / "calibrated.json"))["best_job"].is_null());
+  EXPECT_EQ(count(slurp(tmp.path() / "curves.svg"), "<polyline"), 2u);
+  EXPECT_TRUE(nlohmann::json::parse(slurp(tmp.path() / "calibrated.json"))["best_job"].is_null());
 }
 
 // ---- calibrate and predict ------------------------------------------------------------------------

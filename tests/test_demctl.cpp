@@ -21,7 +21,7 @@
 #include "progress.hpp"
 #include "dem/job_report.hpp"
 #include "dem/simd_target.hpp"
-#include "result_json.hpp"
+#include "file_write.hpp"
 
 namespace fs = std::filesystem;
 

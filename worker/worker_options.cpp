@@ -10,6 +10,7 @@
 #include <fstream>
 #include <sstream>
 
+#include "dem/text.hpp"
 #include "dem/thread_team.hpp"
 
 namespace dem::worker {
@@ -20,24 +21,7 @@ struct UsageError {
   std::string message;
 };
 
-std::string trim(std::string s) {
-  const auto not_space = [](unsigned char c) { return !std::isspace(c); };
-  s.erase(s.begin(), std::find_if(s.begin(), s.end(), not_space));
-  s.erase(std::find_if(s.rbegin(), s.rend(), not_space).base(), s.end());
-  return s;
-}
 
-std::string one_line(const std::string& s) {
-  std::string r;
-  for (char c : trim(s)) {
-    if (c == '\n') {
-      r += "; ";
-    } else if (c != '\r') {
-      r += c;
-    }
-  }
-  return r;
-}
 
 std::string quoted(const std::string& v) { return "'" + v + "'"; }
 
@@ -47,7 +31,7 @@ std::string quoted(const std::string& v) { return "'" + v + "'"; }
 
 long long to_integer(const std::string& flag, const std::string& text, long long lo, long long hi) {
   const std::string allowed = "an integer " + std::to_string(lo) + ".." + std::to_string(hi);
-  const std::string t = trim(text);
+  const std::string t = trimmed(text);
   long long v = 0;
   const auto [ptr, ec] = std::from_chars(t.data(), t.data() + t.size(), v);
   if (t.empty() || ec != std::errc() || ptr != t.data() + t.size() || v < lo || v > hi) fail(flag, text, allowed);
@@ -65,7 +49,7 @@ std::string read_all(const std::string& flag, const std::string& path) {
 
 /// The token without surrounding blanks; `where` names its source in errors (the token never).
 std::string clean_token(const std::string& where, const std::string& text) {
-  const std::string t = trim(text);
+  const std::string t = trimmed(text);
   if (t.empty()) throw UsageError{where + ": no token: allowed one token (printable, no blanks)"};
   for (unsigned char c : t) {
     if (c < 0x21 || c > 0x7e)
@@ -203,7 +187,7 @@ OptionsResult parse_worker_options(int argc, const char* const* argv, const char
       throw UsageError{"unexpected argument " + quoted(a) + ": allowed only flags (see dem-worker --help)"};
     }
     WorkerOptions o;
-    const std::string server_t = trim(server);
+    const std::string server_t = trimmed(server);
     if (const std::string why = check_server_target(server_t); !why.empty()) {
       const bool from_env = app.count("--server") == 0 && server == server_default && server_default != kDefaultServer;
       fail(from_env ? "--server (from $DEM_SERVER)" : "--server", server,
@@ -212,7 +196,7 @@ OptionsResult parse_worker_options(int argc, const char* const* argv, const char
     o.server = server_t;
     o.threads = static_cast<int>(to_integer("--threads", threads, 1, kMaxThreads));
     if (app.count("--name") > 0) {
-      const std::string n = trim(name);
+      const std::string n = trimmed(name);
       bool printable = !n.empty() && n.size() <= kMaxNameLength;
       for (unsigned char c : n) printable = printable && std::isprint(c);
       if (!printable) fail("--name", name, "1.." + std::to_string(kMaxNameLength) + " printable characters");

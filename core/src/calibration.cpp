@@ -267,9 +267,9 @@ std::string closed_interval(const std::string& a, const std::string& b) {
 
 void require_range(const std::string& field, const Range& r, double lo, double hi) {
   detail::require(std::isfinite(r.min) && r.min >= lo && r.min <= hi, field + ".min", r.min,
-                  closed_interval(detail::format_value(lo), detail::format_value(hi)));
+                  closed_interval(shown_number(lo), shown_number(hi)));
   detail::require(std::isfinite(r.max) && r.max >= r.min && r.max <= hi, field + ".max", r.max,
-                  closed_interval(field + ".min = " + detail::format_value(r.min), detail::format_value(hi)));
+                  closed_interval(field + ".min = " + shown_number(r.min), shown_number(hi)));
 }
 
 std::string fmt(double v) {

@@ -438,11 +438,11 @@ void ExperimentCurve::validate() const {
   const std::size_t last = eps1.size() - 1;
   const auto at = [](std::size_t k) { return "points[" + std::to_string(k) + "]"; };
   if (!(eps1.front() >= 0.0 && eps1.front() < 0.01))
-    throw std::invalid_argument(at(0) + ".eps1 = " + detail::format_value(eps1.front()) +
+    throw std::invalid_argument(at(0) + ".eps1 = " + shown_number(eps1.front()) +
                                 ", the first: allowed 0 <= eps1 < 0.01 (the test starts at the origin)");
   if (!(eps1[last] > eps1.front()))
-    throw std::invalid_argument(at(last) + ".eps1 = " + detail::format_value(eps1[last]) +
-                                ", the last: allowed > " + detail::format_value(eps1.front()) + " of " + at(0) +
+    throw std::invalid_argument(at(last) + ".eps1 = " + shown_number(eps1[last]) +
+                                ", the last: allowed > " + shown_number(eps1.front()) + " of " + at(0) +
                                 " (eps1 must increase overall, compression positive)");
   if (std::none_of(q.begin(), q.end(), [](double v) { return v > 0.0; }))
     throw std::invalid_argument("q: <= 0 at every point: allowed a positive peak (a compression test)");

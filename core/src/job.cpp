@@ -74,7 +74,7 @@ void JobSpec::validate() const {
   }
   if (kind == JobKind::Preparation) return;  // at sigma0: no sigma3, no compression, no shear
   detail::require(std::isfinite(sigma3) && sigma3 > 0.0 && sigma3 >= refd.sigma0, "sigma3 [Pa]", sigma3,
-                  "> 0 and >= refd.sigma0 = " + detail::format_value(refd.sigma0));
+                  "> 0 and >= refd.sigma0 = " + shown_number(refd.sigma0));
   isotropic.validate();
   if (kind == JobKind::Triaxial) {
     TriaxialParams t = triaxial;

@@ -32,17 +32,16 @@ struct Parts {
 // The physical checks of read_packing's contract, on a grid of cells of the largest diameter (each
 // sphere meets only the 27 cells around its own): O(N) for any size the server accepts.
 void check_placement(const Packing& pk, const std::string& path) {
-  const auto num = [](double v) { return detail::format_value(v); };
   const auto at = [&](const PackingSphere& s) { return "packing file " + path + " line " + std::to_string(s.line) + ": "; };
   double rmax = 0.0;
   for (const PackingSphere& s : pk.spheres) {
     for (int a = 0; a < 3; ++a) {
       const double out = std::max(pk.box_lo[a] - (s.center[a] - s.radius), (s.center[a] + s.radius) - pk.box_hi[a]);
       if (out > kMaxPackingOverlap * s.radius)
-        throw std::runtime_error(at(s) + "sphere at (" + num(s.center[0]) + ", " + num(s.center[1]) + ", " +
-                                 num(s.center[2]) + ") of radius " + num(s.radius) + " reaches " + num(out) +
-                                 " m outside the box [" + num(pk.box_lo[a]) + ", " + num(pk.box_hi[a]) + "] in " +
-                                 "xyz"[a] + ": allowed " + num(100 * kMaxPackingOverlap) + " % of its radius");
+        throw std::runtime_error(at(s) + "sphere at (" + shown_number(s.center[0]) + ", " + shown_number(s.center[1]) + ", " +
+                                 shown_number(s.center[2]) + ") of radius " + shown_number(s.radius) + " reaches " + shown_number(out) +
+                                 " m outside the box [" + shown_number(pk.box_lo[a]) + ", " + shown_number(pk.box_hi[a]) + "] in " +
+                                 "xyz"[a] + ": allowed " + shown_number(100 * kMaxPackingOverlap) + " % of its radius");
     }
     rmax = std::max(rmax, s.radius);
   }
@@ -74,9 +73,9 @@ void check_placement(const Packing& pk, const std::string& path) {
             } else if (-gap > kMaxPackingOverlap * std::min(s.radius, t.radius)) {
               throw std::runtime_error("packing file " + path + " lines " + std::to_string(s.line) + " and " +
                                        std::to_string(t.line) + ": spheres of two elements " +
-                                       "overlap by " + num(-gap) + " m, " +
-                                       num(100 * -gap / std::min(s.radius, t.radius)) +
-                                       " % of the smaller radius: allowed " + num(100 * kMaxPackingOverlap) + " %");
+                                       "overlap by " + shown_number(-gap) + " m, " +
+                                       shown_number(100 * -gap / std::min(s.radius, t.radius)) +
+                                       " % of the smaller radius: allowed " + shown_number(100 * kMaxPackingOverlap) + " %");
             }
           }
         }

@@ -35,7 +35,7 @@ void place_random_elements(Simulation& sim, const PlacementSpec& spec, PortableR
   for (int t : spec.templates) reach_max = std::max(reach_max, sim.element_template(t).bounding_radius() * spec.rmax);
   for (int a = 0; a < 3; ++a)
     detail::require(spec.hi[a] - spec.lo[a] > 2.0 * reach_max, "placement box size on axis " + std::to_string(a) + " [m]",
-                    spec.hi[a] - spec.lo[a], "> the largest element diameter " + detail::format_value(2.0 * reach_max));
+                    spec.hi[a] - spec.lo[a], "> the largest element diameter " + shown_number(2.0 * reach_max));
 
   // Cells of at least the largest interaction reach, so overlapping candidates are in neighbouring
   // cells; at most ~8 count cells in all.

@@ -66,7 +66,6 @@
 #include <limits>
 #include <numbers>
 #include <random>
-#include <sstream>
 #include <stdexcept>
 #include <utility>
 
@@ -90,7 +89,6 @@ constexpr double kMinCoordination = 2.0;        // a stable REFD state has a con
 constexpr double kNetworkCoordination = 1.0;    // from here the growth is capped by growth_inertial_number
 constexpr long kModulusRampSteps = 2000;        // prepare_sample: preparation E_c -> the material's [steps]
 
-std::string fmt(double v) { return detail::format_value(v); }
 
 void require_fraction_open(const std::string& field, double v) {
   detail::require(std::isfinite(v) && v > 0.0 && v < 1.0, field, v, "(0, 1)");
@@ -247,14 +245,14 @@ class RefdRunner {
   }
   [[noreturn]] void throw_stalled() const {
     throw std::runtime_error(
-        "REFD: phase " + st_.phase + " at phi_mu = " + fmt(sim_.material().friction_deg) +
+        "REFD: phase " + st_.phase + " at phi_mu = " + shown_number(sim_.material().friction_deg) +
         " deg made no progress towards a stable state in " + std::to_string(watch_.steps_since_progress(st_.steps)) +
         " time steps (stall_steps = " + std::to_string(p_.stall_steps) + ", or half the phase's " +
         std::to_string(watch_.steps_in_stage(st_.steps)) + " steps): mean wall stress " +
-        fmt(sim_.walls().mean_stress()) + " Pa (sigma0 " + fmt(p_.sigma0) + " Pa +- " + fmt(100.0 * p_.stress_tolerance) +
-        " %), coordination " + fmt(sim_.coordination_number()) + " (at least " + fmt(kMinCoordination) +
-        "), unbalanced-force ratio " + fmt(sim_.unbalanced_force_ratio()) + " (below " + fmt(p_.unbalanced_max) +
-        "), porosity " + fmt(sim_.porosity()));
+        shown_number(sim_.walls().mean_stress()) + " Pa (sigma0 " + shown_number(p_.sigma0) + " Pa +- " + shown_number(100.0 * p_.stress_tolerance) +
+        " %), coordination " + shown_number(sim_.coordination_number()) + " (at least " + shown_number(kMinCoordination) +
+        "), unbalanced-force ratio " + shown_number(sim_.unbalanced_force_ratio()) + " (below " + shown_number(p_.unbalanced_max) +
+        "), porosity " + shown_number(sim_.porosity()));
   }
 
   RefdPoint point() const {
@@ -291,8 +289,8 @@ class RefdRunner {
     ++st_.steps;
     if (st_.steps > p_.max_steps)
       throw std::runtime_error("REFD: no stable state within max_steps = " + std::to_string(p_.max_steps) +
-                               " time steps (phase " + st_.phase + ", porosity " + fmt(sim_.porosity()) +
-                               ", mean wall stress " + fmt(sim_.walls().mean_stress()) + " Pa)");
+                               " time steps (phase " + st_.phase + ", porosity " + shown_number(sim_.porosity()) +
+                               ", mean wall stress " + shown_number(sim_.walls().mean_stress()) + " Pa)");
     if (progress_ && st_.steps % kProgressEvery == 0)
       progress_(stability_progress(sim_, st_.phase, st_.fraction, st_.steps, p_.unbalanced_max));
   }
@@ -427,7 +425,7 @@ namespace {
 void check_bounds(double n_min, double n_max) {
   detail::require(std::isfinite(n_min) && n_min >= 0.0 && n_min < 1.0, "n_min", n_min, "[0, 1)");
   detail::require(std::isfinite(n_max) && n_max > n_min && n_max < 1.0, "n_max", n_max,
-                  "(n_min = " + fmt(n_min) + ", 1)");
+                  "(n_min = " + shown_number(n_min) + ", 1)");
 }
 }  // namespace
 
@@ -495,7 +493,7 @@ double preparation_damping(const Material& material, const RefdParams& refd, dou
 void PorosityBounds::validate() const {
   detail::require(std::isfinite(n_min) && n_min >= 0.0 && n_min < 1.0, "n_min", n_min, "[0, 1)");
   detail::require(std::isfinite(n_max) && n_max > n_min && n_max < 1.0, "n_max", n_max,
-                  "(n_min = " + detail::format_value(n_min) + ", 1)");
+                  "(n_min = " + shown_number(n_min) + ", 1)");
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -812,16 +810,16 @@ IsotropicResult compress_isotropically(Simulation& sim, double sigma3, double to
                                std::to_string(watch.steps_since_progress(r.steps)) + " time steps (stall_steps = " +
                                std::to_string(stall_steps) + ", or half the compression's " +
                                std::to_string(r.steps) + " steps): max wall stress error " +
-                               fmt(r.max_stress_error) + " (within " + fmt(tolerance) +
-                               "), unbalanced-force ratio " + fmt(sim.unbalanced_force_ratio()) + " (below " +
-                               fmt(unbalanced_max) + "), porosity " + fmt(sim.porosity()));
+                               shown_number(r.max_stress_error) + " (within " + shown_number(tolerance) +
+                               "), unbalanced-force ratio " + shown_number(sim.unbalanced_force_ratio()) + " (below " +
+                               shown_number(unbalanced_max) + "), porosity " + shown_number(sim.porosity()));
     if (progress && r.steps % kProgressEvery == 0)
       progress(stability_progress(sim, "isotropic", std::min(1.0, sim.walls().mean_stress() / sigma3), r.steps,
                                   unbalanced_max));
     if (r.steps >= max_steps)
-      throw std::runtime_error("compress_isotropically: walls not within tolerance = " + fmt(tolerance) +
+      throw std::runtime_error("compress_isotropically: walls not within tolerance = " + shown_number(tolerance) +
                                " of sigma3 within max_steps = " + std::to_string(max_steps) +
-                               " (max wall stress error " + fmt(r.max_stress_error) + ")");
+                               " (max wall stress error " + shown_number(r.max_stress_error) + ")");
     // Safe point: the end of an iteration, the whole state in r and sim.
     if (hook.safe_point)
       hook.safe_point(r.steps, 0, [&](BinaryWriter& w) {

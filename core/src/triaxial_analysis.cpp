@@ -66,7 +66,7 @@ void TriaxialCurve::validate() const {
     detail::require(std::isfinite(sigma3[k]) && sigma3[k] > 0.0, "sigma3 [Pa]" + at, sigma3[k], "> 0 and finite");
   }
   detail::require(eps1.back() > eps1.front(), "eps1 at the last sample", eps1.back(),
-                  "> eps1 at the first sample (" + detail::format_value(eps1.front()) + ")");
+                  "> eps1 at the first sample (" + shown_number(eps1.front()) + ")");
 }
 
 double mobilised_friction_deg(double sigma1, double sigma3) {

@@ -1,22 +1,16 @@
 #pragma once
 // Input checks that name the field, the value and the allowed range in the exception message.
 #include <cmath>
-#include <sstream>
 #include <stdexcept>
 #include <string>
 
-namespace dem::detail {
+#include "dem/text.hpp"
 
-inline std::string format_value(double v) {
-  std::ostringstream s;
-  s.precision(10);
-  s << v;
-  return s.str();
-}
+namespace dem::detail {
 
 /// Throws std::invalid_argument("FIELD = VALUE: allowed RANGE") unless ok.
 inline void require(bool ok, const std::string& field, double value, const std::string& range) {
-  if (!ok) throw std::invalid_argument(field + " = " + format_value(value) + ": allowed " + range);
+  if (!ok) throw std::invalid_argument(field + " = " + shown_number(value) + ": allowed " + range);
 }
 
 inline void require_positive(const std::string& field, double v) {

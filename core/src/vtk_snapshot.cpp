@@ -234,7 +234,7 @@ std::string snapshots_pvd(const std::vector<PvdEntry>& entries) {
       "<VTKFile type=\"Collection\" version=\"0.1\" byte_order=\"LittleEndian\">\n"
       "  <Collection>\n";
   for (const PvdEntry& e : entries) {
-    const std::string t = detail::format_value(e.strain_percent);  // %.10g: the strains users type
+    const std::string t = shown_number(e.strain_percent);  // %.10g: the strains users type
     out += "    <DataSet timestep=\"" + t + "\" group=\"\" part=\"0\" file=\"" + xml_escape(e.particles_file) +
            "\"/>\n";
     out += "    <DataSet timestep=\"" + t + "\" group=\"\" part=\"1\" file=\"" + xml_escape(e.walls_file) + "\"/>\n";

@@ -13,7 +13,7 @@
 #include "dem/checkpoint.hpp"
 #include "dem/material.hpp"
 #include "dem/sample_preparation.hpp"
-#include "dem/triaxial_test.hpp"
+#include "dem/triaxial_shear.hpp"
 
 namespace dem {
 

@@ -8,7 +8,7 @@
 #include <numbers>
 #include <stdexcept>
 
-#include "dem/triaxial_test.hpp"
+#include "dem/triaxial_shear.hpp"
 #include "test_support.hpp"
 
 namespace {

@@ -1,4 +1,4 @@
-#include "dem/triaxial_test.hpp"
+#include "dem/triaxial_shear.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -31,7 +31,7 @@ void TriaxialParams::validate() const {
     detail::require(std::isfinite(cycles[k].at_strain) && cycles[k].at_strain > previous &&
                         cycles[k].at_strain < final_strain,
                     at + ".at_strain", cycles[k].at_strain,
-                    std::string("(").append(detail::format_value(previous)).append(", final_strain), increasing"));
+                    std::string("(").append(shown_number(previous)).append(", final_strain), increasing"));
     detail::require(std::isfinite(cycles[k].unload_to_fraction) && cycles[k].unload_to_fraction >= 0.0 &&
                         cycles[k].unload_to_fraction < 1.0,
                     at + ".unload_to_fraction", cycles[k].unload_to_fraction, "[0, 1)");
@@ -51,11 +51,11 @@ void TriaxialParams::validate() const {
     const double e = snapshot_strains[k];
     const std::string at = "snapshot_strains[" + std::to_string(k) + "]";
     detail::require(std::isfinite(e) && e >= 0.0 && e <= final_strain, at, e,
-                    "[0, final_strain = " + detail::format_value(final_strain) + "]");
+                    "[0, final_strain = " + shown_number(final_strain) + "]");
     if (k > 0)
       detail::require(e > snapshot_strains[k - 1], at, e,
                       "> snapshot_strains[" + std::to_string(k - 1) + "] = " +
-                          detail::format_value(snapshot_strains[k - 1]) + " (ascending, no repeats)");
+                          shown_number(snapshot_strains[k - 1]) + " (ascending, no repeats)");
   }
 }
 
@@ -263,7 +263,7 @@ TriaxialResult run_triaxial(Simulation& sim, const TriaxialParams& p, const Samp
   for (long k = st.k + 1;; ++k) {
     if (k > p.max_steps)
       throw std::runtime_error("run_triaxial: max_steps = " + std::to_string(p.max_steps) +
-                               " reached at eps1 = " + detail::format_value(r.samples.back().eps1));
+                               " reached at eps1 = " + shown_number(r.samples.back().eps1));
     sim.step();
     drive_axial();
     const double eps1 = 1.0 - box.length(2) / l0[2];
