@@ -304,9 +304,9 @@ struct ServiceCommands::Impl {
   CLI::Option *pred_campaign_opt = nullptr, *pred_rd_opt = nullptr, *pred_sigma3_opt = nullptr,
               *pred_final_opt = nullptr, *pred_name_opt = nullptr;
 
-  void add_issue7(CLI::App& app);
-  bool parsed_issue7() const;
-  bool build_issue7(ServiceCommand& c, const char* env) const;
+  void add_calibration_commands(CLI::App& app);
+  bool calibration_command_parsed() const;
+  bool build_calibration_command(ServiceCommand& c, const char* env) const;
 
   ServiceCommand build(const char* env) const;
   SweepOptions build_sweep(const JobLeaf& leaf, std::size_t index) const;
@@ -407,10 +407,10 @@ ServiceCommands::ServiceCommands(CLI::App& app) : impl_(std::make_unique<Impl>()
       "elements, seed, I, ...). An argument of digits only is a job id (write ./12 for a folder named 12); the server "
       "is contacted only for job ids. The extension of --out decides the format; PNG needs rsvg-convert (Debian "
       "package librsvg2-bin). The figure is written to a temporary file and renamed into place.");
-  m.add_issue7(app);
+  m.add_calibration_commands(app);
 }
 
-void ServiceCommands::Impl::add_issue7(CLI::App& app) {
+void ServiceCommands::Impl::add_calibration_commands(CLI::App& app) {
   experiment = app.add_subcommand("experiment", "laboratory triaxial tests on the server: import FILE.csv, list, show NAME");
   experiment->allow_extras();
   exp_import.init(experiment->add_subcommand("import", "import a drained triaxial test from CSV; prints its macro "
@@ -490,11 +490,11 @@ void ServiceCommands::Impl::add_issue7(CLI::App& app) {
                       "model, ang, alpha, E_c and phi_mu, at --rd and one --sigma3.");
 }
 
-bool ServiceCommands::Impl::parsed_issue7() const {
+bool ServiceCommands::Impl::calibration_command_parsed() const {
   return experiment->parsed() || calibrate.app->parsed() || campaign->parsed() || predict.app->parsed();
 }
 
-bool ServiceCommands::Impl::build_issue7(ServiceCommand& c, const char* env) const {
+bool ServiceCommands::Impl::build_calibration_command(ServiceCommand& c, const char* env) const {
   if (experiment->parsed()) {
     const Leaf* leaf = chosen_leaf<Leaf>({&exp_import, &exp_list, &exp_show}, experiment, "experiment", "import FILE, list, show NAME");
     reject_extras(experiment, "demctl experiment");
@@ -621,7 +621,7 @@ bool ServiceCommands::parsed() const {
   const Impl& m = *impl_;
   return m.submit->parsed() || m.watch.app->parsed() || m.jobs.app->parsed() || m.show.app->parsed() ||
          m.cancel.app->parsed() || m.results.app->parsed() || m.sweep->parsed() || m.plot.app->parsed() ||
-         m.parsed_issue7();
+         m.calibration_command_parsed();
 }
 
 ServiceCommand ServiceCommands::command(const char* env_server) const { return impl_->build(env_server); }
@@ -675,7 +675,7 @@ SweepOptions ServiceCommands::Impl::build_sweep(const JobLeaf& leaf, std::size_t
 
 ServiceCommand ServiceCommands::Impl::build(const char* env) const {
   ServiceCommand c;
-  if (build_issue7(c, env)) return c;
+  if (build_calibration_command(c, env)) return c;
   if (submit->parsed()) {
     const JobLeaf& l = chosen_job(submit_jobs, submit, "submit", "");
     reject_extras(submit, "demctl submit");
