@@ -19,7 +19,6 @@ namespace {
 
 using nlohmann::json;
 
-
 bool to_real(const std::string& text, double& v) {
   const std::string t = dem::trimmed(text);
   if (t.empty()) return false;

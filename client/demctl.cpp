@@ -19,8 +19,8 @@
 
 #include "dem/job.hpp"
 #include "dem/job_report.hpp"
-#include "progress.hpp"
 #include "file_write.hpp"
+#include "progress.hpp"
 #include "result_json.hpp"
 #include "run_options.hpp"
 #include "service_main.hpp"

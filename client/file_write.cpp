@@ -33,32 +33,23 @@ void write_file_atomically(const std::filesystem::path& dir, const std::string& 
   std::string tmp = (dir / ("." + name + ".tmp.XXXXXX")).string();
   const int fd = ::mkstemp(tmp.data());
   if (fd < 0) throw sys_error("cannot create a temporary file", tmp);
-  const auto fail = [&](const std::string& what) {
-    const std::runtime_error e = sys_error(what, tmp);
-    ::close(fd);
-    ::unlink(tmp.c_str());
-    return e;
-  };
+  RemoveOnExit remove{tmp};  // until it is renamed into place
   ::fchmod(fd, 0644);  // mkstemp makes it 0600; results are for everyone who may read DIR
   try {
     write_all(fd, text, tmp);
   } catch (...) {
     ::close(fd);
-    ::unlink(tmp.c_str());
     throw;
   }
-  if (::fsync(fd) != 0) throw fail("cannot flush");
-  if (::close(fd) != 0) {
-    const std::runtime_error e = sys_error("cannot close", tmp);
-    ::unlink(tmp.c_str());
+  if (::fsync(fd) != 0) {
+    const std::runtime_error e = sys_error("cannot flush", tmp);  // errno before close() changes it
+    ::close(fd);
     throw e;
   }
+  if (::close(fd) != 0) throw sys_error("cannot close", tmp);
   const std::string final_path = (dir / name).string();
-  if (::rename(tmp.c_str(), final_path.c_str()) != 0) {
-    const std::runtime_error e = sys_error("cannot rename to " + final_path + ":", tmp);
-    ::unlink(tmp.c_str());
-    throw e;
-  }
+  if (::rename(tmp.c_str(), final_path.c_str()) != 0) throw sys_error("cannot rename to " + final_path + ":", tmp);
+  remove.path.clear();
   // Make the rename itself durable.
   const int dfd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY);
   if (dfd >= 0) {

@@ -21,7 +21,6 @@ constexpr int kMaxThreads = 1024;
 constexpr double kMaxGrowthRate = 0.01;  // as dem::RefdParams::validate
 constexpr int kMaxCycles = 100;
 
-
 double to_double(const std::string& flag, const std::string& text, const std::string& allowed) {
   const std::string t = dem::trimmed(text);
   if (t.empty()) throw UsageError(bad_flag(flag, "''", allowed));
@@ -54,7 +53,6 @@ std::uint64_t to_seed(const std::string& flag, const std::string& text) {
   }
   return v;
 }
-
 
 std::string upper(std::string s) {
   for (char& c : s) c = static_cast<char>(std::toupper(static_cast<unsigned char>(c)));
@@ -152,7 +150,6 @@ std::string read_file(const std::string& path) {
 std::string bad_flag(const std::string& flag, const std::string& value, const std::string& allowed) {
   return flag + " = " + value + ": allowed " + allowed;
 }
-
 
 int default_threads() { return std::clamp(dem::available_cpus(), 1, static_cast<int>(kMaxThreads)); }
 

@@ -16,7 +16,6 @@
 #include <string>
 
 #include "dem/job.hpp"
-
 #include "dem/text.hpp"
 
 namespace demctl {

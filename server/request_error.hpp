@@ -1,7 +1,6 @@
 #pragma once
 // A request the server refuses, with the gRPC status it maps to (status.hpp).
 #include <cstddef>
-#include <cstdio>
 #include <stdexcept>
 #include <string>
 

@@ -14,8 +14,7 @@ namespace dem {
 namespace {
 
 TEST(StallWatch, AConstantDistanceStallsAfterTheWindow) {
-  StallWatch w(1000);
-  w.start(0);
+  StallWatch w(1000, 0);
   long stalled_at = -1;
   for (long step = 50; step <= 5000; step += 50)
     if (w.stalled(step, 3.0, 0.5)) {
@@ -27,8 +26,7 @@ TEST(StallWatch, AConstantDistanceStallsAfterTheWindow) {
 }
 
 TEST(StallWatch, TenPercentNearerOrADenserPackingIsProgress) {
-  StallWatch w(1000);
-  w.start(0);
+  StallWatch w(1000, 0);
   EXPECT_FALSE(w.stalled(100, 10.0, 0.5));
   EXPECT_FALSE(w.stalled(1000, 9.5, 0.5));      // 5 % nearer: not progress
   EXPECT_FALSE(w.stalled(1050, 8.9, 0.5));      // 11 % nearer: progress, the mark moves
@@ -46,16 +44,14 @@ TEST(StallWatch, TenPercentNearerOrADenserPackingIsProgress) {
 TEST(StallWatch, ASlowlyConvergingStageIsNotStalledTheWindowGrowsWithIt) {
   // distance ~ 1e4 / t: 10 % nearer each time the stage runs 11 % longer, never within 1000 steps
   // once t > 10,000, but within half the stage's steps.
-  StallWatch w(1000);
-  w.start(0);
+  StallWatch w(1000, 0);
   for (long t = 100; t <= 10'000'000; t += 100) ASSERT_FALSE(w.stalled(t, 1e4 / static_cast<double>(t), 0.5)) << t;
   EXPECT_GT(w.longest_plateau(), 1000);
   EXPECT_EQ(w.window(10'000'000), 5'000'000);
 }
 
 TEST(StallWatch, ANewStageStartsAFreshWindow) {
-  StallWatch w(1000);
-  w.start(0);
+  StallWatch w(1000, 0);
   for (long t = 100; t <= 900; t += 100) EXPECT_FALSE(w.stalled(t, 5.0, 0.5));
   w.start(1000);
   for (long t = 1100; t <= 2000; t += 100) EXPECT_FALSE(w.stalled(t, 5.0, 0.5));

@@ -3,8 +3,8 @@
 #include <chrono>
 #include <cstdio>
 
-#include "channel.hpp"
 #include "backoff.hpp"
+#include "channel.hpp"
 #include "checkpoint_uploader.hpp"
 #include "convert.hpp"
 #include "dem/job_report.hpp"

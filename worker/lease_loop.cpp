@@ -3,8 +3,8 @@
 #include <chrono>
 #include <limits>
 
-#include "channel.hpp"
 #include "backoff.hpp"
+#include "channel.hpp"
 #include "log.hpp"
 
 namespace dem::worker {

@@ -2,8 +2,8 @@
 
 #include <algorithm>
 
-#include "channel.hpp"
 #include "backoff.hpp"
+#include "channel.hpp"
 #include "log.hpp"
 
 namespace dem::worker {

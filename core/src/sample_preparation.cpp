@@ -186,14 +186,13 @@ class RefdRunner {
     st_.phase = std::move(phase);
     st_.fraction = fraction;
     st_.fire = fresh_fire();
-    watch_ = StallWatch(p_.stall_steps);
-    watch_.start(st_.steps);
+    watch_ = StallWatch(p_.stall_steps, st_.steps);
   }
   /// Continue from a saved state (of a runner on this simulation).
   void set_state(RefdState st) {
     BinaryReader::check(static_cast<int>(st.base.size()) == sim_.element_count(), "REFD base radii count");
     st_ = std::move(st);
-    watch_ = StallWatch(p_.stall_steps);  // not checkpointed: a fresh window from here
+    watch_ = StallWatch(p_.stall_steps, st_.steps);  // not checkpointed: a fresh window from here
   }
   /// Safe points: `hook.safe_point` receives a writer of driver_state (the caller's loop state), then
   /// the runner's state, then the simulation.
@@ -798,7 +797,7 @@ IsotropicResult compress_isotropically(Simulation& sim, double sigma3, double to
     for (const Wall& w : sim.walls().walls()) m = std::max(m, std::abs(w.stress - sigma3) / sigma3);
     return m;
   };
-  StallWatch watch(stall_steps);  // not checkpointed: a resumed run starts a fresh window
+  StallWatch watch(stall_steps, r.steps);  // not checkpointed: a resumed run starts a fresh window
   for (;;) {
     sim.step(100);
     r.steps += 100;

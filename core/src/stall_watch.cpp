@@ -5,7 +5,6 @@
 namespace dem {
 
 void StallWatch::start(long step) {
-  started_ = true;
   stage_start_ = step;
   mark_step_ = step;
   marked_ = false;
@@ -15,7 +14,6 @@ void StallWatch::start(long step) {
 long StallWatch::window(long step) const { return std::max(min_window_, steps_in_stage(step) / 2); }
 
 bool StallWatch::stalled(long step, double distance, double porosity) {
-  if (!started_) start(step);
   if (!marked_ || distance < kProgressFactor * mark_distance_ || porosity < mark_porosity_ - kPorosityProgress) {
     marked_ = true;
     mark_step_ = step;
@@ -24,7 +22,7 @@ bool StallWatch::stalled(long step, double distance, double porosity) {
     return false;
   }
   longest_ = std::max(longest_, steps_since_progress(step));
-  return min_window_ > 0 && steps_since_progress(step) > window(step);
+  return steps_since_progress(step) > window(step);
 }
 
 }  // namespace dem

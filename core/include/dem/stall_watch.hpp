@@ -27,9 +27,10 @@ class StallWatch {
   /// 7,750 steps at 8,000 3R elements (the n_min phase), 3,650 at 1,000 (README section 2).
   static constexpr long kDefaultMinWindow = 200'000;
 
-  explicit StallWatch(long min_window = kDefaultMinWindow) : min_window_(min_window) {}
+  /// A watch on a stage that starts at `step` (steps counted by the caller, any origin).
+  explicit StallWatch(long min_window = kDefaultMinWindow, long step = 0) : min_window_(min_window) { start(step); }
 
-  /// A new stage starts at `step` (steps counted by the caller, any origin).
+  /// A new stage starts at `step`.
   void start(long step);
   /// One check at `step`: true when the stage has stalled (see the file comment).
   bool stalled(long step, double distance, double porosity);
@@ -43,7 +44,6 @@ class StallWatch {
 
  private:
   long min_window_;
-  bool started_ = false;
   long stage_start_ = 0;
   long mark_step_ = 0;
   double mark_distance_ = 0.0;
