@@ -79,11 +79,10 @@ int main(int argc, char** argv) {
   for (double s : safeties) {
     dem::Simulation sim = prepared;
     dem::TriaxialParams p;
-    p.sigma3 = sigma3;
     p.final_strain = final_strain;
     p.set_time_step_safety(s);
     const auto t1 = Clock::now();
-    const dem::TriaxialResult r = dem::run_triaxial(sim, p);
+    const dem::TriaxialResult r = dem::run_triaxial(sim, sigma3, p);
     double q_peak = 0.0;
     for (const TriaxialSample& a : r.samples) q_peak = std::max(q_peak, a.q);
     std::printf("safety %.3f: %ld steps, %.1f s, sigma3 within %.2f %%, q_peak %.1f kPa, q at 1/5 %% %.1f/%.1f kPa, "

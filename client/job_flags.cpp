@@ -4,22 +4,22 @@
 #include <cctype>
 #include <cerrno>
 #include <charconv>
+#include <climits>
 #include <cmath>
 #include <cstdlib>
 #include <fstream>
 #include <sstream>
 
-#include "dem/element_template.hpp"
+#include "dem/input_error.hpp"
 #include "dem/thread_team.hpp"
 
 namespace demctl {
 
 namespace {
 
-constexpr int kMaxElements = 10'000'000;
-constexpr int kMaxThreads = 1024;
-constexpr double kMaxGrowthRate = 0.01;  // as dem::RefdParams::validate
-constexpr int kMaxCycles = 100;
+constexpr int kMaxElements = dem::JobLimits::kMaxElements;
+constexpr int kMaxThreads = dem::SampleSpec::kMaxThreads;
+constexpr double kMaxGrowthRate = dem::RefdParams::kMaxGrowthRate;
 
 double to_double(const std::string& flag, const std::string& text, const std::string& allowed) {
   const std::string t = dem::trimmed(text);
@@ -59,82 +59,166 @@ std::string upper(std::string s) {
   return s;
 }
 
+class Reader;
+std::string allowed_range(const std::string& flag, const Reader& fl);
+
 /// Reads flags by name from a FlagTexts, with the conversions above.
 class Reader {
  public:
   explicit Reader(const FlagTexts& f) : f_(f) {}
   const std::string& text(const std::string& name) const { return f_.text.at(name); }
   bool given(const std::string& name) const { return f_.given.count(name) != 0; }
-  /// Reads a real flag and checks ok(v); `allowed` is the range as the user reads it.
-  template <class Ok>
-  double real(const std::string& name, const std::string& allowed, Ok ok) const {
-    const double v = to_double(name, text(name), allowed);
-    if (!ok(v)) throw UsageError(bad_flag(name, text(name), allowed));
-    return v;
-  }
+  /// Reads a number flag (its range is core's to check: JobSpec::validate); a text that is not a
+  /// finite number is refused with the flag's range as demctl says it (allowed_range).
+  double real(const std::string& name) const { return to_double(name, text(name), allowed_range(name, *this)); }
 
  private:
   const FlagTexts& f_;
 };
 
 /// --cycles "AT[:FRACTION],...": axial strains [%] at which to unload to FRACTION of q (default 0.5).
-std::vector<dem::LoadCycle> parse_cycles(const std::string& text, double final_strain_percent) {
+/// The syntax only: the values are core's to check (TriaxialParams::validate).
+std::vector<dem::LoadCycle> parse_cycles(const std::string& text, const std::string& allowed) {
   std::vector<dem::LoadCycle> cycles;
-  const std::string allowed = "a list AT[:FRACTION],... of increasing axial strains 0 < AT < --final-strain = " +
-                              dem::shown_number(final_strain_percent) + " (%), FRACTION of q in [0, 1) (default 0.5)";
   if (dem::trimmed(text).empty()) return cycles;
   std::stringstream items(text);
   std::string item;
-  double previous = 0.0;
   while (std::getline(items, item, ',')) {
     const std::size_t colon = item.find(':');
     const std::string at_text = item.substr(0, colon);
     const std::string frac_text = colon == std::string::npos ? "0.5" : item.substr(colon + 1);
-    double at = 0.0, frac = 0.0;
     try {
-      at = to_double("--cycles", at_text, allowed);
-      frac = to_double("--cycles", frac_text, allowed);
+      cycles.push_back({to_double("--cycles", at_text, allowed) / 100.0, to_double("--cycles", frac_text, allowed)});
     } catch (const UsageError&) {
       throw UsageError(bad_flag("--cycles", text, allowed));
     }
-    if (!(at > previous && at < final_strain_percent && frac >= 0.0 && frac < 1.0) ||
-        cycles.size() >= static_cast<std::size_t>(kMaxCycles)) {
-      throw UsageError(bad_flag("--cycles", text, allowed + ", at most " + std::to_string(kMaxCycles)));
-    }
-    cycles.push_back({at / 100.0, frac});
-    previous = at;
   }
+  if (!text.empty() && text.back() == ',') throw UsageError(bad_flag("--cycles", text, allowed));
   return cycles;
 }
 
-/// --snapshots "0,1,5,10,20": axial strains [%] at which to write a VTK snapshot, ascending.
-std::vector<double> parse_snapshots(const std::string& text, double final_strain_percent) {
-  const std::size_t max_count = dem::TriaxialParams::kMaxSnapshots;
-  const std::string allowed = "a list of ascending axial strains 0 <= eps1 <= --final-strain = " +
-                              dem::shown_number(final_strain_percent) + " (%), at most " + std::to_string(max_count);
+/// --snapshots "0,1,5,10,20": axial strains [%] at which to write a VTK snapshot, ascending. The
+/// syntax only: the values are core's to check (TriaxialParams::validate).
+std::vector<double> parse_snapshots(const std::string& text, const std::string& allowed) {
   std::vector<double> strains;
   if (dem::trimmed(text).empty()) return strains;
   std::stringstream items(text);
   std::string item;
-  double previous = -1.0;
   while (std::getline(items, item, ',')) {
-    double v = 0.0;
     try {
-      v = to_double("--snapshots", item, allowed);
+      strains.push_back(to_double("--snapshots", item, allowed) / 100.0);
     } catch (const UsageError&) {
       throw UsageError(bad_flag("--snapshots", text, allowed + " (\"" + dem::trimmed(item) + "\" is not a number)"));
     }
-    if (!(v >= 0.0 && v <= final_strain_percent))
-      throw UsageError(bad_flag("--snapshots", text, allowed + " (" + dem::shown_number(v) + " is out of range)"));
-    if (!(v > previous))
-      throw UsageError(bad_flag("--snapshots", text, allowed + " (" + dem::shown_number(v) + " does not follow " + dem::shown_number(previous) + ")"));
-    if (strains.size() >= max_count) throw UsageError(bad_flag("--snapshots", text, allowed));
-    strains.push_back(v / 100.0);
-    previous = v;
   }
   if (!text.empty() && text.back() == ',')
     throw UsageError(bad_flag("--snapshots", text, allowed + " (an empty item at the end)"));
   return strains;
+}
+
+/// The flags whose values core checks (JobSpec::validate): the field each one sets, by the name
+/// core's InputError gives it (the wire's; a list's name covers its items), and the range as demctl
+/// says it, in the flag's unit, from core's limits (nullptr: core's own words).
+struct CheckedFlag {
+  const char* flag;
+  const char* field;
+  std::string (*allowed)(const Reader&);
+};
+
+// Written as people write them; the limits themselves are core's.
+static_assert(dem::Material::kMaxContactModulus == 1e13 && dem::Material::kMaxDensity == 1e6);
+
+std::string in_percent(double fraction) { return dem::shown_number(100.0 * fraction); }
+
+const CheckedFlag kCheckedFlags[] = {
+    {"--ang", "sample.angularity",
+     [](const Reader&) {
+       return "0 <= ang <= " + dem::shown_number(dem::SampleSpec::kMaxAngularity) + " (and the template must not be crossable)";
+     }},
+    {"--ec", "material.contact_modulus_pa", [](const Reader&) { return std::string("0 < E_c <= 1e7 (MPa)"); }},
+    {"--alpha", "material.stiffness_ratio",
+     [](const Reader&) { return "0 < alpha <= " + dem::shown_number(dem::Material::kMaxStiffnessRatio); }},
+    {"--phi", "material.friction_deg", [](const Reader&) { return std::string("0 <= phi < 90 (deg)"); }},
+    {"--density", "material.density_kg_per_m3", [](const Reader&) { return std::string("0 < rho <= 1e6 (kg/m^3)"); }},
+    {"--damping", "material.local_damping", [](const Reader&) { return std::string("0 <= damping < 1"); }},
+    {"--elements", "sample.elements", [](const Reader&) { return "an integer 1.." + std::to_string(kMaxElements); }},
+    {"--rmax-rmin", "sample.rmax_over_rmin",
+     [](const Reader&) { return "1 <= ratio <= " + dem::shown_number(dem::SampleSpec::kMaxRadiusRatio); }},
+    {"--threads", "sample.threads", [](const Reader&) { return "an integer 1.." + std::to_string(kMaxThreads); }},
+    {"--sigma0", "refd.sigma0_pa", [](const Reader&) { return std::string("0 < sigma_0 <= E_c (kPa)"); }},
+    {"--growth-rate", "refd.growth_rate",
+     [](const Reader&) { return "0 < rate <= " + dem::shown_number(kMaxGrowthRate) + " (per step)"; }},
+    {"--growth-inertial-number", "refd.growth_inertial_number", [](const Reader&) { return std::string("0 <= I <= 1 (0: no cap)"); }},
+    {"--preparation-damping", "refd.damping", [](const Reader&) { return std::string("0 <= damping < 1"); }},
+    {"--frictionless-damping", "refd.frictionless_damping", [](const Reader&) { return std::string("0 <= damping < 1"); }},
+    {"--fire-time-step", "refd.fire_time_step_factor",
+     [](const Reader&) { return "0 (FIRE off) or 1 <= factor <= " + dem::shown_number(dem::RefdParams::kMaxFireFactor); }},
+    {"--max-stiffness-ratio", "refd.max_stiffness_ratio",
+     [](const Reader&) {
+       return "0 (off) or " + dem::shown_number(dem::RefdParams::kMinStiffnessCap) + " <= ratio <= " +
+              dem::shown_number(dem::RefdParams::kMaxStiffnessCap);
+     }},
+    {"--rd", "rd", [](const Reader&) { return std::string("0..100 (%)"); }},
+    {"--sigma3", "sigma3_pa",
+     [](const Reader& fl) { return "> 0 and >= --sigma0 = " + dem::trimmed(fl.text("--sigma0")) + " (kPa), <= E_c"; }},
+    {"--n-min", "bounds.n_min", [](const Reader&) { return std::string("0 <= n_min < 1"); }},
+    {"--n-max", "bounds.n_max",
+     [](const Reader& fl) {
+       return "0 < n_max < 1" + (fl.given("--n-min") ? ", > --n-min = " + dem::trimmed(fl.text("--n-min")) : std::string());
+     }},
+    {"--final-strain", "triaxial.final_strain",
+     [](const Reader&) { return "0 < eps1 <= " + in_percent(dem::TriaxialParams::kMaxFinalStrain) + " (%)"; }},
+    {"--inertial-number", "triaxial.inertial_number",
+     [](const Reader&) { return "0 < I <= " + dem::shown_number(dem::TriaxialParams::kMaxInertialNumber); }},
+    {"--strain-rate", "triaxial.strain_rate_per_s",
+     [](const Reader&) { return "0 < rate <= " + dem::shown_number(dem::TriaxialParams::kMaxStrainRate) + " (1/s)"; }},
+    {"--sample-interval", "triaxial.sample_interval",
+     [](const Reader& fl) { return "0 < interval <= --final-strain = " + dem::trimmed(fl.text("--final-strain")) + " (%)"; }},
+    {"--initial-sample-interval", "triaxial.initial_sample_interval",
+     [](const Reader& fl) {
+       return "0 < interval <= --sample-interval = " + dem::trimmed(fl.text("--sample-interval")) + " (%)";
+     }},
+    {"--cycles", "triaxial.cycles",
+     [](const Reader& fl) {
+       return "a list AT[:FRACTION],... of increasing axial strains 0 < AT < --final-strain = " +
+              dem::trimmed(fl.text("--final-strain")) + " (%), FRACTION of q in [0, 1) (default 0.5), at most " +
+              std::to_string(dem::TriaxialParams::kMaxCycles);
+     }},
+    {"--snapshots", "triaxial.snapshot_strains",
+     [](const Reader& fl) {
+       return "a list of ascending axial strains 0 <= eps1 <= --final-strain = " + dem::trimmed(fl.text("--final-strain")) +
+              " (%), at most " + std::to_string(dem::TriaxialParams::kMaxSnapshots);
+     }},
+    {"--packing", "packing", nullptr},
+};
+
+std::string allowed_range(const std::string& flag, const Reader& fl) {
+  for (const CheckedFlag& c : kCheckedFlags)
+    if (flag == c.flag && c.allowed) return c.allowed(fl);
+  return "a number";
+}
+
+/// The flag that set `field` (InputError::field: "triaxial.cycles[2].at_strain" is --cycles'), or
+/// nullptr for a field no flag sets.
+const CheckedFlag* flag_of(const std::string& field) {
+  for (const CheckedFlag& c : kCheckedFlags) {
+    const std::string name = c.field;
+    if (field == name || (field.rfind(name, 0) == 0 && (field[name.size()] == '[' || field[name.size()] == ' ')))
+      return &c;
+  }
+  return nullptr;
+}
+
+/// Which snapshot strain core refused, and how, in --snapshots' unit: " (6 is out of range)".
+std::string snapshot_detail(const std::string& field, const dem::TriaxialParams& t) {
+  const std::string list = "triaxial.snapshot_strains[";
+  if (field.rfind(list, 0) != 0) return {};
+  const std::size_t k = std::stoul(field.substr(list.size()));
+  if (k >= t.snapshot_strains.size()) return {};
+  const double v = t.snapshot_strains[k];
+  const std::string shown = dem::shown_number(100.0 * v);
+  if (!(v >= 0.0 && v <= t.final_strain)) return " (" + shown + " is out of range)";
+  return k > 0 ? " (" + shown + " does not follow " + dem::shown_number(100.0 * t.snapshot_strains[k - 1]) + ")" : "";
 }
 
 std::string read_file(const std::string& path) {
@@ -237,46 +321,33 @@ JobOptions validate_job_flags(dem::JobKind kind, const FlagTexts& flags, const s
   dem::JobSpec& s = o.spec;
   s.kind = kind;
 
+  // What the flags say, converted to SI; the ranges are core's (below).
   const std::string model = upper(dem::trimmed(fl.text("--model")));
   if (model != "1R" && model != "2R" && model != "3R" && model != "4R") {
     throw UsageError(bad_flag("--model", fl.text("--model"), "1R, 2R, 3R, 4R"));
   }
   o.model = model;
   s.sample.spheres_per_element = model[0] - '0';
-  s.sample.angularity = fl.real("--ang", "0 <= ang <= 10 (and the template must not be crossable)",
-                                [](double v) { return v >= 0.0 && v <= 10.0; });
-  // Upper bounds as dem::Material::validate (and finite once scaled to SI: --ec 1e308 would be inf Pa).
-  s.material.contact_modulus =
-      1e6 * fl.real("--ec", "0 < E_c <= 1e7 (MPa)", [](double v) { return v > 0.0 && v <= 1e7; });
-  s.material.stiffness_ratio = fl.real("--alpha", "0 < alpha <= 10", [](double v) { return v > 0.0 && v <= 10.0; });
-  s.material.friction_deg = fl.real("--phi", "0 <= phi < 90 (deg)", [](double v) { return v >= 0.0 && v < 90.0; });
-  s.material.density =
-      fl.real("--density", "0 < rho <= 1e6 (kg/m^3)", [](double v) { return v > 0.0 && v <= 1e6; });
-  s.material.local_damping =
-      fl.real("--damping", "0 <= damping < 1", [](double v) { return v >= 0.0 && v < 1.0; });
-  s.sample.elements = static_cast<int>(to_integer("--elements", fl.text("--elements"), 1, kMaxElements,
-                                                  "an integer 1.." + std::to_string(kMaxElements)));
-  s.sample.rmax_over_rmin = fl.real("--rmax-rmin", "1 <= ratio <= 100", [](double v) { return v >= 1.0 && v <= 100.0; });
-  const double sigma0_kpa =
-      fl.real("--sigma0", "0 < sigma_0 <= E_c (kPa)", [&s](double v) { return v > 0.0 && 1e3 * v <= s.material.contact_modulus; });
-  s.refd.sigma0 = 1e3 * sigma0_kpa;
-  s.refd.growth_rate = fl.real("--growth-rate", "0 < rate <= " + dem::shown_number(kMaxGrowthRate) + " (per step)",
-                               [](double v) { return v > 0.0 && v <= kMaxGrowthRate; });
-  s.refd.growth_inertial_number = fl.real("--growth-inertial-number", "0 <= I <= 1 (0: no cap)",
-                                          [](double v) { return v >= 0.0 && v <= 1.0; });
-  s.refd.damping =
-      fl.real("--preparation-damping", "0 <= damping < 1", [](double v) { return v >= 0.0 && v < 1.0; });
-  s.refd.frictionless_damping =
-      fl.real("--frictionless-damping", "0 <= damping < 1", [](double v) { return v >= 0.0 && v < 1.0; });
-  s.refd.fire_time_step_factor = fl.real("--fire-time-step", "0 (FIRE off) or 1 <= factor <= 10",
-                                         [](double v) { return v == 0.0 || (v >= 1.0 && v <= 10.0); });
-  s.refd.max_stiffness_ratio = fl.real("--max-stiffness-ratio", "0 (off) or 100 <= ratio <= 1e12",
-                                       [](double v) { return v == 0.0 || (v >= 100.0 && v <= 1e12); });
+  s.sample.angularity = fl.real("--ang");
+  s.material.contact_modulus = 1e6 * fl.real("--ec");
+  s.material.stiffness_ratio = fl.real("--alpha");
+  s.material.friction_deg = fl.real("--phi");
+  s.material.density = fl.real("--density");
+  s.material.local_damping = fl.real("--damping");
+  const auto integer = [&fl](const std::string& flag, long long lo, long long hi) {
+    return to_integer(flag, fl.text(flag), lo, hi, allowed_range(flag, fl));
+  };
+  s.sample.elements = static_cast<int>(integer("--elements", INT_MIN, INT_MAX));
+  s.sample.rmax_over_rmin = fl.real("--rmax-rmin");
+  s.refd.sigma0 = 1e3 * fl.real("--sigma0");
+  s.refd.growth_rate = fl.real("--growth-rate");
+  s.refd.growth_inertial_number = fl.real("--growth-inertial-number");
+  s.refd.damping = fl.real("--preparation-damping");
+  s.refd.frictionless_damping = fl.real("--frictionless-damping");
+  s.refd.fire_time_step_factor = fl.real("--fire-time-step");
+  s.refd.max_stiffness_ratio = fl.real("--max-stiffness-ratio");
   s.sample.seed = to_seed("--seed", fl.text("--seed"));
-  s.sample.threads = fl.given("--threads")
-                         ? static_cast<int>(to_integer("--threads", fl.text("--threads"), 1, kMaxThreads,
-                                                       "an integer 1.." + std::to_string(kMaxThreads)))
-                         : default_threads();
+  s.sample.threads = fl.given("--threads") ? static_cast<int>(integer("--threads", INT_MIN, INT_MAX)) : default_threads();
 
   const bool with_packing = kind == dem::JobKind::Triaxial && fl.given("--packing");
   if (kind != dem::JobKind::PorosityBounds) {
@@ -285,14 +356,13 @@ JobOptions validate_job_flags(dem::JobKind kind, const FlagTexts& flags, const s
         throw UsageError(bad_flag("--rd", fl.text("--rd"), "no --rd with --packing (the packing is sheared as it is)"));
     } else {
       if (!fl.given("--rd")) throw UsageError("--rd is missing: allowed 0..100 (%), required by " + where);
-      o.rd_percent = fl.real("--rd", "0..100 (%)", [](double v) { return v >= 0.0 && v <= 100.0; });
+      o.rd_percent = fl.real("--rd");
     }
     s.rd = o.rd_percent / 100.0;
     if (!fl.given("--sigma3")) {
       throw UsageError("--sigma3 is missing: allowed >= --sigma0 (kPa), required by " + where);
     }
-    o.sigma3_kpa = fl.real("--sigma3", "> 0 and >= --sigma0 = " + dem::shown_number(sigma0_kpa) + " (kPa), <= E_c",
-                           [&](double v) { return v > 0.0 && v >= sigma0_kpa && 1e3 * v <= s.material.contact_modulus; });
+    o.sigma3_kpa = fl.real("--sigma3");
     s.sigma3 = 1e3 * o.sigma3_kpa;
     const bool has_min = fl.given("--n-min"), has_max = fl.given("--n-max");
     if (has_min != has_max) {
@@ -301,38 +371,31 @@ JobOptions validate_job_flags(dem::JobKind kind, const FlagTexts& flags, const s
       throw UsageError(bad_flag(given, fl.text(given), "only together with " + other + " (both or neither)"));
     }
     if (has_min) {
-      const double lo = fl.real("--n-min", "0 <= n_min < 1", [](double v) { return v >= 0.0 && v < 1.0; });
-      const double hi = fl.real("--n-max", "0 < n_max < 1", [](double v) { return v > 0.0 && v < 1.0; });
-      if (!(lo < hi)) throw UsageError(bad_flag("--n-max", fl.text("--n-max"), "> --n-min = " + fl.text("--n-min")));
-      o.n_min = lo;
-      o.n_max = hi;
       dem::PorosityBounds b;
-      b.n_min = lo;
-      b.n_max = hi;
+      b.n_min = fl.real("--n-min");
+      b.n_max = fl.real("--n-max");
+      o.n_min = b.n_min;
+      o.n_max = b.n_max;
       s.bounds = b;
       s.bounds_given = true;
     }
   }
   if (kind == dem::JobKind::Triaxial) {
     dem::TriaxialParams& t = s.triaxial;
-    const double final_percent =
-        fl.real("--final-strain", "0 < eps1 <= 90 (%)", [](double v) { return v > 0.0 && v <= 90.0; });
-    t.final_strain = final_percent / 100.0;
-    t.inertial_number = fl.real("--inertial-number", "0 < I <= 0.1", [](double v) { return v > 0.0 && v <= 0.1; });
+    t.final_strain = fl.real("--final-strain") / 100.0;
+    t.inertial_number = fl.real("--inertial-number");
     if (fl.given("--strain-rate")) {
       if (fl.given("--inertial-number"))
         throw UsageError(bad_flag("--strain-rate", fl.text("--strain-rate"), "either --strain-rate or --inertial-number"));
-      t.strain_rate = fl.real("--strain-rate", "0 < rate <= 1000 (1/s)", [](double v) { return v > 0.0 && v <= 1000.0; });
+      t.strain_rate = fl.real("--strain-rate");
+      // 0 would mean "from the inertial number" to core: a rate given is a rate.
+      if (!(t.strain_rate > 0.0))
+        throw UsageError(bad_flag("--strain-rate", fl.text("--strain-rate"), allowed_range("--strain-rate", fl)));
     }
-    const double interval = fl.real("--sample-interval", "0 < interval <= --final-strain = " + dem::shown_number(final_percent) + " (%)",
-                                    [&](double v) { return v > 0.0 && v <= final_percent; });
-    t.sample_interval = interval / 100.0;
-    t.initial_sample_interval =
-        fl.real("--initial-sample-interval", "0 < interval <= --sample-interval = " + dem::shown_number(interval) + " (%)",
-                [&](double v) { return v > 0.0 && v <= interval; }) /
-        100.0;
-    t.cycles = parse_cycles(fl.text("--cycles"), final_percent);
-    t.snapshot_strains = parse_snapshots(fl.text("--snapshots"), final_percent);
+    t.sample_interval = fl.real("--sample-interval") / 100.0;
+    t.initial_sample_interval = fl.real("--initial-sample-interval") / 100.0;
+    t.cycles = parse_cycles(fl.text("--cycles"), allowed_range("--cycles", fl));
+    t.snapshot_strains = parse_snapshots(fl.text("--snapshots"), allowed_range("--snapshots", fl));
     if (with_packing) {
       o.packing_path = fl.text("--packing");
       s.packing = read_file(o.packing_path);
@@ -341,19 +404,19 @@ JobOptions validate_job_flags(dem::JobKind kind, const FlagTexts& flags, const s
     }
   }
 
-  // The template must exist and must not let the smallest sphere through it (paper 2.2).
-  if (!with_packing) {
-    try {
-      dem::check_not_crossable(dem::ElementTemplate::standard(s.sample.spheres_per_element, s.sample.angularity),
-                               s.sample.rmax_over_rmin);
-    } catch (const std::invalid_argument& e) {
-      throw UsageError("--ang = " + fl.text("--ang") + " (--model " + o.model + ", --rmax-rmin " +
-                       fl.text("--rmax-rmin") + "): " + one_line(e.what()));
-    }
-  }
-  // The core's own checks, as a backstop: whatever they reject is reported in their words.
+  // Every range is core's: its refusal names the field, which names the flag.
   try {
     s.validate();
+  } catch (const dem::InputError& e) {
+    // The template must not let the smallest sphere through it (paper 2.2): --ang with its context.
+    if (e.field() == dem::JobSpec::kCrossingField)
+      throw UsageError("--ang = " + fl.text("--ang") + " (--model " + o.model + ", --rmax-rmin " + fl.text("--rmax-rmin") +
+                       "): " + one_line(e.value()));
+    const CheckedFlag* c = flag_of(e.field());
+    if (!c) throw UsageError("invalid input: " + one_line(e.what()));
+    const std::string& text = fl.text(c->flag);
+    if (!c->allowed) throw UsageError(std::string(c->flag) + " = " + text + ": " + one_line(e.what()));
+    throw UsageError(bad_flag(c->flag, text, c->allowed(fl) + snapshot_detail(e.field(), s.triaxial)));
   } catch (const std::invalid_argument& e) {
     throw UsageError("invalid input: " + one_line(e.what()));
   }

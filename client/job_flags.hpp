@@ -66,8 +66,9 @@ class JobFlagSet {
   std::map<std::string, Flag> flags_;
 };
 
-/// Converts and range-checks every flag; throws UsageError with one line naming the flag, the value
-/// and the allowed range. Reads the --packing file. `where` names the command in messages
+/// Converts every flag to SI and has core check the spec (JobSpec::validate: the ranges live there);
+/// throws UsageError with one line naming the flag, the value and the allowed range in the flag's
+/// unit. Reads the --packing file. `where` names the command in messages
 /// ("run triaxial").
 JobOptions validate_job_flags(dem::JobKind kind, const FlagTexts& flags, const std::string& where);
 

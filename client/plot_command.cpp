@@ -272,7 +272,6 @@ dem::JobSpec spec_from_inputs(const json& in) {
       s.triaxial.cycles.push_back(cycle);
     }
   }
-  s.triaxial.sigma3 = s.sigma3;
   return s;
 }
 

@@ -5,11 +5,13 @@ add_library(demcore
   src/element_template.cpp
   src/experiment_csv.cpp
   src/fire_relaxation.cpp
+  src/input_error.cpp
   src/job.cpp
   src/material.cpp
   src/neighbor_list.cpp
   src/packing_io.cpp
   src/placement.cpp
+  src/result_inputs.cpp
   src/sample_preparation.cpp
   src/simd_target.cpp
   src/simulation.cpp

@@ -174,7 +174,6 @@ JobSpec from_proto(const v1::JobSpec& w, int threads) {
   s.triaxial.servo_gain = t.servo_gain();
   s.triaxial.servo_integral_gain = t.servo_integral_gain();
   s.triaxial.snapshot_strains.assign(t.snapshot_strains().begin(), t.snapshot_strains().end());
-  s.triaxial.sigma3 = s.sigma3;
   s.packing = w.packing();
   s.packing_name = w.packing_name();
   // The state itself comes from WorkerService.GetPreparedSample (the worker sets s.prepared_sample).

@@ -1,10 +1,12 @@
 #pragma once
-// What a submission may ask for: the job spec's own ranges (core validation) plus the operator's
-// limits for this server. Checked before anything is written.
+// What a submission may ask for: the job spec's own ranges (core's JobSpec::validate, given the
+// operator's limits for this server) plus the wire's own rules (sweep names, fields only the server
+// sets). Checked before anything is written.
 #include <cstddef>
 #include <cstdint>
 #include <string>
 
+#include "dem/job_limits.hpp"
 #include "dem/v1/dem.pb.h"
 #include "request_error.hpp"
 
@@ -15,18 +17,11 @@ struct SubmissionLimits {
   std::int64_t max_packing_bytes = 64ll << 20;  ///< a given packing's text [bytes]
   std::int64_t max_sweep_jobs = 10'000;         ///< jobs in one sweep (checked by the store)
   std::int64_t max_unfinished_per_owner = 10'000;  ///< waiting + queued + running jobs of one token (store)
+  /// What JobSpec::validate checks of these (elements, packing bytes), with where they come from.
+  dem::JobLimits job_limits() const;
 };
 
-/// Fixed bounds of the wire spec that core/ does not check itself (not operator settings).
-inline constexpr int kMaxLoadCycles = 100;              ///< triaxial.cycles (as demctl --cycles)
-inline constexpr int kMaxFrictionSteps = 1000;          ///< refd.friction_steps (paper: 10)
-inline constexpr int kMaxBoundsPath = 10'000;           ///< bounds.path entries (REFD: friction_steps + 1)
-inline constexpr std::size_t kMaxPackingNameBytes = 4096;  ///< packing_name (a file path)
-inline constexpr double kMaxSteps = 1e10;               ///< refd.max_steps, isotropic.max_steps
-inline constexpr double kMaxAngularity = 10.0;          ///< sample.angularity
-inline constexpr double kMaxRadiusRatio = 100.0;        ///< sample.rmax_over_rmin
-inline constexpr double kMaxBoxVolume = 1e6;            ///< sample.box_volume_m3 [m^3]
-inline constexpr double kMaxStrainRate = 1e3;           ///< triaxial.strain_rate_per_s [1/s]
+/// Bounds of what workers report (their jobs' inputs are core's: JobSpec::validate).
 inline constexpr std::size_t kMaxWorkerTextBytes = 200;  ///< a worker's name, progress.stage, progress.phase
 inline constexpr std::size_t kMaxWarningBytes = 1000;   ///< one of a result's warnings
 inline constexpr int kMaxWarnings = 20;                 ///< warnings of one result

@@ -507,3 +507,57 @@ TEST(Checkpoint, BadBlobsAreRefused) {
 }
 
 }  // namespace
+
+// The fingerprints are written from the one list of result inputs (dem/result_inputs.hpp). The
+// fingerprints of prepared samples and checkpoints made before it must hold: this is the encoding
+// they were made with (written out here on purpose, not shared), for a spec with none and with
+// every optional input.
+std::uint64_t prepared_fingerprint_as_made_before_the_list(const JobSpec& spec) {
+  dem::BinaryWriter w;
+  w.str("dem::PreparedSample/1");
+  const dem::Material& m = spec.material;
+  for (double v : {m.contact_modulus, m.stiffness_ratio, m.friction_deg, m.density, m.local_damping}) w.f64(v);
+  const dem::SampleSpec& s = spec.sample;
+  w.i32(s.spheres_per_element);
+  w.f64(s.angularity);
+  w.i32(s.elements);
+  w.f64(s.rmax_over_rmin);
+  w.f64(s.box_volume);
+  w.u64(s.seed);
+  const dem::RefdParams& f = spec.refd;
+  for (double v : {f.sigma0, f.growth_rate, f.unbalanced_max, f.stress_tolerance}) w.f64(v);
+  if (f.growth_inertial_number > 0.0) w.f64(f.growth_inertial_number);
+  const auto named = [&w](const char* name, double v) {
+    w.str(name);
+    w.f64(v);
+  };
+  if (f.damping != -1.0) named("refd.damping", f.damping);
+  if (f.frictionless_damping != -1.0) named("refd.frictionless_damping", f.frictionless_damping);
+  if (f.max_stiffness_ratio > 0.0) named("refd.max_stiffness_ratio", f.max_stiffness_ratio);
+  if (f.fire_time_step_factor > 0.0) named("refd.fire_time_step_factor", f.fire_time_step_factor);
+  w.i32(f.friction_steps);
+  w.i64(f.max_steps);
+  w.f64(spec.rd);
+  w.boolean(false);  // no bounds
+  return dem::fnv1a64(w.bytes().data(), w.size());
+}
+
+TEST(Checkpoint, FingerprintsMadeBeforeTheOneListOfInputsHold) {
+  JobSpec none;
+  none.kind = dem::JobKind::Preparation;
+  none.rd = 0.73;
+  none.refd.damping = -1.0;
+  none.refd.frictionless_damping = -1.0;
+  none.refd.max_stiffness_ratio = 0.0;
+  none.refd.fire_time_step_factor = 0.0;
+  JobSpec every = none;
+  every.refd.growth_inertial_number = 0.01;
+  every.refd.damping = 0.05;
+  every.refd.frictionless_damping = 0.2;
+  every.refd.max_stiffness_ratio = 1e4;
+  every.refd.fire_time_step_factor = 2.0;
+  for (const JobSpec& spec : {none, every, JobSpec{}}) {  // and the defaults
+    EXPECT_EQ(dem::prepared_sample_fingerprint(spec), prepared_fingerprint_as_made_before_the_list(spec));
+  }
+  EXPECT_NE(dem::prepared_sample_fingerprint(none), dem::prepared_sample_fingerprint(every));
+}

@@ -370,7 +370,7 @@ TEST(HostileInputs, RefusedMessageNamesTheValue) {
     validate_submission(spec, "", SubmissionLimits{});
     FAIL() << "accepted";
   } catch (const RequestError& e) {
-    EXPECT_EQ(std::string(e.what()).rfind("material.contact_modulus [Pa] = -inf: allowed ", 0), 0u) << e.what();
+    EXPECT_EQ(std::string(e.what()).rfind("material.contact_modulus_pa = -inf: allowed ", 0), 0u) << e.what();
   }
 }
 

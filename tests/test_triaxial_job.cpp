@@ -12,6 +12,7 @@
 #include <string>
 #include <vector>
 
+#include "dem/input_error.hpp"
 #include "dem/job.hpp"
 #include "dem/job_report.hpp"
 #include "dem/packing_io.hpp"
@@ -230,7 +231,7 @@ TEST(TriaxialJob, BadSpecsNameTheField) {
     return std::string("accepted");
   };
   EXPECT_NE(message([](JobSpec& s) { s.rd = 1.5; }).find("rd = 1.5: allowed [0, 1]"), std::string::npos);
-  EXPECT_NE(message([](JobSpec& s) { s.sigma3 = -1; }).find("sigma3 [Pa] = -1"), std::string::npos);
+  EXPECT_NE(message([](JobSpec& s) { s.sigma3 = -1; }).find("sigma3_pa = -1"), std::string::npos);
   EXPECT_NE(message([](JobSpec& s) { s.triaxial.final_strain = 0; }).find("final_strain = 0"), std::string::npos);
   EXPECT_NE(message([](JobSpec& s) { s.sample.elements = 0; }).find("elements = 0"), std::string::npos);
   EXPECT_NE(message([](JobSpec& s) { s.isotropic.tolerance = 0; }).find("isotropic.tolerance = 0"),
@@ -247,6 +248,38 @@ TEST(TriaxialJob, BadSpecsNameTheField) {
               s.bounds = b;
             }).find("bounds.n_max = 0.4"),
             std::string::npos);
+}
+
+// The refusal is data as well as text: the field by its wire name (the one dem-server and demctl
+// show), the value and what is allowed, for the server to map to a status and demctl to a flag.
+TEST(TriaxialJob, ARefusedInputNamesItsFieldValueAndRangeAsData) {
+  const auto refusal = [](auto change) {
+    JobSpec s = small_triaxial(100, 0.5);
+    change(s);
+    try {
+      s.validate();
+    } catch (const dem::InputError& e) {
+      return std::vector<std::string>{e.field(), e.value(), e.allowed(), e.what()};
+    }
+    return std::vector<std::string>{"accepted"};
+  };
+  EXPECT_EQ(refusal([](JobSpec& s) { s.refd.sigma0 = 0; }),
+            (std::vector<std::string>{"refd.sigma0_pa", "0", "> 0 and finite", "refd.sigma0_pa = 0: allowed > 0 and finite"}));
+  EXPECT_EQ(refusal([](JobSpec& s) { s.sample.elements = 9001; }).at(0), "accepted");  // below the default limit
+  dem::JobLimits limits;
+  limits.max_elements = 9000;
+  limits.elements_source = "on this server (--max-elements)";
+  JobSpec s = small_triaxial(100, 0.5);
+  s.sample.elements = 9001;
+  try {
+    s.validate(limits);
+    ADD_FAILURE() << "accepted";
+  } catch (const dem::InputError& e) {
+    EXPECT_EQ(std::string(e.what()), "sample.elements = 9001: allowed 1..9000 on this server (--max-elements)");
+  }
+  EXPECT_EQ(refusal([](JobSpec& s) { s.triaxial.cycles.push_back({2.0, 0.5}); }).at(0), "triaxial.cycles[0].at_strain");
+  EXPECT_EQ(refusal([](JobSpec& s) { s.sigma3 = 1e14; }).at(0), "sigma3_pa");
+  EXPECT_EQ(refusal([](JobSpec& s) { s.material.density = -1; }).at(0), "material.density_kg_per_m3");
 }
 
 // A target the bounds make unreachable (issue 23: given n_min = 0, an RD 50 % sample was prepared at
@@ -424,7 +457,7 @@ TEST(TriaxialJob, BadSnapshotStrainsNameTheField) {
             std::string::npos);
   EXPECT_NE(message({0.001, 0.001}).find("snapshot_strains[1] = 0.001"), std::string::npos);
   EXPECT_NE(message({0.0}, JobKind::Sample).find("snapshot_strains: given for a sample job"), std::string::npos);
-  EXPECT_NE(message(std::vector<double>(1001, 0.0)).find("snapshot_strains (count) = 1001"), std::string::npos);
+  EXPECT_NE(message(std::vector<double>(1001, 0.0)).find("triaxial.snapshot_strains = 1001 strains: allowed at most 1000"), std::string::npos);
 }
 
 }  // namespace

@@ -39,9 +39,9 @@ Simulation compacted(double compaction_friction_deg) {
 // Quasi-static enough for a small sample: Roux's I = 2e-3 at the time step safety 0.3 these tests
 // were written for, so the same strain per step at the shear's (about a thousand steps per 1 %).
 constexpr double kTestI = 2e-3 * 0.3 / TriaxialParams::kShearTimeStepSafety;
+constexpr double kSigma3 = 100e3;  // [Pa]
 TriaxialParams params(double final_strain) {
   TriaxialParams p;
-  p.sigma3 = 100e3;
   p.inertial_number = kTestI;
   p.final_strain = final_strain;
   p.sample_interval = 1e-3;
@@ -70,15 +70,15 @@ TEST(Triaxial, InertialNumberIsRouxsWithTheEqualMassSphereDiameter) {
   TriaxialParams p = params(2e-4);
   p.sample_interval = 1e-4;
   p.initial_sample_interval = 5e-5;
-  const TriaxialResult r = dem::run_triaxial(sim, p);
+  const TriaxialResult r = dem::run_triaxial(sim, kSigma3, p);
   EXPECT_NEAR(r.grain_diameter, a, 1e-12 * a);
   // I = rate sqrt(m / (a sigma3)) with the mass itself, not through a.
-  EXPECT_NEAR(r.strain_rate * std::sqrt(mass / (a * p.sigma3)), p.inertial_number, 1e-9 * p.inertial_number);
+  EXPECT_NEAR(r.strain_rate * std::sqrt(mass / (a * kSigma3)), p.inertial_number, 1e-9 * p.inertial_number);
 }
 
 TEST(Triaxial, HoldsSigma3AndReachesTheFinalStrain) {
   Simulation sim = compacted(19.0);
-  const TriaxialResult r = dem::run_triaxial(sim, params(0.02));
+  const TriaxialResult r = dem::run_triaxial(sim, kSigma3, params(0.02));
   ASSERT_GE(r.samples.size(), 10u);
   std::printf("steps %ld, I %.3g, rate %.3g 1/s, sigma3 max dev %.4f, q_end %.1f Pa, phi_peak %.2f deg\n",
               r.steps, r.inertial_number, r.strain_rate, r.sigma3_max_deviation, r.samples.back().q,
@@ -108,8 +108,8 @@ TEST(Triaxial, UnloadReloadCycleAndReproducibility) {
   p.cycles.push_back({0.012, 0.5});
   Simulation a = compacted(19.0);
   Simulation b = compacted(19.0);
-  const TriaxialResult ra = dem::run_triaxial(a, p);
-  const TriaxialResult rb = dem::run_triaxial(b, p);
+  const TriaxialResult ra = dem::run_triaxial(a, kSigma3, p);
+  const TriaxialResult rb = dem::run_triaxial(b, kSigma3, p);
   // Same packing and parameters: identical samples, bit for bit.
   ASSERT_EQ(ra.samples.size(), rb.samples.size());
   for (std::size_t k = 0; k < ra.samples.size(); ++k)
@@ -138,8 +138,8 @@ TEST(Triaxial, DenseSampleDilatesLooseSampleContracts) {
   Simulation dense = compacted(0.0);
   Simulation loose = compacted(40.0);
   const double n_dense = dense.porosity(), n_loose = loose.porosity();
-  const TriaxialResult rd = dem::run_triaxial(dense, params(0.05));
-  const TriaxialResult rl = dem::run_triaxial(loose, params(0.05));
+  const TriaxialResult rd = dem::run_triaxial(dense, kSigma3, params(0.05));
+  const TriaxialResult rl = dem::run_triaxial(loose, kSigma3, params(0.05));
   std::printf("dense n0 %.4f eps_v end %.4f; loose n0 %.4f eps_v min %.4f\n", n_dense, rd.samples.back().eps_v,
               n_loose, rl.samples[rl.samples.size() / 4].eps_v);
   ASSERT_LT(n_dense, n_loose);
@@ -163,12 +163,12 @@ TEST(Triaxial, TheShearStepsAtItsOwnTimeStepSafetyOrKeepsTheSimulations) {
   EXPECT_EQ(TriaxialParams::servo_integral_gain_at(0.3), 0.01);
   sim.set_time_step(0.5 * own);
   TriaxialParams p = params(2e-3);
-  EXPECT_EQ(dem::run_triaxial(sim, p).time_step, own);
+  EXPECT_EQ(dem::run_triaxial(sim, kSigma3, p).time_step, own);
   EXPECT_EQ(sim.time_step(), own);
   Simulation kept = compacted(19.0);
   kept.set_time_step(0.5 * own);
   p.time_step_safety = 0.0;
-  EXPECT_EQ(dem::run_triaxial(kept, p).time_step, 0.5 * own);
+  EXPECT_EQ(dem::run_triaxial(kept, kSigma3, p).time_step, 0.5 * own);
 }
 
 // The shear's larger time step (and its servo gains rescaled with it) must not change the curve beyond
@@ -182,7 +182,7 @@ TEST(Triaxial, TheCurveDoesNotDependOnTheTimeStep) {
     Simulation sim = compacted(0.0);
     TriaxialParams p = params(0.02);
     if (safety_over_old > 0.0) p.set_time_step_safety(0.3 * safety_over_old);
-    return dem::run_triaxial(sim, p);
+    return dem::run_triaxial(sim, kSigma3, p);
   };
   const TriaxialResult base = shear(1.0), near = shear(1.01), now = shear(0.0);
   EXPECT_LT(now.steps, 0.7 * base.steps);  // 1 / 1.5, and the fixed 400-step ramp
@@ -222,17 +222,16 @@ TEST(Triaxial, TheCurveDoesNotDependOnTheTimeStep) {
 
 TEST(Triaxial, BadParametersAreRejectedWithTheFieldNamed) {
   Simulation sim = compacted(19.0);
-  const auto message = [&](const TriaxialParams& p) {
+  const auto message = [&](const TriaxialParams& p, double sigma3 = kSigma3) {
     try {
-      dem::run_triaxial(sim, p);
+      dem::run_triaxial(sim, sigma3, p);
     } catch (const std::invalid_argument& e) {
       return std::string(e.what());
     }
     return std::string();
   };
   TriaxialParams p = params(0.02);
-  p.sigma3 = -5.0;
-  EXPECT_NE(message(p).find("sigma3"), std::string::npos);
+  EXPECT_NE(message(p, -5.0).find("sigma3"), std::string::npos);
   p = params(0.02);
   p.final_strain = 2.0;
   EXPECT_NE(message(p).find("final_strain = 2"), std::string::npos) << message(p);

@@ -4,19 +4,16 @@
 #include <cmath>
 #include <cstdio>
 #include <optional>
+#include <set>
+#include <string_view>
 #include <vector>
 
 #include "dem/element_template.hpp"
 #include "dem/packing_io.hpp"
+#include "dem/result_inputs.hpp"
 #include "validate.hpp"
 
 namespace dem {
-
-namespace {
-
-constexpr std::size_t kMaxPackingBytes = 256u << 20;  // a packing of ~5 million spheres
-
-}  // namespace
 
 const char* job_kind_name(JobKind kind) {
   switch (kind) {
@@ -33,54 +30,86 @@ void IsotropicParams::validate() const {
                   "(0, 1)");
   detail::require(std::isfinite(unbalanced_max) && unbalanced_max > 0.0 && unbalanced_max < 1.0,
                   "isotropic.unbalanced_max", unbalanced_max, "(0, 1)");
-  detail::require(max_steps > 0, "isotropic.max_steps", static_cast<double>(max_steps), "> 0");
+  detail::require(max_steps >= 1 && max_steps <= RefdParams::kMaxSteps, "isotropic.max_steps",
+                  static_cast<double>(max_steps), "1..1e10");
   detail::require(stall_steps >= 1, "isotropic.stall_steps", static_cast<double>(stall_steps), ">= 1");
 }
 
-void JobSpec::validate() const {
+namespace {
+
+/// A given packing: within the limits, and one that parses and is physically placed (the worker
+/// parses it again; a bad packing is the submitter's error, found before it is queued).
+void validate_packing(const std::string& packing, const JobLimits& limits) {
+  if (packing.size() > limits.max_packing_bytes)
+    throw InputError("packing", std::to_string(packing.size()) + " bytes",
+                     "at most " + std::to_string(limits.max_packing_bytes) +
+                         (limits.packing_source.empty() ? "" : " " + limits.packing_source));
+  Packing pk;
+  try {
+    pk = parse_packing_text(packing, "packing");
+  } catch (const std::exception& e) {
+    const std::string allowed =
+        "lines 'x y z r clumpId' (r > 0, clumpId >= -1), '#' comments and an optional '# box x0 y0 z0 x1 y1 z1'";
+    throw InputError("packing", e.what(), allowed, std::string(e.what()) + "; allowed: " + allowed);
+  }
+  std::set<long> clumps;
+  long elements = 0;
+  for (const PackingSphere& sp : pk.spheres) {
+    if (sp.clump < 0 || clumps.insert(sp.clump).second) ++elements;
+    if (elements > limits.max_elements) break;
+  }
+  if (elements > limits.max_elements)
+    throw InputError("packing elements", "more than " + std::to_string(limits.max_elements),
+                     "1.." + std::to_string(limits.max_elements) +
+                         (limits.elements_source.empty() ? "" : " " + limits.elements_source));
+}
+
+std::string kind_phrase(JobKind kind) { return std::string("given for a ") + job_kind_name(kind) + " job"; }
+
+}  // namespace
+
+void JobSpec::validate(const JobLimits& limits) const {
   material.validate();
   refd.validate();
+  const double ec = material.contact_modulus;
+  detail::require(refd.sigma0 <= ec, "refd.sigma0_pa", refd.sigma0,
+                  "(0, material.contact_modulus_pa = " + shown_number(ec) + "]");
+  // A file path for the record; it reaches listings and logs.
+  if (packing_name.size() > kMaxPackingNameBytes || !printable(packing_name))
+    throw InputError("packing_name", std::to_string(packing_name.size()) + " bytes",
+                     "at most " + std::to_string(kMaxPackingNameBytes) + " bytes without control characters");
   const bool from_packing = !packing.empty();
   if (from_packing) {
-    if (kind != JobKind::Triaxial)
-      throw std::invalid_argument(std::string("packing: given for a ") + job_kind_name(kind) +
-                                  " job: allowed only for a triaxial job");
-    detail::require(packing.size() <= kMaxPackingBytes, "packing [bytes]", static_cast<double>(packing.size()),
-                    "<= " + std::to_string(kMaxPackingBytes));
+    if (kind != JobKind::Triaxial) throw InputError::described("packing", kind_phrase(kind), "only for a triaxial job");
+    validate_packing(packing, limits);
   } else {
-    sample.validate();
-    check_not_crossable(ElementTemplate::standard(sample.spheres_per_element, sample.angularity),
-                        sample.rmax_over_rmin);
-  }
-  if (kind != JobKind::Triaxial && !triaxial.snapshot_strains.empty())
-    throw std::invalid_argument("snapshot_strains: given for a " + std::string(job_kind_name(kind)) +
-                                " job: allowed only for a triaxial job");
-  const bool shared = !prepared_sample.empty();
-  if (shared && kind != JobKind::Sample && kind != JobKind::Triaxial)
-    throw std::invalid_argument(std::string("prepared_sample: given for a ") + job_kind_name(kind) +
-                                " job: allowed only for sample and triaxial jobs");
-  if (shared && from_packing)
-    throw std::invalid_argument("prepared_sample: given with a packing: allowed only for a job that prepares a sample");
-  if (shared && !bounds)
-    throw std::invalid_argument("prepared_sample: given without bounds: allowed only with the bounds it was prepared with");
-  if (kind == JobKind::PorosityBounds) return;
-  detail::require(std::isfinite(rd) && rd >= 0.0 && rd <= 1.0, "rd", rd, "[0, 1] (fraction)");
-  if (bounds) {
+    sample.validate(limits);
     try {
-      bounds->validate();
+      check_not_crossable(ElementTemplate::standard(sample.spheres_per_element, sample.angularity),
+                          sample.rmax_over_rmin);
     } catch (const std::invalid_argument& e) {
-      throw std::invalid_argument(std::string("bounds.") + e.what());
+      throw InputError(kCrossingField, e.what(), "a template that is not crossable",
+                       std::string(kCrossingField) + ": " + e.what());
     }
   }
+  if (kind != JobKind::Triaxial && !triaxial.snapshot_strains.empty())
+    throw InputError::described("triaxial.snapshot_strains", kind_phrase(kind), "only for a triaxial job");
+  const bool shared = !prepared_sample.empty();
+  if (shared && kind != JobKind::Sample && kind != JobKind::Triaxial)
+    throw InputError::described("prepared_sample", kind_phrase(kind), "only for sample and triaxial jobs");
+  if (shared && from_packing)
+    throw InputError::described("prepared_sample", "given with a packing", "only for a job that prepares a sample");
+  if (shared && !bounds)
+    throw InputError::described("prepared_sample", "given without bounds", "only with the bounds it was prepared with");
+  if (kind == JobKind::PorosityBounds) return;
+  detail::require(std::isfinite(rd) && rd >= 0.0 && rd <= 1.0, "rd", rd, "[0, 1] (fraction)");
+  if (bounds) bounds->validate();
   if (kind == JobKind::Preparation) return;  // at sigma0: no sigma3, no compression, no shear
-  detail::require(std::isfinite(sigma3) && sigma3 > 0.0 && sigma3 >= refd.sigma0, "sigma3 [Pa]", sigma3,
-                  "> 0 and >= refd.sigma0 = " + shown_number(refd.sigma0));
+  detail::require(std::isfinite(sigma3) && sigma3 > 0.0 && sigma3 >= refd.sigma0 && sigma3 <= ec, "sigma3_pa", sigma3,
+                  "[refd.sigma0_pa = " + shown_number(refd.sigma0) + ", material.contact_modulus_pa = " +
+                      shown_number(ec) + "]");
   isotropic.validate();
-  if (kind == JobKind::Triaxial) {
-    TriaxialParams t = triaxial;
-    t.sigma3 = sigma3;
-    t.validate();
-  }
+  if (kind == JobKind::Triaxial) triaxial.validate();
 }
 
 std::optional<double> JobOutcome::rd() const {
@@ -240,33 +269,30 @@ SampleResult load_prepared_sample(const JobSpec& spec, const std::string& blob, 
   return result;
 }
 
-/// The fingerprinted inputs of a sample's preparation, in their canonical order (shared by
-/// job_spec_fingerprint and prepared_sample_fingerprint): material, sample (not threads: results
-/// do not depend on it), refd.
-void write_preparation_inputs(BinaryWriter& w, const JobSpec& spec) {
-  const Material& m = spec.material;
-  for (double v : {m.contact_modulus, m.stiffness_ratio, m.friction_deg, m.density, m.local_damping}) w.f64(v);
-  const SampleSpec& s = spec.sample;
-  w.i32(s.spheres_per_element);
-  w.f64(s.angularity);
-  w.i32(s.elements);
-  w.f64(s.rmax_over_rmin);
-  w.f64(s.box_volume);
-  w.u64(s.seed);
-  const RefdParams& f = spec.refd;
-  for (double v : {f.sigma0, f.growth_rate, f.unbalanced_max, f.stress_tolerance}) w.f64(v);
-  if (f.growth_inertial_number > 0.0) w.f64(f.growth_inertial_number);  // absent when 0: old fingerprints hold
-  // Absent when off (old fingerprints hold), named so that no two optional values can be mistaken.
-  const auto named = [&w](const char* name, double v) {
-    w.str(name);
-    w.f64(v);
-  };
-  if (f.damping != -1.0) named("refd.damping", f.damping);
-  if (f.frictionless_damping != -1.0) named("refd.frictionless_damping", f.frictionless_damping);
-  if (f.max_stiffness_ratio > 0.0) named("refd.max_stiffness_ratio", f.max_stiffness_ratio);
-  if (f.fire_time_step_factor > 0.0) named("refd.fire_time_step_factor", f.fire_time_step_factor);
-  w.i32(f.friction_steps);
-  w.i64(f.max_steps);
+/// The inputs of dem/result_inputs.hpp as the fingerprints encode them: fixed widths, doubles by bit
+/// pattern, no names but for the optional inputs (so that no two of them can be mistaken).
+class FingerprintInputs final : public InputSink {
+ public:
+  explicit FingerprintInputs(BinaryWriter& w) : w_(w) {}
+  void f64(const char*, double v) override { w_.f64(v); }
+  void i32(const char*, std::int32_t v) override { w_.i32(v); }
+  void i64(const char*, std::int64_t v) override { w_.i64(v); }
+  void u64(const char*, std::uint64_t v) override { w_.u64(v); }
+  void optional_f64(const char* name, double v, bool present) override {
+    if (!present) return;
+    // The first optional input went in unnamed, and fingerprints made with it must hold.
+    if (std::string_view(name) != "refd.growth_inertial_number") w_.str(name);
+    w_.f64(v);
+  }
+
+ private:
+  BinaryWriter& w_;
+};
+
+/// The inputs of a prepared sample at rd (visit_prepared_inputs), as fingerprints encode them.
+void write_prepared_inputs(BinaryWriter& w, const JobSpec& spec) {
+  FingerprintInputs sink(w);
+  visit_prepared_inputs(spec, sink);
 }
 
 }  // namespace
@@ -276,8 +302,7 @@ std::uint64_t prepared_sample_fingerprint(const JobSpec& spec) {
   // triaxial, packing (a prepared sample has none), threads.
   BinaryWriter w;
   w.str("dem::PreparedSample/1");
-  write_preparation_inputs(w, spec);
-  w.f64(spec.rd);
+  write_prepared_inputs(w, spec);
   w.boolean(spec.bounds.has_value());
   if (spec.bounds) write_bounds(w, *spec.bounds);
   return fnv1a64(w.bytes().data(), w.size());
@@ -289,8 +314,7 @@ std::uint64_t job_spec_fingerprint(const JobSpec& spec) {
   BinaryWriter w;
   w.str("dem::JobSpec/1");
   w.u32(static_cast<std::uint32_t>(spec.kind));
-  write_preparation_inputs(w, spec);
-  w.f64(spec.rd);
+  write_prepared_inputs(w, spec);
   w.f64(spec.sigma3);
   w.boolean(spec.bounds.has_value());
   if (spec.bounds) write_bounds(w, *spec.bounds);
@@ -298,8 +322,8 @@ std::uint64_t job_spec_fingerprint(const JobSpec& spec) {
   w.f64(spec.isotropic.tolerance);
   w.f64(spec.isotropic.unbalanced_max);
   w.i64(spec.isotropic.max_steps);
-  // Not t.sigma3: run_job sets it from spec.sigma3. Not t.snapshot_strains: snapshots only read the
-  // state, so a checkpoint resumes the same run whichever snapshots the job asks for.
+  // Not t.snapshot_strains: snapshots only read the state, so a checkpoint resumes the same run
+  // whichever snapshots the job asks for.
   const TriaxialParams& t = spec.triaxial;
   for (double v : {t.strain_rate, t.inertial_number, t.final_strain, t.sample_interval, t.initial_sample_interval})
     w.f64(v);
@@ -420,9 +444,8 @@ JobOutcome run_job(const JobSpec& spec, const JobEvents& events, const std::stri
         steps_before += out.isotropic->steps;
         break;
       case JobStage::Triaxial: {
-        TriaxialParams t = spec.triaxial;
-        t.sigma3 = spec.sigma3;
-        out.triaxial = run_triaxial(sim, t, events.on_sample, events.on_shear, hook, events.on_snapshot);
+        out.triaxial =
+            run_triaxial(sim, spec.sigma3, spec.triaxial, events.on_sample, events.on_shear, hook, events.on_snapshot);
         steps_before += out.triaxial->steps;
         break;
       }

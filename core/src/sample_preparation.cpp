@@ -445,36 +445,45 @@ double porosity_at_relative_density(double rd, double n_min, double n_max) {
 // ---------------------------------------------------------------------------------------------
 // Validation.
 
-void SampleSpec::validate() const {
-  detail::require(spheres_per_element >= 1 && spheres_per_element <= 4, "spheres_per_element",
+void SampleSpec::validate(const JobLimits& limits) const {
+  detail::require(spheres_per_element >= 1 && spheres_per_element <= 4, "sample.spheres_per_element",
                   spheres_per_element, "1..4 (1R..4R)");
-  detail::require_non_negative("angularity (ang)", angularity);
-  detail::require(elements >= 1 && elements <= 10'000'000, "elements", elements, "1..10000000");
-  detail::require(std::isfinite(rmax_over_rmin) && rmax_over_rmin >= 1.0, "rmax_over_rmin", rmax_over_rmin,
-                  ">= 1 and finite");
-  detail::require_positive("box_volume [m^3]", box_volume);
-  detail::require(threads >= 1 && threads <= 1024, "threads", threads, "1..1024");
+  // Above 1 + 1.005 every 2R..4R template is crossable (README, "Crossing check"); 1e308 would
+  // overflow the sphere offsets before the crossing check could say so.
+  detail::require(std::isfinite(angularity) && angularity >= 0.0 && angularity <= kMaxAngularity, "sample.angularity",
+                  angularity, "[0, " + shown_number(kMaxAngularity) + "] (crossable above 2.005)");
+  detail::require(elements >= 1 && elements <= limits.max_elements, "sample.elements", elements,
+                  "1.." + std::to_string(limits.max_elements) +
+                      (limits.elements_source.empty() ? "" : " " + limits.elements_source));
+  detail::require(std::isfinite(rmax_over_rmin) && rmax_over_rmin >= 1.0 && rmax_over_rmin <= kMaxRadiusRatio,
+                  "sample.rmax_over_rmin", rmax_over_rmin, "[1, " + shown_number(kMaxRadiusRatio) + "]");
+  detail::require(std::isfinite(box_volume) && box_volume > 0.0 && box_volume <= kMaxBoxVolume, "sample.box_volume_m3",
+                  box_volume, "(0, 1e6]");
+  detail::require(threads >= 1 && threads <= kMaxThreads, "sample.threads", threads, "1.." + std::to_string(kMaxThreads));
 }
 
 void RefdParams::validate() const {
-  detail::require_positive("sigma0 [Pa]", sigma0);
-  detail::require(std::isfinite(growth_rate) && growth_rate > 0.0 && growth_rate <= 0.01, "growth_rate",
-                  growth_rate, "(0, 0.01]");
+  detail::require_positive("refd.sigma0_pa", sigma0);
+  detail::require(std::isfinite(growth_rate) && growth_rate > 0.0 && growth_rate <= kMaxGrowthRate, "refd.growth_rate",
+                  growth_rate, "(0, " + shown_number(kMaxGrowthRate) + "]");
   detail::require(std::isfinite(growth_inertial_number) && growth_inertial_number >= 0.0 && growth_inertial_number <= 1.0,
-                  "growth_inertial_number", growth_inertial_number, "[0, 1] (0: no cap)");
-  detail::require(damping == -1.0 || (damping >= 0.0 && damping < 1.0), "damping", damping,
+                  "refd.growth_inertial_number", growth_inertial_number, "[0, 1] (0: no cap)");
+  detail::require(damping == -1.0 || (damping >= 0.0 && damping < 1.0), "refd.damping", damping,
                   "[0, 1), or -1 for the material's local damping");
   detail::require(frictionless_damping == -1.0 || (frictionless_damping >= 0.0 && frictionless_damping < 1.0),
-                  "frictionless_damping", frictionless_damping, "[0, 1), or -1 for damping's");
-  detail::require(std::isfinite(max_stiffness_ratio) && (max_stiffness_ratio == 0.0 || (max_stiffness_ratio >= 100.0 && max_stiffness_ratio <= 1e12)),
-                  "max_stiffness_ratio", max_stiffness_ratio, "0 (off) or [100, 1e12]");
-  detail::require(fire_time_step_factor == 0.0 || (fire_time_step_factor >= 1.0 && fire_time_step_factor <= 10.0),
-                  "fire_time_step_factor", fire_time_step_factor, "0 (FIRE off) or [1, 10]");
-  require_fraction_open("unbalanced_max", unbalanced_max);
-  require_fraction_open("stress_tolerance", stress_tolerance);
-  detail::require(friction_steps >= 1, "friction_steps", friction_steps, ">= 1");
-  detail::require(max_steps >= 1, "max_steps", static_cast<double>(max_steps), ">= 1");
-  detail::require(stall_steps >= 1, "stall_steps", static_cast<double>(stall_steps), ">= 1");
+                  "refd.frictionless_damping", frictionless_damping, "[0, 1), or -1 for damping's");
+  detail::require(std::isfinite(max_stiffness_ratio) && (max_stiffness_ratio == 0.0 || (max_stiffness_ratio >= kMinStiffnessCap && max_stiffness_ratio <= kMaxStiffnessCap)),
+                  "refd.max_stiffness_ratio", max_stiffness_ratio,
+                  "0 (off) or [100, 1e12]");
+  detail::require(fire_time_step_factor == 0.0 || (fire_time_step_factor >= 1.0 && fire_time_step_factor <= kMaxFireFactor),
+                  "refd.fire_time_step_factor", fire_time_step_factor,
+                  "0 (FIRE off) or [1, " + shown_number(kMaxFireFactor) + "]");
+  require_fraction_open("refd.unbalanced_max", unbalanced_max);
+  require_fraction_open("refd.stress_tolerance", stress_tolerance);
+  detail::require(friction_steps >= 1 && friction_steps <= kMaxFrictionSteps, "refd.friction_steps", friction_steps,
+                  "1.." + std::to_string(kMaxFrictionSteps));
+  detail::require(max_steps >= 1 && max_steps <= kMaxSteps, "refd.max_steps", static_cast<double>(max_steps), "1..1e10");
+  detail::require(stall_steps >= 1, "refd.stall_steps", static_cast<double>(stall_steps), ">= 1");
 }
 
 Material preparation_material(const Material& material, const RefdParams& refd) {
@@ -490,9 +499,24 @@ double preparation_damping(const Material& material, const RefdParams& refd, dou
 }
 
 void PorosityBounds::validate() const {
-  detail::require(std::isfinite(n_min) && n_min >= 0.0 && n_min < 1.0, "n_min", n_min, "[0, 1)");
-  detail::require(std::isfinite(n_max) && n_max > n_min && n_max < 1.0, "n_max", n_max,
+  detail::require(std::isfinite(n_min) && n_min >= 0.0 && n_min < 1.0, "bounds.n_min", n_min, "[0, 1)");
+  detail::require(std::isfinite(n_max) && n_max > n_min && n_max < 1.0, "bounds.n_max", n_max,
                   "(n_min = " + shown_number(n_min) + ", 1)");
+  detail::require_count("bounds.path", path.size(), "points", kMaxPathPoints);
+  for (std::size_t i = 0; i < path.size(); ++i) {
+    const RefdPoint& p = path[i];
+    const std::string at = "bounds.path[" + std::to_string(i) + "].";
+    detail::require(std::isfinite(p.friction_deg) && p.friction_deg >= 0.0 && p.friction_deg < 90.0, at + "friction_deg",
+                    p.friction_deg, "[0, 90)");
+    detail::require(std::isfinite(p.porosity) && p.porosity >= 0.0 && p.porosity < 1.0, at + "porosity", p.porosity,
+                    "[0, 1)");
+    detail::require(std::isfinite(p.coordination) && p.coordination >= 0.0, at + "coordination", p.coordination,
+                    ">= 0 and finite");
+    detail::require(std::isfinite(p.mean_stress) && p.mean_stress >= 0.0, at + "mean_stress_pa", p.mean_stress,
+                    ">= 0 and finite");
+    detail::require(p.step >= 0, at + "step", static_cast<double>(p.step), ">= 0");
+  }
+  if (steps < 0) throw InputError("bounds.steps", std::to_string(steps), ">= 0");
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -768,11 +792,11 @@ IsotropicResult compress_isotropically(Simulation& sim, double sigma3, double to
 IsotropicResult compress_isotropically(Simulation& sim, double sigma3, double tolerance, double unbalanced_max,
                                        long max_steps, const ProgressFn& progress, const Resumable& hook,
                                        long stall_steps) {
-  detail::require_positive("sigma3 [Pa]", sigma3);
-  detail::require(stall_steps >= 1, "stall_steps", static_cast<double>(stall_steps), ">= 1");
-  require_fraction_open("tolerance", tolerance);
-  require_fraction_open("unbalanced_max", unbalanced_max);
-  detail::require(max_steps >= 1, "max_steps", static_cast<double>(max_steps), ">= 1");
+  detail::require_positive("sigma3_pa", sigma3);
+  detail::require(stall_steps >= 1, "isotropic.stall_steps", static_cast<double>(stall_steps), ">= 1");
+  require_fraction_open("isotropic.tolerance", tolerance);
+  require_fraction_open("isotropic.unbalanced_max", unbalanced_max);
+  detail::require(max_steps >= 1, "isotropic.max_steps", static_cast<double>(max_steps), ">= 1");
   IsotropicResult r;
   if (hook.resume) {
     BinaryReader& in = *hook.resume;

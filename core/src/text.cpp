@@ -31,4 +31,10 @@ std::string one_line(std::string s) {
   return r;
 }
 
+bool printable(const std::string& s) {
+  for (unsigned char c : s)
+    if (c < 0x20 || c == 0x7f) return false;
+  return true;
+}
+
 }  // namespace dem

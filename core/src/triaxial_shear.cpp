@@ -13,21 +13,22 @@
 namespace dem {
 
 void TriaxialParams::validate() const {
-  detail::require_positive("sigma3 [Pa]", sigma3);
-  detail::require_non_negative("strain_rate [1/s]", strain_rate);
+  detail::require(std::isfinite(strain_rate) && strain_rate >= 0.0 && strain_rate <= kMaxStrainRate,
+                  "triaxial.strain_rate_per_s", strain_rate, "[0, " + shown_number(kMaxStrainRate) + "]");
   if (strain_rate == 0.0)
-    detail::require(std::isfinite(inertial_number) && inertial_number > 0.0 && inertial_number <= 0.1,
-                    "inertial_number", inertial_number, "(0, 0.1] (quasi-static)");
-  detail::require(std::isfinite(final_strain) && final_strain > 0.0 && final_strain <= 0.9, "final_strain",
-                  final_strain, "(0, 0.9]");
+    detail::require(std::isfinite(inertial_number) && inertial_number > 0.0 && inertial_number <= kMaxInertialNumber,
+                    "triaxial.inertial_number", inertial_number, "(0, " + shown_number(kMaxInertialNumber) + "] (quasi-static)");
+  detail::require(std::isfinite(final_strain) && final_strain > 0.0 && final_strain <= kMaxFinalStrain, "triaxial.final_strain",
+                  final_strain, "(0, " + shown_number(kMaxFinalStrain) + "]");
   detail::require(std::isfinite(sample_interval) && sample_interval > 0.0 && sample_interval <= final_strain,
-                  "sample_interval", sample_interval, "(0, final_strain]");
+                  "triaxial.sample_interval", sample_interval, "(0, final_strain]");
   detail::require(std::isfinite(initial_sample_interval) && initial_sample_interval > 0.0 &&
                       initial_sample_interval <= sample_interval,
-                  "initial_sample_interval", initial_sample_interval, "(0, sample_interval]");
+                  "triaxial.initial_sample_interval", initial_sample_interval, "(0, sample_interval]");
+  detail::require_count("triaxial.cycles", cycles.size(), "cycles", kMaxCycles);
   double previous = 0.0;
   for (std::size_t k = 0; k < cycles.size(); ++k) {
-    const std::string at = "cycles[" + std::to_string(k) + "]";
+    const std::string at = "triaxial.cycles[" + std::to_string(k) + "]";
     detail::require(std::isfinite(cycles[k].at_strain) && cycles[k].at_strain > previous &&
                         cycles[k].at_strain < final_strain,
                     at + ".at_strain", cycles[k].at_strain,
@@ -37,19 +38,18 @@ void TriaxialParams::validate() const {
                     at + ".unload_to_fraction", cycles[k].unload_to_fraction, "[0, 1)");
     previous = cycles[k].at_strain;
   }
-  detail::require(std::isfinite(servo_gain) && servo_gain > 0.0 && servo_gain <= 1.0, "servo_gain", servo_gain,
+  detail::require(std::isfinite(servo_gain) && servo_gain > 0.0 && servo_gain <= 1.0, "triaxial.servo_gain", servo_gain,
                   "(0, 1]");
   detail::require(std::isfinite(servo_integral_gain) && servo_integral_gain >= 0.0 && servo_integral_gain <= 0.1,
-                  "servo_integral_gain", servo_integral_gain, "[0, 0.1]");
-  detail::require(max_steps >= 1, "max_steps", static_cast<double>(max_steps), ">= 1");
+                  "triaxial.servo_integral_gain", servo_integral_gain, "[0, 0.1]");
+  detail::require(max_steps >= 1, "triaxial.max_steps", static_cast<double>(max_steps), ">= 1");
   detail::require(time_step_safety == 0.0 || (std::isfinite(time_step_safety) && time_step_safety > 0.0 &&
                                                time_step_safety <= 1.0),
-                  "time_step_safety", time_step_safety, "0 (keep the simulation's) or (0, 1]");
-  detail::require(snapshot_strains.size() <= kMaxSnapshots, "snapshot_strains (count)",
-                  static_cast<double>(snapshot_strains.size()), "at most " + std::to_string(kMaxSnapshots));
+                  "triaxial.time_step_safety", time_step_safety, "0 (keep the simulation's) or (0, 1]");
+  detail::require_count("triaxial.snapshot_strains", snapshot_strains.size(), "strains", kMaxSnapshots);
   for (std::size_t k = 0; k < snapshot_strains.size(); ++k) {
     const double e = snapshot_strains[k];
-    const std::string at = "snapshot_strains[" + std::to_string(k) + "]";
+    const std::string at = "triaxial.snapshot_strains[" + std::to_string(k) + "]";
     detail::require(std::isfinite(e) && e >= 0.0 && e <= final_strain, at, e,
                     "[0, final_strain = " + shown_number(final_strain) + "]");
     if (k > 0)
@@ -171,14 +171,15 @@ struct ShearState {
 
 }  // namespace
 
-TriaxialResult run_triaxial(Simulation& sim, const TriaxialParams& p, const SampleFn& on_sample,
+TriaxialResult run_triaxial(Simulation& sim, double sigma3, const TriaxialParams& p, const SampleFn& on_sample,
                             const ShearProgressFn& on_progress) {
-  return run_triaxial(sim, p, on_sample, on_progress, Resumable{});
+  return run_triaxial(sim, sigma3, p, on_sample, on_progress, Resumable{});
 }
 
-TriaxialResult run_triaxial(Simulation& sim, const TriaxialParams& p, const SampleFn& on_sample,
+TriaxialResult run_triaxial(Simulation& sim, double sigma3, const TriaxialParams& p, const SampleFn& on_sample,
                             const ShearProgressFn& on_progress, const Resumable& hook,
                             const SnapshotFn& on_snapshot) {
+  detail::require_positive("sigma3_pa", sigma3);
   p.validate();
   ShearState st;
   if (hook.resume) {
@@ -214,7 +215,7 @@ TriaxialResult run_triaxial(Simulation& sim, const TriaxialParams& p, const Samp
     // (Roux & Chevoir 2005; paper 5.2, ref. 57). a is the equal-mass sphere's diameter, so that a 1R
     // sample gets exactly Roux's I; the bounding diameter would count a clump's empty corners (2-3
     // times Roux's value for 3R at ang 1.3).
-    const double inertia_scale = r.grain_diameter * std::sqrt(std::numbers::pi * sim.material().density / (6.0 * p.sigma3));
+    const double inertia_scale = r.grain_diameter * std::sqrt(std::numbers::pi * sim.material().density / (6.0 * sigma3));
     r.strain_rate = p.strain_rate > 0.0 ? p.strain_rate : p.inertial_number / inertia_scale;
     r.inertial_number = r.strain_rate * inertia_scale;
 
@@ -222,7 +223,7 @@ TriaxialResult run_triaxial(Simulation& sim, const TriaxialParams& p, const Samp
     // ten times the axial rate before their cap binds.
     st.axial_speed = 0.5 * r.strain_rate * l0[2];
     const double lateral_cap = 10.0 * r.strain_rate * std::max(l0[0], l0[1]);
-    for (int a = 0; a < 2; ++a) box.set_stress(a, p.sigma3, lateral_cap, p.servo_gain, p.servo_integral_gain);
+    for (int a = 0; a < 2; ++a) box.set_stress(a, sigma3, lateral_cap, p.servo_gain, p.servo_integral_gain);
     st.axial_target = st.axial_speed;
     st.axial_now = 0.0;
     drive_axial();
@@ -267,7 +268,7 @@ TriaxialResult run_triaxial(Simulation& sim, const TriaxialParams& p, const Samp
     sim.step();
     drive_axial();
     const double eps1 = 1.0 - box.length(2) / l0[2];
-    r.sigma3_max_deviation = std::max(r.sigma3_max_deviation, std::abs(lateral_stress(box) / p.sigma3 - 1.0));
+    r.sigma3_max_deviation = std::max(r.sigma3_max_deviation, std::abs(lateral_stress(box) / sigma3 - 1.0));
 
     // Fine sampling in the first 1% and through the cycles (their strains are small).
     const double interval =

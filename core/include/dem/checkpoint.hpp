@@ -19,9 +19,8 @@
 // Payload (written by run_job, see job.cpp):
 //   1. u64 spec fingerprint: FNV-1a 64 of a canonical field-by-field encoding of every JobSpec field
 //      that affects results (kind, material, sample without threads, refd, rd, sigma3, bounds with
-//      their path, bounds_given, isotropic, triaxial without triaxial.sigma3 (run_job sets it from
-//      sigma3), the packing text). A blob of another spec is refused ("checkpoint of another job
-//      spec"); the thread count is not part of it, so a job may resume on another thread count.
+//      their path, bounds_given, isotropic, triaxial, the packing text). A blob of another spec is
+//      refused ("checkpoint of another job spec"); the thread count is not part of it, so a job may resume on another thread count.
 //   2. CheckpointInfo: string stage label, i64 step (job steps so far), i64 samples emitted. First in
 //      the payload so read_checkpoint_info need not parse the rest.
 //   3. Job-level state: which stage runs (u32), steps of the finished stages, the outcome so far

@@ -39,7 +39,7 @@ struct JobSpec {
   SampleSpec sample;   ///< sample.threads is how the job runs, not what it computes
   RefdParams refd;
   double rd = 0.0;      ///< target relative density, fraction 0..1 (sample, triaxial)
-  double sigma3 = 0.0;  ///< confining stress [Pa] (sample, triaxial); triaxial.sigma3 is set from it
+  double sigma3 = 0.0;  ///< confining stress sigma_3 [Pa] (sample: the compression's; triaxial: also the shear's)
   /// Porosity bounds to use (sample, triaxial). Unset: run_job finds them first. When they come from
   /// an earlier porosity-bounds job they carry its REFD path, and the sample is the same as if run_job
   /// had found them itself.
@@ -57,8 +57,15 @@ struct JobSpec {
   std::string prepared_sample;
   std::string prepared_sample_source;  ///< where it came from ("preparation job 12"), for the record
 
-  /// Throws std::invalid_argument naming the field, the value and the allowed range.
-  void validate() const;
+  static constexpr std::size_t kMaxPackingNameBytes = 4096;  ///< packing_name (a file path)
+  /// The field of the crossing check (paper 2.2), a rule of two fields; its InputError's value is
+  /// check_not_crossable's explanation.
+  static constexpr const char* kCrossingField = "sample.angularity, sample.rmax_over_rmin";
+
+  /// Throws InputError naming the field (its wire name: "sigma3_pa", "triaxial.final_strain"), the
+  /// value and the allowed range. A given packing must parse, be physically placed and stay within
+  /// `limits`, like sample.elements.
+  void validate(const JobLimits& limits = {}) const;
 };
 
 /// Where a checkpoint was taken.
@@ -156,8 +163,7 @@ std::uint64_t prepared_sample_fingerprint(const JobSpec& spec);
 /// The header of a checkpoint without resuming it. Throws CheckpointError.
 CheckpointInfo read_checkpoint_info(const std::string& blob);
 /// The fingerprint of a spec stored in its checkpoints: FNV-1a 64 of a canonical encoding of every
-/// field that affects results (not sample.threads, packing_name, triaxial.snapshot_strains, nor
-/// triaxial.sigma3, which run_job sets from sigma3).
+/// field that affects results (not sample.threads, packing_name, triaxial.snapshot_strains).
 std::uint64_t job_spec_fingerprint(const JobSpec& spec);
 
 }  // namespace dem

@@ -11,7 +11,12 @@ struct Material {
   double density = 2650.0;         ///< rho [kg/m^3]
   double local_damping = 0.2;      ///< Cundall local non-viscous damping coefficient lambda [-], in [0, 1)
 
-  /// Throws std::invalid_argument naming the field, value and allowed range.
+  // Upper bounds far above any granular material (diamond: E ~ 1e12 Pa; osmium: 22,600 kg/m^3) but
+  // low enough that stiffnesses, masses and time steps stay finite (1e308 would overflow to inf).
+  static constexpr double kMaxContactModulus = 1e13;  ///< [Pa]
+  static constexpr double kMaxStiffnessRatio = 10.0;
+  static constexpr double kMaxDensity = 1e6;  ///< [kg/m^3]
+  /// Throws InputError naming the field ("material.contact_modulus_pa"), the value and the range.
   void validate() const;
   double friction_coefficient() const;  ///< tan(phi_mu)
 };

@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "dem/checkpoint.hpp"
+#include "dem/job_limits.hpp"
 #include "dem/material.hpp"
 #include "dem/simulation.hpp"
 #include "dem/stall_watch.hpp"
@@ -30,8 +31,13 @@ struct SampleSpec {
   double box_volume = 1.0;       ///< initial cube volume [m^3]
   std::uint64_t seed = 1;        ///< same seed, same sample
   int threads = 1;               ///< threads (results do not depend on it)
-  /// Throws std::invalid_argument naming the field, the value and the allowed range.
-  void validate() const;
+  static constexpr double kMaxAngularity = 10.0;
+  static constexpr double kMaxRadiusRatio = 100.0;
+  static constexpr double kMaxBoxVolume = 1e6;  ///< [m^3]
+  static constexpr int kMaxThreads = 1024;
+  /// Throws InputError naming the field ("sample.elements"), the value and the allowed range;
+  /// sample.elements at most limits.max_elements.
+  void validate(const JobLimits& limits = {}) const;
 };
 
 /// Numerical parameters of the REFD protocol.
@@ -74,6 +80,12 @@ struct RefdParams {
   /// or half the phase's steps so far if more (dem/stall_watch.hpp). Reads the state only, so not
   /// an input of the result (not in the fingerprint nor on the wire).
   long stall_steps = StallWatch::kDefaultMinWindow;
+  static constexpr double kMaxGrowthRate = 0.01;
+  static constexpr double kMinStiffnessCap = 100.0, kMaxStiffnessCap = 1e12;  ///< max_stiffness_ratio when on
+  static constexpr double kMaxFireFactor = 10.0;
+  static constexpr int kMaxFrictionSteps = 1000;  ///< the paper: 10
+  static constexpr long kMaxSteps = 10'000'000'000;
+  /// Throws InputError naming the field ("refd.sigma0_pa"), the value and the allowed range.
   void validate() const;
 };
 
@@ -94,7 +106,9 @@ struct PorosityBounds {
   double n_min = 0.0;
   std::vector<RefdPoint> path;  ///< from phi_mu (n_max) down to 0 (n_min)
   long steps = 0;
-  /// 0 <= n_min < n_max < 1, both finite; throws std::invalid_argument naming the field ("n_min = ...").
+  static constexpr std::size_t kMaxPathPoints = 10'000;  ///< REFD: friction_steps + 1
+  /// 0 <= n_min < n_max < 1, both finite, a path of valid points, steps >= 0; throws InputError
+  /// naming the field ("bounds.n_min").
   void validate() const;
 };
 

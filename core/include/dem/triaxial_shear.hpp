@@ -27,7 +27,6 @@ struct LoadCycle {
 };
 
 struct TriaxialParams {
-  double sigma3 = 100e3;             ///< confining stress [Pa]
   double strain_rate = 0.0;          ///< axial strain rate [1/s]; 0: from the inertial number
   /// Roux's reduced strain rate I = eps1_rate sqrt(m / (a sigma3)) (paper 5.2, ref. 57): m the mean
   /// element mass, a the diameter of a sphere of that mass (TriaxialResult::grain_diameter).
@@ -69,7 +68,11 @@ struct TriaxialParams {
   /// change the results (nor job_spec_fingerprint).
   std::vector<double> snapshot_strains;
   static constexpr std::size_t kMaxSnapshots = 1000;
-  /// Throws std::invalid_argument naming the field, the value and the allowed range.
+  static constexpr std::size_t kMaxCycles = 100;
+  static constexpr double kMaxInertialNumber = 0.1;  ///< quasi-static at most
+  static constexpr double kMaxFinalStrain = 0.9;
+  static constexpr double kMaxStrainRate = 1e3;  ///< [1/s]
+  /// Throws InputError naming the field ("triaxial.final_strain"), the value and the allowed range.
   void validate() const;
 };
 
@@ -118,7 +121,8 @@ using ShearProgressFn = std::function<void(const TriaxialSample& now, double fra
 /// Runs the shear on `sim` (which must have walls, and should already be compressed to sigma3).
 /// `on_sample` (optional) receives every sample as it is recorded, for streaming; `on_progress`
 /// (optional) the state every few hundred steps. Either may throw to stop the run.
-TriaxialResult run_triaxial(Simulation& sim, const TriaxialParams& params, const SampleFn& on_sample = {},
+/// sigma3 [Pa] is the lateral stress the servo holds (> 0; JobSpec::sigma3 in a job).
+TriaxialResult run_triaxial(Simulation& sim, double sigma3, const TriaxialParams& params, const SampleFn& on_sample = {},
                             const ShearProgressFn& on_progress = {});
 /// The same, resumable (dem/checkpoint.hpp): a safe point every 100 steps at the end of a loop
 /// iteration (hook.safe_point receives the steps of the shear and the samples recorded so far). With
@@ -132,7 +136,7 @@ TriaxialResult run_triaxial(Simulation& sim, const TriaxialParams& params, const
 /// On resume, the strains not above the largest eps1 known at the checkpoint (its current eps1
 /// and its samples) count as taken; one reached only between samples just before an unload may
 /// then be taken again on reloading (a consumer keyed on the index keeps the first).
-TriaxialResult run_triaxial(Simulation& sim, const TriaxialParams& params, const SampleFn& on_sample,
+TriaxialResult run_triaxial(Simulation& sim, double sigma3, const TriaxialParams& params, const SampleFn& on_sample,
                             const ShearProgressFn& on_progress, const Resumable& hook,
                             const SnapshotFn& on_snapshot = {});
 
