@@ -27,7 +27,16 @@ add_library(demserver STATIC
   campaign.cpp
   submission.cpp
   sample_hub.cpp
+  sqlite_db.cpp
+  store_schema.cpp
+  store_rows.cpp
   store.cpp
+  store_queries.cpp
+  store_jobs.cpp
+  store_leases.cpp
+  store_blobs.cpp
+  store_campaigns.cpp
+  store_backup.cpp
   job_views.cpp
   job_service.cpp
   worker_rates.cpp

@@ -1,0 +1,209 @@
+// Experiments (measured curves, imported once under a unique name) and calibration campaigns: a
+// campaign's rounds are jobs of its sweep, "campaign-<id>", recorded as its candidates.
+#include "store_impl.hpp"
+#include "store_rows.hpp"
+#include "submission.hpp"
+
+namespace dem::server {
+
+std::string campaign_sweep(std::int64_t id) { return "campaign-" + std::to_string(id); }
+
+std::optional<std::int64_t> campaign_of_sweep(const std::string& sweep) {
+  const std::string prefix = "campaign-";
+  if (sweep.size() <= prefix.size() || sweep.size() > prefix.size() + 18 || sweep.rfind(prefix, 0) != 0)
+    return std::nullopt;
+  std::int64_t id = 0;
+  for (std::size_t i = prefix.size(); i < sweep.size(); ++i) {
+    if (sweep[i] < '0' || sweep[i] > '9') return std::nullopt;
+    id = id * 10 + (sweep[i] - '0');
+  }
+  // Only the name campaign_sweep gives (no leading zeros): one spelling per campaign.
+  if (campaign_sweep(id) != sweep) return std::nullopt;
+  return id;
+}
+
+// --- Experiments ------------------------------------------------------------------------------------
+
+v1::Experiment Store::import_experiment(const v1::Experiment& in, const std::string& owner, std::int64_t now) {
+  v1::Experiment e = in;
+  e.set_owner(owner);
+  e.set_create_time_ms(now);
+  impl_->write([&](Impl::Effects& fx) {
+    {
+      Query q(impl_->db, "SELECT 1 FROM experiments WHERE name = ?1");
+      q.text(1, e.name());
+      if (q.step())
+        throw RequestError(Code::AlreadyExists, "experiment " + shown_text(e.name()) + " exists already: choose another --name");
+    }
+    Query q(impl_->db, "INSERT INTO experiments (name, data, owner, create_time_ms) VALUES (?1, ?2, ?3, ?4)");
+    q.text(1, e.name()).blob(2, serialize(e)).text(3, owner).i64(4, now).run();
+    fx.log.push_back("experiment \"" + e.name() + "\" imported (" + std::to_string(e.points_size()) + " points)");
+  });
+  return e;
+}
+
+v1::Experiment Store::experiment(const std::string& name) {
+  std::lock_guard lock(impl_->mu);
+  Query q(impl_->db, "SELECT data FROM experiments WHERE name = ?1");
+  q.text(1, name);
+  if (!q.step()) throw RequestError(Code::NotFound, "experiment " + shown_text(name) + " not found");
+  return parse<v1::Experiment>(q.col_blob(0), "experiment", 0);
+}
+
+std::vector<v1::Experiment> Store::list_experiments() {
+  std::vector<v1::Experiment> out;
+  std::lock_guard lock(impl_->mu);
+  Query q(impl_->db, "SELECT data FROM experiments ORDER BY name");
+  while (q.step()) {
+    out.push_back(parse<v1::Experiment>(q.col_blob(0), "experiment", 0));
+    out.back().clear_points();
+  }
+  return out;
+}
+
+// --- Campaigns --------------------------------------------------------------------------------------
+
+struct Store::CampaignRows {
+  /// The campaign row (no candidates), or nullopt.
+  static std::optional<CampaignRecord> find(Impl& impl, std::int64_t id) {
+    Query q(impl.db, "SELECT " DEM_CAMPAIGN_COLUMNS " FROM campaigns WHERE id = ?1");
+    q.i64(1, id);
+    if (!q.step()) return std::nullopt;
+    return campaign_from_row(q);
+  }
+  /// The campaign row; NotFound when there is none.
+  static CampaignRecord load(Impl& impl, std::int64_t id) {
+    auto r = find(impl, id);
+    if (!r) throw RequestError(Code::NotFound, "campaign " + std::to_string(id) + " not found");
+    return *std::move(r);
+  }
+  static void load_candidates(Impl& impl, CampaignRecord& r) {
+    r.candidates.clear();
+    Query q(impl.db, "SELECT idx, round, step, params, job_id FROM campaign_candidates WHERE campaign_id = ?1 ORDER BY idx");
+    q.i64(1, r.id);
+    while (q.step()) {
+      v1::CampaignCandidate& c = r.candidates.emplace_back();
+      c.set_index(static_cast<std::int32_t>(q.col_i64(0)));
+      c.set_round(static_cast<std::int32_t>(q.col_i64(1)));
+      c.set_step(static_cast<v1::CalibrationStep>(q.col_i64(2)));
+      *c.mutable_params() = parse<v1::ModelParameters>(q.col_blob(3), "campaign candidate", r.id);
+      c.set_job_id(q.col_i64(4));
+    }
+    for (v1::CampaignCandidate& c : r.candidates) {
+      const v1::Job job = impl.load(c.job_id());
+      c.set_job_state(job.state());
+      if (job.state() == v1::JOB_STATE_SUCCEEDED) *c.mutable_macro() = job.macro();
+      c.set_error(job.error());
+    }
+  }
+};
+
+CampaignRecord Store::create_campaign(const v1::CampaignSpec& spec, const std::string& owner, std::int64_t now) {
+  return impl_->write([&](Impl::Effects& fx) {
+    {
+      Query q(impl_->db, "SELECT 1 FROM experiments WHERE name = ?1");
+      q.text(1, spec.experiment());
+      if (!q.step()) throw RequestError(Code::NotFound, "experiment " + shown_text(spec.experiment()) + " not found");
+    }
+    Query q(impl_->db,
+            "INSERT INTO campaigns (experiment, spec, state, owner, create_time_ms) VALUES (?1, ?2, ?3, ?4, ?5)");
+    q.text(1, spec.experiment()).blob(2, serialize(spec)).i64(3, v1::CAMPAIGN_STATE_RUNNING).text(4, owner).i64(5, now);
+    q.run();
+    const std::int64_t id = impl_->db.last_insert_rowid();
+    CampaignRecord r = *CampaignRows::find(*impl_, id);
+    fx.log.push_back("campaign " + std::to_string(id) + " started on experiment \"" + spec.experiment() + "\"");
+    return r;
+  });
+}
+
+CampaignRecord Store::campaign(std::int64_t id) {
+  std::lock_guard lock(impl_->mu);
+  CampaignRecord r = CampaignRows::load(*impl_, id);
+  CampaignRows::load_candidates(*impl_, r);
+  return r;
+}
+
+std::vector<CampaignRecord> Store::list_campaigns() {
+  std::vector<CampaignRecord> out;
+  std::lock_guard lock(impl_->mu);
+  Query q(impl_->db, "SELECT " DEM_CAMPAIGN_COLUMNS " FROM campaigns ORDER BY id");
+  while (q.step()) out.push_back(campaign_from_row(q));
+  for (CampaignRecord& r : out) CampaignRows::load_candidates(*impl_, r);
+  return out;
+}
+
+std::vector<std::int64_t> Store::running_campaigns() {
+  std::vector<std::int64_t> out;
+  std::lock_guard lock(impl_->mu);
+  Query q(impl_->db, "SELECT id FROM campaigns WHERE state = ?1 ORDER BY id");
+  q.i64(1, v1::CAMPAIGN_STATE_RUNNING);
+  while (q.step()) out.push_back(q.col_i64(0));
+  return out;
+}
+
+bool Store::add_campaign_round(std::int64_t id, int known_candidates, const std::vector<CampaignRoundEntry>& round,
+                               std::int64_t now) {
+  for (const CampaignRoundEntry& e : round) validate_submission(e.spec, campaign_sweep(id), impl_->options.limits);
+  return impl_->write([&](Impl::Effects& fx) {
+    const CampaignRecord r = CampaignRows::load(*impl_, id);
+    std::int64_t have = 0;
+    {
+      Query q(impl_->db, "SELECT count(*) FROM campaign_candidates WHERE campaign_id = ?1");
+      q.i64(1, id);
+      have = q.step() ? q.col_i64(0) : 0;
+    }
+    if (r.state != v1::CAMPAIGN_STATE_RUNNING || have != known_candidates) return false;  // nothing written
+    const int number = r.rounds + 1;
+    int idx = known_candidates;
+    for (const CampaignRoundEntry& e : round) {
+      const std::int64_t job = impl_->submit_in(e.spec, campaign_sweep(id), r.owner, now, fx);
+      Query q(impl_->db,
+              "INSERT INTO campaign_candidates (campaign_id, idx, round, step, params, job_id) "
+              "VALUES (?1, ?2, ?3, ?4, ?5, ?6)");
+      q.i64(1, id).i64(2, idx++).i64(3, number).i64(4, e.step).blob(5, serialize(e.params)).i64(6, job).run();
+    }
+    Query u(impl_->db, "UPDATE campaigns SET rounds = ?2 WHERE id = ?1");
+    u.i64(1, id).i64(2, number).run();
+    fx.log.push_back("campaign " + std::to_string(id) + ": round " + std::to_string(number) + " submitted (" +
+                     std::to_string(round.size()) + " candidates)");
+    return true;
+  });
+}
+
+bool Store::finish_campaign(std::int64_t id, v1::CampaignState state, const std::string& message, std::int64_t now) {
+  return impl_->write([&](Impl::Effects& fx) {
+    Query u(impl_->db, "UPDATE campaigns SET state = ?2, message = ?3, end_time_ms = ?4 WHERE id = ?1 AND state = ?5");
+    u.i64(1, id).i64(2, state).text(3, message).i64(4, now).i64(5, v1::CAMPAIGN_STATE_RUNNING).run();
+    if (u.changes() == 0) return false;  // not RUNNING: nothing written
+    fx.log.push_back("campaign " + std::to_string(id) + " " + (state == v1::CAMPAIGN_STATE_SUCCEEDED ? "succeeded" : "failed") +
+                     ": " + message);
+    return true;
+  });
+}
+
+CampaignRecord Store::cancel_campaign(std::int64_t id, const Caller& by, std::int64_t now) {
+  return impl_->write([&](Impl::Effects& fx) {
+    const CampaignRecord found = CampaignRows::load(*impl_, id);
+    require_owner(by, found.owner, "campaign " + std::to_string(id));
+    if (found.state != v1::CAMPAIGN_STATE_RUNNING)
+      throw RequestError(Code::FailedPrecondition, "campaign " + std::to_string(id) + " has already ended");
+    Query u(impl_->db, "UPDATE campaigns SET state = ?2, message = ?3, end_time_ms = ?4 WHERE id = ?1");
+    u.i64(1, id).i64(2, v1::CAMPAIGN_STATE_CANCELLED).text(3, "cancelled by user").i64(4, now).run();
+    std::vector<std::int64_t> jobs;
+    {
+      Query q(impl_->db, "SELECT job_id FROM campaign_candidates WHERE campaign_id = ?1");
+      q.i64(1, id);
+      while (q.step()) jobs.push_back(q.col_i64(0));
+    }
+    for (std::int64_t job : jobs) {
+      const Impl::LeaseRow row = impl_->lease_row(job);
+      if (!is_terminal(row.state)) impl_->cancel_unfinished(job, row, "campaign cancelled", now, fx);
+    }
+    CampaignRecord r = *CampaignRows::find(*impl_, id);
+    CampaignRows::load_candidates(*impl_, r);
+    fx.log.push_back("campaign " + std::to_string(id) + " cancelled");
+    return r;
+  });
+}
+
+}  // namespace dem::server
