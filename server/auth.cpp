@@ -135,33 +135,9 @@ std::vector<TokenEntry> load_token_file(const std::string& path, const std::func
 }
 
 const std::map<std::string, Role>& method_roles() {
-  static const std::map<std::string, Role> table = {
-      {"/dem.v1.JobService/SubmitJob", kRoleSubmit},
-      {"/dem.v1.JobService/CancelJob", kRoleSubmit},
-      {"/dem.v1.JobService/GetJob", kRoleRead},
-      {"/dem.v1.JobService/ListJobs", kRoleRead},
-      {"/dem.v1.JobService/WatchJob", kRoleRead},
-      {"/dem.v1.JobService/GetResults", kRoleRead},
-      {"/dem.v1.JobService/ListSweeps", kRoleRead},
-      {"/dem.v1.JobService/ImportExperiment", kRoleSubmit},
-      {"/dem.v1.JobService/GetExperiment", kRoleRead},
-      {"/dem.v1.JobService/ListExperiments", kRoleRead},
-      {"/dem.v1.JobService/StartCampaign", kRoleSubmit},
-      {"/dem.v1.JobService/GetCampaign", kRoleRead},
-      {"/dem.v1.JobService/ListCampaigns", kRoleRead},
-      {"/dem.v1.JobService/CancelCampaign", kRoleSubmit},
-      {"/dem.v1.JobService/GetSnapshots", kRoleRead},
-      {"/dem.v1.WorkerService/Lease", kRoleWorker},
-      {"/dem.v1.WorkerService/Report", kRoleWorker},
-      {"/dem.v1.WorkerService/Complete", kRoleWorker},
-      {"/dem.v1.WorkerService/Fail", kRoleWorker},
-      {"/dem.v1.WorkerService/PutCheckpoint", kRoleWorker},
-      {"/dem.v1.WorkerService/GetCheckpoint", kRoleWorker},
-      {"/dem.v1.WorkerService/ReleaseJob", kRoleWorker},
-      {"/dem.v1.WorkerService/PutSnapshot", kRoleWorker},
-      {"/dem.v1.WorkerService/PutPreparedSample", kRoleWorker},
-      {"/dem.v1.WorkerService/GetPreparedSample", kRoleWorker},
-  };
+#define DEM_RPC_ROW(service, method, needed) {rpc::k##method.path, needed},
+  static const std::map<std::string, Role> table = {DEM_RPC_METHODS(DEM_RPC_ROW)};
+#undef DEM_RPC_ROW
   return table;
 }
 

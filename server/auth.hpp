@@ -10,7 +10,7 @@
 // error naming FILE:LINE (and never the token). A file writable by group or others is refused; one
 // readable by them is accepted with a warning (chmod 600 it).
 //
-// Roles (method_roles() is the one table; the README's is checked against it by test_auth): submit
+// Roles (DEM_RPC_METHODS is the one table; the README's is checked against it by test_auth): submit
 // (SubmitJob, CancelJob, ImportExperiment, StartCampaign, CancelCampaign; implies read, a submitter
 // follows its jobs), read (GetJob, ListJobs, WatchJob, GetResults, ...), worker (every WorkerService
 // method), admin (every method, also any method not in the table). A method missing from the table
@@ -57,6 +57,51 @@ std::vector<TokenEntry> parse_tokens(const std::string& text, const std::string&
 /// Throws TokenFileError.
 std::vector<TokenEntry> load_token_file(const std::string& path, const std::function<void(const std::string&)>& warn);
 
+/// The role table: each gRPC method (service, method) and the role it needs. The one source of
+/// roles: method_roles() and the rpc:: constant of each method are made from it, and the README's
+/// table is checked against it (test_auth).
+#define DEM_RPC_METHODS(X)                         \
+  X(JobService, SubmitJob, kRoleSubmit)            \
+  X(JobService, CancelJob, kRoleSubmit)            \
+  X(JobService, GetJob, kRoleRead)                 \
+  X(JobService, ListJobs, kRoleRead)               \
+  X(JobService, WatchJob, kRoleRead)               \
+  X(JobService, GetResults, kRoleRead)             \
+  X(JobService, ListSweeps, kRoleRead)             \
+  X(JobService, ImportExperiment, kRoleSubmit)     \
+  X(JobService, GetExperiment, kRoleRead)          \
+  X(JobService, ListExperiments, kRoleRead)        \
+  X(JobService, StartCampaign, kRoleSubmit)        \
+  X(JobService, GetCampaign, kRoleRead)            \
+  X(JobService, ListCampaigns, kRoleRead)          \
+  X(JobService, CancelCampaign, kRoleSubmit)       \
+  X(JobService, GetSnapshots, kRoleRead)           \
+  X(WorkerService, Lease, kRoleWorker)             \
+  X(WorkerService, Report, kRoleWorker)            \
+  X(WorkerService, Complete, kRoleWorker)          \
+  X(WorkerService, Fail, kRoleWorker)              \
+  X(WorkerService, PutCheckpoint, kRoleWorker)     \
+  X(WorkerService, GetCheckpoint, kRoleWorker)     \
+  X(WorkerService, ReleaseJob, kRoleWorker)        \
+  X(WorkerService, PutSnapshot, kRoleWorker)       \
+  X(WorkerService, PutPreparedSample, kRoleWorker) \
+  X(WorkerService, GetPreparedSample, kRoleWorker)
+
+/// A method of the role table, as a handler names it when it authorizes a call.
+struct RpcMethod {
+  const char* path;  ///< the full name, "/dem.v1.JobService/SubmitJob"
+  const char* name;  ///< "SubmitJob", for log lines
+  Role role;
+};
+
+/// One constant a method: rpc::kSubmitJob, ... (a method missing from the table has none).
+namespace rpc {
+#define DEM_RPC_CONSTANT(service, method, needed) \
+  inline constexpr RpcMethod k##method{"/dem.v1." #service "/" #method, #method, needed};
+DEM_RPC_METHODS(DEM_RPC_CONSTANT)
+#undef DEM_RPC_CONSTANT
+}  // namespace rpc
+
 /// The role each method needs, keyed by the full method name ("/dem.v1.JobService/SubmitJob").
 const std::map<std::string, Role>& method_roles();
 
@@ -91,14 +136,14 @@ class Authorizer {
 };
 
 /// Runs the check of `auth` (nullptr: open) for the handler of `method`.
-inline grpc::Status authorize(const Authorizer* auth, const grpc::ServerContext* context, const char* method,
+inline grpc::Status authorize(const Authorizer* auth, const grpc::ServerContext* context, const RpcMethod& method,
                               Caller* caller = nullptr) {
   if (auth == nullptr || auth->open()) {
     if (caller) *caller = Caller{};
     return grpc::Status::OK;
   }
   if (context == nullptr) return {grpc::StatusCode::UNAUTHENTICATED, "no call context"};
-  return auth->check(*context, method, caller);
+  return auth->check(*context, method.path, caller);
 }
 
 }  // namespace dem::server

@@ -1,10 +1,12 @@
 #pragma once
-// Store exceptions -> gRPC status, for the service handlers.
+// Store exceptions -> gRPC status, and the one way into a service handler (serve).
 #include <grpcpp/grpcpp.h>
 
 #include <exception>
 #include <iostream>
+#include <utility>
 
+#include "auth.hpp"
 #include "store.hpp"
 
 namespace dem::server {
@@ -28,6 +30,15 @@ grpc::Status guarded(const char* method, Body&& body) {
     std::cerr << "dem-server: " << method << ": internal error: " << e.what() << std::endl;
     return {grpc::StatusCode::INTERNAL, e.what()};
   }
+}
+
+/// The one way into a gRPC handler: the call needs `method`'s role (authorize: its row of the role
+/// table), then `body(caller)` runs guarded. A refused call gets authorize's status; body does not run.
+template <class Body>
+grpc::Status serve(const Authorizer* auth, const grpc::ServerContext* context, const RpcMethod& method, Body&& body) {
+  Caller caller;
+  if (grpc::Status denied = authorize(auth, context, method, &caller); !denied.ok()) return denied;
+  return guarded(method.name, [&] { return body(std::as_const(caller)); });
 }
 
 }  // namespace dem::server

@@ -190,14 +190,14 @@ void Dashboard::routes() {
   // Every API route: the role of the RPC it stands for, then the handler's JSON (given who calls, for
   // the owner rule); what the handler throws becomes the status it means.
   using Handler = std::function<std::string(const httplib::Request&, const Caller&)>;
-  const auto route = [this](const char* method, const char* content_type, Handler handler) {
+  const auto route = [this](const RpcMethod& method, const char* content_type, Handler handler) {
     return [this, method, content_type, handler = std::move(handler)](const httplib::Request& req,
                                                                       httplib::Response& res) {
       Caller caller;
       if (auth_ != nullptr && !auth_->open()) {
         const bool has = req.has_header("Authorization");
         const std::string value = has ? req.get_header_value("Authorization") : std::string();
-        const grpc::Status st = auth_->check_header(has ? &value : nullptr, method, &caller,
+        const grpc::Status st = auth_->check_header(has ? &value : nullptr, method.path, &caller,
                                                     "http " + req.remote_addr + ":" + std::to_string(req.remote_port));
         if (!st.ok()) {
           const bool unauthenticated = st.error_code() == grpc::StatusCode::UNAUTHENTICATED;
@@ -221,7 +221,7 @@ void Dashboard::routes() {
     };
   };
   // Reads (GET): not owned, the caller does not matter.
-  const auto api = [&route, &http](const std::string& pattern, const char* method,
+  const auto api = [&route, &http](const std::string& pattern, const RpcMethod& method,
                                    std::function<std::string(const httplib::Request&)> handler,
                                    const char* content_type = "application/json") {
     http.Get(pattern, route(method, content_type, [handler = std::move(handler)](const httplib::Request& req,
@@ -230,35 +230,35 @@ void Dashboard::routes() {
              }));
   };
   // Actions (POST, no body): the owner rule applies.
-  const auto action = [&route, &http](const std::string& pattern, const char* method, Handler handler) {
+  const auto action = [&route, &http](const std::string& pattern, const RpcMethod& method, Handler handler) {
     http.Post(pattern, route(method, "application/json", std::move(handler)));
   };
 
-  action(R"(/api/jobs/([^/]+)/cancel)", "/dem.v1.JobService/CancelJob",
+  action(R"(/api/jobs/([^/]+)/cancel)", rpc::kCancelJob,
          [this](const httplib::Request& req, const Caller& by) {
            return job_json(store_.cancel(path_id(req, "job id"), by));
          });
-  action(R"(/api/campaigns/([^/]+)/cancel)", "/dem.v1.JobService/CancelCampaign",
+  action(R"(/api/campaigns/([^/]+)/cancel)", rpc::kCancelCampaign,
          [this](const httplib::Request& req, const Caller& by) {
            const std::int64_t id = path_id(req, "campaign id");
            store_.cancel_campaign(id, by);
            return to_json(campaign_view(store_, id));
          });
-  api("/api/jobs", "/dem.v1.JobService/ListJobs",
+  api("/api/jobs", rpc::kListJobs,
       [this](const httplib::Request& req) { return to_json(list_jobs_view(store_, list_request(req))); });
-  api(R"(/api/jobs/([^/]+))", "/dem.v1.JobService/GetJob", [this](const httplib::Request& req) {
+  api(R"(/api/jobs/([^/]+))", rpc::kGetJob, [this](const httplib::Request& req) {
     return job_json(store_.get_job(path_id(req, "job id")));
   });
-  api(R"(/api/jobs/([^/]+)/samples)", "/dem.v1.JobService/WatchJob", [this](const httplib::Request& req) {
+  api(R"(/api/jobs/([^/]+)/samples)", rpc::kWatchJob, [this](const httplib::Request& req) {
     const std::int64_t id = path_id(req, "job id");
     const std::int64_t after = query_integer(req, "after", 0, INT64_MAX, 0);
     const std::int64_t wait_ms = query_integer(req, "wait_ms", 0, kMaxWaitMs, 0);
     const int limit = static_cast<int>(query_integer(req, "limit", 1, kMaxSamplesPerPoll, kMaxSamplesPerPoll));
     return samples_poll(id, after, std::chrono::milliseconds(wait_ms), limit);
   });
-  api("/api/sweeps", "/dem.v1.JobService/ListSweeps",
+  api("/api/sweeps", rpc::kListSweeps,
       [this](const httplib::Request&) { return "{\"sweeps\":" + json_array(store_.list_sweeps()) + "}"; });
-  api(R"(/api/sweeps/([^/]+))", "/dem.v1.JobService/ListJobs", [this](const httplib::Request& req) {
+  api(R"(/api/sweeps/([^/]+))", rpc::kListJobs, [this](const httplib::Request& req) {
     const std::string name = checked_name("sweep", req.matches[1].str(), 64);
     const std::vector<v1::Sweep> sweeps = store_.list_sweeps();
     const auto it = std::find_if(sweeps.begin(), sweeps.end(), [&](const v1::Sweep& s) { return s.name() == name; });
@@ -269,20 +269,20 @@ void Dashboard::routes() {
     return "{\"sweep\":" + to_json(*it) + ",\"jobs\":" + json_array(jobs.jobs()) +
            ",\"nextPageToken\":" + nlohmann::json(jobs.next_page_token()).dump() + "}";
   });
-  api("/api/campaigns", "/dem.v1.JobService/ListCampaigns",
+  api("/api/campaigns", rpc::kListCampaigns,
       [this](const httplib::Request&) { return to_json(campaigns_view(store_)); });
-  api(R"(/api/campaigns/([^/]+))", "/dem.v1.JobService/GetCampaign",
+  api(R"(/api/campaigns/([^/]+))", rpc::kGetCampaign,
       [this](const httplib::Request& req) { return to_json(campaign_view(store_, path_id(req, "campaign id"))); });
-  api("/api/experiments", "/dem.v1.JobService/ListExperiments", [this](const httplib::Request&) {
+  api("/api/experiments", rpc::kListExperiments, [this](const httplib::Request&) {
     return "{\"experiments\":" + json_array(store_.list_experiments()) + "}";
   });
-  api(R"(/api/experiments/([^/]+))", "/dem.v1.JobService/GetExperiment", [this](const httplib::Request& req) {
+  api(R"(/api/experiments/([^/]+))", rpc::kGetExperiment, [this](const httplib::Request& req) {
     return to_json(store_.experiment(checked_name("experiment", req.matches[1].str(), 100)));
   });
   // Metrics are read access: what ListJobs shows, counted (Prometheus sends the token with
   // `authorization: {credentials: ...}` in its scrape config).
   api(
-      "/metrics", "/dem.v1.JobService/ListJobs",
+      "/metrics", rpc::kListJobs,
       [this](const httplib::Request&) { return prometheus_text(metrics_()); },
       "text/plain; version=0.0.4; charset=utf-8");
 

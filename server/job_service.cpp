@@ -21,17 +21,14 @@ bool same(const google::protobuf::Message& a, const google::protobuf::Message& b
 
 grpc::Status JobService::SubmitJob(grpc::ServerContext* context, const v1::SubmitJobRequest* request,
                                    v1::SubmitJobResponse* response) {
-  Caller caller;
-  if (grpc::Status denied = authorize(auth_, context, "/dem.v1.JobService/SubmitJob", &caller); !denied.ok()) return denied;
-  return guarded("SubmitJob", [&] {
+  return serve(auth_, context, rpc::kSubmitJob, [&](const Caller& caller) {
     *response->mutable_job() = store_.submit(request->spec(), request->sweep(), caller);
     return grpc::Status::OK;
   });
 }
 
 grpc::Status JobService::GetJob(grpc::ServerContext* context, const v1::GetJobRequest* request, v1::Job* response) {
-  if (grpc::Status denied = authorize(auth_, context, "/dem.v1.JobService/GetJob"); !denied.ok()) return denied;
-  return guarded("GetJob", [&] {
+  return serve(auth_, context, rpc::kGetJob, [&](const Caller&) {
     *response = store_.get_job(request->id());
     return grpc::Status::OK;
   });
@@ -39,18 +36,14 @@ grpc::Status JobService::GetJob(grpc::ServerContext* context, const v1::GetJobRe
 
 grpc::Status JobService::ListJobs(grpc::ServerContext* context, const v1::ListJobsRequest* request,
                                   v1::ListJobsResponse* response) {
-  if (grpc::Status denied = authorize(auth_, context, "/dem.v1.JobService/ListJobs"); !denied.ok()) return denied;
-  return guarded("ListJobs", [&] {
+  return serve(auth_, context, rpc::kListJobs, [&](const Caller&) {
     *response = list_jobs_view(store_, *request);
     return grpc::Status::OK;
   });
 }
 
 grpc::Status JobService::CancelJob(grpc::ServerContext* context, const v1::CancelJobRequest* request, v1::Job* response) {
-  Caller caller;
-  if (grpc::Status denied = authorize(auth_, context, "/dem.v1.JobService/CancelJob", &caller); !denied.ok())
-    return denied;
-  return guarded("CancelJob", [&] {
+  return serve(auth_, context, rpc::kCancelJob, [&](const Caller& caller) {
     *response = store_.cancel(request->id(), caller);
     return grpc::Status::OK;
   });
@@ -58,10 +51,11 @@ grpc::Status JobService::CancelJob(grpc::ServerContext* context, const v1::Cance
 
 grpc::Status JobService::WatchJob(grpc::ServerContext* context, const v1::WatchJobRequest* request,
                                   grpc::ServerWriter<v1::WatchJobResponse>* writer) {
-  if (grpc::Status denied = authorize(auth_, context, "/dem.v1.JobService/WatchJob"); !denied.ok()) return denied;
-  return watch(
-      *request, [&](const v1::WatchJobResponse& event) { return writer->Write(event); },
-      [&] { return context->IsCancelled(); });
+  return serve(auth_, context, rpc::kWatchJob, [&](const Caller&) {
+    return watch(
+        *request, [&](const v1::WatchJobResponse& event) { return writer->Write(event); },
+        [&] { return context->IsCancelled(); });
+  });
 }
 
 grpc::Status JobService::watch(const v1::WatchJobRequest& request,
@@ -133,8 +127,7 @@ grpc::Status JobService::watch(const v1::WatchJobRequest& request,
 
 grpc::Status JobService::GetResults(grpc::ServerContext* context, const v1::GetResultsRequest* request,
                                     v1::GetResultsResponse* response) {
-  if (grpc::Status denied = authorize(auth_, context, "/dem.v1.JobService/GetResults"); !denied.ok()) return denied;
-  return guarded("GetResults", [&] {
+  return serve(auth_, context, rpc::kGetResults, [&](const Caller&) {
     JobResults r = store_.results(request->id());
     *response->mutable_job() = std::move(r.job);
     response->set_result_json(std::move(r.result_json));
@@ -145,8 +138,7 @@ grpc::Status JobService::GetResults(grpc::ServerContext* context, const v1::GetR
 
 grpc::Status JobService::GetSnapshots(grpc::ServerContext* context, const v1::GetSnapshotsRequest* request,
                                       grpc::ServerWriter<v1::Snapshot>* writer) {
-  if (grpc::Status denied = authorize(auth_, context, "/dem.v1.JobService/GetSnapshots"); !denied.ok()) return denied;
-  return guarded("GetSnapshots", [&] {
+  return serve(auth_, context, rpc::kGetSnapshots, [&](const Caller&) {
     for (int index : store_.snapshot_indexes(request->id())) {
       if (context->IsCancelled()) return grpc::Status(grpc::StatusCode::CANCELLED, "GetSnapshots: cancelled");
       std::optional<v1::Snapshot> s = store_.snapshot(request->id(), index);
@@ -158,8 +150,7 @@ grpc::Status JobService::GetSnapshots(grpc::ServerContext* context, const v1::Ge
 
 grpc::Status JobService::ListSweeps(grpc::ServerContext* context, const v1::ListSweepsRequest*,
                                     v1::ListSweepsResponse* response) {
-  if (grpc::Status denied = authorize(auth_, context, "/dem.v1.JobService/ListSweeps"); !denied.ok()) return denied;
-  return guarded("ListSweeps", [&] {
+  return serve(auth_, context, rpc::kListSweeps, [&](const Caller&) {
     for (v1::Sweep& s : store_.list_sweeps()) *response->add_sweeps() = std::move(s);
     return grpc::Status::OK;
   });
@@ -167,10 +158,7 @@ grpc::Status JobService::ListSweeps(grpc::ServerContext* context, const v1::List
 
 grpc::Status JobService::ImportExperiment(grpc::ServerContext* context, const v1::ImportExperimentRequest* request,
                                           v1::Experiment* response) {
-  Caller caller;
-  if (grpc::Status denied = authorize(auth_, context, "/dem.v1.JobService/ImportExperiment", &caller); !denied.ok())
-    return denied;
-  return guarded("ImportExperiment", [&] {
+  return serve(auth_, context, rpc::kImportExperiment, [&](const Caller& caller) {
     *response = store_.import_experiment(prepare_experiment(request->experiment()), caller.name);
     return grpc::Status::OK;
   });
@@ -178,8 +166,7 @@ grpc::Status JobService::ImportExperiment(grpc::ServerContext* context, const v1
 
 grpc::Status JobService::GetExperiment(grpc::ServerContext* context, const v1::GetExperimentRequest* request,
                                        v1::Experiment* response) {
-  if (grpc::Status denied = authorize(auth_, context, "/dem.v1.JobService/GetExperiment"); !denied.ok()) return denied;
-  return guarded("GetExperiment", [&] {
+  return serve(auth_, context, rpc::kGetExperiment, [&](const Caller&) {
     *response = store_.experiment(request->name());
     return grpc::Status::OK;
   });
@@ -187,8 +174,7 @@ grpc::Status JobService::GetExperiment(grpc::ServerContext* context, const v1::G
 
 grpc::Status JobService::ListExperiments(grpc::ServerContext* context, const v1::ListExperimentsRequest*,
                                          v1::ListExperimentsResponse* response) {
-  if (grpc::Status denied = authorize(auth_, context, "/dem.v1.JobService/ListExperiments"); !denied.ok()) return denied;
-  return guarded("ListExperiments", [&] {
+  return serve(auth_, context, rpc::kListExperiments, [&](const Caller&) {
     for (v1::Experiment& e : store_.list_experiments()) *response->add_experiments() = std::move(e);
     return grpc::Status::OK;
   });
@@ -196,10 +182,7 @@ grpc::Status JobService::ListExperiments(grpc::ServerContext* context, const v1:
 
 grpc::Status JobService::StartCampaign(grpc::ServerContext* context, const v1::StartCampaignRequest* request,
                                        v1::Campaign* response) {
-  Caller caller;
-  if (grpc::Status denied = authorize(auth_, context, "/dem.v1.JobService/StartCampaign", &caller); !denied.ok())
-    return denied;
-  return guarded("StartCampaign", [&] {
+  return serve(auth_, context, rpc::kStartCampaign, [&](const Caller& caller) {
     const v1::Experiment experiment = store_.experiment(request->spec().experiment());
     const v1::CampaignSpec spec = complete_campaign_spec(request->spec(), experiment, store_.limits());
     const CampaignRecord record = store_.create_campaign(spec, caller.name);
@@ -211,8 +194,7 @@ grpc::Status JobService::StartCampaign(grpc::ServerContext* context, const v1::S
 
 grpc::Status JobService::GetCampaign(grpc::ServerContext* context, const v1::GetCampaignRequest* request,
                                      v1::Campaign* response) {
-  if (grpc::Status denied = authorize(auth_, context, "/dem.v1.JobService/GetCampaign"); !denied.ok()) return denied;
-  return guarded("GetCampaign", [&] {
+  return serve(auth_, context, rpc::kGetCampaign, [&](const Caller&) {
     *response = campaign_view(store_, request->id());
     return grpc::Status::OK;
   });
@@ -220,8 +202,7 @@ grpc::Status JobService::GetCampaign(grpc::ServerContext* context, const v1::Get
 
 grpc::Status JobService::ListCampaigns(grpc::ServerContext* context, const v1::ListCampaignsRequest*,
                                        v1::ListCampaignsResponse* response) {
-  if (grpc::Status denied = authorize(auth_, context, "/dem.v1.JobService/ListCampaigns"); !denied.ok()) return denied;
-  return guarded("ListCampaigns", [&] {
+  return serve(auth_, context, rpc::kListCampaigns, [&](const Caller&) {
     *response = campaigns_view(store_);
     return grpc::Status::OK;
   });
@@ -229,10 +210,7 @@ grpc::Status JobService::ListCampaigns(grpc::ServerContext* context, const v1::L
 
 grpc::Status JobService::CancelCampaign(grpc::ServerContext* context, const v1::CancelCampaignRequest* request,
                                         v1::Campaign* response) {
-  Caller caller;
-  if (grpc::Status denied = authorize(auth_, context, "/dem.v1.JobService/CancelCampaign", &caller); !denied.ok())
-    return denied;
-  return guarded("CancelCampaign", [&] {
+  return serve(auth_, context, rpc::kCancelCampaign, [&](const Caller& caller) {
     const CampaignRecord record = store_.cancel_campaign(request->id(), caller);
     *response = campaign_state(record, store_.experiment(record.spec.experiment())).view;
     return grpc::Status::OK;

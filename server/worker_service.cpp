@@ -63,8 +63,9 @@ grpc::Status send_chunks(grpc::ServerWriter<v1::CheckpointChunk>* writer, std::i
 
 grpc::Status WorkerService::Lease(grpc::ServerContext* context, const v1::LeaseRequest* request,
                                   v1::LeaseResponse* response) {
-  if (grpc::Status denied = authorize(auth_, context, "/dem.v1.WorkerService/Lease"); !denied.ok()) return denied;
-  return lease(*request, *response, [&] { return context->IsCancelled(); });
+  return serve(auth_, context, rpc::kLease, [&](const Caller&) {
+    return lease(*request, *response, [&] { return context->IsCancelled(); });
+  });
 }
 
 grpc::Status WorkerService::lease(const v1::LeaseRequest& request, v1::LeaseResponse& response,
@@ -127,21 +128,21 @@ void WorkerService::note_rate(const v1::ReportRequest& request) {
 
 grpc::Status WorkerService::Report(grpc::ServerContext* context,
                                    grpc::ServerReaderWriter<v1::ReportResponse, v1::ReportRequest>* stream) {
-  if (grpc::Status denied = authorize(auth_, context, "/dem.v1.WorkerService/Report"); !denied.ok()) return denied;
-  v1::ReportRequest request;
-  while (stream->Read(&request)) {
-    v1::ReportResponse response;
-    grpc::Status status = report(request, response);
-    if (!status.ok()) return status;
-    if (!stream->Write(response)) return {grpc::StatusCode::CANCELLED, "the worker went away"};
-  }
-  return grpc::Status::OK;
+  return serve(auth_, context, rpc::kReport, [&](const Caller&) -> grpc::Status {
+    v1::ReportRequest request;
+    while (stream->Read(&request)) {
+      v1::ReportResponse response;
+      grpc::Status status = report(request, response);
+      if (!status.ok()) return status;
+      if (!stream->Write(response)) return {grpc::StatusCode::CANCELLED, "the worker went away"};
+    }
+    return grpc::Status::OK;
+  });
 }
 
 grpc::Status WorkerService::Complete(grpc::ServerContext* context, const v1::CompleteRequest* request,
                                      v1::CompleteResponse*) {
-  if (grpc::Status denied = authorize(auth_, context, "/dem.v1.WorkerService/Complete"); !denied.ok()) return denied;
-  return guarded("Complete", [&] {
+  return serve(auth_, context, rpc::kComplete, [&](const Caller&) {
     store_.complete(*request);
     end_rate(request->lease_id());
     return grpc::Status::OK;
@@ -149,8 +150,7 @@ grpc::Status WorkerService::Complete(grpc::ServerContext* context, const v1::Com
 }
 
 grpc::Status WorkerService::Fail(grpc::ServerContext* context, const v1::FailRequest* request, v1::FailResponse*) {
-  if (grpc::Status denied = authorize(auth_, context, "/dem.v1.WorkerService/Fail"); !denied.ok()) return denied;
-  return guarded("Fail", [&] {
+  return serve(auth_, context, rpc::kFail, [&](const Caller&) {
     store_.fail(*request);
     end_rate(request->lease_id());
     return grpc::Status::OK;
@@ -159,9 +159,7 @@ grpc::Status WorkerService::Fail(grpc::ServerContext* context, const v1::FailReq
 
 grpc::Status WorkerService::PutCheckpoint(grpc::ServerContext* context, grpc::ServerReader<v1::CheckpointChunk>* reader,
                                           v1::PutCheckpointResponse* response) {
-  if (grpc::Status denied = authorize(auth_, context, "/dem.v1.WorkerService/PutCheckpoint"); !denied.ok())
-    return denied;
-  return guarded("PutCheckpoint", [&]() -> grpc::Status {
+  return serve(auth_, context, rpc::kPutCheckpoint, [&](const Caller&) -> grpc::Status {
     v1::CheckpointChunk first;
     if (!reader->Read(&first)) return {grpc::StatusCode::INVALID_ARGUMENT, "PutCheckpoint: no chunk"};
     const std::int64_t size = first.checkpoint().size_bytes();
@@ -180,9 +178,7 @@ grpc::Status WorkerService::PutCheckpoint(grpc::ServerContext* context, grpc::Se
 
 grpc::Status WorkerService::GetCheckpoint(grpc::ServerContext* context, const v1::GetCheckpointRequest* request,
                                           grpc::ServerWriter<v1::CheckpointChunk>* writer) {
-  if (grpc::Status denied = authorize(auth_, context, "/dem.v1.WorkerService/GetCheckpoint"); !denied.ok())
-    return denied;
-  return guarded("GetCheckpoint", [&]() -> grpc::Status {
+  return serve(auth_, context, rpc::kGetCheckpoint, [&](const Caller&) -> grpc::Status {
     std::optional<StoredCheckpoint> c = store_.checkpoint(request->job_id(), request->lease_id());
     if (!c) return {grpc::StatusCode::NOT_FOUND, "job " + std::to_string(request->job_id()) + " has no checkpoint"};
     return send_chunks(writer, request->job_id(), c->meta, c->data);
@@ -192,9 +188,7 @@ grpc::Status WorkerService::GetCheckpoint(grpc::ServerContext* context, const v1
 grpc::Status WorkerService::PutPreparedSample(grpc::ServerContext* context,
                                               grpc::ServerReader<v1::CheckpointChunk>* reader,
                                               v1::PutPreparedSampleResponse* response) {
-  if (grpc::Status denied = authorize(auth_, context, "/dem.v1.WorkerService/PutPreparedSample"); !denied.ok())
-    return denied;
-  return guarded("PutPreparedSample", [&]() -> grpc::Status {
+  return serve(auth_, context, rpc::kPutPreparedSample, [&](const Caller&) -> grpc::Status {
     v1::CheckpointChunk first;
     if (!reader->Read(&first)) return {grpc::StatusCode::INVALID_ARGUMENT, "PutPreparedSample: no chunk"};
     store_.get_job(first.job_id());  // an unknown job is refused before taking in megabytes
@@ -210,9 +204,7 @@ grpc::Status WorkerService::PutPreparedSample(grpc::ServerContext* context,
 grpc::Status WorkerService::GetPreparedSample(grpc::ServerContext* context,
                                               const v1::GetPreparedSampleRequest* request,
                                               grpc::ServerWriter<v1::CheckpointChunk>* writer) {
-  if (grpc::Status denied = authorize(auth_, context, "/dem.v1.WorkerService/GetPreparedSample"); !denied.ok())
-    return denied;
-  return guarded("GetPreparedSample", [&]() -> grpc::Status {
+  return serve(auth_, context, rpc::kGetPreparedSample, [&](const Caller&) -> grpc::Status {
     const std::string data = store_.prepared_sample(request->job_id(), request->lease_id());
     v1::Checkpoint meta;
     meta.set_size_bytes(static_cast<std::int64_t>(data.size()));
@@ -222,9 +214,7 @@ grpc::Status WorkerService::GetPreparedSample(grpc::ServerContext* context,
 
 grpc::Status WorkerService::ReleaseJob(grpc::ServerContext* context, const v1::ReleaseJobRequest* request,
                                        v1::ReleaseJobResponse*) {
-  if (grpc::Status denied = authorize(auth_, context, "/dem.v1.WorkerService/ReleaseJob"); !denied.ok())
-    return denied;
-  return guarded("ReleaseJob", [&] {
+  return serve(auth_, context, rpc::kReleaseJob, [&](const Caller&) {
     store_.release(*request);
     end_rate(request->lease_id());
     return grpc::Status::OK;
@@ -233,9 +223,7 @@ grpc::Status WorkerService::ReleaseJob(grpc::ServerContext* context, const v1::R
 
 grpc::Status WorkerService::PutSnapshot(grpc::ServerContext* context, const v1::PutSnapshotRequest* request,
                                         v1::PutSnapshotResponse* response) {
-  if (grpc::Status denied = authorize(auth_, context, "/dem.v1.WorkerService/PutSnapshot"); !denied.ok())
-    return denied;
-  return guarded("PutSnapshot", [&] {
+  return serve(auth_, context, rpc::kPutSnapshot, [&](const Caller&) {
     response->set_stored(store_.put_snapshot(request->lease_id(), request->snapshot()));
     return grpc::Status::OK;
   });
