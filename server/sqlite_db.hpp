@@ -8,7 +8,7 @@
 #include <string>
 #include <unordered_map>
 
-#include "store.hpp"
+#include "store.hpp"  // StoreError
 
 namespace dem::server {
 

@@ -39,8 +39,7 @@ std::int64_t Store::put_checkpoint(std::int64_t id, const std::string& lease_id,
                                                   ": allowed >= 0");
   impl_->require_upload_size("checkpoint", data);
   return impl_->write([&](Impl::Effects& fx) {
-    const Impl::LeaseRow row = impl_->lease_row(id);
-    Impl::require_current(row, lease_id, id);
+    const Impl::LeaseRow row = impl_->current_lease(id, lease_id);
     // A checkpoint counting samples the server has not stored would make a resumed job skip them.
     if (meta_in.samples() > row.max_seq)
       throw RequestError(Code::FailedPrecondition, "checkpoint of job " + std::to_string(id) + " counts " +
@@ -67,8 +66,7 @@ std::int64_t Store::put_checkpoint(std::int64_t id, const std::string& lease_id,
 
 std::optional<StoredCheckpoint> Store::checkpoint(std::int64_t id, const std::string& lease_id) {
   std::lock_guard lock(impl_->mu);
-  const Impl::LeaseRow row = impl_->lease_row(id);
-  Impl::require_current(row, lease_id, id);
+  impl_->current_lease(id, lease_id);  // the current lease holder only
   Query q(impl_->db, "SELECT meta, data FROM checkpoints WHERE job_id = ?1");
   q.i64(1, id);
   if (!q.step()) return std::nullopt;
@@ -85,8 +83,7 @@ std::int64_t Store::put_prepared_sample(std::int64_t id, const std::string& leas
                                        std::int64_t now) {
   impl_->require_upload_size("prepared sample", data);  // a prepared sample is a checkpoint's Simulation
   return impl_->write([&](Impl::Effects& fx) {
-    const Impl::LeaseRow row = impl_->lease_row(id);
-    Impl::require_current(row, lease_id, id);
+    const Impl::LeaseRow row = impl_->current_lease(id, lease_id);
     if (row.kind != v1::JOB_KIND_PREPARATION)
       throw RequestError(Code::InvalidArgument, "prepared sample for " + job_label(id, row.kind) +
                                                     ": allowed only for a preparation job");
@@ -103,8 +100,7 @@ std::int64_t Store::put_prepared_sample(std::int64_t id, const std::string& leas
 
 std::string Store::prepared_sample(std::int64_t id, const std::string& lease_id) {
   std::lock_guard lock(impl_->mu);
-  const Impl::LeaseRow row = impl_->lease_row(id);
-  Impl::require_current(row, lease_id, id);
+  impl_->current_lease(id, lease_id);  // the current lease holder only
   const std::int64_t p = impl_->spec_of(id).prepared_sample_job();
   if (p == 0) throw RequestError(Code::NotFound, "job " + std::to_string(id) + " has no prepared sample");
   Query q(impl_->db, "SELECT data FROM prepared_samples WHERE job_id = ?1");
@@ -124,8 +120,7 @@ bool Store::put_snapshot(const std::string& lease_id, const v1::Snapshot& s, std
   if (s.particles_vtp().empty() || s.walls_vtp().empty())
     throw RequestError(Code::InvalidArgument, "snapshot.particles_vtp and snapshot.walls_vtp: allowed non-empty");
   return impl_->write([&](Impl::Effects& fx) {
-    const Impl::LeaseRow row = impl_->lease_row(id);
-    Impl::require_current(row, lease_id, id);
+    const Impl::LeaseRow row = impl_->current_lease(id, lease_id);
     const v1::JobSpec spec = impl_->spec_of(id);
     // The index and strain must be the spec's: GetSnapshots and the .pvd rely on it.
     const auto& strains = spec.triaxial().snapshot_strains();

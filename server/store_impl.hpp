@@ -2,7 +2,8 @@
 // The inside of Store, shared by the store's sources (one concern each: store.cpp opens it,
 // store_queries.cpp reads, store_jobs.cpp the job state machine, store_leases.cpp leases and
 // reports, store_blobs.cpp checkpoints, prepared samples and snapshots, store_campaigns.cpp
-// experiments and campaigns). Not for code outside the store.
+// experiments and campaigns): the connection, its lock, the one write path and the helpers that
+// more than one concern uses. Not for code outside the store.
 #include <mutex>
 #include <optional>
 #include <string>
@@ -14,7 +15,7 @@
 
 namespace dem::server {
 
-using Code = RequestError::Code;
+using Code = RequestError::Code;  ///< the store's sources refuse with Code::NotFound, ...
 
 /// The kind's name as core names it (dem::job_kind_name); "unknown" for a value no kind has.
 const char* kind_text(v1::JobKind kind);
@@ -46,7 +47,7 @@ struct Store::Impl {
   template <class Body>
   auto write(Body&& body) {
     using Result = std::invoke_result_t<Body&, Effects&>;
-    if constexpr (std::is_void_v<Result>) {
+    if constexpr (std::is_void_v<Result>) {  // the same path, with a result nobody reads
       write([&](Effects& fx) {
         body(fx);
         return true;
@@ -144,6 +145,9 @@ struct Store::Impl {
   LeaseRow lease_row(std::int64_t id);  ///< NotFound
   /// FailedPrecondition unless `lease_id` is the running job's current lease.
   static void require_current(const LeaseRow& row, const std::string& lease_id, std::int64_t id);
+  /// The job's row for the holder of its current lease (uploads, downloads, reports): NotFound,
+  /// FailedPrecondition for anyone else.
+  LeaseRow current_lease(std::int64_t id, const std::string& lease_id);
   /// Every upload under a lease renews it: the new deadline (now + the lease timeout), stored.
   std::int64_t renew_lease(std::int64_t id, std::int64_t now);
   /// The step of a stored sample (the one before the next a worker sends).

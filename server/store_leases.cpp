@@ -43,6 +43,12 @@ void Store::Impl::require_current(const LeaseRow& row, const std::string& lease_
                        "lease " + lease_id + " is not current for job " + std::to_string(id));
 }
 
+Store::Impl::LeaseRow Store::Impl::current_lease(std::int64_t id, const std::string& lease_id) {
+  LeaseRow row = lease_row(id);
+  require_current(row, lease_id, id);
+  return row;
+}
+
 std::int64_t Store::Impl::renew_lease(std::int64_t id, std::int64_t now) {
   const std::int64_t deadline = now + options.lease_timeout_ms;
   Query q(db, "UPDATE jobs SET lease_deadline_ms = ?2 WHERE id = ?1");
@@ -88,8 +94,7 @@ ReportReply Store::report(const v1::ReportRequest& request, std::int64_t now) {
   ReportReply reply;
   // Why the worker's report was refused, if it was: the job's failure is committed, then this throws.
   const std::string refused = impl_->write([&](Impl::Effects& fx) {
-    const Impl::LeaseRow row = impl_->lease_row(id);
-    Impl::require_current(row, request.lease_id(), id);
+    const Impl::LeaseRow row = impl_->current_lease(id, request.lease_id());
     // First every check, then the writes: a refused report leaves nothing of itself.
     std::string refused;
     std::vector<const v1::Sample*> fresh;  // not stored yet (a resumed stream sends some again)
