@@ -7,9 +7,9 @@
 
 namespace dem::server {
 
-/// A canonical text of everything a porosity-bounds run depends on: every material field, every
-/// sample field (seed included) and every REFD field, doubles as %.17g. Not threads, rd, sigma3,
-/// the isotropic or triaxial parameters.
+/// A canonical text of everything a porosity-bounds run depends on (dem::preparation_key): every
+/// material field, every sample field (seed included) and every REFD field. Not threads, rd,
+/// sigma3, the isotropic or triaxial parameters. `spec` has a valid kind.
 std::string bounds_key(const v1::JobSpec& spec);
 
 /// A sample, triaxial or preparation job without bounds and without a packing: it must wait for
@@ -19,8 +19,8 @@ bool needs_bounds(const v1::JobSpec& spec);
 /// The spec of the porosity-bounds job that finds what `spec` needs (same material, sample, refd).
 v1::JobSpec bounds_job_spec(const v1::JobSpec& spec);
 
-/// bounds_key plus the target rd: everything prepare_sample depends on (the bounds follow from the
-/// bounds key). Not sigma3, the isotropic or triaxial parameters, threads.
+/// bounds_key's inputs plus the target rd (dem::prepared_key): everything prepare_sample depends on
+/// (the bounds follow from the bounds key). Not sigma3, the isotropic or triaxial parameters, threads.
 std::string prepared_key(const v1::JobSpec& spec);
 
 /// A sample or triaxial job whose bounds the server finds (needs_bounds) starts from a shared

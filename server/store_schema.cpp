@@ -1,5 +1,10 @@
 #include "store_schema.hpp"
 
+#include <vector>
+
+#include "bounds_key.hpp"
+#include "store_rows.hpp"
+
 namespace dem::server {
 namespace {
 
@@ -117,9 +122,57 @@ CREATE TABLE prepared_samples (
 );
 CREATE INDEX prepared_samples_by_key ON prepared_samples(key, job_id);
 )sql",
+    // 6: the cache keys written from core's one list of result inputs (dem/result_inputs.hpp,
+    // key_version=2); rekey_caches rewrites the stored ones from their jobs' specs.
+    "",
 };
 constexpr int kMigrationCount = static_cast<int>(sizeof kMigrations / sizeof kMigrations[0]);
 static_assert(kMigrationCount == Store::kSchemaVersion, "one migration per schema version");
+
+v1::JobSpec stored_spec(Db& db, std::int64_t job) {
+  Query q(db, "SELECT spec FROM jobs WHERE id = ?1");
+  q.i64(1, job);
+  if (!q.step()) throw StoreError("job " + std::to_string(job) + " of a cache entry is missing");
+  return parse<v1::JobSpec>(q.col_blob(0), "spec", job);
+}
+
+/// The key jobs.bounds_key holds for a job of `spec` (the store's resolve): what it makes (porosity
+/// bounds, a prepared sample) or what it waits for, each under today's key.
+std::string dependency_key(const v1::JobSpec& spec) {
+  const bool prepared = spec.kind() == v1::JOB_KIND_PREPARATION || shares_prepared_sample(spec) ||
+                        spec.prepared_sample_job() != 0;
+  return prepared ? prepared_key(spec) : bounds_key(spec);
+}
+
+/// Migration 6: every stored cache key (bounds_cache, prepared_samples, jobs.bounds_key) rewritten
+/// from its job's spec, so that every cached result is found again under the new keys. Two old keys
+/// that now name the same inputs (refd.damping given as -1 and unset) keep one entry.
+void rekey_caches(Db& db) {
+  struct Row {
+    std::string key;
+    std::int64_t job;
+  };
+  const auto rows = [&db](const char* sql) {
+    std::vector<Row> out;
+    Query q(db, sql);
+    while (q.step()) out.push_back({q.col_text(0), q.col_i64(1)});
+    return out;
+  };
+  for (const Row& r : rows("SELECT key, job_id FROM bounds_cache")) {
+    const std::string key = bounds_key(stored_spec(db, r.job));
+    Query(db, "UPDATE OR IGNORE bounds_cache SET key = ?2 WHERE key = ?1").text(1, r.key).text(2, key).run();
+    if (key != r.key) Query(db, "DELETE FROM bounds_cache WHERE key = ?1").text(1, r.key).run();
+  }
+  for (const Row& r : rows("SELECT key, job_id FROM prepared_samples"))
+    Query(db, "UPDATE prepared_samples SET key = ?2 WHERE job_id = ?1").i64(1, r.job).text(2, prepared_key(stored_spec(db, r.job))).run();
+  for (const Row& r : rows("SELECT bounds_key, id FROM jobs WHERE bounds_key IS NOT NULL"))
+    Query(db, "UPDATE jobs SET bounds_key = ?2 WHERE id = ?1").i64(1, r.job).text(2, dependency_key(stored_spec(db, r.job))).run();
+}
+
+/// What a migration does besides its SQL, by the version it makes (none for most).
+void after_sql(Db& db, int version) {
+  if (version == 6) rekey_caches(db);
+}
 
 }  // namespace
 
@@ -154,6 +207,7 @@ void migrate(Db& db, const std::string& path) {
       return;
     }
     db.exec(kMigrations[version]);
+    after_sql(db, version + 1);
     db.exec(("PRAGMA user_version = " + std::to_string(version + 1)).c_str());
     txn.commit();
   }

@@ -8,6 +8,7 @@
 #include <atomic>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <functional>
@@ -721,7 +722,7 @@ TEST_F(StoreTest, SchemaFourMigratesToFiveWithPreparedSamples) {
             SQLITE_OK);
   sqlite3_close(db);
   Store& s = open();
-  EXPECT_EQ(s.schema_version(), 5);
+  EXPECT_EQ(s.schema_version(), Store::kSchemaVersion);  // 5, then 6
   EXPECT_EQ(s.get_job(old_job).state(), v1::JOB_STATE_QUEUED);
   const v1::Job t = s.submit(triaxial_spec(0.5, 100e3));
   EXPECT_EQ(s.get_job(t.depends_on()).depends_on(), old_bounds);
@@ -733,6 +734,102 @@ TEST_F(StoreTest, SchemaFourMigratesToFiveWithPreparedSamples) {
   ASSERT_TRUE(gp);
   finish_preparation(s, *gp, "state");
   EXPECT_EQ(s.get_job(t.id()).spec().prepared_sample_job(), gp->job.id());
+}
+
+/// The cache key of a porosity-bounds run as dem-server wrote it up to schema 5 (key_version=1),
+/// written out here on purpose: what migration 6 finds in older files.
+std::string bounds_key_version_1(const v1::JobSpec& spec) {
+  std::string k = "key_version=1";
+  const auto real = [&k](const char* name, double v) {
+    char buf[40];
+    std::snprintf(buf, sizeof buf, "%.17g", v == 0.0 ? 0.0 : v);
+    k += std::string(";") + name + "=" + buf;
+  };
+  const auto integer = [&k](const char* name, long long v) { k += std::string(";") + name + "=" + std::to_string(v); };
+  const v1::Material& m = spec.material();
+  real("material.contact_modulus_pa", m.contact_modulus_pa());
+  real("material.stiffness_ratio", m.stiffness_ratio());
+  real("material.friction_deg", m.friction_deg());
+  real("material.density_kg_per_m3", m.density_kg_per_m3());
+  real("material.local_damping", m.local_damping());
+  const v1::SampleSpec& sa = spec.sample();
+  integer("sample.spheres_per_element", sa.spheres_per_element());
+  real("sample.angularity", sa.angularity());
+  integer("sample.elements", sa.elements());
+  real("sample.rmax_over_rmin", sa.rmax_over_rmin());
+  real("sample.box_volume_m3", sa.box_volume_m3());
+  k += ";sample.seed=" + std::to_string(sa.seed());
+  const v1::RefdParams& r = spec.refd();
+  real("refd.sigma0_pa", r.sigma0_pa());
+  real("refd.growth_rate", r.growth_rate());
+  if (r.growth_inertial_number() != 0.0) real("refd.growth_inertial_number", r.growth_inertial_number());
+  if (r.has_damping()) real("refd.damping", r.damping());
+  if (r.has_frictionless_damping()) real("refd.frictionless_damping", r.frictionless_damping());
+  if (r.max_stiffness_ratio() != 0.0) real("refd.max_stiffness_ratio", r.max_stiffness_ratio());
+  if (r.fire_time_step_factor() != 0.0) real("refd.fire_time_step_factor", r.fire_time_step_factor());
+  real("refd.unbalanced_max", r.unbalanced_max());
+  real("refd.stress_tolerance", r.stress_tolerance());
+  integer("refd.friction_steps", r.friction_steps());
+  integer("refd.max_steps", r.max_steps());
+  return k;
+}
+
+std::string prepared_key_version_1(const v1::JobSpec& spec) {
+  char rd[40];
+  std::snprintf(rd, sizeof rd, "%.17g", spec.rd());
+  return bounds_key_version_1(spec) + ";prepared_key_version=1;rd=" + rd;
+}
+
+// Migration 5 -> 6: the cache keys are written from core's one list of result inputs. A file of
+// schema 5 (keys of version 1) finds every cached result again: cached bounds, a stored prepared
+// sample, and an unfinished porosity-bounds job that a new job waits on instead of starting another.
+TEST_F(StoreTest, SchemaFiveMigratesToSixWithEveryCacheKeyRewritten) {
+  std::int64_t prep = 0, running_bounds = 0;
+  {
+    Store& s = open();
+    const v1::Job a = s.submit(triaxial_spec(0.5, 100e3));
+    prep = a.depends_on();
+    auto gb = s.lease("w");
+    ASSERT_TRUE(gb);
+    s.complete(complete_of(*gb));
+    auto gp = s.lease("w");
+    ASSERT_TRUE(gp);
+    finish_preparation(s, *gp, "prepared-state");
+    running_bounds = s.submit(bounds_spec(7)).id();  // another seed, left unfinished
+    ASSERT_TRUE(s.lease("w"));                      // the triaxial job a
+  }
+  store.reset();
+  sqlite3* db = nullptr;
+  ASSERT_EQ(sqlite3_open(dir.file("jobs.db").c_str(), &db), SQLITE_OK);
+  const auto exec = [db](const std::string& sql) {
+    char* err = nullptr;
+    const int rc = sqlite3_exec(db, sql.c_str(), nullptr, nullptr, &err);
+    EXPECT_EQ(rc, SQLITE_OK) << sql << ": " << (err ? err : "");
+    sqlite3_free(err);
+  };
+  const std::string k1 = bounds_key_version_1(triaxial_spec(0.5, 100e3));
+  const std::string p1 = prepared_key_version_1(triaxial_spec(0.5, 100e3));
+  ASSERT_NE(k1, bounds_key(triaxial_spec(0.5, 100e3)));
+  exec("UPDATE bounds_cache SET key = '" + k1 + "'");
+  exec("UPDATE prepared_samples SET key = '" + p1 + "'");
+  exec("UPDATE jobs SET bounds_key = '" + bounds_key_version_1(bounds_spec(7)) + "' WHERE id = " +
+       std::to_string(running_bounds));
+  exec("UPDATE jobs SET bounds_key = '" + p1 + "' WHERE kind = " + std::to_string(v1::JOB_KIND_PREPARATION));
+  exec("PRAGMA user_version = 5");
+  sqlite3_close(db);
+
+  Store& s = open();
+  EXPECT_EQ(s.schema_version(), 6);
+  const std::int64_t jobs = s.job_count();
+  const v1::Job b = s.submit(triaxial_spec(0.5, 200e3));  // the prepared sample, found under its new key
+  EXPECT_EQ(b.state(), v1::JOB_STATE_QUEUED);
+  EXPECT_EQ(b.spec().prepared_sample_job(), prep);
+  const v1::Job c = s.submit(triaxial_spec(0.7, 100e3));  // the cached bounds: only a preparation job is new
+  EXPECT_EQ(s.get_job(c.depends_on()).spec().kind(), v1::JOB_KIND_PREPARATION);
+  EXPECT_EQ(s.get_job(c.depends_on()).state(), v1::JOB_STATE_QUEUED);
+  const v1::Job d = s.submit(triaxial_spec(0.5, 100e3, 7));  // waits on the unfinished bounds job
+  EXPECT_EQ(s.get_job(d.depends_on()).depends_on(), running_bounds);
+  EXPECT_EQ(s.job_count(), jobs + 5);  // b, c and its preparation, d and its preparation: no bounds job
 }
 
 // --- Leases and reports ----------------------------------------------------------------------------
