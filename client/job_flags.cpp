@@ -314,7 +314,8 @@ std::set<std::string> JobFlagSet::names() const {
   return n;
 }
 
-JobOptions validate_job_flags(dem::JobKind kind, const FlagTexts& flags, const std::string& where) {
+JobOptions validate_job_flags(dem::JobKind kind, const FlagTexts& flags, const std::string& where, FlagsMake make) {
+  const bool base = make == FlagsMake::CampaignBase;
   const Reader fl(flags);
   JobOptions o;
   o.kind = kind;
@@ -350,7 +351,7 @@ JobOptions validate_job_flags(dem::JobKind kind, const FlagTexts& flags, const s
   s.sample.threads = fl.given("--threads") ? static_cast<int>(integer("--threads", INT_MIN, INT_MAX)) : default_threads();
 
   const bool with_packing = kind == dem::JobKind::Triaxial && fl.given("--packing");
-  if (kind != dem::JobKind::PorosityBounds) {
+  if (kind != dem::JobKind::PorosityBounds && !base) {
     if (with_packing) {
       if (fl.given("--rd"))
         throw UsageError(bad_flag("--rd", fl.text("--rd"), "no --rd with --packing (the packing is sheared as it is)"));
@@ -382,7 +383,7 @@ JobOptions validate_job_flags(dem::JobKind kind, const FlagTexts& flags, const s
   }
   if (kind == dem::JobKind::Triaxial) {
     dem::TriaxialParams& t = s.triaxial;
-    t.final_strain = fl.real("--final-strain") / 100.0;
+    t.final_strain = base && !fl.given("--final-strain") ? 0.0 : fl.real("--final-strain") / 100.0;
     t.inertial_number = fl.real("--inertial-number");
     if (fl.given("--strain-rate")) {
       if (fl.given("--inertial-number"))
@@ -406,7 +407,10 @@ JobOptions validate_job_flags(dem::JobKind kind, const FlagTexts& flags, const s
 
   // Every range is core's: its refusal names the field, which names the flag.
   try {
-    s.validate();
+    if (base)
+      s.validate_campaign_base();
+    else
+      s.validate();
   } catch (const dem::InputError& e) {
     // The template must not let the smallest sphere through it (paper 2.2): --ang with its context.
     if (e.field() == dem::JobSpec::kCrossingField)

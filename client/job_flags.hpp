@@ -70,7 +70,13 @@ class JobFlagSet {
 /// throws UsageError with one line naming the flag, the value and the allowed range in the flag's
 /// unit. Reads the --packing file. `where` names the command in messages
 /// ("run triaxial").
-JobOptions validate_job_flags(dem::JobKind kind, const FlagTexts& flags, const std::string& where);
+/// What the flags make: a job, or a calibration campaign's base job, whose rd and sigma3 (and the
+/// final strain, unless --final-strain is given) the server takes from the experiment: they are then
+/// neither required nor read, and core checks the rest (JobSpec::validate_campaign_base).
+enum class FlagsMake { Job, CampaignBase };
+
+JobOptions validate_job_flags(dem::JobKind kind, const FlagTexts& flags, const std::string& where,
+                              FlagsMake make = FlagsMake::Job);
 
 /// Threads used when --threads is not given: the CPUs this process may use (dem::available_cpus).
 int default_threads();

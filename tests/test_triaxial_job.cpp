@@ -282,6 +282,33 @@ TEST(TriaxialJob, ARefusedInputNamesItsFieldValueAndRangeAsData) {
   EXPECT_EQ(refusal([](JobSpec& s) { s.material.density = -1; }).at(0), "material.density_kg_per_m3");
 }
 
+// A campaign's base job leaves rd, sigma3 and the final strain to the experiment: it is checked
+// without them (no stand-in values), everything else as for a job.
+TEST(TriaxialJob, ACampaignBaseIsCheckedWithoutWhatTheExperimentGives) {
+  JobSpec base = small_triaxial(100, 0.5);
+  base.rd = 0.0;
+  base.sigma3 = 0.0;
+  base.triaxial.final_strain = 0.0;
+  EXPECT_NO_THROW(base.validate_campaign_base());
+  EXPECT_THROW(base.validate(), dem::InputError);  // as a job it misses sigma3
+  const auto field = [&base](auto change) {
+    JobSpec b = base;
+    change(b);
+    try {
+      b.validate_campaign_base();
+    } catch (const dem::InputError& e) {
+      return e.field();
+    }
+    return std::string("accepted");
+  };
+  EXPECT_EQ(field([](JobSpec& b) { b.material.friction_deg = 95; }), "material.friction_deg");
+  EXPECT_EQ(field([](JobSpec& b) { b.sample.spheres_per_element = 3; b.sample.angularity = 1.8; }), JobSpec::kCrossingField);
+  EXPECT_EQ(field([](JobSpec& b) { b.triaxial.sample_interval = 0.95; }), "triaxial.sample_interval");  // > any final strain
+  EXPECT_EQ(field([](JobSpec& b) { b.triaxial.final_strain = 0.05; b.triaxial.sample_interval = 0.06; }),
+            "triaxial.sample_interval");  // given: its own
+  EXPECT_EQ(field([](JobSpec& b) { b.isotropic.tolerance = 2; }), "isotropic.tolerance");
+}
+
 // A target the bounds make unreachable (issue 23: given n_min = 0, an RD 50 % sample was prepared at
 // 0.55 % and the job succeeded without a word): the job still succeeds, with a warning naming the
 // RD reached, the target and the bounds, in the outcome and in result.json.

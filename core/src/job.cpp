@@ -68,7 +68,7 @@ std::string kind_phrase(JobKind kind) { return std::string("given for a ") + job
 
 }  // namespace
 
-void JobSpec::validate(const JobLimits& limits) const {
+void JobSpec::validate_common(const JobLimits& limits) const {
   material.validate();
   refd.validate();
   const double ec = material.contact_modulus;
@@ -101,7 +101,12 @@ void JobSpec::validate(const JobLimits& limits) const {
     throw InputError::described("prepared_sample", "given with a packing", "only for a job that prepares a sample");
   if (shared && !bounds)
     throw InputError::described("prepared_sample", "given without bounds", "only with the bounds it was prepared with");
+}
+
+void JobSpec::validate(const JobLimits& limits) const {
+  validate_common(limits);
   if (kind == JobKind::PorosityBounds) return;
+  const double ec = material.contact_modulus;
   detail::require(std::isfinite(rd) && rd >= 0.0 && rd <= 1.0, "rd", rd, "[0, 1] (fraction)");
   if (bounds) bounds->validate();
   if (kind == JobKind::Preparation) return;  // at sigma0: no sigma3, no compression, no shear
@@ -110,6 +115,17 @@ void JobSpec::validate(const JobLimits& limits) const {
                       shown_number(ec) + "]");
   isotropic.validate();
   if (kind == JobKind::Triaxial) triaxial.validate();
+}
+
+void JobSpec::validate_campaign_base(const JobLimits& limits) const {
+  validate_common(limits);
+  isotropic.validate();
+  if (kind != JobKind::Triaxial) return;
+  if (triaxial.final_strain != 0.0) return triaxial.validate();
+  // The experiment's last strain, not known yet: what depends on it must hold for the largest.
+  TriaxialParams t = triaxial;
+  t.final_strain = TriaxialParams::kMaxFinalStrain;
+  t.validate();
 }
 
 std::optional<double> JobOutcome::rd() const {

@@ -66,6 +66,15 @@ struct JobSpec {
   /// value and the allowed range. A given packing must parse, be physically placed and stay within
   /// `limits`, like sample.elements.
   void validate(const JobLimits& limits = {}) const;
+  /// A calibration campaign's base job, whose rd, sigma3 and (when 0) triaxial.final_strain the
+  /// server takes from the experiment: every rule of validate() but those on rd and sigma3, and the
+  /// rules that depend on an unset final strain held for the largest one (kMaxFinalStrain).
+  void validate_campaign_base(const JobLimits& limits = {}) const;
+
+ private:
+  /// What every kind is checked for: material, refd, the sample or packing, the fields that only
+  /// some kinds may have.
+  void validate_common(const JobLimits& limits) const;
 };
 
 /// Where a checkpoint was taken.
