@@ -30,6 +30,7 @@ find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(OpenMP REQUIRED)
 
 add_subdirectory(core)
+add_subdirectory(cli)
 add_subdirectory(proto)
 add_subdirectory(server)
 add_subdirectory(worker)

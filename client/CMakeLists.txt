@@ -3,33 +3,40 @@
 find_package(CLI11 REQUIRED)
 find_package(gRPC CONFIG REQUIRED)
 
-# Flag parsing and validation, result files, the progress line, the service commands: a library so
-# tests can link it.
+# The commands (one file each, NAME_command.cpp: options, CLI11 registration, run; command.hpp) and
+# what they share: a library so tests can link it. demctl.cpp registers the commands.
 add_library(demctl_client STATIC
-  job_flags.cpp
+  command_line.cpp
   cli_support.cpp
-  run_options.cpp
+  job_flags.cpp
+  job_commands.cpp
+  server_address.cpp
+  service_client.cpp
+  service_command.cpp
   result_json.cpp
   file_write.cpp
   snapshot_files.cpp
   progress.cpp
-  server_address.cpp
   sweep_expand.cpp
-  service_options.cpp
-  service_client.cpp
   listing.cpp
-  watch_command.cpp
-  submit_command.cpp
-  results_command.cpp
-  cancel_command.cpp
   svg_plot.cpp
+  campaign_listing.cpp
+  campaign_report.cpp
+  run_command.cpp
+  submit_command.cpp
+  watch_command.cpp
+  jobs_command.cpp
+  show_command.cpp
+  cancel_command.cpp
+  results_command.cpp
+  sweep_command.cpp
   plot_command.cpp
   experiment_command.cpp
+  calibrate_command.cpp
   campaign_command.cpp
-  campaign_report.cpp
-  service_main.cpp)
+  predict_command.cpp)
 target_include_directories(demctl_client PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(demctl_client PUBLIC demjob demproto CLI11::CLI11 gRPC::grpc++)
+target_link_libraries(demctl_client PUBLIC demjob demproto demcli gRPC::grpc++)
 
 add_executable(demctl demctl.cpp)
 target_link_libraries(demctl PRIVATE demctl_client)

@@ -11,7 +11,7 @@
 #include <stdexcept>
 #include <system_error>
 
-#include "campaign_command.hpp"
+#include "campaign_listing.hpp"
 #include "convert.hpp"
 #include "job_flags.hpp"
 #include "listing.hpp"

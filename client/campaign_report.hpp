@@ -1,6 +1,6 @@
 #pragma once
-// `demctl campaign report ID --out DIR [--force]` (issue 7): the record of a calibration campaign,
-// written into DIR:
+// `demctl campaign report ID --out DIR [--force]` (issue 7; its flags in campaign_command.cpp): the
+// record of a calibration campaign, written into DIR:
 //  - calibrated.json: the calibrated parameters (SI and the paper's units), the campaign's state and
 //    message, the experiment (name, sigma3, RD), the targets, every step's outcome, the best job's id
 //    and macro parameters;
@@ -20,9 +20,14 @@
 
 #include "dem/v1/dem.pb.h"
 #include "service_client.hpp"
-#include "service_options.hpp"
 
 namespace demctl {
+
+struct CampaignReportOptions {
+  std::int64_t id = 0;
+  std::filesystem::path out;
+  bool force = false;
+};
 
 /// The names of the report's files, in the order they are written.
 const std::vector<std::string>& report_file_names();

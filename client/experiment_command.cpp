@@ -2,12 +2,20 @@
 
 #include <algorithm>
 #include <cctype>
+#include <cerrno>
+#include <cstdint>
 #include <cstdio>
 #include <filesystem>
+#include <fstream>
+#include <sstream>
 #include <stdexcept>
+#include <system_error>
+#include <vector>
 
+#include "cli_support.hpp"
 #include "job_flags.hpp"
 #include "listing.hpp"
+#include "service_command.hpp"
 
 namespace demctl {
 
@@ -137,7 +145,31 @@ std::string experiments_table(const google::protobuf::RepeatedPtrField<dem::v1::
   return text_table(rows);
 }
 
-int experiment_import_command(ServiceClient& client, const ExperimentImportOptions& o) {
+namespace {
+
+struct ImportOptions {
+  std::string file;                 ///< the CSV file, for messages
+  dem::v1::Experiment experiment;   ///< name, sigma3, rd, points, source: parsed and validated
+  bool json = false;                ///< --format json: the stored experiment as `experiment show` (without points)
+};
+
+constexpr std::uintmax_t kMaxExperimentFileBytes = 64u << 20;
+
+/// The text of an experiment file, or a UsageError "FILE: cannot read ...".
+std::string read_experiment_file(const std::string& file) {
+  std::error_code ec;
+  if (std::filesystem::is_directory(file, ec)) throw UsageError(file + ": cannot read: a folder, allowed a CSV file");
+  const std::uintmax_t size = std::filesystem::file_size(file, ec);
+  if (!ec && size > kMaxExperimentFileBytes)
+    throw UsageError(file + ": " + std::to_string(size) + " bytes: allowed a CSV file of at most 64 MiB");
+  std::ifstream in(file, std::ios::binary);
+  if (!in) throw UsageError(file + ": cannot read: " + std::generic_category().message(errno));
+  std::ostringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+int import_experiment(ServiceClient& client, const ImportOptions& o) {
   dem::v1::ImportExperimentRequest request;
   *request.mutable_experiment() = o.experiment;
   dem::v1::Experiment e;
@@ -153,13 +185,13 @@ int experiment_import_command(ServiceClient& client, const ExperimentImportOptio
   return 0;
 }
 
-int experiment_list_command(ServiceClient& client, const ExperimentListOptions& o) {
+int list_experiments(ServiceClient& client, bool json) {
   dem::v1::ListExperimentsRequest request;
   dem::v1::ListExperimentsResponse response;
   auto context = ServiceClient::call_context();
   client.check(client.stub().ListExperiments(context.get(), request, &response));
-  if (o.json) {
-    json all = json::array();
+  if (json) {
+    nlohmann::json all = nlohmann::json::array();
     for (const dem::v1::Experiment& e : response.experiments()) all.push_back(experiment_json(e, false));
     print(all.dump(2) + "\n");
   } else {
@@ -168,14 +200,125 @@ int experiment_list_command(ServiceClient& client, const ExperimentListOptions& 
   return 0;
 }
 
-int experiment_show_command(ServiceClient& client, const ExperimentShowOptions& o) {
+int show_experiment(ServiceClient& client, const std::string& name, bool json) {
   dem::v1::GetExperimentRequest request;
-  request.set_name(o.name);
+  request.set_name(name);
   dem::v1::Experiment e;
   auto context = ServiceClient::call_context();
   client.check(client.stub().GetExperiment(context.get(), request, &e));
-  print(o.json ? experiment_json(e, true).dump(2) + "\n" : experiment_details(e));
+  print(json ? experiment_json(e, true).dump(2) + "\n" : experiment_details(e));
   return 0;
+}
+
+/// `demctl experiment import FILE`.
+struct ImportFlags {
+  explicit ImportFlags(CLI::App& experiment)
+      : leaf(experiment, "import", "import a drained triaxial test from CSV; prints its macro "
+                                                 "parameters, its name as the last line"),
+        file(leaf.app(), "FILE", "CSV file: columns eps1, q, eps_v (dem/experiment_csv.hpp; README)"),
+        sigma3(leaf.app(), "--sigma3", "confining stress of the test [kPa], 0 < sigma3 <= 1e6 (required)", "KPA"),
+        rd(leaf.app(), "--rd", "relative density of the sample [%], 0..100 (required)", "PERCENT"),
+        name(leaf.app(), "--name", "experiment name, 1..100 of A-Za-z0-9._- (default: the file stem)", "NAME"),
+        strain_units(leaf.app(), "--strain-units", "unit of eps1 and eps_v (default: the header's, else percent)",
+                     "percent|fraction"),
+        stress_units(leaf.app(), "--stress-units", "unit of q (default: the header's, else kPa)", "Pa|kPa|MPa"),
+        epsv_sign(leaf.app(), "--epsv-positive",
+                  "the sign of eps_v in the file: positive for dilation or for contraction (default: the file's "
+                  "'# eps_v positive:' line, else dilation)",
+                  "dilation|contraction"),
+        format(leaf.app(), {"text", "json"}) {
+    leaf.app()->footer("The file is read and checked before anything is sent; a bad file exits 2 with 'FILE: line N, "
+                       "column ...'. The server computes the macro parameters (E0, nu0, phi_peak, phi_c, psi) "
+                       "with the same definitions as for jobs. --format json: the stored experiment (without its "
+                       "points) as one JSON object, the keys of `experiment show --format json`.");
+  }
+  CLI::App* app() const { return leaf.app(); }
+
+  Run check() const {
+    leaf.reject_extras();
+    if (!file.given())
+      throw UsageError("experiment import needs a FILE: allowed 'demctl experiment import FILE.csv --sigma3 KPA --rd PERCENT'");
+    if (!sigma3.given()) throw UsageError("--sigma3 is missing: allowed 0 < sigma3 <= 1e6 (kPa), required by experiment import");
+    if (!rd.given()) throw UsageError("--rd is missing: allowed 0..100 (%), required by experiment import");
+    const double sigma3_kpa =
+        parse_real("--sigma3", sigma3.text, "0 < sigma3 <= 1e6 (kPa)", [](double v) { return v > 0 && v <= 1e6; });
+    const double rd_percent = parse_real("--rd", rd.text, "0..100 (%)", [](double v) { return v >= 0 && v <= 100; });
+    if (name.given()) check_experiment_name("--name", name.text);
+    dem::ExperimentCsvOptions csv;
+    if (strain_units.given()) {
+      csv.strain_unit = dem::strain_unit_from_name(strain_units.text);
+      if (!csv.strain_unit) throw UsageError(bad_flag("--strain-units", strain_units.text, "percent, fraction"));
+    }
+    if (stress_units.given()) {
+      csv.stress_unit = dem::stress_unit_from_name(stress_units.text);
+      if (!csv.stress_unit) throw UsageError(bad_flag("--stress-units", stress_units.text, "Pa, kPa, MPa"));
+    }
+    if (epsv_sign.given()) {
+      csv.volumetric_sign = dem::volumetric_sign_from_name(epsv_sign.text);
+      if (!csv.volumetric_sign) throw UsageError(bad_flag("--epsv-positive", epsv_sign.text, "dilation, contraction"));
+    }
+    ImportOptions o;
+    o.json = format.value() == "json";
+    o.file = file.text;
+    o.experiment = experiment_from_csv(o.file, read_experiment_file(o.file), name.given() ? name.text : "",
+                                       sigma3_kpa, rd_percent, csv);
+    return leaf.run([o](ServiceClient& client) { return import_experiment(client, o); });
+  }
+
+  ServiceLeaf leaf;
+  TextOption file, sigma3, rd, name, strain_units, stress_units, epsv_sign;
+  FormatFlag format;
+};
+
+/// `demctl experiment list`.
+struct ListFlags {
+  explicit ListFlags(CLI::App& experiment)
+      : leaf(experiment, "list", "list the imported experiments"),
+        format(leaf.app(), {"table", "json"}) {}
+  CLI::App* app() const { return leaf.app(); }
+
+  Run check() const {
+    leaf.reject_extras();
+    const bool json = format.value() == "json";
+    return leaf.run([json](ServiceClient& client) { return list_experiments(client, json); });
+  }
+
+  ServiceLeaf leaf;
+  FormatFlag format;
+};
+
+/// `demctl experiment show NAME`.
+struct ShowFlags {
+  explicit ShowFlags(CLI::App& experiment)
+      : leaf(experiment, "show", "show one experiment (json: with its points)"),
+        name(leaf.app(), "NAME", "experiment name"),
+        format(leaf.app(), {"table", "json"}) {}
+  CLI::App* app() const { return leaf.app(); }
+
+  Run check() const {
+    leaf.reject_extras();
+    if (!name.given()) throw UsageError("experiment show needs a NAME: allowed 'demctl experiment show NAME'");
+    check_experiment_name("NAME", name.text);
+    const bool json = format.value() == "json";
+    return leaf.run([experiment = name.text, json](ServiceClient& client) {
+      return show_experiment(client, experiment, json);
+    });
+  }
+
+  ServiceLeaf leaf;
+  TextOption name;
+  FormatFlag format;
+};
+
+}  // namespace
+
+Command add_experiment_command(CLI::App& app) {
+  CLI::App* experiment =
+      add_command(app, "experiment", "laboratory triaxial tests on the server: import FILE.csv, list, show NAME");
+  const std::vector<Command> subcommands = {make_command<ImportFlags>(*experiment), make_command<ListFlags>(*experiment),
+                                            make_command<ShowFlags>(*experiment)};
+  return command_group(experiment, subcommands,
+                       [experiment] { return no_command_message(experiment, "import FILE, list, show NAME"); });
 }
 
 }  // namespace demctl

@@ -2,16 +2,18 @@
 // `demctl experiment import FILE.csv ...`, `demctl experiment list`, `demctl experiment show NAME`:
 // laboratory triaxial tests on the server, the targets of calibration campaigns (issue 7).
 // The CSV format is dem/experiment_csv.hpp's; the flags override what its header says.
+#include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
 #include <string>
 #include <string_view>
 
+#include "command.hpp"
 #include "dem/experiment_csv.hpp"
 #include "dem/v1/dem.pb.h"
-#include "service_client.hpp"
-#include "service_options.hpp"
 
 namespace demctl {
+
+Command add_experiment_command(CLI::App& app);
 
 /// Checks an experiment name (1..100 characters of [A-Za-z0-9._-]); throws UsageError naming `flag`.
 void check_experiment_name(const std::string& flag, const std::string& name);
@@ -30,9 +32,5 @@ nlohmann::json experiment_json(const dem::v1::Experiment& e, bool curve);
 std::string experiment_details(const dem::v1::Experiment& e);
 /// One row per experiment: NAME SIGMA3 RD POINTS E0 nu0 phi_peak phi_c psi SOURCE.
 std::string experiments_table(const google::protobuf::RepeatedPtrField<dem::v1::Experiment>& list);
-
-int experiment_import_command(ServiceClient& client, const ExperimentImportOptions& o);
-int experiment_list_command(ServiceClient& client, const ExperimentListOptions& o);
-int experiment_show_command(ServiceClient& client, const ExperimentShowOptions& o);
 
 }  // namespace demctl

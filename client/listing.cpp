@@ -259,42 +259,6 @@ std::vector<dem::v1::Job> list_all_jobs(ServiceClient& client, dem::v1::ListJobs
   }
 }
 
-int jobs_command(ServiceClient& client, const JobsOptions& o) {
-  dem::v1::ListJobsRequest request;
-  request.set_state(o.state);
-  request.set_kind(o.kind);
-  request.set_sweep(o.sweep);
-  const std::vector<dem::v1::Job> jobs = list_all_jobs(client, request);
-  if (o.json) {
-    json all = json::array();
-    for (const dem::v1::Job& job : jobs) all.push_back(job_json(job));
-    print(all.dump(2) + "\n");
-  } else {
-    print(jobs_table(jobs));
-  }
-  return 0;
-}
-
-int show_command(ServiceClient& client, const ShowOptions& o) {
-  dem::v1::GetJobRequest request;
-  request.set_id(o.id);
-  dem::v1::Job job;
-  auto context = ServiceClient::call_context();
-  client.check(client.stub().GetJob(context.get(), request, &job));
-  print(o.json ? job_json(job).dump(2) + "\n" : job_details(job));
-  return 0;
-}
-
-int sweep_show_command(ServiceClient& client, const SweepShowOptions& o) {
-  dem::v1::ListJobsRequest request;
-  request.set_sweep(o.name);
-  const std::vector<dem::v1::Job> jobs = list_all_jobs(client, request);
-  if (jobs.empty()) throw ServiceError(kExitNotFound, "sweep " + o.name + " not found");
-  const json rows = sweep_rows(jobs);
-  print(o.json ? rows.dump(2) + "\n" : sweep_table(rows));
-  return 0;
-}
-
 json sweep_json(const dem::v1::Sweep& sweep) {
   return {{"name", sweep.name()}, {"jobs", sweep.jobs()}, {"create_time_ms", sweep.create_time_ms()}};
 }
@@ -314,22 +278,6 @@ std::string sweeps_table(const std::vector<dem::v1::Sweep>& sweeps) {
     rows.push_back({s.name(), std::to_string(s.jobs()), created});
   }
   return table(rows);
-}
-
-int sweep_list_command(ServiceClient& client, const SweepListOptions& o) {
-  dem::v1::ListSweepsRequest request;
-  dem::v1::ListSweepsResponse response;
-  auto context = ServiceClient::call_context();
-  client.check(client.stub().ListSweeps(context.get(), request, &response));
-  const std::vector<dem::v1::Sweep> sweeps(response.sweeps().begin(), response.sweeps().end());
-  if (o.json) {
-    json all = json::array();
-    for (const dem::v1::Sweep& s : sweeps) all.push_back(sweep_json(s));
-    print(all.dump(2) + "\n");
-  } else {
-    print(sweeps_table(sweeps));
-  }
-  return 0;
 }
 
 }  // namespace demctl

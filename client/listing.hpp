@@ -1,13 +1,12 @@
 #pragma once
-// `demctl jobs`, `demctl show ID`, `demctl sweep show NAME`, `demctl sweep list`: jobs and sweeps as tables for people and as JSON
-// (--format json) for scripts. Inputs are shown in the paper's units (dem::job_inputs_json).
+// Jobs and sweeps as tables for people and as JSON (--format json) for scripts, for `demctl jobs`,
+// `show`, `sweep show`, `sweep list`. Inputs are shown in the paper's units (dem::job_inputs_json).
 #include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
 
 #include "dem/v1/dem.pb.h"
 #include "service_client.hpp"
-#include "service_options.hpp"
 
 namespace demctl {
 
@@ -37,14 +36,10 @@ std::string sweep_table(const nlohmann::json& rows);
 /// Every job matching `request`, page by page (ListJobs).
 std::vector<dem::v1::Job> list_all_jobs(ServiceClient& client, dem::v1::ListJobsRequest request);
 
-int jobs_command(ServiceClient& client, const JobsOptions& o);
-int show_command(ServiceClient& client, const ShowOptions& o);
-int sweep_show_command(ServiceClient& client, const SweepShowOptions& o);
 
 /// A sweep for scripts: name, jobs, create_time_ms (the keys of the other listings).
 nlohmann::json sweep_json(const dem::v1::Sweep& sweep);
 /// One row per sweep: NAME JOBS CREATED (UTC, yyyy-mm-dd hh:mm:ss).
 std::string sweeps_table(const std::vector<dem::v1::Sweep>& sweeps);
-int sweep_list_command(ServiceClient& client, const SweepListOptions& o);
 
 }  // namespace demctl

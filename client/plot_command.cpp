@@ -18,10 +18,13 @@
 #include <stdexcept>
 #include <system_error>
 
-#include "campaign_command.hpp"
+#include "campaign_listing.hpp"
+#include "cli_support.hpp"
 #include "convert.hpp"
 #include "listing.hpp"
 #include "file_write.hpp"
+#include "job_flags.hpp"
+#include "service_command.hpp"
 #include "svg_plot.hpp"
 
 namespace demctl {
@@ -435,7 +438,19 @@ void write_plot(const fs::path& out, const std::string& svg, bool png, int width
   remove.path.clear();
 }
 
-int plot_command(const std::function<ServiceClient&()>& client, const PlotOptions& o) {
+namespace {
+
+struct PlotOptions {
+  std::vector<PlotSource> sources;
+  std::filesystem::path out;
+  bool png = false;  ///< else svg (from the extension of --out)
+  bool force = false;
+  int width = 1100, height = 450;  ///< --size [px]
+  std::filesystem::path rsvg;      ///< rsvg-convert (png only)
+};
+
+/// Fetches the job curves (the client is made only when a job id is given), writes the figure.
+int plot(const std::function<ServiceClient&()>& client, const PlotOptions& o) {
   std::vector<PlotCurve> curves;
   for (const PlotSource& src : o.sources) {
     if (src.job_id != 0) {
@@ -456,5 +471,78 @@ int plot_command(const std::function<ServiceClient&()>& client, const PlotOption
   std::fflush(stdout);
   return 0;
 }
+
+struct PlotFlags {
+  explicit PlotFlags(CLI::App& app)
+      : leaf(app, "plot", "q-eps1 and eps_v-eps1 of triaxial jobs (ids on the server or `demctl run "
+                                        "triaxial` folders), overlaid, as SVG or PNG"),
+        sources_opt(leaf.app()->add_option("sources", sources,
+                                           "a job id (succeeded, or running: its samples so far) or the --out folder "
+                                           "of `demctl run triaxial` (samples.csv, result.json); one or more")),
+        out(leaf.app(), "--out", "the figure (required): .svg, or .png (rsvg-convert)", "FIG.svg|FIG.png"),
+        force(leaf.app(), "--force", "replace --out if it exists"),
+        size(leaf.app(), "--size", "figure size in pixels, each 200..10000", "WIDTHxHEIGHT") {
+    sources_opt->type_name("ID|DIR");
+    size.option->default_str("1100x450");
+    leaf.app()->footer(
+        "Two panels: q [kPa] and eps_v [%] (dilation positive) against eps1 [%], one curve per argument; the legend "
+        "names each job and only the inputs that differ between them (sigma3, RD, model, ang, alpha, E_c, phi_mu, "
+        "elements, seed, I, ...). An argument of digits only is a job id (write ./12 for a folder named 12); the server "
+        "is contacted only for job ids. The extension of --out decides the format; PNG needs rsvg-convert (Debian "
+        "package librsvg2-bin). The figure is written to a temporary file and renamed into place.");
+  }
+  CLI::App* app() const { return leaf.app(); }
+
+  Run check() const {
+    leaf.reject_extras();
+    PlotOptions o;
+    if (sources.empty())
+      throw UsageError("plot needs a job ID or a run folder: allowed 'demctl plot ID|DIR [ID|DIR ...] --out FIG.svg|FIG.png'");
+    constexpr std::size_t kMaxCurves = 50;
+    if (sources.size() > kMaxCurves)
+      throw UsageError("plot: " + std::to_string(sources.size()) + " curves: allowed at most " +
+                       std::to_string(kMaxCurves));
+    if (!out.given() || out.text.find_first_not_of(" \t") == std::string::npos)
+      throw UsageError("--out is missing: allowed a file name ending in .svg or .png (required by plot)");
+    o.out = out.text;
+    o.png = plot_out_is_png(o.out);
+    o.force = force.on;
+    if (size.given()) {
+      const std::string& text = size.text;
+      const std::string allowed = "WIDTHxHEIGHT in pixels, each an integer 200..10000 (e.g. 1100x450)";
+      const std::size_t x = text.find('x');
+      if (x == std::string::npos) throw UsageError(bad_flag("--size", text.empty() ? "''" : text, allowed));
+      try {
+        o.width = static_cast<int>(parse_integer("--size", text.substr(0, x), 200, allowed));
+        o.height = static_cast<int>(parse_integer("--size", text.substr(x + 1), 200, allowed));
+      } catch (const UsageError&) {
+        throw UsageError(bad_flag("--size", text, allowed));
+      }
+      if (o.width > 10000 || o.height > 10000) throw UsageError(bad_flag("--size", text, allowed));
+    }
+    check_plot_out(o.out, o.force);
+    if (o.png) {
+      const auto rsvg = svg::find_program("rsvg-convert");
+      if (!rsvg)
+        throw UsageError("--out = " + out.text +
+                         ": a .png needs rsvg-convert, which is not in $PATH (Debian: apt-get install librsvg2-bin); "
+                         ".svg works without it");
+      o.rsvg = *rsvg;
+    }
+    for (const std::string& a : sources) o.sources.push_back(parse_plot_source(a));
+    return leaf.run_lazily([o](const std::function<ServiceClient&()>& client) { return plot(client, o); });
+  }
+
+  ServiceLeaf leaf;
+  std::vector<std::string> sources;
+  CLI::Option* sources_opt;
+  TextOption out;
+  BoolFlag force;
+  TextOption size;
+};
+
+}  // namespace
+
+Command add_plot_command(CLI::App& app) { return make_command<PlotFlags>(app); }
 
 }  // namespace demctl

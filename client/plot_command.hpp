@@ -10,18 +10,27 @@
 // The extension of --out decides the format: .svg is written directly, .png rendered from the SVG with
 // rsvg-convert (Debian librsvg2-bin) run as a subprocess. The figure goes to a temporary file in the
 // same folder, renamed into place; an existing file is replaced only with --force.
+#include <CLI/CLI.hpp>
 #include <cstdint>
 #include <filesystem>
-#include <functional>
 #include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
 
+#include "command.hpp"
 #include "dem/job.hpp"
-#include "service_client.hpp"
-#include "service_options.hpp"
+#include "job_flags.hpp"  // UsageError
 
 namespace demctl {
+
+Command add_plot_command(CLI::App& app);
+
+/// One argument of `demctl plot`.
+struct PlotSource {
+  std::int64_t job_id = 0;    ///< a job on the server, or 0 ...
+  std::filesystem::path dir;  ///< ... a `demctl run triaxial --out` folder
+  std::string text;           ///< the argument as given
+};
 
 /// One curve to plot: where it comes from, its spec and its samples.
 struct PlotCurve {
@@ -66,8 +75,5 @@ std::string plot_svg(const std::vector<PlotCurve>& curves, int width, int height
 /// without `force` an existing `out` is not replaced (UsageError).
 void write_plot(const std::filesystem::path& out, const std::string& svg, bool png, int width, int height,
                 bool force, const std::filesystem::path& rsvg);
-
-/// Fetches the job curves (the client is made only when a job id is given), writes the figure.
-int plot_command(const std::function<ServiceClient&()>& client, const PlotOptions& o);
 
 }  // namespace demctl

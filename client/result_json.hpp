@@ -7,7 +7,7 @@
 #include <string>
 
 #include "dem/job.hpp"
-#include "run_options.hpp"
+#include "run_command.hpp"
 
 namespace demctl {
 

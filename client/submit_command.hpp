@@ -1,23 +1,20 @@
 #pragma once
-// `demctl submit JOB ...` and `demctl sweep JOB ...`: SubmitJob for flags validated as `run` does
-// (job_flags.hpp). Threads are not sent (a worker's --threads).
+// `demctl submit JOB ...`: SubmitJob for job flags validated as `run` does (job_flags.hpp); prints the
+// job id as the last line of stdout, and with --watch then follows the job (watch_command.hpp).
+// Threads are not sent (a worker's --threads).
+#include <CLI/CLI.hpp>
 #include <cstdint>
 #include <string>
 
+#include "command.hpp"
 #include "job_flags.hpp"
 #include "service_client.hpp"
-#include "service_options.hpp"
 
 namespace demctl {
 
-/// Submits one job; returns its id.
+Command add_submit_command(CLI::App& app);
+
+/// Submits one job (to `sweep`, when not empty); returns its id.
 std::int64_t submit_job(ServiceClient& client, const JobOptions& job, const std::string& sweep);
-
-/// Prints the job id as the last line of stdout; with --watch then follows it (watch_command).
-int submit_command(ServiceClient& client, const SubmitOptions& o);
-
-/// Submits every job of the sweep (all validated already), printing each id, then the sweep name
-/// as the last line.
-int sweep_command(ServiceClient& client, const SweepOptions& o);
 
 }  // namespace demctl

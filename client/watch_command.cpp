@@ -7,8 +7,10 @@
 #include <thread>
 
 #include "channel.hpp"
+#include "cli_support.hpp"
 #include "convert.hpp"
 #include "progress.hpp"
+#include "service_command.hpp"
 
 namespace demctl {
 
@@ -176,5 +178,35 @@ int watch_command(ServiceClient& client, const WatchOptions& o, std::FILE* summa
                job.error().empty() ? "" : ": ", job.error().c_str());
   return kExitFailed;
 }
+
+namespace {
+
+struct WatchFlags {
+  explicit WatchFlags(CLI::App& app)
+      : leaf(app, "watch", "follow a job until it ends: exit 0 succeeded, 1 failed or cancelled"),
+        id(leaf.app(), "ID", "job id"),
+        after_seq(leaf.app(), "--after-seq", "replay only samples after this seq", "N"),
+        format(leaf.app(), {"text", "json"}) {
+    leaf.app()->footer("--format json: one JSON object per line on stdout for each event (job, sample, progress).");
+  }
+  CLI::App* app() const { return leaf.app(); }
+
+  Run check() const {
+    leaf.reject_extras();
+    WatchOptions o;
+    o.id = parse_id(leaf, id, "job");
+    if (after_seq.given()) o.after_seq = parse_integer("--after-seq", after_seq.text, 0, "an integer >= 0 (a sample seq)");
+    o.json = format.value() == "json";
+    return leaf.run([o](ServiceClient& client) { return watch_command(client, o); });
+  }
+
+  ServiceLeaf leaf;
+  TextOption id, after_seq;
+  FormatFlag format;
+};
+
+}  // namespace
+
+Command add_watch_command(CLI::App& app) { return make_command<WatchFlags>(app); }
 
 }  // namespace demctl

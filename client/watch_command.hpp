@@ -7,15 +7,25 @@
 // line "job ID succeeded (N samples)" on `summary`. json: one JSON object per event and line on stdout
 // ({"event": "job"|"sample"|"progress", ...}), flushed as it comes.
 // Exit 0 when the job succeeded; 1 when it failed or was cancelled (the error on stderr).
+#include <CLI/CLI.hpp>
 #include <chrono>
+#include <cstdint>
 #include <cstdio>
 
+#include "command.hpp"
 #include "service_client.hpp"
-#include "service_options.hpp"
 
 namespace demctl {
 
 inline constexpr std::chrono::seconds kReconnectFor{60};
+
+struct WatchOptions {
+  std::int64_t id = 0;
+  std::int64_t after_seq = 0;
+  bool json = false;  ///< --format json: one JSON object per event and line on stdout
+};
+
+Command add_watch_command(CLI::App& app);
 
 int watch_command(ServiceClient& client, const WatchOptions& o, std::FILE* summary = stdout);
 

@@ -11,9 +11,10 @@
 #include <string>
 #include <vector>
 
-#include "campaign_command.hpp"
+#include "calibrate_command.hpp"
 #include "campaign_report.hpp"
 #include "convert.hpp"
+#include "predict_command.hpp"
 #include "svg_plot.hpp"
 #include "temp_dir.hpp"
 

@@ -10,6 +10,7 @@
 #include <fstream>
 #include <sstream>
 
+#include "cli_parse.hpp"
 #include "dem/text.hpp"
 #include "dem/thread_team.hpp"
 
@@ -154,24 +155,10 @@ OptionsResult parse_worker_options(int argc, const char* const* argv, const char
   app.add_option("--tls-key", tls_key, "private key (PEM) of --tls-cert")->type_name("FILE");
 
   OptionsResult r;
-  try {
-    app.parse(argc, argv);
-  } catch (const CLI::Success& e) {  // --help, --version
-    std::ostringstream out, err;
-    r.exit_code = app.exit(e, out, err);
-    r.out_text = out.str();
-    return r;
-  } catch (const CLI::ArgumentMismatch& e) {
-    const std::string what = one_line(e.what());
-    const std::string flag = what.substr(0, what.find(':'));
-    r.exit_code = 2;
-    r.err_text = what.find("missing") != std::string::npos
-                     ? "dem-worker: " + flag + " has no value: allowed " + flag + " VALUE (see dem-worker --help)\n"
-                     : "dem-worker: " + what + ": allowed " + flag + " once, with one value\n";
-    return r;
-  } catch (const CLI::ParseError& e) {
-    r.exit_code = 2;
-    r.err_text = "dem-worker: " + one_line(e.what()) + ": allowed usage as in dem-worker --help\n";
+  if (const auto stop = dem::cli::parse(app, argc, argv, "dem-worker", "dem-worker --help")) {
+    r.exit_code = stop->exit_code;
+    r.out_text = stop->out_text;
+    r.err_text = stop->err_text;
     return r;
   }
 

@@ -1,0 +1,254 @@
+#include "calibrate_command.hpp"
+
+#include <cerrno>
+#include <charconv>
+#include <cmath>
+#include <cstdlib>
+#include <stdexcept>
+
+#include "campaign_listing.hpp"
+#include "cli_support.hpp"
+#include "convert.hpp"
+#include "experiment_command.hpp"
+#include "listing.hpp"
+#include "service_command.hpp"
+
+namespace demctl {
+
+namespace {
+
+bool to_real(const std::string& text, double& v) {
+  const std::string t = dem::trimmed(text);
+  if (t.empty()) return false;
+  errno = 0;
+  char* end = nullptr;
+  v = std::strtod(t.c_str(), &end);
+  return end != t.c_str() && *end == '\0' && std::isfinite(v) && errno != ERANGE;
+}
+
+double real_flag(const FlagTexts& f, const std::string& name, const std::string& allowed, bool (*ok)(double)) {
+  double v = 0.0;
+  const std::string& t = f.text.at(name);
+  if (!to_real(t, v) || !ok(v)) throw UsageError(bad_flag(name, t.empty() ? "''" : t, allowed));
+  return v;
+}
+
+int int_flag(const FlagTexts& f, const std::string& name, int lo, int hi) {
+  const std::string t = dem::trimmed(f.text.at(name));
+  int v = 0;
+  const auto [ptr, ec] = std::from_chars(t.data(), t.data() + t.size(), v);
+  if (t.empty() || ec != std::errc() || ptr != t.data() + t.size() || v < lo || v > hi)
+    throw UsageError(bad_flag(name, f.text.at(name), "an integer " + std::to_string(lo) + ".." + std::to_string(hi)));
+  return v;
+}
+
+/// MIN:MAX with lo <= MIN <= MAX <= hi, both scaled by `scale`; MIN = MAX fixes the parameter (its
+/// step is skipped).
+dem::calibration::Range range_flag(const FlagTexts& f, const std::string& name, double lo, double hi,
+                                   const std::string& unit, double scale) {
+  const std::string& t = f.text.at(name);
+  const std::string allowed = "MIN:MAX with " + num(lo) + " <= MIN <= MAX <= " + num(hi) + unit + " (MIN = MAX: fixed)";
+  const std::size_t colon = t.find(':');
+  double a = 0.0, b = 0.0;
+  if (colon == std::string::npos || !to_real(t.substr(0, colon), a) || !to_real(t.substr(colon + 1), b) ||
+      !(a >= lo && a <= b && b <= hi))
+    throw UsageError(bad_flag(name, t.empty() ? "''" : t, allowed));
+  return {a * scale, b * scale};
+}
+
+std::string range_text(const dem::calibration::Range& r, double scale) {
+  return num(r.min / scale) + ":" + num(r.max / scale);
+}
+
+const char* kHiddenJobFlags[][2] = {
+    {"--rd", "not a flag of calibrate (the server takes RD from the experiment)"},
+    {"--sigma3", "not a flag of calibrate (the server takes sigma3 from the experiment)"},
+    {"--n-min", "not a flag of calibrate (each candidate's porosity bounds are found by the server)"},
+    {"--n-max", "not a flag of calibrate (each candidate's porosity bounds are found by the server)"},
+    {"--packing", "not a flag of calibrate (candidates prepare their samples at the experiment's RD)"},
+};
+
+}  // namespace
+
+// ---- calibrate ------------------------------------------------------------------------------------
+
+CalibrateFlags::CalibrateFlags(CLI::App* app) {
+  job_ = std::make_unique<JobFlagSet>(app, dem::JobKind::Triaxial, false);
+  for (const auto& h : kHiddenJobFlags) app->get_option(h[0])->group("");
+  const auto adjust = [&](const char* name, const char* def, const std::string& help) {
+    CLI::Option* o = app->get_option(name);
+    o->default_str(def);
+    o->description(help);
+  };
+  adjust("--model", kCalibrateModel, "starting element model: 2R | 3R (step (a) switches 2R -> 3R when needed)");
+  app->get_option("--model")->type_name("2R|3R");
+  adjust("--ang", kCalibrateAng, "starting angularity ang (eq. 7), inside --ang-range");
+  adjust("--alpha", kCalibrateAlpha, "starting stiffness ratio alpha = k_s/k_n (eq. 2), inside --alpha-range");
+  adjust("--ec", kCalibrateEc, "starting contact modulus E_c [MPa], inside --ec-range");
+  adjust("--phi", kCalibratePhi, "starting microscopic friction angle phi_mu [deg], inside --phi-range");
+  app->get_option("--final-strain")
+      ->default_str("0")
+      ->description("shear every candidate to this eps1 [%], 0 < eps1 <= 90; default (0): the experiment's last eps1");
+
+  const dem::calibration::Settings d;
+  const auto add = [&](const std::string& name, const std::string& def, const std::string& type,
+                       const std::string& help) {
+    auto& f = flags_[name];
+    f.first = def;
+    f.second = app->add_option(name, f.first, help);
+    f.second->type_name(type);
+    if (!def.empty()) f.second->default_str(def);
+  };
+  add("--experiment", "", "NAME", "the imported experiment to calibrate against (required; demctl experiment list)");
+  add("--budget", std::to_string(d.budget), "INT", "triaxial jobs of the whole campaign, 1..1000");
+  add("--candidates", std::to_string(d.candidates_per_round), "INT", "candidates per round (run in parallel), 1..16");
+  add("--tol-phi-c", num(d.tolerance_phi_c_deg), "DEG", "tolerance on phi_c [deg] (step a), 0 < tol <= 10");
+  add("--tol-nu0", num(d.tolerance_nu0), "NUM", "tolerance on nu0 (step b), 0 < tol <= 0.5");
+  add("--tol-e0", num(100.0 * d.tolerance_E0), "PERCENT", "relative tolerance on E0 [%] (step c), 0 < tol <= 100");
+  add("--tol-phi-peak", num(d.tolerance_phi_peak_deg), "DEG", "tolerance on phi_peak [deg] (step d), 0 < tol <= 10");
+  add("--ang-range", range_text(d.angularity, 1.0), "MIN:MAX", "search range of ang, within 0:10");
+  add("--alpha-range", range_text(d.stiffness_ratio, 1.0), "MIN:MAX", "search range of alpha, within 1e-06:10");
+  add("--ec-range", range_text(d.contact_modulus, 1e6), "MIN:MAX", "search range of E_c [MPa], within 0.001:1e+07");
+  add("--phi-range", range_text(d.friction_deg, 1.0), "MIN:MAX", "search range of phi_mu [deg], within 0:89");
+  app->add_flag("--no-model-switch", no_model_switch_, "keep 2R in step (a) even when it cannot reach phi_c");
+  app->footer(
+      "Starts a calibration campaign on the server (paper 4.4, Fig. 18): (a) ang -> phi_c (2R, then 3R "
+      "when 2R cannot reach it), (b) alpha -> nu0, (c) E_c -> E0, (d) phi_mu -> phi_peak, each against the "
+      "experiment's value. Starting values when not given: --model 2R --ang 1.0 --alpha 0.1 --ec 800 (MPa) "
+      "--phi 25 (deg). RD and sigma3 are the experiment's. The other job flags are those of `demctl submit "
+      "triaxial`. Prints a summary; the campaign id is the last line.");
+}
+
+CalibrateFlags::~CalibrateFlags() = default;
+
+FlagTexts CalibrateFlags::job_texts() const {
+  FlagTexts t = job_->texts();
+  const std::pair<const char*, const char*> defaults[] = {
+      {"--model", kCalibrateModel}, {"--ang", kCalibrateAng}, {"--alpha", kCalibrateAlpha},
+      {"--ec", kCalibrateEc},       {"--phi", kCalibratePhi}};
+  for (const auto& [name, def] : defaults)
+    if (!t.given.count(name)) t.text[name] = def;
+  return t;
+}
+
+FlagTexts CalibrateFlags::campaign_texts() const {
+  FlagTexts t;
+  for (const auto& [name, f] : flags_) {
+    t.text[name] = f.first;
+    if (f.second->count() > 0) t.given.insert(name);
+  }
+  return t;
+}
+
+CalibrateOptions CalibrateFlags::options(const std::string& where) const {
+  return validate_calibrate_flags(job_texts(), campaign_texts(), no_model_switch_, where);
+}
+
+CalibrateOptions validate_calibrate_flags(const FlagTexts& job_in, const FlagTexts& c, bool no_model_switch,
+                                          const std::string& where) {
+  if (!c.given.count("--experiment"))
+    throw UsageError("--experiment is missing: allowed the NAME of an imported experiment, required by " + where);
+  check_experiment_name("--experiment", c.text.at("--experiment"));
+  FlagTexts job = job_in;
+  for (const auto& h : kHiddenJobFlags)
+    if (job.given.count(h[0])) throw UsageError(bad_flag(h[0], job.text.at(h[0]), h[1]));
+  std::string model = dem::trimmed(job.text.at("--model"));
+  for (char& ch : model) ch = static_cast<char>(std::toupper(static_cast<unsigned char>(ch)));
+  if (model != "2R" && model != "3R") throw UsageError(bad_flag("--model", job.text.at("--model"), "2R, 3R"));
+  // Stand-ins for what the server sets from the experiment, so the job flags validate as for submit.
+  job.text["--rd"] = "50";
+  job.given.insert("--rd");
+  job.text["--sigma3"] = job.text.at("--sigma0");
+  job.given.insert("--sigma3");
+  const bool final_given = job.given.count("--final-strain") != 0;
+  if (!final_given) job.text["--final-strain"] = "90";
+  const JobOptions jo = validate_job_flags(dem::JobKind::Triaxial, job, where);
+
+  dem::calibration::Settings s;
+  s.budget = int_flag(c, "--budget", 1, 1000);
+  s.candidates_per_round = int_flag(c, "--candidates", 1, 16);
+  s.tolerance_phi_c_deg = real_flag(c, "--tol-phi-c", "0 < tol <= 10 (deg)", [](double v) { return v > 0 && v <= 10; });
+  s.tolerance_nu0 = real_flag(c, "--tol-nu0", "0 < tol <= 0.5", [](double v) { return v > 0 && v <= 0.5; });
+  s.tolerance_E0 = real_flag(c, "--tol-e0", "0 < tol <= 100 (%)", [](double v) { return v > 0 && v <= 100; }) / 100.0;
+  s.tolerance_phi_peak_deg =
+      real_flag(c, "--tol-phi-peak", "0 < tol <= 10 (deg)", [](double v) { return v > 0 && v <= 10; });
+  s.angularity = range_flag(c, "--ang-range", 0.0, 10.0, "", 1.0);
+  s.stiffness_ratio = range_flag(c, "--alpha-range", 1e-6, 10.0, "", 1.0);
+  s.contact_modulus = range_flag(c, "--ec-range", 1e-3, 1e7, " (MPa)", 1e6);
+  s.friction_deg = range_flag(c, "--phi-range", 0.0, 89.0, " (deg)", 1.0);
+  s.switch_to_3r = !no_model_switch;
+  const dem::calibration::Parameters start = dem::calibration::parameters_of(jo.spec);
+  const auto inside = [&](const std::string& flag, double v, const dem::calibration::Range& r,
+                          const std::string& range_flag_name, double scale) {
+    if (!(v >= r.min && v <= r.max))
+      throw UsageError(bad_flag(flag, job.text.at(flag),
+                                "inside " + range_flag_name + " = " + range_text(r, scale) + " (the search range)"));
+  };
+  inside("--ang", start.angularity, s.angularity, "--ang-range", 1.0);
+  inside("--alpha", start.stiffness_ratio, s.stiffness_ratio, "--alpha-range", 1.0);
+  inside("--ec", start.contact_modulus, s.contact_modulus, "--ec-range", 1e6);
+  inside("--phi", start.friction_deg, s.friction_deg, "--phi-range", 1.0);
+  try {
+    s.validate();
+  } catch (const std::invalid_argument& e) {
+    throw UsageError("invalid calibration settings: " + one_line(e.what()));
+  }
+
+  CalibrateOptions o;
+  o.spec.set_experiment(c.text.at("--experiment"));
+  dem::v1::JobSpec& base = *o.spec.mutable_base() = dem::wire::to_proto(jo.spec);
+  base.set_rd(0.0);
+  base.set_sigma3_pa(0.0);
+  if (!final_given) base.mutable_triaxial()->set_final_strain(0.0);
+  *o.spec.mutable_settings() = dem::wire::to_proto(s);
+  return o;
+}
+
+namespace {
+
+int calibrate(ServiceClient& client, const CalibrateOptions& o) {
+  dem::v1::StartCampaignRequest request;
+  *request.mutable_spec() = o.spec;
+  dem::v1::Campaign c;
+  auto context = ServiceClient::call_context();
+  client.check(client.stub().StartCampaign(context.get(), request, &c));
+  const dem::v1::CampaignSpec& spec = c.has_spec() ? c.spec() : o.spec;
+  const dem::v1::JobSpec& b = spec.base();
+  std::string text = "campaign " + std::to_string(c.id()) + " (" + dem::wire::state_name(c.state()) +
+                     ") calibrating against experiment " + spec.experiment() + "\n";
+  text += "start: " + model_name(b.sample().spheres_per_element()) + ", ang = " + num(b.sample().angularity()) +
+          ", alpha = " + num(b.material().stiffness_ratio()) + ", E_c = " +
+          num(b.material().contact_modulus_pa() / 1e6) + " MPa, phi_mu = " + num(b.material().friction_deg()) +
+          " deg; " + std::to_string(b.sample().elements()) + " elements, RD = " + num(100.0 * b.rd(), "%.4g") +
+          " %, sigma3 = " + num(b.sigma3_pa() / 1e3) + " kPa, to eps1 = " +
+          num(100.0 * b.triaxial().final_strain(), "%.4g") + " %\n";
+  const dem::v1::CalibrationSettings& s = spec.settings();
+  text += "budget " + std::to_string(s.budget()) + " jobs, " + std::to_string(s.candidates_per_round()) +
+          " per round" + (c.sweep().empty() ? "" : "; jobs in sweep " + c.sweep()) + "\n";
+  if (c.has_target()) text += "targets: " + macro_text(c.target()) + "\n";
+  print(text + std::to_string(c.id()) + "\n");
+  return 0;
+}
+
+struct CalibrateCommandFlags {
+  explicit CalibrateCommandFlags(CLI::App& app)
+      : leaf(app, "calibrate", "start a calibration campaign against an imported experiment "
+                                             "(paper 4.4, Fig. 18); prints the campaign id as the last line"),
+        flags(leaf.app()) {}
+  CLI::App* app() const { return leaf.app(); }
+
+  Run check() const {
+    leaf.reject_extras();
+    const CalibrateOptions o = flags.options("calibrate");
+    return leaf.run([o](ServiceClient& client) { return calibrate(client, o); });
+  }
+
+  ServiceLeaf leaf;
+  CalibrateFlags flags;
+};
+
+}  // namespace
+
+Command add_calibrate_command(CLI::App& app) { return make_command<CalibrateCommandFlags>(app); }
+
+}  // namespace demctl

@@ -1,0 +1,40 @@
+#pragma once
+// Calibration campaigns as demctl shows them: names of models and steps, JSON for scripts, tables and
+// summaries for people (`campaign list|show`, `calibrate`, `predict`, `campaign report`), and
+// GetCampaign.
+#include <cstdint>
+#include <nlohmann/json.hpp>
+#include <string>
+
+#include "dem/v1/dem.pb.h"
+#include "service_client.hpp"
+
+namespace demctl {
+
+/// "2R", "3R", ...
+std::string model_name(int spheres_per_element);
+/// "ang -> phi_c", ... ("unspecified" for an unknown step).
+std::string step_name(dem::v1::CalibrationStep step);
+/// Parameters in the paper's units: model, ang, alpha, E_c_MPa, phi_mu_deg.
+nlohmann::json parameters_json(const dem::v1::ModelParameters& p);
+/// A macro record: E0_MPa, nu0, phi_peak_deg, phi_c_deg, psi_deg.
+nlohmann::json macro_json(const dem::v1::MacroParameters& m);
+/// The unit of a step's target/reached: "deg", "", "MPa" (values of E0 are shown in MPa).
+double step_display_value(dem::v1::CalibrationStep step, double value);
+const char* step_display_unit(dem::v1::CalibrationStep step);
+
+/// For scripts: the whole campaign (targets, steps, candidates, best) in the paper's units.
+nlohmann::json campaign_json(const dem::v1::Campaign& c);
+/// For people: state, experiment, step, targets, step outcomes, candidates, best.
+std::string campaign_details(const dem::v1::Campaign& c);
+/// One row per candidate: INDEX ROUND STEP MODEL ang alpha E_c phi_mu JOB STATE phi_c nu0 E0 phi_peak psi.
+std::string candidates_table(const dem::v1::Campaign& c);
+/// "3R, ang = 1.3, alpha = 0.1, E_c = 800 MPa, phi_mu = 19 deg".
+std::string params_text(const dem::v1::ModelParameters& p);
+/// "E0 = 80 MPa, nu0 = 0.250, phi_peak = 41.00 deg, phi_c = 33.00 deg, psi = 12.00 deg".
+std::string macro_text(const dem::v1::MacroParameters& m);
+
+/// GetCampaign.
+dem::v1::Campaign get_campaign(ServiceClient& client, std::int64_t id);
+
+}  // namespace demctl
