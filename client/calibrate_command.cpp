@@ -1,5 +1,6 @@
 #include "calibrate_command.hpp"
 
+#include <cctype>
 #include <cerrno>
 #include <charconv>
 #include <cmath>
@@ -9,7 +10,7 @@
 #include "campaign_listing.hpp"
 #include "cli_support.hpp"
 #include "convert.hpp"
-#include "experiment_command.hpp"
+#include "dem/calibration.hpp"
 #include "listing.hpp"
 #include "service_command.hpp"
 
@@ -148,7 +149,7 @@ CalibrateOptions validate_calibrate_flags(const FlagTexts& job_in, const FlagTex
                                           const std::string& where) {
   if (!c.given.count("--experiment"))
     throw UsageError("--experiment is missing: allowed the NAME of an imported experiment, required by " + where);
-  check_experiment_name("--experiment", c.text.at("--experiment"));
+  check_name("--experiment", c.text.at("--experiment"));
   FlagTexts job = job_in;
   for (const auto& h : kHiddenJobFlags)
     if (job.given.count(h[0])) throw UsageError(bad_flag(h[0], job.text.at(h[0]), h[1]));

@@ -60,22 +60,6 @@ int cancel_campaign(ServiceClient& client, std::int64_t id) {
   return 0;
 }
 
-/// `demctl campaign list`.
-struct ListFlags {
-  explicit ListFlags(CLI::App& campaign)
-      : leaf(campaign, "list", "list the campaigns"), format(leaf.app(), {"table", "json"}) {}
-  CLI::App* app() const { return leaf.app(); }
-
-  Run check() const {
-    leaf.reject_extras();
-    const bool as_json = format.value() == "json";
-    return leaf.run([as_json](ServiceClient& client) { return list_campaigns(client, as_json); });
-  }
-
-  ServiceLeaf leaf;
-  FormatFlag format;
-};
-
 /// `demctl campaign show ID`.
 struct ShowFlags {
   explicit ShowFlags(CLI::App& campaign)
@@ -149,11 +133,12 @@ struct ReportFlags {
 }  // namespace
 
 Command add_campaign_command(CLI::App& app) {
-  CLI::App* campaign = add_command(app, "campaign", "calibration campaigns: list, show ID, cancel ID, report ID --out DIR");
-  const std::vector<Command> subcommands = {make_command<ListFlags>(*campaign), make_command<ShowFlags>(*campaign),
-                                            make_command<CancelFlags>(*campaign), make_command<ReportFlags>(*campaign)};
-  return command_group(campaign, subcommands,
-                       [campaign] { return no_command_message(campaign, "list, show ID, cancel ID, report ID --out DIR"); });
+  const std::string subcommands = "list, show ID, cancel ID, report ID --out DIR";
+  CLI::App* campaign = add_command(app, "campaign", "calibration campaigns: " + subcommands);
+  return command_group(campaign,
+                       {list_command(*campaign, "list the campaigns", list_campaigns), make_command<ShowFlags>(*campaign),
+                        make_command<CancelFlags>(*campaign), make_command<ReportFlags>(*campaign)},
+                       [campaign, subcommands] { return no_command_message(campaign, subcommands); });
 }
 
 }  // namespace demctl

@@ -44,6 +44,21 @@ const char* step_display_unit(dem::v1::CalibrationStep step) {
   }
 }
 
+json steps_json(const dem::v1::Campaign& c) {
+  json steps = json::array();
+  for (const dem::v1::CampaignStepOutcome& s : c.steps()) {
+    steps.push_back({{"step", step_name(s.step())},
+                     {"status", s.status()},
+                     {"target", step_display_value(s.step(), s.target())},
+                     {"reached", step_display_value(s.step(), s.reached())},
+                     {"unit", step_display_unit(s.step())},
+                     {"best", parameters_json(s.best())},
+                     {"best_job_id", s.best_job_id()},
+                     {"note", s.note()}});
+  }
+  return steps;
+}
+
 json campaign_json(const dem::v1::Campaign& c) {
   json j;
   j["id"] = c.id();
@@ -72,18 +87,7 @@ json campaign_json(const dem::v1::Campaign& c) {
                    {"E_c_range_MPa", {s.contact_modulus_pa().min() / 1e6, s.contact_modulus_pa().max() / 1e6}},
                    {"phi_mu_range_deg", {s.friction_deg().min(), s.friction_deg().max()}},
                    {"model_switch", !s.no_model_switch()}};
-  json steps = json::array();
-  for (const dem::v1::CampaignStepOutcome& st : c.steps()) {
-    steps.push_back({{"step", step_name(st.step())},
-                     {"status", st.status()},
-                     {"target", step_display_value(st.step(), st.target())},
-                     {"reached", step_display_value(st.step(), st.reached())},
-                     {"unit", step_display_unit(st.step())},
-                     {"best", parameters_json(st.best())},
-                     {"best_job_id", st.best_job_id()},
-                     {"note", st.note()}});
-  }
-  j["steps"] = steps;
+  j["steps"] = steps_json(c);
   json cands = json::array();
   for (const dem::v1::CampaignCandidate& k : c.candidates()) {
     json r = {{"index", k.index()},

@@ -23,6 +23,8 @@ nlohmann::json macro_json(const dem::v1::MacroParameters& m);
 double step_display_value(dem::v1::CalibrationStep step, double value);
 const char* step_display_unit(dem::v1::CalibrationStep step);
 
+/// Every step's outcome: step, status, target, reached, unit, best (parameters_json), best_job_id, note.
+nlohmann::json steps_json(const dem::v1::Campaign& c);
 /// For scripts: the whole campaign (targets, steps, candidates, best) in the paper's units.
 nlohmann::json campaign_json(const dem::v1::Campaign& c);
 /// For people: state, experiment, step, targets, step outcomes, candidates, best.

@@ -119,18 +119,7 @@ json calibrated_json(const dem::v1::Campaign& c, const dem::v1::Experiment& e, c
   const dem::v1::MacroParameters& target = c.has_target() ? c.target() : e.macro();
   j["targets"] = macro_full(target);
   j["calibrated"] = c.has_best() ? params_full(c.best()) : json(nullptr);
-  json steps = json::array();
-  for (const dem::v1::CampaignStepOutcome& s : c.steps()) {
-    steps.push_back({{"step", step_name(s.step())},
-                     {"status", s.status()},
-                     {"target", step_display_value(s.step(), s.target())},
-                     {"reached", step_display_value(s.step(), s.reached())},
-                     {"unit", step_display_unit(s.step())},
-                     {"best", parameters_json(s.best())},
-                     {"best_job_id", s.best_job_id()},
-                     {"note", s.note()}});
-  }
-  j["steps"] = steps;
+  j["steps"] = steps_json(c);
   const dem::v1::CampaignCandidate* k = best_candidate(c);
   const dem::v1::MacroParameters* m = best_macro ? best_macro : (k && k->has_macro() ? &k->macro() : nullptr);
   j["best_job"] = c.best_job_id() ? json{{"id", c.best_job_id()}, {"macro", m ? macro_full(*m) : json(nullptr)}}

@@ -1,5 +1,7 @@
 #include "cli_support.hpp"
 
+#include <algorithm>
+#include <cctype>
 #include <cerrno>
 #include <charconv>
 #include <cmath>
@@ -19,7 +21,8 @@ CLI::App* add_command(CLI::App& parent, const std::string& name, const std::stri
 
 std::string command_path(const CLI::App* app) {
   std::string path;
-  for (; app->get_parent() != nullptr; app = app->get_parent()) path = app->get_name() + (path.empty() ? "" : " " + path);
+  for (; app->get_parent() != nullptr; app = app->get_parent())
+    path = app->get_name() + (path.empty() ? "" : " " + path);
   return path;
 }
 
@@ -42,6 +45,12 @@ std::optional<std::string> extra_word(const CLI::App* app) {
   return std::nullopt;
 }
 
+std::string joined(const std::vector<std::string>& items, const std::string& separator) {
+  std::string out;
+  for (const std::string& item : items) out += (out.empty() ? "" : separator) + item;
+  return out;
+}
+
 std::string unknown_message(const std::string& arg, const std::string& where) {
   if (!arg.empty() && arg[0] == '-') {
     return "unknown flag " + arg + " for '" + where + "': allowed flags are listed by '" + where + " --help'";
@@ -58,16 +67,6 @@ TextOption::TextOption(CLI::App* app, const std::string& name, const std::string
   if (!type.empty()) option->type_name(type);
 }
 
-namespace {
-
-std::string joined(const std::vector<std::string>& items, const std::string& separator) {
-  std::string out;
-  for (const std::string& item : items) out += (out.empty() ? "" : separator) + item;
-  return out;
-}
-
-}  // namespace
-
 FormatFlag::FormatFlag(CLI::App* app, std::vector<std::string> choices)
     : choices_(std::move(choices)),
       flag_(app, "--format", "output format: " + joined(choices_, "|"), joined(choices_, "|")) {}
@@ -77,6 +76,13 @@ std::string FormatFlag::value() const {
   for (const std::string& c : choices_)
     if (flag_.text == c) return c;
   throw UsageError(bad_flag("--format", flag_.text, joined(choices_, ", ")));
+}
+
+void check_name(const std::string& flag, const std::string& name) {
+  const bool ok = !name.empty() && name.size() <= 100 && std::all_of(name.begin(), name.end(), [](char c) {
+    return std::isalnum(static_cast<unsigned char>(c)) || c == '.' || c == '_' || c == '-';
+  });
+  if (!ok) throw UsageError(bad_flag(flag, "'" + name + "'", "1..100 characters of A-Z a-z 0-9 . _ -"));
 }
 
 std::int64_t parse_integer(const std::string& name, const std::string& text, std::int64_t lo,
@@ -98,15 +104,10 @@ double parse_real(const std::string& flag, const std::string& text, const std::s
   return v;
 }
 
-const Command* first_given(const std::vector<Command>& commands) {
-  for (const Command& c : commands)
-    if (c.app->parsed()) return &c;
-  return nullptr;
-}
-
 Run check_first_given(const CLI::App* group, const std::vector<Command>& subcommands, const std::string& none_given) {
-  const Command* given = first_given(subcommands);
-  if (given == nullptr) throw UsageError(none_given);
+  const auto given =
+      std::find_if(subcommands.begin(), subcommands.end(), [](const Command& c) { return c.app->parsed(); });
+  if (given == subcommands.end()) throw UsageError(none_given);
   reject_extras(group);
   return given->check();
 }

@@ -29,7 +29,10 @@ std::optional<std::string> first_extra(const CLI::App* app);
 /// subcommand), if any.
 std::optional<std::string> extra_word(const CLI::App* app);
 
-/// "unknown flag --x for 'WHERE': ..." or "unexpected argument 'x' for 'WHERE': ...".
+/// `items` with `separator` between them.
+std::string joined(const std::vector<std::string>& items, const std::string& separator);
+
+/// "unknown flag --x for 'WHERE': ... or "unexpected argument 'x' for 'WHERE': ...".
 std::string unknown_message(const std::string& arg, const std::string& where);
 
 /// Throws UsageError(unknown_message) when `app` has an unrecognised argument.
@@ -69,14 +72,15 @@ class FormatFlag {
   TextOption flag_;
 };
 
+/// A name of an experiment or a sweep: 1..100 characters of [A-Za-z0-9._-]; otherwise a UsageError
+/// naming `flag`.
+void check_name(const std::string& flag, const std::string& name);
+
 /// An integer >= `lo`; otherwise a UsageError "NAME = TEXT: allowed ALLOWED".
 std::int64_t parse_integer(const std::string& name, const std::string& text, std::int64_t lo,
                            const std::string& allowed);
 /// A finite number for which `ok` holds; otherwise a UsageError "FLAG = TEXT: allowed ALLOWED".
 double parse_real(const std::string& flag, const std::string& text, const std::string& allowed, bool (*ok)(double));
-
-/// The first of `commands` given, or nullptr.
-const Command* first_given(const std::vector<Command>& commands);
 
 /// The run of a command made of subcommands (`demctl experiment import|list|show`): the check of the
 /// first of `subcommands` given, once `group` has no stray argument; none given: the UsageError

@@ -2,7 +2,6 @@
 
 #include <algorithm>
 
-#include "cli_parse.hpp"
 #include "cli_support.hpp"
 #include "job_flags.hpp"
 
@@ -22,15 +21,14 @@ std::vector<Command> by_precedence(std::vector<Command> commands, const std::vec
 
 /// No command given: a misspelt one, or none at all.
 std::string none_given_message(const CLI::App& app, const std::vector<Command>& commands) {
-  std::string names, listed;
+  std::vector<std::string> names, listed;
   for (const Command& c : commands) {
-    const std::string name = c.app->get_name();
-    names += (names.empty() ? "" : ", ") + name;
-    listed += (listed.empty() ? "" : ", ") + (c.listed_as.empty() ? name : c.listed_as);
+    names.push_back(c.app->get_name());
+    listed.push_back(c.listed_as.empty() ? names.back() : c.listed_as);
   }
   if (const auto word = extra_word(&app))
-    return "unknown command '" + *word + "': allowed " + names + " (see demctl --help)";
-  return "a command is required: allowed " + listed + " (see demctl --help)";
+    return "unknown command '" + *word + "': allowed " + joined(names, ", ") + " (see demctl --help)";
+  return "a command is required: allowed " + joined(listed, ", ") + " (see demctl --help)";
 }
 
 }  // namespace
@@ -38,12 +36,7 @@ std::string none_given_message(const CLI::App& app, const std::vector<Command>& 
 ParseResult parse_command_line(CLI::App& app, const std::vector<Command>& commands,
                                const std::vector<std::string>& first_when_several, int argc, const char* const* argv) {
   ParseResult r;
-  if (const auto stop = dem::cli::parse(app, argc, argv, "demctl", "demctl run --help")) {
-    r.exit_code = stop->exit_code;
-    r.out_text = stop->out_text;
-    r.err_text = stop->err_text;
-    return r;
-  }
+  if (!dem::cli::parse(app, argc, argv, "demctl", "demctl run --help", r)) return r;  // help, version, usage error
   try {
     r.run = check_first_given(&app, by_precedence(commands, first_when_several), none_given_message(app, commands));
   } catch (const UsageError& e) {

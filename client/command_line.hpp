@@ -5,16 +5,14 @@
 #include <string>
 #include <vector>
 
+#include "cli_parse.hpp"
 #include "command.hpp"
 
 namespace demctl {
 
-/// The command to run, or an exit (help, version, usage error) with the text to print.
-struct ParseResult {
-  Run run;               ///< empty: exit with exit_code
-  int exit_code = 0;
-  std::string out_text;  ///< for stdout (help, version)
-  std::string err_text;  ///< for stderr: one line "demctl: ...\n" on a usage error
+/// The command to run, or an exit (help, version, a usage error "demctl: ...") with its text.
+struct ParseResult : dem::cli::EarlyExit {
+  Run run;  ///< empty: exit with exit_code
 };
 
 /// Parses argv on `app`, whose `commands` were added in --help order, and checks the command given.

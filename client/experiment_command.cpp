@@ -1,7 +1,6 @@
 #include "experiment_command.hpp"
 
 #include <algorithm>
-#include <cctype>
 #include <cerrno>
 #include <cstdint>
 #include <cstdio>
@@ -35,13 +34,6 @@ std::pair<double, double> eps1_range(const dem::v1::Experiment& e) {
 
 }  // namespace
 
-void check_experiment_name(const std::string& flag, const std::string& name) {
-  const bool ok = !name.empty() && name.size() <= 100 && std::all_of(name.begin(), name.end(), [](char c) {
-    return std::isalnum(static_cast<unsigned char>(c)) || c == '.' || c == '_' || c == '-';
-  });
-  if (!ok) throw UsageError(bad_flag(flag, "'" + name + "'", "1..100 characters of A-Z a-z 0-9 . _ -"));
-}
-
 dem::v1::Experiment experiment_from_csv(const std::string& file, std::string_view text, const std::string& name,
                                         double sigma3_kpa, double rd_percent, const dem::ExperimentCsvOptions& options) {
   dem::v1::Experiment e;
@@ -49,13 +41,13 @@ dem::v1::Experiment experiment_from_csv(const std::string& file, std::string_vie
   const std::string chosen = name.empty() ? path.stem().string() : name;
   if (name.empty()) {
     try {
-      check_experiment_name("--name", chosen);
+      check_name("--name", chosen);
     } catch (const UsageError&) {
       throw UsageError(bad_flag("--name", "(the file stem) '" + chosen + "'",
                                 "1..100 characters of A-Z a-z 0-9 . _ - (give --name NAME)"));
     }
   } else {
-    check_experiment_name("--name", chosen);
+    check_name("--name", chosen);
   }
   if (!(sigma3_kpa > 0.0 && sigma3_kpa <= 1e6)) throw UsageError(bad_flag("--sigma3", num(sigma3_kpa), "0 < sigma3 <= 1e6 (kPa)"));
   if (!(rd_percent >= 0.0 && rd_percent <= 100.0)) throw UsageError(bad_flag("--rd", num(rd_percent), "0..100 (%)"));
@@ -185,12 +177,12 @@ int import_experiment(ServiceClient& client, const ImportOptions& o) {
   return 0;
 }
 
-int list_experiments(ServiceClient& client, bool json) {
+int list_experiments(ServiceClient& client, bool as_json) {
   dem::v1::ListExperimentsRequest request;
   dem::v1::ListExperimentsResponse response;
   auto context = ServiceClient::call_context();
   client.check(client.stub().ListExperiments(context.get(), request, &response));
-  if (json) {
+  if (as_json) {
     nlohmann::json all = nlohmann::json::array();
     for (const dem::v1::Experiment& e : response.experiments()) all.push_back(experiment_json(e, false));
     print(all.dump(2) + "\n");
@@ -200,13 +192,13 @@ int list_experiments(ServiceClient& client, bool json) {
   return 0;
 }
 
-int show_experiment(ServiceClient& client, const std::string& name, bool json) {
+int show_experiment(ServiceClient& client, const std::string& name, bool as_json) {
   dem::v1::GetExperimentRequest request;
   request.set_name(name);
   dem::v1::Experiment e;
   auto context = ServiceClient::call_context();
   client.check(client.stub().GetExperiment(context.get(), request, &e));
-  print(json ? experiment_json(e, true).dump(2) + "\n" : experiment_details(e));
+  print(as_json ? experiment_json(e, true).dump(2) + "\n" : experiment_details(e));
   return 0;
 }
 
@@ -243,7 +235,7 @@ struct ImportFlags {
     const double sigma3_kpa =
         parse_real("--sigma3", sigma3.text, "0 < sigma3 <= 1e6 (kPa)", [](double v) { return v > 0 && v <= 1e6; });
     const double rd_percent = parse_real("--rd", rd.text, "0..100 (%)", [](double v) { return v >= 0 && v <= 100; });
-    if (name.given()) check_experiment_name("--name", name.text);
+    if (name.given()) check_name("--name", name.text);
     dem::ExperimentCsvOptions csv;
     if (strain_units.given()) {
       csv.strain_unit = dem::strain_unit_from_name(strain_units.text);
@@ -270,23 +262,6 @@ struct ImportFlags {
   FormatFlag format;
 };
 
-/// `demctl experiment list`.
-struct ListFlags {
-  explicit ListFlags(CLI::App& experiment)
-      : leaf(experiment, "list", "list the imported experiments"),
-        format(leaf.app(), {"table", "json"}) {}
-  CLI::App* app() const { return leaf.app(); }
-
-  Run check() const {
-    leaf.reject_extras();
-    const bool json = format.value() == "json";
-    return leaf.run([json](ServiceClient& client) { return list_experiments(client, json); });
-  }
-
-  ServiceLeaf leaf;
-  FormatFlag format;
-};
-
 /// `demctl experiment show NAME`.
 struct ShowFlags {
   explicit ShowFlags(CLI::App& experiment)
@@ -298,10 +273,10 @@ struct ShowFlags {
   Run check() const {
     leaf.reject_extras();
     if (!name.given()) throw UsageError("experiment show needs a NAME: allowed 'demctl experiment show NAME'");
-    check_experiment_name("NAME", name.text);
-    const bool json = format.value() == "json";
-    return leaf.run([experiment = name.text, json](ServiceClient& client) {
-      return show_experiment(client, experiment, json);
+    check_name("NAME", name.text);
+    const bool as_json = format.value() == "json";
+    return leaf.run([experiment = name.text, as_json](ServiceClient& client) {
+      return show_experiment(client, experiment, as_json);
     });
   }
 
@@ -315,9 +290,10 @@ struct ShowFlags {
 Command add_experiment_command(CLI::App& app) {
   CLI::App* experiment =
       add_command(app, "experiment", "laboratory triaxial tests on the server: import FILE.csv, list, show NAME");
-  const std::vector<Command> subcommands = {make_command<ImportFlags>(*experiment), make_command<ListFlags>(*experiment),
-                                            make_command<ShowFlags>(*experiment)};
-  return command_group(experiment, subcommands,
+  return command_group(experiment,
+                       {make_command<ImportFlags>(*experiment),
+                        list_command(*experiment, "list the imported experiments", list_experiments),
+                        make_command<ShowFlags>(*experiment)},
                        [experiment] { return no_command_message(experiment, "import FILE, list, show NAME"); });
 }
 

@@ -15,9 +15,6 @@ namespace demctl {
 
 Command add_experiment_command(CLI::App& app);
 
-/// Checks an experiment name (1..100 characters of [A-Za-z0-9._-]); throws UsageError naming `flag`.
-void check_experiment_name(const std::string& flag, const std::string& name);
-
 /// The Experiment to import from CSV `text` of `file` (name: its stem when `name` is empty; sigma3
 /// kPa -> Pa, rd % -> fraction, points in SI, source: the file name). Throws UsageError: a parse error
 /// as "FILE: <the parser's message>", a bad name / sigma3 / rd naming the flag.

@@ -29,9 +29,9 @@ dem::v1::JobKind parse_kind(const std::string& text) {
   throw UsageError(bad_flag("--kind", text, "porosity-bounds, sample, triaxial, preparation"));
 }
 
-int list_jobs(ServiceClient& client, const dem::v1::ListJobsRequest& request, bool json) {
+int list_jobs(ServiceClient& client, const dem::v1::ListJobsRequest& request, bool as_json) {
   const std::vector<dem::v1::Job> jobs = list_all_jobs(client, request);
-  if (json) {
+  if (as_json) {
     nlohmann::json all = nlohmann::json::array();
     for (const dem::v1::Job& job : jobs) all.push_back(job_json(job));
     print(all.dump(2) + "\n");
@@ -56,8 +56,8 @@ struct JobsFlags {
     if (state.given()) request.set_state(parse_state(state.text));
     if (kind.given()) request.set_kind(parse_kind(kind.text));
     request.set_sweep(sweep.text);
-    const bool json = format.value() == "json";
-    return leaf.run([request, json](ServiceClient& client) { return list_jobs(client, request, json); });
+    const bool as_json = format.value() == "json";
+    return leaf.run([request, as_json](ServiceClient& client) { return list_jobs(client, request, as_json); });
   }
 
   ServiceLeaf leaf;

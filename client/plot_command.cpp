@@ -474,15 +474,17 @@ int plot(const std::function<ServiceClient&()>& client, const PlotOptions& o) {
 
 struct PlotFlags {
   explicit PlotFlags(CLI::App& app)
-      : leaf(app, "plot", "q-eps1 and eps_v-eps1 of triaxial jobs (ids on the server or `demctl run "
-                                        "triaxial` folders), overlaid, as SVG or PNG"),
-        sources_opt(leaf.app()->add_option("sources", sources,
-                                           "a job id (succeeded, or running: its samples so far) or the --out folder "
-                                           "of `demctl run triaxial` (samples.csv, result.json); one or more")),
+      : leaf(app, "plot",
+             "q-eps1 and eps_v-eps1 of triaxial jobs (ids on the server or `demctl run triaxial` folders), "
+             "overlaid, as SVG or PNG"),
+        sources_option(leaf.app()->add_option("sources", sources,
+                                              "a job id (succeeded, or running: its samples so far) or the --out "
+                                              "folder of `demctl run triaxial` (samples.csv, result.json); one or "
+                                              "more")),
         out(leaf.app(), "--out", "the figure (required): .svg, or .png (rsvg-convert)", "FIG.svg|FIG.png"),
         force(leaf.app(), "--force", "replace --out if it exists"),
         size(leaf.app(), "--size", "figure size in pixels, each 200..10000", "WIDTHxHEIGHT") {
-    sources_opt->type_name("ID|DIR");
+    sources_option->type_name("ID|DIR");
     size.option->default_str("1100x450");
     leaf.app()->footer(
         "Two panels: q [kPa] and eps_v [%] (dilation positive) against eps1 [%], one curve per argument; the legend "
@@ -535,7 +537,7 @@ struct PlotFlags {
 
   ServiceLeaf leaf;
   std::vector<std::string> sources;
-  CLI::Option* sources_opt;
+  CLI::Option* sources_option;
   TextOption out;
   BoolFlag force;
   TextOption size;

@@ -1,7 +1,5 @@
 #include "predict_command.hpp"
 
-#include <algorithm>
-#include <cctype>
 #include <cstdio>
 #include <sstream>
 #include <stdexcept>
@@ -97,8 +95,8 @@ struct PredictFlags {
                                            "prints each job id, then the sweep name as the last line"),
         campaign(leaf.app(), "--campaign", "a succeeded campaign (required)", "ID"),
         rd(leaf.app(), "--rd", "target relative density RD [%], 0..100 (required)", "PERCENT"),
-        sigma3(leaf.app(), "--sigma3", "confining stress(es) sigma_3 [kPa], a comma list, each 0 < sigma3 <= 1e6 (required)",
-               "KPA[,KPA...]"),
+        sigma3(leaf.app(), "--sigma3",
+               "confining stress(es) sigma_3 [kPa], a comma list, each 0 < sigma3 <= 1e6 (required)", "KPA[,KPA...]"),
         final_strain(leaf.app(), "--final-strain", "stop at this axial strain eps1 [%], 0 < eps1 <= 90", "PCT"),
         name(leaf.app(), "--name", "sweep name (default predict-<ID>-<UTC yyyymmdd-hhmmss>)", "SWEEP"),
         watch(leaf.app(), "--watch",
@@ -124,12 +122,8 @@ struct PredictFlags {
       o.final_strain_percent = parse_real("--final-strain", final_strain.text, "0 < eps1 <= 90 (%)",
                                           [](double v) { return v > 0 && v <= 90; });
     if (name.given()) {
-      const std::string& n = name.text;
-      const bool ok = !n.empty() && n.size() <= 100 && std::all_of(n.begin(), n.end(), [](char ch) {
-        return std::isalnum(static_cast<unsigned char>(ch)) || ch == '.' || ch == '_' || ch == '-';
-      });
-      if (!ok) throw UsageError(bad_flag("--name", "'" + n + "'", "1..100 characters of A-Z a-z 0-9 . _ -"));
-      o.name = n;
+      check_name("--name", name.text);
+      o.name = name.text;
     } else {
       o.name = utc_stamp_name("predict-" + std::to_string(o.campaign) + "-");
     }

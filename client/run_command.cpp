@@ -132,11 +132,13 @@ int run(const RunOptions& o) {
 
 const char* run_job_help(dem::JobKind kind) {
   switch (kind) {
-    case dem::JobKind::PorosityBounds: return "REFD (paper 2.3): n_max at phi_mu, then friction lowered to 0 for n_min";
-    case dem::JobKind::Sample: return "REFD porosity bounds, a sample at --rd (eq. 8), isotropic compression to --sigma3";
+    case dem::JobKind::PorosityBounds:
+      return "REFD (paper 2.3): n_max at phi_mu, then friction lowered to 0 for n_min";
+    case dem::JobKind::Sample:
+      return "REFD porosity bounds, a sample at --rd (eq. 8), isotropic compression to --sigma3";
     default:
-      return "a sample at --rd compressed to --sigma3, then a drained triaxial test (paper 3); writes DIR/samples.csv "
-             "too";
+      return "a sample at --rd compressed to --sigma3, then a drained triaxial test (paper 3); "
+             "writes DIR/samples.csv too";
   }
 }
 
@@ -144,25 +146,25 @@ const char* run_job_help(dem::JobKind kind) {
 struct RunJobFlags {
   RunJobFlags(CLI::App& run, dem::JobKind k, const std::vector<std::string>& command_line)
       : kind(k),
-        app_(add_command(run, dem::job_kind_name(k), run_job_help(k))),
-        flags(app_, k),
-        out(app_, "--out", "result folder (required); created if missing; gets result.json", "DIR"),
-        force(app_, "--force", "replace an existing DIR/result.json"),
+        job_app(add_command(run, dem::job_kind_name(k), run_job_help(k))),
+        flags(job_app, k),
+        out(job_app, "--out", "result folder (required); created if missing; gets result.json", "DIR"),
+        force(job_app, "--force", "replace an existing DIR/result.json"),
         argv(command_line) {}
-  CLI::App* app() const { return app_; }
+  CLI::App* app() const { return job_app; }
 
   Run check() const {
-    reject_extras(app_);
+    reject_extras(job_app);
     RunOptions o;
     o.argv = argv;
-    o.job = validate_job_flags(kind, flags.texts(), command_path(app_));
+    o.job = validate_job_flags(kind, flags.texts(), command_path(job_app));
     o.force = force.on;
     check_out(o, out);
     return [o] { return run(o); };
   }
 
   dem::JobKind kind;
-  CLI::App* app_;
+  CLI::App* job_app;
   JobFlagSet flags;
   TextOption out;
   BoolFlag force;

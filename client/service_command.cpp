@@ -59,6 +59,30 @@ Run ServiceLeaf::run_lazily(std::function<int(const std::function<ServiceClient&
   };
 }
 
+namespace {
+
+struct ListFlags {
+  ListFlags(CLI::App& parent, const std::string& help, std::function<int(ServiceClient&, bool)> list)
+      : leaf(parent, "list", help), format(leaf.app(), {"table", "json"}), list(std::move(list)) {}
+  CLI::App* app() const { return leaf.app(); }
+
+  Run check() const {
+    leaf.reject_extras();
+    const bool as_json = format.value() == "json";
+    return leaf.run([as_json, list = list](ServiceClient& client) { return list(client, as_json); });
+  }
+
+  ServiceLeaf leaf;
+  FormatFlag format;
+  std::function<int(ServiceClient&, bool)> list;
+};
+
+}  // namespace
+
+Command list_command(CLI::App& parent, const std::string& help, std::function<int(ServiceClient&, bool as_json)> list) {
+  return make_command<ListFlags>(parent, help, std::move(list));
+}
+
 std::int64_t parse_id(const ServiceLeaf& leaf, const TextOption& id, const std::string& what) {
   const std::string& where = leaf.where();
   if (!id.given()) {

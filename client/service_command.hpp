@@ -42,6 +42,9 @@ class ServiceLeaf {
   TextOption server_, token_file_, tls_ca_, tls_cert_, tls_key_;
 };
 
+/// `PARENT list [--format table|json]` (the sweeps, experiments, campaigns): runs `list(client, as_json)`.
+Command list_command(CLI::App& parent, const std::string& help, std::function<int(ServiceClient&, bool as_json)> list);
+
 /// The positional ID of `demctl watch ID`, `campaign show ID`, ... (`what`: "job", "campaign"), an
 /// integer >= 1; otherwise a UsageError.
 std::int64_t parse_id(const ServiceLeaf& leaf, const TextOption& id, const std::string& what);

@@ -10,13 +10,13 @@ namespace demctl {
 
 namespace {
 
-int show_job(ServiceClient& client, std::int64_t id, bool json) {
+int show_job(ServiceClient& client, std::int64_t id, bool as_json) {
   dem::v1::GetJobRequest request;
   request.set_id(id);
   dem::v1::Job job;
   auto context = ServiceClient::call_context();
   client.check(client.stub().GetJob(context.get(), request, &job));
-  print(json ? job_json(job).dump(2) + "\n" : job_details(job));
+  print(as_json ? job_json(job).dump(2) + "\n" : job_details(job));
   return 0;
 }
 
@@ -30,8 +30,8 @@ struct ShowFlags {
   Run check() const {
     leaf.reject_extras();
     const std::int64_t job = parse_id(leaf, id, "job");
-    const bool json = format.value() == "json";
-    return leaf.run([job, json](ServiceClient& client) { return show_job(client, job, json); });
+    const bool as_json = format.value() == "json";
+    return leaf.run([job, as_json](ServiceClient& client) { return show_job(client, job, as_json); });
   }
 
   ServiceLeaf leaf;

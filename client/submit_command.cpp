@@ -1,7 +1,6 @@
 #include "submit_command.hpp"
 
 #include <cstdio>
-#include <memory>
 #include <vector>
 
 #include "cli_support.hpp"

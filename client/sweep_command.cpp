@@ -2,7 +2,6 @@
 
 #include <cstdio>
 #include <ctime>
-#include <memory>
 
 #include "cli_support.hpp"
 #include "job_commands.hpp"
@@ -42,13 +41,13 @@ struct SweepJobFlags {
   TextOption name;
 };
 
-int show_sweep(ServiceClient& client, const std::string& name, bool json) {
+int show_sweep(ServiceClient& client, const std::string& name, bool as_json) {
   dem::v1::ListJobsRequest request;
   request.set_sweep(name);
   const std::vector<dem::v1::Job> jobs = list_all_jobs(client, request);
   if (jobs.empty()) throw ServiceError(kExitNotFound, "sweep " + name + " not found");
   const nlohmann::json rows = sweep_rows(jobs);
-  print(json ? rows.dump(2) + "\n" : sweep_table(rows));
+  print(as_json ? rows.dump(2) + "\n" : sweep_table(rows));
   return 0;
 }
 
@@ -63,8 +62,8 @@ struct SweepShowFlags {
   Run check() const {
     leaf.reject_extras();
     if (!name.given()) throw UsageError("sweep show needs a sweep NAME: allowed 'demctl sweep show NAME'");
-    const bool json = format.value() == "json";
-    return leaf.run([sweep = name.text, json](ServiceClient& client) { return show_sweep(client, sweep, json); });
+    const bool as_json = format.value() == "json";
+    return leaf.run([sweep = name.text, as_json](ServiceClient& client) { return show_sweep(client, sweep, as_json); });
   }
 
   ServiceLeaf leaf;
@@ -72,13 +71,13 @@ struct SweepShowFlags {
   FormatFlag format;
 };
 
-int list_sweeps(ServiceClient& client, bool json) {
+int list_sweeps(ServiceClient& client, bool as_json) {
   dem::v1::ListSweepsRequest request;
   dem::v1::ListSweepsResponse response;
   auto context = ServiceClient::call_context();
   client.check(client.stub().ListSweeps(context.get(), request, &response));
   const std::vector<dem::v1::Sweep> sweeps(response.sweeps().begin(), response.sweeps().end());
-  if (json) {
+  if (as_json) {
     nlohmann::json all = nlohmann::json::array();
     for (const dem::v1::Sweep& s : sweeps) all.push_back(sweep_json(s));
     print(all.dump(2) + "\n");
@@ -87,23 +86,6 @@ int list_sweeps(ServiceClient& client, bool json) {
   }
   return 0;
 }
-
-/// `demctl sweep list`.
-struct SweepListFlags {
-  explicit SweepListFlags(CLI::App& sweep)
-      : leaf(sweep, "list", "list the sweeps: name, jobs, creation time (UTC)"),
-        format(leaf.app(), {"table", "json"}) {}
-  CLI::App* app() const { return leaf.app(); }
-
-  Run check() const {
-    leaf.reject_extras();
-    const bool json = format.value() == "json";
-    return leaf.run([json](ServiceClient& client) { return list_sweeps(client, json); });
-  }
-
-  ServiceLeaf leaf;
-  FormatFlag format;
-};
 
 }  // namespace
 
@@ -130,8 +112,9 @@ Command add_sweep_command(CLI::App& app) {
                                              "or show one (sweep show NAME)");
   std::vector<Command> jobs;
   for (dem::JobKind kind : kJobKinds) jobs.push_back(make_command<SweepJobFlags>(*sweep, kind));
-  const Command show = make_command<SweepShowFlags>(*sweep), list = make_command<SweepListFlags>(*sweep);
-  // list and show before the jobs, as demctl always chose when CLI11 took more than one from a line.
+  const Command show = make_command<SweepShowFlags>(*sweep);
+  const Command list = list_command(*sweep, "list the sweeps: name, jobs, creation time (UTC)", list_sweeps);
+  // Looked for in this order when CLI11 takes several from one line (`sweep list show x`): as before.
   std::vector<Command> subcommands = {list, show};
   subcommands.insert(subcommands.end(), jobs.begin(), jobs.end());
   return command_group(sweep, subcommands, [sweep] { return no_job_message(sweep, ", or list, show NAME"); });

@@ -195,7 +195,8 @@ struct WatchFlags {
     leaf.reject_extras();
     WatchOptions o;
     o.id = parse_id(leaf, id, "job");
-    if (after_seq.given()) o.after_seq = parse_integer("--after-seq", after_seq.text, 0, "an integer >= 0 (a sample seq)");
+    if (after_seq.given())
+      o.after_seq = parse_integer("--after-seq", after_seq.text, 0, "an integer >= 0 (a sample seq)");
     o.json = format.value() == "json";
     return leaf.run([o](ServiceClient& client) { return watch_command(client, o); });
   }

@@ -155,12 +155,7 @@ OptionsResult parse_worker_options(int argc, const char* const* argv, const char
   app.add_option("--tls-key", tls_key, "private key (PEM) of --tls-cert")->type_name("FILE");
 
   OptionsResult r;
-  if (const auto stop = dem::cli::parse(app, argc, argv, "dem-worker", "dem-worker --help")) {
-    r.exit_code = stop->exit_code;
-    r.out_text = stop->out_text;
-    r.err_text = stop->err_text;
-    return r;
-  }
+  if (!dem::cli::parse(app, argc, argv, "dem-worker", "dem-worker --help", r)) return r;  // help, version, usage error
 
   try {
     const std::vector<std::string> extras = app.remaining();

@@ -5,6 +5,7 @@
 #include <string>
 
 #include "channel.hpp"
+#include "cli_parse.hpp"
 
 namespace dem::worker {
 
@@ -28,11 +29,9 @@ struct WorkerOptions {
   long checkpoint_interval_s = 60;      ///< seconds between checkpoints of a running job; 0: none
 };
 
-struct OptionsResult {
+/// The options, or an exit (help, version, a usage error "dem-worker: ...") with its text.
+struct OptionsResult : dem::cli::EarlyExit {
   std::optional<WorkerOptions> options;
-  int exit_code = 0;
-  std::string out_text;  ///< for stdout (--help, --version)
-  std::string err_text;  ///< for stderr: "dem-worker: ...\n" on a usage error
 };
 
 /// "<hostname>:<pid>".
