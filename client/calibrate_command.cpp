@@ -150,20 +150,14 @@ CalibrateOptions validate_calibrate_flags(const FlagTexts& job_in, const FlagTex
   if (!c.given.count("--experiment"))
     throw UsageError("--experiment is missing: allowed the NAME of an imported experiment, required by " + where);
   check_name("--experiment", c.text.at("--experiment"));
-  FlagTexts job = job_in;
+  const FlagTexts& job = job_in;
   for (const auto& h : kHiddenJobFlags)
     if (job.given.count(h[0])) throw UsageError(bad_flag(h[0], job.text.at(h[0]), h[1]));
   std::string model = dem::trimmed(job.text.at("--model"));
   for (char& ch : model) ch = static_cast<char>(std::toupper(static_cast<unsigned char>(ch)));
   if (model != "2R" && model != "3R") throw UsageError(bad_flag("--model", job.text.at("--model"), "2R, 3R"));
-  // Stand-ins for what the server sets from the experiment, so the job flags validate as for submit.
-  job.text["--rd"] = "50";
-  job.given.insert("--rd");
-  job.text["--sigma3"] = job.text.at("--sigma0");
-  job.given.insert("--sigma3");
-  const bool final_given = job.given.count("--final-strain") != 0;
-  if (!final_given) job.text["--final-strain"] = "90";
-  const JobOptions jo = validate_job_flags(dem::JobKind::Triaxial, job, where);
+  // rd, sigma3 and (unless given) the final strain are the experiment's: the server sets them.
+  const JobOptions jo = validate_job_flags(dem::JobKind::Triaxial, job, where, FlagsMake::CampaignBase);
 
   dem::calibration::Settings s;
   s.budget = int_flag(c, "--budget", 1, 1000);
@@ -197,10 +191,7 @@ CalibrateOptions validate_calibrate_flags(const FlagTexts& job_in, const FlagTex
 
   CalibrateOptions o;
   o.spec.set_experiment(c.text.at("--experiment"));
-  dem::v1::JobSpec& base = *o.spec.mutable_base() = dem::wire::to_proto(jo.spec);
-  base.set_rd(0.0);
-  base.set_sigma3_pa(0.0);
-  if (!final_given) base.mutable_triaxial()->set_final_strain(0.0);
+  *o.spec.mutable_base() = dem::wire::to_proto(jo.spec);
   *o.spec.mutable_settings() = dem::wire::to_proto(s);
   return o;
 }
