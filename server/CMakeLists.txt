@@ -18,6 +18,12 @@ add_custom_command(OUTPUT ${dashboard_assets}
   DEPENDS ${dashboard_files} ${CMAKE_CURRENT_SOURCE_DIR}/dashboard/embed.cmake
   COMMENT "Embedding the dashboard page")
 
+# The store's sources (store.hpp), also built into the campaign fuzz target (tests/fuzz).
+set(DEM_STORE_SOURCES sqlite_db.cpp store_schema.cpp store_rows.cpp store.cpp store_queries.cpp store_jobs.cpp
+  store_leases.cpp store_blobs.cpp store_campaigns.cpp store_backup.cpp)
+list(TRANSFORM DEM_STORE_SOURCES PREPEND ${CMAKE_CURRENT_SOURCE_DIR}/)
+set(DEM_STORE_SOURCES ${DEM_STORE_SOURCES} PARENT_SCOPE)
+
 # Everything but main(): a library so tests can drive the store and the services in-process.
 add_library(demserver STATIC
   auth.cpp
@@ -27,16 +33,7 @@ add_library(demserver STATIC
   campaign.cpp
   submission.cpp
   sample_hub.cpp
-  sqlite_db.cpp
-  store_schema.cpp
-  store_rows.cpp
-  store.cpp
-  store_queries.cpp
-  store_jobs.cpp
-  store_leases.cpp
-  store_blobs.cpp
-  store_campaigns.cpp
-  store_backup.cpp
+  ${DEM_STORE_SOURCES}
   job_views.cpp
   job_service.cpp
   worker_rates.cpp

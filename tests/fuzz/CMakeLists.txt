@@ -38,7 +38,6 @@ find_package(SQLite3 REQUIRED)
 find_package(nlohmann_json 3.2 REQUIRED)
 find_package(Threads REQUIRED)
 dem_add_fuzzer(fuzz_experiment fuzz_experiment.cpp ${PROJECT_SOURCE_DIR}/server/campaign.cpp
-  ${PROJECT_SOURCE_DIR}/server/store.cpp ${PROJECT_SOURCE_DIR}/server/bounds_key.cpp
-  ${PROJECT_SOURCE_DIR}/server/submission.cpp)
+  ${DEM_STORE_SOURCES} ${PROJECT_SOURCE_DIR}/server/bounds_key.cpp ${PROJECT_SOURCE_DIR}/server/submission.cpp)
 target_include_directories(fuzz_experiment PRIVATE ${PROJECT_SOURCE_DIR}/server)
 target_link_libraries(fuzz_experiment PRIVATE demproto demcore SQLite::SQLite3 nlohmann_json::nlohmann_json Threads::Threads)
