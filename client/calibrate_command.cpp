@@ -6,11 +6,13 @@
 #include <cmath>
 #include <cstdlib>
 #include <stdexcept>
+#include <vector>
 
 #include "campaign_listing.hpp"
 #include "cli_support.hpp"
 #include "convert.hpp"
 #include "dem/calibration.hpp"
+#include "dem/input_error.hpp"
 #include "listing.hpp"
 #include "service_command.hpp"
 
@@ -27,33 +29,70 @@ bool to_real(const std::string& text, double& v) {
   return end != t.c_str() && *end == '\0' && std::isfinite(v) && errno != ERANGE;
 }
 
-double real_flag(const FlagTexts& f, const std::string& name, const std::string& allowed, bool (*ok)(double)) {
-  double v = 0.0;
+/// The campaign flags whose values core checks (calibration::Settings::validate): the field each sets,
+/// as core's InputError names it (a range's covers its .min and .max), and the range as demctl says
+/// it, in the flag's unit, from core's limits.
+struct SettingFlag {
+  const char* flag;
+  const char* field;
+  std::string allowed;
+};
+
+const std::vector<SettingFlag>& setting_flags() {
+  using S = dem::calibration::Settings;
+  const auto tol = [](double max, const char* unit) { return "0 < tol <= " + num(max) + unit; };
+  const auto range = [](const dem::calibration::Range& limits, double scale, const char* unit) {
+    return "MIN:MAX with " + num(limits.min / scale) + " <= MIN <= MAX <= " + num(limits.max / scale) + unit +
+           " (MIN = MAX: fixed)";
+  };
+  static const std::vector<SettingFlag> flags = {
+      {"--budget", "settings.budget", "an integer 1.." + std::to_string(S::kMaxBudget)},
+      {"--candidates", "settings.candidates_per_round", "an integer 1.." + std::to_string(S::kMaxCandidatesPerRound)},
+      {"--tol-phi-c", "settings.tolerance_phi_c_deg", tol(S::kMaxToleranceDeg, " (deg)")},
+      {"--tol-nu0", "settings.tolerance_nu0", tol(S::kMaxToleranceNu0, "")},
+      {"--tol-e0", "settings.tolerance_e0", tol(100.0 * S::kMaxToleranceE0, " (%)")},
+      {"--tol-phi-peak", "settings.tolerance_phi_peak_deg", tol(S::kMaxToleranceDeg, " (deg)")},
+      {"--ang-range", "settings.angularity", range(S::kAngularityLimits, 1.0, "")},
+      {"--alpha-range", "settings.stiffness_ratio", range(S::kStiffnessRatioLimits, 1.0, "")},
+      {"--ec-range", "settings.contact_modulus_pa", range(S::kContactModulusLimits, 1e6, " (MPa)")},
+      {"--phi-range", "settings.friction_deg", range(S::kFrictionLimits, 1.0, " (deg)")},
+  };
+  return flags;
+}
+
+const std::string& setting_allowed(const std::string& flag) {
+  for (const SettingFlag& f : setting_flags())
+    if (flag == f.flag) return f.allowed;
+  throw std::logic_error("no campaign flag " + flag);
+}
+
+/// A flag's text refused with its range as demctl says it.
+[[noreturn]] void refuse_setting(const FlagTexts& f, const std::string& name) {
   const std::string& t = f.text.at(name);
-  if (!to_real(t, v) || !ok(v)) throw UsageError(bad_flag(name, t.empty() ? "''" : t, allowed));
+  throw UsageError(bad_flag(name, t.empty() ? "''" : t, setting_allowed(name)));
+}
+
+double real_flag(const FlagTexts& f, const std::string& name) {
+  double v = 0.0;
+  if (!to_real(f.text.at(name), v)) refuse_setting(f, name);
   return v;
 }
 
-int int_flag(const FlagTexts& f, const std::string& name, int lo, int hi) {
+int int_flag(const FlagTexts& f, const std::string& name) {
   const std::string t = dem::trimmed(f.text.at(name));
   int v = 0;
   const auto [ptr, ec] = std::from_chars(t.data(), t.data() + t.size(), v);
-  if (t.empty() || ec != std::errc() || ptr != t.data() + t.size() || v < lo || v > hi)
-    throw UsageError(bad_flag(name, f.text.at(name), "an integer " + std::to_string(lo) + ".." + std::to_string(hi)));
+  if (t.empty() || ec != std::errc() || ptr != t.data() + t.size()) refuse_setting(f, name);
   return v;
 }
 
-/// MIN:MAX with lo <= MIN <= MAX <= hi, both scaled by `scale`; MIN = MAX fixes the parameter (its
-/// step is skipped).
-dem::calibration::Range range_flag(const FlagTexts& f, const std::string& name, double lo, double hi,
-                                   const std::string& unit, double scale) {
+/// MIN:MAX, both scaled by `scale`; MIN = MAX fixes the parameter (its step is skipped).
+dem::calibration::Range range_flag(const FlagTexts& f, const std::string& name, double scale) {
   const std::string& t = f.text.at(name);
-  const std::string allowed = "MIN:MAX with " + num(lo) + " <= MIN <= MAX <= " + num(hi) + unit + " (MIN = MAX: fixed)";
   const std::size_t colon = t.find(':');
   double a = 0.0, b = 0.0;
-  if (colon == std::string::npos || !to_real(t.substr(0, colon), a) || !to_real(t.substr(colon + 1), b) ||
-      !(a >= lo && a <= b && b <= hi))
-    throw UsageError(bad_flag(name, t.empty() ? "''" : t, allowed));
+  if (colon == std::string::npos || !to_real(t.substr(0, colon), a) || !to_real(t.substr(colon + 1), b))
+    refuse_setting(f, name);
   return {a * scale, b * scale};
 }
 
@@ -160,17 +199,26 @@ CalibrateOptions validate_calibrate_flags(const FlagTexts& job_in, const FlagTex
   const JobOptions jo = validate_job_flags(dem::JobKind::Triaxial, job, where, FlagsMake::CampaignBase);
 
   dem::calibration::Settings s;
-  s.budget = int_flag(c, "--budget", 1, 1000);
-  s.candidates_per_round = int_flag(c, "--candidates", 1, 16);
-  s.tolerance_phi_c_deg = real_flag(c, "--tol-phi-c", "0 < tol <= 10 (deg)", [](double v) { return v > 0 && v <= 10; });
-  s.tolerance_nu0 = real_flag(c, "--tol-nu0", "0 < tol <= 0.5", [](double v) { return v > 0 && v <= 0.5; });
-  s.tolerance_E0 = real_flag(c, "--tol-e0", "0 < tol <= 100 (%)", [](double v) { return v > 0 && v <= 100; }) / 100.0;
-  s.tolerance_phi_peak_deg =
-      real_flag(c, "--tol-phi-peak", "0 < tol <= 10 (deg)", [](double v) { return v > 0 && v <= 10; });
-  s.angularity = range_flag(c, "--ang-range", 0.0, 10.0, "", 1.0);
-  s.stiffness_ratio = range_flag(c, "--alpha-range", 1e-6, 10.0, "", 1.0);
-  s.contact_modulus = range_flag(c, "--ec-range", 1e-3, 1e7, " (MPa)", 1e6);
-  s.friction_deg = range_flag(c, "--phi-range", 0.0, 89.0, " (deg)", 1.0);
+  s.budget = int_flag(c, "--budget");
+  s.candidates_per_round = int_flag(c, "--candidates");
+  s.tolerance_phi_c_deg = real_flag(c, "--tol-phi-c");
+  s.tolerance_nu0 = real_flag(c, "--tol-nu0");
+  s.tolerance_E0 = real_flag(c, "--tol-e0") / 100.0;
+  s.tolerance_phi_peak_deg = real_flag(c, "--tol-phi-peak");
+  s.angularity = range_flag(c, "--ang-range", 1.0);
+  s.stiffness_ratio = range_flag(c, "--alpha-range", 1.0);
+  s.contact_modulus = range_flag(c, "--ec-range", 1e6);
+  s.friction_deg = range_flag(c, "--phi-range", 1.0);
+  // The ranges are core's: its refusal names the field, which names the flag.
+  try {
+    s.validate();
+  } catch (const dem::InputError& e) {
+    for (const SettingFlag& f : setting_flags()) {
+      const std::string field = f.field;
+      if (e.field() == field || e.field().rfind(field + ".", 0) == 0) refuse_setting(c, f.flag);
+    }
+    throw UsageError("invalid calibration settings: " + one_line(e.what()));
+  }
   s.switch_to_3r = !no_model_switch;
   const dem::calibration::Parameters start = dem::calibration::parameters_of(jo.spec);
   const auto inside = [&](const std::string& flag, double v, const dem::calibration::Range& r,
@@ -183,11 +231,6 @@ CalibrateOptions validate_calibrate_flags(const FlagTexts& job_in, const FlagTex
   inside("--alpha", start.stiffness_ratio, s.stiffness_ratio, "--alpha-range", 1.0);
   inside("--ec", start.contact_modulus, s.contact_modulus, "--ec-range", 1e6);
   inside("--phi", start.friction_deg, s.friction_deg, "--phi-range", 1.0);
-  try {
-    s.validate();
-  } catch (const std::invalid_argument& e) {
-    throw UsageError("invalid calibration settings: " + one_line(e.what()));
-  }
 
   CalibrateOptions o;
   o.spec.set_experiment(c.text.at("--experiment"));

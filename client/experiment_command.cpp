@@ -12,11 +12,20 @@
 #include <vector>
 
 #include "cli_support.hpp"
+#include "dem/experiment_csv.hpp"
+#include "dem/input_error.hpp"
 #include "job_flags.hpp"
 #include "listing.hpp"
 #include "service_command.hpp"
 
 namespace demctl {
+
+namespace {
+// dem::validate_experiment_conditions' ranges, in the flags' units (kPa, %).
+static_assert(dem::kMaxExperimentSigma3 == 1e9);
+constexpr const char* kSigma3Allowed = "0 < sigma3 <= 1e6 (kPa)";
+constexpr const char* kRdAllowed = "0..100 (%)";
+}  // namespace
 
 namespace {
 
@@ -49,8 +58,13 @@ dem::v1::Experiment experiment_from_csv(const std::string& file, std::string_vie
   } else {
     check_name("--name", chosen);
   }
-  if (!(sigma3_kpa > 0.0 && sigma3_kpa <= 1e6)) throw UsageError(bad_flag("--sigma3", num(sigma3_kpa), "0 < sigma3 <= 1e6 (kPa)"));
-  if (!(rd_percent >= 0.0 && rd_percent <= 100.0)) throw UsageError(bad_flag("--rd", num(rd_percent), "0..100 (%)"));
+  try {
+    dem::validate_experiment_conditions(1e3 * sigma3_kpa, rd_percent / 100.0);
+  } catch (const dem::InputError& err) {
+    const bool sigma3 = err.field() == "experiment.sigma3_pa";
+    throw UsageError(sigma3 ? bad_flag("--sigma3", num(sigma3_kpa), kSigma3Allowed)
+                            : bad_flag("--rd", num(rd_percent), kRdAllowed));
+  }
   dem::ExperimentCurve curve;
   try {
     curve = dem::parse_experiment_csv(text, options);
@@ -230,11 +244,11 @@ struct ImportFlags {
     leaf.reject_extras();
     if (!file.given())
       throw UsageError("experiment import needs a FILE: allowed 'demctl experiment import FILE.csv --sigma3 KPA --rd PERCENT'");
-    if (!sigma3.given()) throw UsageError("--sigma3 is missing: allowed 0 < sigma3 <= 1e6 (kPa), required by experiment import");
-    if (!rd.given()) throw UsageError("--rd is missing: allowed 0..100 (%), required by experiment import");
-    const double sigma3_kpa =
-        parse_real("--sigma3", sigma3.text, "0 < sigma3 <= 1e6 (kPa)", [](double v) { return v > 0 && v <= 1e6; });
-    const double rd_percent = parse_real("--rd", rd.text, "0..100 (%)", [](double v) { return v >= 0 && v <= 100; });
+    if (!sigma3.given()) throw UsageError(std::string("--sigma3 is missing: allowed ") + kSigma3Allowed + ", required by experiment import");
+    if (!rd.given()) throw UsageError(std::string("--rd is missing: allowed ") + kRdAllowed + ", required by experiment import");
+    // Numbers here; their ranges are core's, checked by experiment_from_csv.
+    const double sigma3_kpa = parse_real("--sigma3", sigma3.text, kSigma3Allowed, [](double) { return true; });
+    const double rd_percent = parse_real("--rd", rd.text, kRdAllowed, [](double) { return true; });
     if (name.given()) check_name("--name", name.text);
     dem::ExperimentCsvOptions csv;
     if (strain_units.given()) {

@@ -6,6 +6,7 @@
 
 #include "convert.hpp"
 #include "dem/experiment_csv.hpp"
+#include "dem/input_error.hpp"
 #include "dem/triaxial_analysis.hpp"
 #include "submission.hpp"
 
@@ -55,10 +56,11 @@ v1::Experiment prepare_experiment(const v1::Experiment& in) {
     throw invalid("experiment.name = " + shown_text(in.name(), 100) +
                   ": allowed 1..100 characters of letters, digits, '.', '_', '-'");
   validate_outside_text("experiment.source", in.source(), kMaxSourceBytes);
-  if (!(std::isfinite(in.sigma3_pa()) && in.sigma3_pa() > 0.0 && in.sigma3_pa() <= 1e9))
-    throw invalid("experiment.sigma3_pa = " + shown_number(in.sigma3_pa()) + ": allowed (0, 1e9] Pa");
-  if (!(std::isfinite(in.rd()) && in.rd() >= 0.0 && in.rd() <= 1.0))
-    throw invalid("experiment.rd = " + shown_number(in.rd()) + ": allowed 0..1 (a fraction)");
+  try {
+    validate_experiment_conditions(in.sigma3_pa(), in.rd());
+  } catch (const InputError& e) {
+    throw invalid(e.what());
+  }
   if (in.points_size() < kMinPoints || in.points_size() > kMaxPoints)
     throw invalid("experiment.points: " + std::to_string(in.points_size()) + " points: allowed " +
                   std::to_string(kMinPoints) + ".." + std::to_string(kMaxPoints));

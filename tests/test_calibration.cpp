@@ -302,7 +302,7 @@ TEST(CalibrationPlanner, BadSettingsNameTheField) {
             std::string::npos);
   EXPECT_NE(message([](Settings& s) { s.angularity = {1.0, 0.5}; }).find("angularity.max = 0.5"), std::string::npos);
   EXPECT_EQ(message([](Settings& s) { s.angularity = {1.0, 1.0}; }), "no error");
-  EXPECT_NE(message([](Settings& s) { s.tolerance_E0 = -1; }).find("tolerance_E0 = -1"), std::string::npos);
+  EXPECT_NE(message([](Settings& s) { s.tolerance_E0 = -1; }).find("settings.tolerance_e0 = -1"), std::string::npos);
   Targets bad = t;
   bad.E0 = 0;
   EXPECT_THROW(dem::calibration::plan(Settings{}, bad, params(2, 0.4, 0.1, 800e6, 20.0), {}), std::invalid_argument);

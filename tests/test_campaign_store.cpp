@@ -318,7 +318,7 @@ TEST(CampaignSpecCheck, BadExperimentsAndCampaignsNameTheField) {
   c = campaign_spec();
   c.mutable_settings()->mutable_contact_modulus_pa()->set_min(1e6);
   c.mutable_settings()->mutable_contact_modulus_pa()->set_max(1e20);
-  EXPECT_NE(message([&] { complete_campaign_spec(c, ok, {}); }).find("contact_modulus.max"), std::string::npos);
+  EXPECT_NE(message([&] { complete_campaign_spec(c, ok, {}); }).find("settings.contact_modulus_pa.max"), std::string::npos);
 }
 
 }  // namespace

@@ -317,21 +317,20 @@ const char* step_status_name(StepStatus status) {
 }
 
 void Settings::validate() const {
-  detail::require(candidates_per_round >= 1 && candidates_per_round <= 16, "candidates_per_round",
-                  candidates_per_round, "1..16");
-  detail::require(budget >= 1 && budget <= 1000, "budget", budget, "1..1000");
-  detail::require(std::isfinite(tolerance_phi_c_deg) && tolerance_phi_c_deg > 0 && tolerance_phi_c_deg <= 10,
-                  "tolerance_phi_c_deg", tolerance_phi_c_deg, "(0, 10]");
-  detail::require(std::isfinite(tolerance_nu0) && tolerance_nu0 > 0 && tolerance_nu0 <= 0.5, "tolerance_nu0",
-                  tolerance_nu0, "(0, 0.5]");
-  detail::require(std::isfinite(tolerance_E0) && tolerance_E0 > 0 && tolerance_E0 <= 1, "tolerance_E0",
-                  tolerance_E0, "(0, 1]");
-  detail::require(std::isfinite(tolerance_phi_peak_deg) && tolerance_phi_peak_deg > 0 && tolerance_phi_peak_deg <= 10,
-                  "tolerance_phi_peak_deg", tolerance_phi_peak_deg, "(0, 10]");
-  require_range("angularity", angularity, 0.0, 10.0);
-  require_range("stiffness_ratio", stiffness_ratio, 1e-6, 10.0);
-  require_range("contact_modulus", contact_modulus, 1e3, 1e13);
-  require_range("friction_deg", friction_deg, 0.0, 89.0);
+  detail::require(candidates_per_round >= 1 && candidates_per_round <= kMaxCandidatesPerRound,
+                  "settings.candidates_per_round", candidates_per_round, "1.." + std::to_string(kMaxCandidatesPerRound));
+  detail::require(budget >= 1 && budget <= kMaxBudget, "settings.budget", budget, "1.." + std::to_string(kMaxBudget));
+  const auto tolerance = [](const char* field, double v, double max) {
+    detail::require(std::isfinite(v) && v > 0 && v <= max, field, v, "(0, " + shown_number(max) + "]");
+  };
+  tolerance("settings.tolerance_phi_c_deg", tolerance_phi_c_deg, kMaxToleranceDeg);
+  tolerance("settings.tolerance_nu0", tolerance_nu0, kMaxToleranceNu0);
+  tolerance("settings.tolerance_e0", tolerance_E0, kMaxToleranceE0);
+  tolerance("settings.tolerance_phi_peak_deg", tolerance_phi_peak_deg, kMaxToleranceDeg);
+  require_range("settings.angularity", angularity, kAngularityLimits.min, kAngularityLimits.max);
+  require_range("settings.stiffness_ratio", stiffness_ratio, kStiffnessRatioLimits.min, kStiffnessRatioLimits.max);
+  require_range("settings.contact_modulus_pa", contact_modulus, kContactModulusLimits.min, kContactModulusLimits.max);
+  require_range("settings.friction_deg", friction_deg, kFrictionLimits.min, kFrictionLimits.max);
 }
 
 Targets targets_from(const MacroParameters& m) {

@@ -493,4 +493,10 @@ std::string_view volumetric_sign_name(VolumetricSign sign) {
   return sign == VolumetricSign::ContractionPositive ? "contraction" : "dilation";
 }
 
+void validate_experiment_conditions(double sigma3_pa, double rd) {
+  detail::require(std::isfinite(sigma3_pa) && sigma3_pa > 0.0 && sigma3_pa <= kMaxExperimentSigma3,
+                  "experiment.sigma3_pa", sigma3_pa, "(0, 1e9] Pa");
+  detail::require(std::isfinite(rd) && rd >= 0.0 && rd <= 1.0, "experiment.rd", rd, "0..1 (a fraction)");
+}
+
 }  // namespace dem

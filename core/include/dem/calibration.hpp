@@ -82,7 +82,13 @@ struct Settings {
   Range contact_modulus{1e6, 1e11};  ///< [Pa], searched in ln E_c
   Range friction_deg{15.0, 45.0};    ///< the paper: phi_mu > 15 deg
   bool switch_to_3r = true;          ///< step (a): 3R when 2R cannot reach phi_c
-  /// Throws std::invalid_argument naming the field, the value and the allowed range.
+  static constexpr int kMaxCandidatesPerRound = 16, kMaxBudget = 1000;
+  static constexpr double kMaxToleranceDeg = 10.0, kMaxToleranceNu0 = 0.5, kMaxToleranceE0 = 1.0;
+  /// What each search range may span.
+  static constexpr Range kAngularityLimits{0.0, 10.0}, kStiffnessRatioLimits{1e-6, 10.0},
+      kContactModulusLimits{1e3, 1e13}, kFrictionLimits{0.0, 89.0};
+  /// Throws InputError naming the field as the wire does ("settings.budget", "settings.angularity.min"),
+  /// the value and the allowed range.
   void validate() const;
 };
 

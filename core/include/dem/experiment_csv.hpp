@@ -83,6 +83,11 @@ struct ExperimentCurve {
 /// Parses CSV text (format above). Throws std::invalid_argument.
 ExperimentCurve parse_experiment_csv(std::string_view text, const ExperimentCsvOptions& options = {});
 
+/// The conditions an experimental test was run at: sigma3 in (0, kMaxExperimentSigma3] Pa and rd in
+/// [0, 1]. Throws InputError naming the field as the wire does ("experiment.sigma3_pa", "experiment.rd").
+void validate_experiment_conditions(double sigma3_pa, double rd);
+inline constexpr double kMaxExperimentSigma3 = 1e9;  ///< [Pa]
+
 /// Unit and sign names (surrounding blanks ignored, case-insensitive); nullopt if unknown.
 std::optional<StrainUnit> strain_unit_from_name(std::string_view name);
 std::optional<StressUnit> stress_unit_from_name(std::string_view name);
