@@ -6,18 +6,15 @@
 #include <nlohmann/json.hpp>
 
 #include "convert.hpp"
-#include "dem/input_error.hpp"
 
 namespace dem::server {
 
 namespace {
 
-using Code = RequestError::Code;
-
 RequestError invalid(const std::string& what) { return invalid_argument(what); }
 
-/// Runs a core check: its InputError (which names the field as the wire does, dem/input_error.hpp)
-/// is the request's error, as it is.
+/// Runs a core check: its InputError (which names the field as the wire does, dem/input_error.hpp),
+/// or the wire conversion's refusal, is the request's error, as it is.
 template <class F>
 void core_check(F&& check) {
   try {
@@ -170,15 +167,8 @@ void validate_submission(const v1::JobSpec& spec, const std::string& sweep, cons
   // bounds it was given), and its result would be cached for every job of the same material.
   if (spec.has_bounds() && spec.kind() == v1::JOB_KIND_POROSITY_BOUNDS)
     throw invalid("bounds: given for a porosity-bounds job: allowed only for sample and triaxial jobs");
-  // The message is already decoded (and bounded by the server's message size): converting it only
-  // copies, so core's rules run on the copy.
-  JobSpec s;
-  try {
-    s = wire::from_proto(spec, 1);
-  } catch (const std::invalid_argument& e) {
-    throw invalid(e.what());  // kind
-  }
-  core_check([&] { s.validate(limits.job_limits()); });
+  // As validate_bounds: core's rules on the converted copy (the conversion itself refuses a bad kind).
+  core_check([&] { wire::from_proto(spec, 1).validate(limits.job_limits()); });
 }
 
 }  // namespace dem::server
