@@ -40,10 +40,15 @@ if(CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64")
   set(x86_avx2 ${x86_sse4} -mavx2 -mfma -mbmi -mbmi2)
   set(x86_avx512 ${x86_avx2} -mavx512f -mavx512bw -mavx512dq -mavx512vl -mavx512cd)
   list(APPEND DEM_KERNEL_FLAGS_scalar -march=x86-64)
-  set(DEM_KERNEL_FLAGS_sse2 -march=x86-64 -fopenmp-simd)
-  set(DEM_KERNEL_FLAGS_sse4 -march=x86-64 ${x86_sse4} -fopenmp-simd)
-  set(DEM_KERNEL_FLAGS_avx2 -march=x86-64 ${x86_avx2} -fopenmp-simd)
-  set(DEM_KERNEL_FLAGS_avx512 -march=x86-64 ${x86_avx512} -fopenmp-simd)
+  # -fno-trapping-math: the law's divisions and roots under a condition (a zero tangential force, a
+  # sliding contact) are control flow that GCC if-converts only when they may run on every lane; AVX-512
+  # masks them, but without this flag SSE and AVX2 fell back to scalar code (AVX2 2.8x slower than
+  # AVX-512 on the pair loop). No FP traps are ever enabled, and the values are IEEE's either way.
+  set(x86_vector -fopenmp-simd -fno-trapping-math)
+  set(DEM_KERNEL_FLAGS_sse2 -march=x86-64 ${x86_vector})
+  set(DEM_KERNEL_FLAGS_sse4 -march=x86-64 ${x86_sse4} ${x86_vector})
+  set(DEM_KERNEL_FLAGS_avx2 -march=x86-64 ${x86_avx2} ${x86_vector})
+  set(DEM_KERNEL_FLAGS_avx512 -march=x86-64 ${x86_avx512} ${x86_vector})
 endif()
 foreach(target IN LISTS DEM_KERNEL_TARGETS)
   add_library(demkernel_${target} OBJECT src/pair_kernel.cpp src/rotation_kernel.cpp)
