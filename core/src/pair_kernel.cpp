@@ -26,13 +26,20 @@ struct Tile {
 
 }  // namespace
 
-void pair_range(const PairArgs& a, int p0, int p1, double* own) {
-  // Why three stages: with the spheres' state in 3-vectors and the pairs' outputs in records, a
+void pair_rows(const PairArgs& a, int i0, int i1, double* row_force, double* row_torque) {
+  // Why these stages: with the spheres' state in 3-vectors and the pairs' outputs in records, a
   // vectorised loop that reads and writes them directly spends most of its instructions moving
-  // single lanes in and out of registers. Here plain loads copy a tile of pairs into columns (the
-  // partners of one row are near each other, so this stays in cache), the law runs over the columns
-  // with whole-register loads and stores, and plain stores put the results back. Each lane computes
-  // exactly what the direct loop did, so the results are bit for bit the same.
+  // single lanes in and out of registers. Here a tile's pairs are first sorted into touching and
+  // apart (a dense packing's Verlet list is about 40 % apart: they need no law), plain loads copy
+  // the touching ones into columns (the partners of one row are near each other, so this stays in
+  // cache), the law runs over the columns with whole-register loads and stores, and plain stores put
+  // the results back. Each lane computes exactly what the law computes for one pair, so the results
+  // are the same bits on every target.
+  //
+  // Apart pairs get exact zeros (force, torques, F_n and history): the law gives them +-0 (on = 0
+  // times finite values), and a zero adds nothing to the sums, which are never -0 (they start at +0,
+  // and in round-to-nearest x + (-x) = +0), so skipping them changes no bit of any sum.
+  const int* row = a.row_start;
   const int* pi = a.pair_i;
   const int* pj = a.partner;
   double* hist = a.history;
@@ -42,11 +49,35 @@ void pair_range(const PairArgs& a, int p0, int p1, double* own) {
   const double* W = a.W;
   const double* R = a.R;
   const double ec = a.contact_modulus, alpha = a.stiffness_ratio, mu = a.friction, dt = a.dt;
+  for (int i = i0; i < i1; ++i)
+    for (int d = 0; d < 3; ++d) row_force[3 * i + d] = 0.0, row_torque[3 * i + d] = 0.0;
+  const int p0 = row[i0], p1 = row[i1];
   Tile t;
+  int lane_pair[kTile], apart_pair[kTile];  // the tile's touching pairs (lane -> pair), and the others
   for (int q0 = p0; q0 < p1; q0 += kTile) {
     const int n = p1 - q0 < kTile ? p1 - q0 : kTile;
+    // 1. Which pairs touch: the law's own test on the same operands, so that a pair it would
+    //    compute as touching is never dropped. Apart pairs are cleared here.
+    //    Both lists are appended to without a branch: which pairs touch is as good as random.
+    int m = 0, apart = 0;
     for (int k = 0; k < n; ++k) {
       const int p = q0 + k, i = pi[p], j = pj[p];
+      const double dx = X[3 * j] - X[3 * i], dy = X[3 * j + 1] - X[3 * i + 1], dz = X[3 * j + 2] - X[3 * i + 2];
+      const double rsum = R[i] + R[j];
+      const int touching = dx * dx + dy * dy + dz * dz < rsum * rsum;
+      lane_pair[m] = p;
+      apart_pair[apart] = p;
+      m += touching;
+      apart += 1 - touching;
+    }
+    for (int k = 0; k < apart; ++k) {
+      const int p = apart_pair[k];
+      hist[3 * p] = 0.0, hist[3 * p + 1] = 0.0, hist[3 * p + 2] = 0.0;
+      out[p] = PairReaction{};
+    }
+    // 2. The touching pairs' inputs into columns.
+    for (int k = 0; k < m; ++k) {
+      const int p = lane_pair[k], i = pi[p], j = pj[p];
       t.xi[k] = X[3 * i], t.yi[k] = X[3 * i + 1], t.zi[k] = X[3 * i + 2], t.ri[k] = R[i];
       t.vxi[k] = V[3 * i], t.vyi[k] = V[3 * i + 1], t.vzi[k] = V[3 * i + 2];
       t.wxi[k] = W[3 * i], t.wyi[k] = W[3 * i + 1], t.wzi[k] = W[3 * i + 2];
@@ -55,10 +86,10 @@ void pair_range(const PairArgs& a, int p0, int p1, double* own) {
       t.wxj[k] = W[3 * j], t.wyj[k] = W[3 * j + 1], t.wzj[k] = W[3 * j + 2];
       t.hx[k] = hist[3 * p], t.hy[k] = hist[3 * p + 1], t.hz[k] = hist[3 * p + 2];
     }
-    // Several pairs per instruction where the target allows (the scalar target is built without
-    // -fopenmp-simd, so this is then a plain loop).
+    // 3. The law, several pairs per instruction where the target allows (the scalar target is built
+    //    without -fopenmp-simd, so this is then a plain loop).
 #pragma omp simd
-    for (int k = 0; k < n; ++k) {
+    for (int k = 0; k < m; ++k) {
       const KernelSphere s{t.xi[k], t.yi[k], t.zi[k], t.ri[k], t.vxi[k], t.vyi[k], t.vzi[k], t.wxi[k], t.wyi[k], t.wzi[k]};
       const KernelSphere c{t.xj[k], t.yj[k], t.zj[k], t.rj[k], t.vxj[k], t.vyj[k], t.vzj[k], t.wxj[k], t.wyj[k], t.wzj[k]};
       KernelOut o;
@@ -68,16 +99,17 @@ void pair_range(const PairArgs& a, int p0, int p1, double* own) {
       t.tjx[k] = o.tjx, t.tjy[k] = o.tjy, t.tjz[k] = o.tjz;
       t.fn[k] = o.fn;
     }
-    for (int k = 0; k < n; ++k) {
-      const int p = q0 + k;
+    // 4. Results back: sphere j's reaction to the pair's slot, sphere i's share summed into its row
+    //    in list order (the lanes are in pair order).
+    for (int k = 0; k < m; ++k) {
+      const int p = lane_pair[k], i = pi[p];
       hist[3 * p] = t.hx[k], hist[3 * p + 1] = t.hy[k], hist[3 * p + 2] = t.hz[k];
       PairReaction& r = out[p];
       r.force[0] = t.fx[k], r.force[1] = t.fy[k], r.force[2] = t.fz[k];
       r.torque_j[0] = t.tjx[k], r.torque_j[1] = t.tjy[k], r.torque_j[2] = t.tjz[k];
       r.normal_force = t.fn[k];
-      double* mine = own + 6 * (p - p0);
-      mine[0] = t.fx[k], mine[1] = t.fy[k], mine[2] = t.fz[k];
-      mine[3] = t.tix[k], mine[4] = t.tiy[k], mine[5] = t.tiz[k];
+      row_force[3 * i] += t.fx[k], row_force[3 * i + 1] += t.fy[k], row_force[3 * i + 2] += t.fz[k];
+      row_torque[3 * i] += t.tix[k], row_torque[3 * i + 1] += t.tiy[k], row_torque[3 * i + 2] += t.tiz[k];
     }
   }
 }

@@ -8,11 +8,13 @@
 
 namespace dem::kernel {
 
-/// Inputs of the pair loop: the list (pair_i, partner), the history (3 doubles per pair, updated),
-/// sphere centres X, velocities V, angular velocities W (3 doubles per sphere) and radii R, the law's
-/// constants and the time step [s]. Outputs: out[p] the reaction on sphere j of pair p, and for the
-/// range [p0, p1) own[6 (p - p0) ..] sphere i's force and torque.
+/// Inputs of the pair loop: the list (row_start, pair_i, partner), the history (3 doubles per pair,
+/// updated), sphere centres X, velocities V, angular velocities W (3 doubles per sphere) and radii R,
+/// the law's constants and the time step [s]. Outputs, for the rows [i0, i1): out[p] the reaction on
+/// sphere j of each of their pairs p, and row_force / row_torque[3 i ..] the sum over row i of sphere
+/// i's force [N] and torque [N m], in list order.
 struct PairArgs {
+  const int* row_start;
   const int* pair_i;
   const int* partner;
   double* history;
@@ -24,23 +26,23 @@ struct PairArgs {
   double contact_modulus, stiffness_ratio, friction, dt;
 };
 
-using PairRangeFn = void (*)(const PairArgs& a, int p0, int p1, double* own);
+using PairRowsFn = void (*)(const PairArgs& a, int i0, int i1, double* row_force, double* row_torque);
 
 // One per compiled target (see core/CMakeLists.txt); each defined in pair_kernel.cpp.
-#define DEM_DECLARE_PAIR_RANGE(target) \
-  namespace target {                   \
-  void pair_range(const PairArgs& a, int p0, int p1, double* own); \
+#define DEM_DECLARE_PAIR_ROWS(target) \
+  namespace target {                  \
+  void pair_rows(const PairArgs& a, int i0, int i1, double* row_force, double* row_torque); \
   }
-DEM_DECLARE_PAIR_RANGE(scalar)
+DEM_DECLARE_PAIR_ROWS(scalar)
 #if defined(__x86_64__)
-DEM_DECLARE_PAIR_RANGE(sse2)
-DEM_DECLARE_PAIR_RANGE(sse4)
-DEM_DECLARE_PAIR_RANGE(avx2)
-DEM_DECLARE_PAIR_RANGE(avx512)
+DEM_DECLARE_PAIR_ROWS(sse2)
+DEM_DECLARE_PAIR_ROWS(sse4)
+DEM_DECLARE_PAIR_ROWS(avx2)
+DEM_DECLARE_PAIR_ROWS(avx512)
 #endif
-#undef DEM_DECLARE_PAIR_RANGE
+#undef DEM_DECLARE_PAIR_ROWS
 
 /// The pair loop of the active target (dem/simd_target.hpp).
-PairRangeFn active_pair_range();
+PairRowsFn active_pair_rows();
 
 }  // namespace dem::kernel

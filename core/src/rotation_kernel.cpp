@@ -63,4 +63,54 @@ void free_rotations(RotationTile& t, double dt) {
   }
 }
 
+void spin_rotations(SpinTile& t, double dt) {
+  using namespace small_angle;
+  const int n = t.n;
+  alignas(64) double half[kRotationLanes], ch[kRotationLanes], sh[kRotationLanes], rate[kRotationLanes];
+  double* wx = t.w[0];
+  double* wy = t.w[1];
+  double* wz = t.w[2];
+  // Half the angle, and its cos and sin by the series in every lane...
+#pragma omp simd
+  for (int i = 0; i < n; ++i) {
+    rate[i] = std::sqrt(wx[i] * wx[i] + wy[i] * wy[i] + wz[i] * wz[i]);  // Eigen's norm(), same order
+    const double h = 0.5 * rate[i] * dt;
+    const double h2 = h * h;
+    half[i] = h;
+    ch[i] = cos_series(h2);
+    sh[i] = h * sin_over_angle_series(h2);
+  }
+  // ... and by libm in the rare lanes beyond the series' range (the same test as cos_sin).
+  for (int i = 0; i < n; ++i)
+    if (!(std::abs(half[i]) < kSeriesLimit)) {
+      ch[i] = std::cos(half[i]);
+      sh[i] = std::sin(half[i]);
+    }
+  double* qx = t.q[0];
+  double* qy = t.q[1];
+  double* qz = t.q[2];
+  double* qw = t.q[3];
+#pragma omp simd
+  for (int i = 0; i < n; ++i) {
+    // The rotation a = (cos, sin w / |w|); the identity, exactly, when w = 0.
+    const bool still = rate[i] == 0.0;
+    const double k = sh[i] / (still ? 1.0 : rate[i]);
+    const double ax = still ? 0.0 : k * wx[i], ay = still ? 0.0 : k * wy[i], az = still ? 0.0 : k * wz[i];
+    const double aw = still ? 1.0 : ch[i];
+    // a q in the operation order of Eigen's SSE quaternion product (Geometry_SIMD.h), which the
+    // scalar code used: the same bits.
+    const double bx = qx[i], by = qy[i], bz = qz[i], bw = qw[i];
+    const double rx = (aw * bx + ay * bz) - (az * by - ax * bw);
+    const double ry = (aw * by + ay * bw) + (az * bx - ax * bz);
+    const double rz = (aw * bz - ay * bx) + (az * bw + ax * by);
+    const double rw = (aw * bw - ay * by) - (az * bz + ax * bx);
+    // One Newton step of 1/sqrt(|q|^2) about 1, |q|^2 summed as Eigen sums four coefficients.
+    const double f = 0.5 * (3.0 - ((rx * rx + rz * rz) + (ry * ry + rw * rw)));
+    qx[i] = rx * f;
+    qy[i] = ry * f;
+    qz[i] = rz * f;
+    qw[i] = rw * f;
+  }
+}
+
 }  // namespace dem::kernel::DEM_KERNEL_TARGET

@@ -24,9 +24,24 @@ struct RotationTile {
 /// the new body frame. q is not renormalised.
 using FreeRotationsFn = void (*)(RotationTile& t, double dt);
 
+/// Lane i: orientation q (x, y, z, w) and angular velocity w [rad/s] of one element with equal
+/// principal moments (a sphere, a regular tetrahedron of spheres), which turns about w at |w|; lanes
+/// [0, n) are used.
+struct SpinTile {
+  alignas(64) double q[4][kRotationLanes];
+  alignas(64) double w[3][kRotationLanes];
+  int n = 0;
+};
+
+/// Turns each lane's q by |w| dt about w and renormalises it: what Simulation's scalar code did per
+/// element (the rotation as a quaternion, Eigen's product in its operation order, one Newton step
+/// of 1/|q|), one lane each.
+using SpinRotationsFn = void (*)(SpinTile& t, double dt);
+
 #define DEM_DECLARE_FREE_ROTATIONS(target) \
   namespace target {                       \
   void free_rotations(RotationTile& t, double dt); \
+  void spin_rotations(SpinTile& t, double dt); \
   }
 DEM_DECLARE_FREE_ROTATIONS(scalar)
 #if defined(__x86_64__)
@@ -39,5 +54,7 @@ DEM_DECLARE_FREE_ROTATIONS(avx512)
 
 /// The free rotations of the active target (dem/simd_target.hpp).
 FreeRotationsFn active_free_rotations();
+/// The spin rotations of the active target.
+SpinRotationsFn active_spin_rotations();
 
 }  // namespace dem::kernel

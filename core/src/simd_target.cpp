@@ -109,28 +109,33 @@ void set_active(Target t) {
 
 namespace dem::kernel {
 
-PairRangeFn active_pair_range() {
+namespace {
+
+// The active target's one of the per-target versions of a kernel function.
+template <class Fn>
+Fn pick(Fn scalar_fn, [[maybe_unused]] Fn sse2_fn, [[maybe_unused]] Fn sse4_fn, [[maybe_unused]] Fn avx2_fn,
+        [[maybe_unused]] Fn avx512_fn) {
   switch (simd::active()) {
 #if defined(__x86_64__)
-    case simd::Target::sse2: return sse2::pair_range;
-    case simd::Target::sse4: return sse4::pair_range;
-    case simd::Target::avx2: return avx2::pair_range;
-    case simd::Target::avx512: return avx512::pair_range;
+    case simd::Target::sse2: return sse2_fn;
+    case simd::Target::sse4: return sse4_fn;
+    case simd::Target::avx2: return avx2_fn;
+    case simd::Target::avx512: return avx512_fn;
 #endif
-    default: return scalar::pair_range;
+    default: return scalar_fn;
   }
 }
 
-FreeRotationsFn active_free_rotations() {
-  switch (simd::active()) {
+}  // namespace
+
 #if defined(__x86_64__)
-    case simd::Target::sse2: return sse2::free_rotations;
-    case simd::Target::sse4: return sse4::free_rotations;
-    case simd::Target::avx2: return avx2::free_rotations;
-    case simd::Target::avx512: return avx512::free_rotations;
+#define DEM_PICK(fn) pick(scalar::fn, sse2::fn, sse4::fn, avx2::fn, avx512::fn)
+#else
+#define DEM_PICK(fn) pick(scalar::fn, scalar::fn, scalar::fn, scalar::fn, scalar::fn)
 #endif
-    default: return scalar::free_rotations;
-  }
-}
+PairRowsFn active_pair_rows() { return DEM_PICK(pair_rows); }
+FreeRotationsFn active_free_rotations() { return DEM_PICK(free_rotations); }
+SpinRotationsFn active_spin_rotations() { return DEM_PICK(spin_rotations); }
+#undef DEM_PICK
 
 }  // namespace dem::kernel

@@ -421,7 +421,8 @@ void Simulation::step(int n) {
   }
 }
 
-// Rows of the list per block of the contact law: the block's own-share buffer stays in L1.
+// Rows of the list per block of the contact law: a chunk is integrated right after the block that
+// completes it, while its pairs' reactions are still in cache.
 constexpr int kRowsPerBlock = 128;
 
 struct Simulation::ElementPass {
@@ -472,16 +473,12 @@ void Simulation::forces_and_motion(PhaseTimes& times) {
   ThreadTeam& team = team_.get(threads_);
   const int segments = std::max(1, std::min(threads_, nchunks));
   plan_segments(segments);
-  if (static_cast<int>(block_buffer_.size()) < threads_) block_buffer_.resize(threads_);
   thread_pair_s_.assign(threads_, 0.0);
   thread_element_s_.assign(threads_, 0.0);
 
   const auto t0 = Clock::now();
   team.run(segments, [&](int g_begin, int g_end, int thread) {
-    std::vector<double>& buf = block_buffer_[thread];
-    if (static_cast<int>(buf.size()) < 6 * max_block_pairs_) buf.resize(6 * max_block_pairs_);
-    for (int g = g_begin; g < g_end; ++g)
-      step_segment(g, pass, buf.data(), thread_pair_s_[thread], thread_element_s_[thread]);
+    for (int g = g_begin; g < g_end; ++g) step_segment(g, pass, thread_pair_s_[thread], thread_element_s_[thread]);
   });
   const auto t1 = Clock::now();
   const int nd = static_cast<int>(deferred_chunks_.size());
@@ -509,9 +506,7 @@ void Simulation::index_chunk_rows() {
   const std::vector<int>& col_start = nlist_.col_start();
   const std::vector<int>& col_pair = nlist_.col_pair();
   const std::vector<int>& pair_i = nlist_.pair_i();
-  const std::vector<int>& row = nlist_.row_start();
   chunk_first_row_.assign(nchunks, 0);  // 0: every chunk waits for the second pass
-  max_block_pairs_ = 0;
   if (!nlist_.built()) return;  // no list yet (a loaded one is checked only when built): step() builds one first
   for (int c = 0; c < nchunks; ++c) {
     const int s0 = chunk_first_sphere(sph_begin_, c), s1 = chunk_first_sphere(sph_begin_, c + 1);
@@ -520,9 +515,6 @@ void Simulation::index_chunk_rows() {
       if (col_start[s] < col_start[s + 1]) first = std::min(first, pair_i[col_pair[col_start[s]]]);
     chunk_first_row_[c] = first;
   }
-  const int ns = sphere_count();
-  for (int i0 = 0; i0 < ns; i0 += kRowsPerBlock)
-    max_block_pairs_ = std::max(max_block_pairs_, row[std::min(ns, i0 + kRowsPerBlock)] - row[i0]);
 }
 
 void Simulation::plan_segments(int segments) {
@@ -539,7 +531,7 @@ void Simulation::plan_segments(int segments) {
   }
 }
 
-void Simulation::step_segment(int g, const ElementPass& pass, double* own, double& pair_s, double& element_s) {
+void Simulation::step_segment(int g, const ElementPass& pass, double& pair_s, double& element_s) {
   using Clock = std::chrono::steady_clock;
   const int c0 = segment_start_[g], c1 = segment_start_[g + 1];
   const int first_row = chunk_first_sphere(sph_begin_, c0);
@@ -547,10 +539,8 @@ void Simulation::step_segment(int g, const ElementPass& pass, double* own, doubl
   int next = c0;  // the next chunk to integrate or leave for the second pass
   auto t = Clock::now();
   for (int i0 = first_row; i0 < last_row;) {
-    // Blocks aligned to kRowsPerBlock, so that none has more pairs than the buffer holds
-    // (max_block_pairs_, the most in one aligned block).
     const int i1 = std::min(last_row, (i0 / kRowsPerBlock + 1) * kRowsPerBlock);
-    pair_block(i0, i1, own);
+    pair_block(i0, i1);
     auto t_pairs = Clock::now();
     pair_s += std::chrono::duration<double>(t_pairs - t).count();
     bool integrated = false;
@@ -565,13 +555,11 @@ void Simulation::step_segment(int g, const ElementPass& pass, double* own, doubl
   }
 }
 
-void Simulation::pair_block(int i0, int i1, double* own) {
-  // The contact law over the flat range of the rows' pairs, several at a time (the active SIMD
-  // target's loop, pair_kernel.hpp), writing sphere j's reaction to the pair's slot and sphere i's
-  // share to `own`, which is then summed row by row in list order.
-  const int* row = nlist_.row_start().data();
-  const int p0 = row[i0], p1 = row[i1];
-  const kernel::PairArgs args{nlist_.pair_i().data(),
+void Simulation::pair_block(int i0, int i1) {
+  // The contact law over the rows' pairs, several at a time (the active SIMD target's loop,
+  // pair_kernel.hpp): sphere j's reaction to the pair's slot, sphere i's share summed into its row.
+  const kernel::PairArgs args{nlist_.row_start().data(),
+                              nlist_.pair_i().data(),
                               nlist_.partner().data(),
                               nlist_.history().data()->shear_force.data(),
                               pair_force_.data(),
@@ -583,17 +571,7 @@ void Simulation::pair_block(int i0, int i1, double* own) {
                               params_.stiffness_ratio,
                               params_.friction,
                               dt_};
-  if (p1 > p0) kernel::active_pair_range()(args, p0, p1, own);
-  for (int i = i0; i < i1; ++i) {
-    Vec3 f = Vec3::Zero(), t = Vec3::Zero();
-    for (int p = row[i]; p < row[i + 1]; ++p) {
-      const double* mine = own + 6 * (p - p0);
-      f += Vec3(mine[0], mine[1], mine[2]);
-      t += Vec3(mine[3], mine[4], mine[5]);
-    }
-    row_force_[i] = f;
-    row_torque_[i] = t;
-  }
+  kernel::active_pair_rows()(args, i0, i1, row_force_.data()->data(), row_torque_.data()->data());
 }
 
 void Simulation::rotate_free(int c) {
@@ -604,18 +582,24 @@ void Simulation::rotate_free(int c) {
   // exactly and the energy error stays bounded, also for asymmetric tops. Those five rotations are a
   // long chain of dependent operations per element, so the chunk's asymmetric elements go through
   // them side by side, one vector lane each (rotation_kernel.hpp).
+  // Elements with equal principal moments (spheres above all) turn about omega = L / I in lanes too
+  // (kernel::SpinTile): one norm, a division and a quaternion product each, as costly as the rest of
+  // a sphere's step when done one by one.
   const int e_end = std::min(element_count(), (c + 1) * kChunk);
   kernel::RotationTile tile;
-  int lane_element[kernel::kRotationLanes];
+  kernel::SpinTile spin;
+  int lane_element[kernel::kRotationLanes], spin_element[kernel::kRotationLanes];
   static_assert(kernel::kRotationLanes == kChunk, "a tile holds one chunk");
-  int n = 0;
+  int n = 0, ns = 0;
   for (int e = c * kChunk; e < e_end; ++e) {
     if (prescribed_[e]) continue;
-    Quat& q = orientation_[e];
+    const Quat& q = orientation_[e];
     const Vec3& inv_i = inv_inertia_[e];
     if (isotropic_[e]) {
-      q = rotation_quaternion(inv_i[0] * ang_mom_[e], dt_) * q;
-      renormalize(q);
+      const Vec3 w = inv_i[0] * ang_mom_[e];
+      for (int d = 0; d < 3; ++d) spin.w[d][ns] = w[d];
+      for (int d = 0; d < 4; ++d) spin.q[d][ns] = q.coeffs()[d];
+      spin_element[ns++] = e;
       continue;
     }
     const Vec3 lb = q.conjugate() * ang_mom_[e];  // body frame
@@ -625,6 +609,12 @@ void Simulation::rotate_free(int c) {
     }
     for (int d = 0; d < 4; ++d) tile.q[d][n] = q.coeffs()[d];
     lane_element[n++] = e;
+  }
+  if (ns > 0) {
+    spin.n = ns;
+    kernel::active_spin_rotations()(spin, dt_);
+    for (int i = 0; i < ns; ++i)
+      for (int d = 0; d < 4; ++d) orientation_[spin_element[i]].coeffs()[d] = spin.q[d][i];
   }
   if (n == 0) return;
   tile.n = n;
@@ -830,7 +820,6 @@ double Simulation::mean_rotation() const {
 void Simulation::size_scratch_buffers() {
   row_force_.resize(sphere_count());
   row_torque_.resize(sphere_count());
-  block_buffer_.resize(threads_);
   partial_.resize(chunk_count(element_count()));
 }
 

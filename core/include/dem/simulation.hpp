@@ -192,8 +192,8 @@ class Simulation {
   struct ElementPass;  // the step's constants for integrate_chunk (simulation.cpp)
   void forces_and_motion(PhaseTimes& times);
   void plan_segments(int segments);
-  void step_segment(int g, const ElementPass& pass, double* own, double& pair_s, double& element_s);
-  void pair_block(int i0, int i1, double* own);  // the contact law over rows [i0, i1)
+  void step_segment(int g, const ElementPass& pass, double& pair_s, double& element_s);
+  void pair_block(int i0, int i1);  // the contact law over rows [i0, i1)
   void integrate_chunk(int c, const ElementPass& pass);
   void reduce_chunk_partials();
   void index_chunk_rows();  // chunk_first_row_, after each list build or load
@@ -245,7 +245,6 @@ class Simulation {
   NeighborList nlist_;
   std::vector<PairReaction> pair_force_;
   std::vector<Vec3> row_force_, row_torque_;  // per sphere: its share of its own list row
-  std::vector<std::vector<double>> block_buffer_;  // per thread: sphere i's share, one block of pairs
 
   // Deterministic reductions: fixed-size chunks of elements, summed in chunk order.
   struct WallPartial {
@@ -261,7 +260,6 @@ class Simulation {
   std::vector<int> chunk_first_row_;  // per chunk: the first list row with a pair on its spheres
   std::vector<int> segment_start_;    // chunk ranges of the segments, segments + 1 entries
   std::vector<int> deferred_chunks_;  // in ascending order
-  int max_block_pairs_ = 0;           // most pairs in one aligned block of rows
   std::vector<double> thread_pair_s_, thread_element_s_;  // per thread, this step's busy time
 };
 
