@@ -32,6 +32,9 @@ PACKAGES=(
   # its arrays are read with vtkmodules.util.numpy_support, which needs numpy (python3-vtk9 only
   # suggests it)
   python3-vtk9 python3-numpy
+  # tests/slurm_cluster_test.py: a one-node Slurm cluster (slurmctld, slurmd, sbatch, ...) running
+  # deploy/slurm/dem-workers.sbatch, authenticated by munge (munged, mungekey)
+  slurm-wlm munge
 )
 
 SUDO=""
