@@ -108,6 +108,15 @@ target_compile_definitions(test_auth PRIVATE DEMCTL_PATH="$<TARGET_FILE:demctl>"
 add_dependencies(test_auth demctl dem-server dem-worker)
 gtest_discover_tests(test_auth DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
 
+# Slurm (issue 22): tests/slurm_cluster_test.py starts a one-node Slurm cluster on this machine
+# (munged, slurmctld, slurmd, a slurm.conf of its own; as root), a dem-server with tokens, and
+# deploy/slurm/dem-workers.sbatch as an array of two workers: a sweep on them, scancel of the task
+# running a job hands it back, the other task finishes it with the samples of `demctl run`. Bounded
+# to 600 s inside; fails, never skips, without slurm-wlm and munge (deploy/bootstrap.sh).
+add_test(NAME slurm_cluster COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/slurm_cluster_test.py
+  $<TARGET_FILE:dem-server> $<TARGET_FILE:dem-worker> $<TARGET_FILE:demctl>)
+set_tests_properties(slurm_cluster PROPERTIES TIMEOUT 900)
+
 # Checkpoints of jobs and simulations, resumed bit-identically (issue 6).
 dem_add_test(test_checkpoint test_checkpoint.cpp)
 
