@@ -157,12 +157,14 @@ class Cluster:
         log(f"munged up ({self.socket})")
 
     def write_slurm_conf(self):
+        # This host by name (slurmctld and slurmd check it is theirs), reached on 127.0.0.1: no name
+        # lookup, nothing beyond loopback.
         for d in ("state", "spool"):
             (self.root / d).mkdir()
         r = self.root
         self.conf.write_text(f"""# A one-node cluster for tests/slurm_cluster_test.py (removed with its folder).
 ClusterName=demtest
-SlurmctldHost={self.host}
+SlurmctldHost={self.host}(127.0.0.1)
 SlurmctldPort={free_port()}
 SlurmdPort={free_port()}
 SlurmUser=root
@@ -189,7 +191,7 @@ SelectTypeParameters=CR_CPU
 ReturnToService=2
 # Seconds between the SIGTERM of scancel and the SIGKILL: the hand-back takes well under one.
 KillWait=120
-NodeName={self.host} CPUs=2 State=UNKNOWN
+NodeName={self.host} NodeAddr=127.0.0.1 CPUs=2 State=UNKNOWN
 PartitionName=test Nodes={self.host} Default=YES MaxTime=INFINITE State=UP
 """)
 
