@@ -160,3 +160,12 @@ target_compile_definitions(test_dashboard PRIVATE DEMCTL_PATH="$<TARGET_FILE:dem
   DASHBOARD_BROWSER_SCRIPT="${CMAKE_CURRENT_SOURCE_DIR}/dashboard_browser.py")
 add_dependencies(test_dashboard demctl dem-server dem-worker)
 gtest_discover_tests(test_dashboard DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+
+# The Grafana dashboard (deploy/grafana/): its JSON and provisioning YAML parse, and every metric and
+# label its PromQL queries is one that a real dem-server's /metrics exports (scraped with a token
+# while a dem-worker runs a job); every exported family has a panel. Debian's python3 with
+# python3-yaml (deploy/bootstrap.sh).
+add_test(NAME grafana_dashboard COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/grafana_dashboard_test.py
+  --dem-server $<TARGET_FILE:dem-server> --dem-worker $<TARGET_FILE:dem-worker> --demctl $<TARGET_FILE:demctl>
+  --grafana-dir ${PROJECT_SOURCE_DIR}/deploy/grafana)
+set_tests_properties(grafana_dashboard PROPERTIES TIMEOUT 300)
