@@ -4,8 +4,9 @@
 # Kubernetes manifests parse and have what the README says (a server StatefulSet with a volume
 # claim, a worker Deployment, a Secret for the tokens); every dem-server / dem-worker flag used in
 # the units, manifests, Slurm script and Dockerfile is a flag the built binary has; the Dockerfile's
-# runtime packages exist in Debian. Not checked here: building the image (no container registry) and
-# running on Kubernetes or Slurm.
+# runtime packages exist in Debian; the Grafana dashboard and its provisioning files parse and their
+# PromQL is well formed (tests/grafana_dashboard_test.py --static-only). Not checked here: building
+# the image (no container registry) and running on Kubernetes or Slurm.
 # Usage: deploy/check.sh [BUILD_DIR]   (default build/)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -102,6 +103,15 @@ if errors:
 print(f"deploy/check: manifests parse ({sum(len(v) for v in docs.values())} documents), flags known, "
       f"{len(pkgs)} runtime packages exist")
 EOF
+
+# 4. The Grafana dashboard and its provisioning (deploy/grafana/): the JSON and YAML parse, every panel
+# has PromQL targets on the datasource variable, every PromQL word is classified. That its metrics
+# are the ones /metrics exports needs a running server: CTest grafana_dashboard checks it.
+if /usr/bin/python3 tests/grafana_dashboard_test.py --static-only --grafana-dir deploy/grafana; then
+  say "grafana: dashboard and provisioning files parse"
+else
+  fail=1
+fi
 
 if [[ $fail != 0 ]]; then say "FAILED"; exit 1; fi
 say "ok"
