@@ -609,6 +609,9 @@ def main():
     if not args.static_only and not (args.dem_server and args.dem_worker and args.demctl):
         ap.error("--dem-server, --dem-worker and --demctl are needed unless --static-only")
 
+    # SIGTERM (a CTest timeout, Ctrl-C's cousin) unwinds: the processes are stopped, the scratch
+    # directory removed. SIGKILL leaves the scratch directory; the processes die with this one.
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
     errors = []
     expressions = check_files(args.grafana_dir, errors)
     print(f"grafana_dashboard: {len(expressions)} expressions, metrics "
