@@ -59,7 +59,8 @@ SignalWatcher::SignalWatcher(StopSource& stop) : stop_(stop) {
       if (signal_.load() == 0) {
         signal_.store(sig);
         log_line(std::string("received ") + (sig == SIGTERM ? "SIGTERM" : "SIGINT") +
-                 ": stopping (a running job is dropped; its lease expires and it is re-queued)");
+                 ": stopping (a running job is checkpointed and handed back to the server; a second signal "
+                 "exits at once)");
         stop_.request_stop();
       } else {
         log_line("second signal: exiting now");
