@@ -247,16 +247,19 @@ void JobFlagSet::add(CLI::App* app, const std::string& name, const std::string& 
 }
 
 JobFlagSet::JobFlagSet(CLI::App* app, dem::JobKind kind, bool with_threads) : kind_(kind) {
-  add(app, "--model", "3R", "element model: 1R | 2R | 3R | 4R (spheres per element)");
-  add(app, "--ang", "1.3", "angularity ang = d/(2R) (eq. 7), >= 0; the template must not be crossable");
-  add(app, "--ec", "800", "contact modulus E_c [MPa], > 0 (k_n = E_c R, eq. 1)");
-  add(app, "--alpha", "0.1", "stiffness ratio alpha = k_s/k_n, > 0 (eq. 2)");
-  add(app, "--phi", "19", "microscopic friction angle phi_mu [deg], 0 <= phi < 90");
-  add(app, "--density", "2650", "grain density rho [kg/m^3], > 0");
-  add(app, "--damping", "0.2", "Cundall local damping, 0 <= damping < 1");
-  add(app, "--elements", "8000", "number of elements, 1.." + std::to_string(kMaxElements));
-  add(app, "--rmax-rmin", "2", "R_max/R_min, >= 1 (radii uniform in [R_min, R_max])");
-  add(app, "--sigma0", "1", "REFD wall stress sigma_0 [kPa], > 0");
+  // Every default is core's (the values GetDefaults sends other clients), in the flag's unit.
+  const dem::Material material;
+  const dem::SampleSpec sample;
+  add(app, "--model", std::to_string(sample.spheres_per_element) + "R", "element model: 1R | 2R | 3R | 4R (spheres per element)");
+  add(app, "--ang", dem::shown_number(sample.angularity), "angularity ang = d/(2R) (eq. 7), >= 0; the template must not be crossable");
+  add(app, "--ec", dem::shown_number(material.contact_modulus / 1e6), "contact modulus E_c [MPa], > 0 (k_n = E_c R, eq. 1)");
+  add(app, "--alpha", dem::shown_number(material.stiffness_ratio), "stiffness ratio alpha = k_s/k_n, > 0 (eq. 2)");
+  add(app, "--phi", dem::shown_number(material.friction_deg), "microscopic friction angle phi_mu [deg], 0 <= phi < 90");
+  add(app, "--density", dem::shown_number(material.density), "grain density rho [kg/m^3], > 0");
+  add(app, "--damping", dem::shown_number(material.local_damping), "Cundall local damping, 0 <= damping < 1");
+  add(app, "--elements", std::to_string(sample.elements), "number of elements, 1.." + std::to_string(kMaxElements));
+  add(app, "--rmax-rmin", dem::shown_number(sample.rmax_over_rmin), "R_max/R_min, >= 1 (radii uniform in [R_min, R_max])");
+  add(app, "--sigma0", dem::shown_number(dem::RefdParams{}.sigma0 / 1e3), "REFD wall stress sigma_0 [kPa], > 0");
   add(app, "--growth-rate", dem::shown_number(dem::RefdParams{}.growth_rate),
       "REFD relative radius growth per step, 0 < rate <= " + dem::shown_number(kMaxGrowthRate));
   add(app, "--growth-inertial-number", dem::shown_number(dem::RefdParams{}.growth_inertial_number),
@@ -269,7 +272,7 @@ JobFlagSet::JobFlagSet(CLI::App* app, dem::JobKind kind, bool with_threads) : ki
       "REFD stages that lower phi_mu: FIRE relaxation, its time step up to this multiple of the stable one, 0 (off) or 1..10");
   add(app, "--max-stiffness-ratio", dem::shown_number(dem::RefdParams{}.max_stiffness_ratio),
       "largest E_c/sigma_0 during the preparation (a stiffer material is prepared softer, then restored), 0 (off) or 100..1e12");
-  add(app, "--seed", "1", "random seed (same seed, same sample), 0..2^64-1");
+  add(app, "--seed", std::to_string(sample.seed), "random seed (same seed, same sample), 0..2^64-1");
   if (with_threads) {
     add(app, "--threads", "",
         "OpenMP threads, 1.." + std::to_string(kMaxThreads) +

@@ -12,8 +12,8 @@
 //
 // Roles (DEM_RPC_METHODS is the one table; the README's is checked against it by test_auth): submit
 // (SubmitJob, CancelJob, ImportExperiment, StartCampaign, CancelCampaign; implies read, a submitter
-// follows its jobs), read (GetJob, ListJobs, WatchJob, GetResults, ...), worker (every WorkerService
-// method), admin (every method, also any method not in the table). A method missing from the table
+// follows its jobs), read (GetJob, ListJobs, WatchJob, GetResults, GetDefaults, ...), worker (every
+// WorkerService method), admin (every method, also any method not in the table). A method missing from the table
 // needs admin, so a new RPC is never open by accident. Owners (caller.hpp): a submit token cancels
 // only its own jobs and campaigns and adds jobs only to its own sweeps; admin acts on everything.
 //
@@ -76,6 +76,7 @@ std::vector<TokenEntry> load_token_file(const std::string& path, const std::func
   X(JobService, ListCampaigns, kRoleRead)          \
   X(JobService, CancelCampaign, kRoleSubmit)       \
   X(JobService, GetSnapshots, kRoleRead)           \
+  X(JobService, GetDefaults, kRoleRead)            \
   X(WorkerService, Lease, kRoleWorker)             \
   X(WorkerService, Report, kRoleWorker)            \
   X(WorkerService, Complete, kRoleWorker)          \

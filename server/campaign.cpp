@@ -59,7 +59,7 @@ v1::Experiment prepare_experiment(const v1::Experiment& in) {
   try {
     validate_experiment_conditions(in.sigma3_pa(), in.rd());
   } catch (const InputError& e) {
-    throw invalid(e.what());
+    throw invalid_input(e);
   }
   if (in.points_size() < kMinPoints || in.points_size() > kMaxPoints)
     throw invalid("experiment.points: " + std::to_string(in.points_size()) + " points: allowed " +
@@ -109,6 +109,8 @@ v1::CampaignSpec complete_campaign_spec(const v1::CampaignSpec& in, const v1::Ex
   const calibration::Parameters start = start_of(out);
   try {
     calibration::plan(settings, targets_of(experiment), start, {});  // settings, targets and start
+  } catch (const InputError& e) {
+    throw invalid_input(e, "campaign: ");
   } catch (const std::invalid_argument& e) {
     throw invalid(std::string("campaign: ") + e.what());
   }

@@ -5,6 +5,7 @@
 #include <chrono>
 
 #include "job_views.hpp"
+#include "submission.hpp"
 #include "grpc_status.hpp"
 
 namespace dem::server {
@@ -22,6 +23,10 @@ bool same(const google::protobuf::Message& a, const google::protobuf::Message& b
 grpc::Status JobService::SubmitJob(grpc::ServerContext* context, const v1::SubmitJobRequest* request,
                                    v1::SubmitJobResponse* response) {
   return serve(auth_, context, rpc::kSubmitJob, [&](const Caller& caller) {
+    if (request->validate_only()) {
+      validate_submission(request->spec(), request->sweep(), store_.limits());
+      return grpc::Status::OK;
+    }
     *response->mutable_job() = store_.submit(request->spec(), request->sweep(), caller);
     return grpc::Status::OK;
   });
@@ -144,6 +149,14 @@ grpc::Status JobService::GetSnapshots(grpc::ServerContext* context, const v1::Ge
       std::optional<v1::Snapshot> s = store_.snapshot(request->id(), index);
       if (s && !writer->Write(*s)) return grpc::Status(grpc::StatusCode::CANCELLED, "GetSnapshots: client gone");
     }
+    return grpc::Status::OK;
+  });
+}
+
+grpc::Status JobService::GetDefaults(grpc::ServerContext* context, const v1::GetDefaultsRequest* request,
+                                     v1::Defaults* response) {
+  return serve(auth_, context, rpc::kGetDefaults, [&](const Caller&) {
+    *response = defaults_view(request->kind());
     return grpc::Status::OK;
   });
 }

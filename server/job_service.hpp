@@ -42,6 +42,7 @@ class JobService final : public v1::JobService::Service {
                              v1::ListCampaignsResponse* response) override;
   grpc::Status CancelCampaign(grpc::ServerContext*, const v1::CancelCampaignRequest* request,
                               v1::Campaign* response) override;
+  grpc::Status GetDefaults(grpc::ServerContext*, const v1::GetDefaultsRequest* request, v1::Defaults* response) override;
   /// One message per stored snapshot, in index order, read one at a time from the store.
   grpc::Status GetSnapshots(grpc::ServerContext* context, const v1::GetSnapshotsRequest* request,
                             grpc::ServerWriter<v1::Snapshot>* writer) override;

@@ -1,6 +1,8 @@
 #include "job_views.hpp"
 
 #include "campaign.hpp"
+#include "convert.hpp"
+#include "dem/calibration.hpp"
 
 namespace dem::server {
 
@@ -30,6 +32,24 @@ v1::ListCampaignsResponse campaigns_view(Store& store) {
     *response.add_campaigns() = std::move(c);
   }
   return response;
+}
+
+v1::Defaults defaults_view(v1::JobKind kind) {
+  if (kind != v1::JOB_KIND_POROSITY_BOUNDS && kind != v1::JOB_KIND_SAMPLE && kind != v1::JOB_KIND_TRIAXIAL)
+    throw invalid_field("kind", std::to_string(static_cast<int>(kind)), "POROSITY_BOUNDS (1), SAMPLE (2), TRIAXIAL (3)");
+  v1::Defaults d;
+  JobSpec job;  // core's defaults, as `demctl submit KIND` starts from them (job_flags.cpp)
+  job.kind = wire::from_proto(kind);
+  *d.mutable_job() = wire::to_proto(job);
+  // `demctl calibrate` without flags: core's starting parameters on a default triaxial job, the final
+  // strain left to the experiment, and the planner's settings.
+  JobSpec triaxial;
+  triaxial.kind = JobKind::Triaxial;
+  JobSpec base = calibration::candidate_spec(triaxial, calibration::Parameters{});
+  base.triaxial.final_strain = 0.0;
+  *d.mutable_campaign()->mutable_base() = wire::to_proto(base);
+  *d.mutable_campaign()->mutable_settings() = wire::to_proto(calibration::Settings{});
+  return d;
 }
 
 }  // namespace dem::server

@@ -15,5 +15,8 @@ v1::ListJobsResponse list_jobs_view(Store& store, const v1::ListJobsRequest& req
 v1::Campaign campaign_view(Store& store, std::int64_t id);
 /// Every campaign, without candidates.
 v1::ListCampaignsResponse campaigns_view(Store& store);
+/// GetDefaults: core's defaults of a job of `kind` (porosity bounds, sample, triaxial) and of a
+/// campaign, converted as every spec is. Throws RequestError (InvalidArgument) for another kind.
+v1::Defaults defaults_view(v1::JobKind kind);
 
 }  // namespace dem::server

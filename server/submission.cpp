@@ -19,6 +19,8 @@ template <class F>
 void core_check(F&& check) {
   try {
     check();
+  } catch (const InputError& e) {
+    throw invalid_input(e);
   } catch (const std::invalid_argument& e) {
     throw invalid(e.what());
   }
@@ -153,7 +155,7 @@ dem::JobLimits SubmissionLimits::job_limits() const {
 
 void validate_submission(const v1::JobSpec& spec, const std::string& sweep, const SubmissionLimits& limits) {
   if (!sweep.empty() && !valid_sweep_name(sweep)) {
-    throw invalid("sweep = " + shown_text(sweep) + ": allowed 1 to 64 characters of [A-Za-z0-9._-]");
+    throw invalid_field("sweep", shown_text(sweep), "1 to 64 characters of [A-Za-z0-9._-]");
   }
   // Preparation jobs and their links are the server's own: a submitted one could put a sample the
   // server did not prepare into the cache every job of that material and RD starts from.
@@ -161,8 +163,7 @@ void validate_submission(const v1::JobSpec& spec, const std::string& sweep, cons
     throw invalid("kind = JOB_KIND_PREPARATION: allowed POROSITY_BOUNDS, SAMPLE, TRIAXIAL (the server makes "
                   "preparation jobs for the sample and triaxial jobs that share a prepared sample)");
   if (spec.prepared_sample_job() != 0)
-    throw invalid("prepared_sample_job = " + std::to_string(spec.prepared_sample_job()) +
-                  ": allowed 0 (the server sets it)");
+    throw invalid_field("prepared_sample_job", std::to_string(spec.prepared_sample_job()), "0 (the server sets it)");
   // A porosity-bounds job given bounds would "find" them without running REFD (run_job returns the
   // bounds it was given), and its result would be cached for every job of the same material.
   if (spec.has_bounds() && spec.kind() == v1::JOB_KIND_POROSITY_BOUNDS)

@@ -20,9 +20,14 @@
 #include <string>
 #include <vector>
 
+#include <google/protobuf/util/message_differencer.h>
+
+#include "calibrate_command.hpp"
 #include "convert.hpp"
 #include "dem/v1/dem.grpc.pb.h"
+#include "grpc_status.hpp"
 #include "job_flags.hpp"
+#include "job_views.hpp"
 #include "process_support.hpp"
 #include "submission.hpp"
 
@@ -384,6 +389,91 @@ std::string many_cycles(int n) {
   return s;
 }
 
+// A refusal of one field carries it as data (RequestError::violation, sent in the status details):
+// the message is "FIELD = VALUE: allowed ALLOWED" or core's own words naming the same field.
+TEST(HostileInputs, RefusalsOfOneFieldCarryItAsData) {
+  int with_violation = 0;
+  for (const Case& c : hostile_cases()) {
+    SCOPED_TRACE(c.name);
+    dem::v1::JobSpec spec = valid_spec();
+    std::string sweep;
+    c.mutate(spec, sweep);
+    try {
+      validate_submission(spec, sweep, c.limits);
+    } catch (const RequestError& e) {
+      if (!e.violation()) continue;
+      ++with_violation;
+      const dem::server::FieldViolation& v = *e.violation();
+      const std::string msg = e.what();
+      EXPECT_NE(msg.find(v.field), std::string::npos) << msg;
+      EXPECT_FALSE(v.allowed.empty()) << msg;
+      // The crossing rule has core's own words (InputError's message form); the rest say the range as it is.
+      if (v.field != dem::JobSpec::kCrossingField) EXPECT_NE(msg.find(v.allowed), std::string::npos) << msg;
+      // The status the client gets: the same message, and the field in its details.
+      const grpc::Status st = dem::server::refusal_status(grpc::StatusCode::INVALID_ARGUMENT, e);
+      EXPECT_EQ(st.error_message(), msg);
+      dem::v1::ErrorStatus details;
+      ASSERT_TRUE(details.ParseFromString(st.error_details()));
+      EXPECT_EQ(details.code(), grpc::StatusCode::INVALID_ARGUMENT);
+      EXPECT_EQ(details.message(), msg);
+      ASSERT_EQ(details.details_size(), 1);
+      dem::v1::FieldViolation wire;
+      ASSERT_TRUE(details.details(0).UnpackTo(&wire));
+      EXPECT_EQ(details.details(0).type_url(), "type.googleapis.com/dem.v1.FieldViolation");
+      EXPECT_EQ(wire.field(), v.field);
+      EXPECT_EQ(wire.value(), v.value);
+      EXPECT_EQ(wire.allowed(), v.allowed);
+    }
+  }
+  // Core's checks (JobSpec::validate) and the sweep name: nearly every case.
+  EXPECT_GE(with_violation, 150);
+}
+
+// The defaults in one place: GetDefaults sends what demctl's flags default to, for every kind a user
+// submits, and for a campaign (`demctl calibrate --experiment NAME`).
+TEST(HostileInputs, GetDefaultsAreDemctlsDefaults) {
+  using google::protobuf::util::MessageDifferencer;
+  for (dem::JobKind kind : {dem::JobKind::PorosityBounds, dem::JobKind::Sample, dem::JobKind::Triaxial}) {
+    SCOPED_TRACE(dem::job_kind_name(kind));
+    CLI::App app;
+    demctl::JobFlagSet flags(&app, kind, false);
+    std::vector<std::string> argv;
+    if (kind != dem::JobKind::PorosityBounds) argv = {"200", "--sigma3", "73", "--rd"};  // reversed
+    ASSERT_NO_THROW(app.parse(argv));
+    const demctl::JobOptions o = demctl::validate_job_flags(kind, flags.texts(), "submit");
+    dem::v1::JobSpec demctl_spec = dem::wire::to_proto(o.spec);
+    dem::v1::JobSpec defaults = dem::server::defaults_view(dem::wire::to_proto(kind)).job();
+    EXPECT_EQ(defaults.rd(), 0.0);
+    EXPECT_EQ(defaults.sigma3_pa(), 0.0);
+    if (kind != dem::JobKind::PorosityBounds) {
+      defaults.set_rd(0.73);
+      defaults.set_sigma3_pa(200e3);
+    }
+    EXPECT_TRUE(MessageDifferencer::Equals(demctl_spec, defaults))
+        << "demctl: " << demctl_spec.DebugString() << "GetDefaults: " << defaults.DebugString();
+  }
+  CLI::App app{"t", "demctl"};
+  CLI::App* sub = app.add_subcommand("calibrate");
+  demctl::CalibrateFlags flags(sub);
+  std::vector<std::string> argv = {"x", "--experiment", "calibrate"};  // reversed
+  ASSERT_NO_THROW(app.parse(argv));
+  dem::v1::CampaignSpec demctl_campaign = flags.options("calibrate").spec;
+  dem::v1::CampaignSpec defaults = dem::server::defaults_view(dem::v1::JOB_KIND_TRIAXIAL).campaign();
+  EXPECT_EQ(defaults.experiment(), "");
+  defaults.set_experiment("x");
+  EXPECT_TRUE(MessageDifferencer::Equals(demctl_campaign, defaults))
+      << "demctl: " << demctl_campaign.DebugString() << "GetDefaults: " << defaults.DebugString();
+  for (dem::v1::JobKind bad : {dem::v1::JOB_KIND_UNSPECIFIED, dem::v1::JOB_KIND_PREPARATION, static_cast<dem::v1::JobKind>(9)}) {
+    try {
+      dem::server::defaults_view(bad);
+      ADD_FAILURE() << bad << " accepted";
+    } catch (const RequestError& e) {
+      ASSERT_TRUE(e.violation());
+      EXPECT_EQ(e.violation()->field, "kind");
+    }
+  }
+}
+
 struct FlagCase {
   std::vector<std::string> args;
   std::string flag;
@@ -553,6 +643,57 @@ TEST_F(HostileServer, RefusedSubmitJobStoresNothing) {
   const grpc::Status st = stub_->SubmitJob(&ctx, ok, &resp);
   EXPECT_TRUE(st.ok()) << st.error_message();
   EXPECT_EQ(job_count(), 1);
+}
+
+// Over the wire: the refusal's field, value and allowed range in the status details (what the Python
+// client reads), the message unchanged; GetDefaults answers.
+TEST_F(HostileServer, RefusalDetailsAndDefaultsOverTheWire) {
+  dem::v1::SubmitJobRequest req;
+  *req.mutable_spec() = valid_spec();
+  req.mutable_spec()->set_rd(1.2);
+  grpc::ClientContext ctx;
+  deadline(ctx);
+  dem::v1::SubmitJobResponse resp;
+  const grpc::Status st = stub_->SubmitJob(&ctx, req, &resp);
+  ASSERT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << st.error_message();
+  dem::v1::ErrorStatus details;
+  ASSERT_TRUE(details.ParseFromString(st.error_details())) << "no status details";
+  ASSERT_EQ(details.details_size(), 1);
+  dem::v1::FieldViolation v;
+  ASSERT_TRUE(details.details(0).UnpackTo(&v));
+  EXPECT_EQ(v.field(), "rd");
+  EXPECT_EQ(v.value(), "1.2");
+  EXPECT_EQ(st.error_message(), "rd = 1.2: allowed " + v.allowed());
+  EXPECT_EQ(details.message(), st.error_message());
+
+  grpc::ClientContext dctx;
+  deadline(dctx);
+  dem::v1::GetDefaultsRequest dreq;
+  dreq.set_kind(dem::v1::JOB_KIND_TRIAXIAL);
+  dem::v1::Defaults d;
+  const grpc::Status ds = stub_->GetDefaults(&dctx, dreq, &d);
+  ASSERT_TRUE(ds.ok()) << ds.error_message();
+  EXPECT_EQ(d.job().kind(), dem::v1::JOB_KIND_TRIAXIAL);
+  EXPECT_EQ(d.job().sample().elements(), dem::SampleSpec{}.elements);
+  EXPECT_DOUBLE_EQ(d.job().triaxial().final_strain(), dem::TriaxialParams{}.final_strain);
+  EXPECT_EQ(d.campaign().base().sample().spheres_per_element(), 2);
+  EXPECT_EQ(d.campaign().settings().budget(), 24);
+
+  // validate_only: checked as a submission, nothing stored.
+  dem::v1::SubmitJobRequest check;
+  *check.mutable_spec() = valid_spec();
+  check.set_validate_only(true);
+  grpc::ClientContext vctx;
+  deadline(vctx);
+  dem::v1::SubmitJobResponse vresp;
+  const grpc::Status vs = stub_->SubmitJob(&vctx, check, &vresp);
+  EXPECT_TRUE(vs.ok()) << vs.error_message();
+  EXPECT_FALSE(vresp.has_job());
+  check.mutable_spec()->set_sigma3_pa(-1.0);
+  grpc::ClientContext bctx;
+  deadline(bctx);
+  EXPECT_EQ(stub_->SubmitJob(&bctx, check, &vresp).error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_EQ(job_count(), 0);
 }
 
 // A fake worker over real gRPC: a porosity-bounds result with n_min = NaN is refused naming the
