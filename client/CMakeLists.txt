@@ -40,3 +40,6 @@ target_link_libraries(demctl_client PUBLIC demjob demproto demcli gRPC::grpc++)
 
 add_executable(demctl demctl.cpp)
 target_link_libraries(demctl PRIVATE demctl_client)
+
+# The Python client (client/python/demservice): its gRPC stubs, generated into the build tree.
+add_subdirectory(python)

@@ -160,3 +160,14 @@ target_compile_definitions(test_dashboard PRIVATE DEMCTL_PATH="$<TARGET_FILE:dem
   DASHBOARD_BROWSER_SCRIPT="${CMAKE_CURRENT_SOURCE_DIR}/dashboard_browser.py")
 add_dependencies(test_dashboard demctl dem-server dem-worker)
 gtest_discover_tests(test_dashboard DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+
+# The Python client (client/python/demservice, issue 22): pytest against a real dem-server and
+# dem-worker started by the tests (client/python/tests/conftest.py), with the generated stubs of
+# client/python/CMakeLists.txt. Needs Debian's python3-grpcio, python3-pandas and python3-pytest
+# (deploy/bootstrap.sh); fails, never skips, without them.
+if(TARGET demservice_python_stubs)
+  add_test(NAME python.demservice
+    COMMAND ${DEM_PYTHON3} -m pytest -q -p no:cacheprovider ${PROJECT_SOURCE_DIR}/client/python/tests)
+  set_tests_properties(python.demservice PROPERTIES TIMEOUT 600
+    ENVIRONMENT "PYTHONPATH=${DEM_PYTHON_STUBS_DIR}:${PROJECT_SOURCE_DIR}/client/python;DEM_SERVER_PATH=$<TARGET_FILE:dem-server>;DEM_WORKER_PATH=$<TARGET_FILE:dem-worker>;DEMCTL_PATH=$<TARGET_FILE:demctl>;PYTHONDONTWRITEBYTECODE=1")
+endif()
