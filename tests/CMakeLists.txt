@@ -178,3 +178,12 @@ add_test(NAME grafana_dashboard COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_
   --dem-server $<TARGET_FILE:dem-server> --dem-worker $<TARGET_FILE:dem-worker> --demctl $<TARGET_FILE:demctl>
   --grafana-dir ${PROJECT_SOURCE_DIR}/deploy/grafana)
 set_tests_properties(grafana_dashboard PROPERTIES TIMEOUT 300)
+
+# The Python client (client/python/demservice, issue 22): pytest against a real dem-server and
+# dem-worker started by the tests (client/python/tests/conftest.py), with the generated stubs of
+# client/python/CMakeLists.txt. Needs Debian's python3-grpcio, python3-pandas and python3-pytest
+# (deploy/bootstrap.sh); fails, never skips, without them.
+add_test(NAME python.demservice
+  COMMAND ${DEM_PYTHON3} -m pytest -q -p no:cacheprovider ${PROJECT_SOURCE_DIR}/client/python/tests)
+set_tests_properties(python.demservice PROPERTIES TIMEOUT 600
+  ENVIRONMENT "PYTHONPATH=${DEM_PYTHON_STUBS_DIR}:${PROJECT_SOURCE_DIR}/client/python;DEM_SERVER_PATH=$<TARGET_FILE:dem-server>;DEM_WORKER_PATH=$<TARGET_FILE:dem-worker>;DEMCTL_PATH=$<TARGET_FILE:demctl>;PYTHONDONTWRITEBYTECODE=1")
