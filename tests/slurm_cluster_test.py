@@ -358,7 +358,7 @@ def test(c):
     for expected in ("received SIGTERM", "final checkpoint stored; handed back to the server"):
         if expected not in stopped:
             raise Failure(f"the cancelled task's worker log has no {expected!r}:\n{stopped}")
-    if "second signal" in stopped:
+    if "second signal: exiting now" in stopped:
         raise Failure(f"the cancelled task's worker got a second signal (exited without handing back):\n{stopped}")
     if stopped.count("received SIGTERM") != 1:
         raise Failure(f"the cancelled task's worker got SIGTERM more than once:\n{stopped}")
@@ -397,7 +397,7 @@ def test(c):
         return state not in ("RUNNING", "COMPLETING", None) and state
     state = poll(f"array task {other} to end after USR1", other_ended, 120)
     last = c.text(f"dem-worker-{c.array_job}_{other}.log")
-    if state != "COMPLETED" or last.count("received SIGTERM") != 1 or "second signal" in last \
+    if state != "COMPLETED" or last.count("received SIGTERM") != 1 or "second signal: exiting now" in last \
             or "stopped after" not in last:
         raise Failure(f"task {other} ended {state} after USR1 to its shell (expected COMPLETED, one SIGTERM, "
                       f"a clean stop):\n{last}")

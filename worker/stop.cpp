@@ -59,7 +59,7 @@ SignalWatcher::SignalWatcher(StopSource& stop) : stop_(stop) {
       if (signal_.load() == 0) {
         signal_.store(sig);
         log_line(std::string("received ") + (sig == SIGTERM ? "SIGTERM" : "SIGINT") +
-                 ": stopping (a running job is checkpointed and handed back to the server; a second signal "
+                 ": stopping (a running job is checkpointed and handed back to the server; one more signal "
                  "exits at once)");
         stop_.request_stop();
       } else {
