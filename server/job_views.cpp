@@ -8,7 +8,7 @@ namespace dem::server {
 
 v1::ListJobsResponse list_jobs_view(Store& store, const v1::ListJobsRequest& request) {
   const JobFilter filter{request.state(), request.kind(), request.sweep()};
-  JobPage page = store.list_jobs(filter, request.page_size(), request.page_token());
+  JobPage page = store.list_jobs(filter, request.page_size(), request.page_token(), request.newest_first());
   v1::ListJobsResponse response;
   for (v1::Job& job : page.jobs) {
     job.mutable_spec()->clear_packing();

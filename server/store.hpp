@@ -151,7 +151,11 @@ class Store {
   v1::Job submit(const v1::JobSpec& spec, const std::string& sweep = {}, const Caller& by = {},
                  std::int64_t now_ms = unix_ms());
   v1::Job get_job(std::int64_t id);  ///< NotFound
-  JobPage list_jobs(const JobFilter& filter, int page_size = 0, const std::string& page_token = {});
+  /// One page of the jobs `filter` matches, by ascending id (oldest first), or with `newest_first`
+  /// by descending id; next_page_token goes on in the same order (a token from the other order is a
+  /// valid id bound, just a different page). InvalidArgument for a bad page size or token.
+  JobPage list_jobs(const JobFilter& filter, int page_size = 0, const std::string& page_token = {},
+                    bool newest_first = false);
   /// WAITING/QUEUED: cancelled now; RUNNING: cancel_requested; terminal: FailedPrecondition.
   /// PermissionDenied unless `by` may act on the job's owner, and, for a caller that is not admin,
   /// when jobs of other owners wait on it (a shared porosity-bounds or sample job).

@@ -73,7 +73,7 @@ std::map<v1::CampaignState, std::int64_t> Store::campaign_counts_by_state() {
                                             v1::CampaignState_MAX, v1::CampaignState_IsValid);
 }
 
-JobPage Store::list_jobs(const JobFilter& filter, int page_size, const std::string& page_token) {
+JobPage Store::list_jobs(const JobFilter& filter, int page_size, const std::string& page_token, bool newest_first) {
   if (page_size < 0 || page_size > kMaxPageSize)
     throw RequestError(Code::InvalidArgument, "page_size = " + std::to_string(page_size) + ": allowed 0 (default " +
                                                   std::to_string(kDefaultPageSize) + ") to " +
@@ -96,10 +96,14 @@ JobPage Store::list_jobs(const JobFilter& filter, int page_size, const std::stri
   }
   JobPage page;
   std::lock_guard lock(impl_->mu);
-  Query q(impl_->db,
-          "SELECT " DEM_JOB_COLUMNS
-          " FROM jobs WHERE id > ?1 AND (?2 = 0 OR state = ?2) AND (?3 = 0 OR kind = ?3) "
-          "AND (?4 = '' OR sweep = ?4) ORDER BY id LIMIT ?5");
+  // Oldest first: the ids after the token's; newest first: the ids before it (no token: from the newest).
+  Query q(impl_->db, newest_first
+                         ? "SELECT " DEM_JOB_COLUMNS
+                           " FROM jobs WHERE (?1 = 0 OR id < ?1) AND (?2 = 0 OR state = ?2) AND (?3 = 0 OR kind = ?3) "
+                           "AND (?4 = '' OR sweep = ?4) ORDER BY id DESC LIMIT ?5"
+                         : "SELECT " DEM_JOB_COLUMNS
+                           " FROM jobs WHERE id > ?1 AND (?2 = 0 OR state = ?2) AND (?3 = 0 OR kind = ?3) "
+                           "AND (?4 = '' OR sweep = ?4) ORDER BY id LIMIT ?5");
   q.i64(1, after).i64(2, filter.state).i64(3, filter.kind).text(4, filter.sweep).i64(5, page_size + 1);
   while (q.step()) {
     if (static_cast<int>(page.jobs.size()) == page_size) {

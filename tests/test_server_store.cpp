@@ -19,6 +19,7 @@
 #include "bounds_key.hpp"
 #include "convert.hpp"
 #include "job_service.hpp"
+#include "job_views.hpp"
 #include "sample_hub.hpp"
 #include "request_error_support.hpp"
 #include "store.hpp"
@@ -970,6 +971,45 @@ TEST_F(StoreTest, ExpiredLeaseOfACancelledJobCancelsIt) {
 }
 
 // --- Listing -----------------------------------------------------------------------------------------
+
+// Issue 22: newest first (descending id), its page token going on to older jobs, with the filters;
+// the default order stays ascending. The view (ListJobs, the dashboard's /api/jobs) passes it on.
+TEST_F(StoreTest, ListJobsNewestFirstPagesDownwardsWithTheFilters) {
+  Store& s = open();
+  for (int i = 0; i < 5; ++i) s.submit(with_given_bounds(triaxial_spec()), i % 2 ? "odd" : "");
+  std::vector<std::int64_t> seen;
+  std::string token;
+  int pages = 0;
+  do {
+    JobPage p = s.list_jobs({}, 2, token, true);
+    EXPECT_LE(p.jobs.size(), 2u);
+    for (const v1::Job& j : p.jobs) seen.push_back(j.id());
+    token = p.next_page_token;
+    ++pages;
+  } while (!token.empty());
+  EXPECT_EQ(seen, (std::vector<std::int64_t>{5, 4, 3, 2, 1}));
+  EXPECT_EQ(pages, 3);
+  const JobPage odd = s.list_jobs({v1::JOB_STATE_UNSPECIFIED, v1::JOB_KIND_UNSPECIFIED, "odd"}, 0, {}, true);
+  ASSERT_EQ(odd.jobs.size(), 2u);
+  EXPECT_EQ(odd.jobs[0].id(), 4);
+  EXPECT_EQ(odd.jobs[1].id(), 2);
+  EXPECT_EQ(s.list_jobs({}, 1, {}, false).jobs.at(0).id(), 1);  // the default order: oldest first
+  EXPECT_EQ(request_error_code([&] { s.list_jobs({}, 10, "abc", true); }), Code::InvalidArgument);
+
+  v1::ListJobsRequest request;
+  request.set_newest_first(true);
+  request.set_page_size(3);
+  const v1::ListJobsResponse view = list_jobs_view(s, request);
+  ASSERT_EQ(view.jobs_size(), 3);
+  EXPECT_EQ(view.jobs(0).id(), 5);
+  EXPECT_EQ(view.jobs(2).id(), 3);
+  EXPECT_EQ(view.next_page_token(), "3");
+  request.set_page_token(view.next_page_token());
+  const v1::ListJobsResponse older = list_jobs_view(s, request);
+  ASSERT_EQ(older.jobs_size(), 2);
+  EXPECT_EQ(older.jobs(0).id(), 2);
+  EXPECT_TRUE(older.next_page_token().empty());
+}
 
 TEST_F(StoreTest, ListJobsPagesAndFilters) {
   Store& s = open();
