@@ -3,6 +3,12 @@
 find_package(CLI11 REQUIRED)
 find_package(gRPC CONFIG REQUIRED)
 
+# The expansion of a sweep's lists into its jobs (sweep_expand.hpp): demctl sweep's, and the
+# dashboard's (dem-server's POST /api/sweeps expands the browser's lists with it): one rule for both.
+add_library(demsweep STATIC sweep_expand.cpp)
+target_include_directories(demsweep PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(demsweep PUBLIC demjob demcli)
+
 # The commands (one file each, NAME_command.cpp: options, CLI11 registration, run; command.hpp) and
 # what they share: a library so tests can link it. demctl.cpp registers the commands.
 add_library(demctl_client STATIC
@@ -17,7 +23,6 @@ add_library(demctl_client STATIC
   file_write.cpp
   snapshot_files.cpp
   progress.cpp
-  sweep_expand.cpp
   listing.cpp
   svg_plot.cpp
   campaign_listing.cpp
@@ -36,7 +41,7 @@ add_library(demctl_client STATIC
   campaign_command.cpp
   predict_command.cpp)
 target_include_directories(demctl_client PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(demctl_client PUBLIC demjob demproto demcli gRPC::grpc++)
+target_link_libraries(demctl_client PUBLIC demsweep demjob demproto demcli gRPC::grpc++)
 
 add_executable(demctl demctl.cpp)
 target_link_libraries(demctl PRIVATE demctl_client)

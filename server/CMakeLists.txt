@@ -44,7 +44,7 @@ add_library(demserver STATIC
   ${dashboard_assets})
 target_include_directories(demserver PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(demserver PUBLIC demproto SQLite::SQLite3 Threads::Threads PRIVATE PkgConfig::HTTPLIB
-  nlohmann_json::nlohmann_json)
+  nlohmann_json::nlohmann_json demsweep)
 
 add_executable(dem-server main.cpp)
 target_link_libraries(dem-server PRIVATE demserver CLI11::CLI11)

@@ -201,6 +201,17 @@ grpc::Status Authorizer::check_header(const std::string* authorization, const ch
   return grpc::Status::OK;
 }
 
+bool Authorizer::permits(const std::string* authorization, const char* method) const {
+  if (open()) return true;
+  const TokenEntry* e = authorization ? find(authorization) : nullptr;
+  if (e == nullptr) return false;
+  const RoleSet roles = effective(e->roles);
+  const auto& table = method_roles();
+  const auto it = table.find(method);
+  const RoleSet needed = it == table.end() ? static_cast<RoleSet>(kRoleAdmin) : static_cast<RoleSet>(it->second);
+  return (roles & kRoleAdmin) || (roles & needed);
+}
+
 namespace {
 
 /// The first `authorization` metadata value into `value`; false when there is none.

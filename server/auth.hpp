@@ -128,6 +128,10 @@ class Authorizer {
   /// The same on a raw metadata value (the `authorization` header, nullptr when absent).
   grpc::Status check_header(const std::string* authorization, const char* method, Caller* caller = nullptr,
                             const std::string& peer = {}) const;
+  /// Whether a call with this `authorization` header value (nullptr: none) would be allowed `method`,
+  /// without logging anything: what the dashboard asks to show only the actions a token may take
+  /// (the calls themselves are still checked by check_header). Always true when open.
+  bool permits(const std::string* authorization, const char* method) const;
 
  private:
   /// The entry whose token matches (compared against every token), or nullptr.

@@ -23,13 +23,19 @@ bool same(const google::protobuf::Message& a, const google::protobuf::Message& b
 grpc::Status JobService::SubmitJob(grpc::ServerContext* context, const v1::SubmitJobRequest* request,
                                    v1::SubmitJobResponse* response) {
   return serve(auth_, context, rpc::kSubmitJob, [&](const Caller& caller) {
-    if (request->validate_only()) {
-      validate_submission(request->spec(), request->sweep(), store_.limits());
-      return grpc::Status::OK;
-    }
-    *response->mutable_job() = store_.submit(request->spec(), request->sweep(), caller);
+    *response = submit(*request, caller);
     return grpc::Status::OK;
   });
+}
+
+v1::SubmitJobResponse JobService::submit(const v1::SubmitJobRequest& request, const Caller& caller) {
+  v1::SubmitJobResponse response;
+  if (request.validate_only()) {
+    validate_submission(request.spec(), request.sweep(), store_.limits());
+    return response;
+  }
+  *response.mutable_job() = store_.submit(request.spec(), request.sweep(), caller);
+  return response;
 }
 
 grpc::Status JobService::GetJob(grpc::ServerContext* context, const v1::GetJobRequest* request, v1::Job* response) {
@@ -196,13 +202,18 @@ grpc::Status JobService::ListExperiments(grpc::ServerContext* context, const v1:
 grpc::Status JobService::StartCampaign(grpc::ServerContext* context, const v1::StartCampaignRequest* request,
                                        v1::Campaign* response) {
   return serve(auth_, context, rpc::kStartCampaign, [&](const Caller& caller) {
-    const v1::Experiment experiment = store_.experiment(request->spec().experiment());
-    const v1::CampaignSpec spec = complete_campaign_spec(request->spec(), experiment, store_.limits());
-    const CampaignRecord record = store_.create_campaign(spec, caller.name);
-    *response = campaign_state(record, experiment).view;
-    if (campaigns_) campaigns_->wake();
+    *response = start_campaign(*request, caller);
     return grpc::Status::OK;
   });
+}
+
+v1::Campaign JobService::start_campaign(const v1::StartCampaignRequest& request, const Caller& caller) {
+  const v1::Experiment experiment = store_.experiment(request.spec().experiment());
+  const v1::CampaignSpec spec = complete_campaign_spec(request.spec(), experiment, store_.limits());
+  const CampaignRecord record = store_.create_campaign(spec, caller.name);
+  v1::Campaign view = campaign_state(record, experiment).view;
+  if (campaigns_) campaigns_->wake();
+  return view;
 }
 
 grpc::Status JobService::GetCampaign(grpc::ServerContext* context, const v1::GetCampaignRequest* request,

@@ -47,6 +47,16 @@ class JobService final : public v1::JobService::Service {
   grpc::Status GetSnapshots(grpc::ServerContext* context, const v1::GetSnapshotsRequest* request,
                             grpc::ServerWriter<v1::Snapshot>* writer) override;
 
+  // The bodies of the calls that act, given who calls (authorized already): the gRPC handlers and the
+  // dashboard's JSON API (http_dashboard.hpp) run these, so both submit, check and start alike.
+  // They throw what the store throws (RequestError).
+
+  /// SubmitJob: validate_only checks the spec and sweep as a submission is checked and stores nothing
+  /// (the reply has no job); otherwise the job is stored.
+  v1::SubmitJobResponse submit(const v1::SubmitJobRequest& request, const Caller& caller);
+  /// StartCampaign: the spec completed from the experiment, stored, the driver woken.
+  v1::Campaign start_campaign(const v1::StartCampaignRequest& request, const Caller& caller);
+
   /// WatchJob without gRPC: `write` sends one event (false: the client is gone), `cancelled` says
   /// whether the client gave up. Returns when the job has ended and everything was sent.
   grpc::Status watch(const v1::WatchJobRequest& request, const std::function<bool(const v1::WatchJobResponse&)>& write,
