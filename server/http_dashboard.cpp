@@ -5,11 +5,16 @@
 
 #include <algorithm>
 #include <chrono>
+#include <climits>
+#include <cstdio>
+#include <ctime>
 #include <nlohmann/json.hpp>
+#include <set>
 #include <stdexcept>
 
 #include "job_views.hpp"
 #include "submission.hpp"
+#include "sweep_expand.hpp"
 
 namespace dem::server {
 namespace {
@@ -47,6 +52,32 @@ std::string json_array(const Messages& messages) {
 }
 
 std::string error_json(const std::string& message) { return nlohmann::json{{"error", message}}.dump(); }
+
+/// A refusal as JSON: {"error"}, and for one field's refusal also the field (its wire name), value and
+/// allowed range, as the gRPC status details carry them, so the page shows it beside that field.
+std::string refusal_json(const RequestError& e) {
+  nlohmann::json j{{"error", e.what()}};
+  if (e.violation()) {
+    j["message"] = e.what();
+    j["field"] = e.violation()->field;
+    j["value"] = e.violation()->value;
+    j["allowed"] = e.violation()->allowed;
+  }
+  return j.dump();
+}
+
+/// A request body in protobuf's JSON mapping (as the API answers: lowerCamelCase or proto names);
+/// unknown fields refused. `what` names it in the error.
+template <class Message>
+Message from_json_body(const std::string& body, const std::string& what) {
+  Message m;
+  google::protobuf::util::JsonParseOptions options;
+  options.ignore_unknown_fields = false;
+  const auto status = google::protobuf::util::JsonStringToMessage(body.empty() ? "{}" : body, &m, options);
+  if (!status.ok())
+    throw HttpError{400, "the body: allowed a JSON " + what + " (" + std::string(status.message()).substr(0, 300) + ")"};
+  return m;
+}
 
 void reply(httplib::Response& res, int status, const std::string& body, const char* type = "application/json") {
   res.status = status;
@@ -127,6 +158,7 @@ v1::ListJobsRequest list_request(const httplib::Request& req) {
   r.set_sweep(query_text(req, "sweep"));
   r.set_page_size(static_cast<int>(query_integer(req, "page_size", 0, Store::kMaxPageSize, 0)));
   r.set_page_token(query_text(req, "page_token"));
+  r.set_newest_first(query_integer(req, "newest_first", 0, 1, 0) == 1);
   return r;
 }
 
@@ -137,10 +169,103 @@ std::string checked_name(const std::string& what, const std::string& name, std::
   return name;
 }
 
+/// A field of JobSpec a sweep may list: a number (not a list, not a message), by its wire path
+/// ("material.contact_modulus_pa"). Throws a 400 naming it otherwise.
+const google::protobuf::FieldDescriptor* sweep_field(const std::string& path) {
+  using google::protobuf::FieldDescriptor;
+  const google::protobuf::Descriptor* d = v1::JobSpec::descriptor();
+  const FieldDescriptor* f = nullptr;
+  std::size_t from = 0;
+  for (;;) {
+    const std::size_t dot = path.find('.', from);
+    f = d ? d->FindFieldByName(path.substr(from, dot == std::string::npos ? std::string::npos : dot - from)) : nullptr;
+    if (f == nullptr || f->is_repeated()) break;
+    if (dot == std::string::npos) break;
+    d = f->message_type();
+    from = dot + 1;
+  }
+  const bool number = f && !f->is_repeated() &&
+                      (f->cpp_type() == FieldDescriptor::CPPTYPE_DOUBLE || f->cpp_type() == FieldDescriptor::CPPTYPE_INT32 ||
+                       f->cpp_type() == FieldDescriptor::CPPTYPE_INT64 || f->cpp_type() == FieldDescriptor::CPPTYPE_UINT64);
+  if (!number)
+    throw invalid_field(path, shown_text(path, 100),
+                        "a number field of dem.v1.JobSpec by its wire name (e.g. rd, sigma3_pa, material.friction_deg)");
+  return f;
+}
+
+/// One list item as the text expand_sweep works on (exact: doubles with 17 digits).
+std::string sweep_item(const std::string& field, const google::protobuf::FieldDescriptor* f, const nlohmann::json& v) {
+  using google::protobuf::FieldDescriptor;
+  const auto refuse = [&](const std::string& allowed) {
+    return invalid_field(field, v.dump().substr(0, 80), allowed);
+  };
+  if (f->cpp_type() == FieldDescriptor::CPPTYPE_DOUBLE) {
+    if (!v.is_number()) throw refuse("a list of numbers (SI, as on the wire)");
+    char buf[40];
+    std::snprintf(buf, sizeof buf, "%.17g", v.get<double>());
+    return buf;
+  }
+  if (f->cpp_type() == FieldDescriptor::CPPTYPE_UINT64) {
+    if (!v.is_number_unsigned()) throw refuse("a list of integers 0..18446744073709551615");
+    return std::to_string(v.get<std::uint64_t>());
+  }
+  const std::int64_t lo = f->cpp_type() == FieldDescriptor::CPPTYPE_INT32 ? INT32_MIN : INT64_MIN;
+  const std::int64_t hi = f->cpp_type() == FieldDescriptor::CPPTYPE_INT32 ? INT32_MAX : INT64_MAX;
+  if (!v.is_number_integer() || (v.is_number_unsigned() && v.get<std::uint64_t>() > static_cast<std::uint64_t>(hi)) ||
+      (!v.is_number_unsigned() && (v.get<std::int64_t>() < lo || v.get<std::int64_t>() > hi)))
+    throw refuse("a list of integers " + std::to_string(lo) + ".." + std::to_string(hi));
+  return std::to_string(v.get<std::int64_t>());
+}
+
+/// Sets the field at `path` of `spec` from its item text (sweep_item's).
+void set_sweep_field(v1::JobSpec& spec, const std::string& path, const std::string& text) {
+  using google::protobuf::FieldDescriptor;
+  google::protobuf::Message* m = &spec;
+  std::size_t from = 0;
+  for (std::size_t dot; (dot = path.find('.', from)) != std::string::npos; from = dot + 1) {
+    const FieldDescriptor* f = m->GetDescriptor()->FindFieldByName(path.substr(from, dot - from));
+    m = m->GetReflection()->MutableMessage(m, f);
+  }
+  const FieldDescriptor* f = m->GetDescriptor()->FindFieldByName(path.substr(from));
+  const google::protobuf::Reflection* r = m->GetReflection();
+  switch (f->cpp_type()) {
+    case FieldDescriptor::CPPTYPE_DOUBLE: r->SetDouble(m, f, std::strtod(text.c_str(), nullptr)); break;
+    case FieldDescriptor::CPPTYPE_INT32: r->SetInt32(m, f, static_cast<std::int32_t>(std::stoll(text))); break;
+    case FieldDescriptor::CPPTYPE_INT64: r->SetInt64(m, f, std::stoll(text)); break;
+    case FieldDescriptor::CPPTYPE_UINT64: r->SetUInt64(m, f, std::stoull(text)); break;
+    default: throw std::logic_error("sweep field " + path + " is not a number");
+  }
+}
+
+/// demctl's default sweep name: sweep-<UTC time>.
+std::string default_sweep_name() {
+  const std::time_t now = std::time(nullptr);
+  std::tm utc{};
+  gmtime_r(&now, &utc);
+  char buf[64];
+  std::strftime(buf, sizeof buf, "sweep-%Y%m%d-%H%M%S", &utc);
+  return buf;
+}
+
+/// The CSRF rule of a POST (http_dashboard.hpp): JSON only, and from this server's own origin when
+/// the browser names one. Throws a 403.
+void require_same_site(const httplib::Request& req) {
+  const std::string type = req.get_header_value("Content-Type");
+  if (type.rfind("application/json", 0) != 0)
+    throw HttpError{403, "POST " + req.path.substr(0, 100) + ": allowed only with 'Content-Type: application/json' (got " +
+                             shown_text(type, 60) + "): a cross-site form may not act"};
+  if (!req.has_header("Origin")) return;
+  const std::string origin = req.get_header_value("Origin");
+  const std::string host = req.get_header_value("Host");
+  if (origin != "http://" + host && origin != "https://" + host)
+    throw HttpError{403, "POST " + req.path.substr(0, 100) + ": Origin " + shown_text(origin, 100) +
+                             " is not this dashboard's (" + shown_text(host, 100) + "): cross-site requests may not act"};
+}
+
 }  // namespace
 
-Dashboard::Dashboard(Store& store, SampleHub& hub, const Authorizer* auth, Metrics metrics, Log log)
-    : store_(store), hub_(hub), auth_(auth), metrics_(std::move(metrics)), log_(std::move(log)) {}
+Dashboard::Dashboard(Store& store, SampleHub& hub, JobService& jobs, const Authorizer* auth, Metrics metrics, Log log)
+    : store_(store), hub_(hub), jobs_(jobs), auth_(auth), metrics_(std::move(metrics)), log_(std::move(log)) {}
 
 Dashboard::~Dashboard() { stop(); }
 
@@ -161,6 +286,7 @@ int Dashboard::start(const HttpAddress& address, const std::string& tls_cert, co
   server_->set_keep_alive_timeout(1);
   server_->set_read_timeout(10);
   server_->set_write_timeout(10);
+  server_->set_payload_max_length(kMaxBodyBytes);
   routes();
   const int port = address.port == 0 ? server_->bind_to_any_port(address.host)
                                      : (server_->bind_to_port(address.host, address.port) ? address.port : -1);
@@ -209,11 +335,12 @@ void Dashboard::routes() {
         }
       }
       try {
+        if (req.method == "POST") require_same_site(req);
         reply(res, 200, handler(req, caller), content_type);
       } catch (const HttpError& e) {
         reply(res, e.status, error_json(e.message));
       } catch (const RequestError& e) {
-        reply(res, http_status(e.code()), error_json(e.what()));
+        reply(res, http_status(e.code()), refusal_json(e));
       } catch (const std::exception& e) {
         log_("HTTP " + req.path + ": internal error: " + e.what());
         reply(res, 500, error_json(std::string("internal error: ") + e.what()));
@@ -229,7 +356,7 @@ void Dashboard::routes() {
                return handler(req);
              }));
   };
-  // Actions (POST, no body): the owner rule applies.
+  // Actions (POST; JSON bodies or none): the owner rule applies.
   const auto action = [&route, &http](const std::string& pattern, const RpcMethod& method, Handler handler) {
     http.Post(pattern, route(method, "application/json", std::move(handler)));
   };
@@ -244,6 +371,39 @@ void Dashboard::routes() {
            store_.cancel_campaign(id, by);
            return to_json(campaign_view(store_, id));
          });
+  // Submissions: SubmitJob's and StartCampaign's code (JobService), with their roles.
+  action("/api/jobs", rpc::kSubmitJob, [this](const httplib::Request& req, const Caller& by) {
+    v1::SubmitJobResponse r = jobs_.submit(from_json_body<v1::SubmitJobRequest>(req.body, "dem.v1.SubmitJobRequest"), by);
+    if (r.has_job()) r.mutable_job()->mutable_spec()->clear_packing();
+    return to_json(r);
+  });
+  action("/api/sweeps", rpc::kSubmitJob,
+         [this](const httplib::Request& req, const Caller& by) { return submit_sweep(req.body, by); });
+  action("/api/campaigns", rpc::kStartCampaign, [this](const httplib::Request& req, const Caller& by) {
+    return to_json(jobs_.start_campaign(
+        from_json_body<v1::StartCampaignRequest>(req.body, "dem.v1.StartCampaignRequest"), by));
+  });
+  // What the page needs to show only what the token may do (the actions check again when called).
+  http.Get("/api/session", route(rpc::kListJobs, "application/json", [this](const httplib::Request& req, const Caller& by) {
+             const bool has = req.has_header("Authorization");
+             const std::string value = has ? req.get_header_value("Authorization") : std::string();
+             const auto may = [&](const RpcMethod& m) {
+               return auth_ == nullptr || auth_->permits(has ? &value : nullptr, m.path);
+             };
+             return nlohmann::json{{"name", by.name},
+                                   {"open", auth_ == nullptr || auth_->open()},
+                                   {"actsOnAll", by.acts_on_all},
+                                   {"may",
+                                    {{"submitJob", may(rpc::kSubmitJob)},
+                                     {"cancelJob", may(rpc::kCancelJob)},
+                                     {"startCampaign", may(rpc::kStartCampaign)},
+                                     {"cancelCampaign", may(rpc::kCancelCampaign)}}}}
+                 .dump();
+           }));
+  api("/api/defaults", rpc::kGetDefaults, [](const httplib::Request& req) {
+    const v1::JobKind kind = kind_param(query_text(req, "kind"));
+    return to_json(defaults_view(kind == v1::JOB_KIND_UNSPECIFIED ? v1::JOB_KIND_TRIAXIAL : kind));
+  });
   api("/api/jobs", rpc::kListJobs,
       [this](const httplib::Request& req) { return to_json(list_jobs_view(store_, list_request(req))); });
   api(R"(/api/jobs/([^/]+))", rpc::kGetJob, [this](const httplib::Request& req) {
@@ -294,6 +454,78 @@ void Dashboard::routes() {
       reply(res, res.status, error_json("HTTP " + std::to_string(res.status)));
     }
   });
+}
+
+std::string Dashboard::submit_sweep(const std::string& body, const Caller& caller) {
+  nlohmann::json in;
+  try {
+    in = nlohmann::json::parse(body.empty() ? "{}" : body);
+  } catch (const nlohmann::json::exception& e) {
+    throw HttpError{400, std::string("the body: allowed a JSON object {\"name\", \"spec\", \"lists\"} (") + e.what() + ")"};
+  }
+  const auto refuse = [](const std::string& why) {
+    return HttpError{400, "the body: " + why + ": allowed {\"name\": NAME (default sweep-<UTC time>), \"spec\": a "
+                          "dem.v1.JobSpec, \"lists\": {FIELD: [values in SI], ...}}"};
+  };
+  if (!in.is_object()) throw refuse("not an object");
+  for (const auto& [key, value] : in.items())
+    if (key != "name" && key != "spec" && key != "lists") throw refuse("unknown member " + shown_text(key, 40));
+  if (in.contains("name") && !in["name"].is_string()) throw refuse("name is not a string");
+  if (in.contains("lists") && !in["lists"].is_object()) throw refuse("lists is not an object");
+  const std::string name = in.value("name", std::string());
+  v1::SubmitJobRequest one;
+  one.set_sweep(name.empty() ? default_sweep_name() : name);
+  if (in.contains("spec"))
+    *one.mutable_spec() = from_json_body<v1::JobSpec>(in["spec"].dump(), "dem.v1.JobSpec (\"spec\")");
+
+  // The lists as demctl sweep's flag texts, keyed by wire field: the same expansion (the product, in
+  // the order of the names, the last varying fastest; at most kMaxSweepJobs jobs).
+  demctl::FlagTexts lists;
+  if (in.contains("lists")) {
+    for (const auto& [field, values] : in["lists"].items()) {
+      const google::protobuf::FieldDescriptor* f = sweep_field(field);
+      if (!values.is_array() || values.empty())
+        throw invalid_field(field, values.dump().substr(0, 80), "a non-empty list of numbers (SI, as on the wire)");
+      std::string text;
+      for (const nlohmann::json& v : values) {
+        const std::string item = sweep_item(field, f, v);
+        text += (text.empty() ? "" : ",") + item;
+      }
+      lists.text[field] = text;
+      lists.given.insert(field);
+    }
+  }
+  std::vector<demctl::FlagTexts> combinations;
+  try {
+    combinations = demctl::expand_sweep(lists);
+  } catch (const demctl::UsageError& e) {
+    throw invalid_argument(e.what());
+  }
+  std::vector<v1::SubmitJobRequest> requests;
+  for (const demctl::FlagTexts& c : combinations) {
+    v1::SubmitJobRequest r = one;
+    for (const std::string& field : c.given) set_sweep_field(*r.mutable_spec(), field, c.text.at(field));
+    requests.push_back(std::move(r));
+  }
+  // Every job checked before any is submitted (as demctl and the Python client do, validate_only).
+  for (std::size_t k = 0; k < requests.size(); ++k) {
+    v1::SubmitJobRequest check = requests[k];
+    check.set_validate_only(true);
+    try {
+      jobs_.submit(check, caller);
+    } catch (const RequestError& e) {
+      std::string which;
+      for (const std::string& field : combinations[k].given)
+        which += (which.empty() ? "" : ", ") + field + " = " + combinations[k].text.at(field);
+      throw RequestError(e.code(),
+                         "sweep job " + std::to_string(k + 1) + " of " + std::to_string(requests.size()) +
+                             (which.empty() ? "" : " (" + which + ")") + ": " + e.what(),
+                         e.violation());
+    }
+  }
+  nlohmann::json ids = nlohmann::json::array();
+  for (const v1::SubmitJobRequest& r : requests) ids.push_back(std::to_string(jobs_.submit(r, caller).job().id()));
+  return nlohmann::json{{"sweep", one.sweep()}, {"jobIds", ids}}.dump();
 }
 
 std::string Dashboard::samples_poll(std::int64_t id, std::int64_t after, std::chrono::milliseconds wait, int limit) {

@@ -192,7 +192,7 @@ int serve(const ServerConfig& config) {
       m.start_time_seconds = start_s;
       return m;
     };
-    dashboard = std::make_unique<Dashboard>(store, hub, auth.get(), metrics,
+    dashboard = std::make_unique<Dashboard>(store, hub, job_service, auth.get(), metrics,
                                             [](const std::string& line) { std::cerr << "dem-server: " << line << std::endl; });
     if (tls && !config.tls_client_ca.empty())
       std::cerr << "dem-server: warning: --tls-client-ca applies to the gRPC port only: the dashboard serves HTTPS "

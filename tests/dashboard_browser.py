@@ -3,6 +3,16 @@
 
   dashboard_browser.py --url http://127.0.0.1:PORT/ --token T --job ID --screenshot job.png
                        [--sweep NAME --sweep-screenshot sweep.png --sweep-curves N] [--timeout S]
+  dashboard_browser.py --mode act --url URL --token SUBMIT --read-token READ [--screenshot S]
+  dashboard_browser.py --mode campaign --url URL --token SUBMIT --read-token READ --experiment NAME
+
+act: a read token sees no submit link, form or cancel button and the API refuses its POST (403); a
+submit token fills the form (demctl's fields and units, the server's defaults), sees the server's
+refusal of a bad --sigma3 next to that field, submits a small job (then first on the start page,
+newest first), a sweep over --sigma3 20,30, and cancels the job from its view. campaign: a submit
+token starts a campaign on the experiment from the browser (a refusal of --candidates -1 next to the
+field first), the campaign view shows it running with its candidates and the experiment's curve, and
+cancels it; a read token sees it without actions.
 
 Opens URL#token=T, checks the job list shows job ID in the state the API reports, opens the job's
 view, waits until its q-eps1 plot shows points and until their number grows (samples streaming in
@@ -148,6 +158,226 @@ def page_error(page):
     return page.eval("(() => { const e = document.getElementById('error'); return e && !e.hidden ? e.textContent : ''; })()")
 
 
+# ---------------------------------------------------------------------------------------------------
+# The dashboard that acts (issue 22): the form, its refusals, a sweep, a cancel, roles; a campaign.
+
+def js(value):
+    return json.dumps(value)
+
+
+def click(page, selector):
+    if not page.eval(f"(() => {{ const e = document.querySelector({js(selector)}); if (!e) return false; e.click(); return true; }})()"):
+        raise Failure(f"nothing to click at {selector}")
+
+
+def visible(page, selector):
+    return page.eval(f"(() => {{ const e = document.querySelector({js(selector)}); return !!e && !e.hidden && e.offsetParent !== null; }})()")
+
+
+def fill(page, form, values):
+    """Sets the inputs of the form by their demctl flag (name=FLAG)."""
+    for flag, value in values.items():
+        ok = page.eval(f"(() => {{ const i = document.querySelector('#{form} input[name=\"{flag}\"]'); if (!i) return false; "
+                       f"i.value = {js(value)}; return true; }})()")
+        if not ok:
+            raise Failure(f"the form #{form} has no input {flag}")
+
+
+def go(page, hash_, deadline):
+    page.eval(f"location.hash = {js(hash_)}")
+    wait_for(f"the view {hash_}", lambda: page.eval("location.hash") == hash_ or (hash_ == "#" and page.eval("location.hash") == ""),
+             deadline)
+
+
+def page_post_status(page, path, token):
+    """What the API answers the page's own POST with this token (a read token's submit)."""
+    return page.eval(f"fetch({js(path)}, {{method: 'POST', headers: {{'Authorization': 'Bearer ' + {js(token)}, "
+                     f"'Content-Type': 'application/json'}}, body: JSON.stringify({{spec: {{}}}})}}).then((r) => r.status)")
+
+
+def api_jobs(base, token):
+    return api_get(base, token, "api/jobs?page_size=1000").get("jobs", [])
+
+
+def first_job_row(page):
+    return page.eval("(() => { const r = document.querySelector('table.jobs tr[data-job-id]'); return r ? r.dataset.jobId : ''; })()")
+
+
+def use_token(page, base, token, deadline):
+    page.send("Page.navigate", url=f"{base}#token={token}")
+    wait_for("the start page", lambda: page.eval("!!document.getElementById('jobs') && document.body.dataset.maySubmit !== undefined"),
+             deadline)
+
+
+# The fields of a small, fast job (tests/service_fixture.hpp's kSmall), as demctl flags in its units.
+SMALL = {"--model": "1R", "--ang": "0", "--elements": "100", "--ec": "10", "--phi": "30", "--growth-rate": "1e-3",
+         "--final-strain": "0.5", "--inertial-number": "5e-3"}
+
+
+def run_act(opts, page, base, deadline):
+    # A read token: no submit link, no form, no cancel button; the API refuses its POST (403).
+    use_token(page, base, opts.read_token, deadline)
+    wait_for("the read token's start page", lambda: page.eval("document.body.dataset.maySubmit") == "false", deadline)
+    if page.eval("!!document.getElementById('submit-link')"):
+        raise Failure("a read token sees the submit link")
+    go(page, "#submit", deadline)
+    wait_for("the read token's refusal of the form", lambda: page.eval("!!document.querySelector('.not-allowed')"), deadline)
+    if page.eval("!!document.getElementById('submit-form')"):
+        raise Failure("a read token sees the submit form")
+    status = page_post_status(page, "/api/jobs", opts.read_token)
+    if status != 403:
+        raise Failure(f"the API answered a read token's POST /api/jobs with {status}, not 403")
+    print("read token: no submit link, no form, POST /api/jobs refused with 403")
+
+    # A submit token: the form, with GetDefaults' values in demctl's units.
+    use_token(page, base, opts.token, deadline)
+    wait_for("the submit link", lambda: page.eval("!!document.getElementById('submit-link')"), deadline)
+    click(page, "#submit-link")
+    wait_for("the form's defaults", lambda: page.eval("(document.getElementById('submit-form') || {dataset: {}}).dataset.ready") == "triaxial",
+             deadline)
+    defaults = api_get(base, opts.token, "api/defaults?kind=triaxial")["job"]
+    shown_ec = page.eval("document.querySelector('#submit-form input[name=\"--ec\"]').value")
+    if abs(float(shown_ec) * 1e6 - float(defaults["material"]["contactModulusPa"])) > 1e-6 * float(defaults["material"]["contactModulusPa"]):
+        raise Failure(f"--ec shows {shown_ec} MPa, the defaults say {defaults['material']['contactModulusPa']} Pa")
+    before = {j["id"] for j in api_jobs(base, opts.token)}
+
+    # A bad value: the server's refusal next to the field it names, nothing stored.
+    fill(page, "submit-form", dict(SMALL, **{"--rd": "50", "--sigma3": "-5"}))
+    click(page, "#submit-send")
+    refusal = "document.querySelector('.refusal[data-for=\"sigma3_pa\"]').textContent"
+    text = wait_for("the refusal next to --sigma3", lambda: page.eval(refusal), deadline)
+    if "sigma3_pa" not in text:
+        raise Failure(f"the refusal next to --sigma3 is not the server's: {text!r}")
+    others = page.eval("[...document.querySelectorAll('.refusal')].filter((r) => r.dataset.for !== 'sigma3_pa' && r.textContent).length")
+    if others:
+        raise Failure(f"{others} other fields show a refusal")
+    if {j["id"] for j in api_jobs(base, opts.token)} != before:
+        raise Failure("a refused job was stored")
+    print(f"refusal next to --sigma3: {text}")
+    if opts.screenshot:
+        size = screenshot(page, opts.screenshot)
+        print(f"screenshot of the form with the refusal: {opts.screenshot} ({size} bytes)")
+
+    # The job: submitted, then first on the start page (newest first).
+    fill(page, "submit-form", {"--sigma3": "20"})
+    click(page, "#submit-send")
+    wait_for("the start page after the submission", lambda: page.eval("!!document.getElementById('notice')"), deadline)
+    jobs = api_jobs(base, opts.token)
+    new = [j for j in jobs if j["id"] not in before and j["spec"]["kind"] == "JOB_KIND_TRIAXIAL"]
+    if len(new) != 1:
+        raise Failure(f"expected one new triaxial job, got {len(new)}")
+    job = new[0]
+    if job["spec"]["sigma3Pa"] != 20000 or job["spec"]["rd"] != 0.5 or job["spec"]["sample"]["elements"] != 100:
+        raise Failure(f"the job is not what the form said (units): {job['spec']}")
+    newest = max(int(j["id"]) for j in jobs)
+    wait_for("the newest job first on the start page", lambda: first_job_row(page) == str(newest), deadline)
+    print(f"submitted job {job['id']} from the form (sigma3 20 kPa, rd 50 %); the list starts with job {newest}")
+
+    # A sweep: --sigma3 as a list.
+    go(page, "#submit", deadline)
+    wait_for("the form", lambda: page.eval("(document.getElementById('submit-form') || {dataset: {}}).dataset.ready") == "triaxial",
+             deadline)
+    page.eval("document.getElementById('submit-sweep').checked = true")
+    page.eval(f"document.getElementById('sweep-name').value = {js(opts.form_sweep)}")
+    fill(page, "submit-form", dict(SMALL, **{"--rd": "50", "--sigma3": "20,30"}))
+    click(page, "#submit-send")
+    wait_for("the start page after the sweep", lambda: page.eval("!!document.getElementById('notice')"), deadline)
+    swept = api_get(base, opts.token, f"api/sweeps/{opts.form_sweep}").get("jobs", [])
+    if sorted(j["spec"]["sigma3Pa"] for j in swept) != [20000, 30000]:
+        raise Failure(f"the sweep's jobs: {[j['spec']['sigma3Pa'] for j in swept]}")
+    wait_for("the sweep on the start page", lambda: page.eval(f"!!document.querySelector('tr[data-sweep={js(opts.form_sweep)}]')"),
+             deadline)
+    print(f"sweep {opts.form_sweep}: jobs {[j['id'] for j in swept]}")
+
+    # A cancel from the job's view.
+    go(page, f"#job/{job['id']}", deadline)
+    wait_for("the cancel button", lambda: visible(page, "button.cancel"), deadline)
+    page.eval("window.confirm = () => true")
+    click(page, "button.cancel")
+    wait_for("the job to show cancelled", lambda: page.eval("(document.querySelector('main h2') || {dataset: {}}).dataset.state") == "cancelled", deadline)
+    if state_name(api_job(base, opts.token, job["id"])["state"]) != "cancelled":
+        raise Failure("the API does not say cancelled")
+    print(f"cancelled job {job['id']} from its view")
+    err = page_error(page)
+    if err:
+        raise Failure(f"the page shows an error: {err}")
+
+    # The read token again: the job's view has no cancel button.
+    use_token(page, base, opts.read_token, deadline)
+    go(page, f"#job/{swept[0]['id']}", deadline)
+    wait_for("the job view", lambda: page.eval("(document.querySelector('main h2') || {dataset: {}}).dataset.state") not in (None, ""), deadline)
+    if visible(page, "button.cancel"):
+        raise Failure("a read token sees a cancel button")
+    print("read token: no cancel button")
+
+
+def run_campaign(opts, page, base, deadline):
+    # The experiment (imported by the test) gets a campaign started from the browser.
+    use_token(page, base, opts.token, deadline)
+    start = f"tr[data-experiment={js(opts.experiment)}] a.start-campaign"
+    wait_for("the experiment's start-campaign link", lambda: page.eval(f"!!document.querySelector({js(start)})"), deadline)
+    click(page, start)
+    wait_for("the campaign form", lambda: page.eval("(document.getElementById('campaign-form') || {dataset: {}}).dataset.ready") == "true",
+             deadline)
+    defaults = api_get(base, opts.token, "api/defaults?kind=triaxial")["campaign"]["settings"]
+    shown_budget = page.eval("document.querySelector('#campaign-form input[name=\"--budget\"]').value")
+    if int(shown_budget) != int(defaults["budget"]):
+        raise Failure(f"--budget shows {shown_budget}, the defaults say {defaults['budget']}")
+    # A refusal next to its field, then the campaign.
+    fill(page, "campaign-form", {"--candidates": "-1", "--budget": "2", "--elements": "100", "--growth-rate": "1e-3"})
+    click(page, "#campaign-send")
+    refusal = "document.querySelector('.refusal[data-for=\"settings.candidates_per_round\"]').textContent"
+    text = wait_for("the refusal next to --candidates", lambda: page.eval(refusal), deadline)
+    print(f"refusal next to --candidates: {text}")
+    fill(page, "campaign-form", {"--candidates": "1"})
+    click(page, "#campaign-send")
+    wait_for("the campaign view", lambda: page.eval("location.hash").startswith("#campaign/"), deadline)
+    cid = page.eval("location.hash").split("/")[1]
+    campaign = api_get(base, opts.token, f"api/campaigns/{cid}")
+    if campaign["spec"]["settings"]["budget"] != 2 or campaign["spec"]["base"]["sample"]["elements"] != 100:
+        raise Failure(f"the campaign is not what the form said: {campaign['spec']}")
+    run_campaign_view(opts, page, base, deadline, cid, can_cancel=True)
+    # A read token: the same view, no cancel button.
+    use_token(page, base, opts.read_token, deadline)
+    go(page, f"#campaign/{cid}", deadline)
+    wait_for("the campaign view", lambda: page.eval("(document.querySelector('main h2') || {dataset: {}}).dataset.state") == "cancelled", deadline)
+    if visible(page, "button.cancel") or page.eval("!!document.querySelector('a.start-campaign')"):
+        raise Failure("a read token sees a campaign action")
+    status = page_post_status(page, "/api/campaigns", opts.read_token)
+    if status != 403:
+        raise Failure(f"the API answered a read token's POST /api/campaigns with {status}, not 403")
+    print("read token: no campaign actions, POST /api/campaigns refused with 403")
+
+
+def run_campaign_view(opts, page, base, deadline, cid, can_cancel):
+    """The campaign view: its state, its candidates as the API has them, the experiment's curve, cancel."""
+    title = "(document.querySelector('main h2') || {dataset: {}}).dataset.state"
+    wait_for("the campaign's state", lambda: page.eval(title) == "running", deadline)
+    rows = "document.querySelectorAll('table.candidates tr[data-job-id]').length"
+    n = wait_for("the first round's candidates", lambda: page.eval(rows), deadline)
+    api_candidates = len(api_get(base, opts.token, f"api/campaigns/{cid}").get("candidates", []))
+    wait_for("the candidates the API has", lambda: page.eval(rows) >= api_candidates, deadline)
+    series = "Number((document.querySelector('[data-plot=\"q\"]') || {dataset: {}}).dataset.series || 0)"
+    wait_for("the experiment's curve in the q-eps1 plot", lambda: page.eval(series) >= 1, deadline)
+    wait_for("the experiment in the legend",
+             lambda: page.eval("[...document.querySelectorAll('.legend span')].some((s) => s.textContent.startsWith('experiment'))"),
+             deadline)
+    print(f"campaign {cid}: running, {page.eval(rows)} candidates, the experiment's curve drawn")
+    if opts.screenshot:
+        size = screenshot(page, opts.screenshot)
+        print(f"screenshot of the campaign view: {opts.screenshot} ({size} bytes)")
+    if can_cancel:
+        wait_for("the cancel button", lambda: visible(page, "button.cancel"), deadline)
+        page.eval("window.confirm = () => true")
+        click(page, "button.cancel")
+        wait_for("the campaign to show cancelled", lambda: page.eval(title) == "cancelled", deadline)
+        if api_get(base, opts.token, f"api/campaigns/{cid}")["state"] != "CAMPAIGN_STATE_CANCELLED":
+            raise Failure("the API does not say cancelled")
+        print(f"campaign {cid} cancelled from its view")
+    err = page_error(page)
+    if err:
+        raise Failure(f"the campaign view shows an error: {err}")
+
 def run(opts):
     base = opts.url if opts.url.endswith("/") else opts.url + "/"
     deadline = time.monotonic() + opts.timeout
@@ -161,6 +391,12 @@ def run(opts):
         page.send("Page.enable")
         page.send("Runtime.enable")
         page.send("Emulation.setDeviceMetricsOverride", width=1280, height=1500, deviceScaleFactor=1, mobile=False)
+        if opts.mode == "act":
+            run_act(opts, page, base, deadline)
+            return 0
+        if opts.mode == "campaign":
+            run_campaign(opts, page, base, deadline)
+            return 0
 
         # The job list, with the token from the fragment (the page moves it to sessionStorage).
         page.send("Page.navigate", url=f"{base}#token={opts.token}")
@@ -241,13 +477,25 @@ def main():
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--url", required=True)
     p.add_argument("--token", default="")
-    p.add_argument("--job", required=True, type=int)
-    p.add_argument("--screenshot", required=True)
+    p.add_argument("--mode", choices=["watch", "act", "campaign"], default="watch",
+                   help="watch: a running job and a sweep (--job); act: the form, a sweep, a cancel and roles "
+                        "(--token a submit token, --read-token); campaign: start one on --experiment, its view")
+    p.add_argument("--read-token", default="", help="act, campaign: a token with the read role only")
+    p.add_argument("--form-sweep", default="form-sweep", help="act: the name of the sweep submitted from the form")
+    p.add_argument("--experiment", default="", help="campaign: an imported experiment")
+    p.add_argument("--job", type=int, default=0)
+    p.add_argument("--screenshot", default="")
     p.add_argument("--sweep", default="")
     p.add_argument("--sweep-screenshot", default="")
     p.add_argument("--sweep-curves", type=int, default=1, help="curves the sweep view must overlay")
     p.add_argument("--timeout", type=float, default=240, help="for everything, in seconds")
     opts = p.parse_args()
+    if opts.mode == "watch" and not (opts.job and opts.screenshot):
+        p.error("--mode watch needs --job and --screenshot")
+    if opts.mode != "watch" and not (opts.token and opts.read_token):
+        p.error(f"--mode {opts.mode} needs --token (submit) and --read-token")
+    if opts.mode == "campaign" and not opts.experiment:
+        p.error("--mode campaign needs --experiment")
     try:
         return run(opts)
     except Failure as e:

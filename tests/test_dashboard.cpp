@@ -260,11 +260,14 @@ class DashboardTest : public ServiceTest {
     c->set_deadline(std::chrono::system_clock::now() + 30s);
     return c;
   }
-  v1::ListJobsResponse grpc_jobs() {
+  /// ListJobs over gRPC (with a bearer token when given).
+  v1::ListJobsResponse grpc_jobs(const std::string& token = {}) {
     v1::ListJobsRequest req;
     req.set_page_size(1000);
     v1::ListJobsResponse resp;
-    const grpc::Status s = stub()->ListJobs(context().get(), req, &resp);
+    auto c = context();
+    if (!token.empty()) c->AddMetadata("authorization", "Bearer " + token);
+    const grpc::Status s = stub()->ListJobs(c.get(), req, &resp);
     if (!s.ok()) throw std::runtime_error("ListJobs: " + s.error_message());
     return resp;
   }
@@ -327,7 +330,8 @@ TEST_F(DashboardTest, TokensAndRolesOfTheApiTheStaticPageIsOpen) {
   }
   EXPECT_NE(get("/").second.find("<script src=\"/app.js\">"), std::string::npos);
   for (const char* path : {"/api/jobs", "/api/jobs/1", "/api/jobs/1/samples", "/api/sweeps", "/api/sweeps/x",
-                           "/api/campaigns", "/api/campaigns/1", "/api/experiments", "/api/experiments/x", "/metrics"}) {
+                           "/api/campaigns", "/api/campaigns/1", "/api/experiments", "/api/experiments/x", "/api/defaults",
+                           "/api/session", "/metrics"}) {
     auto [status, body] = get(path);
     EXPECT_EQ(status, 401) << path << " " << body;
     EXPECT_NE(json::parse(body).at("error").get<std::string>().find("Authorization: Bearer"), std::string::npos);
@@ -396,6 +400,174 @@ TEST_F(DashboardTest, CancelThroughTheApiActsOnlyOnWhatTheTokenOwns) {
   EXPECT_NE(error_of(body).find("campaign 1 not found"), std::string::npos) << body;
   std::tie(status, body) = post("/api/campaigns/1/cancel", kReadToken);
   EXPECT_EQ(status, 403) << body;
+}
+
+// Issue 22: the dashboard acts. POST /api/jobs, /api/sweeps and /api/campaigns run SubmitJob's and
+// StartCampaign's code with their roles; a refusal names its wire field as data; POSTs are JSON from
+// this origin only (CSRF); /api/session says what a token may do; /api/jobs lists newest first.
+TEST_F(DashboardTest, SubmitsJobsSweepsAndCampaignsThroughTheApiWithRolesAndFieldRefusals) {
+  start_dashboard_server({"--tokens", write_tokens().string()});
+  const auto error_of = [](const std::string& body) { return json::parse(body).at("error").get<std::string>(); };
+  const auto post_json = [&](const std::string& path, const json& body, const std::string& token,
+                             const std::string& type = "application/json", const std::string& origin = {}) {
+    httplib::Headers headers = bearer(token);
+    if (!origin.empty()) headers.emplace("Origin", origin);
+    return answer("POST " + path, client()->Post(path.c_str(), headers, body.dump(), type.c_str()));
+  };
+  // The defaults are GetDefaults' (the same as demctl's flags).
+  const json defaults = get_json("/api/defaults?kind=triaxial", kReadToken);
+  v1::GetDefaultsRequest gd;
+  gd.set_kind(v1::JOB_KIND_TRIAXIAL);
+  v1::Defaults wire_defaults;
+  {
+    auto c = context();
+    c->AddMetadata("authorization", "Bearer " + kReadToken);
+    ASSERT_TRUE(stub()->GetDefaults(c.get(), gd, &wire_defaults).ok());
+  }
+  EXPECT_EQ(defaults.at("job").at("sample").at("elements"), wire_defaults.job().sample().elements());
+  EXPECT_EQ(defaults.at("campaign").at("settings").at("budget"), wire_defaults.campaign().settings().budget());
+  EXPECT_EQ(get("/api/defaults?kind=x", kReadToken).first, 400);
+
+  // What each token may do.
+  json session = get_json("/api/session", kReadToken);
+  EXPECT_EQ(session.at("name"), "viewer");
+  EXPECT_EQ(session.at("may").at("submitJob"), false);
+  EXPECT_EQ(session.at("may").at("startCampaign"), false);
+  session = get_json("/api/session", kSubmitToken);
+  EXPECT_EQ(session.at("name"), "alice");
+  EXPECT_EQ(session.at("may").at("submitJob"), true);
+  EXPECT_EQ(session.at("may").at("cancelCampaign"), true);
+  EXPECT_EQ(get("/api/session", kWorkerToken).first, 403);
+
+  json spec = defaults.at("job");
+  spec["sample"]["spheresPerElement"] = 1;
+  spec["sample"]["angularity"] = 0;
+  spec["sample"]["elements"] = 100;
+  spec["rd"] = 0.5;
+  spec["sigma3Pa"] = 20e3;
+  // Roles: read may not submit; the body must be JSON from this origin.
+  auto [status, body] = post_json("/api/jobs", {{"spec", spec}}, kReadToken);
+  EXPECT_EQ(status, 403) << body;
+  EXPECT_NE(json::parse(body).at("error").get<std::string>().find("needs role submit"), std::string::npos) << body;
+  std::tie(status, body) = post_json("/api/jobs", {{"spec", spec}}, "");
+  EXPECT_EQ(status, 401) << body;
+  std::tie(status, body) = post_json("/api/jobs", {{"spec", spec}}, kSubmitToken, "text/plain");
+  EXPECT_EQ(status, 403) << body;
+  EXPECT_NE(error_of(body).find("Content-Type: application/json"), std::string::npos) << body;
+  std::tie(status, body) = post_json("/api/jobs", {{"spec", spec}}, kSubmitToken, "application/json", "http://evil.example");
+  EXPECT_EQ(status, 403) << body;
+  EXPECT_NE(error_of(body).find("cross-site"), std::string::npos) << body;
+  std::tie(status, body) = post("/api/jobs/1/cancel", kSubmitToken);  // the existing actions too: no job yet
+  EXPECT_EQ(status, 404) << body;
+  EXPECT_EQ(grpc_jobs(kReadToken).jobs_size(), 0) << "nothing refused was stored";
+
+  // A job: validate_only stores nothing; then it is stored, owned by the token.
+  std::tie(status, body) = post_json("/api/jobs", {{"spec", spec}, {"validateOnly", true}}, kSubmitToken);
+  ASSERT_EQ(status, 200) << body;
+  EXPECT_FALSE(json::parse(body).contains("job")) << body;
+  std::tie(status, body) = post_json("/api/jobs", {{"spec", spec}}, kSubmitToken,
+                                     "application/json", "http://127.0.0.1:" + std::to_string(http_port_));
+  ASSERT_EQ(status, 200) << body;
+  const json job = json::parse(body).at("job");
+  EXPECT_EQ(job.at("owner"), "alice");
+  EXPECT_EQ(job.at("spec").at("sigma3Pa"), 20e3);
+  // A refusal names its field as data (the wire name), as the gRPC status details do.
+  json bad = spec;
+  bad["sigma3Pa"] = -5e3;
+  std::tie(status, body) = post_json("/api/jobs", {{"spec", bad}}, kSubmitToken);
+  ASSERT_EQ(status, 400) << body;
+  json refusal = json::parse(body);
+  EXPECT_EQ(refusal.at("field"), "sigma3_pa") << body;
+  EXPECT_FALSE(refusal.at("allowed").get<std::string>().empty()) << body;
+  EXPECT_EQ(refusal.at("message"), refusal.at("error"));
+  std::tie(status, body) = post_json("/api/jobs", {{"spec", spec}, {"nonsense", 1}}, kSubmitToken);
+  EXPECT_EQ(status, 400) << body;
+
+  // A sweep: the lists by wire field (SI), expanded as demctl sweep does (the names in order, the last
+  // varying fastest); every combination checked before any is submitted.
+  json lists = {{"sigma3_pa", {20e3, 30e3}}, {"rd", {0.5, 0.6}}};
+  const int jobs_before = grpc_jobs(kReadToken).jobs_size();  // the job, its bounds and preparation jobs
+  json refused_lists = lists;
+  refused_lists["sigma3_pa"] = {20e3, -1.0};
+  std::tie(status, body) = post_json("/api/sweeps", {{"name", "api-sweep"}, {"spec", spec}, {"lists", refused_lists}},
+                                     kSubmitToken);
+  ASSERT_EQ(status, 400) << body;
+  EXPECT_EQ(json::parse(body).at("field"), "sigma3_pa") << body;
+  EXPECT_NE(error_of(body).find("sweep job 2 of 4"), std::string::npos) << body;
+  EXPECT_EQ(grpc_jobs(kReadToken).jobs_size(), jobs_before) << "no job of a refused sweep";
+  std::tie(status, body) = post_json("/api/sweeps", {{"name", "api-sweep"}, {"spec", spec}, {"lists", {{"sample", {1}}}}},
+                                     kSubmitToken);
+  EXPECT_EQ(status, 400) << body;
+  EXPECT_EQ(json::parse(body).at("field"), "sample") << body;
+  std::tie(status, body) = post_json("/api/sweeps", {{"name", "api-sweep"}, {"spec", spec}, {"lists", lists}}, kReadToken);
+  EXPECT_EQ(status, 403) << body;
+  std::tie(status, body) = post_json("/api/sweeps", {{"name", "api-sweep"}, {"spec", spec}, {"lists", lists}}, kSubmitToken);
+  ASSERT_EQ(status, 200) << body;
+  const json sweep = json::parse(body);
+  EXPECT_EQ(sweep.at("sweep"), "api-sweep");
+  ASSERT_EQ(sweep.at("jobIds").size(), 4u) << body;
+  const json swept = get_json("/api/sweeps/api-sweep", kReadToken).at("jobs");
+  ASSERT_EQ(swept.size(), 4u);
+  const std::vector<std::pair<double, double>> expected = {{0.5, 20e3}, {0.5, 30e3}, {0.6, 20e3}, {0.6, 30e3}};
+  for (std::size_t k = 0; k < 4; ++k) {
+    EXPECT_EQ(swept[k].at("id"), sweep["jobIds"][k]);
+    EXPECT_EQ(swept[k].at("spec").at("rd"), expected[k].first) << k;
+    EXPECT_EQ(swept[k].at("spec").at("sigma3Pa"), expected[k].second) << k;
+  }
+
+  // Newest first, in pages going to older jobs (the sweep's last job is the newest); the default
+  // order is unchanged.
+  std::vector<std::string> ascending, descending;
+  const json listed = get_json("/api/jobs?page_size=1000", kReadToken);
+  for (const json& j : listed.at("jobs")) ascending.push_back(j.at("id"));
+  std::string page_token;
+  do {
+    const json page = get_json("/api/jobs?newest_first=1&page_size=2" +
+                                   (page_token.empty() ? std::string() : "&page_token=" + page_token),
+                               kReadToken);
+    EXPECT_LE(page.at("jobs").size(), 2u);
+    for (const json& j : page.at("jobs")) descending.push_back(j.at("id"));
+    page_token = page.at("nextPageToken");
+  } while (!page_token.empty() && descending.size() < 100);
+  ASSERT_GE(ascending.size(), 5u);
+  EXPECT_EQ(ascending.front(), "1");
+  EXPECT_EQ(descending, std::vector<std::string>(ascending.rbegin(), ascending.rend()));
+  EXPECT_EQ(descending.front(), sweep["jobIds"][3].get<std::string>());
+  EXPECT_EQ(get("/api/jobs?newest_first=2", kReadToken).first, 400);
+
+  // A campaign on an imported experiment: StartCampaign's code, role and refusals.
+  {
+    std::ofstream csv(root_ / "exp.csv");
+    csv << "eps1,q,eps_v\n";
+    for (int i = 0; i <= 60; ++i) {
+      const double e = 0.05 * i;  // percent
+      csv << e << "," << 60.0 * e / (0.4 + e) << "," << -0.3 * e + 0.1 * e * e << "\n";
+    }
+  }
+  Process imp({DEMCTL_PATH, "experiment", "import", (root_ / "exp.csv").string(), "--sigma3", "20", "--rd", "50", "--name",
+               "exp-1"},
+              file("import.out"), file("import.err"), {"DEMCTL_SERVER=" + address_, "DEMCTL_TOKEN=" + kSubmitToken});
+  ASSERT_EQ(imp.wait_or_kill(60s), 0) << imp.err();
+  json campaign = defaults.at("campaign");
+  campaign["experiment"] = "exp-1";
+  campaign["base"]["sample"]["elements"] = 100;
+  campaign["settings"]["budget"] = 2;
+  campaign["settings"]["candidatesPerRound"] = 1;
+  std::tie(status, body) = post_json("/api/campaigns", {{"spec", campaign}}, kReadToken);
+  EXPECT_EQ(status, 403) << body;
+  json bad_campaign = campaign;
+  bad_campaign["settings"]["candidatesPerRound"] = -3;
+  std::tie(status, body) = post_json("/api/campaigns", {{"spec", bad_campaign}}, kSubmitToken);
+  ASSERT_EQ(status, 400) << body;
+  EXPECT_EQ(json::parse(body).value("field", ""), "settings.candidates_per_round") << body;
+  std::tie(status, body) = post_json("/api/campaigns", {{"spec", campaign}}, kSubmitToken);
+  ASSERT_EQ(status, 200) << body;
+  const json started = json::parse(body);
+  EXPECT_EQ(started.at("state"), "CAMPAIGN_STATE_RUNNING");
+  EXPECT_EQ(started.at("owner"), "alice");
+  EXPECT_EQ(started.at("spec").at("base").at("sigma3Pa"), 20e3);  // the experiment's
+  std::tie(status, body) = post("/api/campaigns/" + started.at("id").get<std::string>() + "/cancel", kSubmitToken);
+  EXPECT_EQ(status, 200) << body;
 }
 
 TEST_F(DashboardTest, EveryEndpointReturnsJsonMatchingTheGrpcView) {
@@ -724,6 +896,85 @@ TEST_F(DashboardTest, BrowserWatchesARunningJobsPlotGrow) {
   ASSERT_TRUE(is_png_of_size(sweep_png, &w, &h)) << sweep_png;
   // The token stays out of the server's log (the page sent it on every call).
   EXPECT_EQ(server_.err().find(kReadToken), std::string::npos);
+}
+
+/// The browser (chromium and Debian's python3-websocket): never skipped, a machine without it is not set up.
+void require_browser() {
+  const bool chromium = std::system("command -v chromium > /dev/null 2>&1") == 0;
+  const bool websocket = std::system("/usr/bin/python3 -c 'import websocket' > /dev/null 2>&1") == 0;
+  ASSERT_TRUE(chromium && websocket) << "the browser test needs chromium and python3-websocket: run deploy/bootstrap.sh"
+                                     << (chromium ? "" : " (chromium missing)")
+                                     << (websocket ? "" : " (python3-websocket missing)");
+}
+
+// Issue 22: the dashboard acts, in the browser. No worker: every job stays queued, so the test waits
+// on nothing that computes (the script polls with deadlines; 240 s for everything).
+TEST_F(DashboardTest, BrowserSubmitsAJobAndASweepShowsRefusalsAndCancelsWithRolesEnforced) {
+  require_browser();
+  start_dashboard_server({"--tokens", write_tokens().string()});
+  const char* keep = std::getenv("DEM_DASHBOARD_SHOTS");  // a folder to keep the screenshot in
+  const fs::path shot = (keep ? fs::path(keep) : root_) / "dashboard-act.png";
+  fs::create_directories(shot.parent_path());
+  Process browser({"/usr/bin/python3", DASHBOARD_BROWSER_SCRIPT, "--mode", "act", "--url",
+                   "http://127.0.0.1:" + std::to_string(http_port_) + "/", "--token", kSubmitToken, "--read-token",
+                   kReadToken, "--form-sweep", "form-sweep", "--screenshot", shot.string(), "--timeout", "240"},
+                  file("browser.out"), file("browser.err"));
+  const int code = browser.wait_or_kill(300s);
+  EXPECT_EQ(code, 0) << browser.out() << browser.err();
+  std::cerr << browser.out();
+  // What the browser did is what the store holds: the job (cancelled) and the sweep's two, alice's.
+  const v1::ListJobsResponse all = grpc_jobs(kReadToken);
+  int triaxial = 0, cancelled = 0;
+  for (const v1::Job& j : all.jobs()) {
+    if (j.spec().kind() != v1::JOB_KIND_TRIAXIAL) continue;
+    ++triaxial;
+    EXPECT_EQ(j.owner(), "alice");
+    if (j.state() == v1::JOB_STATE_CANCELLED) ++cancelled;
+  }
+  EXPECT_EQ(triaxial, 3);
+  EXPECT_EQ(cancelled, 1);
+  for (const std::string& t : {kReadToken, kSubmitToken}) EXPECT_EQ(server_.err().find(t), std::string::npos);
+}
+
+// Issue 22: the campaign view's own browser test: an experiment imported with demctl, a campaign
+// started on it from the browser (its form's refusal first), its view (state, candidates, the
+// experiment's curve), cancelled from there; a read token sees it without actions.
+TEST_F(DashboardTest, BrowserStartsACampaignOnAnImportedExperimentAndFollowsItsView) {
+  require_browser();
+  start_dashboard_server({"--tokens", write_tokens().string()});
+  {
+    std::ofstream csv(root_ / "exp.csv");
+    csv << "eps1,q,eps_v\n";
+    for (int i = 0; i <= 60; ++i) {
+      const double e = 0.05 * i;  // percent
+      csv << e << "," << 60.0 * e / (0.4 + e) << "," << -0.3 * e + 0.1 * e * e << "\n";
+    }
+  }
+  Process imp({DEMCTL_PATH, "experiment", "import", (root_ / "exp.csv").string(), "--sigma3", "20", "--rd", "50", "--name",
+               "exp-browser"},
+              file("import.out"), file("import.err"), {"DEMCTL_SERVER=" + address_, "DEMCTL_TOKEN=" + kSubmitToken});
+  ASSERT_EQ(imp.wait_or_kill(60s), 0) << imp.err();
+  const char* keep = std::getenv("DEM_DASHBOARD_SHOTS");  // a folder to keep the screenshot in
+  const fs::path shot = (keep ? fs::path(keep) : root_) / "dashboard-campaign.png";
+  fs::create_directories(shot.parent_path());
+  Process browser({"/usr/bin/python3", DASHBOARD_BROWSER_SCRIPT, "--mode", "campaign", "--url",
+                   "http://127.0.0.1:" + std::to_string(http_port_) + "/", "--token", kSubmitToken, "--read-token",
+                   kReadToken, "--experiment", "exp-browser", "--screenshot", shot.string(), "--timeout", "240"},
+                  file("browser.out"), file("browser.err"));
+  const int code = browser.wait_or_kill(300s);
+  EXPECT_EQ(code, 0) << browser.out() << browser.err();
+  std::cerr << browser.out();
+  unsigned w = 0, h = 0;
+  EXPECT_TRUE(is_png_of_size(shot, &w, &h)) << shot;
+  v1::ListCampaignsResponse campaigns;
+  {
+    auto c = context();
+    c->AddMetadata("authorization", "Bearer " + kReadToken);
+    ASSERT_TRUE(stub()->ListCampaigns(c.get(), v1::ListCampaignsRequest(), &campaigns).ok());
+  }
+  ASSERT_EQ(campaigns.campaigns_size(), 1) << "one campaign: the refused form stored none";
+  EXPECT_EQ(campaigns.campaigns(0).owner(), "alice");
+  EXPECT_EQ(campaigns.campaigns(0).state(), v1::CAMPAIGN_STATE_CANCELLED);
 }
 
 }  // namespace

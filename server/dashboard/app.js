@@ -1,7 +1,11 @@
 // The demservice dashboard: vanilla JS over dem-server's /api/ (no libraries, nothing from the
-// network but this server). Views by hash: "" (jobs, sweeps, campaigns), #job/ID, #sweep/NAME,
-// #campaign/ID. A token comes from the fragment (#token=T, optionally &job=ID | &sweep=NAME |
-// &campaign=ID) or the form, is kept in sessionStorage (this tab only) and sent on every API call.
+// network but this server). Views by hash: "" (jobs newest first, sweeps, campaigns, experiments),
+// #job/ID, #sweep/NAME, #campaign/ID, and for a token with the submit role #submit (a job or a
+// sweep, the fields of `demctl submit KIND` in its units) and #calibrate/EXPERIMENT (a campaign, the
+// fields of `demctl calibrate`). A token comes from the fragment (#token=T, optionally &job=ID |
+// &sweep=NAME | &campaign=ID) or the form, is kept in sessionStorage (this tab only) and sent in the
+// Authorization header of every API call (never a cookie: another site's page cannot act with it).
+// The buttons that act are shown only when /api/session says the token may (the server checks again).
 "use strict";
 
 const TOKEN_KEY = "demservice.token";
@@ -30,22 +34,42 @@ function takeTokenFromFragment() {
   history.replaceState(null, "", location.pathname + location.search + (route ? "#" + route : ""));
 }
 
+/// A refusal of the API; a refusal of one field also has .field (its wire name), .value, .allowed.
 class ApiError extends Error {
-  constructor(status, message) { super(message); this.status = status; }
+  constructor(status, message, body) {
+    super(message);
+    this.status = status;
+    if (body && body.field) { this.field = body.field; this.value = body.value; this.allowed = body.allowed; }
+  }
 }
 
-async function api(path, method = "GET") {
+/// GET `path`, or POST it with `body` as JSON (the server takes POSTs as JSON only: its CSRF rule).
+async function api(path, method = "GET", body = undefined) {
   const headers = {};
   if (token()) headers["Authorization"] = "Bearer " + token();
-  const res = await fetch(path, { method, headers, cache: "no-store" });
-  let body = null;
-  try { body = await res.json(); } catch (e) { body = null; }
-  if (!res.ok) {
-    const why = body && body.error ? body.error : "HTTP " + res.status;
-    throw new ApiError(res.status, why);
+  const init = { method, headers, cache: "no-store" };
+  if (method === "POST") {
+    headers["Content-Type"] = "application/json";
+    init.body = JSON.stringify(body === undefined ? {} : body);
   }
-  return body;
+  const res = await fetch(path, init);
+  let reply = null;
+  try { reply = await res.json(); } catch (e) { reply = null; }
+  if (!res.ok) {
+    const why = reply && reply.error ? reply.error : "HTTP " + res.status;
+    throw new ApiError(res.status, why, reply);
+  }
+  return reply;
 }
+
+/// What this token may do (GET /api/session), asked once per view; a token that may not even read
+/// may do nothing.
+let session = { may: {} };
+async function loadSession() {
+  try { session = await api("/api/session"); } catch (e) { session = { may: {}, error: e }; }
+  return session;
+}
+const may = (action) => Boolean(session.may && session.may[action]);
 
 function showError(err) {
   const box = document.getElementById("error");
@@ -225,10 +249,18 @@ function route() {
   view.replaceChildren();
   const [name, arg] = location.hash.replace(/^#/, "").split("/");
   const id = decodeURIComponent(arg || "");
-  if (name === "job" && id) stopView = jobView(view, id, alive);
-  else if (name === "sweep" && id) stopView = sweepView(view, id, alive);
-  else if (name === "campaign" && id) stopView = campaignView(view, id, alive);
-  else stopView = homeView(view, alive);
+  let stop = null, stopped = false;
+  stopView = () => { stopped = true; if (stop) stop(); };
+  loadSession().then(() => {
+    if (!alive() || stopped) return;
+    document.body.dataset.maySubmit = String(may("submitJob"));
+    if (name === "job" && id) stop = jobView(view, id, alive);
+    else if (name === "sweep" && id) stop = sweepView(view, id, alive);
+    else if (name === "campaign" && id) stop = campaignView(view, id, alive);
+    else if (name === "submit") stop = submitView(view, alive);
+    else if (name === "calibrate" && id) stop = calibrateView(view, id, alive);
+    else stop = homeView(view, alive);
+  });
 }
 
 /// Runs `tick` now and every `ms` while the view is alive; errors are shown, not fatal.
@@ -243,40 +275,43 @@ function every(ms, alive, tick) {
   return () => clearTimeout(timer);
 }
 
+/// A notice shown once by the next start page ("submitted job 7").
+let notice = "";
+
 function homeView(view, alive) {
   const jobsBox = el("div", { id: "jobs" });
   const sweepsBox = el("div", { id: "sweeps" });
   const campaignsBox = el("div", { id: "campaigns" });
-  view.append(el("h2", { text: "Jobs" }), jobsBox, el("h2", { text: "Sweeps" }), sweepsBox,
-              el("h2", { text: "Campaigns" }), campaignsBox);
+  const experimentsBox = el("div", { id: "experiments" });
+  if (notice) { view.append(el("p", { class: "notice", id: "notice", text: notice })); notice = ""; }
+  const jobsHead = el("h2", { text: "Jobs (newest first)" });
+  if (may("submitJob")) jobsHead.append(" ", el("a", { href: "#submit", id: "submit-link", class: "action", text: "Submit a job or sweep" }));
+  view.append(jobsHead, jobsBox, el("h2", { text: "Sweeps" }), sweepsBox,
+              el("h2", { text: "Campaigns" }), campaignsBox, el("h2", { text: "Experiments" }), experimentsBox);
   return every(LIST_REFRESH_MS, alive, async () => {
-    const [jobs, sweeps, campaigns] = await Promise.all([newestJobs(), api("/api/sweeps"), api("/api/campaigns")]);
+    const [jobs, sweeps, campaigns, experiments] = await Promise.all([
+      newestJobs(), api("/api/sweeps"), api("/api/campaigns"), api("/api/experiments")]);
     if (!alive()) return;
     jobsBox.replaceChildren(jobsTable(jobs));
     sweepsBox.replaceChildren(sweepsTable(sweeps.sweeps || []));
     campaignsBox.replaceChildren(campaignsTable(campaigns.campaigns || []));
+    experimentsBox.replaceChildren(experimentsTable(experiments.experiments || []));
   });
 }
 
-/// The newest SHOWN_JOBS jobs. ListJobs pages by ascending id, so the listing is followed to its
-/// end (MAX_PAGES pages of 1000 at most: beyond that the page shows the newest of those).
-const SHOWN_JOBS = 500, MAX_PAGES = 20;
+/// The newest SHOWN_JOBS jobs, newest first: one page of ListJobs with newest_first.
+const SHOWN_JOBS = 500;
 async function newestJobs() {
-  let jobs = [], next = "";
-  for (let i = 0; i < MAX_PAGES; ++i) {
-    const r = await api("/api/jobs?page_size=1000" + (next ? "&page_token=" + encodeURIComponent(next) : ""));
-    jobs = jobs.concat(r.jobs || []).slice(-SHOWN_JOBS);
-    next = r.nextPageToken;
-    if (!next) break;
-  }
-  return jobs;
+  const r = await api("/api/jobs?newest_first=1&page_size=" + SHOWN_JOBS);
+  return r.jobs || [];
 }
 
+/// Jobs in the order given (the start page's newest first).
 function jobsTable(jobs) {
   if (!jobs.length) return el("p", { text: "No jobs yet (demctl submit ...)." });
   const t = el("table", { class: "jobs" });
   t.append(el("tr", {}, ...["id", "kind", "state", "sweep", "progress", "samples", "macro parameters"].map((h) => el("th", { text: h }))));
-  for (const j of jobs.slice().reverse()) {
+  for (const j of jobs) {
     const state = stateName(j.state);
     const sweep = j.sweep ? el("a", { href: "#sweep/" + encodeURIComponent(j.sweep), text: j.sweep }) : "";
     t.append(el("tr", { "data-job-id": j.id, "data-state": state },
@@ -322,11 +357,30 @@ function campaignsTable(campaigns) {
   return t;
 }
 
-/// One job, live: the long poll appends samples to the four plots until the job has ended.
-/// A button that POSTs `path` (a cancel): needs the submit role, and the token must own the job or
-/// campaign (or be admin); the server's refusal is shown as any other error.
-function cancelButton(path, what) {
+function experimentsTable(experiments) {
+  if (!experiments.length) return el("p", { text: "No experiments (demctl experiment import FILE ...)." });
+  const t = el("table", { class: "experiments" });
+  t.append(el("tr", {}, ...["experiment", "points", "RD [%]", "σ3 [kPa]", "macro parameters", ""].map((h) => el("th", { text: h }))));
+  for (const e of experiments) {
+    const start = may("startCampaign")
+      ? el("a", { href: "#calibrate/" + encodeURIComponent(e.name), class: "action start-campaign", text: "Start a campaign" })
+      : "";
+    t.append(el("tr", { "data-experiment": e.name },
+      el("td", { text: e.name }), el("td", { class: "num", text: (e.points || []).length }),
+      el("td", { class: "num", text: fixed(100 * num(e.rd), 1) }),
+      el("td", { class: "num", text: fixed(num(e.sigma3Pa) / 1e3, 1) }),
+      el("td", { text: macroText(e.macro) }), el("td", {}, start)));
+  }
+  return t;
+}
+
+/// A button that POSTs `path` (a cancel): shown only when the token has the role (`action`, a key of
+/// /api/session's "may"); the token must also own the job or campaign (or be admin), and the server's
+/// refusal is shown as any other error.
+function cancelButton(path, what, action) {
   const b = el("button", { type: "button", class: "cancel", text: "Cancel " + what });
+  b.dataset.allowed = String(may(action));
+  if (!may(action)) b.hidden = true;
   b.addEventListener("click", async () => {
     if (!confirm("Cancel " + what + "?")) return;
     b.disabled = true;
@@ -339,7 +393,7 @@ function jobView(view, id, alive) {
   const title = el("h2", { text: "Job " + id });
   const meta = el("div", { class: "meta" });
   const progress = el("div", { class: "progress", id: "progress", text: "…" });
-  const cancel = cancelButton(`/api/jobs/${encodeURIComponent(id)}/cancel`, "job " + id);
+  const cancel = cancelButton(`/api/jobs/${encodeURIComponent(id)}/cancel`, "job " + id, "cancelJob");
   view.append(title, meta, progress, cancel);
   const plots = makePlots(view);
   const series = {};
@@ -370,7 +424,7 @@ function jobView(view, id, alive) {
         (macroText(job.macro) ? " — " + macroText(job.macro) : "") + (job.error ? " — " + job.error : "") +
         (job.warnings || []).map((w) => " — warning: " + w).join("");
       progress.textContent = ended(job.state) ? "ended: " + state : progressText(job) || state;
-      cancel.hidden = ended(job.state) || Boolean(job.cancelRequested);
+      cancel.hidden = !may("cancelJob") || ended(job.state) || Boolean(job.cancelRequested);
       if (r.samples.length) {
         for (const s of r.samples) {
           for (const p of PLOTS) series[p.name].points.push([EPS1.of(s), p.y.of(s)]);
@@ -446,7 +500,7 @@ function sweepView(view, name, alive) {
       if (!r.nextPageToken) break;
       tokenParam = "&page_token=" + encodeURIComponent(r.nextPageToken);
     }
-    table.replaceChildren(el("h2", { text: "Jobs" }), jobsTable(jobs));
+    table.replaceChildren(el("h2", { text: "Jobs" }), jobsTable(jobs.slice().reverse()));
     return jobs.filter((j) => kindName((j.spec || {}).kind) === "triaxial").map((j) => ({ id: j.id, label: jobLabel(j) }));
   });
 }
@@ -454,7 +508,7 @@ function sweepView(view, name, alive) {
 function campaignView(view, id, alive) {
   const title = el("h2", { text: "Campaign " + id });
   const meta = el("div", { class: "meta" });
-  const cancel = cancelButton(`/api/campaigns/${encodeURIComponent(id)}/cancel`, "campaign " + id);
+  const cancel = cancelButton(`/api/campaigns/${encodeURIComponent(id)}/cancel`, "campaign " + id, "cancelCampaign");
   view.append(title, meta, cancel);
   let experiment = "";
   return overlay(view, alive, ["q", "epsv"], async (table) => {
@@ -463,7 +517,7 @@ function campaignView(view, id, alive) {
     const state = stateName(c.state);
     title.textContent = "Campaign " + c.id + " — " + state + " (experiment " + experiment + ")";
     title.dataset.state = state;
-    cancel.hidden = state !== "running";
+    cancel.hidden = !may("cancelCampaign") || state !== "running";
     // The campaign's best; before one exists (or when the budget ran out first), the best so far
     // of the latest step that has one.
     const stepBests = (c.steps || []).map((s) => num(s.bestJobId)).filter((id) => id > 0);
@@ -502,6 +556,293 @@ function campaignView(view, id, alive) {
       v.points.push([100 * num(p.eps1), 100 * num(p.epsV)]);
     }
   });
+}
+
+// ---------------------------------------------------------------------------------------------
+// Forms that act: a job or a sweep (#submit), a campaign (#calibrate/EXPERIMENT). Each input is
+// bound to the wire field it sets (data-field, the name a refusal gives) and shows demctl's unit.
+
+// flag: (demctl flag, wire field, scale from the flag's unit to SI, unit, kinds that have it; P
+// porosity bounds, S sample, T triaxial), as client/python's JOB_KEYWORDS and client/job_flags.cpp:
+// the one mapping of this client. null scale: converted specially (model, integers).
+const JOB_FIELDS = [
+  ["--model", "sample.spheres_per_element", null, "1R | 2R | 3R | 4R", "PST"],
+  ["--ang", "sample.angularity", 1, "-", "PST"],
+  ["--ec", "material.contact_modulus_pa", 1e6, "MPa", "PST"],
+  ["--alpha", "material.stiffness_ratio", 1, "-", "PST"],
+  ["--phi", "material.friction_deg", 1, "deg", "PST"],
+  ["--density", "material.density_kg_per_m3", 1, "kg/m^3", "PST"],
+  ["--damping", "material.local_damping", 1, "-", "PST"],
+  ["--elements", "sample.elements", null, "count", "PST"],
+  ["--rmax-rmin", "sample.rmax_over_rmin", 1, "-", "PST"],
+  ["--sigma0", "refd.sigma0_pa", 1e3, "kPa", "PST"],
+  ["--growth-rate", "refd.growth_rate", 1, "per step", "PST"],
+  ["--growth-inertial-number", "refd.growth_inertial_number", 1, "-", "PST"],
+  ["--preparation-damping", "refd.damping", 1, "-", "PST"],
+  ["--frictionless-damping", "refd.frictionless_damping", 1, "-", "PST"],
+  ["--fire-time-step", "refd.fire_time_step_factor", 1, "-", "PST"],
+  ["--max-stiffness-ratio", "refd.max_stiffness_ratio", 1, "-", "PST"],
+  ["--seed", "sample.seed", null, "integer", "PST"],
+  ["--rd", "rd", 1e-2, "%", "ST", "required"],
+  ["--sigma3", "sigma3_pa", 1e3, "kPa", "ST", "required"],
+  ["--n-min", "bounds.n_min", 1, "-", "ST", "optional"],
+  ["--n-max", "bounds.n_max", 1, "-", "ST", "optional"],
+  ["--final-strain", "triaxial.final_strain", 1e-2, "%", "T"],
+  ["--inertial-number", "triaxial.inertial_number", 1, "-", "T"],
+  ["--strain-rate", "triaxial.strain_rate_per_s", 1, "1/s", "T", "optional"],
+  ["--sample-interval", "triaxial.sample_interval", 1e-2, "%", "T"],
+  ["--initial-sample-interval", "triaxial.initial_sample_interval", 1e-2, "%", "T"],
+];
+// demctl calibrate's own flags (client/python's CAMPAIGN_KEYWORDS), fields of the CampaignSpec.
+const CAMPAIGN_FIELDS = [
+  ["--budget", "settings.budget", null, "jobs"],
+  ["--candidates", "settings.candidates_per_round", null, "per round"],
+  ["--tol-phi-c", "settings.tolerance_phi_c_deg", 1, "deg"],
+  ["--tol-nu0", "settings.tolerance_nu0", 1, "-"],
+  ["--tol-e0", "settings.tolerance_e0", 1e-2, "%"],
+  ["--tol-phi-peak", "settings.tolerance_phi_peak_deg", 1, "deg"],
+];
+// The base job's flags a campaign takes (demctl calibrate has no --rd, --sigma3, bounds or packing:
+// the experiment sets them; --final-strain 0: the experiment's last point).
+const CAMPAIGN_JOB_FLAGS = ["--model", "--ang", "--ec", "--alpha", "--phi", "--elements", "--seed", "--sigma0",
+  "--growth-rate", "--final-strain", "--inertial-number", "--sample-interval"];
+const KINDS = { "triaxial": "T", "sample": "S", "porosity-bounds": "P" };
+
+const camel = (name) => name.replace(/_([a-z0-9])/g, (m, c) => c.toUpperCase());
+function getPath(obj, path) {
+  let o = obj;
+  for (const part of path.split(".")) { if (o === undefined || o === null) return undefined; o = o[camel(part)]; }
+  return o;
+}
+function setPath(obj, path, value) {
+  const parts = path.split(".");
+  let o = obj;
+  for (const part of parts.slice(0, -1)) o = o[camel(part)] = o[camel(part)] || {};
+  o[camel(parts[parts.length - 1])] = value;
+}
+/// SI -> the flag's unit, as demctl shows its defaults.
+function shown(value, scale) {
+  if (value === undefined || value === null || value === "") return "";
+  return String(scale ? Number((Number(value) / scale).toPrecision(12)) : value);
+}
+/// The flag's unit -> SI, as demctl converts (a percentage divided by 100, kPa times 1000).
+const toSI = (v, scale) => (scale < 1 ? v / Math.round(1 / scale) : v * scale);
+
+class FormError extends Error {
+  constructor(field, message) { super(message); this.field = field; }
+}
+
+/// One text: a number in the flag's unit -> the wire value (model "3R" -> 3; integers stay integers;
+/// seeds as strings: int64 in JSON).
+function wireValue(row, text) {
+  const [flag, field, scale] = row;
+  const t = text.trim();
+  if (flag === "--model") {
+    if (!/^[1-4]R$/i.test(t)) throw new FormError(field, `${flag} = ${t || "''"}: allowed 1R, 2R, 3R, 4R`);
+    return Number(t[0]);
+  }
+  if (flag === "--seed") {
+    if (!/^\d{1,20}$/.test(t)) throw new FormError(field, `${flag} = ${t || "''"}: allowed an integer 0..18446744073709551615`);
+    return t;
+  }
+  const v = Number(t);
+  if (t === "" || !Number.isFinite(v)) throw new FormError(field, `${flag} = ${t || "''"}: allowed a number`);
+  if (scale === null) {
+    if (!Number.isInteger(v)) throw new FormError(field, `${flag} = ${t}: allowed an integer`);
+    return v;
+  }
+  return toSI(v, scale);
+}
+
+/// A table of inputs for `rows`, filled from `defaults` (a message in the API's JSON) at `prefix`.
+function fieldInputs(rows, defaults, prefix, lists) {
+  const table = el("table", { class: "form" });
+  const inputs = [];
+  for (const row of rows) {
+    const [flag, field, scale, unit, , note] = row;
+    const wire = prefix + field;
+    const input = el("input", { type: "text", name: flag, "data-field": wire, "data-flag": flag, size: lists ? 24 : 12 });
+    const value = getPath(defaults, field);
+    input.value = flag === "--model" ? (value ? value + "R" : "") : note ? (num(value) ? shown(value, scale) : "") : shown(value, scale);
+    const refusal = el("span", { class: "refusal", "data-for": wire });
+    table.append(el("tr", {}, el("th", {}, el("label", { text: flag })), el("td", {}, input),
+      el("td", { class: "unit", text: unit + (note ? " (" + note + ")" : "") }), el("td", {}, refusal)));
+    inputs.push({ row, input, refusal, wire });
+  }
+  return { table, inputs };
+}
+
+/// Shows a refusal next to the input bound to its field (the server's wire name, or a form's check);
+/// one no input is bound to goes to the form's own line.
+function showRefusal(form, err) {
+  for (const r of form.querySelectorAll(".refusal")) r.textContent = "";
+  for (const i of form.querySelectorAll("input.refused")) i.classList.remove("refused");
+  const general = form.querySelector(".form-error");
+  general.textContent = "";
+  if (!err) return;
+  let field = err.field || "";
+  if (field === "sample.angularity, sample.rmax_over_rmin") field = "sample.angularity";  // core's crossing rule
+  field = field.replace(/^campaign\./, "");
+  const inputs = [...form.querySelectorAll("input[data-field]")];
+  const bound = (f) => inputs.find((i) => f === i.dataset.field || (f.startsWith(i.dataset.field) && "[. ".includes(f[i.dataset.field.length])));
+  const input = field ? bound(field) || bound("base." + field) : null;
+  const text = err.message + (err.status === 403 ? " — this token may not do that" : "");
+  if (input) {
+    input.classList.add("refused");
+    form.querySelector(`.refusal[data-for="${input.dataset.field}"]`).textContent = text;
+  } else {
+    general.textContent = text;
+  }
+}
+
+function notAllowed(view, what) {
+  view.append(el("p", { class: "not-allowed", text: "This token may not " + what + " (it needs the submit role)." }));
+  return () => {};
+}
+
+function submitView(view, alive) {
+  view.append(el("h2", { text: "Submit a job or a sweep" }));
+  if (!may("submitJob")) return notAllowed(view, "submit jobs");
+  const form = el("form", { id: "submit-form", autocomplete: "off" });
+  const kind = el("select", { name: "kind", id: "submit-kind" }, ...Object.keys(KINDS).map((k) => el("option", { value: k, text: k })));
+  const asSweep = el("input", { type: "checkbox", id: "submit-sweep" });
+  const sweepName = el("input", { type: "text", id: "sweep-name", placeholder: "default sweep-<UTC time>", "data-field": "sweep" });
+  const fields = el("div");
+  const check = el("button", { type: "button", id: "submit-check", text: "Check" });
+  const send = el("button", { type: "submit", id: "submit-send", text: "Submit" });
+  const result = el("p", { class: "result", id: "submit-result" });
+  form.append(
+    el("p", {}, el("label", {}, "kind ", kind), " ", el("label", {}, asSweep, " a sweep: every field may be a comma list, every combination is submitted"),
+      " ", el("label", {}, "sweep name ", sweepName), el("span", { class: "refusal", "data-for": "sweep" })),
+    el("p", { class: "hint", text: "The fields, units and defaults of `demctl submit KIND` (the defaults are the server's: GetDefaults). Not here: --cycles, --snapshots, --packing (use demctl)." }),
+    fields, el("p", {}, check, " ", send), el("p", { class: "form-error", role: "alert" }), result);
+  view.append(form);
+  let inputs = [], defaultJob = {};
+  const load = async () => {
+    const d = await api("/api/defaults?kind=" + kind.value);
+    if (!alive()) return;
+    defaultJob = d.job;
+    const letter = KINDS[kind.value];
+    const built = fieldInputs(JOB_FIELDS.filter((r) => r[4].includes(letter)), d.job, "", true);
+    inputs = built.inputs;
+    fields.replaceChildren(built.table);
+    form.dataset.ready = kind.value;
+  };
+  kind.addEventListener("change", () => { form.dataset.ready = ""; load().catch(showError); });
+  load().catch(showError);
+
+  /// The request: {spec} for one job, {name, spec, lists} for a sweep (lists in SI, by wire field).
+  const build = () => {
+    const letter = KINDS[kind.value];
+    // The defaults' job (what `demctl submit KIND` starts from: every field the form has not too),
+    // the form's fields over it.
+    const spec = JSON.parse(JSON.stringify(defaultJob));
+    spec.kind = "JOB_KIND_" + kind.value.toUpperCase().replace("-", "_");
+    const lists = {};
+    const given = {};
+    for (const { row, input } of inputs) {
+      const [flag, field, , , , note] = row;
+      const text = input.value.trim();
+      if (text === "") {
+        if (note === "required") throw new FormError(field, `${flag} is missing: allowed a value, required by submit ${kind.value}`);
+        if (note === "optional") continue;
+        throw new FormError(field, `${flag} = '': allowed a value (the default was ${input.defaultValue || "none"})`);
+      }
+      const items = asSweep.checked ? text.split(",") : [text];
+      const values = items.map((t) => wireValue(row, t));
+      given[flag] = true;
+      if (values.length > 1) lists[field] = values.map((v) => (typeof v === "string" ? Number(v) : v));
+      else setPath(spec, field, values[0]);
+    }
+    if (letter !== "P" && Boolean(given["--n-min"]) !== Boolean(given["--n-max"])) {
+      const [flag, field] = given["--n-min"] ? ["--n-min", "bounds.n_min"] : ["--n-max", "bounds.n_max"];
+      throw new FormError(field, `${flag}: allowed only together with ${flag === "--n-min" ? "--n-max" : "--n-min"} (both or neither)`);
+    }
+    if (given["--n-min"]) spec.boundsGiven = true;
+    if (asSweep.checked) return { path: "/api/sweeps", body: { name: sweepName.value.trim(), spec, lists } };
+    return { path: "/api/jobs", body: { spec } };
+  };
+  const act = async (validateOnly) => {
+    result.textContent = "";
+    result.dataset.jobId = "";
+    let request;
+    try { request = build(); } catch (e) { showRefusal(form, e); return; }
+    showRefusal(form, null);
+    check.disabled = send.disabled = true;
+    try {
+      if (validateOnly) {
+        if (request.path === "/api/jobs") await api("/api/jobs", "POST", { ...request.body, validateOnly: true });
+        else throw new FormError("", "a sweep is checked, every combination, when it is submitted");
+        result.textContent = "The server accepts this job.";
+        result.dataset.checked = "true";
+        return;
+      }
+      const r = await api(request.path, "POST", request.body);
+      if (!alive()) return;
+      if (r.job) {
+        notice = "Submitted job " + r.job.id + ".";
+        result.dataset.jobId = r.job.id;
+      } else {
+        notice = "Submitted sweep " + r.sweep + ": jobs " + r.jobIds.join(", ") + ".";
+        result.dataset.sweep = r.sweep;
+      }
+      location.hash = "#";
+    } catch (e) {
+      if (alive()) showRefusal(form, e);
+    } finally {
+      check.disabled = send.disabled = false;
+    }
+  };
+  form.addEventListener("submit", (ev) => { ev.preventDefault(); act(false); });
+  check.addEventListener("click", () => act(true));
+  return () => {};
+}
+
+function calibrateView(view, experiment, alive) {
+  view.append(el("h2", { text: "Start a calibration campaign on experiment " + experiment }));
+  if (!may("startCampaign")) return notAllowed(view, "start campaigns");
+  const form = el("form", { id: "campaign-form", autocomplete: "off", "data-experiment": experiment });
+  const fields = el("div");
+  const send = el("button", { type: "submit", id: "campaign-send", text: "Start the campaign" });
+  form.append(el("p", { class: "hint", text: "The fields, units and defaults of `demctl calibrate --experiment " + experiment +
+      "` (the server's: GetDefaults). RD and σ3 come from the experiment; --final-strain 0: its last point." }),
+    fields, el("p", {}, send), el("p", { class: "form-error", role: "alert" }));
+  view.append(form);
+  let inputs = [];
+  (async () => {
+    const [d, e] = await Promise.all([api("/api/defaults?kind=triaxial"), api("/api/experiments/" + encodeURIComponent(experiment))]);
+    if (!alive()) return;
+    view.insertBefore(el("p", { class: "meta", text: "Experiment " + e.name + ": RD " + fixed(100 * num(e.rd), 1) + " %, σ3 " +
+      fixed(num(e.sigma3Pa) / 1e3, 1) + " kPa, " + (e.points || []).length + " points; target " + macroText(e.macro) }), form);
+    const settings = fieldInputs(CAMPAIGN_FIELDS, d.campaign, "", false);
+    const base = fieldInputs(CAMPAIGN_JOB_FLAGS.map((f) => JOB_FIELDS.find((r) => r[0] === f)), d.campaign.base, "base.", false);
+    inputs = settings.inputs.concat(base.inputs);
+    fields.replaceChildren(el("h3", { text: "Search" }), settings.table, el("h3", { text: "Base job (starting values)" }), base.table);
+    form.dataset.ready = "true";
+    form.defaults = d.campaign;
+  })().catch(showError);
+  form.addEventListener("submit", async (ev) => {
+    ev.preventDefault();
+    const spec = { experiment, base: JSON.parse(JSON.stringify(form.defaults.base)), settings: JSON.parse(JSON.stringify(form.defaults.settings)) };
+    try {
+      for (const { row, input, wire } of inputs) {
+        const v = wireValue(row, input.value);
+        setPath(spec, wire, v);
+      }
+    } catch (e) { showRefusal(form, e); return; }
+    showRefusal(form, null);
+    send.disabled = true;
+    try {
+      const c = await api("/api/campaigns", "POST", { spec });
+      if (!alive()) return;
+      location.hash = "#campaign/" + c.id;
+    } catch (e) {
+      if (alive()) showRefusal(form, e);
+    } finally {
+      send.disabled = false;
+    }
+  });
+  return () => {};
 }
 
 // ---------------------------------------------------------------------------------------------
