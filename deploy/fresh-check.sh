@@ -64,11 +64,14 @@ cp /etc/resolv.conf "$tree/etc/resolv.conf"
 mkdir -p "$tree/root/demservice"
 git -C "$src" archive HEAD | tar -x -C "$tree/root/demservice"
 
-for fs_ in proc sys dev dev/pts dev/shm; do
+# sys/fs/cgroup: a booted Debian 12 has its cgroups mounted (by systemd); slurmd (the Slurm test)
+# will not start without them.
+for fs_ in proc sys sys/fs/cgroup dev dev/pts dev/shm; do
   mkdir -p "$tree/$fs_"
   case $fs_ in
     proc) mount -t proc proc "$tree/proc" ;;
     sys) mount -t sysfs sys "$tree/sys" ;;
+    sys/fs/cgroup) mount --rbind /sys/fs/cgroup "$tree/sys/fs/cgroup" ;;
     dev) mount --bind /dev "$tree/dev" ;;
     dev/pts) mount -t devpts devpts "$tree/dev/pts" ;;
     dev/shm) mount -t tmpfs shm "$tree/dev/shm" ;;
