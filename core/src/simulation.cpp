@@ -478,7 +478,11 @@ void Simulation::forces_and_motion(PhaseTimes& times) {
 
   const auto t0 = Clock::now();
   team.run(segments, [&](int g_begin, int g_end, int thread) {
-    for (int g = g_begin; g < g_end; ++g) step_segment(g, pass, thread_pair_s_[thread], thread_element_s_[thread]);
+    // Timed in locals: the per-thread slots share a cache line, written at every block.
+    double pair_s = 0.0, element_s = 0.0;
+    for (int g = g_begin; g < g_end; ++g) step_segment(g, pass, pair_s, element_s);
+    thread_pair_s_[thread] += pair_s;
+    thread_element_s_[thread] += element_s;
   });
   const auto t1 = Clock::now();
   const int nd = static_cast<int>(deferred_chunks_.size());
