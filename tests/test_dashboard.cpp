@@ -300,6 +300,22 @@ class DashboardTest : public ServiceTest {
     ::chmod(p.c_str(), 0600);
     return p;
   }
+  // A hyperbolic q-eps1 curve with a contracting-then-dilating eps_v, imported with demctl as NAME
+  // (sigma3 20 kPa, RD 50 %) through the submit token.
+  void import_experiment(const std::string& name) {
+    {
+      std::ofstream csv(root_ / "exp.csv");
+      csv << "eps1,q,eps_v\n";
+      for (int i = 0; i <= 60; ++i) {
+        const double e = 0.05 * i;  // percent
+        csv << e << "," << 60.0 * e / (0.4 + e) << "," << -0.3 * e + 0.1 * e * e << "\n";
+      }
+    }
+    Process imp({DEMCTL_PATH, "experiment", "import", (root_ / "exp.csv").string(), "--sigma3", "20", "--rd", "50",
+                 "--name", name},
+                file("import.out"), file("import.err"), {"DEMCTL_SERVER=" + address_, "DEMCTL_TOKEN=" + kSubmitToken});
+    ASSERT_EQ(imp.wait_or_kill(60s), 0) << imp.err();
+  }
   int http_port_ = 0;
 };
 
@@ -536,18 +552,7 @@ TEST_F(DashboardTest, SubmitsJobsSweepsAndCampaignsThroughTheApiWithRolesAndFiel
   EXPECT_EQ(get("/api/jobs?newest_first=2", kReadToken).first, 400);
 
   // A campaign on an imported experiment: StartCampaign's code, role and refusals.
-  {
-    std::ofstream csv(root_ / "exp.csv");
-    csv << "eps1,q,eps_v\n";
-    for (int i = 0; i <= 60; ++i) {
-      const double e = 0.05 * i;  // percent
-      csv << e << "," << 60.0 * e / (0.4 + e) << "," << -0.3 * e + 0.1 * e * e << "\n";
-    }
-  }
-  Process imp({DEMCTL_PATH, "experiment", "import", (root_ / "exp.csv").string(), "--sigma3", "20", "--rd", "50", "--name",
-               "exp-1"},
-              file("import.out"), file("import.err"), {"DEMCTL_SERVER=" + address_, "DEMCTL_TOKEN=" + kSubmitToken});
-  ASSERT_EQ(imp.wait_or_kill(60s), 0) << imp.err();
+  ASSERT_NO_FATAL_FAILURE(import_experiment("exp-1"));
   json campaign = defaults.at("campaign");
   campaign["experiment"] = "exp-1";
   campaign["base"]["sample"]["elements"] = 100;
@@ -942,18 +947,7 @@ TEST_F(DashboardTest, BrowserSubmitsAJobAndASweepShowsRefusalsAndCancelsWithRole
 TEST_F(DashboardTest, BrowserStartsACampaignOnAnImportedExperimentAndFollowsItsView) {
   require_browser();
   start_dashboard_server({"--tokens", write_tokens().string()});
-  {
-    std::ofstream csv(root_ / "exp.csv");
-    csv << "eps1,q,eps_v\n";
-    for (int i = 0; i <= 60; ++i) {
-      const double e = 0.05 * i;  // percent
-      csv << e << "," << 60.0 * e / (0.4 + e) << "," << -0.3 * e + 0.1 * e * e << "\n";
-    }
-  }
-  Process imp({DEMCTL_PATH, "experiment", "import", (root_ / "exp.csv").string(), "--sigma3", "20", "--rd", "50", "--name",
-               "exp-browser"},
-              file("import.out"), file("import.err"), {"DEMCTL_SERVER=" + address_, "DEMCTL_TOKEN=" + kSubmitToken});
-  ASSERT_EQ(imp.wait_or_kill(60s), 0) << imp.err();
+  ASSERT_NO_FATAL_FAILURE(import_experiment("exp-browser"));
   const char* keep = std::getenv("DEM_DASHBOARD_SHOTS");  // a folder to keep the screenshot in
   const fs::path shot = (keep ? fs::path(keep) : root_) / "dashboard-campaign.png";
   fs::create_directories(shot.parent_path());

@@ -12,6 +12,20 @@
 
 namespace dem::kernel::DEM_KERNEL_TARGET {
 
+namespace {
+
+// cos and sin of the half angles by libm in the lanes where the series does not hold (the same test
+// as small_angle::cos_sin), over what the vector loop computed by the series.
+void libm_beyond_series(int n, const double* half, double* ch, double* sh) {
+  for (int i = 0; i < n; ++i)
+    if (!(std::abs(half[i]) < small_angle::kSeriesLimit)) {
+      ch[i] = std::cos(half[i]);
+      sh[i] = std::sin(half[i]);
+    }
+}
+
+}  // namespace
+
 void free_rotations(RotationTile& t, double dt) {
   using namespace small_angle;
   static constexpr int kAxis[5] = {0, 1, 2, 1, 0};
@@ -33,12 +47,8 @@ void free_rotations(RotationTile& t, double dt) {
       ch[i] = cos_series(h2);
       sh[i] = h * sin_over_angle_series(h2);
     }
-    // ... and by libm in the rare lanes beyond the series' range (the same test as cos_sin).
-    for (int i = 0; i < n; ++i)
-      if (!(std::abs(half[i]) < kSeriesLimit)) {
-        ch[i] = std::cos(half[i]);
-        sh[i] = std::sin(half[i]);
-      }
+    // ... and by libm in the rare lanes beyond the series' range.
+    libm_beyond_series(n, half, ch, sh);
     double* la = t.l[a];
     double* lb = t.l[b];
     double* qw = t.q[3];
@@ -80,12 +90,8 @@ void spin_rotations(SpinTile& t, double dt) {
     ch[i] = cos_series(h2);
     sh[i] = h * sin_over_angle_series(h2);
   }
-  // ... and by libm in the rare lanes beyond the series' range (the same test as cos_sin).
-  for (int i = 0; i < n; ++i)
-    if (!(std::abs(half[i]) < kSeriesLimit)) {
-      ch[i] = std::cos(half[i]);
-      sh[i] = std::sin(half[i]);
-    }
+  // ... and by libm in the rare lanes beyond the series' range.
+  libm_beyond_series(n, half, ch, sh);
   double* qx = t.q[0];
   double* qy = t.q[1];
   double* qz = t.q[2];
