@@ -1,7 +1,6 @@
 // Does the shear's curve depend on its time step? (issue 18: the shear's time step.) Prepares one
 // sample (REFD bounds, sample at the RD, isotropic compression to sigma3), then shears a copy of it at
-// each time step safety given, with the lateral servo's gains rescaled to the same response in time
-// (TriaxialParams::set_time_step_safety, as the defaults are at 0.45).
+// each time step safety given (the lateral servo's gains are per step: the same at every safety).
 // Prints per safety: steps, seconds, sigma3 held, peak q, q and eps_v at a few strains; then each
 // safety against the first: the largest |dq| before 5 % and over the second half of the shear (1 %
 // moving average) over the peak q, the mean q over that half, and eps_v at the end. Give a safety 1 % off the first
@@ -80,7 +79,7 @@ int main(int argc, char** argv) {
     dem::Simulation sim = prepared;
     dem::TriaxialParams p;
     p.final_strain = final_strain;
-    p.set_time_step_safety(s);
+    p.time_step_safety = s;
     const auto t1 = Clock::now();
     const dem::TriaxialResult r = dem::run_triaxial(sim, sigma3, p);
     double q_peak = 0.0;

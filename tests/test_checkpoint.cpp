@@ -54,7 +54,7 @@ void expect_same_state(const dem::Simulation& a, const dem::Simulation& b) {
     const dem::Wall& x = a.walls().walls()[w];
     const dem::Wall& y = b.walls().walls()[w];
     EXPECT_TRUE(same_bits(x.position, y.position) && same_bits(x.velocity, y.velocity) &&
-                same_bits(x.stress, y.stress) && same_bits(x.error_sum, y.error_sum))
+                same_bits(x.stress, y.stress) && same_bits(x.integral_speed, y.integral_speed))
         << "wall " << w;
   }
 }
@@ -456,9 +456,9 @@ TEST(Checkpoint, BadBlobsAreRefused) {
   EXPECT_TRUE(contains(message_of(spec, "hello"), "magic"));
 
   bad = blob;
-  bad[8] = 2;  // format version 2
+  bad[8] = 1;  // format version 1: an older worker's (its walls kept the servo's integral as summed errors)
   const std::string version = message_of(spec, bad);
-  EXPECT_TRUE(contains(version, "version 2") && contains(version, "reads version 1")) << version;
+  EXPECT_TRUE(contains(version, "version 1") && contains(version, "reads version 2")) << version;
 
   for (std::size_t cut : {std::size_t{7}, std::size_t{12}, std::size_t{27}, std::size_t{28}, std::size_t{100},
                           blob.size() / 2, blob.size() - 1}) {

@@ -42,8 +42,7 @@ JobSpec small_triaxial(int elements, double rd) {
   s.rd = rd;
   s.sigma3 = 20e3;
   // The strain per step these tests were written for: Roux's I = 2e-3 sqrt(pi/6) at the time step
-  // safety 0.3, so 0.3 / 0.45 of it at the shear's. (1.38 times that, the dense sample's servo let
-  // sigma3 stray by 1.09 %; issue 20 is about holding it within 1 % at any rate.)
+  // safety 0.3, so 0.3 / 0.45 of it at the shear's.
   s.triaxial.inertial_number =
       2e-3 * std::sqrt(std::numbers::pi / 6.0) * 0.3 / dem::TriaxialParams::kShearTimeStepSafety;
   s.triaxial.final_strain = 0.06;
@@ -64,18 +63,20 @@ const dem::PorosityBounds& bounds_300() {
   return b;
 }
 
-JobOutcome shear(double rd) {
+JobOutcome shear(double rd, double inertial_number = 0.0) {
   const auto t0 = std::chrono::steady_clock::now();
   JobSpec s = small_triaxial(300, rd);
+  if (inertial_number > 0.0) s.triaxial.inertial_number = inertial_number;
   s.bounds = bounds_300();
   const JobOutcome o = dem::run_job(s);
   const dem::TriaxialResult& t = *o.triaxial;
   double min_ev = 0.0;
   for (const dem::TriaxialSample& x : t.samples) min_ev = std::min(min_ev, x.eps_v);
-  std::printf("RD %.0f%%: reached RD %.1f%%, n %.4f; eps_v min %.4f end %.4f, q_end %.0f Pa, phi_peak %.1f, psi %.1f "
-              "(%.1f s)\n",
-              100 * rd, 100 * *o.rd(), o.porosity(), min_ev, t.samples.back().eps_v, t.samples.back().q,
-              t.macro.phi_peak_deg, t.macro.psi_deg, seconds_since(t0));
+  std::printf("RD %.0f%%, I %.3g: reached RD %.1f%%, n %.4f; eps_v min %.4f end %.4f, q_end %.0f Pa, phi_peak %.1f, "
+              "psi %.1f, sigma3 within %.2f %% (%.1f s)\n",
+              100 * rd, t.inertial_number, 100 * *o.rd(), o.porosity(), min_ev, t.samples.back().eps_v,
+              t.samples.back().q, t.macro.phi_peak_deg, t.macro.psi_deg, 100 * t.sigma3_max_deviation,
+              seconds_since(t0));
   return o;
 }
 
@@ -122,6 +123,20 @@ TEST(TriaxialJob, LooseSampleContractsFirst) {
   const JobOutcome& dense = shear_at(0.9);
   EXPECT_LT(t.samples.back().eps_v, dense.triaxial->samples.back().eps_v);
   EXPECT_LT(t.macro.phi_peak_deg, dense.triaxial->macro.phi_peak_deg);
+}
+
+// Issue 20: a dense sample that dilates fast must not escape the lateral servo. Sheared at I = 3e-3
+// (3.1 times the rate above), the servo before the fix (gain 0.45, and 0.0225 on the summed stress
+// errors scaled by the wall's stiffness of the moment, so that each contact gained or lost on a wall
+// jolted the whole integral speed) let sigma3 stray by 1.54 % here (0.41 % now), and
+// the sample still dilates.
+TEST(TriaxialJob, DenseSampleHoldsSigma3WhenShearedFast) {
+  const JobOutcome o = shear(0.9, 3e-3);
+  const dem::TriaxialResult& t = *o.triaxial;
+  EXPECT_EQ(t.inertial_number, 3e-3);
+  EXPECT_GE(t.samples.back().eps1, 0.06);
+  EXPECT_LE(t.sigma3_max_deviation, 0.01);
+  EXPECT_GT(t.samples.back().eps_v, 0.0) << "a dense sample ends dilated (eps_v > 0 is dilation)";
 }
 
 // What the service relies on: a triaxial job given the bounds (with their REFD path) of an earlier

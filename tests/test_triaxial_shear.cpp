@@ -156,11 +156,6 @@ TEST(Triaxial, TheShearStepsAtItsOwnTimeStepSafetyOrKeepsTheSimulations) {
   Simulation sim = compacted(19.0);
   const double own = sim.stable_time_step(TriaxialParams::kShearTimeStepSafety);
   EXPECT_DOUBLE_EQ(TriaxialParams{}.time_step_safety, 0.45);
-  // The servo gains go with it: those tuned at 0.3, rescaled (bit for bit the 0.45 and 0.0225 of before).
-  EXPECT_EQ(TriaxialParams{}.servo_gain, 0.45);
-  EXPECT_EQ(TriaxialParams{}.servo_integral_gain, 0.0225);
-  EXPECT_EQ(TriaxialParams::servo_gain_at(0.3), 0.3);
-  EXPECT_EQ(TriaxialParams::servo_integral_gain_at(0.3), 0.01);
   sim.set_time_step(0.5 * own);
   TriaxialParams p = params(2e-3);
   EXPECT_EQ(dem::run_triaxial(sim, kSigma3, p).time_step, own);
@@ -171,9 +166,9 @@ TEST(Triaxial, TheShearStepsAtItsOwnTimeStepSafetyOrKeepsTheSimulations) {
   EXPECT_EQ(dem::run_triaxial(kept, kSigma3, p).time_step, 0.5 * own);
 }
 
-// The shear's larger time step (and its servo gains rescaled with it) must not change the curve beyond
-// what any small perturbation does. The dense sample sheared to 2 % (past its peak at ~1.4 %) at the
-// old settings (safety 0.3, servo gains 0.3 and 0.01) and at the defaults: up to the peak, q within
+// The shear's larger time step must not change the curve beyond what any small perturbation does. The
+// dense sample sheared to 2 % (past its peak at ~1.4 %) at the old time step (safety 0.3) and at the
+// default: up to the peak, q within
 // 1 % of the peak q sample by sample; after it, where a 200-element sample's q jumps by a few % with
 // any perturbation (the old settings with dt 1 % longer print how much), the mean q within 2 % of the
 // peak; eps_v within 1e-3 throughout.
@@ -181,7 +176,7 @@ TEST(Triaxial, TheCurveDoesNotDependOnTheTimeStep) {
   const auto shear = [](double safety_over_old) {
     Simulation sim = compacted(0.0);
     TriaxialParams p = params(0.02);
-    if (safety_over_old > 0.0) p.set_time_step_safety(0.3 * safety_over_old);
+    if (safety_over_old > 0.0) p.time_step_safety = 0.3 * safety_over_old;
     return dem::run_triaxial(sim, kSigma3, p);
   };
   const TriaxialResult base = shear(1.0), near = shear(1.01), now = shear(0.0);

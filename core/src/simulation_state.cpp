@@ -109,7 +109,7 @@ void write_wall(BinaryWriter& w, const Wall& x) {
   w.f64(x.max_speed);
   w.f64(x.gain);
   w.f64(x.integral_gain);
-  w.f64(x.error_sum);
+  w.f64(x.integral_speed);
   w.f64(x.force);
   w.f64(x.stiffness);
   w.i32(x.contacts);
@@ -129,7 +129,7 @@ Wall read_wall(BinaryReader& r) {
   x.max_speed = r.f64("wall max speed");
   x.gain = r.f64("wall gain");
   x.integral_gain = r.f64("wall integral gain");
-  x.error_sum = r.f64("wall error sum");
+  x.integral_speed = r.f64("wall integral speed");
   x.force = r.f64("wall force");
   x.stiffness = r.f64("wall stiffness");
   x.contacts = r.i32("wall contacts");

@@ -40,8 +40,8 @@ void TriaxialParams::validate() const {
   }
   detail::require(std::isfinite(servo_gain) && servo_gain > 0.0 && servo_gain <= 1.0, "triaxial.servo_gain", servo_gain,
                   "(0, 1]");
-  detail::require(std::isfinite(servo_integral_gain) && servo_integral_gain >= 0.0 && servo_integral_gain <= 0.1,
-                  "triaxial.servo_integral_gain", servo_integral_gain, "[0, 0.1]");
+  detail::require(std::isfinite(servo_integral_gain) && servo_integral_gain >= 0.0 && servo_integral_gain <= 1.0,
+                  "triaxial.servo_integral_gain", servo_integral_gain, "[0, 1]");
   detail::require(max_steps >= 1, "triaxial.max_steps", static_cast<double>(max_steps), ">= 1");
   detail::require(time_step_safety == 0.0 || (std::isfinite(time_step_safety) && time_step_safety > 0.0 &&
                                                time_step_safety <= 1.0),

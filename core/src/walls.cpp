@@ -41,8 +41,8 @@ void WallBox::set_stress(int axis, double stress, double max_speed, double gain,
   detail::require_non_negative("wall target stress [Pa]", stress);
   detail::require_positive("wall max_speed [m/s]", max_speed);
   detail::require(std::isfinite(gain) && gain > 0.0 && gain <= 1.0, "wall servo gain", gain, "(0, 1]");
-  detail::require(std::isfinite(integral_gain) && integral_gain >= 0.0 && integral_gain <= 0.1,
-                  "wall servo integral_gain", integral_gain, "[0, 0.1]");
+  detail::require(std::isfinite(integral_gain) && integral_gain >= 0.0 && integral_gain <= 1.0,
+                  "wall servo integral_gain", integral_gain, "[0, 1]");
   for (int s = 0; s < 2; ++s) {
     Wall& w = wall(axis, s);
     w.mode = WallMode::Stress;
@@ -50,7 +50,7 @@ void WallBox::set_stress(int axis, double stress, double max_speed, double gain,
     w.max_speed = max_speed;
     w.gain = gain;
     w.integral_gain = integral_gain;
-    w.error_sum = 0.0;
+    w.integral_speed = 0.0;
   }
 }
 
@@ -72,13 +72,17 @@ void WallBox::advance(double dt) {
       // Stiffness-based servo: the outward displacement that would cancel the stress error if the
       // spheres stood still is error * area / stiffness; take a fraction `gain` of it this step.
       // With no contact yet, close in at the cap. The cap bounds the final velocity (YADE issue 217).
-      // The integral part sums the error only while the output is not at the cap (no wind-up).
+      // The integral part is kept as a speed, each step adding `integral_gain` of that correction
+      // made at the stiffness of that step: summing errors and scaling the sum by today's stiffness
+      // instead made every contact gained or lost on the wall jolt the whole integral speed by
+      // 1/contacts (issue 20). It grows only while the output is not at the cap (no wind-up).
       const double error = w.stress - w.target_stress;  // > 0: too much stress, move out
       double outward_speed;
       if (w.stiffness > 0.0) {
-        const double to_speed = face_area(w.axis) / (w.stiffness * dt);
-        outward_speed = (w.gain * error + w.integral_gain * (w.error_sum + error)) * to_speed;
-        if (std::abs(outward_speed) < w.max_speed) w.error_sum += error;
+        const double correction = error * face_area(w.axis) / (w.stiffness * dt);  // [m/s]
+        const double integral = w.integral_speed + w.integral_gain * correction;
+        outward_speed = w.gain * correction + integral;
+        if (std::abs(outward_speed) < w.max_speed) w.integral_speed = integral;
       } else {
         outward_speed = error > 0.0 ? 0.0 : -w.max_speed;
       }

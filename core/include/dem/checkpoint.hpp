@@ -7,11 +7,11 @@
 // doubles by their IEEE-754 bit pattern (so every value comes back exactly), strings and vectors as
 // a u64 count followed by the elements. A bool is one byte 0/1.
 //
-// Blob layout (format version 1):
+// Blob layout (format version 2; 1 kept a stress-controlled wall's integral as summed errors [Pa]):
 //
 //   offset  size  field
 //        0     8  magic "DEMCKPT\0"            what this is (refuse anything else early)
-//        8     4  u32 format version (= 1)     refuse blobs of another layout, saying which
+//        8     4  u32 format version (= 2)     refuse blobs of another layout, saying which
 //       12     8  u64 payload length           a truncated or padded blob is caught before parsing
 //       20     8  u64 FNV-1a 64 of the payload a flipped bit anywhere in the payload is caught
 //       28     .  payload
@@ -54,7 +54,7 @@ class CheckpointError : public std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
-inline constexpr std::uint32_t kCheckpointFormatVersion = 1;
+inline constexpr std::uint32_t kCheckpointFormatVersion = 2;
 inline constexpr char kCheckpointMagic[8] = {'D', 'E', 'M', 'C', 'K', 'P', 'T', '\0'};
 inline constexpr std::size_t kCheckpointHeaderBytes = 28;
 

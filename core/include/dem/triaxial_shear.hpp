@@ -35,34 +35,23 @@ struct TriaxialParams {
   double sample_interval = 1e-3;     ///< record every this much eps1 ...
   double initial_sample_interval = 1e-4;  ///< ... and this much in the first 1% and during cycles
   std::vector<LoadCycle> cycles;     ///< in increasing at_strain
-  /// Lateral walls' servo gains, per time step (WallBox::set_stress): those tuned at the time step
-  /// safety 0.3 (0.3 and 0.01) rescaled to the shear's safety, servo_gain_at(kShearTimeStepSafety).
-  double servo_gain = servo_gain_at(kShearTimeStepSafety);
-  double servo_integral_gain = servo_integral_gain_at(kShearTimeStepSafety);
+  /// Lateral walls' servo gains, per time step (WallBox::set_stress): the whole stiffness-estimated
+  /// correction each step (the fastest a servo on the last force pass can be; stable, since the
+  /// spheres follow a retreating wall, so the wall meets less stiffness than the estimate) and 0.2
+  /// of it into the integral speed. Per step, they hold at every time step safety from 0.3 to 0.9.
+  /// On 300-element 1R samples (RD 10 and 90 %) sheared at I = 1.7e-4 to 3e-3, the old 0.45 and
+  /// 0.0225 on summed errors let sigma3 stray by 0.31-1.42 %; these hold it within 0.13-0.44 %
+  /// (README, "sigma3 held").
+  double servo_gain = 1.0;
+  double servo_integral_gain = 0.2;
   long max_steps = 2'000'000'000;    ///< give up (std::runtime_error) beyond this many steps
   /// The shear's time step, Simulation::stable_time_step(time_step_safety), set at the start of the
   /// shear; 0 keeps the simulation's own (set_time_step). 1.5 times the engine's default 0.3: on 1,000
   /// 3R elements sheared to 20 % at I = 1.7e-4, q-eps1 at 0.45, 0.6 and 0.9 differs from 0.3 no more
   /// than a 1 % change of dt does (the chaos of a small sample after the peak); 1R, 2R (alpha 1) and
-  /// 4R were stable to 0.9 (README, "The shear's time step"). set_time_step_safety sets the servo
-  /// gains with it.
+  /// 4R were stable to 0.9 (README, "The shear's time step").
   double time_step_safety = kShearTimeStepSafety;
   static constexpr double kShearTimeStepSafety = 0.45;
-  /// The servo gains at time step safety s, for the same response in time as those tuned at 0.3: the
-  /// proportional part moves the walls gain * error per step (so gain ~ dt), the integral part sums
-  /// the error per step (so gain ~ dt^2). 0.45 and 0.0225 at 0.45.
-  static constexpr double servo_gain_at(double s) { return kTunedServoGain / kTunedSafety * s; }
-  static constexpr double servo_integral_gain_at(double s) {
-    return kTunedServoIntegralGain * (s / kTunedSafety) * (s / kTunedSafety);
-  }
-  static constexpr double kTunedSafety = 0.3, kTunedServoGain = 0.3, kTunedServoIntegralGain = 0.01;
-  /// time_step_safety = s in (0, 1], and the servo gains that go with it (validate() checks them: above
-  /// s ~ 0.95 the integral gain leaves its range).
-  void set_time_step_safety(double s) {
-    time_step_safety = s;
-    servo_gain = servo_gain_at(s);
-    servo_integral_gain = servo_integral_gain_at(s);
-  }
   /// Axial strains [-] at which to take a VTK snapshot (dem/vtk_snapshot.hpp), ascending, unique,
   /// each in [0, final_strain], at most kMaxSnapshots. 0 is the start of the shear. They do not
   /// change the results (nor job_spec_fingerprint).

@@ -20,8 +20,8 @@ struct Wall {
   double target_stress = 0.0;  ///< servo target [Pa], compression positive
   double max_speed = 0.0;      ///< servo velocity cap [m/s]: |velocity| never exceeds it
   double gain = 0.3;           ///< servo gain [-]: fraction of the stiffness-estimated correction per step
-  double integral_gain = 0.0;  ///< servo integral gain [-] per step on the summed error (0: proportional)
-  double error_sum = 0.0;      ///< servo state: stress errors summed over steps [Pa]
+  double integral_gain = 0.0;  ///< servo integral gain [-]: fraction of it added to integral_speed per step
+  double integral_speed = 0.0; ///< servo state: the integral part of the outward speed [m/s]
   // Measured at the last force evaluation:
   double force = 0.0;      ///< total normal force pushed onto the wall by the spheres [N], >= 0
   double stiffness = 0.0;  ///< sum of the contact stiffnesses on this wall [N/m]
@@ -50,7 +50,7 @@ class WallBox {
   /// Both walls of an axis servo-controlled to `stress` [Pa] with the velocity cap `max_speed` [m/s].
   /// The integral term removes the steady error of a proportional servo when the sample keeps
   /// pushing (e.g. dilating under shear). Throws std::invalid_argument for stress < 0,
-  /// max_speed <= 0, gain outside (0, 1] or integral_gain outside [0, 0.1].
+  /// max_speed <= 0, gain outside (0, 1] or integral_gain outside [0, 1].
   void set_stress(int axis, double stress, double max_speed, double gain = 0.3, double integral_gain = 0.0);
 
   /// Mean of the six wall stresses [Pa]; mean of the two walls of an axis [Pa].
