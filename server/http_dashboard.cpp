@@ -9,6 +9,7 @@
 #include <cstdio>
 #include <ctime>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <set>
 #include <stdexcept>
 
@@ -19,10 +20,12 @@
 namespace dem::server {
 namespace {
 
-/// A request the API refuses before reaching the store: the HTTP status and why.
+/// A request the API refuses before reaching the store: the HTTP status and why (and, for one
+/// field's refusal, the field as data).
 struct HttpError {
   int status;
   std::string message;
+  std::optional<FieldViolation> violation = std::nullopt;
 };
 
 // Long polls hold a thread each for up to 30 s: more threads than cpp-httplib's default (8 here), so
@@ -55,15 +58,60 @@ std::string error_json(const std::string& message) { return nlohmann::json{{"err
 
 /// A refusal as JSON: {"error"}, and for one field's refusal also the field (its wire name), value and
 /// allowed range, as the gRPC status details carry them, so the page shows it beside that field.
-std::string refusal_json(const RequestError& e) {
-  nlohmann::json j{{"error", e.what()}};
-  if (e.violation()) {
-    j["message"] = e.what();
-    j["field"] = e.violation()->field;
-    j["value"] = e.violation()->value;
-    j["allowed"] = e.violation()->allowed;
+std::string refusal_json(const std::string& message, const std::optional<FieldViolation>& violation) {
+  nlohmann::json j{{"error", message}};
+  if (violation) {
+    j["message"] = message;
+    j["field"] = violation->field;
+    j["value"] = violation->value;
+    j["allowed"] = violation->allowed;
   }
   return j.dump();
+}
+
+/// A POST's body as read, or why it was not (a refusal, given after the token's check).
+struct Body {
+  std::string text;
+  std::optional<HttpError> refusal;
+};
+
+/// Reads a POST's body when it is at most `limit` bytes. A longer one is read to its end and dropped
+/// (the connection stays usable and the client gets the refusal, not a reset), up to `hard_limit`
+/// (the server's: httplib skips a longer Content-Length itself, and stops a chunked body there).
+/// `job`: the route carries a job, so its size is the packing's (the field the page shows it at).
+Body read_body(const httplib::Request& req, httplib::Response& res, const httplib::ContentReader& read,
+               std::size_t limit, std::size_t hard_limit, bool job) {
+  Body body;
+  std::uint64_t received = 0;
+  const auto take = [&](const char* data, std::size_t n) {
+    received += n;
+    if (received <= limit) body.text.append(data, n);
+    return received <= hard_limit;
+  };
+  // httplib reads a multipart body only with a part callback; the CSRF rule refuses it after.
+  const bool complete = req.is_multipart_form_data()
+                            ? read([](const httplib::MultipartFormData&) { return true; }, take)
+                            : read(take);
+  const bool sized = req.has_header("Content-Length");
+  const std::uint64_t size = sized ? req.get_header_value<std::uint64_t>("Content-Length") : received;
+  if (size > limit || res.status == 413) {
+    const std::string value = sized ? std::to_string(size) + " bytes" : "more than " + std::to_string(limit) + " bytes";
+    const std::string where = "POST " + req.path.substr(0, 100);
+    body.text.clear();
+    if (job) {
+      const std::string allowed = "at most " + std::to_string(limit) + " bytes for the whole job (" + where +
+                                  ": dem-server --max-message-bytes, as on the gRPC port)";
+      const FieldViolation v{"packing", "a request of " + value, allowed};
+      body.refusal = HttpError{413, v.field + " = " + v.value + ": allowed " + v.allowed, v};
+    } else {
+      body.refusal = HttpError{413, "the body = " + value + ": allowed at most " + std::to_string(limit) + " bytes (" +
+                                        where + " carries no job)"};
+    }
+  } else if (!complete) {
+    body.refusal = HttpError{400, "the body = " + std::to_string(received) + " bytes, cut short: allowed a complete body "
+                                  "(the connection failed, or its chunked encoding was broken)"};
+  }
+  return body;
 }
 
 /// A request body in protobuf's JSON mapping (as the API answers: lowerCamelCase or proto names);
@@ -264,8 +312,15 @@ void require_same_site(const httplib::Request& req) {
 
 }  // namespace
 
-Dashboard::Dashboard(Store& store, SampleHub& hub, JobService& jobs, const Authorizer* auth, Metrics metrics, Log log)
-    : store_(store), hub_(hub), jobs_(jobs), auth_(auth), metrics_(std::move(metrics)), log_(std::move(log)) {}
+Dashboard::Dashboard(Store& store, SampleHub& hub, JobService& jobs, const Authorizer* auth, Metrics metrics, Log log,
+                     std::size_t max_job_body_bytes)
+    : store_(store),
+      hub_(hub),
+      jobs_(jobs),
+      auth_(auth),
+      metrics_(std::move(metrics)),
+      log_(std::move(log)),
+      max_job_body_bytes_(std::max(max_job_body_bytes, kMaxBodyBytes)) {}
 
 Dashboard::~Dashboard() { stop(); }
 
@@ -286,7 +341,9 @@ int Dashboard::start(const HttpAddress& address, const std::string& tls_cert, co
   server_->set_keep_alive_timeout(1);
   server_->set_read_timeout(10);
   server_->set_write_timeout(10);
-  server_->set_payload_max_length(kMaxBodyBytes);
+  // The largest body of any route (httplib skips a longer Content-Length and answers 413); each POST
+  // route keeps to its own limit (read_body).
+  server_->set_payload_max_length(max_job_body_bytes_);
   routes();
   const int port = address.port == 0 ? server_->bind_to_any_port(address.host)
                                      : (server_->bind_to_port(address.host, address.port) ? address.port : -1);
@@ -316,35 +373,40 @@ void Dashboard::routes() {
   // Every API route: the role of the RPC it stands for, then the handler's JSON (given who calls, for
   // the owner rule); what the handler throws becomes the status it means.
   using Handler = std::function<std::string(const httplib::Request&, const Caller&)>;
-  const auto route = [this](const RpcMethod& method, const char* content_type, Handler handler) {
-    return [this, method, content_type, handler = std::move(handler)](const httplib::Request& req,
-                                                                      httplib::Response& res) {
-      Caller caller;
-      if (auth_ != nullptr && !auth_->open()) {
-        const bool has = req.has_header("Authorization");
-        const std::string value = has ? req.get_header_value("Authorization") : std::string();
-        const grpc::Status st = auth_->check_header(has ? &value : nullptr, method.path, &caller,
-                                                    "http " + req.remote_addr + ":" + std::to_string(req.remote_port));
-        if (!st.ok()) {
-          const bool unauthenticated = st.error_code() == grpc::StatusCode::UNAUTHENTICATED;
-          if (unauthenticated) res.set_header("WWW-Authenticate", "Bearer");
-          std::string why = st.error_message();
-          if (unauthenticated && !has) why = "no token: send the header 'Authorization: Bearer TOKEN'";
-          reply(res, unauthenticated ? 401 : 403, error_json(why));
-          return;
-        }
+  using Run = std::function<std::string(const Caller&)>;
+  const auto serve = [this](const RpcMethod& method, const char* content_type, const httplib::Request& req,
+                            httplib::Response& res, const Run& run) {
+    Caller caller;
+    if (auth_ != nullptr && !auth_->open()) {
+      const bool has = req.has_header("Authorization");
+      const std::string value = has ? req.get_header_value("Authorization") : std::string();
+      const grpc::Status st = auth_->check_header(has ? &value : nullptr, method.path, &caller,
+                                                  "http " + req.remote_addr + ":" + std::to_string(req.remote_port));
+      if (!st.ok()) {
+        const bool unauthenticated = st.error_code() == grpc::StatusCode::UNAUTHENTICATED;
+        if (unauthenticated) res.set_header("WWW-Authenticate", "Bearer");
+        std::string why = st.error_message();
+        if (unauthenticated && !has) why = "no token: send the header 'Authorization: Bearer TOKEN'";
+        reply(res, unauthenticated ? 401 : 403, error_json(why));
+        return;
       }
-      try {
-        if (req.method == "POST") require_same_site(req);
-        reply(res, 200, handler(req, caller), content_type);
-      } catch (const HttpError& e) {
-        reply(res, e.status, error_json(e.message));
-      } catch (const RequestError& e) {
-        reply(res, http_status(e.code()), refusal_json(e));
-      } catch (const std::exception& e) {
-        log_("HTTP " + req.path + ": internal error: " + e.what());
-        reply(res, 500, error_json(std::string("internal error: ") + e.what()));
-      }
+    }
+    try {
+      if (req.method == "POST") require_same_site(req);
+      reply(res, 200, run(caller), content_type);
+    } catch (const HttpError& e) {
+      reply(res, e.status, refusal_json(e.message, e.violation));
+    } catch (const RequestError& e) {
+      reply(res, http_status(e.code()), refusal_json(e.what(), e.violation()));
+    } catch (const std::exception& e) {
+      log_("HTTP " + req.path + ": internal error: " + e.what());
+      reply(res, 500, error_json(std::string("internal error: ") + e.what()));
+    }
+  };
+  const auto route = [serve](const RpcMethod& method, const char* content_type, Handler handler) {
+    return [serve, method, content_type, handler = std::move(handler)](const httplib::Request& req,
+                                                                       httplib::Response& res) {
+      serve(method, content_type, req, res, [&](const Caller& by) { return handler(req, by); });
     };
   };
   // Reads (GET): not owned, the caller does not matter.
@@ -356,33 +418,45 @@ void Dashboard::routes() {
                return handler(req);
              }));
   };
-  // Actions (POST; JSON bodies or none): the owner rule applies.
-  const auto action = [&route, &http](const std::string& pattern, const RpcMethod& method, Handler handler) {
-    http.Post(pattern, route(method, "application/json", std::move(handler)));
+  // Actions (POST; JSON bodies or none): the owner rule applies. The body is read first, whole and
+  // within the route's limit (`job`: a job's, else kMaxBodyBytes), whatever the token, so the
+  // connection stays in step; a body over the limit is refused after the token's check.
+  using Action = std::function<std::string(const httplib::Request&, const std::string& body, const Caller&)>;
+  const auto action = [this, serve, &http](const std::string& pattern, const RpcMethod& method, bool job, Action handler) {
+    const std::size_t limit = job ? max_job_body_bytes_ : kMaxBodyBytes;
+    http.Post(pattern, [this, serve, method, job, limit, handler = std::move(handler)](
+                           const httplib::Request& req, httplib::Response& res, const httplib::ContentReader& read) {
+      const Body body = read_body(req, res, read, limit, max_job_body_bytes_, job);
+      serve(method, "application/json", req, res, [&](const Caller& by) {
+        if (body.refusal) throw *body.refusal;
+        return handler(req, body.text, by);
+      });
+    });
   };
 
-  action(R"(/api/jobs/([^/]+)/cancel)", rpc::kCancelJob,
-         [this](const httplib::Request& req, const Caller& by) {
+  action(R"(/api/jobs/([^/]+)/cancel)", rpc::kCancelJob, false,
+         [this](const httplib::Request& req, const std::string&, const Caller& by) {
            return job_json(store_.cancel(path_id(req, "job id"), by));
          });
-  action(R"(/api/campaigns/([^/]+)/cancel)", rpc::kCancelCampaign,
-         [this](const httplib::Request& req, const Caller& by) {
+  action(R"(/api/campaigns/([^/]+)/cancel)", rpc::kCancelCampaign, false,
+         [this](const httplib::Request& req, const std::string&, const Caller& by) {
            const std::int64_t id = path_id(req, "campaign id");
            store_.cancel_campaign(id, by);
            return to_json(campaign_view(store_, id));
          });
   // Submissions: SubmitJob's and StartCampaign's code (JobService), with their roles.
-  action("/api/jobs", rpc::kSubmitJob, [this](const httplib::Request& req, const Caller& by) {
-    v1::SubmitJobResponse r = jobs_.submit(from_json_body<v1::SubmitJobRequest>(req.body, "dem.v1.SubmitJobRequest"), by);
+  action("/api/jobs", rpc::kSubmitJob, true, [this](const httplib::Request&, const std::string& body, const Caller& by) {
+    v1::SubmitJobResponse r = jobs_.submit(from_json_body<v1::SubmitJobRequest>(body, "dem.v1.SubmitJobRequest"), by);
     if (r.has_job()) r.mutable_job()->mutable_spec()->clear_packing();
     return to_json(r);
   });
-  action("/api/sweeps", rpc::kSubmitJob,
-         [this](const httplib::Request& req, const Caller& by) { return submit_sweep(req.body, by); });
-  action("/api/campaigns", rpc::kStartCampaign, [this](const httplib::Request& req, const Caller& by) {
-    return to_json(jobs_.start_campaign(
-        from_json_body<v1::StartCampaignRequest>(req.body, "dem.v1.StartCampaignRequest"), by));
-  });
+  action("/api/sweeps", rpc::kSubmitJob, true,
+         [this](const httplib::Request&, const std::string& body, const Caller& by) { return submit_sweep(body, by); });
+  action("/api/campaigns", rpc::kStartCampaign, false,
+         [this](const httplib::Request&, const std::string& body, const Caller& by) {
+           return to_json(jobs_.start_campaign(
+               from_json_body<v1::StartCampaignRequest>(body, "dem.v1.StartCampaignRequest"), by));
+         });
   // What the page needs to show only what the token may do (the actions check again when called).
   http.Get("/api/session", route(rpc::kListJobs, "application/json", [this](const httplib::Request& req, const Caller& by) {
              const bool has = req.has_header("Authorization");
@@ -446,10 +520,13 @@ void Dashboard::routes() {
       [this](const httplib::Request&) { return prometheus_text(metrics_()); },
       "text/plain; version=0.0.4; charset=utf-8");
 
-  http.set_error_handler([](const httplib::Request& req, httplib::Response& res) {
+  http.set_error_handler([this](const httplib::Request& req, httplib::Response& res) {
     if (!res.body.empty()) return;  // a handler's own error
     if (res.status == 404) {
       reply(res, 404, error_json("no such path: " + req.path.substr(0, 200)));
+    } else if (res.status == 413) {  // a body no route reads (read_body refuses the routes' own)
+      reply(res, 413, error_json("the body = " + req.get_header_value("Content-Length").substr(0, 20) +
+                                 " bytes: allowed at most " + std::to_string(max_job_body_bytes_) + " bytes"));
     } else {
       reply(res, res.status, error_json("HTTP " + std::to_string(res.status)));
     }

@@ -13,12 +13,16 @@
 //
 // JSON: the proto messages in protobuf's JSON mapping (the wire contract's: lowerCamelCase names,
 // enums by name, int64 as strings), every scalar field present (unset messages left out); request
-// bodies the same (proto field names accepted too, unknown fields refused). Errors: {"error": "..."}
-// with 400 (a bad parameter or body, named with its value and allowed range), 401 (no or unknown
-// token), 403 (a token without the role, acting on what another token owns, or a POST that may be
-// cross-site), 404 (unknown), 409 (not possible in the current state), 429 (a limit), 503 (shutting
-// down). A refusal of one field also carries it as data, as the gRPC status details do
-// (dem.v1.FieldViolation): {"error", "message", "field" (the wire name, "sigma3_pa"), "value", "allowed"}.
+// bodies the same (proto field names accepted too, unknown fields refused). A body is at most
+// max_job_body_bytes for the POSTs that carry a job (/api/jobs, /api/sweeps: a packing may come with
+// it; dem-server --max-message-bytes, what the gRPC port accepts) and kMaxBodyBytes for the others.
+// Errors: {"error": "..."} with 400 (a bad parameter or body, named with its value and allowed
+// range), 401 (no or unknown token), 403 (a token without the role, acting on what another token
+// owns, or a POST that may be cross-site), 404 (unknown), 409 (not possible in the current state),
+// 413 (a body over its limit: its size and the limit; a job's is the packing's refusal), 429 (a
+// limit), 503 (shutting down). A refusal of one field also carries it as data, as the gRPC status
+// details do (dem.v1.FieldViolation): {"error", "message", "field" (the wire name, "sigma3_pa"),
+// "value", "allowed"}.
 //
 // Auth: `Authorization: Bearer TOKEN`, checked by the Authorizer against the role of the RPC each
 // endpoint stands for (http_dashboard.cpp's route table), so auth.cpp's table stays the one source.
@@ -63,11 +67,14 @@ class Dashboard {
 
   using Metrics = std::function<MetricsSnapshot()>;
   using Log = std::function<void(const std::string&)>;
-  static constexpr std::size_t kMaxBodyBytes = 1 << 20;  ///< a POST's body (the page sends no packings)
+  static constexpr std::size_t kMaxBodyBytes = 1 << 20;  ///< a POST's body that carries no job (a campaign, a cancel)
 
   /// `auth` nullptr or open: every request allowed. `jobs`: the service whose code the actions run.
-  /// Everything must outlive the dashboard.
-  Dashboard(Store& store, SampleHub& hub, JobService& jobs, const Authorizer* auth, Metrics metrics, Log log);
+  /// `max_job_body_bytes`: the body of a POST that carries a job, with its packing (the gRPC port's
+  /// message limit, dem-server --max-message-bytes; the JSON of a packing is ~2 % longer than its
+  /// proto, its newlines escaped). Everything must outlive the dashboard.
+  Dashboard(Store& store, SampleHub& hub, JobService& jobs, const Authorizer* auth, Metrics metrics, Log log,
+            std::size_t max_job_body_bytes);
   ~Dashboard();  ///< stops
   Dashboard(const Dashboard&) = delete;
   Dashboard& operator=(const Dashboard&) = delete;
@@ -96,6 +103,7 @@ class Dashboard {
   const Authorizer* auth_;
   Metrics metrics_;
   Log log_;
+  std::size_t max_job_body_bytes_;
   std::unique_ptr<httplib::Server> server_;
   std::thread thread_;
 };

@@ -192,8 +192,11 @@ int serve(const ServerConfig& config) {
       m.start_time_seconds = start_s;
       return m;
     };
-    dashboard = std::make_unique<Dashboard>(store, hub, job_service, auth.get(), metrics,
-                                            [](const std::string& line) { std::cerr << "dem-server: " << line << std::endl; });
+    // A job from the page may carry a packing as big as one over gRPC.
+    dashboard = std::make_unique<Dashboard>(
+        store, hub, job_service, auth.get(), metrics,
+        [](const std::string& line) { std::cerr << "dem-server: " << line << std::endl; },
+        static_cast<std::size_t>(config.max_message_bytes));
     if (tls && !config.tls_client_ca.empty())
       std::cerr << "dem-server: warning: --tls-client-ca applies to the gRPC port only: the dashboard serves HTTPS "
                    "without client certificates (its API still needs the tokens)"

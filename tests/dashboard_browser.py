@@ -3,16 +3,26 @@
 
   dashboard_browser.py --url http://127.0.0.1:PORT/ --token T --job ID --screenshot job.png
                        [--sweep NAME --sweep-screenshot sweep.png --sweep-curves N] [--timeout S]
-  dashboard_browser.py --mode act --url URL --token SUBMIT --read-token READ [--screenshot S]
+  dashboard_browser.py --mode act --url URL --token SUBMIT --read-token READ --packing-file P
+                       --too-big-packing-file Q [--screenshot S]
   dashboard_browser.py --mode campaign --url URL --token SUBMIT --read-token READ --experiment NAME
 
 act: a read token sees no submit link, form or cancel button and the API refuses its POST (403); a
 submit token fills the form (demctl's fields and units, the server's defaults), sees the server's
 refusal of a bad --sigma3 next to that field, submits a small job (then first on the start page,
-newest first), a sweep over --sigma3 20,30, and cancels the job from its view. campaign: a submit
-token starts a campaign on the experiment from the browser (a refusal of --candidates -1 next to the
-field first), the campaign view shows it running with its candidates and the experiment's curve, and
-cancels it; a read token sees it without actions.
+newest first); a job with --cycles 1:0.5 --snapshots 0,1 that the API shows with exactly those wire
+values (atStrain 0.01, unloadToFraction 0.5; snapshotStrains [0, 0.01]), after the server's refusals
+of cycles and snapshots that are not ascending and the form's of a cycle that is not a number, each
+next to its input; a sweep over --sigma3 20,30 whose --cycles and --snapshots lists every job gets
+whole (a ';' in them refused first, as demctl sweep does); a job from packing file P (set through
+DOM.setFileInputFiles) that the API shows with P's name and no RD, after the form's refusal of --rd
+with --packing; the server's refusal (413) of packing file Q, over its body limit, next to --packing;
+and cancels the first job from its view. The test checks P's text in the job through GetJob (the API
+leaves packings out).
+
+campaign: a submit token starts a campaign on the experiment from the browser (a refusal of
+--candidates -1 next to the field first), the campaign view shows it running with its candidates
+and the experiment's curve, and cancels it; a read token sees it without actions.
 
 Opens URL#token=T, checks the job list shows job ID in the state the API reports, opens the job's
 view, waits until its q-eps1 plot shows points and until their number grows (samples streaming in
@@ -199,6 +209,85 @@ def api_jobs(base, token):
     return api_get(base, token, "api/jobs?page_size=1000").get("jobs", [])
 
 
+def set_file(page, selector, path):
+    """Chooses `path` in the file input at `selector`, as a user picking it would (DOM.setFileInputFiles)."""
+    r = page.send("Runtime.evaluate", expression=f"document.querySelector({js(selector)})")
+    object_id = r.get("result", {}).get("objectId")
+    if not object_id:
+        raise Failure(f"no file input at {selector}")
+    page.send("DOM.setFileInputFiles", files=[path], objectId=object_id)
+    name = page.eval(f"(document.querySelector({js(selector)}).files[0] || {{}}).name || ''")
+    if name != os.path.basename(path):
+        raise Failure(f"the file input at {selector} holds {name!r}, not {os.path.basename(path)!r}")
+
+
+def open_form(page, deadline):
+    go(page, "#submit", deadline)
+    wait_for("the form", lambda: page.eval("(document.getElementById('submit-form') || {dataset: {}}).dataset.ready") == "triaxial",
+             deadline)
+
+
+def refusal_at(page, field, deadline, what):
+    """The refusal shown next to the input of `field` (none elsewhere), once there."""
+    def shown():
+        if page.eval("!!document.getElementById('notice')"):
+            raise Failure(f"submitted, not refused: {what}")
+        return page.eval(f"(document.querySelector('.refusal[data-for={js(field)}]') || {{}}).textContent")
+
+    text = wait_for(f"the refusal next to {what}", shown, deadline)
+    others = page.eval(f"[...document.querySelectorAll('.refusal')].filter((r) => r.dataset.for !== {js(field)} && r.textContent)"
+                       ".map((r) => r.dataset.for + ': ' + r.textContent)")
+    if others or page.eval("document.querySelector('#submit-form .form-error').textContent"):
+        raise Failure(f"refusals elsewhere than at {what}: {others}")
+    return text
+
+
+def send_form(page):
+    """Submits the form with no refusal left shown (the page clears them only once it has read the packing
+    file, after the click returns), so a refusal seen after this is the new one."""
+    page.eval("document.querySelectorAll('#submit-form .refusal, #submit-form .form-error').forEach((r) => { r.textContent = ''; })")
+    click(page, "#submit-send")
+
+
+def wait_submitted(page, deadline, what):
+    """Waits for the start page's notice after a submission; a refusal shown instead fails at once."""
+    def done():
+        if page.eval("!!document.getElementById('notice')"):
+            return True
+        shown = page.eval("(() => { const f = document.getElementById('submit-form'); return f ? [...f.querySelectorAll("
+                          "'.refusal, .form-error')].map((r) => r.textContent).filter(Boolean).join('; ') : ''; })()")
+        if shown:
+            raise Failure(f"{what} was refused: {shown}")
+        return False
+    wait_for(f"the start page after {what}", done, deadline)
+
+
+def submit_refused(page, values, field, deadline, what, expect):
+    """Fills `values`, submits, and expects the refusal next to `field` to contain `expect`; nothing stored."""
+    fill(page, "submit-form", values)
+    send_form(page)
+    text = refusal_at(page, field, deadline, what)
+    if expect not in text:
+        raise Failure(f"the refusal next to {what} lacks {expect!r}: {text!r}")
+    print(f"refusal next to {what}: {text}")
+    return text
+
+
+def submit_one(page, base, token, values, deadline):
+    """Fills `values`, submits, and returns the one job the submission stored (the API's JSON)."""
+    before = {j["id"] for j in api_jobs(base, token)}
+    fill(page, "submit-form", values)
+    send_form(page)
+    wait_submitted(page, deadline, "the submission")
+    new = [j for j in api_jobs(base, token) if j["id"] not in before and j["spec"]["kind"] == "JOB_KIND_TRIAXIAL"]
+    if len(new) != 1:
+        raise Failure(f"expected one new triaxial job, got {len(new)}")
+    return new[0]
+
+
+CYCLE_1 = {"atStrain": 0.01, "unloadToFraction": 0.5}  # --cycles 1:0.5 on the wire
+
+
 def first_job_row(page):
     return page.eval("(() => { const r = document.querySelector('table.jobs tr[data-job-id]'); return r ? r.dataset.jobId : ''; })()")
 
@@ -273,21 +362,30 @@ def run_act(opts, page, base, deadline):
     wait_for("the newest job first on the start page", lambda: first_job_row(page) == str(newest), deadline)
     print(f"submitted job {job['id']} from the form (sigma3 20 kPa, rd 50 %); the list starts with job {newest}")
 
-    # A sweep: --sigma3 as a list.
-    go(page, "#submit", deadline)
-    wait_for("the form", lambda: page.eval("(document.getElementById('submit-form') || {dataset: {}}).dataset.ready") == "triaxial",
-             deadline)
+    run_act_cycles_and_snapshots(opts, page, base, deadline)
+
+    # A sweep: --sigma3 as a list; --cycles and --snapshots one list each, for every job.
+    open_form(page, deadline)
     page.eval("document.getElementById('submit-sweep').checked = true")
     page.eval(f"document.getElementById('sweep-name').value = {js(opts.form_sweep)}")
-    fill(page, "submit-form", dict(SMALL, **{"--rd": "50", "--sigma3": "20,30"}))
-    click(page, "#submit-send")
-    wait_for("the start page after the sweep", lambda: page.eval("!!document.getElementById('notice')"), deadline)
+    sweep = {**SMALL, "--rd": "50", "--sigma3": "20,30", "--final-strain": "2", "--cycles": "1:0.5,1.5", "--snapshots": "0,1"}
+    submit_refused(page, {**sweep, "--cycles": "1;1.5"}, "triaxial.cycles", deadline, "--cycles in a sweep",
+                   "--cycles = 1;1.5: allowed one cycle list AT[:FRACTION],... used by every job")
+    fill(page, "submit-form", sweep)
+    send_form(page)
+    wait_submitted(page, deadline, "the sweep")
     swept = api_get(base, opts.token, f"api/sweeps/{opts.form_sweep}").get("jobs", [])
     if sorted(j["spec"]["sigma3Pa"] for j in swept) != [20000, 30000]:
         raise Failure(f"the sweep's jobs: {[j['spec']['sigma3Pa'] for j in swept]}")
+    for j in swept:
+        t = j["spec"]["triaxial"]
+        if t["cycles"] != [CYCLE_1, {"atStrain": 0.015, "unloadToFraction": 0.5}] or t["snapshotStrains"] != [0, 0.01]:
+            raise Failure(f"sweep job {j['id']}: cycles {t['cycles']}, snapshots {t['snapshotStrains']} (not split, not swept?)")
     wait_for("the sweep on the start page", lambda: page.eval(f"!!document.querySelector('tr[data-sweep={js(opts.form_sweep)}]')"),
              deadline)
-    print(f"sweep {opts.form_sweep}: jobs {[j['id'] for j in swept]}")
+    print(f"sweep {opts.form_sweep}: jobs {[j['id'] for j in swept]}, each with both cycles and both snapshots")
+
+    run_act_packing(opts, page, base, deadline)
 
     # A cancel from the job's view.
     go(page, f"#job/{job['id']}", deadline)
@@ -309,6 +407,50 @@ def run_act(opts, page, base, deadline):
     if visible(page, "button.cancel"):
         raise Failure("a read token sees a cancel button")
     print("read token: no cancel button")
+
+
+def run_act_cycles_and_snapshots(opts, page, base, deadline):
+    """--cycles and --snapshots: refusals next to their inputs (the server's, the form's), then the wire values."""
+    open_form(page, deadline)
+    before = {j["id"] for j in api_jobs(base, opts.token)}
+    job = dict(SMALL, **{"--rd": "50", "--sigma3": "20", "--final-strain": "2", "--cycles": "1:0.5", "--snapshots": "0,1"})
+    submit_refused(page, dict(job, **{"--cycles": "1:0.5,0.5:0.5"}), "triaxial.cycles", deadline,
+                   "--cycles (not ascending, the server's)", "triaxial.cycles[1].at_strain")
+    submit_refused(page, dict(job, **{"--cycles": "1:x"}), "triaxial.cycles", deadline,
+                   "--cycles (not a number, the form's)", "--cycles = 1:x: allowed a list AT[:FRACTION],...")
+    submit_refused(page, dict(job, **{"--snapshots": "1,0"}), "triaxial.snapshot_strains", deadline,
+                   "--snapshots (not ascending, the server's)", "triaxial.snapshot_strains[1]")
+    submit_refused(page, dict(job, **{"--snapshots": "0,1,"}), "triaxial.snapshot_strains", deadline,
+                   "--snapshots (a trailing comma, the form's)", "(an empty item at the end)")
+    if {j["id"] for j in api_jobs(base, opts.token)} != before:
+        raise Failure("a refused job was stored")
+    stored = submit_one(page, base, opts.token, job, deadline)
+    t = stored["spec"]["triaxial"]
+    if t["cycles"] != [CYCLE_1] or t["snapshotStrains"] != [0, 0.01] or t["finalStrain"] != 0.02:
+        raise Failure(f"job {stored['id']}: cycles {t['cycles']}, snapshots {t['snapshotStrains']}, final strain {t['finalStrain']}")
+    print(f"job {stored['id']} from the form: cycles {t['cycles']}, snapshot strains {t['snapshotStrains']}")
+
+
+def run_act_packing(opts, page, base, deadline):
+    """--packing: a file chosen in the form goes with the job (no --rd then); one over the body limit is refused there."""
+    open_form(page, deadline)
+    set_file(page, '#submit-form input[name="--packing"]', opts.packing_file)
+    job = dict(SMALL, **{"--sigma3": "20"})
+    submit_refused(page, dict(job, **{"--rd": "50"}), "rd", deadline, "--rd with --packing",
+                   "--rd = 50: allowed no --rd with --packing (the packing is sheared as it is)")
+    stored = submit_one(page, base, opts.token, dict(job, **{"--rd": ""}), deadline)
+    spec = stored["spec"]
+    name = os.path.basename(opts.packing_file)
+    if spec["packingName"] != name or spec["rd"] != 0 or spec["sigma3Pa"] != 20000:
+        raise Failure(f"job {stored['id']}: packing name {spec['packingName']!r}, rd {spec['rd']}, sigma3 {spec['sigma3Pa']}")
+    print(f"job {stored['id']} from packing {name} (the test reads its text back through GetJob)")
+
+    open_form(page, deadline)
+    before = {j["id"] for j in api_jobs(base, opts.token)}
+    set_file(page, '#submit-form input[name="--packing"]', opts.too_big_packing_file)
+    submit_refused(page, job, "packing", deadline, "--packing (over the body limit)", "packing = a request of ")
+    if {j["id"] for j in api_jobs(base, opts.token)} != before:
+        raise Failure("a refused job was stored")
 
 
 def run_campaign(opts, page, base, deadline):
@@ -483,6 +625,8 @@ def main():
     p.add_argument("--read-token", default="", help="act, campaign: a token with the read role only")
     p.add_argument("--form-sweep", default="form-sweep", help="act: the name of the sweep submitted from the form")
     p.add_argument("--experiment", default="", help="campaign: an imported experiment")
+    p.add_argument("--packing-file", default="", help="act: a small valid packing to submit a job from")
+    p.add_argument("--too-big-packing-file", default="", help="act: a packing over the server's body limit")
     p.add_argument("--job", type=int, default=0)
     p.add_argument("--screenshot", default="")
     p.add_argument("--sweep", default="")
@@ -494,6 +638,8 @@ def main():
         p.error("--mode watch needs --job and --screenshot")
     if opts.mode != "watch" and not (opts.token and opts.read_token):
         p.error(f"--mode {opts.mode} needs --token (submit) and --read-token")
+    if opts.mode == "act" and not (opts.packing_file and opts.too_big_packing_file):
+        p.error("--mode act needs --packing-file and --too-big-packing-file")
     if opts.mode == "campaign" and not opts.experiment:
         p.error("--mode campaign needs --experiment")
     try:

@@ -201,6 +201,27 @@ const std::string kAdminToken = "admin-0123456789abcdef0123456789abcdef0";
 
 bool is_ended(const std::string& state) { return state == "succeeded" || state == "failed" || state == "cancelled"; }
 
+/// A packing in ../shared/bench's format as YADE writes it (10 digits): one clump of `per_clump`
+/// tangent spheres in a row along x in each of cells^3 cells of [0,1]^3, apart from the other
+/// clumps and the walls. 20 cells of 3: 8,000 elements, 24,000 lines, ~1.7 MB (clu24k.txt's size).
+std::string clump_packing(int cells, int per_clump) {
+  const double cell = 1.0 / cells;
+  const double r = 0.9 * cell / (2 * per_clump);
+  std::string p = "# box 0 0 0 1 1 1\n";
+  char line[128];
+  int clump = 0;
+  for (int i = 0; i < cells; ++i)
+    for (int j = 0; j < cells; ++j)
+      for (int k = 0; k < cells; ++k, ++clump)
+        for (int s = 0; s < per_clump; ++s) {
+          const double x = (i + 0.5) * cell + (2 * s - (per_clump - 1)) * r;
+          std::snprintf(line, sizeof line, "%.9e %.9e %.9e %.9e %d\n", x, (j + 0.5) * cell, (k + 0.5) * cell, r,
+                        per_clump > 1 ? clump : -1);
+          p += line;
+        }
+  return p;
+}
+
 class DashboardTest : public ServiceTest {
  protected:
   /// dem-server with --http 127.0.0.1:0 (and `extra`); waits for both lines on stdout.
@@ -575,6 +596,80 @@ TEST_F(DashboardTest, SubmitsJobsSweepsAndCampaignsThroughTheApiWithRolesAndFiel
   EXPECT_EQ(status, 200) << body;
 }
 
+// Issue 22: a job from the page may carry a packing as big as one sent over gRPC: the body limit of
+// POST /api/jobs and /api/sweeps is dem-server --max-message-bytes (here its least, 2 MiB), the other
+// POSTs keep 1 MiB. A body over its limit gets a 413 naming its size and the limit (for a job, as the
+// packing's refusal, the field the page shows it at), also a chunked one, and the server goes on.
+TEST_F(DashboardTest, JobBodiesMayCarryAPackingUpToTheGrpcLimitOtherBodiesOneMebibyte) {
+  const std::size_t limit = 2u << 20;
+  start_dashboard_server({"--max-message-bytes", std::to_string(limit)});
+  const auto post_body = [&](const std::string& path, const std::string& body) {
+    return answer("POST " + path, client()->Post(path.c_str(), body, "application/json"));
+  };
+  json spec = get_json("/api/defaults?kind=triaxial").at("job");
+  spec["sigma3Pa"] = 20e3;  // no rd: the packing is sheared as it is
+
+  // 8,000 clumps of 3 (clu24k.txt's size): over the old 1 MiB, within 2 MiB. Stored as sent.
+  const std::string packing = clump_packing(20, 3);
+  ASSERT_GT(packing.size(), 1u << 20);
+  spec["packing"] = packing;
+  spec["packingName"] = "clumps8k.txt";
+  auto [status, body] = post_body("/api/jobs", json{{"spec", spec}}.dump());
+  ASSERT_EQ(status, 200) << body.substr(0, 2000);
+  const std::string id = json::parse(body).at("job").at("id");
+  EXPECT_EQ(json::parse(body).at("job").at("spec").at("packing"), "") << "the API shows no packings";
+  v1::GetJobRequest gj;
+  gj.set_id(std::stol(id));
+  v1::Job stored;
+  ASSERT_TRUE(stub()->GetJob(context().get(), gj, &stored).ok());
+  EXPECT_TRUE(stored.spec().packing() == packing) << stored.spec().packing().size() << " bytes stored";
+  EXPECT_EQ(stored.spec().packing_name(), "clumps8k.txt");
+  EXPECT_EQ(post("/api/jobs/" + id + "/cancel").first, 200);
+
+  // Over the limit: refused with the packing's field, value and allowed; nothing stored.
+  const int jobs_before = grpc_jobs().jobs_size();
+  spec["packing"] = packing + "# padding\n" + std::string(limit - packing.size(), '#') + "\n";
+  const std::string too_big = json{{"spec", spec}}.dump();
+  for (const std::string path : {"/api/jobs", "/api/sweeps"}) {
+    std::tie(status, body) = post_body(path, too_big);
+    ASSERT_EQ(status, 413) << path << " " << body;
+    const json refusal = json::parse(body);
+    EXPECT_EQ(refusal.at("field"), "packing") << body;
+    EXPECT_EQ(refusal.at("value"), "a request of " + std::to_string(too_big.size()) + " bytes") << body;
+    EXPECT_NE(refusal.at("allowed").get<std::string>().find("at most " + std::to_string(limit) + " bytes"),
+              std::string::npos) << body;
+    EXPECT_NE(refusal.at("allowed").get<std::string>().find("--max-message-bytes"), std::string::npos) << body;
+  }
+  EXPECT_EQ(grpc_jobs().jobs_size(), jobs_before);
+
+  // The other POSTs keep 1 MiB: with a length, and chunked (no length, which httplib alone lets through).
+  const std::string campaign = json{{"spec", {{"experiment", std::string(1u << 20, 'x')}}}}.dump();
+  std::tie(status, body) = post_body("/api/campaigns", campaign);
+  ASSERT_EQ(status, 413) << body;
+  EXPECT_EQ(json::parse(body).at("error"), "the body = " + std::to_string(campaign.size()) +
+                                               " bytes: allowed at most 1048576 bytes (POST /api/campaigns carries no job)");
+  std::size_t sent = 0;
+  const httplib::Result chunked = client()->Post(
+      "/api/campaigns", {},
+      [&](std::size_t, httplib::DataSink& sink) {
+        const std::string piece(64 << 10, ' ');
+        sink.write(piece.data(), piece.size());
+        sent += piece.size();
+        if (sent >= (3u << 19)) sink.done();  // 1.5 MiB: past the route's limit, read to its end
+        return true;
+      },
+      "application/json");
+  std::tie(status, body) = answer("POST /api/campaigns (chunked)", chunked);
+  EXPECT_EQ(status, 413) << body;
+  EXPECT_NE(json::parse(body).at("error").get<std::string>().find("more than 1048576 bytes"), std::string::npos) << body;
+  std::tie(status, body) = post_body("/api/jobs/1/cancel", std::string((1u << 20) + 1, ' '));
+  EXPECT_EQ(status, 413) << body;
+  // Still serving, and a small POST as before.
+  EXPECT_EQ(get("/api/session").first, 200);
+  std::tie(status, body) = post("/api/jobs/" + id + "/cancel");
+  EXPECT_EQ(status, 409) << body;  // already cancelled
+}
+
 TEST_F(DashboardTest, EveryEndpointReturnsJsonMatchingTheGrpcView) {
   start_dashboard_server();
   start_workers(1);
@@ -913,31 +1008,52 @@ void require_browser() {
 }
 
 // Issue 22: the dashboard acts, in the browser. No worker: every job stays queued, so the test waits
-// on nothing that computes (the script polls with deadlines; 240 s for everything).
+// on nothing that computes (the script polls with deadlines; 240 s for everything). The server takes
+// messages of 2 MiB (--max-message-bytes' least), so a packing file of 2.2 MB is over its body limit.
 TEST_F(DashboardTest, BrowserSubmitsAJobAndASweepShowsRefusalsAndCancelsWithRolesEnforced) {
   require_browser();
-  start_dashboard_server({"--tokens", write_tokens().string()});
+  start_dashboard_server({"--tokens", write_tokens().string(), "--max-message-bytes", std::to_string(2u << 20)});
   const char* keep = std::getenv("DEM_DASHBOARD_SHOTS");  // a folder to keep the screenshot in
   const fs::path shot = (keep ? fs::path(keep) : root_) / "dashboard-act.png";
   fs::create_directories(shot.parent_path());
+  // Eight spheres apart from each other and the walls; and one over the limit.
+  const fs::path packing = root_ / "tiny-packing.txt", too_big = root_ / "too-big-packing.txt";
+  const std::string packing_text =
+      "# 8 free spheres, box [0,1]^3\n# columns: x y z r clumpId(-1 if none)\n" + clump_packing(2, 1);
+  std::ofstream(packing) << packing_text;
+  std::ofstream(too_big) << packing_text << std::string(2200 * 1000, '#') << "\n";
   Process browser({"/usr/bin/python3", DASHBOARD_BROWSER_SCRIPT, "--mode", "act", "--url",
                    "http://127.0.0.1:" + std::to_string(http_port_) + "/", "--token", kSubmitToken, "--read-token",
-                   kReadToken, "--form-sweep", "form-sweep", "--screenshot", shot.string(), "--timeout", "240"},
+                   kReadToken, "--form-sweep", "form-sweep", "--packing-file", packing.string(), "--too-big-packing-file",
+                   too_big.string(), "--screenshot", shot.string(), "--timeout", "240"},
                   file("browser.out"), file("browser.err"));
   const int code = browser.wait_or_kill(300s);
   EXPECT_EQ(code, 0) << browser.out() << browser.err();
   std::cerr << browser.out();
-  // What the browser did is what the store holds: the job (cancelled) and the sweep's two, alice's.
+  // What the browser did is what the store holds: the job (cancelled), the one with cycles and
+  // snapshots, the sweep's two and the packing's, alice's; the packing as the file has it.
   const v1::ListJobsResponse all = grpc_jobs(kReadToken);
-  int triaxial = 0, cancelled = 0;
+  int triaxial = 0, cancelled = 0, from_packing = 0;
   for (const v1::Job& j : all.jobs()) {
     if (j.spec().kind() != v1::JOB_KIND_TRIAXIAL) continue;
     ++triaxial;
     EXPECT_EQ(j.owner(), "alice");
     if (j.state() == v1::JOB_STATE_CANCELLED) ++cancelled;
+    if (j.spec().packing_name().empty()) continue;
+    ++from_packing;
+    v1::GetJobRequest gj;
+    gj.set_id(j.id());
+    v1::Job stored;
+    auto c = context();
+    c->AddMetadata("authorization", "Bearer " + kReadToken);
+    ASSERT_TRUE(stub()->GetJob(c.get(), gj, &stored).ok());
+    EXPECT_EQ(stored.spec().packing_name(), "tiny-packing.txt");
+    EXPECT_EQ(stored.spec().packing(), packing_text);
+    EXPECT_EQ(stored.spec().rd(), 0.0);
   }
-  EXPECT_EQ(triaxial, 3);
+  EXPECT_EQ(triaxial, 5);
   EXPECT_EQ(cancelled, 1);
+  EXPECT_EQ(from_packing, 1);
   for (const std::string& t : {kReadToken, kSubmitToken}) EXPECT_EQ(server_.err().find(t), std::string::npos);
 }
 

@@ -592,7 +592,19 @@ const JOB_FIELDS = [
   ["--strain-rate", "triaxial.strain_rate_per_s", 1, "1/s", "T", "optional"],
   ["--sample-interval", "triaxial.sample_interval", 1e-2, "%", "T"],
   ["--initial-sample-interval", "triaxial.initial_sample_interval", 1e-2, "%", "T"],
+  ["--cycles", "triaxial.cycles", 1e-2, "AT[:FRACTION],...: AT in %, FRACTION of q, default 0.5", "T", "optional"],
+  ["--snapshots", "triaxial.snapshot_strains", 1e-2, "%, ascending: VTK snapshots", "T", "optional"],
+  ["--packing", "packing", null, "file: x y z r clumpId per line; no --rd with it", "T", "optional"],
 ];
+// The flags whose commas separate the items of ONE job's list (client/sweep_expand.cpp): parsed as
+// demctl parses them, and in a sweep one value used by every job, never split into sweep values
+// (inSweep: what a sweep allows, demctl sweep's words for a text with ';').
+const ONE_JOB_LISTS = {
+  "--cycles": { parse: parseCycles, placeholder: "e.g. 1:0.5,2",
+    inSweep: "one cycle list AT[:FRACTION],... used by every job of the sweep (cycles cannot be swept; commas separate the cycles of one job)" },
+  "--snapshots": { parse: parseSnapshots, placeholder: "e.g. 0,1,5,10,20",
+    inSweep: "one strain list used by every job of the sweep (snapshots cannot be swept)" },
+};
 // demctl calibrate's own flags (client/python's CAMPAIGN_KEYWORDS), fields of the CampaignSpec.
 const CAMPAIGN_FIELDS = [
   ["--budget", "settings.budget", null, "jobs"],
@@ -632,26 +644,86 @@ class FormError extends Error {
   constructor(field, message) { super(message); this.field = field; }
 }
 
+/// A flag's refusal in demctl's words (client/job_flags.cpp bad_flag): "FLAG = VALUE: allowed ALLOWED".
+const badFlag = (flag, value, allowed) => `${flag} = ${value === "" ? "''" : value}: allowed ${allowed}`;
+
+/// A number as demctl reads one (the trimmed text whole, finite), or null.
+function finiteNumber(text) {
+  const t = text.trim();
+  const v = Number(t);
+  return t !== "" && Number.isFinite(v) ? v : null;
+}
+
+/// A comma list as demctl's parse_cycles and parse_snapshots split one (std::getline on ','): each
+/// item through `item`, which throws its refusal; then a trailing comma (an empty last item that
+/// getline does not return) refused with `trailing()`.
+function commaList(text, item, trailing) {
+  const items = text.split(",");
+  if (text.endsWith(",")) items.pop();
+  const values = items.map(item);
+  if (text.endsWith(",")) throw trailing();
+  return values;
+}
+
+/// --cycles "AT[:FRACTION],..." -> [{atStrain, unloadToFraction}] as demctl's parse_cycles: AT in %,
+/// FRACTION of q (default 0.5). The syntax only: the values are the server's to check (core's).
+function parseCycles(text, formText) {
+  const allowed = "a list AT[:FRACTION],... of increasing axial strains 0 < AT < --final-strain = " +
+    formText("--final-strain") + " (%), FRACTION of q in [0, 1) (default 0.5)";
+  const refuse = () => new FormError("triaxial.cycles", badFlag("--cycles", text, allowed));
+  return commaList(text, (item) => {
+    const colon = item.indexOf(":");
+    const at = finiteNumber(colon < 0 ? item : item.slice(0, colon));
+    const fraction = finiteNumber(colon < 0 ? "0.5" : item.slice(colon + 1));
+    if (at === null || fraction === null) throw refuse();
+    return { atStrain: toSI(at, 1e-2), unloadToFraction: fraction };
+  }, refuse);
+}
+
+/// --snapshots "0,1,5,10,20" -> the axial strains as fractions, as demctl's parse_snapshots. The
+/// syntax only: ascending and the range are the server's to check.
+function parseSnapshots(text, formText) {
+  const allowed = "a list of ascending axial strains 0 <= eps1 <= --final-strain = " + formText("--final-strain") + " (%)";
+  const refuse = (why) => new FormError("triaxial.snapshot_strains", badFlag("--snapshots", text, allowed + " (" + why + ")"));
+  return commaList(text, (item) => {
+    const v = finiteNumber(item);
+    if (v === null) throw refuse(`"${item.trim()}" is not a number`);
+    return toSI(v, 1e-2);
+  }, () => refuse("an empty item at the end"));
+}
+
 /// One text: a number in the flag's unit -> the wire value (model "3R" -> 3; integers stay integers;
-/// seeds as strings: int64 in JSON).
-function wireValue(row, text) {
+/// seeds as strings: int64 in JSON; a one-job list as its parser makes it). `formText(flag)` is
+/// another input's text, for the ranges that name it.
+function wireValue(row, text, formText = () => "") {
   const [flag, field, scale] = row;
   const t = text.trim();
   if (flag === "--model") {
-    if (!/^[1-4]R$/i.test(t)) throw new FormError(field, `${flag} = ${t || "''"}: allowed 1R, 2R, 3R, 4R`);
+    if (!/^[1-4]R$/i.test(t)) throw new FormError(field, badFlag(flag, t, "1R, 2R, 3R, 4R"));
     return Number(t[0]);
   }
   if (flag === "--seed") {
-    if (!/^\d{1,20}$/.test(t)) throw new FormError(field, `${flag} = ${t || "''"}: allowed an integer 0..18446744073709551615`);
+    if (!/^\d{1,20}$/.test(t)) throw new FormError(field, badFlag(flag, t, "an integer 0..18446744073709551615"));
     return t;
   }
-  const v = Number(t);
-  if (t === "" || !Number.isFinite(v)) throw new FormError(field, `${flag} = ${t || "''"}: allowed a number`);
+  if (ONE_JOB_LISTS[flag]) return ONE_JOB_LISTS[flag].parse(t, formText);
+  const v = finiteNumber(t);
+  if (v === null) throw new FormError(field, badFlag(flag, t, "a number"));
   if (scale === null) {
-    if (!Number.isInteger(v)) throw new FormError(field, `${flag} = ${t}: allowed an integer`);
+    if (!Number.isInteger(v)) throw new FormError(field, badFlag(flag, t, "an integer"));
     return v;
   }
   return toSI(v, scale);
+}
+
+/// The file chosen for --packing as the job carries it ({text, name}; demctl sends the file's text
+/// and its path, the page the file's text and name), or null when none is.
+async function chosenPacking(input) {
+  const file = input.files && input.files[0];
+  if (!file) return null;
+  const text = await file.text();
+  if (text === "") throw new FormError("packing", badFlag("--packing", file.name, "a packing file with spheres (it is empty)"));
+  return { text, name: file.name };
 }
 
 /// A table of inputs for `rows`, filled from `defaults` (a message in the API's JSON) at `prefix`.
@@ -661,9 +733,17 @@ function fieldInputs(rows, defaults, prefix, lists) {
   for (const row of rows) {
     const [flag, field, scale, unit, , note] = row;
     const wire = prefix + field;
-    const input = el("input", { type: "text", name: flag, "data-field": wire, "data-flag": flag, size: lists ? 24 : 12 });
-    const value = getPath(defaults, field);
-    input.value = flag === "--model" ? (value ? value + "R" : "") : note ? (num(value) ? shown(value, scale) : "") : shown(value, scale);
+    const attrs = { name: flag, "data-field": wire, "data-flag": flag };
+    let input;
+    if (flag === "--packing") {
+      input = el("input", { type: "file", ...attrs });
+    } else {
+      input = el("input", { type: "text", ...attrs, size: lists ? 24 : 12 });
+      const value = getPath(defaults, field);
+      // The lists start empty: GetDefaults' job has none.
+      if (ONE_JOB_LISTS[flag]) input.placeholder = ONE_JOB_LISTS[flag].placeholder;
+      else input.value = flag === "--model" ? (value ? value + "R" : "") : note ? (num(value) ? shown(value, scale) : "") : shown(value, scale);
+    }
     const refusal = el("span", { class: "refusal", "data-for": wire });
     table.append(el("tr", {}, el("th", {}, el("label", { text: flag })), el("td", {}, input),
       el("td", { class: "unit", text: unit + (note ? " (" + note + ")" : "") }), el("td", {}, refusal)));
@@ -682,6 +762,7 @@ function showRefusal(form, err) {
   if (!err) return;
   let field = err.field || "";
   if (field === "sample.angularity, sample.rmax_over_rmin") field = "sample.angularity";  // core's crossing rule
+  if (field === "packing_name") field = "packing";  // --packing sets both
   field = field.replace(/^campaign\./, "");
   const inputs = [...form.querySelectorAll("input[data-field]")];
   const bound = (f) => inputs.find((i) => f === i.dataset.field || (f.startsWith(i.dataset.field) && "[. ".includes(f[i.dataset.field.length])));
@@ -714,7 +795,8 @@ function submitView(view, alive) {
   form.append(
     el("p", {}, el("label", {}, "kind ", kind), " ", el("label", {}, asSweep, " a sweep: every field may be a comma list, every combination is submitted"),
       " ", el("label", {}, "sweep name ", sweepName), el("span", { class: "refusal", "data-for": "sweep" })),
-    el("p", { class: "hint", text: "The fields, units and defaults of `demctl submit KIND` (the defaults are the server's: GetDefaults). Not here: --cycles, --snapshots, --packing (use demctl)." }),
+    el("p", { class: "hint", text: "The fields, units and defaults of `demctl submit KIND` (the defaults are the server's: GetDefaults). " +
+      "--packing: a file the page reads and sends with the job (then no --rd). In a sweep --cycles and --snapshots are one list for every job." }),
     fields, el("p", {}, check, " ", send), el("p", { class: "form-error", role: "alert" }), result);
   view.append(form);
   let inputs = [], defaultJob = {};
@@ -732,7 +814,7 @@ function submitView(view, alive) {
   load().catch(showError);
 
   /// The request: {spec} for one job, {name, spec, lists} for a sweep (lists in SI, by wire field).
-  const build = () => {
+  const build = async () => {
     const letter = KINDS[kind.value];
     // The defaults' job (what `demctl submit KIND` starts from: every field the form has not too),
     // the form's fields over it.
@@ -740,16 +822,27 @@ function submitView(view, alive) {
     spec.kind = "JOB_KIND_" + kind.value.toUpperCase().replace("-", "_");
     const lists = {};
     const given = {};
+    const inputOf = (flag) => inputs.find((i) => i.row[0] === flag);
+    const formText = (flag) => (inputOf(flag) ? inputOf(flag).input.value.trim() : "");
+    const packing = inputOf("--packing") ? await chosenPacking(inputOf("--packing").input) : null;
     for (const { row, input } of inputs) {
       const [flag, field, , , , note] = row;
+      if (flag === "--packing") continue;  // read above
       const text = input.value.trim();
+      // demctl's rule: the packing is sheared as it is, so --rd is neither required nor allowed.
+      if (flag === "--rd" && packing) {
+        if (text !== "") throw new FormError(field, badFlag(flag, text, "no --rd with --packing (the packing is sheared as it is)"));
+        continue;
+      }
       if (text === "") {
         if (note === "required") throw new FormError(field, `${flag} is missing: allowed a value, required by submit ${kind.value}`);
         if (note === "optional") continue;
         throw new FormError(field, `${flag} = '': allowed a value (the default was ${input.defaultValue || "none"})`);
       }
-      const items = asSweep.checked ? text.split(",") : [text];
-      const values = items.map((t) => wireValue(row, t));
+      const oneList = ONE_JOB_LISTS[flag];
+      if (asSweep.checked && oneList && text.includes(";")) throw new FormError(field, badFlag(flag, text, oneList.inSweep));
+      const items = asSweep.checked && !oneList ? text.split(",") : [text];
+      const values = items.map((t) => wireValue(row, t, formText));
       given[flag] = true;
       if (values.length > 1) lists[field] = values.map((v) => (typeof v === "string" ? Number(v) : v));
       else setPath(spec, field, values[0]);
@@ -759,6 +852,7 @@ function submitView(view, alive) {
       throw new FormError(field, `${flag}: allowed only together with ${flag === "--n-min" ? "--n-max" : "--n-min"} (both or neither)`);
     }
     if (given["--n-min"]) spec.boundsGiven = true;
+    if (packing) { spec.packing = packing.text; spec.packingName = packing.name; }
     if (asSweep.checked) return { path: "/api/sweeps", body: { name: sweepName.value.trim(), spec, lists } };
     return { path: "/api/jobs", body: { spec } };
   };
@@ -766,7 +860,7 @@ function submitView(view, alive) {
     result.textContent = "";
     result.dataset.jobId = "";
     let request;
-    try { request = build(); } catch (e) { showRefusal(form, e); return; }
+    try { request = await build(); } catch (e) { showRefusal(form, e); return; }
     showRefusal(form, null);
     check.disabled = send.disabled = true;
     try {
