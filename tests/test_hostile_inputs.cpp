@@ -266,6 +266,8 @@ std::vector<Case> hostile_cases() {
   c.push_back({"PackingNameOneMegabyte", [](S& s, std::string&) { s.set_packing_name(std::string(1 << 20, 'p')); },
                "packing_name"});
   c.push_back({"PackingNameControl", [](S& s, std::string&) { s.set_packing_name("a\x01\x1b[2J"); }, "packing_name"});
+  c.push_back({"PackingNameWithoutPacking", [](S& s, std::string&) { s.clear_packing(); s.set_packing_name("p.txt"); },
+               "packing_name"});
   c.push_back({"PackingGarbageFewMegabytes",
                [](S& s, std::string&) {
                  std::string g;

@@ -79,6 +79,9 @@ void JobSpec::validate_common(const JobLimits& limits) const {
     throw InputError("packing_name", std::to_string(packing_name.size()) + " bytes",
                      "at most " + std::to_string(kMaxPackingNameBytes) + " bytes without control characters");
   const bool from_packing = !packing.empty();
+  // A name without its packing would be a normal job at rd 0 that looks like a packing run.
+  if (!from_packing && !packing_name.empty())
+    throw InputError("packing_name", "'" + packing_name + "'", "empty when there is no packing (it says where one came from)");
   if (from_packing) {
     if (kind != JobKind::Triaxial) throw InputError::described("packing", kind_phrase(kind), "only for a triaxial job");
     validate_packing(packing, limits);
