@@ -264,11 +264,17 @@ void CampaignDriver::advance(std::int64_t id) {
     }
     round.push_back(std::move(e));
   }
+  const std::string which = "round " + std::to_string(r.rounds + 1);
   try {
     store_.add_campaign_round(id, static_cast<int>(r.candidates.size()), round);
   } catch (const RequestError& e) {
-    store_.finish_campaign(id, v1::CAMPAIGN_STATE_FAILED,
-                           "round " + std::to_string(r.rounds + 1) + " could not be submitted: " + e.what());
+    // A quota that frees as the owner's other jobs end: wait for them (this pass runs again on every
+    // job change). With none of them left the round can never fit: that is final.
+    if (e.passes_later() && store_.unfinished_jobs(r.owner) > 0) {
+      store_.note_campaign(id, which + " waits for room: " + e.what() + "; it is submitted once other jobs end");
+      return;
+    }
+    store_.finish_campaign(id, v1::CAMPAIGN_STATE_FAILED, which + " could not be submitted: " + e.what());
   }
 }
 

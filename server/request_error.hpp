@@ -26,10 +26,17 @@ class RequestError : public std::runtime_error {
       : std::runtime_error(what), code_(code), violation_(std::move(violation)) {}
   Code code() const { return code_; }
   const std::optional<FieldViolation>& violation() const { return violation_; }
+  /// The same request may pass later without any change (a quota that frees as jobs end).
+  bool passes_later() const { return passes_later_; }
+  RequestError& may_pass_later() {
+    passes_later_ = true;
+    return *this;
+  }
 
  private:
   Code code_;
   std::optional<FieldViolation> violation_;
+  bool passes_later_ = false;
 };
 
 /// INVALID_ARGUMENT; `what` names the field, the value and the allowed range.

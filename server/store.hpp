@@ -188,6 +188,11 @@ class Store {
   /// `known_candidates` candidates: someone else advanced it. Throws like submit (limits, bad spec).
   bool add_campaign_round(std::int64_t id, int known_candidates, const std::vector<CampaignRoundEntry>& round,
                           std::int64_t now_ms = unix_ms());
+  /// A RUNNING campaign's message (e.g. why its next round waits), written only when it changes;
+  /// add_campaign_round clears it. False when not RUNNING or unchanged.
+  bool note_campaign(std::int64_t id, const std::string& message);
+  /// Waiting, queued and running jobs of `owner` (what the unfinished-jobs quota counts).
+  std::int64_t unfinished_jobs(const std::string& owner);
   /// RUNNING -> state (SUCCEEDED, FAILED): false when it was not RUNNING.
   bool finish_campaign(std::int64_t id, v1::CampaignState state, const std::string& message,
                        std::int64_t now_ms = unix_ms());

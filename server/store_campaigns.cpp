@@ -162,12 +162,29 @@ bool Store::add_campaign_round(std::int64_t id, int known_candidates, const std:
               "VALUES (?1, ?2, ?3, ?4, ?5, ?6)");
       q.i64(1, id).i64(2, idx++).i64(3, number).i64(4, e.step).blob(5, serialize(e.params)).i64(6, job).run();
     }
-    Query u(impl_->db, "UPDATE campaigns SET rounds = ?2 WHERE id = ?1");
+    Query u(impl_->db, "UPDATE campaigns SET rounds = ?2, message = '' WHERE id = ?1");
     u.i64(1, id).i64(2, number).run();
     fx.log.push_back("campaign " + std::to_string(id) + ": round " + std::to_string(number) + " submitted (" +
                      std::to_string(round.size()) + " candidates)");
     return true;
   });
+}
+
+bool Store::note_campaign(std::int64_t id, const std::string& message) {
+  return impl_->write([&](Impl::Effects& fx) {
+    Query u(impl_->db, "UPDATE campaigns SET message = ?2 WHERE id = ?1 AND state = ?3 AND message != ?2");
+    u.i64(1, id).text(2, message).i64(3, v1::CAMPAIGN_STATE_RUNNING).run();
+    if (u.changes() == 0) return false;
+    fx.log.push_back("campaign " + std::to_string(id) + ": " + message);
+    return true;
+  });
+}
+
+std::int64_t Store::unfinished_jobs(const std::string& owner) {
+  std::lock_guard lock(impl_->mu);
+  Query q(impl_->db, "SELECT count(*) FROM jobs WHERE owner = ?1 AND state IN (?2, ?3, ?4)");
+  q.text(1, owner).i64(2, v1::JOB_STATE_WAITING).i64(3, v1::JOB_STATE_QUEUED).i64(4, v1::JOB_STATE_RUNNING);
+  return q.step() ? q.col_i64(0) : 0;
 }
 
 bool Store::finish_campaign(std::int64_t id, v1::CampaignState state, const std::string& message, std::int64_t now) {

@@ -59,7 +59,8 @@ std::int64_t Store::Impl::submit_in(const v1::JobSpec& spec_in, const std::strin
                          "unfinished jobs of " + (owner.empty() ? std::string("this server") : "token " + owner) +
                              " = " + std::to_string(n) + ": allowed at most " +
                              std::to_string(limits.max_unfinished_per_owner) +
-                             " waiting, queued or running (--max-unfinished-per-token)");
+                             " waiting, queued or running (--max-unfinished-per-token)")
+          .may_pass_later();
   }
   if (!sweep.empty()) {
     Query q(db, "SELECT count(*) FROM jobs WHERE sweep = ?1");

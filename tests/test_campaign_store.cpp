@@ -84,10 +84,11 @@ v1::CampaignSpec campaign_spec(int budget = 60, int per_round = 3) {
 
 class CampaignStoreTest : public ::testing::Test {
  protected:
-  Store& open() {
+  Store& open(std::int64_t max_unfinished = SubmissionLimits{}.max_unfinished_per_owner) {
     driver.reset();
     store.reset();
     StoreOptions o;
+    o.limits.max_unfinished_per_owner = max_unfinished;
     o.log = [](const std::string&) {};
     store = std::make_unique<Store>(dir.file("jobs.db"), o);
     return *store;
@@ -231,6 +232,59 @@ TEST_F(CampaignStoreTest, TheDriverRunsTheCampaignToThePlannersResultAcrossAReop
     EXPECT_EQ(job.depends_on(), 0);
     EXPECT_TRUE(job.spec().has_bounds());
   }
+}
+
+// Issue 21, robust rounds: a round the owner's unfinished-jobs quota refuses waits (the campaign runs
+// on, saying why) and is submitted once the owner's other jobs have ended; a round that cannot fit
+// even with no other job of the owner left fails the campaign, saying so.
+TEST_F(CampaignStoreTest, ARoundTheQuotaRefusesWaitsForRoomAndOneThatNeverFitsFails) {
+  // Each candidate is a triaxial job plus its preparation and bounds jobs (3 unfinished); the quota
+  // is checked before each candidate: 4 lets a 2-candidate round in from 0 or 3 unfinished jobs.
+  Store& s = open(4);
+  s.import_experiment(experiment(), "");
+  const v1::CampaignSpec spec = complete_campaign_spec(campaign_spec(4, 2), s.experiment("analytic"), s.limits());
+  v1::JobSpec other;
+  other.set_kind(v1::JOB_KIND_POROSITY_BOUNDS);
+  *other.mutable_material() = spec.base().material();
+  *other.mutable_sample() = spec.base().sample();
+  *other.mutable_refd() = spec.base().refd();
+  for (int i = 0; i < 3; ++i) {
+    other.mutable_sample()->set_seed(100 + i);  // three distinct jobs of the same owner
+    s.submit(other, "", {});
+  }
+  const std::int64_t id = s.create_campaign(spec, "").id;
+  driver = std::make_unique<CampaignDriver>(*store, nullptr, 1h);  // hand-cranked
+  driver->advance_all();
+  driver->advance_all();  // again: still waiting, the message written once
+  CampaignRecord r = store->campaign(id);
+  ASSERT_EQ(r.state, v1::CAMPAIGN_STATE_RUNNING) << r.message;
+  EXPECT_TRUE(r.candidates.empty());
+  EXPECT_NE(r.message.find("round 1 waits for room: unfinished jobs of this server = 6"), std::string::npos) << r.message;
+  EXPECT_NE(campaign_state(r, s.experiment("analytic")).view.message().find("waits for room"), std::string::npos);
+
+  run_queued_jobs();  // the other three end
+  for (int i = 0; i < 20 && store->campaign(id).state == v1::CAMPAIGN_STATE_RUNNING; ++i) {
+    driver->advance_all();
+    run_queued_jobs();
+  }
+  r = store->campaign(id);
+  EXPECT_EQ(r.state, v1::CAMPAIGN_STATE_SUCCEEDED) << r.message;
+  EXPECT_EQ(r.candidates.size(), 4u);
+  EXPECT_NE(r.message.find("budget of 4 jobs"), std::string::npos) << r.message;
+
+  // A quota of 2 takes one candidate (3 jobs) and never a second: final, whoever waits. (Another
+  // seed: the first campaign's bounds and samples, cached, would spare it jobs.)
+  Store& t = open(2);
+  v1::CampaignSpec fresh = spec;
+  fresh.mutable_base()->mutable_sample()->set_seed(77);
+  const std::int64_t tight = t.create_campaign(fresh, "").id;
+  driver = std::make_unique<CampaignDriver>(*store, nullptr, 1h);
+  driver->advance_all();
+  r = store->campaign(tight);
+  EXPECT_EQ(r.state, v1::CAMPAIGN_STATE_FAILED);
+  EXPECT_NE(r.message.find("round 1 could not be submitted: unfinished jobs of this server = 3"), std::string::npos)
+      << r.message;
+  EXPECT_TRUE(r.candidates.empty());
 }
 
 TEST_F(CampaignStoreTest, TheDriverThreadWakesOnJobChanges) {
