@@ -210,6 +210,46 @@ TEST(CalibrationPlanner, FailedCandidatesAreNotProposedAgain) {
   EXPECT_NE(f.message.find("ang -> phi_c"), std::string::npos) << f.message;
 }
 
+// Issue 21, robust rounds: a failed candidate is replaced by the next point of the search. A first
+// round that fails whole (every ang below 0.65 fails here; the start is 0.4, 2 per round) goes on
+// with the first round's sequence (0.2, 0.8, ...) instead of ending the campaign, which the planner
+// did before; a hole around the answer (ang 0.86-0.94 fails) is stepped around by halving back
+// toward the evaluated points. Failures count against the budget; nothing is proposed twice.
+TEST(CalibrationPlanner, AFailedCandidateIsReplacedByTheNextPointOfTheSearch) {
+  const Parameters truth = params(2, 0.9, 0.3, 400e6, 28.0);
+  const Targets t = targets_of(analytic(truth));
+  Settings s;
+  s.budget = 80;
+  s.candidates_per_round = 2;
+  s.switch_to_3r = false;
+  const auto failing_where = [](double lo, double hi) -> Model {
+    return [lo, hi](const Parameters& p) -> std::optional<MacroParameters> {
+      if (p.angularity > lo && p.angularity < hi) return std::nullopt;
+      return analytic(p);
+    };
+  };
+  for (const auto& [lo, hi] : {std::pair{-1.0, 0.65}, std::pair{0.86, 0.94}}) {
+    SCOPED_TRACE("ang in (" + std::to_string(lo) + ", " + std::to_string(hi) + ") fails");
+    std::vector<Evaluation> h;
+    const Plan p = drive(s, t, params(2, 0.4, 0.1, 800e6, 20.0), failing_where(lo, hi), &h);
+    ASSERT_TRUE(p.done);
+    EXPECT_FALSE(p.failed) << p.message;
+    int failures = 0;
+    for (std::size_t i = 0; i < h.size(); ++i) {
+      failures += !h[i].ok;
+      for (std::size_t j = 0; j < i; ++j) EXPECT_FALSE(h[i].params == h[j].params) << i << " repeats " << j;
+    }
+    EXPECT_GE(failures, lo < 0.0 ? 2 : 1);  // the whole first round; the point on the hole
+    std::printf("%zu candidates, %d failed, step (a) %s at ang %.3f\n", h.size(), failures,
+                dem::calibration::step_status_name(p.steps[0].status), p.steps[0].best.angularity);
+    ASSERT_FALSE(p.steps.empty());
+    EXPECT_NE(p.steps[0].status, StepStatus::Running);
+    // The step lands within 1 deg of phi_c (its tolerance is 0.5: the hole may keep the answer out).
+    EXPECT_NEAR(analytic(p.best).phi_c_deg, t.phi_c_deg, 1.0);
+    EXPECT_TRUE(p.best.angularity <= lo || p.best.angularity >= hi);
+  }
+}
+
 TEST(CalibrationPlanner, NoisyModelStillLandsWithinToleranceOfTheTargets) {
   // Deterministic pseudo-noise of DEM size (+-0.3 deg on angles, +-0.01 on nu0, 3% on E0).
   const auto noisy = [](const Parameters& p) -> std::optional<MacroParameters> {

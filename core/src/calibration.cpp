@@ -150,7 +150,11 @@ class StepSearch {
 
     std::vector<double> want;
     if (ok.empty()) {
-      want = first_round(clamp(u0));
+      // Nothing evaluated yet, or every candidate failed: the first round's sequence, continued
+      // past the points tried (a failed candidate is replaced by the next point of the sequence).
+      d.next_u = first_round(clamp(u0));
+      if (d.next_u.empty()) return finish(StepStatus::Exhausted);
+      return d;
     } else if (const auto br = bracket(ok)) {
       const Point& lo = ok[*br];
       const Point& hi = ok[*br + 1];
@@ -191,13 +195,16 @@ class StepSearch {
   }
   double clamp(double u) const { return std::clamp(u, range_.min, range_.max); }
 
-  /// u0, then u0 + h, u0 - h, u0 + 2h, ... clipped into the range.
+  /// The first k_ fresh points of u0, u0 + h, u0 - h, u0 + 2h, ... clipped into the range: the first
+  /// round, and after failures the points after those tried, until the sequence has covered the range.
   std::vector<double> first_round(double u0) const {
-    std::vector<double> u{u0};
-    for (int j = 1; static_cast<int>(u.size()) < k_ && j < 4 * k_; ++j) {
-      const double off = h_ * ((j + 1) / 2) * (j % 2 == 1 ? 1.0 : -1.0);
-      u.push_back(clamp(u0 + off));
-    }
+    const int reach = static_cast<int>(std::ceil((range_.max - range_.min) / h_)) + 1;
+    std::vector<double> seq{u0};
+    for (int j = 1; j <= 2 * reach; ++j) seq.push_back(clamp(u0 + h_ * ((j + 1) / 2) * (j % 2 == 1 ? 1.0 : -1.0)));
+    // Nothing tried: the sequence's first k_ (fewer where an end clips two onto one).
+    if (points_.empty()) return fresh({seq.begin(), seq.begin() + std::min<std::ptrdiff_t>(k_, std::ssize(seq))});
+    std::vector<double> u = fresh(seq);
+    if (std::ssize(u) > k_) u.resize(k_);
     return u;
   }
 
@@ -235,14 +242,29 @@ class StepSearch {
     return next;
   }
 
-  /// Drops candidates within half a resolution of a tried point or of each other.
+  /// Drops candidates within half a resolution of a tried point or of each other. One that falls on a
+  /// failed point is replaced by the point halfway to the nearest evaluated one, halved again while
+  /// that was tried too, until within a resolution of it (then dropped).
   std::vector<double> fresh(const std::vector<double>& want) const {
     std::vector<double> out;
     const double gap = 0.5 * m_.resolution;
+    const auto tried = [&](double u) -> const Point* {
+      for (const Point& p : points_)
+        if (std::abs(p.u - u) < gap) return &p;
+      return nullptr;
+    };
     for (double u : want) {
       u = clamp(u);
-      bool near = false;
-      for (const Point& p : points_) near = near || std::abs(p.u - u) < gap;
+      const Point* hit = tried(u);
+      if (hit && !hit->ok) {
+        const Point* good = nullptr;
+        for (const Point& p : points_)
+          if (p.ok && (!good || std::abs(p.u - u) < std::abs(good->u - u))) good = &p;
+        while (good && (hit = tried(u)) && !hit->ok && std::abs(u - good->u) >= m_.resolution)
+          u = 0.5 * (u + good->u);
+        hit = tried(u);
+      }
+      bool near = hit != nullptr;
       for (double v : out) near = near || std::abs(v - u) < gap;
       if (!near) out.push_back(u);
     }

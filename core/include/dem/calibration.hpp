@@ -30,7 +30,11 @@
 //    proposed. The step's result is the point with the smallest |macro - target|.
 //  - The budget bounds the number of candidates (triaxial jobs) of the whole campaign; when it is
 //    spent the campaign ends with the best values found so far.
-// A candidate that failed (its job failed) is a point without a value: never proposed again.
+// A candidate that failed (its job failed) is a point without a value: never proposed again, and
+// replaced in the next round: before any candidate of the step succeeded, by the first round's
+// sequence continued (u0 + 2h, u0 - 2h, ...); after, by the point halfway back toward the nearest
+// evaluated one (halved again while that failed too). A step fails only when its whole sequence
+// over the range failed (or the budget ends first).
 #include <optional>
 #include <string>
 #include <vector>
