@@ -216,6 +216,9 @@ CampaignRecord Store::cancel_campaign(std::int64_t id, const Caller& by, std::in
       const Impl::LeaseRow row = impl_->lease_row(job);
       if (!is_terminal(row.state)) impl_->cancel_unfinished(job, row, "campaign cancelled", now, fx);
     }
+    // The bounds and preparation jobs made for its candidates alone (all of them cancelled above).
+    for (std::int64_t job : jobs)
+      impl_->cancel_unneeded_dependency(job, "no longer needed: campaign " + std::to_string(id) + " cancelled", now, fx);
     CampaignRecord r = *CampaignRows::find(*impl_, id);
     CampaignRows::load_candidates(*impl_, r);
     fx.log.push_back("campaign " + std::to_string(id) + " cancelled");

@@ -134,6 +134,10 @@ struct Store::Impl {
   void requeue(std::int64_t id, v1::JobKind kind, const std::string& why, Effects& fx);
   /// A WAITING or QUEUED job ends CANCELLED now; a RUNNING one gets cancel_requested (its worker stops it).
   void cancel_unfinished(std::int64_t id, const LeaseRow& row, const std::string& why, std::int64_t now, Effects& fx);
+  /// After `job` was cancelled: cancels the dependency it waited for (and that one's, up the chain)
+  /// when the server made it as a dependency and no unfinished job waits for it any more. A job a
+  /// user submitted, or one another job still needs, is left as it is.
+  void cancel_unneeded_dependency(std::int64_t job, const std::string& why, std::int64_t now, Effects& fx);
   /// The owner rule of Store::cancel: `by` owns the job, and (unless admin) no job of another owner
   /// waits on it.
   void require_job_owner(std::int64_t id, const Caller& by);

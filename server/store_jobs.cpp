@@ -116,7 +116,11 @@ Store::Impl::Resolved Store::Impl::resolve(v1::JobSpec& spec, const std::string&
 void Store::Impl::wait_for(Resolved& r, v1::JobKind kind, const std::string& key, const v1::JobSpec& dependency,
                            const std::string& owner, std::int64_t now, Effects& fx) {
   r.depends_on = active_job(key, kind);
-  if (r.depends_on == 0) r.depends_on = insert_resolved(dependency, {}, owner, now, fx);
+  if (r.depends_on == 0) {
+    r.depends_on = insert_resolved(dependency, {}, owner, now, fx);
+    Query u(db, "UPDATE jobs SET server_made = 1 WHERE id = ?1");
+    u.i64(1, r.depends_on).run();
+  }
   r.state = v1::JOB_STATE_WAITING;
   r.note = std::string(" for ") + kind_text(kind) + " job " + std::to_string(r.depends_on);
 }
@@ -250,6 +254,30 @@ void Store::Impl::cancel_unfinished(std::int64_t id, const LeaseRow& row, const 
     fx.log.push_back(job_label(id, row.kind) + ": cancel requested");
   } else {
     end_unsuccessfully(id, row.kind, v1::JOB_STATE_CANCELLED, why, now, fx);
+  }
+}
+
+void Store::Impl::cancel_unneeded_dependency(std::int64_t job, const std::string& why, std::int64_t now, Effects& fx) {
+  for (std::int64_t id = job; id > 0;) {
+    std::int64_t dep = 0;
+    {
+      Query q(db, "SELECT depends_on FROM jobs WHERE id = ?1");
+      q.i64(1, id);
+      if (q.step()) dep = q.col_i64(0);
+    }
+    if (dep <= 0) return;
+    {
+      // Only one the server made for others, that nothing unfinished still waits for.
+      Query q(db,
+              "SELECT (SELECT server_made FROM jobs WHERE id = ?1), "
+              "(SELECT count(*) FROM jobs WHERE depends_on = ?1 AND state IN (?2, ?3, ?4))");
+      q.i64(1, dep).i64(2, v1::JOB_STATE_WAITING).i64(3, v1::JOB_STATE_QUEUED).i64(4, v1::JOB_STATE_RUNNING);
+      if (!q.step() || q.col_i64(0) != 1 || q.col_i64(1) != 0) return;
+    }
+    const LeaseRow row = lease_row(dep);
+    if (is_terminal(row.state)) return;
+    cancel_unfinished(dep, row, why, now, fx);
+    id = dep;
   }
 }
 

@@ -125,6 +125,11 @@ CREATE INDEX prepared_samples_by_key ON prepared_samples(key, job_id);
     // 6: the cache keys written from core's one list of result inputs (dem/result_inputs.hpp,
     // key_version=2); rekey_caches rewrites the stored ones from their jobs' specs.
     "",
+    // 7: which jobs the server made as another job's dependency (bounds, preparation), so that
+    // cancelling the jobs that need one can cancel it too; 0 for every job made before.
+    R"sql(
+ALTER TABLE jobs ADD COLUMN server_made INTEGER NOT NULL DEFAULT 0;
+)sql",
 };
 constexpr int kMigrationCount = static_cast<int>(sizeof kMigrations / sizeof kMigrations[0]);
 static_assert(kMigrationCount == Store::kSchemaVersion, "one migration per schema version");

@@ -186,6 +186,58 @@ TEST_F(CampaignStoreTest, RoundsAreAtomicAStaleRoundIsRefusedAndEverythingSurviv
   EXPECT_THROW(store->import_experiment(experiment(), "bob"), RequestError) << "name taken";
 }
 
+// Issue 21: cancelling a campaign also cancels the bounds and preparation jobs the server made for
+// its candidates alone; one a user submitted, or one another unfinished job waits for, stays.
+TEST_F(CampaignStoreTest, CancellingACampaignCancelsTheDependenciesOnlyItNeeds) {
+  Store& s = open();
+  s.import_experiment(experiment(), "alice");
+  const v1::CampaignSpec spec = complete_campaign_spec(campaign_spec(), s.experiment("analytic"), s.limits());
+  const CampaignRecord r = s.create_campaign(spec, "alice");
+  std::vector<CampaignRoundEntry> round(3);
+  for (int i = 0; i < 3; ++i) {
+    round[i].step = v1::CALIBRATION_STEP_ANGULARITY;
+    calibration::Parameters p = truth();
+    p.angularity = 0.3 + 0.2 * i;
+    round[i].params = wire::to_proto(p);
+    round[i].spec = wire::to_proto(calibration::candidate_spec(wire::from_proto(spec.base()), p));
+  }
+  // Alice's own porosity-bounds job for candidate 0's material: the campaign's candidate waits for it.
+  v1::JobSpec own_bounds;
+  own_bounds.set_kind(v1::JOB_KIND_POROSITY_BOUNDS);
+  *own_bounds.mutable_material() = round[0].spec.material();
+  *own_bounds.mutable_sample() = round[0].spec.sample();
+  *own_bounds.mutable_refd() = round[0].spec.refd();
+  const std::int64_t user_bounds = s.submit(own_bounds, "", Caller::owner_only("alice")).id();
+  ASSERT_TRUE(s.add_campaign_round(r.id, 0, round));
+  const CampaignRecord now = s.campaign(r.id);
+  ASSERT_EQ(now.candidates.size(), 3u);
+  const auto dep = [&](std::int64_t job) { return s.get_job(job).depends_on(); };
+  const std::int64_t prep0 = dep(now.candidates[0].job_id()), prep1 = dep(now.candidates[1].job_id()),
+                     prep2 = dep(now.candidates[2].job_id());
+  ASSERT_GT(prep0, 0);
+  EXPECT_EQ(dep(prep0), user_bounds);
+  const std::int64_t bounds1 = dep(prep1), bounds2 = dep(prep2);
+  ASSERT_GT(bounds1, 0);
+  // Another job of alice's (another sigma3) shares candidate 1's prepared sample.
+  v1::JobSpec other = round[1].spec;
+  other.set_sigma3_pa(2 * other.sigma3_pa());
+  const v1::Job sharer = s.submit(other, "", Caller::owner_only("alice"));
+  EXPECT_EQ(sharer.depends_on(), prep1);
+
+  s.cancel_campaign(r.id, Caller::owner_only("alice"));
+  const auto state = [&](std::int64_t job) { return s.get_job(job).state(); };
+  for (const auto& c : now.candidates) EXPECT_EQ(state(c.job_id()), v1::JOB_STATE_CANCELLED);
+  EXPECT_EQ(state(prep0), v1::JOB_STATE_CANCELLED) << "made for candidate 0 alone";
+  EXPECT_EQ(state(user_bounds), v1::JOB_STATE_QUEUED) << "alice submitted it herself";
+  EXPECT_EQ(state(prep1), v1::JOB_STATE_WAITING) << "alice's other job waits for it";
+  EXPECT_EQ(state(bounds1), v1::JOB_STATE_QUEUED);
+  EXPECT_EQ(state(prep2), v1::JOB_STATE_CANCELLED);
+  EXPECT_EQ(state(bounds2), v1::JOB_STATE_CANCELLED);
+  EXPECT_EQ(state(sharer.id()), v1::JOB_STATE_WAITING);
+  EXPECT_NE(s.get_job(prep2).error().find("no longer needed: campaign " + std::to_string(r.id) + " cancelled"),
+            std::string::npos) << s.get_job(prep2).error();
+}
+
 TEST_F(CampaignStoreTest, TheDriverRunsTheCampaignToThePlannersResultAcrossAReopen) {
   Store& s = open();
   s.import_experiment(experiment(), "");
