@@ -5,16 +5,23 @@
 #   ang      2R, RD 50 %, sigma3 110 kPa, E_c 600 MPa, alpha 0.1, phi_mu 15 deg at ang 0 and 1.0
 #            (residual friction angles; paper about 20 and 28 deg)
 #   fig15    1R/2R/3R/4R at ang 1.0, same material (ordering of the deviator)
+#   fig17    2R/3R/4R at ang 0.2, 0.6, 1.0, 1.4 and one ang-0 reference (1R: a sphere for every
+#            model), same material: the rotation coefficient C_r (eq. 10) by rotation_coefficient.py
+#            to OUT/fig17/rotation_coefficient.csv and OUT/fig17/fig17.png. 3R and 4R are crossable
+#            above ang = (sqrt3/2)(1 + 1.005/2) = 1.3012 at R_max/R_min 2, so they run at 1.3 (the
+#            paper's own 3R value, Table 2) instead of 1.4.
 # Each material's porosity bounds are found once (run porosity-bounds) and given to its triaxial
 # runs (--n-min --n-max). Curves go to OUT/<case>/samples.csv, a summary to OUT/summary.csv, plots
 # to OUT/*.png (gnuplot).
 #
-# Usage: bench/validation/validate_triaxial.sh [--elements N] [--threads T] [--cases fig7-9,ang,fig15]
-#        [--build DIR] [--out DIR] [--growth-rate G]
+# Usage: bench/validation/validate_triaxial.sh [--elements N] [--threads T] [--cases fig7-9,ang,fig15,fig17]
+#        [--build DIR] [--out DIR] [--growth-rate G] [--seed S]
+# (--seed is demctl's sample seed, default 1; runs already in OUT are reused, so give each seed its
+# own --out.)
 set -euo pipefail
 here=$(cd "$(dirname "$0")" && pwd)
 root=$(cd "$here/../.." && pwd)
-elements=500 threads=1 cases=fig7-9,ang,fig15 build=$root/build out=$root/build/validation growth=5e-5
+elements=500 threads=1 cases=fig7-9,ang,fig15 build=$root/build out=$root/build/validation growth=5e-5 seed=1
 while [[ $# -gt 0 ]]; do
   case $1 in
     --elements) elements=$2; shift 2 ;;
@@ -23,7 +30,8 @@ while [[ $# -gt 0 ]]; do
     --build) build=$2; shift 2 ;;
     --out) out=$2; shift 2 ;;
     --growth-rate) growth=$2; shift 2 ;;
-    *) echo "unknown argument $1: allowed --elements --threads --cases --build --out --growth-rate" >&2; exit 2 ;;
+    --seed) seed=$2; shift 2 ;;
+    *) echo "unknown argument $1: allowed --elements --threads --cases --build --out --growth-rate --seed" >&2; exit 2 ;;
   esac
 done
 demctl=$build/client/demctl
@@ -31,7 +39,11 @@ demctl=$build/client/demctl
 command -v gnuplot >/dev/null || { echo "gnuplot missing: apt-get install gnuplot-nox (deploy/bootstrap.sh does)" >&2; exit 2; }
 mkdir -p "$out"
 summary=$out/summary.csv
-[[ -f $summary ]] || echo "case,model,ang,alpha,phi_mu_deg,ec_MPa,sigma3_kPa,rd_target_percent,n_min,n_max,rd_percent,porosity0,q_end_kPa,n_end,z_end,phi_peak_deg,phi_c_deg,psi_deg,E0_MPa,nu0,I,sigma3_max_dev,wall_s" > "$summary"
+header=case,model,ang,alpha,phi_mu_deg,ec_MPa,sigma3_kPa,rd_target_percent,n_min,n_max,rd_percent,porosity0,q_end_kPa,n_end,z_end,phi_peak_deg,phi_c_deg,psi_deg,E0_MPa,nu0,I,sigma3_max_dev,wall_s
+# mean_rotation_rad (result.json's mean_rotation) came later: a summary of an older run gets the
+# column in its header, its older rows stay one field short (empty).
+if [[ ! -f $summary ]]; then echo "$header,mean_rotation_rad" > "$summary"
+elif [[ $(head -1 "$summary") == "$header" ]]; then sed -i '1s/$/,mean_rotation_rad/' "$summary"; fi
 
 json() { python3 -c "import json,sys; j=json.load(open(sys.argv[1])); print(j$2)" "$1"; }
 
@@ -41,7 +53,7 @@ bounds() {
   local dir=$out/bounds-$name
   if [[ ! -f $dir/result.json ]]; then
     "$demctl" run porosity-bounds "$@" --elements "$elements" --threads "$threads" --growth-rate "$growth" \
-      --out "$dir" >&2
+      --seed "$seed" --out "$dir" >&2
   fi
   echo "$(json "$dir/result.json" "['n_min']") $(json "$dir/result.json" "['n_max']")"
 }
@@ -51,8 +63,8 @@ triaxial() {
   local case=$1 name=$2 rd=$3 sigma3=$4 nmin=$5 nmax=$6; shift 6
   local dir=$out/$case/$name
   if [[ ! -f $dir/result.json ]]; then
-    "$demctl" run triaxial "$@" --elements "$elements" --threads "$threads" --growth-rate "$growth" --rd "$rd" \
-      --sigma3 "$sigma3" --n-min "$nmin" --n-max "$nmax" --out "$dir" >&2
+    "$demctl" run triaxial "$@" --elements "$elements" --threads "$threads" --growth-rate "$growth" --seed "$seed" \
+      --rd "$rd" --sigma3 "$sigma3" --n-min "$nmin" --n-max "$nmax" --out "$dir" >&2
   fi
   python3 - "$dir/result.json" "$case" "$rd" "$sigma3" >> "$summary" <<'PY'
 import json, sys
@@ -60,7 +72,7 @@ j = json.load(open(sys.argv[1])); i = j["inputs"]
 print(",".join(str(x) for x in [sys.argv[2], i["model"], i["ang"], i["alpha"], i["friction_deg"], i["contact_modulus_MPa"],
       sys.argv[4], sys.argv[3], j["n_min"], j["n_max"], j["rd"], j["porosity"], j["final"]["q_kPa"], j["final"]["porosity"],
       j["final"]["coordination"], j["phi_peak_deg"], j["phi_c_deg"], j["psi_deg"], j["E0"] / 1e6, j["nu0"],
-      j["inertial_number"], j["sigma3_max_dev"], j["wall_time_s"]]))
+      j["inertial_number"], j["sigma3_max_dev"], j["wall_time_s"], j["mean_rotation"]]))
 PY
 }
 
@@ -86,17 +98,23 @@ plot() {
   echo "wrote $out/$case.png" >&2
 }
 
-# models CASE MODEL...: each model (ang 1.0; 1R at ang 0) at RD 50 %, sigma3 110 kPa, E_c 600 MPa,
-# alpha 0.1, phi_mu 15 deg. (ang 0 as 1R: a 2R template at ang 0 is one sphere anyway, since
-# templates keep only distinct spheres; 1R names it plainly and shares the bounds run.)
+# shape CASE MODEL ANG: one triaxial run of MODEL at ANG, RD 50 %, sigma3 110 kPa, E_c 600 MPa,
+# alpha 0.1, phi_mu 15 deg, in OUT/CASE/MODEL-angANG. The bounds run is named by model, ang and
+# material only, so every case with the same shape shares it (fig15's 2R ang 1.0 is fig17's).
+shape() {
+  local case=$1 model=$2 a=$3
+  local m=(--model "$model" --ang "$a" --ec 600 --alpha 0.1 --phi 15)
+  read -r nmin nmax <<< "$(bounds "$model-ang$a-a0.1-phi15" "${m[@]}")"
+  triaxial "$case" "$model-ang$a" 50 110 "$nmin" "$nmax" "${m[@]}"
+}
+
+# models CASE MODEL...: each model at ang 1.0 (1R at ang 0) with shape. (ang 0 as 1R: a 2R template
+# at ang 0 is one sphere anyway, since templates keep only distinct spheres; 1R names it plainly and
+# shares the bounds run.)
 models() {
   local case=$1; shift
   for model in "$@"; do
-    local a=1.0
-    [[ $model == 1R ]] && a=0
-    local m=(--model "$model" --ang "$a" --ec 600 --alpha 0.1 --phi 15)
-    read -r nmin nmax <<< "$(bounds "$model-ang$a-a0.1-phi15" "${m[@]}")"
-    triaxial "$case" "$model-ang$a" 50 110 "$nmin" "$nmax" "${m[@]}"
+    if [[ $model == 1R ]]; then shape "$case" 1R 0; else shape "$case" "$model" 1.0; fi
   done
 }
 
@@ -114,7 +132,20 @@ for c in "${wanted[@]}"; do
     fig15)
       models fig15 1R 2R 3R 4R
       plot fig15 "RD 50 %, sigma3 110 kPa, ang 1.0, Ec 600 MPa, alpha 0.1, phi_mu 15 deg" ;;
-    *) echo "unknown case $c: allowed fig7-9, ang, fig15" >&2; exit 2 ;;
+    fig17)
+      shape fig17 1R 0  # the ang-0 reference of every model
+      for model in 2R 3R 4R; do
+        for a in 0.2 0.6 1.0 1.4; do
+          if [[ $a == 1.4 && $model != 2R ]]; then
+            echo "fig17: $model at ang 1.3 instead of 1.4: crossable above ang 1.3012 (R_max/R_min 2);" \
+              "1.3 is the paper's own 3R value (Table 2)" >&2
+            a=1.3
+          fi
+          shape fig17 "$model" "$a"
+        done
+      done
+      python3 "$here/rotation_coefficient.py" "$out/fig17" --elements "$elements" ;;
+    *) echo "unknown case $c: allowed fig7-9, ang, fig15, fig17" >&2; exit 2 ;;
   esac
 done
 echo "summary: $summary" >&2

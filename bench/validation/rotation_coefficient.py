@@ -1,0 +1,129 @@
+#!/usr/bin/env python3
+"""Rotation coefficient C_r (Salot et al. 2009, eq. 10, Fig. 17) of a set of triaxial runs.
+
+    bench/validation/rotation_coefficient.py DIR [--elements N]
+
+DIR holds one folder per `demctl run triaxial` (DIR/<run>/result.json and samples.csv), as
+validate_triaxial.sh's fig17 case writes them. For each run, |dtheta| is result.json's
+`mean_rotation` [rad]: the mean over the elements of the angle of each element's net rotation
+between the start of the shear (eps1 = 0) and its end (eps1 = 20 %), i.e. of q_ref^-1 q, in [0, pi]
+(Simulation::mean_rotation). C_r = |dtheta| / |dtheta|_(ang = 0), the reference being the run at
+ang = 0 (a single sphere for every model). The reference is also written as ang 0 of every other
+model, so that each model's curve starts at C_r = 1.
+
+Writes DIR/rotation_coefficient.csv (model, ang, mean_rotation_rad, C_r, run) and DIR/fig17.png
+(gnuplot): C_r against ang per model, and each run's mean rotation against eps1.
+Python 3 standard library only.
+"""
+import argparse
+import csv
+import glob
+import json
+import os
+import subprocess
+import sys
+
+# Inputs that differ between the runs of one C_r curve by design; every other input must match the
+# reference's, or the ratio compares different conditions.
+VARYING = {"model", "ang", "spheres_per_element", "n_min", "n_max", "out"}
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("dir", help="folder with one triaxial run per subfolder (e.g. OUT/fig17)")
+    ap.add_argument("--elements", help="element count, for the plot title only")
+    args = ap.parse_args()
+
+    runs = []
+    for path in sorted(glob.glob(os.path.join(args.dir, "*", "result.json"))):
+        with open(path) as f:
+            j = json.load(f)
+        if j.get("job") != "triaxial":
+            continue
+        i = j["inputs"]
+        runs.append({"run": os.path.basename(os.path.dirname(path)), "model": i["model"], "ang": float(i["ang"]),
+                     "rotation": float(j["mean_rotation"]), "eps1_end": float(j["final"]["eps1"]), "inputs": i,
+                     "samples": os.path.join(os.path.dirname(path), j.get("samples_file", "samples.csv"))})
+    if not runs:
+        sys.exit(f"rotation_coefficient.py: no triaxial result.json under {args.dir}/*/")
+
+    refs = [r for r in runs if r["ang"] == 0.0]
+    if len(refs) != 1:
+        sys.exit("rotation_coefficient.py: need exactly one ang = 0 run as the reference, found "
+                 f"{len(refs)}: {', '.join(r['run'] for r in refs) or 'none'}")
+    ref = refs[0]
+    if ref["rotation"] <= 0.0:
+        sys.exit(f"rotation_coefficient.py: the reference {ref['run']} has no rotation")
+
+    for r in runs:
+        diff = sorted(k for k in set(r["inputs"]) | set(ref["inputs"])
+                      if k not in VARYING and r["inputs"].get(k) != ref["inputs"].get(k))
+        if diff:
+            sys.exit(f"rotation_coefficient.py: {r['run']} and the reference {ref['run']} differ in {', '.join(diff)}")
+        if abs(r["eps1_end"] - 0.2) > 1e-3:
+            print(f"rotation_coefficient.py: warning: {r['run']} ends at eps1 = {100 * r['eps1_end']:.2f} %, "
+                  "not 20 %", file=sys.stderr)
+
+    models = sorted({r["model"] for r in runs if r is not ref}) or [ref["model"]]
+    rows = []
+    for m in models:
+        rows.append((m, 0.0, ref["rotation"], 1.0, ref["run"]))
+        for r in sorted((r for r in runs if r["model"] == m and r is not ref), key=lambda r: r["ang"]):
+            rows.append((m, r["ang"], r["rotation"], r["rotation"] / ref["rotation"], r["run"]))
+
+    csv_path = os.path.join(args.dir, "rotation_coefficient.csv")
+    with open(csv_path, "w", newline="") as f:
+        w = csv.writer(f, lineterminator="\n")
+        w.writerow(["model", "ang", "mean_rotation_rad", "C_r", "run"])
+        for m, a, rot, cr, run in rows:
+            w.writerow([m, a, repr(rot), repr(cr), run])
+    print(f"wrote {csv_path}", file=sys.stderr)
+    print(f"{'model':>5} {'ang':>5} {'|dtheta| [rad]':>15} {'C_r':>6}  run", file=sys.stderr)
+    for m, a, rot, cr, run in rows:
+        print(f"{m:>5} {a:5.2f} {rot:15.4f} {cr:6.3f}  {run}", file=sys.stderr)
+
+    plot(args, csv_path, models, runs, ref)
+
+
+def gp_str(s):
+    return "'" + s.replace("'", "''") + "'"
+
+
+def plot(args, csv_path, models, runs, ref):
+    png = os.path.join(args.dir, "fig17.png")
+    size = f" ({args.elements} elements)" if args.elements else ""
+    i = ref["inputs"]
+    title = (f"Rotation coefficient (eq. 10): RD {i['rd_percent']:g} %, sigma3 {i['sigma3_kPa']:g} kPa, "
+             f"Ec {i['contact_modulus_MPa']:g} MPa, alpha {i['alpha']:g}, phi-mu {i['friction_deg']:g} deg{size}")
+    g = [f"set terminal pngcairo size 1400,600 font ',10'; set output {gp_str(png)}",
+         "set datafile separator ','",
+         f"set multiplot layout 1,2 title {gp_str(title)}",
+         "set xlabel 'ang'; set ylabel 'C_r = |dtheta| / |dtheta|_{ang=0}'; set grid",
+         "set xrange [-0.05:1.5]; set yrange [0:1.05]; set key top right"]
+    # Rows are grouped by model; gnuplot's filter on column 1 draws one curve per model.
+    # One colour per model in both panels (the reference black); on the right, the dash type tells
+    # the angularities of a model apart.
+    palette = ["#9400d3", "#009e73", "#56b4e9", "#e69f00", "#e51e10"]
+    colour = {m: palette[k % len(palette)] for k, m in enumerate(models)}
+    g.append("plot " + ", ".join(
+        f"{gp_str(csv_path)} using 2:(strcol(1) eq {gp_str(m)} ? $4 : NaN) with linespoints "
+        f"pt 7 lc rgb {gp_str(colour[m])} title {gp_str(m)}" for m in models))
+    g += ["set xlabel 'eps1 [%]'; set ylabel 'mean net element rotation since eps1 = 0 [rad]'",
+          "set autoscale; set xrange [0:*]; set autoscale xfixmax; set key top left"]
+    curves = [ref] + sorted((r for r in runs if r is not ref), key=lambda r: (r["model"], r["ang"]))
+    plots = []
+    for r in curves:
+        if not os.path.exists(r["samples"]):
+            continue
+        same = [c for c in curves if c["model"] == r["model"] and c is not ref]
+        style = "lc rgb 'black' lw 2" if r is ref else \
+            f"lc rgb {gp_str(colour.get(r['model'], 'gray'))} dt {same.index(r) % 5 + 1}"
+        plots.append(f"{gp_str(r['samples'])} using ($3*100):12 with lines {style} title {gp_str(r['run'])}")
+    g.append("plot " + ", ".join(plots))
+    g.append("unset multiplot")
+    subprocess.run(["gnuplot"], input="\n".join(g) + "\n", text=True, check=True)
+    print(f"wrote {png}", file=sys.stderr)
+
+
+if __name__ == "__main__":
+    main()
