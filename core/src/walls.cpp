@@ -79,9 +79,11 @@ void WallBox::advance(double dt) {
       const double error = w.stress - w.target_stress;  // > 0: too much stress, move out
       double outward_speed;
       if (w.stiffness > 0.0) {
-        const double correction = error * face_area(w.axis) / (w.stiffness * dt);  // [m/s]
-        const double integral = w.integral_speed + w.integral_gain * correction;
-        outward_speed = w.gain * correction + integral;
+        // Written so that without an integral part the speed is, bit for bit, what it always was
+        // (gain * error) * to_speed: the preparation's servos and their samples do not change.
+        const double to_speed = face_area(w.axis) / (w.stiffness * dt);  // [m/s per Pa]
+        const double integral = w.integral_speed + w.integral_gain * error * to_speed;
+        outward_speed = w.gain * error * to_speed + integral;
         if (std::abs(outward_speed) < w.max_speed) w.integral_speed = integral;
       } else {
         outward_speed = error > 0.0 ? 0.0 : -w.max_speed;
