@@ -102,6 +102,7 @@ std::string range_text(const dem::calibration::Range& r, double scale) {
 
 const char* kHiddenJobFlags[][2] = {
     {"--rd", "not a flag of calibrate (the server takes RD from the experiment)"},
+    {"--rd-at", "not a flag of calibrate (the server takes RD from the experiment)"},
     {"--sigma3", "not a flag of calibrate (the server takes sigma3 from the experiment)"},
     {"--n-min", "not a flag of calibrate (each candidate's porosity bounds are found by the server)"},
     {"--n-max", "not a flag of calibrate (each candidate's porosity bounds are found by the server)"},

@@ -159,6 +159,8 @@ const CheckedFlag kCheckedFlags[] = {
               dem::shown_number(dem::RefdParams::kMaxStiffnessCap);
      }},
     {"--rd", "rd", [](const Reader&) { return std::string("0..100 (%)"); }},
+    {"--rd-at", "rd_at",
+     [](const Reader&) { return std::string("prepared, sigma3 (sigma3 only for a job that prepares its sample: not with --packing)"); }},
     {"--sigma3", "sigma3_pa",
      [](const Reader& fl) { return "> 0 and >= --sigma0 = " + dem::trimmed(fl.text("--sigma0")) + " (kPa), <= E_c"; }},
     {"--n-min", "bounds.n_min", [](const Reader&) { return std::string("0 <= n_min < 1"); }},
@@ -242,7 +244,11 @@ void JobFlagSet::add(CLI::App* app, const std::string& name, const std::string& 
   flag.text = default_text;
   flag.opt = app->add_option(name, flag.text, help);
   const bool integer = name == "--elements" || name == "--seed" || name == "--threads";
-  flag.opt->type_name(name == "--model" ? "1R|2R|3R|4R" : name == "--packing" ? "FILE" : integer ? "INT" : "NUM");
+  flag.opt->type_name(name == "--model"     ? "1R|2R|3R|4R"
+                      : name == "--rd-at" ? "prepared|sigma3"
+                      : name == "--packing" ? "FILE"
+                      : integer             ? "INT"
+                                            : "NUM");
   if (!default_text.empty()) flag.opt->default_str(default_text);
 }
 
@@ -280,7 +286,12 @@ JobFlagSet::JobFlagSet(CLI::App* app, dem::JobKind kind, bool with_threads) : ki
     flags_["--threads"].opt->default_str(std::to_string(default_threads()));
   }
   if (kind == dem::JobKind::PorosityBounds) return;
-  add(app, "--rd", "", "target relative density RD [%] (eq. 8), 0..100 (required)");
+  add(app, "--rd", "", "target relative density RD [%] (eq. 8), 0..100 (required), where --rd-at says");
+  add(app, "--rd-at", dem::rd_at_name(dem::JobSpec{}.rd_at),
+      "where --rd is meant: prepared = the sample as prepared at sigma_0 (one preparation serves every sigma_3; "
+      "the compression to sigma_3 then densifies it), sigma3 = after the isotropic compression to sigma_3, as a "
+      "laboratory and the paper's Table 3 report it (the sample is prepared again at corrected targets until it is "
+      "within 0.5 point, at most 4 preparations)");
   add(app, "--sigma3", "", "confining stress sigma_3 [kPa], >= sigma_0 (required)");
   add(app, "--n-min", "", "porosity bound n_min, with --n-max to skip the REFD bounds run");
   add(app, "--n-max", "", "porosity bound n_max, given with --n-min");
@@ -353,6 +364,15 @@ JobOptions validate_job_flags(dem::JobKind kind, const FlagTexts& flags, const s
   s.sample.seed = to_seed("--seed", fl.text("--seed"));
   s.sample.threads = fl.given("--threads") ? static_cast<int>(integer("--threads", INT_MIN, INT_MAX)) : default_threads();
 
+  if (kind != dem::JobKind::PorosityBounds) {
+    const std::string at = dem::trimmed(fl.text("--rd-at"));
+    if (at == dem::rd_at_name(dem::RdAt::Preparation))
+      s.rd_at = dem::RdAt::Preparation;
+    else if (at == dem::rd_at_name(dem::RdAt::Sigma3))
+      s.rd_at = dem::RdAt::Sigma3;
+    else
+      throw UsageError(bad_flag("--rd-at", fl.text("--rd-at"), "prepared, sigma3"));
+  }
   const bool with_packing = kind == dem::JobKind::Triaxial && fl.given("--packing");
   if (kind != dem::JobKind::PorosityBounds && !base) {
     if (with_packing) {

@@ -110,6 +110,19 @@ json job_json(const dem::v1::Job& job) {
   if (job.state() == dem::v1::JOB_STATE_SUCCEEDED && is_triaxial_or_sample(job)) {
     j["porosity"] = job.porosity();
     j["rd_reached_percent"] = 100.0 * job.rd_reached();
+    // Both RDs whatever spec.rd_at targeted: as prepared at sigma0 (none for a packing), at sigma3.
+    const bool packing = !job.spec().packing().empty() || !job.spec().packing_name().empty();
+    j["rd_prepared_percent"] = packing ? json(nullptr) : json(100.0 * job.rd_prepared());
+    if (job.spec().kind() != dem::v1::JOB_KIND_PREPARATION) j["rd_at_sigma3_percent"] = 100.0 * job.rd_at_sigma3();
+    if (job.rd_attempts_size() > 0) {
+      json attempts = json::array();
+      for (const dem::v1::RdAttempt& a : job.rd_attempts())
+        attempts.push_back({{"target_rd_percent", 100.0 * a.target_rd()},
+                            {"rd_prepared_percent", 100.0 * a.rd_prepared()},
+                            {"rd_at_sigma3_percent", 100.0 * a.rd_at_sigma3()},
+                            {"steps", a.steps()}});
+      j["rd_attempts"] = attempts;
+    }
   }
   if (job.warnings_size() > 0) j["warnings"] = std::vector<std::string>(job.warnings().begin(), job.warnings().end());
   if (job.has_macro()) {
@@ -173,6 +186,17 @@ std::string job_details(const dem::v1::Job& job) {
   if (j.contains("porosity")) {
     rows.push_back({"reached:", "n = " + num(j["porosity"], "%.4f") + ", RD = " +
                                     num(j["rd_reached_percent"], "%.2f") + " %"});
+    std::string both;
+    if (!j["rd_prepared_percent"].is_null()) both = "prepared " + num(j["rd_prepared_percent"], "%.2f") + " % at sigma0";
+    if (j.contains("rd_at_sigma3_percent"))
+      both += (both.empty() ? "" : ", ") + num(j["rd_at_sigma3_percent"], "%.2f") + " % at sigma3";
+    if (j.contains("rd_attempts")) {
+      both += " (--rd-at sigma3: " + std::to_string(j["rd_attempts"].size()) + " preparations, target RD -> RD at sigma3:";
+      for (const json& a : j["rd_attempts"])
+        both += " " + num(a["target_rd_percent"], "%.2f") + " -> " + num(a["rd_at_sigma3_percent"], "%.2f");
+      both += ")";
+    }
+    if (!both.empty()) rows.push_back({"RD:", both});
   }
   if (j.contains("warnings")) {
     for (const json& w : j["warnings"]) rows.push_back({"warning:", text_of(w)});

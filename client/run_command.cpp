@@ -62,6 +62,15 @@ void print_summary(const RunOptions& o, const dem::JobOutcome& r) {
   std::printf("at sigma3 = %g kPa: n = %.4f, RD = %s, z = %.3f, max sigma3 deviation %.2f %%", o.job.sigma3_kpa,
               r.isotropic->porosity, rd ? (std::to_string(100.0 * *rd).substr(0, 5) + " %").c_str() : "unknown",
               r.isotropic->coordination, 100.0 * r.isotropic->max_stress_error);
+  // Both RDs: the prepared sample's at sigma0, and (above) at sigma3; with --rd-at sigma3 the tries.
+  if (const std::optional<double> p = r.rd_prepared()) std::printf("; prepared: RD = %.2f %% at sigma0", 100.0 * *p);
+  if (!r.rd_attempts.empty()) {
+    std::printf("\n--rd-at sigma3: %zu preparation%s (target RD -> RD at sigma3):", r.rd_attempts.size(),
+                r.rd_attempts.size() == 1 ? "" : "s");
+    for (std::size_t k = 0; k < r.rd_attempts.size(); ++k)
+      std::printf("%s %.2f -> %.2f %%", k ? "," : "", 100.0 * r.rd_attempts[k].target_rd,
+                  100.0 * r.rd_attempts[k].rd_at_sigma3);
+  }
   if (r.triaxial) {
     const dem::TriaxialResult& t = *r.triaxial;
     std::printf(

@@ -3,6 +3,8 @@
 #include <stdexcept>
 #include <string>
 
+#include "dem/input_error.hpp"
+
 namespace dem::wire {
 
 v1::JobKind to_proto(JobKind kind) {
@@ -25,6 +27,26 @@ JobKind from_proto(v1::JobKind kind) {
   }
   throw std::invalid_argument("kind = " + std::to_string(static_cast<int>(kind)) +
                               ": allowed POROSITY_BOUNDS (1), SAMPLE (2), TRIAXIAL (3), PREPARATION (4)");
+}
+
+v1::RdAt to_proto(RdAt at) { return at == RdAt::Sigma3 ? v1::RD_AT_SIGMA3 : v1::RD_AT_PREPARATION; }
+
+RdAt from_proto(v1::RdAt at) {
+  switch (at) {
+    case v1::RD_AT_PREPARATION: return RdAt::Preparation;
+    case v1::RD_AT_SIGMA3: return RdAt::Sigma3;
+    default: break;
+  }
+  throw InputError("rd_at", std::to_string(static_cast<int>(at)), "RD_AT_PREPARATION (0), RD_AT_SIGMA3 (1)");
+}
+
+v1::RdAttempt to_proto(const RdAttempt& a) {
+  v1::RdAttempt w;
+  w.set_target_rd(a.target_rd);
+  w.set_rd_prepared(a.rd_prepared);
+  w.set_rd_at_sigma3(a.rd_at_sigma3);
+  w.set_steps(a.steps);
+  return w;
 }
 
 const char* state_name(v1::JobState state) {
@@ -105,6 +127,7 @@ v1::JobSpec to_proto(const JobSpec& s) {
   r->set_friction_steps(s.refd.friction_steps);
   r->set_max_steps(s.refd.max_steps);
   w.set_rd(s.rd);
+  w.set_rd_at(to_proto(s.rd_at));
   w.set_sigma3_pa(s.sigma3);
   if (s.bounds) *w.mutable_bounds() = to_proto(*s.bounds);
   w.set_bounds_given(s.bounds_given);
@@ -158,6 +181,7 @@ JobSpec from_proto(const v1::JobSpec& w, int threads) {
   s.refd.friction_steps = w.refd().friction_steps();
   s.refd.max_steps = w.refd().max_steps();
   s.rd = w.rd();
+  s.rd_at = from_proto(w.rd_at());
   s.sigma3 = w.sigma3_pa();
   if (w.has_bounds()) s.bounds = from_proto(w.bounds());
   s.bounds_given = w.bounds_given();

@@ -46,6 +46,12 @@ v1::Progress shear_progress(const TriaxialSample& now, double fraction, const st
 /// The state carried by a shear progress: eps1, q, eps_v, porosity, step (the rest zero).
 TriaxialSample shear_state(const v1::Progress& p);
 
+v1::RdAt to_proto(RdAt at);
+/// Throws InputError (field rd_at) for a value this side does not know.
+RdAt from_proto(v1::RdAt at);
+/// An attempt of a job with rd_at Sigma3 (JobOutcome::rd_attempts).
+v1::RdAttempt to_proto(const RdAttempt& a);
+
 v1::JobKind to_proto(JobKind kind);
 /// Throws std::invalid_argument for JOB_KIND_UNSPECIFIED or an unknown value.
 JobKind from_proto(v1::JobKind kind);

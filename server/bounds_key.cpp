@@ -27,8 +27,10 @@ v1::JobSpec bounds_job_spec(const v1::JobSpec& spec) {
 std::string prepared_key(const v1::JobSpec& spec) { return dem::prepared_key(wire::from_proto(spec, 1)); }
 
 bool shares_prepared_sample(const v1::JobSpec& spec) {
+  // rd_at sigma3: the preparation's target depends on sigma3 (and is found by trying): the job
+  // prepares its own sample, and waits only for the bounds.
   return (spec.kind() == v1::JOB_KIND_SAMPLE || spec.kind() == v1::JOB_KIND_TRIAXIAL) && needs_bounds(spec) &&
-         spec.prepared_sample_job() == 0;
+         spec.prepared_sample_job() == 0 && spec.rd_at() == v1::RD_AT_PREPARATION;
 }
 
 v1::JobSpec preparation_job_spec(const v1::JobSpec& spec) {

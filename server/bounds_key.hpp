@@ -19,12 +19,13 @@ bool needs_bounds(const v1::JobSpec& spec);
 /// The spec of the porosity-bounds job that finds what `spec` needs (same material, sample, refd).
 v1::JobSpec bounds_job_spec(const v1::JobSpec& spec);
 
-/// bounds_key's inputs plus the target rd (dem::prepared_key): everything prepare_sample depends on
+/// bounds_key's inputs plus the target rd and a sigma3 rd_at (dem::prepared_key): everything prepare_sample depends on
 /// (the bounds follow from the bounds key). Not sigma3, the isotropic or triaxial parameters, threads.
 std::string prepared_key(const v1::JobSpec& spec);
 
 /// A sample or triaxial job whose bounds the server finds (needs_bounds) starts from a shared
-/// prepared sample. Jobs with their own bounds (given n_min, n_max) or a packing prepare as before.
+/// prepared sample. Jobs with their own bounds (given n_min, n_max) or a packing prepare as before,
+/// and so do jobs with rd_at sigma3 (their preparation's target depends on sigma3), after the bounds.
 bool shares_prepared_sample(const v1::JobSpec& spec);
 
 /// The spec of the preparation job that prepares what `spec` needs (same material, sample, refd, rd).

@@ -176,6 +176,9 @@ void Store::complete(const v1::CompleteRequest& request, std::int64_t now) {
     if (request.has_macro()) *result.mutable_macro() = request.macro();
     result.set_porosity(request.porosity());
     result.set_rd_reached(request.rd_reached());
+    result.set_rd_prepared(request.rd_prepared());
+    result.set_rd_at_sigma3(request.rd_at_sigma3());
+    *result.mutable_rd_attempts() = request.rd_attempts();
     *result.mutable_warnings() = request.warnings();
     {
       Query u(impl_->db,

@@ -30,6 +30,9 @@ v1::Job job_from_row(const Query& q) {
     if (r.has_macro()) *job.mutable_macro() = r.macro();
     job.set_porosity(r.porosity());
     job.set_rd_reached(r.rd_reached());
+    job.set_rd_prepared(r.rd_prepared());
+    job.set_rd_at_sigma3(r.rd_at_sigma3());
+    *job.mutable_rd_attempts() = r.rd_attempts();
     if (r.has_bounds()) *job.mutable_bounds() = r.bounds();
     *job.mutable_warnings() = r.warnings();
   }

@@ -68,6 +68,19 @@ void validate_upload(const v1::CompleteRequest& request, v1::JobKind kind) {
   const double n = request.porosity();
   if (!(std::isfinite(n) && n >= 0.0 && n < 1.0)) throw invalid("porosity = " + shown_number(n) + ": allowed [0, 1) (0: none)");
   require_finite("rd_reached", request.rd_reached());
+  require_finite("rd_prepared", request.rd_prepared());
+  require_finite("rd_at_sigma3", request.rd_at_sigma3());
+  if (request.rd_attempts_size() > dem::kRdAtSigma3MaxAttempts + 1)
+    throw invalid("rd_attempts: " + std::to_string(request.rd_attempts_size()) + ": allowed at most " +
+                  std::to_string(dem::kRdAtSigma3MaxAttempts + 1));
+  for (int k = 0; k < request.rd_attempts_size(); ++k) {
+    const v1::RdAttempt& a = request.rd_attempts(k);
+    const std::string at = "rd_attempts[" + std::to_string(k) + "].";
+    require_finite(at + "target_rd", a.target_rd());
+    require_finite(at + "rd_prepared", a.rd_prepared());
+    require_finite(at + "rd_at_sigma3", a.rd_at_sigma3());
+    if (a.steps() < 0) throw invalid(at + "steps = " + std::to_string(a.steps()) + ": allowed >= 0");
+  }
   if (request.warnings_size() > kMaxWarnings)
     throw invalid("warnings: " + std::to_string(request.warnings_size()) + ": allowed at most " +
                   std::to_string(kMaxWarnings));

@@ -43,8 +43,9 @@ void validate_bounds(const v1::PorosityBounds& bounds);
 
 /// A worker's result (Complete of a job of `kind`) is checked like user input, with the same
 /// messages: the bounds (a porosity-bounds job's result, the others' bounds used) 0 <= n_min < n_max
-/// < 1 with a valid path and steps >= 0, porosity in [0, 1) (0: none), rd_reached and the macro
-/// parameters finite, result_json one JSON object (JSON numbers are finite), at most kMaxWarnings
+/// < 1 with a valid path and steps >= 0, porosity in [0, 1) (0: none), rd_reached, rd_prepared,
+/// rd_at_sigma3 and the macro parameters finite, at most dem::kRdAtSigma3MaxAttempts + 1 rd_attempts
+/// (finite, steps >= 0), result_json one JSON object (JSON numbers are finite), at most kMaxWarnings
 /// warnings of at most kMaxWarningBytes without control characters. Throws
 /// RequestError(InvalidArgument) naming the field, the value and the allowed range.
 void validate_upload(const v1::CompleteRequest& request, v1::JobKind kind);

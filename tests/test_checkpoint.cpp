@@ -506,6 +506,85 @@ TEST(Checkpoint, BadBlobsAreRefused) {
   expect_same_outcome(resumed.outcome, alone);
 }
 
+// Issue 20: a sample job with rd_at Sigma3 prepares its sample again until the RD at sigma3 is
+// reached; a checkpoint taken during attempt 2 (its preparation, its compression) resumes the same
+// iteration: the same attempts, the same outcome, bit for bit, on another thread count.
+JobSpec rd_at_sigma3_job(int threads) {
+  JobSpec s;  // the 300 1R elements of test_triaxial_job's small_triaxial: RD 50 % -> 55 % at 20 kPa
+  s.kind = dem::JobKind::Sample;
+  s.material.contact_modulus = 100e6;
+  s.material.friction_deg = 30.0;
+  s.sample.spheres_per_element = 1;
+  s.sample.angularity = 0.0;
+  s.sample.elements = 300;
+  s.sample.seed = 3;
+  s.sample.threads = threads;
+  s.refd.growth_rate = 2e-4;
+  s.refd.friction_steps = 5;
+  s.rd = 0.5;
+  s.rd_at = dem::RdAt::Sigma3;
+  s.sigma3 = 20e3;
+  return s;
+}
+
+/// Runs spec, taking a checkpoint (then stopping) at poll `poll` of the stage labelled `label`.
+JobRun run_to_label(const JobSpec& spec, const std::string& resume, const std::string& label, int poll) {
+  JobRun out;
+  JobEvents ev;
+  ev.on_stage = [&](const std::string& s) { out.stages.push_back(s); };
+  ev.checkpoint_due = [&] { return ++out.polls[out.stages.back()] == poll && out.stages.back() == label; };
+  ev.on_checkpoint = [&](const CheckpointInfo& info, std::string blob) {
+    out.infos.push_back(info);
+    out.blob = std::move(blob);
+    throw dem::JobCancelled("checkpoint taken");
+  };
+  try {
+    out.outcome = dem::run_job(spec, ev, resume);
+  } catch (const dem::JobCancelled&) {
+    out.cancelled = true;
+  }
+  return out;
+}
+
+TEST(Checkpoint, RdAtSigma3ResumedDuringAttempt2IsBitIdentical) {
+  const auto t0 = std::chrono::steady_clock::now();
+  const JobRun ref = run(rd_at_sigma3_job(1), {}, -1, 0, false);
+  ASSERT_FALSE(ref.cancelled);
+  const auto& attempts = ref.outcome.rd_attempts;
+  ASSERT_GE(attempts.size(), 2u) << "no case for the test: the first attempt was close enough";
+  const std::string sample2 = "2/3 sample at RD (attempt 2)", iso2 = "3/3 isotropic compression (attempt 2)";
+  ASSERT_GT(ref.polls.count(sample2), 0u);
+  for (const std::string& label : {sample2, iso2}) {
+    SCOPED_TRACE(label);
+    const int polls = ref.polls.count(label) ? ref.polls.at(label) : 0;
+    ASSERT_GE(polls, 2);
+    const JobRun first = run_to_label(rd_at_sigma3_job(1), {}, label, polls / 2 + 1);
+    ASSERT_TRUE(first.cancelled);
+    EXPECT_EQ(dem::read_checkpoint_info(first.blob).stage, label);
+    const JobRun resumed = run(rd_at_sigma3_job(2), first.blob);
+    ASSERT_FALSE(resumed.cancelled);
+    EXPECT_EQ(resumed.stages.front(), label) << "resumed in the stage and attempt of the checkpoint";
+    expect_same_outcome(resumed.outcome, ref.outcome);
+    const auto& got = resumed.outcome.rd_attempts;
+    ASSERT_EQ(got.size(), attempts.size());
+    for (std::size_t k = 0; k < got.size(); ++k) {
+      EXPECT_TRUE(same_bits(got[k].target_rd, attempts[k].target_rd)) << k;
+      EXPECT_TRUE(same_bits(got[k].rd_prepared, attempts[k].rd_prepared)) << k;
+      EXPECT_TRUE(same_bits(got[k].rd_at_sigma3, attempts[k].rd_at_sigma3)) << k;
+      EXPECT_EQ(got[k].steps, attempts[k].steps) << k;
+    }
+  }
+  // The fingerprint tells the modes apart: a checkpoint of one does not resume the other.
+  JobSpec prepared_mode = rd_at_sigma3_job(1);
+  prepared_mode.rd_at = dem::RdAt::Preparation;
+  EXPECT_NE(dem::job_spec_fingerprint(prepared_mode), dem::job_spec_fingerprint(rd_at_sigma3_job(1)));
+  EXPECT_NE(dem::prepared_sample_fingerprint(prepared_mode), dem::prepared_sample_fingerprint(rd_at_sigma3_job(1)));
+  const JobRun other = run_to_label(prepared_mode, {}, "2/3 sample at RD", 2);
+  ASSERT_TRUE(other.cancelled);
+  EXPECT_NE(message_of(rd_at_sigma3_job(1), other.blob).find("checkpoint of another job spec"), std::string::npos);
+  std::printf("rd_at sigma3: %zu attempts, reference and 2 resumptions (%.1f s)\n", attempts.size(), seconds_since(t0));
+}
+
 }  // namespace
 
 // The fingerprints are written from the one list of result inputs (dem/result_inputs.hpp). The

@@ -502,4 +502,173 @@ TEST(TriaxialJob, BadSnapshotStrainsNameTheField) {
   EXPECT_NE(message(std::vector<double>(1001, 0.0)).find("triaxial.snapshot_strains = 1001 strains: allowed at most 1000"), std::string::npos);
 }
 
+// ---- issue 20: the RD at sigma3 (JobSpec::rd_at) ------------------------------------------------
+
+// The search itself, on made-up attempts: attempt 2 moves the target by the miss, later ones follow
+// the secant, targets stay in [0, 1], and a search that is over finishes with the closest.
+TEST(RdAtSigma3, NextTargetMovesByTheMissThenBySecantClamped) {
+  using dem::RdAttempt;
+  const auto at = [](double target, double reached) { return RdAttempt{target, target, reached, 1}; };
+  EXPECT_EQ(dem::next_rd_target(0.5, {}), 0.5);  // attempt 1: the target itself
+  EXPECT_DOUBLE_EQ(*dem::next_rd_target(0.5, {at(0.5, 0.6)}), 0.4);
+  EXPECT_FALSE(dem::next_rd_target(0.5, {at(0.5, 0.504)}));  // within 0.5 point: over
+  EXPECT_TRUE(dem::next_rd_target(0.5, {at(0.5, 0.506)}));
+  // Secant through (0.5, 0.6) and (0.4, 0.52): slope 0.8, 0.02 short -> 0.4 - 0.025.
+  EXPECT_DOUBLE_EQ(*dem::next_rd_target(0.5, {at(0.5, 0.6), at(0.4, 0.52)}), 0.375);
+  // No rising line through the last two: the miss again.
+  EXPECT_DOUBLE_EQ(*dem::next_rd_target(0.5, {at(0.5, 0.6), at(0.4, 0.6)}), 0.3);
+  // Clamped: RD 0 at sigma3 below the loosest sample's.
+  EXPECT_EQ(*dem::next_rd_target(0.0, {at(0.1, 0.15)}), 0.0);
+  EXPECT_FALSE(dem::next_rd_target(0.0, {at(0.0, 0.12)}));  // at the clamp already: over, it is the closest
+  EXPECT_EQ(*dem::next_rd_target(1.0, {at(0.95, 0.9)}), 1.0);
+  // Four attempts and the last is not the closest: the closest once more, then over.
+  const std::vector<RdAttempt> four = {at(0.5, 0.6), at(0.4, 0.49), at(0.41, 0.515), at(0.405, 0.52)};
+  EXPECT_EQ(*dem::next_rd_target(0.5, four), 0.4);
+  std::vector<RdAttempt> five = four;
+  five.push_back(at(0.4, 0.49));
+  EXPECT_FALSE(dem::next_rd_target(0.5, five));
+}
+
+JobSpec rd_at_sample(double rd, dem::RdAt at) {
+  JobSpec s = small_triaxial(300, rd);
+  s.kind = JobKind::Sample;
+  s.rd_at = at;
+  s.bounds = bounds_300();
+  return s;
+}
+
+// The setup of small_triaxial (300 1R elements) drifts most: prepared at RD 50 %, it is 55 % at
+// sigma3 = 20 kPa. With rd_at Sigma3 the job prepares it again until the RD at sigma3 is within the
+// tolerance, reports every attempt and both RDs, and computes the same on two threads.
+TEST(RdAtSigma3, ASampleJobReachesTheRdAtSigma3) {
+  const auto t0 = std::chrono::steady_clock::now();
+  const JobOutcome prepared = dem::run_job(rd_at_sample(0.5, dem::RdAt::Preparation));
+  EXPECT_TRUE(prepared.rd_attempts.empty());
+  EXPECT_GT(std::abs(*prepared.rd_at_sigma3() - 0.5), 0.01) << "no case for the test: RD at sigma3 "
+                                                             << *prepared.rd_at_sigma3();
+  EXPECT_NEAR(*prepared.rd_prepared(), 0.5, 0.02);
+
+  JobSpec spec = rd_at_sample(0.5, dem::RdAt::Sigma3);
+  std::vector<std::string> stages;
+  dem::JobEvents events;
+  events.on_stage = [&](const std::string& st) { stages.push_back(st); };
+  const JobOutcome o = dem::run_job(spec, events);
+  ASSERT_TRUE(o.isotropic && o.prepared);
+  std::printf("rd_at prepared: RD %.2f %% at sigma0, %.2f %% at sigma3; rd_at sigma3:", 100 * *prepared.rd_prepared(),
+              100 * *prepared.rd_at_sigma3());
+  for (const dem::RdAttempt& a : o.rd_attempts)
+    std::printf(" [target %.2f %%: %.2f %% at sigma0, %.2f %% at sigma3, %ld steps]", 100 * a.target_rd,
+                100 * a.rd_prepared, 100 * a.rd_at_sigma3, a.steps);
+  std::printf(" (%.1f s)\n", seconds_since(t0));
+  EXPECT_NEAR(*o.rd(), 0.5, 0.01);
+  EXPECT_LE(std::abs(*o.rd_at_sigma3() - 0.5), dem::kRdAtSigma3Tolerance);
+  EXPECT_TRUE(o.warnings().empty()) << o.warnings().front();
+  // The attempts: the first at the target itself (the Preparation mode's sample, bit for bit), the
+  // last the sample the job went on with.
+  ASSERT_GE(o.rd_attempts.size(), 2u);
+  ASSERT_LE(o.rd_attempts.size(), static_cast<std::size_t>(dem::kRdAtSigma3MaxAttempts) + 1);
+  EXPECT_EQ(o.rd_attempts[0].target_rd, 0.5);
+  EXPECT_EQ(o.rd_attempts[0].rd_prepared, *prepared.rd_prepared());
+  EXPECT_EQ(o.rd_attempts[0].rd_at_sigma3, *prepared.rd_at_sigma3());
+  EXPECT_EQ(o.rd_attempts[0].steps, prepared.prepared->steps + prepared.isotropic->steps);
+  EXPECT_LT(o.rd_attempts[1].target_rd, 0.5) << "a sample that densifies is prepared looser";
+  const dem::RdAttempt& last = o.rd_attempts.back();
+  EXPECT_EQ(last.target_rd, o.prepared->target_rd);
+  EXPECT_EQ(last.rd_prepared, *o.rd_prepared());
+  EXPECT_EQ(last.rd_at_sigma3, *o.rd_at_sigma3());
+  EXPECT_EQ(stages.front(), "1/2 sample at RD (attempt 1)");
+  EXPECT_EQ(stages.back(), "2/2 isotropic compression (attempt " + std::to_string(o.rd_attempts.size()) + ")");
+  EXPECT_EQ(stages.size(), 2 * o.rd_attempts.size());
+  EXPECT_EQ(o.stage_times.size(), stages.size());
+
+  // result.json: both RDs, where the target was meant, the attempts.
+  const auto j = dem::job_result_json(spec, o, dem::RunRecord{});
+  EXPECT_EQ(j.at("rd_at"), "sigma3");
+  EXPECT_EQ(j.at("inputs").at("rd_at"), "sigma3");
+  EXPECT_EQ(j.at("rd_at_sigma3_percent").get<double>(), 100.0 * *o.rd_at_sigma3());
+  EXPECT_EQ(j.at("rd").get<double>(), 100.0 * *o.rd_at_sigma3());
+  EXPECT_EQ(j.at("rd_prepared_percent").get<double>(), 100.0 * *o.rd_prepared());
+  EXPECT_EQ(j.at("preparation").at("rd_percent").get<double>(), 100.0 * *o.rd_prepared());
+  ASSERT_EQ(j.at("rd_attempts").size(), o.rd_attempts.size());
+  EXPECT_EQ(j["rd_attempts"][0].at("target_rd_percent").get<double>(), 50.0);
+  EXPECT_EQ(j.at("units").at("rd_attempts[].rd_at_sigma3_percent"), "%");
+  const auto jp = dem::job_result_json(rd_at_sample(0.5, dem::RdAt::Preparation), prepared, dem::RunRecord{});
+  EXPECT_EQ(jp.at("rd_at"), "prepared");
+  EXPECT_FALSE(jp.contains("rd_attempts"));
+  EXPECT_EQ(jp.at("rd_at_sigma3_percent").get<double>(), jp.at("rd").get<double>());
+
+  // Deterministic, whatever the thread count.
+  JobSpec two = spec;
+  two.sample.threads = 2;
+  const JobOutcome o2 = dem::run_job(two);
+  EXPECT_EQ(o2.isotropic->porosity, o.isotropic->porosity);
+  ASSERT_EQ(o2.rd_attempts.size(), o.rd_attempts.size());
+  for (std::size_t k = 0; k < o.rd_attempts.size(); ++k) {
+    EXPECT_EQ(o2.rd_attempts[k].target_rd, o.rd_attempts[k].target_rd);
+    EXPECT_EQ(o2.rd_attempts[k].rd_at_sigma3, o.rd_attempts[k].rd_at_sigma3);
+    EXPECT_EQ(o2.rd_attempts[k].steps, o.rd_attempts[k].steps);
+  }
+  EXPECT_LT(seconds_since(t0), 120.0);
+}
+
+// RD 0 % at sigma3 when even the loosest sample (prepared at RD 0 %) compresses denser: the job
+// finishes with that one and says what it reached and why.
+TEST(RdAtSigma3, AnRdOutOfReachFinishesWithTheClosestAndAWarning) {
+  JobSpec spec = rd_at_sample(0.0, dem::RdAt::Sigma3);
+  const JobOutcome o = dem::run_job(spec);
+  ASSERT_FALSE(o.rd_attempts.empty());
+  const dem::RdAttempt& last = o.rd_attempts.back();
+  EXPECT_EQ(last.target_rd, 0.0);
+  ASSERT_GT(last.rd_at_sigma3, dem::kRdAtSigma3Tolerance) << "no case for the test";
+  EXPECT_EQ(*o.rd_at_sigma3(), last.rd_at_sigma3);
+  const std::vector<std::string> w = o.warnings();
+  ASSERT_EQ(w.size(), 1u);
+  std::printf("warning: %s (%zu attempts)\n", w[0].c_str(), o.rd_attempts.size());
+  char text[200];
+  std::snprintf(text, sizeof text,
+                "RD 0.0 %% at sigma3 = 20 kPa is out of reach: the loosest sample (prepared at RD 0 %%) reaches %.1f %%",
+                100.0 * last.rd_at_sigma3);
+  EXPECT_EQ(w[0], text);
+  EXPECT_EQ(dem::job_result_json(spec, o, dem::RunRecord{}).at("warnings").at(0), w[0]);
+}
+
+// rd_at Sigma3 needs a job that prepares its sample: refused, naming the field, for the other kinds,
+// a packing and a shared prepared sample.
+TEST(RdAtSigma3, BadInputsNameTheField) {
+  const auto refusal = [](auto change) {
+    JobSpec s = small_triaxial(100, 0.5);
+    s.rd_at = dem::RdAt::Sigma3;
+    change(s);
+    try {
+      s.validate();
+    } catch (const dem::InputError& e) {
+      return std::vector<std::string>{e.field(), e.value(), e.what()};
+    }
+    return std::vector<std::string>{"accepted"};
+  };
+  EXPECT_EQ(refusal([](JobSpec&) {}).at(0), "accepted");
+  EXPECT_EQ(refusal([](JobSpec& s) { s.kind = JobKind::Sample; }).at(0), "accepted");
+  EXPECT_EQ(refusal([](JobSpec& s) { s.kind = JobKind::PorosityBounds; }),
+            (std::vector<std::string>{"rd_at", "sigma3",
+                                      "rd_at = sigma3: allowed prepared for a porosity-bounds job (sigma3 only for "
+                                      "sample and triaxial jobs)"}));
+  EXPECT_EQ(refusal([](JobSpec& s) { s.kind = JobKind::Preparation; }).at(0), "rd_at");
+  EXPECT_EQ(refusal([](JobSpec& s) { s.packing = "0.5 0.5 0.5 0.1 -1\n"; }),
+            (std::vector<std::string>{"rd_at", "sigma3",
+                                      "rd_at = sigma3: allowed prepared with a packing (compressed as it is) (sigma3 "
+                                      "only for a job that prepares its sample)"}));
+  EXPECT_EQ(refusal([](JobSpec& s) {
+              s.prepared_sample = "x";
+              s.bounds = bounds_300();
+            }).at(0),
+            "rd_at");
+  EXPECT_EQ(refusal([](JobSpec& s) { s.rd_at = static_cast<dem::RdAt>(7); }),
+            (std::vector<std::string>{"rd_at", "7", "rd_at = 7: allowed prepared (0), sigma3 (1)"}));
+  // and run_job refuses before any work
+  JobSpec bounds = small_triaxial(100, 0.5);
+  bounds.kind = JobKind::PorosityBounds;
+  bounds.rd_at = dem::RdAt::Sigma3;
+  EXPECT_THROW(dem::run_job(bounds), dem::InputError);
+}
+
 }  // namespace

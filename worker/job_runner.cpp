@@ -62,6 +62,9 @@ v1::CompleteRequest make_complete_request(const std::string& lease_id, std::int6
   }
   req.set_porosity(outcome.porosity());
   if (const std::optional<double> rd = outcome.rd()) req.set_rd_reached(*rd);
+  if (const std::optional<double> rd = outcome.rd_prepared()) req.set_rd_prepared(*rd);
+  if (const std::optional<double> rd = outcome.rd_at_sigma3()) req.set_rd_at_sigma3(*rd);
+  for (const dem::RdAttempt& a : outcome.rd_attempts) *req.add_rd_attempts() = wire::to_proto(a);
   for (const std::string& w : outcome.warnings()) req.add_warnings(w);
   return req;
 }

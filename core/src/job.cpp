@@ -1,5 +1,6 @@
 #include "dem/job.hpp"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -21,6 +22,14 @@ const char* job_kind_name(JobKind kind) {
     case JobKind::Sample: return "sample";
     case JobKind::Triaxial: return "triaxial";
     case JobKind::Preparation: return "preparation";
+  }
+  return "?";
+}
+
+const char* rd_at_name(RdAt at) {
+  switch (at) {
+    case RdAt::Preparation: return "prepared";
+    case RdAt::Sigma3: return "sigma3";
   }
   return "?";
 }
@@ -101,6 +110,20 @@ void JobSpec::validate_common(const JobLimits& limits) const {
     throw InputError::described("prepared_sample", "given with a packing", "only for a job that prepares a sample");
   if (shared && !bounds)
     throw InputError::described("prepared_sample", "given without bounds", "only with the bounds it was prepared with");
+  if (rd_at != RdAt::Preparation && rd_at != RdAt::Sigma3)
+    throw InputError("rd_at", std::to_string(static_cast<int>(rd_at)), "prepared (0), sigma3 (1)");
+  if (rd_at == RdAt::Sigma3) {
+    // The RD at sigma3 is reached by preparing the sample again: only a job that prepares its own.
+    const char* why = kind != JobKind::Sample && kind != JobKind::Triaxial ? nullptr
+                      : from_packing                                     ? "with a packing (compressed as it is)"
+                      : shared ? "with a prepared_sample (prepared at its target RD at sigma0)"
+                               : "";
+    if (!why) throw InputError("rd_at", "sigma3", "prepared for a " + std::string(job_kind_name(kind)) +
+                                                       " job (sigma3 only for sample and triaxial jobs)");
+    if (*why)
+      throw InputError("rd_at", "sigma3", std::string("prepared ") + why +
+                                              " (sigma3 only for a job that prepares its sample)");
+  }
 }
 
 void JobSpec::validate(const JobLimits& limits) const {
@@ -133,8 +156,70 @@ std::optional<double> JobOutcome::rd() const {
   return relative_density(porosity(), bounds.n_min, bounds.n_max);
 }
 
+std::optional<double> JobOutcome::rd_prepared() const {
+  if (!bounds_known || !prepared) return std::nullopt;
+  return prepared->rd;
+}
+
+std::optional<double> JobOutcome::rd_at_sigma3() const {
+  if (!bounds_known || !isotropic) return std::nullopt;
+  return relative_density(isotropic->porosity, bounds.n_min, bounds.n_max);
+}
+
+std::optional<double> next_rd_target(double wanted, const std::vector<RdAttempt>& attempts) {
+  if (attempts.empty()) return wanted;  // the first attempt: the target itself
+  const auto miss = [wanted](const RdAttempt& a) { return std::abs(a.rd_at_sigma3 - wanted); };
+  std::size_t best = 0;
+  for (std::size_t k = 1; k < attempts.size(); ++k)
+    if (miss(attempts[k]) < miss(attempts[best])) best = k;
+  const RdAttempt& last = attempts.back();
+  // Over: finish with the closest, preparing it once more unless it is the last one (same target,
+  // same sample).
+  const auto finish = [&]() -> std::optional<double> {
+    if (attempts[best].target_rd == last.target_rd) return std::nullopt;
+    return attempts[best].target_rd;
+  };
+  if (miss(attempts[best]) <= kRdAtSigma3Tolerance) return finish();
+  if (attempts.size() >= static_cast<std::size_t>(kRdAtSigma3MaxAttempts)) return finish();
+  const double step = wanted - last.rd_at_sigma3;  // the miss, as if RD at sigma3 moved with the target
+  double target = last.target_rd + step;
+  if (attempts.size() >= 2) {
+    const RdAttempt& prev = attempts[attempts.size() - 2];
+    const double dt = last.target_rd - prev.target_rd;
+    const double slope = dt != 0.0 ? (last.rd_at_sigma3 - prev.rd_at_sigma3) / dt : 0.0;
+    if (std::isfinite(slope) && slope > 0.0) target = last.target_rd + step / slope;
+  }
+  target = std::clamp(target, 0.0, 1.0);
+  for (const RdAttempt& a : attempts)
+    if (a.target_rd == target) return finish();  // tried (the clamp binds): nothing new to learn
+  return target;
+}
+
 std::vector<std::string> JobOutcome::warnings() const {
   std::vector<std::string> out;
+  if (rd_at == RdAt::Sigma3 && !rd_attempts.empty() &&
+      std::abs(rd_attempts.back().rd_at_sigma3 - rd_wanted) > kRdAtSigma3Tolerance) {
+    const RdAttempt& a = rd_attempts.back();  // the closest (next_rd_target)
+    char text[400];
+    const double want = 100.0 * rd_wanted, kpa = rd_sigma3 / 1e3, got = 100.0 * a.rd_at_sigma3;
+    if (a.target_rd == 0.0 && a.rd_at_sigma3 > rd_wanted) {
+      std::snprintf(text, sizeof text,
+                    "RD %.1f %% at sigma3 = %g kPa is out of reach: the loosest sample (prepared at RD 0 %%) "
+                    "reaches %.1f %%",
+                    want, kpa, got);
+    } else if (a.target_rd == 1.0 && a.rd_at_sigma3 < rd_wanted) {
+      std::snprintf(text, sizeof text,
+                    "RD %.1f %% at sigma3 = %g kPa is out of reach: the densest sample (prepared at RD 100 %%) "
+                    "reaches %.1f %%",
+                    want, kpa, got);
+    } else {
+      std::snprintf(text, sizeof text,
+                    "RD %.1f %% at sigma3 = %g kPa was not reached within %.1f point in %zu preparations: the "
+                    "closest (prepared at RD %.1f %%) reaches %.1f %%",
+                    want, kpa, 100.0 * kRdAtSigma3Tolerance, rd_attempts.size(), 100.0 * a.target_rd, got);
+    }
+    out.emplace_back(text);
+  }
   if (prepared && std::abs(prepared->rd - prepared->target_rd) > kMaxRdMiss) {
     char text[400];
     std::snprintf(text, sizeof text,
@@ -214,8 +299,10 @@ SampleResult read_sample_result(BinaryReader& r) {
   return s;
 }
 
-/// The outcome so far (everything but the triaxial result, which run_triaxial keeps).
-void write_outcome(BinaryWriter& w, const JobOutcome& o) {
+/// The outcome so far (everything but the triaxial result, which run_triaxial keeps). rd_target
+/// non-null (rd_at Sigma3 only, so that the layout of other jobs' checkpoints is as it was): then the
+/// attempts so far and the running attempt's preparation target follow.
+void write_outcome(BinaryWriter& w, const JobOutcome& o, const double* rd_target) {
   write_bounds(w, o.bounds);
   w.boolean(o.bounds_found);
   w.boolean(o.bounds_known);
@@ -228,9 +315,16 @@ void write_outcome(BinaryWriter& w, const JobOutcome& o) {
     w.i64(s.steps);
   }
   w.i32(o.packing_elements);
+  if (!rd_target) return;
+  w.u64(o.rd_attempts.size());
+  for (const RdAttempt& a : o.rd_attempts) {
+    for (double v : {a.target_rd, a.rd_prepared, a.rd_at_sigma3}) w.f64(v);
+    w.i64(a.steps);
+  }
+  w.f64(*rd_target);
 }
 
-void read_outcome(BinaryReader& r, JobOutcome& o) {
+void read_outcome(BinaryReader& r, JobOutcome& o, double* rd_target) {
   o.bounds = read_bounds(r);
   o.bounds_found = r.boolean("outcome");
   o.bounds_known = r.boolean("outcome");
@@ -242,6 +336,17 @@ void read_outcome(BinaryReader& r, JobOutcome& o) {
     o.isotropic = s;
   }
   o.packing_elements = r.i32("outcome: packing elements");
+  if (!rd_target) return;
+  const std::size_t n = r.count(4 * sizeof(double), "outcome: rd attempts");
+  o.rd_attempts.clear();
+  for (std::size_t k = 0; k < n; ++k) {
+    RdAttempt a;
+    for (double* v : {&a.target_rd, &a.rd_prepared, &a.rd_at_sigma3}) *v = r.f64("outcome: rd attempt");
+    a.steps = r.i64("outcome: rd attempt");
+    o.rd_attempts.push_back(a);
+  }
+  *rd_target = r.f64("outcome: rd target");
+  BinaryReader::check(std::isfinite(*rd_target) && *rd_target >= 0.0 && *rd_target <= 1.0, "outcome: rd target");
 }
 
 CheckpointInfo read_info(BinaryReader& r) {
@@ -300,6 +405,11 @@ class FingerprintInputs final : public InputSink {
     if (std::string_view(name) != "refd.growth_inertial_number") w_.str(name);
     w_.f64(v);
   }
+  void optional_text(const char* name, const char* v, bool present) override {
+    if (!present) return;
+    w_.str(name);
+    w_.str(v);
+  }
 
  private:
   BinaryWriter& w_;
@@ -326,7 +436,8 @@ std::uint64_t prepared_sample_fingerprint(const JobSpec& spec) {
 
 std::uint64_t job_spec_fingerprint(const JobSpec& spec) {
   // Canonical: fixed order, fixed widths, doubles by bit pattern. Extend only at the end (and bump
-  // kCheckpointFormatVersion) so that fingerprints stay comparable.
+  // kCheckpointFormatVersion) so that fingerprints stay comparable. rd_at comes with the prepared
+  // inputs, named and only when Sigma3, so that the fingerprints of other specs hold.
   BinaryWriter w;
   w.str("dem::JobSpec/1");
   w.u32(static_cast<std::uint32_t>(spec.kind));
@@ -379,6 +490,16 @@ JobOutcome run_job(const JobSpec& spec, const JobEvents& events, const std::stri
   const std::vector<JobStage> plan = job_plan(spec);
   const int stage_count = static_cast<int>(plan.size());
   const std::uint64_t fingerprint = job_spec_fingerprint(spec);
+  // rd_at Sigma3: the Sample and Isotropic stages run once per attempt (next_rd_target), each
+  // preparing the sample from scratch at rd_target; the outcome keeps the attempts.
+  const bool rd_at_sigma3 = spec.rd_at == RdAt::Sigma3;
+  double rd_target = spec.rd;  // the preparation's target RD (rd_at Sigma3: the running attempt's)
+  double* const attempt_state = rd_at_sigma3 ? &rd_target : nullptr;  // in the checkpoints' outcome
+  out.rd_at = spec.rd_at;
+  if (rd_at_sigma3) {
+    out.rd_wanted = spec.rd;
+    out.rd_sigma3 = spec.sigma3;
+  }
 
   // Job-level state: the stage running, the steps of the stages done, the outcome so far.
   std::size_t start = 0;
@@ -396,7 +517,7 @@ JobOutcome run_job(const JobSpec& spec, const JobEvents& events, const std::stri
     BinaryReader::check(r.u32("job tag") == kJobTag, "job section missing");
     start = r.u32("job stage");
     steps_before = r.i64("job steps");
-    read_outcome(r, out);
+    read_outcome(r, out, attempt_state);
     BinaryReader::check(start < plan.size() && steps_before >= 0, "job stage " + std::to_string(start));
   } else if (spec.bounds) {
     out.bounds = *spec.bounds;
@@ -415,11 +536,16 @@ JobOutcome run_job(const JobSpec& spec, const JobEvents& events, const std::stri
     out.prepared = load_prepared_sample(spec, spec.prepared_sample, sim);
 
   const bool checkpoints = events.checkpoint_due && events.on_checkpoint;
-  for (std::size_t k = start; k < plan.size(); ++k) {
-    const std::string label = std::to_string(k + 1) + "/" + std::to_string(stage_count) + " " + stage_name(plan[k]);
+  bool resuming = reader.has_value();  // the first stage run continues the checkpoint's
+  for (std::size_t k = start; k < plan.size();) {
+    const bool attempted = rd_at_sigma3 && (plan[k] == JobStage::Sample || plan[k] == JobStage::Isotropic);
+    const std::string attempt =
+        attempted ? " (attempt " + std::to_string(out.rd_attempts.size() + 1) + ")" : std::string();
+    const std::string label =
+        std::to_string(k + 1) + "/" + std::to_string(stage_count) + " " + stage_name(plan[k]) + attempt;
     if (events.on_stage) events.on_stage(label);
     Resumable hook;
-    if (k == start && reader) hook.resume = &*reader;
+    if (resuming) hook.resume = &*reader;
     if (checkpoints)
       hook.safe_point = [&, k](long steps, long samples, const std::function<void(BinaryWriter&)>& write_state) {
         if (!events.checkpoint_due()) return;
@@ -435,7 +561,7 @@ JobOutcome run_job(const JobSpec& spec, const JobEvents& events, const std::stri
         w.u32(kJobTag);
         w.u32(static_cast<std::uint32_t>(k));
         w.i64(steps_before);
-        write_outcome(w, out);
+        write_outcome(w, out, attempt_state);
         write_state(w);
         events.on_checkpoint(info, seal_checkpoint(w.bytes()));
       };
@@ -449,7 +575,7 @@ JobOutcome run_job(const JobSpec& spec, const JobEvents& events, const std::stri
         steps_before += out.bounds.steps;
         break;
       case JobStage::Sample:
-        out.prepared = prepare_sample(spec.sample, spec.material, spec.refd, out.bounds, spec.rd, &sim,
+        out.prepared = prepare_sample(spec.sample, spec.material, spec.refd, out.bounds, rd_target, &sim,
                                       events.on_progress, hook);
         steps_before += out.prepared->steps;
         break;
@@ -467,12 +593,24 @@ JobOutcome run_job(const JobSpec& spec, const JobEvents& events, const std::stri
       }
     }
     StageTime t;
-    t.stage = stage_name(plan[k]);
+    t.stage = stage_name(plan[k]) + attempt;
     t.steps = steps_before - steps_at_start;
-    t.resumed = k == start && reader.has_value();
+    t.resumed = resuming;
     t.steps_this_run = t.resumed ? steps_before - resumed_at_step : t.steps;
     t.seconds = std::chrono::duration<double>(Clock::now() - stage_start).count();
     out.stage_times.push_back(t);
+    resuming = false;
+    ++k;
+    if (rd_at_sigma3 && plan[k - 1] == JobStage::Isotropic) {
+      out.rd_attempts.push_back({rd_target, out.prepared->rd, *out.rd_at_sigma3(),
+                                 out.prepared->steps + out.isotropic->steps});
+      if (const std::optional<double> next = next_rd_target(spec.rd, out.rd_attempts)) {
+        rd_target = *next;  // prepare again, from scratch
+        out.prepared.reset();
+        out.isotropic.reset();
+        k = static_cast<std::size_t>(std::find(plan.begin(), plan.end(), JobStage::Sample) - plan.begin());
+      }
+    }
   }
   if (spec.kind == JobKind::Preparation) out.prepared_state = seal_prepared_sample(spec, *out.prepared, sim);
   out.wall_time_s = std::chrono::duration<double>(Clock::now() - t0).count();

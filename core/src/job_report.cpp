@@ -141,6 +141,7 @@ json job_inputs_json(const JobSpec& spec) {
   in["threads"] = spec.sample.threads;
   if (spec.kind != JobKind::PorosityBounds) {
     in["rd_percent"] = 100.0 * spec.rd;
+    in["rd_at"] = rd_at_name(spec.rd_at);  // where rd_percent is meant: "prepared" (at sigma0) or "sigma3"
     in["sigma3_kPa"] = spec.sigma3 / 1e3;
     const bool given = spec.bounds && spec.bounds_given;
     in["n_min"] = given ? json(spec.bounds->n_min) : json(nullptr);
@@ -225,6 +226,23 @@ json job_result_json(const JobSpec& spec, const JobOutcome& o, const RunRecord& 
       j["porosity"] = o.prepared->porosity;
       j["rd"] = 100.0 * o.prepared->rd;  // [%], eq. 8
       j["coordination"] = o.prepared->coordination;
+    }
+    // Both RDs, whichever the target was (rd_at): the sample as prepared at sigma0, and after the
+    // isotropic compression to sigma3 (= "rd" there).
+    const std::optional<double> rd_prepared = o.rd_prepared(), rd_at_sigma3 = o.rd_at_sigma3();
+    j["rd_at"] = rd_at_name(spec.rd_at);
+    j["rd_prepared_percent"] = rd_prepared ? json(100.0 * *rd_prepared) : json(nullptr);
+    if (spec.kind != JobKind::Preparation)
+      j["rd_at_sigma3_percent"] = rd_at_sigma3 ? json(100.0 * *rd_at_sigma3) : json(nullptr);
+    if (spec.rd_at == RdAt::Sigma3) {  // the preparations tried to reach rd at sigma3 (next_rd_target)
+      j["rd_at_sigma3_tolerance_percent"] = 100.0 * kRdAtSigma3Tolerance;
+      json attempts = json::array();
+      for (const RdAttempt& a : o.rd_attempts)
+        attempts.push_back({{"target_rd_percent", 100.0 * a.target_rd},
+                            {"rd_prepared_percent", 100.0 * a.rd_prepared},
+                            {"rd_at_sigma3_percent", 100.0 * a.rd_at_sigma3},
+                            {"steps", a.steps}});
+      j["rd_attempts"] = attempts;
     }
     // Which run prepared the sample: a sweep's jobs share one preparation job's (DESIGN 4).
     j["prepared_sample_source"] = !o.prepared       ? json(nullptr)

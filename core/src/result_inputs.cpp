@@ -35,6 +35,7 @@ void visit_preparation_inputs(const JobSpec& spec, InputSink& k) {
 void visit_prepared_inputs(const JobSpec& spec, InputSink& k) {
   visit_preparation_inputs(spec, k);
   k.f64("rd", spec.rd);
+  k.optional_text("rd_at", rd_at_name(spec.rd_at), spec.rd_at != RdAt::Preparation);
 }
 
 namespace {
@@ -54,6 +55,9 @@ class KeyText final : public InputSink {
   void u64(const char* name, std::uint64_t v) override { field(name, std::to_string(v)); }
   void optional_f64(const char* name, double v, bool present) override {
     if (present) f64(name, v);
+  }
+  void optional_text(const char* name, const char* v, bool present) override {
+    if (present) field(name, v);
   }
   std::string take() { return std::move(text_); }
 

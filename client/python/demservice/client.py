@@ -34,7 +34,7 @@ _TERMINAL = (pb.JOB_STATE_SUCCEEDED, pb.JOB_STATE_FAILED, pb.JOB_STATE_CANCELLED
 
 # keyword: (demctl flag, wire field, scale from the keyword's unit to SI, unit, kinds that have it).
 # P: porosity bounds, S: sample, T: triaxial. Special keywords (model, rd, n_min/n_max, cycles,
-# snapshots, packing, strain_rate) are converted in _job_spec; their rows name the field they set.
+# snapshots, packing, strain_rate, rd_at) are converted in _job_spec; their rows name the field they set.
 _PST, _ST, _T = "PST", "ST", "T"
 JOB_KEYWORDS = {
     "model": ("--model", "sample.spheres_per_element", None, "1R | 2R | 3R | 4R", _PST),
@@ -55,6 +55,7 @@ JOB_KEYWORDS = {
     "max_stiffness_ratio": ("--max-stiffness-ratio", "refd.max_stiffness_ratio", 1.0, "-", _PST),
     "seed": ("--seed", "sample.seed", None, "integer", _PST),
     "rd": ("--rd", "rd", 1e-2, "%", _ST),
+    "rd_at": ("--rd-at", "rd_at", None, "prepared | sigma3", _ST),
     "sigma3": ("--sigma3", "sigma3_pa", 1e3, "kPa", _ST),
     "n_min": ("--n-min", "bounds.n_min", 1.0, "-", _ST),
     "n_max": ("--n-max", "bounds.n_max", 1.0, "-", _ST),
@@ -82,7 +83,9 @@ CAMPAIGN_KEYWORDS = {
     "no_model_switch": ("--no-model-switch", "settings.no_model_switch", None, "bool"),
 }
 # demctl calibrate has no such flags: the campaign sets them.
-_NOT_FOR_CAMPAIGNS = ("rd", "sigma3", "n_min", "n_max", "packing")
+_NOT_FOR_CAMPAIGNS = ("rd", "rd_at", "sigma3", "n_min", "n_max", "packing")
+# rd_at: where rd is meant (demctl --rd-at), the wire's RdAt.
+_RD_AT = {"prepared": pb.RD_AT_PREPARATION, "sigma3": pb.RD_AT_SIGMA3}
 # Keywords whose list is one job's (a sweep uses it for every job).
 _LIST_VALUED = ("cycles", "snapshots")
 # core's field of the crossing rule (dem::JobSpec::kCrossingField): --ang's.
@@ -318,6 +321,8 @@ class Client:
         Each keyword is the demctl flag of the same name ('_' for '-'), in its unit; a keyword left out
         takes the server's default (GetDefaults: core's, as demctl's flags):
           rd [%] (--rd, required), sigma3 [kPa] (--sigma3, required),
+          rd_at "prepared" | "sigma3" (--rd-at: rd of the sample as prepared at sigma0, the default, or
+          after the isotropic compression to sigma3; the job's rd_prepared and rd_at_sigma3 have both),
           model "1R".."4R" (--model), ang (--ang), ec [MPa] (--ec), alpha (--alpha), phi [deg] (--phi),
           density [kg/m^3] (--density), damping (--damping), elements (--elements),
           rmax_rmin (--rmax-rmin), seed (--seed),
@@ -573,6 +578,10 @@ def _job_spec(spec, kind, keywords, campaign_base=False):
             spec.sample.spheres_per_element = _model(k, v, allowed)
         elif k in ("elements", "seed"):
             _set(spec, field, _integer(k, v))
+        elif k == "rd_at":
+            if str(v).strip() not in _RD_AT:
+                raise _refuse(k, v, ", ".join(_RD_AT))
+            spec.rd_at = _RD_AT[str(v).strip()]
         elif k == "cycles":
             del spec.triaxial.cycles[:]
             spec.triaxial.cycles.extend(_cycles(v))

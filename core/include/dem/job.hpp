@@ -24,6 +24,22 @@ enum class JobKind { PorosityBounds, Sample, Triaxial, Preparation };
 /// "porosity-bounds" | "sample" | "triaxial" | "preparation"
 const char* job_kind_name(JobKind kind);
 
+/// Where JobSpec::rd is meant (issue 20). Preparation: the sample as prepared at refd.sigma0 (eq. 8
+/// at the REFD wall stress, before the isotropic compression, which then densifies it: one prepared
+/// sample serves every sigma3). Sigma3: the sample after the isotropic compression to sigma3, as a
+/// laboratory and the paper's Table 3 report it; run_job then prepares the sample again at corrected
+/// targets until the RD at sigma3 is within kRdAtSigma3Tolerance (at most kRdAtSigma3MaxAttempts).
+enum class RdAt { Preparation = 0, Sigma3 = 1 };
+/// "prepared" | "sigma3" (demctl's --rd-at values, result.json's "rd_at")
+const char* rd_at_name(RdAt at);
+
+/// rd_at Sigma3: how far the RD at sigma3 may miss JobSpec::rd [fraction: 0.005 = half a point of
+/// RD]. The issue asks for 1 point; half of it leaves a margin.
+inline constexpr double kRdAtSigma3Tolerance = 0.005;
+/// rd_at Sigma3: preparations tried at most (each from scratch: REFD path, sample, compression),
+/// besides one repetition of the closest when the last one tried is not it.
+inline constexpr int kRdAtSigma3MaxAttempts = 4;
+
 /// Settings of compress_isotropically.
 struct IsotropicParams {
   double tolerance = 0.01;       ///< every wall within this fraction of sigma_3
@@ -38,7 +54,10 @@ struct JobSpec {
   Material material;
   SampleSpec sample;   ///< sample.threads is how the job runs, not what it computes
   RefdParams refd;
-  double rd = 0.0;      ///< target relative density, fraction 0..1 (sample, triaxial)
+  double rd = 0.0;      ///< target relative density, fraction 0..1 (sample, triaxial), where rd_at says
+  /// Where rd is meant: the prepared sample at sigma0 (default), or the sample at sigma3 (sample and
+  /// triaxial jobs that prepare their sample: no packing, no prepared_sample).
+  RdAt rd_at = RdAt::Preparation;
   double sigma3 = 0.0;  ///< confining stress sigma_3 [Pa] (sample: the compression's; triaxial: also the shear's)
   /// Porosity bounds to use (sample, triaxial). Unset: run_job finds them first. When they come from
   /// an earlier porosity-bounds job they carry its REFD path, and the sample is the same as if run_job
@@ -126,6 +145,23 @@ struct StageTime {
 /// curves are never taken for the RD asked for.
 inline constexpr double kMaxRdMiss = 0.10;
 
+/// rd_at Sigma3: one preparation tried, compressed to sigma3.
+struct RdAttempt {
+  double target_rd = 0.0;     ///< the preparation's target RD (fraction, at sigma0)
+  double rd_prepared = 0.0;   ///< RD the prepared sample reached at sigma0 (SampleResult::rd)
+  double rd_at_sigma3 = 0.0;  ///< RD after the isotropic compression to sigma3
+  long steps = 0;             ///< time steps of the preparation and the compression
+};
+
+/// rd_at Sigma3: the preparation target of the attempt after `attempts` (in order, at least one) to
+/// reach RD `wanted` at sigma3, or nothing when the search is over (the last attempt is then the
+/// closest of all). Attempt 2: the first target moved by the miss; later ones: the secant through the
+/// last two (target, reached) pairs (the miss again when they give no rising line); targets clamped
+/// to [0, 1]. Over: within kRdAtSigma3Tolerance, or kRdAtSigma3MaxAttempts tried, or a target tried
+/// before (the clamp binds); then, unless the last attempt is the closest, the closest once more (a
+/// preparation is deterministic: the same sample, bit for bit).
+std::optional<double> next_rd_target(double wanted, const std::vector<RdAttempt>& attempts);
+
 struct JobOutcome {
   PorosityBounds bounds;          ///< found (porosity-bounds; others without given bounds) or used
   bool bounds_found = false;      ///< this run found them
@@ -140,12 +176,24 @@ struct JobOutcome {
   std::string prepared_state;
   double wall_time_s = 0.0;
   std::vector<StageTime> stage_times;  ///< the stages run by this process, in order
+  /// rd_at Sigma3 (sample, triaxial): RD wanted at sigma3 [fraction], sigma3 [Pa] and the attempts so
+  /// far, in order; the last one is the sample the job went on with.
+  RdAt rd_at = RdAt::Preparation;
+  double rd_wanted = 0.0;
+  double rd_sigma3 = 0.0;
+  std::vector<RdAttempt> rd_attempts;
   /// After isotropic compression (sample, triaxial), or as prepared (preparation): porosity, and RD
   /// when the bounds are known.
   double porosity() const { return isotropic ? isotropic->porosity : prepared ? prepared->porosity : 0.0; }
   std::optional<double> rd() const;
+  /// RD of the prepared sample at sigma0 (eq. 8; not for a packing), and after the isotropic
+  /// compression to sigma3 (sample, triaxial), when known.
+  std::optional<double> rd_prepared() const;
+  std::optional<double> rd_at_sigma3() const;
   /// What the user must know although the job succeeded, one sentence each: a prepared sample whose
-  /// RD misses its target by more than kMaxRdMiss. Empty when there is nothing to say.
+  /// RD misses its target by more than kMaxRdMiss; rd_at Sigma3, an RD at sigma3 more than
+  /// kRdAtSigma3Tolerance off (out of reach, or not reached in the attempts). Empty when there is
+  /// nothing to say.
   std::vector<std::string> warnings() const;
 };
 
@@ -166,7 +214,7 @@ struct JobOutcome {
 /// or a blob of another spec.
 JobOutcome run_job(const JobSpec& spec, const JobEvents& events = {}, const std::string& resume_from = {});
 /// FNV-1a 64 of every field a prepared sample depends on: material, sample (not threads), refd,
-/// bounds with their path, rd. Not sigma3, isotropic, triaxial. A prepared sample carries it; run_job
+/// bounds with their path, rd (and rd_at when Sigma3). Not sigma3, isotropic, triaxial. A prepared sample carries it; run_job
 /// refuses one of another fingerprint.
 std::uint64_t prepared_sample_fingerprint(const JobSpec& spec);
 /// The header of a checkpoint without resuming it. Throws CheckpointError.

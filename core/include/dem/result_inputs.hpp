@@ -22,12 +22,15 @@ class InputSink {
   /// An input added after the first keys and fingerprints were made, given only when `present`
   /// (set to other than its "off" value), so that the keys and fingerprints of specs without it hold.
   virtual void optional_f64(const char* name, double v, bool present) = 0;
+  /// The same for an input that is a choice, by its name ("rd_at", "sigma3").
+  virtual void optional_text(const char* name, const char* v, bool present) = 0;
 };
 
 /// What porosity bounds and a prepared sample depend on: material, sample (not threads), refd.
 void visit_preparation_inputs(const JobSpec& spec, InputSink& sink);
-/// The above and the target rd: everything a prepared sample at rd depends on but the bounds,
-/// which follow from the preparation inputs.
+/// The above and the target rd, and rd_at when Sigma3 (its sample depends on sigma3 too, and is never
+/// shared): everything a prepared sample at rd depends on but the bounds, which follow from the
+/// preparation inputs.
 void visit_prepared_inputs(const JobSpec& spec, InputSink& sink);
 
 /// Canonical texts of the lists ("key_version=2;material.contact_modulus_pa=...", doubles as
