@@ -454,6 +454,8 @@ TEST(Calibrate, BadFlagsNameFlagValueAndRange) {
   EXPECT_NE(calibrate_error({"--experiment", "t", "--rd", "50"}).find("--rd = 50: allowed not a flag of calibrate"),
             std::string::npos);
   EXPECT_NE(calibrate_error({"--experiment", "t", "--sigma3", "100"}).find("--sigma3 = 100"), std::string::npos);
+  EXPECT_NE(calibrate_error({"--experiment", "t", "--rd-at", "sigma3"}).find("--rd-at = sigma3: allowed not a flag of calibrate"),
+            std::string::npos);
   EXPECT_NE(calibrate_error({"--experiment", "t", "--ang-range", "1:0.5"}).find("--ang-range = 1:0.5: allowed MIN:MAX"),
             std::string::npos);
   EXPECT_NE(calibrate_error({"--experiment", "t", "--phi", "50"}).find("--phi = 50: allowed inside --phi-range = 15:45"),

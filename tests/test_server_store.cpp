@@ -591,6 +591,34 @@ TEST(PreparedKey, AddsRdToTheBoundsKeyOnly) {
   EXPECT_FALSE(shares_prepared_sample(bounds_spec()));
 }
 
+// Issue 20: a job whose rd is meant at sigma3 prepares its own sample (the preparation's target
+// depends on sigma3): never a preparation job's, of any key; it waits for the same bounds job.
+TEST(PreparedKey, AnRdAtSigma3JobSharesTheBoundsOnly) {
+  const v1::JobSpec a = triaxial_spec(0.5, 100e3);
+  v1::JobSpec at3 = a;
+  at3.set_rd_at(v1::RD_AT_SIGMA3);
+  EXPECT_FALSE(shares_prepared_sample(at3));
+  EXPECT_EQ(bounds_key(at3), bounds_key(a));
+  EXPECT_NE(prepared_key(at3), prepared_key(a));
+  EXPECT_NE(prepared_key(at3).find(";rd_at=sigma3"), std::string::npos) << prepared_key(at3);
+  EXPECT_EQ(prepared_key(a).find("rd_at"), std::string::npos) << "the keys of other jobs as they were";
+}
+
+TEST_F(StoreTest, AnRdAtSigma3JobWaitsForTheBoundsAndPreparesItsOwnSample) {
+  Store& s = open();
+  const v1::Job shared = s.submit(triaxial_spec(0.5, 100e3), "");
+  const v1::Job prep = s.get_job(shared.depends_on());
+  ASSERT_EQ(prep.spec().kind(), v1::JOB_KIND_PREPARATION);
+  v1::JobSpec spec = triaxial_spec(0.5, 100e3);
+  spec.set_rd_at(v1::RD_AT_SIGMA3);
+  const v1::Job own = s.submit(spec, "");
+  EXPECT_EQ(own.state(), v1::JOB_STATE_WAITING);
+  EXPECT_EQ(own.depends_on(), prep.depends_on()) << "the bounds job of the preparation, not the preparation";
+  EXPECT_EQ(s.get_job(own.depends_on()).spec().kind(), v1::JOB_KIND_POROSITY_BOUNDS);
+  EXPECT_EQ(own.spec().prepared_sample_job(), 0);
+  EXPECT_EQ(own.spec().rd_at(), v1::RD_AT_SIGMA3);
+}
+
 // Issue 18 part 3: a sweep over sigma3 at one RD prepares its sample once.
 TEST_F(StoreTest, SweepOverSigma3SharesOnePreparationJobAndItsStateSurvivesARestart) {
   std::int64_t prep = 0, a_id = 0, b_id = 0;

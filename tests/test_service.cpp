@@ -194,6 +194,41 @@ TEST_F(ServiceTest, SweepOverSigma3PreparesItsSampleOnce) {
   const Result w = demctl({"watch", std::to_string(later)}, 300s);
   EXPECT_EQ(w.code, 0) << w.err;
   EXPECT_EQ(jobs({"--kind", "preparation"}).size(), 1u);
+
+  // Issue 20: --rd-at sigma3 at the same RD does not share that sample (its preparation's target
+  // depends on sigma3): it waits for nothing (the bounds are cached), prepares its own, and both RDs
+  // and the attempts come back on the wire, as `demctl run` computes them.
+  const std::vector<std::string> at_sigma3 = {"--rd", "50", "--sigma3", "25", "--rd-at", "sigma3"};
+  const long own = submit(cat(cat({"triaxial"}, kSmall), at_sigma3));
+  const json own_queued = show(own);
+  EXPECT_EQ(own_queued["prepared_sample_job"], 0) << own_queued.dump(2);
+  EXPECT_EQ(own_queued["depends_on"], 0) << own_queued.dump(2);
+  EXPECT_EQ(own_queued["inputs"]["rd_at"], "sigma3");
+  const Result wo = demctl({"watch", std::to_string(own)}, 300s);
+  EXPECT_EQ(wo.code, 0) << wo.err;
+  const json done = show(own);
+  ASSERT_EQ(done["state"], "succeeded") << done.dump(2);
+  ASSERT_TRUE(done["rd_attempts"].is_array()) << done.dump(2);
+  ASSERT_GE(done["rd_attempts"].size(), 1u);
+  EXPECT_EQ(done["rd_attempts"][0]["target_rd_percent"], 50.0);
+  EXPECT_EQ(done["rd_at_sigma3_percent"], done["rd_reached_percent"]);
+  EXPECT_EQ(done["rd_at_sigma3_percent"], done["rd_attempts"].back()["rd_at_sigma3_percent"]);
+  EXPECT_EQ(done["rd_prepared_percent"], done["rd_attempts"].back()["rd_prepared_percent"]);
+  const fs::path own_dir = root_ / "run-rd-at";
+  const Result own_run = demctl(cat(cat({"run", "triaxial"}, kSmall),
+                                    cat(at_sigma3, {"--threads", "1", "--out", own_dir.string()})),
+                                300s);
+  ASSERT_EQ(own_run.code, 0) << own_run.err;
+  const json own_result = json::parse(read_text(own_dir / "result.json"));
+  EXPECT_EQ(own_result["rd_at_sigma3_percent"], done["rd_at_sigma3_percent"]);
+  EXPECT_EQ(own_result["rd_prepared_percent"], done["rd_prepared_percent"]);
+  EXPECT_EQ(own_result["rd_attempts"].size(), done["rd_attempts"].size());
+  EXPECT_EQ(demctl({"results", std::to_string(own), "--format", "csv"}).out, read_text(own_dir / "samples.csv"));
+  const Result own_shown = demctl({"show", std::to_string(own)});
+  EXPECT_NE(own_shown.out.find("% at sigma0"), std::string::npos) << own_shown.out;
+  EXPECT_NE(own_shown.out.find("--rd-at sigma3:"), std::string::npos) << own_shown.out;
+  EXPECT_EQ(jobs({"--kind", "preparation"}).size(), 1u);
+  EXPECT_EQ(jobs({"--kind", "porosity-bounds"}).size(), 1u);
   EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), 600.0);
 }
 

@@ -72,6 +72,35 @@ def test_submit_watch_and_results_as_samples_csv(service, client):
     assert client.result(job) == df.attrs["result"]
 
 
+def test_rd_at_sigma3_gives_both_rds(service, client):
+    """Issue 20: rd_at="sigma3" (demctl --rd-at sigma3) targets the RD after the isotropic compression;
+    the job and result.json carry both RDs and the preparations tried."""
+    assert client.job_spec(rd=50, sigma3=20, **SMALL).rd_at == pb.RD_AT_PREPARATION  # the default
+    spec = client.job_spec(rd=50, sigma3=20, rd_at="sigma3", **SMALL)
+    assert spec.rd_at == pb.RD_AT_SIGMA3
+    r = service.demctl("submit", "triaxial", *SMALL_FLAGS, "--rd", "50", "--sigma3", "20", "--rd-at", "sigma3")
+    assert r.returncode == 0, r.stderr
+    job = client.submit_triaxial(rd=50, sigma3=20, rd_at="sigma3", **SMALL)
+    assert _comparable(client.job(int(r.stdout.split()[-1])).spec) == _comparable(client.job(job).spec)
+    done = client.wait(job, timeout=300)
+    assert done.state == pb.JOB_STATE_SUCCEEDED, done.error
+    assert done.spec.prepared_sample_job == 0
+    assert len(done.rd_attempts) >= 1 and done.rd_attempts[0].target_rd == 0.5
+    assert done.rd_at_sigma3 == done.rd_reached == done.rd_attempts[-1].rd_at_sigma3
+    assert done.rd_prepared == done.rd_attempts[-1].rd_prepared > 0
+    result = client.result(job)
+    assert result["rd_at"] == "sigma3" and result["inputs"]["rd_at"] == "sigma3"
+    assert result["rd_at_sigma3_percent"] == pytest.approx(100 * done.rd_at_sigma3, rel=1e-12)
+    assert result["rd_prepared_percent"] == pytest.approx(100 * done.rd_prepared, rel=1e-12)
+    assert len(result["rd_attempts"]) == len(done.rd_attempts)
+    with pytest.raises(InvalidArgument) as e:
+        client.submit_triaxial(rd=50, sigma3=20, rd_at="sigma0")
+    assert (e.value.keyword, e.value.field) == ("rd_at", "rd_at")
+    assert e.value.allowed == "prepared, sigma3"
+    with pytest.raises(TypeError):
+        client.calibrate("t", rd_at="sigma3")
+
+
 def test_watch_resumes_after_a_server_restart_without_gaps(own_service):
     s = own_service
     port = 0
