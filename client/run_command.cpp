@@ -59,8 +59,10 @@ void print_summary(const RunOptions& o, const dem::JobOutcome& r) {
   }
   const std::optional<double> rd = r.rd();
   if (r.bounds_known) std::printf("n_max = %.4f, n_min = %.4f; ", r.bounds.n_max, r.bounds.n_min);
+  char rd_text[32] = "unknown";
+  if (rd) std::snprintf(rd_text, sizeof rd_text, "%.2f %%", 100.0 * *rd);  // rounded, as the attempts below
   std::printf("at sigma3 = %g kPa: n = %.4f, RD = %s, z = %.3f, max sigma3 deviation %.2f %%", o.job.sigma3_kpa,
-              r.isotropic->porosity, rd ? (std::to_string(100.0 * *rd).substr(0, 5) + " %").c_str() : "unknown",
+              r.isotropic->porosity, rd_text,
               r.isotropic->coordination, 100.0 * r.isotropic->max_stress_error);
   // Both RDs: the prepared sample's at sigma0, and (above) at sigma3; with --rd-at sigma3 the tries.
   if (const std::optional<double> p = r.rd_prepared()) std::printf("; prepared: RD = %.2f %% at sigma0", 100.0 * *p);

@@ -510,20 +510,15 @@ TEST(Checkpoint, BadBlobsAreRefused) {
 // reached; a checkpoint taken during attempt 2 (its preparation, its compression) resumes the same
 // iteration: the same attempts, the same outcome, bit for bit, on another thread count.
 JobSpec rd_at_sigma3_job(int threads) {
-  JobSpec s;  // the 300 1R elements of test_triaxial_job's small_triaxial: RD 50 % -> 55 % at 20 kPa
+  // small_job's material, with the 300 elements and REFD of test_triaxial_job's small_triaxial: RD 50 %
+  // prepared is 54 % at 20 kPa.
+  JobSpec s = small_job(threads);
   s.kind = dem::JobKind::Sample;
-  s.material.contact_modulus = 100e6;
-  s.material.friction_deg = 30.0;
-  s.sample.spheres_per_element = 1;
-  s.sample.angularity = 0.0;
   s.sample.elements = 300;
-  s.sample.seed = 3;
-  s.sample.threads = threads;
   s.refd.growth_rate = 2e-4;
   s.refd.friction_steps = 5;
-  s.rd = 0.5;
+  s.refd.unbalanced_max = dem::RefdParams{}.unbalanced_max;
   s.rd_at = dem::RdAt::Sigma3;
-  s.sigma3 = 20e3;
   return s;
 }
 

@@ -18,14 +18,17 @@
 //
 // Payload (written by run_job, see job.cpp):
 //   1. u64 spec fingerprint: FNV-1a 64 of a canonical field-by-field encoding of every JobSpec field
-//      that affects results (kind, material, sample without threads, refd, rd, sigma3, bounds with
+//      that affects results (kind, material, sample without threads, refd, rd, rd_at when sigma3, sigma3, bounds with
 //      their path, bounds_given, isotropic, triaxial, the packing text). A blob of another spec is
 //      refused ("checkpoint of another job spec"); the thread count is not part of it, so a job may resume on another thread count.
 //   2. CheckpointInfo: string stage label, i64 step (job steps so far), i64 samples emitted. First in
 //      the payload so read_checkpoint_info need not parse the rest.
 //   3. Job-level state: which stage runs (u32), steps of the finished stages, the outcome so far
 //      (bounds and whether they were found/known, the prepared SampleResult, the IsotropicResult,
-//      packing element count): what run_job would otherwise have kept in local variables.
+//      packing element count; for a job with rd_at Sigma3, after them, the preparations tried so far
+//      and the running one's target RD: issue 20, a layout only such a job has, so the checkpoints of
+//      every other spec are as they were in version 2): what run_job would otherwise have kept in
+//      local variables.
 //   4. The running protocol's state: its loop variables at the safe point (REFD: position in the
 //      friction sequence, path so far, the runner's base radii, log scale, growth stiffness, step
 //      count, phase; isotropic: steps; triaxial: reference lengths, ramp, cycle phase, samples so
