@@ -217,6 +217,17 @@ std::vector<Case> hostile_cases() {
   for (int k : {0, 99, -1, kI32Max})
     c.push_back({"Kind_" + std::string(k < 0 ? "M1" : std::to_string(k)),
                  [k](S& s, std::string&) { s.set_kind(static_cast<dem::v1::JobKind>(k)); }, "kind"});
+  for (int k : {2, 99, -1})
+    c.push_back({"RdAt_" + std::string(k < 0 ? "M1" : std::to_string(k)),
+                 [k](S& s, std::string&) { s.set_rd_at(static_cast<dem::v1::RdAt>(k)); }, "rd_at"});
+  c.push_back({"RdAtSigma3OnPorosityBoundsJob",
+               [](S& s, std::string&) {
+                 s.set_kind(dem::v1::JOB_KIND_POROSITY_BOUNDS);
+                 s.clear_bounds();
+                 s.set_bounds_given(false);
+                 s.set_rd_at(dem::v1::RD_AT_SIGMA3);
+               },
+               "rd_at"});
   c.push_back({"BoundsOnPorosityBoundsJob",
                [](S& s, std::string&) {
                  s.set_kind(dem::v1::JOB_KIND_POROSITY_BOUNDS);
