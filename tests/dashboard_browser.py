@@ -413,7 +413,10 @@ def run_act_cycles_and_snapshots(opts, page, base, deadline):
     """--cycles and --snapshots: refusals next to their inputs (the server's, the form's), then the wire values."""
     open_form(page, deadline)
     before = {j["id"] for j in api_jobs(base, opts.token)}
-    job = dict(SMALL, **{"--rd": "50", "--sigma3": "20", "--final-strain": "2", "--cycles": "1:0.5", "--snapshots": "0,1"})
+    job = dict(SMALL, **{"--rd": "50", "--sigma3": "20", "--final-strain": "2", "--cycles": "1:0.5", "--snapshots": "0,1",
+                         "--rd-at": "sigma3"})
+    submit_refused(page, dict(job, **{"--rd-at": "after"}), "rd_at", deadline,
+                   "--rd-at (not a name, the form's)", "--rd-at = after: allowed prepared, sigma3")
     submit_refused(page, dict(job, **{"--cycles": "1:0.5,0.5:0.5"}), "triaxial.cycles", deadline,
                    "--cycles (not ascending, the server's)", "triaxial.cycles[1].at_strain")
     submit_refused(page, dict(job, **{"--cycles": "1:x"}), "triaxial.cycles", deadline,
@@ -428,7 +431,9 @@ def run_act_cycles_and_snapshots(opts, page, base, deadline):
     t = stored["spec"]["triaxial"]
     if t["cycles"] != [CYCLE_1] or t["snapshotStrains"] != [0, 0.01] or t["finalStrain"] != 0.02:
         raise Failure(f"job {stored['id']}: cycles {t['cycles']}, snapshots {t['snapshotStrains']}, final strain {t['finalStrain']}")
-    print(f"job {stored['id']} from the form: cycles {t['cycles']}, snapshot strains {t['snapshotStrains']}")
+    if stored["spec"].get("rdAt") != "RD_AT_SIGMA3":
+        raise Failure(f"job {stored['id']}: rdAt {stored['spec'].get('rdAt')!r}, --rd-at sigma3 given")
+    print(f"job {stored['id']} from the form: cycles {t['cycles']}, snapshot strains {t['snapshotStrains']}, rd at sigma3")
 
 
 def run_act_packing(opts, page, base, deadline):

@@ -125,8 +125,17 @@ function macroText(m) {
 function jobLabel(job) {
   const s = job.spec || {};
   const sample = s.sample || {};
-  return "#" + job.id + " " + sample.spheresPerElement + "R, RD " + (100 * num(s.rd)).toFixed(0) + " %, σ3 " +
-         (num(s.sigma3Pa) / 1e3).toFixed(0) + " kPa";
+  return "#" + job.id + " " + sample.spheresPerElement + "R, RD " + (100 * num(s.rd)).toFixed(0) + " %" +
+         (rdAtName(s.rdAt) === "sigma3" ? " at σ3" : "") + ", σ3 " + (num(s.sigma3Pa) / 1e3).toFixed(0) + " kPa";
+}
+
+/// Both RDs a finished sample or triaxial job reached: as prepared (at σ0) and after the compression
+/// to σ3, and the preparations an --rd-at sigma3 job tried; "" before they are known.
+function reachedRdText(job) {
+  if (!num(job.rdPrepared) && !num(job.rdAtSigma3)) return "";
+  const tried = (job.rdAttempts || []).length;
+  return "RD reached " + fixed(100 * num(job.rdPrepared), 1) + " % as prepared (σ0), " +
+         fixed(100 * num(job.rdAtSigma3), 1) + " % at σ3" + (tried ? " (" + tried + " preparations tried)" : "");
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -421,6 +430,7 @@ function jobView(view, id, alive) {
       meta.textContent = jobLabel(job) + (job.sweep ? ", sweep " + job.sweep : "") +
         (job.owner ? ", owner " + job.owner : "") +
         (job.worker ? ", worker " + job.worker : "") + ", " + num(job.sampleCount) + " samples" +
+        (reachedRdText(job) ? " — " + reachedRdText(job) : "") +
         (macroText(job.macro) ? " — " + macroText(job.macro) : "") + (job.error ? " — " + job.error : "") +
         (job.warnings || []).map((w) => " — warning: " + w).join("");
       progress.textContent = ended(job.state) ? "ended: " + state : progressText(job) || state;
@@ -584,6 +594,7 @@ const JOB_FIELDS = [
   ["--max-stiffness-ratio", "refd.max_stiffness_ratio", 1, "-", "PST"],
   ["--seed", "sample.seed", null, "integer", "PST"],
   ["--rd", "rd", 1e-2, "%", "ST", "required"],
+  ["--rd-at", "rd_at", null, "prepared | sigma3: --rd of the prepared sample (at σ0) or after the compression to σ3", "ST"],
   ["--sigma3", "sigma3_pa", 1e3, "kPa", "ST", "required"],
   ["--n-min", "bounds.n_min", 1, "-", "ST", "optional"],
   ["--n-max", "bounds.n_max", 1, "-", "ST", "optional"],
@@ -619,6 +630,9 @@ const CAMPAIGN_FIELDS = [
 const CAMPAIGN_JOB_FLAGS = ["--model", "--ang", "--ec", "--alpha", "--phi", "--elements", "--seed", "--sigma0",
   "--growth-rate", "--final-strain", "--inertial-number", "--sample-interval"];
 const KINDS = { "triaxial": "T", "sample": "S", "porosity-bounds": "P" };
+// --rd-at's names (client/job_flags.cpp, core's rd_at_name), in the order of the wire's enum RdAt.
+const RD_AT = ["prepared", "sigma3"];
+const rdAtName = (v) => (v === "RD_AT_SIGMA3" || v === 1 ? RD_AT[1] : RD_AT[0]);
 
 const camel = (name) => name.replace(/_([a-z0-9])/g, (m, c) => c.toUpperCase());
 function getPath(obj, path) {
@@ -702,6 +716,11 @@ function wireValue(row, text, formText = () => "") {
     if (!/^[1-4]R$/i.test(t)) throw new FormError(field, badFlag(flag, t, "1R, 2R, 3R, 4R"));
     return Number(t[0]);
   }
+  if (flag === "--rd-at") {  // the wire's enum by number (proto JSON takes either): 0 prepared, 1 sigma3
+    const at = RD_AT.indexOf(t);
+    if (at < 0) throw new FormError(field, badFlag(flag, t, RD_AT.join(", ")));
+    return at;
+  }
   if (flag === "--seed") {
     if (!/^\d{1,20}$/.test(t)) throw new FormError(field, badFlag(flag, t, "an integer 0..18446744073709551615"));
     return t;
@@ -742,6 +761,7 @@ function fieldInputs(rows, defaults, prefix, lists) {
       const value = getPath(defaults, field);
       // The lists start empty: GetDefaults' job has none.
       if (ONE_JOB_LISTS[flag]) input.placeholder = ONE_JOB_LISTS[flag].placeholder;
+      else if (flag === "--rd-at") input.value = rdAtName(value);
       else input.value = flag === "--model" ? (value ? value + "R" : "") : note ? (num(value) ? shown(value, scale) : "") : shown(value, scale);
     }
     const refusal = el("span", { class: "refusal", "data-for": wire });
