@@ -128,7 +128,7 @@ TEST(TriaxialJob, LooseSampleContractsFirst) {
 // Issue 20: a dense sample that dilates fast must not escape the lateral servo. Sheared at I = 3e-3
 // (3.1 times the rate above), the servo before the fix (gain 0.45, and 0.0225 on the summed stress
 // errors scaled by the wall's stiffness of the moment, so that each contact gained or lost on a wall
-// jolted the whole integral speed) let sigma3 stray by 1.54 % here (0.41 % now), and
+// jolted the whole integral speed) let sigma3 stray by 1.54 % here (0.38 % now), and
 // the sample still dilates.
 TEST(TriaxialJob, DenseSampleHoldsSigma3WhenShearedFast) {
   const JobOutcome o = shear(0.9, 3e-3);
