@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Validation of the triaxial protocol against the paper (issue 4), with `demctl run`:
+# Validation of the triaxial protocol against the paper (issues 4 and 20), through the service (a
+# dem-server and two dem-workers on loopback, the default) or with `demctl run` (--via run):
 #   fig7-9   2R ang 1.4, sigma3 150 kPa, E_c 600 MPa, alpha 1.0, phi_mu 30 deg at RD 0, 50, 100 %
 #            (do q, n and z converge at 20 % axial strain?)
 #   ang      2R, RD 50 %, sigma3 110 kPa, E_c 600 MPa, alpha 0.1, phi_mu 15 deg at ang 0 and 1.0
@@ -10,18 +11,24 @@
 #            to OUT/fig17/rotation_coefficient.csv and OUT/fig17/fig17.png. 3R and 4R are crossable
 #            above ang = (sqrt3/2)(1 + 1.005/2) = 1.3012 at R_max/R_min 2, so they run at 1.3 (the
 #            paper's own 3R value, Table 2) instead of 1.4.
-# Each material's porosity bounds are found once (run porosity-bounds) and given to its triaxial
-# runs (--n-min --n-max). Curves go to OUT/<case>/samples.csv, a summary to OUT/summary.csv, plots
-# to OUT/*.png (gnuplot).
+# Through the service every triaxial job is submitted at once (demctl submit, without bounds: the
+# server runs one porosity-bounds job per material and shares it, and one preparation per material
+# and RD), the two workers (each --threads T) take them in turn, and each job's results are fetched
+# with demctl results when it ends (the same samples and result.json as demctl run; tested in
+# ServiceTest). The server's database and logs stay in OUT/service/. With --via run each material's
+# porosity bounds are found once (run porosity-bounds) and given to its triaxial runs (--n-min
+# --n-max). Curves go to OUT/<case>/samples.csv, a summary to OUT/summary.csv, plots to OUT/*.png
+# (gnuplot).
 #
 # Usage: bench/validation/validate_triaxial.sh [--elements N] [--threads T] [--cases fig7-9,ang,fig15,fig17]
-#        [--build DIR] [--out DIR] [--growth-rate G] [--seed S]
+#        [--build DIR] [--out DIR] [--growth-rate G] [--seed S] [--via service|run] [--workers W]
 # (--seed is demctl's sample seed, default 1; runs already in OUT are reused, so give each seed its
 # own --out.)
 set -euo pipefail
 here=$(cd "$(dirname "$0")" && pwd)
 root=$(cd "$here/../.." && pwd)
 elements=500 threads=1 cases=fig7-9,ang,fig15 build=$root/build out=$root/build/validation growth=5e-5 seed=1
+via=service workers=2
 while [[ $# -gt 0 ]]; do
   case $1 in
     --elements) elements=$2; shift 2 ;;
@@ -31,9 +38,14 @@ while [[ $# -gt 0 ]]; do
     --out) out=$2; shift 2 ;;
     --growth-rate) growth=$2; shift 2 ;;
     --seed) seed=$2; shift 2 ;;
-    *) echo "unknown argument $1: allowed --elements --threads --cases --build --out --growth-rate --seed" >&2; exit 2 ;;
+    --via) via=$2; shift 2 ;;
+    --workers) workers=$2; shift 2 ;;
+    *) echo "unknown argument $1: allowed --elements --threads --cases --build --out --growth-rate --seed --via --workers" >&2
+       exit 2 ;;
   esac
 done
+[[ $via == service || $via == run ]] || { echo "--via $via: allowed service, run" >&2; exit 2; }
+[[ $workers =~ ^[1-9][0-9]?$ ]] || { echo "--workers $workers: allowed 1..99" >&2; exit 2; }
 demctl=$build/client/demctl
 [[ -x $demctl ]] || { echo "no $demctl: build first (deploy/test.sh or cmake --build build)" >&2; exit 2; }
 command -v gnuplot >/dev/null || { echo "gnuplot missing: apt-get install gnuplot-nox (deploy/bootstrap.sh does)" >&2; exit 2; }
@@ -47,9 +59,41 @@ elif [[ $(head -1 "$summary") == "$header" ]]; then sed -i '1s/$/,mean_rotation_
 
 json() { python3 -c "import json,sys; j=json.load(open(sys.argv[1])); print(j$2)" "$1"; }
 
-# bounds NAME MATERIAL_FLAGS... : finds (or reuses) the porosity bounds of a material.
+# The service: a dem-server on ephemeral loopback ports and the workers, stopped on every exit.
+pids=()
+stop_service() {
+  for p in "${pids[@]}"; do kill -TERM "$p" 2>/dev/null || true; done
+  for p in "${pids[@]}"; do wait "$p" 2>/dev/null || true; done
+}
+if [[ $via == service ]]; then
+  for bin in "$build/server/dem-server" "$build/worker/dem-worker"; do
+    [[ -x $bin ]] || { echo "no $bin: build first (deploy/test.sh or cmake --build build)" >&2; exit 2; }
+  done
+  trap stop_service EXIT
+  mkdir -p "$out/service"
+  # shellcheck source=deploy/start_server.sh
+  . "$root/deploy/start_server.sh"
+  start_dem_server "$build/server/dem-server" "$out/service" || exit 1
+  pids+=("$dem_server_pid")
+  export DEMCTL_SERVER=$dem_server_address
+  for w in $(seq "$workers"); do
+    "$build/worker/dem-worker" --server "$dem_server_address" --threads "$threads" --name "validation-$w" \
+      2> "$out/service/worker-$w.log" &
+    pids+=($!)
+  done
+  echo "validation: dem-server at $dem_server_address (dashboard $dem_server_dashboard), $workers workers" >&2
+fi
+# Service, first pass: each run not in OUT yet is submitted (its job id kept in RUN/job_id) and
+# listed in `pending`; the second pass, once they have ended and their results are fetched, writes
+# the summary and the plots as --via run does.
+pass=run
+pending=()
+
+# bounds NAME MATERIAL_FLAGS... : finds (or reuses) the porosity bounds of a material ("- -" through
+# the service: its jobs are submitted without bounds and share the server's bounds job).
 bounds() {
   local name=$1; shift
+  if [[ $via == service ]]; then echo "- -"; return; fi
   local dir=$out/bounds-$name
   if [[ ! -f $dir/result.json ]]; then
     "$demctl" run porosity-bounds "$@" --elements "$elements" --threads "$threads" --growth-rate "$growth" \
@@ -62,9 +106,18 @@ bounds() {
 triaxial() {
   local case=$1 name=$2 rd=$3 sigma3=$4 nmin=$5 nmax=$6; shift 6
   local dir=$out/$case/$name
+  local flags=("$@" --elements "$elements" --growth-rate "$growth" --seed "$seed" --rd "$rd" --sigma3 "$sigma3")
+  [[ $nmin == - ]] || flags+=(--n-min "$nmin" --n-max "$nmax")
+  if [[ $pass == submit ]]; then
+    if [[ ! -f $dir/result.json ]]; then
+      mkdir -p "$dir"
+      [[ -f $dir/job_id ]] || "$demctl" submit triaxial "${flags[@]}" | tail -1 > "$dir/job_id"
+      pending+=("$dir")
+    fi
+    return
+  fi
   if [[ ! -f $dir/result.json ]]; then
-    "$demctl" run triaxial "$@" --elements "$elements" --threads "$threads" --growth-rate "$growth" --seed "$seed" \
-      --rd "$rd" --sigma3 "$sigma3" --n-min "$nmin" --n-max "$nmax" --out "$dir" >&2
+    "$demctl" run triaxial "${flags[@]}" --threads "$threads" --out "$dir" >&2
   fi
   python3 - "$dir/result.json" "$case" "$rd" "$sigma3" >> "$summary" <<'PY'
 import json, sys
@@ -78,6 +131,7 @@ PY
 
 # plot CASE TITLE: q, eps_v, n and z against eps1 for every run of a case.
 plot() {
+  [[ $pass == submit ]] && return
   local case=$1 title=$2 dir=$out/$1
   local runs=("$dir"/*/samples.csv)
   local cols=("8:q [kPa]:/1e3" "5:eps_v [%] (dilation > 0):*100" "10:porosity n:*1" "11:coordination z:*1")
@@ -119,6 +173,7 @@ models() {
 }
 
 IFS=, read -r -a wanted <<< "$cases"
+run_cases() {
 for c in "${wanted[@]}"; do
   case $c in
     fig7-9)
@@ -144,9 +199,27 @@ for c in "${wanted[@]}"; do
           shape fig17 "$model" "$a"
         done
       done
-      python3 "$here/rotation_coefficient.py" "$out/fig17" --elements "$elements" ;;
+      [[ $pass == submit ]] || python3 "$here/rotation_coefficient.py" "$out/fig17" --elements "$elements" ;;
     *) echo "unknown case $c: allowed fig7-9, ang, fig15, fig17" >&2; exit 2 ;;
   esac
 done
+}
+
+t0=$SECONDS
+if [[ $via == service ]]; then
+  pass=submit
+  run_cases
+  echo "validation: ${#pending[@]} jobs submitted; waiting for them" >&2
+  for dir in "${pending[@]}"; do
+    id=$(cat "$dir/job_id")
+    "$demctl" watch "$id" > "$dir/watch.jsonl" || { echo "validation: job $id ($dir) did not succeed" >&2; exit 1; }
+    "$demctl" results "$id" --format csv --out "$dir/samples.csv"
+    "$demctl" results "$id" --format json --out "$dir/result.json"
+    echo "validation: job $id done: $dir ($((SECONDS - t0)) s)" >&2
+  done
+  pass=run
+fi
+run_cases
+echo "validation: $((SECONDS - t0)) s of wall time" >&2
 echo "summary: $summary" >&2
 column -s, -t < "$summary" >&2 || cat "$summary" >&2
