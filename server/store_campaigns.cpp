@@ -182,9 +182,7 @@ bool Store::note_campaign(std::int64_t id, const std::string& message) {
 
 std::int64_t Store::unfinished_jobs(const std::string& owner) {
   std::lock_guard lock(impl_->mu);
-  Query q(impl_->db, "SELECT count(*) FROM jobs WHERE owner = ?1 AND state IN (?2, ?3, ?4)");
-  q.text(1, owner).i64(2, v1::JOB_STATE_WAITING).i64(3, v1::JOB_STATE_QUEUED).i64(4, v1::JOB_STATE_RUNNING);
-  return q.step() ? q.col_i64(0) : 0;
+  return impl_->unfinished_jobs(owner);
 }
 
 bool Store::finish_campaign(std::int64_t id, v1::CampaignState state, const std::string& message, std::int64_t now) {

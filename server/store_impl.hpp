@@ -97,6 +97,8 @@ struct Store::Impl {
 
   std::int64_t insert_job(const v1::JobSpec& spec, v1::JobState state, const std::string& sweep,
                           std::int64_t depends_on, const std::string& key, const std::string& owner, std::int64_t now);
+  /// Waiting, queued and running jobs of `owner`: what the unfinished-jobs quota counts.
+  std::int64_t unfinished_jobs(const std::string& owner);
   /// Submit's work inside the caller's write (Store::submit, campaign rounds): the quotas, the
   /// sweep, porosity bounds (cached, running or a new job) and the job row.
   std::int64_t submit_in(const v1::JobSpec& spec_in, const std::string& sweep, const std::string& owner,

@@ -45,15 +45,19 @@ std::int64_t Store::Impl::insert_job(const v1::JobSpec& spec, v1::JobState state
   return db.last_insert_rowid();
 }
 
+std::int64_t Store::Impl::unfinished_jobs(const std::string& owner) {
+  Query q(db, "SELECT count(*) FROM jobs WHERE owner = ?1 AND state IN (?2, ?3, ?4)");
+  q.text(1, owner).i64(2, v1::JOB_STATE_WAITING).i64(3, v1::JOB_STATE_QUEUED).i64(4, v1::JOB_STATE_RUNNING);
+  return q.step() ? q.col_i64(0) : 0;
+}
+
 std::int64_t Store::Impl::submit_in(const v1::JobSpec& spec_in, const std::string& sweep, const std::string& owner,
                                     std::int64_t now, Effects& fx) {
   const SubmissionLimits& limits = options.limits;
   v1::JobSpec spec = spec_in;
   // Quotas inside the transaction, so that concurrent submissions cannot both pass the count.
   {
-    Query q(db, "SELECT count(*) FROM jobs WHERE owner = ?1 AND state IN (?2, ?3, ?4)");
-    q.text(1, owner).i64(2, v1::JOB_STATE_WAITING).i64(3, v1::JOB_STATE_QUEUED).i64(4, v1::JOB_STATE_RUNNING);
-    const std::int64_t n = q.step() ? q.col_i64(0) : 0;
+    const std::int64_t n = unfinished_jobs(owner);
     if (n >= limits.max_unfinished_per_owner)
       throw RequestError(Code::ResourceExhausted,
                          "unfinished jobs of " + (owner.empty() ? std::string("this server") : "token " + owner) +

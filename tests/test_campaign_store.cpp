@@ -11,6 +11,7 @@
 #include <string>
 #include <thread>
 
+#include "bounds_key.hpp"
 #include "campaign.hpp"
 #include "convert.hpp"
 #include "request_error_support.hpp"
@@ -82,6 +83,19 @@ v1::CampaignSpec campaign_spec(int budget = 60, int per_round = 3) {
   return s;
 }
 
+/// A step (a) round by hand: `n` candidates at truth() but ang 0.3, 0.5, 0.7, ... on `spec`'s base.
+std::vector<CampaignRoundEntry> angularity_round(const v1::CampaignSpec& spec, int n) {
+  std::vector<CampaignRoundEntry> round(n);
+  for (int i = 0; i < n; ++i) {
+    round[i].step = v1::CALIBRATION_STEP_ANGULARITY;
+    calibration::Parameters p = truth();
+    p.angularity = 0.3 + 0.2 * i;
+    round[i].params = wire::to_proto(p);
+    round[i].spec = wire::to_proto(calibration::candidate_spec(wire::from_proto(spec.base()), p));
+  }
+  return round;
+}
+
 class CampaignStoreTest : public ::testing::Test {
  protected:
   Store& open(std::int64_t max_unfinished = SubmissionLimits{}.max_unfinished_per_owner) {
@@ -128,14 +142,7 @@ TEST_F(CampaignStoreTest, RoundsAreAtomicAStaleRoundIsRefusedAndEverythingSurviv
   const v1::CampaignSpec spec = complete_campaign_spec(campaign_spec(), s.experiment("analytic"), s.limits());
   const CampaignRecord r = s.create_campaign(spec, "alice");
   EXPECT_EQ(r.state, v1::CAMPAIGN_STATE_RUNNING);
-  std::vector<CampaignRoundEntry> round(2);
-  for (int i = 0; i < 2; ++i) {
-    round[i].step = v1::CALIBRATION_STEP_ANGULARITY;
-    calibration::Parameters p = truth();
-    p.angularity = 0.3 + 0.2 * i;
-    round[i].params = wire::to_proto(p);
-    round[i].spec = wire::to_proto(calibration::candidate_spec(wire::from_proto(spec.base()), p));
-  }
+  const std::vector<CampaignRoundEntry> round = angularity_round(spec, 2);
   ASSERT_TRUE(s.add_campaign_round(r.id, 0, round));
   EXPECT_FALSE(s.add_campaign_round(r.id, 0, round)) << "a second driver with the same view does nothing";
   CampaignRecord now = s.campaign(r.id);
@@ -193,21 +200,9 @@ TEST_F(CampaignStoreTest, CancellingACampaignCancelsTheDependenciesOnlyItNeeds) 
   s.import_experiment(experiment(), "alice");
   const v1::CampaignSpec spec = complete_campaign_spec(campaign_spec(), s.experiment("analytic"), s.limits());
   const CampaignRecord r = s.create_campaign(spec, "alice");
-  std::vector<CampaignRoundEntry> round(3);
-  for (int i = 0; i < 3; ++i) {
-    round[i].step = v1::CALIBRATION_STEP_ANGULARITY;
-    calibration::Parameters p = truth();
-    p.angularity = 0.3 + 0.2 * i;
-    round[i].params = wire::to_proto(p);
-    round[i].spec = wire::to_proto(calibration::candidate_spec(wire::from_proto(spec.base()), p));
-  }
+  const std::vector<CampaignRoundEntry> round = angularity_round(spec, 3);
   // Alice's own porosity-bounds job for candidate 0's material: the campaign's candidate waits for it.
-  v1::JobSpec own_bounds;
-  own_bounds.set_kind(v1::JOB_KIND_POROSITY_BOUNDS);
-  *own_bounds.mutable_material() = round[0].spec.material();
-  *own_bounds.mutable_sample() = round[0].spec.sample();
-  *own_bounds.mutable_refd() = round[0].spec.refd();
-  const std::int64_t user_bounds = s.submit(own_bounds, "", Caller::owner_only("alice")).id();
+  const std::int64_t user_bounds = s.submit(bounds_job_spec(round[0].spec), "", Caller::owner_only("alice")).id();
   ASSERT_TRUE(s.add_campaign_round(r.id, 0, round));
   const CampaignRecord now = s.campaign(r.id);
   ASSERT_EQ(now.candidates.size(), 3u);
@@ -295,11 +290,7 @@ TEST_F(CampaignStoreTest, ARoundTheQuotaRefusesWaitsForRoomAndOneThatNeverFitsFa
   Store& s = open(4);
   s.import_experiment(experiment(), "");
   const v1::CampaignSpec spec = complete_campaign_spec(campaign_spec(4, 2), s.experiment("analytic"), s.limits());
-  v1::JobSpec other;
-  other.set_kind(v1::JOB_KIND_POROSITY_BOUNDS);
-  *other.mutable_material() = spec.base().material();
-  *other.mutable_sample() = spec.base().sample();
-  *other.mutable_refd() = spec.base().refd();
+  v1::JobSpec other = bounds_job_spec(spec.base());
   for (int i = 0; i < 3; ++i) {
     other.mutable_sample()->set_seed(100 + i);  // three distinct jobs of the same owner
     s.submit(other, "", {});

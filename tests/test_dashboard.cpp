@@ -337,6 +337,26 @@ class DashboardTest : public ServiceTest {
                 file("import.out"), file("import.err"), {"DEMCTL_SERVER=" + address_, "DEMCTL_TOKEN=" + kSubmitToken});
     ASSERT_EQ(imp.wait_or_kill(60s), 0) << imp.err();
   }
+  /// Where a browser test's screenshot NAME goes: $DEM_DASHBOARD_SHOTS (a folder to keep them in)
+  /// if set, else the test's own folder; created.
+  fs::path shot_path(const std::string& name) {
+    const char* keep = std::getenv("DEM_DASHBOARD_SHOTS");
+    const fs::path dir = keep ? fs::path(keep) : root_;
+    fs::create_directories(dir);
+    return dir / name;
+  }
+  /// Runs tests/dashboard_browser.py on this server's dashboard with `args` (the script's own deadline
+  /// 240 s, killed at 300 s) and expects it to succeed; its account of what it did goes to the log.
+  void run_browser(const std::vector<std::string>& args) {
+    Process browser(cat({"/usr/bin/python3", DASHBOARD_BROWSER_SCRIPT, "--url",
+                         "http://127.0.0.1:" + std::to_string(http_port_) + "/", "--timeout", "240"},
+                        args),
+                    file("browser.out"), file("browser.err"));
+    const int code = browser.wait_or_kill(300s);
+    EXPECT_EQ(code, 0) << browser.out() << browser.err();
+    std::cerr << browser.out();
+  }
+
   int http_port_ = 0;
 };
 
@@ -976,19 +996,10 @@ TEST_F(DashboardTest, BrowserWatchesARunningJobsPlotGrow) {
   const long id = submit_with_token(cat(watched, {"--sweep", "browser-sweep"}));
   submit_with_token(cat(at30, {"--sweep", "browser-sweep"}));
 
-  const char* keep = std::getenv("DEM_DASHBOARD_SHOTS");  // a folder to keep the screenshots in
-  const fs::path shots = keep ? fs::path(keep) : root_;
-  fs::create_directories(shots);
-  const fs::path job_png = shots / "dashboard-job.png";
-  const fs::path sweep_png = shots / "dashboard-sweep.png";
-  Process browser({"/usr/bin/python3", DASHBOARD_BROWSER_SCRIPT, "--url",
-                   "http://127.0.0.1:" + std::to_string(http_port_) + "/", "--token", kReadToken, "--job",
-                   std::to_string(id), "--sweep", "browser-sweep", "--screenshot", job_png.string(),
-                   "--sweep-screenshot", sweep_png.string(), "--sweep-curves", "2", "--timeout", "240"},
-                  file("browser.out"), file("browser.err"));
-  const int code = browser.wait_or_kill(300s);
-  EXPECT_EQ(code, 0) << browser.out() << browser.err();
-  std::cerr << browser.out();
+  const fs::path job_png = shot_path("dashboard-job.png");
+  const fs::path sweep_png = shot_path("dashboard-sweep.png");
+  run_browser({"--token", kReadToken, "--job", std::to_string(id), "--sweep", "browser-sweep", "--screenshot",
+               job_png.string(), "--sweep-screenshot", sweep_png.string(), "--sweep-curves", "2"});
   unsigned w = 0, h = 0;
   ASSERT_TRUE(is_png_of_size(job_png, &w, &h)) << job_png;
   EXPECT_GE(w, 800u);
@@ -1013,23 +1024,16 @@ void require_browser() {
 TEST_F(DashboardTest, BrowserSubmitsAJobAndASweepShowsRefusalsAndCancelsWithRolesEnforced) {
   require_browser();
   start_dashboard_server({"--tokens", write_tokens().string(), "--max-message-bytes", std::to_string(2u << 20)});
-  const char* keep = std::getenv("DEM_DASHBOARD_SHOTS");  // a folder to keep the screenshot in
-  const fs::path shot = (keep ? fs::path(keep) : root_) / "dashboard-act.png";
-  fs::create_directories(shot.parent_path());
+  const fs::path shot = shot_path("dashboard-act.png");
   // Eight spheres apart from each other and the walls; and one over the limit.
   const fs::path packing = root_ / "tiny-packing.txt", too_big = root_ / "too-big-packing.txt";
   const std::string packing_text =
       "# 8 free spheres, box [0,1]^3\n# columns: x y z r clumpId(-1 if none)\n" + clump_packing(2, 1);
   std::ofstream(packing) << packing_text;
   std::ofstream(too_big) << packing_text << std::string(2200 * 1000, '#') << "\n";
-  Process browser({"/usr/bin/python3", DASHBOARD_BROWSER_SCRIPT, "--mode", "act", "--url",
-                   "http://127.0.0.1:" + std::to_string(http_port_) + "/", "--token", kSubmitToken, "--read-token",
-                   kReadToken, "--form-sweep", "form-sweep", "--packing-file", packing.string(), "--too-big-packing-file",
-                   too_big.string(), "--screenshot", shot.string(), "--timeout", "240"},
-                  file("browser.out"), file("browser.err"));
-  const int code = browser.wait_or_kill(300s);
-  EXPECT_EQ(code, 0) << browser.out() << browser.err();
-  std::cerr << browser.out();
+  run_browser({"--mode", "act", "--token", kSubmitToken, "--read-token", kReadToken, "--form-sweep", "form-sweep",
+               "--packing-file", packing.string(), "--too-big-packing-file", too_big.string(), "--screenshot",
+               shot.string()});
   // What the browser did is what the store holds: the job (cancelled), the one with cycles and
   // snapshots, the sweep's two and the packing's, alice's; the packing as the file has it.
   const v1::ListJobsResponse all = grpc_jobs(kReadToken);
@@ -1064,16 +1068,9 @@ TEST_F(DashboardTest, BrowserStartsACampaignOnAnImportedExperimentAndFollowsItsV
   require_browser();
   start_dashboard_server({"--tokens", write_tokens().string()});
   ASSERT_NO_FATAL_FAILURE(import_experiment("exp-browser"));
-  const char* keep = std::getenv("DEM_DASHBOARD_SHOTS");  // a folder to keep the screenshot in
-  const fs::path shot = (keep ? fs::path(keep) : root_) / "dashboard-campaign.png";
-  fs::create_directories(shot.parent_path());
-  Process browser({"/usr/bin/python3", DASHBOARD_BROWSER_SCRIPT, "--mode", "campaign", "--url",
-                   "http://127.0.0.1:" + std::to_string(http_port_) + "/", "--token", kSubmitToken, "--read-token",
-                   kReadToken, "--experiment", "exp-browser", "--screenshot", shot.string(), "--timeout", "240"},
-                  file("browser.out"), file("browser.err"));
-  const int code = browser.wait_or_kill(300s);
-  EXPECT_EQ(code, 0) << browser.out() << browser.err();
-  std::cerr << browser.out();
+  const fs::path shot = shot_path("dashboard-campaign.png");
+  run_browser({"--mode", "campaign", "--token", kSubmitToken, "--read-token", kReadToken, "--experiment",
+               "exp-browser", "--screenshot", shot.string()});
   unsigned w = 0, h = 0;
   EXPECT_TRUE(is_png_of_size(shot, &w, &h)) << shot;
   v1::ListCampaignsResponse campaigns;
