@@ -58,6 +58,36 @@ TEST(ThreadTeam, OversubscribedTeamFinishesWithTheSameResults) {
   EXPECT_EQ(one, many);
 }
 
+// signal / wait_for_signal: task t writes its own slot, signals, and then reads the slots of every
+// lower task after waiting for it. With more threads than CPUs and tasks claimed in any interleaving,
+// every wait must end and see the lower task's write of this loop (not a previous loop's).
+TEST(ThreadTeam, AWaitForALowerTaskSeesWhatItWroteBeforeSignalling) {
+  const int crowd = 4 * static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  for (int threads : {1, 2, crowd}) {
+    dem::ThreadTeam team(threads);
+    for (int n : {1, 2, 3, 8, 33}) {
+      std::vector<long> slot(n, -1), seen_sum(n, 0);
+      for (int loop = 0; loop < 100; ++loop) {
+        team.run(n, [&](int begin, int end, int) {
+          for (int t = begin; t < end; ++t) {
+            slot[t] = static_cast<long>(loop) * 1000 + t;
+            team.signal(t);
+            long sum = 0;
+            for (int h = 0; h < t; ++h) {
+              team.wait_for_signal(h);
+              sum += slot[h];
+            }
+            seen_sum[t] = sum;
+          }
+        });
+        for (int t = 0; t < n; ++t)
+          ASSERT_EQ(seen_sum[t], static_cast<long>(loop) * 1000 * t + static_cast<long>(t) * (t - 1) / 2)
+              << "task " << t << " of " << n << ", loop " << loop << ", " << threads << " threads";
+      }
+    }
+  }
+}
+
 TEST(AvailableCpus, FollowsTheAffinityMask) {
   const int all = dem::available_cpus();
   EXPECT_GE(all, 1);

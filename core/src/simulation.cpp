@@ -444,11 +444,14 @@ void Simulation::forces_and_motion(PhaseTimes& times) {
   // the two passes were separate) are still in cache.
   //
   // In parallel, each segment of chunks is a task. A segment's pairs read the positions and
-  // velocities of partners in later segments, which must not move before the step's forces are all
-  // computed: a chunk that is a partner of an earlier segment's rows (chunk_first_row_ below its
-  // segment's first row) is left for a second pass after every segment is done. Every element is
-  // integrated from the same pair forces in the same order whichever pass and thread run it, and the
-  // wall partials are per chunk as before, so results do not depend on the thread count.
+  // velocities of partners in later segments, which must not move before those pairs are computed.
+  // So each segment computes first its top rows (those with partners in later segments, near its
+  // end in space), then signals, then walks the rest as above. A chunk that is a partner of an
+  // earlier segment's rows (a waiting chunk) is integrated at the end of its own segment, once every
+  // earlier segment has signalled, which is long done by then: the segments stay balanced and no
+  // second pass waits for the slowest. Every element is integrated from the same pair forces in the
+  // same order whichever thread runs it, and the wall partials are per chunk, so results do not
+  // depend on the thread count.
   using Clock = std::chrono::steady_clock;
   const auto seconds = [](Clock::time_point a, Clock::time_point b) {
     return std::chrono::duration<double>(b - a).count();
@@ -480,27 +483,21 @@ void Simulation::forces_and_motion(PhaseTimes& times) {
   team.run(segments, [&](int g_begin, int g_end, int thread) {
     // Timed in locals: the per-thread slots share a cache line, written at every block.
     double pair_s = 0.0, element_s = 0.0;
-    for (int g = g_begin; g < g_end; ++g) step_segment(g, pass, pair_s, element_s);
+    for (int g = g_begin; g < g_end; ++g) step_segment(g, pass, team, pair_s, element_s);
     thread_pair_s_[thread] += pair_s;
     thread_element_s_[thread] += element_s;
   });
-  const auto t1 = Clock::now();
-  const int nd = static_cast<int>(deferred_chunks_.size());
-  team.run(nd, [&](int k_begin, int k_end, int) {
-    for (int k = k_begin; k < k_end; ++k) integrate_chunk(deferred_chunks_[k], pass);
-  });
   reduce_chunk_partials();
-  const auto t2 = Clock::now();
+  const auto t1 = Clock::now();
 
   double pair_s = 0.0, element_s = 0.0;
   for (int t = 0; t < threads_; ++t) {
     pair_s += thread_pair_s_[t];
     element_s += thread_element_s_[t];
   }
-  const double first = seconds(t0, t1);
   const double pair_share = pair_s + element_s > 0.0 ? pair_s / (pair_s + element_s) : 1.0;
-  times.pair_forces += pair_share * first;
-  times.elements += (1.0 - pair_share) * first + seconds(t1, t2);
+  times.pair_forces += pair_share * seconds(t0, t1);
+  times.elements += (1.0 - pair_share) * seconds(t0, t1);
 }
 
 void Simulation::index_chunk_rows() {
@@ -510,7 +507,7 @@ void Simulation::index_chunk_rows() {
   const std::vector<int>& col_start = nlist_.col_start();
   const std::vector<int>& col_pair = nlist_.col_pair();
   const std::vector<int>& pair_i = nlist_.pair_i();
-  chunk_first_row_.assign(nchunks, 0);  // 0: every chunk waits for the second pass
+  chunk_first_row_.assign(nchunks, 0);  // 0: every chunk but the first segment's waits
   if (!nlist_.built()) return;  // no list yet (a loaded one is checked only when built): step() builds one first
   for (int c = 0; c < nchunks; ++c) {
     const int s0 = chunk_first_sphere(sph_begin_, c), s1 = chunk_first_sphere(sph_begin_, c + 1);
@@ -522,41 +519,77 @@ void Simulation::index_chunk_rows() {
 }
 
 void Simulation::plan_segments(int segments) {
-  // Segments of whole chunks, and the chunks of each (but the first) that are partners of rows
-  // before the segment's first row.
+  // Segments of whole chunks; for each, the waiting chunks (partners of rows before the segment's
+  // first row) and the top row: every row of the segment with a partner in a later segment is at or
+  // above the lowest chunk_first_row_ of the later chunks.
   const int nchunks = chunk_count(element_count());
   segment_start_.resize(segments + 1);
+  segment_top_row_.resize(segments);
+  waiting_start_.resize(segments + 1);
   for (int g = 0; g <= segments; ++g) segment_start_[g] = static_cast<int>(static_cast<long>(nchunks) * g / segments);
-  deferred_chunks_.clear();
-  for (int g = 1; g < segments; ++g) {
+  int later_first_row = chunk_first_sphere(sph_begin_, nchunks);
+  for (int g = segments - 1; g >= 0; --g) {
+    const int first_row = chunk_first_sphere(sph_begin_, segment_start_[g]);
+    const int last_row = chunk_first_sphere(sph_begin_, segment_start_[g + 1]);
+    segment_top_row_[g] = std::clamp(later_first_row, first_row, last_row);
+    for (int c = segment_start_[g]; c < segment_start_[g + 1]; ++c)
+      later_first_row = std::min(later_first_row, chunk_first_row_[c]);
+  }
+  waiting_chunks_.clear();
+  for (int g = 0; g < segments; ++g) {
+    waiting_start_[g] = static_cast<int>(waiting_chunks_.size());
     const int first_row = chunk_first_sphere(sph_begin_, segment_start_[g]);
     for (int c = segment_start_[g]; c < segment_start_[g + 1]; ++c)
-      if (chunk_first_row_[c] < first_row) deferred_chunks_.push_back(c);
+      if (chunk_first_row_[c] < first_row) waiting_chunks_.push_back(c);
   }
+  waiting_start_[segments] = static_cast<int>(waiting_chunks_.size());
 }
 
-void Simulation::step_segment(int g, const ElementPass& pass, double& pair_s, double& element_s) {
+void Simulation::rows_and_chunks(int i0, int i1, int& next, int c1, int first_row, const ElementPass& pass,
+                                 double& pair_s, double& element_s) {
   using Clock = std::chrono::steady_clock;
-  const int c0 = segment_start_[g], c1 = segment_start_[g + 1];
-  const int first_row = chunk_first_sphere(sph_begin_, c0);
-  const int last_row = chunk_first_sphere(sph_begin_, c1);
-  int next = c0;  // the next chunk to integrate or leave for the second pass
   auto t = Clock::now();
-  for (int i0 = first_row; i0 < last_row;) {
-    const int i1 = std::min(last_row, (i0 / kRowsPerBlock + 1) * kRowsPerBlock);
-    pair_block(i0, i1);
-    auto t_pairs = Clock::now();
+  while (i0 < i1) {
+    const int b1 = std::min(i1, (i0 / kRowsPerBlock + 1) * kRowsPerBlock);
+    pair_block(i0, b1);
+    const auto t_pairs = Clock::now();
     pair_s += std::chrono::duration<double>(t_pairs - t).count();
     bool integrated = false;
-    for (; next < c1 && chunk_first_sphere(sph_begin_, next + 1) <= i1; ++next)
+    for (; next < c1 && chunk_first_sphere(sph_begin_, next + 1) <= b1; ++next)
       if (chunk_first_row_[next] >= first_row) {
         integrate_chunk(next, pass);
         integrated = true;
       }
     t = Clock::now();
     if (integrated) element_s += std::chrono::duration<double>(t - t_pairs).count();
-    i0 = i1;
+    i0 = b1;
   }
+}
+
+void Simulation::step_segment(int g, const ElementPass& pass, ThreadTeam& team, double& pair_s, double& element_s) {
+  using Clock = std::chrono::steady_clock;
+  const int c0 = segment_start_[g], c1 = segment_start_[g + 1];
+  const int first_row = chunk_first_sphere(sph_begin_, c0);
+  const int last_row = chunk_first_sphere(sph_begin_, c1);
+  const int top = segment_top_row_[g];
+  const int segments = static_cast<int>(segment_top_row_.size());
+  // 1. The top rows, whose partners later segments are waiting to move. No chunk is complete yet:
+  // each also needs the rows below (next = c1 integrates none).
+  int none = c1;
+  rows_and_chunks(top, last_row, none, c1, first_row, pass, pair_s, element_s);
+  if (g + 1 < segments) team.signal(g);
+  // 2. The rows below in order, each chunk integrated after the block that completes it; the
+  // chunks of the top rows are complete once the walk reaches them.
+  int next = c0;
+  rows_and_chunks(first_row, top, next, c1, first_row, pass, pair_s, element_s);
+  const auto t = Clock::now();
+  for (; next < c1; ++next)
+    if (chunk_first_row_[next] >= first_row) integrate_chunk(next, pass);
+  // 3. The waiting chunks, once the earlier segments' rows with partners here are done.
+  if (waiting_start_[g] < waiting_start_[g + 1])
+    for (int h = 0; h < g; ++h) team.wait_for_signal(h);
+  for (int k = waiting_start_[g]; k < waiting_start_[g + 1]; ++k) integrate_chunk(waiting_chunks_[k], pass);
+  element_s += std::chrono::duration<double>(Clock::now() - t).count();
 }
 
 void Simulation::pair_block(int i0, int i1) {

@@ -39,6 +39,11 @@ T wait_while_equal(const std::atomic<T>& a, T old) {
   }
 }
 
+/// Waits until `a` equals `value`.
+void wait_until_equal(const std::atomic<std::uint32_t>& a, std::uint32_t value) {
+  for (std::uint32_t v = a.load(std::memory_order_acquire); v != value;) v = wait_while_equal(a, v);
+}
+
 }  // namespace
 
 ThreadTeam::ThreadTeam(int threads) : size_(std::max(1, threads)) {
@@ -52,6 +57,23 @@ ThreadTeam::~ThreadTeam() {
   generation_.notify_all();
   for (std::thread& t : helpers_) t.join();
 }
+
+void ThreadTeam::begin_run(int n) {
+  // The marks are only read after a claim of this run (or on this thread when the team runs alone),
+  // so they may grow here. 0 is never a run's number, so fresh marks are unsignalled.
+  if (n > mark_capacity_) {
+    marks_ = std::make_unique<Mark[]>(n);
+    mark_capacity_ = n;
+  }
+  if (++run_ == 0) run_ = 1;
+}
+
+void ThreadTeam::signal(int task) {
+  marks_[task].run.store(run_, std::memory_order_release);
+  marks_[task].run.notify_all();  // no system call unless a thread sleeps on it
+}
+
+void ThreadTeam::wait_for_signal(int task) const { wait_until_equal(marks_[task].run, run_); }
 
 void ThreadTeam::dispatch(int n, void* body, Call call) {
   // No batch of the previous loop can be claimed now (its count is 0) and all have finished, so the

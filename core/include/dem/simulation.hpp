@@ -26,6 +26,7 @@ namespace dem {
 
 class BinaryWriter;
 class BinaryReader;
+class ThreadTeam;
 
 /// Wall-clock seconds spent in each phase of step(), accumulated since construction.
 /// The contact law and the element pass run interleaved, so their wall time is split between them in
@@ -192,8 +193,12 @@ class Simulation {
   struct ElementPass;  // the step's constants for integrate_chunk (simulation.cpp)
   void forces_and_motion(PhaseTimes& times);
   void plan_segments(int segments);
-  void step_segment(int g, const ElementPass& pass, double& pair_s, double& element_s);
+  void step_segment(int g, const ElementPass& pass, ThreadTeam& team, double& pair_s, double& element_s);
   void pair_block(int i0, int i1);  // the contact law over rows [i0, i1)
+  // pair_block over rows [i0, i1) in blocks, integrating after each block the chunks of [*next, c1)
+  // it completes (all but the waiting ones); returns the seconds spent in each.
+  void rows_and_chunks(int i0, int i1, int& next, int c1, int first_row, const ElementPass& pass, double& pair_s,
+                       double& element_s);
   void integrate_chunk(int c, const ElementPass& pass);
   void reduce_chunk_partials();
   void index_chunk_rows();  // chunk_first_row_, after each list build or load
@@ -255,11 +260,15 @@ class Simulation {
   std::vector<WallPartial> partial_;
   std::vector<double> chunk_growth_;  // scale_element_radii: per chunk, the largest growth [m]
 
-  // Interleaving (step_segment): segments of whole chunks, each a task; a chunk some of whose pairs
-  // lie in an earlier segment's rows waits for the second pass (deferred_chunks_).
+  // Interleaving (step_segment): segments of whole chunks, each a task. A segment first computes its
+  // rows with partners in later segments (from segment_top_row_), then signals; a chunk some of whose
+  // pairs lie in an earlier segment's rows (a waiting chunk) is integrated last, once every earlier
+  // segment has signalled.
   std::vector<int> chunk_first_row_;  // per chunk: the first list row with a pair on its spheres
   std::vector<int> segment_start_;    // chunk ranges of the segments, segments + 1 entries
-  std::vector<int> deferred_chunks_;  // in ascending order
+  std::vector<int> segment_top_row_;  // per segment: its first row with a partner in a later segment
+  std::vector<int> waiting_start_;    // per segment, its range of waiting_chunks_ (segments + 1 entries)
+  std::vector<int> waiting_chunks_;   // in ascending order
   std::vector<double> thread_pair_s_, thread_element_s_;  // per thread, this step's busy time
 };
 

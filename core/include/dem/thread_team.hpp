@@ -19,6 +19,7 @@
 #include <atomic>
 #include <chrono>
 #include <cstdint>
+#include <memory>
 #include <thread>
 #include <vector>
 
@@ -42,6 +43,7 @@ class ThreadTeam {
   /// Not reentrant: the body must not call run().
   template <class Body>
   void run(int n, Body&& body) {
+    begin_run(n);
     if (size_ == 1 || n <= 1) {
       if (n > 0) body(0, n, 0);
       return;
@@ -49,8 +51,16 @@ class ThreadTeam {
     dispatch(n, &body, [](void* b, int begin, int end, int thread) { (*static_cast<Body*>(b))(begin, end, thread); });
   }
 
+  /// Within run(): task `task` has passed a point of its work that later tasks may wait for.
+  void signal(int task);
+  /// Within run(): waits (spinning, then sleeping) until task `task` of this run has signalled.
+  /// Only for a lower task than the caller's: tasks are claimed in ascending order, so a lower task
+  /// is done or held by a running thread, and the wait always ends.
+  void wait_for_signal(int task) const;
+
  private:
   using Call = void (*)(void*, int, int, int);
+  void begin_run(int n);
   void dispatch(int n, void* body, Call call);
   void helper(int thread);
   /// Claims and runs batches of generation `generation` until none is left.
@@ -70,6 +80,13 @@ class ThreadTeam {
   alignas(64) std::atomic<std::uint32_t> generation_{0};  // helpers wait for it to change
   std::atomic<bool> stop_{false};
   std::vector<std::thread> helpers_;
+  // signal()'s marks, one cache line each: a mark equal to run_ means signalled in this run.
+  struct alignas(64) Mark {
+    std::atomic<std::uint32_t> run{0};
+  };
+  std::unique_ptr<Mark[]> marks_;
+  int mark_capacity_ = 0;
+  std::uint32_t run_ = 0;  // counts run() calls; written only between runs
 };
 
 /// CPUs this process may run on: the affinity mask (taskset, Slurm cpusets), capped by a cgroup CPU
