@@ -488,6 +488,7 @@ void Simulation::forces_and_motion(PhaseTimes& times) {
     thread_element_s_[thread] += element_s;
   });
   reduce_chunk_partials();
+  balance_segments();
   const auto t1 = Clock::now();
 
   double pair_s = 0.0, element_s = 0.0;
@@ -523,10 +524,19 @@ void Simulation::plan_segments(int segments) {
   // first row) and the top row: every row of the segment with a partner in a later segment is at or
   // above the lowest chunk_first_row_ of the later chunks.
   const int nchunks = chunk_count(element_count());
+  if (static_cast<int>(segment_cut_.size()) != segments + 1 || segment_cut_.back() != nchunks) {
+    segment_cut_.resize(segments + 1);
+    for (int g = 0; g <= segments; ++g) segment_cut_[g] = static_cast<double>(nchunks) * g / segments;
+  }
   segment_start_.resize(segments + 1);
   segment_top_row_.resize(segments);
   waiting_start_.resize(segments + 1);
-  for (int g = 0; g <= segments; ++g) segment_start_[g] = static_cast<int>(static_cast<long>(nchunks) * g / segments);
+  segment_busy_s_.assign(segments, 0.0);
+  segment_start_[0] = 0;
+  for (int g = 1; g < segments; ++g)  // at least one chunk each (segments <= nchunks)
+    segment_start_[g] = std::clamp(static_cast<int>(std::lround(segment_cut_[g])), segment_start_[g - 1] + 1,
+                                   nchunks - (segments - g));
+  segment_start_[segments] = nchunks;
   int later_first_row = chunk_first_sphere(sph_begin_, nchunks);
   for (int g = segments - 1; g >= 0; --g) {
     const int first_row = chunk_first_sphere(sph_begin_, segment_start_[g]);
@@ -543,6 +553,33 @@ void Simulation::plan_segments(int segments) {
       if (chunk_first_row_[c] < first_row) waiting_chunks_.push_back(c);
   }
   waiting_start_[segments] = static_cast<int>(waiting_chunks_.size());
+}
+
+void Simulation::balance_segments() {
+  // Segments of equal chunk counts are not equal work: the pairs per row vary, and the first and last
+  // segments have no waiting chunks or no top rows, whose data the other thread wrote and so costs
+  // more. So each step moves the cuts a tenth of the way toward where this step's rates (chunks per
+  // busy second) would have made every segment take the same time. A step slowed by one thread being
+  // descheduled counts at most 2x, so one hiccup moves the cuts little. Where the cuts are never
+  // changes a result (the thread count does not either).
+  const int segments = static_cast<int>(segment_busy_s_.size());
+  if (segments < 2) return;
+  double total_s = 0.0;
+  for (double t : segment_busy_s_) total_s += t;
+  if (!(total_s > 0.0)) return;
+  const double mean_s = total_s / segments;
+  // Segment g would have taken mean_s at its width times this.
+  const auto stretch = [&](int g) { return std::clamp(mean_s / std::max(segment_busy_s_[g], 1e-12), 0.5, 2.0); };
+  double sum = 0.0;
+  for (int g = 0; g < segments; ++g) sum += (segment_cut_[g + 1] - segment_cut_[g]) * stretch(g);
+  const double scale = segment_cut_[segments] / sum;
+  double cut = 0.0, old_previous = segment_cut_[0];
+  for (int g = 1; g < segments; ++g) {
+    const double old = segment_cut_[g];
+    cut += (old - old_previous) * stretch(g - 1) * scale;
+    old_previous = old;
+    segment_cut_[g] = old + 0.1 * (cut - old);
+  }
 }
 
 void Simulation::rows_and_chunks(int i0, int i1, int& next, int c1, int first_row, const ElementPass& pass,
@@ -573,6 +610,7 @@ void Simulation::step_segment(int g, const ElementPass& pass, ThreadTeam& team, 
   const int last_row = chunk_first_sphere(sph_begin_, c1);
   const int top = segment_top_row_[g];
   const int segments = static_cast<int>(segment_top_row_.size());
+  const auto t_begin = Clock::now();
   // 1. The top rows, whose partners later segments are waiting to move. No chunk is complete yet:
   // each also needs the rows below (next = c1 integrates none).
   int none = c1;
@@ -586,10 +624,14 @@ void Simulation::step_segment(int g, const ElementPass& pass, ThreadTeam& team, 
   for (; next < c1; ++next)
     if (chunk_first_row_[next] >= first_row) integrate_chunk(next, pass);
   // 3. The waiting chunks, once the earlier segments' rows with partners here are done.
+  auto t_wait = Clock::now();
   if (waiting_start_[g] < waiting_start_[g + 1])
     for (int h = 0; h < g; ++h) team.wait_for_signal(h);
+  const auto t_waited = Clock::now();
   for (int k = waiting_start_[g]; k < waiting_start_[g + 1]; ++k) integrate_chunk(waiting_chunks_[k], pass);
-  element_s += std::chrono::duration<double>(Clock::now() - t).count();
+  const auto t_end = Clock::now();
+  element_s += std::chrono::duration<double>((t_wait - t) + (t_end - t_waited)).count();
+  segment_busy_s_[g] = std::chrono::duration<double>((t_wait - t_begin) + (t_end - t_waited)).count();
 }
 
 void Simulation::pair_block(int i0, int i1) {

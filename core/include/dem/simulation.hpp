@@ -193,6 +193,7 @@ class Simulation {
   struct ElementPass;  // the step's constants for integrate_chunk (simulation.cpp)
   void forces_and_motion(PhaseTimes& times);
   void plan_segments(int segments);
+  void balance_segments();  // moves the cuts toward equal busy times (after each step)
   void step_segment(int g, const ElementPass& pass, ThreadTeam& team, double& pair_s, double& element_s);
   void pair_block(int i0, int i1);  // the contact law over rows [i0, i1)
   // pair_block over rows [i0, i1) in blocks, integrating after each block the chunks of [*next, c1)
@@ -266,6 +267,8 @@ class Simulation {
   // segment has signalled.
   std::vector<int> chunk_first_row_;  // per chunk: the first list row with a pair on its spheres
   std::vector<int> segment_start_;    // chunk ranges of the segments, segments + 1 entries
+  std::vector<double> segment_cut_;   // the same, unrounded: where balance_segments puts them
+  std::vector<double> segment_busy_s_;  // per segment, this step's seconds of work (not waiting)
   std::vector<int> segment_top_row_;  // per segment: its first row with a partner in a later segment
   std::vector<int> waiting_start_;    // per segment, its range of waiting_chunks_ (segments + 1 entries)
   std::vector<int> waiting_chunks_;   // in ascending order
