@@ -5,12 +5,14 @@
 
 #include <cmath>
 #include <functional>
+#include <numbers>
 #include <string>
 #include <vector>
 
 #include "dem/calibration.hpp"
 #include "calibration_support.hpp"
 #include "dem/job.hpp"
+#include "dem/random.hpp"
 
 namespace {
 
@@ -347,6 +349,248 @@ TEST(CalibrationPlanner, BadSettingsNameTheField) {
   bad.E0 = 0;
   EXPECT_THROW(dem::calibration::plan(Settings{}, bad, params(2, 0.4, 0.1, 800e6, 20.0), {}), std::invalid_argument);
   EXPECT_THROW(dem::calibration::plan(Settings{}, t, params(4, 0.4, 0.1, 800e6, 20.0), {}), std::invalid_argument);
+}
+
+// --- Replicates and intervals (issue 21, part 1) ------------------------------------------------------
+
+/// One replicate's macro parameters (nullopt: that replicate's job failed).
+using ReplicateModel = std::function<std::optional<MacroParameters>(const Parameters&, int replicate)>;
+
+/// drive() with s.replicates replicates per candidate, as the server records them: each candidate's
+/// succeeded replicates in replicate order, ok when one did.
+Plan drive_replicated(const Settings& s, const Targets& t, const Parameters& start, const ReplicateModel& model,
+                      std::vector<Evaluation>* history_out = nullptr) {
+  std::vector<Evaluation> history;
+  for (int round = 0; round < 400; ++round) {
+    const Plan p = dem::calibration::plan(s, t, start, history);
+    if (p.done) {
+      if (history_out) *history_out = history;
+      return p;
+    }
+    for (const Parameters& c : p.candidates) {
+      Evaluation e;
+      e.step = p.step;
+      e.params = c;
+      for (int r = 0; r < s.replicates; ++r)
+        if (const auto m = model(c, r)) e.replicates.push_back(*m);
+      e.ok = !e.replicates.empty();
+      history.push_back(e);
+    }
+  }
+  ADD_FAILURE() << "no end after 400 rounds";
+  return {};
+}
+
+/// Standard normal deviates from PortableRng (Box-Muller): the same on every platform.
+double normal(dem::PortableRng& rng) {
+  const double u1 = 1.0 - rng.uniform(), u2 = rng.uniform();
+  return std::sqrt(-2.0 * std::log(u1)) * std::cos(2.0 * std::numbers::pi * u2);
+}
+
+TEST(CalibrationReplicates, SummaryIsTheMeanAndTheSampleStandardDeviation) {
+  std::vector<MacroParameters> m(4);
+  const double phi[] = {30.0, 31.0, 32.0, 35.0};
+  for (int i = 0; i < 4; ++i) {
+    m[i].phi_c_deg = phi[i];
+    m[i].E0 = 1e6 * (i + 1);
+  }
+  const auto r = dem::calibration::summarize(m);
+  EXPECT_EQ(r.n, 4);
+  EXPECT_DOUBLE_EQ(r.mean.phi_c_deg, 32.0);
+  EXPECT_NEAR(r.sd.phi_c_deg, std::sqrt((4.0 + 1.0 + 0.0 + 9.0) / 3.0), 1e-12);
+  EXPECT_DOUBLE_EQ(r.mean.E0, 2.5e6);
+  const auto one = dem::calibration::summarize({m[0]});
+  EXPECT_EQ(one.n, 1);
+  EXPECT_EQ(one.sd.phi_c_deg, 0.0);
+  Evaluation failed;
+  EXPECT_EQ(dem::calibration::summary_of(failed).n, 0);
+  Evaluation single;
+  single.ok = true;
+  single.macro = m[3];
+  EXPECT_EQ(dem::calibration::summary_of(single).n, 1);
+  EXPECT_EQ(dem::calibration::summary_of(single).mean.phi_c_deg, 35.0);
+}
+
+// The planner given R replicates per candidate searches on their mean: replicates spread
+// symmetrically around the analytic model (offsets -d, 0, +d) make exactly the decisions of one
+// noiseless replicate, the reached values are the means with the offsets' spread, every candidate
+// costs R jobs of the budget, and a failed replicate leaves the mean of the others.
+TEST(CalibrationReplicates, ReplicatesAreAveragedAndTheirSpreadReported) {
+  const Parameters truth = params(2, 0.9, 0.3, 400e6, 28.0);
+  const Targets t = targets_of(analytic(truth));
+  const Parameters start = params(2, 0.4, 0.1, 800e6, 20.0);
+  Settings one;
+  one.budget = 60;
+  one.candidates_per_round = 3;
+  std::vector<Evaluation> h1;
+  const Plan p1 = drive(one, t, start, analytic, &h1);
+
+  Settings s = one;
+  s.replicates = 3;
+  s.budget = 3 * one.budget;
+  const double offset[] = {-1.0, 0.0, 1.0};
+  const ReplicateModel spread = [&](const Parameters& p, int r) -> std::optional<MacroParameters> {
+    MacroParameters m = analytic(p);
+    m.phi_c_deg += 0.3 * offset[r];
+    m.nu0 += 0.01 * offset[r];
+    m.E0 += 0.02 * m.E0 * offset[r];
+    m.phi_peak_deg += 0.4 * offset[r];
+    return m;
+  };
+  std::vector<Evaluation> h3;
+  const Plan p3 = drive_replicated(s, t, start, spread, &h3);
+  ASSERT_TRUE(p3.done);
+  ASSERT_EQ(h3.size(), h1.size());
+  // The same candidates (to rounding: the mean of x - d, x, x + d is x to the last bits or so).
+  const auto same = [](const Parameters& x, const Parameters& y) {
+    const auto close = [](double u, double v) { return std::abs(u - v) <= 1e-9 * std::max(1.0, std::abs(v)); };
+    return x.spheres_per_element == y.spheres_per_element && close(x.angularity, y.angularity) &&
+           close(x.stiffness_ratio, y.stiffness_ratio) && close(x.contact_modulus, y.contact_modulus) &&
+           close(x.friction_deg, y.friction_deg);
+  };
+  for (std::size_t i = 0; i < h1.size(); ++i) {
+    EXPECT_TRUE(same(h3[i].params, h1[i].params)) << i;
+    EXPECT_EQ(h3[i].replicates.size(), 3u);
+  }
+  EXPECT_TRUE(same(p3.best, p1.best));
+  EXPECT_EQ(p3.runs, 3 * p3.evaluated);
+  EXPECT_NE(p3.message.find("calibrated in " + std::to_string(p3.runs) + " jobs"), std::string::npos) << p3.message;
+  ASSERT_EQ(p3.steps.size(), 4u);
+  const double sd[] = {0.3, 0.01, 0.02, 0.4};  // the offsets' sample sd is 1 (x the scale)
+  for (int i = 0; i < 4; ++i) {
+    const auto& o = p3.steps[i];
+    EXPECT_NEAR(o.reached, p1.steps[i].reached, 1e-9 * std::abs(o.reached)) << step_label(o.step);
+    EXPECT_EQ(o.reached_replicates, 3);
+    const double want = i == 2 ? sd[i] * o.reached : sd[i];  // E0: 2 % of E0, in Pa
+    EXPECT_NEAR(o.reached_sd, want, 1e-6 * want) << step_label(o.step);
+    EXPECT_TRUE(o.interval.available) << step_label(o.step) << ": " << o.interval.method;
+    EXPECT_EQ(o.interval.replicates, 3);
+    EXPECT_LE(o.interval.low, o.interval.estimate);
+    EXPECT_GE(o.interval.high, o.interval.estimate);
+  }
+
+  // The budget counts jobs: 20 jobs at 3 replicates are 6 candidates.
+  Settings tight = s;
+  tight.budget = 20;
+  const Plan pb = drive_replicated(tight, t, start, spread);
+  EXPECT_EQ(pb.evaluated, 6);
+  EXPECT_EQ(pb.runs, 18);
+  EXPECT_NE(pb.message.find("budget of 20 jobs spent"), std::string::npos) << pb.message;
+
+  // A failed replicate: the candidate's mean is that of the others (here, replicate 0 of every
+  // candidate fails: the mean of offsets 0 and +1 is +0.5).
+  const ReplicateModel first_fails = [&](const Parameters& p, int r) -> std::optional<MacroParameters> {
+    if (r == 0) return std::nullopt;
+    return spread(p, r);
+  };
+  std::vector<Evaluation> hf;
+  const Plan pf = drive_replicated(s, t, start, first_fails, &hf);
+  ASSERT_TRUE(pf.done);
+  ASSERT_FALSE(hf.empty());
+  EXPECT_EQ(hf[0].replicates.size(), 2u);
+  const auto r0 = dem::calibration::summary_of(hf[0]);
+  EXPECT_NEAR(r0.mean.phi_c_deg, analytic(hf[0].params).phi_c_deg + 0.15, 1e-9);
+
+  // With one replicate there is no spread: no interval, said so.
+  for (const auto& o : p1.steps) {
+    EXPECT_FALSE(o.interval.available);
+    EXPECT_EQ(o.interval.method, "no interval (1 replicate)");
+    EXPECT_EQ(o.reached_sd, 0.0);
+  }
+}
+
+// The interval against an analytic model with known noise: phi_c = 22 + b ang + N(0, sigma) per
+// replicate (sigma = 0.4 deg, b = 7; the other steps fixed by their ranges), true ang 0.9, started
+// 33 % away at 0.6, R = 4, 400 seeded trials per case. The half-width divided by t must be, on
+// average, sigma / sqrt(R_eff) / |b| within 10 % (R_eff: the replicates the fitted line is worth at
+// the estimate, 1 / (1/N + (u^ - ubar)^2 / Sxx); the pooled spread estimates sigma). Coverage of the true ang:
+//  - tolerance 0.1 deg (below the noise of a mean, 0.2 deg: the step ends on its bracket, as a
+//    search whose tolerance is not met by luck): 95 % +- 3.5 points (three binomial sd, 1.1
+//    points, plus the delta method's approximations);
+//  - the default 0.5 deg: the step stops at the first candidate whose mean lands within the
+//    tolerance, which selects candidates whose noise helped, so the interval covers less often
+//    than it says: measured 90.7 %, required >= 87 % (README, "Replicates and intervals").
+TEST(CalibrationReplicates, IntervalCoversTheTrueParameterOfANoisyModelAtItsStatedRate) {
+  const double a = 22.0, b = 7.0, sigma = 0.4, ang_true = 0.9;
+  const int R = 4, trials = 400;
+  Targets t;
+  t.phi_c_deg = a + b * ang_true;
+  t.nu0 = 0.2;
+  t.E0 = 10e6;
+  t.phi_peak_deg = 35.0;
+  for (const double tol : {0.1, 0.5}) {
+    Settings s;
+    s.replicates = R;
+    s.budget = 400;
+    s.candidates_per_round = 2;
+    s.tolerance_phi_c_deg = tol;
+    s.stiffness_ratio = {0.3, 0.3};
+    s.contact_modulus = {400e6, 400e6};
+    s.friction_deg = {28.0, 28.0};
+    int covered = 0, with_interval = 0;
+    double width_ratio = 0.0, runs = 0.0, reff = 0.0;
+    for (int trial = 0; trial < trials; ++trial) {
+      dem::PortableRng rng(1000 + trial);
+      const ReplicateModel model = [&](const Parameters& p, int) -> std::optional<MacroParameters> {
+        MacroParameters m;
+        m.phi_c_deg = a + b * p.angularity + sigma * normal(rng);
+        m.nu0 = 0.2;
+        m.E0 = 10e6;
+        m.phi_peak_deg = 35.0;
+        return m;
+      };
+      const Plan p = drive_replicated(s, t, params(2, 0.6, 0.3, 400e6, 28.0), model);
+      ASSERT_TRUE(p.done);
+      EXPECT_LE(p.runs, s.budget);
+      runs += p.runs;
+      const auto& iv = p.steps.at(0).interval;
+      if (!iv.available) continue;
+      ++with_interval;
+      EXPECT_NEAR(iv.high - iv.estimate, iv.half_width, 1e-12);
+      EXPECT_NEAR(iv.estimate - iv.low, iv.half_width, 1e-12);
+      if (iv.low <= ang_true && ang_true <= iv.high) ++covered;
+      width_ratio +=
+          iv.half_width / dem::calibration::student_t_975(iv.dof) / (sigma / std::sqrt(iv.effective_replicates) / b);
+      reff += iv.effective_replicates;
+    }
+    ASSERT_GE(with_interval, trials * 95 / 100) << tol;  // the slope is resolved in nearly every trial
+    const double coverage = static_cast<double>(covered) / with_interval;
+    width_ratio /= with_interval;
+    std::printf("noisy model, tol %.1f deg: %d trials, %d with an interval, coverage %.3f (95 %% stated), mean "
+                "(half-width / t) / (sigma / sqrt(R_eff) / b) %.3f, mean R_eff %.1f, %.1f jobs per campaign\n",
+                tol, trials, with_interval, coverage, width_ratio, reff / with_interval, runs / trials);
+    if (tol < 0.2) {
+      EXPECT_NEAR(coverage, 0.95, 0.035);
+    } else {
+      EXPECT_GE(coverage, 0.87);
+      EXPECT_LE(coverage, 0.985);
+    }
+    EXPECT_NEAR(width_ratio, 1.0, 0.10) << tol;
+  }
+}
+
+TEST(CalibrationReplicates, ReplicatesOutOfRangeAreRefusedNamingTheField) {
+  const Targets t = targets_of(analytic(params(2, 0.9, 0.3, 400e6, 28.0)));
+  for (int r : {0, 11, 100}) {
+    Settings s;
+    s.replicates = r;
+    try {
+      dem::calibration::plan(s, t, params(2, 0.4, 0.1, 800e6, 20.0), {});
+      ADD_FAILURE() << "replicates " << r << " accepted";
+    } catch (const std::invalid_argument& e) {
+      EXPECT_NE(std::string(e.what()).find("settings.replicates = " + std::to_string(r)), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find("1..10"), std::string::npos) << e.what();
+    }
+  }
+  Settings ok;
+  ok.replicates = 10;
+  ok.budget = 20;  // two candidates
+  EXPECT_NO_THROW(dem::calibration::plan(ok, t, params(2, 0.4, 0.1, 800e6, 20.0), {}));
+  // A budget smaller than one candidate's replicates: the campaign ends at once.
+  ok.budget = 5;
+  const Plan p = dem::calibration::plan(ok, t, params(2, 0.4, 0.1, 800e6, 20.0), {});
+  EXPECT_TRUE(p.done);
+  EXPECT_EQ(p.steps.at(0).status, StepStatus::Budget);
 }
 
 // Self-consistency on the DEM itself: a synthetic "experiment" is the model's own triaxial test at

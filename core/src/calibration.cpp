@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <stdexcept>
 #include <utility>
 
@@ -15,6 +16,12 @@ namespace dem::calibration {
 namespace {
 
 constexpr double kInteriorMargin = 0.05;     // the secant root is kept this far (of the bracket) inside
+
+std::string fmt(double v) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.4g", v);
+  return buf;
+}
 
 /// One step's parameter, its search coordinate u, its macro measure and how they relate.
 struct StepModel {
@@ -83,6 +90,18 @@ struct StepModel {
   double reported(double measure_value) const {
     return step == Step::ContactModulus ? std::exp(measure_value) : measure_value;
   }
+  /// The parameter the user reads at coordinate u: E_c in Pa, not ln E_c.
+  double parameter(double u) const { return step == Step::ContactModulus ? std::exp(u) : u; }
+  /// The replicate standard deviation of the measure: of ln E0 by the delta method, sd(E0) / mean(E0).
+  double measure_sd(const ReplicateSummary& r) const {
+    switch (step) {
+      case Step::Angularity: return r.sd.phi_c_deg;
+      case Step::StiffnessRatio: return r.sd.nu0;
+      case Step::ContactModulus: return r.mean.E0 > 0.0 ? r.sd.E0 / r.mean.E0 : 0.0;
+      case Step::Friction: return r.sd.phi_peak_deg;
+    }
+    return 0.0;
+  }
 };
 
 StepModel model_of(Step step) {
@@ -98,7 +117,9 @@ StepModel model_of(Step step) {
 struct Point {
   double u = 0.0;
   double e = 0.0;  // direction * (measure - target): increasing in u when the trend holds
-  double measure = 0.0;
+  double measure = 0.0;     // of the replicates' mean
+  double measure_sd = 0.0;  // the replicates' sample standard deviation of the measure (0: n < 2)
+  int n = 0;                // replicates that succeeded
   bool ok = false;
   int index = -1;  // in the history
 };
@@ -118,13 +139,15 @@ class StepSearch {
       : m_(m), range_(m.range(s)), target_(m.target(t)), tol_(m.tolerance(s)), k_(s.candidates_per_round),
         h_(m.spacing) {}
 
-  void add(double u, bool ok, const MacroParameters& macro, int index) {
+  void add(double u, const ReplicateSummary& r, int index) {
     Point p;
     p.u = u;
-    p.ok = ok;
+    p.ok = r.n > 0;
     p.index = index;
-    if (ok) {
-      p.measure = m_.measure(macro);
+    if (p.ok) {
+      p.n = r.n;
+      p.measure = m_.measure(r.mean);
+      p.measure_sd = m_.measure_sd(r);
       p.e = m_.direction * (p.measure - target_);
     }
     points_.push_back(p);
@@ -185,6 +208,77 @@ class StepSearch {
   }
 
   double target() const { return target_; }
+
+  /// The interval of the step's parameter around `b`, the best point (dem/calibration.hpp's file
+  /// comment has the method).
+  StepInterval interval(const Point& b) const {
+    StepInterval iv;
+    iv.replicates = b.n;
+    // The pooled replicate variance of the step's candidates with two or more replicates.
+    double ss = 0.0;
+    for (const Point& p : points_)
+      if (p.ok && p.n >= 2) {
+        ss += (p.n - 1) * p.measure_sd * p.measure_sd;
+        iv.dof += p.n - 1;
+      }
+    if (iv.dof == 0) {
+      iv.method = "no interval (1 replicate)";
+      return iv;
+    }
+    iv.spread = std::sqrt(ss / iv.dof);
+    // The local slope: weighted least squares over the ok points within 2h of the best (at least its
+    // nearest neighbour), each mean weighted by its replicate count.
+    std::vector<const Point*> near;
+    const Point* nearest = nullptr;
+    for (const Point& p : points_) {
+      if (!p.ok || &p == &b) continue;
+      if (std::abs(p.u - b.u) <= 2.0 * h_ + 1e-12) near.push_back(&p);
+      if (p.u != b.u && (!nearest || std::abs(p.u - b.u) < std::abs(nearest->u - b.u)))
+        nearest = &p;
+    }
+    if (near.empty() && nearest) near.push_back(nearest);
+    near.push_back(&b);
+    double w = 0.0, wu = 0.0, wy = 0.0;
+    for (const Point* p : near) {
+      w += p->n;
+      wu += p->n * p->u;
+      wy += p->n * p->measure;
+    }
+    const double ubar = wu / w, ybar = wy / w;
+    double sxx = 0.0, sxy = 0.0;
+    for (const Point* p : near) {
+      sxx += p->n * (p->u - ubar) * (p->u - ubar);
+      sxy += p->n * (p->u - ubar) * (p->measure - ybar);
+    }
+    if (near.size() < 2 || !(sxx > 0.0)) {
+      iv.method = "no interval (one evaluated candidate in the step: no slope)";
+      return iv;
+    }
+    const double slope = sxy / sxx;
+    const double se_slope = iv.spread / std::sqrt(sxx);
+    const double t = student_t_975(iv.dof);
+    iv.slope = slope;
+    if (!(m_.direction * slope > 0.0) || std::abs(slope) <= t * se_slope) {
+      iv.method = "no interval (the slope " + fmt(slope) + " +- " + fmt(t * se_slope) +
+                  " is not resolved by the replicate spread)";
+      return iv;
+    }
+    // The root of the fitted line, and its delta-method standard error (inverse regression):
+    // se(u^)^2 = s^2 / b^2 * (1 / N + (u^ - ubar)^2 / Sxx), N the replicates of the points used.
+    const double u_hat = ubar + (target_ - ybar) / slope;
+    const double lever = 1.0 / w + (u_hat - ubar) * (u_hat - ubar) / sxx;
+    const double se_u = iv.spread / std::abs(slope) * std::sqrt(lever);
+    iv.available = true;
+    iv.effective_replicates = 1.0 / lever;
+    iv.half_width = t * se_u;
+    iv.estimate = m_.parameter(u_hat);
+    iv.low = m_.parameter(u_hat - iv.half_width);
+    iv.high = m_.parameter(u_hat + iv.half_width);
+    iv.method = "95 % delta method (inverse regression): replicate spread " + fmt(iv.spread) + " (pooled, " + std::to_string(iv.dof) +
+                " dof, t = " + fmt(t) + "), slope " + fmt(slope) + " from " + std::to_string(near.size()) +
+                " candidates, " + std::to_string(b.n) + " replicates at the best";
+    return iv;
+  }
 
  private:
   Decision finish(StepStatus status) const {
@@ -294,12 +388,6 @@ void require_range(const std::string& field, const Range& r, double lo, double h
                   closed_interval(field + ".min = " + shown_number(r.min), shown_number(hi)));
 }
 
-std::string fmt(double v) {
-  char buf[32];
-  std::snprintf(buf, sizeof buf, "%.4g", v);
-  return buf;
-}
-
 /// The note of a finished step, for the user.
 std::string step_note(const StepModel& m, StepStatus status, const Parameters& at, double target) {
   const std::string what = step_label(m.step);
@@ -314,6 +402,47 @@ std::string step_note(const StepModel& m, StepStatus status, const Parameters& a
 }
 
 }  // namespace
+
+ReplicateSummary summarize(const std::vector<MacroParameters>& macros) {
+  ReplicateSummary r;
+  r.n = static_cast<int>(macros.size());
+  if (r.n == 0) return r;
+  const auto each = [&](auto field) {
+    double sum = 0.0;
+    for (const MacroParameters& m : macros) sum += m.*field;
+    const double mean = sum / r.n;
+    double ss = 0.0;
+    for (const MacroParameters& m : macros) ss += (m.*field - mean) * (m.*field - mean);
+    r.mean.*field = mean;
+    r.sd.*field = r.n >= 2 ? std::sqrt(ss / (r.n - 1)) : 0.0;
+  };
+  each(&MacroParameters::E0);
+  each(&MacroParameters::nu0);
+  each(&MacroParameters::phi_peak_deg);
+  each(&MacroParameters::phi_c_deg);
+  each(&MacroParameters::psi_deg);
+  each(&MacroParameters::eps1_at_peak);
+  return r;
+}
+
+ReplicateSummary summary_of(const Evaluation& e) {
+  if (!e.ok) return {};
+  if (!e.replicates.empty()) return summarize(e.replicates);
+  return summarize({e.macro});
+}
+
+double student_t_975(int dof) {
+  // t(0.975, dof) for dof 1..30 (standard tables); beyond, the Cornish-Fisher expansion about
+  // z = 1.959964 (error < 1e-4 from 30 on).
+  static constexpr double kTable[] = {12.7062, 4.3027, 3.1824, 2.7764, 2.5706, 2.4469, 2.3646, 2.3060,
+                                      2.2622,  2.2281, 2.2010, 2.1788, 2.1604, 2.1448, 2.1314, 2.1199,
+                                      2.1098,  2.1009, 2.0930, 2.0860, 2.0796, 2.0739, 2.0687, 2.0639,
+                                      2.0595,  2.0555, 2.0518, 2.0484, 2.0452, 2.0423};
+  if (dof < 1) throw std::invalid_argument("student_t_975: dof = " + std::to_string(dof) + ": allowed >= 1");
+  if (dof <= 30) return kTable[dof - 1];
+  const double z = 1.959964, v = dof;
+  return z + (z * z * z + z) / (4 * v) + (5 * std::pow(z, 5) + 16 * z * z * z + 3 * z) / (96 * v * v);
+}
 
 const char* step_label(Step step) {
   switch (step) {
@@ -342,6 +471,8 @@ void Settings::validate() const {
   detail::require(candidates_per_round >= 1 && candidates_per_round <= kMaxCandidatesPerRound,
                   "settings.candidates_per_round", candidates_per_round, "1.." + std::to_string(kMaxCandidatesPerRound));
   detail::require(budget >= 1 && budget <= kMaxBudget, "settings.budget", budget, "1.." + std::to_string(kMaxBudget));
+  detail::require(replicates >= 1 && replicates <= kMaxReplicates, "settings.replicates", replicates,
+                  "1.." + std::to_string(kMaxReplicates));
   const auto tolerance = [](const char* field, double v, double max) {
     detail::require(std::isfinite(v) && v > 0 && v <= max, field, v, "(0, " + shown_number(max) + "]");
   };
@@ -402,6 +533,7 @@ Plan plan(const Settings& settings, const Targets& targets, const Parameters& st
 
   Plan out;
   out.evaluated = static_cast<int>(history.size());
+  out.runs = out.evaluated * settings.replicates;
   Parameters cur = start;
   int best_index = -1;  // history entry holding `cur`, once one does
   std::size_t pos = 0;
@@ -422,13 +554,19 @@ Plan plan(const Settings& settings, const Targets& targets, const Parameters& st
       outcome.status = StepStatus::Fixed;
       outcome.best = cur;
       outcome.best_index = best_index;
-      if (best_index >= 0) outcome.reached = m.reported(m.measure(history[best_index].macro));
+      if (best_index >= 0) {
+        const ReplicateSummary r = summary_of(history[best_index]);
+        outcome.reached = m.reported(m.measure(r.mean));
+        outcome.reached_sd = m.step == Step::ContactModulus ? r.sd.E0 : m.measure_sd(r);
+        outcome.reached_replicates = r.n;
+      }
+      outcome.interval.method = "no interval (fixed by its range)";
       outcome.note = std::string(step_label(step)) + ": fixed by its range";
       out.steps.push_back(outcome);
       continue;
     }
     // The previous step's best candidate is this step's first point: same parameters, no new job.
-    if (best_index >= 0) search.add(m.get(cur), true, history[best_index].macro, best_index);
+    if (best_index >= 0) search.add(m.get(cur), summary_of(history[best_index]), best_index);
     out.step = step;
     out.bounds_from = step == Step::ContactModulus ? best_index : -1;
     for (;;) {
@@ -449,6 +587,10 @@ Plan plan(const Settings& settings, const Targets& targets, const Parameters& st
         outcome.best = history[b->index].params;
         outcome.best_index = b->index;
         outcome.reached = m.reported(b->measure);
+        const ReplicateSummary r = summary_of(history[b->index]);
+        outcome.reached_sd = m.step == Step::ContactModulus ? r.sd.E0 : m.measure_sd(r);
+        outcome.reached_replicates = r.n;
+        outcome.interval = search.interval(*b);
       } else {
         outcome.best = cur;
       }
@@ -478,7 +620,9 @@ Plan plan(const Settings& settings, const Targets& targets, const Parameters& st
         m.set(p, u);
         round.push_back(p);
       }
-      const std::size_t left = static_cast<std::size_t>(settings.budget) - std::min<std::size_t>(pos, settings.budget);
+      // The budget counts jobs: each candidate takes settings.replicates of them.
+      const std::size_t affordable = static_cast<std::size_t>(settings.budget / settings.replicates);
+      const std::size_t left = affordable - std::min(pos, affordable);
       if (round.size() > left) round.resize(left);
       if (round.empty()) {
         outcome.status = StepStatus::Budget;
@@ -501,7 +645,7 @@ Plan plan(const Settings& settings, const Targets& targets, const Parameters& st
           throw std::invalid_argument("calibration history entry " + std::to_string(pos) + " (" +
                                       step_label(ev.step) + ") is not the candidate this planner proposes there (" +
                                       step_label(step) + ")");
-        search.add(m.get(ev.params), ev.ok, ev.macro, static_cast<int>(pos));
+        search.add(m.get(ev.params), summary_of(ev), static_cast<int>(pos));
       }
       if (taken < round.size()) {
         out.candidates.assign(round.begin() + static_cast<long>(taken), round.end());
@@ -520,7 +664,7 @@ Plan plan(const Settings& settings, const Targets& targets, const Parameters& st
   out.best = cur;
   out.best_index = best_index;
   out.bounds_from = -1;
-  out.message = "calibrated in " + std::to_string(history.size()) + " jobs";
+  out.message = "calibrated in " + std::to_string(out.runs) + " jobs";
   return out;
 }
 

@@ -35,6 +35,37 @@
 // sequence continued (u0 + 2h, u0 - 2h, ...); after, by the point halfway back toward the nearest
 // evaluated one (halved again while that failed too). A step fails only when its whole sequence
 // over the range failed (or the budget ends first).
+//
+// Replicates (issue 21, uncertainty): each candidate may be run on R replicate samples
+// (Settings::replicates; the same parameters, seeds seed, seed + 1, ..., seed + R - 1: replicate r of
+// every candidate has the same seed, so candidates still share common random numbers). A candidate's
+// macro parameters are the mean over its replicates that succeeded, with their sample standard
+// deviation (summarize()); the search above runs on the means. A candidate whose replicates all
+// failed is a failed candidate. Every replicate is a job: the budget counts R jobs per candidate.
+//
+// Each step's result carries an interval for its parameter (StepOutcome::interval): a 95 %
+// two-sided interval by the delta method for the parameter u* at which the mean macro meets the
+// target, from
+//  - the local slope b of the macro against u: least squares over the step's candidates within 2h of
+//    the best one in u (h the first round's spacing; at least its nearest evaluated neighbour, two
+//    points: their secant), each mean weighted by its replicate count, and se(b) = s / sqrt(Sxx);
+//  - the replicate spread: the pooled sample variance s^2 of the step's candidates that have two or
+//    more replicates (one noise level for the step, with sum(n_i - 1) degrees of freedom);
+//  - the estimate u^ = ubar + (target - ybar) / b, the root of that fitted line (ubar, ybar its
+//    weighted means), and its standard error by the delta method for inverse regression:
+//      se(u^)^2 = s^2 / b^2 * (1 / N + (u^ - ubar)^2 / Sxx),
+//    N the replicates of the points fitted and Sxx = sum n_i (u_i - ubar)^2; the half-width is
+//    t(0.975, dof) * se(u^) (Student t: s is estimated). 1 / (1/N + ...) is the number of replicates
+//    the line is worth at u^ (StepInterval::effective_replicates): se(u^) = s / |b| / sqrt(it), the
+//    standard error of a mean of that many replicates over the slope.
+//    Known limit, measured (tests CalibrationReplicates.IntervalCovers...): a step stops at the first
+//    candidate whose mean lands within the tolerance, which favours candidates whose noise helped;
+//    with a tolerance above the noise of a mean the interval covers less often than 95 % (about 91 %
+//    for tolerance 0.5 deg against a mean's noise of 0.2 deg; 94 % at 0.1 deg).
+// No interval when there is no spread (every candidate had one replicate: "no interval (1
+// replicate)"), no slope (one evaluated candidate in the step), or the slope is not resolved: |b| <=
+// t * se(b) (the Fieller condition under which the ratio's interval is unbounded). For E_c the
+// coordinate is ln E_c and the measure ln E0: the interval is [e^lo, e^hi] Pa.
 #include <optional>
 #include <string>
 #include <vector>
@@ -86,7 +117,10 @@ struct Settings {
   Range contact_modulus{1e6, 1e11};  ///< [Pa], searched in ln E_c
   Range friction_deg{15.0, 45.0};    ///< the paper: phi_mu > 15 deg
   bool switch_to_3r = true;          ///< step (a): 3R when 2R cannot reach phi_c
-  static constexpr int kMaxCandidatesPerRound = 16, kMaxBudget = 1000;
+  /// Replicate samples per candidate (seeds seed .. seed + R - 1), 1..kMaxReplicates. 1: one job per
+  /// candidate, no spread and no interval (the behaviour before replicates).
+  int replicates = 1;
+  static constexpr int kMaxCandidatesPerRound = 16, kMaxBudget = 1000, kMaxReplicates = 10;
   static constexpr double kMaxToleranceDeg = 10.0, kMaxToleranceNu0 = 0.5, kMaxToleranceE0 = 1.0;
   /// What each search range may span.
   static constexpr Range kAngularityLimits{0.0, 10.0}, kStiffnessRatioLimits{1e-6, 10.0},
@@ -100,9 +134,43 @@ struct Settings {
 struct Evaluation {
   Step step = Step::Angularity;
   Parameters params;
-  bool ok = false;              ///< false: the job failed (no macro)
-  MacroParameters macro;
+  bool ok = false;              ///< false: the job failed (every replicate: no macro)
+  MacroParameters macro;        ///< one replicate: its macro parameters (used when `replicates` is empty)
+  /// The macro parameters of each replicate that succeeded, in replicate order; when not empty the
+  /// candidate's macro is their mean (summarize) and `macro` is not used.
+  std::vector<MacroParameters> replicates;
 };
+
+/// A candidate's replicates: how many succeeded, their mean and their sample standard deviation
+/// (n - 1 in the denominator; 0 with fewer than two).
+struct ReplicateSummary {
+  int n = 0;
+  MacroParameters mean;
+  MacroParameters sd;
+};
+/// Mean and spread of `macros`, summed in order (deterministic). Empty: n = 0, zeros.
+ReplicateSummary summarize(const std::vector<MacroParameters>& macros);
+/// The candidate's summary: summarize(replicates), or `macro` as one replicate; n = 0 when !ok.
+ReplicateSummary summary_of(const Evaluation& evaluation);
+
+/// A step's interval for its parameter (file comment). Values in the parameter's units: ang, alpha,
+/// E_c [Pa], phi_mu [deg].
+struct StepInterval {
+  bool available = false;
+  double estimate = 0.0;     ///< u^: where the mean macro meets the target
+  double low = 0.0, high = 0.0;
+  double half_width = 0.0;   ///< in the search coordinate (ln E_c for E_c: a relative half-width)
+  double confidence = 0.95;
+  int replicates = 0;        ///< of the best candidate
+  int dof = 0;               ///< degrees of freedom of the pooled spread
+  double spread = 0.0;       ///< pooled replicate standard deviation of the measure (ln E0 for E0)
+  double slope = 0.0;        ///< d measure / d u
+  double effective_replicates = 0.0;  ///< the line's worth at the estimate: se(u^) = spread / |slope| / sqrt(this)
+  std::string method;        ///< how it was computed, or why there is none ("no interval (1 replicate)")
+};
+
+/// Two-sided 95 % quantile of Student's t with `dof` degrees of freedom (>= 1): t(0.975, dof).
+double student_t_975(int dof);
 
 enum class StepStatus { Running, Converged, Resolution, OutOfRange, Exhausted, Budget, Fixed };
 /// "running", "converged", "resolution", "out of range", "no new candidate", "budget spent", "fixed"
@@ -114,7 +182,10 @@ struct StepOutcome {
   Parameters best;             ///< the parameters after this step
   int best_index = -1;         ///< index in the history of the best candidate, -1: none evaluated
   double target = 0.0;         ///< the experiment's value (phi_c [deg], nu0, E0 [Pa], phi_peak [deg])
-  double reached = 0.0;        ///< the best candidate's value
+  double reached = 0.0;        ///< the best candidate's value (the mean over its replicates)
+  double reached_sd = 0.0;     ///< their sample standard deviation (0: one replicate)
+  int reached_replicates = 0;  ///< how many replicates of the best candidate succeeded
+  StepInterval interval;       ///< the parameter's interval (file comment)
   std::string note;            ///< e.g. "2R cannot reach phi_c = 35 deg at ang = 1.4: switched to 3R"
 };
 
@@ -125,7 +196,8 @@ struct Plan {
   Parameters best;                     ///< current best (done: the calibrated parameters)
   int best_index = -1;                 ///< history index of the candidate with `best`, -1: none yet
   std::vector<StepOutcome> steps;      ///< the steps finished or running, in order
-  int evaluated = 0;                   ///< history size
+  int evaluated = 0;                   ///< history size (candidates)
+  int runs = 0;                        ///< jobs they took: evaluated * settings.replicates
   /// >= 0: the candidates must use the porosity bounds of this history entry's job instead of
   /// finding their own (step (c): E_c does not change n_min, n_max; paper Table 1).
   int bounds_from = -1;
