@@ -331,6 +331,7 @@ calibration::Settings from_proto(const v1::CalibrationSettings& w) {
   range_from(w.contact_modulus_pa(), s.contact_modulus);
   range_from(w.friction_deg(), s.friction_deg);
   s.switch_to_3r = !w.no_model_switch();
+  if (w.replicates() != 0) s.replicates = w.replicates();
   return s;
 }
 
@@ -347,6 +348,7 @@ v1::CalibrationSettings to_proto(const calibration::Settings& s) {
   range_to(s.contact_modulus, w.mutable_contact_modulus_pa());
   range_to(s.friction_deg, w.mutable_friction_deg());
   w.set_no_model_switch(!s.switch_to_3r);
+  w.set_replicates(s.replicates);
   return w;
 }
 

@@ -31,7 +31,10 @@ std::vector<calibration::Evaluation> history_of(const CampaignRecord& r) {
     e.step = wire::from_proto(c.step());
     e.params = wire::from_proto(c.params());
     e.ok = c.job_state() == v1::JOB_STATE_SUCCEEDED;
-    if (e.ok) e.macro = wire::from_proto(c.macro());
+    // Each replicate that succeeded, in replicate order: the planner takes their mean and spread.
+    for (const v1::CampaignReplicate& rep : c.replicates())
+      if (rep.job_state() == v1::JOB_STATE_SUCCEEDED) e.replicates.push_back(wire::from_proto(rep.macro()));
+    if (e.ok && e.replicates.empty()) e.macro = wire::from_proto(c.macro());
     h.push_back(e);
   }
   return h;
@@ -45,8 +48,25 @@ calibration::Parameters start_of(const v1::CampaignSpec& spec) {
   return calibration::parameters_of(wire::from_proto(spec.base()));
 }
 
-v1::JobSpec candidate_job(const v1::JobSpec& base, const calibration::Parameters& p) {
-  return wire::to_proto(calibration::candidate_spec(wire::from_proto(base), p));
+v1::JobSpec candidate_job(const v1::JobSpec& base, const calibration::Parameters& p, int replicate = 0) {
+  return wire::to_proto(calibration::candidate_spec(wire::from_proto(base), p, replicate));
+}
+
+/// The interval of a step on the wire.
+v1::ParameterInterval interval_to_proto(const calibration::StepInterval& i) {
+  v1::ParameterInterval w;
+  w.set_available(i.available);
+  w.set_estimate(i.estimate);
+  w.set_low(i.low);
+  w.set_high(i.high);
+  w.set_confidence(i.confidence);
+  w.set_replicates(i.replicates);
+  w.set_dof(i.dof);
+  w.set_spread(i.spread);
+  w.set_slope(i.slope);
+  w.set_effective_replicates(i.effective_replicates);
+  w.set_method(i.method);
+  return w;
 }
 
 }  // namespace
@@ -175,7 +195,13 @@ CampaignState campaign_state(const CampaignRecord& r, const v1::Experiment& expe
     w.set_target(o.target);
     w.set_reached(o.reached);
     w.set_note(o.note);
+    w.set_reached_sd(o.reached_sd);
+    w.set_reached_replicates(o.reached_replicates);
+    *w.mutable_interval() = interval_to_proto(o.interval);
   }
+  int jobs = 0;
+  for (const v1::CampaignCandidate& c : r.candidates) jobs += std::max(1, c.replicates_size());
+  v.set_jobs(jobs);
   if (!r.message.empty()) {
     v.set_message(r.message);
   } else if (r.state == v1::CAMPAIGN_STATE_RUNNING) {
@@ -256,11 +282,22 @@ void CampaignDriver::advance(std::int64_t id) {
     CampaignRoundEntry e;
     e.step = wire::to_proto(p.step);
     e.params = wire::to_proto(c);
-    e.spec = candidate_job(r.spec.base(), c);
-    if (p.bounds_from >= 0) {
-      // Step (c): E_c does not change the porosity bounds (Table 1): reuse those of step (b)'s best.
-      *e.spec.mutable_bounds() = store_.get_job(r.candidates.at(p.bounds_from).job_id()).bounds();
-      e.spec.set_bounds_given(false);
+    const int replicates = std::max(1, r.spec.settings().replicates());
+    for (int k = 0; k < replicates; ++k) {
+      v1::JobSpec spec = candidate_job(r.spec.base(), c, k);
+      if (p.bounds_from >= 0) {
+        // Step (c): E_c does not change the porosity bounds (Table 1): reuse those of step (b)'s best,
+        // replicate k's (its seed's sample) when it has one.
+        const v1::CampaignCandidate& from = r.candidates.at(p.bounds_from);
+        const std::int64_t job = k < from.replicates_size() ? from.replicates(k).job_id() : from.job_id();
+        *spec.mutable_bounds() = store_.get_job(job).bounds();
+        spec.set_bounds_given(false);
+      }
+      if (k == 0) {
+        e.spec = std::move(spec);
+      } else {
+        e.replicates.push_back(std::move(spec));
+      }
     }
     round.push_back(std::move(e));
   }

@@ -103,8 +103,8 @@ std::string campaign_sweep(std::int64_t id);
 /// The campaign whose sweep campaign_sweep names `sweep`, or nullopt for any other name.
 std::optional<std::int64_t> campaign_of_sweep(const std::string& sweep);
 
-/// A campaign as stored: its spec, state and candidates (each with its job's state, macro and
-/// error). The planner's view (step, best, outcomes) is computed from it (campaign.hpp).
+/// A campaign as stored: its spec, state and candidates (each with its replicates' jobs, their
+/// states, macros and errors, and the candidate's summary of them: campaign_candidate_summary). The planner's view (step, best, outcomes) is computed from it (campaign.hpp).
 struct CampaignRecord {
   std::int64_t id = 0;
   v1::CampaignSpec spec;
@@ -117,17 +117,24 @@ struct CampaignRecord {
   std::vector<v1::CampaignCandidate> candidates;  ///< in proposal order
 };
 
-/// One candidate of a new campaign round: what it tries and the job that evaluates it.
+/// A candidate's summary of its replicates (the wire's CampaignCandidate comments): job_id and
+/// job_state of them all, macro their mean and macro_sd their spread over those that succeeded
+/// (calibration::summarize), error the first failure's. Nothing changes without replicates.
+void campaign_candidate_summary(v1::CampaignCandidate& candidate);
+
+/// One candidate of a new campaign round: what it tries and the jobs that evaluate it: `spec` is
+/// replicate 0's, `replicates` those of replicates 1, 2, ... (the same but for the seed).
 struct CampaignRoundEntry {
   v1::CalibrationStep step = v1::CALIBRATION_STEP_UNSPECIFIED;
   v1::ModelParameters params;
   v1::JobSpec spec;
+  std::vector<v1::JobSpec> replicates;
 };
 
 
 class Store {
  public:
-  static constexpr int kSchemaVersion = 7;
+  static constexpr int kSchemaVersion = 8;
   static constexpr int kMaxPageSize = 1000;
   static constexpr int kDefaultPageSize = 100;
 

@@ -1,12 +1,55 @@
 // Experiments (measured curves, imported once under a unique name) and calibration campaigns: a
 // campaign's rounds are jobs of its sweep, "campaign-<id>", recorded as its candidates.
 #include "store_impl.hpp"
+
+#include "convert.hpp"
+#include "dem/calibration.hpp"
 #include "store_rows.hpp"
 #include "submission.hpp"
 
 namespace dem::server {
 
 std::string campaign_sweep(std::int64_t id) { return "campaign-" + std::to_string(id); }
+
+void campaign_candidate_summary(v1::CampaignCandidate& c) {
+  if (c.replicates_size() == 0) return;
+  const v1::CampaignReplicate* running = nullptr;
+  const v1::CampaignReplicate* failed = nullptr;
+  std::vector<MacroParameters> macros;
+  double rotation = 0.0;
+  for (const v1::CampaignReplicate& r : c.replicates()) {
+    if (!is_terminal(r.job_state())) {
+      if (!running) running = &r;
+    } else if (r.job_state() == v1::JOB_STATE_SUCCEEDED) {
+      macros.push_back(wire::from_proto(r.macro()));
+      rotation += r.macro().mean_rotation_rad();
+    } else if (!failed) {
+      failed = &r;
+    }
+  }
+  const v1::CampaignReplicate& first = c.replicates(0);
+  c.set_job_id(first.job_id());
+  c.set_job_state(running ? running->job_state()
+                  : !macros.empty() ? v1::JOB_STATE_SUCCEEDED
+                                    : first.job_state());
+  c.set_replicates_succeeded(static_cast<std::int32_t>(macros.size()));
+  c.clear_macro();
+  c.clear_macro_sd();
+  if (!macros.empty()) {
+    // The mean over the replicates that succeeded (the planner's summary, calibration::summarize).
+    const calibration::ReplicateSummary s = calibration::summarize(macros);
+    *c.mutable_macro() = wire::to_proto(s.mean, rotation / static_cast<double>(macros.size()));
+    if (s.n >= 2) *c.mutable_macro_sd() = wire::to_proto(s.sd, 0.0);
+  }
+  if (!failed) {
+    c.clear_error();
+  } else if (c.replicates_size() == 1) {
+    c.set_error(failed->error());
+  } else {
+    c.set_error("replicate " + std::to_string(failed->replicate()) + " (job " + std::to_string(failed->job_id()) +
+                "): " + failed->error());
+  }
+}
 
 std::optional<std::int64_t> campaign_of_sweep(const std::string& sweep) {
   const std::string prefix = "campaign-";
@@ -89,11 +132,27 @@ struct Store::CampaignRows {
       *c.mutable_params() = parse<v1::ModelParameters>(q.col_blob(3), "campaign candidate", r.id);
       c.set_job_id(q.col_i64(4));
     }
+    // Replicates 1, 2, ... (replicate 0 is the candidate's job).
+    std::map<std::int32_t, std::vector<std::int64_t>> more;
+    {
+      Query m(impl.db, "SELECT idx, job_id FROM campaign_replicates WHERE campaign_id = ?1 ORDER BY idx, replicate");
+      m.i64(1, r.id);
+      while (m.step()) more[static_cast<std::int32_t>(m.col_i64(0))].push_back(m.col_i64(1));
+    }
     for (v1::CampaignCandidate& c : r.candidates) {
-      const v1::Job job = impl.load(c.job_id());
-      c.set_job_state(job.state());
-      if (job.state() == v1::JOB_STATE_SUCCEEDED) *c.mutable_macro() = job.macro();
-      c.set_error(job.error());
+      std::vector<std::int64_t> jobs{c.job_id()};
+      if (const auto it = more.find(c.index()); it != more.end()) jobs.insert(jobs.end(), it->second.begin(), it->second.end());
+      for (std::size_t i = 0; i < jobs.size(); ++i) {
+        const v1::Job job = impl.load(jobs[i]);
+        v1::CampaignReplicate& w = *c.add_replicates();
+        w.set_replicate(static_cast<std::int32_t>(i));
+        w.set_seed(job.spec().sample().seed());
+        w.set_job_id(jobs[i]);
+        w.set_job_state(job.state());
+        if (job.state() == v1::JOB_STATE_SUCCEEDED) *w.mutable_macro() = job.macro();
+        w.set_error(job.error());
+      }
+      campaign_candidate_summary(c);
     }
   }
 };
@@ -143,7 +202,10 @@ std::vector<std::int64_t> Store::running_campaigns() {
 
 bool Store::add_campaign_round(std::int64_t id, int known_candidates, const std::vector<CampaignRoundEntry>& round,
                                std::int64_t now) {
-  for (const CampaignRoundEntry& e : round) validate_submission(e.spec, campaign_sweep(id), impl_->options.limits);
+  for (const CampaignRoundEntry& e : round) {
+    validate_submission(e.spec, campaign_sweep(id), impl_->options.limits);
+    for (const v1::JobSpec& s : e.replicates) validate_submission(s, campaign_sweep(id), impl_->options.limits);
+  }
   return impl_->write([&](Impl::Effects& fx) {
     const CampaignRecord r = CampaignRows::load(*impl_, id);
     std::int64_t have = 0;
@@ -160,12 +222,20 @@ bool Store::add_campaign_round(std::int64_t id, int known_candidates, const std:
       Query q(impl_->db,
               "INSERT INTO campaign_candidates (campaign_id, idx, round, step, params, job_id) "
               "VALUES (?1, ?2, ?3, ?4, ?5, ?6)");
-      q.i64(1, id).i64(2, idx++).i64(3, number).i64(4, e.step).blob(5, serialize(e.params)).i64(6, job).run();
+      q.i64(1, id).i64(2, idx).i64(3, number).i64(4, e.step).blob(5, serialize(e.params)).i64(6, job).run();
+      for (std::size_t k = 0; k < e.replicates.size(); ++k) {
+        const std::int64_t rj = impl_->submit_in(e.replicates[k], campaign_sweep(id), r.owner, now, fx);
+        Query qr(impl_->db, "INSERT INTO campaign_replicates (campaign_id, idx, replicate, job_id) VALUES (?1, ?2, ?3, ?4)");
+        qr.i64(1, id).i64(2, idx).i64(3, static_cast<std::int64_t>(k + 1)).i64(4, rj).run();
+      }
+      ++idx;
     }
     Query u(impl_->db, "UPDATE campaigns SET rounds = ?2, message = '' WHERE id = ?1");
     u.i64(1, id).i64(2, number).run();
+    const std::size_t per = round.empty() ? 1 : 1 + round.front().replicates.size();
     fx.log.push_back("campaign " + std::to_string(id) + ": round " + std::to_string(number) + " submitted (" +
-                     std::to_string(round.size()) + " candidates)");
+                     std::to_string(round.size()) + " candidates" +
+                     (per > 1 ? ", " + std::to_string(per) + " replicates each" : std::string()) + ")");
     return true;
   });
 }
@@ -206,7 +276,9 @@ CampaignRecord Store::cancel_campaign(std::int64_t id, const Caller& by, std::in
     u.i64(1, id).i64(2, v1::CAMPAIGN_STATE_CANCELLED).text(3, "cancelled by user").i64(4, now).run();
     std::vector<std::int64_t> jobs;
     {
-      Query q(impl_->db, "SELECT job_id FROM campaign_candidates WHERE campaign_id = ?1");
+      Query q(impl_->db,
+              "SELECT job_id FROM campaign_candidates WHERE campaign_id = ?1 "
+              "UNION ALL SELECT job_id FROM campaign_replicates WHERE campaign_id = ?1");
       q.i64(1, id);
       while (q.step()) jobs.push_back(q.col_i64(0));
     }

@@ -130,6 +130,18 @@ CREATE INDEX prepared_samples_by_key ON prepared_samples(key, job_id);
     R"sql(
 ALTER TABLE jobs ADD COLUMN server_made INTEGER NOT NULL DEFAULT 0;
 )sql",
+    // 8: replicates of campaign candidates (issue 21): the jobs of replicates 1, 2, ... of a
+    // candidate (replicate 0's is campaign_candidates.job_id); none for every candidate made before.
+    R"sql(
+CREATE TABLE campaign_replicates (
+  campaign_id INTEGER NOT NULL,
+  idx INTEGER NOT NULL,                    -- the candidate (campaign_candidates.idx)
+  replicate INTEGER NOT NULL,              -- from 1; its job's seed is the base seed + replicate
+  job_id INTEGER NOT NULL REFERENCES jobs(id),
+  PRIMARY KEY (campaign_id, idx, replicate),
+  FOREIGN KEY (campaign_id, idx) REFERENCES campaign_candidates(campaign_id, idx)
+) WITHOUT ROWID;
+)sql",
 };
 constexpr int kMigrationCount = static_cast<int>(sizeof kMigrations / sizeof kMigrations[0]);
 static_assert(kMigrationCount == Store::kSchemaVersion, "one migration per schema version");

@@ -3,11 +3,14 @@
 // and durable, a stale round is refused, cancel reaches the jobs, and the driver run to the end
 // gives the planner's own result, also when the store is closed and reopened mid-campaign.
 #include <gtest/gtest.h>
+#include <sqlite3.h>
 #include <unistd.h>
 
 #include <chrono>
 #include <filesystem>
+#include <functional>
 #include <memory>
+#include <set>
 #include <string>
 #include <thread>
 
@@ -122,14 +125,18 @@ class CampaignStoreTest : public ::testing::Test {
       *c.mutable_bounds() = b;
       if (g->job.spec().kind() == v1::JOB_KIND_PREPARATION)  // the server refuses Complete without it
         store->put_prepared_sample(g->job.id(), g->lease_id, "prepared sample");
-      if (g->job.spec().kind() == v1::JOB_KIND_TRIAXIAL)
-        *c.mutable_macro() = wire::to_proto(analytic(calibration::parameters_of(wire::from_proto(g->job.spec()))), 0.0);
+      if (g->job.spec().kind() == v1::JOB_KIND_TRIAXIAL) {
+        const JobSpec spec = wire::from_proto(g->job.spec());
+        *c.mutable_macro() = wire::to_proto(macro_of ? macro_of(spec) : analytic(calibration::parameters_of(spec)), 0.0);
+      }
       store->complete(c);
       ++n;
     }
     return n;
   }
 
+  /// The triaxial jobs' macro parameters when set (e.g. seed-dependent noise); else analytic().
+  std::function<MacroParameters(const JobSpec&)> macro_of;
   TempDir dir;
   std::unique_ptr<Store> store;
   std::unique_ptr<CampaignDriver> driver;
@@ -416,6 +423,205 @@ TEST(CampaignSpecCheck, BadExperimentsAndCampaignsNameTheField) {
   c.mutable_settings()->mutable_contact_modulus_pa()->set_min(1e6);
   c.mutable_settings()->mutable_contact_modulus_pa()->set_max(1e20);
   EXPECT_NE(message([&] { complete_campaign_spec(c, ok, {}); }).find("settings.contact_modulus_pa.max"), std::string::npos);
+}
+
+// --- Replicates (issue 21, part 1) --------------------------------------------------------------------
+
+/// The analytic model with a replicate's noise: seed - 11 = -1, 0, +1 for the seeds 10, 11, 12 of
+/// three replicates (base seed 10), on every macro parameter.
+MacroParameters noisy_by_seed(const JobSpec& spec) {
+  MacroParameters m = analytic(calibration::parameters_of(spec));
+  const double r = static_cast<double>(spec.sample.seed) - 11.0;
+  m.phi_c_deg += 0.3 * r;
+  m.nu0 += 0.01 * r;
+  m.E0 *= 1.0 + 0.02 * r;
+  m.phi_peak_deg += 0.4 * r;
+  return m;
+}
+
+v1::CampaignSpec replicated_spec(int replicates, int budget, int per_round = 2) {
+  v1::CampaignSpec spec = campaign_spec(budget, per_round);
+  spec.mutable_base()->mutable_sample()->set_seed(10);
+  spec.mutable_settings()->set_replicates(replicates);
+  return spec;
+}
+
+// A round's replicates are jobs of the campaign's sweep, stored with the round in one transaction
+// (a bad replicate spec stores nothing), seeds base + r, found again after a reopen, counted as
+// jobs, and cancelled with the campaign.
+TEST_F(CampaignStoreTest, ReplicatesAreStoredWithTheirRoundAndCancelledWithTheCampaign) {
+  Store& s = open();
+  s.import_experiment(experiment(), "alice");
+  const v1::CampaignSpec spec = complete_campaign_spec(replicated_spec(3, 60), s.experiment("analytic"), s.limits());
+  EXPECT_EQ(spec.settings().replicates(), 3);
+  const std::int64_t id = s.create_campaign(spec, "alice").id;
+  driver = std::make_unique<CampaignDriver>(*store, nullptr, 1h);  // hand-cranked
+  const std::int64_t jobs_before = s.job_count();
+  driver->advance_all();
+  CampaignRecord r = store->campaign(id);
+  ASSERT_EQ(r.candidates.size(), 2u) << r.message;
+  std::set<std::int64_t> jobs;
+  for (const auto& c : r.candidates) {
+    ASSERT_EQ(c.replicates_size(), 3);
+    EXPECT_EQ(c.job_id(), c.replicates(0).job_id());
+    for (int k = 0; k < 3; ++k) {
+      const v1::CampaignReplicate& rep = c.replicates(k);
+      EXPECT_EQ(rep.replicate(), k);
+      EXPECT_EQ(rep.seed(), 10u + k);
+      const v1::Job job = store->get_job(rep.job_id());
+      EXPECT_EQ(job.spec().sample().seed(), 10u + k);
+      EXPECT_EQ(job.sweep(), campaign_sweep(id));
+      EXPECT_EQ(calibration::parameters_of(wire::from_proto(job.spec())), wire::from_proto(c.params()));
+      jobs.insert(rep.job_id());
+    }
+    EXPECT_FALSE(is_terminal(c.job_state()));
+  }
+  EXPECT_EQ(jobs.size(), 6u);
+  EXPECT_EQ(campaign_state(r, s.experiment("analytic")).view.jobs(), 6);
+  // Each replicate has its own sample (seed): its own preparation and bounds jobs.
+  EXPECT_EQ(store->job_count() - jobs_before, 6 * 3);
+
+  // A round whose replicate spec is bad stores nothing of it.
+  std::vector<CampaignRoundEntry> bad = angularity_round(spec, 1);
+  bad[0].replicates.push_back(bad[0].spec);
+  bad[0].replicates.back().mutable_sample()->set_elements(-1);
+  const std::int64_t jobs_now = store->job_count();
+  EXPECT_THROW(store->add_campaign_round(id, 2, bad), RequestError);
+  EXPECT_EQ(store->job_count(), jobs_now);
+  EXPECT_EQ(store->campaign(id).candidates.size(), 2u);
+
+  open();  // a restart: the same replicates
+  r = store->campaign(id);
+  ASSERT_EQ(r.candidates.size(), 2u);
+  for (const auto& c : r.candidates) ASSERT_EQ(c.replicates_size(), 3);
+  EXPECT_EQ(r.candidates[1].replicates(2).job_id(), *jobs.rbegin());
+
+  const CampaignRecord cancelled = store->cancel_campaign(id, Caller::owner_only("alice"));
+  for (std::int64_t job : jobs) EXPECT_EQ(store->get_job(job).state(), v1::JOB_STATE_CANCELLED) << job;
+  for (const auto& c : cancelled.candidates) EXPECT_EQ(c.job_state(), v1::JOB_STATE_CANCELLED);
+}
+
+// The driver with three replicates per candidate, restarted halfway: the same candidates and result
+// as the planner alone on the same seeded model, each candidate's macro the mean of its replicates
+// with their spread, every step with an interval, and the budget counted in jobs.
+TEST_F(CampaignStoreTest, TheDriverRunsReplicatesAndReplaysThemAcrossAReopen) {
+  macro_of = noisy_by_seed;
+  Store& s = open();
+  s.import_experiment(experiment(), "");
+  const v1::Experiment e = s.experiment("analytic");
+  const v1::CampaignSpec spec = complete_campaign_spec(replicated_spec(3, 150, 3), e, s.limits());
+  const std::int64_t id = s.create_campaign(spec, "").id;
+
+  // The planner alone: each candidate's three replicates from the same model at seeds 10, 11, 12.
+  const calibration::Settings settings = wire::from_proto(spec.settings());
+  ASSERT_EQ(settings.replicates, 3);
+  const JobSpec base = wire::from_proto(spec.base());
+  std::vector<calibration::Evaluation> h;
+  calibration::Plan ref;
+  for (;;) {
+    ref = calibration::plan(settings, calibration::targets_from(wire::from_proto(e.macro())),
+                            calibration::parameters_of(base), h);
+    if (ref.done) break;
+    for (const auto& c : ref.candidates) {
+      calibration::Evaluation ev{ref.step, c, true, {}, {}};
+      for (int k = 0; k < 3; ++k) ev.replicates.push_back(noisy_by_seed(calibration::candidate_spec(base, c, k)));
+      h.push_back(ev);
+    }
+  }
+  ASSERT_FALSE(ref.failed) << ref.message;
+
+  driver = std::make_unique<CampaignDriver>(*store, nullptr, 1h);
+  const auto crank = [&](int passes) {
+    for (int i = 0; i < passes && store->campaign(id).state == v1::CAMPAIGN_STATE_RUNNING; ++i) {
+      driver->advance_all();
+      run_queued_jobs();
+    }
+  };
+  crank(3);
+  ASSERT_EQ(store->campaign(id).state, v1::CAMPAIGN_STATE_RUNNING);
+  open();
+  driver = std::make_unique<CampaignDriver>(*store, nullptr, 1h);
+  crank(200);
+  const CampaignRecord r = store->campaign(id);
+  ASSERT_EQ(r.state, v1::CAMPAIGN_STATE_SUCCEEDED) << r.message;
+  EXPECT_EQ(r.message, ref.message);
+  EXPECT_NE(r.message.find("calibrated in " + std::to_string(3 * h.size()) + " jobs"), std::string::npos) << r.message;
+  ASSERT_EQ(r.candidates.size(), h.size());
+  for (std::size_t i = 0; i < h.size(); ++i) {
+    const v1::CampaignCandidate& c = r.candidates[i];
+    EXPECT_EQ(wire::from_proto(c.params()), h[i].params) << i;
+    ASSERT_EQ(c.replicates_size(), 3);
+    EXPECT_EQ(c.replicates_succeeded(), 3);
+    EXPECT_EQ(c.job_state(), v1::JOB_STATE_SUCCEEDED);
+    const calibration::ReplicateSummary want = calibration::summarize(h[i].replicates);
+    EXPECT_DOUBLE_EQ(c.macro().phi_c_deg(), want.mean.phi_c_deg) << i;
+    EXPECT_DOUBLE_EQ(c.macro().e0_pa(), want.mean.E0) << i;
+    EXPECT_NEAR(c.macro_sd().phi_c_deg(), 0.3, 1e-9) << i;
+  }
+  const v1::Campaign view = campaign_state(r, e).view;
+  EXPECT_EQ(wire::from_proto(view.best()), ref.best);
+  EXPECT_EQ(view.jobs(), static_cast<int>(3 * h.size()));
+  ASSERT_EQ(view.steps_size(), 4);
+  for (int i = 0; i < 4; ++i) {
+    const v1::CampaignStepOutcome& o = view.steps(i);
+    EXPECT_EQ(o.status(), "converged") << o.note();
+    EXPECT_EQ(o.reached_replicates(), 3);
+    EXPECT_GT(o.reached_sd(), 0.0);
+    EXPECT_TRUE(o.interval().available()) << o.interval().method();
+    EXPECT_DOUBLE_EQ(o.interval().estimate(), ref.steps[i].interval.estimate);
+    EXPECT_DOUBLE_EQ(o.interval().low(), ref.steps[i].interval.low);
+    EXPECT_DOUBLE_EQ(o.interval().high(), ref.steps[i].interval.high);
+    EXPECT_EQ(o.interval().confidence(), 0.95);
+  }
+  // Step (c) replicate k reused the porosity bounds of step (b)'s best candidate's replicate k.
+  for (const auto& c : r.candidates) {
+    if (c.step() != v1::CALIBRATION_STEP_CONTACT_MODULUS) continue;
+    for (const auto& rep : c.replicates()) {
+      const v1::Job job = store->get_job(rep.job_id());
+      EXPECT_EQ(job.depends_on(), 0);
+      EXPECT_TRUE(job.spec().has_bounds());
+    }
+  }
+}
+
+// Migration 7 -> 8: a version-7 file (no campaign_replicates) keeps its campaign; its candidates
+// are one replicate each, and the campaign goes on.
+TEST_F(CampaignStoreTest, SchemaSevenMigratesToEightWithOneReplicatePerCandidate) {
+  std::int64_t id = 0;
+  {
+    Store& s = open();
+    s.import_experiment(experiment(), "");
+    const v1::CampaignSpec spec = complete_campaign_spec(campaign_spec(), s.experiment("analytic"), s.limits());
+    id = s.create_campaign(spec, "").id;
+    CampaignDriver d(s, nullptr, 1h);
+    d.advance_all();  // round 1, as the planner proposes it
+    ASSERT_EQ(s.campaign(id).candidates.size(), 3u);
+  }
+  store.reset();
+  sqlite3* db = nullptr;
+  ASSERT_EQ(sqlite3_open(dir.file("jobs.db").c_str(), &db), SQLITE_OK);
+  ASSERT_EQ(sqlite3_exec(db, "DROP TABLE campaign_replicates; PRAGMA user_version = 7", nullptr, nullptr, nullptr), SQLITE_OK);
+  sqlite3_close(db);
+  Store& s = open();
+  EXPECT_EQ(s.schema_version(), Store::kSchemaVersion);
+  CampaignRecord r = s.campaign(id);
+  ASSERT_EQ(r.candidates.size(), 3u);
+  for (const auto& c : r.candidates) {
+    ASSERT_EQ(c.replicates_size(), 1);
+    EXPECT_EQ(c.replicates(0).job_id(), c.job_id());
+  }
+  driver = std::make_unique<CampaignDriver>(*store, nullptr, 1h);
+  for (int i = 0; i < 200 && store->campaign(id).state == v1::CAMPAIGN_STATE_RUNNING; ++i) {
+    run_queued_jobs();
+    driver->advance_all();
+  }
+  r = store->campaign(id);
+  EXPECT_EQ(r.state, v1::CAMPAIGN_STATE_SUCCEEDED) << r.message;
+  const v1::Campaign view = campaign_state(r, s.experiment("analytic")).view;
+  for (const auto& o : view.steps()) {
+    EXPECT_FALSE(o.interval().available());
+    EXPECT_EQ(o.interval().method(), "no interval (1 replicate)");
+  }
 }
 
 }  // namespace

@@ -747,11 +747,11 @@ TEST_F(StoreTest, SchemaFourMigratesToFiveWithPreparedSamples) {
   store.reset();
   sqlite3* db = nullptr;
   ASSERT_EQ(sqlite3_open(dir.file("jobs.db").c_str(), &db), SQLITE_OK);
-  ASSERT_EQ(sqlite3_exec(db, "DROP TABLE prepared_samples; ALTER TABLE jobs DROP COLUMN server_made; PRAGMA user_version = 4", nullptr, nullptr, nullptr),
+  ASSERT_EQ(sqlite3_exec(db, "DROP TABLE prepared_samples; DROP TABLE campaign_replicates; ALTER TABLE jobs DROP COLUMN server_made; PRAGMA user_version = 4", nullptr, nullptr, nullptr),
             SQLITE_OK);
   sqlite3_close(db);
   Store& s = open();
-  EXPECT_EQ(s.schema_version(), Store::kSchemaVersion);  // 5, then 6
+  EXPECT_EQ(s.schema_version(), Store::kSchemaVersion);  // 5, then 6, 7, 8
   EXPECT_EQ(s.get_job(old_job).state(), v1::JOB_STATE_QUEUED);
   const v1::Job t = s.submit(triaxial_spec(0.5, 100e3));
   EXPECT_EQ(s.get_job(t.depends_on()).depends_on(), old_bounds);
@@ -844,11 +844,11 @@ TEST_F(StoreTest, SchemaFiveMigratesToSixWithEveryCacheKeyRewritten) {
   exec("UPDATE jobs SET bounds_key = '" + bounds_key_version_1(bounds_spec(7)) + "' WHERE id = " +
        std::to_string(running_bounds));
   exec("UPDATE jobs SET bounds_key = '" + p1 + "' WHERE kind = " + std::to_string(v1::JOB_KIND_PREPARATION));
-  exec("ALTER TABLE jobs DROP COLUMN server_made; PRAGMA user_version = 5");
+  exec("DROP TABLE campaign_replicates; ALTER TABLE jobs DROP COLUMN server_made; PRAGMA user_version = 5");
   sqlite3_close(db);
 
   Store& s = open();
-  EXPECT_EQ(s.schema_version(), Store::kSchemaVersion);  // 6, then 7
+  EXPECT_EQ(s.schema_version(), Store::kSchemaVersion);  // 6, then 7, 8
   const std::int64_t jobs = s.job_count();
   const v1::Job b = s.submit(triaxial_spec(0.5, 200e3));  // the prepared sample, found under its new key
   EXPECT_EQ(b.state(), v1::JOB_STATE_QUEUED);
@@ -1498,7 +1498,7 @@ TEST_F(StoreTest, SchemaThreeMigratesToFourWithSnapshots) {
   sqlite3* db = nullptr;
   ASSERT_EQ(sqlite3_open(dir.file("jobs.db").c_str(), &db), SQLITE_OK);
   // A version-3 file has neither the snapshots (4) nor the prepared samples (5).
-  ASSERT_EQ(sqlite3_exec(db, "DROP TABLE snapshots; DROP TABLE prepared_samples; ALTER TABLE jobs DROP COLUMN server_made; PRAGMA user_version = 3", nullptr,
+  ASSERT_EQ(sqlite3_exec(db, "DROP TABLE snapshots; DROP TABLE prepared_samples; DROP TABLE campaign_replicates; ALTER TABLE jobs DROP COLUMN server_made; PRAGMA user_version = 3", nullptr,
                          nullptr, nullptr),
             SQLITE_OK);
   sqlite3_close(db);

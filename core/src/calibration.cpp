@@ -495,8 +495,9 @@ Targets targets_from(const MacroParameters& m) {
   return t;
 }
 
-JobSpec candidate_spec(const JobSpec& base, const Parameters& p) {
+JobSpec candidate_spec(const JobSpec& base, const Parameters& p, int replicate) {
   JobSpec s = base;
+  s.sample.seed = base.sample.seed + static_cast<std::uint64_t>(replicate);
   s.kind = JobKind::Triaxial;
   s.sample.spheres_per_element = p.spheres_per_element;
   s.sample.angularity = p.angularity;

@@ -215,8 +215,9 @@ Plan plan(const Settings& settings, const Targets& targets, const Parameters& st
 Targets targets_from(const MacroParameters& experiment);
 
 /// The triaxial job of a candidate: `base` (the campaign's sample, REFD, isotropic and triaxial
-/// settings at the experiment's RD and sigma3) with the candidate's model, ang, alpha, E_c and phi_mu.
-JobSpec candidate_spec(const JobSpec& base, const Parameters& params);
+/// settings at the experiment's RD and sigma3) with the candidate's model, ang, alpha, E_c and phi_mu;
+/// replicate r (0 .. Settings::replicates - 1) has the seed base.sample.seed + r.
+JobSpec candidate_spec(const JobSpec& base, const Parameters& params, int replicate = 0);
 
 /// The parameters `spec` was set up with (inverse of candidate_spec on its five fields).
 Parameters parameters_of(const JobSpec& spec);
