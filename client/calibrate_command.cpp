@@ -1,5 +1,6 @@
 #include "calibrate_command.hpp"
 
+#include <algorithm>
 #include <cctype>
 #include <cerrno>
 #include <charconv>
@@ -48,6 +49,7 @@ const std::vector<SettingFlag>& setting_flags() {
   static const std::vector<SettingFlag> flags = {
       {"--budget", "settings.budget", "an integer 1.." + std::to_string(S::kMaxBudget)},
       {"--candidates", "settings.candidates_per_round", "an integer 1.." + std::to_string(S::kMaxCandidatesPerRound)},
+      {"--replicates", "settings.replicates", "an integer 1.." + std::to_string(S::kMaxReplicates)},
       {"--tol-phi-c", "settings.tolerance_phi_c_deg", tol(S::kMaxToleranceDeg, " (deg)")},
       {"--tol-nu0", "settings.tolerance_nu0", tol(S::kMaxToleranceNu0, "")},
       {"--tol-e0", "settings.tolerance_e0", tol(100.0 * S::kMaxToleranceE0, " (%)")},
@@ -143,6 +145,9 @@ CalibrateFlags::CalibrateFlags(CLI::App* app) {
   add("--experiment", "", "NAME", "the imported experiment to calibrate against (required; demctl experiment list)");
   add("--budget", std::to_string(d.budget), "INT", "triaxial jobs of the whole campaign, 1..1000");
   add("--candidates", std::to_string(d.candidates_per_round), "INT", "candidates per round (run in parallel), 1..16");
+  add("--replicates", std::to_string(d.replicates), "INT",
+      "replicate samples per candidate (seeds SEED..SEED+R-1; each a job of the budget), 1..10; with 2 or more each "
+      "step reports a 95 % interval for its parameter");
   add("--tol-phi-c", num(d.tolerance_phi_c_deg), "DEG", "tolerance on phi_c [deg] (step a), 0 < tol <= 10");
   add("--tol-nu0", num(d.tolerance_nu0), "NUM", "tolerance on nu0 (step b), 0 < tol <= 0.5");
   add("--tol-e0", num(100.0 * d.tolerance_E0), "PERCENT", "relative tolerance on E0 [%] (step c), 0 < tol <= 100");
@@ -202,6 +207,7 @@ CalibrateOptions validate_calibrate_flags(const FlagTexts& job_in, const FlagTex
   dem::calibration::Settings s;
   s.budget = int_flag(c, "--budget");
   s.candidates_per_round = int_flag(c, "--candidates");
+  s.replicates = int_flag(c, "--replicates");
   s.tolerance_phi_c_deg = real_flag(c, "--tol-phi-c");
   s.tolerance_nu0 = real_flag(c, "--tol-nu0");
   s.tolerance_E0 = real_flag(c, "--tol-e0") / 100.0;
@@ -259,8 +265,14 @@ int calibrate(ServiceClient& client, const CalibrateOptions& o) {
           " %, sigma3 = " + num(b.sigma3_pa() / 1e3) + " kPa, to eps1 = " +
           num(100.0 * b.triaxial().final_strain(), "%.4g") + " %\n";
   const dem::v1::CalibrationSettings& s = spec.settings();
+  const int replicates = std::max(1, s.replicates());
   text += "budget " + std::to_string(s.budget()) + " jobs, " + std::to_string(s.candidates_per_round()) +
-          " per round" + (c.sweep().empty() ? "" : "; jobs in sweep " + c.sweep()) + "\n";
+          " per round" +
+          (replicates > 1 ? ", " + std::to_string(replicates) + " replicates each (seeds " +
+                                std::to_string(b.sample().seed()) + ".." +
+                                std::to_string(b.sample().seed() + static_cast<std::uint64_t>(replicates - 1)) + ")"
+                          : std::string()) +
+          (c.sweep().empty() ? "" : "; jobs in sweep " + c.sweep()) + "\n";
   if (c.has_target()) text += "targets: " + macro_text(c.target()) + "\n";
   print(text + std::to_string(c.id()) + "\n");
   return 0;

@@ -1,5 +1,7 @@
 #include "campaign_listing.hpp"
 
+#include <algorithm>
+
 #include "convert.hpp"
 #include "dem/calibration.hpp"
 #include "listing.hpp"
@@ -44,6 +46,71 @@ const char* step_display_unit(dem::v1::CalibrationStep step) {
   }
 }
 
+const char* step_parameter(dem::v1::CalibrationStep step) {
+  switch (step) {
+    case dem::v1::CALIBRATION_STEP_ANGULARITY: return "ang";
+    case dem::v1::CALIBRATION_STEP_STIFFNESS_RATIO: return "alpha";
+    case dem::v1::CALIBRATION_STEP_CONTACT_MODULUS: return "E_c";
+    case dem::v1::CALIBRATION_STEP_FRICTION: return "phi_mu";
+    default: return "?";
+  }
+}
+
+const char* step_parameter_unit(dem::v1::CalibrationStep step) {
+  switch (step) {
+    case dem::v1::CALIBRATION_STEP_CONTACT_MODULUS: return "MPa";
+    case dem::v1::CALIBRATION_STEP_FRICTION: return "deg";
+    default: return "";
+  }
+}
+
+namespace {
+
+/// A parameter value in its display unit (E_c in MPa).
+double parameter_display(dem::v1::CalibrationStep step, double v) {
+  return step == dem::v1::CALIBRATION_STEP_CONTACT_MODULUS ? v / 1e6 : v;
+}
+
+}  // namespace
+
+std::string interval_text(dem::v1::CalibrationStep step, const dem::v1::ParameterInterval& iv) {
+  if (!iv.available()) return iv.method().empty() ? "no interval" : iv.method();
+  const std::string unit = step_parameter_unit(step);
+  const std::string u = unit.empty() ? "" : " " + unit;
+  const std::string level = num(100.0 * iv.confidence(), "%.3g") + " %";
+  const std::string name = step_parameter(step);
+  if (step == dem::v1::CALIBRATION_STEP_CONTACT_MODULUS) {
+    const double rel = iv.estimate() > 0 ? 0.5 * (iv.high() - iv.low()) / iv.estimate() : 0.0;
+    return name + " = " + num(parameter_display(step, iv.estimate()), "%.4g") + u + " +- " + num(100.0 * rel, "%.2g") +
+           " % (" + num(parameter_display(step, iv.low()), "%.4g") + ".." +
+           num(parameter_display(step, iv.high()), "%.4g") + u + ", " + level + ")";
+  }
+  return name + " = " + num(iv.estimate(), "%.4g") + u + " +- " + num(0.5 * (iv.high() - iv.low()), "%.2g") + u + " (" +
+         level + ")";
+}
+
+json interval_json(dem::v1::CalibrationStep step, const dem::v1::ParameterInterval& iv) {
+  json j = {{"available", iv.available()},
+            {"parameter", step_parameter(step)},
+            {"unit", step_parameter_unit(step)},
+            {"text", interval_text(step, iv)},
+            {"method", iv.method()}};
+  if (!iv.available()) return j;
+  j["estimate"] = parameter_display(step, iv.estimate());
+  j["low"] = parameter_display(step, iv.low());
+  j["high"] = parameter_display(step, iv.high());
+  if (step == dem::v1::CALIBRATION_STEP_CONTACT_MODULUS) {
+    j["relative_half_width"] = iv.estimate() > 0 ? 0.5 * (iv.high() - iv.low()) / iv.estimate() : 0.0;
+  } else {
+    j["half_width"] = 0.5 * (iv.high() - iv.low());
+  }
+  j["confidence"] = iv.confidence();
+  j["replicates"] = iv.replicates();
+  j["dof"] = iv.dof();
+  j["effective_replicates"] = iv.effective_replicates();
+  return j;
+}
+
 json steps_json(const dem::v1::Campaign& c) {
   json steps = json::array();
   for (const dem::v1::CampaignStepOutcome& s : c.steps()) {
@@ -51,9 +118,12 @@ json steps_json(const dem::v1::Campaign& c) {
                      {"status", s.status()},
                      {"target", step_display_value(s.step(), s.target())},
                      {"reached", step_display_value(s.step(), s.reached())},
+                     {"reached_sd", step_display_value(s.step(), s.reached_sd())},
+                     {"reached_replicates", s.reached_replicates()},
                      {"unit", step_display_unit(s.step())},
                      {"best", parameters_json(s.best())},
                      {"best_job_id", s.best_job_id()},
+                     {"interval", interval_json(s.step(), s.interval())},
                      {"note", s.note()}});
   }
   return steps;
@@ -75,9 +145,11 @@ json campaign_json(const dem::v1::Campaign& c) {
   j["targets"] = c.has_target() ? macro_json(c.target()) : json(nullptr);
   j["best"] = c.has_best() ? parameters_json(c.best()) : json(nullptr);
   j["best_job_id"] = c.best_job_id();
+  j["jobs"] = c.jobs();
   const dem::v1::CalibrationSettings& s = c.spec().settings();
   j["settings"] = {{"budget", s.budget()},
                    {"candidates_per_round", s.candidates_per_round()},
+                   {"replicates", std::max(1, s.replicates())},
                    {"tolerance_phi_c_deg", s.tolerance_phi_c_deg()},
                    {"tolerance_nu0", s.tolerance_nu0()},
                    {"tolerance_E0_percent", 100.0 * s.tolerance_e0()},
@@ -97,6 +169,19 @@ json campaign_json(const dem::v1::Campaign& c) {
               {"job_id", k.job_id()},
               {"job_state", dem::wire::state_name(k.job_state())}};
     r["macro"] = k.has_macro() && k.job_state() == dem::v1::JOB_STATE_SUCCEEDED ? macro_json(k.macro()) : json(nullptr);
+    r["macro_sd"] = k.has_macro_sd() ? macro_json(k.macro_sd()) : json(nullptr);
+    r["replicates_succeeded"] = k.replicates_succeeded();
+    json reps = json::array();
+    for (const dem::v1::CampaignReplicate& p : k.replicates()) {
+      json w = {{"replicate", p.replicate()},
+                {"seed", p.seed()},
+                {"job_id", p.job_id()},
+                {"job_state", dem::wire::state_name(p.job_state())}};
+      w["macro"] = p.has_macro() && p.job_state() == dem::v1::JOB_STATE_SUCCEEDED ? macro_json(p.macro()) : json(nullptr);
+      if (!p.error().empty()) w["error"] = p.error();
+      reps.push_back(w);
+    }
+    r["replicates"] = reps;
     if (!k.error().empty()) r["error"] = k.error();
     cands.push_back(r);
   }
@@ -105,19 +190,45 @@ json campaign_json(const dem::v1::Campaign& c) {
 }
 
 std::string candidates_table(const dem::v1::Campaign& c) {
-  std::vector<std::vector<std::string>> rows = {{"#", "ROUND", "STEP", "MODEL", "ang", "alpha", "E_c[MPa]",
-                                                 "phi_mu[deg]", "JOB", "STATE", "phi_c[deg]", "nu0", "E0[MPa]",
-                                                 "phi_peak[deg]", "psi[deg]"}};
+  bool replicated = false;
+  for (const dem::v1::CampaignCandidate& k : c.candidates()) replicated = replicated || k.replicates_size() > 1;
+  std::vector<std::string> head = {"#", "ROUND", "STEP", "MODEL", "ang", "alpha", "E_c[MPa]", "phi_mu[deg]", "JOB", "STATE"};
+  if (replicated) head.push_back("REPLICATES");
+  for (const char* h : {"phi_c[deg]", "nu0", "E0[MPa]", "phi_peak[deg]", "psi[deg]"}) head.push_back(h);
+  std::vector<std::vector<std::string>> rows = {head};
   for (const dem::v1::CampaignCandidate& k : c.candidates()) {
     const dem::v1::ModelParameters& p = k.params();
     const bool m = k.has_macro() && k.job_state() == dem::v1::JOB_STATE_SUCCEEDED;
-    rows.push_back({std::to_string(k.index()), std::to_string(k.round()), step_name(k.step()),
-                    model_name(p.spheres_per_element()), num(p.angularity(), "%.4g"), num(p.stiffness_ratio(), "%.4g"),
-                    num(p.contact_modulus_pa() / 1e6, "%.4g"), num(p.friction_deg(), "%.4g"),
-                    k.job_id() ? std::to_string(k.job_id()) : "-", dem::wire::state_name(k.job_state()),
-                    m ? num(k.macro().phi_c_deg(), "%.2f") : "-", m ? num(k.macro().nu0(), "%.3f") : "-",
-                    m ? num(k.macro().e0_pa() / 1e6, "%.4g") : "-", m ? num(k.macro().phi_peak_deg(), "%.2f") : "-",
-                    m ? num(k.macro().psi_deg(), "%.2f") : "-"});
+    // The mean over the replicates, +- their sample sd when there are two or more.
+    const bool sd = m && k.has_macro_sd();
+    const auto cell = [&](double mean, double spread, const char* f) {
+      if (!m) return std::string("-");
+      std::string out = num(mean, f);
+      if (sd) out.append(" +- ").append(num(spread, f));  // appends: "..." + std::string trips GCC 12's -Wrestrict
+      return out;
+    };
+    std::vector<std::string> row = {std::to_string(k.index()), std::to_string(k.round()), step_name(k.step()),
+                                    model_name(p.spheres_per_element()), num(p.angularity(), "%.4g"),
+                                    num(p.stiffness_ratio(), "%.4g"), num(p.contact_modulus_pa() / 1e6, "%.4g"),
+                                    num(p.friction_deg(), "%.4g"), k.job_id() ? std::to_string(k.job_id()) : "-",
+                                    dem::wire::state_name(k.job_state())};
+    if (replicated) {
+      std::string jobs;
+      for (const dem::v1::CampaignReplicate& r : k.replicates()) {
+      if (!jobs.empty()) jobs.append(",");
+      jobs.append(std::to_string(r.job_id()));
+    }
+      row.push_back(std::to_string(k.replicates_succeeded()) + "/" + std::to_string(k.replicates_size()) + " ok (jobs " +
+                    jobs + ")");
+    }
+    const dem::v1::MacroParameters& a = k.macro();
+    const dem::v1::MacroParameters& s = k.macro_sd();
+    row.push_back(cell(a.phi_c_deg(), s.phi_c_deg(), "%.2f"));
+    row.push_back(cell(a.nu0(), s.nu0(), "%.3f"));
+    row.push_back(cell(a.e0_pa() / 1e6, s.e0_pa() / 1e6, "%.4g"));
+    row.push_back(cell(a.phi_peak_deg(), s.phi_peak_deg(), "%.2f"));
+    row.push_back(cell(a.psi_deg(), s.psi_deg(), "%.2f"));
+    rows.push_back(row);
   }
   return text_table(rows);
 }
@@ -149,8 +260,14 @@ std::string campaign_details(const dem::v1::Campaign& c) {
   rows.push_back({"state:", dem::wire::state_name(c.state())});
   rows.push_back({"experiment:", c.spec().experiment()});
   rows.push_back({c.state() == dem::v1::CAMPAIGN_STATE_RUNNING ? "step:" : "last step:", step_name(c.step())});
-  rows.push_back({"rounds:", std::to_string(c.rounds()) + ", " + std::to_string(c.candidates_size()) + " of " +
-                                 std::to_string(c.spec().settings().budget()) + " jobs"});
+  const int replicates = std::max(1, c.spec().settings().replicates());
+  // jobs: the candidates' jobs, replicates included (older servers send 0: one per candidate).
+  const int jobs = c.jobs() > 0 ? c.jobs() : c.candidates_size();
+  rows.push_back({"rounds:", std::to_string(c.rounds()) + ", " +
+                                 (replicates > 1 ? std::to_string(c.candidates_size()) + " candidates x " +
+                                                       std::to_string(replicates) + " replicates, "
+                                                 : std::string()) +
+                                 std::to_string(jobs) + " of " + std::to_string(c.spec().settings().budget()) + " jobs"});
   if (!c.sweep().empty()) rows.push_back({"sweep:", c.sweep()});
   if (!c.message().empty()) rows.push_back({"message:", c.message()});
   if (c.has_target()) rows.push_back({"targets:", macro_text(c.target())});
@@ -160,10 +277,18 @@ std::string campaign_details(const dem::v1::Campaign& c) {
   }
   std::string out = text_table(rows);
   if (c.steps_size() > 0) {
-    std::vector<std::vector<std::string>> st = {{"STEP", "STATUS", "TARGET", "REACHED", "BEST", "JOB", "NOTE"}};
+    std::vector<std::vector<std::string>> st = {{"STEP", "STATUS", "TARGET", "REACHED", "INTERVAL", "BEST", "JOB", "NOTE"}};
     for (const dem::v1::CampaignStepOutcome& s : c.steps()) {
-      st.push_back({step_name(s.step()), s.status(), step_value(s.step(), s.target()),
-                    s.best_job_id() ? step_value(s.step(), s.reached()) : "-",
+      // The best candidate's mean, +- the sd of its replicates when it has two or more.
+      std::string reached = "-";
+      if (s.best_job_id()) {
+        reached = step_value(s.step(), s.reached());
+        if (s.reached_replicates() >= 2)
+          reached += " +- " + step_value(s.step(), s.reached_sd()) + " (sd of " + std::to_string(s.reached_replicates()) +
+                     ")";
+      }
+      st.push_back({step_name(s.step()), s.status(), step_value(s.step(), s.target()), reached,
+                    s.status() == "running" && !s.interval().available() ? "-" : interval_text(s.step(), s.interval()),
                     params_text(s.best()), s.best_job_id() ? std::to_string(s.best_job_id()) : "-",
                     s.note().empty() ? "-" : s.note()});
     }

@@ -17,13 +17,26 @@ std::string model_name(int spheres_per_element);
 std::string step_name(dem::v1::CalibrationStep step);
 /// Parameters in the paper's units: model, ang, alpha, E_c_MPa, phi_mu_deg.
 nlohmann::json parameters_json(const dem::v1::ModelParameters& p);
-/// A macro record: E0_MPa, nu0, phi_peak_deg, phi_c_deg, psi_deg.
+/// A macro record: E0_MPa, nu0, phi_peak_deg, phi_c_deg, psi_deg (also for a spread: the same units).
 nlohmann::json macro_json(const dem::v1::MacroParameters& m);
 /// The unit of a step's target/reached: "deg", "", "MPa" (values of E0 are shown in MPa).
 double step_display_value(dem::v1::CalibrationStep step, double value);
 const char* step_display_unit(dem::v1::CalibrationStep step);
 
-/// Every step's outcome: step, status, target, reached, unit, best (parameters_json), best_job_id, note.
+/// A step's parameter ("ang", "alpha", "E_c", "phi_mu") and its display unit ("", "", "MPa", "deg").
+const char* step_parameter(dem::v1::CalibrationStep step);
+const char* step_parameter_unit(dem::v1::CalibrationStep step);
+/// The step's parameter interval for people: "ang = 0.912 +- 0.047 (95 %)", for E_c "E_c = 412 MPa
+/// +- 4.1 % (395..429 MPa, 95 %)" (its interval is symmetric in ln E_c), or the reason there is none
+/// ("no interval (1 replicate)").
+std::string interval_text(dem::v1::CalibrationStep step, const dem::v1::ParameterInterval& interval);
+/// The interval for scripts, in display units: available, parameter, unit, estimate, low, high,
+/// half_width (E_c: relative_half_width instead), confidence, replicates, dof, text, method.
+nlohmann::json interval_json(dem::v1::CalibrationStep step, const dem::v1::ParameterInterval& interval);
+
+/// Every step's outcome: step, status, target, reached (the best candidate's mean over its
+/// replicates), reached_sd, reached_replicates, unit, best (parameters_json), best_job_id, interval
+/// (interval_json), note.
 nlohmann::json steps_json(const dem::v1::Campaign& c);
 /// For scripts: the whole campaign (targets, steps, candidates, best) in the paper's units.
 nlohmann::json campaign_json(const dem::v1::Campaign& c);

@@ -4,6 +4,7 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <charconv>
 #include <cmath>
 #include <cstdio>
@@ -106,7 +107,9 @@ json calibrated_json(const dem::v1::Campaign& c, const dem::v1::Experiment& e, c
                    {"message", c.message()},
                    {"sweep", c.sweep()},
                    {"rounds", c.rounds()},
-                   {"jobs", c.candidates_size()},
+                   {"candidates", c.candidates_size()},
+                   {"replicates", std::max(1, c.spec().settings().replicates())},
+                   {"jobs", c.jobs() > 0 ? c.jobs() : c.candidates_size()},
                    {"create_time_ms", c.create_time_ms()},
                    {"end_time_ms", c.end_time_ms()}};
   j["experiment"] = {{"name", e.name()},
@@ -120,6 +123,10 @@ json calibrated_json(const dem::v1::Campaign& c, const dem::v1::Experiment& e, c
   j["targets"] = macro_full(target);
   j["calibrated"] = c.has_best() ? params_full(c.best()) : json(nullptr);
   j["steps"] = steps_json(c);
+  // Each calibrated parameter's interval (its step's; "text" is value +- interval, or why there is none).
+  json intervals = json::object();
+  for (const dem::v1::CampaignStepOutcome& s : c.steps()) intervals[step_parameter(s.step())] = interval_json(s.step(), s.interval());
+  j["intervals"] = intervals;
   const dem::v1::CampaignCandidate* k = best_candidate(c);
   const dem::v1::MacroParameters* m = best_macro ? best_macro : (k && k->has_macro() ? &k->macro() : nullptr);
   j["best_job"] = c.best_job_id() ? json{{"id", c.best_job_id()}, {"macro", m ? macro_full(*m) : json(nullptr)}}
@@ -133,14 +140,16 @@ json calibrated_json(const dem::v1::Campaign& c, const dem::v1::Experiment& e, c
                 {"sigma3_kPa", "kPa"},
                 {"rd", "fraction"},
                 {"rd_percent", "%"},
-                {"steps.target/reached", "steps.unit: deg (phi_c, phi_peak), MPa (E0), - (nu0)"}};
+                {"steps.target/reached", "steps.unit: deg (phi_c, phi_peak), MPa (E0), - (nu0)"},
+                {"intervals", "intervals.*.unit: - (ang, alpha), MPa (E_c), deg (phi_mu); 95 % delta method"}};
   return j;
 }
 
 std::string history_csv(const dem::v1::Campaign& c) {
   std::string s =
       "index,round,step,model,ang,alpha,E_c_MPa,phi_mu_deg,job_id,job_state,phi_c_deg,nu0,E0_MPa,phi_peak_deg,"
-      "psi_deg,error\n";
+      "psi_deg,error,replicates,replicates_succeeded,replicate_jobs,phi_c_sd_deg,nu0_sd,E0_sd_MPa,phi_peak_sd_deg,"
+      "psi_sd_deg\n";
   for (const dem::v1::CampaignCandidate& k : c.candidates()) {
     const dem::v1::ModelParameters& p = k.params();
     const bool m = k.has_macro() && k.job_state() == dem::v1::JOB_STATE_SUCCEEDED;
@@ -150,7 +159,20 @@ std::string history_csv(const dem::v1::Campaign& c) {
          full(p.contact_modulus_pa() / 1e6) + "," + full(p.friction_deg()) + "," + std::to_string(k.job_id()) + "," +
          dem::wire::state_name(k.job_state()) + "," + (m ? full(mm.phi_c_deg()) : "") + "," +
          (m ? full(mm.nu0()) : "") + "," + (m ? full(mm.e0_pa() / 1e6) : "") + "," +
-         (m ? full(mm.phi_peak_deg()) : "") + "," + (m ? full(mm.psi_deg()) : "") + "," + csv_field(k.error()) + "\n";
+         (m ? full(mm.phi_peak_deg()) : "") + "," + (m ? full(mm.psi_deg()) : "") + "," + csv_field(k.error());
+    // Replicates: how many, how many succeeded, their jobs; the spread (sample sd) of the macro over them.
+    std::string jobs;
+    for (const dem::v1::CampaignReplicate& r : k.replicates()) {
+      if (!jobs.empty()) jobs.append(";");
+      jobs.append(std::to_string(r.job_id()));
+    }
+    const bool sd = m && k.has_macro_sd();
+    const dem::v1::MacroParameters& d = k.macro_sd();
+    s += "," + std::to_string(std::max(1, k.replicates_size())) + "," +
+         std::to_string(k.replicates_size() > 0 ? k.replicates_succeeded() : (m ? 1 : 0)) + "," +
+         (jobs.empty() ? std::to_string(k.job_id()) : jobs) + "," + (sd ? full(d.phi_c_deg()) : "") + "," +
+         (sd ? full(d.nu0()) : "") + "," + (sd ? full(d.e0_pa() / 1e6) : "") + "," + (sd ? full(d.phi_peak_deg()) : "") +
+         "," + (sd ? full(d.psi_deg()) : "") + "\n";
   }
   return s;
 }

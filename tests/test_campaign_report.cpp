@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "calibrate_command.hpp"
+#include "campaign_listing.hpp"
 #include "campaign_report.hpp"
 #include "convert.hpp"
 #include "predict_command.hpp"
@@ -314,7 +315,11 @@ TEST(CampaignReport, WritesTheFourFiles) {
   ASSERT_EQ(history.size(), 4u);
   EXPECT_EQ(history[0][0], "index");
   EXPECT_EQ(history[0][6], "E_c_MPa");
-  for (const auto& row : history) EXPECT_EQ(row.size(), 16u);
+  for (const auto& row : history) EXPECT_EQ(row.size(), 24u);  // 16, then replicates and their spread
+  EXPECT_EQ(history[0][16], "replicates");
+  EXPECT_EQ(history[3][16], "1");
+  EXPECT_EQ(history[3][18], "12");
+  EXPECT_EQ(history[3][19], "");  // one replicate: no spread
   EXPECT_EQ(history[1][3], "2R");
   EXPECT_EQ(history[3][3], "3R");
   EXPECT_EQ(history[3][8], "12");
@@ -347,6 +352,81 @@ TEST(CampaignReport, WritesTheFourFiles) {
   EXPECT_NE(svg.find("q [kPa]"), std::string::npos);
   EXPECT_NE(svg.find("dilation positive"), std::string::npos);
   EXPECT_NE(svg.find("model (job 12, 3R)"), std::string::npos);
+}
+
+// Issue 21: replicates and intervals in `campaign show` (table and JSON) and calibrated.json: each
+// step's parameter as value +- interval, or why there is none; candidates' means +- their spread.
+TEST(CampaignReport, ShowsValuePlusMinusIntervalAndReplicates) {
+  dem::v1::Campaign c = campaign();
+  c.mutable_spec()->mutable_settings()->set_replicates(3);
+  c.mutable_spec()->mutable_settings()->set_budget(24);
+  c.set_jobs(9);
+  dem::v1::CampaignCandidate& k = *c.mutable_candidates(2);
+  for (int r = 0; r < 3; ++r) {
+    dem::v1::CampaignReplicate& w = *k.add_replicates();
+    w.set_replicate(r);
+    w.set_seed(5 + r);
+    w.set_job_id(12 + 10 * r);
+    w.set_job_state(dem::v1::JOB_STATE_SUCCEEDED);
+  }
+  k.set_replicates_succeeded(3);
+  *k.mutable_macro_sd() = macro(2, 0.01, 0.4, 0.3, 0.5);
+  dem::v1::CampaignStepOutcome& a = *c.mutable_steps(0);
+  a.set_reached_sd(0.3);
+  a.set_reached_replicates(3);
+  dem::v1::ParameterInterval& iv = *a.mutable_interval();
+  iv.set_available(true);
+  iv.set_estimate(1.21);
+  iv.set_low(1.16);
+  iv.set_high(1.26);
+  iv.set_confidence(0.95);
+  iv.set_replicates(3);
+  iv.set_dof(6);
+  iv.set_method("95 % delta method (inverse regression): ...");
+  dem::v1::CampaignStepOutcome& e = *c.mutable_steps(1);
+  e.mutable_interval()->set_available(true);
+  e.mutable_interval()->set_estimate(400e6);
+  e.mutable_interval()->set_low(380e6);
+  e.mutable_interval()->set_high(420e6);
+  e.mutable_interval()->set_confidence(0.95);
+
+  const std::string text = campaign_details(c);
+  EXPECT_NE(text.find("ang = 1.21 +- 0.05 (95 %)"), std::string::npos) << text;
+  EXPECT_NE(text.find("E_c = 400 MPa +- 5 % (380..420 MPa, 95 %)"), std::string::npos) << text;
+  EXPECT_NE(text.find("32.8 deg +- 0.3 deg (sd of 3)"), std::string::npos) << text;
+  EXPECT_NE(text.find("3 candidates x 3 replicates, 9 of 24 jobs"), std::string::npos) << text;
+  EXPECT_NE(text.find("3/3 ok (jobs 12,22,32)"), std::string::npos) << text;
+  EXPECT_NE(text.find("32.00 +- 0.30"), std::string::npos) << text;  // phi_c mean +- sd
+
+  const nlohmann::json j = campaign_json(c);
+  EXPECT_EQ(j["settings"]["replicates"], 3);
+  EXPECT_EQ(j["jobs"], 9);
+  const nlohmann::json& ji = j["steps"][0]["interval"];
+  EXPECT_EQ(ji["available"], true);
+  EXPECT_EQ(ji["parameter"], "ang");
+  EXPECT_DOUBLE_EQ(ji["estimate"].get<double>(), 1.21);
+  EXPECT_NEAR(ji["half_width"].get<double>(), 0.05, 1e-12);
+  EXPECT_DOUBLE_EQ(ji["confidence"].get<double>(), 0.95);
+  EXPECT_EQ(ji["text"], "ang = 1.21 +- 0.05 (95 %)");
+  EXPECT_DOUBLE_EQ(j["steps"][0]["reached_sd"].get<double>(), 0.3);
+  EXPECT_DOUBLE_EQ(j["steps"][1]["interval"]["low"].get<double>(), 380.0);  // MPa
+  EXPECT_NEAR(j["steps"][1]["interval"]["relative_half_width"].get<double>(), 0.05, 1e-12);
+  EXPECT_EQ(j["candidates"][2]["replicates"].size(), 3u);
+  EXPECT_EQ(j["candidates"][2]["replicates"][1]["seed"], 6);
+  EXPECT_DOUBLE_EQ(j["candidates"][2]["macro_sd"]["phi_c_deg"].get<double>(), 0.3);
+
+  const nlohmann::json cal = calibrated_json(c, experiment(), nullptr);
+  EXPECT_EQ(cal["intervals"]["ang"]["text"], "ang = 1.21 +- 0.05 (95 %)");
+  EXPECT_DOUBLE_EQ(cal["intervals"]["E_c"]["high"].get<double>(), 420.0);
+  EXPECT_EQ(cal["campaign"]["jobs"], 9);
+  EXPECT_EQ(cal["campaign"]["replicates"], 3);
+
+  // One replicate: no interval, said so.
+  dem::v1::Campaign one = campaign();
+  one.mutable_steps(0)->mutable_interval()->set_method("no interval (1 replicate)");
+  EXPECT_NE(campaign_details(one).find("no interval (1 replicate)"), std::string::npos);
+  EXPECT_EQ(calibrated_json(one, experiment(), nullptr)["intervals"]["ang"]["text"], "no interval (1 replicate)");
+  EXPECT_EQ(campaign_json(one)["steps"][0]["interval"]["available"], false);
 }
 
 TEST(CampaignReport, RefusesToOverwriteWithoutForce) {
@@ -431,7 +511,9 @@ TEST(Calibrate, DefaultsAndSpec) {
   EXPECT_EQ(b.triaxial().final_strain(), 0.0);
   EXPECT_EQ(o.spec.settings().budget(), 24);
   EXPECT_EQ(o.spec.settings().candidates_per_round(), 2);
+  EXPECT_EQ(o.spec.settings().replicates(), 1);  // one replicate per candidate unless asked
   EXPECT_FALSE(o.spec.settings().no_model_switch());
+  EXPECT_EQ(calibrate({"--experiment", "t", "--replicates", "3"}).spec.settings().replicates(), 3);
 
   const CalibrateOptions p = calibrate({"--experiment", "t", "--model", "3R", "--ang", "0.5", "--budget", "40",
                                         "--candidates", "4", "--tol-e0", "2", "--ec-range", "10:5000",
@@ -450,6 +532,9 @@ TEST(Calibrate, BadFlagsNameFlagValueAndRange) {
   EXPECT_NE(calibrate_error({}).find("--experiment is missing"), std::string::npos);
   EXPECT_EQ(calibrate_error({"--experiment", "t", "--budget", "0"}), "--budget = 0: allowed an integer 1..1000");
   EXPECT_EQ(calibrate_error({"--experiment", "t", "--candidates", "17"}), "--candidates = 17: allowed an integer 1..16");
+  EXPECT_EQ(calibrate_error({"--experiment", "t", "--replicates", "0"}), "--replicates = 0: allowed an integer 1..10");
+  EXPECT_EQ(calibrate_error({"--experiment", "t", "--replicates", "100"}), "--replicates = 100: allowed an integer 1..10");
+  EXPECT_EQ(calibrate_error({"--experiment", "t", "--replicates", "two"}), "--replicates = two: allowed an integer 1..10");
   EXPECT_EQ(calibrate_error({"--experiment", "t", "--model", "4R"}), "--model = 4R: allowed 2R, 3R");
   EXPECT_NE(calibrate_error({"--experiment", "t", "--rd", "50"}).find("--rd = 50: allowed not a flag of calibrate"),
             std::string::npos);

@@ -163,6 +163,9 @@ INSTANTIATE_TEST_SUITE_P(
         BadCase{"RdNegative", {"run", "sample", "--rd", "-5", "--sigma3", "100"}, "--rd", "-5"},
         BadCase{"RdMissing", {"run", "sample", "--sigma3", "100"}, "--rd", ""},
         BadCase{"RdAtUnknown", cat(SA, {"--rd-at", "foo"}), "--rd-at", "foo"},
+        // calibrate checks its flags before it contacts a server (issue 21: replicates 1..10).
+        BadCase{"CalibrateReplicatesZero", {"calibrate", "--experiment", "t", "--replicates", "0"}, "--replicates", "0", false},
+        BadCase{"CalibrateReplicatesHundred", {"calibrate", "--experiment", "t", "--replicates", "100"}, "--replicates", "100", false},
         BadCase{"RdAtUnknownTriaxial", cat(TX, {"--rd-at", "sigma0"}), "--rd-at", "sigma0"},
         BadCase{"RdAtOnBounds", cat(PB, {"--rd-at", "sigma3"}), "--rd-at", ""},
         BadCase{"Sigma3Negative", {"run", "sample", "--rd", "50", "--sigma3", "-200"}, "--sigma3", "-200"},

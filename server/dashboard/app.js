@@ -122,6 +122,34 @@ function macroText(m) {
          num(m.phiPeakDeg).toFixed(1) + "°, φc " + num(m.phiCDeg).toFixed(1) + "°, ψ " + num(m.psiDeg).toFixed(1) + "°";
 }
 
+// A calibration step's parameter interval (the wire's ParameterInterval, demctl's interval_text):
+// "ang = 0.912 ± 0.047 (95 %)", for E_c "E_c = 412 MPa ± 4.1 % (395..429 MPa, 95 %)", or why there
+// is none ("no interval (1 replicate)").
+const STEP_PARAMETER = {
+  CALIBRATION_STEP_ANGULARITY: ["ang", "", 1], CALIBRATION_STEP_STIFFNESS_RATIO: ["α", "", 1],
+  CALIBRATION_STEP_CONTACT_MODULUS: ["Ec", " MPa", 1e-6], CALIBRATION_STEP_FRICTION: ["φμ", "°", 1],
+};
+const sig = (v, digits) => (Number.isFinite(v) ? String(Number(v.toPrecision(digits))) : "–");
+function intervalText(step, iv) {
+  iv = iv || {};
+  if (!iv.available) return iv.method || "–";
+  const [name, unit, scale] = STEP_PARAMETER[step] || ["?", "", 1];
+  const level = sig(100 * num(iv.confidence), 3) + " %";
+  const est = num(iv.estimate), lo = num(iv.low), hi = num(iv.high);
+  if (step === "CALIBRATION_STEP_CONTACT_MODULUS") {
+    const rel = est > 0 ? (hi - lo) / 2 / est : 0;
+    return name + " = " + sig(est * scale, 4) + unit + " ± " + sig(100 * rel, 2) + " % (" + sig(lo * scale, 4) + ".." +
+      sig(hi * scale, 4) + unit + ", " + level + ")";
+  }
+  return name + " = " + sig(est, 4) + unit + " ± " + sig((hi - lo) / 2, 2) + unit + " (" + level + ")";
+}
+// A step's target/reached in its unit (E0 in MPa).
+function stepValue(step, v) {
+  if (step === "CALIBRATION_STEP_CONTACT_MODULUS") return sig(num(v) / 1e6, 4) + " MPa";
+  if (step === "CALIBRATION_STEP_STIFFNESS_RATIO") return sig(num(v), 3);
+  return sig(num(v), 4) + "°";
+}
+
 function jobLabel(job) {
   const s = job.spec || {};
   const sample = s.sample || {};
@@ -534,8 +562,27 @@ function campaignView(view, id, alive) {
     const best = num(c.bestJobId) || stepBests[stepBests.length - 1] || 0;
     meta.textContent = "best job " + (best || "–") + (num(c.bestJobId) ? "" : best ? " (best so far of its step)" : "") +
       "; target " + macroText(c.target) + (c.message ? " — " + c.message : "");
+    // The steps: each one's status, target, the best candidate's mean (± the sd of its replicates)
+    // and its parameter as value ± interval.
+    const st = el("table", { class: "steps" });
+    st.append(el("tr", {}, ...["step", "status", "target", "reached", "parameter (95 % interval)", "job"]
+      .map((h) => el("th", { text: h }))));
+    for (const s of c.steps || []) {
+      const n = num(s.reachedReplicates);
+      const reached = num(s.bestJobId)
+        ? stepValue(s.step, s.reached) + (n >= 2 ? " ± " + stepValue(s.step, s.reachedSd) + " (sd of " + n + ")" : "")
+        : "–";
+      st.append(el("tr", { "data-step": s.step || "" },
+        el("td", { text: (s.step || "").replace(/^CALIBRATION_STEP_/, "").toLowerCase().replace("_", " ") }),
+        el("td", { text: s.status || "" }), el("td", { class: "num", text: stepValue(s.step, s.target) }),
+        el("td", { class: "num", text: reached }),
+        el("td", { class: "interval", text: s.status === "running" && !(s.interval || {}).available ? "–" : intervalText(s.step, s.interval) }),
+        el("td", {}, num(s.bestJobId) ? el("a", { href: "#job/" + s.bestJobId, text: s.bestJobId }) : "–")));
+    }
+    const replicates = Math.max(1, num(((c.spec || {}).settings || {}).replicates));
     const t = el("table", { class: "candidates" });
-    t.append(el("tr", {}, ...["#", "round", "step", "model", "ang", "α", "Ec [MPa]", "φμ [°]", "job", "state", "macro"]
+    t.append(el("tr", {}, ...["#", "round", "step", "model", "ang", "α", "Ec [MPa]", "φμ [°]", "job", "state",
+      ...(replicates > 1 ? ["replicates"] : []), "macro" + (replicates > 1 ? " (mean ± sd)" : "")]
       .map((h) => el("th", { text: h }))));
     for (const k of c.candidates || []) {
       const p = k.params || {};
@@ -548,9 +595,11 @@ function campaignView(view, id, alive) {
         el("td", { class: "num", text: fixed(num(p.frictionDeg), 1) }),
         el("td", {}, el("a", { href: "#job/" + k.jobId, text: k.jobId })),
         el("td", { class: "state-" + stateName(k.jobState), text: stateName(k.jobState) }),
-        el("td", { text: macroText(k.macro) || k.error || "" })));
+        ...(replicates > 1 ? [el("td", { class: "replicates",
+          text: num(k.replicatesSucceeded) + "/" + (k.replicates || []).length + " (jobs " + (k.replicates || []).map((r) => r.jobId).join(", ") + ")" })] : []),
+        el("td", { text: (macroText(k.macro) + (k.macroSd && replicates > 1 ? "; sd: " + macroText(k.macroSd) : "")) || k.error || "" })));
     }
-    table.replaceChildren(el("h2", { text: "Candidates (best highlighted)" }), t);
+    table.replaceChildren(el("h2", { text: "Steps" }), st, el("h2", { text: "Candidates (best highlighted)" }), t);
     return (c.candidates || []).map((k) => ({
       id: k.jobId,
       label: (num(k.jobId) === best ? "best: " : "") + "#" + k.jobId + " " + (k.step || "").replace(/^CALIBRATION_STEP_/, "").toLowerCase(),
@@ -620,6 +669,7 @@ const ONE_JOB_LISTS = {
 const CAMPAIGN_FIELDS = [
   ["--budget", "settings.budget", null, "jobs"],
   ["--candidates", "settings.candidates_per_round", null, "per round"],
+  ["--replicates", "settings.replicates", null, "per candidate (seeds SEED..SEED+R-1; each a job of the budget)"],
   ["--tol-phi-c", "settings.tolerance_phi_c_deg", 1, "deg"],
   ["--tol-nu0", "settings.tolerance_nu0", 1, "-"],
   ["--tol-e0", "settings.tolerance_e0", 1e-2, "%"],

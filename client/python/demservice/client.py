@@ -72,6 +72,7 @@ JOB_KEYWORDS = {
 CAMPAIGN_KEYWORDS = {
     "budget": ("--budget", "settings.budget", None, "jobs"),
     "candidates": ("--candidates", "settings.candidates_per_round", None, "per round"),
+    "replicates": ("--replicates", "settings.replicates", None, "per candidate"),
     "tol_phi_c": ("--tol-phi-c", "settings.tolerance_phi_c_deg", 1.0, "deg"),
     "tol_nu0": ("--tol-nu0", "settings.tolerance_nu0", 1.0, "-"),
     "tol_e0": ("--tol-e0", "settings.tolerance_e0", 1e-2, "%"),
@@ -515,6 +516,8 @@ class Client:
         NAME); returns the campaign id. Keywords: those of submit_triaxial but rd, sigma3, n_min, n_max,
         packing (the campaign's starting values default to the server's: 2R, ang 1, alpha 0.1, E_c 800
         MPa, phi 25 deg; final_strain defaults to the experiment's last eps1), and budget, candidates,
+        replicates (samples per candidate, seeds seed..seed+R-1, each a job of the budget; 2 or more give each
+        step a 95 % interval),
         tol_phi_c [deg], tol_nu0, tol_e0 [%], tol_phi_peak [deg], ang_range, alpha_range, ec_range [MPa],
         phi_range [deg] as (MIN, MAX), no_model_switch (the flags of demctl calibrate)."""
         spec = self.campaign_spec(experiment, **keywords)
