@@ -509,6 +509,14 @@ def run_campaign_view(opts, page, base, deadline, cid, can_cancel):
     wait_for("the experiment in the legend",
              lambda: page.eval("[...document.querySelectorAll('.legend span')].some((s) => s.textContent.startsWith('experiment'))"),
              deadline)
+    # The steps table (issue 21): one row per step the API has, each with its interval cell (a running
+    # step without one shows a dash; a finished one its value +- interval or why there is none).
+    api_steps = api_get(base, opts.token, f"api/campaigns/{cid}").get("steps", [])
+    step_rows = "document.querySelectorAll('table.steps tr[data-step]').length"
+    wait_for("the steps the API has", lambda: page.eval(step_rows) >= len(api_steps) and page.eval(step_rows) >= 1, deadline)
+    cells = page.eval("[...document.querySelectorAll('table.steps td.interval')].map((td) => td.textContent)")
+    if not cells or any(not c for c in cells):
+        raise Failure(f"a step without its interval cell: {cells}")
     print(f"campaign {cid}: running, {page.eval(rows)} candidates, the experiment's curve drawn")
     if opts.screenshot:
         size = screenshot(page, opts.screenshot)
