@@ -11,6 +11,7 @@
 
 #include "dem/calibration.hpp"
 #include "calibration_support.hpp"
+#include "dem/element_template.hpp"
 #include "dem/job.hpp"
 #include "dem/random.hpp"
 
@@ -591,6 +592,246 @@ TEST(CalibrationReplicates, ReplicatesOutOfRangeAreRefusedNamingTheField) {
   const Plan p = dem::calibration::plan(ok, t, params(2, 0.4, 0.1, 800e6, 20.0), {});
   EXPECT_TRUE(p.done);
   EXPECT_EQ(p.steps.at(0).status, StepStatus::Budget);
+}
+
+// --- The closing check and the crossing limit (issue 21, part 2) ---------------------------------------
+
+/// analytic() with a dilatancy angle per model (psi_by_model[spheres - 2]) plus a weak trend in phi_mu.
+Model with_psi(std::vector<double> psi_by_model) {
+  return [psi_by_model](const Parameters& p) -> std::optional<MacroParameters> {
+    MacroParameters m = analytic(p);
+    m.psi_deg = psi_by_model.at(p.spheres_per_element - 2) + 0.05 * (p.friction_deg - 25.0);
+    return m;
+  };
+}
+
+/// The models in `h` in order, one per pass: 2R, 3R, ...; and each pass's steps never go back.
+std::vector<int> passes_of(const std::vector<Evaluation>& h) {
+  std::vector<int> models;
+  int last_step = -1;
+  for (const Evaluation& e : h) {
+    if (models.empty() || e.params.spheres_per_element != models.back()) {
+      models.push_back(e.params.spheres_per_element);
+      last_step = -1;
+    }
+    EXPECT_GE(static_cast<int>(e.step), last_step);
+    last_step = static_cast<int>(e.step);
+  }
+  return models;
+}
+
+TEST(CalibrationClosingCheck, PsiOutsideItsToleranceSwitchesTo3RAndCalibratesAllFourAgain) {
+  // phi_c, nu0, E0, phi_peak are reachable with either model; psi is 6 deg with 2R, 11 with 3R.
+  const Model model = with_psi({6.0, 11.0, 12.0});
+  const Parameters truth = params(3, 0.6, 0.2, 500e6, 24.0);
+  const Targets t = targets_of(*model(truth));
+  ASSERT_TRUE(t.psi_deg.has_value());
+  ASSERT_LT(t.phi_c_deg, 22.0 + 7.0 * 1.4);  // 2R reaches phi_c: only psi asks for 3R
+  Settings s;
+  s.budget = 120;
+  std::vector<Evaluation> h;
+  const Plan p = drive(s, t, params(2, 0.5, 0.1, 800e6, 20.0), model, &h);
+  ASSERT_TRUE(p.done);
+  EXPECT_FALSE(p.failed);
+  ASSERT_EQ(p.steps.size(), 8u);  // a-d with 2R, a-d with 3R
+  for (int i = 0; i < 8; ++i) {
+    EXPECT_EQ(p.steps[i].step, static_cast<Step>(i % 4));
+    EXPECT_EQ(p.steps[i].status, StepStatus::Converged) << i << " " << p.steps[i].note;
+    EXPECT_EQ(p.steps[i].best.spheres_per_element, i < 4 ? 2 : 3);
+  }
+  EXPECT_EQ(passes_of(h), (std::vector<int>{2, 3}));
+  EXPECT_NE(p.steps[3].note.find("outside the tolerance of 2 deg: switched to 3R, all four steps again"),
+            std::string::npos)
+      << p.steps[3].note;
+  EXPECT_NE(p.steps[7].note.find("within the tolerance"), std::string::npos) << p.steps[7].note;
+  EXPECT_EQ(p.best.spheres_per_element, 3);
+  EXPECT_LE(std::abs(model(p.best)->psi_deg - *t.psi_deg), s.tolerance_psi_deg);
+  EXPECT_NE(p.message.find("calibrated in " + std::to_string(h.size()) + " jobs; psi = "), std::string::npos)
+      << p.message;
+  // The 3R pass starts from the 2R calibration (its first candidate: 3R at the calibrated values).
+  std::size_t first_3r = 0;
+  while (h[first_3r].params.spheres_per_element == 2) ++first_3r;
+  Parameters from = p.steps[3].best;
+  from.spheres_per_element = 3;
+  EXPECT_EQ(h[first_3r].params, from);
+  // The replay is deterministic: any prefix gives the candidates that followed it.
+  for (std::size_t n : {first_3r - 1, first_3r, first_3r + 3}) {
+    const Plan mid = dem::calibration::plan(s, t, params(2, 0.5, 0.1, 800e6, 20.0), {h.begin(), h.begin() + n});
+    ASSERT_FALSE(mid.done);
+    EXPECT_EQ(mid.candidates.at(0), h[n].params) << n;
+  }
+
+  // Without model switches: the campaign ends after the 2R steps, the mismatch stated, not failed.
+  s.switch_to_3r = false;
+  std::vector<Evaluation> h2;
+  const Plan q = drive(s, t, params(2, 0.5, 0.1, 800e6, 20.0), model, &h2);
+  ASSERT_TRUE(q.done);
+  EXPECT_FALSE(q.failed);
+  ASSERT_EQ(q.steps.size(), 4u);
+  EXPECT_EQ(q.best.spheres_per_element, 2);
+  EXPECT_EQ(passes_of(h2), (std::vector<int>{2}));
+  EXPECT_NE(q.steps[3].note.find("outside the tolerance of 2 deg; no model switch"), std::string::npos)
+      << q.steps[3].note;
+  EXPECT_NE(q.message.find("outside the tolerance"), std::string::npos) << q.message;
+
+  // A wider tolerance: 2R is accepted and nothing switches.
+  s.switch_to_3r = true;
+  s.tolerance_psi_deg = 6.0;
+  const Plan w = drive(s, t, params(2, 0.5, 0.1, 800e6, 20.0), model);
+  EXPECT_EQ(w.steps.size(), 4u);
+  EXPECT_EQ(w.best.spheres_per_element, 2);
+}
+
+TEST(CalibrationClosingCheck, TheLastModelWithoutAMatchEndsWithANoteNotAFailure) {
+  // psi 5, 9, 7 deg with 2R, 3R, 4R against 20: no model matches; 3R comes nearest.
+  const Model model = with_psi({5.0, 9.0, 7.0});
+  Targets t = targets_of(*model(params(2, 0.9, 0.2, 500e6, 25.0)));
+  t.psi_deg = 20.0;
+  Settings s;
+  s.budget = 200;
+  std::vector<Evaluation> h;
+  const Plan p = drive(s, t, params(2, 0.5, 0.1, 800e6, 20.0), model, &h);
+  ASSERT_TRUE(p.done);
+  EXPECT_FALSE(p.failed);
+  ASSERT_EQ(p.steps.size(), 12u);
+  EXPECT_EQ(passes_of(h), (std::vector<int>{2, 3, 4}));
+  EXPECT_NE(p.steps[3].note.find("switched to 3R"), std::string::npos) << p.steps[3].note;
+  EXPECT_NE(p.steps[7].note.find("switched to 4R"), std::string::npos) << p.steps[7].note;
+  EXPECT_NE(p.steps[11].note.find("4R is the last model"), std::string::npos) << p.steps[11].note;
+  EXPECT_EQ(p.best.spheres_per_element, 3);
+  EXPECT_EQ(p.best, p.steps[7].best);
+  EXPECT_NE(p.message.find("the result is the 3R calibration"), std::string::npos) << p.message;
+
+  // The budget ends during 4R: the result is the best calibration before it, not the running step's.
+  Settings b = s;
+  std::size_t first_4r = 0;
+  while (h[first_4r].params.spheres_per_element != 4) ++first_4r;
+  b.budget = static_cast<int>(first_4r) + 1;
+  const Plan q = drive(b, t, params(2, 0.5, 0.1, 800e6, 20.0), model);
+  ASSERT_TRUE(q.done);
+  EXPECT_FALSE(q.failed);
+  EXPECT_EQ(q.best, p.steps[7].best);
+  EXPECT_NE(q.message.find("budget of " + std::to_string(b.budget) + " jobs spent in step ang -> phi_c of 4R"),
+            std::string::npos)
+      << q.message;
+  EXPECT_NE(q.message.find("the result is the 3R calibration"), std::string::npos) << q.message;
+}
+
+TEST(CalibrationClosingCheck, AngStaysBelowTheModelsCrossingLimitAfterEitherSwitch) {
+  const double limit_3r = dem::max_uncrossable_angularity(3, 2.0);
+  const auto check_candidates = [&](const std::vector<Evaluation>& h) {
+    double top = 0.0;
+    for (const Evaluation& e : h) {
+      if (e.params.spheres_per_element < 3) continue;
+      top = std::max(top, e.params.angularity);
+      EXPECT_LT(e.params.angularity, limit_3r) << e.params.spheres_per_element << "R";
+      EXPECT_NO_THROW(dem::check_not_crossable(
+          dem::ElementTemplate::standard(e.params.spheres_per_element, e.params.angularity), 2.0));
+    }
+    return top;
+  };
+  Settings s;
+  s.budget = 120;
+  s.angularity = {0.0, 1.4};
+  s.rmax_over_rmin = 2.0;
+  // Step (a)'s switch: 3R at ang 1.4 gives 22 + 4 + 9.8 = 35.8 deg, above 3R's limit; the target
+  // needs more than 3R can give below the limit, so the 3R search walks to its clamped top.
+  Targets t = targets_of(analytic(params(3, 1.39, 0.2, 500e6, 25.0)));
+  std::vector<Evaluation> h;
+  const Plan p = drive(s, t, params(2, 0.8, 0.2, 500e6, 25.0), analytic, &h);
+  ASSERT_TRUE(p.done);
+  EXPECT_NE(p.steps[0].note.find("switched to 3R (ang within its crossing limit: [0, 1.301])"), std::string::npos)
+      << p.steps[0].note;
+  EXPECT_EQ(p.steps[0].status, StepStatus::OutOfRange);
+  const double top = check_candidates(h);
+  EXPECT_NEAR(top, limit_3r, 2e-4 * limit_3r);  // the clamped top was tried: "slightly below" the limit
+  EXPECT_EQ(p.best.spheres_per_element, 3);
+
+  // The closing check's switch: 2R calibrated at ang > 1.301 (phi_c needs ang ~1.35 with 2R), psi
+  // asks for 3R: the 3R pass starts at the clamped top, and no candidate is above it.
+  const Model model = with_psi({6.0, 11.0, 12.0});
+  Targets t2 = targets_of(*model(params(2, 1.35, 0.2, 500e6, 25.0)));
+  t2.psi_deg = 11.0;
+  std::vector<Evaluation> h2;
+  const Plan q = drive(s, t2, params(2, 1.2, 0.2, 500e6, 25.0), model, &h2);
+  ASSERT_TRUE(q.done);
+  ASSERT_GE(q.steps.size(), 5u);
+  EXPECT_GT(q.steps[3].best.angularity, limit_3r);
+  EXPECT_NE(q.steps[3].note.find("switched to 3R"), std::string::npos) << q.steps[3].note;
+  check_candidates(h2);
+  std::size_t first_3r = 0;
+  while (h2[first_3r].params.spheres_per_element == 2) ++first_3r;
+  EXPECT_NEAR(h2[first_3r].params.angularity, limit_3r, 2e-4 * limit_3r);
+
+  // Without R_max/R_min (or at revision 0) the range is the settings' (as before the limit).
+  EXPECT_EQ(dem::calibration::angularity_range(Settings{}, 3)->max, 1.4);
+  Settings r0 = s;
+  r0.revision = 0;
+  EXPECT_EQ(dem::calibration::angularity_range(r0, 3)->max, 1.4);
+  EXPECT_NEAR(dem::calibration::angularity_range(s, 2)->max, 1.4, 0.0);  // 2R's limit 1.5025 is above
+  // A range wholly above a model's limit: that model cannot be used, and a start in it is refused.
+  Settings high = s;
+  high.angularity = {1.35, 1.4};
+  EXPECT_FALSE(dem::calibration::angularity_range(high, 3).has_value());
+  try {
+    dem::calibration::plan(high, t, params(3, 1.38, 0.2, 500e6, 25.0), {});
+    ADD_FAILURE() << "a 3R start above its crossing limit accepted";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("settings.angularity.min = 1.35"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("3R's crossing limit"), std::string::npos) << e.what();
+  }
+}
+
+TEST(CalibrationClosingCheck, RevisionZeroReplaysAsThePlannerBeforeTheCheck) {
+  // A campaign stored before the closing check (revision 0): psi is ignored and ang is not clamped,
+  // so its history replays to the same decisions as a planner without a psi target.
+  const Model model = with_psi({6.0, 11.0, 12.0});
+  const Targets t = targets_of(*model(params(3, 1.2, 0.2, 500e6, 25.0)));
+  Settings s;
+  s.budget = 80;
+  s.revision = 0;
+  s.rmax_over_rmin = 2.0;
+  std::vector<Evaluation> h;
+  const Plan p = drive(s, t, params(2, 0.6, 0.2, 500e6, 25.0), model, &h);
+  Targets no_psi = t;
+  no_psi.psi_deg.reset();
+  Settings current = s;
+  current.revision = Settings::kRevision;
+  current.rmax_over_rmin = 0.0;
+  std::vector<Evaluation> h0;
+  const Plan q = drive(current, no_psi, params(2, 0.6, 0.2, 500e6, 25.0), model, &h0);
+  ASSERT_EQ(h.size(), h0.size());
+  for (std::size_t i = 0; i < h.size(); ++i) EXPECT_EQ(h[i].params, h0[i].params) << i;
+  EXPECT_EQ(p.steps.size(), 4u);
+  EXPECT_EQ(p.message, q.message);
+  EXPECT_EQ(p.message, "calibrated in " + std::to_string(h.size()) + " jobs");
+  for (std::size_t i = 0; i < p.steps.size(); ++i) EXPECT_EQ(p.steps[i].note, q.steps[i].note) << i;
+}
+
+TEST(CalibrationClosingCheck, PsiToleranceAndRevisionOutOfRangeAreRefusedNamingTheField) {
+  const Targets t = targets_of(analytic(params(2, 0.9, 0.3, 400e6, 28.0)));
+  for (double tol : {0.0, -1.0, 10.5, std::nan("")}) {
+    Settings s;
+    s.tolerance_psi_deg = tol;
+    try {
+      dem::calibration::plan(s, t, params(2, 0.4, 0.1, 800e6, 20.0), {});
+      ADD_FAILURE() << "tolerance " << tol << " accepted";
+    } catch (const std::invalid_argument& e) {
+      EXPECT_NE(std::string(e.what()).find("settings.tolerance_psi_deg = "), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find("(0, 10]"), std::string::npos) << e.what();
+    }
+  }
+  Settings edge;
+  edge.tolerance_psi_deg = 10.0;
+  EXPECT_NO_THROW(dem::calibration::plan(edge, t, params(2, 0.4, 0.1, 800e6, 20.0), {}));
+  Settings rev;
+  rev.revision = 2;
+  try {
+    dem::calibration::plan(rev, t, params(2, 0.4, 0.1, 800e6, 20.0), {});
+    ADD_FAILURE() << "revision 2 accepted";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("settings.planner_revision = 2"), std::string::npos) << e.what();
+  }
 }
 
 // Self-consistency on the DEM itself: a synthetic "experiment" is the model's own triaxial test at

@@ -454,6 +454,25 @@ TEST(CrossingCheck, BoundsAreSharp) {
   EXPECT_NE(msg.find("1.301203"), std::string::npos) << msg;
 }
 
+// max_uncrossable_angularity (the campaign planner's ang limit after a model switch) is the bound the
+// check enforces: just below accepted, just above rejected, for every standard model and ratio.
+TEST(CrossingCheck, MaxUncrossableAngularityIsTheCheckedBound) {
+  for (double k : {1.0, 1.5, 2.0, 3.0}) {
+    EXPECT_DOUBLE_EQ(dem::max_uncrossable_angularity(2, k), bound_2r(k)) << k;
+    for (int n : {2, 3, 4}) {
+      const double a = dem::max_uncrossable_angularity(n, k);
+      EXPECT_NO_THROW(dem::check_not_crossable(ElementTemplate::standard(n, a * (1 - 1e-6)), k)) << n << " " << k;
+      EXPECT_THROW(dem::check_not_crossable(ElementTemplate::standard(n, a * (1 + 1e-6)), k), std::invalid_argument)
+          << n << " " << k;
+    }
+  }
+  EXPECT_NEAR(dem::max_uncrossable_angularity(3, 2.0), 1.301203, 1e-6);
+  EXPECT_EQ(dem::max_uncrossable_angularity(3, 2.0), dem::max_uncrossable_angularity(4, 2.0));
+  EXPECT_TRUE(std::isinf(dem::max_uncrossable_angularity(1, 2.0)));
+  EXPECT_THROW(dem::max_uncrossable_angularity(5, 2.0), std::invalid_argument);
+  EXPECT_THROW(dem::max_uncrossable_angularity(3, 0.5), std::invalid_argument);
+}
+
 TEST(CrossingCheck, TetrahedronCavityIsNotAPassage) {
   // 4R between the tetrahedron limit √(2/3)(1+1.005/k) = 1.2268 and the face limit 1.3012 (k = 2): the
   // centre is an enclosed cavity, every face is closed, so nothing passes.

@@ -9,6 +9,7 @@
 #include <stdexcept>
 #include <utility>
 
+#include "dem/element_template.hpp"
 #include "validate.hpp"
 
 namespace dem::calibration {
@@ -401,7 +402,41 @@ std::string step_note(const StepModel& m, StepStatus status, const Parameters& a
   }
 }
 
+std::string model_label(int spheres) { return std::to_string(spheres) + "R"; }
+
+/// Relative margin below a model's crossing limit kept by angularity_range.
+constexpr double kLimitMargin = 1e-4;
+
+/// The top of `model`'s ang range under the crossing limit (Settings::rmax_over_rmin > 0).
+double crossing_limit(const Settings& s, int model) {
+  return max_uncrossable_angularity(model, s.rmax_over_rmin) * (1.0 - kLimitMargin);
+}
+
+/// A model calibrated through step (d), for the closing check.
+struct Calibrated {
+  Parameters best;
+  int index = -1;  // its candidate in the history
+  double psi = 0.0;
+};
+
+/// The calibration whose psi is nearest `target`, the first of equals (fewer spheres).
+std::size_t nearest_psi(const std::vector<Calibrated>& c, double target) {
+  std::size_t best = 0;
+  for (std::size_t i = 1; i < c.size(); ++i)
+    if (std::abs(c[i].psi - target) < std::abs(c[best].psi - target)) best = i;
+  return best;
+}
+
 }  // namespace
+
+std::optional<Range> angularity_range(const Settings& s, int model) {
+  Range r = s.angularity;
+  if (s.revision < 1 || !(s.rmax_over_rmin > 0.0)) return r;
+  const double limit = crossing_limit(s, model);
+  if (r.min > limit) return std::nullopt;
+  r.max = std::min(r.max, limit);
+  return r;
+}
 
 ReplicateSummary summarize(const std::vector<MacroParameters>& macros) {
   ReplicateSummary r;
@@ -480,6 +515,11 @@ void Settings::validate() const {
   tolerance("settings.tolerance_nu0", tolerance_nu0, kMaxToleranceNu0);
   tolerance("settings.tolerance_e0", tolerance_E0, kMaxToleranceE0);
   tolerance("settings.tolerance_phi_peak_deg", tolerance_phi_peak_deg, kMaxToleranceDeg);
+  tolerance("settings.tolerance_psi_deg", tolerance_psi_deg, kMaxToleranceDeg);
+  detail::require(revision >= 0 && revision <= kRevision, "settings.planner_revision", revision,
+                  "0.." + std::to_string(kRevision));
+  detail::require(rmax_over_rmin == 0.0 || (std::isfinite(rmax_over_rmin) && rmax_over_rmin >= 1.0),
+                  "sample.rmax_over_rmin", rmax_over_rmin, "0 (no crossing limit) or >= 1");
   require_range("settings.angularity", angularity, kAngularityLimits.min, kAngularityLimits.max);
   require_range("settings.stiffness_ratio", stiffness_ratio, kStiffnessRatioLimits.min, kStiffnessRatioLimits.max);
   require_range("settings.contact_modulus_pa", contact_modulus, kContactModulusLimits.min, kContactModulusLimits.max);
@@ -492,6 +532,7 @@ Targets targets_from(const MacroParameters& m) {
   t.nu0 = m.nu0;
   t.E0 = m.E0;
   t.phi_peak_deg = m.phi_peak_deg;
+  t.psi_deg = m.psi_deg;
   return t;
 }
 
@@ -529,8 +570,16 @@ Plan plan(const Settings& settings, const Targets& targets, const Parameters& st
   detail::require(std::isfinite(targets.E0) && targets.E0 > 0, "target E0", targets.E0, "> 0 and finite");
   detail::require(std::isfinite(targets.phi_peak_deg) && targets.phi_peak_deg > 0 && targets.phi_peak_deg < 90,
                   "target phi_peak_deg", targets.phi_peak_deg, "(0, 90)");
+  if (targets.psi_deg)
+    detail::require(std::isfinite(*targets.psi_deg) && *targets.psi_deg > -90 && *targets.psi_deg < 90,
+                    "target psi_deg", *targets.psi_deg, "(-90, 90)");
   detail::require(start.spheres_per_element == 2 || start.spheres_per_element == 3, "model (spheres per element)",
                   start.spheres_per_element, "2 (2R) or 3 (3R)");
+  if (!angularity_range(settings, start.spheres_per_element))
+    detail::require(false, "settings.angularity.min", settings.angularity.min,
+                    "<= " + fmt(crossing_limit(settings, start.spheres_per_element)) + " (" +
+                        model_label(start.spheres_per_element) + "'s crossing limit at R_max/R_min = " +
+                        fmt(settings.rmax_over_rmin) + ")");
 
   Plan out;
   out.evaluated = static_cast<int>(history.size());
@@ -538,125 +587,203 @@ Plan plan(const Settings& settings, const Targets& targets, const Parameters& st
   Parameters cur = start;
   int best_index = -1;  // history entry holding `cur`, once one does
   std::size_t pos = 0;
+  const bool closing_check = settings.revision >= 1 && targets.psi_deg.has_value();
+  // The models calibrated through step (d) so far, with their psi (the closing check's record).
+  std::vector<Calibrated> calibrated;
+  std::string closing;  // what the closing check found, for the message
 
-  for (int si = 0; si < kStepCount; ++si) {
-    const Step step = static_cast<Step>(si);
-    const StepModel m = model_of(step);
-    StepSearch search(settings, targets, m);
-    StepOutcome outcome;
-    outcome.step = step;
-    outcome.target = m.reported(search.target());
-    if (const Range r = m.range(settings); r.max == r.min) {
-      // A fixed parameter: set, no search. The previous best was evaluated with another value.
-      if (m.get(cur) != r.min) {
-        m.set(cur, r.min);
-        best_index = -1;
-      }
-      outcome.status = StepStatus::Fixed;
-      outcome.best = cur;
-      outcome.best_index = best_index;
-      if (best_index >= 0) {
-        const ReplicateSummary r = summary_of(history[best_index]);
-        outcome.reached = m.reported(m.measure(r.mean));
-        outcome.reached_sd = m.step == Step::ContactModulus ? r.sd.E0 : m.measure_sd(r);
-        outcome.reached_replicates = r.n;
-      }
-      outcome.interval.method = "no interval (fixed by its range)";
-      outcome.note = std::string(step_label(step)) + ": fixed by its range";
-      out.steps.push_back(outcome);
-      continue;
-    }
-    // The previous step's best candidate is this step's first point: same parameters, no new job.
-    if (best_index >= 0) search.add(m.get(cur), summary_of(history[best_index]), best_index);
-    out.step = step;
-    out.bounds_from = step == Step::ContactModulus ? best_index : -1;
-    for (;;) {
-      const bool can_switch =
-          step == Step::Angularity && settings.switch_to_3r && cur.spheres_per_element == 2;
-      const Decision d = search.decide(m.get(cur), can_switch);
-      if (d.finished && d.switch_model) {
-        outcome.note = "2R cannot reach phi_c = " + fmt(search.target()) + " deg in ang [" +
-                       fmt(settings.angularity.min) + ", " + fmt(settings.angularity.max) + "]: switched to 3R";
-        if (const Point* b = search.best()) m.set(cur, b->u);
-        cur.spheres_per_element = 3;
-        search.clear();
+  // The campaign ends during a model after the first (budget, or a step whose candidates all
+  // failed): its result is the best calibration of the models before.
+  const auto fall_back = [&](const std::string& why) {
+    const Calibrated& c = calibrated[nearest_psi(calibrated, *targets.psi_deg)];
+    out.done = true;
+    out.best = c.best;
+    out.best_index = c.index;
+    out.message = why + "; the result is the " + model_label(c.best.spheres_per_element) +
+                  " calibration (psi " + fmt(c.psi) + " deg)";
+    return out;
+  };
+
+  for (;;) {  // one pass of the four steps per element model
+    Settings eff = settings;  // the model's ang range: below its crossing limit
+    eff.angularity = *angularity_range(settings, cur.spheres_per_element);
+    for (int si = 0; si < kStepCount; ++si) {
+      const Step step = static_cast<Step>(si);
+      const StepModel m = model_of(step);
+      StepSearch search(eff, targets, m);
+      StepOutcome outcome;
+      outcome.step = step;
+      outcome.target = m.reported(search.target());
+      if (const Range r = m.range(eff); r.max == r.min) {
+        // A fixed parameter: set, no search. The previous best was evaluated with another value.
+        if (m.get(cur) != r.min) {
+          m.set(cur, r.min);
+          best_index = -1;
+        }
+        outcome.status = StepStatus::Fixed;
+        outcome.best = cur;
+        outcome.best_index = best_index;
+        if (best_index >= 0) {
+          const ReplicateSummary r = summary_of(history[best_index]);
+          outcome.reached = m.reported(m.measure(r.mean));
+          outcome.reached_sd = m.step == Step::ContactModulus ? r.sd.E0 : m.measure_sd(r);
+          outcome.reached_replicates = r.n;
+        }
+        outcome.interval.method = "no interval (fixed by its range)";
+        outcome.note = std::string(step_label(step)) + ": fixed by its range";
+        out.steps.push_back(outcome);
         continue;
       }
-      const Point* b = search.best();
-      if (b) {
-        // Every point is a history entry (the seeded one too): its parameters exactly.
-        outcome.best = history[b->index].params;
-        outcome.best_index = b->index;
-        outcome.reached = m.reported(b->measure);
-        const ReplicateSummary r = summary_of(history[b->index]);
-        outcome.reached_sd = m.step == Step::ContactModulus ? r.sd.E0 : m.measure_sd(r);
-        outcome.reached_replicates = r.n;
-        outcome.interval = search.interval(*b);
-      } else {
-        outcome.best = cur;
-      }
-      if (d.finished) {
-        outcome.status = d.status;
-        if (!b) {
-          outcome.note = std::string(step_label(step)) + ": every candidate failed";
-          out.steps.push_back(outcome);
-          out.done = true;
-          out.failed = true;
-          out.best = cur;
-          out.best_index = best_index;
-          out.message = outcome.note;
-          return out;
+      // The previous step's best candidate is this step's first point: same parameters, no new job.
+      if (best_index >= 0) search.add(m.get(cur), summary_of(history[best_index]), best_index);
+      out.step = step;
+      out.bounds_from = step == Step::ContactModulus ? best_index : -1;
+      for (;;) {
+        const bool can_switch =
+            step == Step::Angularity && settings.switch_to_3r && cur.spheres_per_element == 2;
+        const std::optional<Range> range_3r = angularity_range(settings, 3);
+        const Decision d = search.decide(m.get(cur), can_switch && range_3r.has_value());
+        if (d.finished && d.switch_model) {
+          outcome.note = "2R cannot reach phi_c = " + fmt(search.target()) + " deg in ang [" +
+                         fmt(settings.angularity.min) + ", " + fmt(settings.angularity.max) + "]: switched to 3R";
+          if (range_3r->max < settings.angularity.max)
+            outcome.note += " (ang within its crossing limit: [" + fmt(range_3r->min) + ", " + fmt(range_3r->max) + "])";
+          if (const Point* b = search.best()) m.set(cur, b->u);
+          cur.spheres_per_element = 3;
+          eff.angularity = *range_3r;
+          search = StepSearch(eff, targets, m);
+          continue;
         }
-        const std::string n = step_note(m, d.status, outcome.best, search.target());
-        if (!n.empty()) outcome.note = outcome.note.empty() ? n : outcome.note + "; " + n;
-        cur = outcome.best;
-        best_index = outcome.best_index;
-        out.steps.push_back(outcome);
-        break;
-      }
-      // The next round, within the budget.
-      std::vector<Parameters> round;
-      for (double u : d.next_u) {
-        Parameters p = cur;
-        m.set(p, u);
-        round.push_back(p);
-      }
-      // The budget counts jobs: each candidate takes settings.replicates of them.
-      const std::size_t affordable = static_cast<std::size_t>(settings.budget / settings.replicates);
-      const std::size_t left = affordable - std::min(pos, affordable);
-      if (round.size() > left) round.resize(left);
-      if (round.empty()) {
-        outcome.status = StepStatus::Budget;
+        const Point* b = search.best();
         if (b) {
+          // Every point is a history entry (the seeded one too): its parameters exactly.
+          outcome.best = history[b->index].params;
+          outcome.best_index = b->index;
+          outcome.reached = m.reported(b->measure);
+          const ReplicateSummary r = summary_of(history[b->index]);
+          outcome.reached_sd = m.step == Step::ContactModulus ? r.sd.E0 : m.measure_sd(r);
+          outcome.reached_replicates = r.n;
+          outcome.interval = search.interval(*b);
+        } else {
+          outcome.best = cur;
+        }
+        if (d.finished) {
+          outcome.status = d.status;
+          if (!b) {
+            outcome.note = std::string(step_label(step)) + ": every candidate failed";
+            out.steps.push_back(outcome);
+            if (!calibrated.empty()) return fall_back(model_label(cur.spheres_per_element) + " " + outcome.note);
+            out.done = true;
+            out.failed = true;
+            out.best = cur;
+            out.best_index = best_index;
+            out.message = outcome.note;
+            return out;
+          }
+          std::string n = step_note(m, d.status, outcome.best, search.target());
+          if (can_switch && !range_3r && d.status == StepStatus::OutOfRange)
+            n += "; no switch to 3R: its crossing limit ang <= " + fmt(crossing_limit(settings, 3)) +
+                 " lies below the range";
+          if (!n.empty()) outcome.note = outcome.note.empty() ? n : outcome.note + "; " + n;
           cur = outcome.best;
           best_index = outcome.best_index;
+          out.steps.push_back(outcome);
+          break;
         }
-        out.steps.push_back(outcome);
-        out.done = true;
-        out.best = cur;
-        out.best_index = best_index;
-        out.message = "budget of " + std::to_string(settings.budget) + " jobs spent in step " + step_label(step);
-        return out;
-      }
-      // Replay: the history must hold this round, in this order.
-      std::size_t taken = 0;
-      for (; taken < round.size() && pos < history.size(); ++taken, ++pos) {
-        const Evaluation& ev = history[pos];
-        if (ev.step != step || !(ev.params == round[taken]))
-          throw std::invalid_argument("calibration history entry " + std::to_string(pos) + " (" +
-                                      step_label(ev.step) + ") is not the candidate this planner proposes there (" +
-                                      step_label(step) + ")");
-        search.add(m.get(ev.params), summary_of(ev), static_cast<int>(pos));
-      }
-      if (taken < round.size()) {
-        out.candidates.assign(round.begin() + static_cast<long>(taken), round.end());
-        outcome.status = StepStatus::Running;
-        out.steps.push_back(outcome);
-        out.best = b ? outcome.best : cur;
-        out.best_index = b ? outcome.best_index : best_index;
-        return out;
+        // The next round, within the budget.
+        std::vector<Parameters> round;
+        for (double u : d.next_u) {
+          Parameters p = cur;
+          m.set(p, u);
+          round.push_back(p);
+        }
+        // The budget counts jobs: each candidate takes settings.replicates of them.
+        const std::size_t affordable = static_cast<std::size_t>(settings.budget / settings.replicates);
+        const std::size_t left = affordable - std::min(pos, affordable);
+        if (round.size() > left) round.resize(left);
+        if (round.empty()) {
+          outcome.status = StepStatus::Budget;
+          if (b) {
+            cur = outcome.best;
+            best_index = outcome.best_index;
+          }
+          out.steps.push_back(outcome);
+          const std::string why = "budget of " + std::to_string(settings.budget) + " jobs spent in step " + step_label(step);
+          if (!calibrated.empty()) return fall_back(why + " of " + model_label(cur.spheres_per_element));
+          out.done = true;
+          out.best = cur;
+          out.best_index = best_index;
+          out.message = why;
+          return out;
+        }
+        // Replay: the history must hold this round, in this order.
+        std::size_t taken = 0;
+        for (; taken < round.size() && pos < history.size(); ++taken, ++pos) {
+          const Evaluation& ev = history[pos];
+          if (ev.step != step || !(ev.params == round[taken]))
+            throw std::invalid_argument("calibration history entry " + std::to_string(pos) + " (" +
+                                        step_label(ev.step) + ") is not the candidate this planner proposes there (" +
+                                        step_label(step) + ")");
+          search.add(m.get(ev.params), summary_of(ev), static_cast<int>(pos));
+        }
+        if (taken < round.size()) {
+          out.candidates.assign(round.begin() + static_cast<long>(taken), round.end());
+          outcome.status = StepStatus::Running;
+          out.steps.push_back(outcome);
+          out.best = b ? outcome.best : cur;
+          out.best_index = b ? outcome.best_index : best_index;
+          return out;
+        }
       }
     }
+    if (!closing_check) break;
+    // The closing check (file comment): psi of the calibrated candidate against the experiment's.
+    std::string& note = out.steps.back().note;
+    const auto add_note = [&](const std::string& n) { note = note.empty() ? n : note + "; " + n; };
+    const std::string model = model_label(cur.spheres_per_element);
+    if (best_index < 0) {
+      add_note("psi not checked: no candidate was run with the calibrated parameters");
+      closing = "psi not checked (no candidate run with the calibrated parameters)";
+      break;
+    }
+    const double psi = summary_of(history[best_index]).mean.psi_deg;
+    calibrated.push_back({cur, best_index, psi});
+    const std::string found = "psi = " + fmt(psi) + " deg (" + model + "), the experiment's " +
+                              fmt(*targets.psi_deg) + " deg";
+    if (std::abs(psi - *targets.psi_deg) <= settings.tolerance_psi_deg) {
+      add_note(found + ": within the tolerance of " + fmt(settings.tolerance_psi_deg) + " deg");
+      closing = found + ": within " + fmt(settings.tolerance_psi_deg) + " deg";
+      break;
+    }
+    const std::string outside = found + ": outside the tolerance of " + fmt(settings.tolerance_psi_deg) + " deg";
+    const int next = cur.spheres_per_element + 1;
+    const std::optional<Range> next_range =
+        next <= Settings::kLastModel ? angularity_range(settings, next) : std::nullopt;
+    std::string why_not;
+    if (!settings.switch_to_3r) {
+      why_not = "no model switch (model switches are off)";
+    } else if (next > Settings::kLastModel) {
+      why_not = model + " is the last model";
+    } else if (!next_range) {
+      why_not = "no switch to " + model_label(next) + ": its crossing limit ang <= " +
+                fmt(crossing_limit(settings, next)) + " lies below the range";
+    }
+    if (!why_not.empty()) {
+      add_note(outside + "; " + why_not);
+      const Calibrated& c = calibrated[nearest_psi(calibrated, *targets.psi_deg)];
+      closing = outside + "; " + why_not;
+      if (c.index != best_index) {
+        cur = c.best;
+        best_index = c.index;
+        closing += "; the result is the " + model_label(c.best.spheres_per_element) + " calibration (psi " + fmt(c.psi) +
+                   " deg, the nearest)";
+      }
+      break;
+    }
+    add_note(outside + ": switched to " + model_label(next) + ", all four steps again");
+    cur.spheres_per_element = next;
+    cur.angularity = std::clamp(cur.angularity, next_range->min, next_range->max);
+    best_index = -1;
   }
   if (pos != history.size())
     throw std::invalid_argument("calibration history has " + std::to_string(history.size() - pos) +
@@ -666,6 +793,7 @@ Plan plan(const Settings& settings, const Targets& targets, const Parameters& st
   out.best_index = best_index;
   out.bounds_from = -1;
   out.message = "calibrated in " + std::to_string(out.runs) + " jobs";
+  if (!closing.empty()) out.message += "; " + closing;
   return out;
 }
 

@@ -19,6 +19,7 @@
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
+#include <limits>
 #include <numeric>
 #include <stdexcept>
 #include <string>
@@ -741,11 +742,10 @@ Topology union_topology(const std::vector<Ball>& balls, double k, const ElementT
 std::string standard_bound(const ElementTemplate& tmpl, double k) {
   if (tmpl.angularity() <= 0.0) return "";
   const std::string& n = tmpl.name();
-  const double p = 1.0 + kProbeClearance;  // probe radius with the clearance, in R_min
-  if (n == "2R") return "allowed for 2R: ang <= 1 + 1.005/(R_max/R_min) = " + num_floor(1.0 + p / k);
+  if (n == "2R") return "allowed for 2R: ang <= 1 + 1.005/(R_max/R_min) = " + num_floor(max_uncrossable_angularity(2, k));
   if (n == "3R" || n == "4R") {
     return "allowed for " + n + ": ang <= (sqrt(3)/2)(1 + 1.005/(R_max/R_min)) = " +
-           num_floor(std::sqrt(3.0) / 2.0 * (1.0 + p / k));
+           num_floor(max_uncrossable_angularity(n == "3R" ? 3 : 4, k));
   }
   return "";
 }
@@ -758,6 +758,21 @@ std::string describe(const ElementTemplate& tmpl, double k) {
 }
 
 }  // namespace
+
+double max_uncrossable_angularity(int n_spheres, double rmax_over_rmin) {
+  const double k = rmax_over_rmin;
+  if (!std::isfinite(k) || k < 1.0) {
+    throw std::invalid_argument("R_max/R_min = " + num(k) + ": allowed >= 1 and finite");
+  }
+  const double p = 1.0 + kProbeClearance;  // probe radius with the clearance, in R_min
+  switch (n_spheres) {
+    case 1: return std::numeric_limits<double>::infinity();
+    case 2: return 1.0 + p / k;
+    case 3:
+    case 4: return std::sqrt(3.0) / 2.0 * (1.0 + p / k);
+    default: throw std::invalid_argument("n_spheres = " + std::to_string(n_spheres) + ": allowed 1..4 (1R..4R)");
+  }
+}
 
 void check_not_crossable(const ElementTemplate& tmpl, double rmax_over_rmin) {
   const double k = rmax_over_rmin;

@@ -3,7 +3,8 @@
 //
 // Steps, each a 1-D search of one micro parameter against one macro target of the experiment:
 //   (a) ang -> phi_c (switching 2R -> 3R when 2R cannot reach phi_c), (b) alpha -> nu0,
-//   (c) E_c -> E0, (d) phi_mu -> phi_peak.
+//   (c) E_c -> E0, (d) phi_mu -> phi_peak; then the closing check on psi (below), which may switch the
+//   element model and run the four steps again.
 // Each step starts from the best values of the steps before it; the parameters of later steps stay
 // at their starting values (the paper's Table 1: phi_c depends on ang and the model, nu0 on alpha,
 // E0 on E_c, phi_peak on all).
@@ -62,6 +63,27 @@
 //    candidate whose mean lands within the tolerance, which favours candidates whose noise helped;
 //    with a tolerance above the noise of a mean the interval covers less often than 95 % (about 91 %
 //    for tolerance 0.5 deg against a mean's noise of 0.2 deg; 94 % at 0.1 deg).
+// The closing check (paper 4.4, last paragraph; issue 21 part 2): once step (d) has ended, the best
+// candidate's dilatancy angle psi (its replicates' mean, MacroParameters::psi_deg as analyse_triaxial
+// computes it) is compared with the experiment's (Targets::psi_deg). Outside Settings::tolerance_psi_deg,
+// and with model switches allowed (switch_to_3r), the campaign takes the next element model (2R -> 3R
+// -> 4R) and calibrates all four parameters again, starting from the best parameters so far (ang
+// clamped into the new model's range), in either direction of the mismatch: in the paper's own case
+// (section 5.2) 2R dilated much more than the sand and 3R, recalibrated, less. The switch is the note
+// of the step (d) outcome that triggered it; the steps of the new model follow in Plan::steps. At 4R
+// (or with no switch allowed, or when the next model's ang range is empty) the campaign ends with
+// the mismatch stated in the note and the message, not as a failure; its result is then the model
+// whose calibration came nearest the experiment's psi (the first of equals: fewer spheres). When the
+// budget ends (or a step's candidates all fail) during a later model, the result is the best
+// calibration of the models before it.
+// The crossing limit: 3R and 4R elements can be crossed by the sample's smallest sphere above
+// ang = (sqrt(3)/2)(1 + 1.005 / (R_max/R_min)), 2R above 1 + 1.005 / (R_max/R_min)
+// (max_uncrossable_angularity, element_template.hpp). With Settings::rmax_over_rmin given, every
+// model's ang range is clamped a relative 1e-4 below its limit (angularity_range), so that no candidate
+// is a crossable template, after the step (a) switch as after the closing check's.
+// Settings::revision 0 is the planner before the closing check and the limit (campaigns stored before
+// them replay as they ran); kRevision has both.
+//
 // No interval when there is no spread (every candidate had one replicate: "no interval (1
 // replicate)"), no slope (one evaluated candidate in the step), or the slope is not resolved: |b| <=
 // t * se(b) (the Fieller condition under which the ratio's interval is unbounded). For E_c the
@@ -82,7 +104,7 @@ const char* step_label(Step step);
 
 /// The micro parameters a campaign calibrates (SI: E_c in Pa, phi_mu in degrees).
 struct Parameters {
-  int spheres_per_element = 2;  ///< 2 (2R) or 3 (3R)
+  int spheres_per_element = 2;  ///< 2 (2R), 3 (3R) or 4 (4R)
   double angularity = 1.0;      ///< ang
   double stiffness_ratio = 0.1; ///< alpha
   double contact_modulus = 800e6;  ///< E_c [Pa]
@@ -96,6 +118,8 @@ struct Targets {
   double nu0 = 0.0;
   double E0 = 0.0;  ///< [Pa]
   double phi_peak_deg = 0.0;
+  /// The closing check's target [deg]; none: no check (the campaign ends after step (d)).
+  std::optional<double> psi_deg;
 };
 
 /// A search range; min == max fixes the parameter at that value and skips its step (status "fixed"),
@@ -116,11 +140,25 @@ struct Settings {
   Range stiffness_ratio{0.02, 1.0};
   Range contact_modulus{1e6, 1e11};  ///< [Pa], searched in ln E_c
   Range friction_deg{15.0, 45.0};    ///< the paper: phi_mu > 15 deg
-  bool switch_to_3r = true;          ///< step (a): 3R when 2R cannot reach phi_c
+  /// Model switches: step (a) 3R when 2R cannot reach phi_c; the closing check 2R -> 3R -> 4R when psi
+  /// misses the experiment's (revision >= 1). false: the starting model throughout (--no-model-switch).
+  bool switch_to_3r = true;
+  /// The closing check's tolerance on psi [deg], (0, kMaxToleranceDeg]. 2 deg: psi is the largest
+  /// dilation rate over a 1 % strain window, so it scatters between samples far more than phi_peak
+  /// (e.g. 15.2 deg at 300 elements, 17.8 at 1,000, same case, README validation); a tighter check would
+  /// switch models on noise. The paper's mismatch (2R "much greater" dilatancy, section 5.2) is larger.
+  double tolerance_psi_deg = 2.0;
+  /// The sample's R_max/R_min, for the models' crossing limits on ang (angularity_range); 0: no limit.
+  double rmax_over_rmin = 0.0;
+  /// The planner's behaviour (file comment): 0 as before the closing check and the crossing limit
+  /// (campaigns stored without it replay unchanged); kRevision: with both.
+  int revision = kRevision;
   /// Replicate samples per candidate (seeds seed .. seed + R - 1), 1..kMaxReplicates. 1: one job per
   /// candidate, no spread and no interval (the behaviour before replicates).
   int replicates = 1;
+  static constexpr int kRevision = 1;
   static constexpr int kMaxCandidatesPerRound = 16, kMaxBudget = 1000, kMaxReplicates = 10;
+  static constexpr int kLastModel = 4;  ///< the closing check's last model (4R)
   static constexpr double kMaxToleranceDeg = 10.0, kMaxToleranceNu0 = 0.5, kMaxToleranceE0 = 1.0;
   /// What each search range may span.
   static constexpr Range kAngularityLimits{0.0, 10.0}, kStiffnessRatioLimits{1e-6, 10.0},
@@ -129,6 +167,11 @@ struct Settings {
   /// the value and the allowed range.
   void validate() const;
 };
+
+/// The ang range `model` may use: the settings' range, its top clamped a relative 1e-4 below the
+/// model's crossing limit (max_uncrossable_angularity) when the revision has the limit and
+/// rmax_over_rmin is given. nullopt: the whole range lies above the limit (the model cannot be used).
+std::optional<Range> angularity_range(const Settings& settings, int model);
 
 /// One evaluated candidate, as recorded by the driver.
 struct Evaluation {

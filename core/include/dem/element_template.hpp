@@ -75,4 +75,10 @@ class ElementTemplate {
 /// a gap or hole of an element of the largest radius R_max = rmax_over_rmin * R_min.
 void check_not_crossable(const ElementTemplate& tmpl, double rmax_over_rmin);
 
+/// The largest ang at which the standard model of n_spheres (1..4) is not crossable at R_max/R_min =
+/// rmax_over_rmin (>= 1): the closed forms check_not_crossable reproduces, 1 + 1.005/k for 2R and
+/// (sqrt(3)/2)(1 + 1.005/k) for 3R and 4R (1.005: the probe's 0.5 % clearance); +infinity for 1R.
+/// Throws std::invalid_argument for another n_spheres or a bad ratio.
+double max_uncrossable_angularity(int n_spheres, double rmax_over_rmin);
+
 }  // namespace dem
