@@ -332,6 +332,9 @@ calibration::Settings from_proto(const v1::CalibrationSettings& w) {
   range_from(w.friction_deg(), s.friction_deg);
   s.switch_to_3r = !w.no_model_switch();
   if (w.replicates() != 0) s.replicates = w.replicates();
+  if (w.tolerance_psi_deg() != 0.0) s.tolerance_psi_deg = w.tolerance_psi_deg();
+  // Absent (0): a campaign stored before the closing check; the server stamps new ones.
+  s.revision = w.planner_revision();
   return s;
 }
 
@@ -349,6 +352,8 @@ v1::CalibrationSettings to_proto(const calibration::Settings& s) {
   range_to(s.friction_deg, w.mutable_friction_deg());
   w.set_no_model_switch(!s.switch_to_3r);
   w.set_replicates(s.replicates);
+  w.set_tolerance_psi_deg(s.tolerance_psi_deg);
+  w.set_planner_revision(s.revision);
   return w;
 }
 

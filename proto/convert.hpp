@@ -33,7 +33,9 @@ calibration::Parameters from_proto(const v1::ModelParameters& p);
 v1::CalibrationStep to_proto(calibration::Step step);
 /// Throws std::invalid_argument for UNSPECIFIED or an unknown value.
 calibration::Step from_proto(v1::CalibrationStep step);
-/// Zero fields take the planner's defaults (calibration::Settings{}).
+/// Zero fields take the planner's defaults (calibration::Settings{}), but for planner_revision: 0
+/// stays 0 (a campaign stored before the closing check); the server stamps a new campaign's.
+/// rmax_over_rmin is not on it: the campaign's base sample has it (server/campaign.cpp).
 calibration::Settings from_proto(const v1::CalibrationSettings& s);
 /// Every field filled (the defaults made explicit), for the record.
 v1::CalibrationSettings to_proto(const calibration::Settings& s);

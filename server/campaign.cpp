@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <optional>
 #include <stdexcept>
 
 #include "convert.hpp"
@@ -42,6 +43,14 @@ std::vector<calibration::Evaluation> history_of(const CampaignRecord& r) {
 
 calibration::Targets targets_of(const v1::Experiment& e) {
   return calibration::targets_from(wire::from_proto(e.macro()));
+}
+
+/// The planner's settings of a stored (or completed) campaign: as stored, with the crossing limit's
+/// R_max/R_min from its base sample.
+calibration::Settings settings_of(const v1::CampaignSpec& spec) {
+  calibration::Settings s = wire::from_proto(spec.settings());
+  s.rmax_over_rmin = spec.base().sample().rmax_over_rmin();
+  return s;
 }
 
 calibration::Parameters start_of(const v1::CampaignSpec& spec) {
@@ -125,7 +134,10 @@ v1::CampaignSpec complete_campaign_spec(const v1::CampaignSpec& in, const v1::Ex
     for (const v1::ExperimentPoint& p : experiment.points()) last = std::max(last, p.eps1());
     b.mutable_triaxial()->set_final_strain(last);
   }
-  calibration::Settings settings = wire::from_proto(in.settings());
+  // A new campaign runs today's planner, whatever revision a client sent.
+  v1::CampaignSpec stamped = out;
+  stamped.mutable_settings()->set_planner_revision(calibration::Settings::kRevision);
+  calibration::Settings settings = settings_of(stamped);
   const calibration::Parameters start = start_of(out);
   try {
     calibration::plan(settings, targets_of(experiment), start, {});  // settings, targets and start
@@ -152,10 +164,19 @@ v1::CampaignSpec complete_campaign_spec(const v1::CampaignSpec& in, const v1::Ex
     p.contact_modulus = hi ? settings.contact_modulus.max : settings.contact_modulus.min;
   });
   vary([&](calibration::Parameters& p, bool hi) { p.friction_deg = hi ? settings.friction_deg.max : settings.friction_deg.min; });
-  if (settings.switch_to_3r && start.spheres_per_element == 2) {
-    calibration::Parameters p = start;
-    p.spheres_per_element = 3;
-    corners.push_back(p);
+  // The models it may switch to (step (a): 3R; the closing check: up to 4R), at the start's ang
+  // clamped into each model's range below its crossing limit, and at that range's top.
+  if (settings.switch_to_3r) {
+    for (int model = start.spheres_per_element + 1; model <= calibration::Settings::kLastModel; ++model) {
+      const std::optional<calibration::Range> r = calibration::angularity_range(settings, model);
+      if (!r) continue;  // wholly above its limit: the planner never switches to it
+      calibration::Parameters p = start;
+      p.spheres_per_element = model;
+      p.angularity = std::clamp(start.angularity, r->min, r->max);
+      corners.push_back(p);
+      p.angularity = r->max;
+      corners.push_back(p);
+    }
   }
   for (const calibration::Parameters& p : corners) {
     try {
@@ -171,7 +192,7 @@ v1::CampaignSpec complete_campaign_spec(const v1::CampaignSpec& in, const v1::Ex
 
 CampaignState campaign_state(const CampaignRecord& r, const v1::Experiment& experiment) {
   CampaignState st;
-  st.plan = calibration::plan(wire::from_proto(r.spec.settings()), targets_of(experiment), start_of(r.spec),
+  st.plan = calibration::plan(settings_of(r.spec), targets_of(experiment), start_of(r.spec),
                               history_of(r));
   const calibration::Plan& p = st.plan;
   v1::Campaign& v = st.view;

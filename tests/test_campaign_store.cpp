@@ -17,6 +17,7 @@
 #include "bounds_key.hpp"
 #include "campaign.hpp"
 #include "convert.hpp"
+#include "dem/element_template.hpp"
 #include "request_error_support.hpp"
 #include "store.hpp"
 #include "temp_dir.hpp"
@@ -622,6 +623,96 @@ TEST_F(CampaignStoreTest, SchemaSevenMigratesToEightWithOneReplicatePerCandidate
     EXPECT_FALSE(o.interval().available());
     EXPECT_EQ(o.interval().method(), "no interval (1 replicate)");
   }
+}
+
+// Issue 21 part 2, the closing check through the service: psi 6 deg with 2R, 11 with 3R, against an
+// experiment made by 3R at ang 0.78 (psi 11). 2R reaches phi_c at ang ~1.35, above 3R's crossing
+// limit at R_max/R_min = 2 (1.3012): the 3R pass must start at the clamped top, or its first round
+// would be refused at submission (a crossable template) and the campaign fail. The store is
+// reopened mid-campaign. The same campaign stored before the check (planner_revision 0, as every
+// campaign stored before it reads) ends after the 2R steps without a switch, as it would have then.
+TEST_F(CampaignStoreTest, TheDriverSwitchesModelOnPsiWithinTheCrossingLimitAndOldCampaignsReplayWithout) {
+  const auto psi_model = [](const calibration::Parameters& p) {
+    MacroParameters m = analytic(p);
+    m.psi_deg = p.spheres_per_element == 3 ? 11.0 : 6.0;
+    return m;
+  };
+  macro_of = [&](const JobSpec& spec) { return psi_model(calibration::parameters_of(spec)); };
+  Store& s = open();
+  v1::Experiment ex = experiment();
+  calibration::Parameters target = truth();
+  target.spheres_per_element = 3;
+  target.angularity = 0.78;
+  *ex.mutable_macro() = wire::to_proto(psi_model(target), 0.0);
+  s.import_experiment(ex, "");
+  const v1::Experiment e = s.experiment("analytic");
+  ASSERT_DOUBLE_EQ(e.macro().psi_deg(), 11.0);
+  v1::CampaignSpec in = campaign_spec(120, 2);
+  in.mutable_base()->mutable_sample()->set_angularity(1.0);
+  in.mutable_settings()->set_planner_revision(0);  // what a client sends is not what the server stores
+  const v1::CampaignSpec spec = complete_campaign_spec(in, e, s.limits());
+  EXPECT_EQ(spec.settings().planner_revision(), calibration::Settings::kRevision);
+  EXPECT_EQ(spec.settings().tolerance_psi_deg(), 2.0);
+  const std::int64_t id = s.create_campaign(spec, "").id;
+  v1::CampaignSpec old = spec;
+  old.mutable_settings()->clear_planner_revision();
+  old.mutable_settings()->clear_tolerance_psi_deg();
+  const std::int64_t old_id = s.create_campaign(old, "").id;
+
+  driver = std::make_unique<CampaignDriver>(*store, nullptr, 1h);
+  const auto crank = [&](int passes) {
+    for (int i = 0; i < passes && (store->campaign(id).state == v1::CAMPAIGN_STATE_RUNNING ||
+                                   store->campaign(old_id).state == v1::CAMPAIGN_STATE_RUNNING);
+         ++i) {
+      driver->advance_all();
+      run_queued_jobs();
+    }
+  };
+  // Reopened once the 3R pass has begun (its first round submitted).
+  const auto has_3r = [&] {
+    for (const v1::CampaignCandidate& c : store->campaign(id).candidates)
+      if (c.params().spheres_per_element() == 3) return true;
+    return false;
+  };
+  for (int i = 0; i < 100 && !has_3r() && store->campaign(id).state == v1::CAMPAIGN_STATE_RUNNING; ++i) {
+    driver->advance_all();
+    if (!has_3r()) run_queued_jobs();
+  }
+  ASSERT_TRUE(has_3r()) << store->campaign(id).message;
+  ASSERT_EQ(store->campaign(id).state, v1::CAMPAIGN_STATE_RUNNING);
+  open();
+  driver = std::make_unique<CampaignDriver>(*store, nullptr, 1h);
+  crank(300);
+
+  const CampaignRecord r = store->campaign(id);
+  ASSERT_EQ(r.state, v1::CAMPAIGN_STATE_SUCCEEDED) << r.message;
+  const v1::Campaign view = campaign_state(r, e).view;
+  ASSERT_EQ(view.steps_size(), 8) << r.message;
+  EXPECT_NE(view.steps(3).note().find("switched to 3R, all four steps again"), std::string::npos) << view.steps(3).note();
+  EXPECT_GT(view.steps(3).best().angularity(), 1.3012);
+  EXPECT_EQ(view.best().spheres_per_element(), 3);
+  EXPECT_NE(r.message.find("within 2 deg"), std::string::npos) << r.message;
+  const double limit = max_uncrossable_angularity(3, 2.0);
+  bool at_top = false;
+  for (const v1::CampaignCandidate& c : r.candidates) {
+    if (c.params().spheres_per_element() != 3) continue;
+    EXPECT_LT(c.params().angularity(), limit);
+    at_top = at_top || c.params().angularity() > 0.999 * limit;
+    EXPECT_EQ(c.job_state(), v1::JOB_STATE_SUCCEEDED) << c.error();
+  }
+  EXPECT_TRUE(at_top);  // the 3R pass began at the clamped top
+
+  const CampaignRecord o = store->campaign(old_id);
+  ASSERT_EQ(o.state, v1::CAMPAIGN_STATE_SUCCEEDED) << o.message;
+  const v1::Campaign old_view = campaign_state(o, e).view;
+  EXPECT_EQ(old_view.steps_size(), 4);
+  EXPECT_EQ(old_view.best().spheres_per_element(), 2);
+  EXPECT_EQ(o.message, "calibrated in " + std::to_string(o.candidates.size()) + " jobs");
+  EXPECT_EQ(old_view.steps(3).note().find("psi"), std::string::npos) << old_view.steps(3).note();
+  // Its candidates are the first pass of the new campaign's: the same planner until the check.
+  ASSERT_LT(o.candidates.size(), r.candidates.size());
+  for (std::size_t i = 0; i < o.candidates.size(); ++i)
+    EXPECT_EQ(wire::from_proto(o.candidates[i].params()), wire::from_proto(r.candidates[i].params())) << i;
 }
 
 }  // namespace
