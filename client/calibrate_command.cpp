@@ -54,6 +54,7 @@ const std::vector<SettingFlag>& setting_flags() {
       {"--tol-nu0", "settings.tolerance_nu0", tol(S::kMaxToleranceNu0, "")},
       {"--tol-e0", "settings.tolerance_e0", tol(100.0 * S::kMaxToleranceE0, " (%)")},
       {"--tol-phi-peak", "settings.tolerance_phi_peak_deg", tol(S::kMaxToleranceDeg, " (deg)")},
+      {"--tol-psi", "settings.tolerance_psi_deg", tol(S::kMaxToleranceDeg, " (deg)")},
       {"--ang-range", "settings.angularity", range(S::kAngularityLimits, 1.0, "")},
       {"--alpha-range", "settings.stiffness_ratio", range(S::kStiffnessRatioLimits, 1.0, "")},
       {"--ec-range", "settings.contact_modulus_pa", range(S::kContactModulusLimits, 1e6, " (MPa)")},
@@ -152,15 +153,23 @@ CalibrateFlags::CalibrateFlags(CLI::App* app) {
   add("--tol-nu0", num(d.tolerance_nu0), "NUM", "tolerance on nu0 (step b), 0 < tol <= 0.5");
   add("--tol-e0", num(100.0 * d.tolerance_E0), "PERCENT", "relative tolerance on E0 [%] (step c), 0 < tol <= 100");
   add("--tol-phi-peak", num(d.tolerance_phi_peak_deg), "DEG", "tolerance on phi_peak [deg] (step d), 0 < tol <= 10");
-  add("--ang-range", range_text(d.angularity, 1.0), "MIN:MAX", "search range of ang, within 0:10");
+  add("--tol-psi", num(d.tolerance_psi_deg), "DEG",
+      "the closing check's tolerance on psi [deg] (after step d; outside it the campaign switches 2R -> 3R -> 4R "
+      "and calibrates all four again), 0 < tol <= 10");
+  add("--ang-range", range_text(d.angularity, 1.0), "MIN:MAX",
+      "search range of ang, within 0:10 (after a model switch clamped below the model's crossing limit, 3R/4R "
+      "1.3012 at R_max/R_min 2)");
   add("--alpha-range", range_text(d.stiffness_ratio, 1.0), "MIN:MAX", "search range of alpha, within 1e-06:10");
   add("--ec-range", range_text(d.contact_modulus, 1e6), "MIN:MAX", "search range of E_c [MPa], within 0.001:1e+07");
   add("--phi-range", range_text(d.friction_deg, 1.0), "MIN:MAX", "search range of phi_mu [deg], within 0:89");
-  app->add_flag("--no-model-switch", no_model_switch_, "keep 2R in step (a) even when it cannot reach phi_c");
+  app->add_flag("--no-model-switch", no_model_switch_,
+                "keep the starting model: no 2R -> 3R in step (a) when 2R cannot reach phi_c, and no switch when psi "
+                "misses the experiment's after step (d)");
   app->footer(
       "Starts a calibration campaign on the server (paper 4.4, Fig. 18): (a) ang -> phi_c (2R, then 3R "
       "when 2R cannot reach it), (b) alpha -> nu0, (c) E_c -> E0, (d) phi_mu -> phi_peak, each against the "
-      "experiment's value. Starting values when not given: --model 2R --ang 1.0 --alpha 0.1 --ec 800 (MPa) "
+      "experiment's value; then psi against the experiment's (--tol-psi): outside it, the next model (2R -> 3R "
+      "-> 4R) and all four steps again. Starting values when not given: --model 2R --ang 1.0 --alpha 0.1 --ec 800 (MPa) "
       "--phi 25 (deg). RD and sigma3 are the experiment's. The other job flags are those of `demctl submit "
       "triaxial`. Prints a summary; the campaign id is the last line.");
 }
@@ -212,6 +221,7 @@ CalibrateOptions validate_calibrate_flags(const FlagTexts& job_in, const FlagTex
   s.tolerance_nu0 = real_flag(c, "--tol-nu0");
   s.tolerance_E0 = real_flag(c, "--tol-e0") / 100.0;
   s.tolerance_phi_peak_deg = real_flag(c, "--tol-phi-peak");
+  s.tolerance_psi_deg = real_flag(c, "--tol-psi");
   s.angularity = range_flag(c, "--ang-range", 1.0);
   s.stiffness_ratio = range_flag(c, "--alpha-range", 1.0);
   s.contact_modulus = range_flag(c, "--ec-range", 1e6);

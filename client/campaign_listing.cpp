@@ -115,6 +115,7 @@ json steps_json(const dem::v1::Campaign& c) {
   json steps = json::array();
   for (const dem::v1::CampaignStepOutcome& s : c.steps()) {
     steps.push_back({{"step", step_name(s.step())},
+                     {"model", model_name(s.best().spheres_per_element())},
                      {"status", s.status()},
                      {"target", step_display_value(s.step(), s.target())},
                      {"reached", step_display_value(s.step(), s.reached())},
@@ -154,6 +155,9 @@ json campaign_json(const dem::v1::Campaign& c) {
                    {"tolerance_nu0", s.tolerance_nu0()},
                    {"tolerance_E0_percent", 100.0 * s.tolerance_e0()},
                    {"tolerance_phi_peak_deg", s.tolerance_phi_peak_deg()},
+                   // 0 from a server before the closing check, or a campaign stored before it (no check).
+                   {"tolerance_psi_deg", s.planner_revision() >= 1 ? json(s.tolerance_psi_deg()) : json(nullptr)},
+                   {"planner_revision", s.planner_revision()},
                    {"ang_range", {s.angularity().min(), s.angularity().max()}},
                    {"alpha_range", {s.stiffness_ratio().min(), s.stiffness_ratio().max()}},
                    {"E_c_range_MPa", {s.contact_modulus_pa().min() / 1e6, s.contact_modulus_pa().max() / 1e6}},
@@ -278,6 +282,8 @@ std::string campaign_details(const dem::v1::Campaign& c) {
   std::string out = text_table(rows);
   if (c.steps_size() > 0) {
     std::vector<std::vector<std::string>> st = {{"STEP", "STATUS", "TARGET", "REACHED", "INTERVAL", "BEST", "JOB", "NOTE"}};
+    // More steps than four: the closing check switched models and ran them again; name each step's model.
+    const bool switched = c.steps_size() > 4;
     for (const dem::v1::CampaignStepOutcome& s : c.steps()) {
       // The best candidate's mean, +- the sd of its replicates when it has two or more.
       std::string reached = "-";
@@ -287,7 +293,8 @@ std::string campaign_details(const dem::v1::Campaign& c) {
           reached += " +- " + step_value(s.step(), s.reached_sd()) + " (sd of " + std::to_string(s.reached_replicates()) +
                      ")";
       }
-      st.push_back({step_name(s.step()), s.status(), step_value(s.step(), s.target()), reached,
+      st.push_back({switched ? model_name(s.best().spheres_per_element()) + " " + step_name(s.step()) : step_name(s.step()),
+                    s.status(), step_value(s.step(), s.target()), reached,
                     s.status() == "running" && !s.interval().available() ? "-" : interval_text(s.step(), s.interval()),
                     params_text(s.best()), s.best_job_id() ? std::to_string(s.best_job_id()) : "-",
                     s.note().empty() ? "-" : s.note()});

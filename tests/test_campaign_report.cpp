@@ -494,6 +494,50 @@ std::string calibrate_error(std::vector<std::string> args) {
   return "";
 }
 
+// Issue 21 part 2: a campaign whose closing check switched 2R -> 3R: eight steps, each named with its
+// model in the table, the switch in step (d)'s note, and the calibrated model's intervals in
+// calibrated.json (the 3R pass's, not the 2R one's).
+TEST(CampaignReport, ShowsTheClosingChecksModelSwitch) {
+  dem::v1::Campaign c = campaign();
+  c.clear_steps();
+  c.mutable_spec()->mutable_settings()->set_planner_revision(1);
+  c.mutable_spec()->mutable_settings()->set_tolerance_psi_deg(2.0);
+  c.set_message("calibrated in 30 jobs; psi = 11.5 deg (3R), the experiment's 12 deg: within 2 deg");
+  const dem::v1::CalibrationStep order[] = {dem::v1::CALIBRATION_STEP_ANGULARITY, dem::v1::CALIBRATION_STEP_STIFFNESS_RATIO,
+                                            dem::v1::CALIBRATION_STEP_CONTACT_MODULUS, dem::v1::CALIBRATION_STEP_FRICTION};
+  for (int pass = 0; pass < 2; ++pass)
+    for (int i = 0; i < 4; ++i) {
+      dem::v1::CampaignStepOutcome* s = c.add_steps();
+      s->set_step(order[i]);
+      s->set_status("converged");
+      *s->mutable_best() = params(2 + pass, pass == 0 ? 1.35 : 1.2, 0.1, 800, 19);
+      s->set_best_job_id(12);
+      s->mutable_interval()->set_method(pass == 0 ? "2R pass" : "3R pass");
+      if (i == 3)
+        s->set_note(pass == 0 ? "psi = 6 deg (2R), the experiment's 12 deg: outside the tolerance of 2 deg: switched to 3R, all four steps again"
+                              : "psi = 11.5 deg (3R), the experiment's 12 deg: within the tolerance of 2 deg");
+    }
+  const std::string text = campaign_details(c);
+  EXPECT_NE(text.find("2R ang -> phi_c"), std::string::npos) << text;
+  EXPECT_NE(text.find("3R phi_mu -> phi_peak"), std::string::npos) << text;
+  EXPECT_NE(text.find("switched to 3R, all four steps again"), std::string::npos) << text;
+  const nlohmann::json j = campaign_json(c);
+  ASSERT_EQ(j["steps"].size(), 8u);
+  EXPECT_EQ(j["steps"][3]["model"], "2R");
+  EXPECT_EQ(j["steps"][4]["model"], "3R");
+  EXPECT_NE(j["steps"][3]["note"].get<std::string>().find("switched to 3R"), std::string::npos);
+  EXPECT_DOUBLE_EQ(j["settings"]["tolerance_psi_deg"].get<double>(), 2.0);
+  EXPECT_EQ(j["settings"]["planner_revision"], 1);
+  const nlohmann::json cal = calibrated_json(c, experiment(), nullptr);
+  ASSERT_EQ(cal["steps"].size(), 8u);
+  EXPECT_NE(cal["steps"][3]["note"].get<std::string>().find("switched to 3R"), std::string::npos);
+  EXPECT_EQ(cal["intervals"]["ang"]["method"], "3R pass");
+  // A campaign stored before the check: no tolerance shown.
+  dem::v1::Campaign old = campaign();
+  EXPECT_TRUE(campaign_json(old)["settings"]["tolerance_psi_deg"].is_null());
+  EXPECT_EQ(campaign_details(old).find("2R ang -> phi_c"), std::string::npos);
+}
+
 TEST(Calibrate, DefaultsAndSpec) {
   const CalibrateOptions o = calibrate({"--experiment", "ticino", "--elements", "500", "--seed", "3"});
   EXPECT_EQ(o.spec.experiment(), "ticino");
@@ -514,6 +558,8 @@ TEST(Calibrate, DefaultsAndSpec) {
   EXPECT_EQ(o.spec.settings().replicates(), 1);  // one replicate per candidate unless asked
   EXPECT_FALSE(o.spec.settings().no_model_switch());
   EXPECT_EQ(calibrate({"--experiment", "t", "--replicates", "3"}).spec.settings().replicates(), 3);
+  EXPECT_DOUBLE_EQ(o.spec.settings().tolerance_psi_deg(), 2.0);  // the closing check's default
+  EXPECT_DOUBLE_EQ(calibrate({"--experiment", "t", "--tol-psi", "3.5"}).spec.settings().tolerance_psi_deg(), 3.5);
 
   const CalibrateOptions p = calibrate({"--experiment", "t", "--model", "3R", "--ang", "0.5", "--budget", "40",
                                         "--candidates", "4", "--tol-e0", "2", "--ec-range", "10:5000",
@@ -546,6 +592,9 @@ TEST(Calibrate, BadFlagsNameFlagValueAndRange) {
   EXPECT_NE(calibrate_error({"--experiment", "t", "--phi", "50"}).find("--phi = 50: allowed inside --phi-range = 15:45"),
             std::string::npos);
   EXPECT_NE(calibrate_error({"--experiment", "t", "--tol-nu0", "0"}).find("--tol-nu0 = 0"), std::string::npos);
+  EXPECT_EQ(calibrate_error({"--experiment", "t", "--tol-psi", "0"}), "--tol-psi = 0: allowed 0 < tol <= 10 (deg)");
+  EXPECT_EQ(calibrate_error({"--experiment", "t", "--tol-psi", "12"}), "--tol-psi = 12: allowed 0 < tol <= 10 (deg)");
+  EXPECT_EQ(calibrate_error({"--experiment", "t", "--tol-psi", "-1"}), "--tol-psi = -1: allowed 0 < tol <= 10 (deg)");
   EXPECT_NE(calibrate_error({"--experiment", "bad name"}).find("--experiment = 'bad name'"), std::string::npos);
   EXPECT_NE(calibrate_error({"--experiment", "t", "--elements", "0"}).find("--elements = 0"), std::string::npos);
 }

@@ -166,6 +166,9 @@ INSTANTIATE_TEST_SUITE_P(
         // calibrate checks its flags before it contacts a server (issue 21: replicates 1..10).
         BadCase{"CalibrateReplicatesZero", {"calibrate", "--experiment", "t", "--replicates", "0"}, "--replicates", "0", false},
         BadCase{"CalibrateReplicatesHundred", {"calibrate", "--experiment", "t", "--replicates", "100"}, "--replicates", "100", false},
+        // Issue 21 part 2: the closing check's tolerance on psi, 0 < tol <= 10 deg.
+        BadCase{"CalibrateTolPsiZero", {"calibrate", "--experiment", "t", "--tol-psi", "0"}, "--tol-psi", "0", false},
+        BadCase{"CalibrateTolPsiEleven", {"calibrate", "--experiment", "t", "--tol-psi", "11"}, "--tol-psi", "11", false},
         BadCase{"RdAtUnknownTriaxial", cat(TX, {"--rd-at", "sigma0"}), "--rd-at", "sigma0"},
         BadCase{"RdAtOnBounds", cat(PB, {"--rd-at", "sigma3"}), "--rd-at", ""},
         BadCase{"Sigma3Negative", {"run", "sample", "--rd", "50", "--sigma3", "-200"}, "--sigma3", "-200"},

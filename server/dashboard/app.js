@@ -565,7 +565,9 @@ function campaignView(view, id, alive) {
     // The steps: each one's status, target, the best candidate's mean (± the sd of its replicates)
     // and its parameter as value ± interval.
     const st = el("table", { class: "steps" });
-    st.append(el("tr", {}, ...["step", "status", "target", "reached", "parameter (95 % interval)", "job"]
+    // More than four steps: the closing check switched models (the step's note says so); name each step's model.
+    const switched = (c.steps || []).length > 4;
+    st.append(el("tr", {}, ...["step", "status", "target", "reached", "parameter (95 % interval)", "job", "note"]
       .map((h) => el("th", { text: h }))));
     for (const s of c.steps || []) {
       const n = num(s.reachedReplicates);
@@ -573,11 +575,13 @@ function campaignView(view, id, alive) {
         ? stepValue(s.step, s.reached) + (n >= 2 ? " ± " + stepValue(s.step, s.reachedSd) + " (sd of " + n + ")" : "")
         : "–";
       st.append(el("tr", { "data-step": s.step || "" },
-        el("td", { text: (s.step || "").replace(/^CALIBRATION_STEP_/, "").toLowerCase().replace("_", " ") }),
+        el("td", { text: (switched ? num((s.best || {}).spheresPerElement) + "R " : "") +
+          (s.step || "").replace(/^CALIBRATION_STEP_/, "").toLowerCase().replace("_", " ") }),
         el("td", { text: s.status || "" }), el("td", { class: "num", text: stepValue(s.step, s.target) }),
         el("td", { class: "num", text: reached }),
         el("td", { class: "interval", text: s.status === "running" && !(s.interval || {}).available ? "–" : intervalText(s.step, s.interval) }),
-        el("td", {}, num(s.bestJobId) ? el("a", { href: "#job/" + s.bestJobId, text: s.bestJobId }) : "–")));
+        el("td", {}, num(s.bestJobId) ? el("a", { href: "#job/" + s.bestJobId, text: s.bestJobId }) : "–"),
+        el("td", { class: "note", text: s.note || "" })));
     }
     const replicates = Math.max(1, num(((c.spec || {}).settings || {}).replicates));
     const t = el("table", { class: "candidates" });
@@ -674,6 +678,7 @@ const CAMPAIGN_FIELDS = [
   ["--tol-nu0", "settings.tolerance_nu0", 1, "-"],
   ["--tol-e0", "settings.tolerance_e0", 1e-2, "%"],
   ["--tol-phi-peak", "settings.tolerance_phi_peak_deg", 1, "deg"],
+  ["--tol-psi", "settings.tolerance_psi_deg", 1, "deg (after step d; outside it: next model 2R → 3R → 4R, all four again)"],
 ];
 // The base job's flags a campaign takes (demctl calibrate has no --rd, --sigma3, bounds or packing:
 // the experiment sets them; --final-strain 0: the experiment's last point).

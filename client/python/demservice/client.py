@@ -77,6 +77,7 @@ CAMPAIGN_KEYWORDS = {
     "tol_nu0": ("--tol-nu0", "settings.tolerance_nu0", 1.0, "-"),
     "tol_e0": ("--tol-e0", "settings.tolerance_e0", 1e-2, "%"),
     "tol_phi_peak": ("--tol-phi-peak", "settings.tolerance_phi_peak_deg", 1.0, "deg"),
+    "tol_psi": ("--tol-psi", "settings.tolerance_psi_deg", 1.0, "deg"),
     "ang_range": ("--ang-range", "settings.angularity", 1.0, "(min, max)"),
     "alpha_range": ("--alpha-range", "settings.stiffness_ratio", 1.0, "(min, max)"),
     "ec_range": ("--ec-range", "settings.contact_modulus_pa", 1e6, "(min, max) MPa"),
@@ -518,7 +519,8 @@ class Client:
         MPa, phi 25 deg; final_strain defaults to the experiment's last eps1), and budget, candidates,
         replicates (samples per candidate, seeds seed..seed+R-1, each a job of the budget; 2 or more give each
         step a 95 % interval),
-        tol_phi_c [deg], tol_nu0, tol_e0 [%], tol_phi_peak [deg], ang_range, alpha_range, ec_range [MPa],
+        tol_phi_c [deg], tol_nu0, tol_e0 [%], tol_phi_peak [deg], tol_psi [deg] (the closing check after step
+        (d): outside it the campaign switches 2R -> 3R -> 4R and calibrates all four again), ang_range, alpha_range, ec_range [MPa],
         phi_range [deg] as (MIN, MAX), no_model_switch (the flags of demctl calibrate)."""
         spec = self.campaign_spec(experiment, **keywords)
         return self._call("StartCampaign", pb.StartCampaignRequest(spec=spec), _campaign_keyword).id
