@@ -277,6 +277,22 @@ MacroParameters from_proto(const v1::MacroParameters& w) {
   return m;
 }
 
+v1::ParameterInterval to_proto(const calibration::StepInterval& i) {
+  v1::ParameterInterval w;
+  w.set_available(i.available);
+  w.set_estimate(i.estimate);
+  w.set_low(i.low);
+  w.set_high(i.high);
+  w.set_confidence(i.confidence);
+  w.set_replicates(i.replicates);
+  w.set_dof(i.dof);
+  w.set_spread(i.spread);
+  w.set_slope(i.slope);
+  w.set_effective_replicates(i.effective_replicates);
+  w.set_method(i.method);
+  return w;
+}
+
 v1::ModelParameters to_proto(const calibration::Parameters& p) {
   v1::ModelParameters w;
   w.set_spheres_per_element(p.spheres_per_element);

@@ -29,6 +29,8 @@ MacroParameters from_proto(const v1::MacroParameters& m);
 
 // Calibration campaigns (dem/calibration.hpp).
 v1::ModelParameters to_proto(const calibration::Parameters& p);
+/// A calibration step's interval (its half-width is not on the wire: low and high are).
+v1::ParameterInterval to_proto(const calibration::StepInterval& i);
 calibration::Parameters from_proto(const v1::ModelParameters& p);
 v1::CalibrationStep to_proto(calibration::Step step);
 /// Throws std::invalid_argument for UNSPECIFIED or an unknown value.

@@ -61,22 +61,6 @@ v1::JobSpec candidate_job(const v1::JobSpec& base, const calibration::Parameters
   return wire::to_proto(calibration::candidate_spec(wire::from_proto(base), p, replicate));
 }
 
-/// The interval of a step on the wire.
-v1::ParameterInterval interval_to_proto(const calibration::StepInterval& i) {
-  v1::ParameterInterval w;
-  w.set_available(i.available);
-  w.set_estimate(i.estimate);
-  w.set_low(i.low);
-  w.set_high(i.high);
-  w.set_confidence(i.confidence);
-  w.set_replicates(i.replicates);
-  w.set_dof(i.dof);
-  w.set_spread(i.spread);
-  w.set_slope(i.slope);
-  w.set_effective_replicates(i.effective_replicates);
-  w.set_method(i.method);
-  return w;
-}
 
 }  // namespace
 
@@ -218,7 +202,7 @@ CampaignState campaign_state(const CampaignRecord& r, const v1::Experiment& expe
     w.set_note(o.note);
     w.set_reached_sd(o.reached_sd);
     w.set_reached_replicates(o.reached_replicates);
-    *w.mutable_interval() = interval_to_proto(o.interval);
+    *w.mutable_interval() = wire::to_proto(o.interval);
   }
   int jobs = 0;
   for (const v1::CampaignCandidate& c : r.candidates) jobs += std::max(1, c.replicates_size());

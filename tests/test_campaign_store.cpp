@@ -141,6 +141,19 @@ class CampaignStoreTest : public ::testing::Test {
   TempDir dir;
   std::unique_ptr<Store> store;
   std::unique_ptr<CampaignDriver> driver;
+
+  /// Hand-cranked driver passes (plan, then run the queued jobs) while campaign `id` runs, at most `passes`.
+  void crank(std::int64_t id, int passes) {
+    for (int i = 0; i < passes && store->campaign(id).state == v1::CAMPAIGN_STATE_RUNNING; ++i) {
+      driver->advance_all();
+      run_queued_jobs();
+    }
+  }
+  /// A server restart: the store reopened and a new driver without background passes.
+  void restart_driver() {
+    open();
+    driver = std::make_unique<CampaignDriver>(*store, nullptr, 1h);
+  }
 };
 
 TEST_F(CampaignStoreTest, RoundsAreAtomicAStaleRoundIsRefusedAndEverythingSurvivesAReopen) {
@@ -260,17 +273,10 @@ TEST_F(CampaignStoreTest, TheDriverRunsTheCampaignToThePlannersResultAcrossAReop
 
   // The driver, by hand-cranked passes; the store reopened (a server restart) halfway.
   driver = std::make_unique<CampaignDriver>(*store, nullptr, 1h);  // no background passes
-  const auto crank = [&](int passes) {
-    for (int i = 0; i < passes && store->campaign(id).state == v1::CAMPAIGN_STATE_RUNNING; ++i) {
-      driver->advance_all();
-      run_queued_jobs();
-    }
-  };
-  crank(3);
+  crank(id, 3);
   ASSERT_EQ(store->campaign(id).state, v1::CAMPAIGN_STATE_RUNNING);
-  open();
-  driver = std::make_unique<CampaignDriver>(*store, nullptr, 1h);
-  crank(200);
+  restart_driver();
+  crank(id, 200);
   const CampaignRecord r = store->campaign(id);
   ASSERT_EQ(r.state, v1::CAMPAIGN_STATE_SUCCEEDED) << r.message;
   EXPECT_EQ(r.message, ref.message);
@@ -532,17 +538,10 @@ TEST_F(CampaignStoreTest, TheDriverRunsReplicatesAndReplaysThemAcrossAReopen) {
   ASSERT_FALSE(ref.failed) << ref.message;
 
   driver = std::make_unique<CampaignDriver>(*store, nullptr, 1h);
-  const auto crank = [&](int passes) {
-    for (int i = 0; i < passes && store->campaign(id).state == v1::CAMPAIGN_STATE_RUNNING; ++i) {
-      driver->advance_all();
-      run_queued_jobs();
-    }
-  };
-  crank(3);
+  crank(id, 3);
   ASSERT_EQ(store->campaign(id).state, v1::CAMPAIGN_STATE_RUNNING);
-  open();
-  driver = std::make_unique<CampaignDriver>(*store, nullptr, 1h);
-  crank(200);
+  restart_driver();
+  crank(id, 200);
   const CampaignRecord r = store->campaign(id);
   ASSERT_EQ(r.state, v1::CAMPAIGN_STATE_SUCCEEDED) << r.message;
   EXPECT_EQ(r.message, ref.message);
