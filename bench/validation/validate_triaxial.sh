@@ -11,6 +11,13 @@
 #            to OUT/fig17/rotation_coefficient.csv and OUT/fig17/fig17.png. 3R and 4R are crossable
 #            above ang = (sqrt3/2)(1 + 1.005/2) = 1.3012 at R_max/R_min 2, so they run at 1.3 (the
 #            paper's own 3R value, Table 2) instead of 1.4.
+#   fig12    the porosity bounds of the same shapes (ang 0, 0.2, 0.6, 1.0, 1.4 for 2R, 3R, 4R; E_c 600
+#            MPa, alpha 0.1, phi_mu 15 deg) by porosity_table.py to OUT/fig12/porosity_bounds.csv and
+#            OUT/fig12/fig12.png
+#   sec5     the calibrated 3R model (Table 2: ang 1.3, alpha 0.1, E_c 800 MPa, phi_mu 19 deg) at RD 47 %,
+#            sigma3 109 kPa, and its predictions at RD 73 %, sigma3 100, 200, 300 kPa with unload-reload
+#            cycles at eps1 = 0.3 and 0.8 % (cycle_modulus.py: OUT/sec5/cycle_moduli.csv)
+# ang, fig15 and fig17 share the runs they have in common (linked), and every case shares bounds.
 # Through the service every triaxial job is submitted at once (demctl submit, without bounds: the
 # server runs one porosity-bounds job per material and shares it, and one preparation per material
 # and RD), the two workers (each --threads T) take them in turn, and each job's results are fetched
@@ -20,7 +27,7 @@
 # --n-max). Curves go to OUT/<case>/samples.csv, a summary to OUT/summary.csv, plots to OUT/*.png
 # (gnuplot).
 #
-# Usage: bench/validation/validate_triaxial.sh [--elements N] [--threads T] [--cases fig7-9,ang,fig15,fig17]
+# Usage: bench/validation/validate_triaxial.sh [--elements N] [--threads T] [--cases fig7-9,ang,fig15,fig17,fig12,sec5]
 #        [--build DIR] [--out DIR] [--growth-rate G] [--seed S] [--via service|run] [--workers W]
 # (--seed is demctl's sample seed, default 1; runs already in OUT are reused, so give each seed its
 # own --out.)
@@ -155,11 +162,66 @@ plot() {
 # shape CASE MODEL ANG: one triaxial run of MODEL at ANG, RD 50 %, sigma3 110 kPa, E_c 600 MPa,
 # alpha 0.1, phi_mu 15 deg, in OUT/CASE/MODEL-angANG. The bounds run is named by model, ang and
 # material only, so every case with the same shape shares it (fig15's 2R ang 1.0 is fig17's).
+# The cases ang, fig15 and fig17 run some of the same tests (fig15's four are fig17's, ang's two are
+# fig15's): a run another of them already has (or has submitted) is linked, not run again.
 shape() {
   local case=$1 model=$2 a=$3
   local m=(--model "$model" --ang "$a" --ec 600 --alpha 0.1 --phi 15)
   read -r nmin nmax <<< "$(bounds "$model-ang$a-a0.1-phi15" "${m[@]}")"
+  share_run "$case" "$model-ang$a" ang fig15 fig17
   triaxial "$case" "$model-ang$a" 50 110 "$nmin" "$nmax" "${m[@]}"
+}
+
+# share_run CASE NAME OTHER...: links OUT/CASE/NAME to the first OTHER case's run of that name that
+# has a result or a submitted job, unless CASE has its own.
+share_run() {
+  local case=$1 name=$2; shift 2
+  [[ -e $out/$case/$name ]] && return
+  for other in "$@"; do
+    [[ $other == "$case" ]] && continue
+    if [[ -f $out/$other/$name/result.json || -f $out/$other/$name/job_id ]]; then
+      mkdir -p "$out/$case"
+      ln -s "../$other/$name" "$out/$case/$name"
+      echo "$case/$name: the same run as $other/$name (linked)" >&2
+      return
+    fi
+  done
+}
+
+# porosity_bounds CASE NAME MATERIAL_FLAGS...: one porosity-bounds job of its own (Figs. 10-12), in
+# OUT/CASE/NAME (through the service a job of its own, which the server's bounds cache then gives to
+# the triaxial jobs of the same material; with --via run the bounds run that shape shares).
+porosity_bounds() {
+  local case=$1 name=$2; shift 2
+  local dir=$out/$case/$name
+  if [[ $via == run ]]; then
+    [[ $pass == submit ]] && return
+    bounds "$name" "$@" > /dev/null
+    [[ -e $dir ]] || { mkdir -p "$out/$case"; ln -s "../bounds-$name" "$dir"; }
+    return
+  fi
+  if [[ $pass == submit && ! -f $dir/result.json ]]; then
+    mkdir -p "$dir"
+    [[ -f $dir/job_id ]] || "$demctl" submit porosity-bounds "$@" --elements "$elements" --growth-rate "$growth" \
+      --seed "$seed" | tail -1 > "$dir/job_id"
+    pending+=("$dir")
+  fi
+}
+
+# The element shapes of Figs. 12 and 17: 2R, 3R, 4R at ang 0.2, 0.6, 1.0, 1.4 (3R and 4R at 1.3, see
+# the file comment) and ang 0 (a sphere, one run for every model). Prints "MODEL ANG" lines.
+shapes_by_model() {
+  echo "1R 0"
+  for model in 2R 3R 4R; do
+    for a in 0.2 0.6 1.0 1.4; do
+      if [[ $a == 1.4 && $model != 2R ]]; then
+        echo "$model at ang 1.3 instead of 1.4: crossable above ang 1.3012 (R_max/R_min 2);" \
+          "1.3 is the paper's own 3R value (Table 2)" >&2
+        a=1.3
+      fi
+      echo "$model $a"
+    done
+  done
 }
 
 # models CASE MODEL...: each model at ang 1.0 (1R at ang 0) with shape. (ang 0 as 1R: a 2R template
@@ -188,19 +250,27 @@ for c in "${wanted[@]}"; do
       models fig15 1R 2R 3R 4R
       plot fig15 "RD 50 %, sigma3 110 kPa, ang 1.0, Ec 600 MPa, alpha 0.1, phi_mu 15 deg" ;;
     fig17)
-      shape fig17 1R 0  # the ang-0 reference of every model
-      for model in 2R 3R 4R; do
-        for a in 0.2 0.6 1.0 1.4; do
-          if [[ $a == 1.4 && $model != 2R ]]; then
-            echo "fig17: $model at ang 1.3 instead of 1.4: crossable above ang 1.3012 (R_max/R_min 2);" \
-              "1.3 is the paper's own 3R value (Table 2)" >&2
-            a=1.3
-          fi
-          shape fig17 "$model" "$a"
-        done
-      done
+      while read -r model a; do shape fig17 "$model" "$a"; done < <(shapes_by_model)
       [[ $pass == submit ]] || python3 "$here/rotation_coefficient.py" "$out/fig17" --elements "$elements" ;;
-    *) echo "unknown case $c: allowed fig7-9, ang, fig15, fig17" >&2; exit 2 ;;
+    fig12)
+      while read -r model a; do
+        porosity_bounds fig12 "$model-ang$a-a0.1-phi15" --model "$model" --ang "$a" --ec 600 --alpha 0.1 --phi 15
+      done < <(shapes_by_model)
+      [[ $pass == submit ]] || python3 "$here/porosity_table.py" "$out/fig12" --elements "$elements" ;;
+    sec5)
+      # Section 5: the calibrated 3R model (Table 2) on the calibration test (RD 47 %, 109 kPa) and its
+      # predictions at RD 73 % (100, 200, 300 kPa) with two unload-reload cycles below 1 % (Fig. 22).
+      # --rd-at prepared (the default): the paper's RDs rise with sigma3 from one preparation
+      # (Table 3), which is what one shared preparation per RD does.
+      m=(--model 3R --ang 1.3 --ec 800 --alpha 0.1 --phi 19)
+      read -r nmin nmax <<< "$(bounds 3R-ang1.3-a0.1-phi19-ec800 "${m[@]}")"
+      triaxial sec5 RD47-s109 47 109 "$nmin" "$nmax" "${m[@]}"
+      for s3 in 100 200 300; do
+        triaxial sec5 "RD73-s$s3" 73 "$s3" "$nmin" "$nmax" "${m[@]}" --cycles 0.3,0.8
+      done
+      plot sec5 "3R ang 1.3, Ec 800 MPa, alpha 0.1, phi_mu 19 deg (Table 2)"
+      [[ $pass == submit ]] || python3 "$here/cycle_modulus.py" "$out/sec5" ;;
+    *) echo "unknown case $c: allowed fig7-9, ang, fig15, fig17, fig12, sec5" >&2; exit 2 ;;
   esac
 done
 }
@@ -213,8 +283,11 @@ if [[ $via == service ]]; then
   for dir in "${pending[@]}"; do
     id=$(cat "$dir/job_id")
     "$demctl" watch "$id" > "$dir/watch.jsonl" || { echo "validation: job $id ($dir) did not succeed" >&2; exit 1; }
-    "$demctl" results "$id" --format csv --out "$dir/samples.csv"
-    "$demctl" results "$id" --format json --out "$dir/result.json"
+    # result.json last (its presence marks a finished run); a porosity-bounds job has no samples
+    "$demctl" results "$id" --format json --out "$dir/result.json.part"
+    [[ $(json "$dir/result.json.part" "['job']") == porosity-bounds ]] ||
+      "$demctl" results "$id" --format csv --out "$dir/samples.csv"
+    mv "$dir/result.json.part" "$dir/result.json"
     echo "validation: job $id done: $dir ($((SECONDS - t0)) s)" >&2
   done
   pass=run
