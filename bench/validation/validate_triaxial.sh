@@ -76,7 +76,11 @@ if [[ $via == service ]]; then
   for bin in "$build/server/dem-server" "$build/worker/dem-worker"; do
     [[ -x $bin ]] || { echo "no $bin: build first (deploy/test.sh or cmake --build build)" >&2; exit 2; }
   done
+  # A TERM or INT to this script (not to its process group: a worker's second signal makes it exit
+  # without handing its job back) stops each worker once, so that it checkpoints and hands its job
+  # back: a later run on the same OUT resumes the jobs where they stopped.
   trap stop_service EXIT
+  trap 'exit 143' TERM INT
   mkdir -p "$out/service"
   # shellcheck source=deploy/start_server.sh
   . "$root/deploy/start_server.sh"
@@ -282,7 +286,9 @@ if [[ $via == service ]]; then
   echo "validation: ${#pending[@]} jobs submitted; waiting for them" >&2
   for dir in "${pending[@]}"; do
     id=$(cat "$dir/job_id")
-    "$demctl" watch "$id" > "$dir/watch.jsonl" || { echo "validation: job $id ($dir) did not succeed" >&2; exit 1; }
+    # in the background, so that a signal to the script is handled at once (not after the watch)
+    "$demctl" watch "$id" > "$dir/watch.jsonl" &
+    wait $! || { echo "validation: job $id ($dir) did not succeed" >&2; exit 1; }
     # result.json last (its presence marks a finished run); a porosity-bounds job has no samples
     "$demctl" results "$id" --format json --out "$dir/result.json.part"
     [[ $(json "$dir/result.json.part" "['job']") == porosity-bounds ]] ||
