@@ -2,6 +2,7 @@
 add_library(demcore
   src/calibration.cpp
   src/checkpoint.cpp
+  src/early_stop.cpp
   src/element_template.cpp
   src/experiment_csv.cpp
   src/fire_relaxation.cpp

@@ -126,6 +126,8 @@ dem_add_test(test_experiment_csv test_experiment_csv.cpp)
 # CalibrationDem's synthetic calibration runs DEM triaxial tests: 335-452 s on the 2-core VM under
 # ctest -j2, and over 600 s when the machine is also busy; 1200 s bounds it with room for that.
 dem_add_test(test_calibration test_calibration.cpp TIMEOUT 1200)
+# Issue 21 part 5: the early-stop rule of calibration candidates and the planner's use of it.
+dem_add_test(test_early_stop test_early_stop.cpp)
 
 # demctl's calibration pieces in-process (issue 7): the SVG plot writer, the campaign report files,
 # calibrate's flags and predict's jobs (no server).

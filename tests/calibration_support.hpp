@@ -1,13 +1,16 @@
 #pragma once
 // A calibration campaign run in-process, the way the server's CampaignDriver runs it: plan, run each
 // candidate's triaxial job (run_job), record, plan again; step (c) reuses the porosity bounds of the
-// planner's bounds_from candidate. Tests use it as the reference a service campaign must reproduce.
+// planner's bounds_from candidate, and with Settings::early_stop a candidate the early-stop rule
+// decides is recorded with its bound (one replicate). Tests use it as the reference a service campaign must reproduce.
 #include <cstdio>
 #include <exception>
 #include <vector>
 
 #include "dem/calibration.hpp"
+#include "dem/early_stop.hpp"
 #include "dem/job.hpp"
+#include "dem/triaxial_shear.hpp"
 
 namespace dem::test {
 
@@ -56,6 +59,12 @@ inline InProcessCampaign run_campaign_in_process(const calibration::Settings& se
         c.outcomes.push_back(run_job(spec));
         e.ok = true;
         e.macro = c.outcomes.back().triaxial->macro;
+        // The driver's early stop, on the whole curve (its verdict is that of the earliest prefix
+        // that decides it: the same as on the streamed samples).
+        if (settings.early_stop)
+          if (const auto stop = calibration::early_stop(e.step, targets, settings,
+                                                        curve_of(c.outcomes.back().triaxial->samples)))
+            e.early_stop_bound = stop->bound;
       } catch (const std::exception& ex) {
         c.outcomes.emplace_back();
         if (print) std::printf("candidate failed: %s\n", ex.what());

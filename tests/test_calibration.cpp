@@ -872,6 +872,9 @@ TEST(CalibrationDem, SyntheticExperimentIsCalibratedFromAFarStartTowardItsParame
   // target), so both searches have to travel and a start that happens to lie within tolerance
   // cannot pass for a calibration.
   const Parameters from = params(2, 0.8, 0.3, 30e6, 40.0);
+  // Every candidate run to its end, as this test was measured (early stop: tests/test_early_stop.cpp,
+  // and on the DEM through the service, test_campaign_service).
+  s.early_stop = false;
   const dem::test::InProcessCampaign c =
       dem::test::run_campaign_in_process(s, targets_of(target), dem::calibration::candidate_spec(base, from));
   const Plan& p = c.plan;

@@ -122,6 +122,9 @@ struct Point {
   double measure_sd = 0.0;  // the replicates' sample standard deviation of the measure (0: n < 2)
   int n = 0;                // replicates that succeeded
   bool ok = false;
+  // Stopped early (Evaluation::early_stop_bound): `measure` is a lower bound, so only the sign of e
+  // is known (it is > tolerance): never the best while a point with a value exists, not fitted.
+  bool bounded = false;
   int index = -1;  // in the history
 };
 
@@ -153,11 +156,27 @@ class StepSearch {
     }
     points_.push_back(p);
   }
+  /// A history entry: its summary, or an early stop's bound.
+  void add(double u, const Evaluation& ev, int index) {
+    if (!ev.early_stop_bound) return add(u, summary_of(ev), index);
+    Point p;
+    p.u = u;
+    p.ok = true;
+    p.bounded = true;
+    p.index = index;
+    p.measure = *ev.early_stop_bound;
+    p.e = m_.direction * (p.measure - target_);
+    points_.push_back(p);
+  }
   void clear() { points_.clear(); }
 
-  /// The ok point nearest the target, or nullptr.
+  /// The ok point with a value nearest the target; when every ok point was stopped early, the one
+  /// with the smallest bound; nullptr when none is ok.
   const Point* best() const {
     const Point* b = nullptr;
+    for (const Point& p : points_)
+      if (p.ok && !p.bounded && (!b || std::abs(p.e) < std::abs(b->e))) b = &p;
+    if (b) return b;
     for (const Point& p : points_)
       if (p.ok && (!b || std::abs(p.e) < std::abs(b->e))) b = &p;
     return b;
@@ -184,10 +203,15 @@ class StepSearch {
       const Point& hi = ok[*br + 1];
       const double w = hi.u - lo.u;
       if (w <= m_.resolution) return finish(StepStatus::Resolution);
-      double root = lo.u - lo.e * (hi.u - lo.u) / (hi.e - lo.e);
-      root = std::clamp(root, lo.u + kInteriorMargin * w, hi.u - kInteriorMargin * w);
-      want.push_back(root);
-      for (int j = 1; j < k_; ++j) want.push_back(lo.u + w * j / k_);
+      if (lo.bounded || hi.bounded) {
+        // An end known only by its sign: no secant; the bracket split evenly.
+        for (int j = 1; j <= k_; ++j) want.push_back(lo.u + w * j / (k_ + 1));
+      } else {
+        double root = lo.u - lo.e * (hi.u - lo.u) / (hi.e - lo.e);
+        root = std::clamp(root, lo.u + kInteriorMargin * w, hi.u - kInteriorMargin * w);
+        want.push_back(root);
+        for (int j = 1; j < k_; ++j) want.push_back(lo.u + w * j / k_);
+      }
     } else {
       // Every point on one side of the target: walk toward it.
       const bool up = ok.front().e < 0.0;  // measure too low (in the trend's sense): larger u
@@ -215,6 +239,10 @@ class StepSearch {
   StepInterval interval(const Point& b) const {
     StepInterval iv;
     iv.replicates = b.n;
+    if (b.bounded) {
+      iv.method = "no interval (the best candidate was stopped early: a bound, no value)";
+      return iv;
+    }
     // The pooled replicate variance of the step's candidates with two or more replicates.
     double ss = 0.0;
     for (const Point& p : points_)
@@ -232,7 +260,7 @@ class StepSearch {
     std::vector<const Point*> near;
     const Point* nearest = nullptr;
     for (const Point& p : points_) {
-      if (!p.ok || &p == &b) continue;
+      if (!p.ok || p.bounded || &p == &b) continue;
       if (std::abs(p.u - b.u) <= 2.0 * h_ + 1e-12) near.push_back(&p);
       if (p.u != b.u && (!nearest || std::abs(p.u - b.u) < std::abs(nearest->u - b.u)))
         nearest = &p;
@@ -322,11 +350,13 @@ class StepSearch {
   /// trend's sign, else the prior slope, else a blind step h; never past the end.
   double walk(const std::vector<Point>& ok, const Point& edge, bool up, double end) const {
     double slope = 0.0;
-    if (ok.size() >= 2) {
-      const Point& inner = up ? ok[ok.size() - 2] : ok[1];
-      if (edge.u != inner.u) slope = (edge.e - inner.e) / (edge.u - inner.u);
+    if (!edge.bounded) {  // a bound's e is not its size: from it, only the blind step
+      if (ok.size() >= 2) {
+        const Point& inner = up ? ok[ok.size() - 2] : ok[1];
+        if (!inner.bounded && edge.u != inner.u) slope = (edge.e - inner.e) / (edge.u - inner.u);
+      }
+      if (!(slope > 0.0) && m_.prior_slope > 0.0) slope = m_.prior_slope;
     }
-    if (!(slope > 0.0) && m_.prior_slope > 0.0) slope = m_.prior_slope;
     double next = slope > 0.0 ? edge.u - edge.e / slope : edge.u + (up ? h_ : -h_);
     // At least one resolution beyond the edge, so that a flat secant still moves.
     if (up) {
@@ -461,7 +491,7 @@ ReplicateSummary summarize(const std::vector<MacroParameters>& macros) {
 }
 
 ReplicateSummary summary_of(const Evaluation& e) {
-  if (!e.ok) return {};
+  if (!e.ok || e.early_stop_bound) return {};
   if (!e.replicates.empty()) return summarize(e.replicates);
   return summarize({e.macro});
 }
@@ -635,7 +665,7 @@ Plan plan(const Settings& settings, const Targets& targets, const Parameters& st
         continue;
       }
       // The previous step's best candidate is this step's first point: same parameters, no new job.
-      if (best_index >= 0) search.add(m.get(cur), summary_of(history[best_index]), best_index);
+      if (best_index >= 0) search.add(m.get(cur), history[best_index], best_index);
       out.step = step;
       out.bounds_from = step == Step::ContactModulus ? best_index : -1;
       for (;;) {
@@ -664,6 +694,9 @@ Plan plan(const Settings& settings, const Targets& targets, const Parameters& st
           outcome.reached_sd = m.step == Step::ContactModulus ? r.sd.E0 : m.measure_sd(r);
           outcome.reached_replicates = r.n;
           outcome.interval = search.interval(*b);
+          if (b->bounded)
+            outcome.note = std::string(step_label(step)) + ": every candidate was stopped early above the target; " +
+                           "the best is known only to reach >= " + fmt(outcome.reached);
         } else {
           outcome.best = cur;
         }
@@ -724,7 +757,11 @@ Plan plan(const Settings& settings, const Targets& targets, const Parameters& st
             throw std::invalid_argument("calibration history entry " + std::to_string(pos) + " (" +
                                         step_label(ev.step) + ") is not the candidate this planner proposes there (" +
                                         step_label(step) + ")");
-          search.add(m.get(ev.params), summary_of(ev), static_cast<int>(pos));
+          if (ev.early_stop_bound && (!settings.early_stop || ev.step != Step::Friction))
+            throw std::invalid_argument("calibration history entry " + std::to_string(pos) + " (" +
+                                        step_label(ev.step) + ") was stopped early, which this planner " +
+                                        (settings.early_stop ? "does only in step (d)" : "does not: early stop is off"));
+          search.add(m.get(ev.params), ev, static_cast<int>(pos));
         }
         if (taken < round.size()) {
           out.candidates.assign(round.begin() + static_cast<long>(taken), round.end());
@@ -744,6 +781,11 @@ Plan plan(const Settings& settings, const Targets& targets, const Parameters& st
     if (best_index < 0) {
       add_note("psi not checked: no candidate was run with the calibrated parameters");
       closing = "psi not checked (no candidate run with the calibrated parameters)";
+      break;
+    }
+    if (history[best_index].early_stop_bound) {
+      add_note("psi not checked: the calibrated candidate was stopped early (no full curve)");
+      closing = "psi not checked (the calibrated candidate was stopped early)";
       break;
     }
     const double psi = summary_of(history[best_index]).mean.psi_deg;

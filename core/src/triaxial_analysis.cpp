@@ -74,6 +74,16 @@ double mobilised_friction_deg(double sigma1, double sigma3) {
   return std::asin(ratio) * kDeg;
 }
 
+double smoothed_stress_ratio(const TriaxialCurve& c, std::size_t k, int window) {
+  const std::size_t n = c.eps1.size();
+  const std::size_t half = static_cast<std::size_t>(window / 2);
+  const std::size_t b = k >= half ? k - half : 0;
+  const std::size_t e = std::min(n, k + half + 1);
+  double ratio = 0.0;
+  for (std::size_t j = b; j < e; ++j) ratio += (c.sigma1[j] - c.sigma3[j]) / (c.sigma1[j] + c.sigma3[j]);
+  return ratio / static_cast<double>(e - b);
+}
+
 MacroParameters analyse_triaxial(const TriaxialCurve& c, const AnalysisOptions& o) {
   c.validate();
   detail::require(o.initial_fraction > 0.0 && o.initial_fraction <= 1.0, "initial_fraction", o.initial_fraction,
@@ -98,14 +108,9 @@ MacroParameters analyse_triaxial(const TriaxialCurve& c, const AnalysisOptions& 
   m.nu0 = 0.5 * (1.0 + tangent_at_start(c.eps1, c.eps_v, 0, end));
 
   // phi_peak from the smoothed stress ratio.
-  const int half = o.smoothing_window / 2;
   double best = -1.0;
   for (std::size_t k = 0; k < n; ++k) {
-    const std::size_t b = k >= static_cast<std::size_t>(half) ? k - half : 0;
-    const std::size_t e = std::min(n, k + half + 1);
-    double ratio = 0.0;
-    for (std::size_t j = b; j < e; ++j) ratio += q[j] / (c.sigma1[j] + c.sigma3[j]);
-    ratio /= static_cast<double>(e - b);
+    const double ratio = smoothed_stress_ratio(c, k, o.smoothing_window);
     if (ratio > best) {
       best = ratio;
       m.eps1_at_peak = c.eps1[k];

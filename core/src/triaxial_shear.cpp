@@ -171,6 +171,17 @@ struct ShearState {
 
 }  // namespace
 
+TriaxialCurve curve_of(const std::vector<TriaxialSample>& samples) {
+  TriaxialCurve curve;
+  for (const TriaxialSample& s : samples) {
+    curve.eps1.push_back(s.eps1);
+    curve.eps_v.push_back(s.eps_v);
+    curve.sigma1.push_back(s.sigma1);
+    curve.sigma3.push_back(s.sigma3);
+  }
+  return curve;
+}
+
 TriaxialResult run_triaxial(Simulation& sim, double sigma3, const TriaxialParams& p, const SampleFn& on_sample,
                             const ShearProgressFn& on_progress) {
   return run_triaxial(sim, sigma3, p, on_sample, on_progress, Resumable{});
@@ -316,14 +327,7 @@ TriaxialResult run_triaxial(Simulation& sim, double sigma3, const TriaxialParams
   r.time_step = sim.time_step();
   for (int a = 0; a < 3; ++a) box.set_fixed(a);
 
-  TriaxialCurve curve;
-  for (const TriaxialSample& s : r.samples) {
-    curve.eps1.push_back(s.eps1);
-    curve.eps_v.push_back(s.eps_v);
-    curve.sigma1.push_back(s.sigma1);
-    curve.sigma3.push_back(s.sigma3);
-  }
-  if (curve.eps1.size() >= 5) r.macro = analyse_triaxial(curve);
+  if (r.samples.size() >= 5) r.macro = analyse_triaxial(curve_of(r.samples));
   return std::move(st.r);
 }
 

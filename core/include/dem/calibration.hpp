@@ -83,6 +83,15 @@
 // is a crossable template, after the step (a) switch as after the closing check's.
 // Settings::revision 0 is the planner before the closing check and the limit (campaigns stored before
 // them replay as they ran); kRevision has both.
+// Early stop (issue 21 part 5; dem/early_stop.hpp has the rule): the driver may stop a step (d)
+// candidate whose streamed curve already puts phi_peak above target + tolerance and record only that
+// bound (Evaluation::early_stop_bound). The planner takes such a candidate as a point whose e is known
+// only by its sign: never the step's best while a point with a value exists (the next steps and the
+// closing check need a full curve), not fitted for the interval, a bracket with a stopped end split
+// evenly into k + 1 parts instead of by the secant, and no secant or prior slope from a stopped edge
+// (the blind step h). When every point of the step was stopped, the best is the smallest bound and psi
+// is not checked. A setting (Settings::early_stop), not a revision: a history without early-stopped
+// candidates plans exactly as before, and one with them is refused when the setting is off.
 //
 // No interval when there is no spread (every candidate had one replicate: "no interval (1
 // replicate)"), no slope (one evaluated candidate in the step), or the slope is not resolved: |b| <=
@@ -156,6 +165,11 @@ struct Settings {
   /// Replicate samples per candidate (seeds seed .. seed + R - 1), 1..kMaxReplicates. 1: one job per
   /// candidate, no spread and no interval (the behaviour before replicates).
   int replicates = 1;
+  /// Early stop (dem/early_stop.hpp): the driver cancels a candidate whose streamed curve already lies
+  /// outside the step's tolerance and records it with its bound (Evaluation::early_stop_bound). A
+  /// setting, not a revision: the planner only reads what the history holds, and a campaign stored
+  /// before it (off) never has an early-stopped candidate. On for new campaigns.
+  bool early_stop = true;
   static constexpr int kRevision = 1;
   static constexpr int kMaxCandidatesPerRound = 16, kMaxBudget = 1000, kMaxReplicates = 10;
   static constexpr int kLastModel = 4;  ///< the closing check's last model (4R)
@@ -182,6 +196,10 @@ struct Evaluation {
   /// The macro parameters of each replicate that succeeded, in replicate order; when not empty the
   /// candidate's macro is their mean (summarize) and `macro` is not used.
   std::vector<MacroParameters> replicates;
+  /// Set: the candidate was stopped early (dem/early_stop.hpp; step (d) only) and its step's macro,
+  /// the mean over its replicates, is only known to be at least this (phi_peak [deg]); ok, macro and
+  /// replicates are not used (whether a replicate ended before the stop depends on timing).
+  std::optional<double> early_stop_bound;
 };
 
 /// A candidate's replicates: how many succeeded, their mean and their sample standard deviation
@@ -193,7 +211,8 @@ struct ReplicateSummary {
 };
 /// Mean and spread of `macros`, summed in order (deterministic). Empty: n = 0, zeros.
 ReplicateSummary summarize(const std::vector<MacroParameters>& macros);
-/// The candidate's summary: summarize(replicates), or `macro` as one replicate; n = 0 when !ok.
+/// The candidate's summary: summarize(replicates), or `macro` as one replicate; n = 0 when !ok or
+/// early-stopped (no value).
 ReplicateSummary summary_of(const Evaluation& evaluation);
 
 /// A step's interval for its parameter (file comment). Values in the parameter's units: ang, alpha,

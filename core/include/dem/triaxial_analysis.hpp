@@ -19,6 +19,7 @@
 //  - psi, dilatancy angle: sin psi = d / (2 + d) with d the largest dilation rate d eps_v / d eps1,
 //    d estimated by least squares over a sliding window of `rate_window` of axial strain (default 1%).
 //    (Triaxial form of sin psi = -deps_v^c / (2 deps1 - deps_v^c) with eps_v^c = -eps_v.)
+#include <cstddef>
 #include <string>
 #include <vector>
 
@@ -52,6 +53,12 @@ struct MacroParameters {
 
 /// Mobilised friction angle asin(q / (sigma1 + sigma3)) [deg].
 double mobilised_friction_deg(double sigma1, double sigma3);
+
+/// The stress ratio q / (sigma1 + sigma3) at sample k, averaged over the centred window of `window`
+/// samples (odd), clipped at the curve's ends: what phi_peak maximises. It depends only on the samples
+/// k - window/2 .. k + window/2, so on a prefix of a curve that holds them it is already final
+/// (the early-stop rule, dem/early_stop.hpp, relies on this).
+double smoothed_stress_ratio(const TriaxialCurve& curve, std::size_t k, int window);
 
 /// The five macro parameters of a test (definitions above).
 MacroParameters analyse_triaxial(const TriaxialCurve& curve, const AnalysisOptions& options = {});

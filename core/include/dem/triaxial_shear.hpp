@@ -76,6 +76,9 @@ struct TriaxialSample {
   double unbalanced = 0.0;  ///< unbalanced-force ratio
 };
 
+/// The columns analyse_triaxial reads (eps1, eps_v, sigma1, sigma3) of `samples`, in order.
+TriaxialCurve curve_of(const std::vector<TriaxialSample>& samples);
+
 struct TriaxialResult {
   std::vector<TriaxialSample> samples;
   double strain_rate = 0.0;       ///< used [1/s]
