@@ -351,6 +351,8 @@ calibration::Settings from_proto(const v1::CalibrationSettings& w) {
   if (w.tolerance_psi_deg() != 0.0) s.tolerance_psi_deg = w.tolerance_psi_deg();
   // Absent (0): a campaign stored before the closing check; the server stamps new ones.
   s.revision = w.planner_revision();
+  // Absent: a campaign stored before early stop (off); the server stamps new ones.
+  s.early_stop = w.has_early_stop() && w.early_stop();
   return s;
 }
 
@@ -370,6 +372,7 @@ v1::CalibrationSettings to_proto(const calibration::Settings& s) {
   w.set_replicates(s.replicates);
   w.set_tolerance_psi_deg(s.tolerance_psi_deg);
   w.set_planner_revision(s.revision);
+  w.set_early_stop(s.early_stop);
   return w;
 }
 

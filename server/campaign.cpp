@@ -6,9 +6,11 @@
 #include <stdexcept>
 
 #include "convert.hpp"
+#include "dem/early_stop.hpp"
 #include "dem/experiment_csv.hpp"
 #include "dem/input_error.hpp"
 #include "dem/triaxial_analysis.hpp"
+#include "dem/triaxial_shear.hpp"
 #include "submission.hpp"
 
 namespace dem::server {
@@ -19,18 +21,29 @@ RequestError invalid(const std::string& what) { return invalid_argument(what); }
 constexpr int kMinPoints = 5;
 constexpr int kMaxPoints = 100000;
 
+/// A candidate the planner can use: its jobs ended, or it was stopped early (its bound is all the
+/// planner takes, so the cancelled jobs need not have acknowledged the cancel).
+bool candidate_ended(const v1::CampaignCandidate& c) { return c.has_early_stop() || is_terminal(c.job_state()); }
+
 /// The history the planner has seen: every candidate of the rounds that have ended (only the last
 /// round can be unfinished: the next one is submitted once it has ended).
 std::vector<calibration::Evaluation> history_of(const CampaignRecord& r) {
   int open_round = 0;
   for (const v1::CampaignCandidate& c : r.candidates)
-    if (!is_terminal(c.job_state())) open_round = std::max(open_round, c.round());
+    if (!candidate_ended(c)) open_round = std::max(open_round, c.round());
   std::vector<calibration::Evaluation> h;
   for (const v1::CampaignCandidate& c : r.candidates) {
     if (open_round > 0 && c.round() >= open_round) break;
     calibration::Evaluation e;
     e.step = wire::from_proto(c.step());
     e.params = wire::from_proto(c.params());
+    if (c.has_early_stop()) {
+      // Only the bound: which replicates ended before the stop depends on timing.
+      e.ok = true;
+      e.early_stop_bound = c.early_stop().bound();
+      h.push_back(e);
+      continue;
+    }
     e.ok = c.job_state() == v1::JOB_STATE_SUCCEEDED;
     // Each replicate that succeeded, in replicate order: the planner takes their mean and spread.
     for (const v1::CampaignReplicate& rep : c.replicates())
@@ -59,6 +72,36 @@ calibration::Parameters start_of(const v1::CampaignSpec& spec) {
 
 v1::JobSpec candidate_job(const v1::JobSpec& base, const calibration::Parameters& p, int replicate = 0) {
   return wire::to_proto(calibration::candidate_spec(wire::from_proto(base), p, replicate));
+}
+
+/// The early-stop rule (dem/early_stop.hpp) on what each candidate of the last round has stored so
+/// far, ended or not: its verdict is that of the earliest prefix that decides it, so the same whenever
+/// the driver looks, and a candidate whose jobs ended before it looked is judged like one still
+/// running. A candidate it stops is recorded and its unfinished jobs cancelled. True when one was.
+bool stop_candidates_early(Store& store, const CampaignRecord& r) {
+  const calibration::Settings settings = settings_of(r.spec);
+  if (!settings.early_stop) return false;
+  std::optional<calibration::Targets> targets;  // read once a candidate needs them
+  bool stopped = false;
+  for (const v1::CampaignCandidate& c : r.candidates) {
+    const calibration::Step step = wire::from_proto(c.step());
+    if (c.round() != r.rounds || c.has_early_stop() || !calibration::can_stop_early(step)) continue;
+    if (!targets) targets = targets_of(store.experiment(r.spec.experiment()));
+    std::vector<calibration::ReplicateProgress> progress;
+    for (const v1::CampaignReplicate& rep : c.replicates()) {
+      calibration::ReplicateProgress& p = progress.emplace_back();
+      p.ended_without_result = is_terminal(rep.job_state()) && rep.job_state() != v1::JOB_STATE_SUCCEEDED;
+      if (p.ended_without_result) continue;
+      std::vector<TriaxialSample> samples;
+      for (const v1::Sample& s : store.samples_after(rep.job_id(), 0)) samples.push_back(wire::from_proto(s));
+      p.verdict = calibration::early_stop(step, *targets, settings, curve_of(samples));
+      if (!p.verdict) break;  // this replicate holds the candidate: the others need not be read
+    }
+    const std::optional<calibration::EarlyStop> stop = calibration::candidate_early_stop(progress);
+    if (stop && store.stop_campaign_candidate(r.id, c.index(), stop->bound, calibration::describe(*stop)))
+      stopped = true;
+  }
+  return stopped;
 }
 
 
@@ -118,9 +161,11 @@ v1::CampaignSpec complete_campaign_spec(const v1::CampaignSpec& in, const v1::Ex
     for (const v1::ExperimentPoint& p : experiment.points()) last = std::max(last, p.eps1());
     b.mutable_triaxial()->set_final_strain(last);
   }
-  // A new campaign runs today's planner, whatever revision a client sent.
+  // A new campaign runs today's planner, whatever revision a client sent, and stops candidates early
+  // unless the client said not to.
   v1::CampaignSpec stamped = out;
   stamped.mutable_settings()->set_planner_revision(calibration::Settings::kRevision);
+  if (!stamped.settings().has_early_stop()) stamped.mutable_settings()->set_early_stop(true);
   calibration::Settings settings = settings_of(stamped);
   const calibration::Parameters start = start_of(out);
   try {
@@ -204,9 +249,15 @@ CampaignState campaign_state(const CampaignRecord& r, const v1::Experiment& expe
     w.set_reached_replicates(o.reached_replicates);
     *w.mutable_interval() = wire::to_proto(o.interval);
   }
-  int jobs = 0;
-  for (const v1::CampaignCandidate& c : r.candidates) jobs += std::max(1, c.replicates_size());
+  int jobs = 0, early_stops = 0, failed = 0;
+  for (const v1::CampaignCandidate& c : r.candidates) {
+    jobs += std::max(1, c.replicates_size());
+    early_stops += c.has_early_stop();
+    failed += !c.has_early_stop() && c.job_state() == v1::JOB_STATE_FAILED;
+  }
   v.set_jobs(jobs);
+  v.set_early_stops(early_stops);
+  v.set_failed_candidates(failed);
   if (!r.message.empty()) {
     v.set_message(r.message);
   } else if (r.state == v1::CAMPAIGN_STATE_RUNNING) {
@@ -265,10 +316,11 @@ void CampaignDriver::advance_all() {
 }
 
 void CampaignDriver::advance(std::int64_t id) {
-  const CampaignRecord r = store_.campaign(id);
+  CampaignRecord r = store_.campaign(id);
   if (r.state != v1::CAMPAIGN_STATE_RUNNING) return;
+  if (stop_candidates_early(store_, r)) r = store_.campaign(id);
   for (const v1::CampaignCandidate& c : r.candidates)
-    if (!is_terminal(c.job_state())) return;  // the round is still running
+    if (!candidate_ended(c)) return;  // the round is still running
   const v1::Experiment experiment = store_.experiment(r.spec.experiment());
   CampaignState st;
   try {

@@ -134,7 +134,7 @@ struct CampaignRoundEntry {
 
 class Store {
  public:
-  static constexpr int kSchemaVersion = 8;
+  static constexpr int kSchemaVersion = 9;
   static constexpr int kMaxPageSize = 1000;
   static constexpr int kDefaultPageSize = 100;
 
@@ -195,6 +195,12 @@ class Store {
   /// `known_candidates` candidates: someone else advanced it. Throws like submit (limits, bad spec).
   bool add_campaign_round(std::int64_t id, int known_candidates, const std::vector<CampaignRoundEntry>& round,
                           std::int64_t now_ms = unix_ms());
+  /// Records candidate `index` of RUNNING campaign `id` as stopped early (the driver's verdict,
+  /// dem/early_stop.hpp: its step's macro is at least `bound`, for `reason`) and cancels its unfinished
+  /// jobs (running ones: cancel requested), in one transaction. False (nothing written) when the
+  /// campaign is not RUNNING or the candidate was recorded before; NotFound for no such candidate.
+  bool stop_campaign_candidate(std::int64_t id, int index, double bound, const std::string& reason,
+                               std::int64_t now_ms = unix_ms());
   /// A RUNNING campaign's message (e.g. why its next round waits), written only when it changes;
   /// add_campaign_round clears it. False when not RUNNING or unchanged.
   bool note_campaign(std::int64_t id, const std::string& message);

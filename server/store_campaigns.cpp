@@ -120,6 +120,31 @@ struct Store::CampaignRows {
     if (!r) throw RequestError(Code::NotFound, "campaign " + std::to_string(id) + " not found");
     return *std::move(r);
   }
+  /// The jobs of campaign `id`'s candidates (every replicate), or of candidate `index` alone.
+  static std::vector<std::int64_t> jobs(Impl& impl, std::int64_t id, std::optional<int> index = std::nullopt) {
+    std::vector<std::int64_t> out;
+    Query q(impl.db,
+            "SELECT job_id FROM campaign_candidates WHERE campaign_id = ?1 AND (?2 IS NULL OR idx = ?2) "
+            "UNION ALL SELECT job_id FROM campaign_replicates WHERE campaign_id = ?1 AND (?2 IS NULL OR idx = ?2)");
+    q.i64(1, id);
+    if (index) {
+      q.i64(2, *index);
+    } else {
+      q.null(2);
+    }
+    while (q.step()) out.push_back(q.col_i64(0));
+    return out;
+  }
+  /// Cancels the unfinished ones of `jobs` for `why`, then the bounds and preparation jobs made for
+  /// them alone ("no longer needed: <whose>").
+  static void cancel_jobs(Impl& impl, const std::vector<std::int64_t>& jobs, const std::string& why,
+                          const std::string& whose, std::int64_t now, Impl::Effects& fx) {
+    for (std::int64_t job : jobs) {
+      const Impl::LeaseRow row = impl.lease_row(job);
+      if (!is_terminal(row.state)) impl.cancel_unfinished(job, row, why, now, fx);
+    }
+    for (std::int64_t job : jobs) impl.cancel_unneeded_dependency(job, "no longer needed: " + whose, now, fx);
+  }
   static void load_candidates(Impl& impl, CampaignRecord& r) {
     r.candidates.clear();
     Query q(impl.db, "SELECT idx, round, step, params, job_id FROM campaign_candidates WHERE campaign_id = ?1 ORDER BY idx");
@@ -139,7 +164,18 @@ struct Store::CampaignRows {
       m.i64(1, r.id);
       while (m.step()) more[static_cast<std::int32_t>(m.col_i64(0))].push_back(m.col_i64(1));
     }
+    std::map<std::int32_t, v1::CandidateEarlyStop> stops;
+    {
+      Query m(impl.db, "SELECT idx, bound, reason FROM campaign_early_stops WHERE campaign_id = ?1");
+      m.i64(1, r.id);
+      while (m.step()) {
+        v1::CandidateEarlyStop& e = stops[static_cast<std::int32_t>(m.col_i64(0))];
+        e.set_bound(m.col_f64(1));
+        e.set_reason(m.col_text(2));
+      }
+    }
     for (v1::CampaignCandidate& c : r.candidates) {
+      if (const auto it = stops.find(c.index()); it != stops.end()) *c.mutable_early_stop() = it->second;
       std::vector<std::int64_t> jobs{c.job_id()};
       if (const auto it = more.find(c.index()); it != more.end()) jobs.insert(jobs.end(), it->second.begin(), it->second.end());
       for (std::size_t i = 0; i < jobs.size(); ++i) {
@@ -240,6 +276,28 @@ bool Store::add_campaign_round(std::int64_t id, int known_candidates, const std:
   });
 }
 
+bool Store::stop_campaign_candidate(std::int64_t id, int index, double bound, const std::string& reason,
+                                    std::int64_t now) {
+  return impl_->write([&](Impl::Effects& fx) {
+    const CampaignRecord r = CampaignRows::load(*impl_, id);
+    if (r.state != v1::CAMPAIGN_STATE_RUNNING) return false;
+    const std::vector<std::int64_t> jobs = CampaignRows::jobs(*impl_, id, index);
+    if (jobs.empty())
+      throw RequestError(Code::NotFound, "campaign " + std::to_string(id) + " has no candidate " + std::to_string(index));
+    Query ins(impl_->db,
+              "INSERT OR IGNORE INTO campaign_early_stops (campaign_id, idx, bound, reason, stop_time_ms) "
+              "VALUES (?1, ?2, ?3, ?4, ?5)");
+    ins.i64(1, id).i64(2, index).f64(3, bound).text(4, reason).i64(5, now).run();
+    if (ins.changes() == 0) return false;  // recorded before
+    const std::string why = "stopped early: " + reason;
+    CampaignRows::cancel_jobs(*impl_, jobs, why,
+                              "campaign " + std::to_string(id) + " candidate " + std::to_string(index) + " stopped early",
+                              now, fx);
+    fx.log.push_back("campaign " + std::to_string(id) + ": candidate " + std::to_string(index) + " " + why);
+    return true;
+  });
+}
+
 bool Store::note_campaign(std::int64_t id, const std::string& message) {
   return impl_->write([&](Impl::Effects& fx) {
     Query u(impl_->db, "UPDATE campaigns SET message = ?2 WHERE id = ?1 AND state = ?3 AND message != ?2");
@@ -274,21 +332,8 @@ CampaignRecord Store::cancel_campaign(std::int64_t id, const Caller& by, std::in
       throw RequestError(Code::FailedPrecondition, "campaign " + std::to_string(id) + " has already ended");
     Query u(impl_->db, "UPDATE campaigns SET state = ?2, message = ?3, end_time_ms = ?4 WHERE id = ?1");
     u.i64(1, id).i64(2, v1::CAMPAIGN_STATE_CANCELLED).text(3, "cancelled by user").i64(4, now).run();
-    std::vector<std::int64_t> jobs;
-    {
-      Query q(impl_->db,
-              "SELECT job_id FROM campaign_candidates WHERE campaign_id = ?1 "
-              "UNION ALL SELECT job_id FROM campaign_replicates WHERE campaign_id = ?1");
-      q.i64(1, id);
-      while (q.step()) jobs.push_back(q.col_i64(0));
-    }
-    for (std::int64_t job : jobs) {
-      const Impl::LeaseRow row = impl_->lease_row(job);
-      if (!is_terminal(row.state)) impl_->cancel_unfinished(job, row, "campaign cancelled", now, fx);
-    }
-    // The bounds and preparation jobs made for its candidates alone (all of them cancelled above).
-    for (std::int64_t job : jobs)
-      impl_->cancel_unneeded_dependency(job, "no longer needed: campaign " + std::to_string(id) + " cancelled", now, fx);
+    CampaignRows::cancel_jobs(*impl_, CampaignRows::jobs(*impl_, id), "campaign cancelled",
+                              "campaign " + std::to_string(id) + " cancelled", now, fx);
     CampaignRecord r = *CampaignRows::find(*impl_, id);
     CampaignRows::load_candidates(*impl_, r);
     fx.log.push_back("campaign " + std::to_string(id) + " cancelled");

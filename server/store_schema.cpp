@@ -142,6 +142,19 @@ CREATE TABLE campaign_replicates (
   FOREIGN KEY (campaign_id, idx) REFERENCES campaign_candidates(campaign_id, idx)
 ) WITHOUT ROWID;
 )sql",
+    // 9: early-stopped campaign candidates (issue 21 part 5): the bound the driver found and why; none
+    // for every candidate made before (their campaigns have early stop off).
+    R"sql(
+CREATE TABLE campaign_early_stops (
+  campaign_id INTEGER NOT NULL,
+  idx INTEGER NOT NULL,                    -- the candidate (campaign_candidates.idx)
+  bound REAL NOT NULL,                     -- its step's macro is at least this (phi_peak [deg])
+  reason TEXT NOT NULL,
+  stop_time_ms INTEGER NOT NULL,
+  PRIMARY KEY (campaign_id, idx),
+  FOREIGN KEY (campaign_id, idx) REFERENCES campaign_candidates(campaign_id, idx)
+) WITHOUT ROWID;
+)sql",
 };
 constexpr int kMigrationCount = static_cast<int>(sizeof kMigrations / sizeof kMigrations[0]);
 static_assert(kMigrationCount == Store::kSchemaVersion, "one migration per schema version");

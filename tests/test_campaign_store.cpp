@@ -9,7 +9,9 @@
 #include <chrono>
 #include <filesystem>
 #include <functional>
+#include <map>
 #include <memory>
+#include <numbers>
 #include <set>
 #include <string>
 #include <thread>
@@ -87,6 +89,14 @@ v1::CampaignSpec campaign_spec(int budget = 60, int per_round = 3) {
   return s;
 }
 
+/// campaign_spec() starting at phi_mu 40: phi_peak 37.5 against the analytic target 32.85, so step
+/// (d) runs candidates above target + tolerance (early stop).
+v1::CampaignSpec high_friction_spec() {
+  v1::CampaignSpec s = campaign_spec();
+  s.mutable_base()->mutable_material()->set_friction_deg(40.0);
+  return s;
+}
+
 /// A step (a) round by hand: `n` candidates at truth() but ang 0.3, 0.5, 0.7, ... on `spec`'s base.
 std::vector<CampaignRoundEntry> angularity_round(const v1::CampaignSpec& spec, int n) {
   std::vector<CampaignRoundEntry> round(n);
@@ -116,28 +126,65 @@ class CampaignStoreTest : public ::testing::Test {
   int run_queued_jobs() {
     int n = 0;
     while (auto g = store->lease("fake")) {
-      v1::CompleteRequest c;
-      c.set_lease_id(g->lease_id);
-      c.set_job_id(g->job.id());
-      c.set_result_json("{}");
-      v1::PorosityBounds b;
-      b.set_n_min(0.40);
-      b.set_n_max(0.50);
-      *c.mutable_bounds() = b;
-      if (g->job.spec().kind() == v1::JOB_KIND_PREPARATION)  // the server refuses Complete without it
-        store->put_prepared_sample(g->job.id(), g->lease_id, "prepared sample");
-      if (g->job.spec().kind() == v1::JOB_KIND_TRIAXIAL) {
-        const JobSpec spec = wire::from_proto(g->job.spec());
-        *c.mutable_macro() = wire::to_proto(macro_of ? macro_of(spec) : analytic(calibration::parameters_of(spec)), 0.0);
-      }
-      store->complete(c);
+      complete_job(*g);
       ++n;
     }
     return n;
   }
+  /// Completes one leased job as run_queued_jobs does.
+  void complete_job(const LeaseGrant& g) {
+    v1::CompleteRequest c;
+    c.set_lease_id(g.lease_id);
+    c.set_job_id(g.job.id());
+    c.set_result_json("{}");
+    v1::PorosityBounds b;
+    b.set_n_min(0.40);
+    b.set_n_max(0.50);
+    *c.mutable_bounds() = b;
+    if (g.job.spec().kind() == v1::JOB_KIND_PREPARATION)  // the server refuses Complete without it
+      store->put_prepared_sample(g.job.id(), g.lease_id, "prepared sample");
+    if (g.job.spec().kind() == v1::JOB_KIND_TRIAXIAL) {
+      const JobSpec spec = wire::from_proto(g.job.spec());
+      const MacroParameters m = macro_of ? macro_of(spec) : analytic(calibration::parameters_of(spec));
+      *c.mutable_macro() = wire::to_proto(m, 0.0);
+      if (stream_curves) report_samples(g, curve_samples(m.phi_peak_deg), 0);
+    }
+    store->complete(c);
+  }
 
   /// The triaxial jobs' macro parameters when set (e.g. seed-dependent noise); else analytic().
   std::function<MacroParameters(const JobSpec&)> macro_of;
+  /// When set, the fake worker streams each triaxial job's curve (curve_samples) before it completes.
+  bool stream_curves = false;
+
+  /// A drained triaxial curve to eps1 = 20 % in 100 samples whose mobilised angle rises linearly to
+  /// `phi_peak_deg` at 2 % and stays: what the early-stop rule reads (phi_peak exactly that).
+  static std::vector<v1::Sample> curve_samples(double phi_peak_deg) {
+    std::vector<v1::Sample> out;
+    for (int k = 0; k < 100; ++k) {
+      v1::Sample& w = out.emplace_back();
+      w.set_seq(k + 1);
+      w.set_step(10 * (k + 1));
+      w.set_eps1(0.2 * (k + 1) / 100.0);
+      const double phi = phi_peak_deg * std::min(1.0, w.eps1() / 0.02);
+      const double sn = std::sin(phi * std::numbers::pi / 180.0);
+      w.set_sigma3_pa(100e3);
+      w.set_sigma1_pa(100e3 * (1.0 + sn) / (1.0 - sn));
+      w.set_q_pa(w.sigma1_pa() - w.sigma3_pa());
+      w.set_p_pa((w.sigma1_pa() + 2.0 * w.sigma3_pa()) / 3.0);
+      w.set_porosity(0.4);
+    }
+    return out;
+  }
+  /// Reports samples [from, samples.size()) of a leased job; returns the reply's cancel.
+  bool report_samples(const LeaseGrant& g, const std::vector<v1::Sample>& samples, std::size_t from,
+                      std::size_t to = SIZE_MAX) {
+    v1::ReportRequest r;
+    r.set_lease_id(g.lease_id);
+    r.set_job_id(g.job.id());
+    for (std::size_t k = from; k < std::min(to, samples.size()); ++k) *r.add_samples() = samples[k];
+    return store->report(r).cancel;
+  }
   TempDir dir;
   std::unique_ptr<Store> store;
   std::unique_ptr<CampaignDriver> driver;
@@ -268,7 +315,7 @@ TEST_F(CampaignStoreTest, TheDriverRunsTheCampaignToThePlannersResultAcrossAReop
     ref = calibration::plan(wire::from_proto(spec.settings()), calibration::targets_from(wire::from_proto(e.macro())),
                             calibration::parameters_of(wire::from_proto(spec.base())), h);
     if (ref.done) break;
-    for (const auto& c : ref.candidates) h.push_back({ref.step, c, true, analytic(c)});
+    for (const auto& c : ref.candidates) h.push_back({ref.step, c, true, analytic(c), {}, {}});
   }
 
   // The driver, by hand-cranked passes; the store reopened (a server restart) halfway.
@@ -530,7 +577,7 @@ TEST_F(CampaignStoreTest, TheDriverRunsReplicatesAndReplaysThemAcrossAReopen) {
                             calibration::parameters_of(base), h);
     if (ref.done) break;
     for (const auto& c : ref.candidates) {
-      calibration::Evaluation ev{ref.step, c, true, {}, {}};
+      calibration::Evaluation ev{ref.step, c, true, {}, {}, {}};
       for (int k = 0; k < 3; ++k) ev.replicates.push_back(noisy_by_seed(calibration::candidate_spec(base, c, k)));
       h.push_back(ev);
     }
@@ -600,7 +647,7 @@ TEST_F(CampaignStoreTest, SchemaSevenMigratesToEightWithOneReplicatePerCandidate
   store.reset();
   sqlite3* db = nullptr;
   ASSERT_EQ(sqlite3_open(dir.file("jobs.db").c_str(), &db), SQLITE_OK);
-  ASSERT_EQ(sqlite3_exec(db, "DROP TABLE campaign_replicates; PRAGMA user_version = 7", nullptr, nullptr, nullptr), SQLITE_OK);
+  ASSERT_EQ(sqlite3_exec(db, "DROP TABLE campaign_early_stops; DROP TABLE campaign_replicates; PRAGMA user_version = 7", nullptr, nullptr, nullptr), SQLITE_OK);
   sqlite3_close(db);
   Store& s = open();
   EXPECT_EQ(s.schema_version(), Store::kSchemaVersion);
@@ -712,6 +759,151 @@ TEST_F(CampaignStoreTest, TheDriverSwitchesModelOnPsiWithinTheCrossingLimitAndOl
   ASSERT_LT(o.candidates.size(), r.candidates.size());
   for (std::size_t i = 0; i < o.candidates.size(); ++i)
     EXPECT_EQ(wire::from_proto(o.candidates[i].params()), wire::from_proto(r.candidates[i].params())) << i;
+}
+
+// Issue 21 part 5, early stop: the campaign starts at phi_mu 40 (phi_peak 37.5 against the target
+// 32.85 + 0.5), so step (d) tries candidates above the target. The fake worker streams each
+// candidate's curve and completes it before the driver looks: the driver still judges it (the verdict
+// is the same whenever it looks) and records it as stopped early; the planner uses its bound; the
+// counts show it; the records survive a reopen and the view replays the same.
+TEST_F(CampaignStoreTest, StepDCandidatesAboveTheTargetAreStoppedEarlyCountedAndReplayedAcrossAReopen) {
+  stream_curves = true;
+  Store& s = open();
+  s.import_experiment(experiment(), "");
+  const v1::Experiment e = s.experiment("analytic");
+  const v1::CampaignSpec in = high_friction_spec();
+  const v1::CampaignSpec spec = complete_campaign_spec(in, e, s.limits());
+  ASSERT_TRUE(spec.settings().has_early_stop());
+  EXPECT_TRUE(spec.settings().early_stop()) << "on for a new campaign";
+  const std::int64_t id = s.create_campaign(spec, "").id;
+  driver = std::make_unique<CampaignDriver>(*store, nullptr, 1h);
+  crank(id, 200);
+  CampaignRecord r = store->campaign(id);
+  ASSERT_EQ(r.state, v1::CAMPAIGN_STATE_SUCCEEDED) << r.message;
+  const double limit = e.macro().phi_peak_deg() + spec.settings().tolerance_phi_peak_deg();
+  int stopped = 0;
+  for (const auto& c : r.candidates) {
+    if (!c.has_early_stop()) {
+      if (c.step() == v1::CALIBRATION_STEP_FRICTION) {
+        EXPECT_LE(c.macro().phi_peak_deg(), limit) << c.index();
+      }
+      continue;
+    }
+    ++stopped;
+    EXPECT_EQ(c.step(), v1::CALIBRATION_STEP_FRICTION);
+    EXPECT_GT(c.early_stop().bound(), limit);
+    EXPECT_LE(c.early_stop().bound(), c.macro().phi_peak_deg() + 1e-9);
+    EXPECT_NE(c.early_stop().reason().find("phi_peak >= "), std::string::npos) << c.early_stop().reason();
+    EXPECT_EQ(c.job_state(), v1::JOB_STATE_SUCCEEDED) << "it ended before the driver looked";
+  }
+  EXPECT_GE(stopped, 2);
+  const v1::Campaign view = campaign_state(r, e).view;
+  EXPECT_EQ(view.early_stops(), stopped);
+  EXPECT_EQ(view.failed_candidates(), 0);
+  ASSERT_GE(view.steps_size(), 4);
+  EXPECT_EQ(view.steps(3).status(), "converged") << view.steps(3).note();
+  for (const auto& c : r.candidates)
+    if (c.job_id() == view.best_job_id()) {
+      EXPECT_FALSE(c.has_early_stop()) << "the best has a value";
+    }
+
+  open();  // reopen: the records, and so the planner's view, are the same
+  const CampaignRecord again = store->campaign(id);
+  ASSERT_EQ(again.candidates.size(), r.candidates.size());
+  for (std::size_t i = 0; i < r.candidates.size(); ++i) {
+    ASSERT_EQ(again.candidates[i].has_early_stop(), r.candidates[i].has_early_stop()) << i;
+    EXPECT_EQ(again.candidates[i].early_stop().bound(), r.candidates[i].early_stop().bound()) << i;
+    EXPECT_EQ(again.candidates[i].early_stop().reason(), r.candidates[i].early_stop().reason()) << i;
+  }
+  const v1::Campaign replay = campaign_state(again, e).view;
+  EXPECT_EQ(replay.best().SerializeAsString(), view.best().SerializeAsString());
+  EXPECT_EQ(replay.early_stops(), stopped);
+
+  // The same campaign with early stop off (as every campaign stored before it reads): nothing is
+  // stopped, every step (d) candidate runs to its end, and the result is a calibration too.
+  v1::CampaignSpec off_in = in;  // a copy
+  off_in.mutable_settings()->set_early_stop(false);
+  const v1::CampaignSpec off = complete_campaign_spec(off_in, e, store->limits());
+  EXPECT_FALSE(off.settings().early_stop());
+  const std::int64_t off_id = store->create_campaign(off, "").id;
+  driver = std::make_unique<CampaignDriver>(*store, nullptr, 1h);
+  crank(off_id, 200);
+  const CampaignRecord o = store->campaign(off_id);
+  ASSERT_EQ(o.state, v1::CAMPAIGN_STATE_SUCCEEDED) << o.message;
+  for (const auto& c : o.candidates) EXPECT_FALSE(c.has_early_stop()) << c.index();
+  EXPECT_EQ(campaign_state(o, e).view.early_stops(), 0);
+}
+
+// The driver stops candidates whose jobs still run: the record is written and their jobs' next report
+// is told to cancel. A candidate below the limit keeps running, and the round waits for it (not for
+// the stopped ones' cancel acknowledgements: candidate_ended).
+TEST_F(CampaignStoreTest, TheDriverCancelsARunningCandidateOnceItsSamplesDecide) {
+  stream_curves = true;
+  Store& s = open();
+  s.import_experiment(experiment(), "");
+  const v1::Experiment e = s.experiment("analytic");
+  const v1::CampaignSpec in = high_friction_spec();
+  const std::int64_t id = s.create_campaign(complete_campaign_spec(in, e, s.limits()), "").id;
+  driver = std::make_unique<CampaignDriver>(*store, nullptr, 1h);
+  // Run steps (a)-(c); stop once step (d)'s first round is submitted.
+  for (int i = 0; i < 100; ++i) {
+    driver->advance_all();
+    const CampaignRecord r = store->campaign(id);
+    if (!r.candidates.empty() && r.candidates.back().step() == v1::CALIBRATION_STEP_FRICTION) break;
+    run_queued_jobs();
+  }
+  const CampaignRecord before = store->campaign(id);
+  ASSERT_EQ(before.candidates.back().step(), v1::CALIBRATION_STEP_FRICTION);
+  const int round = before.rounds;
+  // Lease everything: dependencies complete, the round's triaxial jobs report the first 30 samples
+  // of their curves (the peak at sample 10) and keep running.
+  std::map<std::int64_t, LeaseGrant> held;  // by job
+  while (auto g = store->lease("fake")) {
+    if (g->job.spec().kind() != v1::JOB_KIND_TRIAXIAL) {
+      complete_job(*g);
+      continue;
+    }
+    const double phi = analytic(calibration::parameters_of(wire::from_proto(g->job.spec()))).phi_peak_deg;
+    EXPECT_FALSE(report_samples(*g, curve_samples(phi), 0, 30));
+    held.emplace(g->job.id(), *g);
+  }
+  ASSERT_EQ(held.size(), 3u);
+  driver->advance_all();
+  const CampaignRecord after = store->campaign(id);
+  const double limit = e.macro().phi_peak_deg() + after.spec.settings().tolerance_phi_peak_deg();
+  int stopped = 0;
+  for (const auto& c : after.candidates) {
+    if (c.round() != round) continue;
+    const double phi = analytic(wire::from_proto(c.params())).phi_peak_deg;
+    ASSERT_EQ(c.has_early_stop(), phi > limit) << c.index();
+    ASSERT_TRUE(held.count(c.job_id()));
+    // Its job still runs; its next report is told to cancel.
+    EXPECT_EQ(store->get_job(c.job_id()).state(), v1::JOB_STATE_RUNNING);
+    EXPECT_EQ(report_samples(held.at(c.job_id()), curve_samples(phi), 30, 31), c.has_early_stop()) << c.index();
+    stopped += c.has_early_stop();
+  }
+  // The walk down from 40 runs 36, 32 and 28 deg: the first two above the limit, 28 (32.85) within.
+  ASSERT_EQ(stopped, 2);
+  EXPECT_EQ(after.rounds, round) << "the round waits for the candidate still running";
+  for (const auto& c : after.candidates)
+    if (c.round() == round && !c.has_early_stop()) complete_job(held.at(c.job_id()));  // the rest, then its result
+  // 28 deg lands on the target: the campaign ends there, without waiting for the stopped jobs to
+  // acknowledge their cancel.
+  driver->advance_all();
+  const CampaignRecord end = store->campaign(id);
+  EXPECT_EQ(end.state, v1::CAMPAIGN_STATE_SUCCEEDED) << end.message;
+  EXPECT_EQ(end.rounds, round);
+  EXPECT_EQ(campaign_state(end, e).view.early_stops(), 2);
+  for (const auto& c : after.candidates) {
+    if (c.round() != round || !c.has_early_stop()) continue;
+    const LeaseGrant& g = held.at(c.job_id());
+    v1::FailRequest f;
+    f.set_lease_id(g.lease_id);
+    f.set_job_id(g.job.id());
+    f.set_cancelled(true);
+    store->fail(f);
+    EXPECT_EQ(store->get_job(g.job.id()).state(), v1::JOB_STATE_CANCELLED);
+  }
 }
 
 }  // namespace

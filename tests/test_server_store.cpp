@@ -747,7 +747,7 @@ TEST_F(StoreTest, SchemaFourMigratesToFiveWithPreparedSamples) {
   store.reset();
   sqlite3* db = nullptr;
   ASSERT_EQ(sqlite3_open(dir.file("jobs.db").c_str(), &db), SQLITE_OK);
-  ASSERT_EQ(sqlite3_exec(db, "DROP TABLE prepared_samples; DROP TABLE campaign_replicates; ALTER TABLE jobs DROP COLUMN server_made; PRAGMA user_version = 4", nullptr, nullptr, nullptr),
+  ASSERT_EQ(sqlite3_exec(db, "DROP TABLE prepared_samples; DROP TABLE campaign_early_stops; DROP TABLE campaign_replicates; ALTER TABLE jobs DROP COLUMN server_made; PRAGMA user_version = 4", nullptr, nullptr, nullptr),
             SQLITE_OK);
   sqlite3_close(db);
   Store& s = open();
@@ -844,7 +844,7 @@ TEST_F(StoreTest, SchemaFiveMigratesToSixWithEveryCacheKeyRewritten) {
   exec("UPDATE jobs SET bounds_key = '" + bounds_key_version_1(bounds_spec(7)) + "' WHERE id = " +
        std::to_string(running_bounds));
   exec("UPDATE jobs SET bounds_key = '" + p1 + "' WHERE kind = " + std::to_string(v1::JOB_KIND_PREPARATION));
-  exec("DROP TABLE campaign_replicates; ALTER TABLE jobs DROP COLUMN server_made; PRAGMA user_version = 5");
+  exec("DROP TABLE campaign_early_stops; DROP TABLE campaign_replicates; ALTER TABLE jobs DROP COLUMN server_made; PRAGMA user_version = 5");
   sqlite3_close(db);
 
   Store& s = open();
@@ -1498,7 +1498,7 @@ TEST_F(StoreTest, SchemaThreeMigratesToFourWithSnapshots) {
   sqlite3* db = nullptr;
   ASSERT_EQ(sqlite3_open(dir.file("jobs.db").c_str(), &db), SQLITE_OK);
   // A version-3 file has neither the snapshots (4) nor the prepared samples (5).
-  ASSERT_EQ(sqlite3_exec(db, "DROP TABLE snapshots; DROP TABLE prepared_samples; DROP TABLE campaign_replicates; ALTER TABLE jobs DROP COLUMN server_made; PRAGMA user_version = 3", nullptr,
+  ASSERT_EQ(sqlite3_exec(db, "DROP TABLE snapshots; DROP TABLE prepared_samples; DROP TABLE campaign_early_stops; DROP TABLE campaign_replicates; ALTER TABLE jobs DROP COLUMN server_made; PRAGMA user_version = 3", nullptr,
                          nullptr, nullptr),
             SQLITE_OK);
   sqlite3_close(db);
