@@ -165,6 +165,9 @@ CalibrateFlags::CalibrateFlags(CLI::App* app) {
   app->add_flag("--no-model-switch", no_model_switch_,
                 "keep the starting model: no 2R -> 3R in step (a) when 2R cannot reach phi_c, and no switch when psi "
                 "misses the experiment's after step (d)");
+  app->add_flag("--no-early-stop", no_early_stop_,
+                "run every candidate to the final strain: without it, a step (d) candidate whose streamed curve already "
+                "shows phi_peak above the target + tolerance is cancelled and counted as stopped early");
   app->footer(
       "Starts a calibration campaign on the server (paper 4.4, Fig. 18): (a) ang -> phi_c (2R, then 3R "
       "when 2R cannot reach it), (b) alpha -> nu0, (c) E_c -> E0, (d) phi_mu -> phi_peak, each against the "
@@ -196,11 +199,11 @@ FlagTexts CalibrateFlags::campaign_texts() const {
 }
 
 CalibrateOptions CalibrateFlags::options(const std::string& where) const {
-  return validate_calibrate_flags(job_texts(), campaign_texts(), no_model_switch_, where);
+  return validate_calibrate_flags(job_texts(), campaign_texts(), no_model_switch_, where, no_early_stop_);
 }
 
 CalibrateOptions validate_calibrate_flags(const FlagTexts& job_in, const FlagTexts& c, bool no_model_switch,
-                                          const std::string& where) {
+                                          const std::string& where, bool no_early_stop) {
   if (!c.given.count("--experiment"))
     throw UsageError("--experiment is missing: allowed the NAME of an imported experiment, required by " + where);
   check_name("--experiment", c.text.at("--experiment"));
@@ -237,6 +240,7 @@ CalibrateOptions validate_calibrate_flags(const FlagTexts& job_in, const FlagTex
     throw UsageError("invalid calibration settings: " + one_line(e.what()));
   }
   s.switch_to_3r = !no_model_switch;
+  s.early_stop = !no_early_stop;
   const dem::calibration::Parameters start = dem::calibration::parameters_of(jo.spec);
   const auto inside = [&](const std::string& flag, double v, const dem::calibration::Range& r,
                           const std::string& range_flag_name, double scale) {

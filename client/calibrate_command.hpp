@@ -46,10 +46,11 @@ class CalibrateFlags {
   std::unique_ptr<JobFlagSet> job_;
   std::map<std::string, std::pair<std::string, CLI::Option*>> flags_;
   bool no_model_switch_ = false;
+  bool no_early_stop_ = false;
 };
 
 /// Validation of calibrate's flag texts (what CalibrateFlags::options does), for tests.
 CalibrateOptions validate_calibrate_flags(const FlagTexts& job, const FlagTexts& campaign, bool no_model_switch,
-                                          const std::string& where);
+                                          const std::string& where, bool no_early_stop = false);
 
 }  // namespace demctl

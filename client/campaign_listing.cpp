@@ -147,6 +147,8 @@ json campaign_json(const dem::v1::Campaign& c) {
   j["best"] = c.has_best() ? parameters_json(c.best()) : json(nullptr);
   j["best_job_id"] = c.best_job_id();
   j["jobs"] = c.jobs();
+  j["early_stops"] = c.early_stops();
+  j["failed_candidates"] = c.failed_candidates();
   const dem::v1::CalibrationSettings& s = c.spec().settings();
   j["settings"] = {{"budget", s.budget()},
                    {"candidates_per_round", s.candidates_per_round()},
@@ -162,7 +164,9 @@ json campaign_json(const dem::v1::Campaign& c) {
                    {"alpha_range", {s.stiffness_ratio().min(), s.stiffness_ratio().max()}},
                    {"E_c_range_MPa", {s.contact_modulus_pa().min() / 1e6, s.contact_modulus_pa().max() / 1e6}},
                    {"phi_mu_range_deg", {s.friction_deg().min(), s.friction_deg().max()}},
-                   {"model_switch", !s.no_model_switch()}};
+                   {"model_switch", !s.no_model_switch()},
+                   // Absent: a campaign stored before early stop (off).
+                   {"early_stop", s.has_early_stop() && s.early_stop()}};
   j["steps"] = steps_json(c);
   json cands = json::array();
   for (const dem::v1::CampaignCandidate& k : c.candidates()) {
@@ -175,6 +179,8 @@ json campaign_json(const dem::v1::Campaign& c) {
     r["macro"] = k.has_macro() && k.job_state() == dem::v1::JOB_STATE_SUCCEEDED ? macro_json(k.macro()) : json(nullptr);
     r["macro_sd"] = k.has_macro_sd() ? macro_json(k.macro_sd()) : json(nullptr);
     r["replicates_succeeded"] = k.replicates_succeeded();
+    r["early_stop"] = k.has_early_stop() ? json{{"bound", k.early_stop().bound()}, {"reason", k.early_stop().reason()}}
+                                         : json(nullptr);
     json reps = json::array();
     for (const dem::v1::CampaignReplicate& p : k.replicates()) {
       json w = {{"replicate", p.replicate()},
@@ -194,15 +200,21 @@ json campaign_json(const dem::v1::Campaign& c) {
 }
 
 std::string candidates_table(const dem::v1::Campaign& c) {
-  bool replicated = false;
-  for (const dem::v1::CampaignCandidate& k : c.candidates()) replicated = replicated || k.replicates_size() > 1;
+  bool replicated = false, stopped = false;
+  for (const dem::v1::CampaignCandidate& k : c.candidates()) {
+    replicated = replicated || k.replicates_size() > 1;
+    stopped = stopped || k.has_early_stop();
+  }
   std::vector<std::string> head = {"#", "ROUND", "STEP", "MODEL", "ang", "alpha", "E_c[MPa]", "phi_mu[deg]", "JOB", "STATE"};
   if (replicated) head.push_back("REPLICATES");
   for (const char* h : {"phi_c[deg]", "nu0", "E0[MPa]", "phi_peak[deg]", "psi[deg]"}) head.push_back(h);
+  if (stopped) head.push_back("EARLY STOP");
   std::vector<std::vector<std::string>> rows = {head};
   for (const dem::v1::CampaignCandidate& k : c.candidates()) {
     const dem::v1::ModelParameters& p = k.params();
-    const bool m = k.has_macro() && k.job_state() == dem::v1::JOB_STATE_SUCCEEDED;
+    // An early-stopped candidate shows no macro (a replicate that ended first has one, but the
+    // planner uses only the bound: so does the table).
+    const bool m = k.has_macro() && k.job_state() == dem::v1::JOB_STATE_SUCCEEDED && !k.has_early_stop();
     // The mean over the replicates, +- their sample sd when there are two or more.
     const bool sd = m && k.has_macro_sd();
     const auto cell = [&](double mean, double spread, const char* f) {
@@ -215,7 +227,7 @@ std::string candidates_table(const dem::v1::Campaign& c) {
                                     model_name(p.spheres_per_element()), num(p.angularity(), "%.4g"),
                                     num(p.stiffness_ratio(), "%.4g"), num(p.contact_modulus_pa() / 1e6, "%.4g"),
                                     num(p.friction_deg(), "%.4g"), k.job_id() ? std::to_string(k.job_id()) : "-",
-                                    dem::wire::state_name(k.job_state())};
+                                    k.has_early_stop() ? "early-stopped" : dem::wire::state_name(k.job_state())};
     if (replicated) {
       std::string jobs;
       for (const dem::v1::CampaignReplicate& r : k.replicates()) {
@@ -230,8 +242,10 @@ std::string candidates_table(const dem::v1::Campaign& c) {
     row.push_back(cell(a.phi_c_deg(), s.phi_c_deg(), "%.2f"));
     row.push_back(cell(a.nu0(), s.nu0(), "%.3f"));
     row.push_back(cell(a.e0_pa() / 1e6, s.e0_pa() / 1e6, "%.4g"));
-    row.push_back(cell(a.phi_peak_deg(), s.phi_peak_deg(), "%.2f"));
+    row.push_back(k.has_early_stop() ? ">= " + num(k.early_stop().bound(), "%.2f")
+                                     : cell(a.phi_peak_deg(), s.phi_peak_deg(), "%.2f"));
     row.push_back(cell(a.psi_deg(), s.psi_deg(), "%.2f"));
+    if (stopped) row.push_back(k.has_early_stop() ? k.early_stop().reason() : "-");
     rows.push_back(row);
   }
   return text_table(rows);
@@ -258,6 +272,15 @@ std::string step_value(dem::v1::CalibrationStep step, double v) {
 
 }  // namespace
 
+std::string runs_text(const dem::v1::Campaign& c) {
+  const dem::v1::CalibrationSettings& s = c.spec().settings();
+  const bool early = s.has_early_stop() && s.early_stop();
+  const int jobs = c.jobs() > 0 ? c.jobs() : c.candidates_size();
+  return std::to_string(jobs) + " used, " +
+         (early ? std::to_string(c.early_stops()) + " stopped early" : std::string("early stop off")) + ", " +
+         std::to_string(c.failed_candidates()) + " failed";
+}
+
 std::string campaign_details(const dem::v1::Campaign& c) {
   std::vector<std::vector<std::string>> rows;
   rows.push_back({"id:", std::to_string(c.id())});
@@ -272,6 +295,7 @@ std::string campaign_details(const dem::v1::Campaign& c) {
                                                        std::to_string(replicates) + " replicates, "
                                                  : std::string()) +
                                  std::to_string(jobs) + " of " + std::to_string(c.spec().settings().budget()) + " jobs"});
+  rows.push_back({"runs:", runs_text(c)});
   if (!c.sweep().empty()) rows.push_back({"sweep:", c.sweep()});
   if (!c.message().empty()) rows.push_back({"message:", c.message()});
   if (c.has_target()) rows.push_back({"targets:", macro_text(c.target())});

@@ -40,6 +40,9 @@ nlohmann::json interval_json(dem::v1::CalibrationStep step, const dem::v1::Param
 nlohmann::json steps_json(const dem::v1::Campaign& c);
 /// For scripts: the whole campaign (targets, steps, candidates, best) in the paper's units.
 nlohmann::json campaign_json(const dem::v1::Campaign& c);
+/// "12 used, 3 stopped early, 1 failed": the campaign's jobs (replicates included), its candidates
+/// stopped early (or "early stop off") and those that failed.
+std::string runs_text(const dem::v1::Campaign& c);
 /// For people: state, experiment, step, targets, step outcomes, candidates, best.
 std::string campaign_details(const dem::v1::Campaign& c);
 /// One row per candidate: INDEX ROUND STEP MODEL ang alpha E_c phi_mu JOB STATE phi_c nu0 E0 phi_peak psi.

@@ -110,6 +110,9 @@ json calibrated_json(const dem::v1::Campaign& c, const dem::v1::Experiment& e, c
                    {"candidates", c.candidates_size()},
                    {"replicates", std::max(1, c.spec().settings().replicates())},
                    {"jobs", c.jobs() > 0 ? c.jobs() : c.candidates_size()},
+                   {"early_stops", c.early_stops()},
+                   {"failed_candidates", c.failed_candidates()},
+                   {"runs", runs_text(c)},
                    {"create_time_ms", c.create_time_ms()},
                    {"end_time_ms", c.end_time_ms()}};
   j["experiment"] = {{"name", e.name()},
@@ -154,10 +157,10 @@ std::string history_csv(const dem::v1::Campaign& c) {
   std::string s =
       "index,round,step,model,ang,alpha,E_c_MPa,phi_mu_deg,job_id,job_state,phi_c_deg,nu0,E0_MPa,phi_peak_deg,"
       "psi_deg,error,replicates,replicates_succeeded,replicate_jobs,phi_c_sd_deg,nu0_sd,E0_sd_MPa,phi_peak_sd_deg,"
-      "psi_sd_deg\n";
+      "psi_sd_deg,early_stop_reason\n";
   for (const dem::v1::CampaignCandidate& k : c.candidates()) {
     const dem::v1::ModelParameters& p = k.params();
-    const bool m = k.has_macro() && k.job_state() == dem::v1::JOB_STATE_SUCCEEDED;
+    const bool m = k.has_macro() && k.job_state() == dem::v1::JOB_STATE_SUCCEEDED && !k.has_early_stop();
     const dem::v1::MacroParameters& mm = k.macro();
     s += std::to_string(k.index()) + "," + std::to_string(k.round()) + "," + csv_field(step_name(k.step())) + "," +
          model_name(p.spheres_per_element()) + "," + full(p.angularity()) + "," + full(p.stiffness_ratio()) + "," +
@@ -177,7 +180,7 @@ std::string history_csv(const dem::v1::Campaign& c) {
          std::to_string(k.replicates_size() > 0 ? k.replicates_succeeded() : (m ? 1 : 0)) + "," +
          (jobs.empty() ? std::to_string(k.job_id()) : jobs) + "," + (sd ? full(d.phi_c_deg()) : "") + "," +
          (sd ? full(d.nu0()) : "") + "," + (sd ? full(d.e0_pa() / 1e6) : "") + "," + (sd ? full(d.phi_peak_deg()) : "") +
-         "," + (sd ? full(d.psi_deg()) : "") + "\n";
+         "," + (sd ? full(d.psi_deg()) : "") + "," + csv_field(k.has_early_stop() ? k.early_stop().reason() : "") + "\n";
   }
   return s;
 }

@@ -315,7 +315,9 @@ TEST(CampaignReport, WritesTheFourFiles) {
   ASSERT_EQ(history.size(), 4u);
   EXPECT_EQ(history[0][0], "index");
   EXPECT_EQ(history[0][6], "E_c_MPa");
-  for (const auto& row : history) EXPECT_EQ(row.size(), 24u);  // 16, then replicates and their spread
+  // 16, then replicates and their spread, then the early stop's reason
+  for (const auto& row : history) EXPECT_EQ(row.size(), 25u);
+  EXPECT_EQ(history[0][24], "early_stop_reason");
   EXPECT_EQ(history[0][16], "replicates");
   EXPECT_EQ(history[3][16], "1");
   EXPECT_EQ(history[3][18], "12");
@@ -497,6 +499,46 @@ std::string calibrate_error(std::vector<std::string> args) {
 // Issue 21 part 2: a campaign whose closing check switched 2R -> 3R: eight steps, each named with its
 // model in the table, the switch in step (d)'s note, and the calibrated model's intervals in
 // calibrated.json (the 3R pass's, not the 2R one's).
+// Issue 21 part 5: runs used, early stops and failures in show, --format json and calibrated.json; an
+// early-stopped candidate is marked with its reason and its phi_peak shown as the bound only (a
+// replicate that ended first has a macro, which the planner does not use: neither does the table).
+TEST(CampaignReport, CountsAndMarksEarlyStoppedCandidates) {
+  dem::v1::Campaign c = campaign();
+  c.mutable_spec()->mutable_settings()->set_early_stop(true);
+  c.set_jobs(3);
+  c.set_early_stops(1);
+  c.set_failed_candidates(1);
+  dem::v1::CampaignCandidate& k = *c.mutable_candidates(2);
+  k.set_step(dem::v1::CALIBRATION_STEP_FRICTION);
+  k.mutable_early_stop()->set_bound(44.25);
+  k.mutable_early_stop()->set_reason("phi_peak >= 44.25 deg by eps1 = 1.10 %: above target + tolerance 41.50 deg");
+  const std::string text = campaign_details(c);
+  EXPECT_NE(text.find("runs:"), std::string::npos) << text;
+  EXPECT_NE(text.find("3 used, 1 stopped early, 1 failed"), std::string::npos) << text;
+  EXPECT_NE(text.find("early-stopped"), std::string::npos) << text;
+  EXPECT_NE(text.find("EARLY STOP"), std::string::npos) << text;
+  EXPECT_NE(text.find(">= 44.25"), std::string::npos) << text;
+  EXPECT_NE(text.find("above target + tolerance 41.50 deg"), std::string::npos) << text;
+  EXPECT_EQ(text.find("42.00"), std::string::npos) << "the stopped candidate's own phi_peak is not shown\n" << text;
+  const nlohmann::json j = campaign_json(c);
+  EXPECT_EQ(j["early_stops"], 1);
+  EXPECT_EQ(j["failed_candidates"], 1);
+  EXPECT_EQ(j["settings"]["early_stop"], true);
+  EXPECT_DOUBLE_EQ(j["candidates"][2]["early_stop"]["bound"].get<double>(), 44.25);
+  EXPECT_TRUE(j["candidates"][0]["early_stop"].is_null());
+  const nlohmann::json cal = calibrated_json(c, experiment(), nullptr);
+  EXPECT_EQ(cal["campaign"]["early_stops"], 1);
+  EXPECT_EQ(cal["campaign"]["failed_candidates"], 1);
+  EXPECT_EQ(cal["campaign"]["runs"], "3 used, 1 stopped early, 1 failed");
+  EXPECT_NE(history_csv(c).find(",early_stop_reason\n"), std::string::npos);
+  EXPECT_NE(history_csv(c).find("above target + tolerance 41.50 deg"), std::string::npos);
+  // A campaign stored before early stop: off, no column.
+  const dem::v1::Campaign old = campaign();
+  EXPECT_NE(campaign_details(old).find("early stop off"), std::string::npos);
+  EXPECT_EQ(campaign_details(old).find("EARLY STOP"), std::string::npos);
+  EXPECT_EQ(campaign_json(old)["settings"]["early_stop"], false);
+}
+
 TEST(CampaignReport, ShowsTheClosingChecksModelSwitch) {
   dem::v1::Campaign c = campaign();
   c.clear_steps();
@@ -557,6 +599,10 @@ TEST(Calibrate, DefaultsAndSpec) {
   EXPECT_EQ(o.spec.settings().candidates_per_round(), 2);
   EXPECT_EQ(o.spec.settings().replicates(), 1);  // one replicate per candidate unless asked
   EXPECT_FALSE(o.spec.settings().no_model_switch());
+  // Early stop on unless asked off, and sent either way (the server reads absent as its default).
+  ASSERT_TRUE(o.spec.settings().has_early_stop());
+  EXPECT_TRUE(o.spec.settings().early_stop());
+  EXPECT_FALSE(calibrate({"--experiment", "t", "--no-early-stop"}).spec.settings().early_stop());
   EXPECT_EQ(calibrate({"--experiment", "t", "--replicates", "3"}).spec.settings().replicates(), 3);
   EXPECT_DOUBLE_EQ(o.spec.settings().tolerance_psi_deg(), 2.0);  // the closing check's default
   EXPECT_DOUBLE_EQ(calibrate({"--experiment", "t", "--tol-psi", "3.5"}).spec.settings().tolerance_psi_deg(), 3.5);

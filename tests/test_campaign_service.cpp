@@ -64,6 +64,19 @@ class CampaignServiceTest : public ServiceTest {
     if (!s.ok()) throw std::runtime_error("GetCampaign: " + s.error_message());
     return c;
   }
+  /// The campaign once it has ended; throws after `timeout` with it still running.
+  v1::Campaign wait_for_end(std::int64_t id, std::chrono::seconds timeout = 600s) {
+    v1::Campaign c;
+    if (!poll_until(
+            [&] {
+              c = get_campaign(id);
+              return c.state() != v1::CAMPAIGN_STATE_RUNNING;
+            },
+            timeout))
+      throw std::runtime_error("campaign still running after " + std::to_string(timeout.count()) + " s: " +
+                               c.DebugString());
+    return c;
+  }
 };
 
 TEST_F(CampaignServiceTest, ImportsAnExperimentWithItsMacroParametersAndRefusesBadOnes) {
@@ -154,14 +167,7 @@ TEST_F(CampaignServiceTest, ACampaignInterruptedByAServerRestartFinishesWithTheS
   ASSERT_TRUE(poll_until([&] { return get_campaign(c.id()).rounds() >= 2; }, 300s)) << "no second round";
   server_.kill_and_reap();
   start_server(port);
-  v1::Campaign done;
-  ASSERT_TRUE(poll_until(
-      [&] {
-        done = get_campaign(c.id());
-        return done.state() != v1::CAMPAIGN_STATE_RUNNING;
-      },
-      600s))
-      << done.DebugString();
+  const v1::Campaign done = wait_for_end(c.id());
   ASSERT_EQ(done.state(), v1::CAMPAIGN_STATE_SUCCEEDED) << done.message();
   EXPECT_NE(done.message().find("budget of 6 jobs"), std::string::npos) << done.message();
   EXPECT_EQ(done.candidates_size(), 6);
@@ -183,6 +189,97 @@ TEST_F(CampaignServiceTest, ACampaignInterruptedByAServerRestartFinishesWithTheS
   }
   EXPECT_EQ(dem::wire::from_proto(done.best()), ref.plan.best);
   EXPECT_EQ(done.steps_size(), static_cast<int>(ref.plan.steps.size()));
+}
+
+// Issue 21 part 5, early stop on the DEM through the service: steps (a)-(c) fixed at the start, step
+// (d) from phi_mu 40 against an experiment whose phi_peak is about 17.5 deg, so every candidate's
+// streamed curve passes target + tolerance within the first fraction of a percent of its 20 %: the
+// driver cancels each one and records it. The bounds must be exactly those the rule finds on the
+// whole curve of the same job run in-process (the verdict does not depend on when the driver
+// looked), and demctl campaign show counts them.
+TEST_F(CampaignServiceTest, StepDCandidatesAreStoppedEarlyCancelledAndCounted) {
+  start_server(0);
+  v1::ImportExperimentRequest req;
+  *req.mutable_experiment() = analytic_experiment("early");
+  v1::Experiment experiment;
+  ASSERT_TRUE(stub()->ImportExperiment(context().get(), req, &experiment).ok());
+
+  dem::JobSpec base = campaign_base();
+  base.material.friction_deg = 40.0;
+  // To 20 % (past the experiment's 4 %): runs long enough after the stop for the driver to cancel
+  // them while they run (not asserted: that is timing; the verdicts are the same either way).
+  base.triaxial.final_strain = 0.2;
+  v1::StartCampaignRequest start;
+  start.mutable_spec()->set_experiment("early");
+  *start.mutable_spec()->mutable_base() = dem::wire::to_proto(base);
+  v1::CalibrationSettings& s = *start.mutable_spec()->mutable_settings();
+  s.set_budget(4);
+  s.set_candidates_per_round(2);
+  const auto fix = [](v1::SearchRange* r, double v) {
+    r->set_min(v);
+    r->set_max(v);
+  };
+  fix(s.mutable_angularity(), base.sample.angularity);
+  fix(s.mutable_stiffness_ratio(), base.material.stiffness_ratio);
+  fix(s.mutable_contact_modulus_pa(), base.material.contact_modulus);
+  v1::Campaign c;
+  const grpc::Status st = stub()->StartCampaign(context().get(), start, &c);
+  ASSERT_TRUE(st.ok()) << st.error_message();
+  EXPECT_TRUE(c.spec().settings().has_early_stop() && c.spec().settings().early_stop()) << "on by default";
+  start_workers(2);
+  ASSERT_EQ(wait_for_end(c.id()).state(), v1::CAMPAIGN_STATE_SUCCEEDED);
+  // The campaign ends without waiting for the stopped jobs to acknowledge their cancel; they do so at
+  // their next report.
+  v1::Campaign done;
+  ASSERT_TRUE(poll_until(
+      [&] {
+        done = get_campaign(c.id());
+        for (const v1::CampaignCandidate& k : done.candidates())
+          if (k.job_state() == v1::JOB_STATE_RUNNING || k.job_state() == v1::JOB_STATE_QUEUED) return false;
+        return true;
+      },
+      120s))
+      << done.DebugString();
+  ASSERT_EQ(done.candidates_size(), 4);
+  EXPECT_EQ(done.early_stops(), 4);
+  EXPECT_EQ(done.failed_candidates(), 0);
+  int cancelled = 0;
+  for (const v1::CampaignCandidate& k : done.candidates()) {
+    ASSERT_TRUE(k.has_early_stop()) << k.DebugString();
+    EXPECT_EQ(k.step(), v1::CALIBRATION_STEP_FRICTION);
+    EXPECT_GT(k.early_stop().bound(), experiment.macro().phi_peak_deg() + 0.5);
+    // Cancelled while it ran, or (a slow driver) ended first: either way judged the same.
+    EXPECT_TRUE(k.job_state() == v1::JOB_STATE_CANCELLED || k.job_state() == v1::JOB_STATE_SUCCEEDED) << k.DebugString();
+    cancelled += k.job_state() == v1::JOB_STATE_CANCELLED;
+  }
+  std::printf("early stops: 4 candidates, %d of them cancelled while running\n", cancelled);
+
+  // The same campaign in-process, every job to its end: the same candidates and the same bounds.
+  const dem::test::InProcessCampaign ref = dem::test::run_campaign_in_process(
+      dem::wire::from_proto(done.spec().settings()),
+      dem::calibration::targets_from(dem::wire::from_proto(experiment.macro())), dem::wire::from_proto(done.spec().base(), 2));
+  ASSERT_EQ(static_cast<int>(ref.history.size()), done.candidates_size());
+  for (int i = 0; i < done.candidates_size(); ++i) {
+    EXPECT_EQ(dem::wire::from_proto(done.candidates(i).params()), ref.history[i].params) << i;
+    ASSERT_TRUE(ref.history[i].early_stop_bound.has_value()) << i;
+    EXPECT_EQ(done.candidates(i).early_stop().bound(), *ref.history[i].early_stop_bound) << i;
+  }
+  EXPECT_EQ(done.message(), ref.plan.message);
+
+  // demctl shows the counts and marks the candidates.
+  const Result table = demctl({"campaign", "show", std::to_string(c.id())});
+  ASSERT_EQ(table.code, 0) << table.err;
+  EXPECT_NE(table.out.find("4 used, 4 stopped early, 0 failed"), std::string::npos) << table.out;
+  EXPECT_NE(table.out.find("early-stopped"), std::string::npos) << table.out;
+  EXPECT_NE(table.out.find("phi_peak >= "), std::string::npos) << table.out;
+  const Result j = demctl({"campaign", "show", std::to_string(c.id()), "--format", "json"});
+  ASSERT_EQ(j.code, 0) << j.err;
+  const json view = json::parse(j.out);
+  EXPECT_EQ(view["early_stops"], 4);
+  EXPECT_EQ(view["failed_candidates"], 0);
+  EXPECT_EQ(view["jobs"], 4);
+  EXPECT_EQ(view["settings"]["early_stop"], true);
+  EXPECT_TRUE(view["candidates"][0]["early_stop"].is_object());
 }
 
 }  // namespace

@@ -83,6 +83,7 @@ CAMPAIGN_KEYWORDS = {
     "ec_range": ("--ec-range", "settings.contact_modulus_pa", 1e6, "(min, max) MPa"),
     "phi_range": ("--phi-range", "settings.friction_deg", 1.0, "(min, max) deg"),
     "no_model_switch": ("--no-model-switch", "settings.no_model_switch", None, "bool"),
+    "no_early_stop": ("--no-early-stop", "settings.early_stop", None, "bool"),
 }
 # demctl calibrate has no such flags: the campaign sets them.
 _NOT_FOR_CAMPAIGNS = ("rd", "rd_at", "sigma3", "n_min", "n_max", "packing")
@@ -495,6 +496,9 @@ class Client:
             name = field[len("settings."):]
             if k == "no_model_switch":
                 s.no_model_switch = bool(v)
+            elif k == "no_early_stop":
+                # Unset: the server stops step (d) candidates early (its default for new campaigns).
+                s.early_stop = not bool(v)
             elif scale is None:
                 n = _integer(k, v)
                 if n <= 0:  # 0 on the wire means "the default": a 0 given is refused, as demctl does
@@ -521,7 +525,7 @@ class Client:
         step a 95 % interval),
         tol_phi_c [deg], tol_nu0, tol_e0 [%], tol_phi_peak [deg], tol_psi [deg] (the closing check after step
         (d): outside it the campaign switches 2R -> 3R -> 4R and calibrates all four again), ang_range, alpha_range, ec_range [MPa],
-        phi_range [deg] as (MIN, MAX), no_model_switch (the flags of demctl calibrate)."""
+        phi_range [deg] as (MIN, MAX), no_model_switch, no_early_stop (the flags of demctl calibrate)."""
         spec = self.campaign_spec(experiment, **keywords)
         return self._call("StartCampaign", pb.StartCampaignRequest(spec=spec), _campaign_keyword).id
 
