@@ -170,16 +170,12 @@ def campaign(demctl, env, args, name, case, dirpath):
 
 
 def runs_of(c):
-    """(runs, early stops, failures): every replicate job of every candidate."""
-    runs = early = failed = 0
-    for k in c["candidates"]:
-        reps = k.get("replicates") or [k]
-        for r in reps:
-            runs += 1
-            if r.get("early_stopped") or k.get("early_stopped"):
-                early += 1
-            elif r.get("job_state") == "failed":
-                failed += 1
+    """(runs, early stops, failures): runs are the replicate jobs of every candidate (an early-stopped
+    candidate's count: they were started); early stops and failures are candidates, as campaign show
+    counts them."""
+    runs = sum(len(k.get("replicates") or [k]) for k in c["candidates"])
+    early = c.get("early_stops", sum(1 for k in c["candidates"] if k.get("early_stop")))
+    failed = c.get("failed_candidates", 0)
     return runs, early, failed
 
 
