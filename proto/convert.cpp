@@ -349,6 +349,7 @@ calibration::Settings from_proto(const v1::CalibrationSettings& w) {
   s.switch_to_3r = !w.no_model_switch();
   if (w.replicates() != 0) s.replicates = w.replicates();
   if (w.tolerance_psi_deg() != 0.0) s.tolerance_psi_deg = w.tolerance_psi_deg();
+  if (w.max_passes() != 0) s.max_passes = w.max_passes();
   // Absent (0): a campaign stored before the closing check; the server stamps new ones.
   s.revision = w.planner_revision();
   return s;
@@ -370,6 +371,7 @@ v1::CalibrationSettings to_proto(const calibration::Settings& s) {
   w.set_replicates(s.replicates);
   w.set_tolerance_psi_deg(s.tolerance_psi_deg);
   w.set_planner_revision(s.revision);
+  w.set_max_passes(s.max_passes);
   return w;
 }
 

@@ -194,6 +194,7 @@ CampaignState campaign_state(const CampaignRecord& r, const v1::Experiment& expe
   for (const calibration::StepOutcome& o : p.steps) {
     v1::CampaignStepOutcome& w = *v.add_steps();
     w.set_step(wire::to_proto(o.step));
+    w.set_pass_number(o.pass);
     w.set_status(calibration::step_status_name(o.status));
     *w.mutable_best() = wire::to_proto(o.best);
     w.set_best_job_id(job_of(o.best_index));

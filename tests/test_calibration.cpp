@@ -825,13 +825,313 @@ TEST(CalibrationClosingCheck, PsiToleranceAndRevisionOutOfRangeAreRefusedNamingT
   edge.tolerance_psi_deg = 10.0;
   EXPECT_NO_THROW(dem::calibration::plan(edge, t, params(2, 0.4, 0.1, 800e6, 20.0), {}));
   Settings rev;
-  rev.revision = 2;
+  rev.revision = Settings::kRevision + 1;
   try {
     dem::calibration::plan(rev, t, params(2, 0.4, 0.1, 800e6, 20.0), {});
-    ADD_FAILURE() << "revision 2 accepted";
+    ADD_FAILURE() << "revision " << rev.revision << " accepted";
   } catch (const std::invalid_argument& e) {
-    EXPECT_NE(std::string(e.what()).find("settings.planner_revision = 2"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("settings.planner_revision = " + std::to_string(rev.revision)),
+              std::string::npos)
+        << e.what();
+    EXPECT_NE(std::string(e.what()).find("0.." + std::to_string(Settings::kRevision)), std::string::npos) << e.what();
   }
+}
+
+// --- The second pass (issue 21, part 3) ------------------------------------------------------------------
+
+/// analytic() with phi_c coupled to phi_mu (d phi_c / d phi_mu = 0.15 deg/deg instead of 0.02, phi_peak
+/// following phi_c), and psi per model as with_psi({6, 11, 12}). The loop gain of a pass (dem/calibration.hpp)
+/// is 0.15 * 7.5 / (7 * 0.5) = 0.32: pass 1 from phi_mu 20 leaves phi_c 0.8 deg off (step (d) moves phi_mu
+/// by ~5 deg), pass 2 within 0.5 deg.
+MacroParameters coupled(const Parameters& p) {
+  MacroParameters m = analytic(p);
+  const double extra = 0.13 * (p.friction_deg - 25.0);
+  m.phi_c_deg += extra;
+  m.phi_peak_deg += extra;
+  const double psi[] = {6.0, 11.0, 12.0};
+  m.psi_deg = psi[p.spheres_per_element - 2] + 0.05 * (p.friction_deg - 25.0);
+  return m;
+}
+
+const Model kCoupled = [](const Parameters& p) -> std::optional<MacroParameters> { return coupled(p); };
+
+/// The coupled campaign's targets (truth 2R, ang 0.9, alpha 0.3, E_c 400 MPa, phi_mu 28), without psi.
+Targets coupled_targets() {
+  Targets t = targets_of(coupled(params(2, 0.9, 0.3, 400e6, 28.0)));
+  t.psi_deg.reset();
+  return t;
+}
+
+const Parameters kCoupledStart = params(2, 0.4, 0.1, 800e6, 20.0);
+
+/// No two candidates of `h` have the same parameters (a later pass reuses, never reruns).
+void expect_no_repeats(const std::vector<Evaluation>& h) {
+  for (std::size_t i = 0; i < h.size(); ++i)
+    for (std::size_t j = 0; j < i; ++j) EXPECT_FALSE(h[i].params == h[j].params) << i << " repeats " << j;
+}
+
+TEST(CalibrationSecondPass, PhiCMovedByPhiMuIsBroughtBackByASecondPass) {
+  const Targets t = coupled_targets();
+  Settings s;
+  s.budget = 60;
+  // Revision 1: one pass, phi_c left off by step (d)'s phi_mu.
+  Settings one = s;
+  one.revision = 1;
+  const Plan p1 = drive(one, t, kCoupledStart, kCoupled);
+  ASSERT_TRUE(p1.done);
+  ASSERT_EQ(p1.steps.size(), 4u);
+  EXPECT_GT(std::abs(coupled(p1.best).phi_c_deg - t.phi_c_deg), s.tolerance_phi_c_deg);
+
+  std::vector<Evaluation> h;
+  const Plan p = drive(s, t, kCoupledStart, kCoupled, &h);
+  ASSERT_TRUE(p.done);
+  EXPECT_FALSE(p.failed) << p.message;
+  ASSERT_EQ(p.steps.size(), 8u);
+  for (int i = 0; i < 8; ++i) {
+    EXPECT_EQ(p.steps[i].step, static_cast<Step>(i % 4)) << i;
+    EXPECT_EQ(p.steps[i].pass, i < 4 ? 1 : 2) << i;
+    EXPECT_EQ(p.steps[i].status, StepStatus::Converged) << i << " " << p.steps[i].note;
+  }
+  // Pass 1 is revision 1's, candidate for candidate; its step (d) says why a second pass started.
+  for (int i = 0; i < 4; ++i) EXPECT_EQ(p.steps[i].best, p1.steps[i].best) << i;
+  const std::string& why = p.steps[3].note;
+  EXPECT_EQ(why,
+            "phi_c = 29.56 deg after phi_mu -> phi_peak (step (a) reached 28.75; target 28.75 +- 0.5 deg): second "
+            "pass of the four steps from these values");
+  EXPECT_NE(p.steps[7].note.find("of pass 2 (target 28.75 +- 0.5 deg): within the tolerance"), std::string::npos)
+      << p.steps[7].note;
+  // The calibration meets every target, phi_c included.
+  const MacroParameters got = coupled(p.best);
+  EXPECT_LE(std::abs(got.phi_c_deg - t.phi_c_deg), s.tolerance_phi_c_deg);
+  EXPECT_LE(std::abs(got.nu0 - t.nu0), s.tolerance_nu0);
+  EXPECT_LE(std::abs(got.E0 / t.E0 - 1.0), s.tolerance_E0);
+  EXPECT_LE(std::abs(got.phi_peak_deg - t.phi_peak_deg), s.tolerance_phi_peak_deg);
+  EXPECT_EQ(p.best, p.steps[7].best);
+  expect_no_repeats(h);
+  // Pass 2 starts from pass 1's result (step (a)'s first point: no job) and its step (a) walks with
+  // the slope pass 1 measured (7 deg per unit ang): one round of two candidates lands within the tolerance.
+  int pass2_ang_jobs = 0;
+  for (std::size_t i = p1.evaluated; i < h.size(); ++i) pass2_ang_jobs += h[i].step == Step::Angularity;
+  EXPECT_EQ(pass2_ang_jobs, s.candidates_per_round);
+  EXPECT_EQ(h[p1.evaluated].params.friction_deg, p1.best.friction_deg);
+  std::printf("coupled model: pass 1 %d jobs, phi_c %.3f; two passes %zu jobs, phi_c %.3f (target %.3f)\n",
+              p1.evaluated, coupled(p1.best).phi_c_deg, h.size(), got.phi_c_deg, t.phi_c_deg);
+
+  // The replay is deterministic across the passes: any prefix gives the candidates that followed it.
+  for (std::size_t n = 0; n < h.size(); ++n) {
+    const Plan mid = dem::calibration::plan(s, t, kCoupledStart, {h.begin(), h.begin() + static_cast<long>(n)});
+    ASSERT_FALSE(mid.done) << n;
+    EXPECT_EQ(mid.candidates.at(0), h[n].params) << n;
+  }
+
+  // max_passes 1: one pass, as revision 1, and the note says phi_c was left off and why.
+  Settings off = s;
+  off.max_passes = 1;
+  const Plan q = drive(off, t, kCoupledStart, kCoupled);
+  ASSERT_EQ(q.steps.size(), 4u);
+  EXPECT_EQ(q.best, p1.best);
+  EXPECT_NE(q.steps[3].note.find(": no second pass, at most 1 pass per model"), std::string::npos) << q.steps[3].note;
+}
+
+TEST(CalibrationSecondPass, PassesEndWhenTheParametersStopMovingOrAtTheCap) {
+  // phi_c jumps by 3 deg at ang = 1 (a model with a gap around the target): no ang meets it, step
+  // (a) ends on a bracket narrower than its resolution, 1 deg or more off. Pass 2 searches again from
+  // pass 1's result and ends within that bracket: ang moves by less than its resolution, and so do
+  // the others: the parameters stopped moving, no third pass.
+  const Model gap = [](const Parameters& q) -> std::optional<MacroParameters> {
+    MacroParameters m = coupled(q);
+    const double jump = q.angularity > 1.0 ? 3.0 : 0.0;
+    m.phi_c_deg += jump;
+    m.phi_peak_deg += jump;
+    return m;
+  };
+  Targets t = coupled_targets();
+  Settings s;
+  s.budget = 80;
+  s.switch_to_3r = false;
+  t.phi_c_deg = gap(params(2, 1.0, 0.3, 400e6, 22.5))->phi_c_deg + 1.5;
+  std::vector<Evaluation> h;
+  const Plan p = drive(s, t, kCoupledStart, gap, &h);
+  ASSERT_TRUE(p.done);
+  EXPECT_FALSE(p.failed) << p.message;
+  ASSERT_GE(p.steps.size(), 8u) << p.steps.back().note;
+  EXPECT_EQ(p.steps[0].status, StepStatus::Resolution) << p.steps[0].note;
+  EXPECT_NE(p.steps[3].note.find(": second pass of the four steps"), std::string::npos) << p.steps[3].note;
+  EXPECT_NE(p.steps.back().note.find("the parameters stopped moving (pass " + std::to_string(p.steps.back().pass) +
+                                     " changed each by less than its step's resolution)"),
+            std::string::npos)
+      << p.steps.back().note;
+  const Parameters& before = p.steps[p.steps.size() - 5].best;  // the last pass's start
+  EXPECT_LT(std::abs(p.best.angularity - before.angularity), 0.01);
+  EXPECT_LT(std::abs(p.best.friction_deg - before.friction_deg), 0.1);
+  expect_no_repeats(h);
+  for (const auto& o : p.steps) std::printf("pass %d %-18s %-12s %s\n", o.pass, step_label(o.step), step_status_name(o.status), o.note.c_str());
+
+  // phi_c beyond 2R's reach (no switch): step (a) ends out of range at the top of ang, and after
+  // step (d) phi_c still lies beyond it: a second pass would end there at once, so none runs.
+  Targets far = coupled_targets();
+  far.phi_c_deg = 34.0;  // 2R gives at most 22 + 9.8 + 0.15 (phi_mu - 25)
+  const Plan o = drive(s, far, kCoupledStart, kCoupled);
+  ASSERT_EQ(o.steps.size(), 4u);
+  EXPECT_EQ(o.steps[0].status, StepStatus::OutOfRange);
+  EXPECT_NE(o.steps[3].note.find(": no second pass, phi_c still lies beyond the ang range"), std::string::npos)
+      << o.steps[3].note;
+
+  // The cap: a coupling strong enough (d phi_c / d phi_mu = 0.35, loop gain 0.54) that phi_c is still
+  // off after pass 2 stops at max_passes = 2 with the note saying so; 4 passes bring it within.
+  const Model strong = [](const Parameters& q) -> std::optional<MacroParameters> {
+    MacroParameters m = coupled(q);
+    m.phi_c_deg += 0.2 * (q.friction_deg - 25.0);
+    m.phi_peak_deg += 0.2 * (q.friction_deg - 25.0);
+    return m;
+  };
+  Targets ts = targets_of(*strong(params(2, 0.9, 0.3, 400e6, 28.0)));
+  ts.psi_deg.reset();
+  Settings two = s;
+  two.budget = 200;
+  two.max_passes = 2;
+  const Plan c2 = drive(two, ts, kCoupledStart, strong);
+  ASSERT_TRUE(c2.done);
+  ASSERT_EQ(c2.steps.size(), 8u) << c2.steps.back().note;
+  EXPECT_GT(std::abs(strong(c2.best)->phi_c_deg - ts.phi_c_deg), two.tolerance_phi_c_deg);
+  EXPECT_NE(c2.steps[7].note.find(": no third pass, at most 2 passes per model"), std::string::npos)
+      << c2.steps[7].note;
+  Settings four = two;
+  four.max_passes = 4;
+  std::vector<Evaluation> h4;
+  const Plan c4 = drive(four, ts, kCoupledStart, strong, &h4);
+  ASSERT_TRUE(c4.done);
+  EXPECT_GT(c4.steps.size(), 8u);
+  EXPECT_LE(c4.steps.size(), 16u);
+  EXPECT_LE(std::abs(strong(c4.best)->phi_c_deg - ts.phi_c_deg), four.tolerance_phi_c_deg) << c4.steps.back().note;
+  EXPECT_EQ(c4.steps.back().pass, static_cast<int>(c4.steps.size() / 4));
+  expect_no_repeats(h4);
+  std::printf("strong coupling: %zu passes, %zu jobs\n", c4.steps.size() / 4, h4.size());
+
+  // ang fixed by its range: nothing can bring phi_c back, no second pass.
+  Settings fixed = s;
+  fixed.angularity = {1.2, 1.2};
+  const Plan f = drive(fixed, coupled_targets(), kCoupledStart, kCoupled);
+  ASSERT_EQ(f.steps.size(), 4u);
+  EXPECT_NE(f.steps[3].note.find(": no second pass, ang is fixed by its range"), std::string::npos) << f.steps[3].note;
+}
+
+TEST(CalibrationSecondPass, BudgetSpentDuringTheSecondPassReturnsTheFirstPassCalibration) {
+  const Targets t = coupled_targets();
+  Settings s;
+  s.budget = 60;
+  std::vector<Evaluation> h;
+  const Plan full = drive(s, t, kCoupledStart, kCoupled, &h);
+  ASSERT_EQ(full.steps.size(), 8u);
+  // Pass 1's jobs: the first prefix whose plan runs pass 2.
+  std::size_t pass1 = 0;
+  while (dem::calibration::plan(s, t, kCoupledStart, {h.begin(), h.begin() + static_cast<long>(pass1)}).steps.size() <= 4)
+    ++pass1;
+  ASSERT_LT(pass1, h.size());
+  for (const int extra : {0, 1, 2}) {
+    SCOPED_TRACE(extra);
+    Settings b = s;
+    b.budget = static_cast<int>(pass1) + extra;
+    std::vector<Evaluation> hb;
+    const Plan p = drive(b, t, kCoupledStart, kCoupled, &hb);
+    ASSERT_TRUE(p.done);
+    EXPECT_FALSE(p.failed);
+    EXPECT_EQ(static_cast<int>(hb.size()), b.budget);
+    EXPECT_GT(p.steps.size(), 4u);
+    EXPECT_EQ(p.steps.back().status, StepStatus::Budget);
+    EXPECT_EQ(p.steps.back().pass, 2);
+    // The result is pass 1's calibration, not the running step's best.
+    EXPECT_EQ(p.best, full.steps[3].best);
+    EXPECT_EQ(hb[p.best_index].params, p.best);
+    EXPECT_NE(p.message.find("budget of " + std::to_string(b.budget) + " jobs spent in step "), std::string::npos)
+        << p.message;
+    EXPECT_NE(p.message.find(" of 2R pass 2; the result is the 2R pass 1 calibration"), std::string::npos) << p.message;
+  }
+}
+
+// A campaign stored by revision 1 replays as it ran: the candidates below are those revision 1's
+// planner proposed (before the second pass existed) for the coupled model with psi 11 deg (2R's 6 deg
+// outside the closing check's tolerance: a switch to 3R), printed with %.17g. Revision 2 would start a
+// second pass after the 2R step (d) instead (phi_c 29.56 deg against 28.75).
+TEST(CalibrationSecondPass, RevisionOneReplaysAsThePlannerBeforeTheSecondPass) {
+  struct Row {
+    int step, model;
+    double ang, alpha, ec, phi;
+  };
+  const Row expected[] = {
+      {0, 2, 0.40000000000000002, 0.10000000000000001, 800000000, 20},
+      {0, 2, 0.60000000000000009, 0.10000000000000001, 800000000, 20},
+      {0, 2, 1.0714285714285705, 0.10000000000000001, 800000000, 20},
+      {0, 2, 1.3999999999999999, 0.10000000000000001, 800000000, 20},
+      {1, 2, 1.0714285714285705, 0.20000000000000001, 800000000, 20},
+      {1, 2, 1.0714285714285705, 0.30000000000000004, 800000000, 20},
+      {2, 2, 1.0714285714285705, 0.30000000000000004, 399999999.99999934, 20},
+      {2, 2, 1.0714285714285705, 0.30000000000000004, 199999999.99999928, 20},
+      {3, 2, 1.0714285714285705, 0.30000000000000004, 399999999.99999934, 24},
+      {3, 2, 1.0714285714285705, 0.30000000000000004, 399999999.99999934, 28},
+      {3, 2, 1.0714285714285705, 0.30000000000000004, 399999999.99999934, 25.428571428571445},
+      {3, 2, 1.0714285714285705, 0.30000000000000004, 399999999.99999934, 26},
+      {0, 3, 1.0714285714285705, 0.30000000000000004, 399999999.99999934, 25.428571428571445},
+      {0, 3, 1.2714285714285705, 0.30000000000000004, 399999999.99999934, 25.428571428571445},
+      {0, 3, 0.38367346938775437, 0.30000000000000004, 399999999.99999934, 25.428571428571445},
+      {0, 3, 0, 0.30000000000000004, 399999999.99999934, 25.428571428571445},
+      {3, 3, 0.38367346938775437, 0.30000000000000004, 399999999.99999934, 29.428571428571445},
+      {3, 3, 0.38367346938775437, 0.30000000000000004, 399999999.99999934, 33.428571428571445},
+      {3, 3, 0.38367346938775437, 0.30000000000000004, 399999999.99999934, 27.744897959183682},
+      {3, 3, 0.38367346938775437, 0.30000000000000004, 399999999.99999934, 27.428571428571445},
+  };
+  Targets t = coupled_targets();
+  t.psi_deg = 11.0;
+  Settings s;
+  s.budget = 120;
+  s.revision = 1;
+  std::vector<Evaluation> h;
+  const Plan p = drive(s, t, kCoupledStart, kCoupled, &h);
+  ASSERT_TRUE(p.done);
+  ASSERT_EQ(h.size(), std::size(expected));
+  const auto close = [](double a, double b) { return std::abs(a - b) <= 1e-12 * std::max(1.0, std::abs(b)); };
+  for (std::size_t i = 0; i < h.size(); ++i) {
+    const Row& r = expected[i];
+    const Parameters& q = h[i].params;
+    EXPECT_EQ(static_cast<int>(h[i].step), r.step) << i;
+    EXPECT_EQ(q.spheres_per_element, r.model) << i;
+    EXPECT_TRUE(close(q.angularity, r.ang) && close(q.stiffness_ratio, r.alpha) && close(q.contact_modulus, r.ec) &&
+                close(q.friction_deg, r.phi))
+        << i << ": " << q.angularity << " " << q.stiffness_ratio << " " << q.contact_modulus << " " << q.friction_deg;
+  }
+  ASSERT_EQ(p.steps.size(), 8u);
+  for (const auto& o : p.steps) EXPECT_EQ(o.pass, 1);
+  EXPECT_EQ(p.steps[3].note,
+            "psi = 6.021 deg (2R), the experiment's 11 deg: outside the tolerance of 2 deg: switched to 3R, all four "
+            "steps again");
+  EXPECT_EQ(p.message, "calibrated in 20 jobs; psi = 11.14 deg (3R), the experiment's 11 deg: within 2 deg");
+  EXPECT_EQ(p.best, h[18].params);
+  // The stored history replays, prefix by prefix, to the same candidates under revision 1 only.
+  for (std::size_t n = 0; n < h.size(); ++n) {
+    const Plan mid = dem::calibration::plan(s, t, kCoupledStart, {h.begin(), h.begin() + static_cast<long>(n)});
+    ASSERT_FALSE(mid.done) << n;
+    EXPECT_EQ(mid.candidates.at(0), h[n].params) << n;
+  }
+  Settings now = s;
+  now.revision = Settings::kRevision;
+  EXPECT_THROW(dem::calibration::plan(now, t, kCoupledStart, h), std::invalid_argument);
+}
+
+TEST(CalibrationSecondPass, MaxPassesOutOfRangeIsRefusedNamingTheField) {
+  for (int n : {0, -1, 11}) {
+    Settings s;
+    s.max_passes = n;
+    try {
+      dem::calibration::plan(s, coupled_targets(), kCoupledStart, {});
+      ADD_FAILURE() << "max_passes " << n << " accepted";
+    } catch (const std::invalid_argument& e) {
+      EXPECT_NE(std::string(e.what()).find("settings.max_passes = " + std::to_string(n)), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find("1..10"), std::string::npos) << e.what();
+    }
+  }
+  Settings edge;
+  edge.max_passes = 10;
+  EXPECT_NO_THROW(dem::calibration::plan(edge, coupled_targets(), kCoupledStart, {}));
 }
 
 // Self-consistency on the DEM itself: a synthetic "experiment" is the model's own triaxial test at
@@ -891,9 +1191,10 @@ TEST(CalibrationDem, SyntheticExperimentIsCalibratedFromAFarStartTowardItsParame
   EXPECT_LE(std::abs(p.steps.at(3).reached - target.phi_peak_deg), s.tolerance_phi_peak_deg);
   // And the parameters travel most of the way from the start to the truth. One sample per candidate
   // cannot tell them closer at this size: the E0 noise above is 15-20% on E_c (E0 grows as about
-  // E_c^0.8), E_c is calibrated at the start's phi_mu (no second pass yet), and phi_peak rises by only
-  // ~0.6 deg per degree of phi_mu (seed 5: 28.7, 30.9, 35.1, 37.4 deg at 20, 25, 31, 40), so its
-  // 1.5 deg tolerance and ~1.3 deg noise are 2-3 deg each on phi_mu. Measured (portable build):
+  // E_c^0.8), E_c is calibrated at the start's phi_mu (the second pass is for phi_c, and ang is fixed
+  // here), and phi_peak rises by only ~0.6 deg per degree of phi_mu (seed 5: 28.7, 30.9, 35.1, 37.4 deg
+  // at 20, 25, 31, 40), so its 1.5 deg tolerance and ~1.3 deg noise are 2-3 deg each on phi_mu.
+  // Measured (portable build):
   // E_c 1.30e7, phi_mu 23.5 in 11 jobs; with other last bits (Eigen scalar) 1.32e7, 32.0 in 16 jobs.
   // Closer needs replicates (several samples per candidate).
   const auto ln_ec_error = [&](const Parameters& q) { return std::abs(std::log(q.contact_modulus / truth.contact_modulus)); };

@@ -4,6 +4,7 @@
 #include "dem/calibration.hpp"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdio>
 #include <stdexcept>
@@ -209,6 +210,19 @@ class StepSearch {
   }
 
   double target() const { return target_; }
+
+  /// The slope de/du the step measured: the secant of its best point and the nearest evaluated one
+  /// in u; 0 when there is none or it has the wrong sign (a later pass's prior, file comment).
+  double measured_slope() const {
+    const Point* b = best();
+    if (!b) return 0.0;
+    const Point* nearest = nullptr;
+    for (const Point& p : points_)
+      if (p.ok && p.u != b->u && (!nearest || std::abs(p.u - b->u) < std::abs(nearest->u - b->u))) nearest = &p;
+    if (!nearest) return 0.0;
+    const double slope = (nearest->e - b->e) / (nearest->u - b->u);
+    return slope > 0.0 ? slope : 0.0;
+  }
 
   /// The interval of the step's parameter around `b`, the best point (dem/calibration.hpp's file
   /// comment has the method).
@@ -417,6 +431,7 @@ struct Calibrated {
   Parameters best;
   int index = -1;  // its candidate in the history
   double psi = 0.0;
+  int pass = 1;    // the model's pass it ended (revision 2: each model's last completed pass)
 };
 
 /// The calibration whose psi is nearest `target`, the first of equals (fewer spheres).
@@ -425,6 +440,106 @@ std::size_t nearest_psi(const std::vector<Calibrated>& c, double target) {
   for (std::size_t i = 1; i < c.size(); ++i)
     if (std::abs(c[i].psi - target) < std::abs(c[best].psi - target)) best = i;
   return best;
+}
+
+// --- The second pass (revision 2, dem/calibration.hpp's file comment) ---------------------------------
+
+/// The first history entry before `known` with exactly the parameters `p`, or -1.
+int evaluated_before(const std::vector<Evaluation>& history, std::size_t known, const Parameters& p) {
+  for (std::size_t i = 0; i < known; ++i)
+    if (history[i].params == p) return static_cast<int>(i);
+  return -1;
+}
+
+/// Whether a pass from `from` to `to` moved: the model changed, or a parameter by its step's
+/// resolution or more (in the step's coordinate: ln E_c for E_c).
+bool moved(const Parameters& from, const Parameters& to) {
+  if (from.spheres_per_element != to.spheres_per_element) return true;
+  for (int si = 0; si < kStepCount; ++si) {
+    const StepModel m = model_of(static_cast<Step>(si));
+    if (std::abs(m.get(to) - m.get(from)) >= m.resolution) return true;
+  }
+  return false;
+}
+
+/// Records the calibration `c` ended by a pass: a later pass of the same model replaces its model's.
+void record_calibration(std::vector<Calibrated>& calibrated, const Calibrated& c) {
+  if (!calibrated.empty() && calibrated.back().best.spheres_per_element == c.best.spheres_per_element) {
+    calibrated.back() = c;
+  } else {
+    calibrated.push_back(c);
+  }
+}
+
+/// The candidates of `round` to run. One identical to an entry of history[0, known) (an earlier
+/// step's or pass's) is not run again: its result joins `search`.
+std::vector<Parameters> not_yet_evaluated(const std::vector<Parameters>& round, const std::vector<Evaluation>& history,
+                                          std::size_t known, const StepModel& m, StepSearch& search) {
+  std::vector<Parameters> fresh;
+  for (const Parameters& p : round) {
+    const int j = evaluated_before(history, known, p);
+    if (j < 0) {
+      fresh.push_back(p);
+    } else {
+      search.add(m.get(p), summary_of(history[j]), j);
+    }
+  }
+  return fresh;
+}
+
+/// "second pass", "third pass", "fourth pass", "pass 5", ...
+std::string pass_name(int pass) {
+  switch (pass) {
+    case 2: return "second pass";
+    case 3: return "third pass";
+    case 4: return "fourth pass";
+    default: return "pass " + std::to_string(pass);
+  }
+}
+
+/// After step (d) of pass `pass`: whether the four steps run again, and the note saying why or why
+/// not (empty: pass 1 met phi_c, nothing to say).
+struct PassCheck {
+  bool again = false;
+  std::string note;
+};
+
+/// `a`: the pass's step (a) outcome; `from`, `to`: the pass's starting and calibrated values; `phi_c`:
+/// the calibrated candidate's.
+PassCheck check_pass(const Settings& s, const Targets& t, int pass, const StepOutcome& a, const Parameters& from,
+                     const Parameters& to, double phi_c) {
+  PassCheck c;
+  const std::string found = "phi_c = " + fmt(phi_c) + " deg after phi_mu -> phi_peak";
+  const std::string target = "target " + fmt(t.phi_c_deg) + " +- " + fmt(s.tolerance_phi_c_deg) + " deg";
+  if (std::abs(phi_c - t.phi_c_deg) <= s.tolerance_phi_c_deg) {
+    if (pass > 1) c.note = found + " of pass " + std::to_string(pass) + " (" + target + "): within the tolerance";
+    return c;
+  }
+  const std::string no = ": no " + pass_name(pass + 1) + ", ";
+  if (a.status == StepStatus::Fixed) {
+    c.note = found + " (" + target + ")" + no + "ang is fixed by its range";
+    return c;
+  }
+  const std::string off = found + " (step (a) reached " + fmt(a.reached) + "; " + target + ")";
+  if (a.status == StepStatus::OutOfRange && (phi_c - t.phi_c_deg) * (a.reached - t.phi_c_deg) > 0.0) {
+    // Still beyond the ang range step (a) ended at: its next search would end there at once.
+    c.note = off + no + "phi_c still lies beyond the ang range";
+  } else if (!moved(from, to)) {
+    c.note = off + no + "the parameters stopped moving (pass " + std::to_string(pass) +
+             " changed each by less than its step's resolution)";
+  } else if (pass >= s.max_passes) {
+    c.note = off + no + "at most " + std::to_string(s.max_passes) +
+             (s.max_passes == 1 ? " pass" : " passes") + " per model";
+  } else {
+    c.again = true;
+    c.note = off + ": " + pass_name(pass + 1) + " of the four steps from these values";
+  }
+  return c;
+}
+
+/// The model's label with its pass when that is not the first: "2R", "2R pass 2".
+std::string model_pass_label(int spheres, int pass) {
+  return model_label(spheres) + (pass > 1 ? " pass " + std::to_string(pass) : "");
 }
 
 }  // namespace
@@ -518,6 +633,8 @@ void Settings::validate() const {
   tolerance("settings.tolerance_psi_deg", tolerance_psi_deg, kMaxToleranceDeg);
   detail::require(revision >= 0 && revision <= kRevision, "settings.planner_revision", revision,
                   "0.." + std::to_string(kRevision));
+  detail::require(max_passes >= 1 && max_passes <= kMaxPasses, "settings.max_passes", max_passes,
+                  "1.." + std::to_string(kMaxPasses));
   detail::require(rmax_over_rmin == 0.0 || (std::isfinite(rmax_over_rmin) && rmax_over_rmin >= 1.0),
                   "sample.rmax_over_rmin", rmax_over_rmin, "0 (no crossing limit) or >= 1");
   require_range("settings.angularity", angularity, kAngularityLimits.min, kAngularityLimits.max);
@@ -588,31 +705,43 @@ Plan plan(const Settings& settings, const Targets& targets, const Parameters& st
   int best_index = -1;  // history entry holding `cur`, once one does
   std::size_t pos = 0;
   const bool closing_check = settings.revision >= 1 && targets.psi_deg.has_value();
-  // The models calibrated through step (d) so far, with their psi (the closing check's record).
+  // Revision 2: the second pass, with reuse of evaluated candidates and of the steps' slopes.
+  const bool passes = settings.revision >= 2;
+  // The calibrations ended by a pass so far, one per model, with their psi (the closing check's and
+  // the fall back's record).
   std::vector<Calibrated> calibrated;
   std::string closing;  // what the closing check found, for the message
+  int pass = 1;                           // of the running model
+  Parameters pass_start = start;          // the running pass's starting values
+  std::array<double, kStepCount> slopes{};  // each step's measured slope in an earlier pass of the model
+  StepOutcome step_a;                     // the running pass's step (a), once it ended
 
-  // The campaign ends during a model after the first (budget, or a step whose candidates all
-  // failed): its result is the best calibration of the models before.
+  // The campaign ends during a model after the first, or a pass after the first (budget, or a step
+  // whose candidates all failed): its result is the best completed calibration before.
   const auto fall_back = [&](const std::string& why) {
-    const Calibrated& c = calibrated[nearest_psi(calibrated, *targets.psi_deg)];
+    const Calibrated& c =
+        targets.psi_deg ? calibrated[nearest_psi(calibrated, *targets.psi_deg)] : calibrated.back();
     out.done = true;
     out.best = c.best;
     out.best_index = c.index;
-    out.message = why + "; the result is the " + model_label(c.best.spheres_per_element) +
-                  " calibration (psi " + fmt(c.psi) + " deg)";
+    std::string which = model_label(c.best.spheres_per_element);
+    if (c.pass > 1 || c.best.spheres_per_element == cur.spheres_per_element) which += " pass " + std::to_string(c.pass);
+    out.message = why + "; the result is the " + which + " calibration";
+    if (targets.psi_deg) out.message += " (psi " + fmt(c.psi) + " deg)";
     return out;
   };
 
-  for (;;) {  // one pass of the four steps per element model
+  for (;;) {  // one pass of the four steps; each element model has one or more (the second pass)
     Settings eff = settings;  // the model's ang range: below its crossing limit
     eff.angularity = *angularity_range(settings, cur.spheres_per_element);
     for (int si = 0; si < kStepCount; ++si) {
       const Step step = static_cast<Step>(si);
-      const StepModel m = model_of(step);
+      StepModel m = model_of(step);
+      if (pass > 1 && slopes[si] > 0.0) m.prior_slope = slopes[si];
       StepSearch search(eff, targets, m);
       StepOutcome outcome;
       outcome.step = step;
+      outcome.pass = pass;
       outcome.target = m.reported(search.target());
       if (const Range r = m.range(eff); r.max == r.min) {
         // A fixed parameter: set, no search. The previous best was evaluated with another value.
@@ -631,6 +760,7 @@ Plan plan(const Settings& settings, const Targets& targets, const Parameters& st
         }
         outcome.interval.method = "no interval (fixed by its range)";
         outcome.note = std::string(step_label(step)) + ": fixed by its range";
+        if (step == Step::Angularity) step_a = outcome;
         out.steps.push_back(outcome);
         continue;
       }
@@ -651,6 +781,8 @@ Plan plan(const Settings& settings, const Targets& targets, const Parameters& st
           if (const Point* b = search.best()) m.set(cur, b->u);
           cur.spheres_per_element = 3;
           eff.angularity = *range_3r;
+          slopes = {};        // 2R's: not a prior for 3R's searches
+          m = model_of(step);
           search = StepSearch(eff, targets, m);
           continue;
         }
@@ -672,7 +804,7 @@ Plan plan(const Settings& settings, const Targets& targets, const Parameters& st
           if (!b) {
             outcome.note = std::string(step_label(step)) + ": every candidate failed";
             out.steps.push_back(outcome);
-            if (!calibrated.empty()) return fall_back(model_label(cur.spheres_per_element) + " " + outcome.note);
+            if (!calibrated.empty()) return fall_back(model_pass_label(cur.spheres_per_element, pass) + " " + outcome.note);
             out.done = true;
             out.failed = true;
             out.best = cur;
@@ -687,6 +819,8 @@ Plan plan(const Settings& settings, const Targets& targets, const Parameters& st
           if (!n.empty()) outcome.note = outcome.note.empty() ? n : outcome.note + "; " + n;
           cur = outcome.best;
           best_index = outcome.best_index;
+          if (const double slope = search.measured_slope(); slope > 0.0) slopes[si] = slope;
+          if (step == Step::Angularity) step_a = outcome;
           out.steps.push_back(outcome);
           break;
         }
@@ -696,6 +830,13 @@ Plan plan(const Settings& settings, const Targets& targets, const Parameters& st
           Parameters p = cur;
           m.set(p, u);
           round.push_back(p);
+        }
+        if (passes) {
+          // Candidates already evaluated join the search without a job; with their results known,
+          // the round is planned again.
+          const std::size_t proposed = round.size();
+          round = not_yet_evaluated(round, history, pos, m, search);
+          if (round.size() < proposed) continue;
         }
         // The budget counts jobs: each candidate takes settings.replicates of them.
         const std::size_t affordable = static_cast<std::size_t>(settings.budget / settings.replicates);
@@ -709,7 +850,7 @@ Plan plan(const Settings& settings, const Targets& targets, const Parameters& st
           }
           out.steps.push_back(outcome);
           const std::string why = "budget of " + std::to_string(settings.budget) + " jobs spent in step " + step_label(step);
-          if (!calibrated.empty()) return fall_back(why + " of " + model_label(cur.spheres_per_element));
+          if (!calibrated.empty()) return fall_back(why + " of " + model_pass_label(cur.spheres_per_element, pass));
           out.done = true;
           out.best = cur;
           out.best_index = best_index;
@@ -736,18 +877,30 @@ Plan plan(const Settings& settings, const Targets& targets, const Parameters& st
         }
       }
     }
-    if (!closing_check) break;
-    // The closing check (file comment): psi of the calibrated candidate against the experiment's.
+    // The pass has ended: its calibration, then the second pass's check (file comment).
     std::string& note = out.steps.back().note;
     const auto add_note = [&](const std::string& n) { note = note.empty() ? n : note + "; " + n; };
+    if ((passes || closing_check) && best_index >= 0)
+      record_calibration(calibrated, {cur, best_index, summary_of(history[best_index]).mean.psi_deg, pass});
+    if (passes && best_index >= 0) {
+      const PassCheck again = check_pass(settings, targets, pass, step_a, pass_start, cur,
+                                         summary_of(history[best_index]).mean.phi_c_deg);
+      if (!again.note.empty()) add_note(again.note);
+      if (again.again) {
+        ++pass;
+        pass_start = cur;
+        continue;
+      }
+    }
+    if (!closing_check) break;
+    // The closing check (file comment): psi of the calibrated candidate against the experiment's.
     const std::string model = model_label(cur.spheres_per_element);
     if (best_index < 0) {
       add_note("psi not checked: no candidate was run with the calibrated parameters");
       closing = "psi not checked (no candidate run with the calibrated parameters)";
       break;
     }
-    const double psi = summary_of(history[best_index]).mean.psi_deg;
-    calibrated.push_back({cur, best_index, psi});
+    const double psi = calibrated.back().psi;
     const std::string found = "psi = " + fmt(psi) + " deg (" + model + "), the experiment's " +
                               fmt(*targets.psi_deg) + " deg";
     if (std::abs(psi - *targets.psi_deg) <= settings.tolerance_psi_deg) {
@@ -784,6 +937,9 @@ Plan plan(const Settings& settings, const Targets& targets, const Parameters& st
     cur.spheres_per_element = next;
     cur.angularity = std::clamp(cur.angularity, next_range->min, next_range->max);
     best_index = -1;
+    pass = 1;  // the new model's first pass, without the old model's slopes
+    pass_start = cur;
+    slopes = {};
   }
   if (pos != history.size())
     throw std::invalid_argument("calibration history has " + std::to_string(history.size() - pos) +

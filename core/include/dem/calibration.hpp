@@ -81,8 +81,36 @@
 // (max_uncrossable_angularity, element_template.hpp). With Settings::rmax_over_rmin given, every
 // model's ang range is clamped a relative 1e-4 below its limit (angularity_range), so that no candidate
 // is a crossable template, after the step (a) switch as after the closing check's.
+// The second pass (issue 21 part 3, revision 2): phi_c depends on phi_mu too (weakly, Table 1; in
+// DEM at 6-10 % strain the coupling is seen), so step (d) can move phi_c off the target step (a) met.
+// After step (d) of a pass, the best candidate's phi_c (its replicates' mean) is compared with the
+// target; outside Settings::tolerance_phi_c_deg the four steps run again from the best parameters
+// (pass 2, 3, ...; the step (d) note says why), until
+//  - phi_c is within the tolerance after step (d), or
+//  - the pass stopped moving: no parameter changed by its step's resolution or more over the pass
+//    (ang 0.01, alpha 0.005, ln E_c 0.01, phi_mu 0.1 deg) and the model did not change: the searches
+//    have settled where the tolerance cannot be met (noise, a range end), and a pass from the same
+//    values would find the same, or
+//  - Settings::max_passes passes of this model have run (default 4: each pass multiplies phi_c's miss
+//    by the coupling's loop gain, (dphi_c/dphi_mu)(dphi_peak/dang) / ((dphi_c/dang)(dphi_peak/dphi_mu)),
+//    well below 1 by Table 1; 4 passes bring a 3 deg miss within 0.5 deg for a gain up to 0.55, and a
+//    campaign that has not settled by then is chasing sample noise), or
+//  - ang is fixed by its range (nothing can move phi_c back), or step (a) ended out of range and
+//    phi_c still lies beyond that end (its next search would end there at once), or the budget ends;
+// then the closing check on psi as above (its model switch starts that model's pass 1).
+// What a later pass reuses: each step's first point is the previous step's best (pass k's step (a)
+// the best of pass k - 1's step (d): no new job); a candidate whose parameters are identical to one
+// already in the history (any step, any pass) is not run again, its result (or failure) joins the
+// search; and each step's walk from that one point uses the slope its own search measured in the
+// previous pass of the model (the secant of its best and nearest neighbour) instead of a blind step
+// h. The previous pass's candidates of a step are not points of the new search: they were run at
+// other values of the later steps' parameters, which is the coupling the pass corrects.
+// When the budget ends (or a step's candidates all fail) during pass 2 or later, the result is the
+// calibration of the model's last completed pass (the last state in which every step met its target
+// in order), as for a model switch: with a psi target, the completed calibration nearest the
+// experiment's psi among the models' (each model's last completed pass).
 // Settings::revision 0 is the planner before the closing check and the limit (campaigns stored before
-// them replay as they ran); kRevision has both.
+// them replay as they ran); 1 has both, one pass per model; kRevision (2) adds the second pass.
 //
 // No interval when there is no spread (every candidate had one replicate: "no interval (1
 // replicate)"), no slope (one evaluated candidate in the step), or the slope is not resolved: |b| <=
@@ -150,14 +178,17 @@ struct Settings {
   double tolerance_psi_deg = 2.0;
   /// The sample's R_max/R_min, for the models' crossing limits on ang (angularity_range); 0: no limit.
   double rmax_over_rmin = 0.0;
+  /// Passes of the four steps per model (the second pass, file comment), 1..kMaxPasses; 1: one pass,
+  /// as revision 1. Revisions before 2 run one pass whatever this says.
+  int max_passes = 4;
   /// The planner's behaviour (file comment): 0 as before the closing check and the crossing limit
-  /// (campaigns stored without it replay unchanged); kRevision: with both.
+  /// (campaigns stored without it replay unchanged); 1 with both; kRevision (2) with the second pass.
   int revision = kRevision;
   /// Replicate samples per candidate (seeds seed .. seed + R - 1), 1..kMaxReplicates. 1: one job per
   /// candidate, no spread and no interval (the behaviour before replicates).
   int replicates = 1;
-  static constexpr int kRevision = 1;
-  static constexpr int kMaxCandidatesPerRound = 16, kMaxBudget = 1000, kMaxReplicates = 10;
+  static constexpr int kRevision = 2;
+  static constexpr int kMaxCandidatesPerRound = 16, kMaxBudget = 1000, kMaxReplicates = 10, kMaxPasses = 10;
   static constexpr int kLastModel = 4;  ///< the closing check's last model (4R)
   static constexpr double kMaxToleranceDeg = 10.0, kMaxToleranceNu0 = 0.5, kMaxToleranceE0 = 1.0;
   /// What each search range may span.
@@ -221,6 +252,7 @@ const char* step_status_name(StepStatus status);
 
 struct StepOutcome {
   Step step = Step::Angularity;
+  int pass = 1;                ///< the pass of the four steps it belongs to (1, 2, ...; per model)
   StepStatus status = StepStatus::Running;
   Parameters best;             ///< the parameters after this step
   int best_index = -1;         ///< index in the history of the best candidate, -1: none evaluated
