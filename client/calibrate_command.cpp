@@ -50,6 +50,7 @@ const std::vector<SettingFlag>& setting_flags() {
       {"--budget", "settings.budget", "an integer 1.." + std::to_string(S::kMaxBudget)},
       {"--candidates", "settings.candidates_per_round", "an integer 1.." + std::to_string(S::kMaxCandidatesPerRound)},
       {"--replicates", "settings.replicates", "an integer 1.." + std::to_string(S::kMaxReplicates)},
+      {"--passes", "settings.max_passes", "an integer 1.." + std::to_string(S::kMaxPasses)},
       {"--tol-phi-c", "settings.tolerance_phi_c_deg", tol(S::kMaxToleranceDeg, " (deg)")},
       {"--tol-nu0", "settings.tolerance_nu0", tol(S::kMaxToleranceNu0, "")},
       {"--tol-e0", "settings.tolerance_e0", tol(100.0 * S::kMaxToleranceE0, " (%)")},
@@ -149,6 +150,9 @@ CalibrateFlags::CalibrateFlags(CLI::App* app) {
   add("--replicates", std::to_string(d.replicates), "INT",
       "replicate samples per candidate (seeds SEED..SEED+R-1; each a job of the budget), 1..10; with 2 or more each "
       "step reports a 95 % interval for its parameter");
+  add("--passes", std::to_string(d.max_passes), "INT",
+      "passes of the four steps per model, 1..10: when phi_c is off its tolerance after step (d) (phi_mu moves it "
+      "too), the four steps run again from the best values; 1: one pass");
   add("--tol-phi-c", num(d.tolerance_phi_c_deg), "DEG", "tolerance on phi_c [deg] (step a), 0 < tol <= 10");
   add("--tol-nu0", num(d.tolerance_nu0), "NUM", "tolerance on nu0 (step b), 0 < tol <= 0.5");
   add("--tol-e0", num(100.0 * d.tolerance_E0), "PERCENT", "relative tolerance on E0 [%] (step c), 0 < tol <= 100");
@@ -168,8 +172,9 @@ CalibrateFlags::CalibrateFlags(CLI::App* app) {
   app->footer(
       "Starts a calibration campaign on the server (paper 4.4, Fig. 18): (a) ang -> phi_c (2R, then 3R "
       "when 2R cannot reach it), (b) alpha -> nu0, (c) E_c -> E0, (d) phi_mu -> phi_peak, each against the "
-      "experiment's value; then psi against the experiment's (--tol-psi): outside it, the next model (2R -> 3R "
-      "-> 4R) and all four steps again. Starting values when not given: --model 2R --ang 1.0 --alpha 0.1 --ec 800 (MPa) "
+      "experiment's value; again from the best values while phi_c is off its tolerance after (d) (--passes); then "
+      "psi against the experiment's (--tol-psi): outside it, the next model (2R -> 3R -> 4R) and all four steps "
+      "again. Starting values when not given: --model 2R --ang 1.0 --alpha 0.1 --ec 800 (MPa) "
       "--phi 25 (deg). RD and sigma3 are the experiment's. The other job flags are those of `demctl submit "
       "triaxial`. Prints a summary; the campaign id is the last line.");
 }
@@ -217,6 +222,7 @@ CalibrateOptions validate_calibrate_flags(const FlagTexts& job_in, const FlagTex
   s.budget = int_flag(c, "--budget");
   s.candidates_per_round = int_flag(c, "--candidates");
   s.replicates = int_flag(c, "--replicates");
+  s.max_passes = int_flag(c, "--passes");
   s.tolerance_phi_c_deg = real_flag(c, "--tol-phi-c");
   s.tolerance_nu0 = real_flag(c, "--tol-nu0");
   s.tolerance_E0 = real_flag(c, "--tol-e0") / 100.0;

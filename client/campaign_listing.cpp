@@ -1,6 +1,7 @@
 #include "campaign_listing.hpp"
 
 #include <algorithm>
+#include <set>
 
 #include "convert.hpp"
 #include "dem/calibration.hpp"
@@ -111,10 +112,38 @@ json interval_json(dem::v1::CalibrationStep step, const dem::v1::ParameterInterv
   return j;
 }
 
+int step_pass(const dem::v1::CampaignStepOutcome& s) { return std::max(1, s.pass_number()); }
+
+std::vector<const dem::v1::CampaignStepOutcome*> calibrated_pass_steps(const dem::v1::Campaign& c) {
+  const auto same_pass = [](const dem::v1::CampaignStepOutcome& a, const dem::v1::CampaignStepOutcome& b) {
+    return a.best().spheres_per_element() == b.best().spheres_per_element() && step_pass(a) == step_pass(b);
+  };
+  const dem::v1::CampaignStepOutcome* last = nullptr;  // step (d) of the calibrated pass
+  for (const dem::v1::CampaignStepOutcome& s : c.steps())
+    if (s.step() == dem::v1::CALIBRATION_STEP_FRICTION && c.best_job_id() != 0 && s.best_job_id() == c.best_job_id())
+      last = &s;
+  std::vector<const dem::v1::CampaignStepOutcome*> out;
+  for (const dem::v1::CampaignStepOutcome& s : c.steps()) {
+    // Without the pass: a step of another model is not the calibrated one's (one without a best has none).
+    const int model = s.best().spheres_per_element();
+    const bool in_pass = last ? same_pass(s, *last)
+                              : !c.has_best() || model == 0 || model == c.best().spheres_per_element();
+    if (!in_pass) continue;
+    const auto earlier = std::find_if(out.begin(), out.end(), [&](const auto* o) { return o->step() == s.step(); });
+    if (earlier != out.end()) {
+      *earlier = &s;
+    } else {
+      out.push_back(&s);
+    }
+  }
+  return out;
+}
+
 json steps_json(const dem::v1::Campaign& c) {
   json steps = json::array();
   for (const dem::v1::CampaignStepOutcome& s : c.steps()) {
     steps.push_back({{"step", step_name(s.step())},
+                     {"pass", step_pass(s)},
                      {"model", model_name(s.best().spheres_per_element())},
                      {"status", s.status()},
                      {"target", step_display_value(s.step(), s.target())},
@@ -158,6 +187,8 @@ json campaign_json(const dem::v1::Campaign& c) {
                    // 0 from a server before the closing check, or a campaign stored before it (no check).
                    {"tolerance_psi_deg", s.planner_revision() >= 1 ? json(s.tolerance_psi_deg()) : json(nullptr)},
                    {"planner_revision", s.planner_revision()},
+                   // Revisions before 2 (or a server before the second pass): one pass per model.
+                   {"max_passes", s.planner_revision() >= 2 ? json(s.max_passes()) : json(nullptr)},
                    {"ang_range", {s.angularity().min(), s.angularity().max()}},
                    {"alpha_range", {s.stiffness_ratio().min(), s.stiffness_ratio().max()}},
                    {"E_c_range_MPa", {s.contact_modulus_pa().min() / 1e6, s.contact_modulus_pa().max() / 1e6}},
@@ -282,8 +313,15 @@ std::string campaign_details(const dem::v1::Campaign& c) {
   std::string out = text_table(rows);
   if (c.steps_size() > 0) {
     std::vector<std::vector<std::string>> st = {{"STEP", "STATUS", "TARGET", "REACHED", "INTERVAL", "BEST", "JOB", "NOTE"}};
-    // More steps than four: the closing check switched models and ran them again; name each step's model.
-    const bool switched = c.steps_size() > 4;
+    // Steps of more than one model (the closing check switched) or pass (the second pass): name each
+    // step's model, its pass ("3R pass 2 ang -> phi_c").
+    std::set<int> models;  // of the steps that have a best (a step without one has no model yet)
+    bool passes = false;
+    for (const dem::v1::CampaignStepOutcome& s : c.steps()) {
+      if (s.best().spheres_per_element() > 0) models.insert(s.best().spheres_per_element());
+      passes = passes || step_pass(s) > 1;
+    }
+    const bool switched = models.size() > 1;
     for (const dem::v1::CampaignStepOutcome& s : c.steps()) {
       // The best candidate's mean, +- the sd of its replicates when it has two or more.
       std::string reached = "-";
@@ -293,7 +331,10 @@ std::string campaign_details(const dem::v1::Campaign& c) {
           reached += " +- " + step_value(s.step(), s.reached_sd()) + " (sd of " + std::to_string(s.reached_replicates()) +
                      ")";
       }
-      st.push_back({switched ? model_name(s.best().spheres_per_element()) + " " + step_name(s.step()) : step_name(s.step()),
+      std::string title = step_name(s.step());
+      if (passes) title = "pass " + std::to_string(step_pass(s)) + " " + title;
+      if (switched) title = model_name(s.best().spheres_per_element()) + " " + title;
+      st.push_back({title,
                     s.status(), step_value(s.step(), s.target()), reached,
                     s.status() == "running" && !s.interval().available() ? "-" : interval_text(s.step(), s.interval()),
                     params_text(s.best()), s.best_job_id() ? std::to_string(s.best_job_id()) : "-",

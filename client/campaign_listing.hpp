@@ -5,6 +5,7 @@
 #include <cstdint>
 #include <nlohmann/json.hpp>
 #include <string>
+#include <vector>
 
 #include "dem/v1/dem.pb.h"
 #include "service_client.hpp"
@@ -34,7 +35,14 @@ std::string interval_text(dem::v1::CalibrationStep step, const dem::v1::Paramete
 /// half_width (E_c: relative_half_width instead), confidence, replicates, dof, text, method.
 nlohmann::json interval_json(dem::v1::CalibrationStep step, const dem::v1::ParameterInterval& interval);
 
-/// Every step's outcome: step, status, target, reached (the best candidate's mean over its
+/// A step outcome's pass of the four steps (1, 2, ...; 1 from a server before the second pass).
+int step_pass(const dem::v1::CampaignStepOutcome& s);
+/// The steps of the pass that gave the calibrated parameters, one per step, in order: the last pass
+/// (model and pass) whose step (d) best is the campaign's best job; without one (a campaign running,
+/// or ended during its first pass), the last outcome of each step not on another model than the best's.
+std::vector<const dem::v1::CampaignStepOutcome*> calibrated_pass_steps(const dem::v1::Campaign& c);
+
+/// Every step's outcome: step, pass, model, status, target, reached (the best candidate's mean over its
 /// replicates), reached_sd, reached_replicates, unit, best (parameters_json), best_job_id, interval
 /// (interval_json), note.
 nlohmann::json steps_json(const dem::v1::Campaign& c);

@@ -124,13 +124,10 @@ json calibrated_json(const dem::v1::Campaign& c, const dem::v1::Experiment& e, c
   j["calibrated"] = c.has_best() ? params_full(c.best()) : json(nullptr);
   j["steps"] = steps_json(c);
   // Each calibrated parameter's interval (its step's; "text" is value +- interval, or why there is none).
-  // After a model switch (the closing check: more than four steps), the steps of the calibrated
-  // model's pass.
+  // After a model switch or a second pass, the steps of the pass that gave the calibrated parameters.
   json intervals = json::object();
-  const bool switched = c.steps_size() > 4 && c.has_best();
-  for (const dem::v1::CampaignStepOutcome& s : c.steps())
-    if (!switched || s.best().spheres_per_element() == c.best().spheres_per_element())
-      intervals[step_parameter(s.step())] = interval_json(s.step(), s.interval());
+  for (const dem::v1::CampaignStepOutcome* s : calibrated_pass_steps(c))
+    intervals[step_parameter(s->step())] = interval_json(s->step(), s->interval());
   j["intervals"] = intervals;
   const dem::v1::CampaignCandidate* k = best_candidate(c);
   const dem::v1::MacroParameters* m = best_macro ? best_macro : (k && k->has_macro() ? &k->macro() : nullptr);

@@ -84,6 +84,16 @@ Parameters params(int model, double ang, double alpha, double ec, double phi) {
   return p;
 }
 
+/// What plan() says of `s` at the start of a campaign: its refusal's message, or "accepted".
+std::string plan_error(const Settings& s, const Targets& t) {
+  try {
+    dem::calibration::plan(s, t, params(2, 0.4, 0.1, 800e6, 20.0), {});
+  } catch (const std::invalid_argument& e) {
+    return e.what();
+  }
+  return "accepted";
+}
+
 TEST(CalibrationPlanner, RecoversKnownParametersOfAnAnalyticModel) {
   const Parameters truth = params(2, 0.9, 0.3, 400e6, 28.0);
   const Targets t = targets_of(analytic(truth));
@@ -575,13 +585,8 @@ TEST(CalibrationReplicates, ReplicatesOutOfRangeAreRefusedNamingTheField) {
   for (int r : {0, 11, 100}) {
     Settings s;
     s.replicates = r;
-    try {
-      dem::calibration::plan(s, t, params(2, 0.4, 0.1, 800e6, 20.0), {});
-      ADD_FAILURE() << "replicates " << r << " accepted";
-    } catch (const std::invalid_argument& e) {
-      EXPECT_NE(std::string(e.what()).find("settings.replicates = " + std::to_string(r)), std::string::npos) << e.what();
-      EXPECT_NE(std::string(e.what()).find("1..10"), std::string::npos) << e.what();
-    }
+    const std::string e = plan_error(s, t);
+    EXPECT_NE(e.find("settings.replicates = " + std::to_string(r) + ": allowed 1..10"), std::string::npos) << e;
   }
   Settings ok;
   ok.replicates = 10;
@@ -1121,17 +1126,12 @@ TEST(CalibrationSecondPass, MaxPassesOutOfRangeIsRefusedNamingTheField) {
   for (int n : {0, -1, 11}) {
     Settings s;
     s.max_passes = n;
-    try {
-      dem::calibration::plan(s, coupled_targets(), kCoupledStart, {});
-      ADD_FAILURE() << "max_passes " << n << " accepted";
-    } catch (const std::invalid_argument& e) {
-      EXPECT_NE(std::string(e.what()).find("settings.max_passes = " + std::to_string(n)), std::string::npos) << e.what();
-      EXPECT_NE(std::string(e.what()).find("1..10"), std::string::npos) << e.what();
-    }
+    const std::string e = plan_error(s, coupled_targets());
+    EXPECT_NE(e.find("settings.max_passes = " + std::to_string(n) + ": allowed 1..10"), std::string::npos) << e;
   }
   Settings edge;
   edge.max_passes = 10;
-  EXPECT_NO_THROW(dem::calibration::plan(edge, coupled_targets(), kCoupledStart, {}));
+  EXPECT_EQ(plan_error(edge, coupled_targets()), "accepted");
 }
 
 // Self-consistency on the DEM itself: a synthetic "experiment" is the model's own triaxial test at

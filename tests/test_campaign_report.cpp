@@ -538,6 +538,71 @@ TEST(CampaignReport, ShowsTheClosingChecksModelSwitch) {
   EXPECT_EQ(campaign_details(old).find("2R ang -> phi_c"), std::string::npos);
 }
 
+// Issue 21 part 3: a campaign with a second pass on 2R: eight steps, each named with its pass in the
+// table (one model: no model name), the reason in pass 1's step (d) note, each step's pass in
+// --format json and calibrated.json, max_passes in the settings, and the intervals of the pass
+// that gave the calibrated parameters: pass 2's when it ended, pass 1's when the budget ended pass 2.
+TEST(CampaignReport, ShowsTheSecondPass) {
+  dem::v1::Campaign c = campaign();
+  c.clear_steps();
+  c.mutable_spec()->mutable_settings()->set_planner_revision(2);
+  c.mutable_spec()->mutable_settings()->set_max_passes(4);
+  *c.mutable_best() = params(2, 0.95, 0.3, 400, 27.5);
+  c.set_best_job_id(31);
+  const dem::v1::CalibrationStep order[] = {dem::v1::CALIBRATION_STEP_ANGULARITY, dem::v1::CALIBRATION_STEP_STIFFNESS_RATIO,
+                                            dem::v1::CALIBRATION_STEP_CONTACT_MODULUS, dem::v1::CALIBRATION_STEP_FRICTION};
+  for (int pass = 1; pass <= 2; ++pass)
+    for (int i = 0; i < 4; ++i) {
+      dem::v1::CampaignStepOutcome* s = c.add_steps();
+      s->set_step(order[i]);
+      s->set_pass_number(pass);
+      s->set_status("converged");
+      *s->mutable_best() = pass == 1 ? params(2, 1.07, 0.3, 400, 25.4) : params(2, 0.95, 0.3, 400, 27.5);
+      s->set_best_job_id(pass == 1 ? 21 : 31);
+      s->mutable_interval()->set_method("pass " + std::to_string(pass));
+      if (i == 3)
+        s->set_note(pass == 1 ? "phi_c = 31.2 deg after phi_mu -> phi_peak (step (a) reached 30.1; target 30 +- 0.5 deg): "
+                                "second pass of the four steps from these values"
+                              : "phi_c = 30.2 deg after phi_mu -> phi_peak of pass 2 (target 30 +- 0.5 deg): within the "
+                                "tolerance");
+    }
+  const std::string text = campaign_details(c);
+  EXPECT_NE(text.find("pass 1 ang -> phi_c"), std::string::npos) << text;
+  EXPECT_NE(text.find("pass 2 phi_mu -> phi_peak"), std::string::npos) << text;
+  EXPECT_EQ(text.find("2R pass"), std::string::npos) << text;  // one model: not named
+  EXPECT_NE(text.find("target 30 +- 0.5 deg): second pass"), std::string::npos) << text;
+  const nlohmann::json j = campaign_json(c);
+  ASSERT_EQ(j["steps"].size(), 8u);
+  EXPECT_EQ(j["steps"][3]["pass"], 1);
+  EXPECT_EQ(j["steps"][4]["pass"], 2);
+  EXPECT_EQ(j["steps"][4]["step"], "ang -> phi_c");
+  EXPECT_EQ(j["settings"]["max_passes"], 4);
+  EXPECT_EQ(j["settings"]["planner_revision"], 2);
+  const nlohmann::json cal = calibrated_json(c, experiment(), nullptr);
+  ASSERT_EQ(cal["steps"].size(), 8u);
+  EXPECT_EQ(cal["steps"][7]["pass"], 2);
+  EXPECT_NE(cal["steps"][3]["note"].get<std::string>().find("second pass"), std::string::npos);
+  for (const char* p : {"ang", "alpha", "E_c", "phi_mu"}) EXPECT_EQ(cal["intervals"][p]["method"], "pass 2") << p;
+
+  // The budget ended during pass 2 (its step (b)): the result is pass 1's calibration, and so are
+  // the intervals, not those of pass 2's steps that ran.
+  dem::v1::Campaign cut = c;
+  while (cut.steps_size() > 6) cut.mutable_steps()->RemoveLast();
+  cut.mutable_steps(5)->set_status("budget spent");
+  *cut.mutable_best() = c.steps(3).best();
+  cut.set_best_job_id(21);
+  const nlohmann::json cc = calibrated_json(cut, experiment(), nullptr);
+  for (const char* p : {"ang", "alpha", "E_c", "phi_mu"}) EXPECT_EQ(cc["intervals"][p]["method"], "pass 1") << p;
+  EXPECT_NE(campaign_details(cut).find("pass 2 alpha -> nu0"), std::string::npos);
+
+  // Steps of a server before the second pass (no pass on the wire) are pass 1, and a campaign stored
+  // before revision 2 has no max_passes.
+  dem::v1::Campaign old = campaign();
+  EXPECT_EQ(campaign_json(old)["steps"][0]["pass"], 1);
+  EXPECT_TRUE(campaign_json(old)["settings"]["max_passes"].is_null());
+  EXPECT_EQ(campaign_details(old).find("pass 1"), std::string::npos);
+}
+
 TEST(Calibrate, DefaultsAndSpec) {
   const CalibrateOptions o = calibrate({"--experiment", "ticino", "--elements", "500", "--seed", "3"});
   EXPECT_EQ(o.spec.experiment(), "ticino");
@@ -560,6 +625,8 @@ TEST(Calibrate, DefaultsAndSpec) {
   EXPECT_EQ(calibrate({"--experiment", "t", "--replicates", "3"}).spec.settings().replicates(), 3);
   EXPECT_DOUBLE_EQ(o.spec.settings().tolerance_psi_deg(), 2.0);  // the closing check's default
   EXPECT_DOUBLE_EQ(calibrate({"--experiment", "t", "--tol-psi", "3.5"}).spec.settings().tolerance_psi_deg(), 3.5);
+  EXPECT_EQ(o.spec.settings().max_passes(), 4);  // the second pass's default cap
+  EXPECT_EQ(calibrate({"--experiment", "t", "--passes", "1"}).spec.settings().max_passes(), 1);
 
   const CalibrateOptions p = calibrate({"--experiment", "t", "--model", "3R", "--ang", "0.5", "--budget", "40",
                                         "--candidates", "4", "--tol-e0", "2", "--ec-range", "10:5000",
@@ -595,6 +662,8 @@ TEST(Calibrate, BadFlagsNameFlagValueAndRange) {
   EXPECT_EQ(calibrate_error({"--experiment", "t", "--tol-psi", "0"}), "--tol-psi = 0: allowed 0 < tol <= 10 (deg)");
   EXPECT_EQ(calibrate_error({"--experiment", "t", "--tol-psi", "12"}), "--tol-psi = 12: allowed 0 < tol <= 10 (deg)");
   EXPECT_EQ(calibrate_error({"--experiment", "t", "--tol-psi", "-1"}), "--tol-psi = -1: allowed 0 < tol <= 10 (deg)");
+  EXPECT_EQ(calibrate_error({"--experiment", "t", "--passes", "0"}), "--passes = 0: allowed an integer 1..10");
+  EXPECT_EQ(calibrate_error({"--experiment", "t", "--passes", "11"}), "--passes = 11: allowed an integer 1..10");
   EXPECT_NE(calibrate_error({"--experiment", "bad name"}).find("--experiment = 'bad name'"), std::string::npos);
   EXPECT_NE(calibrate_error({"--experiment", "t", "--elements", "0"}).find("--elements = 0"), std::string::npos);
 }

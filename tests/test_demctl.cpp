@@ -166,6 +166,7 @@ INSTANTIATE_TEST_SUITE_P(
         // calibrate checks its flags before it contacts a server (issue 21: replicates 1..10).
         BadCase{"CalibrateReplicatesZero", {"calibrate", "--experiment", "t", "--replicates", "0"}, "--replicates", "0", false},
         BadCase{"CalibrateReplicatesHundred", {"calibrate", "--experiment", "t", "--replicates", "100"}, "--replicates", "100", false},
+        BadCase{"CalibratePassesZero", {"calibrate", "--experiment", "t", "--passes", "0"}, "--passes", "0", false},
         // Issue 21 part 2: the closing check's tolerance on psi, 0 < tol <= 10 deg.
         BadCase{"CalibrateTolPsiZero", {"calibrate", "--experiment", "t", "--tol-psi", "0"}, "--tol-psi", "0", false},
         BadCase{"CalibrateTolPsiEleven", {"calibrate", "--experiment", "t", "--tol-psi", "11"}, "--tol-psi", "11", false},

@@ -565,17 +565,22 @@ function campaignView(view, id, alive) {
     // The steps: each one's status, target, the best candidate's mean (± the sd of its replicates)
     // and its parameter as value ± interval.
     const st = el("table", { class: "steps" });
-    // More than four steps: the closing check switched models (the step's note says so); name each step's model.
-    const switched = (c.steps || []).length > 4;
+    // Steps of more than one model (the closing check switched) or pass (the second pass; the step (d)
+    // note says why): name each step's model, its pass ("3R pass 2 ang -> phi_c").
+    const steps = c.steps || [];
+    const modelOf = (s) => num((s.best || {}).spheresPerElement);
+    const passOf = (s) => Math.max(1, num(s.passNumber));
+    const switched = new Set(steps.map(modelOf).filter((m) => m > 0)).size > 1;
+    const passes = steps.some((s) => passOf(s) > 1);
     st.append(el("tr", {}, ...["step", "status", "target", "reached", "parameter (95 % interval)", "job", "note"]
       .map((h) => el("th", { text: h }))));
-    for (const s of c.steps || []) {
+    for (const s of steps) {
       const n = num(s.reachedReplicates);
       const reached = num(s.bestJobId)
         ? stepValue(s.step, s.reached) + (n >= 2 ? " ± " + stepValue(s.step, s.reachedSd) + " (sd of " + n + ")" : "")
         : "–";
       st.append(el("tr", { "data-step": s.step || "" },
-        el("td", { text: (switched ? num((s.best || {}).spheresPerElement) + "R " : "") +
+        el("td", { text: (switched ? modelOf(s) + "R " : "") + (passes ? "pass " + passOf(s) + " " : "") +
           (s.step || "").replace(/^CALIBRATION_STEP_/, "").toLowerCase().replace("_", " ") }),
         el("td", { text: s.status || "" }), el("td", { class: "num", text: stepValue(s.step, s.target) }),
         el("td", { class: "num", text: reached }),
@@ -679,6 +684,7 @@ const CAMPAIGN_FIELDS = [
   ["--tol-e0", "settings.tolerance_e0", 1e-2, "%"],
   ["--tol-phi-peak", "settings.tolerance_phi_peak_deg", 1, "deg"],
   ["--tol-psi", "settings.tolerance_psi_deg", 1, "deg (after step d; outside it: next model 2R → 3R → 4R, all four again)"],
+  ["--passes", "settings.max_passes", null, "per model (φc off its tolerance after step d: all four again; 1: one pass)"],
 ];
 // The base job's flags a campaign takes (demctl calibrate has no --rd, --sigma3, bounds or packing:
 // the experiment sets them; --final-strain 0: the experiment's last point).

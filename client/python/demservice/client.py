@@ -73,6 +73,7 @@ CAMPAIGN_KEYWORDS = {
     "budget": ("--budget", "settings.budget", None, "jobs"),
     "candidates": ("--candidates", "settings.candidates_per_round", None, "per round"),
     "replicates": ("--replicates", "settings.replicates", None, "per candidate"),
+    "passes": ("--passes", "settings.max_passes", None, "per model"),
     "tol_phi_c": ("--tol-phi-c", "settings.tolerance_phi_c_deg", 1.0, "deg"),
     "tol_nu0": ("--tol-nu0", "settings.tolerance_nu0", 1.0, "-"),
     "tol_e0": ("--tol-e0", "settings.tolerance_e0", 1e-2, "%"),
@@ -518,7 +519,8 @@ class Client:
         packing (the campaign's starting values default to the server's: 2R, ang 1, alpha 0.1, E_c 800
         MPa, phi 25 deg; final_strain defaults to the experiment's last eps1), and budget, candidates,
         replicates (samples per candidate, seeds seed..seed+R-1, each a job of the budget; 2 or more give each
-        step a 95 % interval),
+        step a 95 % interval), passes (of the four steps per model, 1..10, default 4: while phi_c is off its
+        tolerance after step (d), all four again from the best values; 1: one pass),
         tol_phi_c [deg], tol_nu0, tol_e0 [%], tol_phi_peak [deg], tol_psi [deg] (the closing check after step
         (d): outside it the campaign switches 2R -> 3R -> 4R and calibrates all four again), ang_range, alpha_range, ec_range [MPa],
         phi_range [deg] as (MIN, MAX), no_model_switch (the flags of demctl calibrate)."""

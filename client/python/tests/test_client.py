@@ -219,6 +219,10 @@ def test_experiments_and_a_campaign(service, client):
     with pytest.raises(InvalidArgument) as bad:
         client.calibrate("py-analytic", budget=0)  # 0 would mean the default on the wire
     assert bad.value.keyword == "budget"
+    assert client.campaign_spec("py-analytic", passes=1).settings.max_passes == 1  # one pass of the four steps
+    with pytest.raises(InvalidArgument) as bad:
+        client.calibrate("py-analytic", passes=11)
+    assert (bad.value.field, bad.value.keyword) == ("settings.max_passes", "passes")
     campaign = client.calibrate("py-analytic", budget=4, model="2R", ang=0.6, elements=100, ec=10, phi=30,
                                 growth_rate=1e-3, inertial_number=5e-3)
     c = client.campaign(campaign)
