@@ -102,13 +102,14 @@
 // the best of pass k - 1's step (d): no new job); a candidate whose parameters are identical to one
 // already in the history (any step, any pass) is not run again, its result (or failure) joins the
 // search; and each step's walk from that one point uses the slope its own search measured in the
-// previous pass of the model (the secant of its best and nearest neighbour) instead of a blind step
-// h. The previous pass's candidates of a step are not points of the new search: they were run at
-// other values of the later steps' parameters, which is the coupling the pass corrects.
+// model's latest pass that measured one (the secant of its best and nearest neighbour; none after a
+// model switch) instead of a blind step h or the prior. The previous pass's candidates of a step are
+// not points of the new search: they were run at other values of the later steps' parameters, which
+// is the coupling the pass corrects.
 // When the budget ends (or a step's candidates all fail) during pass 2 or later, the result is the
-// calibration of the model's last completed pass (the last state in which every step met its target
-// in order), as for a model switch: with a psi target, the completed calibration nearest the
-// experiment's psi among the models' (each model's last completed pass).
+// calibration of the model's last completed pass (the last state in which every step had run, in
+// order, from the ones before), as for a model switch: with a psi target, the completed calibration
+// nearest the experiment's psi among the models' (each model's last completed pass).
 // Settings::revision 0 is the planner before the closing check and the limit (campaigns stored before
 // them replay as they ran); 1 has both, one pass per model; kRevision (2) adds the second pass.
 //
