@@ -68,9 +68,16 @@ json() { python3 -c "import json,sys; j=json.load(open(sys.argv[1])); print(j$2)
 
 # The service: a dem-server on ephemeral loopback ports and the workers, stopped on every exit.
 pids=()
+# The workers first, and the server only once they have ended: a worker hands its job back (with
+# its last checkpoint) to the server, which must still be there.
 stop_service() {
-  for p in "${pids[@]}"; do kill -TERM "$p" 2>/dev/null || true; done
-  for p in "${pids[@]}"; do wait "$p" 2>/dev/null || true; done
+  local workers=("${pids[@]:1}")
+  for p in "${workers[@]}"; do kill -TERM "$p" 2>/dev/null || true; done
+  for p in "${workers[@]}"; do wait "$p" 2>/dev/null || true; done
+  if ((${#pids[@]} > 0)); then
+    kill -TERM "${pids[0]}" 2>/dev/null || true
+    wait "${pids[0]}" 2>/dev/null || true
+  fi
 }
 if [[ $via == service ]]; then
   for bin in "$build/server/dem-server" "$build/worker/dem-worker"; do
