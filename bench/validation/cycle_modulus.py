@@ -20,10 +20,10 @@ Python 3 standard library only.
 """
 import argparse
 import csv
-import glob
-import json
 import os
 import sys
+
+from validation_runs import results
 
 
 def cycles_of(samples):
@@ -58,19 +58,16 @@ def main():
     ap.add_argument("dir", help="folder with one triaxial run per subfolder (e.g. OUT/sec5)")
     args = ap.parse_args()
     rows = []
-    for path in sorted(glob.glob(os.path.join(args.dir, "*", "result.json"))):
-        with open(path) as f:
-            j = json.load(f)
+    for name, run_dir, j in results(args.dir):
         if j.get("job") != "triaxial":
             continue
-        run_dir = os.path.dirname(path)
         with open(os.path.join(run_dir, j.get("samples_file", "samples.csv"))) as f:
             samples = [(float(r["eps1"]), float(r["q"])) for r in csv.DictReader(f)]
         E0 = float(j["E0"])
         for c, (eu, qu, em, qm, qr) in enumerate(cycles_of(samples), 1):
             de = eu - em
             Eu, Er = (qu - qm) / de, (qr - qm) / de
-            rows.append([os.path.basename(run_dir), j["sigma3_kPa"], f"{float(j['rd']):.2f}", f"{E0 / 1e6:.1f}", c,
+            rows.append([name, j["sigma3_kPa"], f"{float(j['rd']):.2f}", f"{E0 / 1e6:.1f}", c,
                          f"{eu:.5f}", f"{qu / 1e3:.1f}", f"{qm / 1e3:.1f}", f"{Eu / 1e6:.1f}", f"{Er / 1e6:.1f}",
                          f"{Er / E0:.3f}"])
     if not rows:

@@ -12,11 +12,11 @@ DIR/fig12.png (gnuplot): n_min and n_max against ang per model. Python 3 standar
 """
 import argparse
 import csv
-import glob
-import json
 import os
 import subprocess
 import sys
+
+from validation_runs import results
 
 
 def main():
@@ -26,13 +26,11 @@ def main():
     args = ap.parse_args()
 
     runs = []
-    for path in sorted(glob.glob(os.path.join(args.dir, "*", "result.json"))):
-        with open(path) as f:
-            j = json.load(f)
+    for name, _, j in results(args.dir):
         if "n_min" not in j or "n_max" not in j:
             continue
         i = j["inputs"]
-        runs.append({"run": os.path.basename(os.path.dirname(path)), "model": i["model"], "ang": float(i["ang"]),
+        runs.append({"run": name, "model": i["model"], "ang": float(i["ang"]),
                      "n_min": float(j["n_min"]), "n_max": float(j["n_max"]), "steps": j.get("steps", ""),
                      "wall_s": j.get("wall_time_s", "")})
     if not runs:

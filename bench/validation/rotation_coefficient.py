@@ -17,11 +17,11 @@ Python 3 standard library only.
 """
 import argparse
 import csv
-import glob
-import json
 import os
 import subprocess
 import sys
+
+from validation_runs import results
 
 # Inputs that differ between the runs of one C_r curve by design; every other input must match the
 # reference's, or the ratio compares different conditions.
@@ -35,15 +35,13 @@ def main():
     args = ap.parse_args()
 
     runs = []
-    for path in sorted(glob.glob(os.path.join(args.dir, "*", "result.json"))):
-        with open(path) as f:
-            j = json.load(f)
+    for name, run_dir, j in results(args.dir):
         if j.get("job") != "triaxial":
             continue
         i = j["inputs"]
-        runs.append({"run": os.path.basename(os.path.dirname(path)), "model": i["model"], "ang": float(i["ang"]),
+        runs.append({"run": name, "model": i["model"], "ang": float(i["ang"]),
                      "rotation": float(j["mean_rotation"]), "eps1_end": float(j["final"]["eps1"]), "inputs": i,
-                     "samples": os.path.join(os.path.dirname(path), j.get("samples_file", "samples.csv"))})
+                     "samples": os.path.join(run_dir, j.get("samples_file", "samples.csv"))})
     if not runs:
         sys.exit(f"rotation_coefficient.py: no triaxial result.json under {args.dir}/*/")
 

@@ -206,7 +206,6 @@ porosity_bounds() {
   local case=$1 name=$2; shift 2
   local dir=$out/$case/$name
   if [[ $via == run ]]; then
-    [[ $pass == submit ]] && return
     bounds "$name" "$@" > /dev/null
     [[ -e $dir ]] || { mkdir -p "$out/$case"; ln -s "../bounds-$name" "$dir"; }
     return
