@@ -15,7 +15,7 @@ fail=0
 say() { echo "deploy/check: $*"; }
 
 # 1. Shell scripts.
-mapfile -t scripts < <(ls deploy/*.sh deploy/systemd/*.sh deploy/slurm/*.sbatch bench/*.sh .ci/run 2>/dev/null)
+mapfile -t scripts < <(ls deploy/*.sh deploy/systemd/*.sh deploy/slurm/*.sbatch bench/*.sh bench/*/*.sh .ci/run 2>/dev/null)
 if shellcheck -x "${scripts[@]}"; then say "shellcheck: ${#scripts[@]} scripts clean"; else fail=1; fi
 
 # 2. systemd units, in a scratch root with the system's units and stand-ins for the binaries.

@@ -71,14 +71,25 @@ pids=()
 # The workers first, and the server only once they have ended: a worker hands its job back (with
 # its last checkpoint) to the server, which must still be there.
 stop_service() {
-  local workers=("${pids[@]:1}")
-  for p in "${workers[@]}"; do kill -TERM "$p" 2>/dev/null || true; done
-  for p in "${workers[@]}"; do wait "$p" 2>/dev/null || true; done
+  local worker_pids=("${pids[@]:1}")
+  for p in "${worker_pids[@]}"; do kill -TERM "$p" 2>/dev/null || true; done
+  for p in "${worker_pids[@]}"; do wait "$p" 2>/dev/null || true; done
   if ((${#pids[@]} > 0)); then
     kill -TERM "${pids[0]}" 2>/dev/null || true
     wait "${pids[0]}" 2>/dev/null || true
   fi
 }
+# Every run on OUT appends its wall time to OUT/wall_time.log (start, end, seconds, exit status),
+# so that a run stopped and resumed over several sittings still adds up to one wall time.
+wall_log=$out/wall_time.log
+t0=$SECONDS
+t0_utc=$(date -u +%FT%TZ)
+on_exit() {
+  local rc=$?
+  printf '%s %s %d %d\n' "$t0_utc" "$(date -u +%FT%TZ)" "$((SECONDS - t0))" "$rc" >> "$wall_log"
+  [[ $via != service ]] || stop_service
+}
+trap on_exit EXIT
 if [[ $via == service ]]; then
   for bin in "$build/server/dem-server" "$build/worker/dem-worker"; do
     [[ -x $bin ]] || { echo "no $bin: build first (deploy/test.sh or cmake --build build)" >&2; exit 2; }
@@ -86,7 +97,6 @@ if [[ $via == service ]]; then
   # A TERM or INT to this script (not to its process group: a worker's second signal makes it exit
   # without handing its job back) stops each worker once, so that it checkpoints and hands its job
   # back: a later run on the same OUT resumes the jobs where they stopped.
-  trap stop_service EXIT
   trap 'exit 143' TERM INT
   mkdir -p "$out/service"
   # shellcheck source=deploy/start_server.sh
@@ -285,7 +295,6 @@ for c in "${wanted[@]}"; do
 done
 }
 
-t0=$SECONDS
 if [[ $via == service ]]; then
   pass=submit
   run_cases
@@ -305,6 +314,12 @@ if [[ $via == service ]]; then
   pass=run
 fi
 run_cases
-echo "validation: $((SECONDS - t0)) s of wall time" >&2
+earlier_runs=0 earlier_s=0
+if [[ -f $wall_log ]]; then
+  earlier_runs=$(wc -l < "$wall_log")
+  earlier_s=$(awk '{s += $3} END {print s + 0}' "$wall_log")
+fi
+echo "validation: $((SECONDS - t0)) s of wall time in this run, $((earlier_s + SECONDS - t0)) s over" \
+  "the $((earlier_runs + 1)) runs on $out (earlier ones in $wall_log)" >&2
 echo "summary: $summary" >&2
 column -s, -t < "$summary" >&2 || cat "$summary" >&2
