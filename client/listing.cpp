@@ -128,7 +128,8 @@ json job_json(const dem::v1::Job& job) {
   if (job.has_macro()) {
     const dem::v1::MacroParameters& m = job.macro();
     j["macro"] = {{"E0_MPa", m.e0_pa() / 1e6},         {"nu0", m.nu0()},         {"phi_peak_deg", m.phi_peak_deg()},
-                  {"phi_c_deg", m.phi_c_deg()},        {"psi_deg", m.psi_deg()}, {"mean_rotation_rad", m.mean_rotation_rad()}};
+                  {"phi_c_deg", m.phi_c_deg()},        {"psi_deg", m.psi_deg()}, {"mean_rotation_rad", m.mean_rotation_rad()},
+                  {"mean_rotation_path_rad", m.mean_rotation_path_rad()}};
   }
   return j;
 }

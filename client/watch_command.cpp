@@ -41,7 +41,8 @@ json sample_event(const dem::v1::Sample& s) {
   return {{"event", "sample"},      {"seq", s.seq()},           {"step", s.step()},         {"time_s", s.time_s()},
           {"eps1", s.eps1()},       {"eps3", s.eps3()},         {"eps_v", s.eps_v()},       {"sigma1_pa", s.sigma1_pa()},
           {"sigma3_pa", s.sigma3_pa()}, {"q_pa", s.q_pa()},     {"p_pa", s.p_pa()},         {"porosity", s.porosity()},
-          {"coordination", s.coordination()}, {"rotation_rad", s.rotation_rad()}, {"unbalanced", s.unbalanced()}};
+          {"coordination", s.coordination()}, {"rotation_rad", s.rotation_rad()}, {"unbalanced", s.unbalanced()},
+          {"rotation_path_rad", s.rotation_path_rad()}};
 }
 
 json progress_event(const dem::v1::Progress& p) {

@@ -235,6 +235,7 @@ v1::Sample to_proto(const TriaxialSample& s, long seq) {
   w.set_coordination(s.coordination);
   w.set_rotation_rad(s.rotation);
   w.set_unbalanced(s.unbalanced);
+  w.set_rotation_path_rad(s.rotation_path);
   return w;
 }
 
@@ -253,10 +254,11 @@ TriaxialSample from_proto(const v1::Sample& w) {
   s.coordination = w.coordination();
   s.rotation = w.rotation_rad();
   s.unbalanced = w.unbalanced();
+  s.rotation_path = w.rotation_path_rad();
   return s;
 }
 
-v1::MacroParameters to_proto(const MacroParameters& m, double mean_rotation) {
+v1::MacroParameters to_proto(const MacroParameters& m, double mean_rotation, double mean_rotation_path) {
   v1::MacroParameters w;
   w.set_e0_pa(m.E0);
   w.set_nu0(m.nu0);
@@ -264,6 +266,7 @@ v1::MacroParameters to_proto(const MacroParameters& m, double mean_rotation) {
   w.set_phi_c_deg(m.phi_c_deg);
   w.set_psi_deg(m.psi_deg);
   w.set_mean_rotation_rad(mean_rotation);
+  w.set_mean_rotation_path_rad(mean_rotation_path);
   return w;
 }
 

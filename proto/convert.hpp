@@ -24,7 +24,8 @@ v1::Snapshot to_proto(const TriaxialSnapshot& s, std::int64_t job_id);
 v1::Sample to_proto(const TriaxialSample& s, long seq);
 TriaxialSample from_proto(const v1::Sample& s);
 
-v1::MacroParameters to_proto(const MacroParameters& m, double mean_rotation);
+/// mean_rotation, mean_rotation_path: the last sample's rotation and rotation_path [rad].
+v1::MacroParameters to_proto(const MacroParameters& m, double mean_rotation, double mean_rotation_path);
 MacroParameters from_proto(const v1::MacroParameters& m);
 
 // Calibration campaigns (dem/calibration.hpp).

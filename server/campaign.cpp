@@ -136,7 +136,7 @@ v1::Experiment prepare_experiment(const v1::Experiment& in) {
   v1::Experiment out = in;
   try {
     const MacroParameters m = analyse_triaxial(curve.to_triaxial(in.sigma3_pa()));
-    *out.mutable_macro() = wire::to_proto(m, 0.0);
+    *out.mutable_macro() = wire::to_proto(m, 0.0, 0.0);  // a laboratory curve has no rotations
   } catch (const std::invalid_argument& e) {
     throw invalid(std::string("experiment.points: ") + e.what());
   }

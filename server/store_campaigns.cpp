@@ -16,13 +16,14 @@ void campaign_candidate_summary(v1::CampaignCandidate& c) {
   const v1::CampaignReplicate* running = nullptr;
   const v1::CampaignReplicate* failed = nullptr;
   std::vector<MacroParameters> macros;
-  double rotation = 0.0;
+  double rotation = 0.0, path = 0.0;
   for (const v1::CampaignReplicate& r : c.replicates()) {
     if (!is_terminal(r.job_state())) {
       if (!running) running = &r;
     } else if (r.job_state() == v1::JOB_STATE_SUCCEEDED) {
       macros.push_back(wire::from_proto(r.macro()));
       rotation += r.macro().mean_rotation_rad();
+      path += r.macro().mean_rotation_path_rad();
     } else if (!failed) {
       failed = &r;
     }
@@ -38,8 +39,9 @@ void campaign_candidate_summary(v1::CampaignCandidate& c) {
   if (!macros.empty()) {
     // The mean over the replicates that succeeded (the planner's summary, calibration::summarize).
     const calibration::ReplicateSummary s = calibration::summarize(macros);
-    *c.mutable_macro() = wire::to_proto(s.mean, rotation / static_cast<double>(macros.size()));
-    if (s.n >= 2) *c.mutable_macro_sd() = wire::to_proto(s.sd, 0.0);
+    const double n = static_cast<double>(macros.size());
+    *c.mutable_macro() = wire::to_proto(s.mean, rotation / n, path / n);
+    if (s.n >= 2) *c.mutable_macro_sd() = wire::to_proto(s.sd, 0.0, 0.0);
   }
   if (!failed) {
     c.clear_error();

@@ -94,6 +94,7 @@ void validate_upload(const v1::CompleteRequest& request, v1::JobKind kind) {
     require_finite("macro.phi_c_deg", m.phi_c_deg());
     require_finite("macro.psi_deg", m.psi_deg());
     require_finite("macro.mean_rotation_rad", m.mean_rotation_rad());
+    require_finite("macro.mean_rotation_path_rad", m.mean_rotation_path_rad());
   }
   // JSON has no NaN or infinity, and the parser refuses a number beyond a double's range: a parsed
   // result holds finite numbers only.
@@ -122,6 +123,7 @@ void validate_sample(const v1::Sample& w, int k, std::int64_t previous_step) {
   require_porosity(at + "porosity", w.porosity());
   require_non_negative(at + "coordination", w.coordination());
   require_non_negative(at + "rotation_rad", w.rotation_rad());
+  require_non_negative(at + "rotation_path_rad", w.rotation_path_rad());
   require_non_negative(at + "unbalanced", w.unbalanced());
 }
 

@@ -66,7 +66,7 @@ v1::Experiment experiment() {
     p->set_q_pa(1e5 * std::min(1.0, p->eps1() * 50));
     p->set_eps_v(0.0);
   }
-  *e.mutable_macro() = wire::to_proto(analytic(truth()), 0.0);
+  *e.mutable_macro() = wire::to_proto(analytic(truth()), 0.0, 0.0);
   return e;
 }
 
@@ -146,7 +146,7 @@ class CampaignStoreTest : public ::testing::Test {
     if (g.job.spec().kind() == v1::JOB_KIND_TRIAXIAL) {
       const JobSpec spec = wire::from_proto(g.job.spec());
       const MacroParameters m = macro_of ? macro_of(spec) : analytic(calibration::parameters_of(spec));
-      *c.mutable_macro() = wire::to_proto(m, 0.0);
+      *c.mutable_macro() = wire::to_proto(m, 0.0, 0.0);
       if (stream_curves) report_samples(g, curve_samples(m.phi_peak_deg), 0);
     }
     store->complete(c);
@@ -689,7 +689,7 @@ TEST_F(CampaignStoreTest, TheDriverSwitchesModelOnPsiWithinTheCrossingLimitAndOl
   calibration::Parameters target = truth();
   target.spheres_per_element = 3;
   target.angularity = 0.78;
-  *ex.mutable_macro() = wire::to_proto(psi_model(target), 0.0);
+  *ex.mutable_macro() = wire::to_proto(psi_model(target), 0.0, 0.0);
   s.import_experiment(ex, "");
   const v1::Experiment e = s.experiment("analytic");
   ASSERT_DOUBLE_EQ(e.macro().psi_deg(), 11.0);

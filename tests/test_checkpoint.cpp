@@ -456,9 +456,10 @@ TEST(Checkpoint, BadBlobsAreRefused) {
   EXPECT_TRUE(contains(message_of(spec, "hello"), "magic"));
 
   bad = blob;
-  bad[8] = 1;  // format version 1: an older worker's (its walls kept the servo's integral as summed errors)
+  bad[8] = 1;  // format version 1: an older worker's (its walls kept the servo's integral as summed errors;
+               // version 2 had no rotation path)
   const std::string version = message_of(spec, bad);
-  EXPECT_TRUE(contains(version, "version 1") && contains(version, "reads version 2")) << version;
+  EXPECT_TRUE(contains(version, "version 1") && contains(version, "reads version 3")) << version;
 
   for (std::size_t cut : {std::size_t{7}, std::size_t{12}, std::size_t{27}, std::size_t{28}, std::size_t{100},
                           blob.size() / 2, blob.size() - 1}) {

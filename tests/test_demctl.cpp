@@ -423,7 +423,7 @@ TEST_F(DemctlTest, TriaxialEndToEndWritesSamplesAndResultAndIsReproducible) {
   const std::string csv = slurp(a / "samples.csv");
   EXPECT_EQ(csv, slurp(b / "samples.csv")) << "same seed, other thread count: samples.csv differs";
   EXPECT_EQ(csv.substr(0, csv.find('\n')),
-            "step,time,eps1,eps3,epsv,sigma1,sigma3,q,p,porosity,z,rotation,unbalanced");
+            "step,time,eps1,eps3,epsv,sigma1,sigma3,q,p,porosity,z,rotation,unbalanced,rotation_path");
   // Rows: eps1 non-decreasing except through the unload-reload cycle, and the last one at 0.5%.
   std::istringstream rows(csv);
   std::string row;
@@ -434,7 +434,7 @@ TEST_F(DemctlTest, TriaxialEndToEndWritesSamplesAndResultAndIsReproducible) {
     std::string cell;
     std::vector<double> v;
     while (std::getline(cells, cell, ',')) v.push_back(std::stod(cell));
-    ASSERT_EQ(v.size(), 13u) << row;
+    ASSERT_EQ(v.size(), 14u) << row;
     eps1.push_back(v[2]);
   }
   ASSERT_GE(eps1.size(), 10u);
@@ -447,7 +447,7 @@ TEST_F(DemctlTest, TriaxialEndToEndWritesSamplesAndResultAndIsReproducible) {
 
   std::ifstream in(a / "result.json");
   const nlohmann::json j = nlohmann::json::parse(in);
-  for (const char* key : {"E0", "nu0", "phi_peak_deg", "phi_c_deg", "psi_deg", "mean_rotation", "sigma3_max_dev",
+  for (const char* key : {"E0", "nu0", "phi_peak_deg", "phi_c_deg", "psi_deg", "mean_rotation", "mean_rotation_path", "sigma3_max_dev",
                           "inertial_number", "n_min", "n_max", "rd", "porosity", "coordination"})
     EXPECT_TRUE(j.contains(key) && j.at(key).is_number()) << key;
   EXPECT_GT(j.at("E0").get<double>(), 0.0);

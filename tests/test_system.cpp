@@ -15,6 +15,7 @@
 #include <unordered_set>
 #include <vector>
 
+#include "dem/checkpoint.hpp"
 #include "dem/contact_law.hpp"
 #include "dem/element_template.hpp"
 #include "dem/random.hpp"
@@ -563,6 +564,71 @@ TEST(Observables, ElementAndMeanRotation) {
   EXPECT_NEAR(sim.mean_rotation(), 0.0, 1e-12);
   sim.step(n / 10);
   EXPECT_NEAR(sim.element_rotation(a), 0.1, 1e-9);
+}
+
+// The rotation path against prescribed rotations of known angles: turned by 4 rad in 40 pieces of
+// 0.1 rad, the net angle is 2 pi - 4 but the path 4 rad; turned by 1 rad and back, the net angle is 0
+// and the path 2 rad. Accumulated more rarely than the turns reverse, the path is only the net part
+// (it resolves rotation at its interval, no finer). A checkpoint taken in the middle resumes the
+// same path bit for bit. Tolerance 1e-9 rad, as above.
+TEST(Observables, RotationPathCountsRotationBackAndForth) {
+  Material m;
+  Simulation sim(m);
+  const int s2 = sim.add_template(ElementTemplate::standard(2, 0.7));
+  const double dt = 1e-5;
+  const int n = 1000;  // steps per turn of 1 rad for element a
+  const double T = n * dt;
+  const Vec3 axis_a = Vec3(1, -2, 0.5).normalized(), axis_b = Vec3(-3, 1, 2).normalized();
+  const int a = sim.add_element(s2, 1e-3, Vec3(0, 0, 0), Quat::Identity(), Vec3::Zero(), (1.0 / T) * axis_a);
+  const int b = sim.add_element(s2, 1e-3, Vec3(0.01, 0, 0), Quat::Identity(), Vec3::Zero(), (2.0 / T) * axis_b);
+  sim.set_prescribed(a, true);
+  sim.set_prescribed(b, true);
+  sim.set_time_step(dt);
+  sim.set_rotation_reference();
+  EXPECT_EQ(sim.mean_rotation_path(), 0.0);
+  // a: 1 rad forward then 1 rad back; b: 4 rad forward (2 rad per n steps). Every 50 steps.
+  std::string checkpoint;
+  for (int k = 1; k <= 2 * n; ++k) {
+    if (k == n + 1) sim.set_angular_velocity(a, (-1.0 / T) * axis_a);
+    sim.step();
+    if (k % 50 == 0) sim.accumulate_rotation_path();
+    if (k == n + 500) {
+      dem::BinaryWriter w;
+      sim.save_state(w);
+      checkpoint = w.bytes();
+    }
+  }
+  EXPECT_NEAR(sim.element_rotation(a), 0.0, 1e-9);
+  EXPECT_NEAR(sim.element_rotation(b), 2.0 * kPi - 4.0, 1e-9);
+  EXPECT_NEAR(sim.mean_rotation(), (2.0 * kPi - 4.0) / 2.0, 1e-9);
+  EXPECT_NEAR(sim.mean_rotation_path(), (2.0 + 4.0) / 2.0, 1e-9);
+  const double path = sim.mean_rotation_path();
+
+  // Resumed from the checkpoint at step n + 500: the same path, bit for bit.
+  Simulation resumed(m);
+  dem::BinaryReader r(checkpoint);
+  resumed.load_state(r);
+  for (int k = n + 501; k <= 2 * n; ++k) {
+    resumed.step();
+    if (k % 50 == 0) resumed.accumulate_rotation_path();
+  }
+  EXPECT_EQ(resumed.mean_rotation_path(), path);
+
+  // Between accumulations the path adds each element's net rotation since the last one; a new
+  // reference restarts it from zero.
+  sim.set_rotation_reference();
+  sim.step(n / 10);
+  EXPECT_NEAR(sim.mean_rotation_path(), (0.1 + 0.2) / 2.0, 1e-9);
+  sim.set_rotation_reference();
+  EXPECT_EQ(sim.mean_rotation_path(), 0.0);
+  // Accumulated only once over a turn and back, the path is the net angle: it resolves no finer.
+  sim.set_angular_velocity(a, (1.0 / T) * axis_a);
+  sim.step(n);
+  sim.set_angular_velocity(a, (-1.0 / T) * axis_a);
+  sim.step(n);
+  sim.accumulate_rotation_path();
+  EXPECT_NEAR(sim.element_rotation(a), 0.0, 1e-9);
+  EXPECT_NEAR(sim.mean_rotation_path(), sim.mean_rotation(), 1e-9);
 }
 
 // KE = 1/2 M v^2 + 1/2 w . I w with analytic inertia: a 1R sphere (I = 2/5 m R^2) and a 2R element

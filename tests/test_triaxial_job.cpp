@@ -109,6 +109,22 @@ TEST(TriaxialJob, DenseSampleDilates) {
   EXPECT_GT(t.macro.psi_deg, 0.0);
 }
 
+// The rotation path of a shear: 0 at its start, never decreasing, and never below the net rotation
+// (a sum of rotations is at least their composition's angle; 1e-12 rad for rounding). The elements
+// turn back and forth, so at the end it is well above the net angle (seen at 300 elements, RD 90 % to 6 %: 0.64 rad net, 1.55 path).
+TEST(TriaxialJob, RotationPathGrowsAndBoundsTheNetRotation) {
+  const dem::TriaxialResult& t = *shear_at(0.9).triaxial;
+  ASSERT_GE(t.samples.size(), 10u);
+  EXPECT_EQ(t.samples.front().rotation_path, 0.0);
+  for (std::size_t k = 1; k < t.samples.size(); ++k) {
+    EXPECT_GE(t.samples[k].rotation_path, t.samples[k - 1].rotation_path) << "sample " << k;
+    EXPECT_GE(t.samples[k].rotation_path, t.samples[k].rotation - 1e-12) << "sample " << k;
+  }
+  std::printf("rotation at the end: net %.4f rad, path %.4f rad\n", t.samples.back().rotation,
+              t.samples.back().rotation_path);
+  EXPECT_GT(t.samples.back().rotation_path, 1.1 * t.samples.back().rotation);
+}
+
 TEST(TriaxialJob, LooseSampleContractsFirst) {
   const JobOutcome& o = shear_at(0.1);
   const dem::TriaxialResult& t = *o.triaxial;

@@ -181,6 +181,7 @@ TEST(CompleteRequest, CarriesBoundsMacroPorosityAndRd) {
   out.triaxial->macro.phi_peak_deg = 33.5;
   dem::TriaxialSample last;
   last.rotation = 0.0625;
+  last.rotation_path = 0.375;
   out.triaxial->samples = {dem::TriaxialSample{}, last};
   const dem::v1::CompleteRequest req = dem::worker::make_complete_request("L1", 7, spec, out);
   EXPECT_EQ(req.lease_id(), "L1");
@@ -190,6 +191,7 @@ TEST(CompleteRequest, CarriesBoundsMacroPorosityAndRd) {
   EXPECT_EQ(req.macro().e0_pa(), 123e6);
   EXPECT_EQ(req.macro().phi_peak_deg(), 33.5);
   EXPECT_EQ(req.macro().mean_rotation_rad(), 0.0625);
+  EXPECT_EQ(req.macro().mean_rotation_path_rad(), 0.375);
   EXPECT_EQ(req.porosity(), 0.40);
   EXPECT_EQ(req.rd_reached(), *out.rd());
   ASSERT_FALSE(req.result_json().empty());

@@ -326,12 +326,14 @@ TEST_F(WorkerServiceTest, TriaxialSamplesArriveInOrderBeforeCompleteAndBitIdenti
     EXPECT_EQ(g.coordination, want[i].coordination) << i;
     EXPECT_EQ(g.rotation, want[i].rotation) << i;
     EXPECT_EQ(g.unbalanced, want[i].unbalanced) << i;
+    EXPECT_EQ(g.rotation_path, want[i].rotation_path) << i;
   }
   const v1::CompleteRequest& c = *fake_.complete;
   EXPECT_EQ(c.job_id(), 9);
   EXPECT_EQ(c.macro().e0_pa(), reference.triaxial->macro.E0);
   EXPECT_EQ(c.macro().phi_peak_deg(), reference.triaxial->macro.phi_peak_deg);
   EXPECT_EQ(c.macro().mean_rotation_rad(), want.back().rotation);
+  EXPECT_EQ(c.macro().mean_rotation_path_rad(), want.back().rotation_path);
   EXPECT_EQ(c.porosity(), reference.porosity());
   EXPECT_EQ(c.rd_reached(), *reference.rd());
   EXPECT_EQ(c.bounds().n_min(), bounds.bounds.n_min);

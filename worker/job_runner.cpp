@@ -58,7 +58,8 @@ v1::CompleteRequest make_complete_request(const std::string& lease_id, std::int6
   if (outcome.triaxial) {
     const auto& samples = outcome.triaxial->samples;
     const double rotation = samples.empty() ? 0.0 : samples.back().rotation;
-    *req.mutable_macro() = wire::to_proto(outcome.triaxial->macro, rotation);
+    const double path = samples.empty() ? 0.0 : samples.back().rotation_path;
+    *req.mutable_macro() = wire::to_proto(outcome.triaxial->macro, rotation, path);
   }
   req.set_porosity(outcome.porosity());
   if (const std::optional<double> rd = outcome.rd()) req.set_rd_reached(*rd);

@@ -11,8 +11,13 @@ between the start of the shear (eps1 = 0) and its end (eps1 = 20 %), i.e. of q_r
 ang = 0 (a single sphere for every model). The reference is also written as ang 0 of every other
 model, so that each model's curve starts at C_r = 1.
 
-Writes DIR/rotation_coefficient.csv (model, ang, mean_rotation_rad, C_r, run) and DIR/fig17.png
-(gnuplot): C_r against ang per model, and each run's mean rotation against eps1.
+The same ratio of the rotation paths, C_r_path, from result.json's `mean_rotation_path` (each
+element's net rotation over every 1e-4 of eps1, summed: rotation back and forth counts, and it is
+not bounded by pi), when every run has it (runs from before 2026-12-24's engine do not: empty).
+
+Writes DIR/rotation_coefficient.csv (model, ang, mean_rotation_rad, C_r, mean_rotation_path_rad,
+C_r_path, run) and DIR/fig17.png (gnuplot): C_r (and C_r_path, dashed) against ang per model, and
+each run's mean rotation against eps1.
 Python 3 standard library only.
 """
 import argparse
@@ -41,6 +46,7 @@ def main():
         i = j["inputs"]
         runs.append({"run": name, "model": i["model"], "ang": float(i["ang"]),
                      "rotation": float(j["mean_rotation"]), "eps1_end": float(j["final"]["eps1"]), "inputs": i,
+                     "path": float(j["mean_rotation_path"]) if "mean_rotation_path" in j else None,
                      "samples": os.path.join(run_dir, j.get("samples_file", "samples.csv"))})
     if not runs:
         sys.exit(f"rotation_coefficient.py: no triaxial result.json under {args.dir}/*/")
@@ -63,31 +69,42 @@ def main():
                   "not 20 %", file=sys.stderr)
 
     models = sorted({r["model"] for r in runs if r is not ref}) or [ref["model"]]
+    with_path = all(r["path"] is not None for r in runs) and ref["path"] > 0.0
+    if not with_path:
+        print("rotation_coefficient.py: some runs have no mean_rotation_path (older engine): no C_r_path",
+              file=sys.stderr)
+
+    def row(m, r):
+        path = (repr(r["path"]), repr(r["path"] / ref["path"])) if with_path else ("", "")
+        return (m, r["ang"] if r is not ref else 0.0, repr(r["rotation"]), repr(r["rotation"] / ref["rotation"]),
+                *path, r["run"])
+
     rows = []
     for m in models:
-        rows.append((m, 0.0, ref["rotation"], 1.0, ref["run"]))
+        rows.append(row(m, ref))
         for r in sorted((r for r in runs if r["model"] == m and r is not ref), key=lambda r: r["ang"]):
-            rows.append((m, r["ang"], r["rotation"], r["rotation"] / ref["rotation"], r["run"]))
+            rows.append(row(m, r))
 
     csv_path = os.path.join(args.dir, "rotation_coefficient.csv")
     with open(csv_path, "w", newline="") as f:
         w = csv.writer(f, lineterminator="\n")
-        w.writerow(["model", "ang", "mean_rotation_rad", "C_r", "run"])
-        for m, a, rot, cr, run in rows:
-            w.writerow([m, a, repr(rot), repr(cr), run])
+        w.writerow(["model", "ang", "mean_rotation_rad", "C_r", "mean_rotation_path_rad", "C_r_path", "run"])
+        w.writerows(rows)
     print(f"wrote {csv_path}", file=sys.stderr)
-    print(f"{'model':>5} {'ang':>5} {'|dtheta| [rad]':>15} {'C_r':>6}  run", file=sys.stderr)
-    for m, a, rot, cr, run in rows:
-        print(f"{m:>5} {a:5.2f} {rot:15.4f} {cr:6.3f}  {run}", file=sys.stderr)
+    print(f"{'model':>5} {'ang':>5} {'|dtheta| [rad]':>15} {'C_r':>6} {'path [rad]':>11} {'C_r_path':>8}  run",
+          file=sys.stderr)
+    for m, a, rot, cr, path, crp, run in rows:
+        path_text = f"{float(path):11.4f} {float(crp):8.3f}" if path else f"{'-':>11} {'-':>8}"
+        print(f"{m:>5} {a:5.2f} {float(rot):15.4f} {float(cr):6.3f} {path_text}  {run}", file=sys.stderr)
 
-    plot(args, csv_path, models, runs, ref)
+    plot(args, csv_path, models, runs, ref, with_path)
 
 
 def gp_str(s):
     return "'" + s.replace("'", "''") + "'"
 
 
-def plot(args, csv_path, models, runs, ref):
+def plot(args, csv_path, models, runs, ref, with_path):
     png = os.path.join(args.dir, "fig17.png")
     size = f" ({args.elements} elements)" if args.elements else ""
     i = ref["inputs"]
@@ -103,9 +120,12 @@ def plot(args, csv_path, models, runs, ref):
     # the angularities of a model apart.
     palette = ["#9400d3", "#009e73", "#56b4e9", "#e69f00", "#e51e10"]
     colour = {m: palette[k % len(palette)] for k, m in enumerate(models)}
-    g.append("plot " + ", ".join(
-        f"{gp_str(csv_path)} using 2:(strcol(1) eq {gp_str(m)} ? $4 : NaN) with linespoints "
-        f"pt 7 lc rgb {gp_str(colour[m])} title {gp_str(m)}" for m in models))
+    curves_left = [f"{gp_str(csv_path)} using 2:(strcol(1) eq {gp_str(m)} ? $4 : NaN) with linespoints "
+                   f"pt 7 lc rgb {gp_str(colour[m])} title {gp_str(m)}" for m in models]
+    if with_path:
+        curves_left += [f"{gp_str(csv_path)} using 2:(strcol(1) eq {gp_str(m)} ? $6 : NaN) with linespoints "
+                        f"pt 6 dt 2 lc rgb {gp_str(colour[m])} title {gp_str(m + ' (path)')}" for m in models]
+    g.append("plot " + ", ".join(curves_left))
     g += ["set xlabel 'eps1 [%]'; set ylabel 'mean net element rotation since eps1 = 0 [rad]'",
           "set autoscale; set xrange [0:*]; set autoscale xfixmax; set key top left"]
     curves = [ref] + sorted((r for r in runs if r is not ref), key=lambda r: (r["model"], r["ang"]))

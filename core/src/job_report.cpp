@@ -56,6 +56,7 @@ json triaxial_json(const TriaxialResult& t) {
   j["psi_deg"] = t.macro.psi_deg;
   j["eps1_at_peak"] = t.macro.eps1_at_peak;
   j["mean_rotation"] = t.samples.empty() ? 0.0 : t.samples.back().rotation;  // [rad], at the end
+  j["mean_rotation_path"] = t.samples.empty() ? 0.0 : t.samples.back().rotation_path;  // [rad], at the end
   j["sigma3_max_dev"] = t.sigma3_max_deviation;                              // fraction
   j["inertial_number"] = t.inertial_number;
   j["strain_rate_per_s"] = t.strain_rate;
@@ -91,7 +92,7 @@ std::string unit_of_key(const std::string& key) {
   if (key == "seed") return "integer";
   if (key == "rd") return "%";       // the key for the reached relative density
   if (key == "E0") return "Pa";      // the key for the initial modulus
-  if (key == "mean_rotation") return "rad";
+  if (key == "mean_rotation" || key == "mean_rotation_path") return "rad";
   if (key == "seconds") return "s";
   return "1";
 }
@@ -281,7 +282,8 @@ json job_result_json(const JobSpec& spec, const JobOutcome& o, const RunRecord& 
 
 const std::vector<std::string>& sample_columns() {
   static const std::vector<std::string> columns = {"step",   "time", "eps1",     "eps3", "epsv",     "sigma1",    "sigma3",
-                                                   "q",      "p",    "porosity", "z",    "rotation", "unbalanced"};
+                                                   "q",      "p",    "porosity", "z",    "rotation", "unbalanced",
+                                                   "rotation_path"};
   return columns;
 }
 
@@ -295,9 +297,9 @@ std::string samples_csv(const std::vector<TriaxialSample>& samples) {
   char buf[512];
   for (const TriaxialSample& s : samples) {
     const int n = std::snprintf(buf, sizeof buf,
-                                "%ld,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g\n", s.step,
+                                "%ld,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g\n", s.step,
                                 s.time, s.eps1, s.eps3, s.eps_v, s.sigma1, s.sigma3, s.q, s.p, s.porosity,
-                                s.coordination, s.rotation, s.unbalanced);
+                                s.coordination, s.rotation, s.unbalanced, s.rotation_path);
     out.append(buf, static_cast<std::size_t>(n));
   }
   return out;

@@ -114,6 +114,7 @@ int Simulation::add_element(int tmpl, double radius, const Vec3& position, const
   torque_.push_back(Vec3::Zero());
   orientation_.push_back(orientation.normalized());
   reference_orientation_.push_back(orientation_.back());
+  path_orientation_.push_back(orientation_.back());
   prescribed_.push_back(0);
   for (int k = 0; k < t.sphere_count(); ++k) {
     sph_elem_.push_back(e);
@@ -232,7 +233,7 @@ std::vector<int> Simulation::sort_elements_spatially() {
   for (auto* v : {&radius_, &growth_since_build_, &mass_, &inv_mass_, &volume_}) permute(*v, order);
   for (auto* v : {&inertia_, &inv_inertia_, &position_, &velocity_, &omega_, &ang_mom_, &force_, &torque_})
     permute(*v, order);
-  for (auto* v : {&orientation_, &reference_orientation_}) permute(*v, order);
+  for (auto* v : {&orientation_, &reference_orientation_, &path_orientation_}) permute(*v, order);
   for (auto* v : {&isotropic_, &prescribed_}) permute(*v, order);
   permute(template_id_, order);
   permute(element_id_, order);
@@ -880,11 +881,32 @@ double Simulation::unbalanced_force_ratio() const {
   return (resultant_sum / element_count()) / (contact_sum / contacts);
 }
 
-void Simulation::set_rotation_reference() { reference_orientation_ = orientation_; }
-
-double Simulation::element_rotation(int e) const {
-  const Quat d = reference_orientation_[e].conjugate() * orientation_[e];
+namespace {
+// Angle [rad] of the rotation that takes orientation `from` to `to`, in [0, pi].
+double rotation_angle(const Quat& from, const Quat& to) {
+  const Quat d = from.conjugate() * to;
   return 2.0 * std::atan2(d.vec().norm(), std::abs(d.w()));
+}
+}  // namespace
+
+void Simulation::set_rotation_reference() {
+  reference_orientation_ = orientation_;
+  path_orientation_ = orientation_;
+  rotation_path_sum_ = 0.0;
+}
+
+double Simulation::element_rotation(int e) const { return rotation_angle(reference_orientation_[e], orientation_[e]); }
+
+void Simulation::accumulate_rotation_path() {
+  for (int e = 0; e < element_count(); ++e) rotation_path_sum_ += rotation_angle(path_orientation_[e], orientation_[e]);
+  path_orientation_ = orientation_;
+}
+
+double Simulation::mean_rotation_path() const {
+  if (element_count() == 0) return 0.0;
+  double sum = rotation_path_sum_;
+  for (int e = 0; e < element_count(); ++e) sum += rotation_angle(path_orientation_[e], orientation_[e]);
+  return sum / element_count();
 }
 
 double Simulation::mean_rotation() const {

@@ -172,6 +172,8 @@ void Simulation::save_state(BinaryWriter& w) const {
     w.f64_records(*v);
   w.f64_records(orientation_);
   w.f64_records(reference_orientation_);
+  w.f64_records(path_orientation_);
+  w.f64(rotation_path_sum_);
   w.u8_vector(prescribed_);
   w.u8_vector(isotropic_);
   w.i32_vector(sph_begin_);
@@ -238,6 +240,8 @@ void Simulation::load_state(BinaryReader& r) {
     r.f64_records(*v, "element vectors");
   r.f64_records(s.orientation_, "orientations");
   r.f64_records(s.reference_orientation_, "reference orientations");
+  r.f64_records(s.path_orientation_, "rotation path orientations");
+  s.rotation_path_sum_ = r.f64("rotation path");
   s.prescribed_ = r.u8_vector("prescribed flags");
   s.isotropic_ = r.u8_vector("isotropic flags");
   s.sph_begin_ = r.i32_vector("sphere ranges");
@@ -253,7 +257,8 @@ void Simulation::load_state(BinaryReader& r) {
   bool ok = s.element_id_.size() == ne && s.prescribed_.size() == ne && s.isotropic_.size() == ne &&
             s.sph_begin_.size() == ne + 1 && s.sph_body_.size() == ns && s.sph_radius_.size() == ns &&
             s.sph_pos_.size() == ns && s.sph_vel_.size() == ns && s.sph_omega_.size() == ns &&
-            s.orientation_.size() == ne && s.reference_orientation_.size() == ne && ns <= 2147483647u;
+            s.orientation_.size() == ne && s.reference_orientation_.size() == ne &&
+            s.path_orientation_.size() == ne && ns <= 2147483647u;
   for (const auto* v : {&s.radius_, &s.mass_, &s.inv_mass_, &s.volume_, &s.growth_since_build_}) ok = ok && v->size() == ne;
   for (const auto* v : {&s.inertia_, &s.inv_inertia_, &s.position_, &s.velocity_, &s.omega_, &s.ang_mom_, &s.force_,
                         &s.torque_})

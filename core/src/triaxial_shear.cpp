@@ -79,6 +79,7 @@ TriaxialSample measure(const Simulation& sim, const double l0[3], double v0, lon
   s.porosity = sim.porosity();
   s.coordination = sim.coordination_number();
   s.rotation = sim.mean_rotation();
+  s.rotation_path = sim.mean_rotation_path();
   s.unbalanced = sim.unbalanced_force_ratio();
   return s;
 }
@@ -88,11 +89,13 @@ enum class Phase { Loading, Unloading, Reloading };
 constexpr long kShearProgressEvery = 500;  // steps between progress callbacks
 constexpr long kSafePointEvery = 100;      // steps between safe points (checkpoints)
 constexpr std::uint32_t kTriaxialTag = 0x54524958;  // "TRIX"
+// |change of eps1| between two accumulations of the rotation path (TriaxialSample::rotation_path)
+constexpr double kRotationPathStrain = 1e-4;
 
 void write_sample(BinaryWriter& w, const TriaxialSample& s) {
   w.i64(s.step);
   for (double v : {s.time, s.eps1, s.eps3, s.eps_v, s.sigma1, s.sigma3, s.q, s.p, s.porosity, s.coordination,
-                   s.rotation, s.unbalanced})
+                   s.rotation, s.unbalanced, s.rotation_path})
     w.f64(v);
 }
 
@@ -100,7 +103,7 @@ TriaxialSample read_sample(BinaryReader& r) {
   TriaxialSample s;
   s.step = r.i64("triaxial sample");
   for (double* v : {&s.time, &s.eps1, &s.eps3, &s.eps_v, &s.sigma1, &s.sigma3, &s.q, &s.p, &s.porosity,
-                    &s.coordination, &s.rotation, &s.unbalanced})
+                    &s.coordination, &s.rotation, &s.unbalanced, &s.rotation_path})
     *v = r.f64("triaxial sample");
   return s;
 }
@@ -115,6 +118,7 @@ struct ShearState {
   Phase phase = Phase::Loading;
   std::uint64_t next_cycle = 0;
   double cycle_q = 0.0, cycle_eps = 0.0, last_eps = 0.0;
+  double path_eps = 0.0;  // eps1 at the last accumulation of the rotation path
   long k = 0;  // the last step done
   TriaxialResult r;  // samples so far, strain rate, deviation
 
@@ -132,6 +136,7 @@ struct ShearState {
     w.f64(cycle_q);
     w.f64(cycle_eps);
     w.f64(last_eps);
+    w.f64(path_eps);
     w.i64(k);
     w.f64(r.strain_rate);
     w.f64(r.inertial_number);
@@ -157,12 +162,13 @@ struct ShearState {
     cycle_q = in.f64("triaxial cycle q");
     cycle_eps = in.f64("triaxial cycle eps");
     last_eps = in.f64("triaxial last eps");
+    path_eps = in.f64("triaxial path eps");
     k = in.i64("triaxial step");
     r.strain_rate = in.f64("triaxial strain rate");
     r.inertial_number = in.f64("triaxial inertial number");
     r.sigma3_max_deviation = in.f64("triaxial deviation");
     r.grain_diameter = in.f64("triaxial diameter");
-    const std::size_t n = in.count(13 * sizeof(double), "triaxial samples");
+    const std::size_t n = in.count(14 * sizeof(double), "triaxial samples");
     r.samples.clear();
     for (std::size_t j = 0; j < n; ++j) r.samples.push_back(read_sample(in));
     BinaryReader::check(!r.samples.empty() && k >= 0, "triaxial state");
@@ -312,6 +318,13 @@ TriaxialResult run_triaxial(Simulation& sim, double sigma3, const TriaxialParams
     } else if (st.phase == Phase::Reloading && eps1 >= st.cycle_eps) {
       st.phase = Phase::Loading;
       ++st.next_cycle;
+    }
+    // The rotation path is resolved in strain, not in steps: what a grain does per unit of the
+    // sample's deformation, the same at any time step or strain rate, and coarse enough that the
+    // contacts' vibration over a few steps is not counted.
+    if (std::abs(eps1 - st.path_eps) >= kRotationPathStrain) {
+      sim.accumulate_rotation_path();
+      st.path_eps = eps1;
     }
     // Safe point: the end of an iteration, every state of the loop in st and sim.
     if (hook.safe_point && k % kSafePointEvery == 0) {

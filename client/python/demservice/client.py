@@ -21,9 +21,9 @@ from ._stubs import pb, pb_grpc
 # samples.csv's columns (demctl run triaxial, demctl results --format csv; core's sample_columns())
 # and the Sample field each comes from.
 SAMPLE_COLUMNS = ["step", "time", "eps1", "eps3", "epsv", "sigma1", "sigma3", "q", "p", "porosity", "z",
-                  "rotation", "unbalanced"]
+                  "rotation", "unbalanced", "rotation_path"]
 _SAMPLE_FIELDS = ["step", "time_s", "eps1", "eps3", "eps_v", "sigma1_pa", "sigma3_pa", "q_pa", "p_pa", "porosity",
-                  "coordination", "rotation_rad", "unbalanced"]
+                  "coordination", "rotation_rad", "unbalanced", "rotation_path_rad"]
 
 _KINDS = {
     "porosity-bounds": pb.JOB_KIND_POROSITY_BOUNDS,
@@ -426,7 +426,7 @@ class Client:
     def results(self, job):
         """The samples of a succeeded triaxial job as a pandas DataFrame with samples.csv's columns
         (demctl results ID --format csv): step, time [s], eps1, eps3, epsv, sigma1, sigma3, q, p [Pa],
-        porosity, z (coordination), rotation [rad], unbalanced. attrs: job_id, result (result.json)."""
+        porosity, z (coordination), rotation [rad], unbalanced, rotation_path [rad]. attrs: job_id, result (result.json)."""
         import pandas as pd
 
         r = self._succeeded_results(job)

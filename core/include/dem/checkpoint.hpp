@@ -57,7 +57,7 @@ class CheckpointError : public std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
-inline constexpr std::uint32_t kCheckpointFormatVersion = 2;
+inline constexpr std::uint32_t kCheckpointFormatVersion = 3;
 inline constexpr char kCheckpointMagic[8] = {'D', 'E', 'M', 'C', 'K', 'P', 'T', '\0'};
 inline constexpr std::size_t kCheckpointHeaderBytes = 28;
 

@@ -162,11 +162,20 @@ class Simulation {
   /// Mean |resultant force| over elements divided by the mean contact force magnitude over
   /// sphere-sphere and sphere-wall contacts (0 when there are no contacts): near 0 means static.
   double unbalanced_force_ratio() const;
-  /// Store the current orientations as the reference for rotation measurements.
+  /// Store the current orientations as the reference for rotation measurements, and restart the
+  /// rotation path from zero.
   void set_rotation_reference();
   /// Angle [rad] of the net rotation of element e since the reference orientation.
   double element_rotation(int e) const;
   double mean_rotation() const;  ///< mean of element_rotation over elements [rad]
+  /// Adds each element's net rotation since the previous call (or the reference) to the rotation
+  /// path. The net angle cancels rotation back and forth and is bounded by pi; the path does not.
+  /// It resolves the path at the interval it is called at (the triaxial shear: every 1e-4 of axial
+  /// strain), so that the contacts' vibration over a few steps is not counted.
+  void accumulate_rotation_path();
+  /// Mean over elements of the rotation path since the reference [rad]: the accumulated part plus
+  /// each element's net rotation since the last accumulate_rotation_path().
+  double mean_rotation_path() const;
 
   const NeighborList& neighbor_list() const { return nlist_; }
   const PhaseTimes& phase_times() const { return phase_times_; }
@@ -237,6 +246,8 @@ class Simulation {
   std::vector<Vec3> inertia_, inv_inertia_;  // principal, body frame
   std::vector<Vec3> position_, velocity_, omega_, ang_mom_, force_, torque_;
   std::vector<Quat> orientation_, reference_orientation_;
+  std::vector<Quat> path_orientation_;  // at the last accumulate_rotation_path()
+  double rotation_path_sum_ = 0.0;      // sum over elements of the accumulated path [rad]
   std::vector<unsigned char> prescribed_;
   std::vector<unsigned char> isotropic_;  // equal principal moments: free rotation is exact
   std::vector<int> sph_begin_{0};

@@ -73,6 +73,9 @@ struct TriaxialSample {
   double porosity = 0.0;
   double coordination = 0.0;
   double rotation = 0.0;    ///< mean absolute element rotation since the start of the shear [rad]
+  /// mean rotation path since the start of the shear [rad]: each element's net rotation over every
+  /// 1e-4 of eps1, summed (Simulation::mean_rotation_path), so that back-and-forth rotation counts
+  double rotation_path = 0.0;
   double unbalanced = 0.0;  ///< unbalanced-force ratio
 };
 
