@@ -128,6 +128,9 @@ dem_add_test(test_experiment_csv test_experiment_csv.cpp)
 dem_add_test(test_calibration test_calibration.cpp TIMEOUT 1200)
 # Issue 21 part 5: the early-stop rule of calibration candidates and the planner's use of it.
 dem_add_test(test_early_stop test_early_stop.cpp)
+# Issue 21 part 6: several experiments at once (analytic models at two sigma3) and the single-
+# experiment replay pinned bit for bit.
+dem_add_test(test_calibration_experiments test_calibration_experiments.cpp)
 
 # demctl's calibration pieces in-process (issue 7): the SVG plot writer, the campaign report files,
 # calibrate's flags and predict's jobs (no server).

@@ -115,12 +115,22 @@ StepModel model_of(Step step) {
   return {step, 0.01, +1, 0.0, 0.1};
 }
 
+/// A candidate's replicates at one experiment, for the pooled spread.
+struct ReplicateGroup {
+  int n = 0;
+  double measure_sd = 0.0;  // the replicates' sample standard deviation of the measure (0: n < 2)
+};
+
 struct Point {
   double u = 0.0;
-  double e = 0.0;  // direction * (measure - target): increasing in u when the trend holds
-  double measure = 0.0;     // of the replicates' mean
-  double measure_sd = 0.0;  // the replicates' sample standard deviation of the measure (0: n < 2)
-  int n = 0;                // replicates that succeeded
+  // direction * (measure - target), the mean over the experiments of each one's: increasing in u when
+  // the trend holds (dem/calibration.hpp, several experiments)
+  double e = 0.0;
+  double measure = 0.0;     // the combined measure: mean over the experiments of the replicates' mean
+  std::vector<double> measures;        // per experiment
+  std::vector<ReplicateGroup> groups;  // per experiment (none when bounded)
+  int n = 0;                // replicates that succeeded (the fewest at any experiment)
+  bool meets_all = false;   // |measure_k - target_k| within the tolerance at every experiment
   bool ok = false;
   // Stopped early (Evaluation::early_stop_bound): `measure` is a lower bound, so only the sign of e
   // is known (it is > tolerance): never the best while a point with a value exists, not fitted.
@@ -139,43 +149,73 @@ struct Decision {
 
 class StepSearch {
  public:
-  StepSearch(const Settings& s, const Targets& t, const StepModel& m)
-      : m_(m), range_(m.range(s)), target_(m.target(t)), tol_(m.tolerance(s)), k_(s.candidates_per_round),
-        h_(m.spacing) {}
-
-  void add(double u, const ReplicateSummary& r, int index) {
-    Point p;
-    p.u = u;
-    p.ok = r.n > 0;
-    p.index = index;
-    if (p.ok) {
-      p.n = r.n;
-      p.measure = m_.measure(r.mean);
-      p.measure_sd = m_.measure_sd(r);
-      p.e = m_.direction * (p.measure - target_);
+  StepSearch(const Settings& s, const std::vector<Targets>& t, const StepModel& m)
+      : m_(m), range_(m.range(s)), tol_(m.tolerance(s)), k_(s.candidates_per_round), h_(m.spacing) {
+    double sum = 0.0;
+    for (const Targets& x : t) {
+      targets_.push_back(m.target(x));
+      sum += targets_.back();
     }
-    points_.push_back(p);
+    target_ = sum / static_cast<double>(t.size());
   }
-  /// A history entry: its summary, or an early stop's bound.
+
+  /// A history entry: at each experiment its replicates' summary, or an early stop's bound. Failed
+  /// when any experiment has no value (no combined error).
   void add(double u, const Evaluation& ev, int index) {
-    if (!ev.early_stop_bound) return add(u, summary_of(ev), index);
     Point p;
     p.u = u;
-    p.ok = true;
-    p.bounded = true;
     p.index = index;
-    p.measure = *ev.early_stop_bound;
-    p.e = m_.direction * (p.measure - target_);
+    p.bounded = ev.early_stop_bound.has_value();
+    p.ok = true;
+    p.meets_all = true;
+    double sum_measure = 0.0, sum_e = 0.0;
+    for (std::size_t k = 0; k < targets_.size() && p.ok; ++k) {
+      const ExperimentResult& x = at_experiment(ev, k);
+      if (x.early_stop_bound.has_value() != p.bounded)
+        throw std::invalid_argument("calibration history entry " + std::to_string(index) +
+                                    " was stopped early at some experiments and not at others");
+      double measure = 0.0;
+      if (p.bounded) {
+        measure = *x.early_stop_bound;
+      } else {
+        const ReplicateSummary r = summary_of(x);
+        p.ok = r.n > 0;
+        if (!p.ok) break;
+        measure = m_.measure(r.mean);
+        p.n = k == 0 ? r.n : std::min(p.n, r.n);
+        p.groups.push_back({r.n, m_.measure_sd(r)});
+      }
+      const double e = m_.direction * (measure - targets_[k]);
+      p.measures.push_back(measure);
+      p.meets_all = p.meets_all && std::abs(e) <= tol_;
+      sum_measure += measure;
+      sum_e += e;
+    }
+    if (!p.ok) {
+      Point failed;
+      failed.u = u;
+      failed.index = index;
+      points_.push_back(failed);
+      return;
+    }
+    p.measure = sum_measure / static_cast<double>(targets_.size());
+    p.e = sum_e / static_cast<double>(targets_.size());
     points_.push_back(p);
   }
   void clear() { points_.clear(); }
 
-  /// The ok point with a value nearest the target; when every ok point was stopped early, the one
-  /// with the smallest bound; nullptr when none is ok.
+  /// The ok point with a value nearest the target: one that meets the tolerance at every experiment
+  /// first (with one experiment, the smallest |e| is such a point when any is), else the compromise,
+  /// the smallest mean |e|; when every ok point was stopped early, the one with the smallest bound;
+  /// nullptr when none is ok.
   const Point* best() const {
+    const auto nearer = [](const Point& p, const Point& b) {
+      if (p.meets_all != b.meets_all) return p.meets_all;
+      return std::abs(p.e) < std::abs(b.e);
+    };
     const Point* b = nullptr;
     for (const Point& p : points_)
-      if (p.ok && !p.bounded && (!b || std::abs(p.e) < std::abs(b->e))) b = &p;
+      if (p.ok && !p.bounded && (!b || nearer(p, *b))) b = &p;
     if (b) return b;
     for (const Point& p : points_)
       if (p.ok && (!b || std::abs(p.e) < std::abs(b->e))) b = &p;
@@ -185,7 +225,7 @@ class StepSearch {
   Decision decide(double u0, bool can_switch) const {
     Decision d;
     const Point* b = best();
-    if (b && std::abs(b->e) <= tol_) return finish(StepStatus::Converged);
+    if (b && b->meets_all) return finish(StepStatus::Converged);
     std::vector<Point> ok;
     for (const Point& p : points_)
       if (p.ok) ok.push_back(p);
@@ -233,6 +273,8 @@ class StepSearch {
   }
 
   double target() const { return target_; }
+  /// Each experiment's target, in measure units.
+  const std::vector<double>& targets() const { return targets_; }
 
   /// The interval of the step's parameter around `b`, the best point (dem/calibration.hpp's file
   /// comment has the method).
@@ -243,18 +285,20 @@ class StepSearch {
       iv.method = "no interval (the best candidate was stopped early: a bound, no value)";
       return iv;
     }
-    // The pooled replicate variance of the step's candidates with two or more replicates.
+    // The pooled replicate variance of the step's candidates with two or more replicates, over every
+    // experiment; the combined measure (a mean of K experiments' means) has 1/K of it per replicate.
     double ss = 0.0;
     for (const Point& p : points_)
-      if (p.ok && p.n >= 2) {
-        ss += (p.n - 1) * p.measure_sd * p.measure_sd;
-        iv.dof += p.n - 1;
-      }
+      for (const ReplicateGroup& g : p.groups)
+        if (g.n >= 2) {
+          ss += (g.n - 1) * g.measure_sd * g.measure_sd;
+          iv.dof += g.n - 1;
+        }
     if (iv.dof == 0) {
       iv.method = "no interval (1 replicate)";
       return iv;
     }
-    iv.spread = std::sqrt(ss / iv.dof);
+    iv.spread = std::sqrt(ss / iv.dof) / std::sqrt(static_cast<double>(targets_.size()));
     // The local slope: weighted least squares over the ok points within 2h of the best (at least its
     // nearest neighbour), each mean weighted by its replicate count.
     std::vector<const Point*> near;
@@ -306,6 +350,8 @@ class StepSearch {
     iv.method = "95 % delta method (inverse regression): replicate spread " + fmt(iv.spread) + " (pooled, " + std::to_string(iv.dof) +
                 " dof, t = " + fmt(t) + "), slope " + fmt(slope) + " from " + std::to_string(near.size()) +
                 " candidates, " + std::to_string(b.n) + " replicates at the best";
+    if (targets_.size() > 1)
+      iv.method += "; of the mean over " + std::to_string(targets_.size()) + " experiments";
     return iv;
   }
 
@@ -398,7 +444,8 @@ class StepSearch {
 
   StepModel m_;
   Range range_;
-  double target_;
+  std::vector<double> targets_;  // per experiment, in measure units
+  double target_;                // their mean: the combined target
   double tol_;
   int k_;
   double h_;
@@ -446,15 +493,98 @@ double crossing_limit(const Settings& s, int model) {
 struct Calibrated {
   Parameters best;
   int index = -1;  // its candidate in the history
-  double psi = 0.0;
+  double miss = 0.0;  // the largest |psi_k - psi_target_k| over the experiments with a psi target
+  std::string psi;    // its psi, "15.2" (K > 1: "15.2 / 12.9", in the experiments' order)
 };
 
-/// The calibration whose psi is nearest `target`, the first of equals (fewer spheres).
-std::size_t nearest_psi(const std::vector<Calibrated>& c, double target) {
+/// The calibration whose psi is nearest the experiments' (the smallest largest miss), the first of
+/// equals (fewer spheres).
+std::size_t nearest_psi(const std::vector<Calibrated>& c) {
   std::size_t best = 0;
   for (std::size_t i = 1; i < c.size(); ++i)
-    if (std::abs(c[i].psi - target) < std::abs(c[best].psi - target)) best = i;
+    if (c[i].miss < c[best].miss) best = i;
   return best;
+}
+
+/// "A" or, for an unnamed experiment, "experiment 2".
+std::string experiment_label(const std::vector<Targets>& t, std::size_t k) {
+  return t[k].name.empty() ? "experiment " + std::to_string(k + 1) : t[k].name;
+}
+
+/// Values in the experiments' order joined by " / ".
+std::string joined(const std::vector<double>& values) {
+  std::string out;
+  for (double v : values) out += (out.empty() ? "" : " / ") + fmt(v);
+  return out;
+}
+
+/// The step's best candidate: its value (the combined measure with K > 1), spread, replicates and,
+/// K > 1, each experiment's (StepOutcome::experiments). One experiment: exactly as before.
+void describe_reached(StepOutcome& o, const StepModel& m, const std::vector<Targets>& targets, const Evaluation& ev) {
+  const auto sd_of = [&](const ReplicateSummary& r) { return m.step == Step::ContactModulus ? r.sd.E0 : m.measure_sd(r); };
+  const auto measure_of = [&](const ExperimentResult& x, const ReplicateSummary& r) {
+    return x.early_stop_bound ? *x.early_stop_bound : m.measure(r.mean);
+  };
+  if (targets.size() == 1) {
+    const ReplicateSummary r = summary_of(ev);
+    o.reached = m.reported(measure_of(ev, r));
+    o.reached_sd = sd_of(r);
+    o.reached_replicates = r.n;
+    return;
+  }
+  double sum = 0.0, ss = 0.0;
+  o.experiments.clear();
+  for (std::size_t k = 0; k < targets.size(); ++k) {
+    const ExperimentResult& x = at_experiment(ev, k);
+    const ReplicateSummary r = summary_of(x);
+    ExperimentReach& e = o.experiments.emplace_back();
+    e.target = m.reported(m.target(targets[k]));
+    e.reached = m.reported(measure_of(x, r));
+    e.reached_sd = sd_of(r);
+    e.reached_replicates = r.n;
+    sum += measure_of(x, r);
+    ss += e.reached_sd * e.reached_sd;
+    o.reached_replicates = k == 0 ? r.n : std::min(o.reached_replicates, r.n);
+  }
+  o.reached = m.reported(sum / static_cast<double>(targets.size()));
+  o.reached_sd = std::sqrt(ss / static_cast<double>(targets.size()));
+}
+
+/// K > 1, a step that ended without a candidate meeting the tolerance at every experiment: each
+/// experiment's value, target and residual at the compromise.
+std::string compromise_note(const StepOutcome& o, const StepModel& m, const std::vector<Targets>& targets) {
+  std::string n = std::string(step_label(m.step)) + ": no candidate met the tolerance at every experiment; " +
+                  "the best compromise (smallest mean error) has";
+  for (std::size_t k = 0; k < o.experiments.size(); ++k) {
+    const ExperimentReach& e = o.experiments[k];
+    const std::string residual = m.step == Step::ContactModulus ? fmt(100.0 * (e.reached / e.target - 1.0)) + " %"
+                                                                : fmt(e.reached - e.target);
+    n += std::string(k == 0 ? " " : ", ") + fmt(e.reached) + " at " + experiment_label(targets, k) + " (target " +
+         fmt(e.target) + ", residual " + residual + ")";
+  }
+  return n;
+}
+
+/// The closing check's finding for the calibrated candidate `ev` (model `model`): its psi at every
+/// experiment with a psi target against that target, the largest miss, and `found`, the text the note
+/// and the message give ("psi = 15.2 deg (2R), the experiment's 14 deg").
+Calibrated check_psi(const std::vector<Targets>& experiments, const Evaluation& ev, const Parameters& best, int index,
+                     const std::string& model, std::string& found) {
+  Calibrated c{best, index, 0.0, {}};
+  std::vector<double> psi, target;
+  std::string where;
+  for (std::size_t k = 0; k < experiments.size(); ++k) {
+    if (!experiments[k].psi_deg) continue;
+    psi.push_back(summary_of(at_experiment(ev, k)).mean.psi_deg);
+    target.push_back(*experiments[k].psi_deg);
+    c.miss = std::max(c.miss, std::abs(psi.back() - target.back()));
+    where += (where.empty() ? "" : " / ") + experiment_label(experiments, k);
+  }
+  c.psi = joined(psi);
+  found = experiments.size() == 1
+              ? "psi = " + c.psi + " deg (" + model + "), the experiment's " + joined(target) + " deg"
+              : "psi = " + c.psi + " deg (" + model + ") at " + where + ", the experiments' " + joined(target) + " deg";
+  return c;
 }
 
 }  // namespace
@@ -490,7 +620,7 @@ ReplicateSummary summarize(const std::vector<MacroParameters>& macros) {
   return r;
 }
 
-ReplicateSummary summary_of(const Evaluation& e) {
+ReplicateSummary summary_of(const ExperimentResult& e) {
   if (!e.ok || e.early_stop_bound) return {};
   if (!e.replicates.empty()) return summarize(e.replicates);
   return summarize({e.macro});
@@ -590,19 +720,39 @@ Parameters parameters_of(const JobSpec& s) {
   return p;
 }
 
+const ExperimentResult& at_experiment(const Evaluation& ev, std::size_t k) {
+  if (k == 0) return ev;
+  if (k > ev.other_experiments.size())
+    throw std::invalid_argument("calibration history entry has no result for experiment " + std::to_string(k + 1));
+  return ev.other_experiments[k - 1];
+}
+
 Plan plan(const Settings& settings, const Targets& targets, const Parameters& start,
           const std::vector<Evaluation>& history) {
+  return plan(settings, std::vector<Targets>{targets}, start, history);
+}
+
+Plan plan(const Settings& settings, const std::vector<Targets>& experiments, const Parameters& start,
+          const std::vector<Evaluation>& history) {
   settings.validate();
-  detail::require(std::isfinite(targets.phi_c_deg) && targets.phi_c_deg > 0 && targets.phi_c_deg < 90,
-                  "target phi_c_deg", targets.phi_c_deg, "(0, 90)");
-  detail::require(std::isfinite(targets.nu0) && targets.nu0 > -1 && targets.nu0 < 0.5, "target nu0", targets.nu0,
-                  "(-1, 0.5)");
-  detail::require(std::isfinite(targets.E0) && targets.E0 > 0, "target E0", targets.E0, "> 0 and finite");
-  detail::require(std::isfinite(targets.phi_peak_deg) && targets.phi_peak_deg > 0 && targets.phi_peak_deg < 90,
-                  "target phi_peak_deg", targets.phi_peak_deg, "(0, 90)");
-  if (targets.psi_deg)
-    detail::require(std::isfinite(*targets.psi_deg) && *targets.psi_deg > -90 && *targets.psi_deg < 90,
-                    "target psi_deg", *targets.psi_deg, "(-90, 90)");
+  const int experiment_count = static_cast<int>(experiments.size());
+  detail::require(experiment_count >= 1 && experiment_count <= kMaxExperiments, "experiments", experiment_count,
+                  "1.." + std::to_string(kMaxExperiments));
+  for (std::size_t k = 0; k < experiments.size(); ++k) {
+    const Targets& targets = experiments[k];
+    // One experiment: the fields as before ("target nu0"); several: which one ("experiments[1] target nu0").
+    const std::string at = experiments.size() == 1 ? "" : "experiments[" + std::to_string(k) + "] ";
+    detail::require(std::isfinite(targets.phi_c_deg) && targets.phi_c_deg > 0 && targets.phi_c_deg < 90,
+                    at + "target phi_c_deg", targets.phi_c_deg, "(0, 90)");
+    detail::require(std::isfinite(targets.nu0) && targets.nu0 > -1 && targets.nu0 < 0.5, at + "target nu0",
+                    targets.nu0, "(-1, 0.5)");
+    detail::require(std::isfinite(targets.E0) && targets.E0 > 0, at + "target E0", targets.E0, "> 0 and finite");
+    detail::require(std::isfinite(targets.phi_peak_deg) && targets.phi_peak_deg > 0 && targets.phi_peak_deg < 90,
+                    at + "target phi_peak_deg", targets.phi_peak_deg, "(0, 90)");
+    if (targets.psi_deg)
+      detail::require(std::isfinite(*targets.psi_deg) && *targets.psi_deg > -90 && *targets.psi_deg < 90,
+                      at + "target psi_deg", *targets.psi_deg, "(-90, 90)");
+  }
   detail::require(start.spheres_per_element == 2 || start.spheres_per_element == 3, "model (spheres per element)",
                   start.spheres_per_element, "2 (2R) or 3 (3R)");
   if (!angularity_range(settings, start.spheres_per_element))
@@ -613,11 +763,15 @@ Plan plan(const Settings& settings, const Targets& targets, const Parameters& st
 
   Plan out;
   out.evaluated = static_cast<int>(history.size());
-  out.runs = out.evaluated * settings.replicates;
+  // Each candidate is run at every experiment, each replicate too.
+  const int jobs_per_candidate = settings.replicates * experiment_count;
+  out.runs = out.evaluated * jobs_per_candidate;
   Parameters cur = start;
   int best_index = -1;  // history entry holding `cur`, once one does
   std::size_t pos = 0;
-  const bool closing_check = settings.revision >= 1 && targets.psi_deg.has_value();
+  bool any_psi = false;
+  for (const Targets& t : experiments) any_psi = any_psi || t.psi_deg.has_value();
+  const bool closing_check = settings.revision >= 1 && any_psi;
   // The models calibrated through step (d) so far, with their psi (the closing check's record).
   std::vector<Calibrated> calibrated;
   std::string closing;  // what the closing check found, for the message
@@ -625,12 +779,12 @@ Plan plan(const Settings& settings, const Targets& targets, const Parameters& st
   // The campaign ends during a model after the first (budget, or a step whose candidates all
   // failed): its result is the best calibration of the models before.
   const auto fall_back = [&](const std::string& why) {
-    const Calibrated& c = calibrated[nearest_psi(calibrated, *targets.psi_deg)];
+    const Calibrated& c = calibrated[nearest_psi(calibrated)];
     out.done = true;
     out.best = c.best;
     out.best_index = c.index;
     out.message = why + "; the result is the " + model_label(c.best.spheres_per_element) +
-                  " calibration (psi " + fmt(c.psi) + " deg)";
+                  " calibration (psi " + c.psi + " deg)";
     return out;
   };
 
@@ -640,7 +794,7 @@ Plan plan(const Settings& settings, const Targets& targets, const Parameters& st
     for (int si = 0; si < kStepCount; ++si) {
       const Step step = static_cast<Step>(si);
       const StepModel m = model_of(step);
-      StepSearch search(eff, targets, m);
+      StepSearch search(eff, experiments, m);
       StepOutcome outcome;
       outcome.step = step;
       outcome.target = m.reported(search.target());
@@ -653,12 +807,7 @@ Plan plan(const Settings& settings, const Targets& targets, const Parameters& st
         outcome.status = StepStatus::Fixed;
         outcome.best = cur;
         outcome.best_index = best_index;
-        if (best_index >= 0) {
-          const ReplicateSummary r = summary_of(history[best_index]);
-          outcome.reached = m.reported(m.measure(r.mean));
-          outcome.reached_sd = m.step == Step::ContactModulus ? r.sd.E0 : m.measure_sd(r);
-          outcome.reached_replicates = r.n;
-        }
+        if (best_index >= 0) describe_reached(outcome, m, experiments, history[best_index]);
         outcome.interval.method = "no interval (fixed by its range)";
         outcome.note = std::string(step_label(step)) + ": fixed by its range";
         out.steps.push_back(outcome);
@@ -681,7 +830,7 @@ Plan plan(const Settings& settings, const Targets& targets, const Parameters& st
           if (const Point* b = search.best()) m.set(cur, b->u);
           cur.spheres_per_element = 3;
           eff.angularity = *range_3r;
-          search = StepSearch(eff, targets, m);
+          search = StepSearch(eff, experiments, m);
           continue;
         }
         const Point* b = search.best();
@@ -689,10 +838,7 @@ Plan plan(const Settings& settings, const Targets& targets, const Parameters& st
           // Every point is a history entry (the seeded one too): its parameters exactly.
           outcome.best = history[b->index].params;
           outcome.best_index = b->index;
-          outcome.reached = m.reported(b->measure);
-          const ReplicateSummary r = summary_of(history[b->index]);
-          outcome.reached_sd = m.step == Step::ContactModulus ? r.sd.E0 : m.measure_sd(r);
-          outcome.reached_replicates = r.n;
+          describe_reached(outcome, m, experiments, history[b->index]);
           outcome.interval = search.interval(*b);
           if (b->bounded)
             outcome.note = std::string(step_label(step)) + ": every candidate was stopped early above the target; " +
@@ -714,6 +860,8 @@ Plan plan(const Settings& settings, const Targets& targets, const Parameters& st
             return out;
           }
           std::string n = step_note(m, d.status, outcome.best, search.target());
+          if (experiments.size() > 1 && d.status != StepStatus::Converged && !b->bounded)
+            n += (n.empty() ? "" : "; ") + compromise_note(outcome, m, experiments);
           if (can_switch && !range_3r && d.status == StepStatus::OutOfRange)
             n += "; no switch to 3R: its crossing limit ang <= " + fmt(crossing_limit(settings, 3)) +
                  " lies below the range";
@@ -730,8 +878,8 @@ Plan plan(const Settings& settings, const Targets& targets, const Parameters& st
           m.set(p, u);
           round.push_back(p);
         }
-        // The budget counts jobs: each candidate takes settings.replicates of them.
-        const std::size_t affordable = static_cast<std::size_t>(settings.budget / settings.replicates);
+        // The budget counts jobs: each candidate takes settings.replicates at every experiment.
+        const std::size_t affordable = static_cast<std::size_t>(settings.budget / jobs_per_candidate);
         const std::size_t left = affordable - std::min(pos, affordable);
         if (round.size() > left) round.resize(left);
         if (round.empty()) {
@@ -753,6 +901,10 @@ Plan plan(const Settings& settings, const Targets& targets, const Parameters& st
         std::size_t taken = 0;
         for (; taken < round.size() && pos < history.size(); ++taken, ++pos) {
           const Evaluation& ev = history[pos];
+          if (ev.other_experiments.size() + 1 != experiments.size())
+            throw std::invalid_argument("calibration history entry " + std::to_string(pos) + " has results for " +
+                                        std::to_string(ev.other_experiments.size() + 1) + " experiments; the campaign has " +
+                                        std::to_string(experiments.size()));
           if (ev.step != step || !(ev.params == round[taken]))
             throw std::invalid_argument("calibration history entry " + std::to_string(pos) + " (" +
                                         step_label(ev.step) + ") is not the candidate this planner proposes there (" +
@@ -788,11 +940,9 @@ Plan plan(const Settings& settings, const Targets& targets, const Parameters& st
       closing = "psi not checked (the calibrated candidate was stopped early)";
       break;
     }
-    const double psi = summary_of(history[best_index]).mean.psi_deg;
-    calibrated.push_back({cur, best_index, psi});
-    const std::string found = "psi = " + fmt(psi) + " deg (" + model + "), the experiment's " +
-                              fmt(*targets.psi_deg) + " deg";
-    if (std::abs(psi - *targets.psi_deg) <= settings.tolerance_psi_deg) {
+    std::string found;
+    calibrated.push_back(check_psi(experiments, history[best_index], cur, best_index, model, found));
+    if (calibrated.back().miss <= settings.tolerance_psi_deg) {
       add_note(found + ": within the tolerance of " + fmt(settings.tolerance_psi_deg) + " deg");
       closing = found + ": within " + fmt(settings.tolerance_psi_deg) + " deg";
       break;
@@ -812,12 +962,12 @@ Plan plan(const Settings& settings, const Targets& targets, const Parameters& st
     }
     if (!why_not.empty()) {
       add_note(outside + "; " + why_not);
-      const Calibrated& c = calibrated[nearest_psi(calibrated, *targets.psi_deg)];
+      const Calibrated& c = calibrated[nearest_psi(calibrated)];
       closing = outside + "; " + why_not;
       if (c.index != best_index) {
         cur = c.best;
         best_index = c.index;
-        closing += "; the result is the " + model_label(c.best.spheres_per_element) + " calibration (psi " + fmt(c.psi) +
+        closing += "; the result is the " + model_label(c.best.spheres_per_element) + " calibration (psi " + c.psi +
                    " deg, the nearest)";
       }
       break;

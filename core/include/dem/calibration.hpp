@@ -93,6 +93,48 @@
 // is not checked. A setting (Settings::early_stop), not a revision: a history without early-stopped
 // candidates plans exactly as before, and one with them is refused when the setting is off.
 //
+// Several experiments at once (issue 21 part 6): plan() may take K experiments (e.g. two sigma3 at one
+// RD), each with its own targets (Targets, in the campaign's order). Every candidate is run at each
+// experiment's RD, sigma3 and final strain, every replicate too: K x R jobs per candidate, and the
+// budget counts them. A history entry holds each experiment's result (Evaluation: the first in its
+// own fields, the others in Evaluation::other_experiments). How a step combines them:
+//  - each experiment k gives its own error e_k = direction * (measure_k - target_k), with the step's
+//    measure as above (ln E0 for E_c: E0 rises with sigma3, and each experiment's own E0 target absorbs
+//    that; a relative tolerance is the same band in ln E0 at every sigma3);
+//  - the search runs on their mean, e = (1/K) sum e_k, i.e. on the combined measure mean_k measure_k
+//    against the combined target mean_k target_k (for E0: geometric means). The mean is the
+//    least-squares compromise: with a common slope (one parameter shifts every e_k alike, the
+//    differences e_k - e_j stay fixed) the zero of the mean error minimises sum e_k^2; and a mean of
+//    increasing errors is increasing, so the bracket/secant search above applies unchanged;
+//  - a candidate meets the step ("converged") only when every |measure_k - target_k| is within the
+//    tolerance (met on all of them); the step's best is a candidate that meets all (the smallest |e|
+//    among those), else the one with the smallest |e| (the compromise). When the bracket narrows
+//    below the resolution (or the search runs out) without a candidate meeting all, the step ends there
+//    at the compromise, and its note names each experiment's value, target and residual;
+//  - a candidate is failed when at any experiment every replicate failed (no value there, so no
+//    combined error);
+//  - the interval: of the combined measure. The pooled replicate variance s^2 over every
+//    (candidate, experiment) with two or more replicates (sum (n - 1) degrees of freedom); the
+//    combined measure of a candidate, a mean over K experiments' means of n replicates, has the
+//    variance s^2 / (K n): it enters the method above as a mean of n replicates (n: the fewest that
+//    succeeded at any experiment) with spread s / sqrt(K); the slope is that of the mean error;
+//  - early stop (step (d)): a candidate is stopped only when at every experiment its bound (the mean
+//    of its replicates' bounds there) exceeds that experiment's target + tolerance. Then each e_k >
+//    tolerance: it cannot meet all, and its combined e is known to be positive, the sign the search
+//    needs. A rule on the combined bound alone (mean of bound_k - target_k above the tolerance) would
+//    be valid too and stop more, but it would stop a candidate still inside the tolerance at one
+//    experiment on the strength of another, and a bound says nothing of that experiment's value:
+//    the per-experiment residuals the notes report would then be unknown where they matter;
+//  - the closing check: psi of the calibrated candidate at every experiment against that experiment's
+//    psi; within the tolerance only when every |psi_k - psi_target_k| is (met on all, as the steps);
+//    the model nearest the experiments (the result when the last model misses) is the one with the
+//    smallest largest miss;
+//  - step (c)'s porosity bounds: bounds_from names step (b)'s best candidate, and the driver takes
+//    for experiment k and replicate r the bounds of that candidate's job at the same experiment and
+//    replicate (bounds do not depend on sigma3, but the prepared sample's RD may differ).
+// A single experiment is the case K = 1, computed with the same operations: its history plans bit
+// for bit as before (test CalibrationExperiments.OneExperimentPlansAsBefore).
+//
 // No interval when there is no spread (every candidate had one replicate: "no interval (1
 // replicate)"), no slope (one evaluated candidate in the step), or the slope is not resolved: |b| <=
 // t * se(b) (the Fieller condition under which the ratio's interval is unbounded). For E_c the
@@ -123,6 +165,7 @@ struct Parameters {
 
 /// The experiment's macro parameters the steps aim at.
 struct Targets {
+  std::string name;  ///< the experiment's name, for notes ("" : "experiment k")
   double phi_c_deg = 0.0;
   double nu0 = 0.0;
   double E0 = 0.0;  ///< [Pa]
@@ -187,10 +230,8 @@ struct Settings {
 /// rmax_over_rmin is given. nullopt: the whole range lies above the limit (the model cannot be used).
 std::optional<Range> angularity_range(const Settings& settings, int model);
 
-/// One evaluated candidate, as recorded by the driver.
-struct Evaluation {
-  Step step = Step::Angularity;
-  Parameters params;
+/// A candidate's result at one experiment, as recorded by the driver.
+struct ExperimentResult {
   bool ok = false;              ///< false: the job failed (every replicate: no macro)
   MacroParameters macro;        ///< one replicate: its macro parameters (used when `replicates` is empty)
   /// The macro parameters of each replicate that succeeded, in replicate order; when not empty the
@@ -202,6 +243,17 @@ struct Evaluation {
   std::optional<double> early_stop_bound;
 };
 
+/// One evaluated candidate, as recorded by the driver: its result at the campaign's first experiment
+/// (the only one of a single-experiment campaign) and, with K > 1 experiments, at the others.
+struct Evaluation : ExperimentResult {
+  Step step = Step::Angularity;
+  Parameters params;
+  /// Experiments 2..K, in the campaign's order (file comment); empty for a single experiment.
+  std::vector<ExperimentResult> other_experiments;
+};
+/// The result of `evaluation` at experiment k (0: its own fields).
+const ExperimentResult& at_experiment(const Evaluation& evaluation, std::size_t k);
+
 /// A candidate's replicates: how many succeeded, their mean and their sample standard deviation
 /// (n - 1 in the denominator; 0 with fewer than two).
 struct ReplicateSummary {
@@ -211,9 +263,9 @@ struct ReplicateSummary {
 };
 /// Mean and spread of `macros`, summed in order (deterministic). Empty: n = 0, zeros.
 ReplicateSummary summarize(const std::vector<MacroParameters>& macros);
-/// The candidate's summary: summarize(replicates), or `macro` as one replicate; n = 0 when !ok or
-/// early-stopped (no value).
-ReplicateSummary summary_of(const Evaluation& evaluation);
+/// The candidate's summary at one experiment: summarize(replicates), or `macro` as one replicate;
+/// n = 0 when !ok or early-stopped (no value).
+ReplicateSummary summary_of(const ExperimentResult& result);
 
 /// A step's interval for its parameter (file comment). Values in the parameter's units: ang, alpha,
 /// E_c [Pa], phi_mu [deg].
@@ -238,15 +290,27 @@ enum class StepStatus { Running, Converged, Resolution, OutOfRange, Exhausted, B
 /// "running", "converged", "resolution", "out of range", "no new candidate", "budget spent", "fixed"
 const char* step_status_name(StepStatus status);
 
+/// A step's best candidate at one experiment (StepOutcome::experiments).
+struct ExperimentReach {
+  double target = 0.0;         ///< this experiment's value (units as StepOutcome::target)
+  double reached = 0.0;        ///< the best candidate's mean over its replicates here
+  double reached_sd = 0.0;
+  int reached_replicates = 0;
+};
+
 struct StepOutcome {
   Step step = Step::Angularity;
   StepStatus status = StepStatus::Running;
   Parameters best;             ///< the parameters after this step
   int best_index = -1;         ///< index in the history of the best candidate, -1: none evaluated
-  double target = 0.0;         ///< the experiment's value (phi_c [deg], nu0, E0 [Pa], phi_peak [deg])
+  /// The experiment's value (phi_c [deg], nu0, E0 [Pa], phi_peak [deg]); K > 1: the combined target
+  /// (the mean; E0: the geometric mean), and `reached` the combined measure likewise.
+  double target = 0.0;
   double reached = 0.0;        ///< the best candidate's value (the mean over its replicates)
-  double reached_sd = 0.0;     ///< their sample standard deviation (0: one replicate)
-  int reached_replicates = 0;  ///< how many replicates of the best candidate succeeded
+  double reached_sd = 0.0;     ///< their sample standard deviation (0: one replicate; K > 1: pooled)
+  int reached_replicates = 0;  ///< how many replicates of the best candidate succeeded (K > 1: fewest)
+  /// K > 1: per experiment, in the campaign's order; empty for a single experiment.
+  std::vector<ExperimentReach> experiments;
   StepInterval interval;       ///< the parameter's interval (file comment)
   std::string note;            ///< e.g. "2R cannot reach phi_c = 35 deg at ang = 1.4: switched to 3R"
 };
@@ -259,7 +323,7 @@ struct Plan {
   int best_index = -1;                 ///< history index of the candidate with `best`, -1: none yet
   std::vector<StepOutcome> steps;      ///< the steps finished or running, in order
   int evaluated = 0;                   ///< history size (candidates)
-  int runs = 0;                        ///< jobs they took: evaluated * settings.replicates
+  int runs = 0;                        ///< jobs they took: evaluated * settings.replicates * experiments
   /// >= 0: the candidates must use the porosity bounds of this history entry's job instead of
   /// finding their own (step (c): E_c does not change n_min, n_max; paper Table 1).
   int bounds_from = -1;
@@ -272,6 +336,11 @@ struct Plan {
 /// or a history that this planner did not propose.
 Plan plan(const Settings& settings, const Targets& targets, const Parameters& start,
           const std::vector<Evaluation>& history);
+/// Several experiments at once (file comment), 1..kMaxExperiments of them, in the campaign's order;
+/// every history entry holds a result for each.
+Plan plan(const Settings& settings, const std::vector<Targets>& experiments, const Parameters& start,
+          const std::vector<Evaluation>& history);
+constexpr int kMaxExperiments = 8;
 
 /// The targets of a campaign from the experiment's macro parameters.
 Targets targets_from(const MacroParameters& experiment);
