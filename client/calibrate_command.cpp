@@ -143,7 +143,12 @@ CalibrateFlags::CalibrateFlags(CLI::App* app) {
     f.second->type_name(type);
     if (!def.empty()) f.second->default_str(def);
   };
-  add("--experiment", "", "NAME", "the imported experiment to calibrate against (required; demctl experiment list)");
+  add("--experiment", "", "NAME",
+      "the imported experiment to calibrate against (required; demctl experiment list); several at once: repeat "
+      "the flag or give a comma list (e.g. two sigma3 at one RD): every candidate runs at each, and each step's "
+      "target must be met at all of them, at most " + std::to_string(dem::calibration::kMaxExperiments));
+  // Repeated or comma-separated: one text, "A,B" (split and checked in validate_calibrate_flags).
+  flags_["--experiment"].second->delimiter(',')->multi_option_policy(CLI::MultiOptionPolicy::Join);
   add("--budget", std::to_string(d.budget), "INT", "triaxial jobs of the whole campaign, 1..1000");
   add("--candidates", std::to_string(d.candidates_per_round), "INT", "candidates per round (run in parallel), 1..16");
   add("--replicates", std::to_string(d.replicates), "INT",
@@ -202,11 +207,38 @@ CalibrateOptions CalibrateFlags::options(const std::string& where) const {
   return validate_calibrate_flags(job_texts(), campaign_texts(), no_model_switch_, where, no_early_stop_);
 }
 
+namespace {
+
+/// --experiment's names ("A,B": repeated flags joined by ','), each a valid name, none twice, at most
+/// kMaxExperiments. Throws UsageError naming the flag and the value.
+std::vector<std::string> experiment_names(const std::string& text) {
+  std::vector<std::string> names;
+  std::size_t from = 0;
+  for (;;) {
+    const std::size_t comma = text.find(',', from);
+    names.push_back(dem::trimmed(text.substr(from, comma == std::string::npos ? std::string::npos : comma - from)));
+    if (comma == std::string::npos) break;
+    from = comma + 1;
+  }
+  for (std::size_t k = 0; k < names.size(); ++k) {
+    check_name("--experiment", names[k]);
+    for (std::size_t j = 0; j < k; ++j)
+      if (names[j] == names[k])
+        throw UsageError(bad_flag("--experiment", names[k], "each experiment once (it was given twice)"));
+  }
+  if (std::ssize(names) > dem::calibration::kMaxExperiments)
+    throw UsageError(bad_flag("--experiment", text,
+                              "at most " + std::to_string(dem::calibration::kMaxExperiments) + " experiments"));
+  return names;
+}
+
+}  // namespace
+
 CalibrateOptions validate_calibrate_flags(const FlagTexts& job_in, const FlagTexts& c, bool no_model_switch,
                                           const std::string& where, bool no_early_stop) {
   if (!c.given.count("--experiment"))
     throw UsageError("--experiment is missing: allowed the NAME of an imported experiment, required by " + where);
-  check_name("--experiment", c.text.at("--experiment"));
+  const std::vector<std::string> experiments = experiment_names(c.text.at("--experiment"));
   const FlagTexts& job = job_in;
   for (const auto& h : kHiddenJobFlags)
     if (job.given.count(h[0])) throw UsageError(bad_flag(h[0], job.text.at(h[0]), h[1]));
@@ -254,7 +286,8 @@ CalibrateOptions validate_calibrate_flags(const FlagTexts& job_in, const FlagTex
   inside("--phi", start.friction_deg, s.friction_deg, "--phi-range", 1.0);
 
   CalibrateOptions o;
-  o.spec.set_experiment(c.text.at("--experiment"));
+  o.spec.set_experiment(experiments.front());
+  for (std::size_t k = 1; k < experiments.size(); ++k) o.spec.add_more_experiments(experiments[k]);
   *o.spec.mutable_base() = dem::wire::to_proto(jo.spec);
   *o.spec.mutable_settings() = dem::wire::to_proto(s);
   return o;
@@ -271,7 +304,10 @@ int calibrate(ServiceClient& client, const CalibrateOptions& o) {
   const dem::v1::CampaignSpec& spec = c.has_spec() ? c.spec() : o.spec;
   const dem::v1::JobSpec& b = spec.base();
   std::string text = "campaign " + std::to_string(c.id()) + " (" + dem::wire::state_name(c.state()) +
-                     ") calibrating against experiment " + spec.experiment() + "\n";
+                     ") calibrating against experiment" + (spec.more_experiments_size() > 0 ? "s " : " ") +
+                     spec.experiment();
+  for (const std::string& name : spec.more_experiments()) text += ", " + name;
+  text += spec.more_experiments_size() > 0 ? " (every candidate at each)\n" : "\n";
   text += "start: " + model_name(b.sample().spheres_per_element()) + ", ang = " + num(b.sample().angularity()) +
           ", alpha = " + num(b.material().stiffness_ratio()) + ", E_c = " +
           num(b.material().contact_modulus_pa() / 1e6) + " MPa, phi_mu = " + num(b.material().friction_deg()) +
@@ -287,7 +323,14 @@ int calibrate(ServiceClient& client, const CalibrateOptions& o) {
                                 std::to_string(b.sample().seed() + static_cast<std::uint64_t>(replicates - 1)) + ")"
                           : std::string()) +
           (c.sweep().empty() ? "" : "; jobs in sweep " + c.sweep()) + "\n";
-  if (c.has_target()) text += "targets: " + macro_text(c.target()) + "\n";
+  if (c.experiments_size() > 1) {
+    for (const dem::v1::CampaignExperiment& x : c.experiments())
+      text += "targets at " + x.name() + " (RD = " + num(100.0 * x.rd(), "%.4g") + " %, sigma3 = " +
+              num(x.sigma3_pa() / 1e3) + " kPa, to eps1 = " + num(100.0 * x.final_strain(), "%.4g") +
+              " %): " + macro_text(x.target()) + "\n";
+  } else if (c.has_target()) {
+    text += "targets: " + macro_text(c.target()) + "\n";
+  }
   print(text + std::to_string(c.id()) + "\n");
   return 0;
 }

@@ -25,37 +25,72 @@ constexpr int kMaxPoints = 100000;
 /// planner takes, so the cancelled jobs need not have acknowledged the cancel).
 bool candidate_ended(const v1::CampaignCandidate& c) { return c.has_early_stop() || is_terminal(c.job_state()); }
 
+/// Candidate `c`'s result at experiment k of `count` (the store's summary of its replicates there).
+calibration::ExperimentResult result_at(const v1::CampaignCandidate& c, int k, int count) {
+  calibration::ExperimentResult x;
+  if (c.has_early_stop()) {
+    // Only the bound: which replicates ended before the stop depends on timing.
+    x.ok = true;
+    x.early_stop_bound = count == 1 ? c.early_stop().bound() : c.early_stop().experiment_bounds(k);
+    return x;
+  }
+  x.ok = (count == 1 ? c.job_state() : c.experiments(k).job_state()) == v1::JOB_STATE_SUCCEEDED;
+  // Each replicate that succeeded, in replicate order: the planner takes their mean and spread.
+  for (const v1::CampaignReplicate& rep : c.replicates())
+    if (rep.experiment() == k && rep.job_state() == v1::JOB_STATE_SUCCEEDED)
+      x.replicates.push_back(wire::from_proto(rep.macro()));
+  if (x.ok && x.replicates.empty()) x.macro = wire::from_proto(c.macro());
+  return x;
+}
+
 /// The history the planner has seen: every candidate of the rounds that have ended (only the last
 /// round can be unfinished: the next one is submitted once it has ended).
 std::vector<calibration::Evaluation> history_of(const CampaignRecord& r) {
   int open_round = 0;
   for (const v1::CampaignCandidate& c : r.candidates)
     if (!candidate_ended(c)) open_round = std::max(open_round, c.round());
+  const int count = 1 + r.spec.more_experiments_size();
   std::vector<calibration::Evaluation> h;
   for (const v1::CampaignCandidate& c : r.candidates) {
     if (open_round > 0 && c.round() >= open_round) break;
     calibration::Evaluation e;
     e.step = wire::from_proto(c.step());
     e.params = wire::from_proto(c.params());
-    if (c.has_early_stop()) {
-      // Only the bound: which replicates ended before the stop depends on timing.
-      e.ok = true;
-      e.early_stop_bound = c.early_stop().bound();
-      h.push_back(e);
-      continue;
-    }
-    e.ok = c.job_state() == v1::JOB_STATE_SUCCEEDED;
-    // Each replicate that succeeded, in replicate order: the planner takes their mean and spread.
-    for (const v1::CampaignReplicate& rep : c.replicates())
-      if (rep.job_state() == v1::JOB_STATE_SUCCEEDED) e.replicates.push_back(wire::from_proto(rep.macro()));
-    if (e.ok && e.replicates.empty()) e.macro = wire::from_proto(c.macro());
+    static_cast<calibration::ExperimentResult&>(e) = result_at(c, 0, count);
+    for (int k = 1; k < count; ++k) e.other_experiments.push_back(result_at(c, k, count));
     h.push_back(e);
   }
   return h;
 }
 
 calibration::Targets targets_of(const v1::Experiment& e) {
-  return calibration::targets_from(wire::from_proto(e.macro()));
+  calibration::Targets t = calibration::targets_from(wire::from_proto(e.macro()));
+  t.name = e.name();
+  return t;
+}
+
+std::vector<calibration::Targets> targets_of(const std::vector<v1::Experiment>& experiments) {
+  std::vector<calibration::Targets> t;
+  for (const v1::Experiment& e : experiments) t.push_back(targets_of(e));
+  return t;
+}
+
+/// An experiment's largest eps1: a campaign's final strain there unless the client gave one.
+double last_strain(const v1::Experiment& e) {
+  double last = 0.0;
+  for (const v1::ExperimentPoint& p : e.points()) last = std::max(last, p.eps1());
+  return last;
+}
+
+/// The candidates' base at experiment k: the stored base (the first experiment's) with experiment
+/// k's rd, sigma3 and final strain.
+v1::JobSpec base_at(const v1::CampaignSpec& spec, const std::vector<v1::Experiment>& experiments, int k) {
+  v1::JobSpec b = spec.base();
+  if (k == 0) return b;
+  b.set_rd(experiments.at(k).rd());
+  b.set_sigma3_pa(experiments.at(k).sigma3_pa());
+  b.mutable_triaxial()->set_final_strain(spec.more_final_strains(k - 1));
+  return b;
 }
 
 /// The planner's settings of a stored (or completed) campaign: as stored, with the crossing limit's
@@ -78,28 +113,41 @@ v1::JobSpec candidate_job(const v1::JobSpec& base, const calibration::Parameters
 /// far, ended or not: its verdict is that of the earliest prefix that decides it, so the same whenever
 /// the driver looks, and a candidate whose jobs ended before it looked is judged like one still
 /// running. A candidate it stops is recorded and its unfinished jobs cancelled. True when one was.
+/// With several experiments a candidate is stopped only when it is at every experiment (each against
+/// its own targets; dem/calibration.hpp): the record holds each experiment's bound.
 bool stop_candidates_early(Store& store, const CampaignRecord& r) {
   const calibration::Settings settings = settings_of(r.spec);
   if (!settings.early_stop) return false;
-  std::optional<calibration::Targets> targets;  // read once a candidate needs them
+  std::vector<calibration::Targets> targets;  // read once a candidate needs them
   bool stopped = false;
   for (const v1::CampaignCandidate& c : r.candidates) {
     const calibration::Step step = wire::from_proto(c.step());
     if (c.round() != r.rounds || c.has_early_stop() || !calibration::can_stop_early(step)) continue;
-    if (!targets) targets = targets_of(store.experiment(r.spec.experiment()));
-    std::vector<calibration::ReplicateProgress> progress;
-    for (const v1::CampaignReplicate& rep : c.replicates()) {
-      calibration::ReplicateProgress& p = progress.emplace_back();
-      p.ended_without_result = is_terminal(rep.job_state()) && rep.job_state() != v1::JOB_STATE_SUCCEEDED;
-      if (p.ended_without_result) continue;
-      std::vector<TriaxialSample> samples;
-      for (const v1::Sample& s : store.samples_after(rep.job_id(), 0)) samples.push_back(wire::from_proto(s));
-      p.verdict = calibration::early_stop(step, *targets, settings, curve_of(samples));
-      if (!p.verdict) break;  // this replicate holds the candidate: the others need not be read
+    if (targets.empty()) targets = targets_of(campaign_experiments(store, r.spec));
+    v1::CandidateEarlyStop record;
+    std::size_t fired = 0;
+    for (std::size_t k = 0; k < targets.size(); ++k) {
+      std::vector<calibration::ReplicateProgress> progress;
+      for (const v1::CampaignReplicate& rep : c.replicates()) {
+        if (rep.experiment() != static_cast<int>(k)) continue;
+        calibration::ReplicateProgress& p = progress.emplace_back();
+        p.ended_without_result = is_terminal(rep.job_state()) && rep.job_state() != v1::JOB_STATE_SUCCEEDED;
+        if (p.ended_without_result) continue;
+        std::vector<TriaxialSample> samples;
+        for (const v1::Sample& s : store.samples_after(rep.job_id(), 0)) samples.push_back(wire::from_proto(s));
+        p.verdict = calibration::early_stop(step, targets[k], settings, curve_of(samples));
+        if (!p.verdict) break;  // this replicate holds the candidate: the others need not be read
+      }
+      const std::optional<calibration::EarlyStop> stop = calibration::candidate_early_stop(progress);
+      if (!stop) break;  // this experiment holds the candidate
+      ++fired;
+      if (k == 0) record.set_bound(stop->bound);
+      if (targets.size() > 1) record.add_experiment_bounds(stop->bound);
+      const std::string why = calibration::describe(*stop);
+      record.set_reason(targets.size() == 1 ? why
+                                            : record.reason() + (k == 0 ? "" : "; ") + "at " + targets[k].name + ": " + why);
     }
-    const std::optional<calibration::EarlyStop> stop = calibration::candidate_early_stop(progress);
-    if (stop && store.stop_campaign_candidate(r.id, c.index(), stop->bound, calibration::describe(*stop)))
-      stopped = true;
+    if (fired == targets.size() && store.stop_campaign_candidate(r.id, c.index(), record)) stopped = true;
   }
   return stopped;
 }
@@ -143,8 +191,27 @@ v1::Experiment prepare_experiment(const v1::Experiment& in) {
   return out;
 }
 
-v1::CampaignSpec complete_campaign_spec(const v1::CampaignSpec& in, const v1::Experiment& experiment,
+std::vector<v1::Experiment> campaign_experiments(Store& store, const v1::CampaignSpec& spec) {
+  std::vector<v1::Experiment> out;
+  for (const std::string& name : campaign_experiment_names(spec)) out.push_back(store.experiment(name));
+  return out;
+}
+
+v1::CampaignSpec complete_campaign_spec(const v1::CampaignSpec& in, const std::vector<v1::Experiment>& experiments,
                                         const SubmissionLimits& limits) {
+  const v1::Experiment& experiment = experiments.at(0);
+  if (in.more_experiments_size() + 1 > calibration::kMaxExperiments)
+    throw invalid("campaign.more_experiments: " + std::to_string(in.more_experiments_size()) + " names: allowed 0.." +
+                  std::to_string(calibration::kMaxExperiments - 1) + " (at most " +
+                  std::to_string(calibration::kMaxExperiments) + " experiments in all)");
+  const std::vector<std::string> names = campaign_experiment_names(in);
+  for (std::size_t k = 1; k < names.size(); ++k)
+    for (std::size_t j = 0; j < k; ++j)
+      if (names[k] == names[j])
+        throw invalid("campaign.more_experiments[" + std::to_string(k - 1) + "] = " + shown_text(names[k], 100) +
+                      ": allowed an experiment not named before (each experiment once)");
+  if (in.more_final_strains_size() != 0)
+    throw invalid("campaign.more_final_strains: set by the server, allowed empty");
   v1::CampaignSpec out = in;
   v1::JobSpec& b = *out.mutable_base();
   if (b.kind() != v1::JOB_KIND_UNSPECIFIED && b.kind() != v1::JOB_KIND_TRIAXIAL)
@@ -156,11 +223,11 @@ v1::CampaignSpec complete_campaign_spec(const v1::CampaignSpec& in, const v1::Ex
     throw invalid("campaign.base.bounds: not allowed, a campaign finds porosity bounds for each model");
   b.set_rd(experiment.rd());
   b.set_sigma3_pa(experiment.sigma3_pa());
-  if (b.triaxial().final_strain() == 0.0) {
-    double last = 0.0;
-    for (const v1::ExperimentPoint& p : experiment.points()) last = std::max(last, p.eps1());
-    b.mutable_triaxial()->set_final_strain(last);
-  }
+  // Each further experiment's final strain: the client's when given, else that experiment's end.
+  for (std::size_t k = 1; k < experiments.size(); ++k)
+    out.add_more_final_strains(b.triaxial().final_strain() != 0.0 ? b.triaxial().final_strain()
+                                                                  : last_strain(experiments[k]));
+  if (b.triaxial().final_strain() == 0.0) b.mutable_triaxial()->set_final_strain(last_strain(experiment));
   // A new campaign runs today's planner, whatever revision a client sent, and stops candidates early
   // unless the client said not to.
   v1::CampaignSpec stamped = out;
@@ -169,7 +236,7 @@ v1::CampaignSpec complete_campaign_spec(const v1::CampaignSpec& in, const v1::Ex
   calibration::Settings settings = settings_of(stamped);
   const calibration::Parameters start = start_of(out);
   try {
-    calibration::plan(settings, targets_of(experiment), start, {});  // settings, targets and start
+    calibration::plan(settings, targets_of(experiments), start, {});  // settings, targets and start
   } catch (const InputError& e) {
     throw invalid_input(e, "campaign: ");
   } catch (const std::invalid_argument& e) {
@@ -209,7 +276,8 @@ v1::CampaignSpec complete_campaign_spec(const v1::CampaignSpec& in, const v1::Ex
   }
   for (const calibration::Parameters& p : corners) {
     try {
-      validate_submission(candidate_job(out.base(), p), {}, limits);
+      for (std::size_t k = 0; k < experiments.size(); ++k)
+        validate_submission(candidate_job(base_at(out, experiments, static_cast<int>(k)), p), {}, limits);
     } catch (const RequestError& e) {
       throw invalid(std::string("campaign candidate (model ") + std::to_string(p.spheres_per_element) + "R, ang " +
                     shown_number(p.angularity) + ", alpha " + shown_number(p.stiffness_ratio) + ", E_c " + shown_number(p.contact_modulus) +
@@ -219,9 +287,9 @@ v1::CampaignSpec complete_campaign_spec(const v1::CampaignSpec& in, const v1::Ex
   return out;
 }
 
-CampaignState campaign_state(const CampaignRecord& r, const v1::Experiment& experiment) {
+CampaignState campaign_state(const CampaignRecord& r, const std::vector<v1::Experiment>& experiments) {
   CampaignState st;
-  st.plan = calibration::plan(settings_of(r.spec), targets_of(experiment), start_of(r.spec),
+  st.plan = calibration::plan(settings_of(r.spec), targets_of(experiments), start_of(r.spec),
                               history_of(r));
   const calibration::Plan& p = st.plan;
   v1::Campaign& v = st.view;
@@ -248,6 +316,14 @@ CampaignState campaign_state(const CampaignRecord& r, const v1::Experiment& expe
     w.set_reached_sd(o.reached_sd);
     w.set_reached_replicates(o.reached_replicates);
     *w.mutable_interval() = wire::to_proto(o.interval);
+    for (std::size_t k = 0; k < o.experiments.size(); ++k) {
+      v1::StepExperimentOutcome& x = *w.add_experiments();
+      x.set_experiment(experiments.at(k).name());
+      x.set_target(o.experiments[k].target);
+      x.set_reached(o.experiments[k].reached);
+      x.set_reached_sd(o.experiments[k].reached_sd);
+      x.set_reached_replicates(o.experiments[k].reached_replicates);
+    }
   }
   int jobs = 0, early_stops = 0, failed = 0;
   for (const v1::CampaignCandidate& c : r.candidates) {
@@ -269,7 +345,16 @@ CampaignState campaign_state(const CampaignRecord& r, const v1::Experiment& expe
   v.set_owner(r.owner);
   v.set_sweep(campaign_sweep(r.id));
   v.set_rounds(r.rounds);
-  *v.mutable_target() = experiment.macro();
+  *v.mutable_target() = experiments.at(0).macro();
+  for (std::size_t k = 0; k < experiments.size(); ++k) {
+    v1::CampaignExperiment& x = *v.add_experiments();
+    const v1::JobSpec base = base_at(r.spec, experiments, static_cast<int>(k));
+    x.set_name(experiments[k].name());
+    x.set_sigma3_pa(base.sigma3_pa());
+    x.set_rd(base.rd());
+    x.set_final_strain(base.triaxial().final_strain());
+    *x.mutable_target() = experiments[k].macro();
+  }
   return st;
 }
 
@@ -321,10 +406,10 @@ void CampaignDriver::advance(std::int64_t id) {
   if (stop_candidates_early(store_, r)) r = store_.campaign(id);
   for (const v1::CampaignCandidate& c : r.candidates)
     if (!candidate_ended(c)) return;  // the round is still running
-  const v1::Experiment experiment = store_.experiment(r.spec.experiment());
+  const std::vector<v1::Experiment> experiments = campaign_experiments(store_, r.spec);
   CampaignState st;
   try {
-    st = campaign_state(r, experiment);
+    st = campaign_state(r, experiments);
   } catch (const std::invalid_argument& e) {
     store_.finish_campaign(id, v1::CAMPAIGN_STATE_FAILED, std::string("cannot plan: ") + e.what());
     return;
@@ -339,18 +424,20 @@ void CampaignDriver::advance(std::int64_t id) {
     CampaignRoundEntry e;
     e.step = wire::to_proto(p.step);
     e.params = wire::to_proto(c);
+    // Job j = x * R + k: replicate k at experiment x (the store's order, schema 10).
     const int replicates = std::max(1, r.spec.settings().replicates());
-    for (int k = 0; k < replicates; ++k) {
-      v1::JobSpec spec = candidate_job(r.spec.base(), c, k);
+    for (int j = 0; j < replicates * static_cast<int>(experiments.size()); ++j) {
+      const int k = j % replicates;
+      v1::JobSpec spec = candidate_job(base_at(r.spec, experiments, j / replicates), c, k);
       if (p.bounds_from >= 0) {
         // Step (c): E_c does not change the porosity bounds (Table 1): reuse those of step (b)'s best,
-        // replicate k's (its seed's sample) when it has one.
+        // at the same experiment (its RD's sample) and replicate (its seed's) when it has one.
         const v1::CampaignCandidate& from = r.candidates.at(p.bounds_from);
-        const std::int64_t job = k < from.replicates_size() ? from.replicates(k).job_id() : from.job_id();
+        const std::int64_t job = j < from.replicates_size() ? from.replicates(j).job_id() : from.job_id();
         *spec.mutable_bounds() = store_.get_job(job).bounds();
         spec.set_bounds_given(false);
       }
-      if (k == 0) {
+      if (j == 0) {
         e.spec = std::move(spec);
       } else {
         e.replicates.push_back(std::move(spec));

@@ -11,6 +11,7 @@
 #include <mutex>
 #include <string>
 #include <thread>
+#include <vector>
 
 #include "dem/calibration.hpp"
 #include "dem/v1/dem.pb.h"
@@ -23,12 +24,22 @@ namespace dem::server {
 /// the field, the value and the allowed range.
 v1::Experiment prepare_experiment(const v1::Experiment& in);
 
-/// The spec as stored: base.kind triaxial, rd and sigma3 from the experiment, final_strain (when 0)
-/// the experiment's largest eps1, settings with every default explicit. Checks the settings, the
-/// targets and the candidates at the starting values and at each range end. Throws
-/// RequestError(InvalidArgument).
-v1::CampaignSpec complete_campaign_spec(const v1::CampaignSpec& in, const v1::Experiment& experiment,
+/// The experiments campaign `spec` runs at, from the store, in order (spec.experiment first). Throws
+/// RequestError(NotFound) naming an unknown one.
+std::vector<v1::Experiment> campaign_experiments(Store& store, const v1::CampaignSpec& spec);
+
+/// The spec as stored: base.kind triaxial, rd and sigma3 from the first experiment, final_strain
+/// (when 0) the experiment's largest eps1 (more_final_strains likewise for the others), settings with
+/// every default explicit. Checks the experiments (distinct, at most kMaxExperiments), the settings,
+/// the targets and the candidates at the starting values and at each range end, at every
+/// experiment. `experiments` as campaign_experiments gives them. Throws RequestError(InvalidArgument).
+v1::CampaignSpec complete_campaign_spec(const v1::CampaignSpec& in, const std::vector<v1::Experiment>& experiments,
                                         const SubmissionLimits& limits);
+/// A campaign on one experiment.
+inline v1::CampaignSpec complete_campaign_spec(const v1::CampaignSpec& in, const v1::Experiment& experiment,
+                                               const SubmissionLimits& limits) {
+  return complete_campaign_spec(in, std::vector<v1::Experiment>{experiment}, limits);
+}
 
 /// The planner over a stored campaign: its history as evaluations, the plan, and the view.
 struct CampaignState {
@@ -36,7 +47,12 @@ struct CampaignState {
   v1::Campaign view;  ///< everything the user sees (GetCampaign)
 };
 /// Throws std::invalid_argument when the stored history is not the planner's (never in practice).
-CampaignState campaign_state(const CampaignRecord& record, const v1::Experiment& experiment);
+/// `experiments` as campaign_experiments gives them for record.spec.
+CampaignState campaign_state(const CampaignRecord& record, const std::vector<v1::Experiment>& experiments);
+/// A campaign on one experiment.
+inline CampaignState campaign_state(const CampaignRecord& record, const v1::Experiment& experiment) {
+  return campaign_state(record, std::vector<v1::Experiment>{experiment});
+}
 
 /// Advances running campaigns: whenever every job of a campaign's last round has ended, plans and
 /// submits the next round, or records the result. One thread; woken by job changes, and every

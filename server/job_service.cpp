@@ -208,10 +208,10 @@ grpc::Status JobService::StartCampaign(grpc::ServerContext* context, const v1::S
 }
 
 v1::Campaign JobService::start_campaign(const v1::StartCampaignRequest& request, const Caller& caller) {
-  const v1::Experiment experiment = store_.experiment(request.spec().experiment());
-  const v1::CampaignSpec spec = complete_campaign_spec(request.spec(), experiment, store_.limits());
+  const std::vector<v1::Experiment> experiments = campaign_experiments(store_, request.spec());
+  const v1::CampaignSpec spec = complete_campaign_spec(request.spec(), experiments, store_.limits());
   const CampaignRecord record = store_.create_campaign(spec, caller.name);
-  v1::Campaign view = campaign_state(record, experiment).view;
+  v1::Campaign view = campaign_state(record, experiments).view;
   if (campaigns_) campaigns_->wake();
   return view;
 }
@@ -236,7 +236,7 @@ grpc::Status JobService::CancelCampaign(grpc::ServerContext* context, const v1::
                                         v1::Campaign* response) {
   return serve(auth_, context, rpc::kCancelCampaign, [&](const Caller& caller) {
     const CampaignRecord record = store_.cancel_campaign(request->id(), caller);
-    *response = campaign_state(record, store_.experiment(record.spec.experiment())).view;
+    *response = campaign_state(record, campaign_experiments(store_, record.spec)).view;
     return grpc::Status::OK;
   });
 }

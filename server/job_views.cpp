@@ -20,14 +20,14 @@ v1::ListJobsResponse list_jobs_view(Store& store, const v1::ListJobsRequest& req
 
 v1::Campaign campaign_view(Store& store, std::int64_t id) {
   const CampaignRecord record = store.campaign(id);
-  return campaign_state(record, store.experiment(record.spec.experiment())).view;
+  return campaign_state(record, campaign_experiments(store, record.spec)).view;
 }
 
 v1::ListCampaignsResponse campaigns_view(Store& store) {
   v1::ListCampaignsResponse response;
   for (const CampaignRecord& record : store.list_campaigns()) {
     // The view needs the candidates (the planner replays them); the listing then drops them.
-    v1::Campaign c = campaign_state(record, store.experiment(record.spec.experiment())).view;
+    v1::Campaign c = campaign_state(record, campaign_experiments(store, record.spec)).view;
     c.clear_candidates();
     *response.add_campaigns() = std::move(c);
   }

@@ -117,10 +117,16 @@ struct CampaignRecord {
   std::vector<v1::CampaignCandidate> candidates;  ///< in proposal order
 };
 
+/// The experiments campaign `spec` runs at: spec.experiment, then spec.more_experiments.
+std::vector<std::string> campaign_experiment_names(const v1::CampaignSpec& spec);
+
 /// A candidate's summary of its replicates (the wire's CampaignCandidate comments): job_id and
 /// job_state of them all, macro their mean and macro_sd their spread over those that succeeded
-/// (calibration::summarize), error the first failure's. Nothing changes without replicates.
-void campaign_candidate_summary(v1::CampaignCandidate& candidate);
+/// (calibration::summarize), error the first failure's. With several experiments (`experiments`,
+/// the campaign's names, more than one; each replicate's experiment field set) the same per
+/// experiment in CampaignCandidate.experiments, macro the first's, and job_state SUCCEEDED only when
+/// each experiment has a success. Nothing changes without replicates.
+void campaign_candidate_summary(v1::CampaignCandidate& candidate, const std::vector<std::string>& experiments = {});
 
 /// One candidate of a new campaign round: what it tries and the jobs that evaluate it: `spec` is
 /// replicate 0's, `replicates` those of replicates 1, 2, ... (the same but for the seed).
@@ -134,7 +140,7 @@ struct CampaignRoundEntry {
 
 class Store {
  public:
-  static constexpr int kSchemaVersion = 9;
+  static constexpr int kSchemaVersion = 10;
   static constexpr int kMaxPageSize = 1000;
   static constexpr int kDefaultPageSize = 100;
 
@@ -196,10 +202,11 @@ class Store {
   bool add_campaign_round(std::int64_t id, int known_candidates, const std::vector<CampaignRoundEntry>& round,
                           std::int64_t now_ms = unix_ms());
   /// Records candidate `index` of RUNNING campaign `id` as stopped early (the driver's verdict,
-  /// dem/early_stop.hpp: its step's macro is at least `bound`, for `reason`) and cancels its unfinished
+  /// dem/early_stop.hpp: its step's macro is at least `stop.bound`, at each experiment
+  /// `stop.experiment_bounds` when there are several, for `stop.reason`) and cancels its unfinished
   /// jobs (running ones: cancel requested), in one transaction. False (nothing written) when the
   /// campaign is not RUNNING or the candidate was recorded before; NotFound for no such candidate.
-  bool stop_campaign_candidate(std::int64_t id, int index, double bound, const std::string& reason,
+  bool stop_campaign_candidate(std::int64_t id, int index, const v1::CandidateEarlyStop& stop,
                                std::int64_t now_ms = unix_ms());
   /// A RUNNING campaign's message (e.g. why its next round waits), written only when it changes;
   /// add_campaign_round clears it. False when not RUNNING or unchanged.

@@ -11,43 +11,89 @@ namespace dem::server {
 
 std::string campaign_sweep(std::int64_t id) { return "campaign-" + std::to_string(id); }
 
-void campaign_candidate_summary(v1::CampaignCandidate& c) {
-  if (c.replicates_size() == 0) return;
+std::vector<std::string> campaign_experiment_names(const v1::CampaignSpec& spec) {
+  std::vector<std::string> names{spec.experiment()};
+  names.insert(names.end(), spec.more_experiments().begin(), spec.more_experiments().end());
+  return names;
+}
+
+namespace {
+
+/// The summary of the replicates of one experiment (all of them: -1), as CampaignCandidate's fields.
+struct ReplicatesSummary {
+  const v1::CampaignReplicate* first = nullptr;
   const v1::CampaignReplicate* running = nullptr;
   const v1::CampaignReplicate* failed = nullptr;
   std::vector<MacroParameters> macros;
   double rotation = 0.0;
+  v1::JobState state() const {
+    return running ? running->job_state() : !macros.empty() ? v1::JOB_STATE_SUCCEEDED : first->job_state();
+  }
+  /// The mean over the replicates that succeeded (the planner's summary, calibration::summarize).
+  template <class Out>
+  void write_macros(Out& out) const {
+    out.clear_macro();
+    out.clear_macro_sd();
+    out.set_replicates_succeeded(static_cast<std::int32_t>(macros.size()));
+    if (macros.empty()) return;
+    const calibration::ReplicateSummary s = calibration::summarize(macros);
+    *out.mutable_macro() = wire::to_proto(s.mean, rotation / static_cast<double>(macros.size()));
+    if (s.n >= 2) *out.mutable_macro_sd() = wire::to_proto(s.sd, 0.0);
+  }
+};
+
+ReplicatesSummary summarize_replicates(const v1::CampaignCandidate& c, int experiment) {
+  ReplicatesSummary out;
   for (const v1::CampaignReplicate& r : c.replicates()) {
+    if (experiment >= 0 && r.experiment() != experiment) continue;
+    if (!out.first) out.first = &r;
     if (!is_terminal(r.job_state())) {
-      if (!running) running = &r;
+      if (!out.running) out.running = &r;
     } else if (r.job_state() == v1::JOB_STATE_SUCCEEDED) {
-      macros.push_back(wire::from_proto(r.macro()));
-      rotation += r.macro().mean_rotation_rad();
-    } else if (!failed) {
-      failed = &r;
+      out.macros.push_back(wire::from_proto(r.macro()));
+      out.rotation += r.macro().mean_rotation_rad();
+    } else if (!out.failed) {
+      out.failed = &r;
     }
   }
-  const v1::CampaignReplicate& first = c.replicates(0);
-  c.set_job_id(first.job_id());
-  c.set_job_state(running ? running->job_state()
-                  : !macros.empty() ? v1::JOB_STATE_SUCCEEDED
-                                    : first.job_state());
-  c.set_replicates_succeeded(static_cast<std::int32_t>(macros.size()));
-  c.clear_macro();
-  c.clear_macro_sd();
-  if (!macros.empty()) {
-    // The mean over the replicates that succeeded (the planner's summary, calibration::summarize).
-    const calibration::ReplicateSummary s = calibration::summarize(macros);
-    *c.mutable_macro() = wire::to_proto(s.mean, rotation / static_cast<double>(macros.size()));
-    if (s.n >= 2) *c.mutable_macro_sd() = wire::to_proto(s.sd, 0.0);
+  return out;
+}
+
+}  // namespace
+
+void campaign_candidate_summary(v1::CampaignCandidate& c, const std::vector<std::string>& experiments) {
+  if (c.replicates_size() == 0) return;
+  const ReplicatesSummary all = summarize_replicates(c, -1);
+  c.set_job_id(c.replicates(0).job_id());
+  c.set_job_state(all.state());
+  if (experiments.size() <= 1) {
+    all.write_macros(c);
+  } else {
+    // Per experiment; the candidate's macro is the first experiment's, and once nothing runs it
+    // succeeded only when every experiment has a success (else: the first experiment without one).
+    c.clear_experiments();
+    std::optional<v1::JobState> without;
+    for (std::size_t k = 0; k < experiments.size(); ++k) {
+      const ReplicatesSummary s = summarize_replicates(c, static_cast<int>(k));
+      v1::CandidateExperiment& x = *c.add_experiments();
+      x.set_experiment(experiments[k]);
+      if (!s.first) continue;  // no job there (never in practice)
+      x.set_job_state(s.state());
+      s.write_macros(x);
+      if (k == 0) s.write_macros(c);
+      if (s.macros.empty() && !without) without = s.state();
+    }
+    if (!all.running && without) c.set_job_state(*without);
   }
+  const v1::CampaignReplicate* failed = all.failed;
   if (!failed) {
     c.clear_error();
   } else if (c.replicates_size() == 1) {
     c.set_error(failed->error());
   } else {
-    c.set_error("replicate " + std::to_string(failed->replicate()) + " (job " + std::to_string(failed->job_id()) +
-                "): " + failed->error());
+    c.set_error("replicate " + std::to_string(failed->replicate()) +
+                (experiments.size() > 1 ? " at " + experiments.at(failed->experiment()) : std::string()) + " (job " +
+                std::to_string(failed->job_id()) + "): " + failed->error());
   }
 }
 
@@ -166,14 +212,18 @@ struct Store::CampaignRows {
     }
     std::map<std::int32_t, v1::CandidateEarlyStop> stops;
     {
-      Query m(impl.db, "SELECT idx, bound, reason FROM campaign_early_stops WHERE campaign_id = ?1");
+      Query m(impl.db, "SELECT idx, bound, reason, experiment_bounds FROM campaign_early_stops WHERE campaign_id = ?1");
       m.i64(1, r.id);
       while (m.step()) {
         v1::CandidateEarlyStop& e = stops[static_cast<std::int32_t>(m.col_i64(0))];
+        if (!m.col_null(3)) e = parse<v1::CandidateEarlyStop>(m.col_blob(3), "campaign early stop", r.id);
         e.set_bound(m.col_f64(1));
         e.set_reason(m.col_text(2));
       }
     }
+    // Job k * R + r of a candidate is its replicate r at experiment k (schema 10's comment).
+    const std::vector<std::string> experiments = campaign_experiment_names(r.spec);
+    const int per_experiment = std::max(1, r.spec.settings().replicates());
     for (v1::CampaignCandidate& c : r.candidates) {
       if (const auto it = stops.find(c.index()); it != stops.end()) *c.mutable_early_stop() = it->second;
       std::vector<std::int64_t> jobs{c.job_id()};
@@ -181,24 +231,25 @@ struct Store::CampaignRows {
       for (std::size_t i = 0; i < jobs.size(); ++i) {
         const v1::Job job = impl.load(jobs[i]);
         v1::CampaignReplicate& w = *c.add_replicates();
-        w.set_replicate(static_cast<std::int32_t>(i));
+        w.set_replicate(static_cast<std::int32_t>(i) % per_experiment);
+        w.set_experiment(static_cast<std::int32_t>(i) / per_experiment);
         w.set_seed(job.spec().sample().seed());
         w.set_job_id(jobs[i]);
         w.set_job_state(job.state());
         if (job.state() == v1::JOB_STATE_SUCCEEDED) *w.mutable_macro() = job.macro();
         w.set_error(job.error());
       }
-      campaign_candidate_summary(c);
+      campaign_candidate_summary(c, experiments);
     }
   }
 };
 
 CampaignRecord Store::create_campaign(const v1::CampaignSpec& spec, const std::string& owner, std::int64_t now) {
   return impl_->write([&](Impl::Effects& fx) {
-    {
+    for (const std::string& name : campaign_experiment_names(spec)) {
       Query q(impl_->db, "SELECT 1 FROM experiments WHERE name = ?1");
-      q.text(1, spec.experiment());
-      if (!q.step()) throw RequestError(Code::NotFound, "experiment " + shown_text(spec.experiment()) + " not found");
+      q.text(1, name);
+      if (!q.step()) throw RequestError(Code::NotFound, "experiment " + shown_text(name) + " not found");
     }
     Query q(impl_->db,
             "INSERT INTO campaigns (experiment, spec, state, owner, create_time_ms) VALUES (?1, ?2, ?3, ?4, ?5)");
@@ -276,8 +327,9 @@ bool Store::add_campaign_round(std::int64_t id, int known_candidates, const std:
   });
 }
 
-bool Store::stop_campaign_candidate(std::int64_t id, int index, double bound, const std::string& reason,
+bool Store::stop_campaign_candidate(std::int64_t id, int index, const v1::CandidateEarlyStop& stop,
                                     std::int64_t now) {
+  const std::string& reason = stop.reason();
   return impl_->write([&](Impl::Effects& fx) {
     const CampaignRecord r = CampaignRows::load(*impl_, id);
     if (r.state != v1::CAMPAIGN_STATE_RUNNING) return false;
@@ -285,9 +337,17 @@ bool Store::stop_campaign_candidate(std::int64_t id, int index, double bound, co
     if (jobs.empty())
       throw RequestError(Code::NotFound, "campaign " + std::to_string(id) + " has no candidate " + std::to_string(index));
     Query ins(impl_->db,
-              "INSERT OR IGNORE INTO campaign_early_stops (campaign_id, idx, bound, reason, stop_time_ms) "
-              "VALUES (?1, ?2, ?3, ?4, ?5)");
-    ins.i64(1, id).i64(2, index).f64(3, bound).text(4, reason).i64(5, now).run();
+              "INSERT OR IGNORE INTO campaign_early_stops (campaign_id, idx, bound, reason, stop_time_ms, experiment_bounds) "
+              "VALUES (?1, ?2, ?3, ?4, ?5, ?6)");
+    ins.i64(1, id).i64(2, index).f64(3, stop.bound()).text(4, reason).i64(5, now);
+    if (stop.experiment_bounds_size() > 0) {
+      v1::CandidateEarlyStop bounds;
+      *bounds.mutable_experiment_bounds() = stop.experiment_bounds();
+      ins.blob(6, serialize(bounds));
+    } else {
+      ins.null(6);
+    }
+    ins.run();
     if (ins.changes() == 0) return false;  // recorded before
     const std::string why = "stopped early: " + reason;
     CampaignRows::cancel_jobs(*impl_, jobs, why,

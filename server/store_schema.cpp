@@ -155,6 +155,13 @@ CREATE TABLE campaign_early_stops (
   FOREIGN KEY (campaign_id, idx) REFERENCES campaign_candidates(campaign_id, idx)
 ) WITHOUT ROWID;
 )sql",
+    // 10: several experiments per campaign (issue 21 part 6): an early stop's bound at each
+    // experiment. NULL for one experiment (every stop recorded before). A candidate's jobs at
+    // experiment k, replicate r are campaign_replicates rows with replicate = k * R + r (R the
+    // campaign's replicates; k * R + r = 0 is the candidate's own job): no change there.
+    R"sql(
+ALTER TABLE campaign_early_stops ADD COLUMN experiment_bounds BLOB;  -- serialized dem.v1.CandidateEarlyStop (only experiment_bounds)
+)sql",
 };
 constexpr int kMigrationCount = static_cast<int>(sizeof kMigrations / sizeof kMigrations[0]);
 static_assert(kMigrationCount == Store::kSchemaVersion, "one migration per schema version");

@@ -4,6 +4,8 @@
 // gives the planner's own result, also when the store is closed and reopened mid-campaign.
 #include <gtest/gtest.h>
 #include <sqlite3.h>
+
+#include <cmath>
 #include <unistd.h>
 
 #include <chrono>
@@ -315,7 +317,14 @@ TEST_F(CampaignStoreTest, TheDriverRunsTheCampaignToThePlannersResultAcrossAReop
     ref = calibration::plan(wire::from_proto(spec.settings()), calibration::targets_from(wire::from_proto(e.macro())),
                             calibration::parameters_of(wire::from_proto(spec.base())), h);
     if (ref.done) break;
-    for (const auto& c : ref.candidates) h.push_back({ref.step, c, true, analytic(c), {}, {}});
+    for (const auto& c : ref.candidates) {
+      calibration::Evaluation ev;
+      ev.step = ref.step;
+      ev.params = c;
+      ev.ok = true;
+      ev.macro = analytic(c);
+      h.push_back(ev);
+    }
   }
 
   // The driver, by hand-cranked passes; the store reopened (a server restart) halfway.
@@ -577,7 +586,10 @@ TEST_F(CampaignStoreTest, TheDriverRunsReplicatesAndReplaysThemAcrossAReopen) {
                             calibration::parameters_of(base), h);
     if (ref.done) break;
     for (const auto& c : ref.candidates) {
-      calibration::Evaluation ev{ref.step, c, true, {}, {}, {}};
+      calibration::Evaluation ev;
+      ev.step = ref.step;
+      ev.params = c;
+      ev.ok = true;
       for (int k = 0; k < 3; ++k) ev.replicates.push_back(noisy_by_seed(calibration::candidate_spec(base, c, k)));
       h.push_back(ev);
     }
@@ -904,6 +916,153 @@ TEST_F(CampaignStoreTest, TheDriverCancelsARunningCandidateOnceItsSamplesDecide)
     store->fail(f);
     EXPECT_EQ(store->get_job(g.job.id()).state(), v1::JOB_STATE_CANCELLED);
   }
+}
+
+// Issue 21 part 6: a campaign on two experiments (sigma3 100 and 300 kPa, E0 ~ sigma3^0.5): every
+// candidate a job at each (its own sigma3, RD and final strain), replicate slots k * R + r, the
+// planner's result across a reopen; the step (c) bounds per experiment; duplicates refused; and a
+// schema 9 database (without experiment_bounds) opens and migrates.
+TEST_F(CampaignStoreTest, ACampaignOnTwoExperimentsRunsEachCandidateAtBothAcrossAReopen) {
+  Store& s = open();
+  // The fake worker's model at the job's own sigma3.
+  const auto at_stress = [](const JobSpec& spec) {
+    MacroParameters m = analytic(calibration::parameters_of(spec));
+    m.E0 *= std::sqrt(spec.sigma3 / 100e3);
+    return m;
+  };
+  macro_of = at_stress;
+  s.import_experiment(experiment(), "");
+  v1::Experiment high = experiment();
+  high.set_name("analytic-300");
+  high.set_sigma3_pa(300e3);
+  high.set_rd(0.6);
+  for (int i = 0; i < 10; ++i) high.mutable_points()->RemoveLast();  // ends at a smaller eps1
+  {
+    MacroParameters m = analytic(truth());
+    m.E0 *= std::sqrt(3.0);
+    *high.mutable_macro() = wire::to_proto(m, 0.0);
+  }
+  s.import_experiment(high, "");
+  v1::CampaignSpec in = campaign_spec(120, 2);
+  in.mutable_base()->mutable_triaxial()->set_final_strain(0.0);  // each experiment's own
+  in.mutable_settings()->set_replicates(2);
+  in.add_more_experiments("analytic-300");
+  const std::vector<v1::Experiment> experiments = campaign_experiments(s, in);
+  ASSERT_EQ(experiments.size(), 2u);
+  const v1::CampaignSpec spec = complete_campaign_spec(in, experiments, s.limits());
+  ASSERT_EQ(spec.more_final_strains_size(), 1);
+  EXPECT_DOUBLE_EQ(spec.base().triaxial().final_strain(), 0.2);
+  EXPECT_LT(spec.more_final_strains(0), 0.2);
+  const std::int64_t id = s.create_campaign(spec, "").id;
+
+  // Refusals: the same experiment twice, an unknown one, too many.
+  v1::CampaignSpec twice = in;
+  twice.add_more_experiments("analytic");
+  EXPECT_NE(request_error_message([&] { complete_campaign_spec(twice, campaign_experiments(s, twice), s.limits()); })
+                .find("campaign.more_experiments[1] = \"analytic\": allowed an experiment not named before"),
+            std::string::npos);
+  v1::CampaignSpec unknown = in;
+  unknown.add_more_experiments("nowhere");
+  EXPECT_EQ(request_error_message([&] { campaign_experiments(s, unknown); }), "experiment \"nowhere\" not found");
+
+  // The planner alone with both targets: the reference.
+  std::vector<calibration::Targets> targets;
+  for (const v1::Experiment& x : experiments) {
+    targets.push_back(calibration::targets_from(wire::from_proto(x.macro())));
+    targets.back().name = x.name();
+  }
+  calibration::Settings settings = wire::from_proto(spec.settings());
+  std::vector<calibration::Evaluation> h;
+  calibration::Plan ref;
+  for (;;) {
+    ref = calibration::plan(settings, targets, calibration::parameters_of(wire::from_proto(spec.base())), h);
+    if (ref.done) break;
+    for (const auto& c : ref.candidates) {
+      calibration::Evaluation ev;
+      ev.step = ref.step;
+      ev.params = c;
+      ev.ok = true;
+      for (int k = 0; k < 2; ++k) {
+        JobSpec js = calibration::candidate_spec(wire::from_proto(spec.base()), c, k);
+        ev.replicates.push_back(at_stress(js));
+      }
+      calibration::ExperimentResult& x = ev.other_experiments.emplace_back();
+      x.ok = true;
+      for (int k = 0; k < 2; ++k) {
+        JobSpec js = calibration::candidate_spec(wire::from_proto(spec.base()), c, k);
+        js.sigma3 = 300e3;
+        x.replicates.push_back(at_stress(js));
+      }
+      h.push_back(ev);
+    }
+  }
+  ASSERT_FALSE(ref.failed) << ref.message;
+
+  driver = std::make_unique<CampaignDriver>(*store, nullptr, 1h);
+  crank(id, 3);
+  ASSERT_EQ(store->campaign(id).state, v1::CAMPAIGN_STATE_RUNNING);
+  restart_driver();
+  crank(id, 300);
+  CampaignRecord r = store->campaign(id);
+  ASSERT_EQ(r.state, v1::CAMPAIGN_STATE_SUCCEEDED) << r.message;
+  EXPECT_EQ(r.message, ref.message);
+  EXPECT_NE(r.message.find("calibrated in " + std::to_string(4 * h.size()) + " jobs"), std::string::npos) << r.message;
+  ASSERT_EQ(r.candidates.size(), h.size());
+  for (std::size_t i = 0; i < h.size(); ++i) {
+    const v1::CampaignCandidate& c = r.candidates[i];
+    EXPECT_EQ(wire::from_proto(c.params()), h[i].params) << i;
+    ASSERT_EQ(c.replicates_size(), 4) << i;
+    ASSERT_EQ(c.experiments_size(), 2) << i;
+    EXPECT_EQ(c.experiments(1).experiment(), "analytic-300");
+    EXPECT_EQ(c.experiments(1).replicates_succeeded(), 2);
+    for (int j = 0; j < 4; ++j) {
+      const v1::CampaignReplicate& rep = c.replicates(j);
+      EXPECT_EQ(rep.experiment(), j / 2);
+      EXPECT_EQ(rep.replicate(), j % 2);
+      const v1::Job job = store->get_job(rep.job_id());
+      EXPECT_EQ(job.spec().sigma3_pa(), j < 2 ? 100e3 : 300e3);
+      EXPECT_EQ(job.spec().rd(), j < 2 ? 0.7 : 0.6);
+      EXPECT_EQ(job.spec().triaxial().final_strain(), j < 2 ? 0.2 : spec.more_final_strains(0));
+      EXPECT_EQ(job.spec().sample().seed(), spec.base().sample().seed() + static_cast<std::uint64_t>(j % 2));
+    }
+    // E0 at 300 kPa is sqrt(3) times that at 100 kPa in the per-experiment summaries.
+    EXPECT_NEAR(c.experiments(1).macro().e0_pa() / c.experiments(0).macro().e0_pa(), std::sqrt(3.0), 1e-9);
+  }
+  // Step (c) candidates took step (b)'s best job's bounds at the same experiment and replicate.
+  const v1::Campaign view = campaign_state(r, experiments).view;
+  EXPECT_EQ(wire::from_proto(view.best()), ref.best);
+  ASSERT_EQ(view.experiments_size(), 2);
+  EXPECT_EQ(view.experiments(1).sigma3_pa(), 300e3);
+  EXPECT_EQ(view.experiments(1).rd(), 0.6);
+  for (const auto& o : view.steps()) {
+    EXPECT_EQ(o.status(), "converged") << o.note();
+    ASSERT_EQ(o.experiments_size(), 2);
+    EXPECT_EQ(o.experiments(0).experiment(), "analytic");
+  }
+  for (const auto& c : r.candidates) {
+    if (c.step() != v1::CALIBRATION_STEP_CONTACT_MODULUS) continue;
+    for (const auto& rep : c.replicates()) {
+      const v1::Job job = store->get_job(rep.job_id());
+      EXPECT_EQ(job.depends_on(), 0);
+      EXPECT_TRUE(job.spec().has_bounds());
+    }
+  }
+
+  // A schema 9 file (no experiment_bounds column) opens and migrates; the campaign reads the same.
+  driver.reset();
+  store.reset();
+  {
+    sqlite3* db = nullptr;
+    ASSERT_EQ(sqlite3_open(dir.file("jobs.db").c_str(), &db), SQLITE_OK);
+    ASSERT_EQ(sqlite3_exec(db, "ALTER TABLE campaign_early_stops DROP COLUMN experiment_bounds; PRAGMA user_version = 9",
+                           nullptr, nullptr, nullptr),
+              SQLITE_OK);
+    sqlite3_close(db);
+  }
+  open();
+  const CampaignRecord again = store->campaign(id);
+  EXPECT_EQ(again.message, r.message);
+  EXPECT_EQ(campaign_state(again, experiments).view.SerializeAsString(), view.SerializeAsString());
 }
 
 }  // namespace
