@@ -126,6 +126,15 @@ json steps_json(const dem::v1::Campaign& c) {
                      {"best_job_id", s.best_job_id()},
                      {"interval", interval_json(s.step(), s.interval())},
                      {"note", s.note()}});
+    // Several experiments: each one's target and the best candidate's value there.
+    json per = json::array();
+    for (const dem::v1::StepExperimentOutcome& x : s.experiments())
+      per.push_back({{"experiment", x.experiment()},
+                     {"target", step_display_value(s.step(), x.target())},
+                     {"reached", step_display_value(s.step(), x.reached())},
+                     {"reached_sd", step_display_value(s.step(), x.reached_sd())},
+                     {"reached_replicates", x.reached_replicates()}});
+    steps.back()["experiments"] = per;
   }
   return steps;
 }
@@ -144,6 +153,15 @@ json campaign_json(const dem::v1::Campaign& c) {
   j["end_time_ms"] = c.end_time_ms();
   if (!c.owner().empty()) j["owner"] = c.owner();
   j["targets"] = c.has_target() ? macro_json(c.target()) : json(nullptr);
+  // Every experiment (the first is `experiment` and `targets` above); one for a single experiment.
+  json experiments = json::array();
+  for (const dem::v1::CampaignExperiment& x : c.experiments())
+    experiments.push_back({{"name", x.name()},
+                           {"sigma3_kPa", x.sigma3_pa() / 1e3},
+                           {"rd", x.rd()},
+                           {"final_strain", x.final_strain()},
+                           {"targets", macro_json(x.target())}});
+  j["experiments"] = experiments;
   j["best"] = c.has_best() ? parameters_json(c.best()) : json(nullptr);
   j["best_job_id"] = c.best_job_id();
   j["jobs"] = c.jobs();
@@ -179,11 +197,23 @@ json campaign_json(const dem::v1::Campaign& c) {
     r["macro"] = k.has_macro() && k.job_state() == dem::v1::JOB_STATE_SUCCEEDED ? macro_json(k.macro()) : json(nullptr);
     r["macro_sd"] = k.has_macro_sd() ? macro_json(k.macro_sd()) : json(nullptr);
     r["replicates_succeeded"] = k.replicates_succeeded();
+    json per = json::array();
+    for (const dem::v1::CandidateExperiment& x : k.experiments())
+      per.push_back({{"experiment", x.experiment()},
+                     {"job_state", dem::wire::state_name(x.job_state())},
+                     {"macro", x.has_macro() && x.job_state() == dem::v1::JOB_STATE_SUCCEEDED ? macro_json(x.macro())
+                                                                                             : json(nullptr)},
+                     {"macro_sd", x.has_macro_sd() ? macro_json(x.macro_sd()) : json(nullptr)},
+                     {"replicates_succeeded", x.replicates_succeeded()}});
+    r["experiments"] = per;
+    if (k.has_early_stop() && k.early_stop().experiment_bounds_size() > 0)
+      r["early_stop"]["experiment_bounds"] = k.early_stop().experiment_bounds();
     r["early_stop"] = k.has_early_stop() ? json{{"bound", k.early_stop().bound()}, {"reason", k.early_stop().reason()}}
                                          : json(nullptr);
     json reps = json::array();
     for (const dem::v1::CampaignReplicate& p : k.replicates()) {
       json w = {{"replicate", p.replicate()},
+                {"experiment", p.experiment()},
                 {"seed", p.seed()},
                 {"job_id", p.job_id()},
                 {"job_state", dem::wire::state_name(p.job_state())}};
@@ -237,14 +267,29 @@ std::string candidates_table(const dem::v1::Campaign& c) {
       row.push_back(std::to_string(k.replicates_succeeded()) + "/" + std::to_string(k.replicates_size()) + " ok (jobs " +
                     jobs + ")");
     }
-    const dem::v1::MacroParameters& a = k.macro();
-    const dem::v1::MacroParameters& s = k.macro_sd();
-    row.push_back(cell(a.phi_c_deg(), s.phi_c_deg(), "%.2f"));
-    row.push_back(cell(a.nu0(), s.nu0(), "%.3f"));
-    row.push_back(cell(a.e0_pa() / 1e6, s.e0_pa() / 1e6, "%.4g"));
-    row.push_back(k.has_early_stop() ? ">= " + num(k.early_stop().bound(), "%.2f")
-                                     : cell(a.phi_peak_deg(), s.phi_peak_deg(), "%.2f"));
-    row.push_back(cell(a.psi_deg(), s.psi_deg(), "%.2f"));
+    // Several experiments: each column holds every experiment's value, "a / b" in their order.
+    const auto column = [&](auto value, const char* f, double scale) {
+      if (k.experiments_size() == 0) return cell(value(k.macro()) / scale, value(k.macro_sd()) / scale, f);
+      std::string out;
+      for (const dem::v1::CandidateExperiment& x : k.experiments()) {
+        if (!out.empty()) out.append(" / ");
+        const bool has = x.has_macro() && x.job_state() == dem::v1::JOB_STATE_SUCCEEDED && !k.has_early_stop();
+        out.append(has ? num(value(x.macro()) / scale, f) : std::string("-"));
+      }
+      return out;
+    };
+    using M = dem::v1::MacroParameters;
+    row.push_back(column([](const M& x) { return x.phi_c_deg(); }, "%.2f", 1.0));
+    row.push_back(column([](const M& x) { return x.nu0(); }, "%.3f", 1.0));
+    row.push_back(column([](const M& x) { return x.e0_pa(); }, "%.4g", 1e6));
+    if (k.has_early_stop()) {
+      std::string bounds;
+      for (double b : k.early_stop().experiment_bounds()) bounds.append(bounds.empty() ? "" : " / ").append(num(b, "%.2f"));
+      row.push_back(">= " + (bounds.empty() ? num(k.early_stop().bound(), "%.2f") : bounds));
+    } else {
+      row.push_back(column([](const M& x) { return x.phi_peak_deg(); }, "%.2f", 1.0));
+    }
+    row.push_back(column([](const M& x) { return x.psi_deg(); }, "%.2f", 1.0));
     if (stopped) row.push_back(k.has_early_stop() ? k.early_stop().reason() : "-");
     rows.push_back(row);
   }
@@ -285,7 +330,17 @@ std::string campaign_details(const dem::v1::Campaign& c) {
   std::vector<std::vector<std::string>> rows;
   rows.push_back({"id:", std::to_string(c.id())});
   rows.push_back({"state:", dem::wire::state_name(c.state())});
-  rows.push_back({"experiment:", c.spec().experiment()});
+  if (c.experiments_size() > 1) {
+    // Several experiments: each with its conditions; the value columns below read "first / second ...".
+    std::string names;
+    for (const dem::v1::CampaignExperiment& x : c.experiments())
+      names.append(names.empty() ? "" : " / ").append(x.name() + " (sigma3 " + num(x.sigma3_pa() / 1e3) + " kPa, RD " +
+                                                      num(100.0 * x.rd(), "%.4g") + " %, to eps1 " +
+                                                      num(100.0 * x.final_strain(), "%.4g") + " %)");
+    rows.push_back({"experiments:", names});
+  } else {
+    rows.push_back({"experiment:", c.spec().experiment()});
+  }
   rows.push_back({c.state() == dem::v1::CAMPAIGN_STATE_RUNNING ? "step:" : "last step:", step_name(c.step())});
   const int replicates = std::max(1, c.spec().settings().replicates());
   // jobs: the candidates' jobs, replicates included (older servers send 0: one per candidate).
@@ -298,14 +353,23 @@ std::string campaign_details(const dem::v1::Campaign& c) {
   rows.push_back({"runs:", runs_text(c)});
   if (!c.sweep().empty()) rows.push_back({"sweep:", c.sweep()});
   if (!c.message().empty()) rows.push_back({"message:", c.message()});
-  if (c.has_target()) rows.push_back({"targets:", macro_text(c.target())});
+  if (c.experiments_size() > 1) {
+    for (const dem::v1::CampaignExperiment& x : c.experiments())
+      rows.push_back({"targets at " + x.name() + ":", macro_text(x.target())});
+  } else if (c.has_target()) {
+    rows.push_back({"targets:", macro_text(c.target())});
+  }
   if (c.has_best()) {
     rows.push_back({c.state() == dem::v1::CAMPAIGN_STATE_SUCCEEDED ? "calibrated:" : "best so far:",
                     params_text(c.best()) + (c.best_job_id() ? " (job " + std::to_string(c.best_job_id()) + ")" : "")});
   }
   std::string out = text_table(rows);
   if (c.steps_size() > 0) {
+    // Several experiments: TARGET and REACHED are the combined ones (mean; E0 geometric), and a column
+    // gives each experiment's reached / target.
+    const bool several = c.experiments_size() > 1;
     std::vector<std::vector<std::string>> st = {{"STEP", "STATUS", "TARGET", "REACHED", "INTERVAL", "BEST", "JOB", "NOTE"}};
+    if (several) st[0].insert(st[0].begin() + 4, "PER EXPERIMENT (reached / target)");
     // More steps than four: the closing check switched models and ran them again; name each step's model.
     const bool switched = c.steps_size() > 4;
     for (const dem::v1::CampaignStepOutcome& s : c.steps()) {
@@ -322,6 +386,14 @@ std::string campaign_details(const dem::v1::Campaign& c) {
                     s.status() == "running" && !s.interval().available() ? "-" : interval_text(s.step(), s.interval()),
                     params_text(s.best()), s.best_job_id() ? std::to_string(s.best_job_id()) : "-",
                     s.note().empty() ? "-" : s.note()});
+      if (several) {
+        std::string per;
+        for (const dem::v1::StepExperimentOutcome& x : s.experiments())
+          per.append(per.empty() ? "" : "; ")
+              .append(x.experiment() + " " + (s.best_job_id() ? step_value(s.step(), x.reached()) : std::string("-")) +
+                      " / " + step_value(s.step(), x.target()));
+        st.back().insert(st.back().begin() + 4, per.empty() ? "-" : per);
+      }
     }
     out += "\nsteps:\n" + text_table(st);
   }

@@ -645,6 +645,69 @@ TEST(Calibrate, BadFlagsNameFlagValueAndRange) {
   EXPECT_NE(calibrate_error({"--experiment", "t", "--elements", "0"}).find("--elements = 0"), std::string::npos);
 }
 
+// Issue 21 part 6: several experiments, by repeating --experiment or by a comma list; the same name
+// twice and a bad name refused naming the flag and the value.
+TEST(Calibrate, SeveralExperimentsByRepeatOrCommaList) {
+  const CalibrateOptions a = calibrate({"--experiment", "low", "--experiment", "high"});
+  EXPECT_EQ(a.spec.experiment(), "low");
+  ASSERT_EQ(a.spec.more_experiments_size(), 1);
+  EXPECT_EQ(a.spec.more_experiments(0), "high");
+  const CalibrateOptions b = calibrate({"--experiment", "low,high,mid"});
+  ASSERT_EQ(b.spec.more_experiments_size(), 2);
+  EXPECT_EQ(b.spec.more_experiments(1), "mid");
+  EXPECT_EQ(calibrate({"--experiment", "one"}).spec.more_experiments_size(), 0);
+  EXPECT_EQ(calibrate_error({"--experiment", "low", "--experiment", "low"}),
+            "--experiment = low: allowed each experiment once (it was given twice)");
+  EXPECT_EQ(calibrate_error({"--experiment", "a,b,a"}), "--experiment = a: allowed each experiment once (it was given twice)");
+  EXPECT_NE(calibrate_error({"--experiment", "low,bad name"}).find("--experiment = 'bad name'"), std::string::npos);
+  EXPECT_NE(calibrate_error({"--experiment", "a,b,c,d,e,f,g,h,i"}).find("allowed at most 8 experiments"), std::string::npos);
+}
+
+// The display of a two-experiment campaign: each experiment's targets, per-experiment values in the
+// candidates' columns and the steps' table, and the JSON.
+TEST(CampaignReport, ShowsEachExperimentOfASeveralExperimentCampaign) {
+  dem::v1::Campaign c = campaign();
+  for (const char* name : {"low", "high"}) {
+    dem::v1::CampaignExperiment& x = *c.add_experiments();
+    x.set_name(name);
+    x.set_sigma3_pa(std::string(name) == "low" ? 100e3 : 300e3);
+    x.set_rd(0.7);
+    x.set_final_strain(0.1);
+    x.mutable_target()->set_phi_c_deg(std::string(name) == "low" ? 30.0 : 31.0);
+  }
+  for (dem::v1::CampaignCandidate& k : *c.mutable_candidates()) {
+    k.clear_experiments();
+    for (int e = 0; e < 2; ++e) {
+      dem::v1::CandidateExperiment& x = *k.add_experiments();
+      x.set_experiment(e == 0 ? "low" : "high");
+      x.set_job_state(dem::v1::JOB_STATE_SUCCEEDED);
+      x.mutable_macro()->set_phi_c_deg(e == 0 ? 29.5 : 31.25);
+    }
+  }
+  for (dem::v1::CampaignStepOutcome& s : *c.mutable_steps()) {
+    for (int e = 0; e < 2; ++e) {
+      dem::v1::StepExperimentOutcome& x = *s.add_experiments();
+      x.set_experiment(e == 0 ? "low" : "high");
+      x.set_target(e == 0 ? 30.0 : 31.0);
+      x.set_reached(e == 0 ? 29.75 : 30.75);
+    }
+  }
+  const std::string text = campaign_details(c);
+  EXPECT_NE(text.find("experiments:"), std::string::npos) << text;
+  EXPECT_NE(text.find("low (sigma3 100 kPa"), std::string::npos) << text;
+  EXPECT_NE(text.find("targets at high:"), std::string::npos) << text;
+  EXPECT_NE(text.find("29.50 / 31.25"), std::string::npos) << text;
+  EXPECT_NE(text.find("PER EXPERIMENT"), std::string::npos) << text;
+  const nlohmann::json j = campaign_json(c);
+  ASSERT_EQ(j["experiments"].size(), 2u);
+  EXPECT_EQ(j["experiments"][1]["name"], "high");
+  EXPECT_DOUBLE_EQ(j["experiments"][1]["sigma3_kPa"].get<double>(), 300.0);
+  ASSERT_EQ(j["steps"][0]["experiments"].size(), 2u);
+  EXPECT_EQ(j["steps"][0]["experiments"][1]["experiment"], "high");
+  ASSERT_EQ(j["candidates"][0]["experiments"].size(), 2u);
+  EXPECT_DOUBLE_EQ(j["candidates"][0]["experiments"][1]["macro"]["phi_c_deg"].get<double>(), 31.25);
+}
+
 TEST(Predict, JobsFromTheCalibratedParameters) {
   dem::v1::Campaign c = campaign();
   dem::JobSpec base;

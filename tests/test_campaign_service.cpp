@@ -282,4 +282,59 @@ TEST_F(CampaignServiceTest, StepDCandidatesAreStoppedEarlyCancelledAndCounted) {
   EXPECT_TRUE(view["candidates"][0]["early_stop"].is_object());
 }
 
+// Issue 21 part 6 through the service: a campaign on two experiments (sigma3 20 and 40 kPa, the
+// second with its own final strain), 150 elements, a budget of 4 jobs: 2 candidates x 2 experiments.
+// It must finish, run each candidate at both experiments' sigma3 and final strain, and show each
+// experiment's value per candidate and per step.
+TEST_F(CampaignServiceTest, ACampaignOnTwoExperimentsRunsEveryCandidateAtBothAndFinishes) {
+  start_server(closed_port());
+  for (const auto& [name, sigma3] : {std::pair<std::string, double>{"low", 20e3}, {"high", 40e3}}) {
+    v1::ImportExperimentRequest req;
+    *req.mutable_experiment() = analytic_experiment(name);
+    req.mutable_experiment()->set_sigma3_pa(sigma3);
+    if (name == "high")  // ends at 2 %: its own final strain
+      for (int i = 0; i < 100; ++i) req.mutable_experiment()->mutable_points()->RemoveLast();
+    v1::Experiment e;
+    const grpc::Status s = stub()->ImportExperiment(context().get(), req, &e);
+    ASSERT_TRUE(s.ok()) << s.error_message();
+  }
+  v1::StartCampaignRequest start;
+  start.mutable_spec()->set_experiment("low");
+  start.mutable_spec()->add_more_experiments("high");
+  *start.mutable_spec()->mutable_base() = dem::wire::to_proto(campaign_base());
+  start.mutable_spec()->mutable_settings()->set_budget(4);
+  start.mutable_spec()->mutable_settings()->set_candidates_per_round(2);
+  v1::Campaign c;
+  const grpc::Status s = stub()->StartCampaign(context().get(), start, &c);
+  ASSERT_TRUE(s.ok()) << s.error_message();
+  ASSERT_EQ(c.experiments_size(), 2);
+  EXPECT_EQ(c.experiments(1).sigma3_pa(), 40e3);
+  ASSERT_EQ(c.spec().more_final_strains_size(), 1);
+  EXPECT_DOUBLE_EQ(c.spec().more_final_strains(0), 0.04 * 100 / 200);  // "high"'s last eps1
+  start_workers(2);
+  const v1::Campaign done = wait_for_end(c.id(), 600s);
+  ASSERT_EQ(done.state(), v1::CAMPAIGN_STATE_SUCCEEDED) << done.message();
+  EXPECT_NE(done.message().find("budget of 4 jobs"), std::string::npos) << done.message();
+  ASSERT_EQ(done.candidates_size(), 2);
+  EXPECT_EQ(done.jobs(), 4);
+  for (const v1::CampaignCandidate& cand : done.candidates()) {
+    ASSERT_EQ(cand.replicates_size(), 2);
+    ASSERT_EQ(cand.experiments_size(), 2);
+    EXPECT_EQ(cand.job_state(), v1::JOB_STATE_SUCCEEDED) << cand.error();
+    for (int k = 0; k < 2; ++k) {
+      EXPECT_EQ(cand.replicates(k).experiment(), k);
+      v1::GetJobRequest jr;
+      jr.set_id(cand.replicates(k).job_id());
+      v1::Job job;
+      ASSERT_TRUE(stub()->GetJob(context().get(), jr, &job).ok());
+      EXPECT_EQ(job.spec().sigma3_pa(), k == 0 ? 20e3 : 40e3);
+      EXPECT_DOUBLE_EQ(job.spec().triaxial().final_strain(), k == 0 ? 0.04 : 0.02);
+      EXPECT_GT(cand.experiments(k).macro().e0_pa(), 0.0);
+    }
+  }
+  ASSERT_GE(done.steps_size(), 1);
+  EXPECT_EQ(done.steps(0).experiments_size(), 2);
+  EXPECT_EQ(done.steps(0).experiments(1).experiment(), "high");
+}
+
 }  // namespace
