@@ -3,8 +3,8 @@
 // change: a deterministic noisy analytic model with replicates, a 2R -> 3R closing-check switch and
 // early-stopped step (d) candidates, driven to its end; every candidate's parameters and every
 // outcome (status, reached, spread, interval, note) and the message, printed exactly (hex floats).
-// Uses only the single-experiment API, so the same text is computed by the planner before
-// several-experiment campaigns (issue 21 part 6) and after.
+// Uses only the single-experiment API, so the same text is computed by the planner without
+// several-experiment campaigns (main's, with the second pass: issue 21 part 3) and with them (part 6).
 #include <cmath>
 #include <cstdio>
 #include <string>
@@ -20,8 +20,9 @@ inline std::string hex(double v) {
   return b;
 }
 
-/// The campaign's text: one line per candidate, then the plan's outcomes and message.
-inline std::string single_experiment_campaign_digest() {
+/// The campaign's text: one line per candidate, then the plan's outcomes and message, with the
+/// planner's behaviour `revision` (Settings::revision: 1 one pass per model, 2 the second pass).
+inline std::string single_experiment_campaign_digest(int revision) {
   using namespace dem::calibration;
   const auto model = [](const Parameters& p, int replicate) {
     MacroParameters m;
@@ -47,6 +48,7 @@ inline std::string single_experiment_campaign_digest() {
   s.budget = 400;
   s.candidates_per_round = 3;
   s.replicates = 3;
+  s.revision = revision;
   Parameters start;
   start.angularity = 0.5;
   start.friction_deg = 40.0;
@@ -73,7 +75,8 @@ inline std::string single_experiment_campaign_digest() {
     }
   }
   for (const StepOutcome& o : p.steps)
-    out += std::string(step_label(o.step)) + " " + step_status_name(o.status) + " best " + std::to_string(o.best_index) +
+    out += std::string(step_label(o.step)) + " pass " + std::to_string(o.pass) + " " + step_status_name(o.status) +
+           " best " + std::to_string(o.best_index) +
            " target " + hex(o.target) + " reached " + hex(o.reached) + " sd " + hex(o.reached_sd) + " n " +
            std::to_string(o.reached_replicates) + " iv " + std::to_string(o.interval.available) + " " +
            hex(o.interval.estimate) + " " + hex(o.interval.low) + " " + hex(o.interval.high) + " " +

@@ -173,6 +173,125 @@ TEST(CalibrationExperiments, InconsistentExperimentsEndAtTheCompromiseWithEachRe
   // The later steps are consistent: they converge from the compromise.
   for (std::size_t i = 1; i < 4 && i < p.steps.size(); ++i)
     EXPECT_EQ(p.steps[i].status, StepStatus::Converged) << i << ": " << p.steps[i].note;
+  // After a compromise the second pass is judged on the mean phi_c error (within: phi_mu moved it
+  // 0.02 per deg), not at every experiment (each 1.5 deg off): no second pass is chased.
+  EXPECT_EQ(p.steps.size(), 4u) << p.steps.back().note;
+  for (const auto& o : p.steps) EXPECT_EQ(o.pass, 1) << o.note;
+}
+
+/// For the second pass: phi_c coupled to phi_mu by `coupling[k]` per degree at experiment k, phi_peak
+/// independent of ang (so that a pass's step (d) ends where the one before did, and the second pass's
+/// effect is step (a)'s alone); the other measures as two_stress_model.
+MacroParameters coupled_model(const Parameters& p, double sigma3, double coupling) {
+  MacroParameters m = two_stress_model(p, sigma3);
+  m.phi_c_deg = 22.0 + 7.0 * p.angularity + coupling * (p.friction_deg - 28.0);
+  m.phi_peak_deg = 30.0 + 0.35 * (p.friction_deg - 28.0) - 2.0 * std::log(sigma3 / 100e3);
+  return m;
+}
+
+/// The steps of `p` that belong to pass `pass` (of the first model).
+std::vector<const dem::calibration::StepOutcome*> steps_of_pass(const Plan& p, int pass) {
+  std::vector<const dem::calibration::StepOutcome*> out;
+  for (const auto& o : p.steps)
+    if (o.pass == pass) out.push_back(&o);
+  return out;
+}
+
+TEST(CalibrationExperiments, ASecondPassRunsWhenPhiCLeavesItsToleranceAtOneExperiment) {
+  // Experiment B's phi_c moves with phi_mu (0.2 per deg), A's does not, and B's target lies 1.6 deg
+  // below the model's value at the truth. From phi_mu 20 deg both phi_c are met at ang 0.9 (B's
+  // coupling cancels its offset there); step (d) takes phi_mu to about 28 deg, which puts B's phi_c
+  // 1.6 deg above its target while A's stays on it: the mean error (0.8 deg) is within the 1 deg
+  // tolerance, B's is not. Step (a) met both, so the test is at every experiment: a second pass,
+  // whose step (a) meets both at phi_mu 28 (A's phi_c 0.8 below, B's 0.8 above).
+  const Parameters truth = params(2, 0.9, 0.3, 400e6, 28.0);
+  const std::vector<double> sigma3{100e3, 300e3};
+  const std::vector<double> coupling{0.0, 0.2};
+  std::vector<Targets> t;
+  for (std::size_t k = 0; k < 2; ++k) t.push_back(dem::calibration::targets_from(coupled_model(truth, sigma3[k], coupling[k])));
+  t[0].name = "A";
+  t[1].name = "B";
+  t[1].phi_c_deg -= 1.6;
+  Settings s;
+  s.budget = 400;
+  s.candidates_per_round = 2;
+  s.tolerance_phi_c_deg = 1.0;
+  const Model model = [&](const Parameters& p, double s3) { return coupled_model(p, s3, s3 > 200e3 ? coupling[1] : coupling[0]); };
+  std::vector<Evaluation> h;
+  const Parameters start = params(2, 0.9, 0.1, 800e6, 20.0);
+  const Plan p = drive(s, t, sigma3, start, model, &h);
+  ASSERT_TRUE(p.done) << p.message;
+  EXPECT_FALSE(p.failed) << p.message;
+  const auto first = steps_of_pass(p, 1);
+  const auto second = steps_of_pass(p, 2);
+  ASSERT_EQ(first.size(), 4u) << p.message;
+  ASSERT_EQ(second.size(), 4u) << p.message;
+  EXPECT_TRUE(steps_of_pass(p, 3).empty()) << p.steps.back().note;
+  EXPECT_EQ(first[0]->status, StepStatus::Converged) << first[0]->note;
+  // Pass 1's calibrated candidate: B off, A on, their mean within (a rule on the mean alone would
+  // not have run the second pass).
+  const Parameters one = first[3]->best;
+  const double e_a = model(one, sigma3[0])->phi_c_deg - t[0].phi_c_deg;
+  const double e_b = model(one, sigma3[1])->phi_c_deg - t[1].phi_c_deg;
+  ASSERT_LE(std::abs(e_a), 1.0);
+  ASSERT_GT(std::abs(e_b), 1.0);
+  ASSERT_LE(std::abs(0.5 * (e_a + e_b)), 1.0);
+  const std::string& why = first[3]->note;
+  EXPECT_NE(why.find(" deg at A / B after phi_mu -> phi_peak"), std::string::npos) << why;
+  EXPECT_NE(why.find("targets "), std::string::npos) << why;
+  EXPECT_NE(why.find("second pass of the four steps"), std::string::npos) << why;
+  EXPECT_EQ(why.find("on their mean"), std::string::npos) << why;
+  // Pass 2 meets phi_c at both, and says so.
+  EXPECT_EQ(second[0]->status, StepStatus::Converged) << second[0]->note;
+  for (std::size_t k = 0; k < 2; ++k)
+    EXPECT_LE(std::abs(model(p.best, sigma3[k])->phi_c_deg - t[k].phi_c_deg), 1.0) << k;
+  EXPECT_NE(second[3]->note.find("of pass 2 (targets "), std::string::npos) << second[3]->note;
+  EXPECT_NE(second[3]->note.find("within the tolerance"), std::string::npos) << second[3]->note;
+  // Replay: any prefix proposes what followed it, pass 2 included.
+  for (std::size_t n : {h.size() / 2, h.size() - 1}) {
+    const Plan mid = dem::calibration::plan(s, t, start, {h.begin(), h.begin() + static_cast<long>(n)});
+    ASSERT_FALSE(mid.done) << n;
+    EXPECT_EQ(mid.candidates.at(0), h[n].params) << n;
+  }
+}
+
+TEST(CalibrationExperiments, AfterACompromiseTheSecondPassIsJudgedOnTheMeanError) {
+  // B's phi_c target 3 deg above A's: no ang meets both within 1 deg, step (a) ends at the compromise
+  // (the mean error's zero) at phi_mu 20 deg. Both phi_c move with phi_mu (0.2 per deg): step (d)'s
+  // move to about 28 deg puts the mean error near 1.6 deg, outside: a second pass, whose step (a)
+  // finds the compromise again at the new phi_mu; after it the mean is within and the passes end,
+  // though neither experiment is within 1 deg (met-on-all is out of reach, not chased).
+  const Parameters truth = params(2, 0.9, 0.3, 400e6, 28.0);
+  const std::vector<double> sigma3{100e3, 300e3};
+  std::vector<Targets> t;
+  for (double s3 : sigma3) t.push_back(dem::calibration::targets_from(coupled_model(truth, s3, 0.2)));
+  t[0].name = "A";
+  t[1].name = "B";
+  t[1].phi_c_deg += 3.0;
+  Settings s;
+  s.budget = 400;
+  s.candidates_per_round = 2;
+  s.tolerance_phi_c_deg = 1.0;
+  const Model model = [](const Parameters& p, double s3) { return coupled_model(p, s3, 0.2); };
+  const Plan p = drive(s, t, sigma3, params(2, 0.9, 0.1, 800e6, 20.0), model);
+  ASSERT_TRUE(p.done) << p.message;
+  const auto first = steps_of_pass(p, 1);
+  const auto second = steps_of_pass(p, 2);
+  ASSERT_EQ(first.size(), 4u) << p.message;
+  ASSERT_EQ(second.size(), 4u) << p.message;
+  EXPECT_TRUE(steps_of_pass(p, 3).empty()) << p.steps.back().note;
+  EXPECT_NE(first[0]->status, StepStatus::Converged) << first[0]->note;
+  EXPECT_NE(first[0]->note.find("no candidate met the tolerance at every experiment"), std::string::npos);
+  const std::string& why = first[3]->note;
+  EXPECT_NE(why.find("on their mean (step (a) met no candidate at every experiment)"), std::string::npos) << why;
+  EXPECT_NE(why.find("second pass of the four steps"), std::string::npos) << why;
+  EXPECT_NE(second[3]->note.find("within the tolerance"), std::string::npos) << second[3]->note;
+  // The result: the compromise at the final phi_mu, each experiment 1.5 deg off, the mean on target.
+  const double e_a = model(p.best, sigma3[0])->phi_c_deg - t[0].phi_c_deg;
+  const double e_b = model(p.best, sigma3[1])->phi_c_deg - t[1].phi_c_deg;
+  EXPECT_GT(std::abs(e_a), 1.0);
+  EXPECT_GT(std::abs(e_b), 1.0);
+  EXPECT_LE(std::abs(0.5 * (e_a + e_b)), 1.0);
 }
 
 TEST(CalibrationExperiments, TheBudgetCountsEveryExperimentsJobs) {
@@ -299,12 +418,18 @@ TEST(CalibrationExperiments, AHistoryWithTheWrongNumberOfExperimentsOrAPartialSt
 
 TEST(CalibrationExperiments, OneExperimentPlansAsBefore) {
   // The digest of a campaign with replicates, intervals, early stops and a 2R -> 3R switch, as the
-  // planner before several experiments computed it (its text hashed; printed here when it differs).
-  const std::string digest = dem::test::single_experiment_campaign_digest();
-  EXPECT_EQ(dem::test::fnv1a(digest), 10772621897435986716ull) << digest;
-  // And the same history, planned through the several-experiment entry with one experiment.
+  // planner without several experiments (main's, with the second pass) computes it: its text hashed,
+  // printed here when it differs. Revision 1 (one pass per model) is the planner before the second
+  // pass too (its text without the pass column hashed to 10772621897435986716 both before and after
+  // it); revision 2 runs a second pass of 2R before the switch.
+  const std::string one_pass = dem::test::single_experiment_campaign_digest(1);
+  EXPECT_EQ(dem::test::fnv1a(one_pass), 5932626158129316468ull) << one_pass;
+  EXPECT_EQ(one_pass.find(" pass 2 "), std::string::npos);
+  const std::string digest = dem::test::single_experiment_campaign_digest(dem::calibration::Settings::kRevision);
+  EXPECT_EQ(dem::test::fnv1a(digest), 457041245458996963ull) << digest;
   EXPECT_NE(digest.find(" stopped\n"), std::string::npos);
   EXPECT_NE(digest.find("switched to 3R"), std::string::npos);
+  EXPECT_NE(digest.find(" pass 2 "), std::string::npos);
 }
 
 }  // namespace

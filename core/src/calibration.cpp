@@ -4,6 +4,7 @@
 #include "dem/calibration.hpp"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdio>
 #include <stdexcept>
@@ -202,6 +203,17 @@ class StepSearch {
     p.e = sum_e / static_cast<double>(targets_.size());
     points_.push_back(p);
   }
+  /// An entry of an earlier step or pass whose parameters this round proposes again (the second
+  /// pass's reuse): as add(), except that an early-stopped one has no value here. Its bound is on
+  /// phi_peak from the round it was stopped in, not this step's measure, and not a value the search can
+  /// fit: it joins as a candidate without a result, as a failed one does.
+  void add_reused(double u, const Evaluation& ev, int index) {
+    if (!ev.early_stop_bound) return add(u, ev, index);
+    Point failed;
+    failed.u = u;
+    failed.index = index;
+    points_.push_back(failed);
+  }
   void clear() { points_.clear(); }
 
   /// The ok point with a value nearest the target: one that meets the tolerance at every experiment
@@ -275,6 +287,19 @@ class StepSearch {
   double target() const { return target_; }
   /// Each experiment's target, in measure units.
   const std::vector<double>& targets() const { return targets_; }
+
+  /// The slope de/du the step measured: the secant of its best point and the nearest evaluated one
+  /// in u; 0 when there is none or it has the wrong sign (a later pass's prior, file comment).
+  double measured_slope() const {
+    const Point* b = best();
+    if (!b) return 0.0;
+    const Point* nearest = nullptr;
+    for (const Point& p : points_)
+      if (p.ok && p.u != b->u && (!nearest || std::abs(p.u - b->u) < std::abs(nearest->u - b->u))) nearest = &p;
+    if (!nearest) return 0.0;
+    const double slope = (nearest->e - b->e) / (nearest->u - b->u);
+    return slope > 0.0 ? slope : 0.0;
+  }
 
   /// The interval of the step's parameter around `b`, the best point (dem/calibration.hpp's file
   /// comment has the method).
@@ -494,7 +519,8 @@ struct Calibrated {
   Parameters best;
   int index = -1;  // its candidate in the history
   double miss = 0.0;  // the largest |psi_k - psi_target_k| over the experiments with a psi target
-  std::string psi;    // its psi, "15.2" (K > 1: "15.2 / 12.9", in the experiments' order)
+  std::string psi;    // its psi there, "15.2" (K > 1: "15.2 / 12.9", in the experiments' order)
+  int pass = 1;       // the model's pass it ended (revision 2: each model's last completed pass)
 };
 
 /// The calibration whose psi is nearest the experiments' (the smallest largest miss), the first of
@@ -515,6 +541,13 @@ std::string experiment_label(const std::vector<Targets>& t, std::size_t k) {
 std::string joined(const std::vector<double>& values) {
   std::string out;
   for (double v : values) out += (out.empty() ? "" : " / ") + fmt(v);
+  return out;
+}
+
+/// The experiments' labels joined by " / ".
+std::string joined_labels(const std::vector<Targets>& t) {
+  std::string out;
+  for (std::size_t k = 0; k < t.size(); ++k) out += (k == 0 ? "" : " / ") + experiment_label(t, k);
   return out;
 }
 
@@ -565,26 +598,178 @@ std::string compromise_note(const StepOutcome& o, const StepModel& m, const std:
   return n;
 }
 
-/// The closing check's finding for the calibrated candidate `ev` (model `model`): its psi at every
-/// experiment with a psi target against that target, the largest miss, and `found`, the text the note
-/// and the message give ("psi = 15.2 deg (2R), the experiment's 14 deg").
-Calibrated check_psi(const std::vector<Targets>& experiments, const Evaluation& ev, const Parameters& best, int index,
-                     const std::string& model, std::string& found) {
-  Calibrated c{best, index, 0.0, {}};
-  std::vector<double> psi, target;
-  std::string where;
+/// The calibration a pass ended with the candidate `ev` (history entry `index`, parameters `best`):
+/// its psi at every experiment with a psi target, and the largest miss there (the closing check's
+/// measure, met on all experiments as the steps are).
+Calibrated calibration_of(const std::vector<Targets>& experiments, const Evaluation& ev, const Parameters& best,
+                          int index, int pass) {
+  Calibrated c{best, index, 0.0, {}, pass};
+  std::vector<double> psi;
   for (std::size_t k = 0; k < experiments.size(); ++k) {
     if (!experiments[k].psi_deg) continue;
     psi.push_back(summary_of(at_experiment(ev, k)).mean.psi_deg);
-    target.push_back(*experiments[k].psi_deg);
-    c.miss = std::max(c.miss, std::abs(psi.back() - target.back()));
-    where += (where.empty() ? "" : " / ") + experiment_label(experiments, k);
+    c.miss = std::max(c.miss, std::abs(psi.back() - *experiments[k].psi_deg));
   }
   c.psi = joined(psi);
-  found = experiments.size() == 1
-              ? "psi = " + c.psi + " deg (" + model + "), the experiment's " + joined(target) + " deg"
-              : "psi = " + c.psi + " deg (" + model + ") at " + where + ", the experiments' " + joined(target) + " deg";
   return c;
+}
+
+/// The closing check's finding for `c` (model `model`), the text the note and the message give:
+/// "psi = 15.2 deg (2R), the experiment's 14 deg"; K > 1 names the experiments with a psi target.
+std::string psi_finding(const std::vector<Targets>& experiments, const Calibrated& c, const std::string& model) {
+  std::vector<double> target;
+  std::string where;
+  for (std::size_t k = 0; k < experiments.size(); ++k) {
+    if (!experiments[k].psi_deg) continue;
+    target.push_back(*experiments[k].psi_deg);
+    where += (where.empty() ? "" : " / ") + experiment_label(experiments, k);
+  }
+  return experiments.size() == 1
+             ? "psi = " + c.psi + " deg (" + model + "), the experiment's " + joined(target) + " deg"
+             : "psi = " + c.psi + " deg (" + model + ") at " + where + ", the experiments' " + joined(target) + " deg";
+}
+
+// --- The second pass (revision 2, dem/calibration.hpp's file comment) ---------------------------------
+
+/// The first history entry before `known` with exactly the parameters `p`, or -1.
+int evaluated_before(const std::vector<Evaluation>& history, std::size_t known, const Parameters& p) {
+  for (std::size_t i = 0; i < known; ++i)
+    if (history[i].params == p) return static_cast<int>(i);
+  return -1;
+}
+
+/// Whether a pass from `from` to `to` moved: the model changed, or a parameter by its step's
+/// resolution or more (in the step's coordinate: ln E_c for E_c).
+bool moved(const Parameters& from, const Parameters& to) {
+  if (from.spheres_per_element != to.spheres_per_element) return true;
+  for (int si = 0; si < kStepCount; ++si) {
+    const StepModel m = model_of(static_cast<Step>(si));
+    if (std::abs(m.get(to) - m.get(from)) >= m.resolution) return true;
+  }
+  return false;
+}
+
+/// Records the calibration `c` ended by a pass: a later pass of the same model replaces its model's.
+void record_calibration(std::vector<Calibrated>& calibrated, const Calibrated& c) {
+  if (!calibrated.empty() && calibrated.back().best.spheres_per_element == c.best.spheres_per_element) {
+    calibrated.back() = c;
+  } else {
+    calibrated.push_back(c);
+  }
+}
+
+/// The candidates of `round` to run. One identical to an entry of history[0, known) (an earlier
+/// step's or pass's) is not run again: its result joins `search` (StepSearch::add_reused).
+std::vector<Parameters> not_yet_evaluated(const std::vector<Parameters>& round, const std::vector<Evaluation>& history,
+                                          std::size_t known, const StepModel& m, StepSearch& search) {
+  std::vector<Parameters> fresh;
+  for (const Parameters& p : round) {
+    const int j = evaluated_before(history, known, p);
+    if (j < 0) {
+      fresh.push_back(p);
+    } else {
+      search.add_reused(m.get(p), history[j], j);
+    }
+  }
+  return fresh;
+}
+
+/// "second pass", "third pass", "fourth pass", "pass 5", ...
+std::string pass_name(int pass) {
+  switch (pass) {
+    case 2: return "second pass";
+    case 3: return "third pass";
+    case 4: return "fourth pass";
+    default: return "pass " + std::to_string(pass);
+  }
+}
+
+/// After step (d) of pass `pass`: whether the four steps run again, and the note saying why or why
+/// not (empty: pass 1 met phi_c, nothing to say).
+struct PassCheck {
+  bool again = false;
+  std::string note;
+};
+
+/// Where the calibrated candidate's phi_c stands against step (a)'s targets (dem/calibration.hpp,
+/// several experiments: the second pass). `within`: step (a)'s own test, at every experiment when
+/// step (a) met every experiment, else (step (a) ended at a compromise) on the combined error, the
+/// mean of phi_c_k - target_k, which is what step (a)'s search aimed at; one experiment: |phi_c -
+/// target| <= tolerance either way. `error`: the combined error (its sign says on which side).
+struct PhiCCheck {
+  bool within = false;
+  double error = 0.0;
+  std::string found;   // "phi_c = 31.2 deg after phi_mu -> phi_peak" (K > 1: "31.2 / 29.8 deg at A / B")
+  std::string target;  // "target 30 +- 1 deg" (K > 1: "targets 30 / 30 +- 1 deg")
+};
+
+PhiCCheck check_phi_c(const Settings& s, const std::vector<Targets>& t, const StepOutcome& a, const Evaluation& best) {
+  PhiCCheck c;
+  std::vector<double> phi_c, target;
+  bool all_within = true;
+  double sum = 0.0;
+  for (std::size_t k = 0; k < t.size(); ++k) {
+    phi_c.push_back(summary_of(at_experiment(best, k)).mean.phi_c_deg);
+    target.push_back(t[k].phi_c_deg);
+    const double e = phi_c.back() - target.back();
+    all_within = all_within && std::abs(e) <= s.tolerance_phi_c_deg;
+    sum += e;
+  }
+  c.error = sum / static_cast<double>(t.size());
+  c.within = a.status == StepStatus::Converged ? all_within : std::abs(c.error) <= s.tolerance_phi_c_deg;
+  const std::string tol = " +- " + fmt(s.tolerance_phi_c_deg) + " deg";
+  if (t.size() == 1) {
+    c.found = "phi_c = " + fmt(phi_c[0]) + " deg after phi_mu -> phi_peak";
+    c.target = "target " + fmt(target[0]) + tol;
+  } else {
+    c.found = "phi_c = " + joined(phi_c) + " deg at " + joined_labels(t) + " after phi_mu -> phi_peak";
+    c.target = "targets " + joined(target) + tol;
+    if (a.status != StepStatus::Converged) c.target += ", on their mean (step (a) met no candidate at every experiment)";
+  }
+  return c;
+}
+
+/// `a`: the pass's step (a) outcome; `from`, `to`: the pass's starting and calibrated values; `best`:
+/// the calibrated candidate.
+PassCheck check_pass(const Settings& s, const std::vector<Targets>& t, int pass, const StepOutcome& a,
+                     const Parameters& from, const Parameters& to, const Evaluation& best) {
+  PassCheck c;
+  const PhiCCheck phi_c = check_phi_c(s, t, a, best);
+  if (phi_c.within) {
+    if (pass > 1)
+      c.note = phi_c.found + " of pass " + std::to_string(pass) + " (" + phi_c.target + "): within the tolerance";
+    return c;
+  }
+  const std::string no = ": no " + pass_name(pass + 1) + ", ";
+  if (a.status == StepStatus::Fixed) {
+    c.note = phi_c.found + " (" + phi_c.target + ")" + no + "ang is fixed by its range";
+    return c;
+  }
+  // Step (a)'s value: the combined one, and with K > 1 each experiment's.
+  std::vector<double> reached;
+  for (const ExperimentReach& e : a.experiments) reached.push_back(e.reached);
+  const std::string off =
+      phi_c.found + " (step (a) reached " + (reached.empty() ? fmt(a.reached) : joined(reached)) + "; " + phi_c.target + ")";
+  if (a.status == StepStatus::OutOfRange && phi_c.error * (a.reached - a.target) > 0.0) {
+    // Still beyond the ang range step (a) ended at (on the combined error, which its search used):
+    // its next search would end there at once.
+    c.note = off + no + "phi_c still lies beyond the ang range";
+  } else if (!moved(from, to)) {
+    c.note = off + no + "the parameters stopped moving (pass " + std::to_string(pass) +
+             " changed each by less than its step's resolution)";
+  } else if (pass >= s.max_passes) {
+    c.note = off + no + "at most " + std::to_string(s.max_passes) +
+             (s.max_passes == 1 ? " pass" : " passes") + " per model";
+  } else {
+    c.again = true;
+    c.note = off + ": " + pass_name(pass + 1) + " of the four steps from these values";
+  }
+  return c;
+}
+
+/// The model's label with its pass when that is not the first: "2R", "2R pass 2".
+std::string model_pass_label(int spheres, int pass) {
+  return model_label(spheres) + (pass > 1 ? " pass " + std::to_string(pass) : "");
 }
 
 }  // namespace
@@ -678,6 +863,8 @@ void Settings::validate() const {
   tolerance("settings.tolerance_psi_deg", tolerance_psi_deg, kMaxToleranceDeg);
   detail::require(revision >= 0 && revision <= kRevision, "settings.planner_revision", revision,
                   "0.." + std::to_string(kRevision));
+  detail::require(max_passes >= 1 && max_passes <= kMaxPasses, "settings.max_passes", max_passes,
+                  "1.." + std::to_string(kMaxPasses));
   detail::require(rmax_over_rmin == 0.0 || (std::isfinite(rmax_over_rmin) && rmax_over_rmin >= 1.0),
                   "sample.rmax_over_rmin", rmax_over_rmin, "0 (no crossing limit) or >= 1");
   require_range("settings.angularity", angularity, kAngularityLimits.min, kAngularityLimits.max);
@@ -772,31 +959,42 @@ Plan plan(const Settings& settings, const std::vector<Targets>& experiments, con
   bool any_psi = false;
   for (const Targets& t : experiments) any_psi = any_psi || t.psi_deg.has_value();
   const bool closing_check = settings.revision >= 1 && any_psi;
-  // The models calibrated through step (d) so far, with their psi (the closing check's record).
+  // Revision 2: the second pass, with reuse of evaluated candidates and of the steps' slopes.
+  const bool passes = settings.revision >= 2;
+  // The calibrations ended by a pass so far, one per model, with their psi (the closing check's and
+  // the fall back's record).
   std::vector<Calibrated> calibrated;
   std::string closing;  // what the closing check found, for the message
+  int pass = 1;                           // of the running model
+  Parameters pass_start = start;          // the running pass's starting values
+  std::array<double, kStepCount> slopes{};  // each step's measured slope in an earlier pass of the model
+  StepOutcome step_a;                     // the running pass's step (a), once it ended
 
-  // The campaign ends during a model after the first (budget, or a step whose candidates all
-  // failed): its result is the best calibration of the models before.
+  // The campaign ends during a model after the first, or a pass after the first (budget, or a step
+  // whose candidates all failed): its result is the best completed calibration before.
   const auto fall_back = [&](const std::string& why) {
-    const Calibrated& c = calibrated[nearest_psi(calibrated)];
+    const Calibrated& c = any_psi ? calibrated[nearest_psi(calibrated)] : calibrated.back();
     out.done = true;
     out.best = c.best;
     out.best_index = c.index;
-    out.message = why + "; the result is the " + model_label(c.best.spheres_per_element) +
-                  " calibration (psi " + c.psi + " deg)";
+    std::string which = model_label(c.best.spheres_per_element);
+    if (c.pass > 1 || c.best.spheres_per_element == cur.spheres_per_element) which += " pass " + std::to_string(c.pass);
+    out.message = why + "; the result is the " + which + " calibration";
+    if (any_psi) out.message += " (psi " + c.psi + " deg)";
     return out;
   };
 
-  for (;;) {  // one pass of the four steps per element model
+  for (;;) {  // one pass of the four steps; each element model has one or more (the second pass)
     Settings eff = settings;  // the model's ang range: below its crossing limit
     eff.angularity = *angularity_range(settings, cur.spheres_per_element);
     for (int si = 0; si < kStepCount; ++si) {
       const Step step = static_cast<Step>(si);
-      const StepModel m = model_of(step);
+      StepModel m = model_of(step);
+      if (pass > 1 && slopes[si] > 0.0) m.prior_slope = slopes[si];
       StepSearch search(eff, experiments, m);
       StepOutcome outcome;
       outcome.step = step;
+      outcome.pass = pass;
       outcome.target = m.reported(search.target());
       if (const Range r = m.range(eff); r.max == r.min) {
         // A fixed parameter: set, no search. The previous best was evaluated with another value.
@@ -810,6 +1008,7 @@ Plan plan(const Settings& settings, const std::vector<Targets>& experiments, con
         if (best_index >= 0) describe_reached(outcome, m, experiments, history[best_index]);
         outcome.interval.method = "no interval (fixed by its range)";
         outcome.note = std::string(step_label(step)) + ": fixed by its range";
+        if (step == Step::Angularity) step_a = outcome;
         out.steps.push_back(outcome);
         continue;
       }
@@ -830,6 +1029,8 @@ Plan plan(const Settings& settings, const std::vector<Targets>& experiments, con
           if (const Point* b = search.best()) m.set(cur, b->u);
           cur.spheres_per_element = 3;
           eff.angularity = *range_3r;
+          slopes = {};        // 2R's: not a prior for 3R's searches
+          m = model_of(step);
           search = StepSearch(eff, experiments, m);
           continue;
         }
@@ -851,7 +1052,7 @@ Plan plan(const Settings& settings, const std::vector<Targets>& experiments, con
           if (!b) {
             outcome.note = std::string(step_label(step)) + ": every candidate failed";
             out.steps.push_back(outcome);
-            if (!calibrated.empty()) return fall_back(model_label(cur.spheres_per_element) + " " + outcome.note);
+            if (!calibrated.empty()) return fall_back(model_pass_label(cur.spheres_per_element, pass) + " " + outcome.note);
             out.done = true;
             out.failed = true;
             out.best = cur;
@@ -868,6 +1069,8 @@ Plan plan(const Settings& settings, const std::vector<Targets>& experiments, con
           if (!n.empty()) outcome.note = outcome.note.empty() ? n : outcome.note + "; " + n;
           cur = outcome.best;
           best_index = outcome.best_index;
+          if (const double slope = search.measured_slope(); slope > 0.0) slopes[si] = slope;
+          if (step == Step::Angularity) step_a = outcome;
           out.steps.push_back(outcome);
           break;
         }
@@ -877,6 +1080,13 @@ Plan plan(const Settings& settings, const std::vector<Targets>& experiments, con
           Parameters p = cur;
           m.set(p, u);
           round.push_back(p);
+        }
+        if (passes) {
+          // Candidates already evaluated join the search without a job; with their results known,
+          // the round is planned again.
+          const std::size_t proposed = round.size();
+          round = not_yet_evaluated(round, history, pos, m, search);
+          if (round.size() < proposed) continue;
         }
         // The budget counts jobs: each candidate takes settings.replicates at every experiment.
         const std::size_t affordable = static_cast<std::size_t>(settings.budget / jobs_per_candidate);
@@ -890,7 +1100,7 @@ Plan plan(const Settings& settings, const std::vector<Targets>& experiments, con
           }
           out.steps.push_back(outcome);
           const std::string why = "budget of " + std::to_string(settings.budget) + " jobs spent in step " + step_label(step);
-          if (!calibrated.empty()) return fall_back(why + " of " + model_label(cur.spheres_per_element));
+          if (!calibrated.empty()) return fall_back(why + " of " + model_pass_label(cur.spheres_per_element, pass));
           out.done = true;
           out.best = cur;
           out.best_index = best_index;
@@ -925,23 +1135,37 @@ Plan plan(const Settings& settings, const std::vector<Targets>& experiments, con
         }
       }
     }
-    if (!closing_check) break;
-    // The closing check (file comment): psi of the calibrated candidate against the experiment's.
+    // The pass has ended: its calibration, then the second pass's check (file comment).
     std::string& note = out.steps.back().note;
     const auto add_note = [&](const std::string& n) { note = note.empty() ? n : note + "; " + n; };
+    // Only when every step (d) point was stopped early is the best a bound: no phi_c, no psi.
+    const bool stopped_best = best_index >= 0 && history[best_index].early_stop_bound.has_value();
+    if ((passes || closing_check) && best_index >= 0 && !stopped_best)
+      record_calibration(calibrated, calibration_of(experiments, history[best_index], cur, best_index, pass));
+    if (passes && stopped_best) add_note("no second-pass check: the calibrated candidate was stopped early (no phi_c)");
+    if (passes && best_index >= 0 && !stopped_best) {
+      const PassCheck again = check_pass(settings, experiments, pass, step_a, pass_start, cur, history[best_index]);
+      if (!again.note.empty()) add_note(again.note);
+      if (again.again) {
+        ++pass;
+        pass_start = cur;
+        continue;
+      }
+    }
+    if (!closing_check) break;
+    // The closing check (file comment): psi of the calibrated candidate against the experiment's.
     const std::string model = model_label(cur.spheres_per_element);
     if (best_index < 0) {
       add_note("psi not checked: no candidate was run with the calibrated parameters");
       closing = "psi not checked (no candidate run with the calibrated parameters)";
       break;
     }
-    if (history[best_index].early_stop_bound) {
+    if (stopped_best) {
       add_note("psi not checked: the calibrated candidate was stopped early (no full curve)");
       closing = "psi not checked (the calibrated candidate was stopped early)";
       break;
     }
-    std::string found;
-    calibrated.push_back(check_psi(experiments, history[best_index], cur, best_index, model, found));
+    const std::string found = psi_finding(experiments, calibrated.back(), model);
     if (calibrated.back().miss <= settings.tolerance_psi_deg) {
       add_note(found + ": within the tolerance of " + fmt(settings.tolerance_psi_deg) + " deg");
       closing = found + ": within " + fmt(settings.tolerance_psi_deg) + " deg";
@@ -976,6 +1200,9 @@ Plan plan(const Settings& settings, const std::vector<Targets>& experiments, con
     cur.spheres_per_element = next;
     cur.angularity = std::clamp(cur.angularity, next_range->min, next_range->max);
     best_index = -1;
+    pass = 1;  // the new model's first pass, without the old model's slopes
+    pass_start = cur;
+    slopes = {};
   }
   if (pos != history.size())
     throw std::invalid_argument("calibration history has " + std::to_string(history.size() - pos) +
