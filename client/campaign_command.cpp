@@ -106,9 +106,11 @@ struct ReportFlags {
         force(leaf.app(), "--force", "replace the report files already in DIR") {
     leaf.app()->footer(
         "calibrated.json: the calibrated parameters (SI and paper units), state, experiment, targets, steps, best job "
-        "and its macro parameters. history.csv: one row per candidate. curves.csv: both curves in one file, columns "
-        "source,eps1,q_kPa,eps_v (source experiment | model = the best job; strains as fractions, eps_v dilation "
-        "positive). curves.svg: q-eps1 and eps_v-eps1 (in %), experiment vs model. Every file is written to a "
+        "and its macro parameters, and per experiment its targets and the calibrated candidate's values there. "
+        "history.csv: one row per candidate per experiment. curves.csv: every curve in one file, columns "
+        "source,eps1,q_kPa,eps_v,experiment (source experiment | model = the best candidate's job at that "
+        "experiment; strains as fractions, eps_v dilation positive). curves.svg: q-eps1 and eps_v-eps1 (in %), "
+        "experiment vs model, a colour per experiment when there are several. Every file is written to a "
         "temporary file first and renamed once all are written.");
   }
   CLI::App* app() const { return leaf.app(); }

@@ -237,10 +237,11 @@ json campaign_json(const dem::v1::Campaign& c) {
                      {"macro_sd", x.has_macro_sd() ? macro_json(x.macro_sd()) : json(nullptr)},
                      {"replicates_succeeded", x.replicates_succeeded()}});
     r["experiments"] = per;
-    if (k.has_early_stop() && k.early_stop().experiment_bounds_size() > 0)
-      r["early_stop"]["experiment_bounds"] = k.early_stop().experiment_bounds();
     r["early_stop"] = k.has_early_stop() ? json{{"bound", k.early_stop().bound()}, {"reason", k.early_stop().reason()}}
                                          : json(nullptr);
+    // Several experiments: each one's bound (after the object above is made, which it would replace).
+    if (k.has_early_stop() && k.early_stop().experiment_bounds_size() > 0)
+      r["early_stop"]["experiment_bounds"] = k.early_stop().experiment_bounds();
     json reps = json::array();
     for (const dem::v1::CampaignReplicate& p : k.replicates()) {
       json w = {{"replicate", p.replicate()},

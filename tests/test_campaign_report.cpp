@@ -272,6 +272,11 @@ std::vector<std::vector<std::string>> read_csv(const fs::path& p, std::vector<st
 
 using TempDir = test_support::TempDir;
 
+/// The report's one experiment, with the best job's (12) samples `model` (empty: no best job yet).
+std::vector<ReportExperiment> with_model(const std::vector<dem::v1::Sample>& model) {
+  return {{experiment(), model.empty() ? 0 : 12, model}};
+}
+
 std::vector<std::string> listing(const fs::path& dir) {
   std::vector<std::string> names;
   for (const auto& e : fs::directory_iterator(dir)) names.push_back(e.path().filename().string());
@@ -282,7 +287,7 @@ std::vector<std::string> listing(const fs::path& dir) {
 TEST(CampaignReport, WritesTheFourFiles) {
   TempDir tmp;
   const fs::path dir = tmp.path() / "report";  // created by the writer
-  const auto written = write_campaign_report(dir, campaign(), experiment(), samples(), nullptr, false);
+  const auto written = write_campaign_report(dir, campaign(), with_model(samples()), nullptr, false);
   ASSERT_EQ(written.size(), 4u);
   EXPECT_EQ(listing(dir), (std::vector<std::string>{"calibrated.json", "curves.csv", "curves.svg", "history.csv"}));
 
@@ -316,8 +321,11 @@ TEST(CampaignReport, WritesTheFourFiles) {
   EXPECT_EQ(history[0][0], "index");
   EXPECT_EQ(history[0][6], "E_c_MPa");
   // 16, then replicates and their spread, then the early stop's reason
-  for (const auto& row : history) EXPECT_EQ(row.size(), 25u);
+  for (const auto& row : history) EXPECT_EQ(row.size(), 27u);
   EXPECT_EQ(history[0][24], "early_stop_reason");
+  EXPECT_EQ(history[0][25], "experiment");  // one experiment: a row per candidate, each naming it
+  EXPECT_EQ(history[3][25], "ticino-73-200");
+  EXPECT_EQ(history[3][26], "");  // not stopped early: no bound
   EXPECT_EQ(history[0][16], "replicates");
   EXPECT_EQ(history[3][16], "1");
   EXPECT_EQ(history[3][18], "12");
@@ -335,10 +343,11 @@ TEST(CampaignReport, WritesTheFourFiles) {
   const auto curves = read_csv(dir / "curves.csv", &comments);
   EXPECT_FALSE(comments.empty());
   ASSERT_EQ(curves.size(), 1u + 6u + 4u);
-  EXPECT_EQ(curves[0], (std::vector<std::string>{"source", "eps1", "q_kPa", "eps_v"}));
+  EXPECT_EQ(curves[0], (std::vector<std::string>{"source", "eps1", "q_kPa", "eps_v", "experiment"}));
   int experiment_rows = 0, model_rows = 0;
   for (std::size_t i = 1; i < curves.size(); ++i) {
-    ASSERT_EQ(curves[i].size(), 4u);
+    ASSERT_EQ(curves[i].size(), 5u);
+    EXPECT_EQ(curves[i][4], "ticino-73-200");
     (curves[i][0] == "experiment" ? experiment_rows : model_rows)++;
   }
   EXPECT_EQ(experiment_rows, 6);
@@ -417,7 +426,7 @@ TEST(CampaignReport, ShowsValuePlusMinusIntervalAndReplicates) {
   EXPECT_EQ(j["candidates"][2]["replicates"][1]["seed"], 6);
   EXPECT_DOUBLE_EQ(j["candidates"][2]["macro_sd"]["phi_c_deg"].get<double>(), 0.3);
 
-  const nlohmann::json cal = calibrated_json(c, experiment(), nullptr);
+  const nlohmann::json cal = calibrated_json(c, {experiment()}, nullptr);
   EXPECT_EQ(cal["intervals"]["ang"]["text"], "ang = 1.21 +- 0.05 (95 %)");
   EXPECT_DOUBLE_EQ(cal["intervals"]["E_c"]["high"].get<double>(), 420.0);
   EXPECT_EQ(cal["campaign"]["jobs"], 9);
@@ -427,21 +436,21 @@ TEST(CampaignReport, ShowsValuePlusMinusIntervalAndReplicates) {
   dem::v1::Campaign one = campaign();
   one.mutable_steps(0)->mutable_interval()->set_method("no interval (1 replicate)");
   EXPECT_NE(campaign_details(one).find("no interval (1 replicate)"), std::string::npos);
-  EXPECT_EQ(calibrated_json(one, experiment(), nullptr)["intervals"]["ang"]["text"], "no interval (1 replicate)");
+  EXPECT_EQ(calibrated_json(one, {experiment()}, nullptr)["intervals"]["ang"]["text"], "no interval (1 replicate)");
   EXPECT_EQ(campaign_json(one)["steps"][0]["interval"]["available"], false);
 }
 
 TEST(CampaignReport, RefusesToOverwriteWithoutForce) {
   TempDir tmp;
-  write_campaign_report(tmp.path(), campaign(), experiment(), samples(), nullptr, false);
+  write_campaign_report(tmp.path(), campaign(), with_model(samples()), nullptr, false);
   const std::string before = slurp(tmp.path() / "history.csv");
   dem::v1::Campaign changed = campaign();
   changed.mutable_candidates()->RemoveLast();
-  EXPECT_THROW(write_campaign_report(tmp.path(), changed, experiment(), samples(), nullptr, false), UsageError);
+  EXPECT_THROW(write_campaign_report(tmp.path(), changed, with_model(samples()), nullptr, false), UsageError);
   EXPECT_THROW(check_report_dir(tmp.path(), false), UsageError);
   EXPECT_EQ(slurp(tmp.path() / "history.csv"), before);
   EXPECT_EQ(listing(tmp.path()).size(), 4u);  // no temporary file left behind
-  write_campaign_report(tmp.path(), changed, experiment(), samples(), nullptr, true);
+  write_campaign_report(tmp.path(), changed, with_model(samples()), nullptr, true);
   EXPECT_NE(slurp(tmp.path() / "history.csv"), before);
   EXPECT_EQ(listing(tmp.path()).size(), 4u);
 
@@ -449,7 +458,7 @@ TEST(CampaignReport, RefusesToOverwriteWithoutForce) {
   TempDir other;
   { std::ofstream(other.path() / "curves.svg") << "mine"; }
   try {
-    write_campaign_report(other.path(), campaign(), experiment(), samples(), nullptr, false);
+    write_campaign_report(other.path(), campaign(), with_model(samples()), nullptr, false);
     ADD_FAILURE() << "no error";
   } catch (const UsageError& e) {
     EXPECT_NE(std::string(e.what()).find("curves.svg"), std::string::npos) << e.what();
@@ -466,7 +475,7 @@ TEST(CampaignReport, WithoutBestJobTheCurvesHoldTheExperimentOnly) {
   dem::v1::Campaign c = campaign();
   c.set_state(dem::v1::CAMPAIGN_STATE_RUNNING);
   c.set_best_job_id(0);
-  write_campaign_report(tmp.path(), c, experiment(), {}, nullptr, false);
+  write_campaign_report(tmp.path(), c, with_model({}), nullptr, false);
   const auto curves = read_csv(tmp.path() / "curves.csv");
   EXPECT_EQ(curves.size(), 7u);
   EXPECT_EQ(count(slurp(tmp.path() / "curves.svg"), "<polyline"), 2u);
@@ -526,11 +535,11 @@ TEST(CampaignReport, CountsAndMarksEarlyStoppedCandidates) {
   EXPECT_EQ(j["settings"]["early_stop"], true);
   EXPECT_DOUBLE_EQ(j["candidates"][2]["early_stop"]["bound"].get<double>(), 44.25);
   EXPECT_TRUE(j["candidates"][0]["early_stop"].is_null());
-  const nlohmann::json cal = calibrated_json(c, experiment(), nullptr);
+  const nlohmann::json cal = calibrated_json(c, {experiment()}, nullptr);
   EXPECT_EQ(cal["campaign"]["early_stops"], 1);
   EXPECT_EQ(cal["campaign"]["failed_candidates"], 1);
   EXPECT_EQ(cal["campaign"]["runs"], "3 used, 1 stopped early, 1 failed");
-  EXPECT_NE(history_csv(c).find(",early_stop_reason\n"), std::string::npos);
+  EXPECT_NE(history_csv(c).find(",early_stop_reason,experiment,early_stop_bound_deg\n"), std::string::npos);
   EXPECT_NE(history_csv(c).find("above target + tolerance 41.50 deg"), std::string::npos);
   // A campaign stored before early stop: off, no column.
   const dem::v1::Campaign old = campaign();
@@ -570,7 +579,7 @@ TEST(CampaignReport, ShowsTheClosingChecksModelSwitch) {
   EXPECT_NE(j["steps"][3]["note"].get<std::string>().find("switched to 3R"), std::string::npos);
   EXPECT_DOUBLE_EQ(j["settings"]["tolerance_psi_deg"].get<double>(), 2.0);
   EXPECT_EQ(j["settings"]["planner_revision"], 1);
-  const nlohmann::json cal = calibrated_json(c, experiment(), nullptr);
+  const nlohmann::json cal = calibrated_json(c, {experiment()}, nullptr);
   ASSERT_EQ(cal["steps"].size(), 8u);
   EXPECT_NE(cal["steps"][3]["note"].get<std::string>().find("switched to 3R"), std::string::npos);
   EXPECT_EQ(cal["intervals"]["ang"]["method"], "3R pass");
@@ -620,7 +629,7 @@ TEST(CampaignReport, ShowsTheSecondPass) {
   EXPECT_EQ(j["steps"][4]["step"], "ang -> phi_c");
   EXPECT_EQ(j["settings"]["max_passes"], 4);
   EXPECT_EQ(j["settings"]["planner_revision"], 2);
-  const nlohmann::json cal = calibrated_json(c, experiment(), nullptr);
+  const nlohmann::json cal = calibrated_json(c, {experiment()}, nullptr);
   ASSERT_EQ(cal["steps"].size(), 8u);
   EXPECT_EQ(cal["steps"][7]["pass"], 2);
   EXPECT_NE(cal["steps"][3]["note"].get<std::string>().find("second pass"), std::string::npos);
@@ -633,7 +642,7 @@ TEST(CampaignReport, ShowsTheSecondPass) {
   cut.mutable_steps(5)->set_status("budget spent");
   *cut.mutable_best() = c.steps(3).best();
   cut.set_best_job_id(21);
-  const nlohmann::json cc = calibrated_json(cut, experiment(), nullptr);
+  const nlohmann::json cc = calibrated_json(cut, {experiment()}, nullptr);
   for (const char* p : {"ang", "alpha", "E_c", "phi_mu"}) EXPECT_EQ(cc["intervals"][p]["method"], "pass 1") << p;
   EXPECT_NE(campaign_details(cut).find("pass 2 alpha -> nu0"), std::string::npos);
 
@@ -775,6 +784,139 @@ TEST(CampaignReport, ShowsEachExperimentOfASeveralExperimentCampaign) {
   EXPECT_EQ(j["steps"][0]["experiments"][1]["experiment"], "high");
   ASSERT_EQ(j["candidates"][0]["experiments"].size(), 2u);
   EXPECT_DOUBLE_EQ(j["candidates"][0]["experiments"][1]["macro"]["phi_c_deg"].get<double>(), 31.25);
+}
+
+/// The fixture's campaign on two experiments, "ticino-73-200" (the fixture's) and "ticino-73-100":
+/// each candidate with two replicates at each (jobs 10+i, 20+i at the first, 30+i, 40+i at the
+/// second), the best candidate's (2) first replicate at the second failed; candidate 1 stopped early.
+dem::v1::Campaign two_experiment_campaign() {
+  dem::v1::Campaign c = campaign();
+  c.mutable_spec()->add_more_experiments("ticino-73-100");
+  for (const char* name : {"ticino-73-200", "ticino-73-100"}) {
+    dem::v1::CampaignExperiment& x = *c.add_experiments();
+    x.set_name(name);
+    x.set_sigma3_pa(std::string(name) == "ticino-73-200" ? 200e3 : 100e3);
+    x.set_rd(0.73);
+    x.set_final_strain(std::string(name) == "ticino-73-200" ? 0.1 : 0.08);
+  }
+  for (dem::v1::CampaignCandidate& k : *c.mutable_candidates()) {
+    const int i = k.index();
+    k.clear_macro();
+    k.set_job_state(dem::v1::JOB_STATE_SUCCEEDED);
+    k.clear_error();
+    for (int e = 0; e < 2; ++e) {
+      dem::v1::CandidateExperiment& x = *k.add_experiments();
+      x.set_experiment(e == 0 ? "ticino-73-200" : "ticino-73-100");
+      x.set_job_state(dem::v1::JOB_STATE_SUCCEEDED);
+      *x.mutable_macro() = macro(e == 0 ? 100 + i : 70 + i, 0.2, 40 + i - 2 * e, 30 + i, 10 + 2 * e);
+      *x.mutable_macro_sd() = macro(1, 0.01, 0.5, 0.25, 0.1);
+      x.set_replicates_succeeded(e == 1 && i == 2 ? 1 : 2);
+      for (int r = 0; r < 2; ++r) {
+        dem::v1::CampaignReplicate& w = *k.add_replicates();
+        w.set_replicate(r);
+        w.set_experiment(e);
+        w.set_job_id(10 + i + 10 * (2 * e + r));
+        w.set_job_state(e == 1 && i == 2 && r == 0 ? dem::v1::JOB_STATE_FAILED : dem::v1::JOB_STATE_SUCCEEDED);
+      }
+    }
+    if (i == 2) k.mutable_experiments(1)->clear_macro_sd();  // one replicate there: no spread
+    *k.mutable_macro() = k.experiments(0).macro();
+    if (i == 1) {
+      k.mutable_early_stop()->set_bound(43.0);
+      k.mutable_early_stop()->set_reason("phi_peak above target + tolerance at both");
+      k.mutable_early_stop()->add_experiment_bounds(43.0);
+      k.mutable_early_stop()->add_experiment_bounds(41.5);
+    }
+  }
+  return c;
+}
+
+dem::v1::Experiment second_experiment() {
+  dem::v1::Experiment e = experiment();
+  e.set_name("ticino-73-100");
+  e.set_sigma3_pa(100e3);
+  e.mutable_points()->RemoveLast();  // 5 points: told apart from the first's 6
+  *e.mutable_macro() = macro(75, 0.24, 43, 33, 14);
+  return e;
+}
+
+TEST(CampaignReport, EachExperimentInCalibratedJsonHistoryAndCurves) {
+  const dem::v1::Campaign c = two_experiment_campaign();
+  // The best candidate (2) at each: its replicates there and the job whose curve is drawn (at the
+  // second experiment the first replicate failed: the second's job, 42).
+  const std::vector<CandidateAt> at = candidate_at_experiments(c, c.candidates(2));
+  ASSERT_EQ(at.size(), 2u);
+  EXPECT_EQ(at[0].model_job_id, 12);
+  EXPECT_EQ(at[1].model_job_id, 42);
+  EXPECT_EQ(at[1].replicate_jobs, (std::vector<std::int64_t>{32, 42}));
+  EXPECT_EQ(at[1].job_id, 32);
+
+  TempDir tmp;
+  std::vector<dem::v1::Sample> second = samples();
+  second.pop_back();  // 3 samples
+  write_campaign_report(tmp.path(), c, {{experiment(), 12, samples()}, {second_experiment(), 42, second}}, nullptr,
+                        false);
+  const nlohmann::json j = nlohmann::json::parse(slurp(tmp.path() / "calibrated.json"));
+  EXPECT_EQ(j["experiment"]["name"], "ticino-73-200");  // the first, as with one experiment
+  ASSERT_EQ(j["experiments"].size(), 2u);
+  const nlohmann::json& b = j["experiments"][1];
+  EXPECT_EQ(b["name"], "ticino-73-100");
+  EXPECT_DOUBLE_EQ(b["sigma3_kPa"].get<double>(), 100.0);
+  EXPECT_DOUBLE_EQ(b["final_strain"].get<double>(), 0.08);
+  EXPECT_DOUBLE_EQ(b["targets"]["E0_MPa"].get<double>(), 75.0);           // its own targets
+  EXPECT_DOUBLE_EQ(j["experiments"][0]["targets"]["E0_MPa"].get<double>(), 120.0);
+  EXPECT_DOUBLE_EQ(b["calibrated"]["macro"]["E0_MPa"].get<double>(), 72.0);  // candidate 2 there
+  EXPECT_DOUBLE_EQ(b["calibrated"]["macro"]["phi_peak_deg"].get<double>(), 40.0);
+  EXPECT_TRUE(b["calibrated"]["macro_sd"].is_null());  // one replicate succeeded there
+  EXPECT_EQ(b["calibrated"]["replicates_succeeded"], 1);
+  EXPECT_EQ(b["calibrated"]["curve_job_id"], 42);
+  EXPECT_DOUBLE_EQ(j["experiments"][0]["calibrated"]["macro_sd"]["phi_c_deg"].get<double>(), 0.25);
+
+  // history.csv: a row per candidate per experiment, in the experiments' order.
+  const auto history = read_csv(tmp.path() / "history.csv");
+  ASSERT_EQ(history.size(), 1u + 3u * 2u);
+  for (const auto& row : history) ASSERT_EQ(row.size(), 27u);
+  EXPECT_EQ(history[5][0], "2");
+  EXPECT_EQ(history[5][25], "ticino-73-200");
+  EXPECT_EQ(history[6][25], "ticino-73-100");
+  EXPECT_EQ(history[6][8], "32");            // its first replicate's job there
+  EXPECT_EQ(history[6][18], "32;42");
+  EXPECT_EQ(history[6][17], "1");
+  EXPECT_DOUBLE_EQ(std::stod(history[6][12]), 72.0);
+  EXPECT_DOUBLE_EQ(std::stod(history[5][12]), 102.0);
+  EXPECT_EQ(history[6][19], "");             // no spread of one replicate
+  // Candidate 1 stopped early: no values, each experiment's bound on its row.
+  EXPECT_EQ(history[3][10], "");
+  EXPECT_DOUBLE_EQ(std::stod(history[3][26]), 43.0);
+  EXPECT_DOUBLE_EQ(std::stod(history[4][26]), 41.5);
+
+  // curves.csv: each experiment's points and the model at it, named.
+  std::vector<std::string> comments;
+  const auto curves = read_csv(tmp.path() / "curves.csv", &comments);
+  int rows[2][2] = {{0, 0}, {0, 0}};
+  for (std::size_t i = 1; i < curves.size(); ++i)
+    ++rows[curves[i][4] == "ticino-73-100"][curves[i][0] == "model"];
+  EXPECT_EQ(rows[0][0], 6);
+  EXPECT_EQ(rows[0][1], 4);
+  EXPECT_EQ(rows[1][0], 5);
+  EXPECT_EQ(rows[1][1], 3);
+  ASSERT_GE(comments.size(), 3u);
+  EXPECT_NE(comments[1].find("ticino-73-100 (sigma3 = 100 kPa"), std::string::npos) << comments[1];
+  EXPECT_NE(comments[1].find("job 42 (the best candidate at ticino-73-100; 3 samples)"), std::string::npos)
+      << comments[1];
+
+  // curves.svg: per panel each experiment and its model, a colour each.
+  const std::string svg = slurp(tmp.path() / "curves.svg");
+  EXPECT_EQ(tag_problem(svg), "");
+  EXPECT_EQ(polyline_sizes(svg), (std::vector<std::size_t>{6, 4, 5, 3, 6, 4, 5, 3}));
+  EXPECT_NE(svg.find("model at ticino-73-100 (job 42, 3R)"), std::string::npos);
+  EXPECT_NE(svg.find("experiment ticino-73-100 (sigma3 = 100 kPa)"), std::string::npos);
+  EXPECT_NE(svg.find("(RD = 73 %)"), std::string::npos);
+
+  // campaign show --format json keeps each experiment's early-stop bound.
+  const nlohmann::json cj = campaign_json(c);
+  EXPECT_EQ(cj["candidates"][1]["early_stop"]["experiment_bounds"], (std::vector<double>{43.0, 41.5}));
+  EXPECT_EQ(cj["candidates"][1]["early_stop"]["reason"], "phi_peak above target + tolerance at both");
 }
 
 TEST(Predict, JobsFromTheCalibratedParameters) {

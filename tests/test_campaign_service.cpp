@@ -4,6 +4,7 @@
 // service must propose the same candidates and reach the same result, also across a server SIGKILL.
 #include <grpcpp/grpcpp.h>
 
+#include <algorithm>
 #include <cmath>
 
 #include "calibration_support.hpp"
@@ -335,6 +336,29 @@ TEST_F(CampaignServiceTest, ACampaignOnTwoExperimentsRunsEveryCandidateAtBothAnd
   ASSERT_GE(done.steps_size(), 1);
   EXPECT_EQ(done.steps(0).experiments_size(), 2);
   EXPECT_EQ(done.steps(0).experiments(1).experiment(), "high");
+
+  // demctl campaign report: each experiment with the best candidate's values and curve there.
+  const fs::path out = root_ / "report";
+  const Result report = demctl({"campaign", "report", std::to_string(c.id()), "--out", out.string()});
+  ASSERT_EQ(report.code, 0) << report.err;
+  const json cal = json::parse(read_text(out / "calibrated.json"));
+  ASSERT_EQ(cal["experiments"].size(), 2u) << cal.dump(2);
+  const v1::CampaignCandidate* best = nullptr;
+  for (const v1::CampaignCandidate& cand : done.candidates())
+    if (cand.job_id() == done.best_job_id()) best = &cand;
+  ASSERT_NE(best, nullptr);
+  for (int k = 0; k < 2; ++k) {
+    const json& x = cal["experiments"][k];
+    EXPECT_EQ(x["name"], k == 0 ? "low" : "high");
+    EXPECT_EQ(x["calibrated"]["curve_job_id"], best->replicates(k).job_id());
+    EXPECT_DOUBLE_EQ(x["calibrated"]["macro"]["E0_Pa"].get<double>(), best->experiments(k).macro().e0_pa());
+  }
+  const std::string history = read_text(out / "history.csv");
+  EXPECT_EQ(std::count(history.begin(), history.end(), '\n'), 1 + 2 * 2) << history;  // header, 2 x 2 rows
+  const std::string curves = read_text(out / "curves.csv");
+  EXPECT_NE(curves.find("\nmodel,"), std::string::npos);
+  EXPECT_NE(curves.find(",high\n"), std::string::npos);
+  EXPECT_NE(curves.find("the best candidate at high"), std::string::npos) << curves.substr(0, 600);
 }
 
 }  // namespace
