@@ -200,16 +200,17 @@ std::vector<v1::Experiment> campaign_experiments(Store& store, const v1::Campaig
 v1::CampaignSpec complete_campaign_spec(const v1::CampaignSpec& in, const std::vector<v1::Experiment>& experiments,
                                         const SubmissionLimits& limits) {
   const v1::Experiment& experiment = experiments.at(0);
+  // With the field as data too, so that clients can name their own argument (the Python client's).
   if (in.more_experiments_size() + 1 > calibration::kMaxExperiments)
-    throw invalid("campaign.more_experiments: " + std::to_string(in.more_experiments_size()) + " names: allowed 0.." +
-                  std::to_string(calibration::kMaxExperiments - 1) + " (at most " +
-                  std::to_string(calibration::kMaxExperiments) + " experiments in all)");
+    throw invalid_field("campaign.more_experiments", std::to_string(in.more_experiments_size()) + " names",
+                        "0.." + std::to_string(calibration::kMaxExperiments - 1) + " (at most " +
+                            std::to_string(calibration::kMaxExperiments) + " experiments in all)");
   const std::vector<std::string> names = campaign_experiment_names(in);
   for (std::size_t k = 1; k < names.size(); ++k)
     for (std::size_t j = 0; j < k; ++j)
       if (names[k] == names[j])
-        throw invalid("campaign.more_experiments[" + std::to_string(k - 1) + "] = " + shown_text(names[k], 100) +
-                      ": allowed an experiment not named before (each experiment once)");
+        throw invalid_field("campaign.more_experiments[" + std::to_string(k - 1) + "]", shown_text(names[k], 100),
+                            "an experiment not named before (each experiment once)");
   if (in.more_final_strains_size() != 0)
     throw invalid("campaign.more_final_strains: set by the server, allowed empty");
   v1::CampaignSpec out = in;

@@ -479,10 +479,17 @@ class Client:
         return list(self._call("ListExperiments", pb.ListExperimentsRequest()).experiments)
 
     def campaign_spec(self, experiment, **keywords):
-        """The dem.v1.CampaignSpec calibrate(experiment, **keywords) sends."""
+        """The dem.v1.CampaignSpec calibrate(experiment, **keywords) sends; `experiment` a name or a list
+        of names (several experiments: the first is spec.experiment, the others more_experiments)."""
         spec = pb.CampaignSpec()
         spec.CopyFrom(self.defaults("triaxial").campaign)
-        spec.experiment = experiment
+        names = [experiment] if isinstance(experiment, str) else list(experiment) if _is_list(experiment) else []
+        if not names or not all(isinstance(n, str) for n in names):
+            # The count and repeated names are the server's to refuse (complete_campaign_spec).
+            raise _refuse("experiment", experiment, "an experiment's name or a list of experiments' names",
+                          field="campaign.experiment")
+        spec.experiment = names[0]
+        spec.more_experiments.extend(names[1:])
         job = {k: v for k, v in keywords.items() if k not in CAMPAIGN_KEYWORDS}
         for k in _NOT_FOR_CAMPAIGNS:
             if k in job:
@@ -519,7 +526,8 @@ class Client:
 
     def calibrate(self, experiment, **keywords):
         """Starts a calibration campaign against an imported experiment (demctl calibrate --experiment
-        NAME); returns the campaign id. Keywords: those of submit_triaxial but rd, sigma3, n_min, n_max,
+        NAME), or several at once given a list of names (--experiment A,B: every candidate runs at each,
+        each step's target met at all of them; at most 8, each once); returns the campaign id. Keywords: those of submit_triaxial but rd, sigma3, n_min, n_max,
         packing (the campaign's starting values default to the server's: 2R, ang 1, alpha 0.1, E_c 800
         MPa, phi 25 deg; final_strain defaults to the experiment's last eps1), and budget, candidates,
         replicates (samples per candidate, seeds seed..seed+R-1, each a job of the budget; 2 or more give each
@@ -551,6 +559,8 @@ def _experiment_keyword(field):
 def _campaign_keyword(field):
     if field.startswith("campaign: "):
         field = field[len("campaign: "):]
+    if field.startswith("campaign.more_experiments") or field == "campaign.experiment":
+        return "experiment"  # calibrate()'s first argument
     return keyword_of(field)
 
 

@@ -223,6 +223,26 @@ def test_experiments_and_a_campaign(service, client):
     with pytest.raises(InvalidArgument) as bad:
         client.calibrate("py-analytic", passes=11)
     assert (bad.value.field, bad.value.keyword) == ("settings.max_passes", "passes")
+    # Several experiments: a list of names, the first spec.experiment, the others more_experiments.
+    e2 = client.import_experiment("py-analytic-40", sigma3=40, rd=50, eps1=eps1, q=q, eps_v=eps_v,
+                                  strain_units="fraction", stress_units="Pa", source="analytic")
+    assert e2.sigma3_pa == 40e3
+    two = client.campaign_spec(["py-analytic", "py-analytic-40"], budget=4)
+    assert two.experiment == "py-analytic" and list(two.more_experiments) == ["py-analytic-40"]
+    assert list(client.campaign_spec(("py-analytic",)).more_experiments) == []
+    for bad_names in ([], [3], 7):
+        with pytest.raises(InvalidArgument) as bad:
+            client.campaign_spec(bad_names)
+        assert (bad.value.field, bad.value.keyword) == ("campaign.experiment", "experiment")
+    with pytest.raises(InvalidArgument) as bad:  # the server refuses an experiment named twice
+        client.calibrate(["py-analytic", "py-analytic-40", "py-analytic"], budget=4)
+    assert bad.value.keyword == "experiment" and "py-analytic" in str(bad.value)
+    several = client.calibrate(["py-analytic", "py-analytic-40"], budget=4, model="2R", ang=0.6, elements=100,
+                               ec=10, phi=30, growth_rate=1e-3, inertial_number=5e-3)
+    c2 = client.campaign(several)
+    assert [x.name for x in c2.experiments] == ["py-analytic", "py-analytic-40"]
+    assert [x.sigma3_pa for x in c2.experiments] == [20e3, 40e3]
+    assert client.cancel_campaign(several).state == pb.CAMPAIGN_STATE_CANCELLED
     campaign = client.calibrate("py-analytic", budget=4, model="2R", ang=0.6, elements=100, ec=10, phi=30,
                                 growth_rate=1e-3, inertial_number=5e-3)
     c = client.campaign(campaign)
