@@ -6,9 +6,12 @@
 
 #include <algorithm>
 #include <cmath>
+#include <tuple>
+#include <map>
 
 #include "calibration_support.hpp"
 #include "convert.hpp"
+#include "dem/early_stop.hpp"
 #include "dem/triaxial_analysis.hpp"
 #include "dem/v1/dem.grpc.pb.h"
 #include "service_fixture.hpp"
@@ -359,6 +362,123 @@ TEST_F(CampaignServiceTest, ACampaignOnTwoExperimentsRunsEveryCandidateAtBothAnd
   EXPECT_NE(curves.find("\nmodel,"), std::string::npos);
   EXPECT_NE(curves.find(",high\n"), std::string::npos);
   EXPECT_NE(curves.find("the best candidate at high"), std::string::npos) << curves.substr(0, 600);
+}
+
+
+// Issue 21 part 6, early stop at several experiments through the service: a step (d) candidate is
+// stopped only when at every experiment its replicates decide it. Two campaigns of step (d) alone
+// (ang, alpha, E_c fixed), phi_mu from 40 deg, 150 elements, a budget of 4 jobs each (2 candidates x
+// 2 experiments), run side by side on two workers:
+//  - "both low": the analytic test at sigma3 20 and 40 kPa (phi_peak about 17.5 and 12 deg): every
+//    candidate passes target + tolerance at both, so each is stopped, with each experiment's bound;
+//  - "one high": the 20 kPa test and a steep one (q ten times higher: phi_peak about 58 deg, which no
+//    candidate reaches): the rule decides each candidate at the first but never at the second, so
+//    none is stopped and every job runs to its end.
+// The verdicts are checked against the rule on each job's stored samples (the same whenever the
+// driver looked: no timing in the assertions).
+TEST_F(CampaignServiceTest, AStepDCandidateIsStoppedOnlyWhenEveryExperimentDecidesIt) {
+  start_server(0);
+  std::map<std::string, v1::Experiment> experiments;
+  for (const auto& [name, sigma3, scale] :
+       {std::tuple<std::string, double, double>{"early-20", 20e3, 1.0}, {"early-40", 40e3, 1.0}, {"steep", 20e3, 10.0}}) {
+    v1::ImportExperimentRequest req;
+    *req.mutable_experiment() = analytic_experiment(name);
+    req.mutable_experiment()->set_sigma3_pa(sigma3);
+    for (v1::ExperimentPoint& p : *req.mutable_experiment()->mutable_points()) p.set_q_pa(scale * p.q_pa());
+    ASSERT_TRUE(stub()->ImportExperiment(context().get(), req, &experiments[name]).ok()) << name;
+  }
+  ASSERT_GT(experiments["steep"].macro().phi_peak_deg(), 50.0);
+  ASSERT_LT(experiments["early-40"].macro().phi_peak_deg(), 20.0);
+
+  dem::JobSpec base = campaign_base();
+  base.material.friction_deg = 40.0;
+  const auto start_campaign = [&](const std::string& first, const std::string& second) {
+    v1::StartCampaignRequest start;
+    start.mutable_spec()->set_experiment(first);
+    start.mutable_spec()->add_more_experiments(second);
+    *start.mutable_spec()->mutable_base() = dem::wire::to_proto(base);
+    v1::CalibrationSettings& s = *start.mutable_spec()->mutable_settings();
+    s.set_budget(4);
+    s.set_candidates_per_round(2);
+    const auto fix = [](v1::SearchRange* r, double v) {
+      r->set_min(v);
+      r->set_max(v);
+    };
+    fix(s.mutable_angularity(), base.sample.angularity);
+    fix(s.mutable_stiffness_ratio(), base.material.stiffness_ratio);
+    fix(s.mutable_contact_modulus_pa(), base.material.contact_modulus);
+    v1::Campaign c;
+    const grpc::Status st = stub()->StartCampaign(context().get(), start, &c);
+    EXPECT_TRUE(st.ok()) << st.error_message();
+    return c.id();
+  };
+  const std::int64_t both_low = start_campaign("early-20", "early-40");
+  const std::int64_t one_high = start_campaign("early-20", "steep");
+  start_workers(2);
+  // Ended, and every job too (a stopped one acknowledges its cancel at its next report).
+  const auto settled = [&](std::int64_t id) {
+    v1::Campaign done = wait_for_end(id);
+    EXPECT_TRUE(poll_until(
+        [&] {
+          done = get_campaign(id);
+          for (const v1::CampaignCandidate& k : done.candidates())
+            for (const v1::CampaignReplicate& r : k.replicates())
+              if (r.job_state() == v1::JOB_STATE_RUNNING || r.job_state() == v1::JOB_STATE_QUEUED) return false;
+          return true;
+        },
+        120s))
+        << done.DebugString();
+    return done;
+  };
+  // The rule (dem/early_stop.hpp) on a replicate's stored samples, against its experiment's targets.
+  const auto verdict = [&](const v1::Campaign& c, const v1::CampaignReplicate& r) {
+    v1::GetResultsRequest req;
+    req.set_id(r.job_id());
+    v1::GetResultsResponse res;
+    EXPECT_TRUE(stub()->GetResults(context().get(), req, &res).ok());
+    std::vector<dem::TriaxialSample> samples;
+    for (const v1::Sample& x : res.samples()) samples.push_back(dem::wire::from_proto(x));
+    const std::string& name = r.experiment() == 0 ? c.spec().experiment() : c.spec().more_experiments(r.experiment() - 1);
+    return dem::calibration::early_stop(dem::calibration::Step::Friction,
+                                        dem::calibration::targets_from(dem::wire::from_proto(experiments[name].macro())),
+                                        dem::wire::from_proto(c.spec().settings()), dem::curve_of(samples));
+  };
+
+  const v1::Campaign low = settled(both_low);
+  ASSERT_EQ(low.state(), v1::CAMPAIGN_STATE_SUCCEEDED) << low.message();
+  ASSERT_EQ(low.candidates_size(), 2);
+  EXPECT_EQ(low.early_stops(), 2);
+  EXPECT_EQ(low.jobs(), 4);
+  for (const v1::CampaignCandidate& k : low.candidates()) {
+    ASSERT_TRUE(k.has_early_stop()) << k.DebugString();
+    EXPECT_EQ(k.step(), v1::CALIBRATION_STEP_FRICTION);
+    ASSERT_EQ(k.early_stop().experiment_bounds_size(), 2) << k.DebugString();
+    EXPECT_EQ(k.early_stop().bound(), k.early_stop().experiment_bounds(0));
+    EXPECT_NE(k.early_stop().reason().find("at early-40: "), std::string::npos) << k.early_stop().reason();
+    ASSERT_EQ(k.replicates_size(), 2);
+    for (const v1::CampaignReplicate& r : k.replicates()) {
+      const auto v = verdict(low, r);
+      ASSERT_TRUE(v.has_value()) << "replicate at experiment " << r.experiment();
+      EXPECT_EQ(v->bound, k.early_stop().experiment_bounds(r.experiment())) << r.experiment();
+      const std::string& name = r.experiment() == 0 ? "early-20" : "early-40";
+      EXPECT_GT(v->bound, experiments[name].macro().phi_peak_deg() + 0.5);
+    }
+  }
+
+  const v1::Campaign high = settled(one_high);
+  ASSERT_EQ(high.state(), v1::CAMPAIGN_STATE_SUCCEEDED) << high.message();
+  ASSERT_EQ(high.candidates_size(), 2);
+  EXPECT_EQ(high.early_stops(), 0);
+  for (const v1::CampaignCandidate& k : high.candidates()) {
+    EXPECT_FALSE(k.has_early_stop()) << k.DebugString();
+    EXPECT_EQ(k.job_state(), v1::JOB_STATE_SUCCEEDED) << k.DebugString();
+    ASSERT_EQ(k.replicates_size(), 2);
+    for (const v1::CampaignReplicate& r : k.replicates()) {
+      EXPECT_EQ(r.job_state(), v1::JOB_STATE_SUCCEEDED);  // run to its end, not cancelled
+      // At early-20 the rule decides it (alone it would have been stopped); at steep it never does.
+      EXPECT_EQ(verdict(high, r).has_value(), r.experiment() == 0) << "replicate at experiment " << r.experiment();
+    }
+  }
 }
 
 }  // namespace
