@@ -5,7 +5,7 @@
                        [--sweep NAME --sweep-screenshot sweep.png --sweep-curves N] [--timeout S]
   dashboard_browser.py --mode act --url URL --token SUBMIT --read-token READ --packing-file P
                        --too-big-packing-file Q [--screenshot S]
-  dashboard_browser.py --mode campaign --url URL --token SUBMIT --read-token READ --experiment NAME
+  dashboard_browser.py --mode campaign --url URL --token SUBMIT --read-token READ --experiment NAME [--several-campaign ID]
 
 act: a read token sees no submit link, form or cancel button and the API refuses its POST (403); a
 submit token fills the form (demctl's fields and units, the server's defaults), sees the server's
@@ -22,7 +22,9 @@ leaves packings out).
 
 campaign: a submit token starts a campaign on the experiment from the browser (a refusal of
 --candidates -1 next to the field first), the campaign view shows it running with its candidates
-and the experiment's curve, and cancels it; a read token sees it without actions.
+and the experiment's curve, and cancels it; a read token sees it without actions. With
+--several-campaign ID, that campaign's view (on several experiments) shows each experiment, the
+steps' per-experiment column, each candidate's value at each, and every experiment's curve.
 
 Opens URL#token=T, checks the job list shows job ID in the state the API reports, opens the job's
 view, waits until its q-eps1 plot shows points and until their number grows (samples streaming in
@@ -494,6 +496,38 @@ def run_campaign(opts, page, base, deadline):
     if status != 403:
         raise Failure(f"the API answered a read token's POST /api/campaigns with {status}, not 403")
     print("read token: no campaign actions, POST /api/campaigns refused with 403")
+    if opts.several_campaign:
+        run_several_experiments_view(opts, page, base, deadline, opts.several_campaign)
+
+
+def run_several_experiments_view(opts, page, base, deadline, cid):
+    """A campaign on several experiments (issue 21 part 6): its experiments table (each one's name as
+    the API has them), the steps' per-experiment column, each candidate's per-experiment cell, and
+    every experiment's curve in the plot's legend."""
+    api = api_get(base, opts.read_token, f"api/campaigns/{cid}")
+    names = [x["name"] for x in api.get("experiments", [])]
+    if len(names) < 2:
+        raise Failure(f"campaign {cid} is not on several experiments: {names}")
+    go(page, f"#campaign/{cid}", deadline)
+    rows = "[...document.querySelectorAll('table.campaign-experiments tr[data-experiment]')].map((r) => r.dataset.experiment)"
+    wait_for("the campaign's experiments table", lambda: page.eval(rows) == names, deadline)
+    title = page.eval("document.querySelector('main h2').textContent")
+    if "experiments " + ", ".join(names) not in title:
+        raise Failure(f"the title does not name the experiments: {title!r}")
+    heads = page.eval("[...document.querySelectorAll('table.steps th')].map((th) => th.textContent)")
+    if "per experiment (reached / target)" not in heads:
+        raise Failure(f"the steps table has no per-experiment column: {heads}")
+    cells = "[...document.querySelectorAll('table.candidates td.per-experiment')].map((td) => td.textContent)"
+    shown = wait_for("each candidate's per-experiment cell", lambda: page.eval(cells), deadline)
+    if any(not all(n + ": " in c for n in names) for c in shown):
+        raise Failure(f"a candidate's cell does not name every experiment: {shown}")
+    legend = "[...document.querySelectorAll('.legend span')].map((s) => s.textContent)"
+    wait_for("every experiment's curve in the legend",
+             lambda: all(("experiment " + n) in page.eval(legend) for n in names), deadline)
+    err = page_error(page)
+    if err:
+        raise Failure(f"the campaign view shows an error: {err}")
+    print(f"campaign {cid}: {len(names)} experiments shown ({', '.join(names)}), {len(shown)} candidates with each one's value")
 
 
 def run_campaign_view(opts, page, base, deadline, cid, can_cancel):
@@ -638,6 +672,8 @@ def main():
     p.add_argument("--read-token", default="", help="act, campaign: a token with the read role only")
     p.add_argument("--form-sweep", default="form-sweep", help="act: the name of the sweep submitted from the form")
     p.add_argument("--experiment", default="", help="campaign: an imported experiment")
+    p.add_argument("--several-campaign", type=int, default=0,
+                   help="campaign: a campaign on several experiments whose view is checked too")
     p.add_argument("--packing-file", default="", help="act: a small valid packing to submit a job from")
     p.add_argument("--too-big-packing-file", default="", help="act: a packing over the server's body limit")
     p.add_argument("--job", type=int, default=0)

@@ -323,7 +323,7 @@ class DashboardTest : public ServiceTest {
   }
   // A hyperbolic q-eps1 curve with a contracting-then-dilating eps_v, imported with demctl as NAME
   // (sigma3 20 kPa, RD 50 %) through the submit token.
-  void import_experiment(const std::string& name) {
+  void import_experiment(const std::string& name, const std::string& sigma3_kpa = "20") {
     {
       std::ofstream csv(root_ / "exp.csv");
       csv << "eps1,q,eps_v\n";
@@ -332,7 +332,7 @@ class DashboardTest : public ServiceTest {
         csv << e << "," << 60.0 * e / (0.4 + e) << "," << -0.3 * e + 0.1 * e * e << "\n";
       }
     }
-    Process imp({DEMCTL_PATH, "experiment", "import", (root_ / "exp.csv").string(), "--sigma3", "20", "--rd", "50",
+    Process imp({DEMCTL_PATH, "experiment", "import", (root_ / "exp.csv").string(), "--sigma3", sigma3_kpa, "--rd", "50",
                  "--name", name},
                 file("import.out"), file("import.err"), {"DEMCTL_SERVER=" + address_, "DEMCTL_TOKEN=" + kSubmitToken});
     ASSERT_EQ(imp.wait_or_kill(60s), 0) << imp.err();
@@ -1068,9 +1068,16 @@ TEST_F(DashboardTest, BrowserStartsACampaignOnAnImportedExperimentAndFollowsItsV
   require_browser();
   start_dashboard_server({"--tokens", write_tokens().string()});
   ASSERT_NO_FATAL_FAILURE(import_experiment("exp-browser"));
+  // Issue 21 part 6: a campaign on two experiments (started with demctl; no worker, so it stays in
+  // its first round), whose view the browser checks too.
+  ASSERT_NO_FATAL_FAILURE(import_experiment("exp-browser-40", "40"));
+  Process cal({DEMCTL_PATH, "calibrate", "--experiment", "exp-browser,exp-browser-40", "--budget", "4", "--elements", "100"},
+              file("calibrate.out"), file("calibrate.err"), {"DEMCTL_SERVER=" + address_, "DEMCTL_TOKEN=" + kSubmitToken});
+  ASSERT_EQ(cal.wait_or_kill(60s), 0) << cal.err();
+  const std::string several = lines_of(cal.out()).back();
   const fs::path shot = shot_path("dashboard-campaign.png");
   run_browser({"--mode", "campaign", "--token", kSubmitToken, "--read-token", kReadToken, "--experiment",
-               "exp-browser", "--screenshot", shot.string()});
+               "exp-browser", "--screenshot", shot.string(), "--several-campaign", several});
   unsigned w = 0, h = 0;
   EXPECT_TRUE(is_png_of_size(shot, &w, &h)) << shot;
   v1::ListCampaignsResponse campaigns;
@@ -1079,9 +1086,15 @@ TEST_F(DashboardTest, BrowserStartsACampaignOnAnImportedExperimentAndFollowsItsV
     c->AddMetadata("authorization", "Bearer " + kReadToken);
     ASSERT_TRUE(stub()->ListCampaigns(c.get(), v1::ListCampaignsRequest(), &campaigns).ok());
   }
-  ASSERT_EQ(campaigns.campaigns_size(), 1) << "one campaign: the refused form stored none";
-  EXPECT_EQ(campaigns.campaigns(0).owner(), "alice");
-  EXPECT_EQ(campaigns.campaigns(0).state(), v1::CAMPAIGN_STATE_CANCELLED);
+  ASSERT_EQ(campaigns.campaigns_size(), 2) << "the browser's and demctl's: the refused form stored none";
+  int from_form = 0;
+  for (const v1::Campaign& c : campaigns.campaigns()) {
+    EXPECT_EQ(c.owner(), "alice");
+    if (std::to_string(c.id()) == several) continue;
+    ++from_form;
+    EXPECT_EQ(c.state(), v1::CAMPAIGN_STATE_CANCELLED);
+  }
+  EXPECT_EQ(from_form, 1);
 }
 
 }  // namespace

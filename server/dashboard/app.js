@@ -548,12 +548,15 @@ function campaignView(view, id, alive) {
   const meta = el("div", { class: "meta" });
   const cancel = cancelButton(`/api/campaigns/${encodeURIComponent(id)}/cancel`, "campaign " + id, "cancelCampaign");
   view.append(title, meta, cancel);
-  let experiment = "";
+  // Every experiment of the campaign, spec.experiment first (several at once: issue 21 part 6).
+  let experimentNames = [];
   return overlay(view, alive, ["q", "epsv"], async (table) => {
     const c = await api(`/api/campaigns/${encodeURIComponent(id)}`);
-    experiment = (c.spec || {}).experiment || "";
+    experimentNames = [(c.spec || {}).experiment || "", ...((c.spec || {}).moreExperiments || [])].filter((n) => n);
+    const several = experimentNames.length > 1;
     const state = stateName(c.state);
-    title.textContent = "Campaign " + c.id + " — " + state + " (experiment " + experiment + ")";
+    title.textContent = "Campaign " + c.id + " — " + state + " (experiment" + (several ? "s " : " ") +
+      experimentNames.join(", ") + ")";
     title.dataset.state = state;
     cancel.hidden = !may("cancelCampaign") || state !== "running";
     // The campaign's best; before one exists (or when the budget ran out first), the best so far
@@ -572,8 +575,10 @@ function campaignView(view, id, alive) {
     const passOf = (s) => Math.max(1, num(s.passNumber));
     const switched = new Set(steps.map(modelOf).filter((m) => m > 0)).size > 1;
     const passes = steps.some((s) => passOf(s) > 1);
-    st.append(el("tr", {}, ...["step", "status", "target", "reached", "parameter (95 % interval)", "job", "note"]
-      .map((h) => el("th", { text: h }))));
+    // Several experiments: target and reached are the combined ones (mean; E0 geometric), and a column
+    // gives each experiment's reached / target.
+    st.append(el("tr", {}, ...["step", "status", "target", "reached", ...(several ? ["per experiment (reached / target)"] : []),
+      "parameter (95 % interval)", "job", "note"].map((h) => el("th", { text: h }))));
     for (const s of steps) {
       const n = num(s.reachedReplicates);
       const reached = num(s.bestJobId)
@@ -584,6 +589,8 @@ function campaignView(view, id, alive) {
           (s.step || "").replace(/^CALIBRATION_STEP_/, "").toLowerCase().replace("_", " ") }),
         el("td", { text: s.status || "" }), el("td", { class: "num", text: stepValue(s.step, s.target) }),
         el("td", { class: "num", text: reached }),
+        ...(several ? [el("td", { class: "per-experiment", text: (s.experiments || []).map((x) => x.experiment + " " +
+          (num(s.bestJobId) ? stepValue(s.step, x.reached) : "–") + " / " + stepValue(s.step, x.target)).join("; ") || "–" })] : []),
         el("td", { class: "interval", text: s.status === "running" && !(s.interval || {}).available ? "–" : intervalText(s.step, s.interval) }),
         el("td", {}, num(s.bestJobId) ? el("a", { href: "#job/" + s.bestJobId, text: s.bestJobId }) : "–"),
         el("td", { class: "note", text: s.note || "" })));
@@ -591,8 +598,12 @@ function campaignView(view, id, alive) {
     const replicates = Math.max(1, num(((c.spec || {}).settings || {}).replicates));
     const t = el("table", { class: "candidates" });
     t.append(el("tr", {}, ...["#", "round", "step", "model", "ang", "α", "Ec [MPa]", "φμ [°]", "job", "state",
-      ...(replicates > 1 ? ["replicates"] : []), "macro" + (replicates > 1 ? " (mean ± sd)" : "")]
-      .map((h) => el("th", { text: h }))));
+      ...(replicates > 1 ? ["replicates"] : []), "macro" + (replicates > 1 ? " (mean ± sd)" : "") +
+      (several ? " per experiment" : "")].map((h) => el("th", { text: h }))));
+    // A candidate's macro parameters (mean ± sd), or at several experiments each one's.
+    const macroOf = (k) => (macroText(k.macro) + (k.macroSd && replicates > 1 ? "; sd: " + macroText(k.macroSd) : "")) || k.error || "";
+    const perExperiment = (k) => (k.experiments || []).map((x) => x.experiment + ": " +
+      (k.earlyStop ? "stopped early" : macroText(x.macro) || stateName(x.jobState))).join(" | ");
     for (const k of c.candidates || []) {
       const p = k.params || {};
       t.append(el("tr", { class: num(k.jobId) === best ? "best" : "", "data-job-id": k.jobId },
@@ -606,22 +617,32 @@ function campaignView(view, id, alive) {
         el("td", { class: "state-" + stateName(k.jobState), text: stateName(k.jobState) }),
         ...(replicates > 1 ? [el("td", { class: "replicates",
           text: num(k.replicatesSucceeded) + "/" + (k.replicates || []).length + " (jobs " + (k.replicates || []).map((r) => r.jobId).join(", ") + ")" })] : []),
-        el("td", { text: (macroText(k.macro) + (k.macroSd && replicates > 1 ? "; sd: " + macroText(k.macroSd) : "")) || k.error || "" })));
+        several ? el("td", { class: "per-experiment", text: perExperiment(k) }) : el("td", { text: macroOf(k) })));
     }
-    table.replaceChildren(el("h2", { text: "Steps" }), st, el("h2", { text: "Candidates (best highlighted)" }), t);
+    // Several experiments: each one's conditions and targets.
+    const ex = el("table", { class: "campaign-experiments" });
+    ex.append(el("tr", {}, ...["experiment", "σ3 [kPa]", "RD [%]", "final strain [%]", "targets"].map((h) => el("th", { text: h }))));
+    for (const x of c.experiments || [])
+      ex.append(el("tr", { "data-experiment": x.name || "" }, el("td", { text: x.name || "" }),
+        el("td", { class: "num", text: fixed(num(x.sigma3Pa) / 1e3, 1) }), el("td", { class: "num", text: fixed(100 * num(x.rd), 1) }),
+        el("td", { class: "num", text: fixed(100 * num(x.finalStrain), 2) }), el("td", { text: macroText(x.target) })));
+    table.replaceChildren(...(several ? [el("h2", { text: "Experiments" }), ex] : []), el("h2", { text: "Steps" }), st,
+      el("h2", { text: "Candidates (best highlighted)" }), t);
     return (c.candidates || []).map((k) => ({
       id: k.jobId,
       label: (num(k.jobId) === best ? "best: " : "") + "#" + k.jobId + " " + (k.step || "").replace(/^CALIBRATION_STEP_/, "").toLowerCase(),
       cls: num(k.jobId) === best ? "curve best" : "curve dim",
     }));
   }, async (plots) => {
-    if (!experiment) return;
-    const e = await api(`/api/experiments/${encodeURIComponent(experiment)}`);
-    const q = plots.q.add("experiment " + e.name, "#000", "experiment");
-    const v = plots.epsv.add("experiment " + e.name, "#000", "experiment");
-    for (const p of e.points || []) {
-      q.points.push([100 * num(p.eps1), num(p.qPa) / 1e3]);
-      v.points.push([100 * num(p.eps1), 100 * num(p.epsV)]);
+    // Each experiment's curve (the candidates' curves are their jobs at the first experiment).
+    for (const name of experimentNames) {
+      const e = await api(`/api/experiments/${encodeURIComponent(name)}`);
+      const q = plots.q.add("experiment " + e.name, "#000", "experiment");
+      const v = plots.epsv.add("experiment " + e.name, "#000", "experiment");
+      for (const p of e.points || []) {
+        q.points.push([100 * num(p.eps1), num(p.qPa) / 1e3]);
+        v.points.push([100 * num(p.eps1), 100 * num(p.epsV)]);
+      }
     }
   });
 }
