@@ -116,12 +116,22 @@ StepModel model_of(Step step) {
   return {step, 0.01, +1, 0.0, 0.1};
 }
 
+/// A candidate's replicates at one experiment, for the pooled spread.
+struct ReplicateGroup {
+  int n = 0;
+  double measure_sd = 0.0;  // the replicates' sample standard deviation of the measure (0: n < 2)
+};
+
 struct Point {
   double u = 0.0;
-  double e = 0.0;  // direction * (measure - target): increasing in u when the trend holds
-  double measure = 0.0;     // of the replicates' mean
-  double measure_sd = 0.0;  // the replicates' sample standard deviation of the measure (0: n < 2)
-  int n = 0;                // replicates that succeeded
+  // direction * (measure - target), the mean over the experiments of each one's: increasing in u when
+  // the trend holds (dem/calibration.hpp, several experiments)
+  double e = 0.0;
+  double measure = 0.0;     // the combined measure: mean over the experiments of the replicates' mean
+  std::vector<double> measures;        // per experiment
+  std::vector<ReplicateGroup> groups;  // per experiment (none when bounded)
+  int n = 0;                // replicates that succeeded (the fewest at any experiment)
+  bool meets_all = false;   // |measure_k - target_k| within the tolerance at every experiment
   bool ok = false;
   // Stopped early (Evaluation::early_stop_bound): `measure` is a lower bound, so only the sign of e
   // is known (it is > tolerance): never the best while a point with a value exists, not fitted.
@@ -140,43 +150,84 @@ struct Decision {
 
 class StepSearch {
  public:
-  StepSearch(const Settings& s, const Targets& t, const StepModel& m)
-      : m_(m), range_(m.range(s)), target_(m.target(t)), tol_(m.tolerance(s)), k_(s.candidates_per_round),
-        h_(m.spacing) {}
+  StepSearch(const Settings& s, const std::vector<Targets>& t, const StepModel& m)
+      : m_(m), range_(m.range(s)), tol_(m.tolerance(s)), k_(s.candidates_per_round), h_(m.spacing) {
+    double sum = 0.0;
+    for (const Targets& x : t) {
+      targets_.push_back(m.target(x));
+      sum += targets_.back();
+    }
+    target_ = sum / static_cast<double>(t.size());
+  }
 
-  void add(double u, const ReplicateSummary& r, int index) {
+  /// A history entry: at each experiment its replicates' summary, or an early stop's bound. Failed
+  /// when any experiment has no value (no combined error).
+  void add(double u, const Evaluation& ev, int index) {
     Point p;
     p.u = u;
-    p.ok = r.n > 0;
     p.index = index;
-    if (p.ok) {
-      p.n = r.n;
-      p.measure = m_.measure(r.mean);
-      p.measure_sd = m_.measure_sd(r);
-      p.e = m_.direction * (p.measure - target_);
+    p.bounded = ev.early_stop_bound.has_value();
+    p.ok = true;
+    p.meets_all = true;
+    double sum_measure = 0.0, sum_e = 0.0;
+    for (std::size_t k = 0; k < targets_.size() && p.ok; ++k) {
+      const ExperimentResult& x = at_experiment(ev, k);
+      if (x.early_stop_bound.has_value() != p.bounded)
+        throw std::invalid_argument("calibration history entry " + std::to_string(index) +
+                                    " was stopped early at some experiments and not at others");
+      double measure = 0.0;
+      if (p.bounded) {
+        measure = *x.early_stop_bound;
+      } else {
+        const ReplicateSummary r = summary_of(x);
+        p.ok = r.n > 0;
+        if (!p.ok) break;
+        measure = m_.measure(r.mean);
+        p.n = k == 0 ? r.n : std::min(p.n, r.n);
+        p.groups.push_back({r.n, m_.measure_sd(r)});
+      }
+      const double e = m_.direction * (measure - targets_[k]);
+      p.measures.push_back(measure);
+      p.meets_all = p.meets_all && std::abs(e) <= tol_;
+      sum_measure += measure;
+      sum_e += e;
     }
+    if (!p.ok) {
+      Point failed;
+      failed.u = u;
+      failed.index = index;
+      points_.push_back(failed);
+      return;
+    }
+    p.measure = sum_measure / static_cast<double>(targets_.size());
+    p.e = sum_e / static_cast<double>(targets_.size());
     points_.push_back(p);
   }
-  /// A history entry: its summary, or an early stop's bound.
-  void add(double u, const Evaluation& ev, int index) {
-    if (!ev.early_stop_bound) return add(u, summary_of(ev), index);
-    Point p;
-    p.u = u;
-    p.ok = true;
-    p.bounded = true;
-    p.index = index;
-    p.measure = *ev.early_stop_bound;
-    p.e = m_.direction * (p.measure - target_);
-    points_.push_back(p);
+  /// An entry of an earlier step or pass whose parameters this round proposes again (the second
+  /// pass's reuse): as add(), except that an early-stopped one has no value here. Its bound is on
+  /// phi_peak from the round it was stopped in, not this step's measure, and not a value the search can
+  /// fit: it joins as a candidate without a result, as a failed one does.
+  void add_reused(double u, const Evaluation& ev, int index) {
+    if (!ev.early_stop_bound) return add(u, ev, index);
+    Point failed;
+    failed.u = u;
+    failed.index = index;
+    points_.push_back(failed);
   }
   void clear() { points_.clear(); }
 
-  /// The ok point with a value nearest the target; when every ok point was stopped early, the one
-  /// with the smallest bound; nullptr when none is ok.
+  /// The ok point with a value nearest the target: one that meets the tolerance at every experiment
+  /// first (with one experiment, the smallest |e| is such a point when any is), else the compromise,
+  /// the smallest mean |e|; when every ok point was stopped early, the one with the smallest bound;
+  /// nullptr when none is ok.
   const Point* best() const {
+    const auto nearer = [](const Point& p, const Point& b) {
+      if (p.meets_all != b.meets_all) return p.meets_all;
+      return std::abs(p.e) < std::abs(b.e);
+    };
     const Point* b = nullptr;
     for (const Point& p : points_)
-      if (p.ok && !p.bounded && (!b || std::abs(p.e) < std::abs(b->e))) b = &p;
+      if (p.ok && !p.bounded && (!b || nearer(p, *b))) b = &p;
     if (b) return b;
     for (const Point& p : points_)
       if (p.ok && (!b || std::abs(p.e) < std::abs(b->e))) b = &p;
@@ -186,7 +237,7 @@ class StepSearch {
   Decision decide(double u0, bool can_switch) const {
     Decision d;
     const Point* b = best();
-    if (b && std::abs(b->e) <= tol_) return finish(StepStatus::Converged);
+    if (b && b->meets_all) return finish(StepStatus::Converged);
     std::vector<Point> ok;
     for (const Point& p : points_)
       if (p.ok) ok.push_back(p);
@@ -234,6 +285,8 @@ class StepSearch {
   }
 
   double target() const { return target_; }
+  /// Each experiment's target, in measure units.
+  const std::vector<double>& targets() const { return targets_; }
 
   /// The slope de/du the step measured: the secant of its best point and the nearest evaluated one
   /// in u; 0 when there is none or it has the wrong sign (a later pass's prior, file comment).
@@ -257,18 +310,20 @@ class StepSearch {
       iv.method = "no interval (the best candidate was stopped early: a bound, no value)";
       return iv;
     }
-    // The pooled replicate variance of the step's candidates with two or more replicates.
+    // The pooled replicate variance of the step's candidates with two or more replicates, over every
+    // experiment; the combined measure (a mean of K experiments' means) has 1/K of it per replicate.
     double ss = 0.0;
     for (const Point& p : points_)
-      if (p.ok && p.n >= 2) {
-        ss += (p.n - 1) * p.measure_sd * p.measure_sd;
-        iv.dof += p.n - 1;
-      }
+      for (const ReplicateGroup& g : p.groups)
+        if (g.n >= 2) {
+          ss += (g.n - 1) * g.measure_sd * g.measure_sd;
+          iv.dof += g.n - 1;
+        }
     if (iv.dof == 0) {
       iv.method = "no interval (1 replicate)";
       return iv;
     }
-    iv.spread = std::sqrt(ss / iv.dof);
+    iv.spread = std::sqrt(ss / iv.dof) / std::sqrt(static_cast<double>(targets_.size()));
     // The local slope: weighted least squares over the ok points within 2h of the best (at least its
     // nearest neighbour), each mean weighted by its replicate count.
     std::vector<const Point*> near;
@@ -320,6 +375,8 @@ class StepSearch {
     iv.method = "95 % delta method (inverse regression): replicate spread " + fmt(iv.spread) + " (pooled, " + std::to_string(iv.dof) +
                 " dof, t = " + fmt(t) + "), slope " + fmt(slope) + " from " + std::to_string(near.size()) +
                 " candidates, " + std::to_string(b.n) + " replicates at the best";
+    if (targets_.size() > 1)
+      iv.method += "; of the mean over " + std::to_string(targets_.size()) + " experiments";
     return iv;
   }
 
@@ -412,7 +469,8 @@ class StepSearch {
 
   StepModel m_;
   Range range_;
-  double target_;
+  std::vector<double> targets_;  // per experiment, in measure units
+  double target_;                // their mean: the combined target
   double tol_;
   int k_;
   double h_;
@@ -460,16 +518,115 @@ double crossing_limit(const Settings& s, int model) {
 struct Calibrated {
   Parameters best;
   int index = -1;  // its candidate in the history
-  double psi = 0.0;
-  int pass = 1;    // the model's pass it ended (revision 2: each model's last completed pass)
+  double miss = 0.0;  // the largest |psi_k - psi_target_k| over the experiments with a psi target
+  std::string psi;    // its psi there, "15.2" (K > 1: "15.2 / 12.9", in the experiments' order)
+  int pass = 1;       // the model's pass it ended (revision 2: each model's last completed pass)
 };
 
-/// The calibration whose psi is nearest `target`, the first of equals (fewer spheres).
-std::size_t nearest_psi(const std::vector<Calibrated>& c, double target) {
+/// The calibration whose psi is nearest the experiments' (the smallest largest miss), the first of
+/// equals (fewer spheres).
+std::size_t nearest_psi(const std::vector<Calibrated>& c) {
   std::size_t best = 0;
   for (std::size_t i = 1; i < c.size(); ++i)
-    if (std::abs(c[i].psi - target) < std::abs(c[best].psi - target)) best = i;
+    if (c[i].miss < c[best].miss) best = i;
   return best;
+}
+
+/// "A" or, for an unnamed experiment, "experiment 2".
+std::string experiment_label(const std::vector<Targets>& t, std::size_t k) {
+  return t[k].name.empty() ? "experiment " + std::to_string(k + 1) : t[k].name;
+}
+
+/// Values in the experiments' order joined by " / ".
+std::string joined(const std::vector<double>& values) {
+  std::string out;
+  for (double v : values) out += (out.empty() ? "" : " / ") + fmt(v);
+  return out;
+}
+
+/// The experiments' labels joined by " / ".
+std::string joined_labels(const std::vector<Targets>& t) {
+  std::string out;
+  for (std::size_t k = 0; k < t.size(); ++k) out += (k == 0 ? "" : " / ") + experiment_label(t, k);
+  return out;
+}
+
+/// The step's best candidate: its value (the combined measure with K > 1), spread, replicates and,
+/// K > 1, each experiment's (StepOutcome::experiments). One experiment: exactly as before.
+void describe_reached(StepOutcome& o, const StepModel& m, const std::vector<Targets>& targets, const Evaluation& ev) {
+  const auto sd_of = [&](const ReplicateSummary& r) { return m.step == Step::ContactModulus ? r.sd.E0 : m.measure_sd(r); };
+  const auto measure_of = [&](const ExperimentResult& x, const ReplicateSummary& r) {
+    return x.early_stop_bound ? *x.early_stop_bound : m.measure(r.mean);
+  };
+  if (targets.size() == 1) {
+    const ReplicateSummary r = summary_of(ev);
+    o.reached = m.reported(measure_of(ev, r));
+    o.reached_sd = sd_of(r);
+    o.reached_replicates = r.n;
+    return;
+  }
+  double sum = 0.0, ss = 0.0;
+  o.experiments.clear();
+  for (std::size_t k = 0; k < targets.size(); ++k) {
+    const ExperimentResult& x = at_experiment(ev, k);
+    const ReplicateSummary r = summary_of(x);
+    ExperimentReach& e = o.experiments.emplace_back();
+    e.target = m.reported(m.target(targets[k]));
+    e.reached = m.reported(measure_of(x, r));
+    e.reached_sd = sd_of(r);
+    e.reached_replicates = r.n;
+    sum += measure_of(x, r);
+    ss += e.reached_sd * e.reached_sd;
+    o.reached_replicates = k == 0 ? r.n : std::min(o.reached_replicates, r.n);
+  }
+  o.reached = m.reported(sum / static_cast<double>(targets.size()));
+  o.reached_sd = std::sqrt(ss / static_cast<double>(targets.size()));
+}
+
+/// K > 1, a step that ended without a candidate meeting the tolerance at every experiment: each
+/// experiment's value, target and residual at the compromise.
+std::string compromise_note(const StepOutcome& o, const StepModel& m, const std::vector<Targets>& targets) {
+  std::string n = std::string(step_label(m.step)) + ": no candidate met the tolerance at every experiment; " +
+                  "the best compromise (smallest mean error) has";
+  for (std::size_t k = 0; k < o.experiments.size(); ++k) {
+    const ExperimentReach& e = o.experiments[k];
+    const std::string residual = m.step == Step::ContactModulus ? fmt(100.0 * (e.reached / e.target - 1.0)) + " %"
+                                                                : fmt(e.reached - e.target);
+    n += std::string(k == 0 ? " " : ", ") + fmt(e.reached) + " at " + experiment_label(targets, k) + " (target " +
+         fmt(e.target) + ", residual " + residual + ")";
+  }
+  return n;
+}
+
+/// The calibration a pass ended with the candidate `ev` (history entry `index`, parameters `best`):
+/// its psi at every experiment with a psi target, and the largest miss there (the closing check's
+/// measure, met on all experiments as the steps are).
+Calibrated calibration_of(const std::vector<Targets>& experiments, const Evaluation& ev, const Parameters& best,
+                          int index, int pass) {
+  Calibrated c{best, index, 0.0, {}, pass};
+  std::vector<double> psi;
+  for (std::size_t k = 0; k < experiments.size(); ++k) {
+    if (!experiments[k].psi_deg) continue;
+    psi.push_back(summary_of(at_experiment(ev, k)).mean.psi_deg);
+    c.miss = std::max(c.miss, std::abs(psi.back() - *experiments[k].psi_deg));
+  }
+  c.psi = joined(psi);
+  return c;
+}
+
+/// The closing check's finding for `c` (model `model`), the text the note and the message give:
+/// "psi = 15.2 deg (2R), the experiment's 14 deg"; K > 1 names the experiments with a psi target.
+std::string psi_finding(const std::vector<Targets>& experiments, const Calibrated& c, const std::string& model) {
+  std::vector<double> target;
+  std::string where;
+  for (std::size_t k = 0; k < experiments.size(); ++k) {
+    if (!experiments[k].psi_deg) continue;
+    target.push_back(*experiments[k].psi_deg);
+    where += (where.empty() ? "" : " / ") + experiment_label(experiments, k);
+  }
+  return experiments.size() == 1
+             ? "psi = " + c.psi + " deg (" + model + "), the experiment's " + joined(target) + " deg"
+             : "psi = " + c.psi + " deg (" + model + ") at " + where + ", the experiments' " + joined(target) + " deg";
 }
 
 // --- The second pass (revision 2, dem/calibration.hpp's file comment) ---------------------------------
@@ -502,7 +659,7 @@ void record_calibration(std::vector<Calibrated>& calibrated, const Calibrated& c
 }
 
 /// The candidates of `round` to run. One identical to an entry of history[0, known) (an earlier
-/// step's or pass's) is not run again: its result joins `search`.
+/// step's or pass's) is not run again: its result joins `search` (StepSearch::add_reused).
 std::vector<Parameters> not_yet_evaluated(const std::vector<Parameters>& round, const std::vector<Evaluation>& history,
                                           std::size_t known, const StepModel& m, StepSearch& search) {
   std::vector<Parameters> fresh;
@@ -511,7 +668,7 @@ std::vector<Parameters> not_yet_evaluated(const std::vector<Parameters>& round, 
     if (j < 0) {
       fresh.push_back(p);
     } else {
-      search.add(m.get(p), summary_of(history[j]), j);
+      search.add_reused(m.get(p), history[j], j);
     }
   }
   return fresh;
@@ -534,25 +691,68 @@ struct PassCheck {
   std::string note;
 };
 
-/// `a`: the pass's step (a) outcome; `from`, `to`: the pass's starting and calibrated values; `phi_c`:
-/// the calibrated candidate's.
-PassCheck check_pass(const Settings& s, const Targets& t, int pass, const StepOutcome& a, const Parameters& from,
-                     const Parameters& to, double phi_c) {
+/// Where the calibrated candidate's phi_c stands against step (a)'s targets (dem/calibration.hpp,
+/// several experiments: the second pass). `within`: step (a)'s own test, at every experiment when
+/// step (a) met every experiment, else (step (a) ended at a compromise) on the combined error, the
+/// mean of phi_c_k - target_k, which is what step (a)'s search aimed at; one experiment: |phi_c -
+/// target| <= tolerance either way. `error`: the combined error (its sign says on which side).
+struct PhiCCheck {
+  bool within = false;
+  double error = 0.0;
+  std::string found;   // "phi_c = 31.2 deg after phi_mu -> phi_peak" (K > 1: "31.2 / 29.8 deg at A / B")
+  std::string target;  // "target 30 +- 1 deg" (K > 1: "targets 30 / 30 +- 1 deg")
+};
+
+PhiCCheck check_phi_c(const Settings& s, const std::vector<Targets>& t, const StepOutcome& a, const Evaluation& best) {
+  PhiCCheck c;
+  std::vector<double> phi_c, target;
+  bool all_within = true;
+  double sum = 0.0;
+  for (std::size_t k = 0; k < t.size(); ++k) {
+    phi_c.push_back(summary_of(at_experiment(best, k)).mean.phi_c_deg);
+    target.push_back(t[k].phi_c_deg);
+    const double e = phi_c.back() - target.back();
+    all_within = all_within && std::abs(e) <= s.tolerance_phi_c_deg;
+    sum += e;
+  }
+  c.error = sum / static_cast<double>(t.size());
+  c.within = a.status == StepStatus::Converged ? all_within : std::abs(c.error) <= s.tolerance_phi_c_deg;
+  const std::string tol = " +- " + fmt(s.tolerance_phi_c_deg) + " deg";
+  if (t.size() == 1) {
+    c.found = "phi_c = " + fmt(phi_c[0]) + " deg after phi_mu -> phi_peak";
+    c.target = "target " + fmt(target[0]) + tol;
+  } else {
+    c.found = "phi_c = " + joined(phi_c) + " deg at " + joined_labels(t) + " after phi_mu -> phi_peak";
+    c.target = "targets " + joined(target) + tol;
+    if (a.status != StepStatus::Converged) c.target += ", on their mean (step (a) met no candidate at every experiment)";
+  }
+  return c;
+}
+
+/// `a`: the pass's step (a) outcome; `from`, `to`: the pass's starting and calibrated values; `best`:
+/// the calibrated candidate.
+PassCheck check_pass(const Settings& s, const std::vector<Targets>& t, int pass, const StepOutcome& a,
+                     const Parameters& from, const Parameters& to, const Evaluation& best) {
   PassCheck c;
-  const std::string found = "phi_c = " + fmt(phi_c) + " deg after phi_mu -> phi_peak";
-  const std::string target = "target " + fmt(t.phi_c_deg) + " +- " + fmt(s.tolerance_phi_c_deg) + " deg";
-  if (std::abs(phi_c - t.phi_c_deg) <= s.tolerance_phi_c_deg) {
-    if (pass > 1) c.note = found + " of pass " + std::to_string(pass) + " (" + target + "): within the tolerance";
+  const PhiCCheck phi_c = check_phi_c(s, t, a, best);
+  if (phi_c.within) {
+    if (pass > 1)
+      c.note = phi_c.found + " of pass " + std::to_string(pass) + " (" + phi_c.target + "): within the tolerance";
     return c;
   }
   const std::string no = ": no " + pass_name(pass + 1) + ", ";
   if (a.status == StepStatus::Fixed) {
-    c.note = found + " (" + target + ")" + no + "ang is fixed by its range";
+    c.note = phi_c.found + " (" + phi_c.target + ")" + no + "ang is fixed by its range";
     return c;
   }
-  const std::string off = found + " (step (a) reached " + fmt(a.reached) + "; " + target + ")";
-  if (a.status == StepStatus::OutOfRange && (phi_c - t.phi_c_deg) * (a.reached - t.phi_c_deg) > 0.0) {
-    // Still beyond the ang range step (a) ended at: its next search would end there at once.
+  // Step (a)'s value: the combined one, and with K > 1 each experiment's.
+  std::vector<double> reached;
+  for (const ExperimentReach& e : a.experiments) reached.push_back(e.reached);
+  const std::string off =
+      phi_c.found + " (step (a) reached " + (reached.empty() ? fmt(a.reached) : joined(reached)) + "; " + phi_c.target + ")";
+  if (a.status == StepStatus::OutOfRange && phi_c.error * (a.reached - a.target) > 0.0) {
+    // Still beyond the ang range step (a) ended at (on the combined error, which its search used):
+    // its next search would end there at once.
     c.note = off + no + "phi_c still lies beyond the ang range";
   } else if (!moved(from, to)) {
     c.note = off + no + "the parameters stopped moving (pass " + std::to_string(pass) +
@@ -605,7 +805,7 @@ ReplicateSummary summarize(const std::vector<MacroParameters>& macros) {
   return r;
 }
 
-ReplicateSummary summary_of(const Evaluation& e) {
+ReplicateSummary summary_of(const ExperimentResult& e) {
   if (!e.ok || e.early_stop_bound) return {};
   if (!e.replicates.empty()) return summarize(e.replicates);
   return summarize({e.macro});
@@ -707,19 +907,39 @@ Parameters parameters_of(const JobSpec& s) {
   return p;
 }
 
+const ExperimentResult& at_experiment(const Evaluation& ev, std::size_t k) {
+  if (k == 0) return ev;
+  if (k > ev.other_experiments.size())
+    throw std::invalid_argument("calibration history entry has no result for experiment " + std::to_string(k + 1));
+  return ev.other_experiments[k - 1];
+}
+
 Plan plan(const Settings& settings, const Targets& targets, const Parameters& start,
           const std::vector<Evaluation>& history) {
+  return plan(settings, std::vector<Targets>{targets}, start, history);
+}
+
+Plan plan(const Settings& settings, const std::vector<Targets>& experiments, const Parameters& start,
+          const std::vector<Evaluation>& history) {
   settings.validate();
-  detail::require(std::isfinite(targets.phi_c_deg) && targets.phi_c_deg > 0 && targets.phi_c_deg < 90,
-                  "target phi_c_deg", targets.phi_c_deg, "(0, 90)");
-  detail::require(std::isfinite(targets.nu0) && targets.nu0 > -1 && targets.nu0 < 0.5, "target nu0", targets.nu0,
-                  "(-1, 0.5)");
-  detail::require(std::isfinite(targets.E0) && targets.E0 > 0, "target E0", targets.E0, "> 0 and finite");
-  detail::require(std::isfinite(targets.phi_peak_deg) && targets.phi_peak_deg > 0 && targets.phi_peak_deg < 90,
-                  "target phi_peak_deg", targets.phi_peak_deg, "(0, 90)");
-  if (targets.psi_deg)
-    detail::require(std::isfinite(*targets.psi_deg) && *targets.psi_deg > -90 && *targets.psi_deg < 90,
-                    "target psi_deg", *targets.psi_deg, "(-90, 90)");
+  const int experiment_count = static_cast<int>(experiments.size());
+  detail::require(experiment_count >= 1 && experiment_count <= kMaxExperiments, "experiments", experiment_count,
+                  "1.." + std::to_string(kMaxExperiments));
+  for (std::size_t k = 0; k < experiments.size(); ++k) {
+    const Targets& targets = experiments[k];
+    // One experiment: the fields as before ("target nu0"); several: which one ("experiments[1] target nu0").
+    const std::string at = experiments.size() == 1 ? "" : "experiments[" + std::to_string(k) + "] ";
+    detail::require(std::isfinite(targets.phi_c_deg) && targets.phi_c_deg > 0 && targets.phi_c_deg < 90,
+                    at + "target phi_c_deg", targets.phi_c_deg, "(0, 90)");
+    detail::require(std::isfinite(targets.nu0) && targets.nu0 > -1 && targets.nu0 < 0.5, at + "target nu0",
+                    targets.nu0, "(-1, 0.5)");
+    detail::require(std::isfinite(targets.E0) && targets.E0 > 0, at + "target E0", targets.E0, "> 0 and finite");
+    detail::require(std::isfinite(targets.phi_peak_deg) && targets.phi_peak_deg > 0 && targets.phi_peak_deg < 90,
+                    at + "target phi_peak_deg", targets.phi_peak_deg, "(0, 90)");
+    if (targets.psi_deg)
+      detail::require(std::isfinite(*targets.psi_deg) && *targets.psi_deg > -90 && *targets.psi_deg < 90,
+                      at + "target psi_deg", *targets.psi_deg, "(-90, 90)");
+  }
   detail::require(start.spheres_per_element == 2 || start.spheres_per_element == 3, "model (spheres per element)",
                   start.spheres_per_element, "2 (2R) or 3 (3R)");
   if (!angularity_range(settings, start.spheres_per_element))
@@ -730,11 +950,15 @@ Plan plan(const Settings& settings, const Targets& targets, const Parameters& st
 
   Plan out;
   out.evaluated = static_cast<int>(history.size());
-  out.runs = out.evaluated * settings.replicates;
+  // Each candidate is run at every experiment, each replicate too.
+  const int jobs_per_candidate = settings.replicates * experiment_count;
+  out.runs = out.evaluated * jobs_per_candidate;
   Parameters cur = start;
   int best_index = -1;  // history entry holding `cur`, once one does
   std::size_t pos = 0;
-  const bool closing_check = settings.revision >= 1 && targets.psi_deg.has_value();
+  bool any_psi = false;
+  for (const Targets& t : experiments) any_psi = any_psi || t.psi_deg.has_value();
+  const bool closing_check = settings.revision >= 1 && any_psi;
   // Revision 2: the second pass, with reuse of evaluated candidates and of the steps' slopes.
   const bool passes = settings.revision >= 2;
   // The calibrations ended by a pass so far, one per model, with their psi (the closing check's and
@@ -749,15 +973,14 @@ Plan plan(const Settings& settings, const Targets& targets, const Parameters& st
   // The campaign ends during a model after the first, or a pass after the first (budget, or a step
   // whose candidates all failed): its result is the best completed calibration before.
   const auto fall_back = [&](const std::string& why) {
-    const Calibrated& c =
-        targets.psi_deg ? calibrated[nearest_psi(calibrated, *targets.psi_deg)] : calibrated.back();
+    const Calibrated& c = any_psi ? calibrated[nearest_psi(calibrated)] : calibrated.back();
     out.done = true;
     out.best = c.best;
     out.best_index = c.index;
     std::string which = model_label(c.best.spheres_per_element);
     if (c.pass > 1 || c.best.spheres_per_element == cur.spheres_per_element) which += " pass " + std::to_string(c.pass);
     out.message = why + "; the result is the " + which + " calibration";
-    if (targets.psi_deg) out.message += " (psi " + fmt(c.psi) + " deg)";
+    if (any_psi) out.message += " (psi " + c.psi + " deg)";
     return out;
   };
 
@@ -768,7 +991,7 @@ Plan plan(const Settings& settings, const Targets& targets, const Parameters& st
       const Step step = static_cast<Step>(si);
       StepModel m = model_of(step);
       if (pass > 1 && slopes[si] > 0.0) m.prior_slope = slopes[si];
-      StepSearch search(eff, targets, m);
+      StepSearch search(eff, experiments, m);
       StepOutcome outcome;
       outcome.step = step;
       outcome.pass = pass;
@@ -782,12 +1005,7 @@ Plan plan(const Settings& settings, const Targets& targets, const Parameters& st
         outcome.status = StepStatus::Fixed;
         outcome.best = cur;
         outcome.best_index = best_index;
-        if (best_index >= 0) {
-          const ReplicateSummary r = summary_of(history[best_index]);
-          outcome.reached = m.reported(m.measure(r.mean));
-          outcome.reached_sd = m.step == Step::ContactModulus ? r.sd.E0 : m.measure_sd(r);
-          outcome.reached_replicates = r.n;
-        }
+        if (best_index >= 0) describe_reached(outcome, m, experiments, history[best_index]);
         outcome.interval.method = "no interval (fixed by its range)";
         outcome.note = std::string(step_label(step)) + ": fixed by its range";
         if (step == Step::Angularity) step_a = outcome;
@@ -813,7 +1031,7 @@ Plan plan(const Settings& settings, const Targets& targets, const Parameters& st
           eff.angularity = *range_3r;
           slopes = {};        // 2R's: not a prior for 3R's searches
           m = model_of(step);
-          search = StepSearch(eff, targets, m);
+          search = StepSearch(eff, experiments, m);
           continue;
         }
         const Point* b = search.best();
@@ -821,10 +1039,7 @@ Plan plan(const Settings& settings, const Targets& targets, const Parameters& st
           // Every point is a history entry (the seeded one too): its parameters exactly.
           outcome.best = history[b->index].params;
           outcome.best_index = b->index;
-          outcome.reached = m.reported(b->measure);
-          const ReplicateSummary r = summary_of(history[b->index]);
-          outcome.reached_sd = m.step == Step::ContactModulus ? r.sd.E0 : m.measure_sd(r);
-          outcome.reached_replicates = r.n;
+          describe_reached(outcome, m, experiments, history[b->index]);
           outcome.interval = search.interval(*b);
           if (b->bounded)
             outcome.note = std::string(step_label(step)) + ": every candidate was stopped early above the target; " +
@@ -846,6 +1061,8 @@ Plan plan(const Settings& settings, const Targets& targets, const Parameters& st
             return out;
           }
           std::string n = step_note(m, d.status, outcome.best, search.target());
+          if (experiments.size() > 1 && d.status != StepStatus::Converged && !b->bounded)
+            n += (n.empty() ? "" : "; ") + compromise_note(outcome, m, experiments);
           if (can_switch && !range_3r && d.status == StepStatus::OutOfRange)
             n += "; no switch to 3R: its crossing limit ang <= " + fmt(crossing_limit(settings, 3)) +
                  " lies below the range";
@@ -871,8 +1088,8 @@ Plan plan(const Settings& settings, const Targets& targets, const Parameters& st
           round = not_yet_evaluated(round, history, pos, m, search);
           if (round.size() < proposed) continue;
         }
-        // The budget counts jobs: each candidate takes settings.replicates of them.
-        const std::size_t affordable = static_cast<std::size_t>(settings.budget / settings.replicates);
+        // The budget counts jobs: each candidate takes settings.replicates at every experiment.
+        const std::size_t affordable = static_cast<std::size_t>(settings.budget / jobs_per_candidate);
         const std::size_t left = affordable - std::min(pos, affordable);
         if (round.size() > left) round.resize(left);
         if (round.empty()) {
@@ -894,6 +1111,10 @@ Plan plan(const Settings& settings, const Targets& targets, const Parameters& st
         std::size_t taken = 0;
         for (; taken < round.size() && pos < history.size(); ++taken, ++pos) {
           const Evaluation& ev = history[pos];
+          if (ev.other_experiments.size() + 1 != experiments.size())
+            throw std::invalid_argument("calibration history entry " + std::to_string(pos) + " has results for " +
+                                        std::to_string(ev.other_experiments.size() + 1) + " experiments; the campaign has " +
+                                        std::to_string(experiments.size()));
           if (ev.step != step || !(ev.params == round[taken]))
             throw std::invalid_argument("calibration history entry " + std::to_string(pos) + " (" +
                                         step_label(ev.step) + ") is not the candidate this planner proposes there (" +
@@ -920,11 +1141,10 @@ Plan plan(const Settings& settings, const Targets& targets, const Parameters& st
     // Only when every step (d) point was stopped early is the best a bound: no phi_c, no psi.
     const bool stopped_best = best_index >= 0 && history[best_index].early_stop_bound.has_value();
     if ((passes || closing_check) && best_index >= 0 && !stopped_best)
-      record_calibration(calibrated, {cur, best_index, summary_of(history[best_index]).mean.psi_deg, pass});
+      record_calibration(calibrated, calibration_of(experiments, history[best_index], cur, best_index, pass));
     if (passes && stopped_best) add_note("no second-pass check: the calibrated candidate was stopped early (no phi_c)");
     if (passes && best_index >= 0 && !stopped_best) {
-      const PassCheck again = check_pass(settings, targets, pass, step_a, pass_start, cur,
-                                         summary_of(history[best_index]).mean.phi_c_deg);
+      const PassCheck again = check_pass(settings, experiments, pass, step_a, pass_start, cur, history[best_index]);
       if (!again.note.empty()) add_note(again.note);
       if (again.again) {
         ++pass;
@@ -945,10 +1165,8 @@ Plan plan(const Settings& settings, const Targets& targets, const Parameters& st
       closing = "psi not checked (the calibrated candidate was stopped early)";
       break;
     }
-    const double psi = calibrated.back().psi;
-    const std::string found = "psi = " + fmt(psi) + " deg (" + model + "), the experiment's " +
-                              fmt(*targets.psi_deg) + " deg";
-    if (std::abs(psi - *targets.psi_deg) <= settings.tolerance_psi_deg) {
+    const std::string found = psi_finding(experiments, calibrated.back(), model);
+    if (calibrated.back().miss <= settings.tolerance_psi_deg) {
       add_note(found + ": within the tolerance of " + fmt(settings.tolerance_psi_deg) + " deg");
       closing = found + ": within " + fmt(settings.tolerance_psi_deg) + " deg";
       break;
@@ -968,12 +1186,12 @@ Plan plan(const Settings& settings, const Targets& targets, const Parameters& st
     }
     if (!why_not.empty()) {
       add_note(outside + "; " + why_not);
-      const Calibrated& c = calibrated[nearest_psi(calibrated, *targets.psi_deg)];
+      const Calibrated& c = calibrated[nearest_psi(calibrated)];
       closing = outside + "; " + why_not;
       if (c.index != best_index) {
         cur = c.best;
         best_index = c.index;
-        closing += "; the result is the " + model_label(c.best.spheres_per_element) + " calibration (psi " + fmt(c.psi) +
+        closing += "; the result is the " + model_label(c.best.spheres_per_element) + " calibration (psi " + c.psi +
                    " deg, the nearest)";
       }
       break;
