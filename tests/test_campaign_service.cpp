@@ -50,6 +50,20 @@ dem::JobSpec campaign_base() {
   return b;
 }
 
+/// Settings of a campaign that searches phi_mu only (step (d)): ang, alpha and E_c fixed at the
+/// base's values; a budget of 4 jobs, 2 candidates per round.
+void search_phi_mu_only(v1::CalibrationSettings& s, const dem::JobSpec& base) {
+  s.set_budget(4);
+  s.set_candidates_per_round(2);
+  const auto fix = [](v1::SearchRange* r, double v) {
+    r->set_min(v);
+    r->set_max(v);
+  };
+  fix(s.mutable_angularity(), base.sample.angularity);
+  fix(s.mutable_stiffness_ratio(), base.material.stiffness_ratio);
+  fix(s.mutable_contact_modulus_pa(), base.material.contact_modulus);
+}
+
 class CampaignServiceTest : public ServiceTest {
  protected:
   std::unique_ptr<v1::JobService::Stub> stub() {
@@ -216,16 +230,7 @@ TEST_F(CampaignServiceTest, StepDCandidatesAreStoppedEarlyCancelledAndCounted) {
   v1::StartCampaignRequest start;
   start.mutable_spec()->set_experiment("early");
   *start.mutable_spec()->mutable_base() = dem::wire::to_proto(base);
-  v1::CalibrationSettings& s = *start.mutable_spec()->mutable_settings();
-  s.set_budget(4);
-  s.set_candidates_per_round(2);
-  const auto fix = [](v1::SearchRange* r, double v) {
-    r->set_min(v);
-    r->set_max(v);
-  };
-  fix(s.mutable_angularity(), base.sample.angularity);
-  fix(s.mutable_stiffness_ratio(), base.material.stiffness_ratio);
-  fix(s.mutable_contact_modulus_pa(), base.material.contact_modulus);
+  search_phi_mu_only(*start.mutable_spec()->mutable_settings(), base);
   v1::Campaign c;
   const grpc::Status st = stub()->StartCampaign(context().get(), start, &c);
   ASSERT_TRUE(st.ok()) << st.error_message();
@@ -397,16 +402,7 @@ TEST_F(CampaignServiceTest, AStepDCandidateIsStoppedOnlyWhenEveryExperimentDecid
     start.mutable_spec()->set_experiment(first);
     start.mutable_spec()->add_more_experiments(second);
     *start.mutable_spec()->mutable_base() = dem::wire::to_proto(base);
-    v1::CalibrationSettings& s = *start.mutable_spec()->mutable_settings();
-    s.set_budget(4);
-    s.set_candidates_per_round(2);
-    const auto fix = [](v1::SearchRange* r, double v) {
-      r->set_min(v);
-      r->set_max(v);
-    };
-    fix(s.mutable_angularity(), base.sample.angularity);
-    fix(s.mutable_stiffness_ratio(), base.material.stiffness_ratio);
-    fix(s.mutable_contact_modulus_pa(), base.material.contact_modulus);
+    search_phi_mu_only(*start.mutable_spec()->mutable_settings(), base);
     v1::Campaign c;
     const grpc::Status st = stub()->StartCampaign(context().get(), start, &c);
     EXPECT_TRUE(st.ok()) << st.error_message();
