@@ -814,7 +814,9 @@ TEST_F(DashboardTest, EveryEndpointReturnsJsonMatchingTheGrpcView) {
 }
 
 TEST_F(DashboardTest, LongPollReturnsNewSamplesAsTheyStreamAndWaitsNoLongerThanAsked) {
-  start_dashboard_server({"--lease-timeout-ms", "2000"});
+  // The default lease: a 2 s lease leaves a heartbeat (1 s) one second of slack, which a loaded
+  // machine can eat (this test failed once under load with it; lease expiry is not its subject).
+  start_dashboard_server();
   const long id = submit(cat({"triaxial"}, kLong));
   // Queued, no worker: nothing new, so the poll returns empty after about wait_ms.
   auto t0 = Clock::now();
