@@ -521,6 +521,67 @@ TEST(CalibrationReplicates, ReplicatesAreAveragedAndTheirSpreadReported) {
 //  - the default 0.5 deg: the step stops at the first candidate whose mean lands within the
 //    tolerance, which selects candidates whose noise helped, so the interval covers less often
 //    than it says: measured 90.7 %, required >= 87 % (README, "Replicates and intervals").
+// With the target itself a noisy sample (revision 3: the experiment is one sample of the material):
+// the same model, and each trial's target phi_c drawn as one more replicate at the true ang, a + b
+// ang_true + N(0, sigma). The interval counts that noise (its 1/m term, m = 1), so it must cover at
+// its stated rate again, with the same width check (R_eff then includes the experiment's 1/m); with
+// revision 2 (the target taken as exact) the same trials cover far less often.
+TEST(CalibrationReplicates, IntervalCoversTheTrueParameterWhenTheExperimentIsANoisySample) {
+  const double a = 22.0, b = 7.0, sigma = 0.4, ang_true = 0.9;
+  const int R = 4, trials = 400;
+  for (const double tol : {0.1, 0.5}) {
+    for (const int revision : {3, 2}) {
+      Settings s;
+      s.revision = revision;
+      s.replicates = R;
+      s.budget = 400;
+      s.candidates_per_round = 2;
+      s.tolerance_phi_c_deg = tol;
+      s.stiffness_ratio = {0.3, 0.3};
+      s.contact_modulus = {400e6, 400e6};
+      s.friction_deg = {28.0, 28.0};
+      int covered = 0, with_interval = 0;
+      double width_ratio = 0.0;
+      for (int trial = 0; trial < trials; ++trial) {
+        dem::PortableRng rng(5000 + trial);
+        Targets t;
+        t.phi_c_deg = a + b * ang_true + sigma * normal(rng);
+        t.nu0 = 0.2;
+        t.E0 = 10e6;
+        t.phi_peak_deg = 35.0;
+        const ReplicateModel model = [&](const Parameters& p, int) -> std::optional<MacroParameters> {
+          MacroParameters m;
+          m.phi_c_deg = a + b * p.angularity + sigma * normal(rng);
+          m.nu0 = 0.2;
+          m.E0 = 10e6;
+          m.phi_peak_deg = 35.0;
+          return m;
+        };
+        const Plan p = drive_replicated(s, t, params(2, 0.6, 0.3, 400e6, 28.0), model);
+        ASSERT_TRUE(p.done);
+        const auto& iv = p.steps.at(0).interval;
+        if (!iv.available) continue;
+        ++with_interval;
+        if (iv.low <= ang_true && ang_true <= iv.high) ++covered;
+        width_ratio +=
+            iv.half_width / dem::calibration::student_t_975(iv.dof) / (sigma / std::sqrt(iv.effective_replicates) / b);
+      }
+      ASSERT_GE(with_interval, trials * 95 / 100) << tol;
+      const double coverage = static_cast<double>(covered) / with_interval;
+      width_ratio /= with_interval;
+      std::printf("noisy experiment, tol %.1f deg, revision %d: %d with an interval, coverage %.3f, mean "
+                  "(half-width / t) / (sigma / sqrt(R_eff) / b) %.3f\n",
+                  tol, revision, with_interval, coverage, width_ratio);
+      if (revision == 3) {
+        EXPECT_NEAR(coverage, 0.95, 0.035) << tol;
+        EXPECT_NEAR(width_ratio, 1.0, 0.10) << tol;
+      } else {
+        EXPECT_LT(coverage, 0.85) << tol << ": an exact-target interval should miss a noisy experiment";
+      }
+    }
+  }
+}
+
 TEST(CalibrationReplicates, IntervalCoversTheTrueParameterOfANoisyModelAtItsStatedRate) {
   const double a = 22.0, b = 7.0, sigma = 0.4, ang_true = 0.9;
   const int R = 4, trials = 400;
@@ -531,6 +592,7 @@ TEST(CalibrationReplicates, IntervalCoversTheTrueParameterOfANoisyModelAtItsStat
   t.phi_peak_deg = 35.0;
   for (const double tol : {0.1, 0.5}) {
     Settings s;
+    s.revision = 2;  // the target exact (a noise-free experiment): no 1/m term
     s.replicates = R;
     s.budget = 400;
     s.candidates_per_round = 2;

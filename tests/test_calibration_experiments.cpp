@@ -416,17 +416,31 @@ TEST(CalibrationExperiments, AHistoryWithTheWrongNumberOfExperimentsOrAPartialSt
   ADD_FAILURE() << "step (d) never reached";
 }
 
+/// A campaign digest without each outcome's interval (from " iv " to " | " on its line).
+std::string without_intervals(std::string digest) {
+  for (std::size_t at = digest.find(" iv "); at != std::string::npos; at = digest.find(" iv ", at + 1)) {
+    const std::size_t end = digest.find(" | ", at);
+    if (end == std::string::npos || digest.find('\n', at) < end) continue;
+    digest.erase(at, end - at);
+  }
+  return digest;
+}
+
 TEST(CalibrationExperiments, OneExperimentPlansAsBefore) {
   // The digest of a campaign with replicates, intervals, early stops and a 2R -> 3R switch, as the
   // planner without several experiments (main's, with the second pass) computes it: its text hashed,
   // printed here when it differs. Revision 1 (one pass per model) is the planner before the second
   // pass too (its text without the pass column hashed to 10772621897435986716 both before and after
-  // it); revision 2 runs a second pass of 2R before the switch.
+  // it); revision 2 runs a second pass of 2R before the switch. Revision 3 plans the same candidates
+  // (the same digest with its intervals' text taken out) and only widens the intervals.
   const std::string one_pass = dem::test::single_experiment_campaign_digest(1);
   EXPECT_EQ(dem::test::fnv1a(one_pass), 5932626158129316468ull) << one_pass;
   EXPECT_EQ(one_pass.find(" pass 2 "), std::string::npos);
-  const std::string digest = dem::test::single_experiment_campaign_digest(dem::calibration::Settings::kRevision);
+  const std::string digest = dem::test::single_experiment_campaign_digest(2);
   EXPECT_EQ(dem::test::fnv1a(digest), 457041245458996963ull) << digest;
+  const std::string noisy = dem::test::single_experiment_campaign_digest(3);
+  EXPECT_EQ(without_intervals(noisy), without_intervals(digest));
+  EXPECT_NE(noisy, digest) << "revision 3's intervals are wider";
   EXPECT_NE(digest.find(" stopped\n"), std::string::npos);
   EXPECT_NE(digest.find("switched to 3R"), std::string::npos);
   EXPECT_NE(digest.find(" pass 2 "), std::string::npos);

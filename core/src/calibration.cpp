@@ -151,7 +151,8 @@ struct Decision {
 class StepSearch {
  public:
   StepSearch(const Settings& s, const std::vector<Targets>& t, const StepModel& m)
-      : m_(m), range_(m.range(s)), tol_(m.tolerance(s)), k_(s.candidates_per_round), h_(m.spacing) {
+      : m_(m), range_(m.range(s)), tol_(m.tolerance(s)), k_(s.candidates_per_round), h_(m.spacing),
+        experiment_noise_(s.revision >= 3) {
     double sum = 0.0;
     for (const Targets& x : t) {
       targets_.push_back(m.target(x));
@@ -362,9 +363,11 @@ class StepSearch {
       return iv;
     }
     // The root of the fitted line, and its delta-method standard error (inverse regression):
-    // se(u^)^2 = s^2 / b^2 * (1 / N + (u^ - ubar)^2 / Sxx), N the replicates of the points used.
+    // se(u^)^2 = s^2 / b^2 * (1 / m + 1 / N + (u^ - ubar)^2 / Sxx), N the replicates of the points
+    // used, m = 1 the experiment (revision 3): one sample of the material with a replicate's scatter,
+    // so its value is as uncertain as one replicate's (revisions before 3: m infinite, an exact target).
     const double u_hat = ubar + (target_ - ybar) / slope;
-    const double lever = 1.0 / w + (u_hat - ubar) * (u_hat - ubar) / sxx;
+    const double lever = (experiment_noise_ ? 1.0 : 0.0) + 1.0 / w + (u_hat - ubar) * (u_hat - ubar) / sxx;
     const double se_u = iv.spread / std::abs(slope) * std::sqrt(lever);
     iv.available = true;
     iv.effective_replicates = 1.0 / lever;
@@ -474,6 +477,7 @@ class StepSearch {
   double tol_;
   int k_;
   double h_;
+  bool experiment_noise_;  // the interval counts the experiment's own sample noise (revision 3)
   std::vector<Point> points_;
 };
 

@@ -54,11 +54,18 @@
 //    more replicates (one noise level for the step, with sum(n_i - 1) degrees of freedom);
 //  - the estimate u^ = ubar + (target - ybar) / b, the root of that fitted line (ubar, ybar its
 //    weighted means), and its standard error by the delta method for inverse regression:
-//      se(u^)^2 = s^2 / b^2 * (1 / N + (u^ - ubar)^2 / Sxx),
+//      se(u^)^2 = s^2 / b^2 * (1 / m + 1 / N + (u^ - ubar)^2 / Sxx),
 //    N the replicates of the points fitted and Sxx = sum n_i (u_i - ubar)^2; the half-width is
-//    t(0.975, dof) * se(u^) (Student t: s is estimated). 1 / (1/N + ...) is the number of replicates
-//    the line is worth at u^ (StepInterval::effective_replicates): se(u^) = s / |b| / sqrt(it), the
-//    standard error of a mean of that many replicates over the slope.
+//    t(0.975, dof) * se(u^) (Student t: s is estimated). 1 / m is the experiment's own noise
+//    (revision 3, m = 1): the experiment is one sample of the material, whose macro parameters
+//    scatter from sample to sample as a replicate's do, so the target is as uncertain as one
+//    replicate (the classical calibration interval's term for the m observations of the unknown;
+//    revisions before 3 left it out, as if the target were exact, and at 2,000 elements such
+//    intervals missed the truth of a synthetic experiment: README, "Calibration figures"). With
+//    several experiments the combined target, a mean of K samples, has the variance s^2 / K, the
+//    same 1 / m at the spread s / sqrt(K) used below. 1 / (1/m + 1/N + ...) is the number of
+//    replicates the interval is worth at u^ (StepInterval::effective_replicates): se(u^) = s / |b| /
+//    sqrt(it), the standard error of a mean of that many replicates over the slope.
 //    Known limit, measured (tests CalibrationReplicates.IntervalCovers...): a step stops at the first
 //    candidate whose mean lands within the tolerance, which favours candidates whose noise helped;
 //    with a tolerance above the noise of a mean the interval covers less often than 95 % (about 91 %
@@ -111,7 +118,9 @@
 // order, from the ones before), as for a model switch: with a psi target, the completed calibration
 // nearest the experiment's psi among the models' (each model's last completed pass).
 // Settings::revision 0 is the planner before the closing check and the limit (campaigns stored before
-// them replay as they ran); 1 has both, one pass per model; kRevision (2) adds the second pass.
+// them replay as they ran); 1 has both, one pass per model; 2 adds the second pass; kRevision (3)
+// counts the experiment's own sample noise in every interval (the 1/m term below), and changes
+// nothing else: the same candidates, the same values, wider intervals.
 // Early stop (issue 21 part 5; dem/early_stop.hpp has the rule): the driver may stop a step (d)
 // candidate whose streamed curve already puts phi_peak above target + tolerance and record only that
 // bound (Evaluation::early_stop_bound). The planner takes such a candidate as a point whose e is known
@@ -249,7 +258,8 @@ struct Settings {
   /// as revision 1. Revisions before 2 run one pass whatever this says.
   int max_passes = 4;
   /// The planner's behaviour (file comment): 0 as before the closing check and the crossing limit
-  /// (campaigns stored without it replay unchanged); 1 with both; kRevision (2) with the second pass.
+  /// (campaigns stored without it replay unchanged); 1 with both; 2 with the second pass; kRevision
+  /// (3) with the experiment's own noise in the intervals.
   int revision = kRevision;
   /// Replicate samples per candidate (seeds seed .. seed + R - 1), 1..kMaxReplicates. 1: one job per
   /// candidate, no spread and no interval (the behaviour before replicates).
@@ -259,7 +269,7 @@ struct Settings {
   /// setting, not a revision: the planner only reads what the history holds, and a campaign stored
   /// before it (off) never has an early-stopped candidate. On for new campaigns.
   bool early_stop = true;
-  static constexpr int kRevision = 2;
+  static constexpr int kRevision = 3;
   static constexpr int kMaxCandidatesPerRound = 16, kMaxBudget = 1000, kMaxReplicates = 10, kMaxPasses = 10;
   static constexpr int kLastModel = 4;  ///< the closing check's last model (4R)
   static constexpr double kMaxToleranceDeg = 10.0, kMaxToleranceNu0 = 0.5, kMaxToleranceE0 = 1.0;
