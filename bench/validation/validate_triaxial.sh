@@ -84,9 +84,12 @@ stop_service() {
 wall_log=$out/wall_time.log
 t0=$SECONDS
 t0_utc=$(date -u +%FT%TZ)
+watch_pid=
 on_exit() {
   local rc=$?
   printf '%s %s %d %d\n' "$t0_utc" "$(date -u +%FT%TZ)" "$((SECONDS - t0))" "$rc" >> "$wall_log"
+  # a demctl watch of the job waited on when a signal came would outlive the script
+  [[ -z $watch_pid ]] || kill "$watch_pid" 2>/dev/null || true
   [[ $via != service ]] || stop_service
 }
 trap on_exit EXIT
@@ -303,7 +306,9 @@ if [[ $via == service ]]; then
     id=$(cat "$dir/job_id")
     # in the background, so that a signal to the script is handled at once (not after the watch)
     "$demctl" watch "$id" > "$dir/watch.jsonl" &
-    wait $! || { echo "validation: job $id ($dir) did not succeed" >&2; exit 1; }
+    watch_pid=$!
+    wait "$watch_pid" || { echo "validation: job $id ($dir) did not succeed" >&2; exit 1; }
+    watch_pid=
     # result.json last (its presence marks a finished run); a porosity-bounds job has no samples
     "$demctl" results "$id" --format json --out "$dir/result.json.part"
     [[ $(json "$dir/result.json.part" "['job']") == porosity-bounds ]] ||
