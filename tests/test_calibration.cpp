@@ -510,6 +510,47 @@ TEST(CalibrationReplicates, ReplicatesAreAveragedAndTheirSpreadReported) {
   }
 }
 
+// The analytic noisy model of the two interval tests below: phi_c = a + b ang + N(0, sigma) per
+// replicate, the other macro parameters constant; only step (a) searches (the others' ranges are
+// single points), with R replicates, 2 candidates a round, from ang 0.6.
+struct NoisyPhiC {
+  static constexpr double a = 22.0, b = 7.0, sigma = 0.4, ang_true = 0.9;
+  static constexpr int R = 4, trials = 400;
+  static Settings settings(double tolerance, int revision) {
+    Settings s;
+    s.revision = revision;
+    s.replicates = R;
+    s.budget = 400;
+    s.candidates_per_round = 2;
+    s.tolerance_phi_c_deg = tolerance;
+    s.stiffness_ratio = {0.3, 0.3};
+    s.contact_modulus = {400e6, 400e6};
+    s.friction_deg = {28.0, 28.0};
+    return s;
+  }
+  static Targets targets(double phi_c_deg) {
+    Targets t;
+    t.phi_c_deg = phi_c_deg;
+    t.nu0 = 0.2;
+    t.E0 = 10e6;
+    t.phi_peak_deg = 35.0;
+    return t;
+  }
+  static ReplicateModel model(dem::PortableRng& rng) {
+    return [&rng](const Parameters& p, int) -> std::optional<MacroParameters> {
+      MacroParameters m;
+      m.phi_c_deg = a + b * p.angularity + sigma * normal(rng);
+      m.nu0 = 0.2;
+      m.E0 = 10e6;
+      m.phi_peak_deg = 35.0;
+      return m;
+    };
+  }
+  static Plan run(const Settings& s, const Targets& t, dem::PortableRng& rng) {
+    return drive_replicated(s, t, params(2, 0.6, 0.3, 400e6, 28.0), model(rng));
+  }
+};
+
 // The interval against an analytic model with known noise: phi_c = 22 + b ang + N(0, sigma) per
 // replicate (sigma = 0.4 deg, b = 7; the other steps fixed by their ranges), true ang 0.9, started
 // 33 % away at 0.6, R = 4, 400 seeded trials per case. The half-width divided by t must be, on
@@ -527,37 +568,18 @@ TEST(CalibrationReplicates, ReplicatesAreAveragedAndTheirSpreadReported) {
 // its stated rate again, with the same width check (R_eff then includes the experiment's 1/m); with
 // revision 2 (the target taken as exact) the same trials cover far less often.
 TEST(CalibrationReplicates, IntervalCoversTheTrueParameterWhenTheExperimentIsANoisySample) {
-  const double a = 22.0, b = 7.0, sigma = 0.4, ang_true = 0.9;
-  const int R = 4, trials = 400;
+  using M = NoisyPhiC;
+  const double b = M::b, sigma = M::sigma, ang_true = M::ang_true;
+  const int trials = M::trials;
   for (const double tol : {0.1, 0.5}) {
     for (const int revision : {3, 2}) {
-      Settings s;
-      s.revision = revision;
-      s.replicates = R;
-      s.budget = 400;
-      s.candidates_per_round = 2;
-      s.tolerance_phi_c_deg = tol;
-      s.stiffness_ratio = {0.3, 0.3};
-      s.contact_modulus = {400e6, 400e6};
-      s.friction_deg = {28.0, 28.0};
+      const Settings s = M::settings(tol, revision);
       int covered = 0, with_interval = 0;
       double width_ratio = 0.0;
       for (int trial = 0; trial < trials; ++trial) {
         dem::PortableRng rng(5000 + trial);
-        Targets t;
-        t.phi_c_deg = a + b * ang_true + sigma * normal(rng);
-        t.nu0 = 0.2;
-        t.E0 = 10e6;
-        t.phi_peak_deg = 35.0;
-        const ReplicateModel model = [&](const Parameters& p, int) -> std::optional<MacroParameters> {
-          MacroParameters m;
-          m.phi_c_deg = a + b * p.angularity + sigma * normal(rng);
-          m.nu0 = 0.2;
-          m.E0 = 10e6;
-          m.phi_peak_deg = 35.0;
-          return m;
-        };
-        const Plan p = drive_replicated(s, t, params(2, 0.6, 0.3, 400e6, 28.0), model);
+        const Targets t = M::targets(M::a + b * ang_true + sigma * normal(rng));
+        const Plan p = M::run(s, t, rng);
         ASSERT_TRUE(p.done);
         const auto& iv = p.steps.at(0).interval;
         if (!iv.available) continue;
@@ -583,36 +605,17 @@ TEST(CalibrationReplicates, IntervalCoversTheTrueParameterWhenTheExperimentIsANo
 }
 
 TEST(CalibrationReplicates, IntervalCoversTheTrueParameterOfANoisyModelAtItsStatedRate) {
-  const double a = 22.0, b = 7.0, sigma = 0.4, ang_true = 0.9;
-  const int R = 4, trials = 400;
-  Targets t;
-  t.phi_c_deg = a + b * ang_true;
-  t.nu0 = 0.2;
-  t.E0 = 10e6;
-  t.phi_peak_deg = 35.0;
+  using M = NoisyPhiC;
+  const double b = M::b, sigma = M::sigma, ang_true = M::ang_true;
+  const int trials = M::trials;
+  const Targets t = M::targets(M::a + b * ang_true);
   for (const double tol : {0.1, 0.5}) {
-    Settings s;
-    s.revision = 2;  // the target exact (a noise-free experiment): no 1/m term
-    s.replicates = R;
-    s.budget = 400;
-    s.candidates_per_round = 2;
-    s.tolerance_phi_c_deg = tol;
-    s.stiffness_ratio = {0.3, 0.3};
-    s.contact_modulus = {400e6, 400e6};
-    s.friction_deg = {28.0, 28.0};
+    const Settings s = M::settings(tol, 2);  // the target exact (a noise-free experiment): no 1/m term
     int covered = 0, with_interval = 0;
     double width_ratio = 0.0, runs = 0.0, reff = 0.0;
     for (int trial = 0; trial < trials; ++trial) {
       dem::PortableRng rng(1000 + trial);
-      const ReplicateModel model = [&](const Parameters& p, int) -> std::optional<MacroParameters> {
-        MacroParameters m;
-        m.phi_c_deg = a + b * p.angularity + sigma * normal(rng);
-        m.nu0 = 0.2;
-        m.E0 = 10e6;
-        m.phi_peak_deg = 35.0;
-        return m;
-      };
-      const Plan p = drive_replicated(s, t, params(2, 0.6, 0.3, 400e6, 28.0), model);
+      const Plan p = M::run(s, t, rng);
       ASSERT_TRUE(p.done);
       EXPECT_LE(p.runs, s.budget);
       runs += p.runs;
