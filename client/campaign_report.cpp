@@ -89,26 +89,36 @@ const dem::v1::CampaignExperiment* campaign_experiment(const dem::v1::Campaign& 
   return k < static_cast<std::size_t>(c.experiments_size()) ? &c.experiments(static_cast<int>(k)) : nullptr;
 }
 
+/// Candidate k's state and macro values from `from` (k itself, or one of its CandidateExperiments:
+/// the same fields), and its replicate jobs at `experiment` (-1: every replicate) with the first
+/// that succeeded as the model job (0: none).
+template <class From>
+CandidateAt candidate_at(const From& from, const dem::v1::CampaignCandidate& k, int experiment, bool stopped) {
+  CandidateAt a;
+  a.job_state = from.job_state();
+  a.has_macro = from.has_macro() && from.job_state() == dem::v1::JOB_STATE_SUCCEEDED && !stopped;
+  a.macro = from.macro();
+  a.has_sd = a.has_macro && from.has_macro_sd();
+  a.macro_sd = from.macro_sd();
+  for (const dem::v1::CampaignReplicate& r : k.replicates()) {
+    if (experiment >= 0 && r.experiment() != experiment) continue;
+    a.replicate_jobs.push_back(r.job_id());
+    if (r.job_state() == dem::v1::JOB_STATE_SUCCEEDED && a.model_job_id == 0) a.model_job_id = r.job_id();
+  }
+  return a;
+}
+
 }  // namespace
 
 std::vector<CandidateAt> candidate_at_experiments(const dem::v1::Campaign& c, const dem::v1::CampaignCandidate& k) {
   const bool stopped = k.has_early_stop();
   // One experiment: the candidate's own fields (its replicates all at it).
   if (k.experiments_size() == 0) {
-    CandidateAt a;
+    CandidateAt a = candidate_at(k, k, -1, stopped);
     a.experiment = c.experiments_size() > 0 ? c.experiments(0).name() : c.spec().experiment();
-    a.job_state = k.job_state();
     a.job_id = k.job_id();
-    a.has_macro = k.has_macro() && k.job_state() == dem::v1::JOB_STATE_SUCCEEDED && !stopped;
-    a.macro = k.macro();
-    a.has_sd = a.has_macro && k.has_macro_sd();
-    a.macro_sd = k.macro_sd();
     a.replicates = std::max(1, k.replicates_size());
     a.replicates_succeeded = k.replicates_size() > 0 ? k.replicates_succeeded() : (a.has_macro ? 1 : 0);
-    for (const dem::v1::CampaignReplicate& r : k.replicates()) {
-      a.replicate_jobs.push_back(r.job_id());
-      if (r.job_state() == dem::v1::JOB_STATE_SUCCEEDED && a.model_job_id == 0) a.model_job_id = r.job_id();
-    }
     if (a.replicate_jobs.empty()) a.replicate_jobs.push_back(k.job_id());
     if (a.model_job_id == 0) a.model_job_id = a.job_id;
     if (stopped) a.early_stop_bound = k.early_stop().bound();
@@ -117,19 +127,9 @@ std::vector<CandidateAt> candidate_at_experiments(const dem::v1::Campaign& c, co
   std::vector<CandidateAt> out;
   for (int e = 0; e < k.experiments_size(); ++e) {
     const dem::v1::CandidateExperiment& x = k.experiments(e);
-    CandidateAt a;
+    CandidateAt a = candidate_at(x, k, e, stopped);
     a.experiment = x.experiment();
-    a.job_state = x.job_state();
-    a.has_macro = x.has_macro() && x.job_state() == dem::v1::JOB_STATE_SUCCEEDED && !stopped;
-    a.macro = x.macro();
-    a.has_sd = a.has_macro && x.has_macro_sd();
-    a.macro_sd = x.macro_sd();
     a.replicates_succeeded = x.replicates_succeeded();
-    for (const dem::v1::CampaignReplicate& r : k.replicates()) {
-      if (r.experiment() != e) continue;
-      a.replicate_jobs.push_back(r.job_id());
-      if (r.job_state() == dem::v1::JOB_STATE_SUCCEEDED && a.model_job_id == 0) a.model_job_id = r.job_id();
-    }
     a.replicates = static_cast<int>(a.replicate_jobs.size());
     a.job_id = a.replicate_jobs.empty() ? 0 : a.replicate_jobs.front();
     if (a.model_job_id == 0) a.model_job_id = a.job_id;

@@ -203,6 +203,14 @@ class CampaignStoreTest : public ::testing::Test {
     open();
     driver = std::make_unique<CampaignDriver>(*store, nullptr, 1h);
   }
+  /// The driver cranked by hand, 3 passes, then the server restarted halfway and `passes` more.
+  void run_across_a_restart(std::int64_t id, int passes) {
+    driver = std::make_unique<CampaignDriver>(*store, nullptr, 1h);  // no background passes
+    crank(id, 3);
+    ASSERT_EQ(store->campaign(id).state, v1::CAMPAIGN_STATE_RUNNING);
+    restart_driver();
+    crank(id, passes);
+  }
 };
 
 TEST_F(CampaignStoreTest, RoundsAreAtomicAStaleRoundIsRefusedAndEverythingSurvivesAReopen) {
@@ -328,11 +336,7 @@ TEST_F(CampaignStoreTest, TheDriverRunsTheCampaignToThePlannersResultAcrossAReop
   }
 
   // The driver, by hand-cranked passes; the store reopened (a server restart) halfway.
-  driver = std::make_unique<CampaignDriver>(*store, nullptr, 1h);  // no background passes
-  crank(id, 3);
-  ASSERT_EQ(store->campaign(id).state, v1::CAMPAIGN_STATE_RUNNING);
-  restart_driver();
-  crank(id, 200);
+  ASSERT_NO_FATAL_FAILURE(run_across_a_restart(id, 200));
   const CampaignRecord r = store->campaign(id);
   ASSERT_EQ(r.state, v1::CAMPAIGN_STATE_SUCCEEDED) << r.message;
   EXPECT_EQ(r.message, ref.message);
@@ -596,11 +600,7 @@ TEST_F(CampaignStoreTest, TheDriverRunsReplicatesAndReplaysThemAcrossAReopen) {
   }
   ASSERT_FALSE(ref.failed) << ref.message;
 
-  driver = std::make_unique<CampaignDriver>(*store, nullptr, 1h);
-  crank(id, 3);
-  ASSERT_EQ(store->campaign(id).state, v1::CAMPAIGN_STATE_RUNNING);
-  restart_driver();
-  crank(id, 200);
+  ASSERT_NO_FATAL_FAILURE(run_across_a_restart(id, 200));
   const CampaignRecord r = store->campaign(id);
   ASSERT_EQ(r.state, v1::CAMPAIGN_STATE_SUCCEEDED) << r.message;
   EXPECT_EQ(r.message, ref.message);
@@ -998,11 +998,7 @@ TEST_F(CampaignStoreTest, ACampaignOnTwoExperimentsRunsEachCandidateAtBothAcross
   }
   ASSERT_FALSE(ref.failed) << ref.message;
 
-  driver = std::make_unique<CampaignDriver>(*store, nullptr, 1h);
-  crank(id, 3);
-  ASSERT_EQ(store->campaign(id).state, v1::CAMPAIGN_STATE_RUNNING);
-  restart_driver();
-  crank(id, 300);
+  ASSERT_NO_FATAL_FAILURE(run_across_a_restart(id, 300));
   CampaignRecord r = store->campaign(id);
   ASSERT_EQ(r.state, v1::CAMPAIGN_STATE_SUCCEEDED) << r.message;
   EXPECT_EQ(r.message, ref.message);

@@ -76,7 +76,7 @@ def main():
 
     def row(m, r):
         path = (repr(r["path"]), repr(r["path"] / ref["path"])) if with_path else ("", "")
-        return (m, r["ang"] if r is not ref else 0.0, repr(r["rotation"]), repr(r["rotation"] / ref["rotation"]),
+        return (m, r["ang"], repr(r["rotation"]), repr(r["rotation"] / ref["rotation"]),
                 *path, r["run"])
 
     rows = []
