@@ -134,11 +134,14 @@ int main(int argc, char** argv) {
   app.add_option("--save-packing", save_path, "write the prepared case as a packing file (then time it as usual)");
   app.add_option("--skin", skin_factor, "Verlet skin in units of the smallest sphere radius")
       ->check(CLI::Range(1e-3, 10.0));
+  bool no_near_list = false;
+  app.add_flag("--no-near-list", no_near_list, "visit every listed pair at every step (same results; for A/B)");
   CLI11_PARSE(app, argc, argv);
 
   const auto t_prep = std::chrono::steady_clock::now();
   dem::Simulation sim(bench_material(packing.empty() ? 5.0 : 30.0));
   sim.set_threads(threads);
+  sim.set_near_list(!no_near_list);
   std::string label = case_name;
   if (packing.empty()) {
     prepare_dense(sim, case_name == "dense-1r" ? 1 : 3, elements, 100e3, seed);
@@ -157,6 +160,7 @@ int main(int argc, char** argv) {
   const int contacts_start = sim.sphere_contact_count();
   const dem::PhaseTimes before = sim.phase_times();
   const long builds0 = sim.neighbor_list().build_count();  // over all blocks
+  const long near_builds0 = sim.near_list().margin_build_count();
   std::vector<double> block_s;
   for (int r = 0; r < repeat; ++r) {
     const auto t0 = std::chrono::steady_clock::now();
@@ -172,13 +176,14 @@ int main(int argc, char** argv) {
   std::printf(
       "{\"case\":\"%s\",\"simd\":\"%s\",\"elements\":%d,\"spheres\":%d,\"contacts\":%d,\"wall_contacts\":%d,\"threads\":%d,"
       "\"steps\":%d,\"wall_s\":%.4f,\"sphere_steps_per_s\":%.4g,\"peak_rss_mb\":%.1f,\"dt\":%.4e,"
-      "\"pairs_listed\":%d,\"list_builds\":%ld,\"contacts_start\":%d,\"coordination\":%.3f,"
+      "\"pairs_listed\":%d,\"pairs_near\":%d,\"near_builds\":%ld,\"list_builds\":%ld,\"contacts_start\":%d,\"coordination\":%.3f,"
       "\"mean_wall_stress_pa\":%.1f,\"porosity\":%.4f,\"prepare_s\":%.1f,"
       "\"phase_s\":{\"neighbor_build\":%.4f,\"pair_forces\":%.4f,\"elements\":%.4f,\"walls\":%.4f},"
       "\"state_hash\":\"%016llx\"}\n",
       label.c_str(), dem::simd::name(dem::simd::active()), sim.element_count(), sim.sphere_count(), sim.sphere_contact_count(), sim.wall_contact_count(),
       threads, steps, wall_s, static_cast<double>(sim.sphere_count()) * steps / wall_s, peak_rss_mb(),
-      sim.time_step(), sim.neighbor_list().pair_count(), sim.neighbor_list().build_count() - builds0,
+      sim.time_step(), sim.neighbor_list().pair_count(), sim.near_list().pair_count(),
+      sim.near_list().margin_build_count() - near_builds0, sim.neighbor_list().build_count() - builds0,
       contacts_start, sim.coordination_number(), sim.walls().mean_stress(), sim.porosity(), prep_s,
       phase_scale * (after.neighbor_build - before.neighbor_build),
       phase_scale * (after.pair_forces - before.pair_forces), phase_scale * (after.elements - before.elements),

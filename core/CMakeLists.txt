@@ -9,6 +9,7 @@ add_library(demcore
   src/input_error.cpp
   src/job.cpp
   src/material.cpp
+  src/near_list.cpp
   src/neighbor_list.cpp
   src/packing_io.cpp
   src/placement.cpp

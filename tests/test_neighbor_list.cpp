@@ -1,6 +1,7 @@
 // Tests of the Verlet neighbor list: exactness against brute force, CSR layout and transpose, thread
 // independence, bounded candidates per sphere, same-element exclusion, history carry-over across
-// rebuilds, and the rebuild criterion (no contact is ever missed, also while radii grow).
+// rebuilds, the rebuild criterion (no contact is ever missed, also while radii grow), and the near
+// list's skipped pairs changing no bit.
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -447,6 +448,45 @@ TEST(NeighborList, NoContactMissedInGrowingGas) {
               sim.neighbor_list().build_count(), mismatches);
   EXPECT_GT(contacts, 100);
   EXPECT_EQ(mismatches, 0);
+}
+
+
+// The near list (dem/near_list.hpp) skips listed pairs farther apart than its margin, and rebuilds
+// once some sphere may have closed it. In a collision gas of mixed 1R-4R elements (2 threads), where
+// pairs keep coming into contact from beyond the margin, the run with it must be the run without it
+// bit for bit: positions, velocities, angular velocities and orientations every 100 steps over 3,000
+// steps. And it must really have skipped pairs and been rebuilt for motion, or this proves nothing.
+TEST(NearList, SkippingFarPairsChangesNoBitInAMovingGas) {
+  Material m;
+  m.local_damping = 0.0;
+  Simulation with(m), without(m);
+  test::fill_moving_gas(with, 400, 43);
+  test::fill_moving_gas(without, 400, 43);
+  without.set_near_list(false);
+  long differing = 0, skipped_steps = 0, contacts = 0;
+  for (int s = 1; s <= 3000; ++s) {
+    with.step();
+    without.step();
+    contacts += with.sphere_contact_count();
+    if (with.near_list().pair_count() < with.neighbor_list().pair_count()) ++skipped_steps;
+    if (s % 100 != 0) continue;
+    for (int e = 0; e < with.element_count(); ++e) {
+      const bool same = with.positions()[e] == without.positions()[e] &&
+                        with.velocities()[e] == without.velocities()[e] &&
+                        with.angular_velocities()[e] == without.angular_velocities()[e] &&
+                        with.orientations()[e].coeffs() == without.orientations()[e].coeffs();
+      if (!same) ++differing;
+    }
+  }
+  std::printf("near list: %ld margin builds, %ld Verlet builds, pairs skipped in %ld of 3000 steps, %ld contacts "
+              "seen, %ld differing\n",
+              with.near_list().margin_build_count(), with.neighbor_list().build_count(), skipped_steps, contacts,
+              differing);
+  EXPECT_EQ(without.near_list().margin_build_count(), 0);
+  EXPECT_GT(with.near_list().margin_build_count(), 10) << "the gas should make the near list rebuild for motion";
+  EXPECT_GT(skipped_steps, 2000);
+  EXPECT_GT(contacts, 1000);
+  EXPECT_EQ(differing, 0);
 }
 
 }  // namespace

@@ -10,15 +10,16 @@ namespace dem::kernel::DEM_KERNEL_TARGET {
 
 namespace {
 
-// Pairs per tile. The tile's inputs and outputs live in column arrays on the stack (23 + 10 columns
-// of kTile doubles: 17 kB, in L1), so that the law runs over contiguous lanes.
+// Pairs per tile. The tile's inputs and outputs live in column arrays on the stack (20 + 10 columns
+// of kTile doubles: 15 kB, in L1), so that the law runs over contiguous lanes.
 constexpr int kTile = 64;
 
 struct Tile {
-  alignas(64) double xi[kTile], yi[kTile], zi[kTile], ri[kTile], vxi[kTile], vyi[kTile], vzi[kTile], wxi[kTile],
-      wyi[kTile], wzi[kTile];
-  alignas(64) double xj[kTile], yj[kTile], zj[kTile], rj[kTile], vxj[kTile], vyj[kTile], vzj[kTile], wxj[kTile],
-      wyj[kTile], wzj[kTile];
+  // The centre-to-centre vector x_j - x_i, not the two centres: the law uses the positions only
+  // through that difference, which the touching test computes anyway.
+  alignas(64) double dx[kTile], dy[kTile], dz[kTile], ri[kTile], rj[kTile];
+  alignas(64) double vxi[kTile], vyi[kTile], vzi[kTile], wxi[kTile], wyi[kTile], wzi[kTile];
+  alignas(64) double vxj[kTile], vyj[kTile], vzj[kTile], wxj[kTile], wyj[kTile], wzj[kTile];
   alignas(64) double hx[kTile], hy[kTile], hz[kTile];
   alignas(64) double fx[kTile], fy[kTile], fz[kTile], tix[kTile], tiy[kTile], tiz[kTile], tjx[kTile], tjy[kTile],
       tjz[kTile], fn[kTile];
@@ -30,7 +31,7 @@ void pair_rows(const PairArgs& a, int i0, int i1, double* row_force, double* row
   // Why these stages: with the spheres' state in 3-vectors and the pairs' outputs in records, a
   // vectorised loop that reads and writes them directly spends most of its instructions moving
   // single lanes in and out of registers. Here a tile's pairs are first sorted into touching and
-  // apart (a dense packing's Verlet list is about 40 % apart: they need no law), plain loads copy
+  // apart (those need no law; the near list, dem/near_list.hpp, keeps few of them), plain loads copy
   // the touching ones into columns (the partners of one row are near each other, so this stays in
   // cache), the law runs over the columns with whole-register loads and stores, and plain stores put
   // the results back. Each lane computes exactly what the law computes for one pair, so the results
@@ -40,6 +41,7 @@ void pair_rows(const PairArgs& a, int i0, int i1, double* row_force, double* row
   // times finite values), and a zero adds nothing to the sums, which are never -0 (they start at +0,
   // and in round-to-nearest x + (-x) = +0), so skipping them changes no bit of any sum.
   const int* row = a.row_start;
+  const int* slot = a.pair;
   const int* pi = a.pair_i;
   const int* pj = a.partner;
   double* hist = a.history;
@@ -51,20 +53,21 @@ void pair_rows(const PairArgs& a, int i0, int i1, double* row_force, double* row
   const double ec = a.contact_modulus, alpha = a.stiffness_ratio, mu = a.friction, dt = a.dt;
   for (int i = i0; i < i1; ++i)
     for (int d = 0; d < 3; ++d) row_force[3 * i + d] = 0.0, row_torque[3 * i + d] = 0.0;
-  const int p0 = row[i0], p1 = row[i1];
+  const int q_begin = row[i0], q_end = row[i1];
   Tile t;
-  int lane_pair[kTile], apart_pair[kTile];  // the tile's touching pairs (lane -> pair), and the others
-  for (int q0 = p0; q0 < p1; q0 += kTile) {
-    const int n = p1 - q0 < kTile ? p1 - q0 : kTile;
+  int lane_pair[kTile], apart_pair[kTile];  // the tile's touching pairs (lane -> slot), and the others
+  for (int q0 = q_begin; q0 < q_end; q0 += kTile) {
+    const int n = q_end - q0 < kTile ? q_end - q0 : kTile;
     // 1. Which pairs touch: the law's own test on the same operands, so that a pair it would
     //    compute as touching is never dropped. Apart pairs are cleared here.
     //    Both lists are appended to without a branch: which pairs touch is as good as random.
     int m = 0, apart = 0;
     for (int k = 0; k < n; ++k) {
-      const int p = q0 + k, i = pi[p], j = pj[p];
+      const int p = slot[q0 + k], i = pi[p], j = pj[p];
       const double dx = X[3 * j] - X[3 * i], dy = X[3 * j + 1] - X[3 * i + 1], dz = X[3 * j + 2] - X[3 * i + 2];
-      const double rsum = R[i] + R[j];
+      const double ri = R[i], rj = R[j], rsum = ri + rj;
       const int touching = dx * dx + dy * dy + dz * dz < rsum * rsum;
+      t.dx[m] = dx, t.dy[m] = dy, t.dz[m] = dz, t.ri[m] = ri, t.rj[m] = rj;
       lane_pair[m] = p;
       apart_pair[apart] = p;
       m += touching;
@@ -75,13 +78,11 @@ void pair_rows(const PairArgs& a, int i0, int i1, double* row_force, double* row
       hist[3 * p] = 0.0, hist[3 * p + 1] = 0.0, hist[3 * p + 2] = 0.0;
       out[p] = PairReaction{};
     }
-    // 2. The touching pairs' inputs into columns.
+    // 2. The rest of the touching pairs' inputs into columns.
     for (int k = 0; k < m; ++k) {
       const int p = lane_pair[k], i = pi[p], j = pj[p];
-      t.xi[k] = X[3 * i], t.yi[k] = X[3 * i + 1], t.zi[k] = X[3 * i + 2], t.ri[k] = R[i];
       t.vxi[k] = V[3 * i], t.vyi[k] = V[3 * i + 1], t.vzi[k] = V[3 * i + 2];
       t.wxi[k] = W[3 * i], t.wyi[k] = W[3 * i + 1], t.wzi[k] = W[3 * i + 2];
-      t.xj[k] = X[3 * j], t.yj[k] = X[3 * j + 1], t.zj[k] = X[3 * j + 2], t.rj[k] = R[j];
       t.vxj[k] = V[3 * j], t.vyj[k] = V[3 * j + 1], t.vzj[k] = V[3 * j + 2];
       t.wxj[k] = W[3 * j], t.wyj[k] = W[3 * j + 1], t.wzj[k] = W[3 * j + 2];
       t.hx[k] = hist[3 * p], t.hy[k] = hist[3 * p + 1], t.hz[k] = hist[3 * p + 2];
@@ -90,8 +91,9 @@ void pair_rows(const PairArgs& a, int i0, int i1, double* row_force, double* row
     //    without -fopenmp-simd, so this is then a plain loop).
 #pragma omp simd
     for (int k = 0; k < m; ++k) {
-      const KernelSphere s{t.xi[k], t.yi[k], t.zi[k], t.ri[k], t.vxi[k], t.vyi[k], t.vzi[k], t.wxi[k], t.wyi[k], t.wzi[k]};
-      const KernelSphere c{t.xj[k], t.yj[k], t.zj[k], t.rj[k], t.vxj[k], t.vyj[k], t.vzj[k], t.wxj[k], t.wyj[k], t.wzj[k]};
+      // i at the origin: the law's x_j - x_i is then dx - 0, the same bits as dx.
+      const KernelSphere s{0.0, 0.0, 0.0, t.ri[k], t.vxi[k], t.vyi[k], t.vzi[k], t.wxi[k], t.wyi[k], t.wzi[k]};
+      const KernelSphere c{t.dx[k], t.dy[k], t.dz[k], t.rj[k], t.vxj[k], t.vyj[k], t.vzj[k], t.wxj[k], t.wyj[k], t.wzj[k]};
       KernelOut o;
       contact_kernel(ec, alpha, mu, dt, s, c, t.hx[k], t.hy[k], t.hz[k], o);
       t.fx[k] = o.fx, t.fy[k] = o.fy, t.fz[k] = o.fz;

@@ -8,13 +8,16 @@
 
 namespace dem::kernel {
 
-/// Inputs of the pair loop: the list (row_start, pair_i, partner), the history (3 doubles per pair,
-/// updated), sphere centres X, velocities V, angular velocities W (3 doubles per sphere) and radii R,
-/// the law's constants and the time step [s]. Outputs, for the rows [i0, i1): out[p] the reaction on
-/// sphere j of each of their pairs p, and row_force / row_torque[3 i ..] the sum over row i of sphere
-/// i's force [N] and torque [N m], in list order.
+/// Inputs of the pair loop: the pairs to visit (row_start, pair: row i's are the Verlet slots
+/// pair[q] for q in [row_start[i], row_start[i+1]), ascending; dem/near_list.hpp), the Verlet list's
+/// pair_i and partner per slot, the history (3 doubles per slot, updated), sphere centres X,
+/// velocities V, angular velocities W (3 doubles per sphere) and radii R, the law's constants and the
+/// time step [s]. Outputs, for the rows [i0, i1): out[p] the reaction on sphere j of each visited slot
+/// p, and row_force / row_torque[3 i ..] the sum over row i of sphere i's force [N] and torque [N m],
+/// in list order.
 struct PairArgs {
   const int* row_start;
+  const int* pair;
   const int* pair_i;
   const int* partner;
   double* history;

@@ -35,6 +35,12 @@ inline int chunk_first_sphere(const std::vector<int>& sph_begin, int c) {
 // team at 1,000 elements, 1.25x faster at 8,000.
 constexpr int kParallelLoopElements = 2048;
 
+// The near list (dem/near_list.hpp): its margin as a fraction of the Verlet skin, and the steps
+// without a radius change before it is used (REFD changes every radius at every step; a near list
+// rebuilt at each would cost more than it saves).
+constexpr double kNearMarginOfSkin = 0.1;
+constexpr int kQuietStepsForNearList = 10;
+
 // Branch-free sign (0 at 0): velocity signs are random in a packing, so branches would mispredict.
 inline double sign(double x) { return static_cast<double>((x > 0.0) - (x < 0.0)); }
 
@@ -134,6 +140,7 @@ int Simulation::add_element(int tmpl, double radius, const Vec3& position, const
 void Simulation::set_element_radius(int e, double radius) {
   detail::require_positive("element radius [m]", radius);
   max_growth_ = std::max(max_growth_, resize_element(e, radius));
+  resized_ = true;
 }
 
 void Simulation::scale_element_radii(const std::vector<double>& base, double scale) {
@@ -159,6 +166,7 @@ void Simulation::scale_element_radii(const std::vector<double>& base, double sca
   });
   // A maximum does not depend on the order it is taken in.
   for (double g : chunk_growth_) max_growth_ = std::max(max_growth_, g);
+  resized_ = true;
 }
 
 void Simulation::for_element_ranges(const std::function<void(int begin, int end)>& body) {
@@ -399,14 +407,16 @@ void Simulation::step(int n) {
   if (!ready_) prepare_first_step();
   for (int k = 0; k < n; ++k) {
     const auto t0 = Clock::now();
-    if (nlist_.needs_rebuild(max_disp_ + max_growth_)) {
+    // Every sphere has moved at most disp_offset_ + max_disp_ since the Verlet build.
+    if (nlist_.needs_rebuild(disp_offset_ + max_disp_ + max_growth_)) {
       nlist_.build(sph_pos_, sph_radius_, sph_elem_, team_.get(threads_));
       pair_force_.resize(nlist_.pair_count());
       size_scratch_buffers();
-      index_chunk_rows();
+      near_.invalidate();
       std::fill(growth_since_build_.begin(), growth_since_build_.end(), 0.0);
       max_growth_ = 0.0;
     }
+    update_near_list();
     const auto t1 = Clock::now();
     forces_and_motion(phase_times_);
     const auto t2 = Clock::now();
@@ -425,6 +435,26 @@ void Simulation::step(int n) {
 // Rows of the list per block of the contact law: a chunk is integrated right after the block that
 // completes it, while its pairs' reactions are still in cache.
 constexpr int kRowsPerBlock = 128;
+
+void Simulation::update_near_list() {
+  quiet_steps_ = resized_ ? 0 : quiet_steps_ + 1;
+  resized_ = false;
+  const bool use_margin = near_enabled_ && quiet_steps_ >= kQuietStepsForNearList;
+  if (!near_.needs_rebuild(max_disp_) && near_.all() != use_margin) return;
+  // The near list's reference positions restart the displacement count; how far they are from the
+  // Verlet build's is kept for its rebuild check.
+  const std::vector<Vec3>& verlet_ref = nlist_.reference_positions();
+  double d2 = 0.0;
+  for (int s = 0; s < sphere_count(); ++s) d2 = std::max(d2, (sph_pos_[s] - verlet_ref[s]).squaredNorm());
+  disp_offset_ = std::sqrt(d2);
+  max_disp_ = 0.0;
+  if (use_margin) {
+    near_.build(nlist_, sph_pos_, sph_radius_, kNearMarginOfSkin * nlist_.skin(), pair_force_, nlist_.history());
+  } else {
+    near_.build_all(nlist_, sph_pos_);
+  }
+  index_chunk_rows();
+}
 
 struct Simulation::ElementPass {
   const int* col_start;
@@ -459,10 +489,10 @@ void Simulation::forces_and_motion(PhaseTimes& times) {
   };
   const int nchunks = chunk_count(element_count());
   partial_.resize(nchunks);
-  ElementPass pass{nlist_.col_start().data(),
-                   nlist_.col_pair().data(),
+  ElementPass pass{near_.col_start().data(),
+                   near_.col_pair().data(),
                    pair_force_.data(),
-                   nlist_.reference_positions().data(),
+                   near_.reference_positions().data(),
                    walls_.has_value(),
                    {0, 0, 0},
                    {0, 0, 0},
@@ -506,11 +536,11 @@ void Simulation::index_chunk_rows() {
   // The column pairs of sphere s are in ascending pair order, hence ascending row: the first is the
   // lowest row that has s as a partner.
   const int nchunks = chunk_count(element_count());
-  const std::vector<int>& col_start = nlist_.col_start();
-  const std::vector<int>& col_pair = nlist_.col_pair();
+  const std::vector<int>& col_start = near_.col_start();
+  const std::vector<int>& col_pair = near_.col_pair();
   const std::vector<int>& pair_i = nlist_.pair_i();
   chunk_first_row_.assign(nchunks, 0);  // 0: every chunk but the first segment's waits
-  if (!nlist_.built()) return;  // no list yet (a loaded one is checked only when built): step() builds one first
+  if (!near_.valid()) return;  // no list yet: step() builds one first
   for (int c = 0; c < nchunks; ++c) {
     const int s0 = chunk_first_sphere(sph_begin_, c), s1 = chunk_first_sphere(sph_begin_, c + 1);
     int first = s0;
@@ -638,7 +668,8 @@ void Simulation::step_segment(int g, const ElementPass& pass, ThreadTeam& team, 
 void Simulation::pair_block(int i0, int i1) {
   // The contact law over the rows' pairs, several at a time (the active SIMD target's loop,
   // pair_kernel.hpp): sphere j's reaction to the pair's slot, sphere i's share summed into its row.
-  const kernel::PairArgs args{nlist_.row_start().data(),
+  const kernel::PairArgs args{near_.row_start().data(),
+                              near_.pair().data(),
                               nlist_.pair_i().data(),
                               nlist_.partner().data(),
                               nlist_.history().data()->shear_force.data(),

@@ -162,7 +162,7 @@ void Simulation::save_state(BinaryWriter& w) const {
   w.f64(time_);
   w.i64(steps_);
   w.boolean(ready_);
-  w.f64(max_disp_);
+  w.f64(disp_offset_ + max_disp_);  // the move since the Verlet build: the near list is rebuilt on load
   w.f64(max_growth_);
   // Elements.
   w.i32_vector(template_id_);
@@ -278,7 +278,7 @@ void Simulation::load_state(BinaryReader& r) {
   BinaryReader::check(r.u32("simulation end tag") == kSimEndTag, "simulation section end missing");
 
   s.size_scratch_buffers();  // so that the next step does not allocate
-  if (s.ready_) s.index_chunk_rows();
+  // The near list (and with it the chunks' first rows) is rebuilt by the first step.
   s.phase_times_ = phase_times_;
   *this = std::move(s);
 }

@@ -17,6 +17,7 @@
 #include "dem/contact_law.hpp"
 #include "dem/element_template.hpp"
 #include "dem/material.hpp"
+#include "dem/near_list.hpp"
 #include "dem/neighbor_list.hpp"
 #include "dem/thread_team_slot.hpp"
 #include "dem/vec.hpp"
@@ -178,6 +179,12 @@ class Simulation {
   double mean_rotation_path() const;
 
   const NeighborList& neighbor_list() const { return nlist_; }
+  /// The listed pairs the steps visit (dem/near_list.hpp).
+  const NearList& near_list() const { return near_; }
+  /// Off, every step visits every listed pair, as while radii change. The results are the same bits
+  /// either way (on, the default, skips pairs that cannot touch); the switch is for checks and
+  /// benchmarks.
+  void set_near_list(bool enabled) { near_enabled_ = enabled; }
   const PhaseTimes& phase_times() const { return phase_times_; }
   /// Force of each listed pair at the last step (slot p of the neighbor list; zero when apart).
   const std::vector<PairReaction>& pair_forces() const { return pair_force_; }
@@ -211,7 +218,8 @@ class Simulation {
                        double& element_s);
   void integrate_chunk(int c, const ElementPass& pass);
   void reduce_chunk_partials();
-  void index_chunk_rows();  // chunk_first_row_, after each list build or load
+  void update_near_list();  // rebuilds near_ when needed (at the start of each step)
+  void index_chunk_rows();  // chunk_first_row_, after each near-list build
   void prepare_first_step();
   void rotate_free(int c);  // the free rotations of chunk c's elements
   void update_rigid_body_derived(int e);
@@ -236,7 +244,8 @@ class Simulation {
   double time_ = 0.0;
   long steps_ = 0;
   bool ready_ = false;
-  double max_disp_ = 0.0;    // largest sphere move since the last list build [m]
+  double max_disp_ = 0.0;    // largest sphere move since the near list's build [m]
+  double disp_offset_ = 0.0;  // largest sphere move from the Verlet build to the near build [m]
   double max_growth_ = 0.0;  // largest sphere-surface growth since the last list build [m]
 
   // Elements (structure of arrays).
@@ -260,6 +269,10 @@ class Simulation {
 
   PhaseTimes phase_times_;
   NeighborList nlist_;
+  NearList near_;          // the listed pairs the step visits (all of them while radii change)
+  bool resized_ = false;   // a radius changed since the last step
+  int quiet_steps_ = 0;    // steps since the last radius change
+  bool near_enabled_ = true;
   std::vector<PairReaction> pair_force_;
   std::vector<Vec3> row_force_, row_torque_;  // per sphere: its share of its own list row
 
