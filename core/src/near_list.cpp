@@ -4,12 +4,11 @@
 
 namespace dem {
 
-void NearList::build_all(const NeighborList& list, const std::vector<Vec3>& pos) {
+void NearList::build_all(const NeighborList& list) {
   // The REFD growth rebuilds the Verlet list every few tens of steps: no copy of its arrays.
   const int np = list.pair_count();
   for (int p = static_cast<int>(identity_.size()); p < np; ++p) identity_.push_back(p);
   list_ = &list;
-  ref_pos_ = pos;
   margin_ = 0.0;
   all_ = true;
   valid_ = true;

@@ -31,7 +31,7 @@ void pair_rows(const PairArgs& a, int i0, int i1, double* row_force, double* row
   // Why these stages: with the spheres' state in 3-vectors and the pairs' outputs in records, a
   // vectorised loop that reads and writes them directly spends most of its instructions moving
   // single lanes in and out of registers. Here a tile's pairs are first sorted into touching and
-  // apart (those need no law; the near list, dem/near_list.hpp, keeps few of them), plain loads copy
+  // apart (those need no law; the near list, dem/near_list.hpp, leaves out the ones far from touching), plain loads copy
   // the touching ones into columns (the partners of one row are near each other, so this stays in
   // cache), the law runs over the columns with whole-register loads and stores, and plain stores put
   // the results back. Each lane computes exactly what the law computes for one pair, so the results

@@ -413,6 +413,7 @@ void Simulation::step(int n) {
       pair_force_.resize(nlist_.pair_count());
       size_scratch_buffers();
       near_.invalidate();
+      disp_offset_ = 0.0, max_disp_ = 0.0;  // the moves start again from the new reference positions
       std::fill(growth_since_build_.begin(), growth_since_build_.end(), 0.0);
       max_growth_ = 0.0;
     }
@@ -437,21 +438,26 @@ void Simulation::step(int n) {
 constexpr int kRowsPerBlock = 128;
 
 void Simulation::update_near_list() {
-  quiet_steps_ = resized_ ? 0 : quiet_steps_ + 1;
+  quiet_steps_ = resized_ ? 0 : std::min(quiet_steps_ + 1, kQuietStepsForNearList);
   resized_ = false;
   const bool use_margin = near_enabled_ && quiet_steps_ >= kQuietStepsForNearList;
-  if (!near_.needs_rebuild(max_disp_) && near_.all() != use_margin) return;
-  // The near list's reference positions restart the displacement count; how far they are from the
-  // Verlet build's is kept for its rebuild check.
-  const std::vector<Vec3>& verlet_ref = nlist_.reference_positions();
-  double d2 = 0.0;
-  for (int s = 0; s < sphere_count(); ++s) d2 = std::max(d2, (sph_pos_[s] - verlet_ref[s]).squaredNorm());
-  disp_offset_ = std::sqrt(d2);
-  max_disp_ = 0.0;
+  const bool kind_matches = near_.all() == !use_margin;
+  if (kind_matches && !near_.needs_rebuild(max_disp_)) return;
   if (use_margin) {
+    // Its reference positions restart the displacement count; how far they are from the Verlet
+    // build's is kept, exactly, for the Verlet rebuild check.
+    const std::vector<Vec3>& verlet_ref = nlist_.reference_positions();
+    double d2 = 0.0;
+    for (int s = 0; s < sphere_count(); ++s) d2 = std::max(d2, (sph_pos_[s] - verlet_ref[s]).squaredNorm());
+    disp_offset_ = std::sqrt(d2);
+    max_disp_ = 0.0;
     near_.build(nlist_, sph_pos_, sph_radius_, kNearMarginOfSkin * nlist_.skin(), pair_force_, nlist_.history());
   } else {
-    near_.build_all(nlist_, sph_pos_);
+    // Every listed pair, measured from the Verlet build again: the move since is at most the move
+    // up to the last near build plus the move since (the next step's element pass makes it exact).
+    max_disp_ += disp_offset_;
+    disp_offset_ = 0.0;
+    near_.build_all(nlist_);
   }
   index_chunk_rows();
 }

@@ -28,8 +28,8 @@ class NearList {
     return *this;
   }
 
-  /// Every listed pair of `list` (the margin is infinite), with the positions `pos` [m] as reference.
-  void build_all(const NeighborList& list, const std::vector<Vec3>& pos);
+  /// Every listed pair of `list` (the margin is infinite), with the list's own reference positions.
+  void build_all(const NeighborList& list);
   /// The listed pairs of `list` whose gap at the sphere centres `pos` [m] and radii `radius` [m] is
   /// below margin [m] (> 0). The others are apart: their entries of pair_force and history (slots
   /// of `list`) are set to zero, as the law would set them at the next step.
@@ -48,8 +48,9 @@ class NearList {
   bool needs_rebuild(double max_displacement) const {
     return !valid_ || (!all_ && 2.0 * max_displacement >= margin_);
   }
-  /// Sphere centres at the build [m], for the displacement check.
-  const std::vector<Vec3>& reference_positions() const { return ref_pos_; }
+  /// Sphere centres at the build [m] (after build_all, at the Verlet build), for the displacement
+  /// check.
+  const std::vector<Vec3>& reference_positions() const { return all_ ? list_->reference_positions() : ref_pos_; }
 
   /// CSR: the near pairs of sphere i are pair()[q] (slots of the Verlet list) for q in
   /// [row_start()[i], row_start()[i+1]), in the Verlet list's order; col_start / col_pair likewise
