@@ -1187,6 +1187,107 @@ TEST(CalibrationSecondPass, RevisionOneReplaysAsThePlannerBeforeTheSecondPass) {
   EXPECT_THROW(dem::calibration::plan(now, t, kCoupledStart, h), std::invalid_argument);
 }
 
+// A later pass's step that ends on its first candidate (revision 4, dem/calibration.hpp): a noisy model
+// in which phi_c = 22 + 7 ang + 0.13 (phi_mu - 25) and phi_peak = 30 + 0.5 (phi_mu - 25), each with
+// N(0, 0.4 deg) per replicate, R = 4, alpha and E_c fixed by their ranges; truth ang 0.9, phi_mu 28, and
+// each trial's experiment one more noisy sample at the truth (m = 1). From ang 0.6, phi_mu 20, pass 1's
+// step (d) moves phi_mu by ~8 deg and so phi_c by ~1 deg: a second pass. Its step (a) moves ang back,
+// which leaves phi_peak where it was, so its step (d) often ends on its first point (pass 2 step (a)'s
+// best): one candidate, no slope of its own. Revision 4 gives it the interval of pass 1's step (d)
+// line; revision 3, the same candidates (checked entry for entry), no interval. Over 400 trials the
+// borrowed intervals must cover the true phi_mu (28: phi_peak does not depend on ang) at their stated
+// 95 % +- 4 points (measured 94.7 % over 342 intervals; three binomial sd are 3.5 points), and their
+// half-width / t must be sigma / sqrt(R_eff) / 0.5 within 10 % on average (measured 0.98).
+TEST(CalibrationSecondPass, AStepEndingOnItsFirstCandidateTakesTheIntervalOfTheEarlierPassLine) {
+  constexpr double sigma = 0.4, phi_true = 28.0, slope = 0.5;
+  constexpr int trials = 400;
+  const auto mean_of = [](const Parameters& p) {
+    MacroParameters m;
+    m.phi_c_deg = 22.0 + 7.0 * p.angularity + 0.13 * (p.friction_deg - 25.0);
+    m.nu0 = 0.2;
+    m.E0 = 10e6;
+    m.phi_peak_deg = 30.0 + slope * (p.friction_deg - 25.0);
+    return m;
+  };
+  Settings s;
+  s.replicates = 4;
+  s.budget = 400;
+  s.stiffness_ratio = {0.3, 0.3};
+  s.contact_modulus = {400e6, 400e6};
+  const Parameters start = params(2, 0.6, 0.3, 400e6, 20.0);
+  int one_candidate = 0, borrowed = 0, covered = 0;
+  double width_ratio = 0.0;
+  for (int trial = 0; trial < trials; ++trial) {
+    std::vector<Evaluation> h3, h4;
+    Plan p3, p4;
+    for (const int revision : {3, 4}) {
+      dem::PortableRng rng(9000 + trial);
+      MacroParameters truth = mean_of(params(2, 0.9, 0.3, 400e6, phi_true));
+      truth.phi_c_deg += sigma * normal(rng);
+      truth.phi_peak_deg += sigma * normal(rng);
+      const Targets t = targets_of(truth);
+      const ReplicateModel model = [&](const Parameters& p, int) -> std::optional<MacroParameters> {
+        MacroParameters m = mean_of(p);
+        m.phi_c_deg += sigma * normal(rng);
+        m.phi_peak_deg += sigma * normal(rng);
+        return m;
+      };
+      Settings sr = s;
+      sr.revision = revision;
+      (revision == 3 ? p3 : p4) = drive_replicated(sr, t, start, model, revision == 3 ? &h3 : &h4);
+    }
+    ASSERT_TRUE(p4.done) << trial;
+    // The same candidates and the same results: only the intervals differ.
+    ASSERT_EQ(h3.size(), h4.size()) << trial;
+    for (std::size_t i = 0; i < h3.size(); ++i) ASSERT_EQ(h3[i].params, h4[i].params) << trial << " " << i;
+    ASSERT_EQ(p3.steps.size(), p4.steps.size()) << trial;
+    for (std::size_t i = 0; i < p4.steps.size(); ++i) {
+      const auto& o = p4.steps[i];
+      if (o.step != Step::Friction || o.pass < 2) continue;
+      // One candidate: the previous step's best, already in the history (no job of this step).
+      int own = 0;
+      for (const Evaluation& e : h4) own += e.step == Step::Friction && e.params.angularity == o.best.angularity;
+      if (own != 0 || o.status != StepStatus::Converged) continue;
+      EXPECT_FALSE(p3.steps[i].interval.available) << trial;
+      EXPECT_EQ(p3.steps[i].interval.method, "no interval (one evaluated candidate in the step: no slope)") << trial;
+      // The line is that of the latest earlier pass's step (d) that fitted its own, through this
+      // step's one point.
+      const dem::calibration::StepOutcome* earlier = nullptr;
+      for (std::size_t j = 0; j < i; ++j) {
+        const auto& e = p4.steps[j];
+        if (e.step == Step::Friction && e.interval.slope != 0.0 && e.interval.method.find("from pass") == std::string::npos)
+          earlier = &e;
+      }
+      ASSERT_NE(earlier, nullptr) << trial;
+      const auto& iv = o.interval;
+      EXPECT_EQ(iv.slope, earlier->interval.slope) << trial;
+      const std::string from = "from pass " + std::to_string(earlier->pass);
+      EXPECT_NE(iv.method.find(from), std::string::npos) << iv.method;
+      EXPECT_GT(iv.dof, earlier->interval.dof) << "the spread pools both steps' replicates";
+      ++one_candidate;
+      if (!iv.available) {
+        // An earlier line too flat for the spread (the Fieller condition), said so.
+        EXPECT_NE(iv.method.find("is not resolved by the replicate spread, " + from), std::string::npos) << iv.method;
+        continue;
+      }
+      EXPECT_NEAR(iv.estimate, o.best.friction_deg + (o.target - o.reached) / iv.slope, 1e-9) << trial;
+      ++borrowed;
+      if (iv.low <= phi_true && phi_true <= iv.high) ++covered;
+      width_ratio += iv.half_width / dem::calibration::student_t_975(iv.dof) /
+                     (sigma / std::sqrt(iv.effective_replicates) / slope);
+    }
+  }
+  const double coverage = static_cast<double>(covered) / borrowed;
+  width_ratio /= borrowed;
+  std::printf("later pass, one candidate: %d such steps in %d trials, %d with a borrowed interval, coverage %.3f, "
+              "mean (half-width / t) / (sigma / sqrt(R_eff) / b) %.3f\n",
+              one_candidate, trials, borrowed, coverage, width_ratio);
+  ASSERT_GE(one_candidate, trials / 4);
+  EXPECT_GE(borrowed, one_candidate * 9 / 10);
+  EXPECT_NEAR(coverage, 0.95, 0.04);
+  EXPECT_NEAR(width_ratio, 1.0, 0.10);
+}
+
 TEST(CalibrationSecondPass, MaxPassesOutOfRangeIsRefusedNamingTheField) {
   for (int n : {0, -1, 11}) {
     Settings s;

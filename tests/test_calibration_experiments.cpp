@@ -441,6 +441,8 @@ TEST(CalibrationExperiments, OneExperimentPlansAsBefore) {
   const std::string noisy = dem::test::single_experiment_campaign_digest(3);
   EXPECT_EQ(without_intervals(noisy), without_intervals(digest));
   EXPECT_NE(noisy, digest) << "revision 3's intervals are wider";
+  // Revision 4 only adds intervals to later passes' steps that ended on one candidate.
+  EXPECT_EQ(without_intervals(dem::test::single_experiment_campaign_digest(4)), without_intervals(digest));
   EXPECT_NE(digest.find(" stopped\n"), std::string::npos);
   EXPECT_NE(digest.find("switched to 3R"), std::string::npos);
   EXPECT_NE(digest.find(" pass 2 "), std::string::npos);

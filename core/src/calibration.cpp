@@ -148,6 +148,17 @@ struct Decision {
   std::string note;
 };
 
+/// A step's fitted line (StepSearch::interval), kept for the same step of the model's later passes
+/// (revision 4): a later pass's step that ends on its first point has no line of its own.
+struct SlopeFit {
+  double slope = 0.0;  // d measure / d u
+  double sxx = 0.0;    // sum n_i (u_i - ubar)^2 of the points fitted
+  double ss = 0.0;     // the step's pooled sum of (n - 1) sd^2, and its degrees of freedom
+  int dof = 0;
+  std::vector<int> indices;  // the step's history entries (their replicates are counted once)
+  int pass = 0;        // the pass it was measured in
+};
+
 class StepSearch {
  public:
   StepSearch(const Settings& s, const std::vector<Targets>& t, const StepModel& m)
@@ -303,8 +314,10 @@ class StepSearch {
   }
 
   /// The interval of the step's parameter around `b`, the best point (dem/calibration.hpp's file
-  /// comment has the method).
-  StepInterval interval(const Point& b) const {
+  /// comment has the method). `earlier`: the same step's line from an earlier pass of the model, used
+  /// when this step's own points give no slope (revision 4); `measured`, when given, receives this
+  /// step's own line (fitted: two candidates or more) for a later pass.
+  StepInterval interval(const Point& b, const SlopeFit* earlier = nullptr, SlopeFit* measured = nullptr) const {
     StepInterval iv;
     iv.replicates = b.n;
     if (b.bounded) {
@@ -314,17 +327,16 @@ class StepSearch {
     // The pooled replicate variance of the step's candidates with two or more replicates, over every
     // experiment; the combined measure (a mean of K experiments' means) has 1/K of it per replicate.
     double ss = 0.0;
-    for (const Point& p : points_)
+    int dof = 0;
+    std::vector<int> indices;
+    for (const Point& p : points_) {
+      indices.push_back(p.index);
       for (const ReplicateGroup& g : p.groups)
         if (g.n >= 2) {
           ss += (g.n - 1) * g.measure_sd * g.measure_sd;
-          iv.dof += g.n - 1;
+          dof += g.n - 1;
         }
-    if (iv.dof == 0) {
-      iv.method = "no interval (1 replicate)";
-      return iv;
     }
-    iv.spread = std::sqrt(ss / iv.dof) / std::sqrt(static_cast<double>(targets_.size()));
     // The local slope: weighted least squares over the ok points within 2h of the best (at least its
     // nearest neighbour), each mean weighted by its replicate count.
     std::vector<const Point*> near;
@@ -343,29 +355,60 @@ class StepSearch {
       wu += p->n * p->u;
       wy += p->n * p->measure;
     }
-    const double ubar = wu / w, ybar = wy / w;
+    double ubar = wu / w, ybar = wy / w;
     double sxx = 0.0, sxy = 0.0;
     for (const Point* p : near) {
       sxx += p->n * (p->u - ubar) * (p->u - ubar);
       sxy += p->n * (p->u - ubar) * (p->measure - ybar);
     }
-    if (near.size() < 2 || !(sxx > 0.0)) {
+    const bool own_line = near.size() >= 2 && sxx > 0.0;
+    if (own_line && measured) *measured = {sxy / sxx, sxx, ss, dof, indices, 0};
+    double slope = own_line ? sxy / sxx : 0.0;
+    const bool borrowed = !own_line && earlier;
+    if (borrowed) {
+      // The earlier pass's line through this step's one point: its slope and Sxx; the spread pooled
+      // over both steps' replicates (the same material's sample noise), each entry counted once.
+      slope = earlier->slope;
+      sxx = earlier->sxx;
+      ss += earlier->ss;
+      dof += earlier->dof;
+      for (const Point& p : points_)
+        if (std::find(earlier->indices.begin(), earlier->indices.end(), p.index) != earlier->indices.end())
+          for (const ReplicateGroup& g : p.groups)
+            if (g.n >= 2) {
+              ss -= (g.n - 1) * g.measure_sd * g.measure_sd;
+              dof -= g.n - 1;
+            }
+    }
+    iv.dof = dof;
+    if (iv.dof == 0) {
+      iv.method = "no interval (1 replicate)";
+      return iv;
+    }
+    iv.spread = std::sqrt(std::max(ss, 0.0) / iv.dof) / std::sqrt(static_cast<double>(targets_.size()));
+    if (!own_line && !borrowed) {
       iv.method = "no interval (one evaluated candidate in the step: no slope)";
       return iv;
     }
-    const double slope = sxy / sxx;
     const double se_slope = iv.spread / std::sqrt(sxx);
     const double t = student_t_975(iv.dof);
     iv.slope = slope;
     if (!(m_.direction * slope > 0.0) || std::abs(slope) <= t * se_slope) {
       iv.method = "no interval (the slope " + fmt(slope) + " +- " + fmt(t * se_slope) +
-                  " is not resolved by the replicate spread)";
+                  " is not resolved by the replicate spread" + (borrowed ? ", from pass " + std::to_string(earlier->pass) : "") + ")";
       return iv;
     }
     // The root of the fitted line, and its delta-method standard error (inverse regression):
     // se(u^)^2 = s^2 / b^2 * (1 / m + 1 / N + (u^ - ubar)^2 / Sxx), N the replicates of the points
     // used, m = 1 the experiment (revision 3): one sample of the material with a replicate's scatter,
     // so its value is as uncertain as one replicate's (revisions before 3: m infinite, an exact target).
+    // A borrowed line passes through the one point: ubar, ybar, N its u, mean and replicates, and
+    // Sxx the earlier fit's, so that (u^ - u_b)^2 / Sxx is the earlier slope's own uncertainty.
+    if (borrowed) {
+      ubar = b.u;
+      ybar = b.measure;
+      w = b.n;
+    }
     const double u_hat = ubar + (target_ - ybar) / slope;
     const double lever = (experiment_noise_ ? 1.0 : 0.0) + 1.0 / w + (u_hat - ubar) * (u_hat - ubar) / sxx;
     const double se_u = iv.spread / std::abs(slope) * std::sqrt(lever);
@@ -376,8 +419,10 @@ class StepSearch {
     iv.low = m_.parameter(u_hat - iv.half_width);
     iv.high = m_.parameter(u_hat + iv.half_width);
     iv.method = "95 % delta method (inverse regression): replicate spread " + fmt(iv.spread) + " (pooled, " + std::to_string(iv.dof) +
-                " dof, t = " + fmt(t) + "), slope " + fmt(slope) + " from " + std::to_string(near.size()) +
-                " candidates, " + std::to_string(b.n) + " replicates at the best";
+                " dof, t = " + fmt(t) + "), slope " + fmt(slope) +
+                (borrowed ? " from pass " + std::to_string(earlier->pass) + "'s candidates of this step (one candidate in this pass's)"
+                          : " from " + std::to_string(near.size()) + " candidates") +
+                ", " + std::to_string(b.n) + " replicates at the best";
     if (targets_.size() > 1)
       iv.method += "; of the mean over " + std::to_string(targets_.size()) + " experiments";
     return iv;
@@ -972,6 +1017,10 @@ Plan plan(const Settings& settings, const std::vector<Targets>& experiments, con
   int pass = 1;                           // of the running model
   Parameters pass_start = start;          // the running pass's starting values
   std::array<double, kStepCount> slopes{};  // each step's measured slope in an earlier pass of the model
+  // Revision 4: each step's fitted line in the model's latest earlier pass that fitted one, for an
+  // interval when the step's own points give none.
+  std::array<std::optional<SlopeFit>, kStepCount> fits{};
+  const bool borrow_lines = settings.revision >= 4;
   StepOutcome step_a;                     // the running pass's step (a), once it ended
 
   // The campaign ends during a model after the first, or a pass after the first (budget, or a step
@@ -1034,6 +1083,7 @@ Plan plan(const Settings& settings, const std::vector<Targets>& experiments, con
           cur.spheres_per_element = 3;
           eff.angularity = *range_3r;
           slopes = {};        // 2R's: not a prior for 3R's searches
+          fits = {};
           m = model_of(step);
           search = StepSearch(eff, experiments, m);
           continue;
@@ -1044,7 +1094,11 @@ Plan plan(const Settings& settings, const std::vector<Targets>& experiments, con
           outcome.best = history[b->index].params;
           outcome.best_index = b->index;
           describe_reached(outcome, m, experiments, history[b->index]);
-          outcome.interval = search.interval(*b);
+          const SlopeFit* earlier = borrow_lines && pass > 1 && fits[si] ? &*fits[si] : nullptr;
+          SlopeFit measured;
+          outcome.interval = search.interval(*b, earlier, &measured);
+          measured.pass = pass;
+          if (d.finished && borrow_lines && measured.sxx > 0.0) fits[si] = measured;
           if (b->bounded)
             outcome.note = std::string(step_label(step)) + ": every candidate was stopped early above the target; " +
                            "the best is known only to reach >= " + fmt(outcome.reached);
@@ -1207,6 +1261,7 @@ Plan plan(const Settings& settings, const std::vector<Targets>& experiments, con
     pass = 1;  // the new model's first pass, without the old model's slopes
     pass_start = cur;
     slopes = {};
+    fits = {};
   }
   if (pos != history.size())
     throw std::invalid_argument("calibration history has " + std::to_string(history.size() - pos) +

@@ -118,9 +118,10 @@
 // order, from the ones before), as for a model switch: with a psi target, the completed calibration
 // nearest the experiment's psi among the models' (each model's last completed pass).
 // Settings::revision 0 is the planner before the closing check and the limit (campaigns stored before
-// them replay as they ran); 1 has both, one pass per model; 2 adds the second pass; kRevision (3)
-// counts the experiment's own sample noise in every interval (the 1/m term below), and changes
-// nothing else: the same candidates, the same values, wider intervals.
+// them replay as they ran); 1 has both, one pass per model; 2 adds the second pass; 3 counts the
+// experiment's own sample noise in every interval (the 1/m term below), and changes nothing else: the
+// same candidates, the same values, wider intervals; kRevision (4) gives a later pass's step that ends
+// on one candidate an interval from the earlier pass's line (below), and again changes no candidate.
 // Early stop (issue 21 part 5; dem/early_stop.hpp has the rule): the driver may stop a step (d)
 // candidate whose streamed curve already puts phi_peak above target + tolerance and record only that
 // bound (Evaluation::early_stop_bound). The planner takes such a candidate as a point whose e is known
@@ -187,6 +188,17 @@
 // A single experiment is the case K = 1, computed with the same operations: its history plans bit
 // for bit as before (test CalibrationExperiments.OneExperimentPlansAsBefore).
 //
+// A later pass's step (revision 4): it starts from the previous step's best and often ends there at
+// once (that candidate already meets the tolerance), with one point and so no slope of its own. Its
+// interval then takes the line of the same step in the model's latest earlier pass that fitted one:
+// that line's slope b' and Sxx', through this step's one point (u_b, its mean y_b of n_b replicates),
+// with the spread pooled over both steps' replicates (each history entry counted once):
+//   u^ = u_b + (target - y_b) / b',  se(u^)^2 = s^2 / b'^2 * (1 / m + 1 / n_b + (u^ - u_b)^2 / Sxx'),
+// the delta method with Var(y_b) = s^2 / n_b, Var(target) = s^2 / m and Var(b') = s^2 / Sxx'. The
+// earlier slope was measured at the earlier pass's values of the other parameters; the coupling the
+// pass corrects moves the macro's level (the target's root) much more than its slope in the step's own
+// parameter (Table 1), and the interval names the pass its slope came from. A model switch starts with
+// no earlier line, as with the walk's slopes. Revisions before 4 give such a step no interval.
 // No interval when there is no spread (every candidate had one replicate: "no interval (1
 // replicate)"), no slope (one evaluated candidate in the step), or the slope is not resolved: |b| <=
 // t * se(b) (the Fieller condition under which the ratio's interval is unbounded). For E_c the
@@ -259,7 +271,8 @@ struct Settings {
   int max_passes = 4;
   /// The planner's behaviour (file comment): 0 as before the closing check and the crossing limit
   /// (campaigns stored without it replay unchanged); 1 with both; 2 with the second pass; kRevision
-  /// (3) with the experiment's own noise in the intervals.
+  /// 3 with the experiment's own noise in the intervals; kRevision (4) also gives a later pass's step
+  /// with one candidate the interval of its earlier pass's line (file comment).
   int revision = kRevision;
   /// Replicate samples per candidate (seeds seed .. seed + R - 1), 1..kMaxReplicates. 1: one job per
   /// candidate, no spread and no interval (the behaviour before replicates).
@@ -269,7 +282,7 @@ struct Settings {
   /// setting, not a revision: the planner only reads what the history holds, and a campaign stored
   /// before it (off) never has an early-stopped candidate. On for new campaigns.
   bool early_stop = true;
-  static constexpr int kRevision = 3;
+  static constexpr int kRevision = 4;
   static constexpr int kMaxCandidatesPerRound = 16, kMaxBudget = 1000, kMaxReplicates = 10, kMaxPasses = 10;
   static constexpr int kLastModel = 4;  ///< the closing check's last model (4R)
   static constexpr double kMaxToleranceDeg = 10.0, kMaxToleranceNu0 = 0.5, kMaxToleranceE0 = 1.0;
