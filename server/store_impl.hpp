@@ -25,6 +25,8 @@ std::string job_label(std::int64_t id, v1::JobKind kind);
 RequestError not_found(std::int64_t id);
 /// Jobs that other jobs wait for (depends_on), whose results the store caches.
 bool is_dependency_kind(v1::JobKind kind);
+/// A cancelled job's message when a user cancelled it (and a requested cancel stored without reason).
+inline constexpr const char* kUserCancel = "cancelled by user";
 
 struct Store::Impl {
   Impl(const std::string& path, StoreOptions opts) : options(std::move(opts)), db(path) {}
@@ -93,6 +95,7 @@ struct Store::Impl {
     std::string lease_id;
     bool cancel_requested;
     std::int64_t max_seq;
+    std::string cancel_reason;  ///< the message a requested cancel ends the job with
   };
 
   std::int64_t insert_job(const v1::JobSpec& spec, v1::JobState state, const std::string& sweep,

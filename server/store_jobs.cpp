@@ -251,9 +251,9 @@ void Store::Impl::requeue(std::int64_t id, v1::JobKind kind, const std::string& 
 void Store::Impl::cancel_unfinished(std::int64_t id, const LeaseRow& row, const std::string& why, std::int64_t now,
                                     Effects& fx) {
   if (row.state == v1::JOB_STATE_RUNNING) {
-    if (row.cancel_requested) return;
-    Query u(db, "UPDATE jobs SET cancel_requested = 1 WHERE id = ?1");
-    u.i64(1, id).run();
+    if (row.cancel_requested) return;  // the first reason stays
+    Query u(db, "UPDATE jobs SET cancel_requested = 1, cancel_reason = ?2 WHERE id = ?1");
+    u.i64(1, id).text(2, why).run();
     fx.touched(id);
     fx.log.push_back(job_label(id, row.kind) + ": cancel requested");
   } else {
@@ -332,7 +332,7 @@ v1::Job Store::cancel(std::int64_t id, const Caller& by, std::int64_t now) {
       case v1::JOB_STATE_WAITING:
       case v1::JOB_STATE_QUEUED:
       case v1::JOB_STATE_RUNNING:
-        impl_->cancel_unfinished(id, row, "cancelled by user", now, fx);
+        impl_->cancel_unfinished(id, row, kUserCancel, now, fx);
         break;
       case v1::JOB_STATE_SUCCEEDED:
         throw RequestError(Code::FailedPrecondition, "job " + std::to_string(id) + " has already succeeded");

@@ -30,11 +30,12 @@ std::string new_lease_id() {
 Store::Impl::LeaseRow Store::Impl::lease_row(std::int64_t id) {
   Query q(db,
           "SELECT state, kind, coalesce(lease_id, ''), cancel_requested, "
-          "(SELECT coalesce(max(seq), 0) FROM samples WHERE samples.job_id = jobs.id) FROM jobs WHERE id = ?1");
-  q.i64(1, id);
+          "(SELECT coalesce(max(seq), 0) FROM samples WHERE samples.job_id = jobs.id), "
+          "coalesce(cancel_reason, ?2) FROM jobs WHERE id = ?1");
+  q.i64(1, id).text(2, kUserCancel);
   if (!q.step()) throw not_found(id);
   return {static_cast<v1::JobState>(q.col_i64(0)), static_cast<v1::JobKind>(q.col_i64(1)), q.col_text(2),
-          q.col_i64(3) != 0, q.col_i64(4)};
+          q.col_i64(3) != 0, q.col_i64(4), q.col_text(5)};
 }
 
 void Store::Impl::require_current(const LeaseRow& row, const std::string& lease_id, std::int64_t id) {
@@ -77,7 +78,7 @@ std::optional<LeaseGrant> Store::lease(const std::string& worker, std::int64_t n
     grant.deadline_ms = now + impl_->options.lease_timeout_ms;
     Query u(impl_->db,
             "UPDATE jobs SET state = ?2, attempt = attempt + 1, lease_id = ?3, worker = ?4, lease_deadline_ms = ?5, "
-            "cancel_requested = 0, start_time_ms = CASE WHEN start_time_ms = 0 THEN ?6 ELSE start_time_ms END "
+            "cancel_requested = 0, cancel_reason = NULL, start_time_ms = CASE WHEN start_time_ms = 0 THEN ?6 ELSE start_time_ms END "
             "WHERE id = ?1");
     u.i64(1, id).i64(2, v1::JOB_STATE_RUNNING).text(3, grant.lease_id).text(4, worker);
     u.i64(5, grant.deadline_ms).i64(6, now).run();
@@ -207,7 +208,7 @@ void Store::fail(const v1::FailRequest& request, std::int64_t now) {
     Impl::require_current(row, request.lease_id(), id);
     if (request.cancelled()) {
       // On request: the same message as a cancel before the start. Otherwise the worker's reason.
-      std::string why = row.cancel_requested ? "cancelled by user" : "cancelled by the worker";
+      std::string why = row.cancel_requested ? row.cancel_reason : "cancelled by the worker";
       if (!row.cancel_requested && !request.error().empty()) why += ": " + request.error();
       impl_->end_unsuccessfully(id, row.kind, v1::JOB_STATE_CANCELLED, why, now, fx);
     } else {
@@ -231,7 +232,7 @@ void Store::release(const v1::ReleaseJobRequest& request, std::int64_t now) {
     const std::string why = request.reason().empty() ? "handed back by its worker"
                                                      : "handed back by its worker: " + request.reason().substr(0, 200);
     if (row.cancel_requested) {
-      impl_->end_unsuccessfully(id, row.kind, v1::JOB_STATE_CANCELLED, "cancelled by user", now, fx);
+      impl_->end_unsuccessfully(id, row.kind, v1::JOB_STATE_CANCELLED, row.cancel_reason, now, fx);
     } else {
       impl_->requeue(id, row.kind, why, fx);
     }
@@ -246,16 +247,17 @@ std::vector<std::int64_t> Store::expire_leases(std::int64_t now) {
       bool cancel;
       std::int64_t expiries;  // including this one
       std::string worker;
+      std::string cancel_reason;
     };
     std::vector<Row> rows;
     {
       Query q(impl_->db,
-              "SELECT id, kind, cancel_requested, lease_expiries + 1, worker FROM jobs "
+              "SELECT id, kind, cancel_requested, lease_expiries + 1, worker, coalesce(cancel_reason, ?3) FROM jobs "
               "WHERE state = ?1 AND lease_deadline_ms < ?2 ORDER BY id");
-      q.i64(1, v1::JOB_STATE_RUNNING).i64(2, now);
+      q.i64(1, v1::JOB_STATE_RUNNING).i64(2, now).text(3, kUserCancel);
       while (q.step())
         rows.push_back({q.col_i64(0), static_cast<v1::JobKind>(q.col_i64(1)), q.col_i64(2) != 0, q.col_i64(3),
-                        q.col_text(4)});
+                        q.col_text(4), q.col_text(5)});
     }
     std::vector<std::int64_t> expired;
     for (const Row& r : rows) {
@@ -268,7 +270,7 @@ std::vector<std::int64_t> Store::expire_leases(std::int64_t now) {
         u.i64(1, r.id).i64(2, r.expiries).run();
       }
       if (r.cancel) {
-        impl_->end_unsuccessfully(r.id, r.kind, v1::JOB_STATE_CANCELLED, "cancelled by user", now, fx);
+        impl_->end_unsuccessfully(r.id, r.kind, v1::JOB_STATE_CANCELLED, r.cancel_reason, now, fx);
       } else if (r.expiries >= impl_->options.max_lease_expiries) {
         impl_->end_unsuccessfully(r.id, r.kind, v1::JOB_STATE_FAILED,
                                   "its lease expired " + std::to_string(r.expiries) +

@@ -162,6 +162,11 @@ CREATE TABLE campaign_early_stops (
     R"sql(
 ALTER TABLE campaign_early_stops ADD COLUMN experiment_bounds BLOB;  -- serialized dem.v1.CandidateEarlyStop (only experiment_bounds)
 )sql",
+    // 11: why a running job's cancel was requested ("stopped early: ...", "campaign cancelled"), its
+    // message once its worker stops it. NULL: a user's cancel (every request stored before).
+    R"sql(
+ALTER TABLE jobs ADD COLUMN cancel_reason TEXT;
+)sql",
 };
 constexpr int kMigrationCount = static_cast<int>(sizeof kMigrations / sizeof kMigrations[0]);
 static_assert(kMigrationCount == Store::kSchemaVersion, "one migration per schema version");

@@ -659,7 +659,7 @@ TEST_F(CampaignStoreTest, SchemaSevenMigratesToEightWithOneReplicatePerCandidate
   store.reset();
   sqlite3* db = nullptr;
   ASSERT_EQ(sqlite3_open(dir.file("jobs.db").c_str(), &db), SQLITE_OK);
-  ASSERT_EQ(sqlite3_exec(db, "DROP TABLE campaign_early_stops; DROP TABLE campaign_replicates; PRAGMA user_version = 7", nullptr, nullptr, nullptr), SQLITE_OK);
+  ASSERT_EQ(sqlite3_exec(db, "DROP TABLE campaign_early_stops; DROP TABLE campaign_replicates; ALTER TABLE jobs DROP COLUMN cancel_reason; PRAGMA user_version = 7", nullptr, nullptr, nullptr), SQLITE_OK);
   sqlite3_close(db);
   Store& s = open();
   EXPECT_EQ(s.schema_version(), Store::kSchemaVersion);
@@ -914,7 +914,10 @@ TEST_F(CampaignStoreTest, TheDriverCancelsARunningCandidateOnceItsSamplesDecide)
     f.set_job_id(g.job.id());
     f.set_cancelled(true);
     store->fail(f);
-    EXPECT_EQ(store->get_job(g.job.id()).state(), v1::JOB_STATE_CANCELLED);
+    const v1::Job job = store->get_job(g.job.id());
+    EXPECT_EQ(job.state(), v1::JOB_STATE_CANCELLED);
+    // The campaign's reason, not a user's cancel (what demctl show and the dashboard print).
+    EXPECT_EQ(job.error().rfind("stopped early: phi_peak >= ", 0), 0u) << job.error();
   }
 }
 
@@ -1050,7 +1053,7 @@ TEST_F(CampaignStoreTest, ACampaignOnTwoExperimentsRunsEachCandidateAtBothAcross
   {
     sqlite3* db = nullptr;
     ASSERT_EQ(sqlite3_open(dir.file("jobs.db").c_str(), &db), SQLITE_OK);
-    ASSERT_EQ(sqlite3_exec(db, "ALTER TABLE campaign_early_stops DROP COLUMN experiment_bounds; PRAGMA user_version = 9",
+    ASSERT_EQ(sqlite3_exec(db, "ALTER TABLE campaign_early_stops DROP COLUMN experiment_bounds; ALTER TABLE jobs DROP COLUMN cancel_reason; PRAGMA user_version = 9",
                            nullptr, nullptr, nullptr),
               SQLITE_OK);
     sqlite3_close(db);

@@ -12,6 +12,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <functional>
+#include <limits>
 #include <string>
 #include <thread>
 #include <vector>
@@ -747,7 +748,7 @@ TEST_F(StoreTest, SchemaFourMigratesToFiveWithPreparedSamples) {
   store.reset();
   sqlite3* db = nullptr;
   ASSERT_EQ(sqlite3_open(dir.file("jobs.db").c_str(), &db), SQLITE_OK);
-  ASSERT_EQ(sqlite3_exec(db, "DROP TABLE prepared_samples; DROP TABLE campaign_early_stops; DROP TABLE campaign_replicates; ALTER TABLE jobs DROP COLUMN server_made; PRAGMA user_version = 4", nullptr, nullptr, nullptr),
+  ASSERT_EQ(sqlite3_exec(db, "DROP TABLE prepared_samples; DROP TABLE campaign_early_stops; DROP TABLE campaign_replicates; ALTER TABLE jobs DROP COLUMN server_made; ALTER TABLE jobs DROP COLUMN cancel_reason; PRAGMA user_version = 4", nullptr, nullptr, nullptr),
             SQLITE_OK);
   sqlite3_close(db);
   Store& s = open();
@@ -763,6 +764,34 @@ TEST_F(StoreTest, SchemaFourMigratesToFiveWithPreparedSamples) {
   ASSERT_TRUE(gp);
   finish_preparation(s, *gp, "state");
   EXPECT_EQ(s.get_job(t.id()).spec().prepared_sample_job(), gp->job.id());
+}
+
+// Migration 10 -> 11: a running job whose cancel a version-10 server requested (no reason stored) ends
+// "cancelled by user" once its worker stops it, as before; a job leased again after the upgrade and
+// cancelled by a user says the same.
+TEST_F(StoreTest, SchemaTenMigratesToElevenAndARequestedCancelKeepsItsMessage) {
+  std::int64_t running = 0;
+  {
+    Store& s = open();
+    running = s.submit(with_given_bounds(triaxial_spec())).id();
+    ASSERT_TRUE(s.lease("w"));
+    EXPECT_TRUE(s.cancel(running).cancel_requested());
+  }
+  store.reset();
+  sqlite3* db = nullptr;
+  ASSERT_EQ(sqlite3_open(dir.file("jobs.db").c_str(), &db), SQLITE_OK);
+  ASSERT_EQ(sqlite3_exec(db, "ALTER TABLE jobs DROP COLUMN cancel_reason; PRAGMA user_version = 10", nullptr, nullptr, nullptr),
+            SQLITE_OK);
+  sqlite3_close(db);
+  Store& s = open();
+  EXPECT_EQ(s.schema_version(), Store::kSchemaVersion);
+  const v1::Job j = s.get_job(running);
+  ASSERT_EQ(j.state(), v1::JOB_STATE_RUNNING);
+  EXPECT_TRUE(j.cancel_requested());
+  // Its lease expires (the worker is gone): cancelled with the user's message.
+  s.expire_leases(std::numeric_limits<std::int64_t>::max());
+  EXPECT_EQ(s.get_job(running).state(), v1::JOB_STATE_CANCELLED);
+  EXPECT_EQ(s.get_job(running).error(), "cancelled by user");
 }
 
 /// The cache key of a porosity-bounds run as dem-server wrote it up to schema 5 (key_version=1),
@@ -844,7 +873,7 @@ TEST_F(StoreTest, SchemaFiveMigratesToSixWithEveryCacheKeyRewritten) {
   exec("UPDATE jobs SET bounds_key = '" + bounds_key_version_1(bounds_spec(7)) + "' WHERE id = " +
        std::to_string(running_bounds));
   exec("UPDATE jobs SET bounds_key = '" + p1 + "' WHERE kind = " + std::to_string(v1::JOB_KIND_PREPARATION));
-  exec("DROP TABLE campaign_early_stops; DROP TABLE campaign_replicates; ALTER TABLE jobs DROP COLUMN server_made; PRAGMA user_version = 5");
+  exec("DROP TABLE campaign_early_stops; DROP TABLE campaign_replicates; ALTER TABLE jobs DROP COLUMN server_made; ALTER TABLE jobs DROP COLUMN cancel_reason; PRAGMA user_version = 5");
   sqlite3_close(db);
 
   Store& s = open();
@@ -1498,7 +1527,7 @@ TEST_F(StoreTest, SchemaThreeMigratesToFourWithSnapshots) {
   sqlite3* db = nullptr;
   ASSERT_EQ(sqlite3_open(dir.file("jobs.db").c_str(), &db), SQLITE_OK);
   // A version-3 file has neither the snapshots (4) nor the prepared samples (5).
-  ASSERT_EQ(sqlite3_exec(db, "DROP TABLE snapshots; DROP TABLE prepared_samples; DROP TABLE campaign_early_stops; DROP TABLE campaign_replicates; ALTER TABLE jobs DROP COLUMN server_made; PRAGMA user_version = 3", nullptr,
+  ASSERT_EQ(sqlite3_exec(db, "DROP TABLE snapshots; DROP TABLE prepared_samples; DROP TABLE campaign_early_stops; DROP TABLE campaign_replicates; ALTER TABLE jobs DROP COLUMN server_made; ALTER TABLE jobs DROP COLUMN cancel_reason; PRAGMA user_version = 3", nullptr,
                          nullptr, nullptr),
             SQLITE_OK);
   sqlite3_close(db);
