@@ -126,6 +126,14 @@ class StoreTest : public ::testing::Test {
     store = std::make_unique<Store>(dir.file("jobs.db"), options(lease_timeout_ms));
     return *store;
   }
+  /// Closes the store and runs `sql` on its file, as an older server left it (migration tests).
+  void rewrite_file(const char* sql) {
+    store.reset();
+    sqlite3* db = nullptr;
+    ASSERT_EQ(sqlite3_open(dir.file("jobs.db").c_str(), &db), SQLITE_OK);
+    ASSERT_EQ(sqlite3_exec(db, sql, nullptr, nullptr, nullptr), SQLITE_OK) << sqlite3_errmsg(db);
+    sqlite3_close(db);
+  }
 
   TempDir dir;
   SampleHub hub;
@@ -179,11 +187,7 @@ TEST_F(StoreTest, ReopenKeepsJobsAndSamples) {
 
 TEST_F(StoreTest, NewerSchemaIsRefused) {
   open();
-  store.reset();
-  sqlite3* db = nullptr;
-  ASSERT_EQ(sqlite3_open(dir.file("jobs.db").c_str(), &db), SQLITE_OK);
-  ASSERT_EQ(sqlite3_exec(db, "PRAGMA user_version = 99", nullptr, nullptr, nullptr), SQLITE_OK);
-  sqlite3_close(db);
+  rewrite_file("PRAGMA user_version = 99");
   try {
     open();
     FAIL() << "a newer schema was accepted";
@@ -745,12 +749,7 @@ TEST_F(StoreTest, SchemaFourMigratesToFiveWithPreparedSamples) {
     old_bounds = s.submit(bounds_spec()).id();
     old_job = s.submit(with_given_bounds(triaxial_spec(0.5))).id();
   }
-  store.reset();
-  sqlite3* db = nullptr;
-  ASSERT_EQ(sqlite3_open(dir.file("jobs.db").c_str(), &db), SQLITE_OK);
-  ASSERT_EQ(sqlite3_exec(db, "DROP TABLE prepared_samples; DROP TABLE campaign_early_stops; DROP TABLE campaign_replicates; ALTER TABLE jobs DROP COLUMN server_made; ALTER TABLE jobs DROP COLUMN cancel_reason; PRAGMA user_version = 4", nullptr, nullptr, nullptr),
-            SQLITE_OK);
-  sqlite3_close(db);
+  rewrite_file("DROP TABLE prepared_samples; DROP TABLE campaign_early_stops; DROP TABLE campaign_replicates; ALTER TABLE jobs DROP COLUMN server_made; ALTER TABLE jobs DROP COLUMN cancel_reason; PRAGMA user_version = 4");
   Store& s = open();
   EXPECT_EQ(s.schema_version(), Store::kSchemaVersion);  // 5, then 6, 7, 8
   EXPECT_EQ(s.get_job(old_job).state(), v1::JOB_STATE_QUEUED);
@@ -777,12 +776,7 @@ TEST_F(StoreTest, SchemaTenMigratesToElevenAndARequestedCancelKeepsItsMessage) {
     ASSERT_TRUE(s.lease("w"));
     EXPECT_TRUE(s.cancel(running).cancel_requested());
   }
-  store.reset();
-  sqlite3* db = nullptr;
-  ASSERT_EQ(sqlite3_open(dir.file("jobs.db").c_str(), &db), SQLITE_OK);
-  ASSERT_EQ(sqlite3_exec(db, "ALTER TABLE jobs DROP COLUMN cancel_reason; PRAGMA user_version = 10", nullptr, nullptr, nullptr),
-            SQLITE_OK);
-  sqlite3_close(db);
+  rewrite_file("ALTER TABLE jobs DROP COLUMN cancel_reason; PRAGMA user_version = 10");
   Store& s = open();
   EXPECT_EQ(s.schema_version(), Store::kSchemaVersion);
   const v1::Job j = s.get_job(running);
@@ -1523,14 +1517,8 @@ TEST_F(StoreTest, SchemaThreeMigratesToFourWithSnapshots) {
     spec.mutable_triaxial()->add_snapshot_strains(0.0);
     id = s.submit(spec).id();
   }
-  store.reset();
-  sqlite3* db = nullptr;
-  ASSERT_EQ(sqlite3_open(dir.file("jobs.db").c_str(), &db), SQLITE_OK);
   // A version-3 file has neither the snapshots (4) nor the prepared samples (5).
-  ASSERT_EQ(sqlite3_exec(db, "DROP TABLE snapshots; DROP TABLE prepared_samples; DROP TABLE campaign_early_stops; DROP TABLE campaign_replicates; ALTER TABLE jobs DROP COLUMN server_made; ALTER TABLE jobs DROP COLUMN cancel_reason; PRAGMA user_version = 3", nullptr,
-                         nullptr, nullptr),
-            SQLITE_OK);
-  sqlite3_close(db);
+  rewrite_file("DROP TABLE snapshots; DROP TABLE prepared_samples; DROP TABLE campaign_early_stops; DROP TABLE campaign_replicates; ALTER TABLE jobs DROP COLUMN server_made; ALTER TABLE jobs DROP COLUMN cancel_reason; PRAGMA user_version = 3");
   Store& s = open();
   EXPECT_EQ(s.schema_version(), Store::kSchemaVersion);
   EXPECT_EQ(s.get_job(id).state(), v1::JOB_STATE_QUEUED);
