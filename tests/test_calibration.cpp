@@ -1196,7 +1196,7 @@ TEST(CalibrationSecondPass, RevisionOneReplaysAsThePlannerBeforeTheSecondPass) {
 // best): one candidate, no slope of its own. Revision 4 gives it the interval of pass 1's step (d)
 // line; revision 3, the same candidates (checked entry for entry), no interval. Over 400 trials the
 // borrowed intervals must cover the true phi_mu (28: phi_peak does not depend on ang) at their stated
-// 95 % +- 4 points (measured 94.7 % over 342 intervals; three binomial sd are 3.5 points), and their
+// 95 % +- 4 points (measured 94.8 % over 343 intervals; three binomial sd are 3.5 points), and their
 // half-width / t must be sigma / sqrt(R_eff) / 0.5 within 10 % on average (measured 0.98).
 TEST(CalibrationSecondPass, AStepEndingOnItsFirstCandidateTakesTheIntervalOfTheEarlierPassLine) {
   constexpr double sigma = 0.4, phi_true = 28.0, slope = 0.5;
@@ -1250,12 +1250,12 @@ TEST(CalibrationSecondPass, AStepEndingOnItsFirstCandidateTakesTheIntervalOfTheE
       if (own != 0 || o.status != StepStatus::Converged) continue;
       EXPECT_FALSE(p3.steps[i].interval.available) << trial;
       EXPECT_EQ(p3.steps[i].interval.method, "no interval (one evaluated candidate in the step: no slope)") << trial;
-      // The line is that of the latest earlier pass's step (d) that fitted its own, through this
-      // step's one point.
+      // The line is that of the latest earlier pass's step (d) whose own line was resolved, through
+      // this step's one point.
       const dem::calibration::StepOutcome* earlier = nullptr;
       for (std::size_t j = 0; j < i; ++j) {
         const auto& e = p4.steps[j];
-        if (e.step == Step::Friction && e.interval.slope != 0.0 && e.interval.method.find("from pass") == std::string::npos)
+        if (e.step == Step::Friction && e.interval.available && e.interval.method.find("from pass") == std::string::npos)
           earlier = &e;
       }
       ASSERT_NE(earlier, nullptr) << trial;

@@ -315,8 +315,8 @@ class StepSearch {
 
   /// The interval of the step's parameter around `b`, the best point (dem/calibration.hpp's file
   /// comment has the method). `earlier`: the same step's line from an earlier pass of the model, used
-  /// when this step's own points give no slope (revision 4); `measured`, when given, receives this
-  /// step's own line (fitted: two candidates or more) for a later pass.
+  /// when this step's own points give no resolved slope (revision 4); `measured`, when given,
+  /// receives this step's own line when its slope is resolved, for a later pass.
   StepInterval interval(const Point& b, const SlopeFit* earlier = nullptr, SlopeFit* measured = nullptr) const {
     StepInterval iv;
     iv.replicates = b.n;
@@ -362,12 +362,19 @@ class StepSearch {
       sxy += p->n * (p->u - ubar) * (p->measure - ybar);
     }
     const bool own_line = near.size() >= 2 && sxx > 0.0;
-    if (own_line && measured) *measured = {sxy / sxx, sxx, ss, dof, indices, 0};
     double slope = own_line ? sxy / sxx : 0.0;
-    const bool borrowed = !own_line && earlier;
+    // Resolved: the trend's sign and |b| > t se(b) (the Fieller condition), at the spread s of dof.
+    const auto resolved = [this](double b, double s_xx, double s, int n_dof) {
+      return m_.direction * b > 0.0 && std::abs(b) > student_t_975(n_dof) * (s / std::sqrt(s_xx));
+    };
+    const double own_spread = dof > 0 ? std::sqrt(ss / dof) / std::sqrt(static_cast<double>(targets_.size())) : 0.0;
+    const bool own_ok = own_line && dof > 0 && resolved(slope, sxx, own_spread, dof);
+    if (own_ok && measured) *measured = {slope, sxx, ss, dof, indices, 0};  // a later pass's line
+    // Without a resolved line of its own (revision 4, a later pass): the earlier pass's line through
+    // the best point, its slope and Sxx, with the spread pooled over both steps' replicates (the same
+    // material's sample noise), each history entry counted once.
+    const bool borrowed = !own_ok && earlier;
     if (borrowed) {
-      // The earlier pass's line through this step's one point: its slope and Sxx; the spread pooled
-      // over both steps' replicates (the same material's sample noise), each entry counted once.
       slope = earlier->slope;
       sxx = earlier->sxx;
       ss += earlier->ss;
@@ -393,7 +400,7 @@ class StepSearch {
     const double se_slope = iv.spread / std::sqrt(sxx);
     const double t = student_t_975(iv.dof);
     iv.slope = slope;
-    if (!(m_.direction * slope > 0.0) || std::abs(slope) <= t * se_slope) {
+    if (!resolved(slope, sxx, iv.spread, iv.dof)) {
       iv.method = "no interval (the slope " + fmt(slope) + " +- " + fmt(t * se_slope) +
                   " is not resolved by the replicate spread" + (borrowed ? ", from pass " + std::to_string(earlier->pass) : "") + ")";
       return iv;
@@ -420,7 +427,8 @@ class StepSearch {
     iv.high = m_.parameter(u_hat + iv.half_width);
     iv.method = "95 % delta method (inverse regression): replicate spread " + fmt(iv.spread) + " (pooled, " + std::to_string(iv.dof) +
                 " dof, t = " + fmt(t) + "), slope " + fmt(slope) +
-                (borrowed ? " from pass " + std::to_string(earlier->pass) + "'s candidates of this step (one candidate in this pass's)"
+                (borrowed ? " from pass " + std::to_string(earlier->pass) + "'s candidates of this step (this pass's: " +
+                                (own_line ? "a slope not resolved" : "one candidate") + ")"
                           : " from " + std::to_string(near.size()) + " candidates") +
                 ", " + std::to_string(b.n) + " replicates at the best";
     if (targets_.size() > 1)

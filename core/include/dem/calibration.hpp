@@ -189,10 +189,11 @@
 // for bit as before (test CalibrationExperiments.OneExperimentPlansAsBefore).
 //
 // A later pass's step (revision 4): it starts from the previous step's best and often ends there at
-// once (that candidate already meets the tolerance), with one point and so no slope of its own. Its
-// interval then takes the line of the same step in the model's latest earlier pass that fitted one:
-// that line's slope b' and Sxx', through this step's one point (u_b, its mean y_b of n_b replicates),
-// with the spread pooled over both steps' replicates (each history entry counted once):
+// once (that candidate already meets the tolerance), with one point and so no slope of its own, or
+// after a second point so near the first that the slope is not resolved (the two differ by less than
+// the noise). Its interval then takes the line of the same step in the model's latest earlier pass
+// that fitted one: that line's slope b' and Sxx', through this step's best point (u_b, its mean y_b of
+// n_b replicates), with the spread pooled over both steps' replicates (each history entry counted once):
 //   u^ = u_b + (target - y_b) / b',  se(u^)^2 = s^2 / b'^2 * (1 / m + 1 / n_b + (u^ - u_b)^2 / Sxx'),
 // the delta method with Var(y_b) = s^2 / n_b, Var(target) = s^2 / m and Var(b') = s^2 / Sxx'. The
 // earlier slope was measured at the earlier pass's values of the other parameters; the coupling the
