@@ -17,3 +17,9 @@ target_link_libraries(dem-fault-load-bench PRIVATE demproto CLI11::CLI11)
 # step safeties (README, "The shear's time step").
 add_executable(dem-shear-time-step shear_time_step.cpp)
 target_link_libraries(dem-shear-time-step PRIVATE demcore CLI11::CLI11)
+
+# A finished calibration campaign (demctl campaign show --format json) replayed under another planner
+# revision, without a DEM run: the intervals a later revision gives the same candidates (issue 21).
+find_package(nlohmann_json 3.2 REQUIRED)
+add_executable(dem-calibration-replay calibration_replay.cpp)
+target_link_libraries(dem-calibration-replay PRIVATE demcore CLI11::CLI11 nlohmann_json::nlohmann_json)
