@@ -41,14 +41,19 @@ constexpr int kParallelLoopElements = 2048;
 constexpr double kNearMarginOfSkin = 0.1;
 constexpr int kQuietStepsForNearList = 10;
 
-// Branch-free sign (0 at 0): velocity signs are random in a packing, so branches would mispredict.
-inline double sign(double x) { return static_cast<double>((x > 0.0) - (x < 0.0)); }
+// One component of Cundall's local damping, f - lambda |f| sign(v) (sign 0 at 0 and for NaN), without
+// the sign's integer conversion: d sign(v) is +-d exactly, so f - d sign(v) is f - d, f + d or f - 0
+// (= f, also for f = -0), the same bits. Selects, not branches: velocity signs are random in a packing.
+inline double damped(double f, double v, double lambda) {
+  const double d = lambda * std::abs(f);
+  const double toward = v > 0.0 ? f - d : f + d;
+  return (v > 0.0) | (v < 0.0) ? toward : f;
+}
 
 // Cundall local non-viscous damping: each component of the force is reduced by lambda |F_k| against
 // the direction of motion, so energy is dissipated in proportion to the force, not the velocity.
 inline Vec3 local_damping(const Vec3& f, const Vec3& v, double lambda) {
-  return Vec3(f[0] - lambda * std::abs(f[0]) * sign(v[0]), f[1] - lambda * std::abs(f[1]) * sign(v[1]),
-              f[2] - lambda * std::abs(f[2]) * sign(v[2]));
+  return Vec3(damped(f[0], v[0], lambda), damped(f[1], v[1], lambda), damped(f[2], v[2], lambda));
 }
 
 // Rotation by the angle |w| dt about w, as a unit quaternion.
@@ -131,7 +136,9 @@ int Simulation::add_element(int tmpl, double radius, const Vec3& position, const
     sph_omega_.push_back(angular_velocity);
   }
   sph_begin_.push_back(static_cast<int>(sph_elem_.size()));
+  centred_.push_back(0);
   set_element_radius(e, radius);
+  set_centred(e);  // the offsets are set now (a radius scales them: zero stays zero)
   ready_ = false;  // the neighbor list must be rebuilt for the new spheres
   nlist_.clear();
   return e;
@@ -242,7 +249,7 @@ std::vector<int> Simulation::sort_elements_spatially() {
   for (auto* v : {&inertia_, &inv_inertia_, &position_, &velocity_, &omega_, &ang_mom_, &force_, &torque_})
     permute(*v, order);
   for (auto* v : {&orientation_, &reference_orientation_, &path_orientation_}) permute(*v, order);
-  for (auto* v : {&isotropic_, &prescribed_}) permute(*v, order);
+  for (auto* v : {&isotropic_, &prescribed_, &centred_}) permute(*v, order);
   permute(template_id_, order);
   permute(element_id_, order);
 
@@ -356,9 +363,11 @@ double Simulation::stable_time_step(double safety) const {
   return safety * dt;
 }
 
-bool Simulation::is_centred_sphere(int e) const {
+bool Simulation::is_centred_sphere(int e) const { return centred_[e] != 0; }
+
+void Simulation::set_centred(int e) {
   const int s0 = sph_begin_[e];
-  return sph_begin_[e + 1] - s0 == 1 && sph_body_[s0].squaredNorm() == 0.0;
+  centred_[e] = sph_begin_[e + 1] - s0 == 1 && sph_body_[s0].squaredNorm() == 0.0 ? 1 : 0;
 }
 
 void Simulation::sync_spheres(int e) {
@@ -759,9 +768,13 @@ void Simulation::integrate_chunk(int c, const ElementPass& pass) {
         fs -= q.force;
         ts += q.torque_j;
       }
-      if (pass.walls) {
-        const Vec3& x = sph_pos_[s];
-        const double r = sph_radius_[s];
+      const Vec3& x = sph_pos_[s];
+      const double r = sph_radius_[s];
+      // A sphere at least its radius from every wall touches none (r - gap > 0 exactly when gap < r):
+      // most spheres, so one test instead of six overlaps. Skipping adds nothing to fs, which is
+      // never -0 (a sum from +0), so the bits are the same.
+      if (pass.walls && std::min({x[0] - pass.wlo[0], pass.whi[0] - x[0], x[1] - pass.wlo[1], pass.whi[1] - x[1],
+                                  x[2] - pass.wlo[2], pass.whi[2] - x[2]}) < r) {
         Vec3 fw = Vec3::Zero();
         for (int a = 0; a < 3; ++a) {
           const double flo = sphere_wall_force(pass.ec, r, x[a] - pass.wlo[a]);

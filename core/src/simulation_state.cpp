@@ -277,6 +277,8 @@ void Simulation::load_state(BinaryReader& r) {
                       "pair forces do not match the neighbor list");
   BinaryReader::check(r.u32("simulation end tag") == kSimEndTag, "simulation section end missing");
 
+  s.centred_.assign(ne, 0);
+  for (std::size_t e = 0; e < ne; ++e) s.set_centred(static_cast<int>(e));
   s.size_scratch_buffers();  // so that the next step does not allocate
   // The near list (and with it the chunks' first rows) is rebuilt by the first step.
   s.phase_times_ = phase_times_;

@@ -259,6 +259,10 @@ class Simulation {
   double rotation_path_sum_ = 0.0;      // sum over elements of the accumulated path [rad]
   std::vector<unsigned char> prescribed_;
   std::vector<unsigned char> isotropic_;  // equal principal moments: free rotation is exact
+  // One sphere at the centre of mass (is_centred_sphere, read twice per element and step): derived
+  // from the spheres' offsets, set by add_element and load_state, not in checkpoints.
+  std::vector<unsigned char> centred_;
+  void set_centred(int e);  // centred_[e] from e's spheres
   std::vector<int> sph_begin_{0};
 
   // Spheres (structure of arrays).
