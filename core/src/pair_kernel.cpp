@@ -54,16 +54,6 @@ void pair_rows(const PairArgs& a, int i0, int i1, double* row_force, double* row
   for (int i = i0; i < i1; ++i)
     for (int d = 0; d < 3; ++d) row_force[3 * i + d] = 0.0, row_torque[3 * i + d] = 0.0;
   const int q_begin = row[i0], q_end = row[i1];
-  // The running row's sums stay in registers, across tiles, and are stored when the row changes: the
-  // same additions in the same order as summing into row_force / row_torque, without a store and a
-  // reload between consecutive pairs of one row (a chain through memory at every pair).
-  int acc_i = -1;
-  double afx = 0.0, afy = 0.0, afz = 0.0, atx = 0.0, aty = 0.0, atz = 0.0;
-  const auto store_row = [&] {
-    if (acc_i < 0) return;
-    row_force[3 * acc_i] = afx, row_force[3 * acc_i + 1] = afy, row_force[3 * acc_i + 2] = afz;
-    row_torque[3 * acc_i] = atx, row_torque[3 * acc_i + 1] = aty, row_torque[3 * acc_i + 2] = atz;
-  };
   Tile t;
   int lane_pair[kTile], apart_pair[kTile];  // the tile's touching pairs (lane -> slot), and the others
   for (int q0 = q_begin; q0 < q_end; q0 += kTile) {
@@ -120,16 +110,10 @@ void pair_rows(const PairArgs& a, int i0, int i1, double* row_force, double* row
       r.force[0] = t.fx[k], r.force[1] = t.fy[k], r.force[2] = t.fz[k];
       r.torque_j[0] = t.tjx[k], r.torque_j[1] = t.tjy[k], r.torque_j[2] = t.tjz[k];
       r.normal_force = t.fn[k];
-      if (i != acc_i) {  // rows are contiguous in pair order: a new row starts its sums at +0
-        store_row();
-        acc_i = i;
-        afx = afy = afz = atx = aty = atz = 0.0;
-      }
-      afx += t.fx[k], afy += t.fy[k], afz += t.fz[k];
-      atx += t.tix[k], aty += t.tiy[k], atz += t.tiz[k];
+      row_force[3 * i] += t.fx[k], row_force[3 * i + 1] += t.fy[k], row_force[3 * i + 2] += t.fz[k];
+      row_torque[3 * i] += t.tix[k], row_torque[3 * i + 1] += t.tiy[k], row_torque[3 * i + 2] += t.tiz[k];
     }
   }
-  store_row();
 }
 
 }  // namespace dem::kernel::DEM_KERNEL_TARGET

@@ -41,19 +41,15 @@ constexpr int kParallelLoopElements = 2048;
 constexpr double kNearMarginOfSkin = 0.1;
 constexpr int kQuietStepsForNearList = 10;
 
-// One component of Cundall's local damping, f - lambda |f| sign(v) (sign 0 at 0 and for NaN), without
-// the sign's integer conversion: d sign(v) is +-d exactly, so f - d sign(v) is f - d, f + d or f - 0
-// (= f, also for f = -0), the same bits. Selects, not branches: velocity signs are random in a packing.
-inline double damped(double f, double v, double lambda) {
-  const double d = lambda * std::abs(f);
-  const double toward = v > 0.0 ? f - d : f + d;
-  return (v > 0.0) | (v < 0.0) ? toward : f;
-}
+// Branch-free sign (0 at 0): velocity signs are random in a packing, so branches would mispredict
+// (a select written as a ternary compiled to branches here: 4 mispredicts per element, callgrind).
+inline double sign(double x) { return static_cast<double>((x > 0.0) - (x < 0.0)); }
 
 // Cundall local non-viscous damping: each component of the force is reduced by lambda |F_k| against
 // the direction of motion, so energy is dissipated in proportion to the force, not the velocity.
 inline Vec3 local_damping(const Vec3& f, const Vec3& v, double lambda) {
-  return Vec3(damped(f[0], v[0], lambda), damped(f[1], v[1], lambda), damped(f[2], v[2], lambda));
+  return Vec3(f[0] - lambda * std::abs(f[0]) * sign(v[0]), f[1] - lambda * std::abs(f[1]) * sign(v[1]),
+              f[2] - lambda * std::abs(f[2]) * sign(v[2]));
 }
 
 // Rotation by the angle |w| dt about w, as a unit quaternion.
@@ -773,8 +769,9 @@ void Simulation::integrate_chunk(int c, const ElementPass& pass) {
       // A sphere at least its radius from every wall touches none (r - gap > 0 exactly when gap < r):
       // most spheres, so one test instead of six overlaps. Skipping adds nothing to fs, which is
       // never -0 (a sum from +0), so the bits are the same.
-      if (pass.walls && std::min({x[0] - pass.wlo[0], pass.whi[0] - x[0], x[1] - pass.wlo[1], pass.whi[1] - x[1],
-                                  x[2] - pass.wlo[2], pass.whi[2] - x[2]}) < r) {
+      if (pass.walls && std::min(std::min(std::min(x[0] - pass.wlo[0], pass.whi[0] - x[0]),
+                                          std::min(x[1] - pass.wlo[1], pass.whi[1] - x[1])),
+                                 std::min(x[2] - pass.wlo[2], pass.whi[2] - x[2])) < r) {
         Vec3 fw = Vec3::Zero();
         for (int a = 0; a < 3; ++a) {
           const double flo = sphere_wall_force(pass.ec, r, x[a] - pass.wlo[a]);
