@@ -470,6 +470,7 @@ void Simulation::update_near_list() {
 struct Simulation::ElementPass {
   const int* col_start;
   const int* col_pair;
+  const int* partner;  // the Verlet list's sphere j of each pair slot
   const PairReaction* pf;
   const Vec3* ref;
   bool walls;
@@ -502,6 +503,7 @@ void Simulation::forces_and_motion(PhaseTimes& times) {
   partial_.resize(nchunks);
   ElementPass pass{near_.col_start().data(),
                    near_.col_pair().data(),
+                   nlist_.partner().data(),
                    pair_force_.data(),
                    near_.reference_positions().data(),
                    walls_.has_value(),
@@ -752,6 +754,22 @@ void Simulation::integrate_chunk(int c, const ElementPass& pass) {
   const int ne = element_count();
   WallPartial wp{};
   const int e_end = std::min(ne, (c + 1) * kChunk);
+  // 0. The reactions of the pairs in which the chunk's spheres are partners, added to their row sums
+  //    in column order: one flat loop over the chunk's column entries (the sphere of entry k is its
+  //    pair's partner), so no loop per sphere whose varying trip count (about 3) mispredicts. Each
+  //    sphere's sum takes the same terms in the same order as a loop per sphere: the same bits. The
+  //    row sums are this chunk's own (its spheres'), so chunks on other threads never touch them.
+  {
+    const int s0 = sph_begin_[c * kChunk], s1 = sph_begin_[e_end];
+    Vec3* rf = row_force_.data();
+    Vec3* rt = row_torque_.data();
+    for (int k = pass.col_start[s0]; k < pass.col_start[s1]; ++k) {
+      const int p = pass.col_pair[k], j = pass.partner[p];
+      const PairReaction& q = pass.pf[p];
+      rf[j] -= q.force;
+      rt[j] += q.torque_j;
+    }
+  }
   for (int e = c * kChunk; e < e_end; ++e) {
     // 1. Resultant force and torque about the centre of mass, summed in a fixed order.
     Vec3 f = mass_[e] * gravity_;
@@ -759,11 +777,6 @@ void Simulation::integrate_chunk(int c, const ElementPass& pass) {
     const Vec3 com = position_[e];
     for (int s = sph_begin_[e]; s < sph_begin_[e + 1]; ++s) {
       Vec3 fs = row_force_[s], ts = row_torque_[s];
-      for (int k = pass.col_start[s]; k < pass.col_start[s + 1]; ++k) {
-        const PairReaction& q = pass.pf[pass.col_pair[k]];
-        fs -= q.force;
-        ts += q.torque_j;
-      }
       const Vec3& x = sph_pos_[s];
       const double r = sph_radius_[s];
       // A sphere at least its radius from every wall touches none (r - gap > 0 exactly when gap < r):
