@@ -367,7 +367,11 @@ class StepSearch {
     const auto resolved = [this](double b, double s_xx, double s, int n_dof) {
       return m_.direction * b > 0.0 && std::abs(b) > student_t_975(n_dof) * (s / std::sqrt(s_xx));
     };
-    const double own_spread = dof > 0 ? std::sqrt(ss / dof) / std::sqrt(static_cast<double>(targets_.size())) : 0.0;
+    // The pooled spread of the combined measure (a mean of K experiments' means: 1/K of the variance).
+    const auto spread_of = [this](double sum_sq, int n_dof) {
+      return std::sqrt(std::max(sum_sq, 0.0) / n_dof) / std::sqrt(static_cast<double>(targets_.size()));
+    };
+    const double own_spread = dof > 0 ? spread_of(ss, dof) : 0.0;
     const bool own_ok = own_line && dof > 0 && resolved(slope, sxx, own_spread, dof);
     if (own_ok && measured) *measured = {slope, sxx, ss, dof, indices, 0};  // a later pass's line
     // Without a resolved line of its own (revision 4, a later pass): the earlier pass's line through
@@ -392,7 +396,7 @@ class StepSearch {
       iv.method = "no interval (1 replicate)";
       return iv;
     }
-    iv.spread = std::sqrt(std::max(ss, 0.0) / iv.dof) / std::sqrt(static_cast<double>(targets_.size()));
+    iv.spread = spread_of(ss, iv.dof);
     if (!own_line && !borrowed) {
       iv.method = "no interval (one evaluated candidate in the step: no slope)";
       return iv;
