@@ -17,6 +17,8 @@
 #   sec5     the calibrated 3R model (Table 2: ang 1.3, alpha 0.1, E_c 800 MPa, phi_mu 19 deg) at RD 47 %,
 #            sigma3 109 kPa, and its predictions at RD 73 %, sigma3 100, 200, 300 kPa with unload-reload
 #            cycles at eps1 = 0.3 and 0.8 % (cycle_modulus.py: OUT/sec5/cycle_moduli.csv)
+#   table3   the same RDs and sigma3 as sec5 with --rd-at sigma3 (sample jobs: the RD after the
+#            compression to sigma3, Table 3's way), both ways by rd_table.py to OUT/table3/table3.csv
 # ang, fig15 and fig17 share the runs they have in common (linked), and every case shares bounds.
 # Through the service every triaxial job is submitted at once (demctl submit, without bounds: the
 # server runs one porosity-bounds job per material and shares it, and one preparation per material
@@ -27,7 +29,7 @@
 # --n-max). Curves go to OUT/<case>/samples.csv, a summary to OUT/summary.csv, plots to OUT/*.png
 # (gnuplot).
 #
-# Usage: bench/validation/validate_triaxial.sh [--elements N] [--threads T] [--cases fig7-9,ang,fig15,fig17,fig12,sec5]
+# Usage: bench/validation/validate_triaxial.sh [--elements N] [--threads T] [--cases fig7-9,ang,fig15,fig17,fig12,sec5,table3]
 #        [--build DIR] [--out DIR] [--growth-rate G] [--seed S] [--via service|run] [--workers W]
 # (--seed is demctl's sample seed, default 1; runs already in OUT are reused, so give each seed its
 # own --out.)
@@ -133,30 +135,42 @@ bounds() {
   echo "$(json "$dir/result.json" "['n_min']") $(json "$dir/result.json" "['n_max']")"
 }
 
-# triaxial CASE NAME RD SIGMA3 NMIN NMAX MATERIAL_FLAGS...
-triaxial() {
-  local case=$1 name=$2 rd=$3 sigma3=$4 nmin=$5 nmax=$6; shift 6
+# job KIND CASE NAME RD SIGMA3 NMIN NMAX FLAGS...: one triaxial or sample job in OUT/CASE/NAME (through
+# the service submitted in the first pass; with --via run run at once). Returns 1 in the submit pass.
+job() {
+  local kind=$1 case=$2 name=$3 rd=$4 sigma3=$5 nmin=$6 nmax=$7; shift 7
   local dir=$out/$case/$name
   local flags=("$@" --elements "$elements" --growth-rate "$growth" --seed "$seed" --rd "$rd" --sigma3 "$sigma3")
   [[ $nmin == - ]] || flags+=(--n-min "$nmin" --n-max "$nmax")
   if [[ $pass == submit ]]; then
     if [[ ! -f $dir/result.json ]]; then
       mkdir -p "$dir"
-      [[ -f $dir/job_id ]] || "$demctl" submit triaxial "${flags[@]}" | tail -1 > "$dir/job_id"
+      [[ -f $dir/job_id ]] || "$demctl" submit "$kind" "${flags[@]}" | tail -1 > "$dir/job_id"
       pending+=("$dir")
     fi
-    return
+    return 1
   fi
   if [[ ! -f $dir/result.json ]]; then
-    "$demctl" run triaxial "${flags[@]}" --threads "$threads" --out "$dir" >&2
+    "$demctl" run "$kind" "${flags[@]}" --threads "$threads" --out "$dir" >&2
   fi
-  python3 - "$dir/result.json" "$case" "$rd" "$sigma3" >> "$summary" <<'PY'
+}
+
+# triaxial CASE NAME RD SIGMA3 NMIN NMAX MATERIAL_FLAGS...: a triaxial job and its summary row
+triaxial() {
+  local case=$1 rd=$3 sigma3=$4 dir=$out/$1/$2
+  job triaxial "$@" || return 0
+  python3 - "$dir/result.json" "$case" "$rd" "$sigma3" "$summary" <<'PY'
 import json, sys
 j = json.load(open(sys.argv[1])); i = j["inputs"]
-print(",".join(str(x) for x in [sys.argv[2], i["model"], i["ang"], i["alpha"], i["friction_deg"], i["contact_modulus_MPa"],
+row = (",".join(str(x) for x in [sys.argv[2], i["model"], i["ang"], i["alpha"], i["friction_deg"], i["contact_modulus_MPa"],
       sys.argv[4], sys.argv[3], j["n_min"], j["n_max"], j["rd"], j["porosity"], j["final"]["q_kPa"], j["final"]["porosity"],
       j["final"]["coordination"], j["phi_peak_deg"], j["phi_c_deg"], j["psi_deg"], j["E0"] / 1e6, j["nu0"],
       j["inertial_number"], j["sigma3_max_dev"], j["wall_time_s"], j["mean_rotation"]]))
+# one row per run: a later pass on the same OUT replaces the run's row (its first 8 fields name it)
+lines = open(sys.argv[5]).read().splitlines()
+key = row.split(",")[:8]
+lines = [lines[0]] + [l for l in lines[1:] if l.split(",")[:8] != key] + [row]
+open(sys.argv[5], "w").write("\n".join(lines) + "\n")
 PY
 }
 
@@ -196,14 +210,25 @@ shape() {
   triaxial "$case" "$model-ang$a" 50 110 "$nmin" "$nmax" "${m[@]}"
 }
 
+# current RESULT_JSON: has the run every field a case reads (mean_rotation_path, which fig17's C_r_path
+# needs in every run, came last)?
+current() { python3 -c "import json,sys; sys.exit('mean_rotation_path' not in json.load(open(sys.argv[1])))" "$1"; }
+
 # share_run CASE NAME OTHER...: links OUT/CASE/NAME to the first OTHER case's run of that name that
-# has a result or a submitted job, unless CASE has its own.
+# has a current result or a submitted job, unless CASE has its own. A link to a run older than
+# `current` is dropped, so that CASE runs it anew (the other case keeps its run).
 share_run() {
   local case=$1 name=$2; shift 2
-  [[ -e $out/$case/$name ]] && return
+  local dir=$out/$case/$name
+  if [[ -L $dir && -f $dir/result.json ]] && ! current "$dir/result.json"; then
+    echo "$case/$name: the linked run $(readlink "$dir") has no mean_rotation_path: run anew" >&2
+    rm "$dir"
+  fi
+  [[ -e $dir ]] && return
   for other in "$@"; do
     [[ $other == "$case" ]] && continue
-    if [[ -f $out/$other/$name/result.json || -f $out/$other/$name/job_id ]]; then
+    if [[ -f $out/$other/$name/result.json ]] && current "$out/$other/$name/result.json" ||
+       [[ ! -f $out/$other/$name/result.json && -f $out/$other/$name/job_id ]]; then
       mkdir -p "$out/$case"
       ln -s "../$other/$name" "$out/$case/$name"
       echo "$case/$name: the same run as $other/$name (linked)" >&2
@@ -293,7 +318,19 @@ for c in "${wanted[@]}"; do
       done
       plot sec5 "3R ang 1.3, Ec 800 MPa, alpha 0.1, phi_mu 19 deg (Table 2)"
       [[ $pass == submit ]] || python3 "$here/cycle_modulus.py" "$out/sec5" ;;
-    *) echo "unknown case $c: allowed fig7-9, ang, fig15, fig17, fig12, sec5" >&2; exit 2 ;;
+    table3)
+      # Table 3 the other way: the same model, RDs and sigma3 as sec5, each a sample job with --rd-at
+      # sigma3 (prepared again at corrected targets until the RD after the compression to sigma3 is
+      # within 0.5 point). Its attempt 1 is sec5's --rd-at prepared sample, bit for bit, so
+      # rd_table.py shows both ways from these four jobs alone (OUT/table3/table3.csv).
+      m=(--model 3R --ang 1.3 --ec 800 --alpha 0.1 --phi 19)
+      read -r nmin nmax <<< "$(bounds 3R-ang1.3-a0.1-phi19-ec800 "${m[@]}")"
+      job sample table3 RD47-s109 47 109 "$nmin" "$nmax" "${m[@]}" --rd-at sigma3 || true
+      for s3 in 100 200 300; do
+        job sample table3 "RD73-s$s3" 73 "$s3" "$nmin" "$nmax" "${m[@]}" --rd-at sigma3 || true
+      done
+      [[ $pass == submit ]] || python3 "$here/rd_table.py" "$out/table3" ;;
+    *) echo "unknown case $c: allowed fig7-9, ang, fig15, fig17, fig12, sec5, table3" >&2; exit 2 ;;
   esac
 done
 }
@@ -311,7 +348,7 @@ if [[ $via == service ]]; then
     watch_pid=
     # result.json last (its presence marks a finished run); a porosity-bounds job has no samples
     "$demctl" results "$id" --format json --out "$dir/result.json.part"
-    [[ $(json "$dir/result.json.part" "['job']") == porosity-bounds ]] ||
+    [[ $(json "$dir/result.json.part" "['job']") != triaxial ]] ||
       "$demctl" results "$id" --format csv --out "$dir/samples.csv"
     mv "$dir/result.json.part" "$dir/result.json"
     echo "validation: job $id done: $dir ($((SECONDS - t0)) s)" >&2
