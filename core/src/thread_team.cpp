@@ -18,12 +18,15 @@ inline void cpu_relax() {
 #endif
 }
 
-/// Waits until `a` differs from `old` (spinning for ThreadTeam::kSpin, then sleeping); returns the
-/// new value.
+/// This thread's spin before it sleeps, adapted by wait_while_equal (see thread_team.hpp).
+thread_local std::chrono::nanoseconds spin_budget = ThreadTeam::kSpinMin;
+
+/// Waits until `a` differs from `old` (spinning for spin_budget, then sleeping); returns the new
+/// value.
 template <class T>
 T wait_while_equal(const std::atomic<T>& a, T old) {
   using Clock = std::chrono::steady_clock;
-  const Clock::time_point until = Clock::now() + ThreadTeam::kSpin;
+  const Clock::time_point start = Clock::now(), until = start + spin_budget;
   for (;;) {
     for (int k = 0; k < 16; ++k) {
       const T v = a.load(std::memory_order_acquire);
@@ -35,7 +38,13 @@ T wait_while_equal(const std::atomic<T>& a, T old) {
   for (;;) {
     a.wait(old, std::memory_order_acquire);
     const T v = a.load(std::memory_order_acquire);
-    if (v != old) return v;
+    if (v != old) {
+      const auto waited = Clock::now() - start;
+      const std::chrono::nanoseconds lo = ThreadTeam::kSpinMin, hi = ThreadTeam::kSpinMax;
+      spin_budget = waited < hi ? std::min<std::chrono::nanoseconds>(hi, std::max(2 * spin_budget, waited + waited / 4))
+                                : std::max(lo, spin_budget / 2);
+      return v;
+    }
   }
 }
 

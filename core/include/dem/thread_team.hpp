@@ -12,7 +12,11 @@
 // Here the tasks of a loop are claimed in small batches from a shared counter by whichever threads
 // are running, so a thread that is not scheduled delays nothing it has not claimed: the caller's
 // thread goes on with the rest, and run() returns as soon as every task is done. A waiting thread
-// spins for at most kSpin (tens of microseconds) and then sleeps on a futex (std::atomic::wait).
+// spins and then sleeps on a futex (std::atomic::wait). How long it spins adapts, per thread,
+// between kSpinMin and kSpinMax: a wait that ended within kSpinMax after sleeping means a longer spin
+// would have saved the wake-up (tens of microseconds on a VM), so the next spins are longer; a wait
+// longer than that (a team-mate not scheduled, the machine shared) halves them, so that a loaded
+// machine is not given spins that only delay the thread it waits for.
 //
 // Determinism: which thread runs a task never matters, because every task writes only its own
 // output slots (the callers' contract); the thread index passed to the body is for scratch buffers.
@@ -27,8 +31,9 @@ namespace dem {
 
 class ThreadTeam {
  public:
-  /// How long a waiting thread spins before it sleeps.
-  static constexpr std::chrono::microseconds kSpin{30};
+  /// How long a waiting thread spins before it sleeps: adapted between these (see above).
+  static constexpr std::chrono::microseconds kSpinMin{30};
+  static constexpr std::chrono::microseconds kSpinMax{300};
 
   /// `threads` >= 1 threads in all: the caller's and threads - 1 helpers, started here.
   explicit ThreadTeam(int threads);
