@@ -282,6 +282,10 @@ models() {
   done
 }
 
+# The paper's calibrated 3R model (Table 2), run by sec5 and table3 (the same bounds run).
+table2_3r=(--model 3R --ang 1.3 --ec 800 --alpha 0.1 --phi 19)
+table2_3r_bounds=3R-ang1.3-a0.1-phi19-ec800
+
 IFS=, read -r -a wanted <<< "$cases"
 run_cases() {
 for c in "${wanted[@]}"; do
@@ -310,8 +314,8 @@ for c in "${wanted[@]}"; do
       # predictions at RD 73 % (100, 200, 300 kPa) with two unload-reload cycles below 1 % (Fig. 22).
       # --rd-at prepared (the default): the paper's RDs rise with sigma3 from one preparation
       # (Table 3), which is what one shared preparation per RD does.
-      m=(--model 3R --ang 1.3 --ec 800 --alpha 0.1 --phi 19)
-      read -r nmin nmax <<< "$(bounds 3R-ang1.3-a0.1-phi19-ec800 "${m[@]}")"
+      m=("${table2_3r[@]}")
+      read -r nmin nmax <<< "$(bounds "$table2_3r_bounds" "${m[@]}")"
       triaxial sec5 RD47-s109 47 109 "$nmin" "$nmax" "${m[@]}"
       for s3 in 100 200 300; do
         triaxial sec5 "RD73-s$s3" 73 "$s3" "$nmin" "$nmax" "${m[@]}" --cycles 0.3,0.8
@@ -323,8 +327,8 @@ for c in "${wanted[@]}"; do
       # sigma3 (prepared again at corrected targets until the RD after the compression to sigma3 is
       # within 0.5 point). Its attempt 1 is sec5's --rd-at prepared sample, bit for bit, so
       # rd_table.py shows both ways from these four jobs alone (OUT/table3/table3.csv).
-      m=(--model 3R --ang 1.3 --ec 800 --alpha 0.1 --phi 19)
-      read -r nmin nmax <<< "$(bounds 3R-ang1.3-a0.1-phi19-ec800 "${m[@]}")"
+      m=("${table2_3r[@]}")
+      read -r nmin nmax <<< "$(bounds "$table2_3r_bounds" "${m[@]}")"
       job sample table3 RD47-s109 47 109 "$nmin" "$nmax" "${m[@]}" --rd-at sigma3 || true
       for s3 in 100 200 300; do
         job sample table3 "RD73-s$s3" 73 "$s3" "$nmin" "$nmax" "${m[@]}" --rd-at sigma3 || true
