@@ -182,13 +182,13 @@ int serve(const ServerConfig& config) {
   std::unique_ptr<Dashboard> dashboard;
   if (http) {
     const double start_s = static_cast<double>(unix_ms()) / 1000.0;
-    const auto metrics = [&store, &rates, &reaper, &worker_service, start_s] {
+    const auto metrics = [&store, &rates, &reaper, start_s] {
       MetricsSnapshot m;
       m.jobs = store.job_counts_by_state();
       m.campaigns = store.campaign_counts_by_state();
       m.worker_sphere_steps_per_second = rates.rates();
       m.leases_expired_total = reaper.expired_total();
-      m.samples_received_total = worker_service.samples_received();
+      m.samples_received_total = store.samples_received();
       m.start_time_seconds = start_s;
       return m;
     };

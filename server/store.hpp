@@ -225,6 +225,9 @@ class Store {
   std::optional<LeaseGrant> lease(const std::string& worker, std::int64_t now_ms = unix_ms());
   /// Stores samples (duplicates ignored, a gap refused), progress; extends the lease.
   ReportReply report(const v1::ReportRequest& request, std::int64_t now_ms = unix_ms());
+  /// Samples in accepted reports since start (a resent duplicate counts again). Counted when the
+  /// report commits, so it is never behind the samples that reads (a long poll) return.
+  std::int64_t samples_received() const;
   void complete(const v1::CompleteRequest& request, std::int64_t now_ms = unix_ms());
   void fail(const v1::FailRequest& request, std::int64_t now_ms = unix_ms());
   /// Replaces the job's checkpoint (current lease only; FailedPrecondition while fewer samples than

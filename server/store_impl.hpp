@@ -4,6 +4,7 @@
 // reports, store_blobs.cpp checkpoints, prepared samples and snapshots, store_campaigns.cpp
 // experiments and campaigns): the connection, its lock, the one write path and the helpers that
 // more than one concern uses. Not for code outside the store.
+#include <atomic>
 #include <mutex>
 #include <optional>
 #include <string>
@@ -34,11 +35,14 @@ struct Store::Impl {
   StoreOptions options;
   std::mutex mu;
   Db db;
+  /// Samples in accepted reports (Store::samples_received), counted at commit under `mu`.
+  std::atomic<std::int64_t> samples_received{0};
 
   /// What one operation did, delivered after commit and unlock.
   struct Effects {
     Change change;
     std::vector<std::string> log;
+    std::int64_t samples_received = 0;  // added to Impl::samples_received at commit
     void touched(std::int64_t id) { change.jobs.push_back(id); }
   };
 
@@ -61,6 +65,8 @@ struct Store::Impl {
         Transaction txn(db);
         Result r = body(fx);
         txn.commit();
+        // Before the lock is released: no reader can see a sample the counter has not counted.
+        samples_received += fx.samples_received;
         return r;
       }();
       deliver(fx);

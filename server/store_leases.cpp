@@ -139,6 +139,7 @@ ReportReply Store::report(const v1::ReportRequest& request, std::int64_t now) {
     }
     reply.deadline_ms = impl_->renew_lease(id, now);
     reply.cancel = row.cancel_requested;
+    fx.samples_received = request.samples_size();
     if (request.samples_size() > 0 || request.has_progress()) fx.touched(id);
     return refused;
   });
@@ -146,6 +147,8 @@ ReportReply Store::report(const v1::ReportRequest& request, std::int64_t now) {
     throw RequestError(Code::InvalidArgument, "Report of job " + std::to_string(id) + " refused: " + refused);
   return reply;
 }
+
+std::int64_t Store::samples_received() const { return impl_->samples_received.load(); }
 
 void Store::complete(const v1::CompleteRequest& request, std::int64_t now) {
   const std::int64_t id = request.job_id();

@@ -100,7 +100,6 @@ grpc::Status WorkerService::lease(const v1::LeaseRequest& request, v1::LeaseResp
 grpc::Status WorkerService::report(const v1::ReportRequest& request, v1::ReportResponse& response) {
   return guarded("Report", [&] {
     const ReportReply reply = store_.report(request);
-    samples_received_ += request.samples_size();
     note_rate(request);
     response.set_deadline_ms(reply.deadline_ms);
     response.set_cancel(reply.cancel);

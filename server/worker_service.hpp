@@ -53,9 +53,6 @@ class WorkerService final : public v1::WorkerService::Service {
   /// One report request of the stream.
   grpc::Status report(const v1::ReportRequest& request, v1::ReportResponse& response);
 
-  /// Samples in accepted reports since start (a resent duplicate counts again).
-  std::int64_t samples_received() const { return samples_received_.load(); }
-
  private:
   /// Feeds rates_ with an accepted report; never fails the report.
   void note_rate(const v1::ReportRequest& request);
@@ -67,7 +64,6 @@ class WorkerService final : public v1::WorkerService::Service {
   SampleHub& hub_;
   const Authorizer* auth_ = nullptr;
   WorkerRates* rates_ = nullptr;
-  std::atomic<std::int64_t> samples_received_{0};
 };
 
 /// Background thread: every `period`, RUNNING jobs past their deadline are re-queued.
