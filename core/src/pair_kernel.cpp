@@ -27,7 +27,12 @@ struct Tile {
 
 }  // namespace
 
-void pair_rows(const PairArgs& a, int i0, int i1, double* row_force, double* row_torque) {
+// The pairs slot_of(0 .. count - 1) (Verlet slots). kRowSums: sphere i's share summed into its row of
+// row_force / row_torque, which the caller has zeroed; otherwise its torque stored per slot in
+// torque_i[3 p ..] (its force is out[p].force), for a row summed by another task (see pair_shares).
+template <bool kRowSums, class SlotOf>
+[[gnu::always_inline]] inline void pair_loop(const PairArgs& a, int count, SlotOf slot_of, double* row_force,
+                                             double* row_torque, double* torque_i) {
   // Why these stages: with the spheres' state in 3-vectors and the pairs' outputs in records, a
   // vectorised loop that reads and writes them directly spends most of its instructions moving
   // single lanes in and out of registers. Here a tile's pairs are first sorted into touching and
@@ -40,8 +45,6 @@ void pair_rows(const PairArgs& a, int i0, int i1, double* row_force, double* row
   // Apart pairs get exact zeros (force, torques, F_n and history): the law gives them +-0 (on = 0
   // times finite values), and a zero adds nothing to the sums, which are never -0 (they start at +0,
   // and in round-to-nearest x + (-x) = +0), so skipping them changes no bit of any sum.
-  const int* row = a.row_start;
-  const int* slot = a.pair;
   const int* pi = a.pair_i;
   const int* pj = a.partner;
   double* hist = a.history;
@@ -51,19 +54,16 @@ void pair_rows(const PairArgs& a, int i0, int i1, double* row_force, double* row
   const double* W = a.W;
   const double* R = a.R;
   const double ec = a.contact_modulus, alpha = a.stiffness_ratio, mu = a.friction, dt = a.dt;
-  for (int i = i0; i < i1; ++i)
-    for (int d = 0; d < 3; ++d) row_force[3 * i + d] = 0.0, row_torque[3 * i + d] = 0.0;
-  const int q_begin = row[i0], q_end = row[i1];
   Tile t;
   int lane_pair[kTile], apart_pair[kTile];  // the tile's touching pairs (lane -> slot), and the others
-  for (int q0 = q_begin; q0 < q_end; q0 += kTile) {
-    const int n = q_end - q0 < kTile ? q_end - q0 : kTile;
+  for (int q0 = 0; q0 < count; q0 += kTile) {
+    const int n = count - q0 < kTile ? count - q0 : kTile;
     // 1. Which pairs touch: the law's own test on the same operands, so that a pair it would
     //    compute as touching is never dropped. Apart pairs are cleared here.
     //    Both lists are appended to without a branch: which pairs touch is as good as random.
     int m = 0, apart = 0;
     for (int k = 0; k < n; ++k) {
-      const int p = slot[q0 + k], i = pi[p], j = pj[p];
+      const int p = slot_of(q0 + k), i = pi[p], j = pj[p];
       const double dx = X[3 * j] - X[3 * i], dy = X[3 * j + 1] - X[3 * i + 1], dz = X[3 * j + 2] - X[3 * i + 2];
       const double ri = R[i], rj = R[j], rsum = ri + rj;
       const int touching = dx * dx + dy * dy + dz * dz < rsum * rsum;
@@ -77,6 +77,7 @@ void pair_rows(const PairArgs& a, int i0, int i1, double* row_force, double* row
       const int p = apart_pair[k];
       hist[3 * p] = 0.0, hist[3 * p + 1] = 0.0, hist[3 * p + 2] = 0.0;
       out[p] = PairReaction{};
+      if constexpr (!kRowSums) torque_i[3 * p] = 0.0, torque_i[3 * p + 1] = 0.0, torque_i[3 * p + 2] = 0.0;
     }
     // 2. The rest of the touching pairs' inputs into columns.
     for (int k = 0; k < m; ++k) {
@@ -110,10 +111,33 @@ void pair_rows(const PairArgs& a, int i0, int i1, double* row_force, double* row
       r.force[0] = t.fx[k], r.force[1] = t.fy[k], r.force[2] = t.fz[k];
       r.torque_j[0] = t.tjx[k], r.torque_j[1] = t.tjy[k], r.torque_j[2] = t.tjz[k];
       r.normal_force = t.fn[k];
-      row_force[3 * i] += t.fx[k], row_force[3 * i + 1] += t.fy[k], row_force[3 * i + 2] += t.fz[k];
-      row_torque[3 * i] += t.tix[k], row_torque[3 * i + 1] += t.tiy[k], row_torque[3 * i + 2] += t.tiz[k];
+      if constexpr (kRowSums) {
+        row_force[3 * i] += t.fx[k], row_force[3 * i + 1] += t.fy[k], row_force[3 * i + 2] += t.fz[k];
+        row_torque[3 * i] += t.tix[k], row_torque[3 * i + 1] += t.tiy[k], row_torque[3 * i + 2] += t.tiz[k];
+      } else {
+        torque_i[3 * p] = t.tix[k], torque_i[3 * p + 1] = t.tiy[k], torque_i[3 * p + 2] = t.tiz[k];
+      }
     }
   }
+}
+
+void pair_rows(const PairArgs& a, int i0, int i1, double* row_force, double* row_torque) {
+  for (int i = i0; i < i1; ++i)
+    for (int d = 0; d < 3; ++d) row_force[3 * i + d] = 0.0, row_torque[3 * i + d] = 0.0;
+  const int* slot = a.pair + a.row_start[i0];
+  pair_loop<true>(a, a.row_start[i1] - a.row_start[i0], [slot](int k) { return slot[k]; }, row_force, row_torque,
+                  nullptr);
+}
+
+void pair_rows_listed(const PairArgs& a, int i0, int i1, const int* slots, int count, double* row_force,
+                      double* row_torque) {
+  for (int i = i0; i < i1; ++i)
+    for (int d = 0; d < 3; ++d) row_force[3 * i + d] = 0.0, row_torque[3 * i + d] = 0.0;
+  pair_loop<true>(a, count, [slots](int k) { return slots[k]; }, row_force, row_torque, nullptr);
+}
+
+void pair_shares(const PairArgs& a, const int* slots, int count, double* torque_i) {
+  pair_loop<false>(a, count, [slots](int k) { return slots[k]; }, nullptr, nullptr, torque_i);
 }
 
 }  // namespace dem::kernel::DEM_KERNEL_TARGET

@@ -30,11 +30,22 @@ struct PairArgs {
 };
 
 using PairRowsFn = void (*)(const PairArgs& a, int i0, int i1, double* row_force, double* row_torque);
+/// The same for rows [i0, i1) whose pairs are the Verlet slots slots[0 .. count) (in list order, a
+/// subset of those rows' pairs: the rest are another task's, pair_shares).
+using PairRowsListedFn = void (*)(const PairArgs& a, int i0, int i1, const int* slots, int count, double* row_force,
+                                  double* row_torque);
+/// The Verlet slots slots[0 .. count) without row sums: out[p] and the history as above, and sphere
+/// i's torque [N m] stored in torque_i[3 p ..] (its force is out[p].force), so that the task that
+/// owns row i adds them later in list order: the same sum, the same bits.
+using PairSharesFn = void (*)(const PairArgs& a, const int* slots, int count, double* torque_i);
 
 // One per compiled target (see core/CMakeLists.txt); each defined in pair_kernel.cpp.
 #define DEM_DECLARE_PAIR_ROWS(target) \
   namespace target {                  \
   void pair_rows(const PairArgs& a, int i0, int i1, double* row_force, double* row_torque); \
+  void pair_rows_listed(const PairArgs& a, int i0, int i1, const int* slots, int count, double* row_force, \
+                        double* row_torque);                                                                \
+  void pair_shares(const PairArgs& a, const int* slots, int count, double* torque_i);                      \
   }
 DEM_DECLARE_PAIR_ROWS(scalar)
 #if defined(__x86_64__)
@@ -45,7 +56,9 @@ DEM_DECLARE_PAIR_ROWS(avx512)
 #endif
 #undef DEM_DECLARE_PAIR_ROWS
 
-/// The pair loop of the active target (dem/simd_target.hpp).
+/// The pair loops of the active target (dem/simd_target.hpp).
 PairRowsFn active_pair_rows();
+PairRowsListedFn active_pair_rows_listed();
+PairSharesFn active_pair_shares();
 
 }  // namespace dem::kernel

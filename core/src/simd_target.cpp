@@ -134,6 +134,8 @@ Fn pick(Fn scalar_fn, [[maybe_unused]] Fn sse2_fn, [[maybe_unused]] Fn sse4_fn, 
 #define DEM_PICK(fn) pick(scalar::fn, scalar::fn, scalar::fn, scalar::fn, scalar::fn)
 #endif
 PairRowsFn active_pair_rows() { return DEM_PICK(pair_rows); }
+PairRowsListedFn active_pair_rows_listed() { return DEM_PICK(pair_rows_listed); }
+PairSharesFn active_pair_shares() { return DEM_PICK(pair_shares); }
 FreeRotationsFn active_free_rotations() { return DEM_PICK(free_rotations); }
 SpinRotationsFn active_spin_rotations() { return DEM_PICK(spin_rotations); }
 #undef DEM_PICK

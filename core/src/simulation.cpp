@@ -486,15 +486,18 @@ void Simulation::forces_and_motion(PhaseTimes& times) {
   // while the reactions on its spheres (the column pairs, gathered from all over the pair array when
   // the two passes were separate) are still in cache.
   //
-  // In parallel, each segment of chunks is a task. A segment's pairs read the positions and
-  // velocities of partners in later segments, which must not move before those pairs are computed.
-  // So each segment computes first its top rows (those with partners in later segments, near its
-  // end in space), then signals, then walks the rest as above. A chunk that is a partner of an
-  // earlier segment's rows (a waiting chunk) is integrated at the end of its own segment, once every
-  // earlier segment has signalled, which is long done by then: the segments stay balanced and no
-  // second pass waits for the slowest. Every element is integrated from the same pair forces in the
-  // same order whichever thread runs it, and the wall partials are per chunk, so results do not
-  // depend on the thread count.
+  // In parallel, each segment of chunks is a task, and the pairs that join two segments (a row in
+  // one, its partner in a later one: the cross pairs) are the only coupling. A pair reads both
+  // spheres' state, which must not move before it is computed, and both elements need its result.
+  // So each segment computes its cross pairs first (a few percent of its pairs), keeping sphere i's
+  // share aside, and signals; then it walks all its rows and chunks in order as above, adding those
+  // shares to its top rows in list order. A later segment's chunks that are partners in those
+  // pairs (its first chunks, near the cut in space) are integrated once the earlier segments have
+  // signalled, which they do at their start; until then the walk goes on with the next rows. So
+  // neither side leaves its order, and only the cross pairs' data crosses between the cores. Every
+  // element is integrated from the same pair forces in the same order whichever thread runs it, and
+  // the wall partials are per chunk, so results do not depend on the thread count. Only earlier
+  // segments are ever waited for: the team claims tasks in order, so the wait always ends.
   using Clock = std::chrono::steady_clock;
   const auto seconds = [](Clock::time_point a, Clock::time_point b) {
     return std::chrono::duration<double>(b - a).count();
@@ -531,6 +534,7 @@ void Simulation::forces_and_motion(PhaseTimes& times) {
     thread_pair_s_[thread] += pair_s;
     thread_element_s_[thread] += element_s;
   });
+  segment_rows_stale_ = false;
   reduce_chunk_partials();
   balance_segments();
   const auto t1 = Clock::now();
@@ -552,7 +556,8 @@ void Simulation::index_chunk_rows() {
   const std::vector<int>& col_start = near_.col_start();
   const std::vector<int>& col_pair = near_.col_pair();
   const std::vector<int>& pair_i = nlist_.pair_i();
-  chunk_first_row_.assign(nchunks, 0);  // 0: every chunk but the first segment's waits
+  segment_rows_stale_ = true;
+  chunk_first_row_.assign(nchunks, 0);  // 0: incoming in every segment but the first
   if (!near_.valid()) return;  // no list yet: step() builds one first
   for (int c = 0; c < nchunks; ++c) {
     const int s0 = chunk_first_sphere(sph_begin_, c), s1 = chunk_first_sphere(sph_begin_, c + 1);
@@ -564,22 +569,30 @@ void Simulation::index_chunk_rows() {
 }
 
 void Simulation::plan_segments(int segments) {
-  // Segments of whole chunks; for each, the waiting chunks (partners of rows before the segment's
-  // first row) and the top row: every row of the segment with a partner in a later segment is at or
-  // above the lowest chunk_first_row_ of the later chunks.
+  // Segments of whole chunks and, for each, its top row: every row of the segment with a partner in
+  // a later segment is at or above the lowest chunk_first_row_ of the later chunks. A cut moves only
+  // once balance_segments has put it 0.75 chunk away, so that it does not flip between two chunks
+  // (each move lists the top rows again).
   const int nchunks = chunk_count(element_count());
   if (static_cast<int>(segment_cut_.size()) != segments + 1 || segment_cut_.back() != nchunks) {
     segment_cut_.resize(segments + 1);
     for (int g = 0; g <= segments; ++g) segment_cut_[g] = static_cast<double>(nchunks) * g / segments;
   }
-  segment_start_.resize(segments + 1);
+  if (static_cast<int>(segment_start_.size()) != segments + 1 || segment_start_.back() != nchunks) {
+    segment_start_.assign(segments + 1, -1);
+    segment_rows_stale_ = true;
+  }
   segment_top_row_.resize(segments);
-  waiting_start_.resize(segments + 1);
+  segment_rows_.resize(segments);
   segment_busy_s_.assign(segments, 0.0);
   segment_start_[0] = 0;
-  for (int g = 1; g < segments; ++g)  // at least one chunk each (segments <= nchunks)
-    segment_start_[g] = std::clamp(static_cast<int>(std::lround(segment_cut_[g])), segment_start_[g - 1] + 1,
-                                   nchunks - (segments - g));
+  for (int g = 1; g < segments; ++g) {  // at least one chunk each (segments <= nchunks)
+    int start = segment_start_[g];
+    if (start < 0 || std::abs(segment_cut_[g] - start) > 0.75) start = static_cast<int>(std::lround(segment_cut_[g]));
+    start = std::clamp(start, segment_start_[g - 1] + 1, nchunks - (segments - g));
+    if (start != segment_start_[g]) segment_rows_stale_ = true;
+    segment_start_[g] = start;
+  }
   segment_start_[segments] = nchunks;
   int later_first_row = chunk_first_sphere(sph_begin_, nchunks);
   for (int g = segments - 1; g >= 0; --g) {
@@ -589,21 +602,37 @@ void Simulation::plan_segments(int segments) {
     for (int c = segment_start_[g]; c < segment_start_[g + 1]; ++c)
       later_first_row = std::min(later_first_row, chunk_first_row_[c]);
   }
-  waiting_chunks_.clear();
-  for (int g = 0; g < segments; ++g) {
-    waiting_start_[g] = static_cast<int>(waiting_chunks_.size());
-    const int first_row = chunk_first_sphere(sph_begin_, segment_start_[g]);
-    for (int c = segment_start_[g]; c < segment_start_[g + 1]; ++c)
-      if (chunk_first_row_[c] < first_row) waiting_chunks_.push_back(c);
+  if (segments > 1 && cross_torque_.size() != pair_force_.size()) cross_torque_.resize(pair_force_.size());
+}
+
+void Simulation::list_segment_rows(int g, int top, int last_row) {
+  // Splits the top rows' pairs into the cross ones (partner at or past last_row) and the others. A
+  // row's partners ascend, so its cross pairs are its last: the row sum takes the others, then them.
+  SegmentRows& rows = segment_rows_[g];
+  rows.cross.clear();
+  rows.listed.clear();
+  rows.cross_start.clear();
+  rows.listed_start.clear();
+  const int* row_start = near_.row_start().data();
+  const int* slot = near_.pair().data();
+  const int* partner = nlist_.partner().data();
+  for (int i = top; i < last_row; ++i) {
+    rows.cross_start.push_back(static_cast<int>(rows.cross.size()));
+    rows.listed_start.push_back(static_cast<int>(rows.listed.size()));
+    for (int q = row_start[i]; q < row_start[i + 1]; ++q) {
+      const int p = slot[q];
+      (partner[p] >= last_row ? rows.cross : rows.listed).push_back(p);
+    }
   }
-  waiting_start_[segments] = static_cast<int>(waiting_chunks_.size());
+  rows.cross_start.push_back(static_cast<int>(rows.cross.size()));
+  rows.listed_start.push_back(static_cast<int>(rows.listed.size()));
 }
 
 void Simulation::balance_segments() {
-  // Segments of equal chunk counts are not equal work: the pairs per row vary, and the first and last
-  // segments have no waiting chunks or no top rows, whose data the other thread wrote and so costs
-  // more. So each step moves the cuts a tenth of the way toward where this step's rates (chunks per
-  // busy second) would have made every segment take the same time. A step slowed by one thread being
+  // Segments of equal chunk counts are not equal work: the pairs per row vary, and the cross pairs
+  // are computed by the earlier segment, apart from its walk, and read data the other thread wrote.
+  // So each step moves the cuts a tenth of the way toward where this step's rates (chunks per busy
+  // second) would have made every segment take the same time. A step slowed by one thread being
   // descheduled counts at most 2x, so one hiccup moves the cuts little. Where the cuts are never
   // changes a result (the thread count does not either).
   const int segments = static_cast<int>(segment_busy_s_.size());
@@ -626,76 +655,117 @@ void Simulation::balance_segments() {
   }
 }
 
-void Simulation::rows_and_chunks(int i0, int i1, int& next, int c1, int first_row, const ElementPass& pass,
-                                 double& pair_s, double& element_s) {
+struct Simulation::SegmentWalk {
+  int g;          // the segment
+  int first_row;  // its rows [first_row, last_row)
+  int top;        // its first row with a cross pair (last_row if none)
+  int next;       // its next chunk to integrate, up to c1
+  int c1;
+  bool inputs_ready;  // every earlier segment has signalled: its cross pairs are done
+  const ThreadTeam* team;
+  double pair_s = 0.0, element_s = 0.0;
+};
+
+void Simulation::integrate_completed(SegmentWalk& walk, int b1, const ElementPass& pass) {
+  for (; walk.next < walk.c1 && chunk_first_sphere(sph_begin_, walk.next + 1) <= b1; ++walk.next) {
+    if (!walk.inputs_ready && chunk_first_row_[walk.next] < walk.first_row) {
+      // An incoming chunk: it needs the earlier segments' cross pairs.
+      bool ready = true;
+      for (int h = 0; h < walk.g && ready; ++h) ready = walk.team->signalled(h);
+      walk.inputs_ready = ready;
+      if (!ready) return;
+    }
+    integrate_chunk(walk.next, pass);
+  }
+}
+
+void Simulation::rows_and_chunks(SegmentWalk& walk, int i0, int i1, const ElementPass& pass) {
   using Clock = std::chrono::steady_clock;
   auto t = Clock::now();
   while (i0 < i1) {
     const int b1 = std::min(i1, (i0 / kRowsPerBlock + 1) * kRowsPerBlock);
-    pair_block(i0, b1);
+    if (i0 >= walk.top) {  // the caller splits the walk there
+      listed_pair_block(walk, i0, b1);
+    } else {
+      pair_block(i0, b1);
+    }
     const auto t_pairs = Clock::now();
-    pair_s += std::chrono::duration<double>(t_pairs - t).count();
-    bool integrated = false;
-    for (; next < c1 && chunk_first_sphere(sph_begin_, next + 1) <= b1; ++next)
-      if (chunk_first_row_[next] >= first_row) {
-        integrate_chunk(next, pass);
-        integrated = true;
-      }
+    walk.pair_s += std::chrono::duration<double>(t_pairs - t).count();
+    const int before = walk.next;
+    integrate_completed(walk, b1, pass);
     t = Clock::now();
-    if (integrated) element_s += std::chrono::duration<double>(t - t_pairs).count();
+    if (walk.next != before) walk.element_s += std::chrono::duration<double>(t - t_pairs).count();
     i0 = b1;
   }
 }
 
 void Simulation::step_segment(int g, const ElementPass& pass, ThreadTeam& team, double& pair_s, double& element_s) {
   using Clock = std::chrono::steady_clock;
-  const int c0 = segment_start_[g], c1 = segment_start_[g + 1];
-  const int first_row = chunk_first_sphere(sph_begin_, c0);
-  const int last_row = chunk_first_sphere(sph_begin_, c1);
-  const int top = segment_top_row_[g];
-  const int segments = static_cast<int>(segment_top_row_.size());
   const auto t_begin = Clock::now();
-  // 1. The top rows, whose partners later segments are waiting to move. No chunk is complete yet:
-  // each also needs the rows below (next = c1 integrates none).
-  int none = c1;
-  rows_and_chunks(top, last_row, none, c1, first_row, pass, pair_s, element_s);
-  if (g + 1 < segments) team.signal(g);
-  // 2. The rows below in order, each chunk integrated after the block that completes it; the
-  // chunks of the top rows are complete once the walk reaches them.
-  int next = c0;
-  rows_and_chunks(first_row, top, next, c1, first_row, pass, pair_s, element_s);
-  const auto t = Clock::now();
-  for (; next < c1; ++next)
-    if (chunk_first_row_[next] >= first_row) integrate_chunk(next, pass);
-  // 3. The waiting chunks, once the earlier segments' rows with partners here are done.
-  auto t_wait = Clock::now();
-  if (waiting_start_[g] < waiting_start_[g + 1])
+  const int c0 = segment_start_[g], c1 = segment_start_[g + 1];
+  const int last_row = chunk_first_sphere(sph_begin_, c1);
+  SegmentWalk walk{g, chunk_first_sphere(sph_begin_, c0), segment_top_row_[g], c0, c1, g == 0, &team};
+  // 1. The cross pairs, whose partners a later segment may move once this one has signalled.
+  if (segment_rows_stale_) list_segment_rows(g, walk.top, last_row);
+  const SegmentRows& rows = segment_rows_[g];
+  if (!rows.cross.empty())
+    kernel::active_pair_shares()(pair_args(), rows.cross.data(), static_cast<int>(rows.cross.size()),
+                                 cross_torque_.data()->data());
+  if (g + 1 < static_cast<int>(segment_top_row_.size())) team.signal(g);
+  const auto t_cross = Clock::now();
+  walk.pair_s += std::chrono::duration<double>(t_cross - t_begin).count();
+  // 2. Every row in order, each chunk integrated after the block that completes it (an incoming
+  // chunk once the earlier segments have signalled).
+  rows_and_chunks(walk, walk.first_row, walk.top, pass);
+  rows_and_chunks(walk, walk.top, last_row, pass);
+  // 3. Chunks still waiting for an earlier segment's cross pairs (only if it has not signalled yet).
+  if (!walk.inputs_ready && walk.next < c1) {
     for (int h = 0; h < g; ++h) team.wait_for_signal(h);
+    walk.inputs_ready = true;
+  }
   const auto t_waited = Clock::now();
-  for (int k = waiting_start_[g]; k < waiting_start_[g + 1]; ++k) integrate_chunk(waiting_chunks_[k], pass);
-  const auto t_end = Clock::now();
-  element_s += std::chrono::duration<double>((t_wait - t) + (t_end - t_waited)).count();
-  segment_busy_s_[g] = std::chrono::duration<double>((t_wait - t_begin) + (t_end - t_waited)).count();
+  integrate_completed(walk, last_row, pass);
+  walk.element_s += std::chrono::duration<double>(Clock::now() - t_waited).count();
+  pair_s += walk.pair_s;
+  element_s += walk.element_s;
+  segment_busy_s_[g] = walk.pair_s + walk.element_s;
+}
+
+kernel::PairArgs Simulation::pair_args() {
+  return kernel::PairArgs{near_.row_start().data(),
+                          near_.pair().data(),
+                          nlist_.pair_i().data(),
+                          nlist_.partner().data(),
+                          nlist_.history().data()->shear_force.data(),
+                          pair_force_.data(),
+                          sph_pos_.data()->data(),
+                          sph_vel_.data()->data(),
+                          sph_omega_.data()->data(),
+                          sph_radius_.data(),
+                          params_.contact_modulus,
+                          params_.stiffness_ratio,
+                          params_.friction,
+                          dt_};
 }
 
 void Simulation::pair_block(int i0, int i1) {
   // The contact law over the rows' pairs, several at a time (the active SIMD target's loop,
   // pair_kernel.hpp): sphere j's reaction to the pair's slot, sphere i's share summed into its row.
-  const kernel::PairArgs args{near_.row_start().data(),
-                              near_.pair().data(),
-                              nlist_.pair_i().data(),
-                              nlist_.partner().data(),
-                              nlist_.history().data()->shear_force.data(),
-                              pair_force_.data(),
-                              sph_pos_.data()->data(),
-                              sph_vel_.data()->data(),
-                              sph_omega_.data()->data(),
-                              sph_radius_.data(),
-                              params_.contact_modulus,
-                              params_.stiffness_ratio,
-                              params_.friction,
-                              dt_};
-  kernel::active_pair_rows()(args, i0, i1, row_force_.data()->data(), row_torque_.data()->data());
+  kernel::active_pair_rows()(pair_args(), i0, i1, row_force_.data()->data(), row_torque_.data()->data());
+}
+
+void Simulation::listed_pair_block(const SegmentWalk& walk, int i0, int i1) {
+  const SegmentRows& rows = segment_rows_[walk.g];
+  const int l0 = rows.listed_start[i0 - walk.top], l1 = rows.listed_start[i1 - walk.top];
+  kernel::active_pair_rows_listed()(pair_args(), i0, i1, rows.listed.data() + l0, l1 - l0,
+                                    row_force_.data()->data(), row_torque_.data()->data());
+  // The cross pairs' shares after the row's other pairs, as the row's order has them: the same sum.
+  for (int i = i0; i < i1; ++i)
+    for (int k = rows.cross_start[i - walk.top]; k < rows.cross_start[i - walk.top + 1]; ++k) {
+      const int p = rows.cross[k];
+      row_force_[i] += pair_force_[p].force;
+      row_torque_[i] += cross_torque_[p];
+    }
 }
 
 void Simulation::rotate_free(int c) {

@@ -84,6 +84,8 @@ void ThreadTeam::signal(int task) {
 
 void ThreadTeam::wait_for_signal(int task) const { wait_until_equal(marks_[task].run, run_); }
 
+bool ThreadTeam::signalled(int task) const { return marks_[task].run.load(std::memory_order_acquire) == run_; }
+
 void ThreadTeam::dispatch(int n, void* body, Call call) {
   // No batch of the previous loop can be claimed now (its count is 0) and all have finished, so the
   // loop's fields are free to change.

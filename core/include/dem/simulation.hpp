@@ -25,6 +25,9 @@
 
 namespace dem {
 
+namespace kernel {
+struct PairArgs;
+}
 class BinaryWriter;
 class BinaryReader;
 class ThreadTeam;
@@ -210,12 +213,20 @@ class Simulation {
   void forces_and_motion(PhaseTimes& times);
   void plan_segments(int segments);
   void balance_segments();  // moves the cuts toward equal busy times (after each step)
+  struct SegmentWalk;  // one segment's position in its rows and chunks during a step (simulation.cpp)
   void step_segment(int g, const ElementPass& pass, ThreadTeam& team, double& pair_s, double& element_s);
+  void list_segment_rows(int g, int top, int last_row);  // segment_rows_[g], when stale
   void pair_block(int i0, int i1);  // the contact law over rows [i0, i1)
-  // pair_block over rows [i0, i1) in blocks, integrating after each block the chunks of [*next, c1)
-  // it completes (all but the waiting ones); returns the seconds spent in each.
-  void rows_and_chunks(int i0, int i1, int& next, int c1, int first_row, const ElementPass& pass, double& pair_s,
-                       double& element_s);
+  // The contact law over rows [i0, i1) of segment walk.g's top rows: their pairs but the cross ones,
+  // then the cross pairs' shares (computed at the segment's start) added in list order.
+  void listed_pair_block(const SegmentWalk& walk, int i0, int i1);
+  // The rows [i0, i1) in blocks (listed_pair_block from walk.top on), integrating after each block
+  // the chunks it completes; adds the seconds spent in each to walk.
+  void rows_and_chunks(SegmentWalk& walk, int i0, int i1, const ElementPass& pass);
+  // Integrates walk's chunks whose rows end by row b1, in order, up to the first that still needs an
+  // earlier segment's cross pairs.
+  void integrate_completed(SegmentWalk& walk, int b1, const ElementPass& pass);
+  kernel::PairArgs pair_args();  // the pair loops' inputs for this step
   void integrate_chunk(int c, const ElementPass& pass);
   void reduce_chunk_partials();
   void update_near_list();  // rebuilds near_ when needed (at the start of each step)
@@ -290,16 +301,25 @@ class Simulation {
   std::vector<double> chunk_growth_;  // scale_element_radii: per chunk, the largest growth [m]
 
   // Interleaving (step_segment): segments of whole chunks, each a task. A segment first computes its
-  // rows with partners in later segments (from segment_top_row_), then signals; a chunk some of whose
-  // pairs lie in an earlier segment's rows (a waiting chunk) is integrated last, once every earlier
-  // segment has signalled.
+  // cross pairs (rows here, partners in a later segment), then signals, then walks its rows and
+  // chunks in order. Its top rows (from the first with a cross pair) go without their cross pairs,
+  // whose shares on sphere i it adds from pair_force_ and cross_torque_. A chunk that is a partner
+  // of an earlier segment's rows (an incoming chunk) is integrated once every earlier segment has
+  // signalled, which they do at their start.
+  struct SegmentRows {
+    std::vector<int> cross;         // Verlet slots of the cross pairs, in list order
+    std::vector<int> listed;        // Verlet slots of the top rows' other pairs, in list order
+    std::vector<int> cross_start;   // per row of [top, last]: its first entry of cross
+    std::vector<int> listed_start;  // per row of [top, last]: its first entry of listed
+  };
   std::vector<int> chunk_first_row_;  // per chunk: the first list row with a pair on its spheres
   std::vector<int> segment_start_;    // chunk ranges of the segments, segments + 1 entries
   std::vector<double> segment_cut_;   // the same, unrounded: where balance_segments puts them
   std::vector<double> segment_busy_s_;  // per segment, this step's seconds of work (not waiting)
   std::vector<int> segment_top_row_;  // per segment: its first row with a partner in a later segment
-  std::vector<int> waiting_start_;    // per segment, its range of waiting_chunks_ (segments + 1 entries)
-  std::vector<int> waiting_chunks_;   // in ascending order
+  std::vector<SegmentRows> segment_rows_;
+  bool segment_rows_stale_ = true;   // the near list or the cuts changed: list_segment_rows again
+  std::vector<Vec3> cross_torque_;   // per Verlet slot, of the cross pairs: sphere i's torque [N m]
   std::vector<double> thread_pair_s_, thread_element_s_;  // per thread, this step's busy time
 };
 

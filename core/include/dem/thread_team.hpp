@@ -62,6 +62,8 @@ class ThreadTeam {
   /// Only for a lower task than the caller's: tasks are claimed in ascending order, so a lower task
   /// is done or held by a running thread, and the wait always ends.
   void wait_for_signal(int task) const;
+  /// Within run(): whether task `task` of this run has signalled, without waiting.
+  bool signalled(int task) const;
 
  private:
   using Call = void (*)(void*, int, int, int);
