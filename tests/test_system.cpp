@@ -282,6 +282,38 @@ TEST(Determinism, ClumpsBitIdenticalAcrossSimdTargetsAndThreads) {
   dem::simd::set_active(before);
 }
 
+// Thin segments: at 8 threads a cloud of 512 elements is split into 8 segments of one chunk (64
+// elements, simulation.cpp's kChunk) each, thinner than the reach of a contact, so that pairs join
+// segments that are not neighbours (a row in segment 0, its partner in segment 2 or later). Each
+// such cross pair is computed by the row's segment and awaited by the partner's, across the
+// segments between. Tolerance: 0 (exact), against one thread.
+TEST(Determinism, ThinSegmentsWhosePairsSkipASegmentAreBitIdentical) {
+  Simulation base = clump_cloud(512, 11);
+  PortableRng rng(5);
+  const double speed = 0.2 * 0.01 / (300 * base.time_step());
+  for (int e = 0; e < base.element_count(); ++e) {
+    const Vec3 v(rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-1, 1));
+    base.set_motion(e, speed * v, (1e-3 / base.time_step()) * v.normalized());
+  }
+  Simulation probe = base;
+  probe.step(1);
+  constexpr int kChunk = 64;
+  const std::vector<int>& elem = probe.sphere_elements();
+  const std::vector<int>& pi = probe.neighbor_list().pair_i();
+  const std::vector<int>& pj = probe.neighbor_list().partner();
+  int skipping = 0;
+  for (std::size_t p = 0; p < pi.size(); ++p) skipping += elem[pj[p]] / kChunk - elem[pi[p]] / kChunk >= 2;
+  std::printf("determinism: %d of %zu listed pairs join chunks two or more apart\n", skipping, pi.size());
+  ASSERT_GT(skipping, 0);
+  const RunState reference = run_for(base, 1, 300);
+  EXPECT_GT(reference.contacts, 10);
+  EXPECT_GE(reference.builds, 2);
+  for (int threads : {4, 8}) {
+    const std::string what = "thin segments at " + std::to_string(threads) + " threads";
+    expect_identical(reference, run_for(base, threads, 300), what.c_str());
+  }
+}
+
 // The whole-sample setters of the REFD radius control and FIRE run on the threads from 2,048
 // elements (scale_element_radii, for_element_ranges): on 3,000 3R elements at 2 threads they must
 // leave exactly the state the one-element setters leave, and the runs after must agree bit for bit.
