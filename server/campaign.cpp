@@ -452,8 +452,8 @@ void CampaignDriver::advance(std::int64_t id) {
     store_.add_campaign_round(id, static_cast<int>(r.candidates.size()), round);
   } catch (const RequestError& e) {
     // A quota that frees as the owner's other jobs end: wait for them (this pass runs again on every
-    // job change). With none of them left the round can never fit: that is final.
-    if (e.passes_later() && store_.unfinished_jobs(r.owner) > 0) {
+    // job change). With none of them left the round can never fit: the store then says it is final.
+    if (e.passes_later()) {
       store_.note_campaign(id, which + " waits for room: " + e.what() + "; it is submitted once other jobs end");
       return;
     }

@@ -198,7 +198,8 @@ class Store {
   std::vector<std::int64_t> running_campaigns();
   /// Submits one round (each spec a job in the campaign's sweep, as owner) and records its
   /// candidates, in one transaction. False (nothing done) unless the campaign is RUNNING with exactly
-  /// `known_candidates` candidates: someone else advanced it. Throws like submit (limits, bad spec).
+  /// `known_candidates` candidates: someone else advanced it. Throws like submit (limits, bad spec);
+  /// a quota refusal passes_later() only if the owner had other unfinished jobs when it was refused.
   bool add_campaign_round(std::int64_t id, int known_candidates, const std::vector<CampaignRoundEntry>& round,
                           std::int64_t now_ms = unix_ms());
   /// Records candidate `index` of RUNNING campaign `id` as stopped early (the driver's verdict,
@@ -211,8 +212,6 @@ class Store {
   /// A RUNNING campaign's message (e.g. why its next round waits), written only when it changes;
   /// add_campaign_round clears it. False when not RUNNING or unchanged.
   bool note_campaign(std::int64_t id, const std::string& message);
-  /// Waiting, queued and running jobs of `owner` (what the unfinished-jobs quota counts).
-  std::int64_t unfinished_jobs(const std::string& owner);
   /// RUNNING -> state (SUCCEEDED, FAILED): false when it was not RUNNING.
   bool finish_campaign(std::int64_t id, v1::CampaignState state, const std::string& message,
                        std::int64_t now_ms = unix_ms());

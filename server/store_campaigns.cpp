@@ -306,18 +306,27 @@ bool Store::add_campaign_round(std::int64_t id, int known_candidates, const std:
     if (r.state != v1::CAMPAIGN_STATE_RUNNING || have != known_candidates) return false;  // nothing written
     const int number = r.rounds + 1;
     int idx = known_candidates;
-    for (const CampaignRoundEntry& e : round) {
-      const std::int64_t job = impl_->submit_in(e.spec, campaign_sweep(id), r.owner, now, fx);
-      Query q(impl_->db,
-              "INSERT INTO campaign_candidates (campaign_id, idx, round, step, params, job_id) "
-              "VALUES (?1, ?2, ?3, ?4, ?5, ?6)");
-      q.i64(1, id).i64(2, idx).i64(3, number).i64(4, e.step).blob(5, serialize(e.params)).i64(6, job).run();
-      for (std::size_t k = 0; k < e.replicates.size(); ++k) {
-        const std::int64_t rj = impl_->submit_in(e.replicates[k], campaign_sweep(id), r.owner, now, fx);
-        Query qr(impl_->db, "INSERT INTO campaign_replicates (campaign_id, idx, replicate, job_id) VALUES (?1, ?2, ?3, ?4)");
-        qr.i64(1, id).i64(2, idx).i64(3, static_cast<std::int64_t>(k + 1)).i64(4, rj).run();
+    // Whether a quota refusal may pass later is decided here, in the transaction that refused: only
+    // while the owner has other unfinished jobs, which may end. (Asked afterwards, the answer could
+    // come after they had ended, and a round that would then fit was failed for good.)
+    const std::int64_t others = impl_->unfinished_jobs(r.owner);
+    try {
+      for (const CampaignRoundEntry& e : round) {
+        const std::int64_t job = impl_->submit_in(e.spec, campaign_sweep(id), r.owner, now, fx);
+        Query q(impl_->db,
+                "INSERT INTO campaign_candidates (campaign_id, idx, round, step, params, job_id) "
+                "VALUES (?1, ?2, ?3, ?4, ?5, ?6)");
+        q.i64(1, id).i64(2, idx).i64(3, number).i64(4, e.step).blob(5, serialize(e.params)).i64(6, job).run();
+        for (std::size_t k = 0; k < e.replicates.size(); ++k) {
+          const std::int64_t rj = impl_->submit_in(e.replicates[k], campaign_sweep(id), r.owner, now, fx);
+          Query qr(impl_->db, "INSERT INTO campaign_replicates (campaign_id, idx, replicate, job_id) VALUES (?1, ?2, ?3, ?4)");
+          qr.i64(1, id).i64(2, idx).i64(3, static_cast<std::int64_t>(k + 1)).i64(4, rj).run();
+        }
+        ++idx;
       }
-      ++idx;
+    } catch (const RequestError& e) {
+      if (!e.passes_later() || others > 0) throw;
+      throw RequestError(e.code(), e.what(), e.violation());  // no other job to end: final
     }
     Query u(impl_->db, "UPDATE campaigns SET rounds = ?2, message = '' WHERE id = ?1");
     u.i64(1, id).i64(2, number).run();
@@ -368,11 +377,6 @@ bool Store::note_campaign(std::int64_t id, const std::string& message) {
     fx.log.push_back("campaign " + std::to_string(id) + ": " + message);
     return true;
   });
-}
-
-std::int64_t Store::unfinished_jobs(const std::string& owner) {
-  std::lock_guard lock(impl_->mu);
-  return impl_->unfinished_jobs(owner);
 }
 
 bool Store::finish_campaign(std::int64_t id, v1::CampaignState state, const std::string& message, std::int64_t now) {
