@@ -21,6 +21,10 @@ Cases:
   3r-switch  truth 3R ang 1.0, alpha 0.1, E_c 800 MPa, phi_mu 19 deg (Table 2's material at ang 1.0);
              the campaign starts on 2R (ang 0.7, alpha 0.13, E_c 560 MPa, phi_mu 25 deg) and must
              switch to 3R, at step (a) or at the closing psi check
+  3r-table2  truth Table 2's 3R itself (ang 1.30, alpha 0.1, E_c 800 MPa, phi_mu 19 deg: at 3R's
+             crossing limit, 1.3012 at R_max/R_min 2), whose phi_c lies above 2R's reach; the campaign
+             starts on 2R (ang 0.9, alpha 0.13, E_c 560 MPa, phi_mu 25 deg: -31, +30, -30, +32 %) and
+             must switch to 3R at step (a)
 Every test: RD 50 %, sigma3 110 kPa, R_max/R_min 2.
 
 A server (its database and logs in OUT/service/) and --workers workers on loopback run every job;
@@ -42,6 +46,8 @@ CASES = {
            "start_model": "2R", "start": {"ang": 0.7, "alpha": 0.26, "ec": 420.0, "phi": 32.0}},
     "3r-switch": {"model": "3R", "truth": {"ang": 1.0, "alpha": 0.1, "ec": 800.0, "phi": 19.0},
                   "start_model": "2R", "start": {"ang": 0.7, "alpha": 0.13, "ec": 560.0, "phi": 25.0}},
+    "3r-table2": {"model": "3R", "truth": {"ang": 1.3, "alpha": 0.1, "ec": 800.0, "phi": 19.0},
+                  "start_model": "2R", "start": {"ang": 0.9, "alpha": 0.13, "ec": 560.0, "phi": 25.0}},
 }
 RD, SIGMA3, EXPERIMENT_SEED = 50, 110, 1000
 # The issue's widest acceptable interval per parameter: half-widths in the parameter's unit (E_c relative).
