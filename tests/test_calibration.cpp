@@ -1288,6 +1288,103 @@ TEST(CalibrationSecondPass, AStepEndingOnItsFirstCandidateTakesTheIntervalOfTheE
   EXPECT_NEAR(width_ratio, 1.0, 0.10);
 }
 
+
+// Revision 5 (dem/calibration.hpp, "The spread" and "Coupled intervals"): the replicate spread pooled
+// over every candidate of the model, and a completed pass's four intervals from the joint delta
+// method, so that each calibrated parameter's interval also carries the other parameters'
+// uncertainty through the couplings between the steps. A noisy analytic model in which all four
+// steps search (`analytic`'s trends: phi_peak rises with ang as phi_c does, E0 with alpha, nu0 with
+// ang; each macro parameter with its own noise per replicate: phi_c and phi_peak 0.4 deg, nu0 0.005,
+// E0 2 %), R = 2 as the calibration figures run, truth 2R ang 0.9, alpha 0.2, E_c 600 MPa, phi_mu 28
+// from a start 30 % away, and each trial's experiment one more noisy sample at the truth (m = 1).
+// Over 300 trials, against revision 4 on the same random numbers:
+//  - the same candidates, entry for entry (only intervals differ);
+//  - the calibrated parameters' intervals (each step's last outcome) are joint ones, with the
+//    model-wide dof (R - 1 = 1 per candidate);
+//  - ang and phi_mu cover the truth at 95 % +- 4 points (measured 93.3 % and 94.0 %; revision 4's
+//    conditional phi_mu interval, which takes phi_c as exact, 81.9 %: required below 87 %);
+//  - alpha and E_c, where alpha's step had a line (its first candidate often lands within nu0's
+//    tolerance of 0.02, four times the noise: then alpha has no slope and no interval, and E_c's
+//    interval cannot carry alpha's uncertainty, measured 87 % over all trials): 95 % +- 7 points over
+//    those trials (72; three binomial sd are 7.7 points; measured 94.4 % and 98.6 %);
+//  - half-width / t within 10 % of sigma / sqrt(R_eff) / |b| on average (the pooled spread
+//    estimates sigma; R_eff = s^2 / (b^2 Var(u^)) by definition).
+TEST(CalibrationReplicates, RevisionFiveIntervalsCarryTheCouplingBetweenTheSteps) {
+  constexpr int trials = 300;
+  const Parameters truth_p = params(2, 0.9, 0.2, 600e6, 28.0);
+  const Parameters start = params(2, 0.6, 0.26, 420e6, 20.0);
+  const double sigma[4] = {0.4, 0.005, 0.02, 0.4};  // per step's measure: phi_c, nu0, ln E0, phi_peak
+  const auto noisy = [&](dem::PortableRng& rng, const Parameters& p) {
+    MacroParameters m = analytic(p);
+    m.phi_c_deg += sigma[0] * normal(rng);
+    m.nu0 += sigma[1] * normal(rng);
+    m.E0 *= std::exp(sigma[2] * normal(rng));
+    m.phi_peak_deg += sigma[3] * normal(rng);
+    return m;
+  };
+  const double truth[4] = {truth_p.angularity, truth_p.stiffness_ratio, truth_p.contact_modulus, truth_p.friction_deg};
+  int all_n[4] = {}, all_in[4] = {}, full_n[4] = {}, full_in[4] = {}, rev4_n = 0, rev4_in = 0;
+  double width_ratio[4] = {};
+  for (int trial = 0; trial < trials; ++trial) {
+    std::vector<Evaluation> h4, h5;
+    Plan p4, p5;
+    for (const int revision : {4, 5}) {
+      dem::PortableRng rng(13000 + trial);
+      Targets t = targets_of(noisy(rng, truth_p));
+      t.psi_deg.reset();  // no closing check: one model throughout
+      const ReplicateModel model = [&](const Parameters& p, int) -> std::optional<MacroParameters> {
+        return noisy(rng, p);
+      };
+      Settings s;
+      s.replicates = 2;
+      s.budget = 400;
+      s.revision = revision;
+      (revision == 4 ? p4 : p5) = drive_replicated(s, t, start, model, revision == 4 ? &h4 : &h5);
+    }
+    ASSERT_TRUE(p5.done) << trial;
+    ASSERT_EQ(h4.size(), h5.size()) << trial;
+    for (std::size_t i = 0; i < h4.size(); ++i) ASSERT_EQ(h4[i].params, h5[i].params) << trial << " " << i;
+    ASSERT_EQ(p4.steps.size(), p5.steps.size()) << trial;
+    const int model_dof = static_cast<int>(h5.size());
+    std::array<const dem::calibration::StepInterval*, 4> iv{}, iv4{};
+    for (std::size_t i = 0; i < p5.steps.size(); ++i) {
+      iv[static_cast<int>(p5.steps[i].step)] = &p5.steps[i].interval;
+      iv4[static_cast<int>(p4.steps[i].step)] = &p4.steps[i].interval;
+    }
+    const bool full = iv[1]->available;  // alpha had a line: every step is in the joint system
+    for (int si = 0; si < 4; ++si) {
+      if (!iv[si]->available) continue;
+      EXPECT_EQ(iv[si]->dof, model_dof) << trial << " " << si;
+      EXPECT_NE(iv[si]->method.find("joint delta method"), std::string::npos) << iv[si]->method;
+      const bool in = iv[si]->low <= truth[si] && truth[si] <= iv[si]->high;
+      ++all_n[si], all_in[si] += in;
+      if (full) ++full_n[si], full_in[si] += in;
+      width_ratio[si] += iv[si]->half_width / dem::calibration::student_t_975(iv[si]->dof) /
+                         (sigma[si] / std::sqrt(iv[si]->effective_replicates) / std::abs(iv[si]->slope));
+    }
+    if (iv4[3]->available) ++rev4_n, rev4_in += iv4[3]->low <= truth[3] && truth[3] <= iv4[3]->high;
+  }
+  const char* name[4] = {"ang", "alpha", "E_c", "phi_mu"};
+  for (int si = 0; si < 4; ++si) {
+    const double all = static_cast<double>(all_in[si]) / all_n[si], full = static_cast<double>(full_in[si]) / full_n[si];
+    width_ratio[si] /= all_n[si];
+    std::printf("revision 5, %s: %d intervals in %d trials, coverage %.3f (%d trials with every step's line: %.3f), "
+                "mean (half-width / t) / (sigma / sqrt(R_eff) / b) %.3f\n",
+                name[si], all_n[si], trials, all, full_n[si], full, width_ratio[si]);
+    EXPECT_NEAR(width_ratio[si], 1.0, 0.10) << name[si];
+    if (si == 0 || si == 3) {
+      EXPECT_GE(all_n[si], trials * 95 / 100) << name[si];
+      EXPECT_NEAR(all, 0.95, 0.04) << name[si];
+    } else {
+      EXPECT_GE(full_n[si], trials / 5) << name[si];
+      EXPECT_NEAR(full, 0.95, 0.07) << name[si];
+    }
+  }
+  const double rev4 = static_cast<double>(rev4_in) / rev4_n;
+  std::printf("revision 4, phi_mu: coverage %.3f over %d intervals\n", rev4, rev4_n);
+  EXPECT_LT(rev4, 0.87) << "an interval conditional on phi_c should miss through the coupling";
+}
+
 TEST(CalibrationSecondPass, MaxPassesOutOfRangeIsRefusedNamingTheField) {
   for (int n : {0, -1, 11}) {
     Settings s;

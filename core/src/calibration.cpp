@@ -7,8 +7,11 @@
 #include <array>
 #include <cmath>
 #include <cstdio>
+#include <optional>
 #include <stdexcept>
 #include <utility>
+
+#include <Eigen/Dense>
 
 #include "dem/element_template.hpp"
 #include "validate.hpp"
@@ -157,6 +160,14 @@ struct SlopeFit {
   int dof = 0;
   std::vector<int> indices;  // the step's history entries (their replicates are counted once)
   int pass = 0;        // the pass it was measured in
+};
+
+/// Replicate variance pooled over a set of candidates: sum (n - 1) sd^2 and its degrees of freedom.
+struct PooledSpread {
+  double ss = 0.0;
+  int dof = 0;
+  int candidates = 0;  // that contributed (two or more replicates at an experiment)
+  std::string model;   // "2R", for the method's text
 };
 
 class StepSearch {
@@ -317,7 +328,10 @@ class StepSearch {
   /// comment has the method). `earlier`: the same step's line from an earlier pass of the model, used
   /// when this step's own points give no resolved slope (revision 4); `measured`, when given,
   /// receives this step's own line when its slope is resolved, for a later pass.
-  StepInterval interval(const Point& b, const SlopeFit* earlier = nullptr, SlopeFit* measured = nullptr) const {
+  /// `pooled`, when given (revision 5), is the spread of the step's measure over the whole model's
+  /// candidates, used instead of the step's own (and the earlier line's).
+  StepInterval interval(const Point& b, const SlopeFit* earlier = nullptr, SlopeFit* measured = nullptr,
+                        const PooledSpread* pooled = nullptr) const {
     StepInterval iv;
     iv.replicates = b.n;
     if (b.bounded) {
@@ -371,16 +385,23 @@ class StepSearch {
     const auto spread_of = [this](double sum_sq, int n_dof) {
       return std::sqrt(std::max(sum_sq, 0.0) / n_dof) / std::sqrt(static_cast<double>(targets_.size()));
     };
+    // The spread the interval uses: the step's own, or (revision 5) the whole model's.
+    const double own_ss = ss;
+    const int own_dof = dof;
+    if (pooled) ss = pooled->ss, dof = pooled->dof;
     const double own_spread = dof > 0 ? spread_of(ss, dof) : 0.0;
     const bool own_ok = own_line && dof > 0 && resolved(slope, sxx, own_spread, dof);
-    if (own_ok && measured) *measured = {slope, sxx, ss, dof, indices, 0};  // a later pass's line
+    if (own_ok && measured) *measured = {slope, sxx, own_ss, own_dof, indices, 0};  // a later pass's line
     // Without a resolved line of its own (revision 4, a later pass): the earlier pass's line through
     // the best point, its slope and Sxx, with the spread pooled over both steps' replicates (the same
-    // material's sample noise), each history entry counted once.
+    // material's sample noise), each history entry counted once; revision 5's model-wide spread has
+    // them all already.
     const bool borrowed = !own_ok && earlier;
     if (borrowed) {
       slope = earlier->slope;
       sxx = earlier->sxx;
+    }
+    if (borrowed && !pooled) {
       ss += earlier->ss;
       dof += earlier->dof;
       for (const Point& p : points_)
@@ -429,8 +450,10 @@ class StepSearch {
     iv.estimate = m_.parameter(u_hat);
     iv.low = m_.parameter(u_hat - iv.half_width);
     iv.high = m_.parameter(u_hat + iv.half_width);
-    iv.method = "95 % delta method (inverse regression): replicate spread " + fmt(iv.spread) + " (pooled, " + std::to_string(iv.dof) +
-                " dof, t = " + fmt(t) + "), slope " + fmt(slope) +
+    const std::string over =
+        pooled ? " over the " + std::to_string(pooled->candidates) + " " + pooled->model + " candidates" : "";
+    iv.method = "95 % delta method (inverse regression): replicate spread " + fmt(iv.spread) + " (pooled" + over + ", " +
+                std::to_string(iv.dof) + " dof, t = " + fmt(t) + "), slope " + fmt(slope) +
                 (borrowed ? " from pass " + std::to_string(earlier->pass) + "'s candidates of this step (this pass's: " +
                                 (own_line ? "a slope not resolved" : "one candidate") + ")"
                           : " from " + std::to_string(near.size()) + " candidates") +
@@ -688,6 +711,176 @@ std::string psi_finding(const std::vector<Targets>& experiments, const Calibrate
   return experiments.size() == 1
              ? "psi = " + c.psi + " deg (" + model + "), the experiment's " + joined(target) + " deg"
              : "psi = " + c.psi + " deg (" + model + ") at " + where + ", the experiments' " + joined(target) + " deg";
+}
+
+/// Revision 5's spread of step measure `m`: the replicate variance pooled over every history entry of
+/// element model `spheres` (each experiment's replicates a group; early-stopped entries have none).
+PooledSpread model_spread(const std::vector<Evaluation>& history, const std::vector<Targets>& experiments,
+                          const StepModel& m, int spheres) {
+  PooledSpread p;
+  p.model = model_label(spheres);
+  for (const Evaluation& ev : history) {
+    if (ev.params.spheres_per_element != spheres) continue;
+    bool counted = false;
+    for (std::size_t k = 0; k < experiments.size(); ++k) {
+      const ExperimentResult& x = at_experiment(ev, k);
+      if (x.early_stop_bound) continue;
+      const ReplicateSummary r = summary_of(x);
+      if (r.n < 2) continue;
+      const double sd = m.measure_sd(r);
+      p.ss += (r.n - 1) * sd * sd;
+      p.dof += r.n - 1;
+      counted = true;
+    }
+    p.candidates += counted;
+  }
+  return p;
+}
+
+/// A history entry's combined measure of step `m` (the mean over the experiments of each one's
+/// replicate mean) and its replicates (the fewest at any experiment); n = 0 when it has no value.
+std::pair<double, int> combined_measure(const StepModel& m, const Evaluation& ev, std::size_t experiments) {
+  double sum = 0.0;
+  int n = 0;
+  for (std::size_t k = 0; k < experiments; ++k) {
+    const ExperimentResult& x = at_experiment(ev, k);
+    if (x.early_stop_bound) return {0.0, 0};
+    const ReplicateSummary r = summary_of(x);
+    if (r.n == 0) return {0.0, 0};
+    sum += m.measure(r.mean);
+    n = k == 0 ? r.n : std::min(n, r.n);
+  }
+  return {sum / static_cast<double>(experiments), n};
+}
+
+/// Revision 5: the intervals of a completed pass's calibrated parameters with the coupling between
+/// the steps (dem/calibration.hpp, "Coupled intervals"). `steps` holds the pass's four outcomes in
+/// step order; `best` the calibrated candidate (step (d)'s best).
+void couple_intervals(StepOutcome* steps, const std::vector<Evaluation>& history,
+                      const std::vector<Targets>& experiments, int spheres, int best, bool experiment_noise) {
+  if (best < 0 || history[best].early_stop_bound) return;
+  const std::size_t K = experiments.size();
+  const Evaluation& final_ev = history[best];
+  std::array<StepModel, kStepCount> model;
+  for (int k = 0; k < kStepCount; ++k) model[k] = model_of(static_cast<Step>(k));
+  // Step j's lines: groups of the model's candidates that differ only in parameter j (a pass's step j
+  // with its seed, and any reused entries), each group with two or more values of it.
+  std::array<std::vector<std::vector<int>>, kStepCount> lines;
+  for (int j = 0; j < kStepCount; ++j) {
+    if (steps[j].status == StepStatus::Fixed) continue;
+    std::vector<std::pair<Parameters, std::vector<int>>> groups;
+    for (int i = 0; i < static_cast<int>(history.size()); ++i) {
+      Parameters key = history[i].params;
+      if (key.spheres_per_element != spheres || combined_measure(model[j], history[i], K).second == 0) continue;
+      model[j].set(key, 0.0);
+      auto g = std::find_if(groups.begin(), groups.end(), [&](const auto& x) { return x.first == key; });
+      if (g == groups.end()) groups.push_back({key, {i}});
+      else g->second.push_back(i);
+    }
+    for (auto& [key, idx] : groups)
+      for (int i : idx)
+        if (model[j].get(history[i].params) != model[j].get(history[idx[0]].params)) {
+          lines[j].push_back(idx);
+          break;
+        }
+  }
+  // The pooled within-candidate covariance of the four measures over the model's candidates (each
+  // experiment's replicates a group; ln E0 as sd(E0) / E0, as measure_sd), per replicate of the
+  // combined measure: / K.
+  Eigen::Matrix4d S = Eigen::Matrix4d::Zero();
+  int dof = 0;
+  for (const Evaluation& ev : history) {
+    if (ev.params.spheres_per_element != spheres) continue;
+    for (std::size_t k = 0; k < K; ++k) {
+      const ExperimentResult& x = at_experiment(ev, k);
+      if (x.early_stop_bound || !x.ok || x.replicates.size() < 2) continue;
+      const ReplicateSummary r = summarize(x.replicates);
+      for (const MacroParameters& rep : x.replicates) {
+        Eigen::Vector4d d;
+        d << rep.phi_c_deg - r.mean.phi_c_deg, rep.nu0 - r.mean.nu0, (rep.E0 - r.mean.E0) / r.mean.E0,
+            rep.phi_peak_deg - r.mean.phi_peak_deg;
+        S += d * d.transpose();
+      }
+      dof += r.n - 1;
+    }
+  }
+  if (dof == 0) return;
+  S /= static_cast<double>(dof) * static_cast<double>(K);
+  // J(k, j) = d measure_k / d u_j: the pooled within-line slope over step j's lines (a common slope,
+  // each line its own level: they were run at other values of the other parameters), each mean
+  // weighted by its replicates. A step joins when its slope is resolved (sign and |b| > t se(b)).
+  const double t = student_t_975(dof);
+  Eigen::Matrix4d J = Eigen::Matrix4d::Zero();
+  std::array<double, kStepCount> sxx{};
+  std::vector<int> in;
+  for (int j = 0; j < kStepCount; ++j) {
+    if (lines[j].empty()) continue;
+    Eigen::Vector4d sxy = Eigen::Vector4d::Zero();
+    for (const std::vector<int>& idx : lines[j]) {
+      double w = 0.0, wu = 0.0;
+      Eigen::Vector4d wy = Eigen::Vector4d::Zero();
+      for (int i : idx) {
+        const double n = combined_measure(model[j], history[i], K).second;
+        w += n;
+        wu += n * model[j].get(history[i].params);
+        for (int k = 0; k < kStepCount; ++k) wy(k) += n * combined_measure(model[k], history[i], K).first;
+      }
+      for (int i : idx) {
+        const double n = combined_measure(model[j], history[i], K).second, du = model[j].get(history[i].params) - wu / w;
+        sxx[j] += n * du * du;
+        for (int k = 0; k < kStepCount; ++k) sxy(k) += n * du * (combined_measure(model[k], history[i], K).first - wy(k) / w);
+      }
+    }
+    J.col(j) = sxy / sxx[j];
+    const double b = J(j, j);
+    if (model[j].direction * b > 0.0 && std::abs(b) > t * std::sqrt(S(j, j)) / std::sqrt(sxx[j])) in.push_back(j);
+  }
+  if (in.empty()) return;
+  // The calibrated point measured, its distance from the targets, and the Newton step to them:
+  // u^ = u_F + J^-1 (T - y_F), Cov(u^) = J^-1 Sigma J^-T with Sigma = S (1/m + 1/n_F) (the experiment's
+  // own sample and the point's replicates), plus each slope's own uncertainty on the diagonal.
+  const int q = static_cast<int>(in.size());
+  Eigen::MatrixXd Ji(q, q), Sig(q, q);
+  Eigen::VectorXd dT(q);
+  int n_final = 0;
+  for (int a = 0; a < q; ++a) {
+    const int k = in[a];
+    const auto [y, n] = combined_measure(model[k], final_ev, K);
+    n_final = n;
+    double target = 0.0;
+    for (const Targets& x : experiments) target += model[k].target(x);
+    dT(a) = target / static_cast<double>(K) - y;
+    for (int c = 0; c < q; ++c) {
+      Ji(a, c) = J(k, in[c]);
+      Sig(a, c) = S(k, in[c]) * ((experiment_noise ? 1.0 : 0.0) + 1.0 / n);
+    }
+  }
+  const Eigen::MatrixXd inv = Ji.inverse();
+  const Eigen::VectorXd du = inv * dT;
+  for (int a = 0; a < q; ++a) Sig(a, a) += S(in[a], in[a]) * du(a) * du(a) / sxx[in[a]];
+  const Eigen::MatrixXd cov = inv * Sig * inv.transpose();
+  std::string names;
+  for (int a = 0; a < q; ++a) names += std::string(a == 0 ? "" : ", ") + step_label(static_cast<Step>(in[a]));
+  for (int a = 0; a < q; ++a) {
+    const int k = in[a];
+    if (!(cov(a, a) > 0.0)) continue;
+    StepInterval& iv = steps[k].interval;
+    const double u_hat = model[k].get(final_ev.params) + du(a);
+    iv.available = true;
+    iv.replicates = n_final;
+    iv.dof = dof;
+    iv.spread = std::sqrt(S(k, k));
+    iv.slope = J(k, k);
+    iv.half_width = t * std::sqrt(cov(a, a));
+    iv.effective_replicates = S(k, k) / (J(k, k) * J(k, k) * cov(a, a));
+    iv.estimate = model[k].parameter(u_hat);
+    iv.low = model[k].parameter(u_hat - iv.half_width);
+    iv.high = model[k].parameter(u_hat + iv.half_width);
+    iv.method = "95 % joint delta method over the pass's coupled steps (" + names + "): replicate covariance pooled over the " +
+                std::to_string(dof) + " dof of the " + model_label(spheres) + " candidates (t = " + fmt(t) +
+                "), each slope pooled over its step's lines, " + std::to_string(n_final) + " replicates at the calibrated candidate";
+    if (K > 1) iv.method += "; of the mean over " + std::to_string(K) + " experiments";
+  }
 }
 
 // --- The second pass (revision 2, dem/calibration.hpp's file comment) ---------------------------------
@@ -1033,6 +1226,8 @@ Plan plan(const Settings& settings, const std::vector<Targets>& experiments, con
   // interval when the step's own points give none.
   std::array<std::optional<SlopeFit>, kStepCount> fits{};
   const bool borrow_lines = settings.revision >= 4;
+  // Revision 5: each interval's replicate spread pooled over every candidate of the running model.
+  const bool pool_model = settings.revision >= 5;
   StepOutcome step_a;                     // the running pass's step (a), once it ended
 
   // The campaign ends during a model after the first, or a pass after the first (budget, or a step
@@ -1108,7 +1303,8 @@ Plan plan(const Settings& settings, const std::vector<Targets>& experiments, con
           describe_reached(outcome, m, experiments, history[b->index]);
           const SlopeFit* earlier = borrow_lines && pass > 1 && fits[si] ? &*fits[si] : nullptr;
           SlopeFit measured;
-          outcome.interval = search.interval(*b, earlier, &measured);
+          const PooledSpread pooled = model_spread(history, experiments, m, cur.spheres_per_element);
+          outcome.interval = search.interval(*b, earlier, &measured, pool_model ? &pooled : nullptr);
           measured.pass = pass;
           if (d.finished && borrow_lines && measured.sxx > 0.0) fits[si] = measured;
           if (b->bounded)
@@ -1206,6 +1402,9 @@ Plan plan(const Settings& settings, const std::vector<Targets>& experiments, con
       }
     }
     // The pass has ended: its calibration, then the second pass's check (file comment).
+    if (pool_model && out.steps.size() >= kStepCount)
+      couple_intervals(&out.steps[out.steps.size() - kStepCount], history, experiments, cur.spheres_per_element,
+                       best_index, settings.revision >= 3);
     std::string& note = out.steps.back().note;
     const auto add_note = [&](const std::string& n) { note = note.empty() ? n : note + "; " + n; };
     // Only when every step (d) point was stopped early is the best a bound: no phi_c, no psi.

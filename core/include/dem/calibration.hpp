@@ -120,8 +120,9 @@
 // Settings::revision 0 is the planner before the closing check and the limit (campaigns stored before
 // them replay as they ran); 1 has both, one pass per model; 2 adds the second pass; 3 counts the
 // experiment's own sample noise in every interval (the 1/m term below), and changes nothing else: the
-// same candidates, the same values, wider intervals; kRevision (4) gives a later pass's step that ends
-// on one candidate an interval from the earlier pass's line (below), and again changes no candidate.
+// same candidates, the same values, wider intervals; 4 gives a later pass's step that ends on one
+// candidate an interval from the earlier pass's line (below), and again changes no candidate;
+// kRevision (5) pools each interval's replicate spread over the whole model's candidates (below).
 // Early stop (issue 21 part 5; dem/early_stop.hpp has the rule): the driver may stop a step (d)
 // candidate whose streamed curve already puts phi_peak above target + tolerance and record only that
 // bound (Evaluation::early_stop_bound). The planner takes such a candidate as a point whose e is known
@@ -200,6 +201,35 @@
 // pass corrects moves the macro's level (the target's root) much more than its slope in the step's own
 // parameter (Table 1), and the interval names the pass its slope came from. A model switch starts with
 // no earlier line, as with the walk's slopes. Revisions before 4 give such a step no interval.
+// The spread (revision 5): the pooled replicate variance s^2 of the step's measure over every
+// candidate of the running element model in the campaign's history (every step and pass, each
+// history entry once, early-stopped ones left out), not only over the step's own candidates. The
+// sample-to-sample scatter of a macro parameter is a property of the material and the sample size,
+// which every candidate of the model shares (each replicate pair measures phi_c, nu0, E0 and phi_peak
+// at once), so the step's measure has that many more degrees of freedom: with R = 2 a step of three
+// candidates has 3 dof (t = 3.18) alone and a campaign of 15 candidates 15 (t = 2.13), and the
+// interval is narrower by that ratio where the noise is the same. Another model's candidates are not
+// pooled (its elements scatter differently). The slope stays the step's own (or its earlier pass's);
+// the pooled spread also decides whether that slope is resolved. An earlier step's interval therefore
+// sharpens as later steps add replicates. Revisions before 5 pool over the step's own candidates
+// (and, revision 4, the earlier pass's line's). Like revisions 3 and 4 it changes no candidate.
+// Coupled intervals (revision 5): each step's interval above is conditional, taking the other
+// parameters as exact, but they are coupled (phi_peak rises with ang as phi_c does, E0 with alpha,
+// phi_c a little with phi_mu), so one parameter's error moves the others' roots. Once a pass has run
+// its four steps, their intervals are replaced by the joint delta method's for the four equations
+// measure_k(u) = target_k at once, around the calibrated candidate F (step (d)'s best, whose
+// replicates measured all four):
+//   J_kj = d measure_k / d u_j, column j the slope pooled over step j's lines (groups of the model's
+//        candidates that differ only in u_j, each with its own level: they ran at other values of the
+//        other parameters), each mean weighted by its replicates;
+//   u^ = u_F + J^-1 (T - y_F),  Cov(u^) = J^-1 Sigma J^-T,  Sigma = S (1/m + 1/n_F) + diag(S_kk du_k^2 / Sxx_k),
+// S the within-candidate covariance of the four measures pooled over the model's candidates (the
+// correlation of phi_c and phi_peak within one sample counts), du = J^-1 (T - y_F), the diagonal term
+// each slope's own uncertainty; the half-width is t(0.975, dof) sqrt(Cov_kk). A step joins the system
+// when its slope is resolved (sign and |b| > t se(b)); one without (its first candidate already
+// within the tolerance) keeps its conditional outcome (no interval) and its uncertainty reaches no
+// other interval: the method names the steps joined. Measured: test
+// CalibrationReplicates.RevisionFiveIntervalsCarryTheCouplingBetweenTheSteps.
 // No interval when there is no spread (every candidate had one replicate: "no interval (1
 // replicate)"), no slope (one evaluated candidate in the step), or the slope is not resolved: |b| <=
 // t * se(b) (the Fieller condition under which the ratio's interval is unbounded). For E_c the
@@ -272,8 +302,9 @@ struct Settings {
   int max_passes = 4;
   /// The planner's behaviour (file comment): 0 as before the closing check and the crossing limit
   /// (campaigns stored without it replay unchanged); 1 with both; 2 with the second pass; kRevision
-  /// 3 with the experiment's own noise in the intervals; kRevision (4) also gives a later pass's step
-  /// with one candidate the interval of its earlier pass's line (file comment).
+  /// 3 with the experiment's own noise in the intervals; 4 also gives a later pass's step with one
+  /// candidate the interval of its earlier pass's line; kRevision (5) pools the replicate spread over
+  /// every candidate of the running model (file comment).
   int revision = kRevision;
   /// Replicate samples per candidate (seeds seed .. seed + R - 1), 1..kMaxReplicates. 1: one job per
   /// candidate, no spread and no interval (the behaviour before replicates).
@@ -283,7 +314,7 @@ struct Settings {
   /// setting, not a revision: the planner only reads what the history holds, and a campaign stored
   /// before it (off) never has an early-stopped candidate. On for new campaigns.
   bool early_stop = true;
-  static constexpr int kRevision = 4;
+  static constexpr int kRevision = 5;
   static constexpr int kMaxCandidatesPerRound = 16, kMaxBudget = 1000, kMaxReplicates = 10, kMaxPasses = 10;
   static constexpr int kLastModel = 4;  ///< the closing check's last model (4R)
   static constexpr double kMaxToleranceDeg = 10.0, kMaxToleranceNu0 = 0.5, kMaxToleranceE0 = 1.0;
