@@ -5,9 +5,10 @@
 // CAMPAIGN.json is `demctl campaign show ID --format json` (bench/calibration_figures.py keeps one per
 // case). The planner (dem/calibration.hpp) is a pure function of the settings, the targets, the start
 // and the history of evaluated candidates; the DEM runs are deterministic (bit for bit, whatever the
-// threads or CPU). Revisions 3 and 4 change only intervals, never a candidate, so a campaign run under
-// revision 2 or 3 would have run the same jobs under revision 4, and its stored history gives revision
-// 4's intervals exactly. The tool first replays the history under the campaign's own revision and
+// threads or CPU). Revisions 3, 4 and 5 change only intervals, never a candidate, so a campaign run
+// under revision 2 or later would have run the same jobs under revision 5, and its stored history gives
+// revision 5's intervals exactly; revision 6 (the slope probe) proposes other candidates where a step
+// ended on one, and the tool says so instead of replaying it. The tool first replays the history under the campaign's own revision and
 // checks that it reproduces the stored steps (status, best parameters, interval text), which shows the
 // replay is faithful (a JSON value printed to 17 digits reads back to the same double, but E0 and E_c
 // are stored in MPa and come back through a multiplication); then it prints the steps under --revision
@@ -16,6 +17,7 @@
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <fstream>
@@ -195,7 +197,16 @@ int main(int argc, char** argv) {
 
     cal::Settings now = stored;
     now.revision = revision;
-    const cal::Plan p = cal::plan(now, targets, start, history);
+    cal::Plan p;
+    try {
+      p = cal::plan(now, targets, start, history);
+    } catch (const std::invalid_argument& e) {
+      // A revision that changes candidates (6: the slope probe) proposes another at some entry.
+      std::printf("under revision %d: it proposes other candidates (%s): it cannot be replayed from this history; "
+                  "--revision %d or lower replays the same candidates\n",
+                  revision, e.what(), std::min(revision - 1, 5));
+      return 1;
+    }
     std::printf("under revision %d:\n", revision);
     print_steps(p);
     // The same candidates: a revision that proposes others cannot be replayed from this history.

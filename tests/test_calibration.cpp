@@ -1289,6 +1289,47 @@ TEST(CalibrationSecondPass, AStepEndingOnItsFirstCandidateTakesTheIntervalOfTheE
 }
 
 
+// The noisy model of the two revision tests below: `analytic`'s trends with each macro parameter's own
+// noise per replicate, all four steps searching, R = 2, a noisy experiment (one more sample at the truth).
+struct CoupledNoisy {
+  static constexpr int trials = 300;
+  static constexpr double sigma[4] = {0.4, 0.005, 0.02, 0.4};  // per step's measure: phi_c, nu0, ln E0, phi_peak
+  static Parameters truth() { return params(2, 0.9, 0.2, 600e6, 28.0); }
+  static double truth(int step) {
+    const Parameters p = truth();
+    const double v[4] = {p.angularity, p.stiffness_ratio, p.contact_modulus, p.friction_deg};
+    return v[step];
+  }
+  static MacroParameters noisy(dem::PortableRng& rng, const Parameters& p) {
+    MacroParameters m = analytic(p);
+    m.phi_c_deg += sigma[0] * normal(rng);
+    m.nu0 += sigma[1] * normal(rng);
+    m.E0 *= std::exp(sigma[2] * normal(rng));
+    m.phi_peak_deg += sigma[3] * normal(rng);
+    return m;
+  }
+  /// Trial `trial`'s campaign under `revision`, from a start 30 % away; its history in `history`.
+  static Plan run(int revision, int trial, std::vector<Evaluation>& history) {
+    dem::PortableRng rng(13000 + trial);
+    Targets t = targets_of(noisy(rng, truth()));
+    t.psi_deg.reset();  // no closing check: one model throughout
+    const ReplicateModel model = [&](const Parameters& p, int) -> std::optional<MacroParameters> {
+      return noisy(rng, p);
+    };
+    Settings s;
+    s.replicates = 2;
+    s.budget = 400;
+    s.revision = revision;
+    return drive_replicated(s, t, params(2, 0.6, 0.26, 420e6, 20.0), model, &history);
+  }
+  /// Each step's last outcome's interval: the calibrated parameters'.
+  static std::array<const dem::calibration::StepInterval*, 4> calibrated(const Plan& p) {
+    std::array<const dem::calibration::StepInterval*, 4> iv{};
+    for (const auto& o : p.steps) iv[static_cast<int>(o.step)] = &o.interval;
+    return iv;
+  }
+};
+
 // Revision 5 (dem/calibration.hpp, "The spread" and "Coupled intervals"): the replicate spread pooled
 // over every candidate of the model, and a completed pass's four intervals from the joint delta
 // method, so that each calibrated parameter's interval also carries the other parameters'
@@ -1310,59 +1351,31 @@ TEST(CalibrationSecondPass, AStepEndingOnItsFirstCandidateTakesTheIntervalOfTheE
 //  - half-width / t within 10 % of sigma / sqrt(R_eff) / |b| on average (the pooled spread
 //    estimates sigma; R_eff = s^2 / (b^2 Var(u^)) by definition).
 TEST(CalibrationReplicates, RevisionFiveIntervalsCarryTheCouplingBetweenTheSteps) {
-  constexpr int trials = 300;
-  const Parameters truth_p = params(2, 0.9, 0.2, 600e6, 28.0);
-  const Parameters start = params(2, 0.6, 0.26, 420e6, 20.0);
-  const double sigma[4] = {0.4, 0.005, 0.02, 0.4};  // per step's measure: phi_c, nu0, ln E0, phi_peak
-  const auto noisy = [&](dem::PortableRng& rng, const Parameters& p) {
-    MacroParameters m = analytic(p);
-    m.phi_c_deg += sigma[0] * normal(rng);
-    m.nu0 += sigma[1] * normal(rng);
-    m.E0 *= std::exp(sigma[2] * normal(rng));
-    m.phi_peak_deg += sigma[3] * normal(rng);
-    return m;
-  };
-  const double truth[4] = {truth_p.angularity, truth_p.stiffness_ratio, truth_p.contact_modulus, truth_p.friction_deg};
+  using M = CoupledNoisy;
+  const int trials = M::trials;
   int all_n[4] = {}, all_in[4] = {}, full_n[4] = {}, full_in[4] = {}, rev4_n = 0, rev4_in = 0;
   double width_ratio[4] = {};
   for (int trial = 0; trial < trials; ++trial) {
     std::vector<Evaluation> h4, h5;
-    Plan p4, p5;
-    for (const int revision : {4, 5}) {
-      dem::PortableRng rng(13000 + trial);
-      Targets t = targets_of(noisy(rng, truth_p));
-      t.psi_deg.reset();  // no closing check: one model throughout
-      const ReplicateModel model = [&](const Parameters& p, int) -> std::optional<MacroParameters> {
-        return noisy(rng, p);
-      };
-      Settings s;
-      s.replicates = 2;
-      s.budget = 400;
-      s.revision = revision;
-      (revision == 4 ? p4 : p5) = drive_replicated(s, t, start, model, revision == 4 ? &h4 : &h5);
-    }
+    const Plan p4 = M::run(4, trial, h4), p5 = M::run(5, trial, h5);
     ASSERT_TRUE(p5.done) << trial;
     ASSERT_EQ(h4.size(), h5.size()) << trial;
     for (std::size_t i = 0; i < h4.size(); ++i) ASSERT_EQ(h4[i].params, h5[i].params) << trial << " " << i;
     ASSERT_EQ(p4.steps.size(), p5.steps.size()) << trial;
     const int model_dof = static_cast<int>(h5.size());
-    std::array<const dem::calibration::StepInterval*, 4> iv{}, iv4{};
-    for (std::size_t i = 0; i < p5.steps.size(); ++i) {
-      iv[static_cast<int>(p5.steps[i].step)] = &p5.steps[i].interval;
-      iv4[static_cast<int>(p4.steps[i].step)] = &p4.steps[i].interval;
-    }
+    const auto iv = M::calibrated(p5), iv4 = M::calibrated(p4);
     const bool full = iv[1]->available;  // alpha had a line: every step is in the joint system
     for (int si = 0; si < 4; ++si) {
       if (!iv[si]->available) continue;
       EXPECT_EQ(iv[si]->dof, model_dof) << trial << " " << si;
       EXPECT_NE(iv[si]->method.find("joint delta method"), std::string::npos) << iv[si]->method;
-      const bool in = iv[si]->low <= truth[si] && truth[si] <= iv[si]->high;
+      const bool in = iv[si]->low <= M::truth(si) && M::truth(si) <= iv[si]->high;
       ++all_n[si], all_in[si] += in;
       if (full) ++full_n[si], full_in[si] += in;
       width_ratio[si] += iv[si]->half_width / dem::calibration::student_t_975(iv[si]->dof) /
-                         (sigma[si] / std::sqrt(iv[si]->effective_replicates) / std::abs(iv[si]->slope));
+                         (M::sigma[si] / std::sqrt(iv[si]->effective_replicates) / std::abs(iv[si]->slope));
     }
-    if (iv4[3]->available) ++rev4_n, rev4_in += iv4[3]->low <= truth[3] && truth[3] <= iv4[3]->high;
+    if (iv4[3]->available) ++rev4_n, rev4_in += iv4[3]->low <= M::truth(3) && M::truth(3) <= iv4[3]->high;
   }
   const char* name[4] = {"ang", "alpha", "E_c", "phi_mu"};
   for (int si = 0; si < 4; ++si) {
@@ -1385,6 +1398,44 @@ TEST(CalibrationReplicates, RevisionFiveIntervalsCarryTheCouplingBetweenTheSteps
   EXPECT_LT(rev4, 0.87) << "an interval conditional on phi_c should miss through the coupling";
 }
 
+
+// Revision 6 (dem/calibration.hpp, "The slope probe"): on the noisy model of the test above, a step
+// whose first candidate already meets its tolerance without a slope known from the model's lines gets
+// one more candidate. Over the same 300 trials: every calibrated parameter has an interval in at
+// least 95 % of them (alpha had one in 24 % at revision 5; measured 294 of 300), each covers the truth
+// at 95 % +- 4 points over all trials (measured ang 93.3 %, alpha 94.9 %, E_c 93.3 %, phi_mu 96.0 %;
+// E_c's 87.3 % at revision 5 came from alpha's missing line), and the probes cost at most 2
+// candidates (R = 2 jobs each) per pass on average (measured 0.34). Revision 5's campaigns
+// replay unchanged (the test above runs revision 5 explicitly).
+TEST(CalibrationReplicates, RevisionSixProbesAStepWithoutASlopeSoThatEveryParameterHasAnInterval) {
+  using M = CoupledNoisy;
+  const int trials = M::trials;
+  int n_iv[4] = {}, n_in[4] = {};
+  long extra = 0, passes = 0;
+  for (int trial = 0; trial < trials; ++trial) {
+    std::vector<Evaluation> h5, h6;
+    const Plan p5 = M::run(5, trial, h5), p6 = M::run(6, trial, h6);
+    ASSERT_TRUE(p6.done) << trial;
+    const auto iv = M::calibrated(p6);
+    for (int si = 0; si < 4; ++si) {
+      if (!iv[si]->available) continue;
+      ++n_iv[si];
+      n_in[si] += iv[si]->low <= M::truth(si) && M::truth(si) <= iv[si]->high;
+    }
+    extra += static_cast<long>(h6.size()) - static_cast<long>(h5.size());
+    passes += p6.steps.back().pass;
+  }
+  const char* name[4] = {"ang", "alpha", "E_c", "phi_mu"};
+  for (int si = 0; si < 4; ++si) {
+    const double coverage = static_cast<double>(n_in[si]) / n_iv[si];
+    std::printf("revision 6, %s: %d intervals in %d trials, coverage %.3f\n", name[si], n_iv[si], trials, coverage);
+    EXPECT_GE(n_iv[si], trials * 95 / 100) << name[si];
+    EXPECT_NEAR(coverage, 0.95, 0.04) << name[si];
+  }
+  const double per_pass = static_cast<double>(extra) / static_cast<double>(passes);
+  std::printf("revision 6: %.2f more candidates per pass than revision 5 (%ld over %ld passes)\n", per_pass, extra, passes);
+  EXPECT_LE(per_pass, 2.0);
+}
 TEST(CalibrationSecondPass, MaxPassesOutOfRangeIsRefusedNamingTheField) {
   for (int n : {0, -1, 11}) {
     Settings s;

@@ -257,10 +257,24 @@ class StepSearch {
     return b;
   }
 
-  Decision decide(double u0, bool can_switch) const {
+  /// `probe` (revision 6): a best that meets the tolerance on its own (the step's one point) gets one
+  /// more candidate h from it, toward the target's side, so that the step has a slope.
+  Decision decide(double u0, bool can_switch, bool probe = false) const {
     Decision d;
     const Point* b = best();
-    if (b && b->meets_all) return finish(StepStatus::Converged);
+    if (b && b->meets_all) {
+      int valued = 0;
+      for (const Point& p : points_) valued += p.ok && !p.bounded;
+      if (probe && valued == 1) {
+        const double toward = b->e > 0.0 ? -h_ : h_;
+        for (double u : fresh({b->u + toward, b->u - toward}))
+          if (std::abs(u - b->u) >= m_.resolution) {
+            d.next_u = {u};
+            return d;
+          }
+      }
+      return finish(StepStatus::Converged);
+    }
     std::vector<Point> ok;
     for (const Point& p : points_)
       if (p.ok) ok.push_back(p);
@@ -713,13 +727,14 @@ std::string psi_finding(const std::vector<Targets>& experiments, const Calibrate
              : "psi = " + c.psi + " deg (" + model + ") at " + where + ", the experiments' " + joined(target) + " deg";
 }
 
-/// Revision 5's spread of step measure `m`: the replicate variance pooled over every history entry of
+/// Revision 5's spread of step measure `m`: the replicate variance pooled over history[0 .. count) of
 /// element model `spheres` (each experiment's replicates a group; early-stopped entries have none).
-PooledSpread model_spread(const std::vector<Evaluation>& history, const std::vector<Targets>& experiments,
-                          const StepModel& m, int spheres) {
+PooledSpread model_spread(const std::vector<Evaluation>& history, std::size_t count,
+                          const std::vector<Targets>& experiments, const StepModel& m, int spheres) {
   PooledSpread p;
   p.model = model_label(spheres);
-  for (const Evaluation& ev : history) {
+  for (std::size_t i = 0; i < count; ++i) {
+    const Evaluation& ev = history[i];
     if (ev.params.spheres_per_element != spheres) continue;
     bool counted = false;
     for (std::size_t k = 0; k < experiments.size(); ++k) {
@@ -753,6 +768,68 @@ std::pair<double, int> combined_measure(const StepModel& m, const Evaluation& ev
   return {sum / static_cast<double>(experiments), n};
 }
 
+/// Step `m`'s lines among history[0 .. count): groups of element model `spheres`'s candidates with a
+/// value that differ only in the step's parameter (a pass's step with its seed, and any reused
+/// entries), each group with two or more values of it.
+std::vector<std::vector<int>> step_lines(const std::vector<Evaluation>& history, std::size_t count, std::size_t K,
+                                         const StepModel& m, int spheres) {
+  std::vector<std::pair<Parameters, std::vector<int>>> groups;
+  for (int i = 0; i < static_cast<int>(count); ++i) {
+    Parameters key = history[i].params;
+    if (key.spheres_per_element != spheres || combined_measure(m, history[i], K).second == 0) continue;
+    m.set(key, 0.0);
+    auto g = std::find_if(groups.begin(), groups.end(), [&](const auto& x) { return x.first == key; });
+    if (g == groups.end()) groups.push_back({key, {i}});
+    else g->second.push_back(i);
+  }
+  std::vector<std::vector<int>> lines;
+  for (auto& [key, idx] : groups)
+    for (int i : idx)
+      if (m.get(history[i].params) != m.get(history[idx[0]].params)) {
+        lines.push_back(idx);
+        break;
+      }
+  return lines;
+}
+
+/// The slope of step `y`'s measure against step `x`'s parameter pooled over `lines` (a common slope,
+/// each line its own level: they ran at other values of the other parameters), each mean weighted by
+/// its replicates, and the pooled sum of n (u - ubar)^2.
+std::pair<double, double> line_slope(const std::vector<std::vector<int>>& lines, const std::vector<Evaluation>& history,
+                                     std::size_t K, const StepModel& x, const StepModel& y) {
+  double sxx = 0.0, sxy = 0.0;
+  for (const std::vector<int>& idx : lines) {
+    double w = 0.0, wu = 0.0, wy = 0.0;
+    for (int i : idx) {
+      const auto [value, n] = combined_measure(y, history[i], K);
+      w += n;
+      wu += n * x.get(history[i].params);
+      wy += n * value;
+    }
+    for (int i : idx) {
+      const auto [value, n] = combined_measure(y, history[i], K);
+      const double du = x.get(history[i].params) - wu / w;
+      sxx += n * du * du;
+      sxy += n * du * (value - wy / w);
+    }
+  }
+  return {sxx > 0.0 ? sxy / sxx : 0.0, sxx};
+}
+
+/// Whether step `m`'s slope is known from history[0 .. count) (revision 6's probe): the model's lines
+/// give it the trend's sign and |b| > t se(b), at the spread pooled over the model's candidates.
+bool slope_resolved(const std::vector<Evaluation>& history, std::size_t count, const std::vector<Targets>& experiments,
+                    const StepModel& m, int spheres) {
+  const std::size_t K = experiments.size();
+  const std::vector<std::vector<int>> lines = step_lines(history, count, K, m, spheres);
+  if (lines.empty()) return false;
+  const PooledSpread p = model_spread(history, count, experiments, m, spheres);
+  if (p.dof == 0) return false;
+  const auto [b, sxx] = line_slope(lines, history, K, m, m);
+  const double s = std::sqrt(p.ss / p.dof) / std::sqrt(static_cast<double>(K));
+  return m.direction * b > 0.0 && std::abs(b) > student_t_975(p.dof) * s / std::sqrt(sxx);
+}
+
 /// Revision 5: the intervals of a completed pass's calibrated parameters with the coupling between
 /// the steps (dem/calibration.hpp, "Coupled intervals"). `steps` holds the pass's four outcomes in
 /// step order; `best` the calibrated candidate (step (d)'s best).
@@ -763,27 +840,9 @@ void couple_intervals(StepOutcome* steps, const std::vector<Evaluation>& history
   const Evaluation& final_ev = history[best];
   std::array<StepModel, kStepCount> model;
   for (int k = 0; k < kStepCount; ++k) model[k] = model_of(static_cast<Step>(k));
-  // Step j's lines: groups of the model's candidates that differ only in parameter j (a pass's step j
-  // with its seed, and any reused entries), each group with two or more values of it.
   std::array<std::vector<std::vector<int>>, kStepCount> lines;
-  for (int j = 0; j < kStepCount; ++j) {
-    if (steps[j].status == StepStatus::Fixed) continue;
-    std::vector<std::pair<Parameters, std::vector<int>>> groups;
-    for (int i = 0; i < static_cast<int>(history.size()); ++i) {
-      Parameters key = history[i].params;
-      if (key.spheres_per_element != spheres || combined_measure(model[j], history[i], K).second == 0) continue;
-      model[j].set(key, 0.0);
-      auto g = std::find_if(groups.begin(), groups.end(), [&](const auto& x) { return x.first == key; });
-      if (g == groups.end()) groups.push_back({key, {i}});
-      else g->second.push_back(i);
-    }
-    for (auto& [key, idx] : groups)
-      for (int i : idx)
-        if (model[j].get(history[i].params) != model[j].get(history[idx[0]].params)) {
-          lines[j].push_back(idx);
-          break;
-        }
-  }
+  for (int j = 0; j < kStepCount; ++j)
+    if (steps[j].status != StepStatus::Fixed) lines[j] = step_lines(history, history.size(), K, model[j], spheres);
   // The pooled within-candidate covariance of the four measures over the model's candidates (each
   // experiment's replicates a group; ln E0 as sd(E0) / E0, as measure_sd), per replicate of the
   // combined measure: / K.
@@ -815,23 +874,11 @@ void couple_intervals(StepOutcome* steps, const std::vector<Evaluation>& history
   std::vector<int> in;
   for (int j = 0; j < kStepCount; ++j) {
     if (lines[j].empty()) continue;
-    Eigen::Vector4d sxy = Eigen::Vector4d::Zero();
-    for (const std::vector<int>& idx : lines[j]) {
-      double w = 0.0, wu = 0.0;
-      Eigen::Vector4d wy = Eigen::Vector4d::Zero();
-      for (int i : idx) {
-        const double n = combined_measure(model[j], history[i], K).second;
-        w += n;
-        wu += n * model[j].get(history[i].params);
-        for (int k = 0; k < kStepCount; ++k) wy(k) += n * combined_measure(model[k], history[i], K).first;
-      }
-      for (int i : idx) {
-        const double n = combined_measure(model[j], history[i], K).second, du = model[j].get(history[i].params) - wu / w;
-        sxx[j] += n * du * du;
-        for (int k = 0; k < kStepCount; ++k) sxy(k) += n * du * (combined_measure(model[k], history[i], K).first - wy(k) / w);
-      }
+    for (int k = 0; k < kStepCount; ++k) {
+      const auto [slope, s_xx] = line_slope(lines[j], history, K, model[j], model[k]);
+      J(k, j) = slope;
+      sxx[j] = s_xx;
     }
-    J.col(j) = sxy / sxx[j];
     const double b = J(j, j);
     if (model[j].direction * b > 0.0 && std::abs(b) > t * std::sqrt(S(j, j)) / std::sqrt(sxx[j])) in.push_back(j);
   }
@@ -1228,6 +1275,8 @@ Plan plan(const Settings& settings, const std::vector<Targets>& experiments, con
   const bool borrow_lines = settings.revision >= 4;
   // Revision 5: each interval's replicate spread pooled over every candidate of the running model.
   const bool pool_model = settings.revision >= 5;
+  // Revision 6: one more candidate for a step that would end on one without a known slope.
+  const bool probe_slopes = settings.revision >= 6;
   StepOutcome step_a;                     // the running pass's step (a), once it ended
 
   // The campaign ends during a model after the first, or a pass after the first (budget, or a step
@@ -1280,7 +1329,12 @@ Plan plan(const Settings& settings, const std::vector<Targets>& experiments, con
         const bool can_switch =
             step == Step::Angularity && settings.switch_to_3r && cur.spheres_per_element == 2;
         const std::optional<Range> range_3r = angularity_range(settings, 3);
-        const Decision d = search.decide(m.get(cur), can_switch && range_3r.has_value());
+        // Revision 6: a step that would end on one candidate without a slope known from the model's
+        // lines so far (history[0 .. pos): what the live planner knew) gets one more, budget allowing.
+        const bool probe = probe_slopes && settings.replicates >= 2 &&
+                           static_cast<std::size_t>(settings.budget / jobs_per_candidate) > pos &&
+                           !slope_resolved(history, pos, experiments, m, cur.spheres_per_element);
+        const Decision d = search.decide(m.get(cur), can_switch && range_3r.has_value(), probe);
         if (d.finished && d.switch_model) {
           outcome.note = "2R cannot reach phi_c = " + fmt(search.target()) + " deg in ang [" +
                          fmt(settings.angularity.min) + ", " + fmt(settings.angularity.max) + "]: switched to 3R";
@@ -1303,7 +1357,7 @@ Plan plan(const Settings& settings, const std::vector<Targets>& experiments, con
           describe_reached(outcome, m, experiments, history[b->index]);
           const SlopeFit* earlier = borrow_lines && pass > 1 && fits[si] ? &*fits[si] : nullptr;
           SlopeFit measured;
-          const PooledSpread pooled = model_spread(history, experiments, m, cur.spheres_per_element);
+          const PooledSpread pooled = model_spread(history, history.size(), experiments, m, cur.spheres_per_element);
           outcome.interval = search.interval(*b, earlier, &measured, pool_model ? &pooled : nullptr);
           measured.pass = pass;
           if (d.finished && borrow_lines && measured.sxx > 0.0) fits[si] = measured;

@@ -122,7 +122,9 @@
 // experiment's own sample noise in every interval (the 1/m term below), and changes nothing else: the
 // same candidates, the same values, wider intervals; 4 gives a later pass's step that ends on one
 // candidate an interval from the earlier pass's line (below), and again changes no candidate;
-// kRevision (5) pools each interval's replicate spread over the whole model's candidates (below).
+// 5 pools each interval's replicate spread over the whole model's candidates and couples a completed
+// pass's intervals (below); kRevision (6) adds the slope probe (below), the first revision since 2
+// that changes candidates.
 // Early stop (issue 21 part 5; dem/early_stop.hpp has the rule): the driver may stop a step (d)
 // candidate whose streamed curve already puts phi_peak above target + tolerance and record only that
 // bound (Evaluation::early_stop_bound). The planner takes such a candidate as a point whose e is known
@@ -230,6 +232,15 @@
 // within the tolerance) keeps its conditional outcome (no interval) and its uncertainty reaches no
 // other interval: the method names the steps joined. Measured: test
 // CalibrationReplicates.RevisionFiveIntervalsCarryTheCouplingBetweenTheSteps.
+// The slope probe (revision 6): with replicates (R >= 2), a step whose first candidate already meets
+// its tolerance would end with one point and no slope, hence no interval of its own and no place in
+// the coupled system (above), and its parameter's uncertainty would reach no other interval (alpha's
+// step often so: nu0's tolerance 0.02 is several times a mean's noise). Such a step gets one more
+// candidate, h (the first round's spacing) from its best toward the target's side, unless the
+// model's lines already resolve its slope (a later pass's step: the earlier pass's line) or the
+// budget has no candidate left; then it ends as before, on the best of its points. Whether the slope
+// is known is judged on the history before the step's decision (what the live planner knew), so a
+// replay proposes the same probes. It costs R jobs per such step and model.
 // No interval when there is no spread (every candidate had one replicate: "no interval (1
 // replicate)"), no slope (one evaluated candidate in the step), or the slope is not resolved: |b| <=
 // t * se(b) (the Fieller condition under which the ratio's interval is unbounded). For E_c the
@@ -303,8 +314,9 @@ struct Settings {
   /// The planner's behaviour (file comment): 0 as before the closing check and the crossing limit
   /// (campaigns stored without it replay unchanged); 1 with both; 2 with the second pass; kRevision
   /// 3 with the experiment's own noise in the intervals; 4 also gives a later pass's step with one
-  /// candidate the interval of its earlier pass's line; kRevision (5) pools the replicate spread over
-  /// every candidate of the running model (file comment).
+  /// candidate the interval of its earlier pass's line; 5 pools the replicate spread over every
+  /// candidate of the running model and couples a completed pass's intervals; kRevision (6) gives a
+  /// step that would end on one candidate without a known slope one more (file comment).
   int revision = kRevision;
   /// Replicate samples per candidate (seeds seed .. seed + R - 1), 1..kMaxReplicates. 1: one job per
   /// candidate, no spread and no interval (the behaviour before replicates).
@@ -314,7 +326,7 @@ struct Settings {
   /// setting, not a revision: the planner only reads what the history holds, and a campaign stored
   /// before it (off) never has an early-stopped candidate. On for new campaigns.
   bool early_stop = true;
-  static constexpr int kRevision = 5;
+  static constexpr int kRevision = 6;
   static constexpr int kMaxCandidatesPerRound = 16, kMaxBudget = 1000, kMaxReplicates = 10, kMaxPasses = 10;
   static constexpr int kLastModel = 4;  ///< the closing check's last model (4R)
   static constexpr double kMaxToleranceDeg = 10.0, kMaxToleranceNu0 = 0.5, kMaxToleranceE0 = 1.0;
