@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Calibration figures (issue 21, part 7): campaigns on synthetic experiments, through the service.
 
-    bench/calibration_figures.py [--build DIR] [--out DIR] [--cases 2r,3r-switch] [--elements 2000]
+    bench/calibration_figures.py [--build DIR] [--out DIR] [--cases 2r,3r-table2] [--elements 2000]
         [--replicates 2] [--budget 40] [--workers 2] [--threads 1] [--final-strain 20]
         [--growth-rate G] [--candidates 2]
 
@@ -19,8 +19,8 @@ Cases:
   2r         truth 2R ang 1.0, alpha 0.2, E_c 600 MPa, phi_mu 25 deg; start ang 0.7, alpha 0.26,
              E_c 420 MPa, phi_mu 32 deg (-30, +30, -30, +28 %)
   3r-switch  truth 3R ang 1.0, alpha 0.1, E_c 800 MPa, phi_mu 19 deg (Table 2's material at ang 1.0);
-             the campaign starts on 2R (ang 0.7, alpha 0.13, E_c 560 MPa, phi_mu 25 deg) and must
-             switch to 3R, at step (a) or at the closing psi check
+             the campaign starts on 2R (ang 0.7, alpha 0.13, E_c 560 MPa, phi_mu 25 deg); at 2,000
+             elements 2R fits it (README, "Calibration figures"), so it does not switch
   3r-table2  truth Table 2's 3R itself (ang 1.30, alpha 0.1, E_c 800 MPa, phi_mu 19 deg: at 3R's
              crossing limit, 1.3012 at R_max/R_min 2), whose phi_c lies above 2R's reach; the campaign
              starts on 2R (ang 0.9, alpha 0.13, E_c 560 MPa, phi_mu 25 deg: -31, +30, -30, +32 %) and
@@ -220,7 +220,7 @@ def main():
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     ap.add_argument("--build", default=os.path.join(root, "build"))
     ap.add_argument("--out", default=os.path.join(root, "build", "calibration-figures"))
-    ap.add_argument("--cases", default="2r,3r-switch")
+    ap.add_argument("--cases", default="2r,3r-table2")
     ap.add_argument("--elements", type=int, default=2000)
     ap.add_argument("--replicates", type=int, default=2)
     ap.add_argument("--budget", type=int, default=40)
