@@ -121,19 +121,16 @@ template <bool kRowSums, class SlotOf>
   }
 }
 
-void pair_rows(const PairArgs& a, int i0, int i1, double* row_force, double* row_torque) {
-  for (int i = i0; i < i1; ++i)
-    for (int d = 0; d < 3; ++d) row_force[3 * i + d] = 0.0, row_torque[3 * i + d] = 0.0;
-  const int* slot = a.pair + a.row_start[i0];
-  pair_loop<true>(a, a.row_start[i1] - a.row_start[i0], [slot](int k) { return slot[k]; }, row_force, row_torque,
-                  nullptr);
-}
-
 void pair_rows_listed(const PairArgs& a, int i0, int i1, const int* slots, int count, double* row_force,
                       double* row_torque) {
   for (int i = i0; i < i1; ++i)
     for (int d = 0; d < 3; ++d) row_force[3 * i + d] = 0.0, row_torque[3 * i + d] = 0.0;
   pair_loop<true>(a, count, [slots](int k) { return slots[k]; }, row_force, row_torque, nullptr);
+}
+
+// All of the rows' pairs: their contiguous run of the near list.
+void pair_rows(const PairArgs& a, int i0, int i1, double* row_force, double* row_torque) {
+  pair_rows_listed(a, i0, i1, a.pair + a.row_start[i0], a.row_start[i1] - a.row_start[i0], row_force, row_torque);
 }
 
 void pair_shares(const PairArgs& a, const int* slots, int count, double* torque_i) {
