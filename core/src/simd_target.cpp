@@ -7,6 +7,7 @@
 
 #include "pair_kernel.hpp"
 #include "rotation_kernel.hpp"
+#include "sphere_kernel.hpp"
 
 namespace dem::simd {
 
@@ -138,6 +139,7 @@ PairRowsListedFn active_pair_rows_listed() { return DEM_PICK(pair_rows_listed); 
 PairSharesFn active_pair_shares() { return DEM_PICK(pair_shares); }
 FreeRotationsFn active_free_rotations() { return DEM_PICK(free_rotations); }
 SpinRotationsFn active_spin_rotations() { return DEM_PICK(spin_rotations); }
+AdvanceSpheresFn active_advance_spheres() { return DEM_PICK(advance_spheres); }
 #undef DEM_PICK
 
 }  // namespace dem::kernel

@@ -13,6 +13,7 @@
 #include "pair_kernel.hpp"
 #include "rotation_kernel.hpp"
 #include "small_angle.hpp"
+#include "sphere_kernel.hpp"
 #include "validate.hpp"
 
 namespace dem {
@@ -820,6 +821,91 @@ void Simulation::rotate_free(int c) {
   }
 }
 
+[[gnu::always_inline]] inline bool Simulation::wall_force(const ElementPass& pass, const Vec3& x, double r, Vec3& fw,
+                                                          WallPartial& wp) {
+  // A sphere at least its radius from every wall touches none (r - gap > 0 exactly when gap < r):
+  // most spheres, so one test instead of six overlaps. Skipping adds nothing to the sphere's force,
+  // which is never -0 (a sum from +0), so the bits are the same.
+  if (!pass.walls || std::min(std::min(std::min(x[0] - pass.wlo[0], pass.whi[0] - x[0]),
+                                       std::min(x[1] - pass.wlo[1], pass.whi[1] - x[1])),
+                              std::min(x[2] - pass.wlo[2], pass.whi[2] - x[2])) >= r)
+    return false;
+  for (int a = 0; a < 3; ++a) {
+    const double flo = sphere_wall_force(pass.ec, r, x[a] - pass.wlo[a]);
+    const double fhi = sphere_wall_force(pass.ec, r, pass.whi[a] - x[a]);
+    if (flo > 0.0) {
+      fw[a] += flo;
+      wp.force[2 * a] += flo;
+      wp.stiffness[2 * a] += wall_normal_stiffness(pass.ec, r);
+      ++wp.contacts[2 * a];
+    }
+    if (fhi > 0.0) {
+      fw[a] -= fhi;
+      wp.force[2 * a + 1] += fhi;
+      wp.stiffness[2 * a + 1] += wall_normal_stiffness(pass.ec, r);
+      ++wp.contacts[2 * a + 1];
+    }
+  }
+  return true;
+}
+
+bool Simulation::free_sphere_chunk(int c) const {
+  const int e_end = std::min(element_count(), (c + 1) * kChunk);
+  unsigned char all = 1;  // no early exit: a chunk's 64 flags cost less than its branches
+  for (int e = c * kChunk; e < e_end; ++e) all &= centred_[e] & isotropic_[e] & (prescribed_[e] ^ 1);
+  return all != 0;
+}
+
+void Simulation::advance_sphere_chunk(int c, const ElementPass& pass, WallPartial& wp) {
+  // The per-element code of integrate_chunk, for elements that are single centred spheres: each
+  // element's sphere is its own index in the chunk's sphere run (one sphere each, in element order).
+  const int e0 = c * kChunk, n = std::min(element_count(), (c + 1) * kChunk) - e0, s0 = sph_begin_[e0];
+  alignas(64) double wall[3 * kChunk], mg[3 * kChunk], dtm[3 * kChunk], inv_i[3 * kChunk], disp[3 * kChunk];
+  for (int i = 0; i < n; ++i) {
+    const int e = e0 + i, s = s0 + i;
+    Vec3 fw = Vec3::Zero();
+    wall_force(pass, sph_pos_[s], sph_radius_[s], fw, wp);
+    const Vec3 g = mass_[e] * gravity_;
+    const double k = pass.dt * inv_mass_[e];
+    for (int d = 0; d < 3; ++d) {
+      wall[3 * i + d] = fw[d];
+      mg[3 * i + d] = g[d];
+      dtm[3 * i + d] = k;
+      inv_i[3 * i + d] = inv_inertia_[e][0];
+    }
+  }
+  const kernel::SphereChunk chunk{n,
+                                  row_force_[s0].data(),
+                                  wall,
+                                  row_torque_[s0].data(),
+                                  mg,
+                                  dtm,
+                                  inv_i,
+                                  pass.ref[s0].data(),
+                                  velocity_[e0].data(),
+                                  ang_mom_[e0].data(),
+                                  omega_[e0].data(),
+                                  position_[e0].data(),
+                                  force_[e0].data(),
+                                  torque_[e0].data(),
+                                  sph_pos_[s0].data(),
+                                  sph_vel_[s0].data(),
+                                  sph_omega_[s0].data(),
+                                  disp};
+  wp.max_disp2 = std::max(wp.max_disp2, kernel::active_advance_spheres()(chunk, pass.dt, pass.lambda));
+  // Their free rotations, as rotate_free turns elements with equal principal moments: about the new
+  // omega = L / I, which the kernel has just computed as rotate_free would.
+  kernel::SpinTile spin;
+  spin.n = n;
+  for (int i = 0; i < n; ++i) {
+    for (int d = 0; d < 3; ++d) spin.w[d][i] = omega_[e0 + i][d];
+    for (int d = 0; d < 4; ++d) spin.q[d][i] = orientation_[e0 + i].coeffs()[d];
+  }
+  kernel::active_spin_rotations()(spin, pass.dt);
+  for (int i = 0; i < n; ++i)
+    for (int d = 0; d < 4; ++d) orientation_[e0 + i].coeffs()[d] = spin.q[d][i];
+}
+
 void Simulation::integrate_chunk(int c, const ElementPass& pass) {
   const int ne = element_count();
   WallPartial wp{};
@@ -840,6 +926,11 @@ void Simulation::integrate_chunk(int c, const ElementPass& pass) {
       rt[j] += q.torque_j;
     }
   }
+  if (free_sphere_chunk(c)) {
+    advance_sphere_chunk(c, pass, wp);
+    partial_[c] = wp;
+    return;
+  }
   for (int e = c * kChunk; e < e_end; ++e) {
     // 1. Resultant force and torque about the centre of mass, summed in a fixed order.
     Vec3 f = mass_[e] * gravity_;
@@ -849,31 +940,8 @@ void Simulation::integrate_chunk(int c, const ElementPass& pass) {
       Vec3 fs = row_force_[s], ts = row_torque_[s];
       const Vec3& x = sph_pos_[s];
       const double r = sph_radius_[s];
-      // A sphere at least its radius from every wall touches none (r - gap > 0 exactly when gap < r):
-      // most spheres, so one test instead of six overlaps. Skipping adds nothing to fs, which is
-      // never -0 (a sum from +0), so the bits are the same.
-      if (pass.walls && std::min(std::min(std::min(x[0] - pass.wlo[0], pass.whi[0] - x[0]),
-                                          std::min(x[1] - pass.wlo[1], pass.whi[1] - x[1])),
-                                 std::min(x[2] - pass.wlo[2], pass.whi[2] - x[2])) < r) {
-        Vec3 fw = Vec3::Zero();
-        for (int a = 0; a < 3; ++a) {
-          const double flo = sphere_wall_force(pass.ec, r, x[a] - pass.wlo[a]);
-          const double fhi = sphere_wall_force(pass.ec, r, pass.whi[a] - x[a]);
-          if (flo > 0.0) {
-            fw[a] += flo;
-            wp.force[2 * a] += flo;
-            wp.stiffness[2 * a] += wall_normal_stiffness(pass.ec, r);
-            ++wp.contacts[2 * a];
-          }
-          if (fhi > 0.0) {
-            fw[a] -= fhi;
-            wp.force[2 * a + 1] += fhi;
-            wp.stiffness[2 * a + 1] += wall_normal_stiffness(pass.ec, r);
-            ++wp.contacts[2 * a + 1];
-          }
-        }
-        fs += fw;  // frictionless: no moment about the sphere centre
-      }
+      Vec3 fw = Vec3::Zero();
+      if (wall_force(pass, x, r, fw, wp)) fs += fw;
       f += fs;
       t += ts + (sph_pos_[s] - com).cross(fs);
     }

@@ -298,6 +298,15 @@ class Simulation {
     double max_disp2;
   };
   std::vector<WallPartial> partial_;
+  // The walls' force on a sphere at x [m] of radius r [m] into fw [N] (frictionless: no moment about
+  // its centre), each touching wall's share added to wp; false, with fw untouched, if the sphere is
+  // at least r from every wall.
+  static bool wall_force(const ElementPass& pass, const Vec3& x, double r, Vec3& fw, WallPartial& wp);
+  // Chunk c's elements are all free spheres (sphere_kernel.hpp): one sphere at the centre of mass,
+  // equal principal moments, not prescribed.
+  bool free_sphere_chunk(int c) const;
+  // integrate_chunk's forces, leapfrog, rotations and sphere copies for such a chunk, in lanes.
+  void advance_sphere_chunk(int c, const ElementPass& pass, WallPartial& wp);
   std::vector<double> chunk_growth_;  // scale_element_radii: per chunk, the largest growth [m]
 
   // Interleaving (step_segment): segments of whole chunks, each a task. A segment first computes its
