@@ -282,6 +282,52 @@ TEST(Determinism, ClumpsBitIdenticalAcrossSimdTargetsAndThreads) {
   dem::simd::set_active(before);
 }
 
+// The element pass's lane kernels (src/sphere_kernel.hpp for free spheres, src/clump_kernel.hpp for
+// free 2R and 3R clumps) against the per-element code that every other chunk takes
+// (Simulation::set_element_kernels(false)): 1R, 2R and 3R clouds thrown together and against the
+// walls with random velocities and spins, and the mixed packing with one wall moving (its chunks mix
+// element models, so most take the per-element code), all under gravity (the kernels take m g). (4R elements, with equal principal moments, and chunks with a prescribed element always
+// take the per-element code.) Tolerance: 0 (exact), at 1 and 2 threads.
+TEST(Determinism, ElementKernelsGiveThePerElementCodesBits) {
+  const auto compare = [](Simulation base, int steps, const char* what) {
+    base.set_gravity(Vec3(0.0, 0.0, -9.81));
+    Simulation reference_code = base;
+    reference_code.set_element_kernels(false);
+    for (int threads : {1, 2}) {
+      const std::string label = std::string(what) + " at " + std::to_string(threads) + " threads";
+      const RunState kernels = run_for(base, threads, steps);
+      expect_identical(kernels, run_for(reference_code, threads, steps), label.c_str());
+      // The run moved everything (not a trivially frozen system).
+      double moved = 0.0;
+      for (int e = 0; e < base.element_count(); ++e)
+        moved = std::max(moved, (kernels.x[e] - base.positions()[e]).norm());
+      EXPECT_GT(moved, 0.0) << label;
+      EXPECT_GT(kernels.contacts, 0) << label;
+    }
+  };
+  double rmin = 0.0;
+  compare(determinism_packing(rmin), 500, "mixed packing, one wall moving");
+  for (int spheres : {1, 2, 3}) {
+    SampleSpec spec;
+    spec.spheres_per_element = spheres;
+    spec.angularity = 1.0;
+    spec.elements = 300;
+    spec.box_volume = 1e-6;
+    spec.seed = 5;
+    Simulation cloud = generate_sample(spec, Material{});
+    cloud.set_time_step(cloud.stable_time_step());
+    PortableRng rng(9);
+    const double speed = 0.2 * 0.01 / (300 * cloud.time_step());
+    for (int e = 0; e < cloud.element_count(); ++e) {
+      const Vec3 v(rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-1, 1));
+      const Vec3 w(rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-1, 1));
+      cloud.set_motion(e, speed * v, (1e-3 / cloud.time_step()) * w.normalized());
+    }
+    const std::string what = std::to_string(spheres) + "R cloud";
+    compare(cloud, 300, what.c_str());
+  }
+}
+
 // Thin segments: at 8 threads a cloud of 512 elements is split into 8 segments of one chunk (64
 // elements, simulation.cpp's kChunk) each, thinner than the reach of a contact, so that pairs join
 // segments that are not neighbours (a row in segment 0, its partner in segment 2 or later). Each

@@ -5,6 +5,7 @@
 #include <cstdlib>
 #include <stdexcept>
 
+#include "clump_kernel.hpp"
 #include "pair_kernel.hpp"
 #include "rotation_kernel.hpp"
 #include "sphere_kernel.hpp"
@@ -140,6 +141,7 @@ PairSharesFn active_pair_shares() { return DEM_PICK(pair_shares); }
 FreeRotationsFn active_free_rotations() { return DEM_PICK(free_rotations); }
 SpinRotationsFn active_spin_rotations() { return DEM_PICK(spin_rotations); }
 AdvanceSpheresFn active_advance_spheres() { return DEM_PICK(advance_spheres); }
+AdvanceClumpsFn active_advance_clumps() { return DEM_PICK(advance_clumps); }
 #undef DEM_PICK
 
 }  // namespace dem::kernel

@@ -12,6 +12,7 @@
 #include "dem/thread_team.hpp"
 #include "pair_kernel.hpp"
 #include "rotation_kernel.hpp"
+#include "clump_kernel.hpp"
 #include "small_angle.hpp"
 #include "sphere_kernel.hpp"
 #include "validate.hpp"
@@ -906,6 +907,76 @@ void Simulation::advance_sphere_chunk(int c, const ElementPass& pass, WallPartia
     for (int d = 0; d < 4; ++d) orientation_[e0 + i].coeffs()[d] = spin.q[d][i];
 }
 
+int Simulation::free_clump_chunk(int c) const {
+  const int e0 = c * kChunk, e_end = std::min(element_count(), (c + 1) * kChunk);
+  const int spheres = sph_begin_[e0 + 1] - sph_begin_[e0];
+  if (spheres < 2 || spheres > kernel::kClumpMaxSpheres) return 0;
+  // Whole chunk alike: one sphere count means the spheres are a regular run, spheres per element.
+  if (sph_begin_[e_end] - sph_begin_[e0] != spheres * (e_end - e0)) return 0;
+  unsigned char all = 1;
+  for (int e = e0; e < e_end; ++e)
+    all &= static_cast<unsigned char>(sph_begin_[e + 1] - sph_begin_[e] == spheres) & (isotropic_[e] ^ 1) &
+           (prescribed_[e] ^ 1);
+  return all != 0 ? spheres : 0;
+}
+
+void Simulation::advance_clump_chunk(int c, int spheres, const ElementPass& pass, WallPartial& wp) {
+  const int e0 = c * kChunk, n = std::min(element_count(), (c + 1) * kChunk) - e0;
+  kernel::ClumpTile t;
+  t.n = n;
+  t.spheres = spheres;
+  for (int i = 0; i < n; ++i) {
+    const int e = e0 + i;
+    const Vec3 com = position_[e];
+    for (int k = 0; k < spheres; ++k) {
+      const int s = sph_begin_[e] + k;
+      Vec3 fs = row_force_[s];
+      Vec3 fw = Vec3::Zero();
+      if (wall_force(pass, sph_pos_[s], sph_radius_[s], fw, wp)) fs += fw;
+      const Vec3 arm = sph_pos_[s] - com;
+      for (int d = 0; d < 3; ++d) {
+        t.fs[k][d][i] = fs[d];
+        t.ts[k][d][i] = row_torque_[s][d];
+        t.arm[k][d][i] = arm[d];
+        t.body[k][d][i] = sph_body_[s][d];
+        t.ref[k][d][i] = pass.ref[s][d];
+      }
+    }
+    const Vec3 g = mass_[e] * gravity_;
+    t.dt_inv_mass[i] = pass.dt * inv_mass_[e];
+    for (int d = 0; d < 3; ++d) {
+      t.mg[d][i] = g[d];
+      t.velocity[d][i] = velocity_[e][d];
+      t.ang_mom[d][i] = ang_mom_[e][d];
+      t.omega[d][i] = omega_[e][d];
+      t.position[d][i] = com[d];
+      t.rot.inv_i[d][i] = inv_inertia_[e][d];
+    }
+    for (int d = 0; d < 4; ++d) t.rot.q[d][i] = orientation_[e].coeffs()[d];
+  }
+  wp.max_disp2 = std::max(wp.max_disp2, kernel::active_advance_clumps()(t, pass.dt, pass.lambda));
+  for (int i = 0; i < n; ++i) {
+    const int e = e0 + i;
+    for (int d = 0; d < 3; ++d) {
+      force_[e][d] = t.force[d][i];
+      torque_[e][d] = t.torque[d][i];
+      velocity_[e][d] = t.velocity[d][i];
+      ang_mom_[e][d] = t.ang_mom[d][i];
+      omega_[e][d] = t.omega[d][i];
+      position_[e][d] = t.position[d][i];
+    }
+    for (int d = 0; d < 4; ++d) orientation_[e].coeffs()[d] = t.rot.q[d][i];
+    for (int k = 0; k < spheres; ++k) {
+      const int s = sph_begin_[e] + k;
+      for (int d = 0; d < 3; ++d) {
+        sph_pos_[s][d] = t.arm[k][d][i];
+        sph_vel_[s][d] = t.fs[k][d][i];
+        sph_omega_[s][d] = t.omega[d][i];
+      }
+    }
+  }
+}
+
 void Simulation::integrate_chunk(int c, const ElementPass& pass) {
   const int ne = element_count();
   WallPartial wp{};
@@ -926,8 +997,13 @@ void Simulation::integrate_chunk(int c, const ElementPass& pass) {
       rt[j] += q.torque_j;
     }
   }
-  if (free_sphere_chunk(c)) {
+  if (element_kernels_ && free_sphere_chunk(c)) {
     advance_sphere_chunk(c, pass, wp);
+    partial_[c] = wp;
+    return;
+  }
+  if (const int spheres = element_kernels_ ? free_clump_chunk(c) : 0) {
+    advance_clump_chunk(c, spheres, pass, wp);
     partial_[c] = wp;
     return;
   }

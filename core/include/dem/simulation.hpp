@@ -97,6 +97,10 @@ class Simulation {
   /// Threads used by this simulation (results do not depend on it); see dem/thread_team.hpp.
   void set_threads(int threads);
   int threads() const { return threads_; }
+  /// Whether chunks of free spheres and free clumps go through the lane kernels (sphere_kernel.hpp,
+  /// clump_kernel.hpp; the default) or, like every other chunk, through the per-element code. Both
+  /// give the same bits: off, a test checks the kernels against that code.
+  void set_element_kernels(bool on) { element_kernels_ = on; }
 
   // ---- running ----
   void step(int n = 1);
@@ -288,6 +292,7 @@ class Simulation {
   bool resized_ = false;   // a radius changed since the last step
   int quiet_steps_ = 0;    // steps since the last radius change
   bool near_enabled_ = true;
+  bool element_kernels_ = true;  // set_element_kernels
   std::vector<PairReaction> pair_force_;
   std::vector<Vec3> row_force_, row_torque_;  // per sphere: its share of its own list row
 
@@ -307,6 +312,11 @@ class Simulation {
   bool free_sphere_chunk(int c) const;
   // integrate_chunk's forces, leapfrog, rotations and sphere copies for such a chunk, in lanes.
   void advance_sphere_chunk(int c, const ElementPass& pass, WallPartial& wp);
+  // The spheres per element if chunk c's elements are all free clumps (clump_kernel.hpp): the same
+  // number of spheres, 2 to kClumpMaxSpheres, unequal principal moments, not prescribed; else 0.
+  int free_clump_chunk(int c) const;
+  // integrate_chunk for such a chunk, one element per lane.
+  void advance_clump_chunk(int c, int spheres, const ElementPass& pass, WallPartial& wp);
   std::vector<double> chunk_growth_;  // scale_element_radii: per chunk, the largest growth [m]
 
   // Interleaving (step_segment): segments of whole chunks, each a task. A segment first computes its
