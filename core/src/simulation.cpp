@@ -921,27 +921,47 @@ int Simulation::free_clump_chunk(int c) const {
 }
 
 void Simulation::advance_clump_chunk(int c, int spheres, const ElementPass& pass, WallPartial& wp) {
-  const int e0 = c * kChunk, n = std::min(element_count(), (c + 1) * kChunk) - e0;
+  static_assert(kernel::kClumpMaxSpheres == 4, "one instance per sphere count");
+  switch (spheres) {
+    case 2: return advance_clumps_of<2>(c, pass, wp);
+    case 3: return advance_clumps_of<3>(c, pass, wp);
+    default: return advance_clumps_of<4>(c, pass, wp);
+  }
+}
+
+template <int kSpheres>
+void Simulation::advance_clumps_of(int c, const ElementPass& pass, WallPartial& wp) {
+  constexpr int spheres = kSpheres;
+  // The chunk's spheres are one run, `spheres` per element in element order: sphere k of lane i is
+  // s0 + spheres i + k. Each array is copied into the tile's columns in its own pass (a constant
+  // sphere count, so that the inner loops unroll).
+  const int e0 = c * kChunk, n = std::min(element_count(), (c + 1) * kChunk) - e0, s0 = sph_begin_[e0];
   kernel::ClumpTile t;
   t.n = n;
   t.spheres = spheres;
+  const auto to_columns = [n, s0](const std::vector<Vec3>& from, double (*to)[3][kernel::kClumpLanes]) {
+    for (int i = 0; i < n; ++i)
+      for (int k = 0; k < spheres; ++k)
+        for (int d = 0; d < 3; ++d) to[k][d][i] = from[s0 + spheres * i + k][d];
+  };
   for (int i = 0; i < n; ++i) {
-    const int e = e0 + i;
-    const Vec3 com = position_[e];
+    const Vec3& com = position_[e0 + i];
     for (int k = 0; k < spheres; ++k) {
-      const int s = sph_begin_[e] + k;
+      const int s = s0 + spheres * i + k;
       Vec3 fs = row_force_[s];
       Vec3 fw = Vec3::Zero();
       if (wall_force(pass, sph_pos_[s], sph_radius_[s], fw, wp)) fs += fw;
       const Vec3 arm = sph_pos_[s] - com;
-      for (int d = 0; d < 3; ++d) {
-        t.fs[k][d][i] = fs[d];
-        t.ts[k][d][i] = row_torque_[s][d];
-        t.arm[k][d][i] = arm[d];
-        t.body[k][d][i] = sph_body_[s][d];
-        t.ref[k][d][i] = pass.ref[s][d];
-      }
+      for (int d = 0; d < 3; ++d) t.fs[k][d][i] = fs[d], t.arm[k][d][i] = arm[d];
     }
+  }
+  to_columns(row_torque_, t.ts);
+  to_columns(sph_body_, t.body);
+  for (int i = 0; i < n; ++i)
+    for (int k = 0; k < spheres; ++k)
+      for (int d = 0; d < 3; ++d) t.ref[k][d][i] = pass.ref[s0 + spheres * i + k][d];
+  for (int i = 0; i < n; ++i) {
+    const int e = e0 + i;
     const Vec3 g = mass_[e] * gravity_;
     t.dt_inv_mass[i] = pass.dt * inv_mass_[e];
     for (int d = 0; d < 3; ++d) {
@@ -949,7 +969,7 @@ void Simulation::advance_clump_chunk(int c, int spheres, const ElementPass& pass
       t.velocity[d][i] = velocity_[e][d];
       t.ang_mom[d][i] = ang_mom_[e][d];
       t.omega[d][i] = omega_[e][d];
-      t.position[d][i] = com[d];
+      t.position[d][i] = position_[e][d];
       t.rot.inv_i[d][i] = inv_inertia_[e][d];
     }
     for (int d = 0; d < 4; ++d) t.rot.q[d][i] = orientation_[e].coeffs()[d];
@@ -966,15 +986,15 @@ void Simulation::advance_clump_chunk(int c, int spheres, const ElementPass& pass
       position_[e][d] = t.position[d][i];
     }
     for (int d = 0; d < 4; ++d) orientation_[e].coeffs()[d] = t.rot.q[d][i];
-    for (int k = 0; k < spheres; ++k) {
-      const int s = sph_begin_[e] + k;
+  }
+  for (int i = 0; i < n; ++i)
+    for (int k = 0; k < spheres; ++k)
       for (int d = 0; d < 3; ++d) {
+        const int s = s0 + spheres * i + k;
         sph_pos_[s][d] = t.arm[k][d][i];
         sph_vel_[s][d] = t.fs[k][d][i];
         sph_omega_[s][d] = t.omega[d][i];
       }
-    }
-  }
 }
 
 void Simulation::integrate_chunk(int c, const ElementPass& pass) {

@@ -317,6 +317,8 @@ class Simulation {
   int free_clump_chunk(int c) const;
   // integrate_chunk for such a chunk, one element per lane.
   void advance_clump_chunk(int c, int spheres, const ElementPass& pass, WallPartial& wp);
+  template <int kSpheres>
+  void advance_clumps_of(int c, const ElementPass& pass, WallPartial& wp);  // the same, per sphere count
   std::vector<double> chunk_growth_;  // scale_element_radii: per chunk, the largest growth [m]
 
   // Interleaving (step_segment): segments of whole chunks, each a task. A segment first computes its
