@@ -7,7 +7,8 @@
 #   4. O(N): per-sphere-step time of dense-3r at 32,000 elements against 8,000 (each generated once);
 #   5. under load: two 2-thread runs at once on the same cores, each against its time alone.
 # Usage: bench/figures.sh [BUILD_DIR] [STEPS]     (default build/, 1000 steps)
-# RUNS (default 5) interleaved runs per ratio; PEERS=0 skips YADE and LIGGGHTS. Run it on a quiet machine.
+# RUNS (default 5) interleaved runs per ratio; PEERS=0 skips YADE and LIGGGHTS; DENSE3R_DIR keeps section
+# 4's generated packings between runs. Run it on a quiet machine.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 BUILD=${1:-build}; STEPS=${2:-1000}; RUNS=${RUNS:-5}
@@ -67,13 +68,16 @@ done
 
 echo "== 4. O(N): dense-3r at 2 threads, time per sphere-step at 32,000 elements / at 8,000"
 # Each size is generated once (minutes at 32,000) and saved; the runs time the saved packings.
+# DENSE3R_DIR keeps them there between runs (generated only if missing).
+dense=${DENSE3R_DIR:-$tmp}
 for n in 8000 32000; do
-  "$BENCH" --repeat 1 --case dense-3r --elements $n --threads 2 --steps 1 --save-packing "$tmp/dense3r-$n.txt" > /dev/null
+  [ -s "$dense/dense3r-$n.txt" ] ||
+    "$BENCH" --repeat 1 --case dense-3r --elements $n --threads 2 --steps 1 --save-packing "$dense/dense3r-$n.txt" > /dev/null
 done
 : > "$tmp/ratio"
 for _ in $(seq "$RUNS"); do
-  small=$(rate --packing "$tmp/dense3r-8000.txt" --threads 2 --steps "$STEPS")
-  large=$(rate --packing "$tmp/dense3r-32000.txt" --threads 2 --steps "$STEPS")
+  small=$(rate --packing "$dense/dense3r-8000.txt" --threads 2 --steps "$STEPS")
+  large=$(rate --packing "$dense/dense3r-32000.txt" --threads 2 --steps "$STEPS")
   echo "$small $large" | awk '{print $1/$2}' >> "$tmp/ratio"
 done
 echo "-- 96,000 / 24,000 spheres: $(stats < "$tmp/ratio")"
