@@ -64,10 +64,9 @@ double advance(ClumpTile& t, double dt, double lambda) {
   t.rot.n = n;
   free_rotations(t.rot, dt);
   // 3. The new orientation, renormalised, as a matrix (Eigen's toRotationMatrix); omega =
-  //    R (I^-1 (R^T L)); the spheres follow (arm = R body). Each product in the order Eigen's
-  //    3 x 3 product takes in the default (SSE2) build: R^T v's rows are contiguous dot products,
-  //    ((a0 + a1) + a2); R v's rows 0 and 1 are one packet, the same order, and its row 2 one strided
-  //    coefficient, which Eigen's unrolled sum splits as a0 + (a1 + a2).
+  //    R (I^-1 (R^T L)); the spheres follow (arm = R body). R v in the order of simulation.cpp's
+  //    rotate() (rows 0 and 1 ((a0 + a1) + a2), row 2 a0 + (a1 + a2)); R^T v as Eigen's
+  //    contiguous dot products, ((a0 + a1) + a2).
   double max_d2 = 0.0;
 #pragma omp simd reduction(max : max_d2)
   for (int i = 0; i < n; ++i) {

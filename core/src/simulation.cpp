@@ -76,6 +76,16 @@ void permute(std::vector<T>& v, const std::vector<int>& order) {
   v.swap(out);
 }
 
+// R v, in the operation order Eigen's 3 x 3 product takes in the default (SSE2) build, written out so
+// that every build (DEM_NATIVE's wider packets reorder rows 0 and 1) and the clump kernel
+// (clump_kernel.cpp) round alike: rows 0 and 1 are one packet, ((a0 + a1) + a2); row 2 is one
+// strided coefficient, which Eigen's unrolled sum splits as a0 + (a1 + a2). (R^T v's rows are
+// contiguous dot products, ((a0 + a1) + a2), in every build.)
+inline Vec3 rotate(const Mat3& r, const Vec3& v) {
+  return Vec3((r(0, 0) * v[0] + r(0, 1) * v[1]) + r(0, 2) * v[2], (r(1, 0) * v[0] + r(1, 1) * v[1]) + r(1, 2) * v[2],
+              r(2, 0) * v[0] + (r(2, 1) * v[1] + r(2, 2) * v[2]));
+}
+
 inline bool is_isotropic(const Vec3& inertia) {
   return inertia.maxCoeff() - inertia.minCoeff() <= 1e-9 * inertia.maxCoeff();
 }
@@ -216,7 +226,7 @@ void Simulation::update_rigid_body_derived(int e) { update_rigid_body_derived(e,
 
 void Simulation::update_rigid_body_derived(int e, const Mat3& rot) {
   // Angular momentum from the angular velocity: L = R I R^T omega.
-  ang_mom_[e] = rot * inertia_[e].cwiseProduct(rot.transpose() * omega_[e]);
+  ang_mom_[e] = rotate(rot, inertia_[e].cwiseProduct(rot.transpose() * omega_[e]));
 }
 
 std::vector<int> Simulation::sort_elements_spatially() {
@@ -388,7 +398,7 @@ void Simulation::sync_spheres(int e, const Mat3& rot) {
     return;
   }
   for (int s = s0; s < sph_begin_[e + 1]; ++s) {
-    const Vec3 arm = rot * sph_body_[s];
+    const Vec3 arm = rotate(rot, sph_body_[s]);
     sph_pos_[s] = x + arm;
     sph_vel_[s] = v + w.cross(arm);
     sph_omega_[s] = w;
@@ -1064,7 +1074,7 @@ void Simulation::integrate_chunk(int c, const ElementPass& pass) {
     } else if (isotropic_[e]) {
       omega_[e] = inv_inertia_[e][0] * ang_mom_[e];
     } else {
-      omega_[e] = rot * inv_inertia_[e].cwiseProduct(rot.transpose() * ang_mom_[e]);
+      omega_[e] = rotate(rot, inv_inertia_[e].cwiseProduct(rot.transpose() * ang_mom_[e]));
     }
 
     // 3. Spheres follow their element; track the largest move since the last list build.
