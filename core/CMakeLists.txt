@@ -28,8 +28,9 @@ add_library(demcore
 )
 target_include_directories(demcore PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 
-# The contact-law loop and the free rotations once per instruction-set level (src/pair_kernel.hpp,
-# src/rotation_kernel.hpp, dem/simd_target.hpp), picked at run time: the rest is built for the
+# The contact-law loop, the free rotations and the element pass of free spheres and clumps once per
+# instruction-set level (src/pair_kernel.hpp, src/rotation_kernel.hpp, src/sphere_kernel.hpp,
+# src/clump_kernel.hpp, dem/simd_target.hpp), picked at run time: the rest is built for the
 # baseline (or the build machine with DEM_NATIVE), these loops for each x86-64 level, so one binary
 # runs on every x86-64 CPU at its best vector width. The
 # target's -march comes after the directory's and wins. scalar: no vectorisation at all.

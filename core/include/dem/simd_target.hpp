@@ -1,9 +1,10 @@
 #pragma once
-// Which instruction set the vectorised hot loop (the contact law over the pair list) runs with. One
-// binary carries the loop compiled for every x86-64 level and picks the best the CPU has when it first
+// Which instruction set the vectorised hot loops (the contact law over the pair list, the free
+// rotations, the element pass of free spheres and clumps) run with. One binary carries the loops
+// compiled for every x86-64 level and picks the best the CPU has when it first
 // runs, so a build made on an AVX-512 host also runs on an AVX2 host (a mixed cluster, a worker
 // resuming another's checkpoint) instead of dying with SIGILL. All targets give bit-identical results
-// (tests/test_simd_targets.cpp runs each one the machine has and compares).
+// (test_system's Determinism tests run each one the machine has and compare).
 //
 // $DEM_SIMD=NAME (scalar, sse2, sse4, avx2, avx512) restricts a process to one target, for tests,
 // benchmarks or a suspected CPU problem; a name that is unknown or not supported here is reported
