@@ -286,8 +286,9 @@ TEST(Determinism, ClumpsBitIdenticalAcrossSimdTargetsAndThreads) {
 // free 2R and 3R clumps) against the per-element code that every other chunk takes
 // (Simulation::set_element_kernels(false)): 1R, 2R and 3R clouds thrown together and against the
 // walls with random velocities and spins, and the mixed packing with one wall moving (its chunks mix
-// element models, so most take the per-element code), all under gravity (the kernels take m g). (4R elements, with equal principal moments, and chunks with a prescribed element always
-// take the per-element code.) Tolerance: 0 (exact), at 1 and 2 threads.
+// element models, so most take the per-element code), all under gravity (the kernels take m g).
+// (4R elements, with equal principal moments, and chunks with a prescribed element always take the
+// per-element code.) Tolerance: 0 (exact), at 1 and 2 threads.
 TEST(Determinism, ElementKernelsGiveThePerElementCodesBits) {
   const auto compare = [](Simulation base, int steps, const char* what) {
     base.set_gravity(Vec3(0.0, 0.0, -9.81));

@@ -2,7 +2,7 @@
 // (core/CMakeLists.txt); see clump_kernel.hpp.
 #include "clump_kernel.hpp"
 
-#include <cmath>
+#include "element_math.hpp"
 
 #ifndef DEM_KERNEL_TARGET
 #error "DEM_KERNEL_TARGET names the target namespace (core/CMakeLists.txt)"
@@ -11,9 +11,6 @@
 namespace dem::kernel::DEM_KERNEL_TARGET {
 
 namespace {
-
-// Branch-free sign (0 at 0), as simulation.cpp's.
-inline double sign(double x) { return static_cast<double>((x > 0.0) - (x < 0.0)); }
 
 // The pass for elements of kSpheres spheres: a constant count, so that the loops over them unroll
 // inside the lane loops, which then vectorise.
@@ -45,10 +42,10 @@ double advance(ClumpTile& t, double dt, double lambda) {
     const double f[3] = {f0, f1, f2}, m[3] = {m0, m1, m2};
     double l[3];
     for (int d = 0; d < 3; ++d) {
-      const double v = t.velocity[d][i] + k * (f[d] - lambda * std::abs(f[d]) * sign(t.velocity[d][i]));
+      const double v = t.velocity[d][i] + k * element_math::damped(f[d], t.velocity[d][i], lambda);
       t.velocity[d][i] = v;
       t.position[d][i] += dt * v;
-      l[d] = t.ang_mom[d][i] + dt * (m[d] - lambda * std::abs(m[d]) * sign(t.omega[d][i]));
+      l[d] = t.ang_mom[d][i] + dt * element_math::damped(m[d], t.omega[d][i], lambda);
       t.ang_mom[d][i] = l[d];
     }
     // The angular momentum in the body frame, q^-1 L, as Eigen's quaternion-vector product:
@@ -64,9 +61,8 @@ double advance(ClumpTile& t, double dt, double lambda) {
   t.rot.n = n;
   free_rotations(t.rot, dt);
   // 3. The new orientation, renormalised, as a matrix (Eigen's toRotationMatrix); omega =
-  //    R (I^-1 (R^T L)); the spheres follow (arm = R body). R v in the order of simulation.cpp's
-  //    rotate() (rows 0 and 1 ((a0 + a1) + a2), row 2 a0 + (a1 + a2)); R^T v as Eigen's
-  //    contiguous dot products, ((a0 + a1) + a2).
+  //    R (I^-1 (R^T L)); the spheres follow (arm = R body). R v as element_math::rotate; R^T v as
+  //    Eigen's contiguous dot products, ((a0 + a1) + a2).
   double max_d2 = 0.0;
 #pragma omp simd reduction(max : max_d2)
   for (int i = 0; i < n; ++i) {
@@ -85,14 +81,12 @@ double advance(ClumpTile& t, double dt, double lambda) {
     double b[3];
     for (int d = 0; d < 3; ++d) b[d] = t.rot.inv_i[d][i] * ((r[0][d] * l0 + r[1][d] * l1) + r[2][d] * l2);
     double om[3];
-    for (int d = 0; d < 2; ++d) om[d] = (r[d][0] * b[0] + r[d][1] * b[1]) + r[d][2] * b[2];
-    om[2] = r[2][0] * b[0] + (r[2][1] * b[1] + r[2][2] * b[2]);
+    element_math::rotate(r, b[0], b[1], b[2], om);
     t.omega[0][i] = om[0], t.omega[1][i] = om[1], t.omega[2][i] = om[2];
     for (int k = 0; k < ns; ++k) {
       const double p0 = t.body[k][0][i], p1 = t.body[k][1][i], p2 = t.body[k][2][i];
       double a[3];
-      for (int d = 0; d < 2; ++d) a[d] = (r[d][0] * p0 + r[d][1] * p1) + r[d][2] * p2;
-      a[2] = r[2][0] * p0 + (r[2][1] * p1 + r[2][2] * p2);
+      element_math::rotate(r, p0, p1, p2, a);
       const double c[3] = {om[1] * a[2] - om[2] * a[1], om[2] * a[0] - om[0] * a[2], om[0] * a[1] - om[1] * a[0]};
       double d2 = 0.0;
       for (int d = 0; d < 3; ++d) {

@@ -13,6 +13,7 @@
 #include "pair_kernel.hpp"
 #include "rotation_kernel.hpp"
 #include "clump_kernel.hpp"
+#include "element_math.hpp"
 #include "small_angle.hpp"
 #include "sphere_kernel.hpp"
 #include "validate.hpp"
@@ -43,15 +44,10 @@ constexpr int kParallelLoopElements = 2048;
 constexpr double kNearMarginOfSkin = 0.1;
 constexpr int kQuietStepsForNearList = 10;
 
-// Branch-free sign (0 at 0): velocity signs are random in a packing, so branches would mispredict
-// (a select written as a ternary compiled to branches here: 4 mispredicts per element, callgrind).
-inline double sign(double x) { return static_cast<double>((x > 0.0) - (x < 0.0)); }
-
-// Cundall local non-viscous damping: each component of the force is reduced by lambda |F_k| against
-// the direction of motion, so energy is dissipated in proportion to the force, not the velocity.
+// Cundall local non-viscous damping of each component (element_math.hpp).
 inline Vec3 local_damping(const Vec3& f, const Vec3& v, double lambda) {
-  return Vec3(f[0] - lambda * std::abs(f[0]) * sign(v[0]), f[1] - lambda * std::abs(f[1]) * sign(v[1]),
-              f[2] - lambda * std::abs(f[2]) * sign(v[2]));
+  return Vec3(element_math::damped(f[0], v[0], lambda), element_math::damped(f[1], v[1], lambda),
+              element_math::damped(f[2], v[2], lambda));
 }
 
 // Rotation by the angle |w| dt about w, as a unit quaternion.
@@ -76,14 +72,11 @@ void permute(std::vector<T>& v, const std::vector<int>& order) {
   v.swap(out);
 }
 
-// R v, in the operation order Eigen's 3 x 3 product takes in the default (SSE2) build, written out so
-// that every build (DEM_NATIVE's wider packets reorder rows 0 and 1) and the clump kernel
-// (clump_kernel.cpp) round alike: rows 0 and 1 are one packet, ((a0 + a1) + a2); row 2 is one
-// strided coefficient, which Eigen's unrolled sum splits as a0 + (a1 + a2). (R^T v's rows are
-// contiguous dot products, ((a0 + a1) + a2), in every build.)
+// R v in the order of element_math::rotate.
 inline Vec3 rotate(const Mat3& r, const Vec3& v) {
-  return Vec3((r(0, 0) * v[0] + r(0, 1) * v[1]) + r(0, 2) * v[2], (r(1, 0) * v[0] + r(1, 1) * v[1]) + r(1, 2) * v[2],
-              r(2, 0) * v[0] + (r(2, 1) * v[1] + r(2, 2) * v[2]));
+  double out[3];
+  element_math::rotate(r, v[0], v[1], v[2], out);
+  return Vec3(out[0], out[1], out[2]);
 }
 
 inline bool is_isotropic(const Vec3& inertia) {
@@ -904,17 +897,7 @@ void Simulation::advance_sphere_chunk(int c, const ElementPass& pass, WallPartia
                                   sph_omega_[s0].data(),
                                   disp};
   wp.max_disp2 = std::max(wp.max_disp2, kernel::active_advance_spheres()(chunk, pass.dt, pass.lambda));
-  // Their free rotations, as rotate_free turns elements with equal principal moments: about the new
-  // omega = L / I, which the kernel has just computed as rotate_free would.
-  kernel::SpinTile spin;
-  spin.n = n;
-  for (int i = 0; i < n; ++i) {
-    for (int d = 0; d < 3; ++d) spin.w[d][i] = omega_[e0 + i][d];
-    for (int d = 0; d < 4; ++d) spin.q[d][i] = orientation_[e0 + i].coeffs()[d];
-  }
-  kernel::active_spin_rotations()(spin, pass.dt);
-  for (int i = 0; i < n; ++i)
-    for (int d = 0; d < 4; ++d) orientation_[e0 + i].coeffs()[d] = spin.q[d][i];
+  rotate_free(c);  // about the new omega = L / I, as the per-element code turns them
 }
 
 int Simulation::free_clump_chunk(int c) const {

@@ -2,7 +2,7 @@
 // (core/CMakeLists.txt); see sphere_kernel.hpp.
 #include "sphere_kernel.hpp"
 
-#include <cmath>
+#include "element_math.hpp"
 
 #ifndef DEM_KERNEL_TARGET
 #error "DEM_KERNEL_TARGET names the target namespace (core/CMakeLists.txt)"
@@ -25,12 +25,10 @@ double advance_spheres(const SphereChunk& c, double dt, double lambda) {
     const double t = rt[k];
     force[k] = f;
     torque[k] = t;
-    // Cundall's local damping against the motion, with a branch-free sign (0 at 0), then the
-    // leapfrog: velocity and angular momentum at half steps, the position at full steps.
-    const double sv_k = static_cast<double>((v[k] > 0.0) - (v[k] < 0.0));
-    const double sw_k = static_cast<double>((w[k] > 0.0) - (w[k] < 0.0));
-    const double vn = v[k] + dtm[k] * (f - lambda * std::abs(f) * sv_k);
-    const double ln = l[k] + dt * (t - lambda * std::abs(t) * sw_k);
+    // Cundall's local damping against the motion, then the leapfrog: velocity and angular
+    // momentum at half steps, the position at full steps.
+    const double vn = v[k] + dtm[k] * element_math::damped(f, v[k], lambda);
+    const double ln = l[k] + dt * element_math::damped(t, w[k], lambda);
     const double xn = x[k] + dt * vn;
     const double wn = inv_i[k] * ln;
     v[k] = vn, l[k] = ln, x[k] = xn, w[k] = wn;
