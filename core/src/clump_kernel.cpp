@@ -12,11 +12,65 @@ namespace dem::kernel::DEM_KERNEL_TARGET {
 
 namespace {
 
-// The pass for elements of kSpheres spheres: a constant count, so that the loops over them unroll
-// inside the lane loops, which then vectorise.
+// The chunk in lanes: per sphere k of lane i, fs (its force [N], then its velocity [m/s]), ts (its
+// pair torque [N m]), xs (its centre [m], before and then after the step), body and ref; per
+// element, the state, and force and torque written. rot holds q, the body-frame L and 1/I.
+struct ClumpTile {
+  alignas(64) double fs[kClumpMaxSpheres][3][kClumpLanes];
+  alignas(64) double ts[kClumpMaxSpheres][3][kClumpLanes];
+  alignas(64) double xs[kClumpMaxSpheres][3][kClumpLanes];
+  alignas(64) double body[kClumpMaxSpheres][3][kClumpLanes];
+  alignas(64) double ref[kClumpMaxSpheres][3][kClumpLanes];
+  alignas(64) double mass[kClumpLanes], inv_mass[kClumpLanes];
+  alignas(64) double velocity[3][kClumpLanes], ang_mom[3][kClumpLanes], omega[3][kClumpLanes],
+      position[3][kClumpLanes];
+  alignas(64) double force[3][kClumpLanes], torque[3][kClumpLanes];
+  RotationTile rot;
+};
+
+// Records of W doubles to and from lanes: lane[d][i] is record i's component d. Written as W
+// statements per record so that the compiler sees one interleaved group of W (3 or 4) and moves it
+// with permutes (a group of 9, a clump's 3 spheres at once, it leaves scalar: hence two stages).
+template <int W, int L>
+[[gnu::always_inline]] inline void to_lanes(const double* __restrict rec, int n, double (*__restrict lane)[L]) {
+  static_assert(W == 3 || W == 4, "a 3-vector or a quaternion");
+  for (int i = 0; i < n; ++i) {
+    lane[0][i] = rec[W * i], lane[1][i] = rec[W * i + 1], lane[2][i] = rec[W * i + 2];
+    if constexpr (W == 4) lane[3][i] = rec[W * i + 3];
+  }
+}
+template <int W, int L>
+[[gnu::always_inline]] inline void from_lanes(const double (*__restrict lane)[L], int n, double* __restrict rec) {
+  static_assert(W == 3 || W == 4, "a 3-vector or a quaternion");
+  for (int i = 0; i < n; ++i) {
+    rec[W * i] = lane[0][i], rec[W * i + 1] = lane[1][i], rec[W * i + 2] = lane[2][i];
+    if constexpr (W == 4) rec[W * i + 3] = lane[3][i];
+  }
+}
+
+// The spheres' 3-vectors (kSpheres per element, in element order) to [k][d][i]: first each
+// component to its own run over the spheres, then each run split by k.
 template <int kSpheres>
-double advance(ClumpTile& t, double dt, double lambda) {
-  const int n = t.n;
+[[gnu::always_inline]] inline void spheres_to_lanes(const double* __restrict rec, int n,
+                                                    double (*__restrict lane)[3][kClumpLanes]) {
+  alignas(64) double run[3][kClumpMaxSpheres * kClumpLanes];
+  to_lanes<3>(rec, kSpheres * n, run);
+  for (int d = 0; d < 3; ++d)
+    for (int i = 0; i < n; ++i)
+      for (int k = 0; k < kSpheres; ++k) lane[k][d][i] = run[d][kSpheres * i + k];
+}
+template <int kSpheres>
+[[gnu::always_inline]] inline void spheres_from_lanes(const double (*__restrict lane)[3][kClumpLanes], int n,
+                                                      double* __restrict rec) {
+  alignas(64) double run[3][kClumpMaxSpheres * kClumpLanes];
+  for (int d = 0; d < 3; ++d)
+    for (int i = 0; i < n; ++i)
+      for (int k = 0; k < kSpheres; ++k) run[d][kSpheres * i + k] = lane[k][d][i];
+  from_lanes<3>(run, kSpheres * n, rec);
+}
+
+template <int kSpheres>
+double advance(ClumpTile& t, int n, double dt, double lambda, const double* gravity) {
   constexpr int ns = kSpheres;
   double* qx = t.rot.q[0];
   double* qy = t.rot.q[1];
@@ -26,10 +80,12 @@ double advance(ClumpTile& t, double dt, double lambda) {
   //    +0, each sphere adding its torque plus arm x force), and the leapfrog.
 #pragma omp simd
   for (int i = 0; i < n; ++i) {
-    double f0 = t.mg[0][i], f1 = t.mg[1][i], f2 = t.mg[2][i];
+    // m g as Eigen's scalar times vector.
+    double f0 = t.mass[i] * gravity[0], f1 = t.mass[i] * gravity[1], f2 = t.mass[i] * gravity[2];
     double m0 = 0.0, m1 = 0.0, m2 = 0.0;
     for (int k = 0; k < ns; ++k) {
-      const double a0 = t.arm[k][0][i], a1 = t.arm[k][1][i], a2 = t.arm[k][2][i];
+      const double a0 = t.xs[k][0][i] - t.position[0][i], a1 = t.xs[k][1][i] - t.position[1][i],
+                   a2 = t.xs[k][2][i] - t.position[2][i];
       const double g0 = t.fs[k][0][i], g1 = t.fs[k][1][i], g2 = t.fs[k][2][i];
       f0 += g0, f1 += g1, f2 += g2;
       m0 += t.ts[k][0][i] + (a1 * g2 - a2 * g1);
@@ -38,7 +94,7 @@ double advance(ClumpTile& t, double dt, double lambda) {
     }
     t.force[0][i] = f0, t.force[1][i] = f1, t.force[2][i] = f2;
     t.torque[0][i] = m0, t.torque[1][i] = m1, t.torque[2][i] = m2;
-    const double k = t.dt_inv_mass[i];
+    const double k = dt * t.inv_mass[i];
     const double f[3] = {f0, f1, f2}, m[3] = {m0, m1, m2};
     double l[3];
     for (int d = 0; d < 3; ++d) {
@@ -91,7 +147,7 @@ double advance(ClumpTile& t, double dt, double lambda) {
       double d2 = 0.0;
       for (int d = 0; d < 3; ++d) {
         const double xs = t.position[d][i] + a[d];
-        t.arm[k][d][i] = xs;
+        t.xs[k][d][i] = xs;
         t.fs[k][d][i] = t.velocity[d][i] + c[d];
         const double e = xs - t.ref[k][d][i];
         d2 = d == 0 ? e * e : d2 + e * e;
@@ -102,14 +158,53 @@ double advance(ClumpTile& t, double dt, double lambda) {
   return max_d2;
 }
 
+
+template <int kSpheres>
+double advance_chunk(const ClumpChunk& c, double dt, double lambda) {
+  const int n = c.n;
+  ClumpTile t;
+  spheres_to_lanes<kSpheres>(c.row_force, n, t.fs);
+  for (int w = 0; w < c.wall_count; ++w) {
+    const int s = c.wall_sphere[w], i = s / kSpheres, k = s % kSpheres;
+    for (int d = 0; d < 3; ++d) t.fs[k][d][i] += c.wall_force[3 * w + d];
+  }
+  spheres_to_lanes<kSpheres>(c.row_torque, n, t.ts);
+  spheres_to_lanes<kSpheres>(c.sph_pos, n, t.xs);
+  spheres_to_lanes<kSpheres>(c.body, n, t.body);
+  spheres_to_lanes<kSpheres>(c.ref, n, t.ref);
+  for (int i = 0; i < n; ++i) t.mass[i] = c.mass[i], t.inv_mass[i] = c.inv_mass[i];
+  to_lanes<3>(c.velocity, n, t.velocity);
+  to_lanes<3>(c.ang_mom, n, t.ang_mom);
+  to_lanes<3>(c.omega, n, t.omega);
+  to_lanes<3>(c.position, n, t.position);
+  to_lanes<3>(c.inv_inertia, n, t.rot.inv_i);
+  to_lanes<4>(c.orientation, n, t.rot.q);
+  const double max_d2 = advance<kSpheres>(t, n, dt, lambda, c.gravity);
+  from_lanes<3>(t.force, n, c.force);
+  from_lanes<3>(t.torque, n, c.torque);
+  from_lanes<3>(t.velocity, n, c.velocity);
+  from_lanes<3>(t.ang_mom, n, c.ang_mom);
+  from_lanes<3>(t.omega, n, c.omega);
+  from_lanes<3>(t.position, n, c.position);
+  from_lanes<4>(t.rot.q, n, c.orientation);
+  spheres_from_lanes<kSpheres>(t.xs, n, c.sph_pos);
+  spheres_from_lanes<kSpheres>(t.fs, n, c.sph_vel);
+  // Every sphere turns with its element: its omega is the element's, k times over.
+  for (int k = 0; k < kSpheres; ++k)
+    for (int d = 0; d < 3; ++d)
+      for (int i = 0; i < n; ++i) t.ts[k][d][i] = t.omega[d][i];
+  spheres_from_lanes<kSpheres>(t.ts, n, c.sph_omega);
+  return max_d2;
+}
+
 }  // namespace
 
-double advance_clumps(ClumpTile& t, double dt, double lambda) {
+double advance_clumps(const ClumpChunk& c, double dt, double lambda) {
   static_assert(kClumpMaxSpheres == 4, "one instance per sphere count");
-  switch (t.spheres) {
-    case 2: return advance<2>(t, dt, lambda);
-    case 3: return advance<3>(t, dt, lambda);
-    default: return advance<4>(t, dt, lambda);
+  switch (c.spheres) {
+    case 2: return advance_chunk<2>(c, dt, lambda);
+    case 3: return advance_chunk<3>(c, dt, lambda);
+    default: return advance_chunk<4>(c, dt, lambda);
   }
 }
 

@@ -13,38 +13,40 @@ namespace dem::kernel {
 constexpr int kClumpMaxSpheres = 4;
 constexpr int kClumpLanes = kRotationLanes;
 
-/// Lanes [0, n), one element each, every element of `spheres` spheres. Per sphere k of the
-/// element:
-///   fs: its force (pair and wall) [N], read; then its velocity [m/s], written;
-///   ts: its pair torque about its centre [N m], read;
-///   arm: its centre minus the element's before the step [m], read; then its centre [m], written;
-///   body: its offset in the body frame [m]; ref: its centre at the list build [m].
-/// Per element: mg (m g [N]), dt_inv_mass (dt / m [s/kg]), velocity [m/s], ang_mom (world frame
-/// [kg m^2/s]), omega [rad/s] (read for the damping, then replaced), position [m]; rot.q the
-/// orientation (x, y, z, w) and rot.inv_i the inverse principal moments [1/(kg m^2)]; force and
-/// torque written (the resultants about the centre of mass).
-struct ClumpTile {
+/// One chunk of n free clumps of `spheres` spheres each, its spheres one run in element order
+/// (sphere k of element i is record spheres i + k). Every record is 3 consecutive doubles (4 for
+/// orientation: x, y, z, w), in the Simulation's own arrays, so the kernel reads and writes them in
+/// place: it moves them between records and lanes with whole-register permutes, which the scalar
+/// copies it replaces (about as much time as the arithmetic itself) could not use.
+/// Per sphere, read: row_force (its summed pair forces [N]), row_torque (its pair torque about its
+/// centre [N m]), sph_pos (its centre before the step [m], then written), body (its offset in the
+/// body frame [m]), ref (its centre at the list build [m]); written: sph_vel [m/s], sph_omega
+/// (the element's [rad/s]).
+/// The walls' forces, sparse: wall_count spheres wall_sphere[w] (0 .. spheres n - 1) get
+/// wall_force[3 w ..] [N] added to their row_force.
+/// Per element, read: mass [kg], inv_mass [1/kg], inv_inertia (inverse principal moments
+/// [1/(kg m^2)]), and gravity (one 3-vector [m/s^2]); updated: velocity [m/s], ang_mom (world frame
+/// [kg m^2/s]), omega [rad/s] (read for the damping, then replaced), position [m], orientation;
+/// written: force, torque (the resultants about the centre of mass [N], [N m]).
+struct ClumpChunk {
   int n = 0, spheres = 0;
-  alignas(64) double fs[kClumpMaxSpheres][3][kClumpLanes];
-  alignas(64) double ts[kClumpMaxSpheres][3][kClumpLanes];
-  alignas(64) double arm[kClumpMaxSpheres][3][kClumpLanes];
-  alignas(64) double body[kClumpMaxSpheres][3][kClumpLanes];
-  alignas(64) double ref[kClumpMaxSpheres][3][kClumpLanes];
-  alignas(64) double mg[3][kClumpLanes], dt_inv_mass[kClumpLanes];
-  alignas(64) double velocity[3][kClumpLanes], ang_mom[3][kClumpLanes], omega[3][kClumpLanes],
-      position[3][kClumpLanes];
-  alignas(64) double force[3][kClumpLanes], torque[3][kClumpLanes];
-  RotationTile rot;
+  const double *row_force, *row_torque, *body, *ref;
+  double *sph_pos, *sph_vel, *sph_omega;
+  int wall_count;
+  const int* wall_sphere;
+  const double* wall_force;
+  const double *mass, *inv_mass, *inv_inertia, *gravity;
+  double *velocity, *ang_mom, *omega, *position, *orientation, *force, *torque;
 };
 
-/// Advances the tile by dt [s] with Cundall's local damping lambda (the free rotation as
+/// Advances the chunk by dt [s] with Cundall's local damping lambda (the free rotation as
 /// free_rotations, then one Newton renormalisation); returns the largest squared displacement of a
 /// sphere since the list build [m^2].
-using AdvanceClumpsFn = double (*)(ClumpTile& t, double dt, double lambda);
+using AdvanceClumpsFn = double (*)(const ClumpChunk& c, double dt, double lambda);
 
 #define DEM_DECLARE_ADVANCE_CLUMPS(target) \
   namespace target {                       \
-  double advance_clumps(ClumpTile& t, double dt, double lambda); \
+  double advance_clumps(const ClumpChunk& c, double dt, double lambda); \
   }
 DEM_DECLARE_ADVANCE_CLUMPS(scalar)
 #if defined(__x86_64__)

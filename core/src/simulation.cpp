@@ -853,6 +853,20 @@ void Simulation::rotate_free(int c) {
   return true;
 }
 
+int Simulation::sparse_wall_forces(const ElementPass& pass, int s0, int count, int* which, double* force,
+                                   WallPartial& wp) {
+  int walls = 0;
+  for (int k = 0; k < count; ++k) {
+    const int s = s0 + k;
+    Vec3 fw = Vec3::Zero();
+    if (!wall_force(pass, sph_pos_[s], sph_radius_[s], fw, wp)) continue;
+    which[walls] = k;
+    for (int d = 0; d < 3; ++d) force[3 * walls + d] = fw[d];
+    ++walls;
+  }
+  return walls;
+}
+
 bool Simulation::free_sphere_chunk(int c) const {
   const int e_end = std::min(element_count(), (c + 1) * kChunk);
   unsigned char all = 1;  // no early exit: a chunk's 64 flags cost less than its branches
@@ -864,28 +878,21 @@ void Simulation::advance_sphere_chunk(int c, const ElementPass& pass, WallPartia
   // The per-element code of integrate_chunk, for elements that are single centred spheres: each
   // element's sphere is its own index in the chunk's sphere run (one sphere each, in element order).
   const int e0 = c * kChunk, n = std::min(element_count(), (c + 1) * kChunk) - e0, s0 = sph_begin_[e0];
-  alignas(64) double wall[3 * kChunk], mg[3 * kChunk], dtm[3 * kChunk], inv_i[3 * kChunk], disp[3 * kChunk];
-  for (int i = 0; i < n; ++i) {
-    const int e = e0 + i, s = s0 + i;
-    Vec3 fw = Vec3::Zero();
-    wall_force(pass, sph_pos_[s], sph_radius_[s], fw, wp);
-    const Vec3 g = mass_[e] * gravity_;
-    const double k = pass.dt * inv_mass_[e];
-    for (int d = 0; d < 3; ++d) {
-      wall[3 * i + d] = fw[d];
-      mg[3 * i + d] = g[d];
-      dtm[3 * i + d] = k;
-      inv_i[3 * i + d] = inv_inertia_[e][0];
-    }
-  }
+  static_assert(kChunk <= kernel::kSphereChunkMax, "a chunk fits the sphere kernel");
+  int wall_element[kChunk];
+  alignas(64) double wall[3 * kChunk];
+  const int walls = sparse_wall_forces(pass, s0, n, wall_element, wall, wp);
   const kernel::SphereChunk chunk{n,
                                   row_force_[s0].data(),
-                                  wall,
                                   row_torque_[s0].data(),
-                                  mg,
-                                  dtm,
-                                  inv_i,
+                                  inv_inertia_[e0].data(),
                                   pass.ref[s0].data(),
+                                  &mass_[e0],
+                                  &inv_mass_[e0],
+                                  gravity_.data(),
+                                  walls,
+                                  wall_element,
+                                  wall,
                                   velocity_[e0].data(),
                                   ang_mom_[e0].data(),
                                   omega_[e0].data(),
@@ -894,8 +901,7 @@ void Simulation::advance_sphere_chunk(int c, const ElementPass& pass, WallPartia
                                   torque_[e0].data(),
                                   sph_pos_[s0].data(),
                                   sph_vel_[s0].data(),
-                                  sph_omega_[s0].data(),
-                                  disp};
+                                  sph_omega_[s0].data()};
   wp.max_disp2 = std::max(wp.max_disp2, kernel::active_advance_spheres()(chunk, pass.dt, pass.lambda));
   rotate_free(c);  // about the new omega = L / I, as the per-element code turns them
 }
@@ -914,80 +920,38 @@ int Simulation::free_clump_chunk(int c) const {
 }
 
 void Simulation::advance_clump_chunk(int c, int spheres, const ElementPass& pass, WallPartial& wp) {
-  static_assert(kernel::kClumpMaxSpheres == 4, "one instance per sphere count");
-  switch (spheres) {
-    case 2: return advance_clumps_of<2>(c, pass, wp);
-    case 3: return advance_clumps_of<3>(c, pass, wp);
-    default: return advance_clumps_of<4>(c, pass, wp);
-  }
-}
-
-template <int kSpheres>
-void Simulation::advance_clumps_of(int c, const ElementPass& pass, WallPartial& wp) {
-  constexpr int spheres = kSpheres;
-  // The chunk's spheres are one run, `spheres` per element in element order: sphere k of lane i is
-  // s0 + spheres i + k. Each array is copied into the tile's columns in its own pass (a constant
-  // sphere count, so that the inner loops unroll).
+  // The chunk's spheres are one run, `spheres` per element in element order (free_clump_chunk), so
+  // the kernel reads and writes the arrays in place; only the walls' forces, on the few spheres
+  // near a wall, are gathered here.
   const int e0 = c * kChunk, n = std::min(element_count(), (c + 1) * kChunk) - e0, s0 = sph_begin_[e0];
-  kernel::ClumpTile t;
-  t.n = n;
-  t.spheres = spheres;
-  const auto to_columns = [n, s0](const std::vector<Vec3>& from, double (*to)[3][kernel::kClumpLanes]) {
-    for (int i = 0; i < n; ++i)
-      for (int k = 0; k < spheres; ++k)
-        for (int d = 0; d < 3; ++d) to[k][d][i] = from[s0 + spheres * i + k][d];
-  };
-  for (int i = 0; i < n; ++i) {
-    const Vec3& com = position_[e0 + i];
-    for (int k = 0; k < spheres; ++k) {
-      const int s = s0 + spheres * i + k;
-      Vec3 fs = row_force_[s];
-      Vec3 fw = Vec3::Zero();
-      if (wall_force(pass, sph_pos_[s], sph_radius_[s], fw, wp)) fs += fw;
-      const Vec3 arm = sph_pos_[s] - com;
-      for (int d = 0; d < 3; ++d) t.fs[k][d][i] = fs[d], t.arm[k][d][i] = arm[d];
-    }
-  }
-  to_columns(row_torque_, t.ts);
-  to_columns(sph_body_, t.body);
-  for (int i = 0; i < n; ++i)
-    for (int k = 0; k < spheres; ++k)
-      for (int d = 0; d < 3; ++d) t.ref[k][d][i] = pass.ref[s0 + spheres * i + k][d];
-  for (int i = 0; i < n; ++i) {
-    const int e = e0 + i;
-    const Vec3 g = mass_[e] * gravity_;
-    t.dt_inv_mass[i] = pass.dt * inv_mass_[e];
-    for (int d = 0; d < 3; ++d) {
-      t.mg[d][i] = g[d];
-      t.velocity[d][i] = velocity_[e][d];
-      t.ang_mom[d][i] = ang_mom_[e][d];
-      t.omega[d][i] = omega_[e][d];
-      t.position[d][i] = position_[e][d];
-      t.rot.inv_i[d][i] = inv_inertia_[e][d];
-    }
-    for (int d = 0; d < 4; ++d) t.rot.q[d][i] = orientation_[e].coeffs()[d];
-  }
-  wp.max_disp2 = std::max(wp.max_disp2, kernel::active_advance_clumps()(t, pass.dt, pass.lambda));
-  for (int i = 0; i < n; ++i) {
-    const int e = e0 + i;
-    for (int d = 0; d < 3; ++d) {
-      force_[e][d] = t.force[d][i];
-      torque_[e][d] = t.torque[d][i];
-      velocity_[e][d] = t.velocity[d][i];
-      ang_mom_[e][d] = t.ang_mom[d][i];
-      omega_[e][d] = t.omega[d][i];
-      position_[e][d] = t.position[d][i];
-    }
-    for (int d = 0; d < 4; ++d) orientation_[e].coeffs()[d] = t.rot.q[d][i];
-  }
-  for (int i = 0; i < n; ++i)
-    for (int k = 0; k < spheres; ++k)
-      for (int d = 0; d < 3; ++d) {
-        const int s = s0 + spheres * i + k;
-        sph_pos_[s][d] = t.arm[k][d][i];
-        sph_vel_[s][d] = t.fs[k][d][i];
-        sph_omega_[s][d] = t.omega[d][i];
-      }
+  int wall_sphere[kernel::kClumpMaxSpheres * kChunk];
+  alignas(64) double wall[3 * kernel::kClumpMaxSpheres * kChunk];
+  const int walls = sparse_wall_forces(pass, s0, spheres * n, wall_sphere, wall, wp);
+  kernel::ClumpChunk chunk;
+  chunk.n = n;
+  chunk.spheres = spheres;
+  chunk.row_force = row_force_[s0].data();
+  chunk.row_torque = row_torque_[s0].data();
+  chunk.body = sph_body_[s0].data();
+  chunk.ref = pass.ref[s0].data();
+  chunk.sph_pos = sph_pos_[s0].data();
+  chunk.sph_vel = sph_vel_[s0].data();
+  chunk.sph_omega = sph_omega_[s0].data();
+  chunk.wall_count = walls;
+  chunk.wall_sphere = wall_sphere;
+  chunk.wall_force = wall;
+  chunk.mass = &mass_[e0];
+  chunk.inv_mass = &inv_mass_[e0];
+  chunk.inv_inertia = inv_inertia_[e0].data();
+  chunk.gravity = gravity_.data();
+  chunk.velocity = velocity_[e0].data();
+  chunk.ang_mom = ang_mom_[e0].data();
+  chunk.omega = omega_[e0].data();
+  chunk.position = position_[e0].data();
+  chunk.orientation = orientation_[e0].coeffs().data();
+  chunk.force = force_[e0].data();
+  chunk.torque = torque_[e0].data();
+  wp.max_disp2 = std::max(wp.max_disp2, kernel::active_advance_clumps()(chunk, pass.dt, pass.lambda));
 }
 
 void Simulation::integrate_chunk(int c, const ElementPass& pass) {

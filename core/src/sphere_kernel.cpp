@@ -11,17 +11,30 @@
 namespace dem::kernel::DEM_KERNEL_TARGET {
 
 double advance_spheres(const SphereChunk& c, double dt, double lambda) {
-  const int n3 = 3 * c.n;
-  const double *rf = c.row_force, *fw = c.wall_force, *rt = c.row_torque, *mg = c.mass_gravity,
-               *dtm = c.dt_inv_mass, *inv_i = c.inv_inertia, *ref = c.ref;
+  const int n = c.n, n3 = 3 * n;
+  // The per-element factors spread over the three components, and the walls' forces added to the
+  // few spheres that touch one (any other sphere's wall force is +0, and row_force, a sum from +0,
+  // is never -0, so leaving it out changes no bit).
+  alignas(64) double rf[3 * kSphereChunkMax], mg[3 * kSphereChunkMax], dtm[3 * kSphereChunkMax],
+      inv_i[3 * kSphereChunkMax], disp[3 * kSphereChunkMax];
+  const double g0 = c.gravity[0], g1 = c.gravity[1], g2 = c.gravity[2];
+  for (int i = 0; i < n; ++i) {
+    const double m = c.mass[i], k = dt * c.inv_mass[i], ii = c.inv_inertia[3 * i];
+    mg[3 * i] = m * g0, mg[3 * i + 1] = m * g1, mg[3 * i + 2] = m * g2;  // Eigen's m * g
+    dtm[3 * i] = k, dtm[3 * i + 1] = k, dtm[3 * i + 2] = k;
+    inv_i[3 * i] = ii, inv_i[3 * i + 1] = ii, inv_i[3 * i + 2] = ii;
+  }
+  for (int k = 0; k < n3; ++k) rf[k] = c.row_force[k];
+  for (int w = 0; w < c.wall_count; ++w)
+    for (int d = 0; d < 3; ++d) rf[3 * c.wall_element[w] + d] += c.wall_force[3 * w + d];
+  const double *rt = c.row_torque, *ref = c.ref;
   double *v = c.velocity, *l = c.ang_mom, *w = c.omega, *x = c.position;
-  double *force = c.force, *torque = c.torque, *sx = c.sph_pos, *sv = c.sph_vel, *sw = c.sph_omega, *disp = c.disp;
+  double *force = c.force, *torque = c.torque, *sx = c.sph_pos, *sv = c.sph_vel, *sw = c.sph_omega;
 #pragma omp simd
   for (int k = 0; k < n3; ++k) {
-    // The resultants: gravity plus the sphere's force (its wall force is +0 unless it touches a
-    // wall, and a sum from +0 is never -0, so adding it then changes no bit). Its torque is the
-    // sphere's own: the lever arm about the centre of mass is zero.
-    const double f = mg[k] + (rf[k] + fw[k]);
+    // The resultants: gravity plus the sphere's force. Its torque is the sphere's own: the lever
+    // arm about the centre of mass is zero.
+    const double f = mg[k] + rf[k];
     const double t = rt[k];
     force[k] = f;
     torque[k] = t;

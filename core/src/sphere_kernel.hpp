@@ -10,19 +10,24 @@
 
 namespace dem::kernel {
 
-/// One chunk's n spheres: every pointer is to 3 n doubles, component d of element i at [3 i + d].
-/// Read: row_force (the sphere's summed pair forces [N]), wall_force [N], row_torque [N m],
-/// mass_gravity (m g [N]), dt_inv_mass (dt / m [s/kg], the same in the three components),
-/// inv_inertia (1 / I [1/(kg m^2)]), ref (centres at the list build [m]).
-/// Updated: velocity [m/s], ang_mom (angular momentum [kg m^2/s]), omega (angular velocity [rad/s]:
-/// read for the damping before it is replaced), position [m].
-/// Written: force, torque (the resultants [N], [N m]), sph_pos, sph_vel, sph_omega (the sphere's
-/// copies of the element's), disp (position - ref [m]).
+/// One chunk's n spheres (n <= kSphereChunkMax). Per element, 3 doubles each, component d of
+/// element i at [3 i + d]: read row_force (the sphere's summed pair forces [N]), row_torque [N m],
+/// inv_inertia (1 / I [1/(kg m^2)], the same in the three components), ref (centres at the list
+/// build [m]); updated velocity [m/s], ang_mom (angular momentum [kg m^2/s]), omega (angular
+/// velocity [rad/s]: read for the damping before it is replaced), position [m]; written force,
+/// torque (the resultants [N], [N m]), sph_pos, sph_vel, sph_omega (the sphere's copies of the
+/// element's). Per element, one double: mass [kg], inv_mass [1/kg]; gravity one 3-vector [m/s^2].
+/// The walls' forces, sparse: wall_count elements wall_element[w] (0 .. n - 1) get
+/// wall_force[3 w ..] [N] added to their row_force.
+constexpr int kSphereChunkMax = 64;
 struct SphereChunk {
   int n;
-  const double *row_force, *wall_force, *row_torque, *mass_gravity, *dt_inv_mass, *inv_inertia, *ref;
+  const double *row_force, *row_torque, *inv_inertia, *ref, *mass, *inv_mass, *gravity;
+  int wall_count;
+  const int* wall_element;
+  const double* wall_force;
   double *velocity, *ang_mom, *omega, *position;
-  double *force, *torque, *sph_pos, *sph_vel, *sph_omega, *disp;
+  double *force, *torque, *sph_pos, *sph_vel, *sph_omega;
 };
 
 /// Advances the chunk by dt [s] with Cundall's local damping lambda; returns the largest squared

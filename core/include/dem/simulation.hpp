@@ -307,6 +307,10 @@ class Simulation {
   // its centre), each touching wall's share added to wp; false, with fw untouched, if the sphere is
   // at least r from every wall.
   static bool wall_force(const ElementPass& pass, const Vec3& x, double r, Vec3& fw, WallPartial& wp);
+  // The wall forces of spheres s0 .. s0 + count - 1, for the lane kernels: of the ones that touch a
+  // wall (wall_force), in order, the offset k (from s0) into which[] and the force into
+  // force[3 w ..]; returns how many.
+  int sparse_wall_forces(const ElementPass& pass, int s0, int count, int* which, double* force, WallPartial& wp);
   // Chunk c's elements are all free spheres (sphere_kernel.hpp): one sphere at the centre of mass,
   // equal principal moments, not prescribed.
   bool free_sphere_chunk(int c) const;
@@ -317,8 +321,6 @@ class Simulation {
   int free_clump_chunk(int c) const;
   // integrate_chunk for such a chunk, one element per lane.
   void advance_clump_chunk(int c, int spheres, const ElementPass& pass, WallPartial& wp);
-  template <int kSpheres>
-  void advance_clumps_of(int c, const ElementPass& pass, WallPartial& wp);  // the same, per sphere count
   std::vector<double> chunk_growth_;  // scale_element_radii: per chunk, the largest growth [m]
 
   // Interleaving (step_segment): segments of whole chunks, each a task. A segment first computes its
