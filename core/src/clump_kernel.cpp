@@ -12,15 +12,19 @@ namespace dem::kernel::DEM_KERNEL_TARGET {
 
 namespace {
 
-// The chunk in lanes: per sphere k of lane i, fs (its force [N], then its velocity [m/s]), ts (its
-// pair torque [N m]), xs (its centre [m], before and then after the step), body and ref; per
-// element, the state, and force and torque written. rot holds q, the body-frame L and 1/I.
+// The chunk in lanes. Per sphere, each component one run over the chunk's spheres in their order
+// (sphere k of lane i at [d][spheres i + k]): fs (its force [N], then its velocity [m/s]), ts (its
+// pair torque [N m], then its angular velocity [rad/s]), xs (its centre [m], before and then after
+// the step), body and ref. The lane loops read and write those runs with a stride of the sphere
+// count, which the compiler does with permutes in registers. Per element, the state, and force and
+// torque written. rot holds q, the body-frame L and 1/I.
+constexpr int kRun = kClumpMaxSpheres * kClumpLanes;
 struct ClumpTile {
-  alignas(64) double fs[kClumpMaxSpheres][3][kClumpLanes];
-  alignas(64) double ts[kClumpMaxSpheres][3][kClumpLanes];
-  alignas(64) double xs[kClumpMaxSpheres][3][kClumpLanes];
-  alignas(64) double body[kClumpMaxSpheres][3][kClumpLanes];
-  alignas(64) double ref[kClumpMaxSpheres][3][kClumpLanes];
+  alignas(64) double fs[3][kRun];
+  alignas(64) double ts[3][kRun];
+  alignas(64) double xs[3][kRun];
+  alignas(64) double body[3][kRun];
+  alignas(64) double ref[3][kRun];
   alignas(64) double mass[kClumpLanes], inv_mass[kClumpLanes];
   alignas(64) double velocity[3][kClumpLanes], ang_mom[3][kClumpLanes], omega[3][kClumpLanes],
       position[3][kClumpLanes];
@@ -30,7 +34,7 @@ struct ClumpTile {
 
 // Records of W doubles to and from lanes: lane[d][i] is record i's component d. Written as W
 // statements per record so that the compiler sees one interleaved group of W (3 or 4) and moves it
-// with permutes (a group of 9, a clump's 3 spheres at once, it leaves scalar: hence two stages).
+// with permutes (a group of 9, a clump's 3 spheres at once, it leaves scalar: hence the runs).
 template <int W, int L>
 [[gnu::always_inline]] inline void to_lanes(const double* __restrict rec, int n, double (*__restrict lane)[L]) {
   static_assert(W == 3 || W == 4, "a 3-vector or a quaternion");
@@ -48,27 +52,6 @@ template <int W, int L>
   }
 }
 
-// The spheres' 3-vectors (kSpheres per element, in element order) to [k][d][i]: first each
-// component to its own run over the spheres, then each run split by k.
-template <int kSpheres>
-[[gnu::always_inline]] inline void spheres_to_lanes(const double* __restrict rec, int n,
-                                                    double (*__restrict lane)[3][kClumpLanes]) {
-  alignas(64) double run[3][kClumpMaxSpheres * kClumpLanes];
-  to_lanes<3>(rec, kSpheres * n, run);
-  for (int d = 0; d < 3; ++d)
-    for (int i = 0; i < n; ++i)
-      for (int k = 0; k < kSpheres; ++k) lane[k][d][i] = run[d][kSpheres * i + k];
-}
-template <int kSpheres>
-[[gnu::always_inline]] inline void spheres_from_lanes(const double (*__restrict lane)[3][kClumpLanes], int n,
-                                                      double* __restrict rec) {
-  alignas(64) double run[3][kClumpMaxSpheres * kClumpLanes];
-  for (int d = 0; d < 3; ++d)
-    for (int i = 0; i < n; ++i)
-      for (int k = 0; k < kSpheres; ++k) run[d][kSpheres * i + k] = lane[k][d][i];
-  from_lanes<3>(run, kSpheres * n, rec);
-}
-
 template <int kSpheres>
 double advance(ClumpTile& t, int n, double dt, double lambda, const double* gravity) {
   constexpr int ns = kSpheres;
@@ -84,13 +67,14 @@ double advance(ClumpTile& t, int n, double dt, double lambda, const double* grav
     double f0 = t.mass[i] * gravity[0], f1 = t.mass[i] * gravity[1], f2 = t.mass[i] * gravity[2];
     double m0 = 0.0, m1 = 0.0, m2 = 0.0;
     for (int k = 0; k < ns; ++k) {
-      const double a0 = t.xs[k][0][i] - t.position[0][i], a1 = t.xs[k][1][i] - t.position[1][i],
-                   a2 = t.xs[k][2][i] - t.position[2][i];
-      const double g0 = t.fs[k][0][i], g1 = t.fs[k][1][i], g2 = t.fs[k][2][i];
+      const int s = ns * i + k;
+      const double a0 = t.xs[0][s] - t.position[0][i], a1 = t.xs[1][s] - t.position[1][i],
+                   a2 = t.xs[2][s] - t.position[2][i];
+      const double g0 = t.fs[0][s], g1 = t.fs[1][s], g2 = t.fs[2][s];
       f0 += g0, f1 += g1, f2 += g2;
-      m0 += t.ts[k][0][i] + (a1 * g2 - a2 * g1);
-      m1 += t.ts[k][1][i] + (a2 * g0 - a0 * g2);
-      m2 += t.ts[k][2][i] + (a0 * g1 - a1 * g0);
+      m0 += t.ts[0][s] + (a1 * g2 - a2 * g1);
+      m1 += t.ts[1][s] + (a2 * g0 - a0 * g2);
+      m2 += t.ts[2][s] + (a0 * g1 - a1 * g0);
     }
     t.force[0][i] = f0, t.force[1][i] = f1, t.force[2][i] = f2;
     t.torque[0][i] = m0, t.torque[1][i] = m1, t.torque[2][i] = m2;
@@ -123,8 +107,8 @@ double advance(ClumpTile& t, int n, double dt, double lambda, const double* grav
 #pragma omp simd reduction(max : max_d2)
   for (int i = 0; i < n; ++i) {
     // One Newton step of 1/sqrt(|q|^2) about 1, |q|^2 summed as Eigen sums four coefficients.
-    const double s = 0.5 * (3.0 - ((qx[i] * qx[i] + qz[i] * qz[i]) + (qy[i] * qy[i] + qw[i] * qw[i])));
-    const double x = qx[i] * s, y = qy[i] * s, z = qz[i] * s, w = qw[i] * s;
+    const double h = 0.5 * (3.0 - ((qx[i] * qx[i] + qz[i] * qz[i]) + (qy[i] * qy[i] + qw[i] * qw[i])));
+    const double x = qx[i] * h, y = qy[i] * h, z = qz[i] * h, w = qw[i] * h;
     qx[i] = x, qy[i] = y, qz[i] = z, qw[i] = w;
     const double tx = 2.0 * x, ty = 2.0 * y, tz = 2.0 * z;
     const double twx = tx * w, twy = ty * w, twz = tz * w;
@@ -140,16 +124,18 @@ double advance(ClumpTile& t, int n, double dt, double lambda, const double* grav
     element_math::rotate(r, b[0], b[1], b[2], om);
     t.omega[0][i] = om[0], t.omega[1][i] = om[1], t.omega[2][i] = om[2];
     for (int k = 0; k < ns; ++k) {
-      const double p0 = t.body[k][0][i], p1 = t.body[k][1][i], p2 = t.body[k][2][i];
+      const int s = ns * i + k;
+      const double p0 = t.body[0][s], p1 = t.body[1][s], p2 = t.body[2][s];
       double a[3];
       element_math::rotate(r, p0, p1, p2, a);
       const double c[3] = {om[1] * a[2] - om[2] * a[1], om[2] * a[0] - om[0] * a[2], om[0] * a[1] - om[1] * a[0]};
       double d2 = 0.0;
       for (int d = 0; d < 3; ++d) {
         const double xs = t.position[d][i] + a[d];
-        t.xs[k][d][i] = xs;
-        t.fs[k][d][i] = t.velocity[d][i] + c[d];
-        const double e = xs - t.ref[k][d][i];
+        t.xs[d][s] = xs;
+        t.fs[d][s] = t.velocity[d][i] + c[d];
+        t.ts[d][s] = om[d];  // every sphere turns with its element
+        const double e = xs - t.ref[d][s];
         d2 = d == 0 ? e * e : d2 + e * e;
       }
       max_d2 = max_d2 < d2 ? d2 : max_d2;
@@ -163,15 +149,14 @@ template <int kSpheres>
 double advance_chunk(const ClumpChunk& c, double dt, double lambda) {
   const int n = c.n;
   ClumpTile t;
-  spheres_to_lanes<kSpheres>(c.row_force, n, t.fs);
-  for (int w = 0; w < c.wall_count; ++w) {
-    const int s = c.wall_sphere[w], i = s / kSpheres, k = s % kSpheres;
-    for (int d = 0; d < 3; ++d) t.fs[k][d][i] += c.wall_force[3 * w + d];
-  }
-  spheres_to_lanes<kSpheres>(c.row_torque, n, t.ts);
-  spheres_to_lanes<kSpheres>(c.sph_pos, n, t.xs);
-  spheres_to_lanes<kSpheres>(c.body, n, t.body);
-  spheres_to_lanes<kSpheres>(c.ref, n, t.ref);
+  const int ns = kSpheres * n;
+  to_lanes<3>(c.row_force, ns, t.fs);
+  for (int w = 0; w < c.wall_count; ++w)
+    for (int d = 0; d < 3; ++d) t.fs[d][c.wall_sphere[w]] += c.wall_force[3 * w + d];
+  to_lanes<3>(c.row_torque, ns, t.ts);
+  to_lanes<3>(c.sph_pos, ns, t.xs);
+  to_lanes<3>(c.body, ns, t.body);
+  to_lanes<3>(c.ref, ns, t.ref);
   for (int i = 0; i < n; ++i) t.mass[i] = c.mass[i], t.inv_mass[i] = c.inv_mass[i];
   to_lanes<3>(c.velocity, n, t.velocity);
   to_lanes<3>(c.ang_mom, n, t.ang_mom);
@@ -187,13 +172,9 @@ double advance_chunk(const ClumpChunk& c, double dt, double lambda) {
   from_lanes<3>(t.omega, n, c.omega);
   from_lanes<3>(t.position, n, c.position);
   from_lanes<4>(t.rot.q, n, c.orientation);
-  spheres_from_lanes<kSpheres>(t.xs, n, c.sph_pos);
-  spheres_from_lanes<kSpheres>(t.fs, n, c.sph_vel);
-  // Every sphere turns with its element: its omega is the element's, k times over.
-  for (int k = 0; k < kSpheres; ++k)
-    for (int d = 0; d < 3; ++d)
-      for (int i = 0; i < n; ++i) t.ts[k][d][i] = t.omega[d][i];
-  spheres_from_lanes<kSpheres>(t.ts, n, c.sph_omega);
+  from_lanes<3>(t.xs, ns, c.sph_pos);
+  from_lanes<3>(t.fs, ns, c.sph_vel);
+  from_lanes<3>(t.ts, ns, c.sph_omega);
   return max_d2;
 }
 
