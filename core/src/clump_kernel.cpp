@@ -17,7 +17,8 @@ namespace {
 // pair torque [N m], then its angular velocity [rad/s]), xs (its centre [m], before and then after
 // the step), body and ref. The lane loops read and write those runs with a stride of the sphere
 // count, which the compiler does with permutes in registers. Per element, the state, and force and
-// torque written. rot holds q, the body-frame L and 1/I.
+// torque written (mass and 1/m are read from the chunk: one double per element, already lanes). rot
+// holds q, the body-frame L and 1/I.
 constexpr int kRun = kClumpMaxSpheres * kClumpLanes;
 struct ClumpTile {
   alignas(64) double fs[3][kRun];
@@ -25,7 +26,6 @@ struct ClumpTile {
   alignas(64) double xs[3][kRun];
   alignas(64) double body[3][kRun];
   alignas(64) double ref[3][kRun];
-  alignas(64) double mass[kClumpLanes], inv_mass[kClumpLanes];
   alignas(64) double velocity[3][kClumpLanes], ang_mom[3][kClumpLanes], omega[3][kClumpLanes],
       position[3][kClumpLanes];
   alignas(64) double force[3][kClumpLanes], torque[3][kClumpLanes];
@@ -53,7 +53,9 @@ template <int W, int L>
 }
 
 template <int kSpheres>
-double advance(ClumpTile& t, int n, double dt, double lambda, const double* gravity) {
+double advance(ClumpTile& t, const ClumpChunk& c, double dt, double lambda) {
+  const int n = c.n;
+  const double *mass = c.mass, *inv_mass = c.inv_mass, *gravity = c.gravity;
   constexpr int ns = kSpheres;
   double* qx = t.rot.q[0];
   double* qy = t.rot.q[1];
@@ -64,7 +66,7 @@ double advance(ClumpTile& t, int n, double dt, double lambda, const double* grav
 #pragma omp simd
   for (int i = 0; i < n; ++i) {
     // m g as Eigen's scalar times vector.
-    double f0 = t.mass[i] * gravity[0], f1 = t.mass[i] * gravity[1], f2 = t.mass[i] * gravity[2];
+    double f0 = mass[i] * gravity[0], f1 = mass[i] * gravity[1], f2 = mass[i] * gravity[2];
     double m0 = 0.0, m1 = 0.0, m2 = 0.0;
     for (int k = 0; k < ns; ++k) {
       const int s = ns * i + k;
@@ -78,7 +80,7 @@ double advance(ClumpTile& t, int n, double dt, double lambda, const double* grav
     }
     t.force[0][i] = f0, t.force[1][i] = f1, t.force[2][i] = f2;
     t.torque[0][i] = m0, t.torque[1][i] = m1, t.torque[2][i] = m2;
-    const double k = dt * t.inv_mass[i];
+    const double k = dt * inv_mass[i];
     const double f[3] = {f0, f1, f2}, m[3] = {m0, m1, m2};
     double l[3];
     for (int d = 0; d < 3; ++d) {
@@ -144,7 +146,6 @@ double advance(ClumpTile& t, int n, double dt, double lambda, const double* grav
   return max_d2;
 }
 
-
 template <int kSpheres>
 double advance_chunk(const ClumpChunk& c, double dt, double lambda) {
   const int n = c.n;
@@ -157,14 +158,13 @@ double advance_chunk(const ClumpChunk& c, double dt, double lambda) {
   to_lanes<3>(c.sph_pos, ns, t.xs);
   to_lanes<3>(c.body, ns, t.body);
   to_lanes<3>(c.ref, ns, t.ref);
-  for (int i = 0; i < n; ++i) t.mass[i] = c.mass[i], t.inv_mass[i] = c.inv_mass[i];
   to_lanes<3>(c.velocity, n, t.velocity);
   to_lanes<3>(c.ang_mom, n, t.ang_mom);
   to_lanes<3>(c.omega, n, t.omega);
   to_lanes<3>(c.position, n, t.position);
   to_lanes<3>(c.inv_inertia, n, t.rot.inv_i);
   to_lanes<4>(c.orientation, n, t.rot.q);
-  const double max_d2 = advance<kSpheres>(t, n, dt, lambda, c.gravity);
+  const double max_d2 = advance<kSpheres>(t, c, dt, lambda);
   from_lanes<3>(t.force, n, c.force);
   from_lanes<3>(t.torque, n, c.torque);
   from_lanes<3>(t.velocity, n, c.velocity);
