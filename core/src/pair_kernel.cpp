@@ -10,13 +10,14 @@ namespace dem::kernel::DEM_KERNEL_TARGET {
 
 namespace {
 
-// Pairs per tile. The tile's inputs and outputs live in column arrays on the stack (20 + 10 columns
-// of kTile doubles: 15 kB, in L1), so that the law runs over contiguous lanes.
+// Pairs per tile, a multiple of 4 (the transposes' width). The tile's inputs and outputs live in
+// column arrays on the stack (20 + 10 columns of kTile doubles: 15 kB, in L1), so that the law runs
+// over contiguous lanes.
 constexpr int kTile = 64;
 
 struct Tile {
   // The centre-to-centre vector x_j - x_i, not the two centres: the law uses the positions only
-  // through that difference, which the touching test computes anyway.
+  // through that difference.
   alignas(64) double dx[kTile], dy[kTile], dz[kTile], ri[kTile], rj[kTile];
   alignas(64) double vxi[kTile], vyi[kTile], vzi[kTile], wxi[kTile], wyi[kTile], wzi[kTile];
   alignas(64) double vxj[kTile], vyj[kTile], vzj[kTile], wxj[kTile], wyj[kTile], wzj[kTile];
@@ -24,6 +25,67 @@ struct Tile {
   alignas(64) double fx[kTile], fy[kTile], fz[kTile], tix[kTile], tiy[kTile], tiz[kTile], tjx[kTile], tjy[kTile],
       tjz[kTile], fn[kTile];
 };
+
+#if defined(__AVX2__)
+// The moves between records and columns, in GCC's vector types: the same source gives 256-bit
+// shuffles on the AVX2 and AVX-512 targets. The older targets move one double at a time.
+//
+// Four 3-vector records in, three columns out, with whole-register loads and shuffles: each record
+// is read as 4 doubles (the 4th, the next record's first, is dropped), so its index must not be the
+// array's last.
+using V4 = double __attribute__((vector_size(32)));
+using V4i = long long __attribute__((vector_size(32)));
+inline V4 load4(const double* p) {
+  V4 v;
+  __builtin_memcpy(&v, p, sizeof v);
+  return v;
+}
+inline void store4(double* p, V4 v) { __builtin_memcpy(p, &v, sizeof v); }
+using V2 = double __attribute__((vector_size(16)));
+inline V2 low2(V4 v) { return V2{v[0], v[1]}; }
+inline void store2(double* p, V2 v) { __builtin_memcpy(p, &v, sizeof v); }
+inline V2 load2(const double* p) {
+  V2 v;
+  __builtin_memcpy(&v, p, sizeof v);
+  return v;
+}
+static_assert(sizeof(PairReaction) == 7 * sizeof(double), "PairReaction: force, torque_j, F_n, contiguous");
+
+// The 4 x 4 transpose: rows to columns, or columns to rows.
+struct Four {
+  V4 v[4];
+};
+inline Four transpose(V4 a, V4 b, V4 c, V4 d) {
+  const V4 lo_ab = __builtin_shuffle(a, b, V4i{0, 4, 2, 6}), hi_ab = __builtin_shuffle(a, b, V4i{1, 5, 3, 7});
+  const V4 lo_cd = __builtin_shuffle(c, d, V4i{0, 4, 2, 6}), hi_cd = __builtin_shuffle(c, d, V4i{1, 5, 3, 7});
+  return Four{{__builtin_shuffle(lo_ab, lo_cd, V4i{0, 1, 4, 5}), __builtin_shuffle(hi_ab, hi_cd, V4i{0, 1, 4, 5}),
+               __builtin_shuffle(lo_ab, lo_cd, V4i{2, 3, 6, 7}), __builtin_shuffle(hi_ab, hi_cd, V4i{2, 3, 6, 7})}};
+}
+// Records a + 3 idx[l] (l < 4) to columns x, y, z (the 4th column, from the next record, dropped).
+inline Four columns3(const double* a, const int* idx) {
+  return transpose(load4(a + 3 * idx[0]), load4(a + 3 * idx[1]), load4(a + 3 * idx[2]), load4(a + 3 * idx[3]));
+}
+inline void store_columns3(const Four& c, double* x, double* y, double* z) {
+  store4(x, c.v[0]), store4(y, c.v[1]), store4(z, c.v[2]);
+}
+// The 3 doubles at each of the 4 lanes' records a + 3 idx[l], from the 4-lane columns x, y, z:
+// 2 + 1 stores, so that no store reaches past the record (the next may be another task's).
+inline void store_records3(double* a, const int* idx, const double* x, const double* y, const double* z) {
+  const V4 zero{};
+  const Four r = transpose(load4(x), load4(y), load4(z), zero);
+  for (int l = 0; l < 4; ++l) store2(a + 3 * idx[l], low2(r.v[l])), a[3 * idx[l] + 2] = r.v[l][2];
+}
+// The same with += in lane order (row sums: lanes of one row add in list order).
+inline void add_records3(double* a, const int* idx, const double* x, const double* y, const double* z) {
+  const V4 zero{};
+  const Four r = transpose(load4(x), load4(y), load4(z), zero);
+  for (int l = 0; l < 4; ++l) {
+    double* q = a + 3 * idx[l];
+    store2(q, load2(q) + low2(r.v[l]));
+    q[2] += r.v[l][2];
+  }
+}
+#endif
 
 }  // namespace
 
@@ -35,16 +97,18 @@ template <bool kRowSums, class SlotOf>
                                              double* row_torque, double* torque_i) {
   // Why these stages: with the spheres' state in 3-vectors and the pairs' outputs in records, a
   // vectorised loop that reads and writes them directly spends most of its instructions moving
-  // single lanes in and out of registers. Here a tile's pairs are first sorted into touching and
-  // apart (those need no law; the near list, dem/near_list.hpp, leaves out the ones far from touching), plain loads copy
-  // the touching ones into columns (the partners of one row are near each other, so this stays in
-  // cache), the law runs over the columns with whole-register loads and stores, and plain stores put
-  // the results back. Each lane computes exactly what the law computes for one pair, so the results
-  // are the same bits on every target.
+  // single lanes in and out of registers. Here the tile's inputs are moved into columns four pairs at
+  // a time, each record read with one 4-double load and the four turned into columns by a transpose
+  // (the partners of one row are near each other, so this stays in cache); the law runs over the
+  // columns with whole-register loads and stores; and transposes turn the columns back into records
+  // for the stores. Moves change no value, and each lane computes exactly what the law computes for
+  // one pair, so the results are the same bits on every target.
   //
-  // Apart pairs get exact zeros (force, torques, F_n and history): the law gives them +-0 (on = 0
-  // times finite values), and a zero adds nothing to the sums, which are never -0 (they start at +0,
-  // and in round-to-nearest x + (-x) = +0), so skipping them changes no bit of any sum.
+  // Every near pair gets a lane, touching or not (a dense packing's near list is about 85 %
+  // touching, so sorting them out cost more than the law on the rest). Apart pairs get exact zeros
+  // (force, torques, F_n and history), as the near list's build gives the pairs it leaves out, and a
+  // zero adds nothing to the row sums, which are never -0 (they start at +0, and in round-to-nearest
+  // x + (-x) = +0): the same bits as a loop over the touching pairs only.
   const int* pi = a.pair_i;
   const int* pj = a.partner;
   double* hist = a.history;
@@ -55,57 +119,86 @@ template <bool kRowSums, class SlotOf>
   const double* R = a.R;
   const double ec = a.contact_modulus, alpha = a.stiffness_ratio, mu = a.friction, dt = a.dt;
   Tile t;
-  int lane_pair[kTile], apart_pair[kTile];  // the tile's touching pairs (lane -> slot), and the others
+  int lane_pair[kTile], lane_row[kTile];  // the tile's lanes -> Verlet slots, and their rows (sphere i)
   for (int q0 = 0; q0 < count; q0 += kTile) {
     const int n = count - q0 < kTile ? count - q0 : kTile;
-    // 1. Which pairs touch: the law's own test on the same operands, so that a pair it would
-    //    compute as touching is never dropped. Apart pairs are cleared here.
-    //    Both lists are appended to without a branch: which pairs touch is as good as random.
-    int m = 0, apart = 0;
-    for (int k = 0; k < n; ++k) {
+    // 1. The pairs' inputs into columns, one lane per pair in list order.
+    int k = 0;
+#if defined(__AVX2__)
+    for (; k + 4 <= n; k += 4) {
+      int p[4], i[4], j[4];
+      bool inner = true;  // no record is its array's last (see columns3)
+      for (int l = 0; l < 4; ++l) {
+        p[l] = slot_of(q0 + k + l), i[l] = pi[p[l]], j[l] = pj[p[l]];
+        lane_pair[k + l] = p[l], lane_row[k + l] = i[l];
+        inner &= (i[l] < a.sphere_count - 1) & (j[l] < a.sphere_count - 1) & (p[l] < a.slot_count - 1);
+      }
+      if (!inner) break;
+      const Four xi = columns3(X, i), xj = columns3(X, j);
+      store4(t.dx + k, xj.v[0] - xi.v[0]), store4(t.dy + k, xj.v[1] - xi.v[1]), store4(t.dz + k, xj.v[2] - xi.v[2]);
+      for (int l = 0; l < 4; ++l) t.ri[k + l] = R[i[l]], t.rj[k + l] = R[j[l]];
+      store_columns3(columns3(V, i), t.vxi + k, t.vyi + k, t.vzi + k);
+      store_columns3(columns3(W, i), t.wxi + k, t.wyi + k, t.wzi + k);
+      store_columns3(columns3(V, j), t.vxj + k, t.vyj + k, t.vzj + k);
+      store_columns3(columns3(W, j), t.wxj + k, t.wyj + k, t.wzj + k);
+      store_columns3(columns3(hist, p), t.hx + k, t.hy + k, t.hz + k);
+    }
+#endif
+    for (; k < n; ++k) {
       const int p = slot_of(q0 + k), i = pi[p], j = pj[p];
-      const double dx = X[3 * j] - X[3 * i], dy = X[3 * j + 1] - X[3 * i + 1], dz = X[3 * j + 2] - X[3 * i + 2];
-      const double ri = R[i], rj = R[j], rsum = ri + rj;
-      const int touching = dx * dx + dy * dy + dz * dz < rsum * rsum;
-      t.dx[m] = dx, t.dy[m] = dy, t.dz[m] = dz, t.ri[m] = ri, t.rj[m] = rj;
-      lane_pair[m] = p;
-      apart_pair[apart] = p;
-      m += touching;
-      apart += 1 - touching;
-    }
-    for (int k = 0; k < apart; ++k) {
-      const int p = apart_pair[k];
-      hist[3 * p] = 0.0, hist[3 * p + 1] = 0.0, hist[3 * p + 2] = 0.0;
-      out[p] = PairReaction{};
-      if constexpr (!kRowSums) torque_i[3 * p] = 0.0, torque_i[3 * p + 1] = 0.0, torque_i[3 * p + 2] = 0.0;
-    }
-    // 2. The rest of the touching pairs' inputs into columns.
-    for (int k = 0; k < m; ++k) {
-      const int p = lane_pair[k], i = pi[p], j = pj[p];
+      lane_pair[k] = p, lane_row[k] = i;
+      t.dx[k] = X[3 * j] - X[3 * i], t.dy[k] = X[3 * j + 1] - X[3 * i + 1], t.dz[k] = X[3 * j + 2] - X[3 * i + 2];
+      t.ri[k] = R[i], t.rj[k] = R[j];
       t.vxi[k] = V[3 * i], t.vyi[k] = V[3 * i + 1], t.vzi[k] = V[3 * i + 2];
       t.wxi[k] = W[3 * i], t.wyi[k] = W[3 * i + 1], t.wzi[k] = W[3 * i + 2];
       t.vxj[k] = V[3 * j], t.vyj[k] = V[3 * j + 1], t.vzj[k] = V[3 * j + 2];
       t.wxj[k] = W[3 * j], t.wyj[k] = W[3 * j + 1], t.wzj[k] = W[3 * j + 2];
       t.hx[k] = hist[3 * p], t.hy[k] = hist[3 * p + 1], t.hz[k] = hist[3 * p + 2];
     }
-    // 3. The law, several pairs per instruction where the target allows (the scalar target is built
-    //    without -fopenmp-simd, so this is then a plain loop).
+    // 2. The law, several pairs per instruction where the target allows (the scalar target is built
+    //    without -fopenmp-simd, so this is then a plain loop). Apart lanes get exact zeros.
 #pragma omp simd
-    for (int k = 0; k < m; ++k) {
+    for (int k = 0; k < n; ++k) {
       // i at the origin: the law's x_j - x_i is then dx - 0, the same bits as dx.
       const KernelSphere s{0.0, 0.0, 0.0, t.ri[k], t.vxi[k], t.vyi[k], t.vzi[k], t.wxi[k], t.wyi[k], t.wzi[k]};
       const KernelSphere c{t.dx[k], t.dy[k], t.dz[k], t.rj[k], t.vxj[k], t.vyj[k], t.vzj[k], t.wxj[k], t.wyj[k], t.wzj[k]};
+      const double rsum = t.ri[k] + t.rj[k];
+      const bool touching = t.dx[k] * t.dx[k] + t.dy[k] * t.dy[k] + t.dz[k] * t.dz[k] < rsum * rsum;
       KernelOut o;
-      contact_kernel(ec, alpha, mu, dt, s, c, t.hx[k], t.hy[k], t.hz[k], o);
-      t.fx[k] = o.fx, t.fy[k] = o.fy, t.fz[k] = o.fz;
-      t.tix[k] = o.tix, t.tiy[k] = o.tiy, t.tiz[k] = o.tiz;
-      t.tjx[k] = o.tjx, t.tjy[k] = o.tjy, t.tjz[k] = o.tjz;
-      t.fn[k] = o.fn;
+      double hx = t.hx[k], hy = t.hy[k], hz = t.hz[k];
+      contact_kernel(ec, alpha, mu, dt, s, c, hx, hy, hz, o);
+      t.hx[k] = touching ? hx : 0.0, t.hy[k] = touching ? hy : 0.0, t.hz[k] = touching ? hz : 0.0;
+      t.fx[k] = touching ? o.fx : 0.0, t.fy[k] = touching ? o.fy : 0.0, t.fz[k] = touching ? o.fz : 0.0;
+      t.tix[k] = touching ? o.tix : 0.0, t.tiy[k] = touching ? o.tiy : 0.0, t.tiz[k] = touching ? o.tiz : 0.0;
+      t.tjx[k] = touching ? o.tjx : 0.0, t.tjy[k] = touching ? o.tjy : 0.0, t.tjz[k] = touching ? o.tjz : 0.0;
+      t.fn[k] = touching ? o.fn : 0.0;
     }
-    // 4. Results back: sphere j's reaction to the pair's slot, sphere i's share summed into its row
+    // 3. Results back: sphere j's reaction to the pair's slot, sphere i's share summed into its row
     //    in list order (the lanes are in pair order).
-    for (int k = 0; k < m; ++k) {
-      const int p = lane_pair[k], i = pi[p];
+    k = 0;
+#if defined(__AVX2__)
+    for (; k + 4 <= n; k += 4) {
+      const int* p = lane_pair + k;
+      store_records3(hist, p, t.hx + k, t.hy + k, t.hz + k);
+      // PairReaction: force (3), torque_j (3), F_n: the first 4 in one store (inside the record).
+      const Four r0 = transpose(load4(t.fx + k), load4(t.fy + k), load4(t.fz + k), load4(t.tjx + k));
+      const Four r1 = transpose(load4(t.tjy + k), load4(t.tjz + k), load4(t.fn + k), V4{});
+      for (int l = 0; l < 4; ++l) {
+        double* q = out[p[l]].force.data();
+        store4(q, r0.v[l]);
+        store2(q + 4, low2(r1.v[l]));
+        q[6] = r1.v[l][2];
+      }
+      if constexpr (kRowSums) {
+        add_records3(row_force, lane_row + k, t.fx + k, t.fy + k, t.fz + k);
+        add_records3(row_torque, lane_row + k, t.tix + k, t.tiy + k, t.tiz + k);
+      } else {
+        store_records3(torque_i, p, t.tix + k, t.tiy + k, t.tiz + k);
+      }
+    }
+#endif
+    for (; k < n; ++k) {
+      const int p = lane_pair[k], i = lane_row[k];
       hist[3 * p] = t.hx[k], hist[3 * p + 1] = t.hy[k], hist[3 * p + 2] = t.hz[k];
       PairReaction& r = out[p];
       r.force[0] = t.fx[k], r.force[1] = t.fy[k], r.force[2] = t.fz[k];

@@ -26,6 +26,7 @@ struct PairArgs {
   const double* V;
   const double* W;
   const double* R;
+  int sphere_count, slot_count;  // spheres in X, V, W, R; Verlet slots in history
   double contact_modulus, stiffness_ratio, friction, dt;
 };
 

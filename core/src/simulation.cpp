@@ -747,6 +747,8 @@ kernel::PairArgs Simulation::pair_args() {
                           sph_vel_.data()->data(),
                           sph_omega_.data()->data(),
                           sph_radius_.data(),
+                          sphere_count(),
+                          nlist_.pair_count(),
                           params_.contact_modulus,
                           params_.stiffness_ratio,
                           params_.friction,
