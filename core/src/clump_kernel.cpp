@@ -8,6 +8,8 @@
 #error "DEM_KERNEL_TARGET names the target namespace (core/CMakeLists.txt)"
 #endif
 
+#include "lanes.hpp"
+
 namespace dem::kernel::DEM_KERNEL_TARGET {
 
 namespace {
@@ -16,7 +18,7 @@ namespace {
 // (sphere k of lane i at [d][spheres i + k]): fs (its force [N], then its velocity [m/s]), ts (its
 // pair torque [N m], then its angular velocity [rad/s]), xs (its centre [m], before and then after
 // the step), body and ref. The lane loops read and write those runs with a stride of the sphere
-// count, which the compiler does with permutes in registers. Per element, the state, and force and
+// count, which the compiler does with permutes in registers (to_lanes, from_lanes: lanes.hpp). Per element, the state, and force and
 // torque written (mass and 1/m are read from the chunk: one double per element, already lanes). rot
 // holds q, the body-frame L and 1/I.
 constexpr int kRun = kClumpMaxSpheres * kClumpLanes;
@@ -31,26 +33,6 @@ struct ClumpTile {
   alignas(64) double force[3][kClumpLanes], torque[3][kClumpLanes];
   RotationTile rot;
 };
-
-// Records of W doubles to and from lanes: lane[d][i] is record i's component d. Written as W
-// statements per record so that the compiler sees one interleaved group of W (3 or 4) and moves it
-// with permutes (a group of 9, a clump's 3 spheres at once, it leaves scalar: hence the runs).
-template <int W, int L>
-[[gnu::always_inline]] inline void to_lanes(const double* __restrict rec, int n, double (*__restrict lane)[L]) {
-  static_assert(W == 3 || W == 4, "a 3-vector or a quaternion");
-  for (int i = 0; i < n; ++i) {
-    lane[0][i] = rec[W * i], lane[1][i] = rec[W * i + 1], lane[2][i] = rec[W * i + 2];
-    if constexpr (W == 4) lane[3][i] = rec[W * i + 3];
-  }
-}
-template <int W, int L>
-[[gnu::always_inline]] inline void from_lanes(const double (*__restrict lane)[L], int n, double* __restrict rec) {
-  static_assert(W == 3 || W == 4, "a 3-vector or a quaternion");
-  for (int i = 0; i < n; ++i) {
-    rec[W * i] = lane[0][i], rec[W * i + 1] = lane[1][i], rec[W * i + 2] = lane[2][i];
-    if constexpr (W == 4) rec[W * i + 3] = lane[3][i];
-  }
-}
 
 template <int kSpheres>
 double advance(ClumpTile& t, const ClumpChunk& c, double dt, double lambda) {

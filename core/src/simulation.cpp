@@ -899,13 +899,13 @@ void Simulation::advance_sphere_chunk(int c, const ElementPass& pass, WallPartia
                                   ang_mom_[e0].data(),
                                   omega_[e0].data(),
                                   position_[e0].data(),
+                                  orientation_[e0].coeffs().data(),
                                   force_[e0].data(),
                                   torque_[e0].data(),
                                   sph_pos_[s0].data(),
                                   sph_vel_[s0].data(),
                                   sph_omega_[s0].data()};
   wp.max_disp2 = std::max(wp.max_disp2, kernel::active_advance_spheres()(chunk, pass.dt, pass.lambda));
-  rotate_free(c);  // about the new omega = L / I, as the per-element code turns them
 }
 
 int Simulation::free_clump_chunk(int c) const {

@@ -8,6 +8,9 @@
 #error "DEM_KERNEL_TARGET names the target namespace (core/CMakeLists.txt)"
 #endif
 
+#include "lanes.hpp"
+#include "rotation_kernel.hpp"
+
 namespace dem::kernel::DEM_KERNEL_TARGET {
 
 double advance_spheres(const SphereChunk& c, double dt, double lambda) {
@@ -48,6 +51,14 @@ double advance_spheres(const SphereChunk& c, double dt, double lambda) {
     sx[k] = xn, sv[k] = vn, sw[k] = wn;
     disp[k] = xn - ref[k];
   }
+  // The orientations turn about the new omega, in lanes (one element per lane).
+  static_assert(kSphereChunkMax <= kRotationLanes, "a chunk fits the spin tile");
+  SpinTile spin;
+  spin.n = n;
+  to_lanes<4>(c.orientation, n, spin.q);
+  to_lanes<3>(w, n, spin.w);
+  spin_rotations(spin, dt);
+  from_lanes<4>(spin.q, n, c.orientation);
   double max_d2 = 0.0;
   for (int i = 0; i < c.n; ++i) {
     const double d2 = disp[3 * i] * disp[3 * i] + disp[3 * i + 1] * disp[3 * i + 1] + disp[3 * i + 2] * disp[3 * i + 2];

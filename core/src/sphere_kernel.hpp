@@ -16,7 +16,9 @@ namespace dem::kernel {
 /// build [m]); updated velocity [m/s], ang_mom (angular momentum [kg m^2/s]), omega (angular
 /// velocity [rad/s]: read for the damping before it is replaced), position [m]; written force,
 /// torque (the resultants [N], [N m]), sph_pos, sph_vel, sph_omega (the sphere's copies of the
-/// element's). Per element, one double: mass [kg], inv_mass [1/kg]; gravity one 3-vector [m/s^2].
+/// element's). orientation: per element a unit quaternion (x, y, z, w), turned by |omega| dt about
+/// the new omega (the spin rotation, rotation_kernel.hpp). Per element, one double: mass [kg],
+/// inv_mass [1/kg]; gravity one 3-vector [m/s^2].
 /// The walls' forces, sparse: wall_count elements wall_element[w] (0 .. n - 1) get
 /// wall_force[3 w ..] [N] added to their row_force.
 constexpr int kSphereChunkMax = 64;
@@ -26,7 +28,7 @@ struct SphereChunk {
   int wall_count;
   const int* wall_element;
   const double* wall_force;
-  double *velocity, *ang_mom, *omega, *position;
+  double *velocity, *ang_mom, *omega, *position, *orientation;
   double *force, *torque, *sph_pos, *sph_vel, *sph_omega;
 };
 
