@@ -27,14 +27,13 @@ struct Tile {
 };
 
 #if defined(__AVX2__)
-// The moves between records and columns, in GCC's vector types: the same source gives 256-bit
+// The moves between records and columns, in GCC's (and Clang's) vector types: the same source gives 256-bit
 // shuffles on the AVX2 and AVX-512 targets. The older targets move one double at a time.
 //
 // Four 3-vector records in, three columns out, with whole-register loads and shuffles: each record
 // is read as 4 doubles (the 4th, the next record's first, is dropped), so its index must not be the
 // array's last.
 using V4 = double __attribute__((vector_size(32)));
-using V4i = long long __attribute__((vector_size(32)));
 inline V4 load4(const double* p) {
   V4 v;
   __builtin_memcpy(&v, p, sizeof v);
@@ -56,10 +55,10 @@ struct Four {
   V4 v[4];
 };
 inline Four transpose(V4 a, V4 b, V4 c, V4 d) {
-  const V4 lo_ab = __builtin_shuffle(a, b, V4i{0, 4, 2, 6}), hi_ab = __builtin_shuffle(a, b, V4i{1, 5, 3, 7});
-  const V4 lo_cd = __builtin_shuffle(c, d, V4i{0, 4, 2, 6}), hi_cd = __builtin_shuffle(c, d, V4i{1, 5, 3, 7});
-  return Four{{__builtin_shuffle(lo_ab, lo_cd, V4i{0, 1, 4, 5}), __builtin_shuffle(hi_ab, hi_cd, V4i{0, 1, 4, 5}),
-               __builtin_shuffle(lo_ab, lo_cd, V4i{2, 3, 6, 7}), __builtin_shuffle(hi_ab, hi_cd, V4i{2, 3, 6, 7})}};
+  const V4 lo_ab = __builtin_shufflevector(a, b, 0, 4, 2, 6), hi_ab = __builtin_shufflevector(a, b, 1, 5, 3, 7);
+  const V4 lo_cd = __builtin_shufflevector(c, d, 0, 4, 2, 6), hi_cd = __builtin_shufflevector(c, d, 1, 5, 3, 7);
+  return Four{{__builtin_shufflevector(lo_ab, lo_cd, 0, 1, 4, 5), __builtin_shufflevector(hi_ab, hi_cd, 0, 1, 4, 5),
+               __builtin_shufflevector(lo_ab, lo_cd, 2, 3, 6, 7), __builtin_shufflevector(hi_ab, hi_cd, 2, 3, 6, 7)}};
 }
 // Records a + 3 idx[l] (l < 4) to columns x, y, z (the 4th column, from the next record, dropped).
 inline Four columns3(const double* a, const int* idx) {
