@@ -17,10 +17,10 @@ namespace {
 // The chunk in lanes. Per sphere, each component one run over the chunk's spheres in their order
 // (sphere k of lane i at [d][spheres i + k]): fs (its force [N], then its velocity [m/s]), ts (its
 // pair torque [N m], then its angular velocity [rad/s]), xs (its centre [m], before and then after
-// the step), body and ref. The lane loops read and write those runs with a stride of the sphere
-// count, which the compiler does with permutes in registers (to_lanes, from_lanes: lanes.hpp). Per element, the state, and force and
-// torque written (mass and 1/m are read from the chunk: one double per element, already lanes). rot
-// holds q, the body-frame L and 1/I.
+// the step), body and ref (moved by to_lanes and from_lanes, lanes.hpp). The lane loops read and
+// write those runs with a stride of the sphere count, which the compiler does with permutes in
+// registers. Per element, the state, and force and torque written (mass and 1/m are read from the
+// chunk: one double per element, already lanes). rot holds q, the body-frame L and 1/I.
 constexpr int kRun = kClumpMaxSpheres * kClumpLanes;
 struct ClumpTile {
   alignas(64) double fs[3][kRun];

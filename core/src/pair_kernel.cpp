@@ -27,8 +27,9 @@ struct Tile {
 };
 
 #if defined(__AVX2__)
-// The moves between records and columns, in GCC's (and Clang's) vector types: the same source gives 256-bit
-// shuffles on the AVX2 and AVX-512 targets. The older targets move one double at a time.
+// The moves between records and columns, in GCC's (and Clang's) vector types: the same source
+// gives 256-bit shuffles on the AVX2 and AVX-512 targets. The older targets move one double at a
+// time.
 //
 // Four 3-vector records in, three columns out, with whole-register loads and shuffles: each record
 // is read as 4 doubles (the 4th, the next record's first, is dropped), so its index must not be the
