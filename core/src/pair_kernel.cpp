@@ -105,10 +105,10 @@ template <bool kRowSums, class SlotOf>
   // one pair, so the results are the same bits on every target.
   //
   // Every near pair gets a lane, touching or not (a dense packing's near list is about 85 %
-  // touching, so sorting them out cost more than the law on the rest). Apart pairs get exact zeros
-  // (force, torques, F_n and history), as the near list's build gives the pairs it leaves out, and a
-  // zero adds nothing to the row sums, which are never -0 (they start at +0, and in round-to-nearest
-  // x + (-x) = +0): the same bits as a loop over the touching pairs only.
+  // touching, so sorting them out cost more than the law on the rest). The law gives apart pairs
+  // exact zeros (force, torques, F_n and history), as the near list's build gives the pairs it
+  // leaves out, and a zero adds nothing to the row sums, which are never -0 (they start at +0, and
+  // in round-to-nearest x + (-x) = +0): the same bits as a loop over the touching pairs only.
   const int* pi = a.pair_i;
   const int* pj = a.partner;
   double* hist = a.history;
@@ -156,22 +156,18 @@ template <bool kRowSums, class SlotOf>
       t.hx[k] = hist[3 * p], t.hy[k] = hist[3 * p + 1], t.hz[k] = hist[3 * p + 2];
     }
     // 2. The law, several pairs per instruction where the target allows (the scalar target is built
-    //    without -fopenmp-simd, so this is then a plain loop). Apart lanes get exact zeros.
+    //    without -fopenmp-simd, so this is then a plain loop). Apart lanes get exact zeros (the law's).
 #pragma omp simd
     for (int k = 0; k < n; ++k) {
       // i at the origin: the law's x_j - x_i is then dx - 0, the same bits as dx.
       const KernelSphere s{0.0, 0.0, 0.0, t.ri[k], t.vxi[k], t.vyi[k], t.vzi[k], t.wxi[k], t.wyi[k], t.wzi[k]};
       const KernelSphere c{t.dx[k], t.dy[k], t.dz[k], t.rj[k], t.vxj[k], t.vyj[k], t.vzj[k], t.wxj[k], t.wyj[k], t.wzj[k]};
-      const double rsum = t.ri[k] + t.rj[k];
-      const bool touching = t.dx[k] * t.dx[k] + t.dy[k] * t.dy[k] + t.dz[k] * t.dz[k] < rsum * rsum;
       KernelOut o;
-      double hx = t.hx[k], hy = t.hy[k], hz = t.hz[k];
-      contact_kernel(ec, alpha, mu, dt, s, c, hx, hy, hz, o);
-      t.hx[k] = touching ? hx : 0.0, t.hy[k] = touching ? hy : 0.0, t.hz[k] = touching ? hz : 0.0;
-      t.fx[k] = touching ? o.fx : 0.0, t.fy[k] = touching ? o.fy : 0.0, t.fz[k] = touching ? o.fz : 0.0;
-      t.tix[k] = touching ? o.tix : 0.0, t.tiy[k] = touching ? o.tiy : 0.0, t.tiz[k] = touching ? o.tiz : 0.0;
-      t.tjx[k] = touching ? o.tjx : 0.0, t.tjy[k] = touching ? o.tjy : 0.0, t.tjz[k] = touching ? o.tjz : 0.0;
-      t.fn[k] = touching ? o.fn : 0.0;
+      contact_kernel(ec, alpha, mu, dt, s, c, t.hx[k], t.hy[k], t.hz[k], o);
+      t.fx[k] = o.fx, t.fy[k] = o.fy, t.fz[k] = o.fz;
+      t.tix[k] = o.tix, t.tiy[k] = o.tiy, t.tiz[k] = o.tiz;
+      t.tjx[k] = o.tjx, t.tjy[k] = o.tjy, t.tjz[k] = o.tjz;
+      t.fn[k] = o.fn;
     }
     // 3. Results back: sphere j's reaction to the pair's slot, sphere i's share summed into its row
     //    in list order (the lanes are in pair order).

@@ -47,8 +47,8 @@ inline double wall_normal_stiffness(double contact_modulus, double r) { return 0
 /// The law on plain doubles, branch-free, so that the pair loop can run it on several pairs per
 /// instruction (omp simd) and sphere_sphere_force can wrap it for single pairs: one law, two callers.
 /// Inputs: centres x [m], radii r [m], velocities v [m/s] and angular velocities w [rad/s] of spheres
-/// i and j; h the tangential force on i [N] (updated, zeroed when apart). Outputs: force f on i [N],
-/// torques ti, tj about each centre [N m]. Returns F_n [N], 0 when the spheres do not overlap.
+/// i and j; h the tangential force on i [N] (updated, +0 when apart). Outputs: force f on i [N],
+/// torques ti, tj about each centre [N m], F_n [N]: all exactly +0 when the spheres do not overlap.
 struct KernelSphere {
   double x, y, z, r, vx, vy, vz, wx, wy, wz;
 };
@@ -107,22 +107,24 @@ __attribute__((always_inline)) inline void contact_kernel(double ec, double alph
   sy *= slide;
   sz *= slide;
 
-  const double on = touching ? 1.0 : 0.0;
-  hx = on * sx;
-  hy = on * sy;
-  hz = on * sz;
-  o.fn = on * fn;
+  // Apart lanes get exact zeros (+0, never -0): what a pair that never touched has, so that a
+  // zero adds nothing to any sum (sums from +0 are never -0) and a history restarts from +0. The
+  // force is then +0 - (+0 n) = +0 already; the torques a (n x +0) may be -0, so they are selected.
+  hx = touching ? sx : 0.0;
+  hy = touching ? sy : 0.0;
+  hz = touching ? sz : 0.0;
+  o.fn = touching ? fn : 0.0;
   o.fx = hx - o.fn * nx;
   o.fy = hy - o.fn * ny;
   o.fz = hz - o.fn * nz;
   // Only F_s has a moment about a centre: a n x F_s, with the contact point at a from the centre.
   const double mx = ny * hz - nz * hy, my = nz * hx - nx * hz, mz = nx * hy - ny * hx;
-  o.tix = ai * mx;
-  o.tiy = ai * my;
-  o.tiz = ai * mz;
-  o.tjx = aj * mx;
-  o.tjy = aj * my;
-  o.tjz = aj * mz;
+  o.tix = touching ? ai * mx : 0.0;
+  o.tiy = touching ? ai * my : 0.0;
+  o.tiz = touching ? ai * mz : 0.0;
+  o.tjx = touching ? aj * mx : 0.0;
+  o.tjy = touching ? aj * my : 0.0;
+  o.tjz = touching ? aj * mz : 0.0;
 }
 
 /// One sphere-sphere contact over one time step dt [s]. Positions [m], velocities [m/s], angular
