@@ -474,8 +474,8 @@ void Simulation::update_near_list() {
 
 struct Simulation::ElementPass {
   const int* col_start;
-  const int* col_pair;
-  const int* partner;  // the Verlet list's sphere j of each pair slot
+  const int* col_round_pair;    // Simulation::col_round_pair_
+  const int* col_round_sphere;  // Simulation::col_round_sphere_
   const PairReaction* pf;
   const Vec3* ref;
   bool walls;
@@ -510,8 +510,8 @@ void Simulation::forces_and_motion(PhaseTimes& times) {
   const int nchunks = chunk_count(element_count());
   partial_.resize(nchunks);
   ElementPass pass{near_.col_start().data(),
-                   near_.col_pair().data(),
-                   nlist_.partner().data(),
+                   col_round_pair_.data(),
+                   col_round_sphere_.data(),
                    pair_force_.data(),
                    near_.reference_positions().data(),
                    walls_.has_value(),
@@ -564,12 +564,21 @@ void Simulation::index_chunk_rows() {
   segment_rows_stale_ = true;
   chunk_first_row_.assign(nchunks, 0);  // 0: incoming in every segment but the first
   if (!near_.valid()) return;  // no list yet: step() builds one first
+  col_round_pair_.resize(col_pair.size());
+  col_round_sphere_.resize(col_pair.size());
   for (int c = 0; c < nchunks; ++c) {
     const int s0 = chunk_first_sphere(sph_begin_, c), s1 = chunk_first_sphere(sph_begin_, c + 1);
     int first = s0;
     for (int s = s0; s < s1; ++s)
       if (col_start[s] < col_start[s + 1]) first = std::min(first, pair_i[col_pair[col_start[s]]]);
     chunk_first_row_[c] = first;
+    int k = col_start[s0];
+    for (int round = 0; k < col_start[s1]; ++round)
+      for (int s = s0; s < s1; ++s)
+        if (col_start[s] + round < col_start[s + 1]) {
+          col_round_pair_[k] = col_pair[col_start[s] + round];
+          col_round_sphere_[k++] = s;
+        }
   }
 }
 
@@ -960,18 +969,22 @@ void Simulation::integrate_chunk(int c, const ElementPass& pass) {
   const int ne = element_count();
   WallPartial wp{};
   const int e_end = std::min(ne, (c + 1) * kChunk);
-  // 0. The reactions of the pairs in which the chunk's spheres are partners, added to their row sums
-  //    in column order: one flat loop over the chunk's column entries (the sphere of entry k is its
-  //    pair's partner), so no loop per sphere whose varying trip count (about 3) mispredicts. Each
-  //    sphere's sum takes the same terms in the same order as a loop per sphere: the same bits. The
-  //    row sums are this chunk's own (its spheres'), so chunks on other threads never touch them.
+  // 0. The reactions of the pairs in which the chunk's spheres are partners, added to their row sums:
+  //    one flat loop over the chunk's column entries in rounds (col_round_pair_), so no loop per
+  //    sphere whose varying trip count (about 3) mispredicts, and no sum waits on the one before it.
+  //    Each sphere's sum takes the same terms in the same order as a loop over its column: the same
+  //    bits. The row sums are this chunk's own (its spheres'), so chunks on other threads never touch
+  //    them. The pointers are copied to locals: stores through rf could alias pass's fields.
   {
     const int s0 = sph_begin_[c * kChunk], s1 = sph_begin_[e_end];
     Vec3* rf = row_force_.data();
     Vec3* rt = row_torque_.data();
-    for (int k = pass.col_start[s0]; k < pass.col_start[s1]; ++k) {
-      const int p = pass.col_pair[k], j = pass.partner[p];
-      const PairReaction& q = pass.pf[p];
+    const int* round_sphere = pass.col_round_sphere;
+    const int* round_pair = pass.col_round_pair;
+    const PairReaction* pf = pass.pf;
+    for (int k = pass.col_start[s0], k1 = pass.col_start[s1]; k < k1; ++k) {
+      const int j = round_sphere[k];
+      const PairReaction& q = pf[round_pair[k]];
       rf[j] -= q.force;
       rt[j] += q.torque_j;
     }

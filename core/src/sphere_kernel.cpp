@@ -59,8 +59,11 @@ double advance_spheres(const SphereChunk& c, double dt, double lambda) {
   to_lanes<3>(w, n, spin.w);
   spin_rotations(spin, dt);
   from_lanes<4>(spin.q, n, c.orientation);
+  // The largest move in lanes, as the clump kernel takes it: a maximum of non-negative sums, the
+  // same in any order.
   double max_d2 = 0.0;
-  for (int i = 0; i < c.n; ++i) {
+#pragma omp simd reduction(max : max_d2)
+  for (int i = 0; i < n; ++i) {
     const double d2 = disp[3 * i] * disp[3 * i] + disp[3 * i + 1] * disp[3 * i + 1] + disp[3 * i + 2] * disp[3 * i + 2];
     max_d2 = max_d2 < d2 ? d2 : max_d2;
   }

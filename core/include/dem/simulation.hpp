@@ -234,7 +234,7 @@ class Simulation {
   void integrate_chunk(int c, const ElementPass& pass);
   void reduce_chunk_partials();
   void update_near_list();  // rebuilds near_ when needed (at the start of each step)
-  void index_chunk_rows();  // chunk_first_row_, after each near-list build
+  void index_chunk_rows();  // chunk_first_row_ and the column rounds, after each near-list build
   void prepare_first_step();
   void rotate_free(int c);  // the free rotations of chunk c's elements
   void update_rigid_body_derived(int e);
@@ -336,6 +336,11 @@ class Simulation {
     std::vector<int> listed_start;  // per row of [top, last]: its first entry of listed
   };
   std::vector<int> chunk_first_row_;  // per chunk: the first list row with a pair on its spheres
+  // The near list's column entries of each chunk's spheres in rounds: every sphere's first entry,
+  // then every second entry, and so on (each sphere's in column order). Consecutive entries then add
+  // to different spheres, so the sums do not wait on each other; per sphere, the order is the
+  // column's. Per entry, its pair slot and its sphere (the pair's partner).
+  std::vector<int> col_round_pair_, col_round_sphere_;
   std::vector<int> segment_start_;    // chunk ranges of the segments, segments + 1 entries
   std::vector<double> segment_cut_;   // the same, unrounded: where balance_segments puts them
   std::vector<double> segment_busy_s_;  // per segment, this step's seconds of work (not waiting)
