@@ -339,7 +339,8 @@ class Simulation {
   // The near list's column entries of each chunk's spheres in rounds: every sphere's first entry,
   // then every second entry, and so on (each sphere's in column order). Consecutive entries then add
   // to different spheres, so the sums do not wait on each other; per sphere, the order is the
-  // column's. Per entry, its pair slot and its sphere (the pair's partner).
+  // column's. Per entry, its pair slot and its sphere (the pair's partner, stored: looking it up
+  // through the pair cost 2-3 % of the step).
   std::vector<int> col_round_pair_, col_round_sphere_;
   std::vector<int> segment_start_;    // chunk ranges of the segments, segments + 1 entries
   std::vector<double> segment_cut_;   // the same, unrounded: where balance_segments puts them
